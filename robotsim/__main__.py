@@ -1,0 +1,7 @@
+"""`python -m robotsim ...` is the `robotsim` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,33 @@
+"""Single-integrator commands to unicycle commands, and saturation.
+
+Controllers and the safety filter command the velocity u = (u_x, u_y) of a point at distance l ahead of
+each robot's centre, in the robot's own frame. The unicycle realises it exactly:
+    v = u_x,   omega = u_y / l
+(the point-offset, or near-identity, mapping), then v and omega are clipped to the robot's limits.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["point_to_unicycle", "unicycle_to_point", "saturate_norm"]
+
+
+def point_to_unicycle(u: np.ndarray, lookahead: float, max_speed: np.ndarray,
+                      max_turn_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) body-frame look-ahead velocities -> forward speed v (m/s) and turn rate omega (rad/s), saturated."""
+    speed = np.clip(u[:, 0], -max_speed, max_speed)
+    turn_rate = np.clip(u[:, 1] / lookahead, -max_turn_rate, max_turn_rate)
+    return speed, turn_rate
+
+
+def unicycle_to_point(speed: np.ndarray, turn_rate: np.ndarray, lookahead: float) -> np.ndarray:
+    """The inverse map: (v, omega) -> body-frame look-ahead velocity (N, 2)."""
+    return np.stack((np.asarray(speed, dtype=float), np.asarray(turn_rate, dtype=float) * lookahead), axis=1)
+
+
+def saturate_norm(vectors: np.ndarray, limit: np.ndarray | float) -> np.ndarray:
+    """Scale each row down to at most `limit` in Euclidean norm, keeping its direction."""
+    norm = np.hypot(vectors[..., 0], vectors[..., 1])
+    scale = np.minimum(1.0, np.divide(limit, norm, out=np.ones_like(norm), where=norm > 0))
+    return vectors * scale[..., None]

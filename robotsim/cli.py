@@ -1,0 +1,243 @@
+"""Command line: `robotsim run | check | ...`. Wiring only; user errors become one line and exit status 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Callable, Sequence
+
+from .config import ConfigError, World, load
+
+__all__ = ["main", "UsageError"]
+
+
+class UsageError(Exception):
+    """A problem with the command line or an output path, worded for the user."""
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write JSON to a temporary file beside `path`, then rename: never a half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    try:
+        with os.fdopen(handle, "w") as out:
+            json.dump(data, out, indent=2)
+            out.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def check_output_path(path: Path, option: str, suffixes: tuple[str, ...]) -> Path:
+    """Reject an output path the run could not write, before any work starts."""
+    if path.suffix.lower() not in suffixes:
+        raise UsageError(f"{option} {path}: must end in {' or '.join(suffixes)}")
+    if path.exists() and path.is_dir():
+        raise UsageError(f"{option} {path}: is a directory")
+    parent = path.parent if str(path.parent) else Path(".")
+    probe = parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK):
+        raise UsageError(f"{option} {path}: directory {probe} is not writable")
+    return path
+
+
+class Progress:
+    """A one-line progress bar on a terminal; silent when stderr is not a TTY (pipes, CI)."""
+
+    def __init__(self, label: str, stream=None) -> None:
+        self.stream = stream or sys.stderr
+        self.enabled = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.label = label
+        self._last = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled or total <= 0:
+            return
+        percent = int(100 * done / total)
+        if percent == self._last and done != total:
+            return
+        self._last = percent
+        width = 30
+        filled = width * done // total
+        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {percent:3d}%")
+        if done == total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def info(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+# --------------------------------------------------------------------------- run
+
+
+def _video_observer(sim, writer, renderer, world: World):
+    """Draw a frame whenever video time passes a frame boundary (world.render.fps, speedup)."""
+    from .render import Renderer  # noqa: F401  (pygame only here)
+
+    interval = world.render.speedup / world.render.fps  # sim seconds per video frame
+    state = {"next": 0.0}
+
+    def observe(s) -> None:
+        while s.time + 1e-9 >= state["next"]:
+            writer.write(frame_of(s, renderer))
+            state["next"] += interval
+
+    return observe
+
+
+def frame_of(sim, renderer):
+    """One video frame of the simulation's current state."""
+    return renderer.frame(sim.poses, sim.radius, **scene_of(sim))
+
+
+def scene_of(sim) -> dict:
+    """The renderer keyword arguments for the current state (shared by video and sandbox)."""
+    world = sim.world
+    clearance = sim.min_clearance
+    lines = [f"N = {sim.count}   disagreement {sim.disagreement():.3g}   edges {sim.topology.edge_count}   "
+             f"contacts {sim.contacts}   min clearance "
+             f"{(f'{clearance * 100:.1f} cm') if clearance != float('inf') else '-'}"]
+    predicted = sim.initial_report.predicted(sim.initial_poses[:, :2]) \
+        if world.controller.kind == "rendezvous" and len(sim.initial_poses) == sim.count else None
+    return {
+        "time": sim.time,
+        "ids": sim.ids,
+        "leader_mask": sim.leader_mask,
+        "edges": sim.topology.undirected_pairs() if world.render.graph else None,
+        "directed": sim.topology.directed,
+        "lines": lines,
+        "target": None if predicted is None else tuple(predicted),
+    }
+
+
+def make_renderer(world: World, width: int, height: int):
+    from .render import Renderer
+
+    return Renderer(world.arena.width, world.arena.height, width=width, height=height,
+                    trails=world.render.trails, trail_seconds=world.render.trail_seconds,
+                    draw_graph=world.render.graph, obstacles=world.arena.obstacles, walls=world.arena.walls,
+                    title=world.name)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    world = load(args.world)
+    out_dir = Path("out")
+    video = None if args.no_video else check_output_path(
+        Path(args.output) if args.output else out_dir / f"{world.stem}.mp4", "-o", (".mp4",))
+    summary_path = check_output_path(
+        Path(args.summary) if args.summary else out_dir / f"{world.stem}.json", "--summary", (".json",))
+    from .simulation import Simulation
+
+    sim = Simulation(world)
+    progress = None if args.quiet else Progress(world.stem)
+    observers = []
+    writer = None
+    if video is not None:
+        from .video import VideoWriter, even_size
+
+        width, height = even_size(world.render.width, world.render.height)
+        if (width, height) != (world.render.width, world.render.height):
+            info(f"note: video size {world.render.width}x{world.render.height} rounded to {width}x{height} "
+                 f"(H.264 needs multiples of 16)")
+        renderer = make_renderer(world, width, height)
+        writer = VideoWriter(video, width, height, world.render.fps)
+        observers.append(_video_observer(sim, writer, renderer, world))
+    try:
+        result = sim.run(observers=observers, progress=progress)
+        if writer is not None:
+            writer.close()
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    summary = result.summary
+    write_json_atomic(summary_path, summary)
+    if not args.quiet:
+        state = "converged" if summary["converged"] else "not converged"
+        where = "" if video is None else f"{video}, "
+        info(f"{world.name}: {state} at t = {summary['sim_time']:g} s, spread {summary['final_spread']:.3g} m, "
+             f"contacts {summary['robot_contacts']} -> {where}{summary_path}")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    for path in args.worlds:
+        world = load(path)
+        if not args.quiet:
+            print(f"{path}: ok ({world.robots.count} robots, {world.graph.kind} graph, {world.controller.kind})")
+    return 0
+
+
+# --------------------------------------------------------------------------- parser
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+def command(register: Callable[[argparse._SubParsersAction], None]):
+    """Add a subcommand: `register(subparsers)` adds its parser and sets `func`."""
+    COMMANDS.append(register)
+    return register
+
+
+@command
+def _run_parser(sub) -> None:
+    p = sub.add_parser("run", help="run a world file to an MP4 video and a JSON summary")
+    p.add_argument("world", help="world file (.toml)")
+    p.add_argument("-o", "--output", help="video path (default out/<world>.mp4)")
+    p.add_argument("--summary", help="summary JSON path (default out/<world>.json)")
+    p.add_argument("--no-video", action="store_true", help="skip the video (numbers only, fast)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or final line")
+    p.set_defaults(func=cmd_run)
+
+
+@command
+def _check_parser(sub) -> None:
+    p = sub.add_parser("check", help="validate world files; exit 2 on the first bad one")
+    p.add_argument("worlds", nargs="+", help="world files")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_check)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, like every other user error
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="robotsim", description="Physics-based multi-robot consensus simulator.")
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"robotsim {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for register in COMMANDS:
+        register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point for `robotsim` and `python -m robotsim`."""
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except (ConfigError, UsageError) as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; no output written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,822 @@
+"""World files: TOML in, a validated, immutable `World` out.
+
+Every key is checked. A problem raises `ConfigError` whose text is one line,
+``FILE: key.path: what is wrong``, with a "did you mean" for misspelt keys.
+This module imports neither pymunk nor pygame.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "ConfigError",
+    "World",
+    "SimSpec",
+    "ArenaSpec",
+    "RobotSpec",
+    "GraphSpec",
+    "ControllerSpec",
+    "TrajectorySpec",
+    "SafetySpec",
+    "SensingSpec",
+    "RenderSpec",
+    "RecordSpec",
+    "load",
+    "loads",
+    "GRAPH_KINDS",
+    "CONTROLLER_KINDS",
+]
+
+GRAPH_KINDS = ("explicit", "complete", "ring", "path", "star", "tree", "random", "proximity")
+CONTROLLER_KINDS = ("rendezvous", "leader_follower", "flocking")
+LEADER_MODES = ("heading", "formation")
+TRAJECTORY_KINDS = ("line", "circle", "figure_eight", "waypoints")
+PLACEMENT_KINDS = ("random", "line", "circle", "grid")
+
+
+class ConfigError(ValueError):
+    """A problem in a world file, worded for the user: ``FILE: key.path: what is wrong``."""
+
+
+# --------------------------------------------------------------------------- specs
+
+
+def _frozen_array(values: Any, dtype: Any) -> np.ndarray:
+    array = np.array(values, dtype=dtype)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimSpec:
+    """Clock: physics step `dt` (s), control period `control_dt` (s, a multiple of dt), `duration` (s)."""
+
+    dt: float = 0.01
+    duration: float = 20.0
+    control_dt: float = 0.01
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.control_dt / self.dt))
+
+    @property
+    def control_steps(self) -> int:
+        """Control steps in `duration`."""
+        return int(round(self.duration / self.control_dt))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ArenaSpec:
+    """The arena [0, width] x [0, height] in metres, optional border walls and static disc obstacles."""
+
+    width: float = 10.0
+    height: float = 10.0
+    walls: bool = True
+    obstacles: tuple[tuple[float, float, float], ...] = ()  # (cx, cy, radius), m
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobotSpec:
+    """All robots as arrays, numbered in file order: positions (N, 2) m, headings (N,) rad, limits per robot."""
+
+    positions: np.ndarray
+    headings: np.ndarray
+    radius: np.ndarray  # m
+    max_speed: np.ndarray  # m/s
+    max_turn_rate: np.ndarray  # rad/s
+    mass: np.ndarray  # kg
+    leader_mask: np.ndarray  # bool
+
+    @property
+    def count(self) -> int:
+        return int(self.positions.shape[0])
+
+
+@dataclass(frozen=True, kw_only=True)
+class GraphSpec:
+    """The communication graph rule; `edges` rows are [sender, receiver] when directed."""
+
+    kind: str = "complete"
+    edges: np.ndarray | None = None  # (E, 2) int
+    directed: bool = False
+    weights: np.ndarray | None = None  # (E,) positive
+    radius: float | None = None  # proximity, m
+    p: float | None = None  # random (Erdos-Renyi)
+    branching: int = 2  # tree
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrajectorySpec:
+    """The leader's reference trajectory (world frame)."""
+
+    kind: str = "line"
+    heading: float | None = None  # line, rad (default: the leader's initial heading)
+    speed: float | None = None  # line, circle, waypoints, m/s (default: controller speed)
+    center: tuple[float, float] | None = None  # circle, figure_eight
+    radius: float | None = None  # circle, m
+    size: tuple[float, float] | None = None  # figure_eight half-extents (ax, ay), m
+    period: float | None = None  # figure_eight, s
+    points: tuple[tuple[float, float], ...] = ()  # waypoints
+    loop: bool = False  # waypoints
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerSpec:
+    """The consensus law and its parameters."""
+
+    kind: str = "rendezvous"
+    gain: float = 1.0
+    lookahead: float | None = None  # m; point-offset distance (default: half the smallest radius)
+    leader: int = 0
+    mode: str = "heading"
+    speed: float = 0.2  # m/s, leader-follower / flocking cruise speed
+    offsets: np.ndarray | None = None  # (N-1, 2) formation offsets in the leader's frame, m
+    period: float | None = None  # s; sample-and-hold period of discrete-time consensus
+    trajectory: TrajectorySpec | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class SafetySpec:
+    """Decentralised collision avoidance."""
+
+    enabled: bool = True
+    margin: float = 0.05  # m
+    gamma: float = 5.0  # 1/s, barrier decay rate
+    range: float | None = None  # m, proximity sensing radius (default from max_speed and gamma)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensingSpec:
+    """What a robot measures of its neighbours."""
+
+    range: float = math.inf  # m
+    noise: float = 0.0  # m, std of relative-position noise
+    delay: float = 0.0  # s, age of every measurement
+    dropout: float = 0.0  # probability an edge's measurement is lost in a control step
+
+
+@dataclass(frozen=True, kw_only=True)
+class RenderSpec:
+    """Video output."""
+
+    width: int = 1280
+    height: int = 720
+    fps: float = 30.0
+    trails: bool = True
+    trail_seconds: float = 4.0
+    graph: bool = True
+    speedup: float = 1.0  # sim seconds per video second
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecordSpec:
+    """What the recorder keeps: every `every`-th control step."""
+
+    every: int = 1
+
+
+@dataclass(frozen=True, kw_only=True)
+class World:
+    """A validated, immutable world."""
+
+    name: str
+    seed: int
+    source: str  # the file it came from ("<string>" for loads)
+    sim: SimSpec
+    arena: ArenaSpec
+    robots: RobotSpec
+    graph: GraphSpec
+    controller: ControllerSpec
+    safety: SafetySpec
+    sensing: SensingSpec
+    render: RenderSpec
+    record: RecordSpec = field(default_factory=RecordSpec)
+
+    @property
+    def stem(self) -> str:
+        """The file name without directory and extension (for default outputs)."""
+        base = os.path.basename(self.source)
+        return os.path.splitext(base)[0] or "world"
+
+
+# --------------------------------------------------------------------------- validation helpers
+
+
+class _Table:
+    """One TOML table being read: tracks which keys were used and words errors with the key path."""
+
+    def __init__(self, source: str, path: str, data: Any, allowed: tuple[str, ...]):
+        self.source = source
+        self.path = path
+        if not isinstance(data, dict):
+            raise self.error_at(path, f"must be a table, got {_describe(data)}")
+        self.data = data
+        for key in data:
+            if key not in allowed:
+                hint = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+                suggestion = f"; did you mean '{hint[0]}'?" if hint else f"; known keys: {', '.join(allowed)}"
+                raise self.error_at(self.key(key), f"unknown key{suggestion}")
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def error_at(self, keypath: str, message: str) -> ConfigError:
+        return ConfigError(f"{self.source}: {keypath}: {message}")
+
+    def error(self, name: str, message: str) -> ConfigError:
+        return self.error_at(self.key(name), message)
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def table(self, name: str, allowed: tuple[str, ...]) -> "_Table":
+        return _Table(self.source, self.key(name), self.data.get(name, {}), allowed)
+
+    def number(self, name: str, default: float | None = None, *, minimum: float | None = None,
+               maximum: float | None = None, strict_min: bool = False, strict_max: bool = False,
+               required: bool = False) -> float | None:
+        if name not in self.data:
+            if required:
+                raise self.error(name, "is required")
+            return default
+        value = self.data[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(name, f"must be a number, got {_describe(value)}")
+        value = float(value)
+        if not math.isfinite(value) and not (value == math.inf and maximum is None):
+            raise self.error(name, f"must be finite, got {value}")
+        if minimum is not None:
+            if strict_min and not value > minimum:
+                raise self.error(name, f"must be > {_fmt(minimum)}, got {_fmt(value)}")
+            if not strict_min and not value >= minimum:
+                raise self.error(name, f"must be >= {_fmt(minimum)}, got {_fmt(value)}")
+        if maximum is not None:
+            if strict_max and not value < maximum:
+                raise self.error(name, f"must be < {_fmt(maximum)}, got {_fmt(value)}")
+            if not strict_max and not value <= maximum:
+                raise self.error(name, f"must be <= {_fmt(maximum)}, got {_fmt(value)}")
+        return value
+
+    def integer(self, name: str, default: int | None = None, *, minimum: int | None = None,
+                required: bool = False) -> int | None:
+        if name not in self.data:
+            if required:
+                raise self.error(name, "is required")
+            return default
+        value = self.data[name]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, f"must be an integer, got {_describe(value)}")
+        if minimum is not None and value < minimum:
+            raise self.error(name, f"must be >= {minimum}, got {value}")
+        return value
+
+    def boolean(self, name: str, default: bool) -> bool:
+        if name not in self.data:
+            return default
+        value = self.data[name]
+        if not isinstance(value, bool):
+            raise self.error(name, f"must be true or false, got {_describe(value)}")
+        return value
+
+    def string(self, name: str, default: str | None = None, *, choices: tuple[str, ...] | None = None,
+               required: bool = False) -> str | None:
+        if name not in self.data:
+            if required:
+                raise self.error(name, "is required" + (f" (one of {', '.join(choices)})" if choices else ""))
+            return default
+        value = self.data[name]
+        if not isinstance(value, str):
+            raise self.error(name, f"must be a string, got {_describe(value)}")
+        if choices is not None and value not in choices:
+            hint = difflib.get_close_matches(value, choices, n=1, cutoff=0.6)
+            suggestion = f"; did you mean '{hint[0]}'?" if hint else ""
+            raise self.error(name, f"unknown value '{value}' (one of {', '.join(choices)}){suggestion}")
+        return value
+
+    def vector(self, name: str, length: int = 2, default: tuple[float, ...] | None = None, *,
+               required: bool = False) -> tuple[float, ...] | None:
+        if name not in self.data:
+            if required:
+                raise self.error(name, f"is required ({length} numbers)")
+            return default
+        return _vector(self, self.key(name), self.data[name], length)
+
+    def vectors(self, name: str, length: int = 2, *, required: bool = False,
+                minimum_count: int = 0) -> tuple[tuple[float, ...], ...] | None:
+        if name not in self.data:
+            if required:
+                raise self.error(name, f"is required (a list of [{', '.join(['x', 'y', 'z'][:length])}])")
+            return None
+        value = self.data[name]
+        if not isinstance(value, list):
+            raise self.error(name, f"must be a list of {length}-number lists, got {_describe(value)}")
+        if len(value) < minimum_count:
+            raise self.error(name, f"needs at least {minimum_count} entries, got {len(value)}")
+        return tuple(_vector(self, f"{self.key(name)}[{k}]", item, length) for k, item in enumerate(value))
+
+
+def _vector(table: _Table, keypath: str, value: Any, length: int) -> tuple[float, ...]:
+    if not isinstance(value, list) or len(value) != length:
+        raise table.error_at(keypath, f"must be a list of {length} numbers, got {_describe(value)}")
+    out = []
+    for item in value:
+        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+            raise table.error_at(keypath, f"must be a list of {length} finite numbers, got {_describe(value)}")
+        out.append(float(item))
+    return tuple(out)
+
+
+def _describe(value: Any) -> str:
+    kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
+            dict: "a table"}.get(type(value), type(value).__name__)
+    text = repr(value)
+    if len(text) > 40:
+        text = text[:37] + "..."
+    return f"{kind} {text}" if not isinstance(value, dict) else kind
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+# --------------------------------------------------------------------------- loading
+
+_TOP_KEYS = ("name", "seed", "sim", "arena", "robot", "robots", "obstacles", "graph", "controller", "leader",
+             "safety", "sensing", "render", "record")
+_ROBOT_DEFAULT_KEYS = ("radius", "max_speed", "max_turn_rate", "mass")
+_GROUP_KEYS = ("position", "heading", "count", "placement", "role") + _ROBOT_DEFAULT_KEYS
+
+
+def load(path: str | os.PathLike) -> World:
+    """Read and validate a world file; raise ConfigError (one line) on any problem."""
+    source = os.fspath(path)
+    try:
+        with open(source, "rb") as handle:
+            raw = handle.read()
+    except FileNotFoundError:
+        raise ConfigError(f"{source}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{source}: is a directory, not a world file") from None
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{source}: not a UTF-8 text file") from None
+    return loads(text, source=source)
+
+
+def loads(text: str, *, source: str = "<string>") -> World:
+    """Validate a world given as TOML text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    return from_dict(data, source=source)
+
+
+def from_dict(data: dict[str, Any], *, source: str = "<dict>") -> World:
+    """Validate a world given as the dict a TOML file parses to."""
+    top = _Table(source, "", data, _TOP_KEYS)
+    name = top.string("name", default=None) or os.path.splitext(os.path.basename(source))[0]
+    seed = top.integer("seed", default=0, minimum=0)
+
+    sim = _load_sim(top)
+    arena = _load_arena(top)
+    robots = _load_robots(top, arena, seed)
+    graph = _load_graph(top, robots.count, seed)
+    sensing = _load_sensing(top)
+    controller = _load_controller(top, robots, sim)
+    safety = _load_safety(top, robots)
+    render = _load_render(top)
+    record_table = top.table("record", ("every",))
+    record = RecordSpec(every=record_table.integer("every", 1, minimum=1))
+    return World(name=name, seed=seed, source=source, sim=sim, arena=arena, robots=robots, graph=graph,
+                 controller=controller, safety=safety, sensing=sensing, render=render, record=record)
+
+
+def _load_sim(top: _Table) -> SimSpec:
+    table = top.table("sim", ("dt", "duration", "control_dt"))
+    dt = table.number("dt", 0.01, minimum=0.0, strict_min=True, maximum=1.0)
+    duration = table.number("duration", 20.0, minimum=0.0, strict_min=True, maximum=1e7)
+    control_dt = table.number("control_dt", dt, minimum=0.0, strict_min=True)
+    ratio = control_dt / dt
+    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+        raise table.error("control_dt", f"must be a whole multiple of sim.dt = {_fmt(dt)}, got {_fmt(control_dt)}")
+    if duration < control_dt:
+        raise table.error("duration", f"must be at least one control step ({_fmt(control_dt)} s), got {_fmt(duration)}")
+    return SimSpec(dt=dt, duration=duration, control_dt=control_dt)
+
+
+def _load_arena(top: _Table) -> ArenaSpec:
+    table = top.table("arena", ("width", "height", "walls"))
+    width = table.number("width", 10.0, minimum=0.0, strict_min=True, maximum=1e6)
+    height = table.number("height", 10.0, minimum=0.0, strict_min=True, maximum=1e6)
+    walls = table.boolean("walls", True)
+    obstacles = []
+    raw = top.data.get("obstacles", [])
+    if not isinstance(raw, list):
+        raise top.error("obstacles", "must be an array of tables ([[obstacles]])")
+    for k, item in enumerate(raw):
+        obstacle = _Table(top.source, f"obstacles[{k}]", item, ("center", "radius"))
+        cx, cy = obstacle.vector("center", required=True)
+        radius = obstacle.number("radius", minimum=0.0, strict_min=True, required=True)
+        if not (0 <= cx <= width and 0 <= cy <= height):
+            raise obstacle.error("center", f"({_fmt(cx)}, {_fmt(cy)}) is outside the arena {_fmt(width)} x {_fmt(height)} m")
+        obstacles.append((cx, cy, radius))
+    return ArenaSpec(width=width, height=height, walls=walls, obstacles=tuple(obstacles))
+
+
+def _robot_defaults(table: _Table, inherited: dict[str, float]) -> dict[str, float]:
+    return {
+        "radius": table.number("radius", inherited["radius"], minimum=0.0, strict_min=True, maximum=1e3),
+        "max_speed": table.number("max_speed", inherited["max_speed"], minimum=0.0, maximum=1e3),
+        "max_turn_rate": table.number("max_turn_rate", inherited["max_turn_rate"], minimum=0.0, maximum=1e3),
+        "mass": table.number("mass", inherited["mass"], minimum=0.0, strict_min=True, maximum=1e6),
+    }
+
+
+def _load_robots(top: _Table, arena: ArenaSpec, seed: int) -> RobotSpec:
+    base = {"radius": 0.1, "max_speed": 0.5, "max_turn_rate": 4.0, "mass": 1.0}
+    defaults = _robot_defaults(top.table("robot", _ROBOT_DEFAULT_KEYS), base)
+    groups = top.data.get("robots")
+    if groups is None:
+        raise top.error("robots", "is required: add at least one [[robots]] group")
+    if not isinstance(groups, list) or not groups:
+        raise top.error("robots", "must be a non-empty array of tables ([[robots]])")
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5EED]))  # placement stream
+    positions: list[tuple[float, float]] = []
+    headings: list[float] = []
+    attrs: dict[str, list[float]] = {key: [] for key in _ROBOT_DEFAULT_KEYS}
+    leaders: list[bool] = []
+    keypaths: list[str] = []
+    for g, raw in enumerate(groups):
+        group = _Table(top.source, f"robots[{g}]", raw, _GROUP_KEYS)
+        params = _robot_defaults(group, defaults)
+        role = group.string("role", "follower", choices=("leader", "follower"))
+        if group.has("count") or group.has("placement"):
+            if group.has("position"):
+                raise group.error("position", "give either position (one robot) or count + placement, not both")
+            count = group.integer("count", required=True, minimum=1)
+            if count > 200_000:
+                raise group.error("count", f"must be <= 200000, got {count}")
+            points = _place(group, count, params["radius"], arena, rng, positions, attrs["radius"])
+        else:
+            points = [group.vector("position", required=True)]
+            count = 1
+        heading_value = group.data.get("heading", 0.0)
+        if heading_value == "random":
+            group_headings = list(rng.uniform(-math.pi, math.pi, size=count))
+        else:
+            h = group.number("heading", 0.0)
+            group_headings = [h] * count
+        for k, point in enumerate(points):
+            positions.append((float(point[0]), float(point[1])))
+            headings.append(float(group_headings[k]))
+            for key in _ROBOT_DEFAULT_KEYS:
+                attrs[key].append(params[key])
+            leaders.append(role == "leader")
+            keypaths.append(group.key("position") if count == 1 and group.has("position") else group.key("placement"))
+    pos = np.array(positions, dtype=float)
+    radius = np.array(attrs["radius"], dtype=float)
+    _check_inside(top.source, keypaths, pos, radius, arena)
+    _check_no_overlap(top.source, keypaths, pos, radius, arena)
+    return RobotSpec(
+        positions=_frozen_array(pos, float),
+        headings=_frozen_array(headings, float),
+        radius=_frozen_array(radius, float),
+        max_speed=_frozen_array(attrs["max_speed"], float),
+        max_turn_rate=_frozen_array(attrs["max_turn_rate"], float),
+        mass=_frozen_array(attrs["mass"], float),
+        leader_mask=_frozen_array(leaders, bool),
+    )
+
+
+def _place(group: _Table, count: int, radius: float, arena: ArenaSpec, rng: np.random.Generator,
+           existing: list[tuple[float, float]], existing_radii: list[float]) -> list[tuple[float, float]]:
+    """Expand a placement table into `count` positions (m)."""
+    raw = group.data.get("placement")
+    if raw is None:
+        raise group.error("placement", "is required with count (kind = random | line | circle | grid)")
+    probe = _Table(group.source, group.key("placement"), raw, ("kind", "region", "start", "end", "center",
+                                                               "radius", "origin", "spacing", "columns"))
+    kind = probe.string("kind", required=True, choices=PLACEMENT_KINDS)
+    allowed = {"random": ("kind", "region"), "line": ("kind", "start", "end"), "circle": ("kind", "center", "radius"),
+               "grid": ("kind", "origin", "spacing", "columns")}[kind]
+    table = _Table(group.source, group.key("placement"), raw, allowed)
+    if kind == "line":
+        start = np.array(table.vector("start", required=True))
+        end = np.array(table.vector("end", required=True))
+        fractions = np.linspace(0.0, 1.0, count) if count > 1 else np.array([0.5])
+        return [tuple(start + f * (end - start)) for f in fractions]
+    if kind == "circle":
+        center = np.array(table.vector("center", required=True))
+        ring = table.number("radius", required=True, minimum=0.0, strict_min=True)
+        angles = 2 * math.pi * np.arange(count) / count
+        return [tuple(center + ring * np.array([math.cos(a), math.sin(a)])) for a in angles]
+    if kind == "grid":
+        origin = np.array(table.vector("origin", required=True))
+        spacing = table.number("spacing", required=True, minimum=0.0, strict_min=True)
+        columns = table.integer("columns", required=True, minimum=1)
+        return [tuple(origin + spacing * np.array([k % columns, k // columns])) for k in range(count)]
+    region = table.vector("region", length=4, default=(0.0, 0.0, arena.width, arena.height))
+    x0, y0, x1, y1 = region
+    if not (x1 > x0 and y1 > y0):
+        raise table.error("region", f"must be [x0, y0, x1, y1] with x1 > x0 and y1 > y0, got {list(region)}")
+    lo = np.array([max(x0, radius), max(y0, radius)])
+    hi = np.array([min(x1, arena.width - radius), min(y1, arena.height - radius)])
+    if np.any(hi < lo):
+        raise table.error("region", "leaves no room for a robot of this radius inside the arena")
+    return _random_non_overlapping(table, count, radius, lo, hi, rng, existing, existing_radii)
+
+
+def _random_non_overlapping(table: _Table, count: int, radius: float, lo: np.ndarray, hi: np.ndarray,
+                            rng: np.random.Generator, existing: list[tuple[float, float]],
+                            existing_radii: list[float]) -> list[tuple[float, float]]:
+    """Seeded random sequential placement of discs that touch neither each other nor earlier robots."""
+    from scipy.spatial import cKDTree
+
+    area = float(np.prod(hi - lo + 2 * radius))
+    if count * math.pi * radius**2 > 0.5 * area:
+        raise table.error("region", f"too small for {count} robots of radius {_fmt(radius)} m "
+                                    f"(they would cover over half of it)")
+    placed = np.empty((count, 2))
+    others = np.array(existing, dtype=float).reshape(-1, 2)
+    other_radii = np.array(existing_radii, dtype=float)
+    gap = 1e-3  # m, keeps random robots from starting in exact contact
+    max_other = float(other_radii.max()) if other_radii.size else 0.0
+    tree = cKDTree(others) if len(others) else None
+    # A uniform grid of cell size 2 * radius for the new robots: a candidate checks the 3 x 3 cells around it.
+    cell = 2 * radius + gap
+    grid: dict[tuple[int, int], list[int]] = {}
+    n = 0
+    attempts = 0
+    limit = 200 * count + 1000
+    while n < count:
+        attempts += 1
+        if attempts > limit:
+            raise table.error("region", f"could not place {count} non-overlapping robots of radius "
+                                        f"{_fmt(radius)} m; enlarge the region or use fewer robots")
+        batch = rng.uniform(lo, hi, size=(min(256, 2 * (count - n) + 8), 2))
+        for point in batch:
+            if tree is not None:
+                hits = tree.query_ball_point(point, radius + max_other + gap)
+                if any(np.hypot(*(others[h] - point)) < radius + other_radii[h] + gap for h in hits):
+                    continue
+            cx, cy = int(point[0] // cell), int(point[1] // cell)
+            clash = False
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for idx in grid.get((cx + dx, cy + dy), ()):
+                        if np.hypot(*(placed[idx] - point)) < 2 * radius + gap:
+                            clash = True
+                            break
+                    if clash:
+                        break
+                if clash:
+                    break
+            if clash:
+                continue
+            placed[n] = point
+            grid.setdefault((cx, cy), []).append(n)
+            n += 1
+            if n == count:
+                break
+    return [tuple(p) for p in placed]
+
+
+def _check_inside(source: str, keypaths: list[str], pos: np.ndarray, radius: np.ndarray, arena: ArenaSpec) -> None:
+    outside = ((pos[:, 0] - radius < 0) | (pos[:, 0] + radius > arena.width)
+               | (pos[:, 1] - radius < 0) | (pos[:, 1] + radius > arena.height))
+    if np.any(outside):
+        i = int(np.argmax(outside))
+        raise ConfigError(f"{source}: {keypaths[i]}: robot {i} at ({_fmt(pos[i, 0])}, {_fmt(pos[i, 1])}) with radius "
+                          f"{_fmt(radius[i])} m is not inside the arena {_fmt(arena.width)} x {_fmt(arena.height)} m")
+
+
+def _check_no_overlap(source: str, keypaths: list[str], pos: np.ndarray, radius: np.ndarray, arena: ArenaSpec) -> None:
+    from scipy.spatial import cKDTree
+
+    if len(pos) > 1:
+        tree = cKDTree(pos)
+        pairs = tree.query_pairs(2 * float(radius.max()), output_type="ndarray")
+        if len(pairs):
+            gaps = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1) - radius[pairs[:, 0]] - radius[pairs[:, 1]]
+            bad = np.flatnonzero(gaps < 0)
+            if bad.size:
+                i, j = sorted(int(v) for v in pairs[bad[0]])
+                raise ConfigError(f"{source}: {keypaths[j]}: robots {i} and {j} overlap "
+                                  f"(centres {np.hypot(*(pos[i] - pos[j])):.3g} m apart, radii "
+                                  f"{_fmt(radius[i])} + {_fmt(radius[j])} m)")
+    for k, (cx, cy, r) in enumerate(arena.obstacles):
+        gaps = np.hypot(pos[:, 0] - cx, pos[:, 1] - cy) - radius - r
+        if np.any(gaps < 0):
+            i = int(np.argmax(gaps < 0))
+            raise ConfigError(f"{source}: {keypaths[i]}: robot {i} overlaps obstacles[{k}]")
+
+
+def _load_graph(top: _Table, count: int, seed: int) -> GraphSpec:
+    probe = top.table("graph", ("kind", "edges", "directed", "weights", "radius", "p", "branching"))
+    kind = probe.string("kind", "complete", choices=GRAPH_KINDS)
+    allowed = {
+        "explicit": ("kind", "edges", "directed", "weights"),
+        "complete": ("kind", "directed"),
+        "ring": ("kind", "directed"),
+        "path": ("kind", "directed"),
+        "star": ("kind", "directed"),
+        "tree": ("kind", "branching"),
+        "random": ("kind", "p", "directed"),
+        "proximity": ("kind", "radius"),
+    }[kind]
+    table = _Table(top.source, "graph", probe.data, allowed)
+    directed = table.boolean("directed", kind == "tree")
+    edges = weights = None
+    radius = p = None
+    branching = 2
+    if kind == "explicit":
+        raw = table.data.get("edges")
+        if raw is None:
+            raise table.error("edges", "is required for kind = 'explicit' (a list of [i, j] robot numbers)")
+        if not isinstance(raw, list):
+            raise table.error("edges", f"must be a list of [i, j] pairs, got {_describe(raw)}")
+        rows = []
+        for k, pair in enumerate(raw):
+            if (not isinstance(pair, list) or len(pair) != 2
+                    or any(isinstance(v, bool) or not isinstance(v, int) for v in pair)):
+                raise table.error_at(f"graph.edges[{k}]", f"must be a pair of robot numbers [i, j], got {_describe(pair)}")
+            i, j = pair
+            for v in (i, j):
+                if not 0 <= v < count:
+                    raise table.error_at(f"graph.edges[{k}]", f"names robot {v}, but robots are numbered 0..{count - 1}")
+            if i == j:
+                raise table.error_at(f"graph.edges[{k}]", f"is a self-loop [{i}, {j}]")
+            rows.append((i, j))
+        keys = [tuple(r) if directed else tuple(sorted(r)) for r in rows]
+        if len(set(keys)) != len(keys):
+            dup = next(k for k, key in enumerate(keys) if keys.index(key) != k)
+            raise table.error_at(f"graph.edges[{dup}]", f"repeats the edge {list(rows[dup])}")
+        edges = np.array(rows, dtype=np.int64).reshape(-1, 2)
+        if table.has("weights"):
+            w = table.data["weights"]
+            if not isinstance(w, list) or len(w) != len(rows):
+                raise table.error("weights", f"must be a list of {len(rows)} positive numbers (one per edge)")
+            for k, value in enumerate(w):
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not (value > 0) or not math.isfinite(value):
+                    raise table.error_at(f"graph.weights[{k}]", f"must be a positive number, got {_describe(value)}")
+            weights = np.array(w, dtype=float)
+        else:
+            weights = np.ones(len(rows))
+        edges.setflags(write=False)
+        weights.setflags(write=False)
+    elif kind == "proximity":
+        radius = table.number("radius", required=True, minimum=0.0, strict_min=True)
+    elif kind == "random":
+        p = table.number("p", required=True, minimum=0.0, maximum=1.0)
+    elif kind == "tree":
+        branching = table.integer("branching", 2, minimum=1)
+    return GraphSpec(kind=kind, edges=edges, directed=directed, weights=weights, radius=radius, p=p,
+                     branching=branching)
+
+
+def _load_sensing(top: _Table) -> SensingSpec:
+    table = top.table("sensing", ("range", "noise", "delay", "dropout"))
+    return SensingSpec(
+        range=table.number("range", math.inf, minimum=0.0, strict_min=True),
+        noise=table.number("noise", 0.0, minimum=0.0, maximum=1e3),
+        delay=table.number("delay", 0.0, minimum=0.0, maximum=1e3),
+        dropout=table.number("dropout", 0.0, minimum=0.0, maximum=1.0, strict_max=True),
+    )
+
+
+def _load_trajectory(top: _Table, robots: RobotSpec, leader: int, speed: float) -> TrajectorySpec | None:
+    if not top.has("leader"):
+        return None
+    outer = top.table("leader", ("trajectory",))
+    if not outer.has("trajectory"):
+        raise outer.error("trajectory", "is required in [leader] (a table with kind = line | circle | figure_eight | waypoints)")
+    probe = outer.table("trajectory", ("kind", "heading", "speed", "center", "radius", "size", "period", "points", "loop"))
+    kind = probe.string("kind", required=True, choices=TRAJECTORY_KINDS)
+    allowed = {"line": ("kind", "heading", "speed"), "circle": ("kind", "center", "radius", "speed"),
+               "figure_eight": ("kind", "center", "size", "period"),
+               "waypoints": ("kind", "points", "speed", "loop")}[kind]
+    table = _Table(top.source, "leader.trajectory", probe.data, allowed)
+    if kind == "line":
+        return TrajectorySpec(kind=kind, heading=table.number("heading", float(robots.headings[leader])),
+                              speed=table.number("speed", speed, minimum=0.0))
+    if kind == "circle":
+        return TrajectorySpec(kind=kind, center=table.vector("center", required=True),
+                              radius=table.number("radius", required=True, minimum=0.0, strict_min=True),
+                              speed=table.number("speed", speed, minimum=0.0))
+    if kind == "figure_eight":
+        size = table.vector("size", required=True)
+        if min(size) <= 0:
+            raise table.error("size", f"must be two positive half-extents [ax, ay] in m, got {list(size)}")
+        return TrajectorySpec(kind=kind, center=table.vector("center", required=True), size=size,
+                              period=table.number("period", required=True, minimum=0.0, strict_min=True))
+    points = table.vectors("points", required=True, minimum_count=1)
+    return TrajectorySpec(kind=kind, points=points, speed=table.number("speed", speed, minimum=0.0, strict_min=True),
+                          loop=table.boolean("loop", False))
+
+
+def _load_controller(top: _Table, robots: RobotSpec, sim: SimSpec) -> ControllerSpec:
+    probe = top.table("controller", ("kind", "gain", "lookahead", "leader", "mode", "speed", "offsets", "period"))
+    kind = probe.string("kind", "rendezvous", choices=CONTROLLER_KINDS)
+    allowed = {
+        "rendezvous": ("kind", "gain", "lookahead", "period"),
+        "leader_follower": ("kind", "gain", "lookahead", "leader", "mode", "speed", "offsets", "period"),
+        "flocking": ("kind", "gain", "speed", "period"),
+    }[kind]
+    table = _Table(top.source, "controller", probe.data, allowed)
+    gain = table.number("gain", 1.0, minimum=0.0, strict_min=True, maximum=1e4)
+    lookahead = table.number("lookahead", None, minimum=0.0, strict_min=True)
+    period = table.number("period", None, minimum=0.0, strict_min=True)
+    if period is not None:
+        ratio = period / sim.control_dt
+        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+            raise table.error("period", f"must be a whole multiple of sim.control_dt = {_fmt(sim.control_dt)}, got {_fmt(period)}")
+    speed = table.number("speed", 0.2, minimum=0.0)
+    mask = robots.leader_mask
+    leader = 0
+    mode = "heading"
+    offsets = None
+    if kind == "leader_follower":
+        if table.has("leader"):
+            leader = table.integer("leader", minimum=0)
+            if leader >= robots.count:
+                raise table.error("leader", f"names robot {leader}, but robots are numbered 0..{robots.count - 1}")
+        elif mask.any():
+            leader = int(np.argmax(mask))
+        if mask.sum() > 1:
+            raise top.error_at("robots", "more than one robot has role = 'leader'")
+        if mask.any() and int(np.argmax(mask)) != leader:
+            raise table.error("leader", f"is robot {leader}, but robot {int(np.argmax(mask))} has role = 'leader'")
+        mode = table.string("mode", "heading", choices=LEADER_MODES)
+        if float(np.max(robots.max_speed)) < speed and speed > 0:
+            slow = int(np.argmin(robots.max_speed))
+            raise table.error("speed", f"{_fmt(speed)} m/s exceeds robot {slow}'s max_speed {_fmt(robots.max_speed[slow])} m/s")
+        if mode == "formation":
+            rows = table.vectors("offsets", required=True)
+            if len(rows) != robots.count - 1:
+                raise table.error("offsets", f"needs one [dx, dy] per follower ({robots.count - 1}), got {len(rows)}")
+            offsets = _frozen_array(rows, float).reshape(-1, 2)
+        elif table.has("offsets"):
+            raise table.error("offsets", "is only used with mode = 'formation'")
+    elif top.has("leader"):
+        raise top.error("leader", f"is only used with controller.kind = 'leader_follower' (this world is '{kind}')")
+    elif mask.any():
+        raise top.error_at(f"robots[{_group_of(top, int(np.argmax(mask)))}].role",
+                           f"a robot has role = 'leader', but controller.kind is '{kind}'")
+    trajectory = _load_trajectory(top, robots, leader, speed) if kind == "leader_follower" else None
+    if kind == "leader_follower" and not mask.any():
+        leader_mask = np.zeros(robots.count, dtype=bool)
+        leader_mask[leader] = True
+        object.__setattr__(robots, "leader_mask", _frozen_array(leader_mask, bool))
+    return ControllerSpec(kind=kind, gain=gain, lookahead=lookahead, leader=leader, mode=mode, speed=speed,
+                          offsets=offsets, period=period, trajectory=trajectory)
+
+
+def _group_of(top: _Table, robot: int) -> int:
+    """The index of the [[robots]] group that created robot number `robot`."""
+    total = 0
+    for g, group in enumerate(top.data.get("robots", [])):
+        total += int(group.get("count", 1)) if isinstance(group, dict) else 1
+        if robot < total:
+            return g
+    return 0
+
+
+def _load_safety(top: _Table, robots: RobotSpec) -> SafetySpec:
+    table = top.table("safety", ("enabled", "margin", "gamma", "range"))
+    return SafetySpec(
+        enabled=table.boolean("enabled", True),
+        margin=table.number("margin", 0.05, minimum=0.0, maximum=1e3),
+        gamma=table.number("gamma", 5.0, minimum=0.0, strict_min=True, maximum=1e4),
+        range=table.number("range", None, minimum=0.0, strict_min=True),
+    )
+
+
+def _load_render(top: _Table) -> RenderSpec:
+    table = top.table("render", ("width", "height", "fps", "trails", "trail_seconds", "graph", "speedup"))
+    width = table.integer("width", 1280, minimum=64)
+    height = table.integer("height", 720, minimum=64)
+    if width > 7680:
+        raise table.error("width", f"must be <= 7680, got {width}")
+    if height > 4320:
+        raise table.error("height", f"must be <= 4320, got {height}")
+    return RenderSpec(
+        width=width, height=height,
+        fps=table.number("fps", 30.0, minimum=1.0, maximum=240.0),
+        trails=table.boolean("trails", True),
+        trail_seconds=table.number("trail_seconds", 4.0, minimum=0.0, maximum=1e4),
+        graph=table.boolean("graph", True),
+        speedup=table.number("speedup", 1.0, minimum=0.0, strict_min=True, maximum=1e4),
+    )

@@ -1,0 +1,42 @@
+"""Pieces shared by the consensus laws: neighbour look-ahead points, edge sums, bounded edge terms."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..actuation import saturate_norm
+from ..sensing import Measurements
+
+__all__ = ["relative_points", "edge_sum", "bounded_edge_terms"]
+
+
+def relative_points(m: Measurements, lookahead: float) -> np.ndarray:
+    """(E, 2) neighbour's look-ahead point minus own, in the receiver's frame (m).
+
+    Both points sit `lookahead` ahead of their centres; the neighbour's direction comes from the measured
+    relative heading, so x_j + l h_j - (x_i + l h_i) needs no absolute state.
+    """
+    dh = m.relative_heading
+    ahead = np.stack((np.cos(dh) - 1.0, np.sin(dh)), axis=1) * lookahead
+    return m.relative_position + ahead
+
+
+def edge_sum(m: Measurements, values: np.ndarray) -> np.ndarray:
+    """Sum (E, d) edge values into their receivers: (N, d)."""
+    if values.ndim == 1:
+        return np.bincount(m.receiver, weights=values, minlength=m.count).astype(float)
+    return np.stack([np.bincount(m.receiver, weights=values[:, k], minlength=m.count)
+                     for k in range(values.shape[1])], axis=1).astype(float)
+
+
+def bounded_edge_terms(m: Measurements, differences: np.ndarray, gain: float) -> np.ndarray:
+    """a_ij * sat(gain * z_ij) per edge, each term capped at c_ij = min(budget_i, budget_j) (m/s).
+
+    budget_i = max_speed_i / d_i, so |sum_j a_ij sat(.)| <= max_speed_i: the speed limit is met without
+    clipping the sum, and because the cap is symmetric the edge term is odd (sat(-z) = -sat(z)), so on an
+    undirected graph sum_i u_i = 0 still holds and the group meets at the average, as in the linear law.
+    In the linear regime (every |gain z_ij| <= c_ij) this is exactly u_i = gain sum_j a_ij z_ij.
+    """
+    own_budget = np.divide(m.max_speed, m.in_degree, out=np.full(m.count, np.inf), where=m.in_degree > 0)
+    cap = np.minimum(own_budget[m.receiver], m.sender_budget)
+    return m.weight[:, None] * saturate_norm(gain * differences, cap)

@@ -1,0 +1,244 @@
+"""Communication graphs: who senses whom, the Laplacian L = D - A, and what consensus theory predicts.
+
+Edges are directed index arrays: `sender[e] -> receiver[e]` with weight a_ij (i = receiver, j = sender), so
+row i of L holds robot i's in-neighbours: L[i, i] = sum_j a_ij, L[i, j] = -a_ij. An undirected edge is two
+directed ones. networkx is used for generators (always seeded) and for graph connectivity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+from scipy import sparse
+
+from .config import GraphSpec
+
+__all__ = [
+    "Topology",
+    "static_topology",
+    "proximity_topology",
+    "laplacian",
+    "analyze",
+    "consensus_weights",
+    "GraphReport",
+]
+
+DENSE_LIMIT = 1500  # robots; above this, eigenvalues are not computed densely
+
+
+@dataclass(frozen=True)
+class Topology:
+    """A directed weighted graph over N robots as index arrays: sender (E,), receiver (E,), weight (E,)."""
+
+    count: int
+    sender: np.ndarray
+    receiver: np.ndarray
+    weight: np.ndarray
+    directed: bool
+
+    @property
+    def edge_count(self) -> int:
+        """Edges as the user counts them (an undirected edge once)."""
+        return int(self.sender.size if self.directed else self.sender.size // 2)
+
+    def in_degree(self) -> np.ndarray:
+        """Weighted in-degree d_i = sum_j a_ij (N,)."""
+        return np.bincount(self.receiver, weights=self.weight, minlength=self.count)
+
+    def out_degree(self) -> np.ndarray:
+        """Weighted out-degree (N,)."""
+        return np.bincount(self.sender, weights=self.weight, minlength=self.count)
+
+    def undirected_pairs(self) -> np.ndarray:
+        """(K, 2) unique unordered pairs, for drawing."""
+        if self.sender.size == 0:
+            return np.zeros((0, 2), dtype=np.int64)
+        pairs = np.stack((self.sender, self.receiver), axis=1)
+        if self.directed:
+            return pairs
+        pairs = np.sort(pairs, axis=1)
+        return np.unique(pairs, axis=0)
+
+    def to_networkx(self) -> nx.DiGraph:
+        graph = nx.DiGraph()
+        graph.add_nodes_from(range(self.count))
+        graph.add_weighted_edges_from(zip(self.sender.tolist(), self.receiver.tolist(), self.weight.tolist()))
+        return graph
+
+
+def _from_pairs(count: int, pairs: np.ndarray, weights: np.ndarray | None, directed: bool) -> Topology:
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    weights = np.ones(len(pairs)) if weights is None else np.asarray(weights, dtype=float)
+    if directed:
+        sender, receiver, weight = pairs[:, 0], pairs[:, 1], weights
+    else:
+        sender = np.concatenate((pairs[:, 0], pairs[:, 1]))
+        receiver = np.concatenate((pairs[:, 1], pairs[:, 0]))
+        weight = np.concatenate((weights, weights))
+    order = np.lexsort((sender, receiver))
+    return Topology(count, sender[order].copy(), receiver[order].copy(), weight[order].copy(), directed)
+
+
+def static_topology(spec: GraphSpec, count: int, seed: int) -> Topology | None:
+    """The fixed graph a world asks for, or None for proximity graphs (which switch with positions)."""
+    kind = spec.kind
+    n = count
+    if kind == "proximity":
+        return None
+    if kind == "explicit":
+        return _from_pairs(n, spec.edges, spec.weights, spec.directed)
+    if kind == "complete":
+        i, j = np.triu_indices(n, k=1)
+        pairs = np.stack((i, j), axis=1)
+        if spec.directed:
+            pairs = np.concatenate((pairs, pairs[:, ::-1]))
+        return _from_pairs(n, pairs, None, spec.directed)
+    if kind in ("ring", "path"):
+        k = np.arange(n - 1)
+        pairs = np.stack((k, k + 1), axis=1)
+        if kind == "ring" and n >= 3:
+            pairs = np.concatenate((pairs, [[n - 1, 0]]))
+        return _from_pairs(n, pairs, None, spec.directed)
+    if kind == "star":
+        k = np.arange(1, n)
+        return _from_pairs(n, np.stack((np.zeros_like(k), k), axis=1), None, spec.directed)
+    if kind == "tree":
+        child = np.arange(1, n)
+        parent = (child - 1) // spec.branching
+        return _from_pairs(n, np.stack((parent, child), axis=1), None, True)
+    if kind == "random":
+        graph_seed = int(np.random.SeedSequence([seed, 0x6EA9]).generate_state(1)[0])
+        graph = nx.gnp_random_graph(n, spec.p, seed=graph_seed, directed=spec.directed)
+        pairs = np.array(sorted(graph.edges()), dtype=np.int64).reshape(-1, 2)
+        return _from_pairs(n, pairs, None, spec.directed)
+    raise ValueError(f"unknown graph kind {kind!r}")
+
+
+def proximity_topology(count: int, pairs: np.ndarray) -> Topology:
+    """An undirected unit-weight graph from (K, 2) pairs of robots closer than the graph radius."""
+    return _from_pairs(count, pairs, None, False)
+
+
+def laplacian(topology: Topology, *, dense: bool = True) -> np.ndarray | sparse.csr_matrix:
+    """The in-degree Laplacian L = D - A (row i: robot i's in-neighbours)."""
+    n = topology.count
+    adjacency = sparse.csr_matrix((topology.weight, (topology.receiver, topology.sender)), shape=(n, n))
+    lap = sparse.diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency
+    return lap.toarray() if dense else lap.tocsr()
+
+
+def consensus_weights(topology: Topology) -> np.ndarray | None:
+    """p with p^T L = 0, sum(p) = 1: x' = -L x meets at c = sum_i p_i x_i(0). None without a spanning tree."""
+    n = topology.count
+    if n == 1:
+        return np.ones(1)
+    if not has_spanning_tree(topology):
+        return None
+    if _balanced(topology):
+        return np.full(n, 1.0 / n)
+    lap = laplacian(topology, dense=False).T.tolil()
+    lap[0, :] = np.ones(n)  # replace one (redundant) equation with the normalisation
+    rhs = np.zeros(n)
+    rhs[0] = 1.0
+    from scipy.sparse.linalg import spsolve
+
+    p = spsolve(lap.tocsc(), rhs)
+    p[np.abs(p) < 1e-12] = 0.0
+    return p
+
+
+def has_spanning_tree(topology: Topology) -> bool:
+    """True when some robot's information reaches every robot along edge directions."""
+    graph = topology.to_networkx()
+    if topology.count <= 1:
+        return True
+    condensed = nx.condensation(graph)
+    return sum(1 for node in condensed if condensed.in_degree(node) == 0) == 1
+
+
+def root_set(topology: Topology) -> list[int]:
+    """Robots whose information reaches everyone (the root strongly connected component), or []."""
+    graph = topology.to_networkx()
+    condensed = nx.condensation(graph)
+    sources = [node for node in condensed if condensed.in_degree(node) == 0]
+    if len(sources) != 1:
+        return []
+    return sorted(condensed.nodes[sources[0]]["members"])
+
+
+def _balanced(topology: Topology) -> bool:
+    return bool(np.allclose(topology.in_degree(), topology.out_degree(), atol=1e-12))
+
+
+@dataclass(frozen=True)
+class GraphReport:
+    """What the graph predicts: spectrum, connectivity, balance, consensus weights."""
+
+    eigenvalues: np.ndarray | None  # complex in general, sorted by real part; None above DENSE_LIMIT
+    algebraic_connectivity: float | None  # Re(lambda_2)
+    connected: bool  # weakly connected
+    strongly_connected: bool
+    has_spanning_tree: bool
+    balanced: bool
+    consensus_weights: np.ndarray | None
+    roots: list[int]
+
+    def predicted(self, values: np.ndarray) -> np.ndarray | None:
+        """c = sum_i p_i x_i(0) for (N,) or (N, d) initial values, or None without a spanning tree."""
+        if self.consensus_weights is None:
+            return None
+        return self.consensus_weights @ values
+
+    def as_dict(self) -> dict:
+        eig = None
+        if self.eigenvalues is not None:
+            eig = [round(float(v.real), 6) if abs(v.imag) < 1e-9 else [round(float(v.real), 6), round(float(v.imag), 6)]
+                   for v in self.eigenvalues]
+        return {
+            "laplacian_eigenvalues": eig,
+            "algebraic_connectivity": None if self.algebraic_connectivity is None else round(self.algebraic_connectivity, 9),
+            "connected": self.connected,
+            "strongly_connected": self.strongly_connected,
+            "has_spanning_tree": self.has_spanning_tree,
+            "balanced": self.balanced,
+        }
+
+
+def analyze(topology: Topology) -> GraphReport:
+    """Spectrum, connectivity and consensus weights of a topology."""
+    n = topology.count
+    graph = topology.to_networkx()
+    connected = n <= 1 or nx.is_weakly_connected(graph)
+    strongly = n <= 1 or nx.is_strongly_connected(graph)
+    spanning = has_spanning_tree(topology)
+    balanced = _balanced(topology)
+    eigenvalues = None
+    lambda2 = None
+    if n <= DENSE_LIMIT:
+        lap = laplacian(topology)
+        if not topology.directed or np.allclose(lap, lap.T):
+            eigenvalues = np.linalg.eigvalsh(lap).astype(complex)
+        else:
+            eigenvalues = np.linalg.eigvals(lap)
+        eigenvalues = eigenvalues[np.lexsort((eigenvalues.imag, np.round(eigenvalues.real, 9)))]
+        eigenvalues = np.where(np.abs(eigenvalues) < 1e-10, 0.0, eigenvalues)
+        if n >= 2:
+            lambda2 = float(eigenvalues[1].real)
+    elif not topology.directed:
+        from scipy.sparse.linalg import eigsh
+
+        lap = laplacian(topology, dense=False).astype(float)
+        values = eigsh(lap, k=2, sigma=-1e-3, which="LM", return_eigenvectors=False)
+        lambda2 = float(np.sort(values)[1])
+    return GraphReport(
+        eigenvalues=eigenvalues,
+        algebraic_connectivity=lambda2,
+        connected=bool(connected),
+        strongly_connected=bool(strongly),
+        has_spanning_tree=bool(spanning),
+        balanced=balanced,
+        consensus_weights=consensus_weights(topology),
+        roots=root_set(topology) if n > 1 else [0],
+    )

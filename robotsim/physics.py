@@ -1,0 +1,206 @@
+"""pymunk world: static walls and obstacles, unicycle robot bodies (the tank pattern), batched state exchange.
+
+Each robot is a dynamic disc joined to a kinematic control body by a PivotJoint and a GearJoint with
+max_bias = 0 and a finite max_force: the joints act like wheel friction, so the disc follows the commanded
+(v, omega) with no sideways slip, yet contacts still push it. State is read and commands written for all
+bodies at once with pymunk.batch, never by a Python loop over bodies.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+import pymunk.batch as batch
+
+from .config import ArenaSpec
+
+__all__ = ["Physics", "ROBOT", "WALL"]
+
+ROBOT = 1  # collision type of robot discs
+WALL = 2  # collision type of walls and obstacles
+
+_FIELDS = (batch.BodyFields.POSITION | batch.BodyFields.ANGLE | batch.BodyFields.VELOCITY
+           | batch.BodyFields.ANGULAR_VELOCITY)
+_STRIDE = 6  # floats per body in _FIELDS: x, y, angle, vx, vy, omega
+
+LINEAR_TRACTION = 20.0  # m/s^2: the most the wheels can accelerate a robot (pivot max_force = mass * this)
+ANGULAR_TRACTION = 400.0  # rad/s^2: the same for turning (gear max_force = moment * this)
+
+
+class Physics:
+    """The pymunk space with N unicycle robots, in SI units (m, s, kg)."""
+
+    def __init__(self, arena: ArenaSpec, positions: np.ndarray, headings: np.ndarray, radii: np.ndarray,
+                 masses: np.ndarray) -> None:
+        self.space = pymunk.Space(threaded=False)
+        self.space.gravity = (0.0, 0.0)
+        self.space.iterations = 10
+        self.arena = arena
+        self._robots: list[pymunk.Body] = []
+        self._controls: list[pymunk.Body] = []
+        self._shapes: list[pymunk.Circle] = []
+        self._joints: list[tuple[pymunk.Constraint, pymunk.Constraint]] = []
+        self._radii = np.zeros(0)
+        self.contacts_begun = 0  # robot-robot contacts begun
+        self.wall_contacts_begun = 0
+        self._touching: set[tuple[int, int]] = set()
+        self._add_static(arena)
+        for k in range(len(positions)):
+            self._add_body(positions[k], headings[k], radii[k], masses[k])
+        self._set_slop()
+        self.space.on_collision(ROBOT, ROBOT, begin=self._on_robot_contact)
+        self.space.on_collision(ROBOT, WALL, begin=self._on_wall_contact)
+        self._buffer = batch.Buffer()
+        self._refresh_order()
+
+    # ---------------------------------------------------------------- construction
+
+    def _add_static(self, arena: ArenaSpec) -> None:
+        static = self.space.static_body
+        shapes: list[pymunk.Shape] = []
+        if arena.walls:
+            w, h = arena.width, arena.height
+            thickness = 0.05 * max(w, h)  # m; walls are thick segments just outside the arena
+            t = thickness
+            corners = [(-t, -t), (w + t, -t), (w + t, h + t), (-t, h + t)]
+            for a, b in zip(corners, corners[1:] + corners[:1]):
+                shapes.append(pymunk.Segment(static, a, b, t))
+        for cx, cy, r in arena.obstacles:
+            shapes.append(pymunk.Circle(static, r, (cx, cy)))
+        for shape in shapes:
+            shape.collision_type = WALL
+            shape.friction = 0.5
+            shape.elasticity = 0.0
+        self.space.add(*shapes)
+
+    def _add_body(self, position, heading: float, radius: float, mass: float) -> None:
+        moment = pymunk.moment_for_circle(mass, 0.0, radius)
+        body = pymunk.Body(mass, moment)
+        body.position = (float(position[0]), float(position[1]))
+        body.angle = float(heading)
+        shape = pymunk.Circle(body, float(radius))
+        shape.collision_type = ROBOT
+        shape.friction = 0.3
+        shape.elasticity = 0.0
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        control.position = body.position
+        control.angle = body.angle
+        pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
+        pivot.max_bias = 0.0
+        pivot.max_force = mass * LINEAR_TRACTION
+        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
+        gear.max_bias = 0.0
+        gear.max_force = moment * ANGULAR_TRACTION
+        self.space.add(body, shape, control, pivot, gear)
+        self._robots.append(body)
+        self._controls.append(control)
+        self._shapes.append(shape)
+        self._joints.append((pivot, gear))
+        self._radii = np.append(self._radii, float(radius))
+
+    def _set_slop(self) -> None:
+        if len(self._radii):
+            self.space.collision_slop = 0.01 * float(self._radii.min())  # m: 1% of a radius of tolerated overlap
+
+    def _refresh_order(self) -> None:
+        """Map pymunk's body iteration order to robot numbers (it changes when bodies are removed)."""
+        self._buffer.clear()
+        batch.get_space_bodies(self.space, batch.BodyFields.BODY_ID, self._buffer)
+        ids = np.frombuffer(self._buffer.int_buf(), dtype=np.uintp).copy()
+        row_of = {int(v): k for k, v in enumerate(ids)}
+        self._robot_rows = np.array([row_of[b.id] for b in self._robots], dtype=np.int64)
+        self._control_rows = np.array([row_of[b.id] for b in self._controls], dtype=np.int64)
+        self._rows = len(ids)
+        self._state = np.zeros((self._rows, _STRIDE))
+        self._body_index = {b.id: k for k, b in enumerate(self._robots)}
+        self._touching = {pair for pair in self._touching if max(pair) < len(self._robots)}
+
+    def add_robot(self, position, heading: float, radius: float, mass: float) -> int:
+        """Add a robot; returns its number."""
+        self._add_body(position, heading, radius, mass)
+        self._set_slop()
+        self._refresh_order()
+        return len(self._robots) - 1
+
+    def remove_robot(self, index: int) -> None:
+        """Remove robot `index`; later robots are renumbered down by one."""
+        pivot, gear = self._joints.pop(index)
+        body = self._robots.pop(index)
+        control = self._controls.pop(index)
+        shape = self._shapes.pop(index)
+        self.space.remove(pivot, gear, shape, body, control)
+        self._radii = np.delete(self._radii, index)
+        self._touching.clear()
+        self._refresh_order()
+
+    # ---------------------------------------------------------------- contacts
+
+    def _on_robot_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        self.contacts_begun += 1
+
+    def _on_wall_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        self.wall_contacts_begun += 1
+
+    # ---------------------------------------------------------------- state exchange
+
+    @property
+    def count(self) -> int:
+        return len(self._robots)
+
+    @property
+    def radii(self) -> np.ndarray:
+        return self._radii
+
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        """Poses (N, 3) as x, y, heading and velocities (N, 3) as vx, vy, omega, from one batched read."""
+        self._buffer.clear()
+        batch.get_space_bodies(self.space, _FIELDS, self._buffer)
+        self._state = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._rows, _STRIDE).copy()
+        robots = self._state[self._robot_rows]
+        poses = robots[:, 0:3].copy()
+        poses[:, 2] = np.pi - np.mod(np.pi - poses[:, 2], 2 * np.pi)  # headings wrapped to (-pi, pi]
+        return poses, robots[:, 3:6].copy()
+
+    def command(self, speed: np.ndarray, turn_rate: np.ndarray, dt: float) -> None:
+        """Drive each control body at forward `speed` (m/s) and `turn_rate` (rad/s) for the next step.
+
+        The last `read()` state is the base; the velocity is aimed along the heading predicted one step on,
+        which removes a step of lag in turning. Rows of the robot bodies are written back unchanged.
+        """
+        state = self._state
+        robot = state[self._robot_rows]
+        aim = robot[:, 2] + robot[:, 5] * dt
+        rows = self._control_rows
+        state[rows, 0:2] = robot[:, 0:2]
+        state[rows, 3] = speed * np.cos(aim)
+        state[rows, 4] = speed * np.sin(aim)
+        state[rows, 5] = turn_rate
+        flat = np.ascontiguousarray(state.reshape(-1))
+        self._write = flat  # keep the buffer alive while pymunk reads it
+        buffer = batch.Buffer()
+        buffer.set_float_buf(flat)
+        batch.set_space_bodies(self.space, _FIELDS, buffer)
+
+    def step(self, dt: float) -> None:
+        self.space.step(dt)
+
+    def teleport(self, index: int, position, heading: float | None = None) -> None:
+        """Move a robot (sandbox dragging); its velocity is zeroed."""
+        body = self._robots[index]
+        body.position = (float(position[0]), float(position[1]))
+        if heading is not None:
+            body.angle = float(heading)
+        body.velocity = (0.0, 0.0)
+        body.angular_velocity = 0.0
+        self.space.reindex_shapes_for_body(body)
+
+
+def clearance(positions: np.ndarray, radii: np.ndarray, pairs: np.ndarray) -> float:
+    """Smallest centre distance minus the two radii over the candidate `pairs` (m); inf if none."""
+    if len(pairs) == 0:
+        return math.inf
+    a, b = pairs[:, 0], pairs[:, 1]
+    d = np.hypot(positions[a, 0] - positions[b, 0], positions[a, 1] - positions[b, 1])
+    return float(np.min(d - radii[a] - radii[b]))

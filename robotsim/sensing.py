@@ -1,0 +1,169 @@
+"""The sensing layer: the only way controllers learn about the world.
+
+Each robot receives, for each graph in-neighbour within sensing range, the neighbour's position relative to
+its own, in its own body frame, and the relative heading (plus what the neighbour reports of itself: its
+forward speed and its speed budget per unit edge weight). For collision avoidance it also receives the
+relative positions of every robot and wall surface within its safety range, graph neighbour or not.
+Nothing absolute is handed out, with one stated exception: a leader that tracks a world-fixed reference
+trajectory is given its own pose (it localises itself; followers never are).
+Everything is arrays over edges; neighbour search is one KD-tree per control step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .geometry import to_body_frame, wrap_angle
+from .graph import Topology, proximity_topology
+
+__all__ = ["Measurements", "Sensor", "NeighbourSearch"]
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """What the robots sensed in one control step, as arrays (body frames, SI units)."""
+
+    count: int
+    # graph in-neighbours: edge e is "receiver[e] measures sender[e]"
+    receiver: np.ndarray  # (E,) int
+    sender: np.ndarray  # (E,) int
+    weight: np.ndarray  # (E,) a_ij
+    relative_position: np.ndarray  # (E, 2) m, sender minus receiver, receiver's body frame
+    relative_heading: np.ndarray  # (E,) rad, wrap(theta_sender - theta_receiver)
+    sender_speed: np.ndarray  # (E,) m/s, the sender's forward speed (it reports it)
+    sender_budget: np.ndarray  # (E,) m/s, the sender's max_speed / in-degree (it reports it)
+    in_degree: np.ndarray  # (N,) sum of the weights of each robot's measured in-neighbours
+    # proximity (collision avoidance): every robot within the safety range
+    near_receiver: np.ndarray  # (P,) int
+    near_relative_position: np.ndarray  # (P, 2) m, receiver's body frame
+    near_radius: np.ndarray  # (P,) m, the sensed robot's radius
+    # walls and obstacles within the safety range: the closest surface point
+    wall_receiver: np.ndarray  # (K,) int
+    wall_relative_position: np.ndarray  # (K, 2) m, receiver's body frame
+    # each robot's own intrinsic quantities (no absolute state)
+    radius: np.ndarray  # (N,) m
+    max_speed: np.ndarray  # (N,) m/s
+    max_turn_rate: np.ndarray  # (N,) rad/s
+    speed: np.ndarray  # (N,) m/s, own forward speed (odometry)
+    leader: int | None = None
+    leader_pose: np.ndarray | None = None  # (3,) the leader's own localisation, for its reference only
+
+    @property
+    def edge_count(self) -> int:
+        return int(self.receiver.size)
+
+
+class NeighbourSearch:
+    """One KD-tree per control step, shared by proximity graphs, safety sensing and clearance accounting."""
+
+    def __init__(self, positions: np.ndarray) -> None:
+        self.positions = positions
+        self.tree = cKDTree(positions) if len(positions) else None
+
+    def pairs(self, radius: float) -> np.ndarray:
+        """(K, 2) unordered pairs i < j closer than `radius` (m)."""
+        if self.tree is None or len(self.positions) < 2 or not radius > 0:
+            return np.zeros((0, 2), dtype=np.int64)
+        if not math.isfinite(radius):
+            i, j = np.triu_indices(len(self.positions), k=1)
+            return np.stack((i, j), axis=1)
+        return self.tree.query_pairs(radius, output_type="ndarray").astype(np.int64)
+
+
+def _empty(shape, dtype=float) -> np.ndarray:
+    return np.zeros(shape, dtype=dtype)
+
+
+class Sensor:
+    """Turns true poses into per-robot measurements (seeded noise), for one world."""
+
+    def __init__(self, *, sensing_range: float, noise: float, safety_range: float, graph_radius: float | None,
+                 arena_size: tuple[float, float] | None, obstacles: tuple[tuple[float, float, float], ...],
+                 rng: np.random.Generator) -> None:
+        self.sensing_range = sensing_range
+        self.noise = noise
+        self.safety_range = safety_range
+        self.graph_radius = graph_radius  # proximity graphs only
+        self.arena_size = arena_size  # None when there are no walls
+        self.obstacles = np.array(obstacles, dtype=float).reshape(-1, 3)
+        self.rng = rng
+
+    def topology(self, search: NeighbourSearch, static: Topology | None) -> Topology:
+        """The graph at this instant: the static one, or the proximity graph of the current positions."""
+        if static is not None:
+            return static
+        return proximity_topology(len(search.positions), search.pairs(self.graph_radius))
+
+    def measure(self, poses: np.ndarray, speeds: np.ndarray, topology: Topology, search: NeighbourSearch, *,
+                radius: np.ndarray, max_speed: np.ndarray, max_turn_rate: np.ndarray,
+                leader: int | None = None, near_pairs: np.ndarray | None = None) -> Measurements:
+        """All measurements for one control step."""
+        n = len(poses)
+        positions = poses[:, :2]
+        headings = poses[:, 2]
+        receiver, sender, weight = topology.receiver, topology.sender, topology.weight
+        world_offset = positions[sender] - positions[receiver]
+        if math.isfinite(self.sensing_range):
+            seen = np.einsum("ij,ij->i", world_offset, world_offset) <= self.sensing_range ** 2
+            if not seen.all():
+                receiver, sender, weight, world_offset = receiver[seen], sender[seen], weight[seen], world_offset[seen]
+        relative_position = to_body_frame(world_offset, headings[receiver]).reshape(-1, 2)
+        if self.noise > 0 and len(receiver):
+            relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
+        relative_heading = np.asarray(wrap_angle(headings[sender] - headings[receiver])).reshape(-1)
+        in_degree = np.bincount(receiver, weights=weight, minlength=n)
+        budget_of = np.divide(max_speed, in_degree, out=np.full(n, np.inf), where=in_degree > 0)
+
+        if near_pairs is None:
+            near_pairs = search.pairs(self.safety_range)
+        near_receiver = np.concatenate((near_pairs[:, 0], near_pairs[:, 1]))
+        near_sender = np.concatenate((near_pairs[:, 1], near_pairs[:, 0]))
+        near_offset = positions[near_sender] - positions[near_receiver]
+        near_relative = to_body_frame(near_offset, headings[near_receiver]).reshape(-1, 2)
+
+        wall_receiver, wall_offset = self._walls(positions)
+        wall_relative = to_body_frame(wall_offset, headings[wall_receiver]).reshape(-1, 2)
+
+        leader_pose = None
+        if leader is not None and 0 <= leader < n:
+            leader_pose = poses[leader].copy()
+        return Measurements(
+            count=n,
+            receiver=receiver, sender=sender, weight=weight,
+            relative_position=relative_position, relative_heading=relative_heading,
+            sender_speed=speeds[sender], sender_budget=budget_of[sender], in_degree=in_degree,
+            near_receiver=near_receiver, near_relative_position=near_relative, near_radius=radius[near_sender],
+            wall_receiver=wall_receiver, wall_relative_position=wall_relative,
+            radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
+            leader=leader, leader_pose=leader_pose,
+        )
+
+    def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Closest wall and obstacle surface points within the safety range: (K,) robot, (K, 2) world offset."""
+        receivers = []
+        offsets = []
+        x, y = positions[:, 0], positions[:, 1]
+        r = self.safety_range
+        if self.arena_size is not None:
+            width, height = self.arena_size
+            zeros = np.zeros_like(x)
+            for gap, offset in ((x, np.stack((-x, zeros), 1)), (width - x, np.stack((width - x, zeros), 1)),
+                                (y, np.stack((zeros, -y), 1)), (height - y, np.stack((zeros, height - y), 1))):
+                close = np.flatnonzero(gap < r)
+                receivers.append(close)
+                offsets.append(offset[close])
+        for cx, cy, radius in self.obstacles:
+            dx, dy = cx - x, cy - y
+            dist = np.hypot(dx, dy)
+            close = np.flatnonzero(dist - radius < r)
+            if close.size:
+                scale = (dist[close] - radius) / np.maximum(dist[close], 1e-12)
+                receivers.append(close)
+                offsets.append(np.stack((dx[close] * scale, dy[close] * scale), 1))
+        if not receivers:
+            return _empty(0, np.int64), _empty((0, 2))
+        return np.concatenate(receivers).astype(np.int64), np.concatenate(offsets).reshape(-1, 2)

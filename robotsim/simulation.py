@@ -1,0 +1,316 @@
+"""The simulation loop: sense -> control -> safety -> actuate -> physics, on one seeded clock.
+
+`Simulation` owns the clock, the random streams and the pymunk world. Controllers and the safety filter only
+ever receive `Measurements`; `poses` is for users, observers and renderers.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Callable, Iterable
+
+import numpy as np
+
+from .actuation import point_to_unicycle
+from .config import World
+from .controllers import make_controller
+from .geometry import hex_packing_radius, rotate, wrap_angle
+from .graph import GraphReport, Topology, analyze, static_topology
+from .physics import Physics, clearance
+from .recorder import Recorder
+from .safety import SafetyFilter, default_safety_range
+from .sensing import NeighbourSearch, Sensor
+
+__all__ = ["Simulation", "Result"]
+
+SETTLED_SPEED_FRACTION = 0.02  # a robot is at rest below 2 % of its max_speed
+HOLD_TIME = 1.0  # s, how long a condition must hold to count as converged
+HEADING_TOLERANCE = 0.05  # rad
+FORMATION_TOLERANCE = 0.05  # m
+CLUSTER_FACTOR = 1.5  # cluster radius allowed, in hexagonal-packing radii
+
+
+@dataclass
+class Result:
+    """What `Simulation.run()` returns: the summary dict and the recorder's arrays."""
+
+    summary: dict
+    recorder: Recorder | None = None
+
+
+@dataclass
+class _Convergence:
+    since: float | None = None  # when the condition last became true (s)
+
+
+class Simulation:
+    """A running world. `step()` advances one control step; `run()` runs to world.sim.duration."""
+
+    def __init__(self, world: World, *, record: bool = True) -> None:
+        self.world = world
+        root = np.random.SeedSequence(world.seed)
+        sensing_seed, control_seed, spare = root.spawn(3)
+        self.rng = np.random.Generator(np.random.PCG64(root))
+        self.control_rng = np.random.Generator(np.random.PCG64(control_seed))
+        robots = world.robots
+        self.radius = robots.radius.copy()
+        self.max_speed = robots.max_speed.copy()
+        self.max_turn_rate = robots.max_turn_rate.copy()
+        self.mass = robots.mass.copy()
+        self.leader_mask = robots.leader_mask.copy()
+        self.ids = np.arange(robots.count)
+        self._next_id = robots.count
+        self.physics = Physics(world.arena, robots.positions, robots.headings, self.radius, self.mass)
+        self.static_topology = static_topology(world.graph, robots.count, world.seed)
+        smallest = float(self.radius.min()) if robots.count else 0.1
+        self.lookahead = world.controller.lookahead or 0.5 * smallest  # m
+        self.safety_range = default_safety_range(world)
+        arena = world.arena
+        self.sensor = Sensor(
+            sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
+            graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
+            obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)))
+        self.controller = make_controller(world, self.lookahead)
+        self.safety = SafetyFilter(world) if world.safety.enabled else None
+        self.safety_enabled = world.safety.enabled
+        self.gain_scale = 1.0
+        self.time = 0.0  # s
+        self.steps = 0  # control steps taken
+        self.overrides: dict[int, tuple[float, float]] = {}  # robot -> (v, omega), e.g. keyboard driving
+        self._poses, self._velocities = self.physics.read()
+        self.initial_poses = self._poses.copy()
+        self.speed_command = np.zeros(robots.count)
+        self.turn_command = np.zeros(robots.count)
+        self.min_clearance = math.inf
+        self.safety_active_steps = 0.0
+        self._search = NeighbourSearch(self._poses[:, :2])
+        self.topology: Topology = self.sensor.topology(self._search, self.static_topology)
+        self.initial_report: GraphReport = analyze(self.topology)
+        self.min_clearance = min(self.min_clearance, self._clearance_now(self._candidate_pairs()))
+        self._converged = _Convergence()
+        self.wall_time = 0.0
+        self.recorder = Recorder(world, robots.count) if record else None
+        if self.recorder is not None:
+            self.recorder.record(self)
+
+    # ------------------------------------------------------------------ state for users
+
+    @property
+    def count(self) -> int:
+        return self.physics.count
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(N, 3) x, y, heading of every robot: read-only, for users and observers, never for controllers."""
+        view = self._poses.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """(N, 3) vx, vy, omega of every robot (read-only)."""
+        view = self._velocities.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def speeds(self) -> np.ndarray:
+        """(N,) forward speed of every robot along its heading (m/s)."""
+        h = self._poses[:, 2]
+        return self._velocities[:, 0] * np.cos(h) + self._velocities[:, 1] * np.sin(h)
+
+    @property
+    def contacts(self) -> int:
+        return self.physics.contacts_begun
+
+    # ------------------------------------------------------------------ the loop
+
+    def _candidate_pairs(self) -> np.ndarray:
+        """Pairs that could touch before the next control step (for geometric clearance)."""
+        reach = 2 * float(self.radius.max(initial=0.0)) + 2 * float(self.max_speed.max(initial=0.0)) * \
+            self.world.sim.control_dt + 0.05
+        return self._search.pairs(reach)
+
+    def _clearance_now(self, pairs: np.ndarray) -> float:
+        return clearance(self._poses[:, :2], self.radius, pairs)
+
+    def measure(self):
+        """Measurements for the current state (what every robot senses now)."""
+        leader = self.world.controller.leader if self.world.controller.kind == "leader_follower" else None
+        if leader is not None and not (0 <= leader < self.count and self.leader_mask[leader]):
+            leader = None
+        return self.sensor.measure(
+            self._poses, self.speeds, self.topology, self._search, radius=self.radius, max_speed=self.max_speed,
+            max_turn_rate=self.max_turn_rate, leader=leader)
+
+    def step(self) -> None:
+        """One control step: sense -> control -> safety -> actuate -> physics (control_dt / dt substeps)."""
+        started = _time.perf_counter()
+        sim = self.world.sim
+        measurements = self.measure()
+        u = self.controller(measurements, self.time)
+        for index, (v, omega) in self.overrides.items():
+            if 0 <= index < self.count:
+                u[index] = (v, omega * self.lookahead)
+        if self.safety is not None and self.safety_enabled:
+            u = self.safety(measurements, u)
+            self.safety_active_steps += self.safety.active_fraction
+        self.speed_command, self.turn_command = point_to_unicycle(u, self.lookahead, self.max_speed,
+                                                                  self.max_turn_rate)
+        pairs = self._candidate_pairs()
+        for _ in range(sim.substeps):
+            self.physics.command(self.speed_command, self.turn_command, sim.dt)
+            self.physics.step(sim.dt)
+            self._poses, self._velocities = self.physics.read()
+            self.min_clearance = min(self.min_clearance, self._clearance_now(pairs))
+        self.steps += 1
+        self.time = self.steps * sim.control_dt
+        self._search = NeighbourSearch(self._poses[:, :2])
+        self.topology = self.sensor.topology(self._search, self._topology_source())
+        self._update_convergence()
+        if self.recorder is not None:
+            self.recorder.record(self)
+        self.wall_time += _time.perf_counter() - started
+
+    def _topology_source(self) -> Topology | None:
+        return self.static_topology
+
+    def run(self, duration: float | None = None, *, observers: Iterable[Callable[["Simulation"], None]] = (),
+            progress: Callable[[int, int], None] | None = None) -> Result:
+        """Run to `duration` (default world.sim.duration); observers are called after every control step."""
+        duration = self.world.sim.duration if duration is None else duration
+        total = int(round(duration / self.world.sim.control_dt))
+        observers = list(observers)
+        for observer in observers:
+            observer(self)
+        for k in range(total):
+            self.step()
+            for observer in observers:
+                observer(self)
+            if progress is not None:
+                progress(k + 1, total)
+        return Result(summary=self.summary(), recorder=self.recorder)
+
+    # ------------------------------------------------------------------ metrics
+
+    def disagreement(self) -> float:
+        """How far the group is from agreement: m for positions, rad for headings (RMS over robots)."""
+        c = self.world.controller
+        poses = self._poses
+        if self.count == 0:
+            return 0.0
+        if c.kind == "leader_follower" and 0 <= c.leader < self.count:
+            if c.mode == "heading":
+                return float(np.sqrt(np.mean(wrap_angle(poses[:, 2] - poses[c.leader, 2]) ** 2)))
+            return float(np.sqrt(np.mean(self.formation_errors() ** 2)))
+        if c.kind == "flocking":
+            mean = math.atan2(np.mean(np.sin(poses[:, 2])), np.mean(np.cos(poses[:, 2])))
+            return float(np.sqrt(np.mean(wrap_angle(poses[:, 2] - mean) ** 2)))
+        centred = poses[:, :2] - poses[:, :2].mean(axis=0)
+        return float(np.sqrt(np.mean(np.sum(centred**2, axis=1))))
+
+    def formation_errors(self) -> np.ndarray:
+        """(N,) distance of each robot from its formation slot around the leader (m); 0 for the leader."""
+        c = self.world.controller
+        offsets = np.zeros((self.count, 2))
+        if c.offsets is not None and self.count == self.world.robots.count:
+            offsets[np.arange(self.count) != c.leader] = c.offsets
+        leader = self._poses[c.leader]
+        slots = leader[:2] + rotate(offsets, leader[2])
+        return np.hypot(*(self._poses[:, :2] - slots).T)
+
+    def heading_errors(self) -> np.ndarray:
+        c = self.world.controller
+        return np.abs(wrap_angle(self._poses[:, 2] - self._poses[c.leader, 2]))
+
+    def cluster_radius_allowed(self) -> float:
+        """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (with half the safety margin each)."""
+        r = float(self.radius.mean()) if self.count else 0.0
+        if self.safety_enabled:
+            r += self.world.safety.margin / 2
+        return CLUSTER_FACTOR * hex_packing_radius(self.count, r)
+
+    def spread(self) -> float:
+        """Largest distance of a robot from the centroid (m)."""
+        if self.count == 0:
+            return 0.0
+        centred = self._poses[:, :2] - self._poses[:, :2].mean(axis=0)
+        return float(np.hypot(centred[:, 0], centred[:, 1]).max())
+
+    def _condition_holds(self) -> bool:
+        c = self.world.controller
+        if self.count == 0:
+            return True
+        if c.kind == "leader_follower":
+            followers = np.arange(self.count) != c.leader
+            if not followers.any():
+                return True
+            if c.mode == "heading":
+                return bool(self.heading_errors()[followers].max() < HEADING_TOLERANCE)
+            return bool(self.formation_errors()[followers].max() < FORMATION_TOLERANCE)
+        if c.kind == "flocking":
+            return self.disagreement() < HEADING_TOLERANCE
+        still = np.hypot(self._velocities[:, 0], self._velocities[:, 1]) < SETTLED_SPEED_FRACTION * np.maximum(
+            self.max_speed, 1e-9)
+        return bool(still.all() and self.spread() <= self.cluster_radius_allowed())
+
+    def _update_convergence(self) -> None:
+        if self._condition_holds():
+            if self._converged.since is None:
+                self._converged.since = self.time
+        else:
+            self._converged.since = None
+
+    @property
+    def converged(self) -> bool:
+        since = self._converged.since
+        return since is not None and self.time - since >= HOLD_TIME - 1e-9
+
+    def summary(self) -> dict:
+        """The JSON-able summary of the run so far."""
+        world = self.world
+        poses = self._poses
+        initial = self.initial_poses
+        report = self.initial_report
+        predicted = report.predicted(initial[:, :2]) if len(initial) == self.count else None
+        c = world.controller
+        heading_error = None
+        if c.kind == "leader_follower" and self.count > 1:
+            followers = np.arange(self.count) != c.leader
+            heading_error = float(self.heading_errors()[followers].max())
+        cluster_base = hex_packing_radius(self.count, float(self.radius.mean()) + world.safety.margin / 2) \
+            if self.count else 0.0
+        return {
+            "world": world.name,
+            "source": world.source,
+            "seed": world.seed,
+            "robots": self.count,
+            "steps": self.steps,
+            "sim_time": round(self.time, 9),
+            "wall_time": round(self.wall_time, 6),
+            "initial_positions": _round(initial[:, :2]),
+            "final_positions": _round(poses[:, :2]),
+            "final_headings": _round(poses[:, 2]),
+            "initial_centroid": _round(initial[:, :2].mean(axis=0)) if len(initial) else None,
+            "final_centroid": _round(poses[:, :2].mean(axis=0)) if self.count else None,
+            "predicted_consensus": None if predicted is None else _round(predicted),
+            "final_spread": round(self.spread(), 9),
+            "cluster_ratio": round(self.spread() / cluster_base, 6) if cluster_base > 0 else None,
+            "robot_contacts": int(self.physics.contacts_begun),
+            "wall_contacts": int(self.physics.wall_contacts_begun),
+            "min_clearance": None if not math.isfinite(self.min_clearance) else round(self.min_clearance, 9),
+            "safety_active_fraction": round(self.safety_active_steps / max(self.steps, 1), 6),
+            "disagreement_final": round(self.disagreement(), 9),
+            "converged": self.converged,
+            "convergence_time": round(self._converged.since, 9) if self.converged else None,
+            "heading_error_final": None if heading_error is None else round(heading_error, 9),
+            "lookahead": self.lookahead,
+            "safety_range": self.safety_range,
+            "graph": {**report.as_dict(), "edges": self.topology.edge_count},
+        }
+
+
+def _round(values: np.ndarray, digits: int = 9):
+    return np.round(np.asarray(values, dtype=float), digits).tolist()

@@ -1,0 +1,39 @@
+"""Headless by default: no display, no audio device, for every test."""
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+ROOT = Path(__file__).resolve().parent.parent
+WORLDS = ROOT / "worlds"
+
+
+@pytest.fixture
+def worlds_dir() -> Path:
+    return WORLDS
+
+
+def world_text(**overrides: str) -> str:
+    """A small valid world as TOML text; keyword overrides replace whole tables (name -> TOML body)."""
+    tables = {
+        "sim": "dt = 0.01\nduration = 2.0",
+        "arena": "width = 6.0\nheight = 4.0",
+        "robot": "radius = 0.1\nmax_speed = 0.5\nmax_turn_rate = 4.0",
+        "graph": 'kind = "complete"',
+        "controller": 'kind = "rendezvous"\ngain = 1.0',
+    }
+    tables.update(overrides)
+    robots = overrides.pop("robots", None) if "robots" in overrides else None
+    body = 'name = "test"\nseed = 3\n'
+    for name, content in tables.items():
+        if name == "robots":
+            continue
+        body += f"\n[{name}]\n{content}\n"
+    body += robots if robots else (
+        "\n[[robots]]\nposition = [1.0, 1.0]\n[[robots]]\nposition = [3.0, 2.0]\nheading = 1.0\n"
+        "[[robots]]\nposition = [5.0, 3.0]\nheading = -2.0\n")
+    return body

@@ -1,0 +1,143 @@
+"""World-file validation: every key checked, one clear line per problem."""
+
+import math
+
+import numpy as np
+import pytest
+
+import robotsim
+from robotsim.config import ConfigError, loads
+
+from conftest import world_text
+
+
+def error_of(text: str) -> str:
+    with pytest.raises(ConfigError) as info:
+        loads(text, source="w.toml")
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith("w.toml: ")
+    return message
+
+
+def test_minimal_world_loads_with_defaults():
+    world = loads(world_text(), source="w.toml")
+    assert world.robots.count == 3
+    assert world.sim.control_dt == world.sim.dt
+    assert world.graph.kind == "complete"
+    np.testing.assert_allclose(world.robots.positions[1], [3.0, 2.0])
+    assert world.robots.headings[2] == -2.0
+
+
+def test_world_is_immutable():
+    world = loads(world_text(), source="w.toml")
+    with pytest.raises(AttributeError):
+        world.seed = 4  # type: ignore[misc]
+    with pytest.raises(ValueError):
+        world.robots.positions[0, 0] = 9.0
+
+
+@pytest.mark.parametrize("tables, expected", [
+    ({"robot": "radius = -0.1"}, "robot.radius: must be > 0, got -0.1"),
+    ({"sim": "dt = 0"}, "sim.dt: must be > 0"),
+    ({"sim": "dt = 0.01\ncontrol_dt = 0.015"}, "sim.control_dt: must be a whole multiple of sim.dt"),
+    ({"sim": "dt = 0.01\ndurration = 3"}, "sim.durration: unknown key; did you mean 'duration'?"),
+    ({"graph": 'kind = "rnig"'}, "graph.kind: unknown value 'rnig'"),
+    ({"graph": 'kind = "explicit"\nedges = [[0, 7]]'}, "graph.edges[0]: names robot 7, but robots are numbered 0..2"),
+    ({"graph": 'kind = "explicit"\nedges = [[0, 1]]\nweights = [-1.0]'}, "graph.weights[0]: must be a positive number"),
+    ({"graph": 'kind = "proximity"'}, "graph.radius: is required"),
+    ({"controller": 'kind = "rendezvous"\ngain = "fast"'}, "controller.gain: must be a number, got a string 'fast'"),
+    ({"arena": "width = 6.0\nheight = 4.0\nwalls = 1"}, "arena.walls: must be true or false"),
+    ({"render": "widht = 640"}, "render.widht: unknown key; did you mean 'width'?"),
+])
+def test_bad_values_name_the_key(tables, expected):
+    assert expected in error_of(world_text(**tables))
+
+
+def test_unknown_top_level_table():
+    assert "sensnig: unknown key; did you mean 'sensing'?" in error_of(world_text() + "\n[sensnig]\nnoise = 0.1\n")
+
+
+def test_robot_outside_arena():
+    text = world_text(robots="\n[[robots]]\nposition = [9.0, 1.0]\n")
+    assert "robots[0].position: robot 0 at (9, 1) with radius 0.1 m is not inside the arena" in error_of(text)
+
+
+def test_overlapping_robots():
+    text = world_text(robots="\n[[robots]]\nposition = [1.0, 1.0]\n[[robots]]\nposition = [1.15, 1.0]\n")
+    assert "robots[1].position: robots 0 and 1 overlap" in error_of(text)
+
+
+def test_invalid_toml():
+    assert "invalid TOML" in error_of("name = \n")
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match=r"nope\.toml: file not found"):
+        robotsim.load_world(tmp_path / "nope.toml")
+
+
+def test_groups_expand_in_order_and_placements():
+    robots = """
+[[robots]]
+position = [0.5, 0.5]
+[[robots]]
+count = 4
+placement = { kind = "line", start = [1.0, 3.0], end = [4.0, 3.0] }
+heading = 1.5
+[[robots]]
+count = 6
+placement = { kind = "circle", center = [3.0, 1.5], radius = 0.8 }
+[[robots]]
+count = 4
+placement = { kind = "grid", origin = [5.0, 0.5], spacing = 0.3, columns = 2 }
+[[robots]]
+count = 5
+placement = { kind = "random", region = [0.2, 0.2, 2.0, 2.0] }
+heading = "random"
+radius = 0.05
+"""
+    world = loads(world_text(robots=robots), source="w.toml")
+    pos = world.robots.positions
+    assert world.robots.count == 1 + 4 + 6 + 4 + 5
+    np.testing.assert_allclose(pos[1], [1.0, 3.0])
+    np.testing.assert_allclose(pos[4], [4.0, 3.0])
+    assert np.all(world.robots.headings[1:5] == 1.5)
+    np.testing.assert_allclose(np.hypot(*(pos[5:11] - [3.0, 1.5]).T), 0.8)
+    np.testing.assert_allclose(pos[11:15], [[5.0, 0.5], [5.3, 0.5], [5.0, 0.8], [5.3, 0.8]])
+    random_part = pos[15:]
+    assert np.all((random_part >= 0.2) & (random_part <= 2.0))
+    assert np.all(world.robots.radius[15:] == 0.05)
+    gaps = [np.hypot(*(pos[a] - pos[b])) - world.robots.radius[a] - world.robots.radius[b]
+            for a in range(len(pos)) for b in range(a)]
+    assert min(gaps) >= 0
+
+
+def test_random_placement_is_seeded():
+    robots = '\n[[robots]]\ncount = 20\nplacement = { kind = "random" }\nheading = "random"\n'
+    a = loads(world_text(robots=robots), source="w.toml")
+    b = loads(world_text(robots=robots), source="w.toml")
+    c = loads(world_text(robots=robots).replace("seed = 3", "seed = 4"), source="w.toml")
+    np.testing.assert_array_equal(a.robots.positions, b.robots.positions)
+    np.testing.assert_array_equal(a.robots.headings, b.robots.headings)
+    assert not np.allclose(a.robots.positions, c.robots.positions)
+
+
+def test_random_region_too_small():
+    robots = '\n[[robots]]\ncount = 500\nplacement = { kind = "random", region = [0, 0, 1, 1] }\n'
+    assert "robots[0].placement.region: too small for 500 robots" in error_of(world_text(robots=robots))
+
+
+def test_leader_follower_keys():
+    text = world_text(controller='kind = "leader_follower"\nleader = 0\nmode = "formation"\noffsets = [[-0.5, 0.5]]')
+    assert "controller.offsets: needs one [dx, dy] per follower (2), got 1" in error_of(text)
+    text = world_text(controller='kind = "rendezvous"') + '\n[leader]\ntrajectory = { kind = "line" }\n'
+    assert "leader: is only used with controller.kind = 'leader_follower'" in error_of(text)
+    text = world_text(controller='kind = "leader_follower"') + \
+        '\n[leader]\ntrajectory = { kind = "circle", radius = 1.0 }\n'
+    assert "leader.trajectory.center: is required" in error_of(text)
+
+
+def test_sensing_defaults_unbounded():
+    world = loads(world_text(), source="w.toml")
+    assert math.isinf(world.sensing.range)
