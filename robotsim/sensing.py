@@ -35,6 +35,7 @@ class Measurements:
     relative_position: np.ndarray  # (E, 2) m, sender minus receiver, receiver's body frame
     relative_heading: np.ndarray  # (E,) rad, wrap(theta_sender - theta_receiver)
     sender_speed: np.ndarray  # (E,) m/s, the sender's forward speed (it reports it)
+    sender_turn_rate: np.ndarray  # (E,) rad/s, the sender's turn rate (it reports it)
     sender_budget: np.ndarray  # (E,) m/s, the sender's max_speed / in-degree (it reports it)
     in_degree: np.ndarray  # (N,) sum of the weights of each robot's measured in-neighbours
     # proximity (collision avoidance): every robot within the safety range
@@ -49,6 +50,7 @@ class Measurements:
     max_speed: np.ndarray  # (N,) m/s
     max_turn_rate: np.ndarray  # (N,) rad/s
     speed: np.ndarray  # (N,) m/s, own forward speed (odometry)
+    turn_rate: np.ndarray  # (N,) rad/s, own turn rate (gyro)
     leader: int | None = None
     leader_pose: np.ndarray | None = None  # (3,) the leader's own localisation, for its reference only
 
@@ -99,6 +101,7 @@ class Sensor:
         return proximity_topology(len(search.positions), search.pairs(self.graph_radius))
 
     def measure(self, poses: np.ndarray, speeds: np.ndarray, topology: Topology, search: NeighbourSearch, *,
+                turn_rates: np.ndarray | None = None,
                 radius: np.ndarray, max_speed: np.ndarray, max_turn_rate: np.ndarray,
                 leader: int | None = None, near_pairs: np.ndarray | None = None) -> Measurements:
         """All measurements for one control step."""
@@ -135,10 +138,13 @@ class Sensor:
             count=n,
             receiver=receiver, sender=sender, weight=weight,
             relative_position=relative_position, relative_heading=relative_heading,
-            sender_speed=speeds[sender], sender_budget=budget_of[sender], in_degree=in_degree,
+            sender_speed=speeds[sender],
+            sender_turn_rate=np.zeros(len(sender)) if turn_rates is None else turn_rates[sender],
+            sender_budget=budget_of[sender], in_degree=in_degree,
             near_receiver=near_receiver, near_relative_position=near_relative, near_radius=radius[near_sender],
             wall_receiver=wall_receiver, wall_relative_position=wall_relative,
             radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
+            turn_rate=np.zeros(n) if turn_rates is None else turn_rates,
             leader=leader, leader_pose=leader_pose,
         )
 

@@ -134,6 +134,10 @@ class Simulation:
         return self._search.pairs(reach)
 
     def _clearance_now(self, pairs: np.ndarray) -> float:
+        """Smallest gap over `pairs`; with no pair that close, the exact nearest-neighbour gap."""
+        if len(pairs) == 0 and self.count > 1:
+            distance, index = self._search.tree.query(self._poses[:, :2], k=2)
+            return float(np.min(distance[:, 1] - self.radius - self.radius[index[:, 1]]))
         return clearance(self._poses[:, :2], self.radius, pairs)
 
     def measure(self):
@@ -142,7 +146,8 @@ class Simulation:
         if leader is not None and not (0 <= leader < self.count and self.leader_mask[leader]):
             leader = None
         return self.sensor.measure(
-            self._poses, self.speeds, self.topology, self._search, radius=self.radius, max_speed=self.max_speed,
+            self._poses, self.speeds, self.topology, self._search, turn_rates=self._velocities[:, 2],
+            radius=self.radius, max_speed=self.max_speed,
             max_turn_rate=self.max_turn_rate, leader=leader)
 
     def step(self) -> None:

@@ -4,9 +4,12 @@ heading mode (eq. 12-13): followers cruise at a constant speed V and run heading
     theta_i' = gain * sum_j a_ij wrap(theta_j - theta_i)
 over their in-neighbours; the leader tracks its reference trajectory.
 formation mode: followers hold offsets o_i (leader frame) by pinned consensus with velocity feed-forward
-    u_i = (1 / d_i) sum_j a_ij [ v_j + gain ((x_j - R o_j) - (x_i - R o_i)) ]
-so they follow the leader's path, not only its heading. Offsets are rotated by each robot's own heading,
-which equals the leader's once the group moves together.
+    u_i = (1 / d_i) sum_j a_ij [ p_j' + phi' J R(phi) (o_i - o_j) + gain (x_j - x_i - R(phi) (o_j - o_i)) ]
+where phi is the formation (leader) heading and p_j' the neighbour's point velocity. No robot knows phi:
+each reports beta_j = phi_j - theta_j (its estimate, relative to its own heading) and phi_j'; a follower
+takes the weighted circular mean of its in-neighbours' beta_j + (theta_j - theta_i), so the leader's
+heading (beta = 0) spreads down the graph one hop per control step. Followers trace the leader's path,
+not only its heading, with no absolute state.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import numpy as np
 
 from ..actuation import saturate_norm, unicycle_to_point
 from ..config import TrajectorySpec, World
-from ..geometry import rotate, to_body_frame, wrap_angle
+from ..geometry import rotate, to_body_frame
 from ..sensing import Measurements
 from . import register
 from .common import edge_sum, relative_points
@@ -100,6 +103,8 @@ class LeaderFollower:
         if c.offsets is not None:
             offsets[np.arange(n) != c.leader] = c.offsets
         self.offsets = offsets
+        self.frame = np.zeros(n)  # beta_i: formation heading minus own heading, as each robot reports it (rad)
+        self.frame_rate = np.zeros(n)  # phi_i': formation turn rate, as each robot reports it (rad/s)
         start = world.robots.positions[c.leader]
         heading = float(world.robots.headings[c.leader])
         point = start + lookahead * np.array([math.cos(heading), math.sin(heading)])
@@ -128,19 +133,30 @@ class LeaderFollower:
     def _formation(self, m: Measurements) -> np.ndarray:
         n = m.count
         offsets = self.offsets if len(self.offsets) == n else np.zeros((n, 2))
+        if len(self.frame) != n:
+            self.frame, self.frame_rate = np.zeros(n), np.zeros(n)
         dh = m.relative_heading
-        sender_offset_here = rotate(offsets[m.sender], dh)  # R(theta_j - theta_i) o_j
-        error = relative_points(m, self.lookahead) - sender_offset_here + offsets[m.receiver]
-        feed_forward = m.sender_speed[:, None] * np.stack((np.cos(dh), np.sin(dh)), axis=1)
-        terms = m.weight[:, None] * (feed_forward + self.gain * error)
+        # the formation frame, from what the in-neighbours reported (their beta_j, phi_j') last step
+        angle = self.frame[m.sender] + dh
+        has = m.in_degree > 0
+        sin_sum = edge_sum(m, m.weight * np.sin(angle))
+        cos_sum = edge_sum(m, m.weight * np.cos(angle))
+        frame = np.where(has, np.arctan2(sin_sum, cos_sum), self.frame)
+        frame_rate = np.where(has, edge_sum(m, m.weight * self.frame_rate[m.sender]) / np.maximum(m.in_degree, 1e-12),
+                              self.frame_rate)
+        if 0 <= self.leader < n:
+            frame[self.leader] = 0.0
+            frame_rate[self.leader] = m.turn_rate[self.leader]
+        self.frame, self.frame_rate = frame, frame_rate
+        slot = rotate(offsets[m.receiver] - offsets[m.sender], frame[m.receiver])  # R(beta_i)(o_i - o_j), own frame
+        error = relative_points(m, self.lookahead) + slot
+        sweep = frame_rate[m.receiver][:, None] * np.stack((-slot[:, 1], slot[:, 0]), axis=1)
+        v, w, l = m.sender_speed, m.sender_turn_rate, self.lookahead
+        point_velocity = np.stack((v * np.cos(dh) - l * w * np.sin(dh), v * np.sin(dh) + l * w * np.cos(dh)), axis=1)
+        terms = m.weight[:, None] * (point_velocity + sweep + self.gain * error)
         degree = np.maximum(m.in_degree, 1e-12)[:, None]
         u = edge_sum(m, terms).reshape(n, 2) / degree
         return saturate_norm(u, m.max_speed)
-
-
-def heading_errors(headings: np.ndarray, leader: int) -> np.ndarray:
-    """Wrapped |theta_i - theta_leader| for every robot (rad)."""
-    return np.abs(wrap_angle(headings - headings[leader]))
 
 
 @register("leader_follower")

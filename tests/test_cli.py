@@ -1,0 +1,124 @@
+"""The command line as a user meets it: outputs, one-line errors with exit 2, nothing half-written."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from robotsim.cli import main
+
+from conftest import ROOT, WORLDS, world_text
+
+SMALL = world_text(sim="dt = 0.01\nduration = 1.0\ncontrol_dt = 0.02", render="width = 320\nheight = 240\nfps = 10")
+
+
+@pytest.fixture
+def small_world(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    return path
+
+
+def test_run_writes_mp4_and_summary(small_world, tmp_path):
+    from robotsim.video import probe, read_frame
+
+    video, summary = tmp_path / "clip.mp4", tmp_path / "run.json"
+    assert main(["run", str(small_world), "-o", str(video), "--summary", str(summary), "-q"]) == 0
+    frames, seconds = probe(video)
+    assert frames == 11  # t = 0, 0.1, ..., 1.0 s at 10 fps
+    frame = read_frame(video, 5)
+    assert frame.shape == (240, 320, 3)
+    assert frame.std() > 5  # not a blank frame
+    data = json.loads(summary.read_text())
+    for key in ("world", "seed", "steps", "sim_time", "wall_time", "initial_positions", "final_positions",
+                "final_headings", "initial_centroid", "final_centroid", "predicted_consensus", "final_spread",
+                "robot_contacts", "min_clearance", "converged", "convergence_time", "heading_error_final", "graph"):
+        assert key in data
+    assert data["steps"] == 50 and data["sim_time"] == pytest.approx(1.0)
+    assert set(data["graph"]) >= {"laplacian_eigenvalues", "algebraic_connectivity", "connected", "balanced"}
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_default_outputs_go_to_out(small_world, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", str(small_world), "--no-video", "-q"]) == 0
+    assert (tmp_path / "out" / "small.json").exists()
+    assert not (tmp_path / "out" / "small.mp4").exists()
+
+
+def test_summary_numbers_are_deterministic(small_world, tmp_path):
+    outputs = []
+    for name in ("a.json", "b.json"):
+        assert main(["run", str(small_world), "--no-video", "--summary", str(tmp_path / name), "-q"]) == 0
+        data = json.loads((tmp_path / name).read_text())
+        data.pop("wall_time")
+        outputs.append(data)
+    assert outputs[0] == outputs[1]
+
+
+@pytest.mark.parametrize("table, body, message", [
+    ("robot", "radius = -0.1", "robot.radius: must be > 0, got -0.1"),
+    ("graph", 'kind = "hypercube"', "graph.kind: unknown value 'hypercube'"),
+    ("sim", "steps = 10", "sim.steps: unknown key"),
+])
+def test_bad_world_one_line_exit_2_nothing_written(tmp_path, capsys, table, body, message):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(world_text(**{table: body}))
+    video, summary = tmp_path / "v.mp4", tmp_path / "s.json"
+    summary.write_text("previous")
+    code = main(["run", str(bad), "-o", str(video), "--summary", str(summary)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and err.startswith(str(bad)) and message in err
+    assert not video.exists() and summary.read_text() == "previous"
+
+
+def test_missing_file_and_check_stops_on_first_bad(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "missing.toml")]) == 2
+    assert capsys.readouterr().err.strip() == f"{tmp_path / 'missing.toml'}: file not found"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = 3\n")
+    assert main(["check", str(WORLDS / "paper_fig9_rendezvous.toml"), str(bad)]) == 2
+    captured = capsys.readouterr()
+    assert "paper_fig9_rendezvous.toml: ok" in captured.out
+    assert captured.err.strip() == f"{bad}: name: must be a string, got an integer 3"
+
+
+def test_check_all_shipped_worlds():
+    assert main(["check", "-q", *map(str, sorted(WORLDS.glob("*.toml")))]) == 0
+
+
+def test_bad_output_path(small_world, tmp_path, capsys):
+    assert main(["run", str(small_world), "-o", str(tmp_path / "clip.avi")]) == 2
+    assert "must end in .mp4" in capsys.readouterr().err
+
+
+def test_python_dash_m_and_usage_errors_have_no_traceback(small_world, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    ok = subprocess.run([sys.executable, "-m", "robotsim", "check", str(small_world)], capture_output=True,
+                        text=True, env=env)
+    assert ok.returncode == 0 and "ok" in ok.stdout
+    bad = subprocess.run([sys.executable, "-m", "robotsim", "run"], capture_output=True, text=True, env=env)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_interrupted_run_leaves_no_video(small_world, tmp_path, monkeypatch):
+    import robotsim.simulation as simulation
+
+    calls = {"n": 0}
+    original = simulation.Simulation.step
+
+    def interrupt(self):
+        calls["n"] += 1
+        if calls["n"] == 20:
+            raise KeyboardInterrupt
+        original(self)
+
+    monkeypatch.setattr(simulation.Simulation, "step", interrupt)
+    video = tmp_path / "clip.mp4"
+    assert main(["run", str(small_world), "-o", str(video), "--summary", str(tmp_path / "s.json")]) == 130
+    assert not video.exists() and not (tmp_path / "s.json").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]

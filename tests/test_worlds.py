@@ -1,0 +1,46 @@
+"""Every shipped world validates and runs a few steps (so no world can rot), deterministically."""
+
+import numpy as np
+import pytest
+
+import robotsim
+
+from conftest import WORLDS
+
+WORLD_FILES = sorted(WORLDS.glob("*.toml"))
+
+
+def test_there_are_worlds():
+    names = {p.name for p in WORLD_FILES}
+    for required in ("paper_fig5_leader_follower.toml", "paper_fig6_robot2_moves.toml",
+                     "paper_fig7_robot1_moves.toml", "paper_fig8_both_move.toml", "paper_fig9_rendezvous.toml"):
+        assert required in names
+    assert len([n for n in names if n.startswith("showcase_")]) >= 3
+
+
+@pytest.mark.parametrize("path", WORLD_FILES, ids=lambda p: p.stem)
+def test_world_loads_and_steps(path):
+    world = robotsim.load_world(path)
+    sim = robotsim.Simulation(world, record=False)
+    for _ in range(3):
+        sim.step()
+    assert np.all(np.isfinite(sim.poses))
+    assert sim.time == pytest.approx(3 * world.sim.control_dt)
+
+
+def test_same_seed_same_trajectory():
+    path = WORLDS / "showcase_ring30.toml"
+    runs = []
+    for _ in range(2):
+        sim = robotsim.Simulation(robotsim.load_world(path))
+        for _ in range(60):
+            sim.step()
+        runs.append(sim.poses.copy())
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_a_different_seed_changes_random_worlds():
+    text = (WORLDS / "showcase_ring30.toml").read_text()
+    a = robotsim.loads_world(text, source="a.toml")
+    b = robotsim.loads_world(text.replace("seed = 30", "seed = 31"), source="b.toml")
+    assert not np.allclose(a.robots.positions, b.robots.positions)
