@@ -1,0 +1,271 @@
+"""Tests for robotsim.render: layout, transform, robots, trails, graph and markers, all headless."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import numpy as np  # noqa: E402
+import pygame  # noqa: E402
+import pytest  # noqa: E402
+
+from robotsim.render import (  # noqa: E402
+    ARENA,
+    OBSTACLE,
+    PAGE,
+    PALETTE,
+    WALL,
+    Renderer,
+    robot_color,
+    scale_bar_length,
+    surface_to_array,
+)
+
+W, H = 10.0, 8.0  # arena, m
+
+
+def make(**kw: object) -> Renderer:
+    """A small renderer (fast to draw) unless the test asks otherwise."""
+    kw.setdefault("width", 640)
+    kw.setdefault("height", 480)
+    return Renderer(W, H, **kw)  # type: ignore[arg-type]
+
+
+def pixel(img: np.ndarray, r: Renderer, xy: tuple[float, float]) -> np.ndarray:
+    """The RGB value at a world point."""
+    px, py = np.floor(r.world_to_pixel(np.array(xy))).astype(int)
+    return img[py, px].astype(int)
+
+
+def marked(img: np.ndarray, bg: np.ndarray, r: Renderer, xy: tuple[float, float], tol: int = 1) -> bool:
+    """Whether anything was drawn within `tol` pixels of a world point (lines land on either pixel row)."""
+    px, py = np.floor(r.world_to_pixel(np.array(xy))).astype(int)
+    window = np.s_[py - tol:py + tol + 1, px - tol:px + tol + 1]
+    return not np.array_equal(img[window], bg[window])
+
+
+def empty(r: Renderer, time: float = 0.0) -> np.ndarray:
+    """A frame with no robots: the background to compare against."""
+    return r.frame(np.zeros((0, 3)), np.zeros(0), time=time)
+
+
+def test_frame_shape_dtype_and_bytes_match_pygame() -> None:
+    r = Renderer(W, H)  # default 1280 x 720
+    img = r.frame(np.array([[5.0, 4.0, 0.3]]), np.array([0.2]), time=1.0, lines=["disagreement 0.1 m"])
+    assert img.shape == (720, 1280, 3) and img.dtype == np.uint8 and img.flags.c_contiguous
+    surf = r.draw(np.array([[5.0, 4.0, 0.3]]), np.array([0.2]), time=1.0, lines=["disagreement 0.1 m"])
+    ref = np.frombuffer(pygame.image.tobytes(surf, "RGB"), np.uint8).reshape(720, 1280, 3)
+    assert np.array_equal(surface_to_array(surf), ref)
+
+
+def test_robot_colour_at_its_world_position() -> None:
+    r = make()
+    ids = np.array([3, 7])
+    poses = np.array([[2.5, 3.3, 0.0], [7.1, 5.2, 0.0]])
+    img = r.frame(poses, np.array([0.3, 0.3]), time=0.0, ids=ids, edges=None)
+    # Just below the centre (the heading mark runs along +x from the centre).
+    assert tuple(pixel(img, r, (2.5, 3.3 - 0.12))) == robot_color(3)
+    assert tuple(pixel(img, r, (7.1, 5.2 - 0.12))) == robot_color(7)
+    assert robot_color(3) != robot_color(7)
+
+
+def test_world_pixel_round_trip_and_fit() -> None:
+    r = make(width=800, height=300)
+    pts = np.random.default_rng(0).uniform([0, 0], [W, H], size=(50, 2))
+    assert np.allclose(r.pixel_to_world(r.world_to_pixel(pts)), pts)
+    corners = r.world_to_pixel(np.array([[0.0, 0.0], [W, H]]))
+    assert (corners >= 0).all() and (corners[:, 0] <= 800).all() and (corners[:, 1] <= 300).all()
+    # Aspect preserved: one metre is the same number of pixels both ways.
+    d = r.world_to_pixel(np.array([[1.0, 1.0]])) - r.world_to_pixel(np.array([[0.0, 0.0]]))
+    assert np.isclose(d[0, 0], -d[0, 1])
+
+
+def test_y_up_orientation() -> None:
+    r = make()
+    bg = empty(r)
+    img = r.frame(np.array([[5.0, H - 0.5, 0.0]]), np.array([0.3]), time=0.0)
+    rows = np.flatnonzero((img != bg).any(axis=2).any(axis=1))
+    assert rows.size and rows.mean() < 480 * 0.35  # near the top of the surface
+    img = r.frame(np.array([[5.0, 0.5, 0.0]]), np.array([0.3]), time=0.0)
+    rows = np.flatnonzero((img != bg).any(axis=2).any(axis=1))
+    assert rows.mean() > 480 * 0.65
+
+
+@pytest.mark.parametrize("heading, toward", [(0.0, (1, 0)), (np.pi / 2, (0, 1)), (np.pi, (-1, 0))])
+def test_heading_mark_points_along_heading(heading: float, toward: tuple[int, int]) -> None:
+    r = make()
+    c, rad = np.array([5.0, 4.0]), 1.0
+    img = r.frame(np.array([[*c, heading]]), np.array([rad]), time=0.0, ids=np.array([0]))
+    fill = np.array(robot_color(0))
+    ahead = pixel(img, r, tuple(c + 0.6 * rad * np.array(toward)))
+    behind = pixel(img, r, tuple(c - 0.6 * rad * np.array(toward)))
+    assert np.array_equal(behind, fill)
+    assert ahead.sum() < fill.sum() - 60  # the dark mark
+
+
+def test_trails_appear_fade_and_reset_when_time_goes_back() -> None:
+    r = make(trail_seconds=4.0)
+    bg = empty(r)
+    radius = np.array([0.15])
+    for k in range(40):  # 0.1 s steps, moving +x at 0.2 m/s from x = 1
+        t = 0.1 * k
+        img = r.frame(np.array([[1.0 + 0.2 * t, 2.0, 0.0]]), radius, time=t)
+    old, recent = (1.1, 2.0), (1.0 + 0.2 * 3.3, 2.0)
+    assert marked(img, bg, r, old)  # trail behind the robot
+
+    def darkest(xy: tuple[float, float]) -> int:
+        px, py = np.floor(r.world_to_pixel(np.array(xy))).astype(int)
+        return int(img[py - 2:py + 3, px - 2:px + 3].sum(axis=2).min())
+
+    assert darkest(old) > darkest(recent)  # older part is lighter
+    img = r.frame(np.array([[8.0, 6.0, 0.0]]), radius, time=0.5)  # time went backwards
+    assert not marked(img, bg, r, old, tol=3)
+    r.frame(np.array([[1.0, 2.0, 0.0]]), radius, time=1.0)
+    r.reset_trails()
+    img = r.frame(np.array([[3.0, 2.0, 0.0]]), radius, time=1.1)
+    assert not marked(img, bg, r, (2.0, 2.0), tol=3)
+
+
+def test_trails_follow_ids_across_reordering_and_removal() -> None:
+    r = make()
+    radius = np.array([0.15, 0.15])
+    for k in range(20):
+        t = 0.1 * k
+        img = r.frame(np.array([[1.0 + 0.3 * t, 2.0, 0], [1.0 + 0.3 * t, 6.0, 0]]), radius, time=t,
+                      ids=np.array([4, 9]))
+    # Same robots, rows swapped: each id keeps its own trail (no long jump lines between the two paths).
+    t = 2.0
+    img = r.frame(np.array([[1.6, 6.0, 0], [1.6, 2.0, 0]]), radius, time=t, ids=np.array([9, 4]))
+    bg = empty(make(), time=t)
+    assert not marked(img, bg, r, (1.3, 4.0), tol=3)
+    assert marked(img, bg, r, (1.2, 2.0)) and marked(img, bg, r, (1.2, 6.0))
+    # Tinted with id 4's colour: the darkest trail pixel has the palette colour's weakest channel.
+    px, py = np.floor(r.world_to_pixel(np.array([1.2, 2.0]))).astype(int)
+    window = img[py - 2:py + 3, px - 2:px + 3].reshape(-1, 3).astype(int)
+    trail4 = window[window.sum(axis=1).argmin()]
+    assert np.argmin(trail4) == np.argmin(robot_color(4))
+    # Robot 9 removed: its trail goes with it.
+    img = r.frame(np.array([[1.6, 2.0, 0]]), radius[:1], time=2.1, ids=np.array([4]))
+    assert not marked(img, bg, r, (1.2, 6.0), tol=3)
+    assert marked(img, bg, r, (1.2, 2.0))
+
+
+def test_edges_are_drawn_between_robots() -> None:
+    r = make(trails=False)
+    poses = np.array([[2.0, 4.0, 0.0], [8.0, 4.0, 0.0]])
+    radii = np.array([0.2, 0.2])
+    bg = empty(r)
+    mid = (5.0, 4.0)
+    img = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]))
+    assert marked(img, bg, r, mid)
+    img = r.frame(poses, radii, time=0.0, edges=None)
+    assert not marked(img, bg, r, mid, tol=3)
+    off = make(trails=False, draw_graph=False)
+    img = off.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]))
+    assert not marked(img, bg, off, mid, tol=3)
+    with pytest.raises(ValueError, match="edges"):
+        r.frame(poses, radii, time=0.0, edges=np.array([[0, 2]]))
+
+
+def test_directed_edges_get_arrowheads_at_the_receiver() -> None:
+    r = make(trails=False)
+    poses = np.array([[2.0, 4.0, 0.0], [8.0, 4.0, 0.0]])
+    radii = np.array([0.2, 0.2])
+    plain = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=False)
+    arrow = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=True)
+    cols = np.flatnonzero((plain != arrow).any(axis=2).any(axis=0))
+    assert cols.size
+    x_recv = r.world_to_pixel(np.array([8.0, 4.0]))[0]
+    x_send = r.world_to_pixel(np.array([2.0, 4.0]))[0]
+    assert np.all(np.abs(cols - x_recv) < np.abs(cols - x_send))
+    assert cols.max() < x_recv  # outside the receiver's disc, on the sender's side
+
+
+def test_leader_selected_and_target_are_distinct() -> None:
+    r = make(trails=False)
+    poses = np.array([[3.0, 4.0, 0.0], [7.0, 4.0, 0.0]])
+    radii = np.array([0.3, 0.3])
+    base = r.frame(poses, radii, time=0.0)
+    leader = r.frame(poses, radii, time=0.0, leader_mask=np.array([True, False]))
+    changed = (base != leader).any(axis=2)
+    cx = r.world_to_pixel(np.array([5.0, 4.0]))[0]
+    xs = np.flatnonzero(changed.any(axis=0))
+    assert xs.size and (xs < cx).all()  # only robot 0 changed
+    sel = r.frame(poses, radii, time=0.0, selected=1)
+    xs = np.flatnonzero((base != sel).any(axis=2).any(axis=0))
+    assert xs.size and (xs > cx).all()
+    tgt = r.frame(poses, radii, time=0.0, target=(5.0, 6.0))
+    assert not np.array_equal(pixel(tgt, r, (5.0, 6.0)), pixel(base, r, (5.0, 6.0)))
+
+
+def test_arena_walls_obstacles_and_text() -> None:
+    r = make(obstacles=[(5.0, 4.0, 1.0)], title="demo")
+    img = empty(r)
+    assert tuple(pixel(img, r, (5.0, 4.0))) == OBSTACLE
+    rect = r.arena_rect
+    assert tuple(img[rect.centery, rect.left - 1]) == WALL
+    assert tuple(img[rect.centery, rect.left + 5]) in (ARENA,) or img[rect.centery, rect.left + 5].min() > 200
+    no_walls = make(walls=False)
+    img2 = empty(no_walls)
+    assert tuple(img2[no_walls.arena_rect.centery, no_walls.arena_rect.left - 3]) == PAGE
+    # Text band: lines change pixels above the arena only.
+    a = r.frame(np.zeros((0, 3)), np.zeros(0), time=0.0)
+    b = r.frame(np.zeros((0, 3)), np.zeros(0), time=0.0, lines=["collisions 3"])
+    rows = np.flatnonzero((a != b).any(axis=2).any(axis=1))
+    assert rows.size and rows.max() < rect.top
+
+
+def test_zero_robots_and_many_robots() -> None:
+    r = make()
+    img = r.frame(np.zeros((0, 3)), np.zeros(0), time=0.0, edges=np.zeros((0, 2), int), directed=True,
+                  leader_mask=np.zeros(0, bool))
+    assert img.shape == (480, 640, 3)
+    big = Renderer(60.0, 40.0)
+    rng = np.random.default_rng(1)
+    n = 2000
+    poses = np.c_[rng.uniform(0, 60, n), rng.uniform(0, 40, n), rng.uniform(-np.pi, np.pi, n)]
+    edges = np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1)
+    for k in range(3):
+        img = big.frame(poses, np.full(n, 0.1), time=0.1 * k, edges=edges, directed=True,
+                        leader_mask=np.arange(n) < 5)
+        poses[:, :2] += 0.05
+    assert img.shape == (720, 1280, 3)
+
+
+def test_draw_onto_given_surface_and_input_checks() -> None:
+    r = make()
+    surf = pygame.Surface((640, 480))
+    out = r.draw(np.array([[5.0, 4.0, 0.0]]), np.array([0.3]), time=0.0, surface=surf)
+    assert out is surf
+    assert tuple(surf.get_at(tuple(np.floor(r.world_to_pixel(np.array([5.0, 3.9]))).astype(int))))[:3] \
+        == robot_color(0)
+    with pytest.raises(ValueError, match="surface"):
+        r.draw(np.zeros((0, 3)), np.zeros(0), time=0.0, surface=pygame.Surface((100, 100)))
+    with pytest.raises(ValueError, match="poses"):
+        r.frame(np.zeros((2, 2)), np.zeros(2), time=0.0)
+    with pytest.raises(ValueError, match="ids"):
+        r.frame(np.zeros((2, 3)), np.zeros(2), time=0.0, ids=np.array([1, 1]))
+
+
+def test_palette_and_scale_bar() -> None:
+    assert robot_color(0) == robot_color(len(PALETTE))
+    assert all(isinstance(v, int) and 0 <= v <= 255 for v in robot_color(np.int64(5)))
+    assert len(set(PALETTE)) == len(PALETTE)
+    assert scale_bar_length(10.0) == 2.0
+    assert scale_bar_length(1.0) == pytest.approx(0.2)
+    assert scale_bar_length(3.0) == pytest.approx(0.5)
+    assert scale_bar_length(100.0) == pytest.approx(20.0)
+    assert scale_bar_length(4.0) == pytest.approx(1.0)
+
+
+def test_diverged_states_are_skipped_not_fatal() -> None:
+    r = make()
+    poses = np.array([[np.nan, 1, 0], [1, np.inf, 0], [2, 2, np.nan], [1e12, -1e12, 0], [3, 3, 0], [1e9, 3, 0]])
+    radii = np.array([0.2, 0.2, 0.2, 0.2, 0.2, 1e3])
+    edges = np.array([[0, 1], [2, 3], [3, 4], [4, 0], [4, 5]])
+    for k in range(3):
+        img = r.frame(poses, radii, time=0.1 * k, edges=edges, directed=True, selected=4,
+                      target=(np.nan, 1.0), leader_mask=np.ones(6, bool), ids=np.arange(6) + 10)
+    assert tuple(pixel(img, r, (3.0, 3.0 - 0.1))) == robot_color(14)
