@@ -23,6 +23,8 @@ __all__ = [
     "analyze",
     "consensus_weights",
     "GraphReport",
+    "with_robot",
+    "without_robot",
 ]
 
 DENSE_LIMIT = 1500  # robots; above this, eigenvalues are not computed densely
@@ -114,6 +116,44 @@ def static_topology(spec: GraphSpec, count: int, seed: int) -> Topology | None:
         pairs = np.array(sorted(graph.edges()), dtype=np.int64).reshape(-1, 2)
         return _from_pairs(n, pairs, None, spec.directed)
     raise ValueError(f"unknown graph kind {kind!r}")
+
+
+def _sorted_topology(count: int, sender: np.ndarray, receiver: np.ndarray, weight: np.ndarray,
+                     directed: bool) -> Topology:
+    order = np.lexsort((sender, receiver))
+    return Topology(count, sender[order].astype(np.int64), receiver[order].astype(np.int64),
+                    weight[order].astype(float), directed)
+
+
+def with_robot(topology: Topology, neighbour: int | None, weight: float = 1.0) -> Topology:
+    """The graph with one more robot (numbered `count`) that senses `neighbour` (and is sensed by it if undirected).
+
+    This is how a robot added live joins a fixed graph: by one edge to the robot nearest to it.
+    """
+    n = topology.count
+    sender, receiver, weights = topology.sender, topology.receiver, topology.weight
+    if neighbour is not None:
+        if not 0 <= neighbour < n:
+            raise ValueError(f"neighbour must be a robot 0..{n - 1}, got {neighbour}")
+        new_sender, new_receiver = [neighbour], [n]
+        if not topology.directed:
+            new_sender, new_receiver = [neighbour, n], [n, neighbour]
+        sender = np.concatenate((sender, new_sender))
+        receiver = np.concatenate((receiver, new_receiver))
+        weights = np.concatenate((weights, np.full(len(new_sender), float(weight))))
+    return _sorted_topology(n + 1, sender, receiver, weights, topology.directed)
+
+
+def without_robot(topology: Topology, index: int) -> Topology:
+    """The graph with robot `index` and its edges removed; later robots are renumbered down by one."""
+    n = topology.count
+    if not 0 <= index < n:
+        raise ValueError(f"index must be a robot 0..{n - 1}, got {index}")
+    keep = (topology.sender != index) & (topology.receiver != index)
+    sender, receiver = topology.sender[keep], topology.receiver[keep]
+    sender = sender - (sender > index)
+    receiver = receiver - (receiver > index)
+    return _sorted_topology(n - 1, sender, receiver, topology.weight[keep], topology.directed)
 
 
 def proximity_topology(count: int, pairs: np.ndarray) -> Topology:

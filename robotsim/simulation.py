@@ -16,8 +16,8 @@ import numpy as np
 from .actuation import point_to_unicycle
 from .config import World
 from .controllers import make_controller
-from .geometry import hex_packing_radius, rotate, wrap_angle
-from .graph import GraphReport, Topology, analyze, static_topology
+from .geometry import hex_packing_radius, rotate, to_body_frame, wrap_angle
+from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .physics import Physics, clearance
 from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range
@@ -60,6 +60,9 @@ class Simulation:
         self.max_turn_rate = robots.max_turn_rate.copy()
         self.mass = robots.mass.copy()
         self.leader_mask = robots.leader_mask.copy()
+        c = world.controller
+        # the leader's robot number (it shifts when robots are removed live), -1 for none
+        self.leader = c.leader if c.kind == "leader_follower" and 0 <= c.leader < robots.count else -1
         self.ids = np.arange(robots.count)
         self._next_id = robots.count
         self.physics = Physics(world.arena, robots.positions, robots.headings, self.radius, self.mass)
@@ -75,12 +78,14 @@ class Simulation:
         self.controller = make_controller(world, self.lookahead)
         self.safety = SafetyFilter(world) if world.safety.enabled else None
         self.safety_enabled = world.safety.enabled
-        self.gain_scale = 1.0
+        self._base_gain = float(getattr(self.controller, "gain", world.controller.gain))
+        self.gain_scale = 1.0  # multiplies the controller's gain live (sandbox + / -)
+        self._recording = record  # stops for good once robots are added or removed
         self.time = 0.0  # s
         self.steps = 0  # control steps taken
         self.overrides: dict[int, tuple[float, float]] = {}  # robot -> (v, omega), e.g. keyboard driving
         self._poses, self._velocities = self.physics.read()
-        self.initial_poses = self._poses.copy()
+        self.initial_poses = self._poses.copy()  # the prediction's start: t = 0, or the last live change
         self.speed_command = np.zeros(robots.count)
         self.turn_command = np.zeros(robots.count)
         self.min_clearance = math.inf
@@ -142,7 +147,7 @@ class Simulation:
 
     def measure(self):
         """Measurements for the current state (what every robot senses now)."""
-        leader = self.world.controller.leader if self.world.controller.kind == "leader_follower" else None
+        leader = self.leader if self.leader >= 0 else None
         if leader is not None and not (0 <= leader < self.count and self.leader_mask[leader]):
             leader = None
         return self.sensor.measure(
@@ -175,7 +180,7 @@ class Simulation:
         self._search = NeighbourSearch(self._poses[:, :2])
         self.topology = self.sensor.topology(self._search, self._topology_source())
         self._update_convergence()
-        if self.recorder is not None:
+        if self.recorder is not None and self._recording:
             self.recorder.record(self)
         self.wall_time += _time.perf_counter() - started
 
@@ -198,6 +203,115 @@ class Simulation:
                 progress(k + 1, total)
         return Result(summary=self.summary(), recorder=self.recorder)
 
+    # ------------------------------------------------------------------ live changes (the sandbox)
+
+    @property
+    def gain_scale(self) -> float:
+        """Factor on the world's consensus gain, applied to the controller at once."""
+        return self._gain_scale
+
+    @gain_scale.setter
+    def gain_scale(self, value: float) -> None:
+        if not value > 0:
+            raise ValueError(f"gain_scale must be > 0, got {value}")
+        self._gain_scale = float(value)
+        if hasattr(self.controller, "gain"):
+            self.controller.gain = self._base_gain * self._gain_scale
+
+    @property
+    def gain(self) -> float:
+        """The consensus gain in use now: the world's gain times gain_scale (1/s)."""
+        return self._base_gain * self._gain_scale
+
+    def set_safety(self, enabled: bool) -> None:
+        """Switch the safety filter on or off live (built on first use if the world had it off)."""
+        if enabled and self.safety is None:
+            self.safety = SafetyFilter(self.world)
+        self.safety_enabled = bool(enabled)
+
+    def reset(self) -> None:
+        """Back to the world's initial state: the same as a fresh Simulation(world) (same seed and graph)."""
+        self.__init__(self.world, record=self.recorder is not None)
+
+    def teleport(self, index: int, position, heading: float | None = None) -> None:
+        """Move robot `index` to `position` (m), e.g. dragged with the mouse; the others react from here."""
+        self.physics.teleport(index, position, heading)
+        self._refresh(disturbed=True)
+
+    def add_robot(self, position, heading: float = 0.0) -> int:
+        """Add a robot like its nearest follower at `position` (m); returns its number (the last one).
+
+        It joins proximity graphs by their rule; on a fixed graph it senses (and, if undirected, is sensed
+        by) its nearest robot. Formation worlds give it the slot where it was put, in the leader's frame.
+        """
+        position = np.asarray(position, dtype=float).reshape(2)
+        n = self.count
+        nearest = None
+        template = None
+        if n:
+            distance = np.hypot(*(self._poses[:, :2] - position).T)
+            nearest = int(np.argmin(distance))
+            followers = np.flatnonzero(~self.leader_mask)
+            template = int(followers[np.argmin(distance[followers])]) if followers.size else nearest
+        radius, max_speed, max_turn_rate, mass = (0.1, 0.5, 4.0, 1.0) if template is None else (
+            self.radius[template], self.max_speed[template], self.max_turn_rate[template], self.mass[template])
+        self.radius = np.append(self.radius, radius)
+        self.max_speed = np.append(self.max_speed, max_speed)
+        self.max_turn_rate = np.append(self.max_turn_rate, max_turn_rate)
+        self.mass = np.append(self.mass, mass)
+        self.leader_mask = np.append(self.leader_mask, False)
+        self.ids = np.append(self.ids, self._next_id)
+        self._next_id += 1
+        self.speed_command = np.append(self.speed_command, 0.0)
+        self.turn_command = np.append(self.turn_command, 0.0)
+        index = self.physics.add_robot(position, float(heading), float(radius), float(mass))
+        if self.static_topology is not None:
+            self.static_topology = with_robot(self.static_topology, nearest)
+        offsets = getattr(self.controller, "offsets", None)
+        if offsets is not None:
+            slot = np.zeros((1, 2))
+            if 0 <= self.leader < n:
+                leader = self._poses[self.leader]
+                slot = to_body_frame((position - leader[:2])[None, :], leader[2]).reshape(1, 2)
+            self.controller.offsets = np.concatenate((offsets, slot))
+        self._refresh(disturbed=True, population_changed=True)
+        return index
+
+    def remove_robot(self, index: int) -> None:
+        """Remove robot `index`; later robots are renumbered down by one (their ids stay)."""
+        if not 0 <= index < self.count:
+            raise IndexError(f"no robot {index} (there are {self.count})")
+        for name in ("radius", "max_speed", "max_turn_rate", "mass", "leader_mask", "ids", "speed_command",
+                     "turn_command"):
+            setattr(self, name, np.delete(getattr(self, name), index))
+        self.physics.remove_robot(index)
+        if self.static_topology is not None:
+            self.static_topology = without_robot(self.static_topology, index)
+        offsets = getattr(self.controller, "offsets", None)
+        if offsets is not None and len(offsets) > index:
+            self.controller.offsets = np.delete(offsets, index, axis=0)
+        if index == self.leader:
+            self.leader = -1
+        elif index < self.leader:
+            self.leader -= 1
+        if hasattr(self.controller, "leader"):
+            self.controller.leader = self.leader
+        self.overrides = {k - (k > index): v for k, v in self.overrides.items() if k != index}
+        self._refresh(disturbed=True, population_changed=True)
+
+    def _refresh(self, *, disturbed: bool, population_changed: bool = False) -> None:
+        """Re-read the state after a live change; the consensus prediction restarts from here."""
+        self._poses, self._velocities = self.physics.read()
+        self._search = NeighbourSearch(self._poses[:, :2])
+        self.topology = self.sensor.topology(self._search, self._topology_source())
+        if population_changed:
+            self._recording = False  # the recorder's arrays have a fixed robot count
+        if disturbed:
+            self.initial_poses = self._poses.copy()
+            self._converged = _Convergence()
+        if population_changed:  # a move keeps a fixed graph (and its spectrum); adding or removing does not
+            self.initial_report = analyze(self.topology)
+
     # ------------------------------------------------------------------ metrics
 
     def disagreement(self) -> float:
@@ -206,9 +320,9 @@ class Simulation:
         poses = self._poses
         if self.count == 0:
             return 0.0
-        if c.kind == "leader_follower" and 0 <= c.leader < self.count:
+        if c.kind == "leader_follower" and 0 <= self.leader < self.count:
             if c.mode == "heading":
-                return float(np.sqrt(np.mean(wrap_angle(poses[:, 2] - poses[c.leader, 2]) ** 2)))
+                return float(np.sqrt(np.mean(wrap_angle(poses[:, 2] - poses[self.leader, 2]) ** 2)))
             return float(np.sqrt(np.mean(self.formation_errors() ** 2)))
         if c.kind == "flocking":
             mean = math.atan2(np.mean(np.sin(poses[:, 2])), np.mean(np.cos(poses[:, 2])))
@@ -218,17 +332,15 @@ class Simulation:
 
     def formation_errors(self) -> np.ndarray:
         """(N,) distance of each robot from its formation slot around the leader (m); 0 for the leader."""
-        c = self.world.controller
-        offsets = np.zeros((self.count, 2))
-        if c.offsets is not None and self.count == self.world.robots.count:
-            offsets[np.arange(self.count) != c.leader] = c.offsets
-        leader = self._poses[c.leader]
+        offsets = getattr(self.controller, "offsets", None)  # kept in step with added/removed robots
+        if offsets is None or len(offsets) != self.count:
+            offsets = np.zeros((self.count, 2))
+        leader = self._poses[self.leader]
         slots = leader[:2] + rotate(offsets, leader[2])
         return np.hypot(*(self._poses[:, :2] - slots).T)
 
     def heading_errors(self) -> np.ndarray:
-        c = self.world.controller
-        return np.abs(wrap_angle(self._poses[:, 2] - self._poses[c.leader, 2]))
+        return np.abs(wrap_angle(self._poses[:, 2] - self._poses[self.leader, 2]))
 
     def cluster_radius_allowed(self) -> float:
         """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (with half the safety margin each)."""
@@ -249,7 +361,9 @@ class Simulation:
         if self.count == 0:
             return True
         if c.kind == "leader_follower":
-            followers = np.arange(self.count) != c.leader
+            if not 0 <= self.leader < self.count:
+                return False  # the leader was removed: nothing to converge to
+            followers = np.arange(self.count) != self.leader
             if not followers.any():
                 return True
             if c.mode == "heading":
@@ -282,8 +396,8 @@ class Simulation:
         predicted = report.predicted(initial[:, :2]) if len(initial) == self.count else None
         c = world.controller
         heading_error = None
-        if c.kind == "leader_follower" and self.count > 1:
-            followers = np.arange(self.count) != c.leader
+        if c.kind == "leader_follower" and self.count > 1 and 0 <= self.leader < self.count:
+            followers = np.arange(self.count) != self.leader
             heading_error = float(self.heading_errors()[followers].max())
         cluster_base = hex_packing_radius(self.count, float(self.radius.mean()) + world.safety.margin / 2) \
             if self.count else 0.0
