@@ -183,6 +183,43 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- sandbox
+
+SANDBOX_WORLDS = ("showcase_ring30.toml", "paper_fig9_rendezvous.toml")  # the first that exists is the default
+
+
+def default_sandbox_world() -> Path:
+    """The shipped world `robotsim sandbox` opens without an argument (from ./worlds or the source tree)."""
+    for folder in (Path("worlds"), Path(__file__).resolve().parent.parent / "worlds"):
+        for name in SANDBOX_WORLDS:
+            if (folder / name).is_file():
+                return folder / name
+    raise UsageError("sandbox: no default world found; give a world file, e.g. robotsim sandbox worlds/x.toml")
+
+
+def cmd_sandbox(args: argparse.Namespace) -> int:
+    world = load(args.world if args.world else default_sandbox_world())
+    if args.frames is not None and args.frames < 1:
+        raise UsageError(f"--frames {args.frames}: must be >= 1")
+    screenshot = check_output_path(Path(args.screenshot), "--screenshot", (".png",)) if args.screenshot else None
+    from .sandbox import NO_DISPLAY, NoDisplayError, Sandbox
+
+    try:
+        sandbox = Sandbox(world)
+    except NoDisplayError:
+        raise UsageError(NO_DISPLAY) from None
+    try:
+        if not sandbox.realtime and args.frames is None:
+            raise UsageError("sandbox: without a display (SDL_VIDEODRIVER=dummy) give --frames N")
+        sandbox.run(args.frames)
+        if screenshot is not None:
+            sandbox.save_screenshot(screenshot)
+            info(f"{world.name}: {sandbox.frames} frames, t = {sandbox.sim.time:g} s -> {screenshot}")
+    finally:
+        sandbox.close()
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
@@ -211,6 +248,16 @@ def _check_parser(sub) -> None:
     p.add_argument("worlds", nargs="+", help="world files")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_check)
+
+
+@command
+def _sandbox_parser(sub) -> None:
+    p = sub.add_parser("sandbox", help="open a world in a window: drive, drag, add and remove robots live (H: help)")
+    p.add_argument("world", nargs="?", help=f"world file (.toml; default worlds/{SANDBOX_WORLDS[0]} or "
+                                             f"{SANDBOX_WORLDS[-1]})")
+    p.add_argument("--frames", type=int, help="run this many frames, then exit (smoke tests, docs)")
+    p.add_argument("--screenshot", help="save the last frame as this PNG")
+    p.set_defaults(func=cmd_sandbox)
 
 
 class _Parser(argparse.ArgumentParser):
