@@ -196,16 +196,16 @@ class Sandbox:
         done = 0
         self._clock.tick()  # time spent outside run() is not simulated
         while not self.quitting and (max_frames is None or done < max_frames):
-            self.frame()
-            done += 1
+            if self.frame():
+                done += 1
         return done
 
-    def frame(self) -> None:
-        """One frame: events, keyboard driving, simulation time, drawing, recording."""
+    def frame(self) -> bool:
+        """One frame: events, keyboard driving, simulation time, drawing, recording; False if it quit instead."""
         for event in pygame.event.get():
             self.handle(event)
             if self.quitting:
-                return
+                return False
         if self.realtime:
             dt = min(self._clock.tick(self.fps) / 1000.0, MAX_FRAME_TIME)
         else:
@@ -222,6 +222,7 @@ class Sandbox:
             self.recording.write(render.surface_to_array(self.window))
             self._recorded_frames += 1
         self.frames += 1
+        return True
 
     def _advance(self, seconds: float) -> None:
         """Run the control steps that `seconds` of sim time hold (the remainder carries to the next frame)."""
@@ -342,13 +343,13 @@ class Sandbox:
         return self.sim.leader if 0 <= self.sim.leader < self.sim.count else 0
 
     def _engage(self) -> None:
-        """The first arrow key takes the selected robot over, starting from the speed it has now."""
+        """The first arrow key takes the selected robot over, at the speed its controller last commanded."""
         i = self.selected
         if i is None or self.driving:
             return
         self.driving = True
         self.drive_turn = 0.0
-        self._set_speed(float(self.sim.speeds[i]))
+        self._set_speed(float(self.sim.speed_command[i]))
 
     def _disengage(self) -> None:
         if self.selected is not None:
@@ -615,7 +616,7 @@ class Sandbox:
         h = (len(CONTROLS) + 1) * line + 3 * pad
         scene_h = self.height - self.hud_height
         panel = pygame.Surface((w, h), pygame.SRCALPHA)
-        pygame.draw.rect(panel, (24, 27, 33, 228), panel.get_rect(), border_radius=2 * self._pad)
+        pygame.draw.rect(panel, (24, 27, 33, 240), panel.get_rect(), border_radius=2 * self._pad)
         panel.blit(title, (pad, pad))
         for n, (key, word) in enumerate(zip(keys, words)):
             y = pad * 2 + (n + 1) * line

@@ -1,0 +1,333 @@
+"""The interactive sandbox, headless: posted pygame events under SDL_VIDEODRIVER=dummy (see conftest)."""
+
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pygame
+import pytest
+
+from robotsim.config import loads
+from robotsim.sandbox import NO_DISPLAY, Sandbox, display_available
+
+from conftest import ROOT, WORLDS, world_text
+
+SIZE = (480, 288)  # px: small windows keep the tests fast
+
+
+def key(k, mod=0):
+    pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=k, mod=mod))
+
+
+def unkey(k):
+    pygame.event.post(pygame.event.Event(pygame.KEYUP, key=k, mod=0))
+
+
+def tap(k, mod=0):
+    key(k, mod)
+    unkey(k)
+
+
+def mouse(kind, pos, button=1):
+    if kind == pygame.MOUSEMOTION:
+        pygame.event.post(pygame.event.Event(kind, pos=pos, rel=(0, 0), buttons=(1, 0, 0)))
+    else:
+        pygame.event.post(pygame.event.Event(kind, pos=pos, button=button))
+
+
+def world(**tables):
+    return loads(world_text(**tables), source="sandbox-test.toml")
+
+
+@pytest.fixture
+def box(tmp_path):
+    boxes = []
+
+    def make(w=None, **kwargs):
+        sandbox = Sandbox(w if w is not None else world(), size=SIZE, output_dir=tmp_path, **kwargs)
+        boxes.append(sandbox)
+        return sandbox
+
+    yield make
+    for sandbox in boxes:
+        sandbox.close()
+
+
+def pixel(sandbox, i):
+    return tuple(sandbox.renderer.world_to_pixel(sandbox.sim.poses[i, :2]).round().astype(int).tolist())
+
+
+def test_dummy_driver_runs_without_waiting_and_keeps_the_window_open(box):
+    sandbox = box()
+    assert not sandbox.realtime
+    assert sandbox.run(60) == 60
+    assert sandbox.sim.time == pytest.approx(1.0)  # 60 frames of 1/60 s at time scale 1
+    assert sandbox.run(30) == 30  # run() again continues the same window
+    assert sandbox.sim.time == pytest.approx(1.5)
+    assert pygame.display.get_surface() is not None
+
+
+def test_driving_forward_moves_the_selected_robot_along_its_heading(box):
+    sandbox = box()
+    assert sandbox.selected == 0  # no leader: robot 0
+    start = sandbox.sim.poses[0].copy()
+    key(pygame.K_UP)  # held
+    sandbox.run(60)
+    moved = sandbox.sim.poses[0, :2] - start[:2]
+    along = moved @ [math.cos(start[2]), math.sin(start[2])]
+    across = moved @ [-math.sin(start[2]), math.cos(start[2])]
+    assert along > 0.15  # m, speed ramps to max_speed 0.5 m/s within a second
+    assert abs(across) < 0.01
+    assert sandbox.driving and sandbox.drive_speed == pytest.approx(0.5)
+    unkey(pygame.K_UP)
+    sandbox.run(30)  # released: it keeps the commanded speed (cruise control)
+    assert sandbox.drive_speed == pytest.approx(0.5)
+    assert sandbox.sim.overrides[0] == (pytest.approx(0.5), 0.0)
+
+
+def test_turning_changes_the_heading(box):
+    sandbox = box()
+    heading = sandbox.sim.poses[0, 2]
+    key(pygame.K_LEFT)
+    sandbox.run(30)
+    turned = sandbox.sim.poses[0, 2] - heading
+    assert turned == pytest.approx(0.6 * 4.0 * 0.5, abs=0.1)  # TURN_SHARE x max_turn_rate x 0.5 s, to the left
+    unkey(pygame.K_LEFT)
+    key(pygame.K_RIGHT)
+    sandbox.run(30)
+    assert abs(sandbox.sim.poses[0, 2] - heading) < 0.1  # and back
+
+
+def test_pause_freezes_poses_and_single_step_advances_exactly_one_step(box):
+    sandbox = box()
+    sandbox.run(10)
+    tap(pygame.K_SPACE)
+    sandbox.run(1)
+    poses, steps = sandbox.sim.poses.copy(), sandbox.sim.steps
+    sandbox.run(20)
+    assert sandbox.paused
+    np.testing.assert_array_equal(sandbox.sim.poses, poses)
+    assert sandbox.sim.steps == steps
+    tap(pygame.K_PERIOD)
+    sandbox.run(5)
+    assert sandbox.sim.steps == steps + 1
+    assert not np.array_equal(sandbox.sim.poses, poses)
+    tap(pygame.K_SPACE)
+    sandbox.run(1)
+    assert not sandbox.paused and sandbox.sim.steps > steps + 1
+
+
+def test_reset_restores_the_initial_poses_and_keeps_the_gain(box):
+    w = world()
+    sandbox = box(w)
+    tap(pygame.K_EQUALS)  # + (unshifted = on most keyboards)
+    key(pygame.K_UP)
+    sandbox.run(40)
+    assert not np.allclose(sandbox.sim.poses[:, :2], w.robots.positions)
+    sim = sandbox.sim
+    tap(pygame.K_SPACE)
+    tap(pygame.K_r)
+    sandbox.run(1)
+    assert sandbox.sim is sim  # the same live object, rebuilt
+    assert sim.steps == 0 and sim.time == 0
+    np.testing.assert_allclose(sim.poses[:, :2], w.robots.positions, atol=1e-12)
+    np.testing.assert_allclose(sim.poses[:, 2], w.robots.headings, atol=1e-12)
+    assert sim.overrides == {} and not sandbox.driving
+    assert sim.gain == pytest.approx(1.25)
+
+
+def test_selecting_another_robot_changes_which_one_the_keys_drive(box):
+    sandbox = box()
+    tap(pygame.K_TAB)
+    key(pygame.K_UP)
+    sandbox.run(1)
+    assert sandbox.selected == 1
+    assert set(sandbox.sim.overrides) == {1}
+    sandbox.run(40)
+    tap(pygame.K_2)  # the number key hands robot 1 back and selects robot 2
+    sandbox.run(1)
+    assert sandbox.selected == 2 and not sandbox.driving and sandbox.sim.overrides == {}
+    tap(pygame.K_TAB, pygame.KMOD_LSHIFT)
+    sandbox.run(1)
+    assert sandbox.selected == 1
+    mouse(pygame.MOUSEBUTTONDOWN, pixel(sandbox, 0))
+    mouse(pygame.MOUSEBUTTONUP, pixel(sandbox, 0))
+    sandbox.run(1)
+    assert sandbox.selected == 0
+
+
+def test_dragging_moves_a_robot_and_the_others_react(box):
+    sandbox = box()
+    target_world = np.array([2.0, 3.0])
+    target = tuple(sandbox.renderer.world_to_pixel(target_world).round().astype(int).tolist())
+    others = sandbox.sim.poses[1:, :2].copy()
+    mouse(pygame.MOUSEBUTTONDOWN, pixel(sandbox, 2))
+    mouse(pygame.MOUSEMOTION, target)
+    sandbox.run(10)  # held: it stays where the hand is
+    assert sandbox.dragging == 2 and sandbox.selected == 2
+    grab = sandbox.renderer.pixel_to_world(np.array(target, dtype=float))
+    np.testing.assert_allclose(sandbox.sim.poses[2, :2], grab, atol=0.01)
+    mouse(pygame.MOUSEBUTTONUP, target)
+    sandbox.run(1)
+    assert sandbox.dragging is None and sandbox.sim.overrides == {}
+    np.testing.assert_allclose(sandbox.sim.poses[2, :2], grab, atol=0.02)
+    assert np.hypot(*(sandbox.sim.poses[1, :2] - others[0])) > 0.01  # robot 1 keeps moving
+
+
+def test_add_and_remove_change_n_and_the_graph(box):
+    sandbox = box()
+    sim = sandbox.sim
+    assert sim.count == 3 and sim.topology.edge_count == 3  # complete graph
+    spot = np.array([1.0, 2.0])  # nearest to robot 0
+    mouse(pygame.MOUSEMOTION, tuple(sandbox.renderer.world_to_pixel(spot).round().astype(int).tolist()))
+    tap(pygame.K_a)
+    sandbox.run(1)
+    assert sim.count == 4
+    assert sim.topology.edge_count == 4  # joined to its nearest robot by one edge
+    assert sim.ids.tolist() == [0, 1, 2, 3]
+    np.testing.assert_allclose(sim.poses[3, :2], spot, atol=0.05)
+    sandbox.run(20)  # and the new robot takes part: it moves towards its neighbour
+    assert np.hypot(*(sim.poses[3, :2] - spot)) > 0.01
+    tap(pygame.K_1)
+    tap(pygame.K_DELETE)
+    sandbox.run(1)
+    assert sim.count == 3 and sim.ids.tolist() == [0, 2, 3]
+    assert sim.topology.edge_count == 2  # robot 1's edges went with it; robot 3 hung from robot 0
+    assert sim.topology.sender.max() == 2
+    assert sandbox.selected == 1
+
+
+def test_add_joins_a_proximity_graph_by_its_rule(box):
+    sandbox = box(world(graph='kind = "proximity"\nradius = 1.5'))
+    sim = sandbox.sim
+    before = sim.topology.edge_count
+    near = sim.poses[1, :2] + [0.5, 0.0]
+    sandbox.add_robot_at(sandbox.renderer.world_to_pixel(near))
+    assert sim.count == 4 and sim.topology.edge_count >= before + 1
+
+
+def test_gain_keys_change_the_gain(box):
+    sandbox = box()
+    sim = sandbox.sim
+    assert sim.gain == pytest.approx(1.0)
+    tap(pygame.K_PLUS)
+    sandbox.run(1)
+    assert sim.gain == pytest.approx(1.25) and sim.controller.gain == pytest.approx(1.25)
+    tap(pygame.K_MINUS)
+    tap(pygame.K_KP_MINUS)
+    sandbox.run(1)
+    assert sim.gain == pytest.approx(0.8) and sim.controller.gain == pytest.approx(0.8)
+
+
+def test_time_scale_and_toggles(box):
+    sandbox = box()
+    tap(pygame.K_RIGHTBRACKET)
+    sandbox.run(30)
+    assert sandbox.time_scale == 2 and sandbox.sim.time == pytest.approx(1.0)
+    tap(pygame.K_LEFTBRACKET)
+    tap(pygame.K_LEFTBRACKET)
+    sandbox.run(30)
+    assert sandbox.time_scale == 0.5 and sandbox.sim.time == pytest.approx(1.25)
+    graph, trails, safety = sandbox.renderer.draw_graph, sandbox.renderer.trails, sandbox.sim.safety_enabled
+    for k in (pygame.K_g, pygame.K_t, pygame.K_s, pygame.K_h):
+        tap(k)
+    sandbox.run(1)
+    assert sandbox.renderer.draw_graph is not graph and sandbox.renderer.trails is not trails
+    assert sandbox.sim.safety_enabled is not safety and sandbox.show_help
+
+
+def test_safety_filter_still_protects_the_driven_robot(box):
+    two = "\n[[robots]]\nposition = [1.0, 2.0]\n[[robots]]\nposition = [2.0, 2.0]\n"
+    alone = world(robots=two, graph='kind = "explicit"\nedges = []')  # robot 1 stands still
+    guarded = box(alone)
+    key(pygame.K_UP)  # straight at robot 1
+    guarded.run(180)
+    assert guarded.sim.contacts == 0 and guarded.sim.min_clearance > 0.0
+    guarded.close()  # one window at a time
+    unguarded = box(alone)
+    tap(pygame.K_s)  # safety off: the driven robot runs into it
+    key(pygame.K_UP)
+    unguarded.run(180)
+    assert not unguarded.sim.safety_enabled and unguarded.sim.contacts >= 1
+
+
+def test_screenshot_and_mp4_recording_produce_readable_files(box, tmp_path):
+    from robotsim.video import probe, read_frame
+
+    sandbox = box()
+    sandbox.run(5)
+    tap(pygame.K_p)
+    tap(pygame.K_v)
+    sandbox.run(20)
+    tap(pygame.K_v)
+    sandbox.run(1)
+    shot = tmp_path / "sandbox-sandbox-test-001.png"
+    image = pygame.image.load(str(shot))
+    assert image.get_size() == SIZE
+    video = tmp_path / "sandbox-sandbox-test-001.mp4"
+    frames, seconds = probe(video)
+    assert frames == 10  # 20 window frames at 60 fps -> 30 fps
+    assert seconds == pytest.approx(10 / 30, abs=0.05)
+    first = read_frame(video, 0)
+    assert first.shape == (SIZE[1], SIZE[0], 3)
+    assert first.std() > 10  # a picture, not a blank frame
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_events_posted_before_run_are_processed_and_quit_keeps_close_safe(box):
+    sandbox = box()
+    tap(pygame.K_SPACE)
+    tap(pygame.K_ESCAPE)
+    assert sandbox.run(100) == 0  # the first frame saw both: paused, then quit
+    assert sandbox.paused and sandbox.quitting
+    sandbox.close()
+    sandbox.close()
+
+
+def test_leader_is_selected_and_driven_in_a_leader_follower_world(box):
+    from robotsim.config import load
+
+    sandbox = box(load(WORLDS / "paper_fig5_leader_follower.toml"))
+    assert sandbox.selected == 0 and sandbox.sim.leader_mask[0]
+    key(pygame.K_LEFT)
+    sandbox.run(30)
+    assert sandbox.sim.poses[0, 2] > 0.3 + 0.3  # the leader turns left of its reference heading 0.3 rad
+
+
+def test_display_available_rules():
+    assert display_available({"SDL_VIDEODRIVER": "dummy"})
+    if sys.platform.startswith("linux"):
+        assert not display_available({})
+        assert display_available({"DISPLAY": ":0"})
+        assert display_available({"WAYLAND_DISPLAY": "wayland-0"})
+
+
+def _cli(*args, drop=("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"), **extra):
+    env = {k: v for k, v in os.environ.items() if k not in drop}
+    env.update(extra)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.run([sys.executable, "-m", "robotsim", "sandbox", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="DISPLAY rules are for X11 / Wayland")
+def test_cli_without_a_display_is_one_line_and_exit_2():
+    done = _cli("worlds/paper_fig9_rendezvous.toml")
+    assert done.returncode == 2
+    assert done.stderr == NO_DISPLAY + "\n"
+    assert done.stdout == ""
+
+
+def test_cli_frames_and_screenshot_under_the_dummy_driver(tmp_path):
+    shot = tmp_path / "shot.png"
+    done = _cli("worlds/paper_fig9_rendezvous.toml", "--frames", "30", "--screenshot", str(shot),
+                SDL_VIDEODRIVER="dummy")
+    assert done.returncode == 0, done.stderr
+    assert pygame.image.load(str(shot)).get_size()[0] >= 320
+    bad = _cli("worlds/paper_fig9_rendezvous.toml", "--frames", "3", "--screenshot", str(tmp_path / "x.jpg"),
+               SDL_VIDEODRIVER="dummy")
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "must end in .png" in bad.stderr
+    nowhere = _cli("worlds/nope.toml", SDL_VIDEODRIVER="dummy")
+    assert nowhere.returncode == 2 and nowhere.stderr.count("\n") == 1
