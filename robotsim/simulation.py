@@ -30,6 +30,8 @@ HOLD_TIME = 1.0  # s, how long a condition must hold to count as converged
 HEADING_TOLERANCE = 0.05  # rad
 FORMATION_TOLERANCE = 0.05  # m
 CLUSTER_FACTOR = 1.5  # cluster radius allowed, in hexagonal-packing radii
+# per-robot arrays a controller may keep (rows follow robots added or removed live; new rows start at 0)
+CONTROLLER_ROBOT_STATE = ("offsets", "frame", "frame_rate")
 
 
 @dataclass
@@ -267,13 +269,14 @@ class Simulation:
         index = self.physics.add_robot(position, float(heading), float(radius), float(mass))
         if self.static_topology is not None:
             self.static_topology = with_robot(self.static_topology, nearest)
-        offsets = getattr(self.controller, "offsets", None)
-        if offsets is not None:
-            slot = np.zeros((1, 2))
-            if 0 <= self.leader < n:
-                leader = self._poses[self.leader]
-                slot = to_body_frame((position - leader[:2])[None, :], leader[2]).reshape(1, 2)
-            self.controller.offsets = np.concatenate((offsets, slot))
+        for name in CONTROLLER_ROBOT_STATE:
+            state = getattr(self.controller, name, None)
+            if isinstance(state, np.ndarray) and len(state) == n:
+                row = np.zeros((1, *state.shape[1:]))
+                if name == "offsets" and 0 <= self.leader < n:  # its formation slot is where it was put
+                    leader = self._poses[self.leader]
+                    row = to_body_frame((position - leader[:2])[None, :], leader[2]).reshape(1, 2)
+                setattr(self.controller, name, np.concatenate((state, row)))
         self._refresh(disturbed=True, population_changed=True)
         return index
 
@@ -287,9 +290,10 @@ class Simulation:
         self.physics.remove_robot(index)
         if self.static_topology is not None:
             self.static_topology = without_robot(self.static_topology, index)
-        offsets = getattr(self.controller, "offsets", None)
-        if offsets is not None and len(offsets) > index:
-            self.controller.offsets = np.delete(offsets, index, axis=0)
+        for name in CONTROLLER_ROBOT_STATE:
+            state = getattr(self.controller, name, None)
+            if isinstance(state, np.ndarray) and len(state) == self.count + 1:
+                setattr(self.controller, name, np.delete(state, index, axis=0))
         if index == self.leader:
             self.leader = -1
         elif index < self.leader:
