@@ -37,7 +37,8 @@ __all__ = ["Sandbox", "NoDisplayError", "NO_DISPLAY", "display_available", "CONT
 NO_DISPLAY = "no display available; use `robotsim run` for video, or set SDL_VIDEODRIVER=dummy"
 
 FPS = 60  # window frames per second (and, under the dummy driver, 1 / FPS s of wall time per frame)
-RECORD_FPS = 30  # frames per second of V recordings (every FPS / RECORD_FPS-th window frame)
+RECORD_FPS = 30  # frames per second of V recordings, paced by wall time
+RECORD_PRESET = "ultrafast"  # x264: ~12 ms per 1280x720 frame against ~21 for veryfast (2 cores, Xvfb), bigger file
 MAX_FRAME_TIME = 0.1  # s; a longer stall (window dragged, debugger) is not made up for afterwards
 STEP_BUDGET = 0.7  # share of a frame's wall time the simulation may use before it falls behind real time
 TIME_SCALES = (1 / 16, 16.0)  # [ and ] halve and double the time scale within these bounds
@@ -177,6 +178,7 @@ class Sandbox:
         self.recording = None  # a VideoWriter while V is on
         self.recording_path: Path | None = None
         self._recorded_frames = 0
+        self._record_due = 0.0  # frames owed to the recording (RECORD_FPS x wall time)
         self.last_screenshot: Path | None = None
         self._message = ""
         self._message_until = 0
@@ -218,11 +220,22 @@ class Sandbox:
             self._advance(dt * self.time_scale)
         self.draw()
         pygame.display.flip()
-        if self.recording is not None and self.frames % max(1, round(self.fps / RECORD_FPS)) == 0:
-            self.recording.write(render.surface_to_array(self.window))
-            self._recorded_frames += 1
+        if self.recording is not None:
+            self._record(dt)
         self.frames += 1
         return True
+
+    def _record(self, dt: float) -> None:
+        """Write the window to the MP4 at RECORD_FPS of wall time (so it plays back at the speed you saw)."""
+        self._record_due += dt * RECORD_FPS
+        due = int(self._record_due + 1e-9)
+        self._record_due = max(0.0, self._record_due - due)
+        copies = min(due, 2)  # a stalled frame is held, but not for long (the rest is dropped)
+        if copies:
+            frame = render.surface_to_array(self.window)
+            for _ in range(copies):
+                self.recording.write(frame)
+            self._recorded_frames += copies
 
     def _advance(self, seconds: float) -> None:
         """Run the control steps that `seconds` of sim time hold (the remainder carries to the next frame)."""
@@ -488,8 +501,10 @@ class Sandbox:
 
         if self.recording is None:
             self.recording_path = _free_path(self.output_dir, f"sandbox-{self.world.stem}", ".mp4")
-            self.recording = VideoWriter(self.recording_path, self.width, self.height, RECORD_FPS)
+            self.recording = VideoWriter(self.recording_path, self.width, self.height, RECORD_FPS,
+                                         preset=RECORD_PRESET)
             self._recorded_frames = 0
+            self._record_due = 0.5  # the frame V was pressed on is the first one
             self.say(f"recording {self.recording_path}")
             return None
         writer, self.recording = self.recording, None
