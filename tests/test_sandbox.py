@@ -320,14 +320,23 @@ def test_cli_without_a_display_is_one_line_and_exit_2():
     assert done.stdout == ""
 
 
-def test_cli_frames_and_screenshot_under_the_dummy_driver(tmp_path):
-    shot = tmp_path / "shot.png"
-    done = _cli("worlds/paper_fig9_rendezvous.toml", "--frames", "30", "--screenshot", str(shot),
-                SDL_VIDEODRIVER="dummy")
+def test_cli_default_world_frames_and_screenshot_under_the_dummy_driver(tmp_path):
+    shot = tmp_path / "default.png"
+    done = _cli("--frames", "2", "--screenshot", str(shot), SDL_VIDEODRIVER="dummy")
     assert done.returncode == 0, done.stderr
+    assert "30 robots" in done.stderr
     assert pygame.image.load(str(shot)).get_size()[0] >= 320
-    bad = _cli("worlds/paper_fig9_rendezvous.toml", "--frames", "3", "--screenshot", str(tmp_path / "x.jpg"),
-               SDL_VIDEODRIVER="dummy")
-    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "must end in .png" in bad.stderr
-    nowhere = _cli("worlds/nope.toml", SDL_VIDEODRIVER="dummy")
-    assert nowhere.returncode == 2 and nowhere.stderr.count("\n") == 1
+
+
+def test_cli_user_errors_are_one_line_and_exit_2(tmp_path, capsys):
+    from robotsim.cli import main
+
+    fig9 = str(WORLDS / "paper_fig9_rendezvous.toml")
+    cases = [([fig9, "--frames", "3", "--screenshot", str(tmp_path / "x.jpg")], "must end in .png"),
+             ([str(WORLDS / "nope.toml")], "nope.toml"),
+             ([fig9, "--frames", "0"], "--frames"),
+             ([fig9], "--frames")]  # the dummy driver has no end without --frames
+    for argv, words in cases:
+        assert main(["sandbox", *argv]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err, err
