@@ -27,6 +27,7 @@ import pygame  # noqa: E402
 from . import render  # noqa: E402
 from .cli import make_renderer, scene_of  # noqa: E402
 from .config import World  # noqa: E402
+from .graph import analyze  # noqa: E402
 from .simulation import Simulation  # noqa: E402
 
 if _RENDER_FRESH and _DRIVER_BEFORE is None:
@@ -49,6 +50,7 @@ SPEED_RAMP = 1.0  # share of max_speed per second added while up or down is held
 TURN_SHARE = 0.6  # share of max_turn_rate while left or right is held
 PICK_SLACK = 6  # px beyond a robot's rim that still picks it with the mouse
 MESSAGE_SECONDS = 2.5  # s a HUD message stays
+GRAPH_REPORT_LIMIT = 400  # robots; above this the HUD skips the Laplacian spectrum (dense eigenvalues)
 
 HUD_BACK = (229, 232, 237)
 HUD_RULE = (200, 204, 210)
@@ -183,6 +185,9 @@ class Sandbox:
         self._message = ""
         self._message_until = 0
         self._accumulator = 0.0  # s of sim time owed to the clock
+        self._graph_seen = None  # the topology the HUD's graph words describe
+        self._graph_next = 0
+        self._graph_text = "graph on"
         self._clock = pygame.time.Clock()
 
     # ------------------------------------------------------------------ the loop
@@ -577,12 +582,12 @@ class Sandbox:
         # Row 1: run state, clock, knobs.
         x = self._chip("PAUSED" if self.paused else "RUNNING", PAUSED if self.paused else RUNNING, x, y1)
         scale = f"{self.time_scale:g}" if self.time_scale >= 1 else f"1/{round(1 / self.time_scale)}"
-        knobs = [(f"time x{scale}" + ("  (behind real time)" if self.lagging else ""), render.TEXT),
-                 (f"gain {sim.gain:.3g}" + (f"  (x{self.gain_scale:.3g})" if self.gain_scale != 1 else ""),
+        knobs = [(f"time \u00d7{scale}" + ("  (behind real time)" if self.lagging else ""), render.TEXT),
+                 (f"gain {sim.gain:.3g}" + (f" (\u00d7{self.gain_scale:.3g})" if self.gain_scale != 1 else ""),
                   render.TEXT),
                  (f"safety {'on' if sim.safety_enabled else 'OFF'}",
                   render.TEXT if sim.safety_enabled else RECORDING),
-                 (f"graph {'on' if self.renderer.draw_graph else 'off'}", render.TEXT_DIM),
+                 (self._graph_words(), render.TEXT_DIM),
                  (f"trails {'on' if self.renderer.trails else 'off'}", render.TEXT_DIM)]
         self._row(knobs, x, y1)
         hint = self._text("H  help", render.TEXT_DIM)
@@ -618,6 +623,29 @@ class Sandbox:
             msg = self._text(self._message, render.TEXT_DIM)
             if right - msg.get_width() > x:
                 surf.blit(msg, (right - msg.get_width(), y2 + 1))
+
+    def _graph_words(self) -> str:
+        """'graph λ2 0.38' (algebraic connectivity of the graph now), refreshed at most 4 times a second."""
+        if not self.renderer.draw_graph:
+            return "graph off"
+        topology = self.sim.topology
+        if topology is not self._graph_seen and self.frames >= self._graph_next:
+            self._graph_seen = topology
+            self._graph_next = self.frames + self.fps // 4
+            if topology.count > GRAPH_REPORT_LIMIT:
+                self._graph_text = "graph on"
+            else:
+                report = analyze(topology)
+                lambda2 = report.algebraic_connectivity
+                if not report.connected:
+                    self._graph_text = "graph disconnected"
+                elif not report.has_spanning_tree:
+                    self._graph_text = "graph: no spanning tree"
+                elif lambda2 is not None:
+                    self._graph_text = f"graph \u03bb2 {lambda2:.3g}"
+                else:
+                    self._graph_text = "graph on"
+        return self._graph_text
 
     def _draw_help(self) -> None:
         font = self._help_font

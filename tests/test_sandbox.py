@@ -197,6 +197,12 @@ def test_add_and_remove_change_n_and_the_graph(box):
     assert sim.topology.edge_count == 2  # robot 1's edges went with it; robot 3 hung from robot 0
     assert sim.topology.sender.max() == 2
     assert sandbox.selected == 1
+    sandbox.run(1)
+    assert sandbox._graph_words().startswith("graph \u03bb2")  # the HUD shows the new Laplacian's lambda_2
+    tap(pygame.K_0)
+    tap(pygame.K_DELETE)  # robot 0 held the graph together
+    sandbox.run(20)
+    assert sandbox._graph_words() == "graph disconnected"
 
 
 def test_add_joins_a_proximity_graph_by_its_rule(box):
