@@ -603,7 +603,9 @@ class Sandbox:
             pygame.draw.circle(surf, render.SELECTED_RING, (x + r, y2 + line // 2), r + 2, 2)
             x += 2 * r + 2 * pad
             who = f"robot {i}" + (" (leader)" if sim.leader_mask[i] else "")
-            if self.driving:
+            if i == self.dragging:
+                how = "held by the mouse"
+            elif self.driving:
                 how = f"keys: v {self.drive_speed:+.2f} m/s, turn {self.drive_turn:+.2f} rad/s"
             else:
                 how = (f"controller: v {sim.speed_command[i]:+.2f} m/s, turn {sim.turn_command[i]:+.2f} rad/s"
