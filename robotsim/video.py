@@ -56,7 +56,7 @@ def _pump(frames: queue.Queue[Any], gen: Any, state: dict[str, Any]) -> None:
 class VideoWriter:
     """Context manager that encodes (height, width, 3) uint8 RGB frames to an MP4 at `fps` frames per second."""
 
-    frames_written: int
+    frames_written: int  # frames accepted by write(); all of them are in the file once close() returns
 
     def __init__(
         self,
@@ -143,12 +143,12 @@ class VideoWriter:
         self._thread.join()
         try:
             self._raise_if_failed()
+            if self.frames_written == 0:
+                raise RuntimeError(f"no frames were written to {self.path}")
             self._gen.close()  # closes ffmpeg's stdin and waits for it to finish the file
             code = self._proc.wait() if self._proc is not None else 0
             if code != 0:
                 raise RuntimeError(f"ffmpeg exited with status {code} while writing {self.path}")
-            if self.frames_written == 0:
-                raise RuntimeError(f"no frames were written to {self.path}")
             if not self._tmp.is_file() or self._tmp.stat().st_size == 0:
                 raise RuntimeError(f"ffmpeg produced no output for {self.path}")
             os.replace(self._tmp, self.path)

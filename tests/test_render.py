@@ -241,6 +241,8 @@ def test_draw_onto_given_surface_and_input_checks() -> None:
     assert out is surf
     assert tuple(surf.get_at(tuple(np.floor(r.world_to_pixel(np.array([5.0, 3.9]))).astype(int))))[:3] \
         == robot_color(0)
+    scalar = r.frame(np.array([[5.0, 4.0, 0.0]]), 0.3, time=0.0)  # one radius for everybody
+    assert np.array_equal(scalar, r.frame(np.array([[5.0, 4.0, 0.0]]), np.array([0.3]), time=0.0))
     with pytest.raises(ValueError, match="surface"):
         r.draw(np.zeros((0, 3)), np.zeros(0), time=0.0, surface=pygame.Surface((100, 100)))
     with pytest.raises(ValueError, match="poses"):
