@@ -271,3 +271,16 @@ def test_diverged_states_are_skipped_not_fatal() -> None:
         img = r.frame(poses, radii, time=0.1 * k, edges=edges, directed=True, selected=4,
                       target=(np.nan, 1.0), leader_mask=np.ones(6, bool), ids=np.arange(6) + 10)
     assert tuple(pixel(img, r, (3.0, 3.0 - 0.1))) == robot_color(14)
+
+
+def test_trails_can_be_switched_on_later_and_subsurfaces_convert() -> None:
+    r = make(trails=False)
+    bg = empty(make())
+    r.trails = True  # the sandbox's T key
+    for k in range(10):
+        img = r.frame(np.array([[1.0 + 0.2 * k, 2.0, 0.0]]), np.array([0.15]), time=0.1 * k)
+    assert marked(img, bg, r, (1.3, 2.0))
+    surf = r.draw(np.zeros((0, 3)), np.zeros(0), time=2.0)
+    sub = surf.subsurface((13, 7, 100, 50))
+    ref = np.frombuffer(pygame.image.tobytes(sub, "RGB"), np.uint8).reshape(50, 100, 3)
+    assert np.array_equal(surface_to_array(sub), ref)
