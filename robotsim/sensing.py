@@ -7,6 +7,16 @@ relative positions of every robot and wall surface within its safety range, grap
 Nothing absolute is handed out, with one stated exception: a leader that tracks a world-fixed reference
 trajectory is given its own pose (it localises itself; followers never are).
 Everything is arrays over edges; neighbour search is one KD-tree per control step.
+
+Delay (`[sensing] delay = tau`): every graph measurement is tau seconds old, on both ends of the edge, the
+standard delayed consensus x_i' = sum_j a_ij (x_j(t - tau) - x_i(t - tau)) (Olfati-Saber and Murray 2004,
+stable on undirected graphs for tau < pi / (2 gain lambda_max)). The sensor keeps a ring buffer of the last
+round(tau / control_dt) + 1 poses; relative positions and headings are those of the delayed poses, in the
+receiver's delayed frame, and `frame_turn` is the receiver's own rotation since then (odometry), so a
+controller can express the old vector in its current frame. Collision sensing (the `near_` and `wall_`
+fields) is not delayed: delay models the consensus information channel.
+Dropout (`[sensing] dropout = p`): each graph measurement (receiver i of sender j) is lost independently with
+probability p in every control step, drawn from the sensing random stream.
 """
 
 from __future__ import annotations
@@ -53,6 +63,7 @@ class Measurements:
     turn_rate: np.ndarray  # (N,) rad/s, own turn rate (gyro)
     leader: int | None = None
     leader_pose: np.ndarray | None = None  # (3,) the leader's own localisation, for its reference only
+    frame_turn: np.ndarray | None = None  # (N,) rad, own rotation since the (delayed) measurement; None: no delay
 
     @property
     def edge_count(self) -> int:
@@ -85,7 +96,7 @@ class Sensor:
 
     def __init__(self, *, sensing_range: float, noise: float, safety_range: float, graph_radius: float | None,
                  arena_size: tuple[float, float] | None, obstacles: tuple[tuple[float, float, float], ...],
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, delay_steps: int = 0, dropout: float = 0.0) -> None:
         self.sensing_range = sensing_range
         self.noise = noise
         self.safety_range = safety_range
@@ -93,6 +104,34 @@ class Sensor:
         self.arena_size = arena_size  # None when there are no walls
         self.obstacles = np.array(obstacles, dtype=float).reshape(-1, 3)
         self.rng = rng
+        self.delay_steps = int(delay_steps)  # control steps of measurement age
+        self.dropout = float(dropout)  # probability a graph measurement is lost per control step
+        # its own stream, so switching dropout on does not change the noise sequence
+        self.dropout_rng = np.random.Generator(np.random.PCG64(rng.bit_generator.seed_seq.spawn(1)[0])) \
+            if dropout > 0 and getattr(rng.bit_generator, "seed_seq", None) is not None else rng
+        self._history: np.ndarray | None = None  # (delay_steps + 1, N, 5): x, y, heading, speed, turn rate
+        self._history_step = -1
+
+    def remember(self, step: int, poses: np.ndarray, speeds: np.ndarray,
+                 turn_rates: np.ndarray | None = None) -> None:
+        """Keep the state of control step `step` in the delay ring buffer (once per step; no-op without delay)."""
+        if self.delay_steps <= 0 or step == self._history_step:
+            return
+        state = np.column_stack((poses, speeds, np.zeros(len(poses)) if turn_rates is None else turn_rates))
+        slots = self.delay_steps + 1
+        if self._history is None or self._history.shape[1] != len(poses) or step < self._history_step:
+            # first step, or robots were added or removed: the past is the present
+            self._history = np.repeat(state[None], slots, axis=0)
+        self._history[step % slots] = state
+        self._history_step = step
+
+    def delayed(self, poses: np.ndarray, speeds: np.ndarray, turn_rates: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Poses, speeds and turn rates of `delay_steps` control steps ago (the current ones without delay)."""
+        if self.delay_steps <= 0 or self._history is None or self._history.shape[1] != len(poses):
+            return poses, speeds, turn_rates
+        old = self._history[(self._history_step - self.delay_steps) % (self.delay_steps + 1)]
+        return old[:, :3], old[:, 3], old[:, 4]
 
     def topology(self, search: NeighbourSearch, static: Topology | None) -> Topology:
         """The graph at this instant: the static one, or the proximity graph of the current positions."""
@@ -108,16 +147,25 @@ class Sensor:
         n = len(poses)
         positions = poses[:, :2]
         headings = poses[:, 2]
+        frame_turn = None
+        sensed_poses, sensed_speeds, sensed_turn_rates = poses, speeds, turn_rates
+        if self.delay_steps > 0:
+            sensed_poses, sensed_speeds, sensed_turn_rates = self.delayed(poses, speeds, turn_rates)
+            frame_turn = np.asarray(wrap_angle(headings - sensed_poses[:, 2])).reshape(-1)
+        sensed_positions, sensed_headings = sensed_poses[:, :2], sensed_poses[:, 2]
         receiver, sender, weight = topology.receiver, topology.sender, topology.weight
-        world_offset = positions[sender] - positions[receiver]
+        world_offset = sensed_positions[sender] - sensed_positions[receiver]
         if math.isfinite(self.sensing_range):
             seen = np.einsum("ij,ij->i", world_offset, world_offset) <= self.sensing_range ** 2
             if not seen.all():
                 receiver, sender, weight, world_offset = receiver[seen], sender[seen], weight[seen], world_offset[seen]
-        relative_position = to_body_frame(world_offset, headings[receiver]).reshape(-1, 2)
+        if self.dropout > 0 and len(receiver):
+            kept = self.dropout_rng.random(len(receiver)) >= self.dropout
+            receiver, sender, weight, world_offset = receiver[kept], sender[kept], weight[kept], world_offset[kept]
+        relative_position = to_body_frame(world_offset, sensed_headings[receiver]).reshape(-1, 2)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
-        relative_heading = np.asarray(wrap_angle(headings[sender] - headings[receiver])).reshape(-1)
+        relative_heading = np.asarray(wrap_angle(sensed_headings[sender] - sensed_headings[receiver])).reshape(-1)
         in_degree = np.bincount(receiver, weights=weight, minlength=n)
         budget_of = np.divide(max_speed, in_degree, out=np.full(n, np.inf), where=in_degree > 0)
 
@@ -138,14 +186,14 @@ class Sensor:
             count=n,
             receiver=receiver, sender=sender, weight=weight,
             relative_position=relative_position, relative_heading=relative_heading,
-            sender_speed=speeds[sender],
-            sender_turn_rate=np.zeros(len(sender)) if turn_rates is None else turn_rates[sender],
+            sender_speed=sensed_speeds[sender],
+            sender_turn_rate=np.zeros(len(sender)) if sensed_turn_rates is None else sensed_turn_rates[sender],
             sender_budget=budget_of[sender], in_degree=in_degree,
             near_receiver=near_receiver, near_relative_position=near_relative, near_radius=radius[near_sender],
             wall_receiver=wall_receiver, wall_relative_position=wall_relative,
             radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
             turn_rate=np.zeros(n) if turn_rates is None else turn_rates,
-            leader=leader, leader_pose=leader_pose,
+            leader=leader, leader_pose=leader_pose, frame_turn=frame_turn,
         )
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

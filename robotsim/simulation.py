@@ -23,7 +23,7 @@ from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range
 from .sensing import NeighbourSearch, Sensor
 
-__all__ = ["Simulation", "Result"]
+__all__ = ["Simulation", "Result", "delay_steps", "period_steps"]
 
 SETTLED_SPEED_FRACTION = 0.02  # a robot is at rest below 2 % of its max_speed
 HOLD_TIME = 1.0  # s, how long a condition must hold to count as converged
@@ -73,11 +73,15 @@ class Simulation:
         self.lookahead = world.controller.lookahead or 0.5 * smallest  # m
         self.safety_range = default_safety_range(world)
         arena = world.arena
+        self.delay_steps = delay_steps(world)
+        self.period_steps = period_steps(world)
         self.sensor = Sensor(
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
-            obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)))
+            obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
+            delay_steps=self.delay_steps, dropout=world.sensing.dropout)
         self.controller = make_controller(world, self.lookahead)
+        self._held: tuple[np.ndarray, np.ndarray] | None = None  # sample and hold: (u, own headings at the sample)
         self.safety = SafetyFilter(world) if world.safety.enabled else None
         self.safety_enabled = world.safety.enabled
         self._base_gain = float(getattr(self.controller, "gain", world.controller.gain))
@@ -152,8 +156,11 @@ class Simulation:
         leader = self.leader if self.leader >= 0 else None
         if leader is not None and not (0 <= leader < self.count and self.leader_mask[leader]):
             leader = None
+        speeds = self.speeds
+        turn_rates = self._velocities[:, 2]
+        self.sensor.remember(self.steps, self._poses, speeds, turn_rates)
         return self.sensor.measure(
-            self._poses, self.speeds, self.topology, self._search, turn_rates=self._velocities[:, 2],
+            self._poses, speeds, self.topology, self._search, turn_rates=turn_rates,
             radius=self.radius, max_speed=self.max_speed,
             max_turn_rate=self.max_turn_rate, leader=leader)
 
@@ -162,7 +169,7 @@ class Simulation:
         started = _time.perf_counter()
         sim = self.world.sim
         measurements = self.measure()
-        u = self.controller(measurements, self.time)
+        u = self._control(measurements)
         for index, (v, omega) in self.overrides.items():
             if 0 <= index < self.count:
                 u[index] = (v, omega * self.lookahead)
@@ -185,6 +192,25 @@ class Simulation:
         if self.recorder is not None and self._recording:
             self.recorder.record(self)
         self.wall_time += _time.perf_counter() - started
+
+    def _control(self, measurements) -> np.ndarray:
+        """The controller's output; with `[controller] period = T`, sampled every T and held in between.
+
+        Position laws (`hold_in_world_frame`) hold the look-ahead point's world velocity, turned into the
+        current body frame by the robot's own rotation since the sample, so x[k+1] = x[k] + T u[k] exactly as
+        in discrete-time consensus; heading laws hold (v, omega).
+        """
+        if self.period_steps <= 1:
+            return self.controller(measurements, self.time)
+        held = self._held
+        if held is None or self.steps % self.period_steps == 0 or len(held[0]) != self.count:
+            u = np.array(self.controller(measurements, self.time), dtype=float)
+            self._held = (u.copy(), self._poses[:, 2].copy())
+            return u
+        u, headings = held
+        if getattr(self.controller, "hold_in_world_frame", False):
+            return rotate(u, wrap_angle(headings - self._poses[:, 2]))
+        return u.copy()
 
     def _topology_source(self) -> Topology | None:
         return self.static_topology
@@ -331,8 +357,14 @@ class Simulation:
         if c.kind == "flocking":
             mean = math.atan2(np.mean(np.sin(poses[:, 2])), np.mean(np.cos(poses[:, 2])))
             return float(np.sqrt(np.mean(wrap_angle(poses[:, 2] - mean) ** 2)))
-        centred = poses[:, :2] - poses[:, :2].mean(axis=0)
+        points = self.lookahead_points()
+        centred = points - points.mean(axis=0)
         return float(np.sqrt(np.mean(np.sum(centred**2, axis=1))))
+
+    def lookahead_points(self) -> np.ndarray:
+        """(N, 2) the points the rendezvous law drives to consensus, `lookahead` ahead of each centre (m)."""
+        h = self._poses[:, 2]
+        return self._poses[:, :2] + self.lookahead * np.stack((np.cos(h), np.sin(h)), axis=1)
 
     def formation_errors(self) -> np.ndarray:
         """(N,) distance of each robot from its formation slot around the leader (m); 0 for the leader."""
@@ -433,6 +465,22 @@ class Simulation:
             "safety_range": self.safety_range,
             "graph": {**report.as_dict(), "edges": self.topology.edge_count},
         }
+
+
+def delay_steps(world: World) -> int:
+    """`[sensing] delay` in whole control steps (nearest; at least 1 when a delay is set)."""
+    delay = world.sensing.delay
+    if not delay > 0:
+        return 0
+    return max(1, int(round(delay / world.sim.control_dt)))
+
+
+def period_steps(world: World) -> int:
+    """`[controller] period` in control steps (1: the controller runs every control step)."""
+    period = world.controller.period
+    if period is None:
+        return 1
+    return max(1, int(round(period / world.sim.control_dt)))
 
 
 def _round(values: np.ndarray, digits: int = 9):

@@ -36,7 +36,7 @@ def register(kind: str):
 
 def make_controller(world: World, lookahead: float) -> Controller:
     """The controller a world asks for."""
-    from . import leader_follower, rendezvous  # noqa: F401  (registration)
+    from . import flocking, leader_follower, rendezvous  # noqa: F401  (registration)
 
     try:
         factory = REGISTRY[world.controller.kind]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..actuation import saturate_norm
+from ..geometry import rotate
 from ..sensing import Measurements
 
 __all__ = ["relative_points", "edge_sum", "bounded_edge_terms"]
@@ -14,11 +15,15 @@ def relative_points(m: Measurements, lookahead: float) -> np.ndarray:
     """(E, 2) neighbour's look-ahead point minus own, in the receiver's frame (m).
 
     Both points sit `lookahead` ahead of their centres; the neighbour's direction comes from the measured
-    relative heading, so x_j + l h_j - (x_i + l h_i) needs no absolute state.
+    relative heading, so x_j + l h_j - (x_i + l h_i) needs no absolute state. Delayed measurements are in
+    the receiver's old frame: they are turned into its current one by its own rotation since (`frame_turn`).
     """
     dh = m.relative_heading
     ahead = np.stack((np.cos(dh) - 1.0, np.sin(dh)), axis=1) * lookahead
-    return m.relative_position + ahead
+    z = m.relative_position + ahead
+    if m.frame_turn is not None:
+        z = rotate(z, -m.frame_turn[m.receiver])
+    return z
 
 
 def edge_sum(m: Measurements, values: np.ndarray) -> np.ndarray:

@@ -13,6 +13,8 @@ from .common import bounded_edge_terms, edge_sum, relative_points
 class Rendezvous:
     """Linear consensus on each robot's look-ahead point, computed in its own frame from measurements."""
 
+    hold_in_world_frame = True  # sample and hold keeps the point's world velocity (x[k+1] = x[k] + T u[k])
+
     def __init__(self, gain: float, lookahead: float) -> None:
         self.gain = gain  # 1/s
         self.lookahead = lookahead  # m
