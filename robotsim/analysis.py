@@ -24,7 +24,7 @@ from .config import World
 from .graph import GraphReport, Topology, analyze, has_spanning_tree, laplacian
 
 __all__ = ["Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector", "analyze_world",
-           "predicted_noise_disagreement",
+           "predicted_noise_disagreement", "rate_window",
            "format_report", "consensus_gain"]
 
 LAPLACIAN_PRINT_LIMIT = 12  # robots; larger Laplacians are left out of the text report
@@ -109,33 +109,44 @@ def predicted_rate(eigenvalues: np.ndarray | None, gain: float | None, control_d
     return float(max(rates))
 
 
-def measured_rate(time: np.ndarray, disagreement: np.ndarray) -> float | None:
-    """Least-squares slope of ln(disagreement) against time (1/s) over the middle of the run.
+def rate_window(time: np.ndarray, disagreement: np.ndarray) -> np.ndarray:
+    """Boolean mask of the samples `measured_rate` fits: the middle of the run's decay (or of its time span).
 
     Converging runs: the samples before the minimum whose log lies in the middle 60 % of the decay (skips the
     start-up and the floor set by bodies, noise or round-off). Otherwise the middle 60 % of the time span.
-    Negative when the group converges, positive when it drifts apart.
     """
     time = np.asarray(time, dtype=float)
     values = np.asarray(disagreement, dtype=float)
     ok = np.isfinite(time) & np.isfinite(values) & (values > 0)
-    t, log_d = time[ok], np.log(values[ok]) if ok.any() else np.zeros(0)
-    if t.size < 5:
-        return None
+    mask = np.zeros(time.shape, dtype=bool)
+    index = np.flatnonzero(ok)
+    if index.size < 5:
+        return mask
+    t, log_d = time[index], np.log(values[index])
     start = float(log_d[: max(1, t.size // 50)].max())
     k_min = int(np.argmin(log_d))
     span = start - float(log_d[k_min])
     window = np.zeros(t.size, dtype=bool)
     if span > 2.0:  # more than e^2 of decay
-        index = np.arange(t.size)
-        window = (index <= k_min) & (log_d <= start - 0.2 * span) & (log_d >= start - 0.8 * span)
+        k = np.arange(t.size)
+        window = (k <= k_min) & (log_d <= start - 0.2 * span) & (log_d >= start - 0.8 * span)
     if window.sum() < 3:
         t0, t1 = float(t[0]), float(t[-1])
         window = (t >= t0 + 0.2 * (t1 - t0)) & (t <= t0 + 0.8 * (t1 - t0))
-    if window.sum() < 3:
+    mask[index[window]] = True
+    return mask
+
+
+def measured_rate(time: np.ndarray, disagreement: np.ndarray) -> float | None:
+    """Least-squares slope of ln(disagreement) against time (1/s) over `rate_window`.
+
+    Negative when the group converges, positive when it drifts apart; compare with `predicted_rate`.
+    """
+    mask = rate_window(time, disagreement)
+    if mask.sum() < 3:
         return None
-    slope = np.polyfit(t[window], log_d[window], 1)[0]
-    return float(slope)
+    t = np.asarray(time, dtype=float)[mask]
+    return float(np.polyfit(t, np.log(np.asarray(disagreement, dtype=float)[mask]), 1)[0])
 
 
 def predicted_noise_disagreement(topology: Topology, gain: float | None, control_dt: float, noise: float,

@@ -141,6 +141,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         Path(args.output) if args.output else out_dir / f"{world.stem}.mp4", "-o", (".mp4",))
     summary_path = check_output_path(
         Path(args.summary) if args.summary else out_dir / f"{world.stem}.json", "--summary", (".json",))
+    from .logs import SUFFIXES as LOG_SUFFIXES
+    from .plots import SUFFIXES as PLOT_SUFFIXES
+
+    plot_path = check_output_path(Path(args.plot), "--plot", PLOT_SUFFIXES) if args.plot else None
+    log_path = check_output_path(Path(args.log), "--log", LOG_SUFFIXES) if args.log else None
     from .simulation import Simulation
 
     sim = Simulation(world)
@@ -167,11 +172,24 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise
     summary = result.summary
     write_json_atomic(summary_path, summary)
+    extra = ""
+    if plot_path is not None or log_path is not None:
+        from . import logs
+
+        arrays = result.recorder.arrays()
+        if log_path is not None:
+            logs.save(log_path, arrays, world, summary)
+            extra += f", {log_path}"
+        if plot_path is not None:
+            from .plots import save_figure
+
+            save_figure(logs.RunLog(arrays, logs.world_dict(world), summary), plot_path)
+            extra += f", {plot_path}"
     if not args.quiet:
         state = "converged" if summary["converged"] else "not converged"
         where = "" if video is None else f"{video}, "
         info(f"{world.name}: {state} at t = {summary['sim_time']:g} s, spread {summary['final_spread']:.3g} m, "
-             f"contacts {summary['robot_contacts']} -> {where}{summary_path}")
+             f"contacts {summary['robot_contacts']} -> {where}{summary_path}{extra}")
     return 0
 
 
@@ -238,8 +256,58 @@ def _run_parser(sub) -> None:
     p.add_argument("-o", "--output", help="video path (default out/<world>.mp4)")
     p.add_argument("--summary", help="summary JSON path (default out/<world>.json)")
     p.add_argument("--no-video", action="store_true", help="skip the video (numbers only, fast)")
+    p.add_argument("--plot", metavar="FIG.png", help="also draw the paper's figure types (.png, .pdf or .svg)")
+    p.add_argument("--log", metavar="RUN.npz", help="also write the recorded run (.npz or .csv) for numpy/pandas")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or final line")
     p.set_defaults(func=cmd_run)
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis import analyze_world, format_report
+
+    world = load(args.world)
+    data = analyze_world(world)
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        print(format_report(data))
+    return 0
+
+
+@command
+def _analyze_parser(sub) -> None:
+    p = sub.add_parser("analyze", help="what consensus theory predicts for a world: spectrum, c, rates, bounds")
+    p.add_argument("world", help="world file (.toml)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=cmd_analyze)
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from . import logs
+    from .plots import SUFFIXES as PLOT_SUFFIXES, save_figure
+
+    source = Path(args.run)
+    if source.suffix.lower() not in logs.SUFFIXES:
+        raise UsageError(f"{source}: a run log must end in .npz or .csv (write one with robotsim run --log)")
+    output = check_output_path(Path(args.output) if args.output else source.with_suffix(".png"), "-o",
+                               PLOT_SUFFIXES)
+    try:
+        run = logs.load(source)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    save_figure(run, output)
+    if not args.quiet:
+        info(f"{run.summary.get('world', source.stem)} -> {output}")
+    return 0
+
+
+@command
+def _plot_parser(sub) -> None:
+    p = sub.add_parser("plot", help="draw the paper's figure types from a run log (robotsim run --log)")
+    p.add_argument("run", help="run log (.npz or .csv)")
+    p.add_argument("-o", "--output", help="figure path (.png, .pdf or .svg; default beside the log)")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_plot)
 
 
 @command

@@ -99,6 +99,7 @@ class Simulation:
         self._search = NeighbourSearch(self._poses[:, :2])
         self.topology: Topology = self.sensor.topology(self._search, self.static_topology)
         self.initial_report: GraphReport = analyze(self.topology)
+        self._theory = self._predictions()
         self.min_clearance = min(self.min_clearance, self._clearance_now(self._candidate_pairs()))
         self._converged = _Convergence()
         self.wall_time = 0.0
@@ -423,6 +424,45 @@ class Simulation:
         since = self._converged.since
         return since is not None and self.time - since >= HOLD_TIME - 1e-9
 
+    def _predictions(self) -> dict:
+        """What linear consensus theory predicts for this run, from the graph at t = 0 (see robotsim.analysis)."""
+        from .analysis import bounds, consensus_gain, predicted_rate
+
+        world = self.world
+        report = self.initial_report
+        gain = consensus_gain(world)
+        lap_symmetric = not self.topology.directed
+        b = bounds(report, gain, lap_symmetric)
+        rate = predicted_rate(report.eigenvalues, gain, world.sim.control_dt, delay_steps=self.delay_steps,
+                              period_steps=self.period_steps)
+        out = {
+            "predicted_rate": None if rate is None else round(rate, 9),
+            "predicted_convergence_time": (round(math.log(100.0) / -rate, 9) if rate is not None and rate < 0
+                                           else None),
+            "time_constant": None if b.time_constant is None else round(b.time_constant, 9),
+            "delay_bound": None if b.delay_bound is None else round(b.delay_bound, 9),
+            "period_bound": None if b.period_bound is None else round(b.period_bound, 9),
+        }
+        if world.controller.kind == "rendezvous" and report.consensus_weights is not None and self.count:
+            # the law drives the look-ahead points: they meet at p^T (their initial positions)
+            out["predicted_meeting_point"] = _round(report.consensus_weights @ self.lookahead_points())
+        if world.controller.kind == "flocking" and report.consensus_weights is not None and self.count:
+            h = self._poses[:, 2]
+            reference = math.atan2(np.mean(np.sin(h)), np.mean(np.cos(h)))
+            out["predicted_heading"] = round(float(wrap_angle(
+                reference + report.consensus_weights @ wrap_angle(h - reference))), 9)
+        return out
+
+    def measured_rate(self) -> float | None:
+        """Fitted slope of ln(disagreement) over the middle of the recorded run (1/s); None without a recorder."""
+        from .analysis import measured_rate
+
+        if self.recorder is None or self.recorder.rows < 5:
+            return None
+        arrays = self.recorder.arrays()
+        rate = measured_rate(arrays["time"], arrays["disagreement"])
+        return None if rate is None else round(rate, 9)
+
     def summary(self) -> dict:
         """The JSON-able summary of the run so far."""
         world = self.world
@@ -450,6 +490,8 @@ class Simulation:
             "final_headings": _round(poses[:, 2]),
             "initial_centroid": _round(initial[:, :2].mean(axis=0)) if len(initial) else None,
             "final_centroid": _round(poses[:, :2].mean(axis=0)) if self.count else None,
+            "final_meeting_point": (_round(self.lookahead_points().mean(axis=0))
+                                    if self.count and c.kind == "rendezvous" else None),
             "predicted_consensus": None if predicted is None else _round(predicted),
             "final_spread": round(self.spread(), 9),
             "cluster_ratio": round(self.spread() / cluster_base, 6) if cluster_base > 0 else None,
@@ -458,6 +500,10 @@ class Simulation:
             "min_clearance": None if not math.isfinite(self.min_clearance) else round(self.min_clearance, 9),
             "safety_active_fraction": round(self.safety_active_steps / max(self.steps, 1), 6),
             "disagreement_final": round(self.disagreement(), 9),
+            **self._theory,
+            "measured_rate": self.measured_rate(),
+            "delay_effective": round(self.delay_steps * world.sim.control_dt, 9),
+            "period_effective": round(self.period_steps * world.sim.control_dt, 9),
             "converged": self.converged,
             "convergence_time": round(self._converged.since, 9) if self.converged else None,
             "heading_error_final": None if heading_error is None else round(heading_error, 9),

@@ -1,0 +1,155 @@
+"""Run logs: the recorder's arrays plus the world and the summary, as .npz (numpy) or .csv (pandas, spreadsheets).
+
+npz keys: time (T,) s, poses (T, N, 3) x m, y m, heading rad, commands (T, N, 2) v m/s, omega rad/s,
+edges (T,), disagreement (T,) (m, or rad for heading laws), min_clearance (T,) m (smallest so far), and
+`world` and `summary`, JSON text (read with json.loads(str(data["world"]))).
+csv: one row per recorded step, columns time, edges, disagreement, min_clearance, then x_i, y_i, heading_i,
+v_i, omega_i per robot i; the world and summary are JSON on leading '# world: ' and '# summary: ' lines
+(pandas.read_csv(path, comment="#") skips them).
+Both are written to a temporary name and renamed, so a failed run never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import World
+
+__all__ = ["RunLog", "world_dict", "save", "load", "SUFFIXES"]
+
+SUFFIXES = (".npz", ".csv")
+ARRAYS = ("time", "poses", "commands", "edges", "disagreement", "min_clearance")
+
+
+@dataclass
+class RunLog:
+    """A recorded run: the arrays (see module docstring), the world as a dict and the summary."""
+
+    arrays: dict[str, np.ndarray]
+    world: dict
+    summary: dict
+
+    @property
+    def count(self) -> int:
+        return int(self.arrays["poses"].shape[1])
+
+
+def _plain(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None if np.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def world_dict(world: World) -> dict:
+    """The validated world as JSON-able data (arrays as lists, inf as "inf")."""
+    out = {}
+    for f in dataclasses.fields(world):
+        value = getattr(world, f.name)
+        out[f.name] = _plain(dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value)
+    return out
+
+
+def _atomic(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as out:
+            write(out)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save(path: str | os.PathLike, arrays: dict[str, np.ndarray], world: World | dict, summary: dict) -> Path:
+    """Write a run log; the format follows the suffix (.npz or .csv)."""
+    path = Path(path)
+    meta_world = world if isinstance(world, dict) else world_dict(world)
+    world_json = json.dumps(meta_world)
+    summary_json = json.dumps(_plain(summary))
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        def write(out):
+            np.savez_compressed(out, **{k: np.asarray(arrays[k]) for k in ARRAYS},
+                                world=np.array(world_json), summary=np.array(summary_json))
+    elif suffix == ".csv":
+        def write(out):
+            text = io.StringIO()
+            text.write(f"# world: {world_json}\n# summary: {summary_json}\n")
+            n = arrays["poses"].shape[1]
+            header = ["time", "edges", "disagreement", "min_clearance"]
+            for i in range(n):
+                header += [f"x_{i}", f"y_{i}", f"heading_{i}", f"v_{i}", f"omega_{i}"]
+            writer = csv.writer(text, lineterminator="\n")
+            writer.writerow(header)
+            rows = len(arrays["time"])
+            per_robot = np.concatenate((arrays["poses"], arrays["commands"]), axis=2).reshape(rows, -1)
+            table = np.column_stack((arrays["time"], arrays["edges"], arrays["disagreement"],
+                                     arrays["min_clearance"], per_robot))
+            for k in range(rows):
+                row = [repr(float(v)) if np.isfinite(v) else "" for v in table[k]]
+                row[1] = str(int(arrays["edges"][k]))
+                writer.writerow(row)
+            out.write(text.getvalue().encode("utf-8"))
+    else:
+        raise ValueError(f"{path}: a run log must end in .npz or .csv")
+    _atomic(path, write)
+    return path
+
+
+def load(path: str | os.PathLike) -> RunLog:
+    """Read a run log written by `save` (.npz or .csv). Raises ValueError with a one-line reason."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if not path.is_file():
+        raise ValueError(f"{path}: file not found")
+    try:
+        if suffix == ".npz":
+            with np.load(path, allow_pickle=False) as data:
+                missing = [k for k in ARRAYS + ("world", "summary") if k not in data.files]
+                if missing:
+                    raise ValueError(f"{path}: not a robotsim run log (missing {', '.join(missing)})")
+                arrays = {k: np.array(data[k]) for k in ARRAYS}
+                return RunLog(arrays, json.loads(str(data["world"])), json.loads(str(data["summary"])))
+        if suffix == ".csv":
+            return _load_csv(path)
+    except (OSError, json.JSONDecodeError, KeyError, IndexError) as exc:
+        raise ValueError(f"{path}: not a readable robotsim run log ({exc.__class__.__name__})") from None
+    except ValueError as exc:
+        if str(exc).startswith(str(path)):
+            raise
+        raise ValueError(f"{path}: not a readable robotsim run log ({exc})") from None
+    raise ValueError(f"{path}: a run log must end in .npz or .csv")
+
+
+def _load_csv(path: Path) -> RunLog:
+    with open(path, encoding="utf-8") as handle:
+        world_line = handle.readline()
+        summary_line = handle.readline()
+        if not world_line.startswith("# world: ") or not summary_line.startswith("# summary: "):
+            raise ValueError(f"{path}: not a robotsim run log (no '# world:' and '# summary:' lines)")
+        header = next(csv.reader([handle.readline()]))
+        rows = [[float(v) if v != "" else np.nan for v in row] for row in csv.reader(handle)]
+    table = np.array(rows, dtype=float).reshape(-1, len(header))
+    n = (len(header) - 4) // 5
+    per_robot = table[:, 4:].reshape(len(table), n, 5)
+    arrays = {"time": table[:, 0], "edges": table[:, 1].astype(np.int64), "disagreement": table[:, 2],
+              "min_clearance": table[:, 3], "poses": per_robot[:, :, :3], "commands": per_robot[:, :, 3:]}
+    return RunLog(arrays, json.loads(world_line[len("# world: "):]), json.loads(summary_line[len("# summary: "):]))

@@ -1,0 +1,213 @@
+"""The paper's figure types from a recorded run, with matplotlib's Agg backend (no display needed).
+
+One figure, six panels: each robot's x(t) and y(t) (the paper's Figs. 6-9), headings theta(t) (Fig. 5), the
+paths in the plane with start and end marks, the disagreement on a log scale with the predicted slope
+overlaid, and the number of graph edges with the minimum clearance. Robot colours follow the video's palette.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .logs import RunLog
+
+__all__ = ["robot_color", "figure", "save_figure", "SUFFIXES"]
+
+SUFFIXES = (".png", ".pdf", ".svg")
+
+# matplotlib's tab10, the palette the video uses for robots (r, g, b), 0-255
+_TAB10 = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+          (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+
+
+def robot_color(i: int) -> tuple[int, int, int]:
+    """Robot i's colour (r, g, b) 0-255, the same as in the video."""
+    return _TAB10[i % len(_TAB10)]
+
+
+def _rgb(i: int) -> tuple[float, float, float]:
+    r, g, b = robot_color(i)
+    return (r / 255.0, g / 255.0, b / 255.0)
+
+
+def _quantity(world: dict) -> tuple[str, str]:
+    controller = world.get("controller", {})
+    if controller.get("kind") == "flocking" or (controller.get("kind") == "leader_follower"
+                                                and controller.get("mode") == "heading"):
+        return "heading disagreement", "rad"
+    if controller.get("kind") == "leader_follower":
+        return "formation error", "m"
+    return "disagreement |p - 1c| (look-ahead points)", "m"
+
+
+def figure(run: RunLog, *, title: str | None = None):
+    """A matplotlib Figure of a run (Agg canvas; the caller saves or closes it)."""
+    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.lines import Line2D
+
+    a = run.arrays
+    world = run.world
+    summary = run.summary
+    t = np.asarray(a["time"], dtype=float)
+    poses = np.asarray(a["poses"], dtype=float)
+    n = poses.shape[1]
+    controller = world.get("controller", {})
+    kind = controller.get("kind", "")
+    leader = controller.get("leader") if kind == "leader_follower" else None
+
+    fig = Figure(figsize=(15, 8.6), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 3)
+    (ax_x, ax_y, ax_h), (ax_path, ax_d, ax_e) = axes
+    name = title or summary.get("world") or world.get("name", "run")
+    fig.suptitle(name, fontsize=13)
+    many = n > 12
+    width = 0.8 if many else 1.6
+
+    def label(i: int) -> str:
+        return f"robot {i}" + (" (leader)" if leader == i else "")
+
+    headings = np.unwrap(poses[:, :, 2], axis=0) if len(t) else poses[:, :, 2]
+    lookahead = float(summary.get("lookahead") or 0.0)
+    points = poses[:, :, :2]
+    if kind == "rendezvous":  # the law drives the look-ahead points; show what it drives
+        points = points + lookahead * np.stack((np.cos(poses[:, :, 2]), np.sin(poses[:, :, 2])), axis=2)
+    for i in range(n):
+        color = _rgb(i)
+        kw = dict(color=color, lw=width * (1.6 if leader == i else 1.0), label=label(i))
+        ax_x.plot(t, points[:, i, 0], **kw)
+        ax_y.plot(t, points[:, i, 1], **kw)
+        ax_h.plot(t, headings[:, i], **kw)
+        ax_path.plot(poses[:, i, 0], poses[:, i, 1], color=color, lw=width)
+        ax_path.plot(poses[0, i, 0], poses[0, i, 1], "o", color=color, ms=6, mfc="white", mew=1.6)
+        ax_path.plot(poses[-1, i, 0], poses[-1, i, 1], "s", color=color, ms=6)
+
+    predicted = summary.get("predicted_meeting_point") or summary.get("predicted_consensus")
+    if kind == "rendezvous" and predicted is not None and len(predicted) == 2:
+        for ax, value in ((ax_x, predicted[0]), (ax_y, predicted[1])):
+            ax.axhline(value, color="black", ls="--", lw=1.0, label=f"predicted c = {value:.3g} m")
+        ax_path.plot(*predicted, marker="*", color="black", ms=14, ls="none")
+    heading_target = summary.get("predicted_heading")
+    if heading_target is not None and len(t):
+        # drawn on the branch nearest the robots' final unwrapped headings
+        final = float(np.mean(headings[-1]))
+        level = heading_target + 2 * math.pi * round((final - heading_target) / (2 * math.pi))
+        ax_h.axhline(level, color="black", ls="--", lw=1.0, label=f"balanced average {heading_target:.3g} rad")
+
+    what = f"look-ahead point ({lookahead:g} m ahead) " if kind == "rendezvous" else ""
+    ax_x.set(title=f"{what}x against time", xlabel="time t (s)", ylabel="x (m)")
+    ax_y.set(title=f"{what}y against time", xlabel="time t (s)", ylabel="y (m)")
+    ax_h.set(title="headings against time", xlabel="time t (s)", ylabel="heading θ (rad, unwrapped)")
+    ax_path.set(title="paths (○ start, ■ end" + (", ★ predicted c)" if kind == "rendezvous" and predicted else ")"),
+                xlabel="x (m)", ylabel="y (m)")
+    ax_path.set_aspect("equal", adjustable="datalim")
+
+    # disagreement, log scale, measured fit and predicted slope
+    d = np.asarray(a["disagreement"], dtype=float)
+    quantity, unit = _quantity(world)
+    positive = np.isfinite(d) & (d > 0)
+    ax_d.semilogy(t[positive], d[positive], color="black", lw=1.6, label="simulated")
+    from .analysis import rate_window
+
+    window = rate_window(t, d)
+    rate = summary.get("predicted_rate")
+    measured = summary.get("measured_rate")
+    if window.sum() >= 3:
+        span = t[window]
+        t0 = float(span[0])
+        slope, intercept = np.polyfit(span, np.log(d[window]), 1)
+        d0 = float(np.exp(intercept + slope * t0))  # both lines start from the fit at the window's start
+        if measured is not None:
+            fit_t = np.linspace(span[0], span[-1], 50)
+            ax_d.semilogy(fit_t, d0 * np.exp(measured * (fit_t - t0)), color="tab:blue", lw=2.4, alpha=0.6,
+                          label=f"measured slope {measured:.3g} 1/s")
+        if rate is not None:
+            pred_t = np.linspace(max(t0 - 0.3 * (span[-1] - t0), float(t[0])), span[-1], 50)
+            pred = d0 * np.exp(rate * (pred_t - t0))
+            ax_d.semilogy(pred_t, pred, color="tab:red", ls="--", lw=1.6,
+                          label=_predicted_label(world, summary, rate))
+    ax_d.set(title=quantity, xlabel="time t (s)", ylabel=f"disagreement ({unit}, log scale)")
+    if positive.any():
+        low = max(float(d[positive].min()), float(d[positive].max()) * 1e-12)
+        ax_d.set_ylim(low * 0.5, float(d[positive].max()) * 2)
+    ax_d.legend(loc="best", fontsize=8)
+    ax_d.grid(True, which="major", alpha=0.3)
+
+    edges = np.asarray(a["edges"])
+    ax_e.step(t, edges, where="post", color="tab:gray", lw=1.4)
+    ax_e.set(title="graph and clearance", xlabel="time t (s)", ylabel="edges in the graph")
+    ax_e.set_ylim(0, (int(edges.max()) if edges.size else 1) * 1.6 + 1)
+    ax_e.yaxis.get_major_locator().set_params(integer=True)
+    ax_c = ax_e.twinx()
+    clearance = np.asarray(a["min_clearance"], dtype=float)
+    ax_c.plot(t, clearance * 100, color="tab:purple", lw=1.4)
+    ax_c.set_ylabel("min clearance so far (cm)", color="tab:purple")
+    finite = clearance[np.isfinite(clearance)] * 100
+    if finite.size:
+        ax_c.set_ylim(min(0.0, float(finite.min())) - 0.5, float(finite.max()) * 1.1 + 0.5)
+    ax_e.legend(handles=[Line2D([], [], color="tab:gray", label="edges"),
+                         Line2D([], [], color="tab:purple", label="min clearance")], loc="lower right", fontsize=8)
+    text = _facts(world, summary)
+    ax_e.text(0.02, 0.97, text, transform=ax_e.transAxes, fontsize=8, va="top", family="monospace",
+              bbox=dict(boxstyle="round", fc="white", ec="0.8", alpha=0.9))
+
+    for ax in (ax_x, ax_y, ax_h):
+        ax.grid(True, alpha=0.3)
+    handles, labels = ax_x.get_legend_handles_labels()
+    if not many:
+        ax_h.legend(*ax_h.get_legend_handles_labels(), loc="best", fontsize=8, ncol=1 if n <= 6 else 2)
+        if kind == "rendezvous" and predicted is not None:
+            ax_x.legend([h for h, lab in zip(handles, labels) if lab.startswith("predicted")],
+                        [lab for lab in labels if lab.startswith("predicted")], loc="best", fontsize=8)
+    return fig
+
+
+def _predicted_label(world: dict, summary: dict, rate: float) -> str:
+    delay = summary.get("delay_effective") or 0
+    period = world.get("controller", {}).get("period")
+    extra = []
+    if delay:
+        extra.append(f"delay {delay:g} s")
+    if period:
+        extra.append(f"period {period:g} s")
+    if extra:
+        return f"predicted slope {rate:.3g} 1/s ({', '.join(extra)})"
+    at_start = " (graph at t = 0)" if world.get("graph", {}).get("kind") == "proximity" else ""
+    return f"predicted slope −g Re λ₂ ≈ {rate:.3g} 1/s{at_start}"
+
+
+def _facts(world: dict, summary: dict) -> str:
+    def fmt(value, unit=""):
+        return "-" if value is None else f"{value:.3g}{unit}"
+
+    lines = [f"robots {summary.get('robots')}, {world.get('graph', {}).get('kind')} graph, "
+             f"{world.get('controller', {}).get('kind')}, gain {world.get('controller', {}).get('gain')}",
+             f"rate: measured {fmt(summary.get('measured_rate'))}, predicted {fmt(summary.get('predicted_rate'))} 1/s",
+             f"bounds: delay τ* {fmt(summary.get('delay_bound'), ' s')}, period T* {fmt(summary.get('period_bound'), ' s')}",
+             f"final disagreement {fmt(summary.get('disagreement_final'))}, contacts {summary.get('robot_contacts')}"]
+    return "\n".join(lines)
+
+
+def save_figure(run: RunLog, path: str | os.PathLike, *, title: str | None = None) -> Path:
+    """Draw and write the figure (.png, .pdf or .svg) to a temporary name, then rename."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in SUFFIXES:
+        raise ValueError(f"{path}: a plot must end in {', '.join(SUFFIXES)}")
+    fig = figure(run, title=title)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as out:
+            fig.savefig(out, format=suffix[1:])
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
