@@ -1,0 +1,94 @@
+"""robotsim analyze: the graph's spectrum, consensus value, rates and bounds, as text and JSON."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from robotsim.analysis import analyze_world, bounds, fiedler_vector, predicted_rate
+from robotsim.cli import main
+from robotsim.config import load, loads
+from robotsim.graph import analyze, static_topology
+
+from conftest import world_text
+
+JSON_KEYS = ("laplacian", "eigenvalues", "algebraic_connectivity", "fiedler_vector", "connected",
+             "has_spanning_tree", "balanced", "consensus_weights", "predicted_consensus", "time_constant",
+             "delay_bound", "period_bound")
+
+
+def test_fig4_numbers(worlds_dir):
+    data = analyze_world(load(worlds_dir / "paper_fig9_rendezvous.toml"))
+    assert np.array(data["laplacian"]) == pytest.approx(np.array(
+        [[2, -1, -1, 0, 0, 0], [-1, 4, -1, -1, 0, -1], [-1, -1, 3, 0, -1, 0],
+         [0, -1, 0, 2, 0, -1], [0, 0, -1, 0, 2, -1], [0, -1, 0, -1, -1, 3]]))  # the paper's eq. (16)
+    assert data["algebraic_connectivity"] == pytest.approx((5 - math.sqrt(5)) / 2)  # 1.382
+    assert data["time_constant"] == pytest.approx(1 / 1.381966, rel=1e-5)
+    assert data["shrink_100x_time"] == pytest.approx(math.log(100) / 1.381966, rel=1e-5)
+    assert data["delay_bound"] == pytest.approx(0.29622, abs=1e-5)
+    assert data["period_bound"] == pytest.approx(0.37716, abs=1e-5)
+    assert data["balanced"] and data["strongly_connected"]
+    assert data["consensus_weights"] == pytest.approx([1 / 6] * 6)
+    # the paper's x(0) = 1..6 meet at 3.5 (the look-ahead points sit one look-ahead further on)
+    lookahead = 0.05
+    assert data["predicted_consensus"][0] == pytest.approx(3.5 + lookahead)
+    assert data["warnings"] == []
+
+
+def test_fiedler_vector_is_the_second_eigenvector(worlds_dir):
+    world = load(worlds_dir / "paper_fig9_rendezvous.toml")
+    topology = static_topology(world.graph, world.robots.count, world.seed)
+    v = fiedler_vector(topology)
+    lap = np.array(analyze_world(world)["laplacian"])
+    assert np.linalg.norm(v) == pytest.approx(1.0)
+    assert lap @ v == pytest.approx(1.381966 * v, abs=1e-5)
+    assert abs(v.sum()) < 1e-9
+
+
+def test_json_output_has_the_promised_keys(worlds_dir, capsys):
+    assert main(["analyze", str(worlds_dir / "future_unbalanced.toml"), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    for key in JSON_KEYS:
+        assert key in data, key
+    assert data["balanced"] is False
+    assert data["delay_bound"] is None  # only proven for undirected graphs
+    assert data["consensus_weights"] == pytest.approx([5 / 9, 1 / 9, 1 / 9, 1 / 9, 1 / 9])
+
+
+def test_text_output_and_warnings(worlds_dir, capsys):
+    assert main(["analyze", str(worlds_dir / "future_delay.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "lambda_2 = 1.382" in out and "tau* = pi / (2 gain lambda_max) = 0.2962 s" in out
+    assert "WARNING" not in out
+    text = (worlds_dir / "future_delay.toml").read_text().replace("delay = 0.2 ", "delay = 0.4 ")
+    data = analyze_world(loads(text, source="w"))
+    assert len(data["warnings"]) == 1 and "0.4 s is at or above the stability bound" in data["warnings"][0]
+
+
+def test_split_graph_and_leader_not_root_are_warned():
+    split = loads(world_text(graph='kind = "explicit"\nedges = [[0, 1]]'), source="w")
+    data = analyze_world(split)
+    assert not data["connected"] and data["components"] == [[0, 1], [2]]
+    assert any("split" in w for w in data["warnings"])
+    leader = loads(world_text(graph='kind = "explicit"\ndirected = true\nedges = [[1, 0], [1, 2]]',
+                              controller='kind = "leader_follower"\nleader = 0\nspeed = 0.2'), source="w")
+    data = analyze_world(leader)
+    assert data["leader_is_root"] is False
+    assert any("leader (robot 0) is not a root" in w for w in data["warnings"])
+
+
+def test_period_bound_for_complex_eigenvalues():
+    # directed 3-cycle: eigenvalues 0, 1.5 +- 0.866j; |1 - T lambda| < 1 iff T < 2 Re / |lambda|^2 = 1
+    w = loads(world_text(graph='kind = "ring"\ndirected = true'), source="w")
+    topology = static_topology(w.graph, 3, w.seed)
+    b = bounds(analyze(topology), 1.0, symmetric=False)
+    assert b.period_bound == pytest.approx(1.0)
+    eig = analyze(topology).eigenvalues
+    assert predicted_rate(eig, 1.0, 0.99) < 0 < predicted_rate(eig, 1.0, 1.01)
+
+
+def test_analyze_user_errors_are_one_line(tmp_path, capsys):
+    assert main(["analyze", str(tmp_path / "missing.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "file not found" in err

@@ -1,0 +1,98 @@
+"""Plots and logs: robotsim run --plot/--log and robotsim plot, written whole or not at all."""
+
+import json
+
+import numpy as np
+import pytest
+
+import robotsim
+from robotsim import logs
+from robotsim.cli import main
+from robotsim.plots import figure, robot_color
+
+SHORT = ("duration = 12.0 ", "duration = 2.0 ")
+
+
+@pytest.fixture
+def short_world(worlds_dir, tmp_path):
+    path = tmp_path / "short.toml"
+    path.write_text((worlds_dir / "future_delay.toml").read_text().replace(*SHORT))
+    return path
+
+
+def test_run_writes_plot_and_log_and_plot_redraws_it(short_world, tmp_path):
+    fig, npz, csv, summary = tmp_path / "fig.png", tmp_path / "run.npz", tmp_path / "run.csv", tmp_path / "s.json"
+    assert main(["run", str(short_world), "--no-video", "-q", "--summary", str(summary), "--plot", str(fig),
+                 "--log", str(npz)]) == 0
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and fig.stat().st_size > 20_000
+    run = logs.load(npz)
+    a = run.arrays
+    rows = 2.0 / 0.01 + 1
+    assert a["time"].shape == (rows,) and a["poses"].shape == (rows, 6, 3) and a["commands"].shape == (rows, 6, 2)
+    assert a["edges"][0] == 8 and np.isfinite(a["disagreement"]).all()
+    assert run.summary == json.loads(summary.read_text())
+    assert run.world["sensing"]["delay"] == 0.2 and run.world["name"].startswith("Future work")
+    again = tmp_path / "again.svg"
+    assert main(["plot", str(npz), "-o", str(again), "-q"]) == 0
+    assert again.read_text().lstrip().startswith("<?xml")
+    assert main(["run", str(short_world), "--no-video", "-q", "--summary", str(summary), "--log", str(csv)]) == 0
+    back = logs.load(csv)
+    for key in logs.ARRAYS:
+        assert np.allclose(back.arrays[key], a[key], equal_nan=True), key
+    assert main(["plot", str(csv), "-q"]) == 0 and (tmp_path / "run.png").is_file()
+
+
+def test_csv_reads_in_pandas(short_world, tmp_path):
+    pandas = pytest.importorskip("pandas")
+    csv = tmp_path / "run.csv"
+    assert main(["run", str(short_world), "--no-video", "-q", "--summary", str(tmp_path / "s.json"),
+                 "--log", str(csv)]) == 0
+    frame = pandas.read_csv(csv, comment="#")
+    assert list(frame.columns[:4]) == ["time", "edges", "disagreement", "min_clearance"]
+    assert {"x_5", "y_5", "heading_5", "v_5", "omega_5"} <= set(frame.columns)
+    assert frame["disagreement"].iloc[-1] < frame["disagreement"].iloc[0]
+
+
+def test_bad_output_paths_fail_before_running(short_world, tmp_path, capsys):
+    for option, name in (("--plot", "fig.jpg"), ("--log", "run.txt")):
+        assert main(["run", str(short_world), "--no-video", "-q", "--summary", str(tmp_path / "s.json"),
+                     option, str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and option in err
+    assert not (tmp_path / "s.json").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["short.toml"]
+
+
+def test_plot_rejects_what_is_not_a_run_log(tmp_path, capsys):
+    bogus = tmp_path / "bogus.npz"
+    np.savez(bogus, something=np.zeros(3))
+    assert main(["plot", str(bogus)]) == 2
+    assert "not a robotsim run log" in capsys.readouterr().err
+    assert main(["plot", str(tmp_path / "missing.npz")]) == 2
+    assert main(["plot", str(tmp_path / "run.mp4")]) == 2
+    assert not (tmp_path / "bogus.png").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["bogus.npz"]
+
+
+def test_figure_has_the_paper_panels_and_video_colours(worlds_dir):
+    world = robotsim.load_world(worlds_dir / "paper_fig5_leader_follower.toml")
+    world = robotsim.loads_world((worlds_dir / "paper_fig5_leader_follower.toml").read_text()
+                                 .replace("duration = 15.0", "duration = 1.0"), source=world.source)
+    sim = robotsim.Simulation(world)
+    result = sim.run()
+    run = logs.RunLog(result.recorder.arrays(), logs.world_dict(world), result.summary)
+    fig = figure(run)
+    titles = [ax.get_title() for ax in fig.axes]
+    for wanted in ("x against time", "y against time", "headings against time", "paths", "disagreement",
+                   "graph and clearance"):
+        assert any(wanted in t for t in titles), wanted
+    x_axis = fig.axes[0]
+    assert x_axis.get_xlabel() == "time t (s)" and x_axis.get_ylabel() == "x (m)"
+    line = x_axis.get_lines()[3]
+    assert tuple(round(c * 255) for c in line.get_color()) == robot_color(3)
+    log_axis = next(ax for ax in fig.axes if "disagreement" in ax.get_title())
+    assert log_axis.get_yscale() == "log"
+    labels = [l.get_label() for l in log_axis.get_lines()]
+    assert any(label.startswith("predicted slope") for label in labels)
+    heading_axis = next(ax for ax in fig.axes if ax.get_title() == "headings against time")
+    assert any("(leader)" in t.get_text() for t in heading_axis.get_legend().get_texts())

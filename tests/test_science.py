@@ -1,0 +1,199 @@
+"""The paper's future work (Sec. 6.1), each a world in worlds/: simulated bodies against consensus theory.
+
+The future_* worlds keep the law linear (tiny bodies, fast motors, no safety filter, so no edge term
+saturates) except future_flocking, where the safety filter is on. Tolerances are stated beside each check and
+in docs/science.md.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import robotsim
+from robotsim.analysis import analyze_world, measured_rate, predicted_rate
+from robotsim.config import loads
+from robotsim.geometry import wrap_angle
+
+FIG4_EIGENVALUES = [0.0, 1.381966, 1.697224, 3.618034, 4.0, 5.302776]  # eq. (16)
+
+
+def world(worlds_dir, name, *replacements):
+    """A shipped world, optionally with text replaced (so every variant goes through validation)."""
+    text = (worlds_dir / name).read_text()
+    for old, new in replacements:
+        assert old in text, old
+        text = text.replace(old, new)
+    return loads(text, source=name)
+
+
+def run(w):
+    sim = robotsim.Simulation(w)
+    result = sim.run()
+    return result.summary, result.recorder.arrays()
+
+
+# ----------------------------------------------------------------------------------------------- 1. delay
+
+
+def test_fig4_delay_bound_is_0296_s(worlds_dir):
+    report = analyze_world(world(worlds_dir, "future_delay.toml"))
+    assert report["lambda_max"] == pytest.approx(5.302776, abs=1e-5)
+    assert report["delay_bound"] == pytest.approx(math.pi / (2 * 5.302776), abs=1e-5)  # 0.296 s
+    assert report["delay_bound"] == pytest.approx(0.296, abs=5e-4)
+    assert report["warnings"] == []
+
+
+def test_delay_below_the_bound_converges(worlds_dir):
+    summary, rec = run(world(worlds_dir, "future_delay.toml"))  # tau = 0.2 s
+    d = rec["disagreement"]
+    assert d[-1] < 1e-4 * d[0]
+    assert summary["measured_rate"] < -0.5
+    # the pymunk bodies add lag to the ideal law: within 25 % of the discrete-time prediction (-1.27 1/s)
+    assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.25)
+
+
+def test_delay_above_the_bound_does_not_converge(worlds_dir):
+    w = world(worlds_dir, "future_delay.toml", ("delay = 0.2 ", "delay = 0.4 "))
+    assert any("delay" in text for text in analyze_world(w)["warnings"])
+    summary, rec = run(w)
+    d, t = rec["disagreement"], rec["time"]
+    assert summary["predicted_rate"] > 0  # the linear law grows ...
+    assert d[t > 8].min() > 0.2 * d[0]  # ... until the speed limits bound it: it never settles
+
+
+def test_delay_prediction_matches_the_ideal_discrete_law():
+    """predicted_rate against x[k+1] = x[k] - h L x[k - d] stepped in numpy (no bodies): within 3 %."""
+    L = np.array([[2, -1, -1, 0, 0, 0], [-1, 4, -1, -1, 0, -1], [-1, -1, 3, 0, -1, 0],
+                  [0, -1, 0, 2, 0, -1], [0, 0, -1, 0, 2, -1], [0, -1, 0, -1, -1, 3]], float)
+    rng = np.random.default_rng(0)
+    x0 = rng.normal(size=(6, 2))
+    h = 0.01
+    for d in (0, 10, 20, 35):
+        history = [x0.copy()] * (d + 1)
+        x = x0.copy()
+        values = []
+        for _ in range(1500):
+            values.append(np.sqrt(np.mean(np.sum((x - x.mean(0)) ** 2, axis=1))))
+            x = x - h * L @ history[-(d + 1)]
+            history.append(x.copy())
+        t = np.arange(len(values)) * h
+        predicted = predicted_rate(np.array(FIG4_EIGENVALUES), 1.0, h, delay_steps=d)
+        if predicted < 0:
+            assert measured_rate(t, np.array(values)) == pytest.approx(predicted, rel=0.03), d
+        else:  # 0.35 s > tau*: the unstable mode takes over; its growth over the last 5 s
+            late = t > 10
+            growth = np.polyfit(t[late], np.log(np.array(values)[late]), 1)[0]
+            assert growth == pytest.approx(predicted, rel=0.10)  # an oscillating mode: a rougher fit
+
+
+# ----------------------------------------------------------------------------------------------- 2. unbalanced
+
+
+def test_unbalanced_directed_graph_meets_at_the_p_weighted_value(worlds_dir):
+    w = world(worlds_dir, "future_unbalanced.toml")
+    report = analyze_world(w)
+    p = np.array(report["consensus_weights"])
+    assert not report["balanced"] and report["strongly_connected"]
+    assert p == pytest.approx(np.array([5, 1, 1, 1, 1]) / 9, abs=1e-9)  # p_i ~ 1 / in-weight on a cycle
+    summary, rec = run(w)
+    predicted = np.array(summary["predicted_meeting_point"])
+    final = np.array(summary["final_meeting_point"])
+    average = np.array(report["average"])
+    assert np.hypot(*(predicted - average)) > 0.6  # m: far from the plain average ...
+    assert np.hypot(*(final - predicted)) < 0.02  # m: ... and the group meets at p^T x(0)
+    assert summary["disagreement_final"] < 1e-3
+    assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.05)
+    # predicted_consensus (robot centres) uses the same p
+    centres = np.array(summary["initial_positions"])
+    assert summary["predicted_consensus"] == pytest.approx((p @ centres).tolist(), abs=1e-9)
+
+
+# ----------------------------------------------------------------------------------------------- 3. period
+
+
+def test_period_bound_is_0377_s(worlds_dir):
+    report = analyze_world(world(worlds_dir, "future_period.toml"))
+    assert report["period_bound"] == pytest.approx(2 / 5.302776, abs=1e-5)
+
+
+def test_period_below_the_bound_converges_at_the_discrete_rate(worlds_dir):
+    summary, rec = run(world(worlds_dir, "future_period.toml"))  # T = 0.3 s
+    assert rec["disagreement"][-1] < 1e-6 * rec["disagreement"][0]
+    assert summary["predicted_rate"] == pytest.approx(math.log(abs(1 - 0.3 * 5.302776)) / 0.3, rel=1e-4)
+    assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.10)
+
+
+def test_period_above_the_bound_does_not_converge(worlds_dir):
+    w = world(worlds_dir, "future_period.toml", ("period = 0.3 ", "period = 0.45 "))
+    assert any("period" in text for text in analyze_world(w)["warnings"])
+    summary, rec = run(w)
+    d, t = rec["disagreement"], rec["time"]
+    assert summary["predicted_rate"] > 0
+    assert d[t > 8].max() > 0.1 * d[0]
+
+
+# ----------------------------------------------------------------------------------------------- 4. flocking
+
+
+def test_leaderless_flock_heads_for_the_balanced_average(worlds_dir):
+    w = world(worlds_dir, "future_flocking.toml")
+    initial = w.robots.headings
+    average = float(np.mean(initial))
+    summary, rec = run(w)
+    final = np.array(summary["final_headings"])
+    assert summary["predicted_heading"] == pytest.approx(average, abs=1e-9)
+    assert np.abs(wrap_angle(final - average)).max() < 0.005  # rad
+    assert summary["disagreement_final"] < 0.005
+    assert summary["converged"]
+    assert summary["robot_contacts"] == 0
+    assert rec["edges"].min() < rec["edges"].max()  # the proximity graph did switch
+    # constant speed: everyone still moves at the cruise speed
+    assert np.abs(rec["commands"][-1, :, 0] - 0.3).max() < 1e-6
+
+
+# ----------------------------------------------------------------------------------------------- 5. dropout
+
+
+def test_link_loss_still_meets_at_about_half_the_rate(worlds_dir):
+    lossy, lossy_rec = run(world(worlds_dir, "future_dropout.toml"))  # p = 0.5
+    clean, _ = run(world(worlds_dir, "future_dropout.toml", ("dropout = 0.5 ", "dropout = 0.0 ")))
+    assert lossy_rec["disagreement"][-1] < 1e-6 * lossy_rec["disagreement"][0]
+    ratio = lossy["measured_rate"] / clean["measured_rate"]
+    assert 0.3 < ratio < 0.7  # the expected Laplacian is (1 - p) L
+
+
+def test_link_loss_without_a_connected_union_graph_does_not_meet(worlds_dir):
+    split = ('placement = { kind = "random", region = [1.0, 1.0, 3.0, 3.0] }',
+             'placement = { kind = "random", region = [0.2, 0.2, 1.0, 1.0] }\n'
+             '[[robots]]\ncount = 5\nplacement = { kind = "random", region = [3.0, 3.0, 3.8, 3.8] }')
+    w = world(worlds_dir, "future_dropout.toml", ("count = 10", "count = 5"), split)
+    assert not analyze_world(w)["connected"]
+    summary, rec = run(w)
+    assert rec["disagreement"][-1] > 0.5 * rec["disagreement"][0]
+
+
+def test_dropout_is_seeded(worlds_dir):
+    w = world(worlds_dir, "future_dropout.toml", ("duration = 15.0 ", "duration = 1.0 "))
+    a, b = run(w)[0], run(w)[0]
+    assert a["final_positions"] == b["final_positions"]
+
+
+# ----------------------------------------------------------------------------------------------- 6. noise
+
+
+def test_steady_state_disagreement_grows_with_noise(worlds_dir):
+    floors = []
+    for sigma in (0.0, 0.01, 0.02, 0.04):
+        w = world(worlds_dir, "future_noise.toml", ("noise = 0.02 ", f"noise = {sigma} "))
+        report = analyze_world(w)
+        summary, rec = run(w)
+        t, d = rec["time"], rec["disagreement"]
+        steady = float(np.sqrt(np.mean(d[t > 5] ** 2)))  # RMS after the transient
+        floors.append(steady)
+        if sigma > 0:
+            # the discrete Lyapunov prediction, within 15 % (5 s of samples of a random process)
+            assert steady == pytest.approx(report["predicted_noise_disagreement"], rel=0.15)
+            assert summary["disagreement_final"] > 0.2 * report["predicted_noise_disagreement"]
+    assert floors[0] < 0.2 * floors[1] < floors[1] < floors[2] < floors[3]
+    assert floors[3] / floors[1] == pytest.approx(4.0, rel=0.25)  # linear in sigma
