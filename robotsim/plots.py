@@ -20,14 +20,18 @@ __all__ = ["robot_color", "figure", "save_figure", "SUFFIXES"]
 
 SUFFIXES = (".png", ".pdf", ".svg")
 
-# matplotlib's tab10, the palette the video uses for robots (r, g, b), 0-255
-_TAB10 = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-          (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+# The video's palette (robotsim.render.PALETTE: tab10 without its grey), used when the renderer is absent.
+_PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+            (227, 119, 194), (188, 189, 34), (23, 190, 207))
 
 
 def robot_color(i: int) -> tuple[int, int, int]:
-    """Robot i's colour (r, g, b) 0-255, the same as in the video."""
-    return _TAB10[i % len(_TAB10)]
+    """Robot i's colour (r, g, b) 0-255, the same as in the video (robotsim.render.robot_color)."""
+    try:
+        from .render import robot_color as video_color
+    except ImportError:
+        return _PALETTE[int(i) % len(_PALETTE)]
+    return tuple(video_color(i))
 
 
 def _rgb(i: int) -> tuple[float, float, float]:

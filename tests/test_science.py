@@ -53,6 +53,15 @@ def test_delay_below_the_bound_converges(worlds_dir):
     assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.25)
 
 
+@pytest.mark.parametrize("delay", [0.1, 0.15])
+def test_delay_speeds_up_the_slow_modes_as_predicted(worlds_dir, delay):
+    """Well inside the bound a delay makes the law more aggressive: -1.64 and -1.84 1/s against -1.39 without."""
+    summary, _ = run(world(worlds_dir, "future_delay.toml", ("delay = 0.2 ", f"delay = {delay} ")))
+    no_delay = predicted_rate(np.array(FIG4_EIGENVALUES), 1.0, 0.01)
+    assert summary["predicted_rate"] < 1.15 * no_delay
+    assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.05)
+
+
 def test_delay_above_the_bound_does_not_converge(worlds_dir):
     w = world(worlds_dir, "future_delay.toml", ("delay = 0.2 ", "delay = 0.4 "))
     assert any("delay" in text for text in analyze_world(w)["warnings"])
