@@ -58,8 +58,11 @@ def _nonzero(eigenvalues: np.ndarray) -> np.ndarray:
 def bounds(report: GraphReport, gain: float | None, symmetric: bool) -> Bounds:
     """Time constant and stability bounds from a graph report and the law's gain."""
     eig = report.eigenvalues
-    if eig is None or gain is None or len(eig) < 2:
-        return Bounds(None, None, None, None, None, ["no spectrum (too many robots, one robot, or no linear gain)"])
+    if gain is None:
+        return Bounds(None, None, None, None, None, ["this law is not of the form x' = -gain L x (formation mode "
+                                                     "normalises by the in-degree): no rates or bounds"])
+    if eig is None or len(eig) < 2:
+        return Bounds(None, None, None, None, None, ["no spectrum (one robot, or too many for dense eigenvalues)"])
     nz = _nonzero(eig)
     notes = []
     lambda_max = float(np.abs(eig).max())
@@ -339,7 +342,10 @@ def format_report(data: dict) -> str:
     connectivity = ("strongly connected" if data["strongly_connected"] else
                     "has a directed spanning tree" if data["has_spanning_tree"] else
                     f"no spanning tree; {len(data['components'])} component(s)")
-    lines.append(f"  connectivity: {connectivity}; roots {data['roots']}; "
+    roots = data["roots"]
+    roots_text = ("every robot" if len(roots) == data["robots"] and len(roots) > 1 else
+                  str(roots) if len(roots) <= 16 else f"{roots[:16]} ... ({len(roots)} robots)")
+    lines.append(f"  connectivity: {connectivity}; roots: {roots_text}; "
                  f"{'balanced' if data['balanced'] else 'not balanced'}")
     if data["consensus_weights"] is not None:
         p = data["consensus_weights"]

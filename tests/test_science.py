@@ -206,3 +206,31 @@ def test_steady_state_disagreement_grows_with_noise(worlds_dir):
             assert summary["disagreement_final"] > 0.2 * report["predicted_noise_disagreement"]
     assert floors[0] < 0.2 * floors[1] < floors[1] < floors[2] < floors[3]
     assert floors[3] / floors[1] == pytest.approx(4.0, rel=0.25)  # linear in sigma
+
+
+# ----------------------------------------------------------------------------------------------- campaigns (CI)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [11, 12, 13, 14])
+def test_link_loss_meets_for_other_placements_and_loss_sequences(worlds_dir, seed):
+    w = world(worlds_dir, "future_dropout.toml", ("seed = 7", f"seed = {seed}"))
+    assert analyze_world(w)["connected"]
+    summary, rec = run(w)
+    # some placements end with the 5 mm bodies pressed together around the meeting point: a few mm of floor
+    assert rec["disagreement"][-1] < 0.01 * rec["disagreement"][0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_flock_meets_the_average_of_random_headings(worlds_dir, seed):
+    rng = np.random.default_rng(seed)
+    w = world(worlds_dir, "future_flocking.toml")
+    text = (worlds_dir / "future_flocking.toml").read_text()
+    headings = rng.uniform(-1.0, 1.0, size=w.robots.count)
+    lines = iter(f"heading = {h:.6f}" for h in headings)
+    out = [next(lines) if line.startswith("heading = ") else line for line in text.splitlines()]
+    w = loads("\n".join(out) + "\n", source="random_headings.toml")
+    summary, _ = run(w)
+    final = np.array(summary["final_headings"])
+    assert np.abs(wrap_angle(final - headings.mean())).max() < 0.02
