@@ -24,7 +24,7 @@ import numpy as np
 
 from .config import World
 
-__all__ = ["RunLog", "world_dict", "save", "load", "SUFFIXES"]
+__all__ = ["RunLog", "world_dict", "save", "load", "write_atomic", "SUFFIXES"]
 
 SUFFIXES = (".npz", ".csv")
 ARRAYS = ("time", "poses", "commands", "edges", "disagreement", "min_clearance")
@@ -66,10 +66,14 @@ def world_dict(world: World) -> dict:
     return out
 
 
-def _atomic(path: Path, write) -> None:
+def write_atomic(path: Path, write) -> None:
+    """Call `write(binary_file)` on a temporary file beside `path`, then rename it to `path` (never half a file)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
         with os.fdopen(handle, "wb") as out:
             write(out)
         os.replace(tmp, path)
@@ -110,7 +114,7 @@ def save(path: str | os.PathLike, arrays: dict[str, np.ndarray], world: World | 
             out.write(text.getvalue().encode("utf-8"))
     else:
         raise ValueError(f"{path}: a run log must end in .npz or .csv")
-    _atomic(path, write)
+    write_atomic(path, write)
     return path
 
 

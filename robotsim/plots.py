@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from .logs import RunLog
+from .logs import RunLog, write_atomic
 
 __all__ = ["robot_color", "figure", "save_figure", "SUFFIXES"]
 
@@ -89,8 +88,9 @@ def figure(run: RunLog, *, title: str | None = None):
         ax_y.plot(t, points[:, i, 1], **kw)
         ax_h.plot(t, headings[:, i], **kw)
         ax_path.plot(poses[:, i, 0], poses[:, i, 1], color=color, lw=width)
-        ax_path.plot(poses[0, i, 0], poses[0, i, 1], "o", color=color, ms=6, mfc="white", mew=1.6)
-        ax_path.plot(poses[-1, i, 0], poses[-1, i, 1], "s", color=color, ms=6)
+        mark = 3 if many else 6
+        ax_path.plot(poses[0, i, 0], poses[0, i, 1], "o", color=color, ms=mark, mfc="white", mew=1.6 * mark / 6)
+        ax_path.plot(poses[-1, i, 0], poses[-1, i, 1], "s", color=color, ms=mark)
 
     predicted = summary.get("predicted_meeting_point") or summary.get("predicted_consensus")
     if kind == "rendezvous" and predicted is not None and len(predicted) == 2:
@@ -205,13 +205,5 @@ def save_figure(run: RunLog, path: str | os.PathLike, *, title: str | None = Non
     if suffix not in SUFFIXES:
         raise ValueError(f"{path}: a plot must end in {', '.join(SUFFIXES)}")
     fig = figure(run, title=title)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as out:
-            fig.savefig(out, format=suffix[1:])
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda out: fig.savefig(out, format=suffix[1:]))
     return path

@@ -25,6 +25,7 @@ def test_run_writes_plot_and_log_and_plot_redraws_it(short_world, tmp_path):
     assert main(["run", str(short_world), "--no-video", "-q", "--summary", str(summary), "--plot", str(fig),
                  "--log", str(npz)]) == 0
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and fig.stat().st_size > 20_000
+    assert fig.stat().st_mode & 0o044 == npz.stat().st_mode & 0o044 == summary.stat().st_mode & 0o044
     run = logs.load(npz)
     a = run.arrays
     rows = 2.0 / 0.01 + 1
