@@ -64,9 +64,11 @@ def figure(run: RunLog, *, title: str | None = None):
     kind = controller.get("kind", "")
     leader = controller.get("leader") if kind == "leader_follower" else None
 
-    fig = Figure(figsize=(15, 8.6), dpi=110, layout="constrained")
+    fig = Figure(figsize=(15, 8.6), dpi=110)
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 3)
+    # fixed margins: a constrained layout would cost half the drawing time
+    fig.subplots_adjust(left=0.05, right=0.955, bottom=0.065, top=0.925, wspace=0.26, hspace=0.3)
     (ax_x, ax_y, ax_h), (ax_path, ax_d, ax_e) = axes
     name = title or summary.get("world") or world.get("name", "run")
     fig.suptitle(name, fontsize=13)

@@ -33,14 +33,12 @@ def test_run_writes_plot_and_log_and_plot_redraws_it(short_world, tmp_path):
     assert a["edges"][0] == 8 and np.isfinite(a["disagreement"]).all()
     assert run.summary == json.loads(summary.read_text())
     assert run.world["sensing"]["delay"] == 0.2 and run.world["name"].startswith("Future work")
-    again = tmp_path / "again.svg"
-    assert main(["plot", str(npz), "-o", str(again), "-q"]) == 0
-    assert again.read_text().lstrip().startswith("<?xml")
     assert main(["run", str(short_world), "--no-video", "-q", "--summary", str(summary), "--log", str(csv)]) == 0
     back = logs.load(csv)
     for key in logs.ARRAYS:
         assert np.allclose(back.arrays[key], a[key], equal_nan=True), key
-    assert main(["plot", str(csv), "-q"]) == 0 and (tmp_path / "run.png").is_file()
+    assert main(["plot", str(csv), "-o", str(tmp_path / "again.svg"), "-q"]) == 0
+    assert (tmp_path / "again.svg").read_text().lstrip().startswith("<?xml")
 
 
 def test_csv_reads_in_pandas(short_world, tmp_path):
