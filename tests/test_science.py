@@ -234,3 +234,56 @@ def test_flock_meets_the_average_of_random_headings(worlds_dir, seed):
     summary, _ = run(w)
     final = np.array(summary["final_headings"])
     assert np.abs(wrap_angle(final - headings.mean())).max() < 0.02
+
+
+# ----------------------------------------------------------------------------------------------- the mechanisms
+
+
+def _sensor(**kw):
+    from robotsim.sensing import Sensor
+
+    return Sensor(sensing_range=math.inf, noise=0.0, safety_range=0.5, graph_radius=None, arena_size=None,
+                  obstacles=(), rng=np.random.Generator(np.random.PCG64(np.random.SeedSequence(5))), **kw)
+
+
+def _measure(sensor, step, poses, topology):
+    from robotsim.sensing import NeighbourSearch
+
+    n = len(poses)
+    sensor.remember(step, poses, np.zeros(n), np.zeros(n))
+    return sensor.measure(poses, np.zeros(n), topology, NeighbourSearch(poses[:, :2]), radius=np.full(n, 0.1),
+                          max_speed=np.ones(n), max_turn_rate=np.ones(n), turn_rates=np.zeros(n))
+
+
+def test_delayed_measurements_are_the_poses_of_d_steps_ago_seen_from_then():
+    from robotsim.graph import _from_pairs
+
+    topology = _from_pairs(2, np.array([[0, 1]]), None, False)
+    sensor = _sensor(delay_steps=3)
+    trajectory = [np.array([[0.0, 0.0, 0.1 * k], [1.0 + 0.1 * k, 0.5, -0.2 * k]]) for k in range(8)]
+    for k, poses in enumerate(trajectory):
+        m = _measure(sensor, k, poses, topology)
+        old = trajectory[max(0, k - 3)]
+        # robot 0 measures robot 1: the old offset in robot 0's old frame, and robot 0's turn since then
+        e = int(np.flatnonzero(m.receiver == 0)[0])
+        offset = old[1, :2] - old[0, :2]
+        c, s = math.cos(old[0, 2]), math.sin(old[0, 2])
+        assert m.relative_position[e] == pytest.approx([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
+        assert m.relative_heading[e] == pytest.approx(wrap_angle(old[1, 2] - old[0, 2]))
+        assert m.frame_turn[0] == pytest.approx(wrap_angle(poses[0, 2] - old[0, 2]))
+    # robots added (the sandbox): the past restarts at the present instead of mixing robots up
+    three = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    m = _measure(sensor, 8, three, _from_pairs(3, np.array([[0, 1], [1, 2]]), None, False))
+    assert m.frame_turn == pytest.approx(np.zeros(3))
+
+
+def test_dropout_loses_about_p_of_the_measurements_each_step():
+    from robotsim.graph import _from_pairs
+
+    i, j = np.triu_indices(20, k=1)
+    topology = _from_pairs(20, np.stack((i, j), axis=1), None, False)
+    poses = np.column_stack((np.arange(20.0), np.zeros(20), np.zeros(20)))
+    sensor = _sensor(dropout=0.3)
+    kept = [_measure(sensor, k, poses, topology).edge_count for k in range(20)]
+    assert np.mean(kept) / topology.sender.size == pytest.approx(0.7, abs=0.02)
+    assert len(set(kept)) > 1  # a fresh draw every control step
