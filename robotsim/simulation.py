@@ -246,6 +246,8 @@ class Simulation:
         self._gain_scale = float(value)
         if hasattr(self.controller, "gain"):
             self.controller.gain = self._base_gain * self._gain_scale
+        if hasattr(self, "initial_report"):  # predictions follow the live gain (not yet made in __init__)
+            self._theory = self._predictions()
 
     @property
     def gain(self) -> float:
@@ -342,6 +344,8 @@ class Simulation:
             self._converged = _Convergence()
         if population_changed:  # a move keeps a fixed graph (and its spectrum); adding or removing does not
             self.initial_report = analyze(self.topology)
+        if disturbed:
+            self._theory = self._predictions()
 
     # ------------------------------------------------------------------ metrics
 
@@ -431,6 +435,8 @@ class Simulation:
         world = self.world
         report = self.initial_report
         gain = consensus_gain(world)
+        if gain is not None:
+            gain *= self._gain_scale  # the sandbox's live gain
         lap_symmetric = not self.topology.directed
         b = bounds(report, gain, lap_symmetric)
         rate = predicted_rate(report.eigenvalues, gain, world.sim.control_dt, delay_steps=self.delay_steps,

@@ -287,3 +287,17 @@ def test_dropout_loses_about_p_of_the_measurements_each_step():
     kept = [_measure(sensor, k, poses, topology).edge_count for k in range(20)]
     assert np.mean(kept) / topology.sender.size == pytest.approx(0.7, abs=0.02)
     assert len(set(kept)) > 1  # a fresh draw every control step
+
+
+def test_predictions_follow_live_changes(worlds_dir):
+    sim = robotsim.Simulation(world(worlds_dir, "future_delay.toml", ("delay = 0.2 ", "delay = 0.0 ")))
+    assert sim.summary()["delay_bound"] == pytest.approx(0.2962, abs=1e-4)
+    sim.gain_scale = 2.0  # the sandbox's + key
+    summary = sim.summary()
+    assert summary["delay_bound"] == pytest.approx(0.2962 / 2, abs=1e-4)
+    assert summary["predicted_rate"] == pytest.approx(predicted_rate(np.array(FIG4_EIGENVALUES), 2.0, 0.01))
+    sim.add_robot((3.0, 1.5))  # joins its nearest robot: a new graph and a new meeting point
+    summary = sim.summary()
+    assert summary["robots"] == 7
+    assert len(summary["predicted_meeting_point"]) == 2
+    assert summary["predicted_meeting_point"] != pytest.approx([1.95, 1.5], abs=1e-3)
