@@ -52,6 +52,8 @@ class Measurements:
     near_receiver: np.ndarray  # (P,) int
     near_relative_position: np.ndarray  # (P, 2) m, receiver's body frame
     near_radius: np.ndarray  # (P,) m, the sensed robot's radius
+    near_relative_heading: np.ndarray  # (P,) rad, wrap(theta_sensed - theta_receiver)
+    near_max_speed: np.ndarray  # (P,) m/s, the sensed robot's max_speed (it reports it; 0 = cannot move)
     # walls and obstacles within the safety range: the closest surface point
     wall_receiver: np.ndarray  # (K,) int
     wall_relative_position: np.ndarray  # (K, 2) m, receiver's body frame
@@ -64,6 +66,8 @@ class Measurements:
     leader: int | None = None
     leader_pose: np.ndarray | None = None  # (3,) the leader's own localisation, for its reference only
     frame_turn: np.ndarray | None = None  # (N,) rad, own rotation since the (delayed) measurement; None: no delay
+    # odometry: own motion since the previous control step (dx, dy in the previous body frame, dtheta)
+    odometry: np.ndarray | None = None  # (N, 3)
 
     @property
     def edge_count(self) -> int:
@@ -142,7 +146,8 @@ class Sensor:
     def measure(self, poses: np.ndarray, speeds: np.ndarray, topology: Topology, search: NeighbourSearch, *,
                 turn_rates: np.ndarray | None = None,
                 radius: np.ndarray, max_speed: np.ndarray, max_turn_rate: np.ndarray,
-                leader: int | None = None, near_pairs: np.ndarray | None = None) -> Measurements:
+                leader: int | None = None, near_pairs: np.ndarray | None = None,
+                odometry: np.ndarray | None = None) -> Measurements:
         """All measurements for one control step."""
         n = len(poses)
         positions = poses[:, :2]
@@ -175,6 +180,7 @@ class Sensor:
         near_sender = np.concatenate((near_pairs[:, 1], near_pairs[:, 0]))
         near_offset = positions[near_sender] - positions[near_receiver]
         near_relative = to_body_frame(near_offset, headings[near_receiver]).reshape(-1, 2)
+        near_heading = np.asarray(wrap_angle(headings[near_sender] - headings[near_receiver])).reshape(-1)
 
         wall_receiver, wall_offset = self._walls(positions)
         wall_relative = to_body_frame(wall_offset, headings[wall_receiver]).reshape(-1, 2)
@@ -190,10 +196,11 @@ class Sensor:
             sender_turn_rate=np.zeros(len(sender)) if sensed_turn_rates is None else sensed_turn_rates[sender],
             sender_budget=budget_of[sender], in_degree=in_degree,
             near_receiver=near_receiver, near_relative_position=near_relative, near_radius=radius[near_sender],
+            near_relative_heading=near_heading, near_max_speed=max_speed[near_sender],
             wall_receiver=wall_receiver, wall_relative_position=wall_relative,
             radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
             turn_rate=np.zeros(n) if turn_rates is None else turn_rates,
-            leader=leader, leader_pose=leader_pose, frame_turn=frame_turn,
+            leader=leader, leader_pose=leader_pose, frame_turn=frame_turn, odometry=odometry,
         )
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

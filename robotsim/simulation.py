@@ -20,7 +20,7 @@ from .geometry import hex_packing_radius, rotate, to_body_frame, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .physics import Physics, clearance
 from .recorder import Recorder
-from .safety import SafetyFilter, default_safety_range
+from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import NeighbourSearch, Sensor
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps"]
@@ -72,6 +72,8 @@ class Simulation:
         smallest = float(self.radius.min()) if robots.count else 0.1
         self.lookahead = world.controller.lookahead or 0.5 * smallest  # m
         self.safety_range = default_safety_range(world)
+        # None, or a one-line warning that the proximity range is too short to brake in time (cli prints it)
+        self.safety_range_warning = safety_range_warning(world, self.safety_range)
         arena = world.arena
         self.delay_steps = delay_steps(world)
         self.period_steps = period_steps(world)
@@ -82,7 +84,7 @@ class Simulation:
             delay_steps=self.delay_steps, dropout=world.sensing.dropout)
         self.controller = make_controller(world, self.lookahead)
         self._held: tuple[np.ndarray, np.ndarray] | None = None  # sample and hold: (u, own headings at the sample)
-        self.safety = SafetyFilter(world) if world.safety.enabled else None
+        self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
         self.safety_enabled = world.safety.enabled
         self._base_gain = float(getattr(self.controller, "gain", world.controller.gain))
         self.gain_scale = 1.0  # multiplies the controller's gain live (sandbox + / -)
@@ -91,6 +93,7 @@ class Simulation:
         self.steps = 0  # control steps taken
         self.overrides: dict[int, tuple[float, float]] = {}  # robot -> (v, omega), e.g. keyboard driving
         self._poses, self._velocities = self.physics.read()
+        self._odometry_poses = self._poses.copy()  # poses at the last control step, for odometry
         self.initial_poses = self._poses.copy()  # the prediction's start: t = 0, or the last live change
         self.speed_command = np.zeros(robots.count)
         self.turn_command = np.zeros(robots.count)
@@ -163,7 +166,16 @@ class Simulation:
         return self.sensor.measure(
             self._poses, speeds, self.topology, self._search, turn_rates=turn_rates,
             radius=self.radius, max_speed=self.max_speed,
-            max_turn_rate=self.max_turn_rate, leader=leader)
+            max_turn_rate=self.max_turn_rate, leader=leader, odometry=self._odometry())
+
+    def _odometry(self) -> np.ndarray:
+        """(N, 3) each robot's own motion since the last control step: dx, dy in its previous frame, dtheta."""
+        before = self._odometry_poses
+        if before.shape != self._poses.shape:
+            return np.zeros((self.count, 3))
+        moved = to_body_frame(self._poses[:, :2] - before[:, :2], before[:, 2]).reshape(-1, 2)
+        turned = np.asarray(wrap_angle(self._poses[:, 2] - before[:, 2])).reshape(-1, 1)
+        return np.hstack((moved, turned))
 
     def step(self) -> None:
         """One control step: sense -> control -> safety -> actuate -> physics (control_dt / dt substeps)."""
@@ -175,7 +187,7 @@ class Simulation:
             if 0 <= index < self.count:
                 u[index] = (v, omega * self.lookahead)
         if self.safety is not None and self.safety_enabled:
-            u = self.safety(measurements, u)
+            u = self.safety(measurements, u, getattr(self.controller, "targets", None))
             self.safety_active_steps += self.safety.active_fraction
         self.speed_command, self.turn_command = point_to_unicycle(u, self.lookahead, self.max_speed,
                                                                   self.max_turn_rate)
@@ -202,10 +214,12 @@ class Simulation:
         in discrete-time consensus; heading laws hold (v, omega).
         """
         if self.period_steps <= 1:
+            self._odometry_poses = self._poses.copy()  # odometry counts from each controller call
             return self.controller(measurements, self.time)
         held = self._held
         if held is None or self.steps % self.period_steps == 0 or len(held[0]) != self.count:
             u = np.array(self.controller(measurements, self.time), dtype=float)
+            self._odometry_poses = self._poses.copy()
             self._held = (u.copy(), self._poses[:, 2].copy())
             return u
         u, headings = held
@@ -257,7 +271,7 @@ class Simulation:
     def set_safety(self, enabled: bool) -> None:
         """Switch the safety filter on or off live (built on first use if the world had it off)."""
         if enabled and self.safety is None:
-            self.safety = SafetyFilter(self.world)
+            self.safety = SafetyFilter(self.world, self.lookahead)
         self.safety_enabled = bool(enabled)
 
     def reset(self) -> None:
@@ -341,7 +355,11 @@ class Simulation:
             self._recording = False  # the recorder's arrays have a fixed robot count
         if disturbed:
             self.initial_poses = self._poses.copy()
+            self._odometry_poses = self._poses.copy()
             self._converged = _Convergence()
+            restart = getattr(self.controller, "restart", None)
+            if restart is not None:  # consensus estimates start again from here, like the prediction
+                restart(self.count)
         if population_changed:  # a move keeps a fixed graph (and its spectrum); adding or removing does not
             self.initial_report = analyze(self.topology)
         if disturbed:

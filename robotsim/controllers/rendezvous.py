@@ -1,29 +1,85 @@
-"""Rendezvous: u_i = gain * sum_j a_ij (x_j - x_i) (the paper's eq. 2), on look-ahead points, speed-bounded."""
+"""Rendezvous: u_i = gain * sum_j a_ij (x_j - x_i) (the paper's eq. 2), on look-ahead points, speed-bounded.
+
+With safety off the law runs on the robots' look-ahead points themselves. Robots with bodies cannot all
+reach one point, and a group whose bodies block each other stalls wherever the graph stops pulling (a ring
+graph jams as a ring of touching robots, a path graph as a line): the law's equilibrium with bodies is not
+a cluster. So with safety on each robot runs the same law on its own consensus estimate x_i (a point it
+carries, started at its own centre) and drives its centre towards it:
+
+    dx_i/dt = gain sum_j a_ij (x_j - x_i)      (the paper's law, linear; x_j is reported by neighbour j)
+    u_i     = dx_i/dt + gain (x_i - c_i)       (track the estimate; u is the look-ahead point's velocity)
+
+Estimates are virtual: no speed cap, so no bounded-edge jam (a star's hub would cap every leaf at
+max_speed / degree). They step by Euler at the control period T with each edge's gain capped at
+1 / (2 T max(d_i, d_j)) (symmetric, so the average is kept, and stable for any degree; it is the plain law
+when gain <= that cap). Nobody blocks an estimate, so every x_i reaches the paper's consensus point exactly (the average on an
+undirected graph, sum p_i x_i(0) in general); every robot is then pulled towards the same point and the
+group packs around it. While nothing blocks anyone, x_i = c_i and the robots follow the paper's law.
+The estimate is held in the robot's own frame, as the offset e_i = x_i - c_i, and moved with the robot's
+own odometry (Measurements.odometry): no absolute state.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..actuation import saturate_norm
 from ..config import World
+from ..geometry import rotate
 from ..sensing import Measurements
 from . import register
 from .common import bounded_edge_terms, edge_sum, relative_points
 
 
 class Rendezvous:
-    """Linear consensus on each robot's look-ahead point, computed in its own frame from measurements."""
+    """Linear consensus on each robot's look-ahead point (or, with `estimator`, on its consensus estimate)."""
 
     hold_in_world_frame = True  # sample and hold keeps the point's world velocity (x[k+1] = x[k] + T u[k])
 
-    def __init__(self, gain: float, lookahead: float) -> None:
+    def __init__(self, gain: float, lookahead: float, estimator: bool = False, period: float = 0.01) -> None:
         self.gain = gain  # 1/s
+        self.period = period  # s, the control period the estimates step at
         self.lookahead = lookahead  # m
+        self.estimator = estimator
+        self.offset: np.ndarray | None = None  # (N, 2) m, own estimate minus own centre, own body frame
+        self.rate: np.ndarray | None = None  # (N, 2) m/s, the estimate's velocity last step, own body frame
+        self.time: float | None = None  # s, when the estimates were last moved
+        self.targets: np.ndarray | None = None  # (N, 2) m, where each robot wants its centre (body frame)
+
+    def restart(self, count: int | None = None) -> None:
+        """Start every estimate again at its robot's centre (after robots were added, removed or moved)."""
+        count = len(self.offset) if count is None and self.offset is not None else (count or 0)
+        self.offset = np.zeros((count, 2))
+        self.rate = np.zeros((count, 2))
+        self.time = None
 
     def __call__(self, m: Measurements, time: float) -> np.ndarray:
-        z = relative_points(m, self.lookahead)
-        return edge_sum(m, bounded_edge_terms(m, z, self.gain)).reshape(m.count, 2)
+        if not self.estimator:
+            z = relative_points(m, self.lookahead)
+            return edge_sum(m, bounded_edge_terms(m, z, self.gain)).reshape(m.count, 2)
+        n = m.count
+        if self.offset is None or len(self.offset) != n:
+            self.restart(n)
+        elif self.time is not None and time > self.time:
+            moved = self.offset + self.rate * (time - self.time)
+            if m.odometry is not None and len(m.odometry) == n:
+                moved = rotate(moved - m.odometry[:, :2], -m.odometry[:, 2])
+            self.offset = moved
+        self.time = time
+        reported = rotate(self.offset[m.sender], m.relative_heading)  # neighbour's e_j, in own frame
+        relative = m.relative_position
+        if m.frame_turn is not None:  # delayed measurements: into the receiver's current frame
+            relative = rotate(relative, -m.frame_turn[m.receiver])
+            reported = rotate(reported, -m.frame_turn[m.receiver])
+        difference = relative + reported - self.offset[m.receiver]
+        degree = np.maximum(m.in_degree[m.receiver], m.in_degree[m.sender])  # the sender reports its own
+        edge_gain = m.weight * np.minimum(self.gain, 0.5 / (self.period * np.maximum(degree, 1e-12)))
+        self.rate = edge_sum(m, edge_gain[:, None] * difference).reshape(n, 2)
+        self.targets = self.offset.copy()
+        return saturate_norm(self.rate + self.gain * self.offset, m.max_speed)
 
 
 @register("rendezvous")
 def _factory(world: World, lookahead: float) -> Rendezvous:
-    return Rendezvous(world.controller.gain, lookahead)
+    return Rendezvous(world.controller.gain, lookahead, estimator=world.safety.enabled,
+                      period=world.sim.control_dt)
