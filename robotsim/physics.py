@@ -23,7 +23,23 @@ WALL = 2  # collision type of walls and obstacles
 
 _FIELDS = (batch.BodyFields.POSITION | batch.BodyFields.ANGLE | batch.BodyFields.VELOCITY
            | batch.BodyFields.ANGULAR_VELOCITY)
-_STRIDE = 6  # floats per body in _FIELDS: x, y, angle, vx, vy, omega
+_STRIDE = 6  # floats per body in _FIELDS
+
+
+def _columns() -> np.ndarray:
+    """Where x, y, angle, vx, vy, omega sit in a body record (pymunk 7.4 packs angle first; 7.3 in flag order)."""
+    layout_of = getattr(batch, "get_body_layout", None)
+    if layout_of is None:
+        return np.arange(6)
+    layout = layout_of(_FIELDS)
+    position, angle = layout[batch.BodyFields.POSITION][0], layout[batch.BodyFields.ANGLE][0]
+    velocity, spin = layout[batch.BodyFields.VELOCITY][0], layout[batch.BodyFields.ANGULAR_VELOCITY][0]
+    assert layout.float_stride == _STRIDE
+    return np.array([position, position + 1, angle, velocity, velocity + 1, spin])
+
+
+_COLUMNS = _columns()  # record column of x, y, angle, vx, vy, omega
+_ORDER = np.argsort(_COLUMNS)  # and back
 
 LINEAR_TRACTION = 20.0  # m/s^2: the most the wheels can accelerate a robot (pivot max_force = mass * this)
 ANGULAR_TRACTION = 400.0  # rad/s^2: the same for turning (gear max_force = moment * this)
@@ -157,7 +173,8 @@ class Physics:
         """Poses (N, 3) as x, y, heading and velocities (N, 3) as vx, vy, omega, from one batched read."""
         self._buffer.clear()
         batch.get_space_bodies(self.space, _FIELDS, self._buffer)
-        self._state = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._rows, _STRIDE).copy()
+        records = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._rows, _STRIDE)
+        self._state = records[:, _COLUMNS]  # a copy, in x, y, angle, vx, vy, omega order
         robots = self._state[self._robot_rows]
         poses = robots[:, 0:3].copy()
         poses[:, 2] = np.pi - np.mod(np.pi - poses[:, 2], 2 * np.pi)  # headings wrapped to (-pi, pi]
@@ -177,7 +194,7 @@ class Physics:
         state[rows, 3] = speed * np.cos(aim)
         state[rows, 4] = speed * np.sin(aim)
         state[rows, 5] = turn_rate
-        flat = np.ascontiguousarray(state.reshape(-1))
+        flat = np.ascontiguousarray(state[:, _ORDER].reshape(-1))
         self._write = flat  # keep the buffer alive while pymunk reads it
         buffer = batch.Buffer()
         buffer.set_float_buf(flat)
