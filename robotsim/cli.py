@@ -149,6 +149,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .simulation import Simulation
 
     sim = Simulation(world)
+    if sim.safety_range_warning:  # a real hazard: printed even with --quiet
+        info(f"{world.source}: {sim.safety_range_warning}")
     progress = None if args.quiet else Progress(world.stem)
     observers = []
     writer = None
@@ -196,6 +198,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     for path in args.worlds:
         world = load(path)
+        from .safety import default_safety_range, safety_range_warning
+
+        warning = safety_range_warning(world, default_safety_range(world))
+        if warning:
+            info(f"{path}: {warning}")
         if not args.quiet:
             print(f"{path}: ok ({world.robots.count} robots, {world.graph.kind} graph, {world.controller.kind})")
     return 0

@@ -122,3 +122,17 @@ def test_interrupted_run_leaves_no_video(small_world, tmp_path, monkeypatch):
     assert main(["run", str(small_world), "-o", str(video), "--summary", str(tmp_path / "s.json")]) == 130
     assert not video.exists() and not (tmp_path / "s.json").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_short_safety_range_warns_on_run_and_check(tmp_path, capsys):
+    """A proximity range too short to brake in time is a hazard: one line on stderr, the run still goes."""
+    world = tmp_path / "short.toml"
+    world.write_text(world_text(safety="enabled = true\nrange = 0.3"))
+    assert main(["check", str(world)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{world}: warning: safety.range = 0.3 m" in err
+    assert main(["run", str(world), "--no-video", "--summary", str(tmp_path / "s.json"), "-q"]) == 0
+    assert "collisions are possible" in capsys.readouterr().err
+    world.write_text(world_text(safety="enabled = true"))  # the default range reaches far enough: silent
+    assert main(["run", str(world), "--no-video", "--summary", str(tmp_path / "s.json"), "-q"]) == 0
+    assert "warning" not in capsys.readouterr().err

@@ -37,3 +37,14 @@ def test_followers_align_with_the_leader(worlds_dir):
     headings = np.array(summary["final_headings"])
     assert np.all(np.abs(wrap_angle(headings - 0.3)) < 0.05)
     assert summary["robot_contacts"] == 0
+
+
+def test_six_robots_meet_at_3_5(worlds_dir):
+    """Fig. 9: the Fig. 4 graph, starts x = 1..6, bodies and safety on: they meet around x = 3.5."""
+    sim, summary = run(worlds_dir, "paper_fig9_rendezvous.toml")
+    assert summary["predicted_consensus"][0] == pytest.approx(3.5)
+    assert summary["final_centroid"][0] == pytest.approx(3.5, abs=0.05)
+    assert summary["final_centroid"][1] == pytest.approx(1.5, abs=0.05)
+    assert summary["converged"]
+    assert summary["robot_contacts"] == 0 and summary["min_clearance"] >= 0.0
+    assert summary["cluster_ratio"] <= 1.5
