@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from .geometry import wrap_angle
+
 __all__ = [
     "ConfigError",
     "World",
@@ -476,6 +478,18 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int) -> RobotSpec:
         heading_value = group.data.get("heading", 0.0)
         if heading_value == "random":
             group_headings = list(rng.uniform(-math.pi, math.pi, size=count))
+        elif heading_value in ("inward", "outward"):
+            # towards (or away from) the group's own centre: a circle's center, else the group's centroid
+            pts = np.asarray(points, dtype=float).reshape(-1, 2)
+            placement = group.data.get("placement", {})
+            centre = (np.asarray(placement["center"], dtype=float)
+                      if isinstance(placement, dict) and placement.get("kind") == "circle" else pts.mean(axis=0))
+            if count == 1 and np.allclose(pts[0], centre):
+                raise group.error("heading", f"'{heading_value}' needs a group of robots around a centre")
+            towards = np.arctan2(centre[1] - pts[:, 1], centre[0] - pts[:, 0])
+            group_headings = list(towards if heading_value == "inward" else wrap_angle(towards + math.pi))
+        elif isinstance(heading_value, str):
+            raise group.error("heading", f"must be a number (rad), 'random', 'inward' or 'outward', got '{heading_value}'")
         else:
             h = group.number("heading", 0.0)
             group_headings = [h] * count

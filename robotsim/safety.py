@@ -30,7 +30,8 @@ side, the same side for every robot (a traffic convention drawn from the world s
 on the left), and filters again. Two robots that block each other head-on turn to opposite sides of the
 world, so their sideways moves cancel; a robot wedged in a pocket of the cluster stays put, because the
 filter cancels the turned command too; a robot whose goal is taken by its blocker (the cluster is packed
-there) is left alone, so the group settles.
+there), or that sits in a pocket (touching robots ahead of it on both sides of the line to its goal: sliding
+round one only leads into the other), is left alone, so the group settles instead of circling.
 
 The QP: min |u - u_nom|^2 over the box |u_x| <= max_speed, |u_y| <= l max_turn_rate (what the unicycle can
 realise) and both families of half-planes, solved exactly and batched over robots (robotsim.qp). If h < 0
@@ -54,6 +55,7 @@ __all__ = ["SafetyFilter", "default_safety_range", "safety_range_warning", "samp
 DEADLOCK_KEPT = 0.1  # a robot is blocked when the filter keeps less than this share of its command
 DEADLOCK_FLOOR = 0.02  # blocked only if the nominal command exceeds this share of max_speed
 ESCAPE_TIME = 1.5  # s, how long a robot keeps sliding round its blocker once it has started (hysteresis)
+POCKET_STEP = 0.25  # a touching robot is ahead when it is this many contact distances nearer the goal
 GOAL_TAKEN = 1.0  # a goal within this many contact distances D+ of the blocking robot's centre is taken
 
 
@@ -239,6 +241,8 @@ class SafetyFilter:
         if blocked.any() and targets is not None:
             blocked &= ~self._goal_taken(m, targets, blocked)
         if blocked.any():
+            blocked &= ~self._pocketed(m, u if targets is None else targets, blocked)
+        if blocked.any():
             sub = np.flatnonzero(blocked)
             escape, side = self._escape_commands(m, u, targets, blocked, self._side)
             which = blocked[rows]
@@ -307,6 +311,25 @@ class SafetyFilter:
         escape[robot] = tangent * nominal[robot][:, None]
         sides[robot] = side
         return escape, sides
+
+    def _pocketed(self, m: Measurements, goal: np.ndarray, among: np.ndarray) -> np.ndarray:
+        """(N,) True where a robot in `among` sits in a pocket: touching robots ahead of it (towards its goal,
+        `goal` (N, 2) in its own frame; nearer the goal than it) on both sides of the line to the goal. Sliding round one of them only
+        leads into the other, so the robot has reached the cluster's surface and stays (the group settles).
+        A single blocker, or blockers all on one side (two robots head-on, a line of robots), is a jam to
+        escape."""
+        D, _, touching = self._pair
+        pick = np.flatnonzero(among[m.near_receiver] & touching)
+        i = m.near_receiver[pick]
+        z = m.near_relative_position[pick]
+        g = goal[i]
+        # ahead: nearer the goal by a real step (POCKET_STEP contact distances), not merely beside the robot
+        # (robots side by side on a ring all heading in block each other, but none of them is ahead)
+        ahead = np.hypot(*(g - z).T) < np.hypot(*g.T) - POCKET_STEP * D[pick]
+        cross = g[:, 0] * z[:, 1] - g[:, 1] * z[:, 0]  # > 0: the touching robot is left of the goal line
+        left = np.bincount(i[ahead & (cross > 0)], minlength=m.count) > 0
+        right = np.bincount(i[ahead & (cross < 0)], minlength=m.count) > 0
+        return left & right
 
     def _goal_taken(self, m: Measurements, targets: np.ndarray, among: np.ndarray) -> np.ndarray:
         """(N,) True where a robot close enough to block it sits on its goal (within GOAL_TAKEN contact

@@ -25,7 +25,7 @@ from .sensing import NeighbourSearch, Sensor
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps"]
 
-SETTLED_SPEED_FRACTION = 0.02  # a robot is at rest below 2 % of its max_speed
+SETTLED_SPEED_FRACTION = 0.02  # a group is at rest when its mean speed is below 2 % of max_speed
 HOLD_TIME = 1.0  # s, how long a condition must hold to count as converged
 HEADING_TOLERANCE = 0.05  # rad
 FORMATION_TOLERANCE = 0.05  # m
@@ -430,9 +430,12 @@ class Simulation:
             return bool(self.formation_errors()[followers].max() < FORMATION_TOLERANCE)
         if c.kind == "flocking":
             return self.disagreement() < HEADING_TOLERANCE
-        still = np.hypot(self._velocities[:, 0], self._velocities[:, 1]) < SETTLED_SPEED_FRACTION * np.maximum(
-            self.max_speed, 1e-9)
-        return bool(still.all() and self.spread() <= self.cluster_radius_allowed())
+        # Met: the group is packed within the allowed cluster radius and at rest as a whole (its mean speed
+        # below SETTLED_SPEED_FRACTION of max_speed). A packed cluster keeps settling for a while, one robot
+        # easing into a gap at a few cm/s; that is a met group, not a moving one.
+        speed = np.hypot(self._velocities[:, 0], self._velocities[:, 1])
+        resting = speed.mean() < SETTLED_SPEED_FRACTION * max(float(self.max_speed.max()), 1e-9)
+        return bool(resting and self.spread() <= self.cluster_radius_allowed())
 
     def _update_convergence(self) -> None:
         if self._condition_holds():

@@ -141,3 +141,17 @@ def test_leader_follower_keys():
 def test_sensing_defaults_unbounded():
     world = loads(world_text(), source="w.toml")
     assert math.isinf(world.sensing.range)
+
+
+def test_heading_inward_and_outward_face_the_group_centre():
+    circle = '\n[[robots]]\ncount = 8\nplacement = { kind = "circle", center = [3.0, 2.0], radius = 1.5 }\nheading = "%s"\n'
+    for word, sign in (("inward", 1.0), ("outward", -1.0)):
+        w = loads(world_text(robots=circle % word), source="t")
+        towards = np.asarray(w.robots.positions) - (3.0, 2.0)
+        facing = np.column_stack((np.cos(w.robots.headings), np.sin(w.robots.headings)))
+        np.testing.assert_allclose(np.einsum("ij,ij->i", facing, towards) / 1.5, -sign, atol=1e-9)
+    line = '\n[[robots]]\ncount = 3\nplacement = { kind = "line", start = [1.0, 1.0], end = [5.0, 1.0] }\nheading = "inward"\n'
+    w = loads(world_text(robots=line), source="t")
+    np.testing.assert_allclose(w.robots.headings, [0.0, 0.0, math.pi], atol=1e-9)  # the middle one: atan2(0, 0)
+    with pytest.raises(ConfigError, match=r"^t: robots\[0\]\.heading: must be a number \(rad\), 'random', 'inward'"):
+        loads(world_text(robots=circle % "sideways"), source="t")

@@ -88,7 +88,7 @@ def campaign_world(seed: int, max_robots: int = 60, *, safety: bool = True, dura
 
 def check_rendezvous(sim: robotsim.Simulation, summary: dict) -> None:
     """Zero contacts, positive clearance, a compact cluster around the predicted point (the centroid
-    within half a packing radius of it)."""
+    within half a packing radius of it) with a robot in its middle (no hollow ring)."""
     name = summary["world"]
     assert summary["robot_contacts"] == 0, name
     assert summary["min_clearance"] >= 0.0, name
@@ -96,6 +96,11 @@ def check_rendezvous(sim: robotsim.Simulation, summary: dict) -> None:
     packing = hex_packing_radius(sim.count, float(sim.radius.mean()) + sim.world.safety.margin / 2)
     offset = np.hypot(*(np.array(summary["final_centroid"]) - np.array(summary["predicted_consensus"])))
     assert offset <= 0.5 * packing, (name, offset, packing)
+    # no hole in the middle: a jammed hollow ring can pass the spread test, but its centre is empty
+    final = np.array(summary["final_positions"])
+    hole = np.hypot(*(final - final.mean(axis=0)).T).min()
+    contact = 2 * float(sim.radius.max()) + sim.world.safety.margin
+    assert hole <= contact, (name, hole, contact)
 
 
 def run_world(world: dict) -> tuple[robotsim.Simulation, dict]:

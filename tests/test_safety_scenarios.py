@@ -176,3 +176,16 @@ def test_filter_is_handed_no_absolute_state():
     assert not absolute
     f = SafetyFilter(sim.world, sim.lookahead)
     assert not any(isinstance(v, Simulation) for v in vars(f).values())
+
+
+@pytest.mark.parametrize("name", ["head_on_ring.toml", "crowd_rendezvous.toml"])
+def test_shipped_safety_worlds_pack_without_touching(worlds_dir, name):
+    """The two safety showcases: everyone through the middle at once, and a random crowd of 60."""
+    sim = robotsim.Simulation(robotsim.load_world(worlds_dir / name), record=False)
+    summary = sim.run().summary
+    safe(summary)
+    assert summary["converged"], summary["final_spread"]
+    assert summary["cluster_ratio"] <= 1.5
+    final = np.array(summary["final_positions"])
+    hole = np.hypot(*(final - final.mean(axis=0)).T).min()
+    assert hole <= 2 * float(sim.radius.max()) + sim.world.safety.margin  # packed, not a jammed hollow ring
