@@ -23,7 +23,9 @@ from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import NeighbourSearch, Sensor
 
-__all__ = ["Simulation", "Result", "delay_steps", "period_steps"]
+__all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
+
+STAGES = ("sense", "control", "safety", "actuate", "physics", "record")  # Simulation.stage_seconds order
 
 SETTLED_SPEED_FRACTION = 0.02  # a robot is at rest below 2 % of its max_speed
 HOLD_TIME = 1.0  # s, how long a condition must hold to count as converged
@@ -106,6 +108,7 @@ class Simulation:
         self.min_clearance = min(self.min_clearance, self._clearance_now(self._candidate_pairs()))
         self._converged = _Convergence()
         self.wall_time = 0.0
+        self.stage_seconds = np.zeros(len(STAGES))  # the last step's time per stage (s)
         self.recorder = Recorder(world, robots.count) if record else None
         if self.recorder is not None:
             self.recorder.record(self)
@@ -179,32 +182,54 @@ class Simulation:
 
     def step(self) -> None:
         """One control step: sense -> control -> safety -> actuate -> physics (control_dt / dt substeps)."""
-        started = _time.perf_counter()
+        clock = _time.perf_counter
+        started = clock()
+        stage = self.stage_seconds  # seconds spent in each of STAGES this step (tools/bench.py reads it)
         sim = self.world.sim
         measurements = self.measure()
+        t1 = clock()
         u = self._control(measurements)
         for index, (v, omega) in self.overrides.items():
             if 0 <= index < self.count:
                 u[index] = (v, omega * self.lookahead)
+        t2 = clock()
         if self.safety is not None and self.safety_enabled:
             u = self.safety(measurements, u, getattr(self.controller, "targets", None))
             self.safety_active_steps += self.safety.active_fraction
+        t3 = clock()
         self.speed_command, self.turn_command = point_to_unicycle(u, self.lookahead, self.max_speed,
                                                                   self.max_turn_rate)
+        t4 = clock()
         pairs = self._candidate_pairs()
+        actuate, physics, record = 0.0, 0.0, clock() - t4
         for _ in range(sim.substeps):
+            a = clock()
             self.physics.command(self.speed_command, self.turn_command, sim.dt)
+            b = clock()
             self.physics.step(sim.dt)
             self._poses, self._velocities = self.physics.read()
+            c = clock()
             self.min_clearance = min(self.min_clearance, self._clearance_now(pairs))
+            actuate += b - a
+            physics += c - b
+            record += clock() - c
         self.steps += 1
         self.time = self.steps * sim.control_dt
+        t5 = clock()
         self._search = NeighbourSearch(self._poses[:, :2])
         self.topology = self.sensor.topology(self._search, self._topology_source())
+        t6 = clock()
         self._update_convergence()
         if self.recorder is not None and self._recording:
             self.recorder.record(self)
-        self.wall_time += _time.perf_counter() - started
+        t7 = clock()
+        stage[0] = (t1 - started) + (t6 - t5)  # sense: measurements and the next step's neighbour search
+        stage[1] = t2 - t1  # control
+        stage[2] = t3 - t2  # safety
+        stage[3] = (t4 - t3) + actuate  # actuate: unicycle mapping, saturation, batched command write
+        stage[4] = physics  # physics: pymunk steps and the batched state read
+        stage[5] = record + (t7 - t6)  # record: clearance accounting, convergence, recorder
+        self.wall_time += t7 - started
 
     def _control(self, measurements) -> np.ndarray:
         """The controller's output; with `[controller] period = T`, sampled every T and held in between.

@@ -1,0 +1,57 @@
+"""tools/bench.py runs end to end on tiny N (so it cannot rot); nothing here is timed."""
+
+import json
+import os
+import subprocess
+import sys
+
+from conftest import ROOT
+
+BENCH = ROOT / "tools" / "bench.py"
+
+
+def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
+    out = tmp_path / "bench.json"
+    env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
+    done = subprocess.run([sys.executable, str(BENCH), "--robots", "3,8", "--steps", "3", "--warmup", "1",
+                           "--video", "4", "--frames", "3", "--json", str(out), "--markdown"],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    results = json.loads(out.read_text())
+    assert [r["robots"] for r in results["robots"]] == [3, 8]
+    for r in results["robots"]:
+        assert set(r["stages"]) == {"sense", "control", "safety", "actuate", "physics", "record"}
+        assert r["total"]["median_ms"] > 0 and r["physics_floor"]["median_ms"] > 0
+        assert r["ratio"] > 0 and r["bytes_per_robot"] is not None
+    video = results["video"][0]
+    assert video["robots"] == 4 and video["end_to_end_fps"] > 0
+    assert "| N | edges | total ms" in done.stdout and "end to end" in done.stdout
+
+    # the docs tables are regenerated from saved results by one command, between the markers
+    doc = tmp_path / "doc.md"
+    doc.write_text("before\n<!-- bench:begin -->\nold\n<!-- bench:end -->\nafter\n")
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import bench
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    assert bench.update_block(doc, bench.markdown(results))
+    text = doc.read_text()
+    assert "old" not in text and "| N | edges" in text and text.startswith("before") and text.endswith("after\n")
+
+
+def test_bench_world_is_the_stated_scenario():
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import bench
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    from robotsim.config import loads
+
+    world = loads(bench.world_text(50), source="bench.toml")
+    assert world.robots.count == 50
+    assert world.sim.control_dt == world.sim.dt == 0.01
+    assert world.graph.kind == "proximity" and world.graph.radius == 2.0
+    assert world.safety.enabled and world.controller.kind == "rendezvous"
+    area = world.arena.width * world.arena.height
+    assert abs(area / 50 - 1.6) < 1e-6

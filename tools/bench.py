@@ -1,0 +1,422 @@
+"""Benchmark: cost per control step by stage, against the physics floor, at N robots; and the video pipeline.
+
+    python tools/bench.py                                  # N = 10, 100, 1000, 5000, 10000 and video
+    python tools/bench.py --robots 10,100,1000 --steps 200 --json out.json
+    python tools/bench.py --markdown                       # print the results as Markdown tables
+    python tools/bench.py --update-docs                    # rerun, rewrite the tables in README + docs
+    python tools/bench.py --from-json out.json --update-docs   # rewrite the tables from saved results
+
+Scenario (issue 5): rendezvous on a proximity graph (range 2 m), safety on, control every physics step
+(control_dt = dt = 0.01 s), robots of radius 0.1 m placed at random (seeded) at one per 1.6 m^2 in a walled
+square arena, so density and neighbour count do not change with N. Each N runs in its own process, so its
+peak memory is its own.
+
+Per control step it reports the median and spread (25th-75th percentile) of each stage (sense, control,
+safety, actuate, physics, record, as Simulation.stage_seconds splits them), the total, steps/s, microseconds
+per robot-step and peak memory per robot beyond the recorder. The physics floor is the same pymunk space
+(same bodies, joints, positions and contacts) stepped afterwards with the last commands held, nothing else
+but the batched state read: total / floor says how far the pipeline is from the engine's limit.
+
+Video: frames/s of drawing (pygame), frame conversion (surface -> RGB array), encoding (ffmpeg alone, fed
+ready frames) and end to end (draw, convert, encode overlapped, ffmpeg in its own process) at 1280 x 720.
+
+No test times anything: tests/test_bench.py only runs this on tiny N so it cannot rot. Targets are checked
+here and printed as met / not met.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import re
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from robotsim.config import loads  # noqa: E402
+from robotsim.simulation import STAGES, Simulation  # noqa: E402
+
+DEFAULT_ROBOTS = (10, 100, 1000, 5000, 10000)
+AREA_PER_ROBOT = 1.6  # m^2
+RADIUS = 0.1  # m
+GRAPH_RANGE = 2.0  # m
+DT = 0.01  # s, physics step and control step
+VIDEO_ROBOTS = (50, 500)
+VIDEO_SIZE = (1280, 720)  # px
+PRESET = "veryfast"  # libx264 preset the video writer uses (robotsim.video.VideoWriter default)
+
+# targets on the reference 2-core machine (issue 5): median ms per control step, ratio, bytes, frames/s
+TARGET_MS = {100: 0.3, 1000: 2.0, 10000: 30.0}
+TARGET_RATIO = {1000: 6.0}
+TARGET_BYTES_PER_ROBOT = 2048
+TARGET_VIDEO_FPS = {50: 60.0}
+
+BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
+
+
+def world_text(n: int, seed: int = 5, duration: float = 1.0, every: int = 10) -> str:
+    """TOML for the benchmark scenario with n robots (constant density, proximity graph, safety on)."""
+    side = math.sqrt(AREA_PER_ROBOT * max(n, 1))
+    return f"""
+name = "bench {n}"
+seed = {seed}
+[sim]
+dt = {DT}
+control_dt = {DT}
+duration = {duration}
+[arena]
+width = {side:.6f}
+height = {side:.6f}
+[robot]
+radius = {RADIUS}
+max_speed = 0.5
+max_turn_rate = 4.0
+[[robots]]
+count = {n}
+placement = {{ kind = "random" }}
+heading = "random"
+[graph]
+kind = "proximity"
+radius = {GRAPH_RANGE}
+[controller]
+kind = "rendezvous"
+[safety]
+enabled = true
+[record]
+every = {every}
+"""
+
+
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def _peak_bytes() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux reports KiB
+
+
+def _stats(seconds: np.ndarray) -> dict:
+    ms = 1e3 * np.asarray(seconds, dtype=float)
+    return {"median_ms": float(np.median(ms)), "p25_ms": float(np.percentile(ms, 25)),
+            "p75_ms": float(np.percentile(ms, 75))}
+
+
+def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5) -> dict:
+    """Time `steps` control steps of the scenario with n robots after `warmup`, then the physics floor."""
+    world = loads(world_text(n, seed, duration=(warmup + steps) * DT), source=f"bench-{n}.toml")
+    baseline = _rss_bytes()
+    sim = Simulation(world, record=True)
+    recorder_bytes = 0 if sim.recorder is None else sum(
+        getattr(sim.recorder, k).nbytes for k in ("time", "poses", "commands", "edges", "disagreement",
+                                                  "min_clearance"))
+    for _ in range(warmup):
+        sim.step()
+    settled = _rss_bytes()
+    stage = np.zeros((steps, len(STAGES)))
+    total = np.zeros(steps)
+    clock = time.perf_counter
+    for k in range(steps):
+        t0 = clock()
+        sim.step()
+        total[k] = clock() - t0
+        stage[k] = sim.stage_seconds
+    contacts = int(sim.contacts)
+    clearance = float(sim.min_clearance) if math.isfinite(sim.min_clearance) else None
+    active = float(sim.safety.active_fraction) if sim.safety is not None else None
+    peak = _peak_bytes()
+    growth = _rss_bytes() - settled  # resident growth over the timed steps: long runs must not grow
+    # The physics floor: the same space (bodies, joints, positions, contacts) stepped on with the last
+    # commands held, pymunk's step and the batched state read only. (The robots drift on unfiltered, so a few
+    # may touch: that only makes the floor slower, the ratio kinder.)
+    floor = np.zeros(steps)
+    physics = sim.physics
+    for k in range(steps):
+        t0 = clock()
+        physics.step(DT)
+        physics.read()
+        floor[k] = clock() - t0
+    median = float(np.median(total))
+    floor_median = float(np.median(floor))
+    return {
+        "robots": n,
+        "steps": steps,
+        "warmup": warmup,
+        "seed": seed,
+        "edges": int(sim.topology.edge_count),
+        "stages": {name: _stats(stage[:, k]) for k, name in enumerate(STAGES)},
+        "total": _stats(total),
+        "physics_floor": _stats(floor),
+        "ratio": median / floor_median if floor_median > 0 else None,
+        "steps_per_second": 1.0 / median if median > 0 else None,
+        "us_per_robot_step": 1e6 * median / max(n, 1),
+        "peak_bytes": peak - baseline,
+        "recorder_bytes": recorder_bytes,
+        "growth_bytes_per_step": growth / steps,
+        "bytes_per_robot": (peak - baseline - recorder_bytes) / max(n, 1),
+        "robot_contacts": contacts,
+        "floor_contacts": int(sim.contacts) - contacts,
+        "min_clearance": clearance,
+        "safety_active_fraction": active,
+    }
+
+
+def physics_bytes(n: int, seed: int = 5) -> int:
+    """Resident bytes of the pymunk world alone (bodies, shapes, joints of n robots), in a fresh process."""
+    from robotsim.physics import Physics
+
+    world = loads(world_text(n, seed), source=f"bench-{n}.toml")
+    r = world.robots
+    baseline = _rss_bytes()
+    physics = Physics(world.arena, r.positions, r.headings, r.radius, r.mass)
+    for _ in range(3):
+        physics.step(DT)
+        physics.read()
+    return _peak_bytes() - baseline
+
+
+def bench_video(n: int, *, frames: int = 120, seed: int = 5, preset: str = PRESET) -> dict:
+    """Frames/s of draw, convert, encode and end to end for n robots at 1280 x 720."""
+    from robotsim.cli import make_renderer
+    from robotsim.render import surface_to_array
+    from robotsim.video import VideoWriter
+
+    world = loads(world_text(n, seed, duration=1.0), source=f"video-{n}.toml")
+    sim = Simulation(world, record=False)
+    states = []  # a few seconds of real motion, drawn in a loop (the simulation is not timed here)
+    for _ in range(30):
+        for _ in range(2):
+            sim.step()
+        states.append((sim.poses.copy(), sim.topology.undirected_pairs(), sim.time))
+    width, height = VIDEO_SIZE
+    renderer = make_renderer(world, width, height)
+
+    def draw(k: int):
+        poses, edges, t = states[k % len(states)]
+        return renderer.draw(poses, sim.radius, time=t + k * 0.02, edges=edges, lines=(f"N = {n}",))
+
+    clock = time.perf_counter
+    draw(0)
+    t0 = clock()
+    for k in range(frames):
+        surface = draw(k)
+    draw_s = clock() - t0
+    t0 = clock()
+    images = [surface_to_array(surface) for _ in range(frames)]
+    convert_s = clock() - t0
+    images = [surface_to_array(draw(k)) for k in range(len(states))]
+    for image in images:
+        image.setflags(write=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = clock()
+        with VideoWriter(Path(tmp) / "encode.mp4", width, height, 30, preset=preset) as writer:
+            for k in range(frames):
+                writer.write(images[k % len(images)])
+        encode_s = clock() - t0
+        t0 = clock()
+        with VideoWriter(Path(tmp) / "end_to_end.mp4", width, height, 30, preset=preset) as writer:
+            for k in range(frames):
+                writer.write(surface_to_array(draw(k)))
+        end_s = clock() - t0
+    return {"robots": n, "frames": frames, "size": list(VIDEO_SIZE), "preset": preset,
+            "draw_fps": frames / draw_s, "convert_fps": frames / convert_s, "encode_fps": frames / encode_s,
+            "end_to_end_fps": frames / end_s}
+
+
+def machine() -> dict:
+    """What the numbers were measured on."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    memory = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal"):
+                memory = round(int(line.split()[1]) / 2**20, 1)
+    except OSError:
+        pass
+    import pymunk
+    import scipy
+
+    return {"cpu": cpu, "cores": os.cpu_count(), "memory_gib": memory, "python": platform.python_version(),
+            "numpy": np.__version__, "scipy": scipy.__version__, "pymunk": pymunk.version,
+            "system": f"{platform.system()} {platform.release()}"}
+
+
+def check_targets(results: dict) -> list[tuple[str, bool, str]]:
+    """(target, met, measured) for every target the results cover."""
+    rows = []
+    by_n = {r["robots"]: r for r in results.get("robots", [])}
+    for n, limit in TARGET_MS.items():
+        if n in by_n:
+            ms = by_n[n]["total"]["median_ms"]
+            rows.append((f"N = {n}: <= {limit:g} ms per control step", ms <= limit, f"{ms:.3g} ms"))
+    for n, limit in TARGET_RATIO.items():
+        if n in by_n and by_n[n]["ratio"] is not None:
+            ratio = by_n[n]["ratio"]
+            rows.append((f"N = {n}: total / physics floor <= {limit:g}", ratio <= limit, f"{ratio:.3g}"))
+    for n, r in sorted(by_n.items()):
+        if n >= 1000:
+            per = r["bytes_per_robot"]
+            rows.append((f"N = {n}: <= {TARGET_BYTES_PER_ROBOT / 1024:g} KB per robot beyond the recorder (all of it)",
+                         per <= TARGET_BYTES_PER_ROBOT, f"{per / 1024:.2f} KB"))
+            own = r.get("pipeline_bytes_per_robot")
+            if own is not None:
+                rows.append((f"N = {n}: <= {TARGET_BYTES_PER_ROBOT / 1024:g} KB per robot beyond the recorder "
+                             f"and pymunk's own objects", own <= TARGET_BYTES_PER_ROBOT, f"{own / 1024:.2f} KB"))
+    for v in results.get("video", []):
+        limit = TARGET_VIDEO_FPS.get(v["robots"])
+        if limit is not None:
+            rows.append((f"video, {v['robots']} robots: >= {limit:g} frames/s end to end",
+                         v["end_to_end_fps"] >= limit, f"{v['end_to_end_fps']:.3g} fps"))
+    return rows
+
+
+def markdown(results: dict) -> str:
+    """The results as Markdown: machine, per-N table, stage medians, video, targets."""
+    m = results["machine"]
+    lines = [f"Measured on {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB, {m['system']}; Python "
+             f"{m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, pymunk {m['pymunk']} "
+             f"(`python tools/bench.py --update-docs`, {results['robots'][0]['steps'] if results['robots'] else 0} "
+             f"timed steps per N, medians).", ""]
+    if results["robots"]:
+        lines += ["| N | edges | total ms | steps/s | us/robot-step | physics floor ms | total / floor | "
+                  "safety ms | memory / robot (pymunk + rest) | contacts |",
+                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for r in results["robots"]:
+            lines.append(
+                f"| {r['robots']} | {r['edges']} | {r['total']['median_ms']:.3g} | {r['steps_per_second']:.0f} | "
+                f"{r['us_per_robot_step']:.3g} | {r['physics_floor']['median_ms']:.3g} | {r['ratio']:.3g} | "
+                f"{r['stages']['safety']['median_ms']:.3g} | {_memory(r)} | {r['robot_contacts']} |")
+        lines += ["", "Median ms per stage (25th-75th percentile):", "",
+                  "| N | " + " | ".join(STAGES) + " |", "|---:|" + "---:|" * len(STAGES)]
+        for r in results["robots"]:
+            cells = [f"{s['median_ms']:.3g} ({s['p25_ms']:.2g}-{s['p75_ms']:.2g})"
+                     for s in (r["stages"][name] for name in STAGES)]
+            lines.append(f"| {r['robots']} | " + " | ".join(cells) + " |")
+    if results.get("video"):
+        v0 = results["video"][0]
+        lines += ["", f"Video at {v0['size'][0]} x {v0['size'][1]}, libx264 preset `{v0['preset']}` (frames/s):", "",
+                  "| robots | draw | convert | encode | end to end |", "|---:|---:|---:|---:|---:|"]
+        for v in results["video"]:
+            lines.append(f"| {v['robots']} | {v['draw_fps']:.0f} | {v['convert_fps']:.0f} | {v['encode_fps']:.0f} | "
+                         f"{v['end_to_end_fps']:.0f} |")
+    targets = check_targets(results)
+    if targets:
+        lines += ["", "| target | measured | met |", "|---|---:|:---:|"]
+        for name, met, measured in targets:
+            lines.append(f"| {name} | {measured} | {'yes' if met else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def _memory(r: dict) -> str:
+    total = f"{r['bytes_per_robot'] / 1024:.1f} KB"
+    if r.get("pymunk_bytes_per_robot") is None:
+        return total
+    return f"{total} ({r['pymunk_bytes_per_robot'] / 1024:.1f} + {r['pipeline_bytes_per_robot'] / 1024:.1f})"
+
+
+def update_block(path: Path, table: str) -> bool:
+    """Replace the text between the bench markers in `path`; False if the file has no markers."""
+    if not path.is_file():
+        return False
+    text = path.read_text()
+    pattern = re.compile(re.escape(BEGIN) + r".*?" + re.escape(END), re.S)
+    if not pattern.search(text):
+        return False
+    path.write_text(pattern.sub(lambda _: f"{BEGIN}\n{table}{END}", text))
+    return True
+
+
+def _child(kind: str, n: int, args: argparse.Namespace) -> dict:
+    """Run one measurement in a fresh process (clean peak memory), return its JSON."""
+    command = [sys.executable, str(Path(__file__).resolve()), f"--one-{kind}", str(n), "--steps", str(args.steps),
+               "--warmup", str(args.warmup), "--seed", str(args.seed), "--frames", str(args.frames)]
+    env = dict(os.environ, SDL_VIDEODRIVER=os.environ.get("SDL_VIDEODRIVER", "dummy"))
+    done = subprocess.run(command, capture_output=True, text=True, env=env, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"bench of {kind} N = {n} failed:\n{done.stderr}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _sizes(text: str) -> list[int]:
+    return [int(v) for v in text.split(",") if v.strip()]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--robots", type=_sizes, default=list(DEFAULT_ROBOTS), help="comma-separated N")
+    p.add_argument("--steps", type=int, default=200, help="timed control steps per N")
+    p.add_argument("--warmup", type=int, default=20, help="untimed control steps first")
+    p.add_argument("--seed", type=int, default=5)
+    p.add_argument("--video", type=_sizes, default=list(VIDEO_ROBOTS), help="robots for the video bench ('' for none)")
+    p.add_argument("--frames", type=int, default=180, help="frames per video measurement")
+    p.add_argument("--json", help="write the results here")
+    p.add_argument("--from-json", help="load results instead of measuring")
+    p.add_argument("--markdown", action="store_true", help="print Markdown tables")
+    p.add_argument("--update-docs", action="store_true", help="rewrite the tables in README.md and docs/performance.md")
+    p.add_argument("--one-robots", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--one-video", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--one-physics", type=int, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.one_robots is not None:
+        print(json.dumps(bench_robots(args.one_robots, steps=args.steps, warmup=args.warmup, seed=args.seed)))
+        return 0
+    if args.one_physics is not None:
+        print(json.dumps({"physics_bytes": physics_bytes(args.one_physics, seed=args.seed)}))
+        return 0
+    if args.one_video is not None:
+        print(json.dumps(bench_video(args.one_video, frames=args.frames, seed=args.seed)))
+        return 0
+    if args.from_json:
+        results = json.loads(Path(args.from_json).read_text())
+    else:
+        results = {"machine": machine(), "robots": [], "video": []}
+        for n in args.robots:
+            r = _child("robots", n, args)
+            r["pymunk_bytes_per_robot"] = _child("physics", n, args)["physics_bytes"] / max(n, 1)
+            r["pipeline_bytes_per_robot"] = r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
+            results["robots"].append(r)
+            print(f"N = {n:>6}: {r['total']['median_ms']:8.3f} ms/step ({r['steps_per_second']:7.0f} steps/s, "
+                  f"{r['us_per_robot_step']:.2f} us/robot-step), physics floor {r['physics_floor']['median_ms']:.3f} ms, "
+                  f"ratio {r['ratio']:.2f}, " + ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in r["stages"].items())
+                  + f", {r['bytes_per_robot'] / 1024:.2f} KB/robot, contacts {r['robot_contacts']}",
+                  file=sys.stderr, flush=True)
+        for n in args.video:
+            v = _child("video", n, args)
+            results["video"].append(v)
+            print(f"video {n} robots: draw {v['draw_fps']:.0f} fps, convert {v['convert_fps']:.0f}, encode "
+                  f"{v['encode_fps']:.0f}, end to end {v['end_to_end_fps']:.0f}", file=sys.stderr, flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
+    table = markdown(results)
+    if args.markdown:
+        print(table, end="")
+    else:
+        for name, met, measured in check_targets(results):
+            print(f"{'met    ' if met else 'NOT MET'}  {name}: {measured}")
+    if args.update_docs:
+        for path in (ROOT / "README.md", ROOT / "docs" / "performance.md"):
+            if update_block(path, table):
+                print(f"updated {path.relative_to(ROOT)}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
