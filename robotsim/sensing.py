@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 from .geometry import to_body_frame, wrap_angle
 from .graph import Topology, proximity_topology
 
-__all__ = ["Measurements", "Sensor", "NeighbourSearch"]
+__all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
 
 @dataclass(frozen=True)
@@ -75,20 +75,118 @@ class Measurements:
 
 
 class NeighbourSearch:
-    """One KD-tree per control step, shared by proximity graphs, safety sensing and clearance accounting."""
+    """The robots near each other at one instant, shared by proximity graphs, safety sensing and clearance.
 
-    def __init__(self, positions: np.ndarray) -> None:
+    Built from a KD-tree, or (the fast path, `NeighbourList.search`) from a Verlet list's candidate pairs: a
+    superset of every pair within `cutoff`, as directed index arrays sorted by receiver, then sender. Queries
+    within the cutoff then cost one gather and one comparison per candidate, with no tree and no sort, and
+    return the same pairs a KD-tree would (distance <= radius, compared as squared distances).
+    """
+
+    def __init__(self, positions: np.ndarray, *, candidates: tuple[np.ndarray, np.ndarray] | None = None,
+                 cutoff: float = 0.0, tree: cKDTree | None = None) -> None:
         self.positions = positions
-        self.tree = cKDTree(positions) if len(positions) else None
+        self._tree = tree
+        self._candidates = candidates
+        self.cutoff = cutoff if candidates is not None else 0.0  # m, queries up to here use the candidates
+        self._offset: np.ndarray | None = None  # (C, 2) sender minus receiver, world frame
+        self._d2: np.ndarray | None = None  # (C,) squared distances
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    @property
+    def tree(self) -> cKDTree | None:
+        """A KD-tree of the positions (built on first use: the Verlet path rarely needs one)."""
+        if self._tree is None and len(self.positions):
+            self._tree = cKDTree(self.positions)
+        return self._tree
+
+    def _candidate_geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._d2 is None:
+            receiver, sender = self._candidates
+            offset = self.positions[sender] - self.positions[receiver]
+            self._offset = offset
+            self._d2 = offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1]
+        return self._offset, self._d2
+
+    def neighbours(self, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Directed pairs within `radius` (m), both ways: receiver (K,), sender (K,) sorted by receiver then
+        sender, and offset (K, 2) = position[sender] - position[receiver] (world frame, m)."""
+        hit = self._cache.get(radius)
+        if hit is not None:
+            return hit
+        n = len(self.positions)
+        if self._candidates is not None and radius <= self.cutoff:
+            offset, d2 = self._candidate_geometry()
+            receiver, sender = self._candidates
+            keep = np.flatnonzero(d2 <= radius * radius)
+            hit = receiver[keep], sender[keep], offset[keep]
+        else:
+            pairs = self._tree_pairs(radius)
+            receiver = np.concatenate((pairs[:, 0], pairs[:, 1]))
+            sender = np.concatenate((pairs[:, 1], pairs[:, 0]))
+            order = np.argsort(receiver * max(n, 1) + sender, kind="stable")
+            receiver, sender = receiver[order], sender[order]
+            hit = receiver, sender, self.positions[sender] - self.positions[receiver]
+        self._cache[radius] = hit
+        return hit
 
     def pairs(self, radius: float) -> np.ndarray:
         """(K, 2) unordered pairs i < j closer than `radius` (m)."""
-        if self.tree is None or len(self.positions) < 2 or not radius > 0:
+        if self._candidates is not None and 0 < radius <= self.cutoff:
+            receiver, sender, _ = self.neighbours(radius)
+            once = receiver < sender
+            return np.stack((receiver[once], sender[once]), axis=1)
+        return self._tree_pairs(radius)
+
+    def _tree_pairs(self, radius: float) -> np.ndarray:
+        if len(self.positions) < 2 or not radius > 0:
             return np.zeros((0, 2), dtype=np.int64)
         if not math.isfinite(radius):
             i, j = np.triu_indices(len(self.positions), k=1)
             return np.stack((i, j), axis=1)
         return self.tree.query_pairs(radius, output_type="ndarray").astype(np.int64)
+
+
+class NeighbourList:
+    """A Verlet neighbour list, as molecular-dynamics codes keep one: every pair within cutoff + skin.
+
+    It is rebuilt (one KD-tree, one sort) only once some robot has moved more than skin / 2 since the last
+    build: until then no pair can have come from beyond cutoff + skin to within cutoff, so queries within the
+    cutoff are exact. At 0.5 m/s and a 0.4 m skin that is a rebuild every 40 control steps of 0.01 s.
+    """
+
+    def __init__(self, cutoff: float, skin: float) -> None:
+        self.cutoff = float(cutoff)  # m
+        self.skin = float(skin)  # m
+        self.rebuilds = 0
+        self.invalidate()
+
+    def invalidate(self) -> None:
+        """Forget the list (robots were added or removed): the next search rebuilds it."""
+        self._anchor: np.ndarray | None = None
+        self._receiver = self._sender = np.zeros(0, dtype=np.int64)
+
+    def search(self, positions: np.ndarray) -> NeighbourSearch:
+        """The neighbour search for `positions` (N, 2), from the list (rebuilt if some robot moved too far)."""
+        n = len(positions)
+        if n < 2 or not (math.isfinite(self.cutoff) and self.cutoff > 0):
+            return NeighbourSearch(positions)
+        tree = None
+        anchor = self._anchor
+        moved = np.inf
+        if anchor is not None and anchor.shape == positions.shape:
+            d = positions - anchor
+            moved = float(np.max(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]))
+        if not moved <= (0.5 * self.skin) ** 2:
+            tree = cKDTree(positions)
+            pairs = tree.query_pairs(self.cutoff + self.skin, output_type="ndarray").astype(np.int64)
+            receiver = np.concatenate((pairs[:, 0], pairs[:, 1]))
+            sender = np.concatenate((pairs[:, 1], pairs[:, 0]))
+            order = np.argsort(receiver * n + sender)
+            self._receiver, self._sender = receiver[order], sender[order]
+            self._anchor = positions.copy()
+            self.rebuilds += 1
+        return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree)
 
 
 def _empty(shape, dtype=float) -> np.ndarray:
@@ -141,7 +239,8 @@ class Sensor:
         """The graph at this instant: the static one, or the proximity graph of the current positions."""
         if static is not None:
             return static
-        return proximity_topology(len(search.positions), search.pairs(self.graph_radius))
+        receiver, sender, _ = search.neighbours(self.graph_radius)
+        return Topology(len(search.positions), sender, receiver, np.ones(len(sender)), False)
 
     def measure(self, poses: np.ndarray, speeds: np.ndarray, topology: Topology, search: NeighbourSearch, *,
                 turn_rates: np.ndarray | None = None,
@@ -175,10 +274,11 @@ class Sensor:
         budget_of = np.divide(max_speed, in_degree, out=np.full(n, np.inf), where=in_degree > 0)
 
         if near_pairs is None:
-            near_pairs = search.pairs(self.safety_range)
-        near_receiver = np.concatenate((near_pairs[:, 0], near_pairs[:, 1]))
-        near_sender = np.concatenate((near_pairs[:, 1], near_pairs[:, 0]))
-        near_offset = positions[near_sender] - positions[near_receiver]
+            near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
+        else:
+            near_receiver = np.concatenate((near_pairs[:, 0], near_pairs[:, 1]))
+            near_sender = np.concatenate((near_pairs[:, 1], near_pairs[:, 0]))
+            near_offset = positions[near_sender] - positions[near_receiver]
         near_relative = to_body_frame(near_offset, headings[near_receiver]).reshape(-1, 2)
         near_heading = np.asarray(wrap_angle(headings[near_sender] - headings[near_receiver])).reshape(-1)
 

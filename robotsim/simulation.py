@@ -21,10 +21,11 @@ from .graph import GraphReport, Topology, analyze, static_topology, with_robot, 
 from .physics import Physics, clearance
 from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range, safety_range_warning
-from .sensing import NeighbourSearch, Sensor
+from .sensing import NeighbourList, Sensor
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
 
+NEIGHBOUR_SKIN = 0.4  # m, Verlet skin: the neighbour list is rebuilt once some robot has moved half of it
 STAGES = ("sense", "control", "safety", "actuate", "physics", "record")  # Simulation.stage_seconds order
 
 SETTLED_SPEED_FRACTION = 0.02  # a robot is at rest below 2 % of its max_speed
@@ -101,7 +102,9 @@ class Simulation:
         self.turn_command = np.zeros(robots.count)
         self.min_clearance = math.inf
         self.safety_active_steps = 0.0
-        self._search = NeighbourSearch(self._poses[:, :2])
+        # one Verlet neighbour list feeds the proximity graph, safety sensing and clearance accounting
+        self._neighbours = NeighbourList(self._neighbour_cutoff(), NEIGHBOUR_SKIN)
+        self._search = self._neighbours.search(self._poses[:, :2])
         self.topology: Topology = self.sensor.topology(self._search, self.static_topology)
         self.initial_report: GraphReport = analyze(self.topology)
         self._theory = self._predictions()
@@ -145,16 +148,29 @@ class Simulation:
 
     # ------------------------------------------------------------------ the loop
 
+    def _contact_reach(self) -> float:
+        """Centre distance (m) within which two robots could touch before the next control step."""
+        return 2 * float(self.radius.max(initial=0.0)) + 2 * float(self.max_speed.max(initial=0.0)) * \
+            self.world.sim.control_dt + 0.05
+
+    def _neighbour_cutoff(self) -> float:
+        """The farthest any neighbour query reaches (m): graph radius, safety range, contact reach."""
+        graph = self.world.graph.radius if self.static_topology is None and self.world.graph.radius else 0.0
+        return max(graph, self.safety_range, self._contact_reach())
+
     def _candidate_pairs(self) -> np.ndarray:
         """Pairs that could touch before the next control step (for geometric clearance)."""
-        reach = 2 * float(self.radius.max(initial=0.0)) + 2 * float(self.max_speed.max(initial=0.0)) * \
-            self.world.sim.control_dt + 0.05
-        return self._search.pairs(reach)
+        return self._search.pairs(self._contact_reach())
 
     def _clearance_now(self, pairs: np.ndarray) -> float:
         """Smallest gap over `pairs`; with no pair that close, the exact nearest-neighbour gap."""
         if len(pairs) == 0 and self.count > 1:
-            distance, index = self._search.tree.query(self._poses[:, :2], k=2)
+            search = self._search
+            if search.cutoff > 0:  # any pair within the list's cutoff includes the nearest one
+                near = search.pairs(search.cutoff)
+                if len(near):
+                    return clearance(self._poses[:, :2], self.radius, near)
+            distance, index = search.tree.query(self._poses[:, :2], k=2)
             return float(np.min(distance[:, 1] - self.radius - self.radius[index[:, 1]]))
         return clearance(self._poses[:, :2], self.radius, pairs)
 
@@ -216,7 +232,7 @@ class Simulation:
         self.steps += 1
         self.time = self.steps * sim.control_dt
         t5 = clock()
-        self._search = NeighbourSearch(self._poses[:, :2])
+        self._search = self._neighbours.search(self._poses[:, :2])
         self.topology = self.sensor.topology(self._search, self._topology_source())
         t6 = clock()
         self._update_convergence()
@@ -374,7 +390,9 @@ class Simulation:
     def _refresh(self, *, disturbed: bool, population_changed: bool = False) -> None:
         """Re-read the state after a live change; the consensus prediction restarts from here."""
         self._poses, self._velocities = self.physics.read()
-        self._search = NeighbourSearch(self._poses[:, :2])
+        if population_changed:  # new radii and speeds may reach farther; rows are renumbered
+            self._neighbours = NeighbourList(self._neighbour_cutoff(), NEIGHBOUR_SKIN)
+        self._search = self._neighbours.search(self._poses[:, :2])
         self.topology = self.sensor.topology(self._search, self._topology_source())
         if population_changed:
             self._recording = False  # the recorder's arrays have a fixed robot count
