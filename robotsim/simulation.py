@@ -21,9 +21,12 @@ from .graph import GraphReport, Topology, analyze, static_topology, with_robot, 
 from .physics import Physics, clearance
 from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range, safety_range_warning
-from .sensing import NeighbourSearch, Sensor
+from .sensing import NeighbourList, Sensor
 
-__all__ = ["Simulation", "Result", "delay_steps", "period_steps"]
+__all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
+
+NEIGHBOUR_SKIN = 0.4  # m, Verlet skin: the neighbour list is rebuilt once some robot has moved half of it
+STAGES = ("sense", "control", "safety", "actuate", "physics", "record")  # Simulation.stage_seconds order
 
 SETTLED_SPEED_FRACTION = 0.02  # a group is at rest when its mean speed is below 2 % of max_speed
 HOLD_TIME = 1.0  # s, how long a condition must hold to count as converged
@@ -99,13 +102,16 @@ class Simulation:
         self.turn_command = np.zeros(robots.count)
         self.min_clearance = math.inf
         self.safety_active_steps = 0.0
-        self._search = NeighbourSearch(self._poses[:, :2])
+        # one Verlet neighbour list feeds the proximity graph, safety sensing and clearance accounting
+        self._neighbours = NeighbourList(self._neighbour_cutoff(), NEIGHBOUR_SKIN)
+        self._search = self._neighbours.search(self._poses[:, :2])
         self.topology: Topology = self.sensor.topology(self._search, self.static_topology)
         self.initial_report: GraphReport = analyze(self.topology)
         self._theory = self._predictions()
         self.min_clearance = min(self.min_clearance, self._clearance_now(self._candidate_pairs()))
         self._converged = _Convergence()
         self.wall_time = 0.0
+        self.stage_seconds = np.zeros(len(STAGES))  # the last step's time per stage (s)
         self.recorder = Recorder(world, robots.count) if record else None
         if self.recorder is not None:
             self.recorder.record(self)
@@ -142,16 +148,29 @@ class Simulation:
 
     # ------------------------------------------------------------------ the loop
 
+    def _contact_reach(self) -> float:
+        """Centre distance (m) within which two robots could touch before the next control step."""
+        return 2 * float(self.radius.max(initial=0.0)) + 2 * float(self.max_speed.max(initial=0.0)) * \
+            self.world.sim.control_dt + 0.05
+
+    def _neighbour_cutoff(self) -> float:
+        """The farthest any neighbour query reaches (m): graph radius, safety range, contact reach."""
+        graph = self.world.graph.radius if self.static_topology is None and self.world.graph.radius else 0.0
+        return max(graph, self.safety_range, self._contact_reach())
+
     def _candidate_pairs(self) -> np.ndarray:
         """Pairs that could touch before the next control step (for geometric clearance)."""
-        reach = 2 * float(self.radius.max(initial=0.0)) + 2 * float(self.max_speed.max(initial=0.0)) * \
-            self.world.sim.control_dt + 0.05
-        return self._search.pairs(reach)
+        return self._search.pairs(self._contact_reach())
 
     def _clearance_now(self, pairs: np.ndarray) -> float:
         """Smallest gap over `pairs`; with no pair that close, the exact nearest-neighbour gap."""
         if len(pairs) == 0 and self.count > 1:
-            distance, index = self._search.tree.query(self._poses[:, :2], k=2)
+            search = self._search
+            if search.cutoff > 0:  # any pair within the list's cutoff includes the nearest one
+                near = search.pairs(search.cutoff)
+                if len(near):
+                    return clearance(self._poses[:, :2], self.radius, near)
+            distance, index = search.tree.query(self._poses[:, :2], k=2)
             return float(np.min(distance[:, 1] - self.radius - self.radius[index[:, 1]]))
         return clearance(self._poses[:, :2], self.radius, pairs)
 
@@ -179,32 +198,54 @@ class Simulation:
 
     def step(self) -> None:
         """One control step: sense -> control -> safety -> actuate -> physics (control_dt / dt substeps)."""
-        started = _time.perf_counter()
+        clock = _time.perf_counter
+        started = clock()
+        stage = self.stage_seconds  # seconds spent in each of STAGES this step (tools/bench.py reads it)
         sim = self.world.sim
         measurements = self.measure()
+        t1 = clock()
         u = self._control(measurements)
         for index, (v, omega) in self.overrides.items():
             if 0 <= index < self.count:
                 u[index] = (v, omega * self.lookahead)
+        t2 = clock()
         if self.safety is not None and self.safety_enabled:
             u = self.safety(measurements, u, getattr(self.controller, "targets", None))
             self.safety_active_steps += self.safety.active_fraction
+        t3 = clock()
         self.speed_command, self.turn_command = point_to_unicycle(u, self.lookahead, self.max_speed,
                                                                   self.max_turn_rate)
+        t4 = clock()
         pairs = self._candidate_pairs()
+        actuate, physics, record = 0.0, 0.0, clock() - t4
         for _ in range(sim.substeps):
+            a = clock()
             self.physics.command(self.speed_command, self.turn_command, sim.dt)
+            b = clock()
             self.physics.step(sim.dt)
             self._poses, self._velocities = self.physics.read()
+            c = clock()
             self.min_clearance = min(self.min_clearance, self._clearance_now(pairs))
+            actuate += b - a
+            physics += c - b
+            record += clock() - c
         self.steps += 1
         self.time = self.steps * sim.control_dt
-        self._search = NeighbourSearch(self._poses[:, :2])
+        t5 = clock()
+        self._search = self._neighbours.search(self._poses[:, :2])
         self.topology = self.sensor.topology(self._search, self._topology_source())
+        t6 = clock()
         self._update_convergence()
         if self.recorder is not None and self._recording:
             self.recorder.record(self)
-        self.wall_time += _time.perf_counter() - started
+        t7 = clock()
+        stage[0] = (t1 - started) + (t6 - t5)  # sense: measurements and the next step's neighbour search
+        stage[1] = t2 - t1  # control
+        stage[2] = t3 - t2  # safety
+        stage[3] = (t4 - t3) + actuate  # actuate: unicycle mapping, saturation, batched command write
+        stage[4] = physics  # physics: pymunk steps and the batched state read
+        stage[5] = record + (t7 - t6)  # record: clearance accounting, convergence, recorder
+        self.wall_time += t7 - started
 
     def _control(self, measurements) -> np.ndarray:
         """The controller's output; with `[controller] period = T`, sampled every T and held in between.
@@ -349,7 +390,9 @@ class Simulation:
     def _refresh(self, *, disturbed: bool, population_changed: bool = False) -> None:
         """Re-read the state after a live change; the consensus prediction restarts from here."""
         self._poses, self._velocities = self.physics.read()
-        self._search = NeighbourSearch(self._poses[:, :2])
+        if population_changed:  # new radii and speeds may reach farther; rows are renumbered
+            self._neighbours = NeighbourList(self._neighbour_cutoff(), NEIGHBOUR_SKIN)
+        self._search = self._neighbours.search(self._poses[:, :2])
         self.topology = self.sensor.topology(self._search, self._topology_source())
         if population_changed:
             self._recording = False  # the recorder's arrays have a fixed robot count
