@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import World
-from .graph import GraphReport, Topology, analyze, has_spanning_tree, laplacian
+from .graph import DENSE_LIMIT, GraphReport, Topology, analyze, has_spanning_tree, laplacian
 
 __all__ = ["Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector", "analyze_world",
            "predicted_noise_disagreement", "rate_window",
@@ -57,7 +57,7 @@ def _nonzero(eigenvalues: np.ndarray) -> np.ndarray:
 
 def bounds(report: GraphReport, gain: float | None, symmetric: bool) -> Bounds:
     """Time constant and stability bounds from a graph report and the law's gain."""
-    eig = report.eigenvalues
+    eig = report.spectrum
     if gain is None:
         return Bounds(None, None, None, None, None, ["this law is not of the form x' = -gain L x (formation mode "
                                                      "normalises by the in-degree): no rates or bounds"])
@@ -208,9 +208,7 @@ def _consensus_values(world: World, topology: Topology, lookahead: float) -> tup
 
 def analyze_world(world: World) -> dict:
     """Everything `robotsim analyze` reports, JSON-able: the graph at t = 0, predictions, bounds, warnings."""
-    import networkx as nx
-
-    from .graph import proximity_topology, static_topology
+    from .graph import components, proximity_topology, static_topology
     from .sensing import NeighbourSearch
     from .simulation import delay_steps, period_steps
 
@@ -219,17 +217,18 @@ def analyze_world(world: World) -> dict:
     if topology is None:  # proximity graph: the one at t = 0
         topology = proximity_topology(robots.count, NeighbourSearch(robots.positions).pairs(world.graph.radius))
     report = analyze(topology)
-    lap = laplacian(topology) if robots.count <= 1500 else None
-    symmetric = lap is not None and bool(np.allclose(lap, lap.T))
+    lap = laplacian(topology, dense=False)
+    asymmetry = abs(lap - lap.T)
+    symmetric = asymmetry.nnz == 0 or float(asymmetry.max()) <= 1e-8
     gain = consensus_gain(world)
     b = bounds(report, gain, symmetric)
     lookahead = world.controller.lookahead or 0.5 * float(robots.radius.min())
     name, values = _consensus_values(world, topology, lookahead)
     predicted = report.predicted(values)
     d_steps, p_steps = delay_steps(world), period_steps(world)
-    rate = predicted_rate(report.eigenvalues, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps)
+    rate = predicted_rate(report.spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps)
     fiedler = fiedler_vector(topology)
-    components = [sorted(c) for c in nx.weakly_connected_components(topology.to_networkx())]
+    groups = components(topology, "weak")
     warnings = _warnings(world, report, b, rate, d_steps, p_steps, symmetric)
     c = world.controller
     out = {
@@ -241,7 +240,7 @@ def analyze_world(world: World) -> dict:
         "edges": topology.edge_count,
         "controller": c.kind,
         "gain": gain,
-        "laplacian": None if lap is None else np.round(lap, 9).tolist(),
+        "laplacian": np.round(lap.toarray(), 9).tolist() if robots.count <= DENSE_LIMIT else None,
         "eigenvalues": report.as_dict()["laplacian_eigenvalues"],
         "algebraic_connectivity": report.algebraic_connectivity,
         "lambda_max": b.lambda_max,
@@ -249,7 +248,7 @@ def analyze_world(world: World) -> dict:
         "connected": report.connected,
         "strongly_connected": report.strongly_connected,
         "has_spanning_tree": report.has_spanning_tree,
-        "components": components,
+        "components": groups,
         "roots": report.roots,
         "balanced": report.balanced,
         "consensus_weights": None if report.consensus_weights is None else np.round(report.consensus_weights, 9).tolist(),

@@ -4,20 +4,40 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["wrap_angle", "rotate", "to_body_frame", "to_world_frame", "hex_packing_radius"]
+__all__ = ["wrap_angle", "rotate", "rotate_cs", "to_body_frame", "to_world_frame", "hex_packing_radius"]
+
+
+_TWO_PI = 2 * np.pi
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
-    """Wrap angles to (-pi, pi]."""
-    wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2 * np.pi)
-    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+    """Wrap angles to (-pi, pi].
+
+    Subtracting the nearest multiple of 2 pi is a few times cheaper than np.mod on the per-edge arrays of
+    the hot loop; the two fix-ups put the ends (exactly -pi, rounding at the half way) where (-pi, pi] says.
+    """
+    a = np.asarray(angle, dtype=float)
+    wrapped = a - _TWO_PI * np.rint(a * (1.0 / _TWO_PI))
+    if wrapped.ndim == 0:
+        w = float(wrapped)
+        return w + _TWO_PI if w <= -np.pi else (w - _TWO_PI if w > np.pi else w)
+    wrapped[wrapped <= -np.pi] += _TWO_PI
+    wrapped[wrapped > np.pi] -= _TWO_PI
+    return wrapped
+
+
+def rotate_cs(vectors: np.ndarray, c: np.ndarray | float, s: np.ndarray | float) -> np.ndarray:
+    """Rotate (K, 2) vectors counter-clockwise by the angle whose cosine and sine are c and s."""
+    x, y = vectors[..., 0], vectors[..., 1]
+    out = np.empty(np.broadcast_shapes(x.shape, np.shape(c)) + (2,))
+    out[..., 0] = c * x - s * y
+    out[..., 1] = s * x + c * y
+    return out
 
 
 def rotate(vectors: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
     """Rotate (K, 2) vectors counter-clockwise by `angle` (scalar or (K,))."""
-    c, s = np.cos(angle), np.sin(angle)
-    x, y = vectors[..., 0], vectors[..., 1]
-    return np.stack((c * x - s * y, s * x + c * y), axis=-1)
+    return rotate_cs(vectors, np.cos(angle), np.sin(angle))
 
 
 def to_body_frame(vectors: np.ndarray, heading: np.ndarray | float) -> np.ndarray:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 from scipy import sparse
+from scipy.sparse import csgraph
 
 from .config import GraphSpec
 
@@ -27,7 +28,7 @@ __all__ = [
     "without_robot",
 ]
 
-DENSE_LIMIT = 1500  # robots; above this, eigenvalues are not computed densely
+DENSE_LIMIT = 500  # robots; above this the spectrum is not computed densely (an N x N matrix: 2 MB at 500)
 
 
 @dataclass(frozen=True)
@@ -189,23 +190,49 @@ def consensus_weights(topology: Topology) -> np.ndarray | None:
     return p
 
 
+def _adjacency(topology: Topology) -> sparse.csr_matrix:
+    """Sparse adjacency with an entry (sender, receiver) per edge: information flows along it."""
+    n = topology.count
+    return sparse.csr_matrix((np.ones(topology.sender.size), (topology.sender, topology.receiver)), shape=(n, n))
+
+
+def _source_components(topology: Topology) -> tuple[np.ndarray, np.ndarray]:
+    """Strongly connected component of each robot (N,) and the components no other one feeds (sources).
+
+    The condensation of the graph is a DAG; its sources are the components with no edge coming in from
+    another component. Sparse index arrays throughout (no Python object per robot or per edge)."""
+    _, label = csgraph.connected_components(_adjacency(topology), directed=True, connection="strong")
+    across = label[topology.sender] != label[topology.receiver]
+    fed = np.zeros(int(label.max(initial=-1)) + 1, dtype=bool)
+    fed[label[topology.receiver[across]]] = True
+    return label, np.flatnonzero(~fed)
+
+
 def has_spanning_tree(topology: Topology) -> bool:
     """True when some robot's information reaches every robot along edge directions."""
-    graph = topology.to_networkx()
     if topology.count <= 1:
         return True
-    condensed = nx.condensation(graph)
-    return sum(1 for node in condensed if condensed.in_degree(node) == 0) == 1
+    return len(_source_components(topology)[1]) == 1
 
 
 def root_set(topology: Topology) -> list[int]:
     """Robots whose information reaches everyone (the root strongly connected component), or []."""
-    graph = topology.to_networkx()
-    condensed = nx.condensation(graph)
-    sources = [node for node in condensed if condensed.in_degree(node) == 0]
+    if topology.count == 0:
+        return []
+    label, sources = _source_components(topology)
     if len(sources) != 1:
         return []
-    return sorted(condensed.nodes[sources[0]]["members"])
+    return np.flatnonzero(label == sources[0]).tolist()
+
+
+def components(topology: Topology, connection: str = "weak") -> list[list[int]]:
+    """The (weakly or strongly) connected components as sorted lists of robots, ordered by first robot."""
+    if topology.count == 0:
+        return []
+    count, label = csgraph.connected_components(_adjacency(topology), directed=True, connection=connection)
+    order = np.argsort(label, kind="stable")
+    groups = np.split(order, np.flatnonzero(np.diff(label[order])) + 1)
+    return sorted((g.tolist() for g in groups), key=lambda g: g[0])
 
 
 def _balanced(topology: Topology) -> bool:
@@ -224,6 +251,14 @@ class GraphReport:
     balanced: bool
     consensus_weights: np.ndarray | None
     roots: list[int]
+    extremes: np.ndarray | None = None  # above DENSE_LIMIT, undirected: 0, lambda_2 and lambda_max (sparse)
+
+    @property
+    def spectrum(self) -> np.ndarray | None:
+        """The eigenvalues rates and bounds are computed from: all of them, or (large undirected graphs) the
+        extremes 0, lambda_2, lambda_max. For x[k+1] = (I - T g L) x[k] the slowest mode and the stability
+        bounds sit at those two ends, so the prediction is the same; with delays it is an approximation."""
+        return self.eigenvalues if self.eigenvalues is not None else self.extremes
 
     def predicted(self, values: np.ndarray) -> np.ndarray | None:
         """c = sum_i p_i x_i(0) for (N,) or (N, d) initial values, or None without a spanning tree."""
@@ -249,12 +284,14 @@ class GraphReport:
 def analyze(topology: Topology) -> GraphReport:
     """Spectrum, connectivity and consensus weights of a topology."""
     n = topology.count
-    graph = topology.to_networkx()
-    connected = n <= 1 or nx.is_weakly_connected(graph)
-    strongly = n <= 1 or nx.is_strongly_connected(graph)
+    connected = n <= 1 or csgraph.connected_components(_adjacency(topology), directed=True,
+                                                        connection="weak")[0] == 1
+    strongly = n <= 1 or csgraph.connected_components(_adjacency(topology), directed=True,
+                                                       connection="strong")[0] == 1
     spanning = has_spanning_tree(topology)
     balanced = _balanced(topology)
     eigenvalues = None
+    extremes = None
     lambda2 = None
     if n <= DENSE_LIMIT:
         lap = laplacian(topology)
@@ -272,6 +309,8 @@ def analyze(topology: Topology) -> GraphReport:
         lap = laplacian(topology, dense=False).astype(float)
         values = eigsh(lap, k=2, sigma=-1e-3, which="LM", return_eigenvectors=False)
         lambda2 = float(np.sort(values)[1])
+        lambda_max = float(eigsh(lap, k=1, which="LA", return_eigenvectors=False)[0])
+        extremes = np.array([0.0, lambda2, lambda_max], dtype=complex)
     return GraphReport(
         eigenvalues=eigenvalues,
         algebraic_connectivity=lambda2,
@@ -281,4 +320,5 @@ def analyze(topology: Topology) -> GraphReport:
         balanced=balanced,
         consensus_weights=consensus_weights(topology),
         roots=root_set(topology) if n > 1 else [0],
+        extremes=extremes,
     )

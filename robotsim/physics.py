@@ -15,6 +15,7 @@ import pymunk
 import pymunk.batch as batch
 
 from .config import ArenaSpec
+from .geometry import wrap_angle
 
 __all__ = ["Physics", "ROBOT", "WALL"]
 
@@ -174,10 +175,11 @@ class Physics:
         self._buffer.clear()
         batch.get_space_bodies(self.space, _FIELDS, self._buffer)
         records = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._rows, _STRIDE)
-        self._state = records[:, _COLUMNS]  # a copy, in x, y, angle, vx, vy, omega order
-        robots = self._state[self._robot_rows]
+        # (take, not fancy indexing: several times faster on these row gathers)
+        self._state = records.take(_COLUMNS, axis=1)  # a copy, in x, y, angle, vx, vy, omega order
+        robots = self._state.take(self._robot_rows, axis=0)
         poses = robots[:, 0:3].copy()
-        poses[:, 2] = np.pi - np.mod(np.pi - poses[:, 2], 2 * np.pi)  # headings wrapped to (-pi, pi]
+        poses[:, 2] = wrap_angle(poses[:, 2])  # headings wrapped to (-pi, pi]
         return poses, robots[:, 3:6].copy()
 
     def command(self, speed: np.ndarray, turn_rate: np.ndarray, dt: float) -> None:
@@ -187,14 +189,14 @@ class Physics:
         which removes a step of lag in turning. Rows of the robot bodies are written back unchanged.
         """
         state = self._state
-        robot = state[self._robot_rows]
+        robot = state.take(self._robot_rows, axis=0)
         aim = robot[:, 2] + robot[:, 5] * dt
         rows = self._control_rows
         state[rows, 0:2] = robot[:, 0:2]
         state[rows, 3] = speed * np.cos(aim)
         state[rows, 4] = speed * np.sin(aim)
         state[rows, 5] = turn_rate
-        flat = np.ascontiguousarray(state[:, _ORDER].reshape(-1))
+        flat = state.take(_ORDER, axis=1).reshape(-1)
         self._write = flat  # keep the buffer alive while pymunk reads it
         buffer = batch.Buffer()
         buffer.set_float_buf(flat)

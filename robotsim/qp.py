@@ -39,9 +39,10 @@ def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray,
     if len(rows) == 0 or count == 0:
         return solution, infeasible
     # Drop half-planes that contain the whole box (support function of the box <= b): they can never bind.
-    support = np.abs(normals[:, 0]) * box[rows, 0] + np.abs(normals[:, 1]) * box[rows, 1]
-    keep = support > bounds
-    rows, normals, bounds = rows[keep], normals[keep], bounds[keep]
+    box_rows = box.take(rows, axis=0)
+    support = np.abs(normals[:, 0]) * box_rows[:, 0] + np.abs(normals[:, 1]) * box_rows[:, 1]
+    keep = np.flatnonzero(support > bounds)
+    rows, normals, bounds = rows[keep], normals.take(keep, axis=0), bounds[keep]
     if len(rows) == 0:
         return solution, infeasible
     # A zero normal with b < 0 cannot be met by any command.
@@ -52,52 +53,63 @@ def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray,
         rows, normals, bounds, norm2 = rows[~degenerate], normals[~degenerate], bounds[~degenerate], \
             norm2[~degenerate]
     # Only rows whose box optimum violates something need work; the rest are optimal already.
-    violation = np.einsum("ij,ij->i", normals, solution[rows]) - bounds
+    violation = np.einsum("ij,ij->i", normals, solution.take(rows, axis=0)) - bounds
     needy = np.zeros(count, dtype=bool)
     needy[rows[violation > TOLERANCE * (1.0 + np.abs(bounds))]] = True
-    keep = needy[rows]
-    rows, normals, bounds, norm2, violation = rows[keep], normals[keep], bounds[keep], norm2[keep], violation[keep]
+    keep = np.flatnonzero(needy[rows])
+    rows, normals, bounds, norm2, violation = rows[keep], normals.take(keep, axis=0), bounds[keep], norm2[keep], \
+        violation[keep]
     if len(rows) == 0:
         return solution, infeasible
     # Slot layout: the robots that need work, most violated constraint first.
     order = np.lexsort((-violation, rows))
-    rows, normals, bounds, norm2 = rows[order], normals[order], bounds[order], norm2[order]
-    active, first, per_row = np.unique(rows, return_index=True, return_counts=True)
+    rows, normals, bounds, norm2 = rows[order], normals.take(order, axis=0), bounds[order], norm2[order]
+    first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])  # rows are sorted: each robot's first slot
+    active = rows[first]
+    per_row = np.diff(np.r_[first, len(rows)])
     slot = np.arange(len(rows)) - np.repeat(first, per_row)
     local = np.repeat(np.arange(len(active)), per_row)
     slots = int(per_row.max())
-    A = np.zeros((len(active), slots, 2))
-    B = np.ones((len(active), slots))
-    A[local, slot] = normals
-    B[local, slot] = bounds
-    n = nominal[active]
-    half = box[active]
-    x = solution[active]
+    # slot-major, so that one slot of every row is a contiguous (R, 2) block
+    A = np.zeros((slots, len(active), 2))
+    B = np.ones((slots, len(active)))
+    A[slot, local] = normals
+    B[slot, local] = bounds
+    n = nominal.take(active, axis=0)
+    half = box.take(active, axis=0)
+    x = solution.take(active, axis=0)
     bad = infeasible[active]
     live = np.arange(len(active))  # rows that may still violate a later slot
     for k in range(slots):
         if k in (2, 4, 8, 16, 32, 64):
             # Rows whose optimum over slots < k meets every later slot are finished (exact: nothing binds).
-            later = np.einsum("ikj,ij->ik", A[live, k:], x[live]) - B[live, k:]
-            live = live[(later > TOLERANCE * (1.0 + np.abs(B[live, k:]))).any(axis=1)]
+            Bl = B[k:, live]
+            later = np.einsum("kij,ij->ki", A[k:, live], x.take(live, axis=0)) - Bl
+            live = live[(later > TOLERANCE * (1.0 + np.abs(Bl))).any(axis=0)]
             if live.size == 0:
                 break
-        ak = A[live, k]
-        hit = live[np.einsum("ij,ij->i", ak, x[live]) - B[live, k] > TOLERANCE * (1.0 + np.abs(B[live, k]))]
+        Ak, Bk = A[k], B[k]
+        bl = Bk[live]
+        hit = live[np.einsum("ij,ij->i", Ak.take(live, axis=0), x.take(live, axis=0)) - bl
+                   > TOLERANCE * (1.0 + np.abs(bl))]
         if hit.size == 0:
             continue
-        a = A[hit, k]
-        b = B[hit, k]
+        a = Ak.take(hit, axis=0)
+        b = Bk[hit]
         a2 = a[:, 0] ** 2 + a[:, 1] ** 2
         q = a * (b / a2)[:, None]  # the line's point nearest the origin
-        d = np.stack((-a[:, 1], a[:, 0]), axis=1) / np.sqrt(a2)[:, None]  # unit direction along the line
+        inv = 1.0 / np.sqrt(a2)
+        d = np.empty_like(a)  # unit direction along the line
+        d[:, 0] = -a[:, 1] * inv
+        d[:, 1] = a[:, 0] * inv
         lo = np.full(hit.size, -np.inf)
         hi = np.full(hit.size, np.inf)
         # the box, coordinate by coordinate
+        half_hit = half.take(hit, axis=0)
         for axis in range(2):
             da = d[:, axis]
             qa = q[:, axis]
-            w = half[hit, axis]
+            w = half_hit[:, axis]
             moving = np.abs(da) > 1e-15
             t1 = np.where(moving, (-w - qa) / np.where(moving, da, 1.0), -np.inf)
             t2 = np.where(moving, (w - qa) / np.where(moving, da, 1.0), np.inf)
@@ -107,22 +119,23 @@ def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray,
             lo[outside] = np.inf
         # the earlier half-planes: (a_j . d) t <= b_j - a_j . q
         if k:
-            Aj = A[hit, :k]
-            slope = np.einsum("ikj,ij->ik", Aj, d)
-            room = B[hit, :k] - np.einsum("ikj,ij->ik", Aj, q)
+            Aj = A[:k, hit]
+            Bj = B[:k, hit]
+            slope = np.einsum("kij,ij->ki", Aj, d)
+            room = Bj - np.einsum("kij,ij->ki", Aj, q)
             up = slope > 1e-15
             down = slope < -1e-15
             with np.errstate(divide="ignore", invalid="ignore"):
                 limit = room / slope
-            hi = np.minimum(hi, np.where(up, limit, np.inf).min(axis=1))
-            lo = np.maximum(lo, np.where(down, limit, -np.inf).max(axis=1))
-            flat_bad = (~up & ~down & (room < -TOLERANCE * (1.0 + np.abs(B[hit, :k])))).any(axis=1)
+            hi = np.minimum(hi, np.where(up, limit, np.inf).min(axis=0))
+            lo = np.maximum(lo, np.where(down, limit, -np.inf).max(axis=0))
+            flat_bad = (~up & ~down & (room < -TOLERANCE * (1.0 + np.abs(Bj)))).any(axis=0)
             lo[flat_bad] = np.inf
-        target = np.einsum("ij,ij->i", d, n[hit] - q)
+        target = np.einsum("ij,ij->i", d, n.take(hit, axis=0) - q)
         empty = lo > hi + 1e-12
         t = np.clip(target, lo, np.maximum(lo, hi))
         t = np.where(empty, 0.0, t)
-        x[hit] = np.where(empty[:, None], x[hit], q + d * t[:, None])
+        x[hit] = np.where(empty[:, None], x.take(hit, axis=0), q + d * t[:, None])
         bad[hit] |= empty
     solution[active] = x
     infeasible[active] = bad

@@ -21,13 +21,14 @@ probability p in every control step, drawn from the sensing random stream.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import to_body_frame, wrap_angle
+from .geometry import rotate_cs, to_body_frame, wrap_angle
 from .graph import Topology, proximity_topology
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
@@ -73,6 +74,11 @@ class Measurements:
     def edge_count(self) -> int:
         return int(self.receiver.size)
 
+    @functools.cached_property
+    def relative_heading_cs(self) -> tuple[np.ndarray, np.ndarray]:
+        """cos and sin of relative_heading (E,), computed once for every law that turns a neighbour's vector."""
+        return np.cos(self.relative_heading), np.sin(self.relative_heading)
+
 
 class NeighbourSearch:
     """The robots near each other at one instant, shared by proximity graphs, safety sensing and clearance.
@@ -103,7 +109,7 @@ class NeighbourSearch:
     def _candidate_geometry(self) -> tuple[np.ndarray, np.ndarray]:
         if self._d2 is None:
             receiver, sender = self._candidates
-            offset = self.positions[sender] - self.positions[receiver]
+            offset = self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
             self._offset = offset
             self._d2 = offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1]
         return self._offset, self._d2
@@ -119,14 +125,14 @@ class NeighbourSearch:
             offset, d2 = self._candidate_geometry()
             receiver, sender = self._candidates
             keep = np.flatnonzero(d2 <= radius * radius)
-            hit = receiver[keep], sender[keep], offset[keep]
+            hit = receiver[keep], sender[keep], offset.take(keep, axis=0)
         else:
             pairs = self._tree_pairs(radius)
             receiver = np.concatenate((pairs[:, 0], pairs[:, 1]))
             sender = np.concatenate((pairs[:, 1], pairs[:, 0]))
             order = np.argsort(receiver * max(n, 1) + sender, kind="stable")
             receiver, sender = receiver[order], sender[order]
-            hit = receiver, sender, self.positions[sender] - self.positions[receiver]
+            hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
         self._cache[radius] = hit
         return hit
 
@@ -212,6 +218,7 @@ class Sensor:
         self.dropout_rng = np.random.Generator(np.random.PCG64(rng.bit_generator.seed_seq.spawn(1)[0])) \
             if dropout > 0 and getattr(rng.bit_generator, "seed_seq", None) is not None else rng
         self._history: np.ndarray | None = None  # (delay_steps + 1, N, 5): x, y, heading, speed, turn rate
+        self._graph_offset: tuple | None = None  # (topology, search, offsets) of the last proximity graph
         self._history_step = -1
 
     def remember(self, step: int, poses: np.ndarray, speeds: np.ndarray,
@@ -239,8 +246,10 @@ class Sensor:
         """The graph at this instant: the static one, or the proximity graph of the current positions."""
         if static is not None:
             return static
-        receiver, sender, _ = search.neighbours(self.graph_radius)
-        return Topology(len(search.positions), sender, receiver, np.ones(len(sender)), False)
+        receiver, sender, offset = search.neighbours(self.graph_radius)
+        topology = Topology(len(search.positions), sender, receiver, np.ones(len(sender)), False)
+        self._graph_offset = (topology, search, offset)  # measure() reuses these offsets for this graph
+        return topology
 
     def measure(self, poses: np.ndarray, speeds: np.ndarray, topology: Topology, search: NeighbourSearch, *,
                 turn_rates: np.ndarray | None = None,
@@ -258,15 +267,32 @@ class Sensor:
             frame_turn = np.asarray(wrap_angle(headings - sensed_poses[:, 2])).reshape(-1)
         sensed_positions, sensed_headings = sensed_poses[:, :2], sensed_poses[:, 2]
         receiver, sender, weight = topology.receiver, topology.sender, topology.weight
-        world_offset = sensed_positions[sender] - sensed_positions[receiver]
-        if math.isfinite(self.sensing_range):
+        # Each robot's own compass as a cosine and sine, once per robot: every frame change below is then a
+        # gather and four products per edge instead of a cosine and a sine per edge.
+        cos_now, sin_now = np.cos(headings), np.sin(headings)
+        if sensed_poses is poses:
+            cos_sensed, sin_sensed = cos_now, sin_now
+        else:
+            cos_sensed, sin_sensed = np.cos(sensed_headings), np.sin(sensed_headings)
+        reused = self._graph_offset if sensed_poses is poses else None
+        if reused is not None and reused[0] is topology and reused[1] is search:
+            world_offset = reused[2]  # this proximity graph's own offsets, already within its radius
+            within_range = self.graph_radius <= self.sensing_range
+        else:
+            world_offset = sensed_positions.take(sender, axis=0) - sensed_positions.take(receiver, axis=0)
+            within_range = not math.isfinite(self.sensing_range)
+        if not within_range:
             seen = np.einsum("ij,ij->i", world_offset, world_offset) <= self.sensing_range ** 2
             if not seen.all():
-                receiver, sender, weight, world_offset = receiver[seen], sender[seen], weight[seen], world_offset[seen]
+                seen = np.flatnonzero(seen)
+                receiver, sender, weight = receiver[seen], sender[seen], weight[seen]
+                world_offset = world_offset.take(seen, axis=0)
         if self.dropout > 0 and len(receiver):
-            kept = self.dropout_rng.random(len(receiver)) >= self.dropout
-            receiver, sender, weight, world_offset = receiver[kept], sender[kept], weight[kept], world_offset[kept]
-        relative_position = to_body_frame(world_offset, sensed_headings[receiver]).reshape(-1, 2)
+            kept = np.flatnonzero(self.dropout_rng.random(len(receiver)) >= self.dropout)
+            receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
+            world_offset = world_offset.take(kept, axis=0)
+        cr, sr = cos_sensed[receiver], sin_sensed[receiver]
+        relative_position = rotate_cs(world_offset, cr, -sr).reshape(-1, 2)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
         relative_heading = np.asarray(wrap_angle(sensed_headings[sender] - sensed_headings[receiver])).reshape(-1)
@@ -278,12 +304,12 @@ class Sensor:
         else:
             near_receiver = np.concatenate((near_pairs[:, 0], near_pairs[:, 1]))
             near_sender = np.concatenate((near_pairs[:, 1], near_pairs[:, 0]))
-            near_offset = positions[near_sender] - positions[near_receiver]
-        near_relative = to_body_frame(near_offset, headings[near_receiver]).reshape(-1, 2)
+            near_offset = positions.take(near_sender, axis=0) - positions.take(near_receiver, axis=0)
+        near_relative = rotate_cs(near_offset, cos_now[near_receiver], -sin_now[near_receiver]).reshape(-1, 2)
         near_heading = np.asarray(wrap_angle(headings[near_sender] - headings[near_receiver])).reshape(-1)
 
         wall_receiver, wall_offset = self._walls(positions)
-        wall_relative = to_body_frame(wall_offset, headings[wall_receiver]).reshape(-1, 2)
+        wall_relative = rotate_cs(wall_offset, cos_now[wall_receiver], -sin_now[wall_receiver]).reshape(-1, 2)
 
         leader_pose = None
         if leader is not None and 0 <= leader < n:

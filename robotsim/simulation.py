@@ -503,7 +503,7 @@ class Simulation:
             gain *= self._gain_scale  # the sandbox's live gain
         lap_symmetric = not self.topology.directed
         b = bounds(report, gain, lap_symmetric)
-        rate = predicted_rate(report.eigenvalues, gain, world.sim.control_dt, delay_steps=self.delay_steps,
+        rate = predicted_rate(report.spectrum, gain, world.sim.control_dt, delay_steps=self.delay_steps,
                               period_steps=self.period_steps)
         out = {
             "predicted_rate": None if rate is None else round(rate, 9),

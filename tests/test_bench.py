@@ -14,7 +14,7 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     out = tmp_path / "bench.json"
     env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
     done = subprocess.run([sys.executable, str(BENCH), "--robots", "3,8", "--steps", "3", "--warmup", "1",
-                           "--video", "4", "--frames", "3", "--json", str(out), "--markdown"],
+                           "--video", "4", "--frames", "3", "--repeat", "2", "--json", str(out), "--markdown"],
                           capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     results = json.loads(out.read_text())
@@ -23,9 +23,14 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
         assert set(r["stages"]) == {"sense", "control", "safety", "actuate", "physics", "record"}
         assert r["total"]["median_ms"] > 0 and r["physics_floor"]["median_ms"] > 0
         assert r["ratio"] > 0 and r["bytes_per_robot"] is not None
+        assert len(r["repeat_medians_ms"]) == 2 and r["total"]["median_ms"] == min(r["repeat_medians_ms"])
+        # memory split: beyond the recorder = pymunk's own objects + ours
+        assert r["pymunk_bytes_per_robot"] >= 0 and r["recorder_bytes"] > 0
+        assert r["pipeline_bytes_per_robot"] == r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
     video = results["video"][0]
     assert video["robots"] == 4 and video["end_to_end_fps"] > 0
     assert "| N | edges | total ms" in done.stdout and "end to end" in done.stdout
+    assert "KB/robot: total | pymunk | ours | recorder" in done.stdout
 
     # the docs tables are regenerated from saved results by one command, between the markers
     doc = tmp_path / "doc.md"

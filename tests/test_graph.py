@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from robotsim.config import GraphSpec, loads
-from robotsim.graph import analyze, laplacian, static_topology
+from robotsim.graph import DENSE_LIMIT, analyze, components, laplacian, static_topology
 
 from conftest import world_text
 
@@ -84,3 +84,28 @@ def test_world_graph_round_trip():
     world = loads(world_text(graph='kind = "explicit"\nedges = [[0, 1], [1, 2]]\ndirected = true'), source="w")
     top = static_topology(world.graph, world.robots.count, world.seed)
     assert top.directed and top.edge_count == 2
+
+
+def test_roots_and_components_of_a_directed_graph():
+    # 0 <-> 1 is the root component; it feeds 2, which feeds 3; 4 and 5 form a separate pair
+    edges = np.array([[0, 1], [1, 0], [1, 2], [2, 3], [4, 5]])
+    top = topology("explicit", 6, edges=edges, weights=np.ones(5), directed=True)
+    report = analyze(top)
+    assert not report.has_spanning_tree and report.roots == []
+    assert components(top, "weak") == [[0, 1, 2, 3], [4, 5]]
+    assert components(top, "strong") == [[0, 1], [2], [3], [4], [5]]
+    tree = topology("explicit", 4, edges=edges[:4], weights=np.ones(4), directed=True)
+    assert analyze(tree).has_spanning_tree and analyze(tree).roots == [0, 1]
+    np.testing.assert_allclose(analyze(tree).consensus_weights, [0.5, 0.5, 0, 0], atol=1e-12)
+
+
+def test_a_large_ring_keeps_its_rate_and_bounds_from_the_sparse_extremes():
+    from robotsim.analysis import predicted_rate
+
+    n = DENSE_LIMIT + 100
+    report = analyze(topology("ring", n))
+    assert report.eigenvalues is None  # no dense N x N matrix above the limit
+    ring = 2 - 2 * np.cos(2 * np.pi * np.arange(n) / n)  # the ring's Laplacian spectrum
+    np.testing.assert_allclose(report.spectrum.real, [0.0, np.sort(ring)[1], ring.max()], rtol=1e-7, atol=1e-9)
+    for gain, dt in ((1.0, 0.01), (40.0, 0.01)):  # slow mode at lambda_2; near instability at lambda_max
+        assert predicted_rate(report.spectrum, gain, dt) == pytest.approx(predicted_rate(ring, gain, dt), rel=1e-6)

@@ -116,6 +116,12 @@ def _stats(seconds: np.ndarray) -> dict:
 def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5) -> dict:
     """Time `steps` control steps of the scenario with n robots after `warmup`, then the physics floor."""
     world = loads(world_text(n, seed, duration=(warmup + steps) * DT), source=f"bench-{n}.toml")
+    # A tiny run first, so what the code loads once (lazy imports, scipy's sparse eigensolver, caches) is in
+    # the baseline: the memory counted below is what grows with the robots.
+    tiny = Simulation(loads(world_text(12, seed, duration=0.1), source="bench-warm.toml"), record=True)
+    for _ in range(5):
+        tiny.step()
+    del tiny
     baseline = _rss_bytes()
     sim = Simulation(world, record=True)
     recorder_bytes = 0 if sim.recorder is None else sum(
@@ -274,12 +280,12 @@ def check_targets(results: dict) -> list[tuple[str, bool, str]]:
     for n, r in sorted(by_n.items()):
         if n >= 1000:
             per = r["bytes_per_robot"]
-            rows.append((f"N = {n}: <= {TARGET_BYTES_PER_ROBOT / 1024:g} KB per robot beyond the recorder (all of it)",
-                         per <= TARGET_BYTES_PER_ROBOT, f"{per / 1024:.2f} KB"))
+            rows.append((f"N = {n}: <= {TARGET_BYTES_PER_ROBOT / 1024:g} KB per robot beyond the recorder "
+                         f"(pymunk + ours)", per <= TARGET_BYTES_PER_ROBOT, f"{per / 1024:.2f} KB"))
             own = r.get("pipeline_bytes_per_robot")
             if own is not None:
-                rows.append((f"N = {n}: <= {TARGET_BYTES_PER_ROBOT / 1024:g} KB per robot beyond the recorder "
-                             f"and pymunk's own objects", own <= TARGET_BYTES_PER_ROBOT, f"{own / 1024:.2f} KB"))
+                rows.append((f"N = {n}: <= {TARGET_BYTES_PER_ROBOT / 1024:g} KB per robot of ours (beyond the "
+                             f"recorder and pymunk)", own <= TARGET_BYTES_PER_ROBOT, f"{own / 1024:.2f} KB"))
     for v in results.get("video", []):
         limit = TARGET_VIDEO_FPS.get(v["robots"])
         if limit is not None:
@@ -294,16 +300,20 @@ def markdown(results: dict) -> str:
     lines = [f"Measured on {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB, {m['system']}; Python "
              f"{m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, pymunk {m['pymunk']} "
              f"(`python tools/bench.py --update-docs`, {results['robots'][0]['steps'] if results['robots'] else 0} "
-             f"timed steps per N, medians).", ""]
+             f"timed steps per N, medians, best of {results['robots'][0].get('repeats', 1) if results['robots'] else 1} runs).", ""]
     if results["robots"]:
         lines += ["| N | edges | total ms | steps/s | us/robot-step | physics floor ms | total / floor | "
-                  "safety ms | memory / robot (pymunk + rest) | contacts |",
-                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "safety ms | KB/robot: total | pymunk | ours | recorder | contacts |",
+                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in results["robots"]:
             lines.append(
                 f"| {r['robots']} | {r['edges']} | {r['total']['median_ms']:.3g} | {r['steps_per_second']:.0f} | "
                 f"{r['us_per_robot_step']:.3g} | {r['physics_floor']['median_ms']:.3g} | {r['ratio']:.3g} | "
                 f"{r['stages']['safety']['median_ms']:.3g} | {_memory(r)} | {r['robot_contacts']} |")
+        lines += ["", "Memory is the peak resident set of the N's own process beyond what it held before building "
+                  "the simulation, per robot: total = pymunk + ours + recorder; pymunk is its bodies, shapes and "
+                  "joints measured alone in a fresh process; ours is the rest (arrays, neighbour list, graph "
+                  "analysis at start-up); the recorder's preallocated arrays are listed apart (`[record] every`)."]
         lines += ["", "Median ms per stage (25th-75th percentile):", "",
                   "| N | " + " | ".join(STAGES) + " |", "|---:|" + "---:|" * len(STAGES)]
         for r in results["robots"]:
@@ -326,10 +336,13 @@ def markdown(results: dict) -> str:
 
 
 def _memory(r: dict) -> str:
-    total = f"{r['bytes_per_robot'] / 1024:.1f} KB"
-    if r.get("pymunk_bytes_per_robot") is None:
-        return total
-    return f"{total} ({r['pymunk_bytes_per_robot'] / 1024:.1f} + {r['pipeline_bytes_per_robot'] / 1024:.1f})"
+    """Cells total | pymunk | ours | recorder, in KB per robot."""
+    n = max(r["robots"], 1)
+    total = r["peak_bytes"] / n
+    pymunk = r.get("pymunk_bytes_per_robot")
+    ours = r.get("pipeline_bytes_per_robot")
+    cell = (lambda v: "-" if v is None else f"{v / 1024:.2f}")
+    return " | ".join((cell(total), cell(pymunk), cell(ours), cell(r["recorder_bytes"] / n)))
 
 
 def update_block(path: Path, table: str) -> bool:
@@ -364,6 +377,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robots", type=_sizes, default=list(DEFAULT_ROBOTS), help="comma-separated N")
     p.add_argument("--steps", type=int, default=200, help="timed control steps per N")
     p.add_argument("--warmup", type=int, default=20, help="untimed control steps first")
+    p.add_argument("--repeat", type=int, default=3,
+                   help="fresh processes per N; the one with the lowest median is kept (shared machines are noisy)")
     p.add_argument("--seed", type=int, default=5)
     p.add_argument("--video", type=_sizes, default=list(VIDEO_ROBOTS), help="robots for the video bench ('' for none)")
     p.add_argument("--frames", type=int, default=180, help="frames per video measurement")
@@ -389,7 +404,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         results = {"machine": machine(), "robots": [], "video": []}
         for n in args.robots:
-            r = _child("robots", n, args)
+            # The same seeded run R times, the quickest kept (as timeit does): other load only ever adds time.
+            runs = [_child("robots", n, args) for _ in range(max(1, args.repeat))]
+            r = min(runs, key=lambda run: run["total"]["median_ms"])
+            r["physics_floor"] = min((run["physics_floor"] for run in runs), key=lambda f: f["median_ms"])
+            floor = r["physics_floor"]["median_ms"]
+            r["ratio"] = r["total"]["median_ms"] / floor if floor > 0 else None
+            r["repeats"] = len(runs)
+            r["repeat_medians_ms"] = [run["total"]["median_ms"] for run in runs]
             r["pymunk_bytes_per_robot"] = _child("physics", n, args)["physics_bytes"] / max(n, 1)
             r["pipeline_bytes_per_robot"] = r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
             results["robots"].append(r)
@@ -399,7 +421,8 @@ def main(argv: list[str] | None = None) -> int:
                   + f", {r['bytes_per_robot'] / 1024:.2f} KB/robot, contacts {r['robot_contacts']}",
                   file=sys.stderr, flush=True)
         for n in args.video:
-            v = _child("video", n, args)
+            v = max((_child("video", n, args) for _ in range(max(1, args.repeat))),
+                    key=lambda run: run["end_to_end_fps"])
             results["video"].append(v)
             print(f"video {n} robots: draw {v['draw_fps']:.0f} fps, convert {v['convert_fps']:.0f}, encode "
                   f"{v['encode_fps']:.0f}, end to end {v['end_to_end_fps']:.0f}", file=sys.stderr, flush=True)

@@ -18,8 +18,8 @@ def relative_points(m: Measurements, lookahead: float) -> np.ndarray:
     relative heading, so x_j + l h_j - (x_i + l h_i) needs no absolute state. Delayed measurements are in
     the receiver's old frame: they are turned into its current one by its own rotation since (`frame_turn`).
     """
-    dh = m.relative_heading
-    ahead = np.stack((np.cos(dh) - 1.0, np.sin(dh)), axis=1) * lookahead
+    cos_dh, sin_dh = m.relative_heading_cs
+    ahead = np.stack((cos_dh - 1.0, sin_dh), axis=1) * lookahead
     z = m.relative_position + ahead
     if m.frame_turn is not None:
         z = rotate(z, -m.frame_turn[m.receiver])
@@ -30,8 +30,10 @@ def edge_sum(m: Measurements, values: np.ndarray) -> np.ndarray:
     """Sum (E, d) edge values into their receivers: (N, d)."""
     if values.ndim == 1:
         return np.bincount(m.receiver, weights=values, minlength=m.count).astype(float)
-    return np.stack([np.bincount(m.receiver, weights=values[:, k], minlength=m.count)
-                     for k in range(values.shape[1])], axis=1).astype(float)
+    out = np.empty((m.count, values.shape[1]))
+    for k in range(values.shape[1]):
+        out[:, k] = np.bincount(m.receiver, weights=values[:, k], minlength=m.count)
+    return out
 
 
 def bounded_edge_terms(m: Measurements, differences: np.ndarray, gain: float) -> np.ndarray:
