@@ -25,6 +25,14 @@ __all__ = ["solve_box_halfplanes"]
 TOLERANCE = 1e-12  # m/s: a constraint counts as violated beyond this
 
 
+def _group_starts(rows: np.ndarray) -> np.ndarray:
+    """Indices where a new value starts in the sorted (C,) `rows` (np.r_ is several times slower)."""
+    change = np.empty(len(rows), dtype=bool)
+    change[:1] = True
+    np.not_equal(rows[1:], rows[:-1], out=change[1:])
+    return np.flatnonzero(change)
+
+
 def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.ndarray,
                          bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exact per-row projections of `nominal` (N, 2) onto box (N, 2) half-widths intersected with half-planes.
@@ -32,6 +40,12 @@ def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray,
     rows (C,) says which robot constraint c belongs to; normals (C, 2) and bounds (C,) are a_c and b_c.
     Returns (solution (N, 2), infeasible (N,) bool). An infeasible row keeps its box optimum.
     """
+    with np.errstate(divide="ignore", invalid="ignore"):  # once: entering it per slot costs more than the slot
+        return _solve(nominal, box, rows, normals, bounds)
+
+
+def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.ndarray,
+           bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     nominal = np.asarray(nominal, dtype=float)
     count = len(nominal)
     solution = np.clip(nominal, -box, box)
@@ -62,11 +76,13 @@ def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray,
     if len(rows) == 0:
         return solution, infeasible
     # Slot layout: the robots that need work, most violated constraint first.
-    order = np.lexsort((-violation, rows))
+    # rows arrive sorted by robot; within a robot, most violated first. One float sort does both: the key
+    # is the robot plus a number in (0, 1) that falls as the violation grows (ties only affect speed).
+    order = np.argsort(rows + (0.5 - np.arctan(violation) / np.pi), kind="stable")
     rows, normals, bounds, norm2 = rows[order], normals.take(order, axis=0), bounds[order], norm2[order]
-    first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])  # rows are sorted: each robot's first slot
+    first = _group_starts(rows)  # rows are sorted: each robot's first slot
     active = rows[first]
-    per_row = np.diff(np.r_[first, len(rows)])
+    per_row = np.diff(np.append(first, len(rows)))
     slot = np.arange(len(rows)) - np.repeat(first, per_row)
     local = np.repeat(np.arange(len(active)), per_row)
     slots = int(per_row.max())
@@ -125,8 +141,7 @@ def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray,
             room = Bj - np.einsum("kij,ij->ki", Aj, q)
             up = slope > 1e-15
             down = slope < -1e-15
-            with np.errstate(divide="ignore", invalid="ignore"):
-                limit = room / slope
+            limit = room / slope
             hi = np.minimum(hi, np.where(up, limit, np.inf).min(axis=0))
             lo = np.maximum(lo, np.where(down, limit, -np.inf).max(axis=0))
             flat_bad = (~up & ~down & (room < -TOLERANCE * (1.0 + np.abs(Bj)))).any(axis=0)

@@ -69,6 +69,8 @@ class Measurements:
     frame_turn: np.ndarray | None = None  # (N,) rad, own rotation since the (delayed) measurement; None: no delay
     # odometry: own motion since the previous control step (dx, dy in the previous body frame, dtheta)
     odometry: np.ndarray | None = None  # (N, 3)
+    # cos and sin of relative_heading, when the sensor has them already (see relative_heading_cs)
+    relative_heading_cos_sin: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def edge_count(self) -> int:
@@ -76,7 +78,11 @@ class Measurements:
 
     @functools.cached_property
     def relative_heading_cs(self) -> tuple[np.ndarray, np.ndarray]:
-        """cos and sin of relative_heading (E,), computed once for every law that turns a neighbour's vector."""
+        """cos and sin of relative_heading (E,), for every law that turns a neighbour's vector into its own
+        frame: the sensor's (products of the two robots' compass cosines and sines, no trigonometry per
+        edge), or computed once here."""
+        if self.relative_heading_cos_sin is not None:
+            return self.relative_heading_cos_sin
         return np.cos(self.relative_heading), np.sin(self.relative_heading)
 
 
@@ -296,6 +302,8 @@ class Sensor:
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
         relative_heading = np.asarray(wrap_angle(sensed_headings[sender] - sensed_headings[receiver])).reshape(-1)
+        cs, ss = cos_sensed[sender], sin_sensed[sender]
+        heading_cos_sin = (cs * cr + ss * sr, ss * cr - cs * sr)  # cos, sin of theta_j - theta_i
         in_degree = np.bincount(receiver, weights=weight, minlength=n)
         budget_of = np.divide(max_speed, in_degree, out=np.full(n, np.inf), where=in_degree > 0)
 
@@ -327,6 +335,7 @@ class Sensor:
             radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
             turn_rate=np.zeros(n) if turn_rates is None else turn_rates,
             leader=leader, leader_pose=leader_pose, frame_turn=frame_turn, odometry=odometry,
+            relative_heading_cos_sin=heading_cos_sin,
         )
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

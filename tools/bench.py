@@ -189,7 +189,9 @@ def physics_bytes(n: int, seed: int = 5) -> int:
     for _ in range(3):
         physics.step(DT)
         physics.read()
-    return _peak_bytes() - baseline
+    # pymunk's objects stay resident (no transients here): what it holds now; page accounting can make a
+    # tiny world read as a page below zero
+    return max(0, _rss_bytes() - baseline)
 
 
 def bench_video(n: int, *, frames: int = 120, seed: int = 5, preset: str = PRESET) -> dict:
