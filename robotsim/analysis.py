@@ -226,7 +226,9 @@ def analyze_world(world: World) -> dict:
     name, values = _consensus_values(world, topology, lookahead)
     predicted = report.predicted(values)
     d_steps, p_steps = delay_steps(world), period_steps(world)
-    rate = predicted_rate(report.spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps)
+    # without a spanning tree there is no one consensus to converge to: no rate
+    spectrum = report.spectrum if report.has_spanning_tree else None
+    rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps)
     fiedler = fiedler_vector(topology)
     groups = components(topology, "weak")
     warnings = _warnings(world, report, b, rate, d_steps, p_steps, symmetric)

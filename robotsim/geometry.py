@@ -29,8 +29,9 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
 def rotate_cs(vectors: np.ndarray, c: np.ndarray | float, s: np.ndarray | float) -> np.ndarray:
     """Rotate (K, 2) vectors counter-clockwise by the angle whose cosine and sine are c and s."""
     x, y = vectors[..., 0], vectors[..., 1]
-    out = np.empty(np.broadcast_shapes(x.shape, np.shape(c)) + (2,))
-    out[..., 0] = c * x - s * y
+    rx = c * x - s * y
+    out = np.empty(np.shape(rx) + (2,))  # (np.broadcast_shapes costs more than the rotation here)
+    out[..., 0] = rx
     out[..., 1] = s * x + c * y
     return out
 

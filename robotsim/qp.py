@@ -78,7 +78,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     # Slot layout: the robots that need work, most violated constraint first.
     # rows arrive sorted by robot; within a robot, most violated first. One float sort does both: the key
     # is the robot plus a number in (0, 1) that falls as the violation grows (ties only affect speed).
-    order = np.argsort(rows + (0.5 - np.arctan(violation) / np.pi), kind="stable")
+    order = np.argsort(rows + (0.5 - np.arctan(violation) / np.pi))
     rows, normals, bounds, norm2 = rows[order], normals.take(order, axis=0), bounds[order], norm2[order]
     first = _group_starts(rows)  # rows are sorted: each robot's first slot
     active = rows[first]
@@ -89,8 +89,10 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     # slot-major, so that one slot of every row is a contiguous (R, 2) block
     A = np.zeros((slots, len(active), 2))
     B = np.ones((slots, len(active)))
-    A[slot, local] = normals
-    B[slot, local] = bounds
+    flat = slot * len(active) + local  # (1D scatters: fancy (slot, row) assignment is several times slower)
+    A.reshape(-1)[2 * flat] = normals[:, 0]
+    A.reshape(-1)[2 * flat + 1] = normals[:, 1]
+    B.reshape(-1)[flat] = bounds
     n = nominal.take(active, axis=0)
     half = box.take(active, axis=0)
     x = solution.take(active, axis=0)
@@ -99,8 +101,8 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     for k in range(slots):
         if k in (2, 4, 8, 16, 32, 64):
             # Rows whose optimum over slots < k meets every later slot are finished (exact: nothing binds).
-            Bl = B[k:, live]
-            later = np.einsum("kij,ij->ki", A[k:, live], x.take(live, axis=0)) - Bl
+            Bl = B[k:].take(live, axis=1)
+            later = np.einsum("kij,ij->ki", A[k:].take(live, axis=1), x.take(live, axis=0)) - Bl
             live = live[(later > TOLERANCE * (1.0 + np.abs(Bl))).any(axis=0)]
             if live.size == 0:
                 break
@@ -135,8 +137,8 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
             lo[outside] = np.inf
         # the earlier half-planes: (a_j . d) t <= b_j - a_j . q
         if k:
-            Aj = A[:k, hit]
-            Bj = B[:k, hit]
+            Aj = A[:k].take(hit, axis=1)
+            Bj = B[:k].take(hit, axis=1)
             slope = np.einsum("kij,ij->ki", Aj, d)
             room = Bj - np.einsum("kij,ij->ki", Aj, q)
             up = slope > 1e-15

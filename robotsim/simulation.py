@@ -503,7 +503,9 @@ class Simulation:
             gain *= self._gain_scale  # the sandbox's live gain
         lap_symmetric = not self.topology.directed
         b = bounds(report, gain, lap_symmetric)
-        rate = predicted_rate(report.spectrum, gain, world.sim.control_dt, delay_steps=self.delay_steps,
+        # without a spanning tree there is no one consensus to converge to: no rate, no convergence time
+        spectrum = report.spectrum if report.has_spanning_tree else None
+        rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=self.delay_steps,
                               period_steps=self.period_steps)
         out = {
             "predicted_rate": None if rate is None else round(rate, 9),

@@ -301,3 +301,16 @@ def test_predictions_follow_live_changes(worlds_dir):
     assert summary["robots"] == 7
     assert len(summary["predicted_meeting_point"]) == 2
     assert summary["predicted_meeting_point"] != pytest.approx([1.95, 1.5], abs=1e-3)
+
+
+def test_no_spanning_tree_means_no_predicted_rate_or_convergence_time():
+    # robots 0-1 and 2 never hear of each other: there is no one consensus, so theory predicts no rate
+    from conftest import world_text
+
+    text = world_text(graph='kind = "explicit"\nedges = [[0, 1]]')
+    sim = robotsim.Simulation(loads(text, source="split.toml"), record=False)
+    summary = sim.summary()
+    assert summary["predicted_rate"] is None and summary["predicted_convergence_time"] is None
+    assert analyze_world(loads(text, source="split.toml"))["predicted_rate"] is None
+    joined = robotsim.Simulation(loads(world_text(graph='kind = "path"'), source="path.toml"), record=False)
+    assert joined.summary()["predicted_rate"] < 0  # and a connected one has its rate
