@@ -14,7 +14,8 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     out = tmp_path / "bench.json"
     env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
     done = subprocess.run([sys.executable, str(BENCH), "--robots", "3,8", "--steps", "3", "--warmup", "1",
-                           "--video", "4", "--frames", "3", "--repeat", "2", "--json", str(out), "--markdown"],
+                           "--video", "4", "--frames", "3", "--repeat", "2", "--packed", "5", "--packed-after", "0.05",
+                           "--json", str(out), "--markdown"],
                           capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     results = json.loads(out.read_text())
@@ -27,6 +28,9 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
         # memory split: beyond the recorder = pymunk's own objects + ours
         assert r["pymunk_bytes_per_robot"] >= 0 and r["recorder_bytes"] > 0
         assert r["pipeline_bytes_per_robot"] == r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
+    packed = results["packed"][0]
+    assert packed["robots"] == 5 and packed["warmup"] == 5 and packed["after_s"] == 0.05
+    assert "Late in the run" in done.stdout
     video = results["video"][0]
     assert video["robots"] == 4 and video["end_to_end_fps"] > 0
     assert "| N | edges | total ms" in done.stdout and "end to end" in done.stdout

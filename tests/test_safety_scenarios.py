@@ -37,16 +37,33 @@ def safe(summary) -> None:
     assert summary["min_clearance"] >= 0.0
 
 
-def test_two_robots_head_on_at_full_speed_never_touch():
-    """Two robots aimed at each other down one line, the law saturated at max_speed (1 m/s) from the start."""
+def safe_rendezvous(rows, *, duration: float, arena: str, gain: float, extra: str = ""):
+    """Run a rendezvous of `rows` with the filter on (margin 5 cm) and check that nothing touched."""
     text = world_text(
-        sim="dt = 0.01\nduration = 12.0",
+        sim=f"dt = 0.01\nduration = {duration}",
+        arena=arena,
+        controller=f'kind = "rendezvous"\ngain = {gain}',
+        safety="enabled = true\nmargin = 0.05",
+        robots=robots_toml(rows)) + extra
+    sim, summary = run(text)
+    safe(summary)
+    return sim, summary
+
+
+def head_on_text(safety: str, duration: float) -> str:
+    """Two robots of radius 0.15 m aimed at each other down one line, 6 m apart, saturated at 1 m/s."""
+    return world_text(
+        sim=f"dt = 0.01\nduration = {duration}",
         arena="width = 8.0\nheight = 3.0",
         robot="radius = 0.15\nmax_speed = 1.0\nmax_turn_rate = 4.0",
         controller='kind = "rendezvous"\ngain = 20.0',
-        safety="enabled = true\nmargin = 0.05",
+        safety=safety,
         robots=robots_toml([(1.0, 1.5, 0.0), (7.0, 1.5, math.pi)]))
-    sim, summary = run(text)
+
+
+def test_two_robots_head_on_at_full_speed_never_touch():
+    """Two robots aimed at each other down one line, the law saturated at max_speed (1 m/s) from the start."""
+    sim, summary = run(head_on_text("enabled = true\nmargin = 0.05", duration=12.0))
     safe(summary)
     assert summary["converged"]
     gap = np.hypot(*np.subtract(*summary["final_positions"]))
@@ -56,14 +73,7 @@ def test_two_robots_head_on_at_full_speed_never_touch():
 
 def test_safety_off_head_on_does_touch():
     """The same two robots with the filter off drive into each other (the previous test can fail)."""
-    text = world_text(
-        sim="dt = 0.01\nduration = 8.0",
-        arena="width = 8.0\nheight = 3.0",
-        robot="radius = 0.15\nmax_speed = 1.0\nmax_turn_rate = 4.0",
-        controller='kind = "rendezvous"\ngain = 20.0',
-        safety="enabled = false",
-        robots=robots_toml([(1.0, 1.5, 0.0), (7.0, 1.5, math.pi)]))
-    _, summary = run(text)
+    _, summary = run(head_on_text("enabled = false", duration=8.0))
     assert summary["robot_contacts"] >= 1
     assert summary["min_clearance"] < 0.0
 
@@ -71,56 +81,27 @@ def test_safety_off_head_on_does_touch():
 def test_robots_started_within_contact_range():
     """A 4 x 4 block whose gaps (5 mm) are a tenth of the margin: already inside every barrier."""
     rows = [(1.0 + 0.205 * c, 1.0 + 0.205 * r, 0.3 * (r * 4 + c)) for r in range(4) for c in range(4)]
-    text = world_text(
-        sim="dt = 0.01\nduration = 6.0",
-        arena="width = 4.0\nheight = 4.0",
-        controller='kind = "rendezvous"\ngain = 2.0',
-        safety="enabled = true\nmargin = 0.05",
-        robots=robots_toml(rows))
-    sim, summary = run(text)
-    safe(summary)
+    _, summary = safe_rendezvous(rows, duration=6.0, arena="width = 4.0\nheight = 4.0", gain=2.0)
     assert summary["min_clearance"] >= 0.004  # no gap closed further than it started
 
 
 def test_walls_close_by():
     """Robots in the corners, nose to the wall, meeting in a narrow corridor: no wall or robot contact."""
     rows = [(0.13, 0.13, -2.4), (3.87, 0.13, -0.8), (0.13, 0.57, 2.4), (3.87, 0.57, 0.8), (2.0, 0.35, -math.pi / 2)]
-    text = world_text(
-        sim="dt = 0.01\nduration = 15.0",
-        arena="width = 4.0\nheight = 0.7\nwalls = true",
-        controller='kind = "rendezvous"\ngain = 3.0',
-        safety="enabled = true\nmargin = 0.05",
-        robots=robots_toml(rows))
-    sim, summary = run(text)
-    safe(summary)
+    _, summary = safe_rendezvous(rows, duration=15.0, arena="width = 4.0\nheight = 0.7\nwalls = true", gain=3.0)
     assert summary["final_spread"] < 1.0  # they still gathered in the corridor
 
 
 def test_obstacle_in_the_way():
     """A static disc obstacle on the line between two robots: they meet without touching it."""
-    text = world_text(
-        sim="dt = 0.01\nduration = 15.0",
-        arena="width = 6.0\nheight = 3.0",
-        controller='kind = "rendezvous"\ngain = 3.0',
-        safety="enabled = true\nmargin = 0.05",
-        robots=robots_toml([(1.0, 1.5, 0.0), (5.0, 1.52, math.pi)])) + \
-        "\n[[obstacles]]\ncenter = [2.0, 1.5]\nradius = 0.3\n"
-    sim, summary = run(text)
-    safe(summary)
+    safe_rendezvous([(1.0, 1.5, 0.0), (5.0, 1.52, math.pi)], duration=15.0, arena="width = 6.0\nheight = 3.0",
+                    gain=3.0, extra="\n[[obstacles]]\ncenter = [2.0, 1.5]\nradius = 0.3\n")
 
 
 def test_a_robot_that_cannot_move_is_avoided():
     """Robot 2 (max_speed 0) sits on the straight line between robots 0 and 1, which meet through it."""
     rows = [(1.0, 1.5, 0.0), (5.0, 1.5, math.pi), (3.0, 1.5, math.pi / 2, "max_speed = 0.0")]
-    text = world_text(
-        sim="dt = 0.01\nduration = 20.0",
-        arena="width = 6.0\nheight = 3.0",
-        robot="radius = 0.1\nmax_speed = 0.5\nmax_turn_rate = 4.0",
-        controller='kind = "rendezvous"\ngain = 3.0',
-        safety="enabled = true\nmargin = 0.05",
-        robots=robots_toml(rows))
-    sim, summary = run(text)
-    safe(summary)
+    sim, summary = safe_rendezvous(rows, duration=20.0, arena="width = 6.0\nheight = 3.0", gain=3.0)
     final = np.array(summary["final_positions"])
     assert np.allclose(final[2], (3.0, 1.5), atol=1e-3)  # it was never pushed
     assert np.hypot(*(final[0] - final[2])) < 0.6 and np.hypot(*(final[1] - final[2])) < 0.6  # the others came

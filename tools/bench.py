@@ -322,6 +322,15 @@ def markdown(results: dict) -> str:
             cells = [f"{s['median_ms']:.3g} ({s['p25_ms']:.2g}-{s['p75_ms']:.2g})"
                      for s in (r["stages"][name] for name in STAGES)]
             lines.append(f"| {r['robots']} | " + " | ".join(cells) + " |")
+    if results.get("packed"):
+        lines += ["", "Late in the run, once the robots have packed into clusters (the safety filter is then active "
+                  "for most robots and every robot has a dozen neighbours within its safety range):", "",
+                  "| N | after | edges | total ms | " + " | ".join(STAGES) + " | safety active | contacts |",
+                  "|---:|---:|---:|---:|" + "---:|" * len(STAGES) + "---:|---:|"]
+        for r in results["packed"]:
+            lines.append(f"| {r['robots']} | {r['after_s']:g} s | {r['edges']} | {r['total']['median_ms']:.3g} | "
+                         + " | ".join(f"{r['stages'][name]['median_ms']:.3g}" for name in STAGES)
+                         + f" | {r['safety_active_fraction']:.0%} | {r['robot_contacts']} |")
     if results.get("video"):
         v0 = results["video"][0]
         lines += ["", f"Video at {v0['size'][0]} x {v0['size'][1]}, libx264 preset `{v0['preset']}` (frames/s):", "",
@@ -382,6 +391,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=3,
                    help="fresh processes per N; the one with the lowest median is kept (shared machines are noisy)")
     p.add_argument("--seed", type=int, default=5)
+    p.add_argument("--packed", type=_sizes, default=[1000],
+                   help="N also timed late in the run, once clusters have packed ('' for none)")
+    p.add_argument("--packed-after", type=float, default=15.0, help="s of simulated time before the packed timing")
     p.add_argument("--video", type=_sizes, default=list(VIDEO_ROBOTS), help="robots for the video bench ('' for none)")
     p.add_argument("--frames", type=int, default=180, help="frames per video measurement")
     p.add_argument("--json", help="write the results here")
@@ -421,6 +433,18 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r['us_per_robot_step']:.2f} us/robot-step), physics floor {r['physics_floor']['median_ms']:.3f} ms, "
                   f"ratio {r['ratio']:.2f}, " + ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in r["stages"].items())
                   + f", {r['bytes_per_robot'] / 1024:.2f} KB/robot, contacts {r['robot_contacts']}",
+                  file=sys.stderr, flush=True)
+        results["packed"] = []
+        for n in args.packed:
+            late = argparse.Namespace(**vars(args))
+            late.warmup = int(round(args.packed_after / DT))
+            runs = [_child("robots", n, late) for _ in range(max(1, args.repeat))]
+            r = min(runs, key=lambda run: run["total"]["median_ms"])
+            r["after_s"] = args.packed_after
+            results["packed"].append(r)
+            print(f"N = {n:>6} after {args.packed_after:g} s: {r['total']['median_ms']:8.3f} ms/step, "
+                  + ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in r["stages"].items())
+                  + f", safety active {r['safety_active_fraction']:.2f}, contacts {r['robot_contacts']}",
                   file=sys.stderr, flush=True)
         for n in args.video:
             v = max((_child("video", n, args) for _ in range(max(1, args.repeat))),
