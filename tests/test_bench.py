@@ -14,7 +14,7 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     out = tmp_path / "bench.json"
     env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
     done = subprocess.run([sys.executable, str(BENCH), "--robots", "3,8", "--steps", "3", "--warmup", "1",
-                           "--video", "4", "--frames", "3", "--repeat", "2", "--packed", "5", "--packed-after", "0.05",
+                           "--video", "4", "--frames", "3", "--repeat", "2", "--packed", "5", "--packed-after", "0.05", "--growth-steps", "4",
                            "--json", str(out), "--markdown"],
                           capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -30,6 +30,7 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
         assert r["pipeline_bytes_per_robot"] == r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
     packed = results["packed"][0]
     assert packed["robots"] == 5 and packed["warmup"] == 5 and packed["after_s"] == 0.05
+    assert packed["growth_steps"] == 3 + 4
     assert "Late in the run" in done.stdout
     video = results["video"][0]
     assert video["robots"] == 4 and video["end_to_end_fps"] > 0

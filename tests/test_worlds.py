@@ -44,3 +44,15 @@ def test_a_different_seed_changes_random_worlds():
     a = robotsim.loads_world(text, source="a.toml")
     b = robotsim.loads_world(text.replace("seed = 30", "seed = 31"), source="b.toml")
     assert not np.allclose(a.robots.positions, b.robots.positions)
+
+
+def test_the_readme_lists_every_world_and_its_links_resolve():
+    import re
+
+    from conftest import ROOT
+
+    readme = (ROOT / "README.md").read_text()
+    for path in WORLD_FILES:
+        assert f"`{path.name}`" in readme, f"README's worlds table does not mention {path.name}"
+    for target in re.findall(r"\]\(((?:docs|worlds)/[^)#]+)\)", readme):
+        assert (ROOT / target).exists(), target

@@ -113,9 +113,9 @@ def _stats(seconds: np.ndarray) -> dict:
             "p75_ms": float(np.percentile(ms, 75))}
 
 
-def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5) -> dict:
+def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, extra: int = 0) -> dict:
     """Time `steps` control steps of the scenario with n robots after `warmup`, then the physics floor."""
-    world = loads(world_text(n, seed, duration=(warmup + steps) * DT), source=f"bench-{n}.toml")
+    world = loads(world_text(n, seed, duration=(warmup + steps + extra) * DT), source=f"bench-{n}.toml")
     # A tiny run first, so what the code loads once (lazy imports, scipy's sparse eigensolver, caches) is in
     # the baseline: the memory counted below is what grows with the robots.
     tiny = Simulation(loads(world_text(12, seed, duration=0.1), source="bench-warm.toml"), record=True)
@@ -142,7 +142,9 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5) -
     clearance = float(sim.min_clearance) if math.isfinite(sim.min_clearance) else None
     active = float(sim.safety.active_fraction) if sim.safety is not None else None
     peak = _peak_bytes()
-    growth = _rss_bytes() - settled  # resident growth over the timed steps: long runs must not grow
+    for _ in range(extra):  # untimed steps on, so that growth is judged over a long stretch
+        sim.step()
+    growth = _rss_bytes() - settled  # resident growth over the timed (and extra) steps: long runs must not grow
     # The physics floor: the same space (bodies, joints, positions, contacts) stepped on with the last
     # commands held, pymunk's step and the batched state read only. (The robots drift on unfiltered, so a few
     # may touch: that only makes the floor slower, the ratio kinder.)
@@ -169,7 +171,8 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5) -
         "us_per_robot_step": 1e6 * median / max(n, 1),
         "peak_bytes": peak - baseline,
         "recorder_bytes": recorder_bytes,
-        "growth_bytes_per_step": growth / steps,
+        "growth_bytes_per_step": growth / (steps + extra),
+        "growth_steps": steps + extra,
         "bytes_per_robot": (peak - baseline - recorder_bytes) / max(n, 1),
         "robot_contacts": contacts,
         "floor_contacts": int(sim.contacts) - contacts,
@@ -184,6 +187,10 @@ def physics_bytes(n: int, seed: int = 5) -> int:
 
     world = loads(world_text(n, seed), source=f"bench-{n}.toml")
     r = world.robots
+    small = loads(world_text(12, seed), source="bench-warm.toml").robots  # pymunk's one-off costs first
+    warm = Physics(world.arena, small.positions, small.headings, small.radius, small.mass)
+    warm.step(DT)
+    warm.read()
     baseline = _rss_bytes()
     physics = Physics(world.arena, r.positions, r.headings, r.radius, r.mass)
     for _ in range(3):
@@ -288,6 +295,12 @@ def check_targets(results: dict) -> list[tuple[str, bool, str]]:
             if own is not None:
                 rows.append((f"N = {n}: <= {TARGET_BYTES_PER_ROBOT / 1024:g} KB per robot of ours (beyond the "
                              f"recorder and pymunk)", own <= TARGET_BYTES_PER_ROBOT, f"{own / 1024:.2f} KB"))
+    # Per-step growth is judged late in the run: early on the graph densifies as robots close in (more edges,
+    # larger arrays), which is growth with the state, not with the step count.
+    for r in results.get("packed", []):
+        per = r["growth_bytes_per_step"] / max(r["robots"], 1)
+        rows.append((f"N = {r['robots']}, after {r['after_s']:g} s: no per-step growth (resident growth < 1 byte "
+                     f"per robot-step over {r.get('growth_steps', r['steps'])} steps)", per < 1.0, f"{per:.3f} B"))
     for v in results.get("video", []):
         limit = TARGET_VIDEO_FPS.get(v["robots"])
         if limit is not None:
@@ -315,7 +328,9 @@ def markdown(results: dict) -> str:
         lines += ["", "Memory is the peak resident set of the N's own process beyond what it held before building "
                   "the simulation, per robot: total = pymunk + ours + recorder; pymunk is its bodies, shapes and "
                   "joints measured alone in a fresh process; ours is the rest (arrays, neighbour list, graph "
-                  "analysis at start-up); the recorder's preallocated arrays are listed apart (`[record] every`)."]
+                  "analysis at start-up); the recorder's preallocated arrays are listed apart (`[record] every`). "
+                  "Below about 100 robots these per-robot figures are page-size noise (4 KB is 400 B per robot "
+                  "at N = 10)."]
         lines += ["", "Median ms per stage (25th-75th percentile):", "",
                   "| N | " + " | ".join(STAGES) + " |", "|---:|" + "---:|" * len(STAGES)]
         for r in results["robots"]:
@@ -371,7 +386,8 @@ def update_block(path: Path, table: str) -> bool:
 def _child(kind: str, n: int, args: argparse.Namespace) -> dict:
     """Run one measurement in a fresh process (clean peak memory), return its JSON."""
     command = [sys.executable, str(Path(__file__).resolve()), f"--one-{kind}", str(n), "--steps", str(args.steps),
-               "--warmup", str(args.warmup), "--seed", str(args.seed), "--frames", str(args.frames)]
+               "--warmup", str(args.warmup), "--seed", str(args.seed), "--frames", str(args.frames),
+               "--extra", str(getattr(args, "extra", 0))]
     env = dict(os.environ, SDL_VIDEODRIVER=os.environ.get("SDL_VIDEODRIVER", "dummy"))
     done = subprocess.run(command, capture_output=True, text=True, env=env, check=False)
     if done.returncode != 0:
@@ -393,7 +409,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=5)
     p.add_argument("--packed", type=_sizes, default=[1000],
                    help="N also timed late in the run, once clusters have packed ('' for none)")
-    p.add_argument("--packed-after", type=float, default=15.0, help="s of simulated time before the packed timing")
+    p.add_argument("--packed-after", type=float, default=20.0, help="s of simulated time before the packed timing")
+    p.add_argument("--growth-steps", type=int, default=2000,
+                   help="untimed steps after the packed timing, over which resident growth per step is judged")
     p.add_argument("--video", type=_sizes, default=list(VIDEO_ROBOTS), help="robots for the video bench ('' for none)")
     p.add_argument("--frames", type=int, default=180, help="frames per video measurement")
     p.add_argument("--json", help="write the results here")
@@ -401,11 +419,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--markdown", action="store_true", help="print Markdown tables")
     p.add_argument("--update-docs", action="store_true", help="rewrite the tables in README.md and docs/performance.md")
     p.add_argument("--one-robots", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--extra", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--one-video", type=int, help=argparse.SUPPRESS)
     p.add_argument("--one-physics", type=int, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one_robots is not None:
-        print(json.dumps(bench_robots(args.one_robots, steps=args.steps, warmup=args.warmup, seed=args.seed)))
+        print(json.dumps(bench_robots(args.one_robots, steps=args.steps, warmup=args.warmup, seed=args.seed,
+                                      extra=args.extra)))
         return 0
     if args.one_physics is not None:
         print(json.dumps({"physics_bytes": physics_bytes(args.one_physics, seed=args.seed)}))
@@ -438,6 +458,7 @@ def main(argv: list[str] | None = None) -> int:
         for n in args.packed:
             late = argparse.Namespace(**vars(args))
             late.warmup = int(round(args.packed_after / DT))
+            late.extra = args.growth_steps
             runs = [_child("robots", n, late) for _ in range(max(1, args.repeat))]
             r = min(runs, key=lambda run: run["total"]["median_ms"])
             r["after_s"] = args.packed_after
