@@ -188,9 +188,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             save_figure(logs.RunLog(arrays, logs.world_dict(world), summary), plot_path)
             extra += f", {plot_path}"
     if not args.quiet:
-        state = "converged" if summary["converged"] else "not converged"
+        met = summary.get("convergence_time")
+        state = f"converged at t = {met:g} s" if summary["converged"] and met is not None else "not converged"
         where = "" if video is None else f"{video}, "
-        info(f"{world.name}: {state} at t = {summary['sim_time']:g} s, spread {summary['final_spread']:.3g} m, "
+        info(f"{world.name}: {state} (ran {summary['sim_time']:g} s), spread {summary['final_spread']:.3g} m, "
              f"contacts {summary['robot_contacts']} -> {where}{summary_path}{extra}")
     return 0
 

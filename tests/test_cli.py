@@ -136,3 +136,15 @@ def test_short_safety_range_warns_on_run_and_check(tmp_path, capsys):
     world.write_text(world_text(safety="enabled = true"))  # the default range reaches far enough: silent
     assert main(["run", str(world), "--no-video", "--summary", str(tmp_path / "s.json"), "-q"]) == 0
     assert "warning" not in capsys.readouterr().err
+
+
+def test_the_run_line_says_when_the_group_met(tmp_path, capsys):
+    world = tmp_path / "meet.toml"
+    world.write_text(world_text(sim="dt = 0.01\nduration = 12.0", controller='kind = "rendezvous"\ngain = 2.0'))
+    summary = tmp_path / "meet.json"
+    assert main(["run", str(world), "--no-video", "--summary", str(summary)]) == 0
+    data = json.loads(summary.read_text())
+    assert data["converged"] and data["convergence_time"] < 12.0
+    captured = capsys.readouterr()
+    line = captured.err + captured.out
+    assert f"converged at t = {data['convergence_time']:g} s (ran 12 s)" in line
