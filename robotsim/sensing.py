@@ -346,12 +346,14 @@ class Sensor:
         r = self.safety_range
         if self.arena_size is not None:
             width, height = self.arena_size
-            zeros = np.zeros_like(x)
-            for gap, offset in ((x, np.stack((-x, zeros), 1)), (width - x, np.stack((width - x, zeros), 1)),
-                                (y, np.stack((zeros, -y), 1)), (height - y, np.stack((zeros, height - y), 1))):
+            # each wall: the robots closer than r to it, and the offset to their nearest wall point (only
+            # those rows are built: most robots of a large arena are far from every wall)
+            for gap, axis, sign in ((x, 0, -1.0), (width - x, 0, 1.0), (y, 1, -1.0), (height - y, 1, 1.0)):
                 close = np.flatnonzero(gap < r)
+                offset = np.zeros((close.size, 2))
+                offset[:, axis] = sign * gap[close]
                 receivers.append(close)
-                offsets.append(offset[close])
+                offsets.append(offset)
         for cx, cy, radius in self.obstacles:
             dx, dy = cx - x, cy - y
             dist = np.hypot(dx, dy)
