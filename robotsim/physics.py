@@ -175,8 +175,8 @@ class Physics:
         self._buffer.clear()
         batch.get_space_bodies(self.space, _FIELDS, self._buffer)
         records = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._rows, _STRIDE)
-        # (take, not fancy indexing: several times faster on these row gathers)
-        self._state = records.take(_COLUMNS, axis=1)  # a copy, in x, y, angle, vx, vy, omega order
+        # (rows by take, several times faster than fancy indexing here; columns by fancy indexing, faster)
+        self._state = records[:, _COLUMNS]  # a copy, in x, y, angle, vx, vy, omega order
         robots = self._state.take(self._robot_rows, axis=0)
         poses = robots[:, 0:3].copy()
         poses[:, 2] = wrap_angle(poses[:, 2])  # headings wrapped to (-pi, pi]
@@ -196,7 +196,7 @@ class Physics:
         state[rows, 3] = speed * np.cos(aim)
         state[rows, 4] = speed * np.sin(aim)
         state[rows, 5] = turn_rate
-        flat = state.take(_ORDER, axis=1).reshape(-1)
+        flat = state[:, _ORDER].reshape(-1)
         self._write = flat  # keep the buffer alive while pymunk reads it
         buffer = batch.Buffer()
         buffer.set_float_buf(flat)
@@ -221,5 +221,6 @@ def clearance(positions: np.ndarray, radii: np.ndarray, pairs: np.ndarray) -> fl
     if len(pairs) == 0:
         return math.inf
     a, b = pairs[:, 0], pairs[:, 1]
-    d = np.hypot(positions[a, 0] - positions[b, 0], positions[a, 1] - positions[b, 1])
+    offset = positions.take(a, axis=0) - positions.take(b, axis=0)  # (take: fancy row gathers are slow)
+    d = np.sqrt(np.einsum("ij,ij->i", offset, offset))
     return float(np.min(d - radii[a] - radii[b]))

@@ -165,6 +165,13 @@ class Simulation:
     def _clearance_now(self, pairs: np.ndarray) -> float:
         """Smallest gap over `pairs`; with no pair that close, the exact nearest-neighbour gap."""
         if len(pairs) == 0 and self.count > 1:
+            # No pair was within contact reach at the step's start, and no two robots close more than
+            # 2 max_speed control_dt in a step: every gap stays above the 5 cm slack of the reach. If the
+            # smallest gap so far is already below that, this step cannot lower it: skip the exact search.
+            floor = self._contact_reach() - 2 * float(self.radius.max()) - \
+                2 * float(self.max_speed.max()) * self.world.sim.control_dt
+            if self.min_clearance <= floor:
+                return math.inf
             search = self._search
             if search.cutoff > 0:  # any pair within the list's cutoff includes the nearest one
                 near = search.pairs(search.cutoff)

@@ -170,3 +170,23 @@ def test_shipped_safety_worlds_pack_without_touching(worlds_dir, name):
     final = np.array(summary["final_positions"])
     hole = np.hypot(*(final - final.mean(axis=0)).T).min()
     assert hole <= 2 * float(sim.radius.max()) + sim.world.safety.margin  # packed, not a jammed hollow ring
+
+
+def test_min_clearance_is_the_smallest_gap_over_the_run():
+    """The summary's min_clearance against a brute-force gap after every physics step (control_dt = dt)."""
+    from scipy.spatial.distance import pdist
+
+    rows = [(1.0, 1.0, 0.0), (5.0, 1.2, math.pi), (3.0, 2.6, -1.5), (0.6, 2.5, -0.5), (5.4, 2.7, 3.5)]
+    text = world_text(
+        sim="dt = 0.01\nduration = 10.0",
+        arena="width = 6.0\nheight = 3.0",
+        controller='kind = "rendezvous"\ngain = 3.0',
+        safety="enabled = true\nmargin = 0.05",
+        robots=robots_toml(rows))
+    sim = Simulation(loads(text, source="gaps"), record=False)
+    smallest = math.inf
+    for _ in range(1000):
+        sim.step()
+        smallest = min(smallest, float(np.min(pdist(sim.poses[:, :2]) - 0.2)))  # radius 0.1 each
+    assert smallest < 0.1  # they came close (so the check is not about far-apart robots)
+    assert sim.min_clearance == pytest.approx(smallest, abs=1e-9)
