@@ -309,6 +309,7 @@ def analyze(topology: Topology) -> GraphReport:
         lap = laplacian(topology, dense=False).astype(float)
         values = eigsh(lap, k=2, sigma=-1e-3, which="LM", return_eigenvectors=False)
         lambda2 = float(np.sort(values)[1])
+        lambda2 = 0.0 if abs(lambda2) < 1e-10 else lambda2  # a split graph's second zero, not -2e-19
         lambda_max = float(eigsh(lap, k=1, which="LA", return_eigenvectors=False)[0])
         extremes = np.array([0.0, lambda2, lambda_max], dtype=complex)
     return GraphReport(

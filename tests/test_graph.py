@@ -109,3 +109,12 @@ def test_a_large_ring_keeps_its_rate_and_bounds_from_the_sparse_extremes():
     np.testing.assert_allclose(report.spectrum.real, [0.0, np.sort(ring)[1], ring.max()], rtol=1e-7, atol=1e-9)
     for gain, dt in ((1.0, 0.01), (40.0, 0.01)):  # slow mode at lambda_2; near instability at lambda_max
         assert predicted_rate(report.spectrum, gain, dt) == pytest.approx(predicted_rate(ring, gain, dt), rel=1e-6)
+
+
+def test_a_large_split_graph_reports_lambda_2_as_zero():
+    half = (DENSE_LIMIT + 100) // 2
+    ring = np.array([[i, (i + 1) % half] for i in range(half)])
+    edges = np.vstack((ring, ring + half))  # two separate rings
+    report = analyze(topology("explicit", 2 * half, edges=edges, weights=np.ones(len(edges))))
+    assert report.eigenvalues is None and not report.connected
+    assert report.algebraic_connectivity == 0.0
