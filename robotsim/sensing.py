@@ -86,6 +86,15 @@ class Measurements:
         return np.cos(self.relative_heading), np.sin(self.relative_heading)
 
 
+def both_ways(pairs: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 2) unordered pairs as directed edges both ways: receiver (2K,), sender (2K,), sorted by receiver
+    then sender (the order every neighbour array here is kept in)."""
+    receiver = np.concatenate((pairs[:, 0], pairs[:, 1]))
+    sender = np.concatenate((pairs[:, 1], pairs[:, 0]))
+    order = np.argsort(receiver * max(count, 1) + sender)  # the keys are unique: any sort gives one order
+    return receiver[order], sender[order]
+
+
 class NeighbourSearch:
     """The robots near each other at one instant, shared by proximity graphs, safety sensing and clearance.
 
@@ -133,11 +142,7 @@ class NeighbourSearch:
             keep = np.flatnonzero(d2 <= radius * radius)
             hit = receiver[keep], sender[keep], offset.take(keep, axis=0)
         else:
-            pairs = self._tree_pairs(radius)
-            receiver = np.concatenate((pairs[:, 0], pairs[:, 1]))
-            sender = np.concatenate((pairs[:, 1], pairs[:, 0]))
-            order = np.argsort(receiver * max(n, 1) + sender, kind="stable")
-            receiver, sender = receiver[order], sender[order]
+            receiver, sender = both_ways(self._tree_pairs(radius), n)
             hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
         self._cache[radius] = hit
         return hit
@@ -171,11 +176,7 @@ class NeighbourList:
         self.cutoff = float(cutoff)  # m
         self.skin = float(skin)  # m
         self.rebuilds = 0
-        self.invalidate()
-
-    def invalidate(self) -> None:
-        """Forget the list (robots were added or removed): the next search rebuilds it."""
-        self._anchor: np.ndarray | None = None
+        self._anchor: np.ndarray | None = None  # positions at the last build
         self._receiver = self._sender = np.zeros(0, dtype=np.int64)
 
     def search(self, positions: np.ndarray) -> NeighbourSearch:
@@ -192,10 +193,7 @@ class NeighbourList:
         if not moved <= (0.5 * self.skin) ** 2:
             tree = cKDTree(positions)
             pairs = tree.query_pairs(self.cutoff + self.skin, output_type="ndarray").astype(np.int64)
-            receiver = np.concatenate((pairs[:, 0], pairs[:, 1]))
-            sender = np.concatenate((pairs[:, 1], pairs[:, 0]))
-            order = np.argsort(receiver * n + sender)
-            self._receiver, self._sender = receiver[order], sender[order]
+            self._receiver, self._sender = both_ways(pairs, n)
             self._anchor = positions.copy()
             self.rebuilds += 1
         return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree)
@@ -310,8 +308,7 @@ class Sensor:
         if near_pairs is None:
             near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
         else:
-            near_receiver = np.concatenate((near_pairs[:, 0], near_pairs[:, 1]))
-            near_sender = np.concatenate((near_pairs[:, 1], near_pairs[:, 0]))
+            near_receiver, near_sender = both_ways(near_pairs, n)
             near_offset = positions.take(near_sender, axis=0) - positions.take(near_receiver, axis=0)
         near_relative = rotate_cs(near_offset, cos_now[near_receiver], -sin_now[near_receiver]).reshape(-1, 2)
         near_heading = np.asarray(wrap_angle(headings[near_sender] - headings[near_receiver])).reshape(-1)
