@@ -26,6 +26,7 @@ from .sensing import NeighbourList, Sensor
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
 
 NEIGHBOUR_SKIN = 0.4  # m, Verlet skin: the neighbour list is rebuilt once some robot has moved half of it
+CONTACT_SLACK = 0.05  # m, added to the contact reach: pairs farther apart keep at least this gap for a step
 STAGES = ("sense", "control", "safety", "actuate", "physics", "record")  # Simulation.stage_seconds order
 
 SETTLED_SPEED_FRACTION = 0.02  # a group is at rest when its mean speed is below 2 % of max_speed
@@ -151,7 +152,7 @@ class Simulation:
     def _contact_reach(self) -> float:
         """Centre distance (m) within which two robots could touch before the next control step."""
         return 2 * float(self.radius.max(initial=0.0)) + 2 * float(self.max_speed.max(initial=0.0)) * \
-            self.world.sim.control_dt + 0.05
+            self.world.sim.control_dt + CONTACT_SLACK
 
     def _neighbour_cutoff(self) -> float:
         """The farthest any neighbour query reaches (m): graph radius, safety range, contact reach."""
@@ -166,11 +167,9 @@ class Simulation:
         """Smallest gap over `pairs`; with no pair that close, the exact nearest-neighbour gap."""
         if len(pairs) == 0 and self.count > 1:
             # No pair was within contact reach at the step's start, and no two robots close more than
-            # 2 max_speed control_dt in a step: every gap stays above the 5 cm slack of the reach. If the
-            # smallest gap so far is already below that, this step cannot lower it: skip the exact search.
-            floor = self._contact_reach() - 2 * float(self.radius.max()) - \
-                2 * float(self.max_speed.max()) * self.world.sim.control_dt
-            if self.min_clearance <= floor:
+            # 2 max_speed control_dt in a step: every gap stays above CONTACT_SLACK. If the smallest gap so
+            # far is already below that, this step cannot lower it: skip the exact search.
+            if self.min_clearance <= CONTACT_SLACK:
                 return math.inf
             search = self._search
             if search.cutoff > 0:  # any pair within the list's cutoff includes the nearest one
