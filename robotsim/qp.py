@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["solve_box_halfplanes"]
+__all__ = ["solve_box_halfplanes", "group_starts"]
 
 TOLERANCE = 1e-12  # m/s: a constraint counts as violated beyond this
 
 
-def _group_starts(rows: np.ndarray) -> np.ndarray:
+def group_starts(rows: np.ndarray) -> np.ndarray:
     """Indices where a new value starts in the sorted (C,) `rows` (np.r_ is several times slower)."""
     change = np.empty(len(rows), dtype=bool)
     change[:1] = True
@@ -80,7 +80,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     # is the robot plus a number in (0, 1) that falls as the violation grows (ties only affect speed).
     order = np.argsort(rows + (0.5 - np.arctan(violation) / np.pi))
     rows, normals, bounds, norm2 = rows[order], normals.take(order, axis=0), bounds[order], norm2[order]
-    first = _group_starts(rows)  # rows are sorted: each robot's first slot
+    first = group_starts(rows)  # rows are sorted: each robot's first slot
     active = rows[first]
     per_row = np.diff(np.append(first, len(rows)))
     slot = np.arange(len(rows)) - np.repeat(first, per_row)

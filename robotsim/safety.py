@@ -46,7 +46,7 @@ import math
 import numpy as np
 
 from .config import World
-from .qp import _group_starts, solve_box_halfplanes
+from .qp import group_starts, solve_box_halfplanes
 from .sensing import Measurements
 
 __all__ = ["SafetyFilter", "default_safety_range", "safety_range_warning", "sampling_margin", "barrier_distance",
@@ -178,7 +178,7 @@ class SafetyFilter:
         out = np.full(n, empty)
         if len(rows) == 0:
             return out
-        starts = _group_starts(rows)
+        starts = group_starts(rows)
         out[rows[starts]] = reduce.reduceat(values, starts)
         return out
 
@@ -294,7 +294,7 @@ class SafetyFilter:
         along = np.einsum("ij,ij->i", z, direction[i]) / np.maximum(dist, 1e-12)
         score = np.where(along > 0, along, -np.inf)
         order = np.lexsort((-score, i))
-        first = order[_group_starts(i[order])] if order.size else order
+        first = order[group_starts(i[order])] if order.size else order
         first = first[np.isfinite(score[first])]
         escape = u.copy()
         sides = np.zeros(m.count)
