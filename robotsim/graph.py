@@ -196,12 +196,14 @@ def _adjacency(topology: Topology) -> sparse.csr_matrix:
     return sparse.csr_matrix((np.ones(topology.sender.size), (topology.sender, topology.receiver)), shape=(n, n))
 
 
-def _source_components(topology: Topology) -> tuple[np.ndarray, np.ndarray]:
+def _source_components(topology: Topology,
+                       adjacency: sparse.csr_matrix | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Strongly connected component of each robot (N,) and the components no other one feeds (sources).
 
     The condensation of the graph is a DAG; its sources are the components with no edge coming in from
     another component. Sparse index arrays throughout (no Python object per robot or per edge)."""
-    _, label = csgraph.connected_components(_adjacency(topology), directed=True, connection="strong")
+    adjacency = _adjacency(topology) if adjacency is None else adjacency
+    _, label = csgraph.connected_components(adjacency, directed=True, connection="strong")
     across = label[topology.sender] != label[topology.receiver]
     fed = np.zeros(int(label.max(initial=-1)) + 1, dtype=bool)
     fed[label[topology.receiver[across]]] = True
@@ -219,17 +221,18 @@ def root_set(topology: Topology) -> list[int]:
     """Robots whose information reaches everyone (the root strongly connected component), or []."""
     if topology.count == 0:
         return []
-    label, sources = _source_components(topology)
-    if len(sources) != 1:
-        return []
-    return np.flatnonzero(label == sources[0]).tolist()
+    return _roots(*_source_components(topology))
+
+
+def _roots(label: np.ndarray, sources: np.ndarray) -> list[int]:
+    return np.flatnonzero(label == sources[0]).tolist() if len(sources) == 1 else []
 
 
 def components(topology: Topology, connection: str = "weak") -> list[list[int]]:
     """The (weakly or strongly) connected components as sorted lists of robots, ordered by first robot."""
     if topology.count == 0:
         return []
-    count, label = csgraph.connected_components(_adjacency(topology), directed=True, connection=connection)
+    _, label = csgraph.connected_components(_adjacency(topology), directed=True, connection=connection)
     order = np.argsort(label, kind="stable")
     groups = np.split(order, np.flatnonzero(np.diff(label[order])) + 1)
     return sorted((g.tolist() for g in groups), key=lambda g: g[0])
@@ -284,11 +287,11 @@ class GraphReport:
 def analyze(topology: Topology) -> GraphReport:
     """Spectrum, connectivity and consensus weights of a topology."""
     n = topology.count
-    connected = n <= 1 or csgraph.connected_components(_adjacency(topology), directed=True,
-                                                        connection="weak")[0] == 1
-    strongly = n <= 1 or csgraph.connected_components(_adjacency(topology), directed=True,
-                                                       connection="strong")[0] == 1
-    spanning = has_spanning_tree(topology)
+    adjacency = _adjacency(topology)
+    connected = n <= 1 or csgraph.connected_components(adjacency, directed=True, connection="weak")[0] == 1
+    label, sources = _source_components(topology, adjacency)  # one strong-component pass serves three answers
+    strongly = n <= 1 or int(label.max(initial=0)) == 0
+    spanning = n <= 1 or len(sources) == 1
     balanced = _balanced(topology)
     eigenvalues = None
     extremes = None
@@ -320,6 +323,6 @@ def analyze(topology: Topology) -> GraphReport:
         has_spanning_tree=bool(spanning),
         balanced=balanced,
         consensus_weights=consensus_weights(topology),
-        roots=root_set(topology) if n > 1 else [0],
+        roots=_roots(label, sources) if n > 1 else [0],
         extremes=extremes,
     )
