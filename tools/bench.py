@@ -395,6 +395,17 @@ def _child(kind: str, n: int, args: argparse.Namespace) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def _fastest(n: int, args: argparse.Namespace) -> tuple[dict, list[dict]]:
+    """The same seeded run in `args.repeat` fresh processes; the quickest (lowest median) and all of them.
+    As timeit does: other load on the machine only ever adds time."""
+    runs = [_child("robots", n, args) for _ in range(max(1, args.repeat))]
+    return min(runs, key=lambda run: run["total"]["median_ms"]), runs
+
+
+def _stage_text(r: dict) -> str:
+    return ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in r["stages"].items())
+
+
 def _sizes(text: str) -> list[int]:
     return [int(v) for v in text.split(",") if v.strip()]
 
@@ -438,9 +449,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         results = {"machine": machine(), "robots": [], "video": []}
         for n in args.robots:
-            # The same seeded run R times, the quickest kept (as timeit does): other load only ever adds time.
-            runs = [_child("robots", n, args) for _ in range(max(1, args.repeat))]
-            r = min(runs, key=lambda run: run["total"]["median_ms"])
+            r, runs = _fastest(n, args)
             r["physics_floor"] = min((run["physics_floor"] for run in runs), key=lambda f: f["median_ms"])
             floor = r["physics_floor"]["median_ms"]
             r["ratio"] = r["total"]["median_ms"] / floor if floor > 0 else None
@@ -451,21 +460,18 @@ def main(argv: list[str] | None = None) -> int:
             results["robots"].append(r)
             print(f"N = {n:>6}: {r['total']['median_ms']:8.3f} ms/step ({r['steps_per_second']:7.0f} steps/s, "
                   f"{r['us_per_robot_step']:.2f} us/robot-step), physics floor {r['physics_floor']['median_ms']:.3f} ms, "
-                  f"ratio {r['ratio']:.2f}, " + ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in r["stages"].items())
-                  + f", {r['bytes_per_robot'] / 1024:.2f} KB/robot, contacts {r['robot_contacts']}",
+                  f"ratio {r['ratio']:.2f}, " + _stage_text(r) + f", {r['bytes_per_robot'] / 1024:.2f} KB/robot, contacts {r['robot_contacts']}",
                   file=sys.stderr, flush=True)
         results["packed"] = []
         for n in args.packed:
             late = argparse.Namespace(**vars(args))
             late.warmup = int(round(args.packed_after / DT))
             late.extra = args.growth_steps
-            runs = [_child("robots", n, late) for _ in range(max(1, args.repeat))]
-            r = min(runs, key=lambda run: run["total"]["median_ms"])
+            r, _ = _fastest(n, late)
             r["after_s"] = args.packed_after
             results["packed"].append(r)
             print(f"N = {n:>6} after {args.packed_after:g} s: {r['total']['median_ms']:8.3f} ms/step, "
-                  + ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in r["stages"].items())
-                  + f", safety active {r['safety_active_fraction']:.2f}, contacts {r['robot_contacts']}",
+                  + _stage_text(r) + f", safety active {r['safety_active_fraction']:.2f}, contacts {r['robot_contacts']}",
                   file=sys.stderr, flush=True)
         for n in args.video:
             v = max((_child("video", n, args) for _ in range(max(1, args.repeat))),
