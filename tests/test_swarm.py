@@ -3,6 +3,7 @@
 import numpy as np
 
 import robotsim
+from robotsim.recorder import Recorder
 
 from conftest import WORLDS
 
@@ -37,3 +38,16 @@ def test_the_recorder_decimates_and_is_preallocated():
     world = robotsim.load_world(WORLDS / "swarm_10000.toml")
     rows = world.sim.control_steps // world.record.every + 1
     assert world.record.every == 50 and rows == 41
+    recorder = Recorder(world, world.robots.count)  # the whole run's arrays, allocated up front
+    assert recorder.poses.shape == (41, 10000, 3) and recorder.commands.shape == (41, 10000, 2)
+
+    # and in a run, only every k-th control step is kept, into those fixed arrays
+    from conftest import world_text
+
+    small = robotsim.loads_world(world_text(sim="dt = 0.01\nduration = 0.5", record="every = 10"), source="k.toml")
+    sim = robotsim.Simulation(small)
+    before = sim.recorder.poses
+    sim.run()
+    kept = sim.recorder.arrays()
+    np.testing.assert_allclose(kept["time"], [0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
+    assert sim.recorder.poses is before and len(before) == 6
