@@ -25,6 +25,10 @@ WALL = 2  # collision type of walls and obstacles
 _FIELDS = (batch.BodyFields.POSITION | batch.BodyFields.ANGLE | batch.BodyFields.VELOCITY
            | batch.BodyFields.ANGULAR_VELOCITY)
 _STRIDE = 6  # floats per body in _FIELDS
+# Commands write velocities only: a pivot and a gear joint at the body centres with max_bias = 0 act on
+# velocity errors alone, so the control bodies' positions never enter the physics (and setting positions
+# and angles costs pymunk a transform per body).
+_SET_FIELDS = batch.BodyFields.VELOCITY | batch.BodyFields.ANGULAR_VELOCITY
 
 
 def _columns() -> np.ndarray:
@@ -40,7 +44,35 @@ def _columns() -> np.ndarray:
 
 
 _COLUMNS = _columns()  # record column of x, y, angle, vx, vy, omega
-_ORDER = np.argsort(_COLUMNS)  # and back
+
+
+def _set_columns() -> tuple[int, int]:
+    """Where vx (vy follows it) and omega sit in a record of _SET_FIELDS."""
+    layout_of = getattr(batch, "get_body_layout", None)
+    if layout_of is None:
+        return 0, 2
+    layout = layout_of(_SET_FIELDS)
+    assert layout.float_stride == 3
+    return layout[batch.BodyFields.VELOCITY][0], layout[batch.BodyFields.ANGULAR_VELOCITY][0]
+
+
+_SET_VX, _SET_SPIN = _set_columns()
+_X, _Y, _ANGLE, _VX, _VY, _SPIN = (int(c) for c in _COLUMNS)
+_POSE = _COLUMNS[:3]  # record columns of x, y, angle
+_VELOCITY = _COLUMNS[3:]  # and of vx, vy, omega
+_SET_SOURCE = np.array([{_SET_VX: _VX, _SET_VX + 1: _VY, _SET_SPIN: _SPIN}[k] for k in range(3)])  # read column of each
+
+
+def _rows_of(rows: np.ndarray) -> slice | np.ndarray:
+    """Record rows as a slice when they are evenly spaced (pymunk lists bodies in the order they were added
+    until one is removed: robot, control, robot, ... ), so reads and writes are strided views, not gathers."""
+    if len(rows) == 0:
+        return rows
+    step = int(rows[1] - rows[0]) if len(rows) > 1 else 1
+    if step > 0 and np.array_equal(rows, np.arange(rows[0], rows[0] + step * len(rows), step)):
+        return slice(int(rows[0]), int(rows[0]) + step * len(rows), step)
+    return rows
+
 
 LINEAR_TRACTION = 20.0  # m/s^2: the most the wheels can accelerate a robot (pivot max_force = mass * this)
 ANGULAR_TRACTION = 400.0  # rad/s^2: the same for turning (gear max_force = moment * this)
@@ -129,8 +161,10 @@ class Physics:
         row_of = {int(v): k for k, v in enumerate(ids)}
         self._robot_rows = np.array([row_of[b.id] for b in self._robots], dtype=np.int64)
         self._control_rows = np.array([row_of[b.id] for b in self._controls], dtype=np.int64)
+        self._robot_at = _rows_of(self._robot_rows)
+        self._control_at = _rows_of(self._control_rows)
         self._rows = len(ids)
-        self._state = np.zeros((self._rows, _STRIDE))
+        self._state = np.zeros((self._rows, _STRIDE))  # the last read, in pymunk's record layout
         self._body_index = {b.id: k for k, b in enumerate(self._robots)}
         self._touching = {pair for pair in self._touching if max(pair) < len(self._robots)}
 
@@ -174,13 +208,16 @@ class Physics:
         """Poses (N, 3) as x, y, heading and velocities (N, 3) as vx, vy, omega, from one batched read."""
         self._buffer.clear()
         batch.get_space_bodies(self.space, _FIELDS, self._buffer)
-        records = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._rows, _STRIDE)
-        # (rows by take, several times faster than fancy indexing here; columns by fancy indexing, faster)
-        self._state = records[:, _COLUMNS]  # a copy, in x, y, angle, vx, vy, omega order
-        robots = self._state.take(self._robot_rows, axis=0)
-        poses = robots[:, 0:3].copy()
+        # one copy of every record: command() edits the control rows of it and writes it all back
+        self._state = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._rows, _STRIDE).copy()
+        robots = self._robots_of(self._state)
+        poses = robots[:, _POSE]  # (fancy column picks copy)
         poses[:, 2] = wrap_angle(poses[:, 2])  # headings wrapped to (-pi, pi]
-        return poses, robots[:, 3:6].copy()
+        return poses, robots[:, _VELOCITY]
+
+    def _robots_of(self, state: np.ndarray) -> np.ndarray:
+        at = self._robot_at
+        return state[at] if isinstance(at, slice) else state.take(at, axis=0)
 
     def command(self, speed: np.ndarray, turn_rate: np.ndarray, dt: float) -> None:
         """Drive each control body at forward `speed` (m/s) and `turn_rate` (rad/s) for the next step.
@@ -189,18 +226,24 @@ class Physics:
         which removes a step of lag in turning. Rows of the robot bodies are written back unchanged.
         """
         state = self._state
-        robot = state.take(self._robot_rows, axis=0)
-        aim = robot[:, 2] + robot[:, 5] * dt
-        rows = self._control_rows
-        state[rows, 0:2] = robot[:, 0:2]
-        state[rows, 3] = speed * np.cos(aim)
-        state[rows, 4] = speed * np.sin(aim)
-        state[rows, 5] = turn_rate
-        flat = state[:, _ORDER].reshape(-1)
+        robot = self._robots_of(state)
+        aim = robot[:, _ANGLE] + robot[:, _SPIN] * dt
+        write = state[:, _SET_SOURCE]  # every body's velocities as read (robots' are written back unchanged)
+        at = self._control_at
+        if isinstance(at, slice):
+            control = write[at]  # a view: written in place
+            control[:, _SET_VX] = speed * np.cos(aim)
+            control[:, _SET_VX + 1] = speed * np.sin(aim)
+            control[:, _SET_SPIN] = turn_rate
+        else:
+            write[at, _SET_VX] = speed * np.cos(aim)
+            write[at, _SET_VX + 1] = speed * np.sin(aim)
+            write[at, _SET_SPIN] = turn_rate
+        flat = write.reshape(-1)
         self._write = flat  # keep the buffer alive while pymunk reads it
         buffer = batch.Buffer()
         buffer.set_float_buf(flat)
-        batch.set_space_bodies(self.space, _FIELDS, buffer)
+        batch.set_space_bodies(self.space, _SET_FIELDS, buffer)
 
     def step(self, dt: float) -> None:
         self.space.step(dt)
