@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["wrap_angle", "rotate", "rotate_cs", "to_body_frame", "to_world_frame", "hex_packing_radius"]
+__all__ = ["wrap_angle", "as_complex", "rotate", "rotate_cs", "to_body_frame", "to_world_frame", "hex_packing_radius"]
 
 
 _TWO_PI = 2 * np.pi
@@ -34,6 +34,11 @@ def rotate_cs(vectors: np.ndarray, c: np.ndarray | float, s: np.ndarray | float)
     out[..., 0] = rx
     out[..., 1] = s * x + c * y
     return out
+
+
+def as_complex(vectors: np.ndarray) -> np.ndarray:
+    """(K, 2) float vectors as (K,) complex x + iy (a view when they are contiguous float64, else a copy)."""
+    return np.ascontiguousarray(vectors, dtype=np.float64).reshape(-1, 2).view(np.complex128)[:, 0]
 
 
 def rotate(vectors: np.ndarray, angle: np.ndarray | float) -> np.ndarray:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import rotate_cs, to_body_frame, wrap_angle
+from .geometry import as_complex, wrap_angle
 from .graph import Topology, proximity_topology
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
@@ -44,7 +44,7 @@ class Measurements:
     sender: np.ndarray  # (E,) int
     weight: np.ndarray  # (E,) a_ij
     relative_position: np.ndarray  # (E, 2) m, sender minus receiver, receiver's body frame
-    relative_heading: np.ndarray  # (E,) rad, wrap(theta_sender - theta_receiver)
+    relative_heading_unit: np.ndarray  # (E,) complex, exp(1j (theta_sender - theta_receiver))
     sender_speed: np.ndarray  # (E,) m/s, the sender's forward speed (it reports it)
     sender_turn_rate: np.ndarray  # (E,) rad/s, the sender's turn rate (it reports it)
     sender_budget: np.ndarray  # (E,) m/s, the sender's max_speed / in-degree (it reports it)
@@ -53,7 +53,7 @@ class Measurements:
     near_receiver: np.ndarray  # (P,) int
     near_relative_position: np.ndarray  # (P, 2) m, receiver's body frame
     near_radius: np.ndarray  # (P,) m, the sensed robot's radius
-    near_relative_heading: np.ndarray  # (P,) rad, wrap(theta_sensed - theta_receiver)
+    near_relative_heading_unit: np.ndarray  # (P,) complex, exp(1j (theta_sensed - theta_receiver))
     near_max_speed: np.ndarray  # (P,) m/s, the sensed robot's max_speed (it reports it; 0 = cannot move)
     # walls and obstacles within the safety range: the closest surface point
     wall_receiver: np.ndarray  # (K,) int
@@ -69,21 +69,28 @@ class Measurements:
     frame_turn: np.ndarray | None = None  # (N,) rad, own rotation since the (delayed) measurement; None: no delay
     # odometry: own motion since the previous control step (dx, dy in the previous body frame, dtheta)
     odometry: np.ndarray | None = None  # (N, 3)
-    # cos and sin of relative_heading, when the sensor has them already (see relative_heading_cs)
-    relative_heading_cos_sin: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def edge_count(self) -> int:
         return int(self.receiver.size)
 
     @functools.cached_property
+    def relative_heading(self) -> np.ndarray:
+        """(E,) rad in [-pi, pi], theta_sender - theta_receiver (computed on first use: laws that only turn
+        vectors between frames need its cosine and sine alone, relative_heading_cs)."""
+        return np.angle(self.relative_heading_unit)
+
+    @functools.cached_property
+    def near_relative_heading(self) -> np.ndarray:
+        """(P,) rad in [-pi, pi], theta_sensed - theta_receiver for the proximity measurements."""
+        return np.angle(self.near_relative_heading_unit)
+
+    @property
     def relative_heading_cs(self) -> tuple[np.ndarray, np.ndarray]:
         """cos and sin of relative_heading (E,), for every law that turns a neighbour's vector into its own
-        frame: the sensor's (products of the two robots' compass cosines and sines, no trigonometry per
-        edge), or computed once here."""
-        if self.relative_heading_cos_sin is not None:
-            return self.relative_heading_cos_sin
-        return np.cos(self.relative_heading), np.sin(self.relative_heading)
+        frame (the sensor forms them as products of the two robots' compass readings: no trigonometry per
+        edge)."""
+        return self.relative_heading_unit.real, self.relative_heading_unit.imag
 
 
 def both_ways(pairs: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -199,6 +206,19 @@ class NeighbourList:
         return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree)
 
 
+def _unit(angles: np.ndarray) -> np.ndarray:
+    """(N,) complex exp(1j angle) from one cosine and one sine per angle."""
+    unit = np.empty(len(angles), dtype=np.complex128)
+    unit.real = np.cos(angles)
+    unit.imag = np.sin(angles)
+    return unit
+
+
+def _in_frame(offsets: np.ndarray, turn: np.ndarray) -> np.ndarray:
+    """(K, 2) world vectors turned by the unit complex numbers `turn` (K,): one complex product per vector."""
+    return (as_complex(offsets) * turn).view(np.float64).reshape(-1, 2)
+
+
 def _empty(shape, dtype=float) -> np.ndarray:
     return np.zeros(shape, dtype=dtype)
 
@@ -271,13 +291,10 @@ class Sensor:
             frame_turn = np.asarray(wrap_angle(headings - sensed_poses[:, 2])).reshape(-1)
         sensed_positions, sensed_headings = sensed_poses[:, :2], sensed_poses[:, 2]
         receiver, sender, weight = topology.receiver, topology.sender, topology.weight
-        # Each robot's own compass as a cosine and sine, once per robot: every frame change below is then a
-        # gather and four products per edge instead of a cosine and a sine per edge.
-        cos_now, sin_now = np.cos(headings), np.sin(headings)
-        if sensed_poses is poses:
-            cos_sensed, sin_sensed = cos_now, sin_now
-        else:
-            cos_sensed, sin_sensed = np.cos(sensed_headings), np.sin(sensed_headings)
+        # Each robot's own compass as a unit complex number, once per robot: every frame change below is then
+        # a gather and one complex product per edge, no trigonometry per edge.
+        compass_now = _unit(headings)
+        compass_sensed = compass_now if sensed_poses is poses else _unit(sensed_headings)
         reused = self._graph_offset if sensed_poses is poses else None
         if reused is not None and reused[0] is topology and reused[1] is search:
             world_offset = reused[2]  # this proximity graph's own offsets, already within its radius
@@ -295,13 +312,11 @@ class Sensor:
             kept = np.flatnonzero(self.dropout_rng.random(len(receiver)) >= self.dropout)
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
             world_offset = world_offset.take(kept, axis=0)
-        cr, sr = cos_sensed[receiver], sin_sensed[receiver]
-        relative_position = rotate_cs(world_offset, cr, -sr).reshape(-1, 2)
+        into_receiver = compass_sensed.conj().take(receiver)  # turns world vectors into the receiver's frame
+        relative_position = _in_frame(world_offset, into_receiver)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
-        relative_heading = np.asarray(wrap_angle(sensed_headings[sender] - sensed_headings[receiver])).reshape(-1)
-        cs, ss = cos_sensed[sender], sin_sensed[sender]
-        heading_cos_sin = (cs * cr + ss * sr, ss * cr - cs * sr)  # cos, sin of theta_j - theta_i
+        heading_unit = compass_sensed.take(sender) * into_receiver  # exp(1j (theta_j - theta_i))
         in_degree = np.bincount(receiver, weights=weight, minlength=n)
         budget_of = np.divide(max_speed, in_degree, out=np.full(n, np.inf), where=in_degree > 0)
 
@@ -310,11 +325,12 @@ class Sensor:
         else:
             near_receiver, near_sender = both_ways(near_pairs, n)
             near_offset = positions.take(near_sender, axis=0) - positions.take(near_receiver, axis=0)
-        near_relative = rotate_cs(near_offset, cos_now[near_receiver], -sin_now[near_receiver]).reshape(-1, 2)
-        near_heading = np.asarray(wrap_angle(headings[near_sender] - headings[near_receiver])).reshape(-1)
+        into_near = compass_now.conj().take(near_receiver)
+        near_relative = _in_frame(near_offset, into_near)
+        near_heading_unit = compass_now.take(near_sender) * into_near
 
         wall_receiver, wall_offset = self._walls(positions)
-        wall_relative = rotate_cs(wall_offset, cos_now[wall_receiver], -sin_now[wall_receiver]).reshape(-1, 2)
+        wall_relative = _in_frame(wall_offset, compass_now.conj().take(wall_receiver))
 
         leader_pose = None
         if leader is not None and 0 <= leader < n:
@@ -322,17 +338,16 @@ class Sensor:
         return Measurements(
             count=n,
             receiver=receiver, sender=sender, weight=weight,
-            relative_position=relative_position, relative_heading=relative_heading,
+            relative_position=relative_position, relative_heading_unit=heading_unit,
             sender_speed=sensed_speeds[sender],
             sender_turn_rate=np.zeros(len(sender)) if sensed_turn_rates is None else sensed_turn_rates[sender],
             sender_budget=budget_of[sender], in_degree=in_degree,
             near_receiver=near_receiver, near_relative_position=near_relative, near_radius=radius[near_sender],
-            near_relative_heading=near_heading, near_max_speed=max_speed[near_sender],
+            near_relative_heading_unit=near_heading_unit, near_max_speed=max_speed[near_sender],
             wall_receiver=wall_receiver, wall_relative_position=wall_relative,
             radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
             turn_rate=np.zeros(n) if turn_rates is None else turn_rates,
             leader=leader, leader_pose=leader_pose, frame_turn=frame_turn, odometry=odometry,
-            relative_heading_cos_sin=heading_cos_sin,
         )
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -18,9 +18,8 @@ def relative_points(m: Measurements, lookahead: float) -> np.ndarray:
     relative heading, so x_j + l h_j - (x_i + l h_i) needs no absolute state. Delayed measurements are in
     the receiver's old frame: they are turned into its current one by its own rotation since (`frame_turn`).
     """
-    cos_dh, sin_dh = m.relative_heading_cs
-    ahead = np.stack((cos_dh - 1.0, sin_dh), axis=1) * lookahead
-    z = m.relative_position + ahead
+    ahead = (m.relative_heading_unit - 1.0) * lookahead  # l (h_j - h_i), own frame, as x + iy
+    z = m.relative_position + ahead.view(np.float64).reshape(-1, 2)
     if m.frame_turn is not None:
         z = rotate(z, -m.frame_turn[m.receiver])
     return z

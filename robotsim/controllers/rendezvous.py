@@ -25,7 +25,7 @@ import numpy as np
 
 from ..actuation import saturate_norm
 from ..config import World
-from ..geometry import rotate, rotate_cs
+from ..geometry import as_complex, rotate
 from ..sensing import Measurements
 from . import register
 from .common import bounded_edge_terms, edge_sum, relative_points
@@ -66,12 +66,15 @@ class Rendezvous:
                 moved = rotate(moved - m.odometry[:, :2], -m.odometry[:, 2])
             self.offset = moved
         self.time = time
-        reported = rotate_cs(self.offset.take(m.sender, axis=0), *m.relative_heading_cs)  # e_j, own frame
-        relative = m.relative_position
+        # as complex numbers x + iy: e_j turned into the receiver's frame is one product per edge
+        offset = as_complex(self.offset)
+        reported = offset.take(m.sender) * m.relative_heading_unit  # e_j, own frame
+        relative = as_complex(m.relative_position)
         if m.frame_turn is not None:  # delayed measurements: into the receiver's current frame
-            relative = rotate(relative, -m.frame_turn[m.receiver])
-            reported = rotate(reported, -m.frame_turn[m.receiver])
-        difference = relative + reported - self.offset.take(m.receiver, axis=0)
+            turn = np.exp(-1j * m.frame_turn).take(m.receiver)
+            relative = relative * turn
+            reported = reported * turn
+        difference = (relative + reported - offset.take(m.receiver)).view(np.float64).reshape(-1, 2)
         degree = np.maximum(m.in_degree[m.receiver], m.in_degree[m.sender])  # the sender reports its own
         edge_gain = m.weight * np.minimum(self.gain, 0.5 / (self.period * np.maximum(degree, 1e-12)))
         self.rate = edge_sum(m, edge_gain[:, None] * difference).reshape(n, 2)
