@@ -66,7 +66,8 @@ def _limits(world: World) -> tuple[float, float, float]:
     return float(np.max(robots.max_speed)), float(np.max(robots.max_turn_rate)), float(np.max(robots.radius))
 
 
-def sampling_margin(world: World, distance: float | np.ndarray) -> float | np.ndarray:
+def sampling_margin(world: World, distance: float | np.ndarray,
+                    limits: tuple[float, float, float] | None = None) -> float | np.ndarray:
     """eps (m^2): how far below 0 the barrier h = |z|^2 - D^2 can dip when commands are held for T s.
 
     Within one control step a robot's (v, omega) are constant, so its centre accelerates only by turning:
@@ -75,19 +76,21 @@ def sampling_margin(world: World, distance: float | np.ndarray) -> float | np.nd
     R = 2 T^2 |z| vmax omega_max (|z| <= D + 2 vmax T near the boundary). The barrier condition at the
     samples, dh/dt >= -gamma h, gives h_k+1 >= (1 - gamma T) h_k - R, so (for gamma T <= 1) h stays
     >= -R / (gamma T) at the samples and >= -R (1 + 1 / (gamma T)) between them: that is eps.
+    `limits` is _limits(world) when the caller has it already.
     """
-    v, w, _ = _limits(world)
+    v, w, _ = _limits(world) if limits is None else limits
     T = world.sim.control_dt
     gamma = world.safety.gamma
     remainder = 2 * T * T * (distance + 2 * v * T) * v * w
     return remainder * (1.0 + 1.0 / (gamma * T))
 
 
-def barrier_distance(contact: np.ndarray | float, margin: float, world: World) -> np.ndarray | float:
+def barrier_distance(contact: np.ndarray | float, margin: float, world: World,
+                     limits: tuple[float, float, float] | None = None) -> np.ndarray | float:
     """The centre distance the filter keeps (m): contact + margin, or more if the margin is too thin to
     absorb the sampling error (the filter then keeps sqrt(contact^2 + eps), so h never dips below contact)."""
     wanted = contact + margin
-    return np.sqrt(np.maximum(wanted * wanted, contact * contact + sampling_margin(world, wanted)))
+    return np.sqrt(np.maximum(wanted * wanted, contact * contact + sampling_margin(world, wanted, limits)))
 
 
 def barrier_reach(world: World, lookahead: float | None = None) -> float:
@@ -136,6 +139,7 @@ class SafetyFilter:
         self.gamma = world.safety.gamma  # 1/s, barrier decay rate
         self.lookahead = _lookahead(world) if lookahead is None else lookahead  # m
         self.world = world
+        self.limits = _limits(world)  # the largest max_speed, max_turn_rate and radius (fixed by the world)
         # The traffic convention, seeded: +1 pass on the right (turn the command clockwise), -1 on the left.
         convention = np.random.default_rng(np.random.SeedSequence([world.seed, 0x5AFE])).integers(0, 2)
         self.side = 1.0 if convention == 0 else -1.0
@@ -154,7 +158,7 @@ class SafetyFilter:
         gamma = self.gamma
         i = m.near_receiver
         z = m.near_relative_position
-        D = barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world)
+        D = barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits)
         dist = np.hypot(z[:, 0], z[:, 1])
         self._pair = (D, dist, dist < D + 2 * self.lookahead)  # reused by the deadlock rule this step
         own_speed = m.max_speed[i]
@@ -166,7 +170,8 @@ class SafetyFilter:
         w = m.wall_relative_position
         # only the robot moves: a quarter of the pair's sampling error (|z| ~ 2 rho, one robot turning)
         rho = np.sqrt(np.maximum((m.radius[k] + self.margin / 2.0) ** 2,
-                                 m.radius[k] ** 2 + sampling_margin(self.world, 2 * m.radius[k] + self.margin) / 4))
+                                 m.radius[k] ** 2 + sampling_margin(self.world, 2 * m.radius[k] + self.margin,
+                                                                    self.limits) / 4))
         wall_b = gamma * (np.einsum("ij,ij->i", w, w) - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
         order = np.argsort(rows, kind="stable")  # grouped by robot, once: _segment relies on it

@@ -206,6 +206,10 @@ class NeighbourList:
         return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree)
 
 
+_WALL_AXIS = np.array([0, 0, 1, 1])  # walls x = 0, x = width, y = 0, y = height: the axis of their normal
+_WALL_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])  # and the direction from the robot to the wall along it
+
+
 def _unit(angles: np.ndarray) -> np.ndarray:
     """(N,) complex exp(1j angle) from one cosine and one sine per angle."""
     unit = np.empty(len(angles), dtype=np.complex128)
@@ -358,14 +362,15 @@ class Sensor:
         r = self.safety_range
         if self.arena_size is not None:
             width, height = self.arena_size
-            # each wall: the robots closer than r to it, and the offset to their nearest wall point (only
-            # those rows are built: most robots of a large arena are far from every wall)
-            for gap, axis, sign in ((x, 0, -1.0), (width - x, 0, 1.0), (y, 1, -1.0), (height - y, 1, 1.0)):
-                close = np.flatnonzero(gap < r)
-                offset = np.zeros((close.size, 2))
-                offset[:, axis] = sign * gap[close]
-                receivers.append(close)
-                offsets.append(offset)
+            # the four walls at once: the robots closer than r to each, wall by wall, and the offset to their
+            # nearest wall point (only those rows are built: most robots of a large arena are far from walls)
+            gaps = np.concatenate((x, width - x, y, height - y))
+            close = np.flatnonzero(gaps < r)
+            wall, robot = np.divmod(close, len(x))
+            offset = np.zeros((close.size, 2))
+            offset.reshape(-1)[2 * np.arange(close.size) + _WALL_AXIS.take(wall)] = _WALL_SIGN.take(wall) * gaps.take(close)
+            receivers.append(robot)
+            offsets.append(offset)
         for cx, cy, radius in self.obstacles:
             dx, dy = cx - x, cy - y
             dist = np.hypot(dx, dy)
