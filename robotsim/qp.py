@@ -23,6 +23,7 @@ import numpy as np
 __all__ = ["solve_box_halfplanes", "group_starts"]
 
 TOLERANCE = 1e-12  # m/s: a constraint counts as violated beyond this
+_TURN = np.array([-1.0, 1.0])  # (a_y, a_x) * _TURN = a turned by +90 degrees
 
 
 def group_starts(rows: np.ndarray) -> np.ndarray:
@@ -54,7 +55,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
         return solution, infeasible
     # Drop half-planes that contain the whole box (support function of the box <= b): they can never bind.
     box_rows = box.take(rows, axis=0)
-    support = np.abs(normals[:, 0]) * box_rows[:, 0] + np.abs(normals[:, 1]) * box_rows[:, 1]
+    support = np.einsum("ij,ij->i", np.abs(normals), box_rows)
     keep = np.flatnonzero(support > bounds)
     rows, normals, bounds = rows[keep], normals.take(keep, axis=0), bounds[keep]
     if len(rows) == 0:
@@ -114,27 +115,18 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
             continue
         a = Ak.take(hit, axis=0)
         b = Bk[hit]
-        a2 = a[:, 0] ** 2 + a[:, 1] ** 2
+        a2 = np.einsum("ij,ij->i", a, a)
         q = a * (b / a2)[:, None]  # the line's point nearest the origin
-        inv = 1.0 / np.sqrt(a2)
-        d = np.empty_like(a)  # unit direction along the line
-        d[:, 0] = -a[:, 1] * inv
-        d[:, 1] = a[:, 0] * inv
-        lo = np.full(hit.size, -np.inf)
-        hi = np.full(hit.size, np.inf)
-        # the box, coordinate by coordinate
+        d = a[:, ::-1] * (_TURN * (1.0 / np.sqrt(a2))[:, None])  # unit direction along the line, (-a_y, a_x)
+        # the box, both coordinates at once
         half_hit = half.take(hit, axis=0)
-        for axis in range(2):
-            da = d[:, axis]
-            qa = q[:, axis]
-            w = half_hit[:, axis]
-            moving = np.abs(da) > 1e-15
-            t1 = np.where(moving, (-w - qa) / np.where(moving, da, 1.0), -np.inf)
-            t2 = np.where(moving, (w - qa) / np.where(moving, da, 1.0), np.inf)
-            lo = np.maximum(lo, np.minimum(t1, t2))
-            hi = np.minimum(hi, np.maximum(t1, t2))
-            outside = ~moving & (np.abs(qa) > w + TOLERANCE)
-            lo[outside] = np.inf
+        moving = np.abs(d) > 1e-15
+        step = np.where(moving, d, 1.0)
+        t1 = (-half_hit - q) / step
+        t2 = (half_hit - q) / step
+        lo = np.where(moving, np.minimum(t1, t2), -np.inf).max(axis=1)
+        hi = np.where(moving, np.maximum(t1, t2), np.inf).min(axis=1)
+        lo[(~moving & (np.abs(q) > half_hit + TOLERANCE)).any(axis=1)] = np.inf  # parallel to a side, outside
         # the earlier half-planes: (a_j . d) t <= b_j - a_j . q
         if k:
             Aj = A[:k].take(hit, axis=1)
@@ -151,9 +143,11 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
         target = np.einsum("ij,ij->i", d, n.take(hit, axis=0) - q)
         empty = lo > hi + 1e-12
         t = np.clip(target, lo, np.maximum(lo, hi))
-        t = np.where(empty, 0.0, t)
-        x[hit] = np.where(empty[:, None], x.take(hit, axis=0), q + d * t[:, None])
-        bad[hit] |= empty
+        moved = q + d * t[:, None]
+        if empty.any():  # infeasible: the row keeps its optimum so far
+            moved[empty] = x.take(hit[empty], axis=0)
+            bad[hit[empty]] = True
+        x[hit] = moved
     solution[active] = x
     infeasible[active] = bad
     return solution, infeasible
