@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["wrap_angle", "as_complex", "rotate", "rotate_cs", "to_body_frame", "to_world_frame", "hex_packing_radius"]
+__all__ = ["wrap_angle", "dot2", "as_complex", "rotate", "rotate_cs", "to_body_frame", "to_world_frame", "hex_packing_radius"]
 
 
 _TWO_PI = 2 * np.pi
@@ -34,6 +34,15 @@ def rotate_cs(vectors: np.ndarray, c: np.ndarray | float, s: np.ndarray | float)
     out[..., 0] = rx
     out[..., 1] = s * x + c * y
     return out
+
+
+def dot2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot products of 2-vectors: a (..., 2) . b (..., 2), broadcast over the leading axes.
+
+    (Twice as fast as einsum("ij,ij->i") on the (E, 2) arrays of the hot loop: einsum's set-up dominates
+    an inner axis of two.)
+    """
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
 
 
 def as_complex(vectors: np.ndarray) -> np.ndarray:

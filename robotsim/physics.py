@@ -15,7 +15,7 @@ import pymunk
 import pymunk.batch as batch
 
 from .config import ArenaSpec
-from .geometry import wrap_angle
+from .geometry import dot2, wrap_angle
 
 __all__ = ["Physics", "ROBOT", "WALL"]
 
@@ -265,5 +265,5 @@ def clearance(positions: np.ndarray, radii: np.ndarray, pairs: np.ndarray) -> fl
         return math.inf
     a, b = pairs[:, 0], pairs[:, 1]
     offset = positions.take(a, axis=0) - positions.take(b, axis=0)  # (take: fancy row gathers are slow)
-    d = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+    d = np.sqrt(dot2(offset, offset))
     return float(np.min(d - radii[a] - radii[b]))

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import dot2
+
 __all__ = ["solve_box_halfplanes", "group_starts"]
 
 TOLERANCE = 1e-12  # m/s: a constraint counts as violated beyond this
@@ -55,7 +57,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
         return solution, infeasible
     # Drop half-planes that contain the whole box (support function of the box <= b): they can never bind.
     box_rows = box.take(rows, axis=0)
-    support = np.einsum("ij,ij->i", np.abs(normals), box_rows)
+    support = dot2(np.abs(normals), box_rows)
     keep = np.flatnonzero(support > bounds)
     rows, normals, bounds = rows[keep], normals.take(keep, axis=0), bounds[keep]
     if len(rows) == 0:
@@ -68,7 +70,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
         rows, normals, bounds, norm2 = rows[~degenerate], normals[~degenerate], bounds[~degenerate], \
             norm2[~degenerate]
     # Only rows whose box optimum violates something need work; the rest are optimal already.
-    violation = np.einsum("ij,ij->i", normals, solution.take(rows, axis=0)) - bounds
+    violation = dot2(normals, solution.take(rows, axis=0)) - bounds
     needy = np.zeros(count, dtype=bool)
     needy[rows[violation > TOLERANCE * (1.0 + np.abs(bounds))]] = True
     keep = np.flatnonzero(needy[rows])
@@ -103,19 +105,19 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
         if k in (2, 4, 8, 16, 32, 64):
             # Rows whose optimum over slots < k meets every later slot are finished (exact: nothing binds).
             Bl = B[k:].take(live, axis=1)
-            later = np.einsum("kij,ij->ki", A[k:].take(live, axis=1), x.take(live, axis=0)) - Bl
+            later = dot2(A[k:].take(live, axis=1), x.take(live, axis=0)) - Bl
             live = live[(later > TOLERANCE * (1.0 + np.abs(Bl))).any(axis=0)]
             if live.size == 0:
                 break
         Ak, Bk = A[k], B[k]
         bl = Bk[live]
-        hit = live[np.einsum("ij,ij->i", Ak.take(live, axis=0), x.take(live, axis=0)) - bl
+        hit = live[dot2(Ak.take(live, axis=0), x.take(live, axis=0)) - bl
                    > TOLERANCE * (1.0 + np.abs(bl))]
         if hit.size == 0:
             continue
         a = Ak.take(hit, axis=0)
         b = Bk[hit]
-        a2 = np.einsum("ij,ij->i", a, a)
+        a2 = dot2(a, a)
         q = a * (b / a2)[:, None]  # the line's point nearest the origin
         d = a[:, ::-1] * (_TURN * (1.0 / np.sqrt(a2))[:, None])  # unit direction along the line, (-a_y, a_x)
         # the box, both coordinates at once
@@ -131,8 +133,8 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
         if k:
             Aj = A[:k].take(hit, axis=1)
             Bj = B[:k].take(hit, axis=1)
-            slope = np.einsum("kij,ij->ki", Aj, d)
-            room = Bj - np.einsum("kij,ij->ki", Aj, q)
+            slope = dot2(Aj, d)
+            room = Bj - dot2(Aj, q)
             up = slope > 1e-15
             down = slope < -1e-15
             limit = room / slope
@@ -140,7 +142,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
             lo = np.maximum(lo, np.where(down, limit, -np.inf).max(axis=0))
             flat_bad = (~up & ~down & (room < -TOLERANCE * (1.0 + np.abs(Bj)))).any(axis=0)
             lo[flat_bad] = np.inf
-        target = np.einsum("ij,ij->i", d, n.take(hit, axis=0) - q)
+        target = dot2(d, n.take(hit, axis=0) - q)
         empty = lo > hi + 1e-12
         t = np.clip(target, lo, np.maximum(lo, hi))
         moved = q + d * t[:, None]

@@ -46,6 +46,7 @@ import math
 import numpy as np
 
 from .config import World
+from .geometry import dot2
 from .qp import group_starts, solve_box_halfplanes
 from .sensing import Measurements
 
@@ -164,7 +165,7 @@ class SafetyFilter:
         own_speed = m.max_speed[i]
         total = own_speed + m.near_max_speed
         share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
-        robot_b = share * gamma * (np.einsum("ij,ij->i", z, z) - D * D) / 2.0
+        robot_b = share * gamma * (dot2(z, z) - D * D) / 2.0
 
         k = m.wall_receiver
         w = m.wall_relative_position
@@ -172,7 +173,7 @@ class SafetyFilter:
         rho = np.sqrt(np.maximum((m.radius[k] + self.margin / 2.0) ** 2,
                                  m.radius[k] ** 2 + sampling_margin(self.world, 2 * m.radius[k] + self.margin,
                                                                     self.limits) / 4))
-        wall_b = gamma * (np.einsum("ij,ij->i", w, w) - rho * rho) / 2.0
+        wall_b = gamma * (dot2(w, w) - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
         order = np.argsort(rows, kind="stable")  # grouped by robot, once: _segment relies on it
         return rows[order], np.concatenate((z, w)).reshape(-1, 2)[order], np.concatenate((robot_b, wall_b))[order]
@@ -296,7 +297,7 @@ class SafetyFilter:
         dist = dist[pick]
         nominal = np.hypot(u[:, 0], u[:, 1])
         direction = u / np.maximum(nominal, 1e-12)[:, None]
-        along = np.einsum("ij,ij->i", z, direction[i]) / np.maximum(dist, 1e-12)
+        along = dot2(z, direction.take(i, axis=0)) / np.maximum(dist, 1e-12)
         score = np.where(along > 0, along, -np.inf)
         order = np.lexsort((-score, i))
         first = order[group_starts(i[order])] if order.size else order

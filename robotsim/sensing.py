@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import as_complex, wrap_angle
+from .geometry import as_complex, dot2, wrap_angle
 from .graph import Topology, proximity_topology
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
@@ -307,7 +307,7 @@ class Sensor:
             world_offset = sensed_positions.take(sender, axis=0) - sensed_positions.take(receiver, axis=0)
             within_range = not math.isfinite(self.sensing_range)
         if not within_range:
-            seen = np.einsum("ij,ij->i", world_offset, world_offset) <= self.sensing_range ** 2
+            seen = dot2(world_offset, world_offset) <= self.sensing_range ** 2
             if not seen.all():
                 seen = np.flatnonzero(seen)
                 receiver, sender, weight = receiver[seen], sender[seen], weight[seen]
