@@ -107,3 +107,45 @@ def test_proximity_graph_switches_with_positions():
     poses[3, :2] = poses[4, :2] + [1.0, 0.0]
     top2 = sensor.topology(NeighbourSearch(poses[:, :2]), None)
     assert top2.edge_count == top.edge_count + 1
+
+
+def test_measurements_are_each_pair_in_the_receivers_frame():
+    """Every graph, proximity and wall measurement against a direct computation from the true poses:
+    offsets turned by minus the receiver's heading, headings wrapped differences (both derived on first use
+    from unit complex numbers)."""
+    w = world()
+    poses = poses_of(w)
+    sensor = Sensor(sensing_range=math.inf, noise=0.0, safety_range=1.6, graph_radius=None, arena_size=(6.5, 5.0),
+                    obstacles=((4.0, 2.0, 0.5),), rng=np.random.default_rng(0))
+    search = NeighbourSearch(poses[:, :2])
+    topology = sensor.topology(search, static_topology(w.graph, w.robots.count, w.seed))
+    m = sensor.measure(poses, np.zeros(len(poses)), topology, search, radius=w.robots.radius,
+                       max_speed=w.robots.max_speed, max_turn_rate=w.robots.max_turn_rate)
+    h = poses[:, 2]
+
+    def expect(receiver, world_offset):
+        return np.stack([rotate(o, -h[i]) for i, o in zip(receiver, world_offset)]).reshape(-1, 2)
+
+    i, j = m.receiver, m.sender
+    assert len(i) == 8
+    np.testing.assert_allclose(m.relative_position, expect(i, poses[j, :2] - poses[i, :2]), atol=1e-12)
+    wrapped = (h[j] - h[i] + math.pi) % (2 * math.pi) - math.pi
+    np.testing.assert_allclose(m.relative_heading, wrapped, atol=1e-12)
+    np.testing.assert_allclose(m.relative_heading_cs, (np.cos(wrapped), np.sin(wrapped)), atol=1e-12)
+    i, j = m.near_receiver, search.neighbours(1.6)[1]
+    assert len(i) == 6  # robots 0, 1, 2 see each other within 1.6 m
+    np.testing.assert_allclose(m.near_relative_position, expect(i, poses[j, :2] - poses[i, :2]), atol=1e-12)
+    np.testing.assert_allclose(m.near_relative_heading, (h[j] - h[i] + math.pi) % (2 * math.pi) - math.pi,
+                               atol=1e-12)
+    # walls at x = 0, y = 0, x = 6.5, y = 5 and the obstacle's surface, within 1.6 m of each robot
+    walls = sorted((int(k), *np.round(rotate(o, h[k]), 9)) for k, o in zip(m.wall_receiver, m.wall_relative_position))
+    expected = []
+    for k, (x, y) in enumerate(poses[:, :2]):
+        for gap, offset in ((x, (-x, 0.0)), (6.5 - x, (6.5 - x, 0.0)), (y, (0.0, -y)), (5.0 - y, (0.0, 5.0 - y))):
+            if gap < 1.6:
+                expected.append((k, *np.round(offset, 9)))
+        centre = np.array([4.0, 2.0]) - (x, y)
+        dist = np.hypot(*centre)
+        if dist - 0.5 < 1.6:
+            expected.append((k, *np.round(centre * (dist - 0.5) / dist, 9)))
+    assert walls == sorted(expected) and len(walls) >= 5
