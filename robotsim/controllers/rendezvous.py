@@ -74,10 +74,14 @@ class Rendezvous:
             turn = np.exp(-1j * m.frame_turn).take(m.receiver)
             relative = relative * turn
             reported = reported * turn
-        difference = (relative + reported - offset.take(m.receiver)).view(np.float64).reshape(-1, 2)
-        degree = np.maximum(m.in_degree[m.receiver], m.in_degree[m.sender])  # the sender reports its own
-        edge_gain = m.weight * np.minimum(self.gain, 0.5 / (self.period * np.maximum(degree, 1e-12)))
-        self.rate = edge_sum(m, edge_gain[:, None] * difference).reshape(n, 2)
+        difference = relative + reported - offset.take(m.receiver)
+        # each edge's gain capped at 1 / (2 T max(d_i, d_j)): the smaller of the two robots' own caps
+        cap = np.minimum(self.gain, 0.5 / (self.period * np.maximum(m.in_degree, 1e-12)))
+        edge_gain = m.weight * np.minimum(cap.take(m.receiver), cap.take(m.sender))
+        rate = np.empty((n, 2))
+        rate[:, 0] = np.bincount(m.receiver, weights=edge_gain * difference.real, minlength=n)
+        rate[:, 1] = np.bincount(m.receiver, weights=edge_gain * difference.imag, minlength=n)
+        self.rate = rate
         self.targets = self.offset.copy()
         return saturate_norm(self.rate + self.gain * self.offset, m.max_speed)
 
