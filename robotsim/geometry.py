@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["wrap_angle", "dot2", "as_complex", "rotate", "rotate_cs", "to_body_frame", "to_world_frame", "hex_packing_radius"]
+__all__ = ["wrap_angle", "dot2", "unit_complex", "as_complex", "rotate", "rotate_cs", "to_body_frame", "to_world_frame", "hex_packing_radius"]
 
 
 _TWO_PI = 2 * np.pi
@@ -43,6 +43,14 @@ def dot2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     an inner axis of two.)
     """
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+
+
+def unit_complex(angles: np.ndarray) -> np.ndarray:
+    """(N,) complex exp(1j angle), from one cosine and one sine per angle (a compass reading)."""
+    unit = np.empty(len(angles), dtype=np.complex128)
+    unit.real = np.cos(angles)
+    unit.imag = np.sin(angles)
+    return unit
 
 
 def as_complex(vectors: np.ndarray) -> np.ndarray:

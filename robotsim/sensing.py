@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import as_complex, dot2, wrap_angle
+from .geometry import as_complex, dot2, unit_complex, wrap_angle
 from .graph import Topology, proximity_topology
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
@@ -210,14 +210,6 @@ _WALL_AXIS = np.array([0, 0, 1, 1])  # walls x = 0, x = width, y = 0, y = height
 _WALL_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])  # and the direction from the robot to the wall along it
 
 
-def _unit(angles: np.ndarray) -> np.ndarray:
-    """(N,) complex exp(1j angle) from one cosine and one sine per angle."""
-    unit = np.empty(len(angles), dtype=np.complex128)
-    unit.real = np.cos(angles)
-    unit.imag = np.sin(angles)
-    return unit
-
-
 def _in_frame(offsets: np.ndarray, turn: np.ndarray) -> np.ndarray:
     """(K, 2) world vectors turned by the unit complex numbers `turn` (K,): one complex product per vector."""
     return (as_complex(offsets) * turn).view(np.float64).reshape(-1, 2)
@@ -283,8 +275,8 @@ class Sensor:
                 turn_rates: np.ndarray | None = None,
                 radius: np.ndarray, max_speed: np.ndarray, max_turn_rate: np.ndarray,
                 leader: int | None = None, near_pairs: np.ndarray | None = None,
-                odometry: np.ndarray | None = None) -> Measurements:
-        """All measurements for one control step."""
+                odometry: np.ndarray | None = None, compass: np.ndarray | None = None) -> Measurements:
+        """All measurements for one control step (`compass`: exp(1j heading) of `poses`, if known already)."""
         n = len(poses)
         positions = poses[:, :2]
         headings = poses[:, 2]
@@ -297,8 +289,8 @@ class Sensor:
         receiver, sender, weight = topology.receiver, topology.sender, topology.weight
         # Each robot's own compass as a unit complex number, once per robot: every frame change below is then
         # a gather and one complex product per edge, no trigonometry per edge.
-        compass_now = _unit(headings)
-        compass_sensed = compass_now if sensed_poses is poses else _unit(sensed_headings)
+        compass_now = unit_complex(headings) if compass is None else compass
+        compass_sensed = compass_now if sensed_poses is poses else unit_complex(sensed_headings)
         reused = self._graph_offset if sensed_poses is poses else None
         if reused is not None and reused[0] is topology and reused[1] is search:
             world_offset = reused[2]  # this proximity graph's own offsets, already within its radius

@@ -16,7 +16,7 @@ import numpy as np
 from .actuation import point_to_unicycle
 from .config import World
 from .controllers import make_controller
-from .geometry import hex_packing_radius, rotate, to_body_frame, wrap_angle
+from .geometry import as_complex, hex_packing_radius, rotate, to_body_frame, unit_complex, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .physics import Physics, clearance
 from .recorder import Recorder
@@ -97,6 +97,7 @@ class Simulation:
         self.steps = 0  # control steps taken
         self.overrides: dict[int, tuple[float, float]] = {}  # robot -> (v, omega), e.g. keyboard driving
         self._poses, self._velocities = self.physics.read()
+        self._compasses: list[tuple[np.ndarray, np.ndarray]] = []  # (poses, their compass), newest first
         self._odometry_poses = self._poses.copy()  # poses at the last control step, for odometry
         self.initial_poses = self._poses.copy()  # the prediction's start: t = 0, or the last live change
         self.speed_command = np.zeros(robots.count)
@@ -140,8 +141,23 @@ class Simulation:
     @property
     def speeds(self) -> np.ndarray:
         """(N,) forward speed of every robot along its heading (m/s)."""
-        h = self._poses[:, 2]
-        return self._velocities[:, 0] * np.cos(h) + self._velocities[:, 1] * np.sin(h)
+        compass = self._compass(self._poses)
+        return self._velocities[:, 0] * compass.real + self._velocities[:, 1] * compass.imag
+
+    def _compass(self, poses: np.ndarray) -> np.ndarray:
+        """exp(1j heading) of `poses` (N,), once per poses array: the current poses' compass serves the
+        speeds, sensing and next step's odometry. (Poses arrays are replaced by each read, never edited.)"""
+        for known, compass in self._compasses:
+            if known is poses:
+                return compass
+        compass = unit_complex(poses[:, 2])
+        self._compasses = [(poses, compass)] + self._compasses[:1]
+        return compass
+
+    def _keep_odometry_poses(self) -> None:
+        """Odometry counts from here: a copy of the current poses (and their compass)."""
+        self._odometry_poses = self._poses.copy()
+        self._compasses = [(self._odometry_poses, self._compass(self._poses))] + self._compasses[:2]
 
     @property
     def contacts(self) -> int:
@@ -191,14 +207,16 @@ class Simulation:
         return self.sensor.measure(
             self._poses, speeds, self.topology, self._search, turn_rates=turn_rates,
             radius=self.radius, max_speed=self.max_speed,
-            max_turn_rate=self.max_turn_rate, leader=leader, odometry=self._odometry())
+            max_turn_rate=self.max_turn_rate, leader=leader, odometry=self._odometry(),
+            compass=self._compass(self._poses))
 
     def _odometry(self) -> np.ndarray:
         """(N, 3) each robot's own motion since the last control step: dx, dy in its previous frame, dtheta."""
         before = self._odometry_poses
         if before.shape != self._poses.shape:
             return np.zeros((self.count, 3))
-        moved = to_body_frame(self._poses[:, :2] - before[:, :2], before[:, 2]).reshape(-1, 2)
+        moved = (as_complex(self._poses[:, :2] - before[:, :2]) * self._compass(before).conj()).view(np.float64)
+        moved = moved.reshape(-1, 2)  # (the move turned into the previous frame, as complex numbers)
         turned = np.asarray(wrap_angle(self._poses[:, 2] - before[:, 2])).reshape(-1, 1)
         return np.hstack((moved, turned))
 
@@ -261,12 +279,12 @@ class Simulation:
         in discrete-time consensus; heading laws hold (v, omega).
         """
         if self.period_steps <= 1:
-            self._odometry_poses = self._poses.copy()  # odometry counts from each controller call
+            self._keep_odometry_poses()  # odometry counts from each controller call
             return self.controller(measurements, self.time)
         held = self._held
         if held is None or self.steps % self.period_steps == 0 or len(held[0]) != self.count:
             u = np.array(self.controller(measurements, self.time), dtype=float)
-            self._odometry_poses = self._poses.copy()
+            self._keep_odometry_poses()
             self._held = (u.copy(), self._poses[:, 2].copy())
             return u
         u, headings = held
@@ -404,7 +422,7 @@ class Simulation:
             self._recording = False  # the recorder's arrays have a fixed robot count
         if disturbed:
             self.initial_poses = self._poses.copy()
-            self._odometry_poses = self._poses.copy()
+            self._keep_odometry_poses()
             self._converged = _Convergence()
             restart = getattr(self.controller, "restart", None)
             if restart is not None:  # consensus estimates start again from here, like the prediction
