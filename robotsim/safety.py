@@ -152,6 +152,7 @@ class SafetyFilter:
         self._side = np.zeros(0)
         self._until = np.zeros(0, dtype=np.int64)
         self._step = 0
+        self._uniform_key: tuple | None = None  # (radius, max_speed, _uniform's answer) of the last arrays seen
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
@@ -159,24 +160,46 @@ class SafetyFilter:
         gamma = self.gamma
         i = m.near_receiver
         z = m.near_relative_position
-        D = barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits)
-        dist = np.hypot(z[:, 0], z[:, 1])
-        self._pair = (D, dist, dist < D + 2 * self.lookahead)  # reused by the deadlock rule this step
-        own_speed = m.max_speed[i]
-        total = own_speed + m.near_max_speed
-        share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
-        robot_b = share * gamma * (dot2(z, z) - D * D) / 2.0
-
         k = m.wall_receiver
         w = m.wall_relative_position
-        # only the robot moves: a quarter of the pair's sampling error (|z| ~ 2 rho, one robot turning)
-        rho = np.sqrt(np.maximum((m.radius[k] + self.margin / 2.0) ** 2,
-                                 m.radius[k] ** 2 + sampling_margin(self.world, 2 * m.radius[k] + self.margin,
-                                                                    self.limits) / 4))
+        uniform = self._uniform(m)
+        if uniform is not None:  # every robot alike: one barrier distance, even shares (the same numbers)
+            D0, rho = uniform
+            D = np.full(len(i), D0)
+            share = 0.5
+        else:
+            D = barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits)
+            own_speed = m.max_speed[i]
+            total = own_speed + m.near_max_speed
+            share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
+            rho = self._wall_distance(m.radius[k])
+        dist = np.hypot(z[:, 0], z[:, 1])
+        self._pair = (D, dist, dist < D + 2 * self.lookahead)  # reused by the deadlock rule this step
+        robot_b = share * gamma * (dot2(z, z) - D * D) / 2.0
         wall_b = gamma * (dot2(w, w) - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
         order = np.argsort(rows, kind="stable")  # grouped by robot, once: _segment relies on it
         return rows[order], np.concatenate((z, w)).reshape(-1, 2)[order], np.concatenate((robot_b, wall_b))[order]
+
+    def _wall_distance(self, radius: np.ndarray | float) -> np.ndarray | float:
+        """The centre-to-surface distance kept from walls and obstacles: radius + margin / 2, or more to absorb
+        a quarter of the pair's sampling error (only the robot moves; |z| ~ 2 rho, one robot turning)."""
+        return np.sqrt(np.maximum((radius + self.margin / 2.0) ** 2,
+                                  radius ** 2 + sampling_margin(self.world, 2 * radius + self.margin, self.limits) / 4))
+
+    def _uniform(self, m: Measurements) -> tuple[float, float] | None:
+        """(robot barrier distance, wall distance) when all robots have one radius and one positive max_speed,
+        else None; worked out once per radius and max_speed arrays (the simulation replaces, never edits them)."""
+        key = self._uniform_key
+        if key is None or key[0] is not m.radius or key[1] is not m.max_speed:
+            r, v = m.radius, m.max_speed
+            alike = len(r) > 0 and bool(np.all(r == r[0]) and np.all(v == v[0])) and v[0] > 0
+            value = None
+            if alike:
+                value = (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)),
+                         float(self._wall_distance(r[0])))
+            self._uniform_key = key = (m.radius, m.max_speed, value)
+        return key[2]
 
     @staticmethod
     def _segment(rows: np.ndarray, values: np.ndarray, n: int, reduce, empty: float) -> np.ndarray:

@@ -13,7 +13,7 @@ from robotsim.qp import solve_box_halfplanes
 from robotsim.safety import SafetyFilter, barrier_reach, safety_range_warning
 from robotsim.sensing import NeighbourSearch, Sensor
 
-from conftest import world_text
+from conftest import WORLDS, world_text
 
 GRAPHS = ("random", "ring", "path", "star", "complete", "proximity")
 STARTS = ("random", "crowded", "ring")
@@ -153,3 +153,28 @@ def test_same_seed_same_trajectory():
     a, _ = run_world(world)
     b, _ = run_world(world)
     np.testing.assert_array_equal(a.poses, b.poses)
+
+
+def test_alike_robots_take_the_shortcut_to_the_same_constraints(monkeypatch):
+    """With one radius and one max_speed the filter works out the barrier distance once, not per pair:
+    its half-planes must be those of the general per-pair arithmetic, number for number."""
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "crowd_rendezvous.toml"))
+    for _ in range(30):
+        sim.step()
+    m = sim.measure()
+    f = sim.safety
+    assert f._uniform(m) is not None
+    fast = f.constraints(m)
+    fast_pair = f._pair
+    monkeypatch.setattr(SafetyFilter, "_uniform", lambda self, m: None)
+    general = f.constraints(m)
+    assert len(fast[0]) > 20 and np.any(fast[2] < 0.5)  # crowded: many barriers, some close to binding
+    for a, b in zip(fast + fast_pair, general + f._pair):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_robots_of_two_sizes_take_the_general_path():
+    text = world_text(robots="".join(f"\n[[robots]]\nposition = [{1 + 0.5 * k}, 1.0]\nradius = {0.1 + 0.02 * (k % 2)}\n"
+                                     for k in range(4)), graph='kind = "complete"')
+    sim = robotsim.Simulation(loads(text, source="w"))
+    assert sim.safety._uniform(sim.measure()) is None
