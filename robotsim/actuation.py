@@ -16,8 +16,8 @@ __all__ = ["point_to_unicycle", "unicycle_to_point", "saturate_norm"]
 def point_to_unicycle(u: np.ndarray, lookahead: float, max_speed: np.ndarray,
                       max_turn_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N, 2) body-frame look-ahead velocities -> forward speed v (m/s) and turn rate omega (rad/s), saturated."""
-    speed = np.clip(u[:, 0], -max_speed, max_speed)
-    turn_rate = np.clip(u[:, 1] / lookahead, -max_turn_rate, max_turn_rate)
+    speed = np.minimum(np.maximum(u[:, 0], -max_speed), max_speed)  # (np.clip's wrapper costs more)
+    turn_rate = np.minimum(np.maximum(u[:, 1] / lookahead, -max_turn_rate), max_turn_rate)
     return speed, turn_rate
 
 

@@ -266,4 +266,4 @@ def clearance(positions: np.ndarray, radii: np.ndarray, pairs: np.ndarray) -> fl
     a, b = pairs[:, 0], pairs[:, 1]
     offset = positions.take(a, axis=0) - positions.take(b, axis=0)  # (take: fancy row gathers are slow)
     d = np.sqrt(dot2(offset, offset))
-    return float(np.min(d - radii[a] - radii[b]))
+    return float((d - radii.take(a) - radii.take(b)).min())

@@ -33,7 +33,7 @@ def group_starts(rows: np.ndarray) -> np.ndarray:
     change = np.empty(len(rows), dtype=bool)
     change[:1] = True
     np.not_equal(rows[1:], rows[:-1], out=change[1:])
-    return np.flatnonzero(change)
+    return change.nonzero()[0]
 
 
 def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.ndarray,
@@ -51,14 +51,14 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
            bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     nominal = np.asarray(nominal, dtype=float)
     count = len(nominal)
-    solution = np.clip(nominal, -box, box)
+    solution = np.minimum(np.maximum(nominal, -box), box)  # (np.clip's wrapper costs more than the clip)
     infeasible = np.zeros(count, dtype=bool)
     if len(rows) == 0 or count == 0:
         return solution, infeasible
     # Drop half-planes that contain the whole box (support function of the box <= b): they can never bind.
     box_rows = box.take(rows, axis=0)
     support = dot2(np.abs(normals), box_rows)
-    keep = np.flatnonzero(support > bounds)
+    keep = (support > bounds).nonzero()[0]
     rows, normals, bounds = rows[keep], normals.take(keep, axis=0), bounds[keep]
     if len(rows) == 0:
         return solution, infeasible
@@ -73,7 +73,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     violation = dot2(normals, solution.take(rows, axis=0)) - bounds
     needy = np.zeros(count, dtype=bool)
     needy[rows[violation > TOLERANCE * (1.0 + np.abs(bounds))]] = True
-    keep = np.flatnonzero(needy[rows])
+    keep = needy[rows].nonzero()[0]
     rows, normals, bounds, norm2, violation = rows[keep], normals.take(keep, axis=0), bounds[keep], norm2[keep], \
         violation[keep]
     if len(rows) == 0:
@@ -81,17 +81,20 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     # Slot layout: the robots that need work, most violated constraint first.
     # rows arrive sorted by robot; within a robot, most violated first. One float sort does both: the key
     # is the robot plus a number in (0, 1) that falls as the violation grows (ties only affect speed).
-    order = np.argsort(rows + (0.5 - np.arctan(violation) / np.pi))
+    order = (rows + (0.5 - np.arctan(violation) / np.pi)).argsort()
     rows, normals, bounds, norm2 = rows[order], normals.take(order, axis=0), bounds[order], norm2[order]
     first = group_starts(rows)  # rows are sorted: each robot's first slot
     active = rows[first]
-    per_row = np.diff(np.append(first, len(rows)))
-    slot = np.arange(len(rows)) - np.repeat(first, per_row)
-    local = np.repeat(np.arange(len(active)), per_row)
+    per_row = np.empty_like(first)
+    per_row[:-1] = first[1:] - first[:-1]
+    per_row[-1] = len(rows) - first[-1]
+    slot = np.arange(len(rows)) - first.repeat(per_row)
+    local = np.arange(len(active)).repeat(per_row)
     slots = int(per_row.max())
     # slot-major, so that one slot of every row is a contiguous (R, 2) block
     A = np.zeros((slots, len(active), 2))
-    B = np.ones((slots, len(active)))
+    B = np.empty((slots, len(active)))
+    B.fill(1.0)  # padding: 0 . u <= 1
     flat = slot * len(active) + local  # (1D scatters: fancy (slot, row) assignment is several times slower)
     A.reshape(-1)[2 * flat] = normals[:, 0]
     A.reshape(-1)[2 * flat + 1] = normals[:, 1]
@@ -144,7 +147,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
             lo[flat_bad] = np.inf
         target = dot2(d, n.take(hit, axis=0) - q)
         empty = lo > hi + 1e-12
-        t = np.clip(target, lo, np.maximum(lo, hi))
+        t = np.minimum(np.maximum(target, lo), np.maximum(lo, hi))
         moved = q + d * t[:, None]
         if empty.any():  # infeasible: the row keeps its optimum so far
             moved[empty] = x.take(hit[empty], axis=0)

@@ -178,7 +178,7 @@ class SafetyFilter:
         robot_b = share * gamma * (dot2(z, z) - D * D) / 2.0
         wall_b = gamma * (dot2(w, w) - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
-        order = np.argsort(rows, kind="stable")  # grouped by robot, once: _segment relies on it
+        order = rows.argsort(kind="stable")  # grouped by robot, once: _segment relies on it
         return rows[order], np.concatenate((z, w)).reshape(-1, 2)[order], np.concatenate((robot_b, wall_b))[order]
 
     def _wall_distance(self, radius: np.ndarray | float) -> np.ndarray | float:
@@ -204,7 +204,8 @@ class SafetyFilter:
     @staticmethod
     def _segment(rows: np.ndarray, values: np.ndarray, n: int, reduce, empty: float) -> np.ndarray:
         """(n,) reduce (np.minimum / np.maximum) of `values` grouped by sorted `rows`; `empty` for none."""
-        out = np.full(n, empty)
+        out = np.empty(n)
+        out.fill(empty)
         if len(rows) == 0:
             return out
         starts = group_starts(rows)
@@ -221,20 +222,21 @@ class SafetyFilter:
             return u
         rows, normals, bounds = self.constraints(m)
         # 1. the centre as a single integrator: the closest velocity that keeps every barrier (it slides)
-        disc = np.repeat(m.max_speed[:, None], 2, axis=1)
+        disc = m.max_speed[:, None].repeat(2, axis=1)
         slide = self._solve(u, disc, rows, normals, bounds)
         # 2. the deadlock rule, where the slide keeps almost nothing of the command
         slide = self._deadlock(m, u, slide, targets, disc, rows, normals, bounds)
         # 3. the unicycle: its centre moves at (u_x, 0), so the barriers bound u_x only (exact)
         out = self._unicycle(m, slide, rows, normals, bounds)
-        self.active_fraction = float(np.mean(np.any(np.abs(out - u) > 1e-9, axis=1)))
+        self.active_fraction = np.count_nonzero((np.abs(out - u) > 1e-9).any(axis=1)) / n
         return out
 
     def _unicycle(self, m: Measurements, wanted: np.ndarray, rows, normals, bounds) -> np.ndarray:
         """Exact QP for the realisable command: min |u - wanted|^2 s.t. z_x u_x <= b, the box (separable)."""
         n = m.count
-        ux = np.clip(wanted[:, 0], -m.max_speed, m.max_speed)
-        uy = np.clip(wanted[:, 1], -self.lookahead * m.max_turn_rate, self.lookahead * m.max_turn_rate)
+        ux = np.minimum(np.maximum(wanted[:, 0], -m.max_speed), m.max_speed)
+        turn = self.lookahead * m.max_turn_rate
+        uy = np.minimum(np.maximum(wanted[:, 1], -turn), turn)
         zx = normals[:, 0]
         relaxed = np.zeros(n, dtype=bool)
         for attempt in range(2):
@@ -252,8 +254,10 @@ class SafetyFilter:
                 continue
             break
         self.relaxed = int(relaxed.sum())
-        ux = np.clip(ux, lo, np.maximum(lo, hi))
-        return np.stack((ux, uy), axis=1)
+        out = np.empty((n, 2))
+        out[:, 0] = np.minimum(np.maximum(ux, lo), np.maximum(lo, hi))
+        out[:, 1] = uy
+        return out
 
     def _deadlock(self, m, u, slide, targets, disc, rows, normals, bounds) -> np.ndarray:
         """Replace the slide of robots stuck in a symmetric jam by a slide round their blocker."""
@@ -272,7 +276,7 @@ class SafetyFilter:
         if blocked.any():
             blocked &= ~self._pocketed(m, u if targets is None else targets, blocked)
         if blocked.any():
-            sub = np.flatnonzero(blocked)
+            sub = blocked.nonzero()[0]
             escape, side = self._escape_commands(m, u, targets, blocked, self._side)
             which = blocked[rows]
             local = np.full(n, -1)
@@ -288,7 +292,7 @@ class SafetyFilter:
             self._until[starting] = self._step + self.escape_steps
             self._side[blocked] = side[blocked]
         self._until[~blocked] = 0
-        self.blocked_fraction = float(blocked.mean())
+        self.blocked_fraction = np.count_nonzero(blocked) / n
         return slide
 
     def _solve(self, u, box, rows, normals, bounds) -> np.ndarray:
@@ -296,7 +300,7 @@ class SafetyFilter:
         if infeasible.any():
             # Started inside a margin: close no gap further (b >= 0 keeps u = 0 feasible).
             which = infeasible[rows]
-            sub = np.flatnonzero(infeasible)
+            sub = infeasible.nonzero()[0]
             local = np.full(len(u), -1)
             local[sub] = np.arange(sub.size)
             out[sub], _ = solve_box_halfplanes(u[sub], box[sub], local[rows[which]], normals[which],
@@ -314,7 +318,7 @@ class SafetyFilter:
         blocker (the symmetric jam), on the side the traffic convention says.
         """
         _, dist, touching = self._pair
-        pick = np.flatnonzero(blocked[m.near_receiver] & touching)
+        pick = (blocked[m.near_receiver] & touching).nonzero()[0]
         i = m.near_receiver[pick]
         z = m.near_relative_position[pick]
         dist = dist[pick]
@@ -348,7 +352,7 @@ class SafetyFilter:
         A single blocker, or blockers all on one side (two robots head-on, a line of robots), is a jam to
         escape."""
         D, _, touching = self._pair
-        pick = np.flatnonzero(among[m.near_receiver] & touching)
+        pick = (among[m.near_receiver] & touching).nonzero()[0]
         i = m.near_receiver[pick]
         z = m.near_relative_position[pick]
         g = goal[i]
@@ -364,7 +368,7 @@ class SafetyFilter:
         """(N,) True where a robot close enough to block it sits on its goal (within GOAL_TAKEN contact
         distances), for the robots in `among` (N,) bool."""
         D, _, touching = self._pair
-        pick = np.flatnonzero(among[m.near_receiver] & touching)  # robots that can be blocking it
+        pick = (among[m.near_receiver] & touching).nonzero()[0]  # robots that can be blocking it
         i = m.near_receiver[pick]
         gap = targets[i] - m.near_relative_position[pick]
         taken = np.hypot(gap[:, 0], gap[:, 1]) < GOAL_TAKEN * D[pick]

@@ -98,7 +98,7 @@ def both_ways(pairs: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
     then sender (the order every neighbour array here is kept in)."""
     receiver = np.concatenate((pairs[:, 0], pairs[:, 1]))
     sender = np.concatenate((pairs[:, 1], pairs[:, 0]))
-    order = np.argsort(receiver * max(count, 1) + sender)  # the keys are unique: any sort gives one order
+    order = (receiver * max(count, 1) + sender).argsort()  # the keys are unique: any sort gives one order
     return receiver[order], sender[order]
 
 
@@ -146,7 +146,7 @@ class NeighbourSearch:
         if self._candidates is not None and radius <= self.cutoff:
             offset, d2 = self._candidate_geometry()
             receiver, sender = self._candidates
-            keep = np.flatnonzero(d2 <= radius * radius)
+            keep = (d2 <= radius * radius).nonzero()[0]
             hit = receiver[keep], sender[keep], offset.take(keep, axis=0)
         else:
             receiver, sender = both_ways(self._tree_pairs(radius), n)
@@ -158,8 +158,11 @@ class NeighbourSearch:
         """(K, 2) unordered pairs i < j closer than `radius` (m)."""
         if self._candidates is not None and 0 < radius <= self.cutoff:
             receiver, sender, _ = self.neighbours(radius)
-            once = receiver < sender
-            return np.stack((receiver[once], sender[once]), axis=1)
+            once = (receiver < sender).nonzero()[0]
+            pairs = np.empty((len(once), 2), dtype=np.int64)
+            pairs[:, 0] = receiver.take(once)
+            pairs[:, 1] = sender.take(once)
+            return pairs
         return self._tree_pairs(radius)
 
     def _tree_pairs(self, radius: float) -> np.ndarray:
@@ -196,7 +199,7 @@ class NeighbourList:
         moved = np.inf
         if anchor is not None and anchor.shape == positions.shape:
             d = positions - anchor
-            moved = float(np.max(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]))
+            moved = float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max())
         if not moved <= (0.5 * self.skin) ** 2:
             tree = cKDTree(positions)
             pairs = tree.query_pairs(self.cutoff + self.skin, output_type="ndarray").astype(np.int64)
@@ -301,11 +304,11 @@ class Sensor:
         if not within_range:
             seen = dot2(world_offset, world_offset) <= self.sensing_range ** 2
             if not seen.all():
-                seen = np.flatnonzero(seen)
+                seen = seen.nonzero()[0]
                 receiver, sender, weight = receiver[seen], sender[seen], weight[seen]
                 world_offset = world_offset.take(seen, axis=0)
         if self.dropout > 0 and len(receiver):
-            kept = np.flatnonzero(self.dropout_rng.random(len(receiver)) >= self.dropout)
+            kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
             world_offset = world_offset.take(kept, axis=0)
         into_receiver = compass_sensed.conj().take(receiver)  # turns world vectors into the receiver's frame
@@ -314,7 +317,9 @@ class Sensor:
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
         heading_unit = compass_sensed.take(sender) * into_receiver  # exp(1j (theta_j - theta_i))
         in_degree = np.bincount(receiver, weights=weight, minlength=n)
-        budget_of = np.divide(max_speed, in_degree, out=np.full(n, np.inf), where=in_degree > 0)
+        budget_of = np.empty(n)
+        budget_of.fill(np.inf)
+        np.divide(max_speed, in_degree, out=budget_of, where=in_degree > 0)
 
         if near_pairs is None:
             near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
@@ -357,7 +362,7 @@ class Sensor:
             # the four walls at once: the robots closer than r to each, wall by wall, and the offset to their
             # nearest wall point (only those rows are built: most robots of a large arena are far from walls)
             gaps = np.concatenate((x, width - x, y, height - y))
-            close = np.flatnonzero(gaps < r)
+            close = (gaps < r).nonzero()[0]
             wall, robot = np.divmod(close, len(x))
             offset = np.zeros((close.size, 2))
             offset.reshape(-1)[2 * np.arange(close.size) + _WALL_AXIS.take(wall)] = _WALL_SIGN.take(wall) * gaps.take(close)
@@ -366,7 +371,7 @@ class Sensor:
         for cx, cy, radius in self.obstacles:
             dx, dy = cx - x, cy - y
             dist = np.hypot(dx, dy)
-            close = np.flatnonzero(dist - radius < r)
+            close = (dist - radius < r).nonzero()[0]
             if close.size:
                 scale = (dist[close] - radius) / np.maximum(dist[close], 1e-12)
                 receivers.append(close)
