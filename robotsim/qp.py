@@ -65,7 +65,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     # A zero normal with b < 0 cannot be met by any command.
     norm2 = normals[:, 0] ** 2 + normals[:, 1] ** 2
     degenerate = norm2 < 1e-24
-    if degenerate.any():
+    if np.count_nonzero(degenerate):
         infeasible[rows[degenerate]] = True
         rows, normals, bounds, norm2 = rows[~degenerate], normals[~degenerate], bounds[~degenerate], \
             norm2[~degenerate]
@@ -129,9 +129,12 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
         step = np.where(moving, d, 1.0)
         t1 = (-half_hit - q) / step
         t2 = (half_hit - q) / step
-        lo = np.where(moving, np.minimum(t1, t2), -np.inf).max(axis=1)
-        hi = np.where(moving, np.maximum(t1, t2), np.inf).min(axis=1)
-        lo[(~moving & (np.abs(q) > half_hit + TOLERANCE)).any(axis=1)] = np.inf  # parallel to a side, outside
+        low = np.where(moving, np.minimum(t1, t2), -np.inf)
+        high = np.where(moving, np.maximum(t1, t2), np.inf)
+        lo = np.maximum(low[:, 0], low[:, 1])  # (reductions over an axis of two are slow: two columns)
+        hi = np.minimum(high[:, 0], high[:, 1])
+        outside = ~moving & (np.abs(q) > half_hit + TOLERANCE)  # parallel to a side, outside it
+        lo[outside[:, 0] | outside[:, 1]] = np.inf
         # the earlier half-planes: (a_j . d) t <= b_j - a_j . q
         if k:
             Aj = A[:k].take(hit, axis=1)
@@ -149,7 +152,7 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
         empty = lo > hi + 1e-12
         t = np.minimum(np.maximum(target, lo), np.maximum(lo, hi))
         moved = q + d * t[:, None]
-        if empty.any():  # infeasible: the row keeps its optimum so far
+        if np.count_nonzero(empty):  # infeasible: the row keeps its optimum so far
             moved[empty] = x.take(hit[empty], axis=0)
             bad[hit[empty]] = True
         x[hit] = moved

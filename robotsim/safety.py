@@ -228,7 +228,8 @@ class SafetyFilter:
         slide = self._deadlock(m, u, slide, targets, disc, rows, normals, bounds)
         # 3. the unicycle: its centre moves at (u_x, 0), so the barriers bound u_x only (exact)
         out = self._unicycle(m, slide, rows, normals, bounds)
-        self.active_fraction = np.count_nonzero((np.abs(out - u) > 1e-9).any(axis=1)) / n
+        changed = np.abs(out - u) > 1e-9
+        self.active_fraction = np.count_nonzero(changed[:, 0] | changed[:, 1]) / n
         return out
 
     def _unicycle(self, m: Measurements, wanted: np.ndarray, rows, normals, bounds) -> np.ndarray:
@@ -249,7 +250,7 @@ class SafetyFilter:
             lo = self._segment(rows, np.where(behind, ratio, -np.inf), n, np.maximum, -np.inf)
             # (a sensed robot straight abeam gives no bound: no forward speed changes that distance)
             infeasible = lo > hi
-            if attempt == 0 and infeasible.any():
+            if attempt == 0 and np.count_nonzero(infeasible):
                 relaxed = infeasible
                 continue
             break
@@ -271,11 +272,11 @@ class SafetyFilter:
         escaping = self._until >= self._step
         moving = nominal > DEADLOCK_FLOOR * m.max_speed
         blocked = moving & ((kept < DEADLOCK_KEPT * nominal) | escaping)
-        if blocked.any() and targets is not None:
+        if np.count_nonzero(blocked) and targets is not None:
             blocked &= ~self._goal_taken(m, targets, blocked)
-        if blocked.any():
+        if np.count_nonzero(blocked):
             blocked &= ~self._pocketed(m, u if targets is None else targets, blocked)
-        if blocked.any():
+        if np.count_nonzero(blocked):
             sub = blocked.nonzero()[0]
             escape, side = self._escape_commands(m, u, targets, blocked, self._side)
             which = blocked[rows]
@@ -297,7 +298,7 @@ class SafetyFilter:
 
     def _solve(self, u, box, rows, normals, bounds) -> np.ndarray:
         out, infeasible = solve_box_halfplanes(u, box, rows, normals, bounds)
-        if infeasible.any():
+        if np.count_nonzero(infeasible):
             # Started inside a margin: close no gap further (b >= 0 keeps u = 0 feasible).
             which = infeasible[rows]
             sub = infeasible.nonzero()[0]
