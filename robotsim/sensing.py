@@ -69,6 +69,7 @@ class Measurements:
     frame_turn: np.ndarray | None = None  # (N,) rad, own rotation since the (delayed) measurement; None: no delay
     # odometry: own motion since the previous control step (dx, dy in the previous body frame, dtheta)
     odometry: np.ndarray | None = None  # (N, 3)
+    odometry_turn: np.ndarray | None = None  # (N,) complex exp(1j dtheta): the odometry's turn, ready to rotate by
 
     @property
     def edge_count(self) -> int:
@@ -278,7 +279,8 @@ class Sensor:
                 turn_rates: np.ndarray | None = None,
                 radius: np.ndarray, max_speed: np.ndarray, max_turn_rate: np.ndarray,
                 leader: int | None = None, near_pairs: np.ndarray | None = None,
-                odometry: np.ndarray | None = None, compass: np.ndarray | None = None) -> Measurements:
+                odometry: np.ndarray | None = None, compass: np.ndarray | None = None,
+                odometry_turn: np.ndarray | None = None) -> Measurements:
         """All measurements for one control step (`compass`: exp(1j heading) of `poses`, if known already)."""
         n = len(poses)
         positions = poses[:, :2]
@@ -349,6 +351,7 @@ class Sensor:
             radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
             turn_rate=np.zeros(n) if turn_rates is None else turn_rates,
             leader=leader, leader_pose=leader_pose, frame_turn=frame_turn, odometry=odometry,
+            odometry_turn=odometry_turn,
         )
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

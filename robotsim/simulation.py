@@ -204,21 +204,24 @@ class Simulation:
         speeds = self.speeds
         turn_rates = self._velocities[:, 2]
         self.sensor.remember(self.steps, self._poses, speeds, turn_rates)
+        odometry, turn = self._odometry()
         return self.sensor.measure(
             self._poses, speeds, self.topology, self._search, turn_rates=turn_rates,
             radius=self.radius, max_speed=self.max_speed,
-            max_turn_rate=self.max_turn_rate, leader=leader, odometry=self._odometry(),
+            max_turn_rate=self.max_turn_rate, leader=leader, odometry=odometry, odometry_turn=turn,
             compass=self._compass(self._poses))
 
-    def _odometry(self) -> np.ndarray:
-        """(N, 3) each robot's own motion since the last control step: dx, dy in its previous frame, dtheta."""
+    def _odometry(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each robot's own motion since the last control step: (N, 3) dx, dy in its previous frame and
+        dtheta, and (N,) exp(1j dtheta) (a product of the two compass readings: no trigonometry)."""
         before = self._odometry_poses
         if before.shape != self._poses.shape:
-            return np.zeros((self.count, 3))
-        moved = (as_complex(self._poses[:, :2] - before[:, :2]) * self._compass(before).conj()).view(np.float64)
-        moved = moved.reshape(-1, 2)  # (the move turned into the previous frame, as complex numbers)
-        turned = np.asarray(wrap_angle(self._poses[:, 2] - before[:, 2])).reshape(-1, 1)
-        return np.hstack((moved, turned))
+            return np.zeros((self.count, 3)), np.ones(self.count, dtype=np.complex128)
+        back = self._compass(before).conj()
+        odometry = np.empty((self.count, 3))
+        odometry[:, :2] = (as_complex(self._poses[:, :2] - before[:, :2]) * back).view(np.float64).reshape(-1, 2)
+        odometry[:, 2] = wrap_angle(self._poses[:, 2] - before[:, 2])
+        return odometry, self._compass(self._poses) * back
 
     def step(self) -> None:
         """One control step: sense -> control -> safety -> actuate -> physics (control_dt / dt substeps)."""

@@ -1,5 +1,6 @@
 """Controllers: the leader's reference trajectories, formation tracking, the rendezvous law's bounds."""
 
+import copy
 import math
 
 import numpy as np
@@ -85,3 +86,22 @@ enabled = false
     # robots 0 and 1 pull robot 2 equally hard in opposite directions: odd edge terms cancel exactly
     assert abs(u[2, 0]) < 1e-12
     assert sum(u[:, 0]) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_estimates_follow_the_odometry_turn_as_complex_or_as_an_angle():
+    """The consensus estimates are moved with the robot's own odometry: the sensor's exp(1j dtheta) and the
+    plain angle dtheta must move them alike (the former saves the law a cosine and a sine per robot)."""
+    import dataclasses
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "crowd_rendezvous.toml"))
+    for _ in range(40):
+        sim.step()
+    m = sim.measure()
+    assert m.odometry_turn is not None
+    np.testing.assert_allclose(np.angle(m.odometry_turn), m.odometry[:, 2], atol=1e-12)
+    assert np.abs(m.odometry[:, 2]).max() > 1e-4  # the robots did turn
+    a, b = (copy.deepcopy(sim.controller) for _ in range(2))
+    u_complex = a(m, sim.time + 0.01)
+    u_angle = b(dataclasses.replace(m, odometry_turn=None), sim.time + 0.01)
+    np.testing.assert_allclose(u_complex, u_angle, atol=1e-12)
+    np.testing.assert_allclose(a.offset, b.offset, atol=1e-12)

@@ -63,7 +63,11 @@ class Rendezvous:
         elif self.time is not None and time > self.time:
             moved = self.offset + self.rate * (time - self.time)
             if m.odometry is not None and len(m.odometry) == n:
-                moved = rotate(moved - m.odometry[:, :2], -m.odometry[:, 2])
+                if m.odometry_turn is not None:  # turned back by the odometry's turn: one complex product
+                    moved = (as_complex(moved - m.odometry[:, :2]) * m.odometry_turn.conj()).view(np.float64)
+                    moved = moved.reshape(-1, 2)
+                else:
+                    moved = rotate(moved - m.odometry[:, :2], -m.odometry[:, 2])
             self.offset = moved
         self.time = time
         # as complex numbers x + iy: e_j turned into the receiver's frame is one product per edge
