@@ -103,23 +103,22 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     half = box.take(active, axis=0)
     x = solution.take(active, axis=0)
     bad = infeasible[active]
+    slack = TOLERANCE * (1.0 + np.abs(B))  # a half-plane counts as violated beyond b + slack
+    reach = B + slack
     live = np.arange(len(active))  # rows that may still violate a later slot
     for k in range(slots):
         if k in (2, 4, 8, 16, 32, 64):
             # Rows whose optimum over slots < k meets every later slot are finished (exact: nothing binds).
-            Bl = B[k:].take(live, axis=1)
-            later = dot2(A[k:].take(live, axis=1), x.take(live, axis=0)) - Bl
-            live = live[(later > TOLERANCE * (1.0 + np.abs(Bl))).any(axis=0)]
+            later = dot2(A[k:].take(live, axis=1), x.take(live, axis=0)) > reach[k:].take(live, axis=1)
+            live = live[np.logical_or.reduce(later, axis=0)]
             if live.size == 0:
                 break
         Ak, Bk = A[k], B[k]
-        bl = Bk[live]
-        hit = live[dot2(Ak.take(live, axis=0), x.take(live, axis=0)) - bl
-                   > TOLERANCE * (1.0 + np.abs(bl))]
+        hit = live[dot2(Ak.take(live, axis=0), x.take(live, axis=0)) > reach[k].take(live)]
         if hit.size == 0:
             continue
         a = Ak.take(hit, axis=0)
-        b = Bk[hit]
+        b = Bk.take(hit)
         a2 = dot2(a, a)
         q = a * (b / a2)[:, None]  # the line's point nearest the origin
         d = a[:, ::-1] * (_TURN * (1.0 / np.sqrt(a2))[:, None])  # unit direction along the line, (-a_y, a_x)
@@ -138,16 +137,15 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
         # the earlier half-planes: (a_j . d) t <= b_j - a_j . q
         if k:
             Aj = A[:k].take(hit, axis=1)
-            Bj = B[:k].take(hit, axis=1)
             slope = dot2(Aj, d)
-            room = Bj - dot2(Aj, q)
+            room = B[:k].take(hit, axis=1) - dot2(Aj, q)
             up = slope > 1e-15
             down = slope < -1e-15
             limit = room / slope
             hi = np.minimum(hi, np.where(up, limit, np.inf).min(axis=0))
             lo = np.maximum(lo, np.where(down, limit, -np.inf).max(axis=0))
-            flat_bad = (~up & ~down & (room < -TOLERANCE * (1.0 + np.abs(Bj)))).any(axis=0)
-            lo[flat_bad] = np.inf
+            flat_bad = ~up & ~down & (room < -slack[:k].take(hit, axis=1))
+            lo[np.logical_or.reduce(flat_bad, axis=0)] = np.inf
         target = dot2(d, n.take(hit, axis=0) - q)
         empty = lo > hi + 1e-12
         t = np.minimum(np.maximum(target, lo), np.maximum(lo, hi))
