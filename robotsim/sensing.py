@@ -148,7 +148,7 @@ class NeighbourSearch:
             offset, d2 = self._candidate_geometry()
             receiver, sender = self._candidates
             keep = (d2 <= radius * radius).nonzero()[0]
-            hit = receiver[keep], sender[keep], offset.take(keep, axis=0)
+            hit = receiver.take(keep), sender.take(keep), offset.take(keep, axis=0)
         else:
             receiver, sender = both_ways(self._tree_pairs(radius), n)
             hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
@@ -342,11 +342,11 @@ class Sensor:
             count=n,
             receiver=receiver, sender=sender, weight=weight,
             relative_position=relative_position, relative_heading_unit=heading_unit,
-            sender_speed=sensed_speeds[sender],
-            sender_turn_rate=np.zeros(len(sender)) if sensed_turn_rates is None else sensed_turn_rates[sender],
-            sender_budget=budget_of[sender], in_degree=in_degree,
-            near_receiver=near_receiver, near_relative_position=near_relative, near_radius=radius[near_sender],
-            near_relative_heading_unit=near_heading_unit, near_max_speed=max_speed[near_sender],
+            sender_speed=sensed_speeds.take(sender),
+            sender_turn_rate=np.zeros(len(sender)) if sensed_turn_rates is None else sensed_turn_rates.take(sender),
+            sender_budget=budget_of.take(sender), in_degree=in_degree,
+            near_receiver=near_receiver, near_relative_position=near_relative, near_radius=radius.take(near_sender),
+            near_relative_heading_unit=near_heading_unit, near_max_speed=max_speed.take(near_sender),
             wall_receiver=wall_receiver, wall_relative_position=wall_relative,
             radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
             turn_rate=np.zeros(n) if turn_rates is None else turn_rates,
