@@ -59,30 +59,27 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     box_rows = box.take(rows, axis=0)
     support = dot2(np.abs(normals), box_rows)
     keep = (support > bounds).nonzero()[0]
-    rows, normals, bounds = rows[keep], normals.take(keep, axis=0), bounds[keep]
+    rows, normals, bounds = rows.take(keep), normals.take(keep, axis=0), bounds.take(keep)
     if len(rows) == 0:
         return solution, infeasible
     # A zero normal with b < 0 cannot be met by any command.
-    norm2 = normals[:, 0] ** 2 + normals[:, 1] ** 2
-    degenerate = norm2 < 1e-24
+    degenerate = dot2(normals, normals) < 1e-24
     if np.count_nonzero(degenerate):
         infeasible[rows[degenerate]] = True
-        rows, normals, bounds, norm2 = rows[~degenerate], normals[~degenerate], bounds[~degenerate], \
-            norm2[~degenerate]
+        rows, normals, bounds = rows[~degenerate], normals[~degenerate], bounds[~degenerate]
     # Only rows whose box optimum violates something need work; the rest are optimal already.
     violation = dot2(normals, solution.take(rows, axis=0)) - bounds
     needy = np.zeros(count, dtype=bool)
     needy[rows[violation > TOLERANCE * (1.0 + np.abs(bounds))]] = True
     keep = needy[rows].nonzero()[0]
-    rows, normals, bounds, norm2, violation = rows[keep], normals.take(keep, axis=0), bounds[keep], norm2[keep], \
-        violation[keep]
+    rows, normals, bounds, violation = rows.take(keep), normals.take(keep, axis=0), bounds.take(keep), violation.take(keep)
     if len(rows) == 0:
         return solution, infeasible
     # Slot layout: the robots that need work, most violated constraint first.
     # rows arrive sorted by robot; within a robot, most violated first. One float sort does both: the key
     # is the robot plus a number in (0, 1) that falls as the violation grows (ties only affect speed).
     order = (rows + (0.5 - np.arctan(violation) / np.pi)).argsort()
-    rows, normals, bounds, norm2 = rows[order], normals.take(order, axis=0), bounds[order], norm2[order]
+    rows, normals, bounds = rows.take(order), normals.take(order, axis=0), bounds.take(order)
     first = group_starts(rows)  # rows are sorted: each robot's first slot
     active = rows[first]
     per_row = np.empty_like(first)
