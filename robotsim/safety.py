@@ -152,6 +152,7 @@ class SafetyFilter:
         self._side = np.zeros(0)
         self._until = np.zeros(0, dtype=np.int64)
         self._step = 0
+        self._starts = np.zeros(0, dtype=np.int64)  # group starts of the last constraints' rows
         self._uniform_key: tuple | None = None  # (radius, max_speed, _uniform's answer) of the last arrays seen
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -173,13 +174,17 @@ class SafetyFilter:
             total = own_speed + m.near_max_speed
             share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
             rho = self._wall_distance(m.radius[k])
-        dist = np.hypot(z[:, 0], z[:, 1])
+        zz = dot2(z, z)
+        dist = np.sqrt(zz)
         self._pair = (D, dist, dist < D + 2 * self.lookahead)  # reused by the deadlock rule this step
-        robot_b = share * gamma * (dot2(z, z) - D * D) / 2.0
+        robot_b = share * gamma * (zz - D * D) / 2.0
         wall_b = gamma * (dot2(w, w) - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
         order = rows.argsort(kind="stable")  # grouped by robot, once: _segment relies on it
-        return rows[order], np.concatenate((z, w)).reshape(-1, 2)[order], np.concatenate((robot_b, wall_b))[order]
+        rows = rows.take(order)
+        self._starts = group_starts(rows)  # each robot's first half-plane (for _segment)
+        return rows, np.concatenate((z, w)).reshape(-1, 2).take(order, axis=0), \
+            np.concatenate((robot_b, wall_b)).take(order)
 
     def _wall_distance(self, radius: np.ndarray | float) -> np.ndarray | float:
         """The centre-to-surface distance kept from walls and obstacles: radius + margin / 2, or more to absorb
@@ -201,15 +206,15 @@ class SafetyFilter:
             self._uniform_key = key = (m.radius, m.max_speed, value)
         return key[2]
 
-    @staticmethod
-    def _segment(rows: np.ndarray, values: np.ndarray, n: int, reduce, empty: float) -> np.ndarray:
-        """(n,) reduce (np.minimum / np.maximum) of `values` grouped by sorted `rows`; `empty` for none."""
+    def _segment(self, rows: np.ndarray, values: np.ndarray, n: int, reduce, empty: float) -> np.ndarray:
+        """(n,) reduce (np.minimum / np.maximum) of `values` grouped by this step's sorted `rows` (their
+        group starts come from constraints()); `empty` for none."""
         out = np.empty(n)
         out.fill(empty)
         if len(rows) == 0:
             return out
-        starts = group_starts(rows)
-        out[rows[starts]] = reduce.reduceat(values, starts)
+        starts = self._starts
+        out[rows.take(starts)] = reduce.reduceat(values, starts)
         return out
 
     def __call__(self, m: Measurements, u: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
