@@ -13,7 +13,7 @@ the last slot each row holds the exact optimum. The Python loop runs over constr
 largest K_i), never over robots; slots a robot does not use are padded with 0 . u <= 1.
 
 Half-planes are taken in order of decreasing violation at the box optimum, so the first slots usually
-settle the answer; a row whose optimum so far meets all its later half-planes is finished early.
+settle the answer: later slots only test the rows that have that many half-planes, and move few of them.
 """
 
 from __future__ import annotations
@@ -102,14 +102,11 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     bad = infeasible[active]
     slack = TOLERANCE * (1.0 + np.abs(B))  # a half-plane counts as violated beyond b + slack
     reach = B + slack
-    live = np.arange(len(active))  # rows that may still violate a later slot
+    rows_of = np.arange(len(active))
     for k in range(slots):
-        if k in (2, 4, 8, 16, 32, 64):
-            # Rows whose optimum over slots < k meets every later slot are finished (exact: nothing binds).
-            later = dot2(A[k:].take(live, axis=1), x.take(live, axis=0)) > reach[k:].take(live, axis=1)
-            live = live[np.logical_or.reduce(later, axis=0)]
-            if live.size == 0:
-                break
+        # the rows with a k-th half-plane (the others are padded there), and of those the ones it cuts off
+        live = rows_of if k == 0 else rows_of[per_row.take(rows_of) > k]
+        rows_of = live
         Ak, Bk = A[k], B[k]
         hit = live[dot2(Ak.take(live, axis=0), x.take(live, axis=0)) > reach[k].take(live)]
         if hit.size == 0:
