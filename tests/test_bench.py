@@ -48,6 +48,12 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     assert bench.update_block(doc, bench.markdown(results))
     text = doc.read_text()
     assert "old" not in text and "| N | edges" in text and text.startswith("before") and text.endswith("after\n")
+    # per-robot memory of a handful of robots is page-size noise (it can read below zero): shown as "-",
+    # from MEMORY_FROM robots on as KB
+    row = next(line for line in text.splitlines() if line.startswith("| 3 | "))
+    assert row.split(" | ")[8:11] == ["-", "-", "-"]
+    big = dict(results["robots"][0], robots=bench.MEMORY_FROM, peak_bytes=-4096)
+    assert "-0.04" in bench._memory(big)
 
 
 def test_bench_world_is_the_stated_scenario():

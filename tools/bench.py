@@ -329,8 +329,8 @@ def markdown(results: dict) -> str:
                   "the simulation, per robot: total = pymunk + ours + recorder; pymunk is its bodies, shapes and "
                   "joints measured alone in a fresh process; ours is the rest (arrays, neighbour list, graph "
                   "analysis at start-up); the recorder's preallocated arrays are listed apart (`[record] every`). "
-                  "Below about 100 robots these per-robot figures are page-size noise (4 KB is 400 B per robot "
-                  "at N = 10)."]
+                  f"Below {MEMORY_FROM} robots resident memory per robot is page-size noise (a 4 KB page is "
+                  "400 B per robot at N = 10, and the figure can even come out below zero): not shown."]
         lines += ["", "Median ms per stage (25th-75th percentile):", "",
                   "| N | " + " | ".join(STAGES) + " |", "|---:|" + "---:|" * len(STAGES)]
         for r in results["robots"]:
@@ -361,9 +361,14 @@ def markdown(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+MEMORY_FROM = 100  # fewer robots: a page (4 KB) is 400 B per robot at N = 10, so per-robot memory is noise
+
+
 def _memory(r: dict) -> str:
-    """Cells total | pymunk | ours | recorder, in KB per robot."""
+    """Cells total | pymunk | ours | recorder, in KB per robot ("-" below MEMORY_FROM robots)."""
     n = max(r["robots"], 1)
+    if n < MEMORY_FROM:
+        return " | ".join(("-", "-", "-", f"{r['recorder_bytes'] / n / 1024:.2f}"))
     total = r["peak_bytes"] / n
     pymunk = r.get("pymunk_bytes_per_robot")
     ours = r.get("pipeline_bytes_per_robot")
