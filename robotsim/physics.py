@@ -229,16 +229,10 @@ class Physics:
         robot = self._robots_of(state)
         aim = robot[:, _ANGLE] + robot[:, _SPIN] * dt
         write = state[:, _SET_SOURCE]  # every body's velocities as read (robots' are written back unchanged)
-        at = self._control_at
-        if isinstance(at, slice):
-            control = write[at]  # a view: written in place
-            control[:, _SET_VX] = speed * np.cos(aim)
-            control[:, _SET_VX + 1] = speed * np.sin(aim)
-            control[:, _SET_SPIN] = turn_rate
-        else:
-            write[at, _SET_VX] = speed * np.cos(aim)
-            write[at, _SET_VX + 1] = speed * np.sin(aim)
-            write[at, _SET_SPIN] = turn_rate
+        at = self._control_at  # a slice (strided view) or the rows
+        write[at, _SET_VX] = speed * np.cos(aim)
+        write[at, _SET_VX + 1] = speed * np.sin(aim)
+        write[at, _SET_SPIN] = turn_rate
         flat = write.reshape(-1)
         self._write = flat  # keep the buffer alive while pymunk reads it
         buffer = batch.Buffer()
