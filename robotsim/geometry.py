@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["wrap_angle", "dot2", "unit_complex", "as_complex", "rotate", "rotate_cs", "to_body_frame", "to_world_frame", "hex_packing_radius"]
+__all__ = ["wrap_angle", "dot2", "unit_complex", "as_complex", "rotate", "rotate_unit", "to_body_frame",
+           "to_world_frame", "hex_packing_radius"]
 
 
 _TWO_PI = 2 * np.pi
@@ -24,16 +25,6 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
     wrapped[wrapped <= -np.pi] += _TWO_PI
     wrapped[wrapped > np.pi] -= _TWO_PI
     return wrapped
-
-
-def rotate_cs(vectors: np.ndarray, c: np.ndarray | float, s: np.ndarray | float) -> np.ndarray:
-    """Rotate (K, 2) vectors counter-clockwise by the angle whose cosine and sine are c and s."""
-    x, y = vectors[..., 0], vectors[..., 1]
-    rx = c * x - s * y
-    out = np.empty(np.shape(rx) + (2,))  # (np.broadcast_shapes costs more than the rotation here)
-    out[..., 0] = rx
-    out[..., 1] = s * x + c * y
-    return out
 
 
 def dot2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -60,7 +51,18 @@ def as_complex(vectors: np.ndarray) -> np.ndarray:
 
 def rotate(vectors: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
     """Rotate (K, 2) vectors counter-clockwise by `angle` (scalar or (K,))."""
-    return rotate_cs(vectors, np.cos(angle), np.sin(angle))
+    c, s = np.cos(angle), np.sin(angle)
+    x, y = vectors[..., 0], vectors[..., 1]
+    rx = c * x - s * y
+    out = np.empty(np.shape(rx) + (2,))  # (np.broadcast_shapes costs more than the rotation here)
+    out[..., 0] = rx
+    out[..., 1] = s * x + c * y
+    return out
+
+
+def rotate_unit(vectors: np.ndarray, unit: np.ndarray) -> np.ndarray:
+    """Rotate (K, 2) vectors by unit complex numbers exp(1j angle) (K,): one complex product per vector."""
+    return (as_complex(vectors) * unit).view(np.float64).reshape(-1, 2)
 
 
 def to_body_frame(vectors: np.ndarray, heading: np.ndarray | float) -> np.ndarray:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import as_complex, dot2, unit_complex, wrap_angle
+from .geometry import dot2, rotate_unit, unit_complex, wrap_angle
 from .graph import Topology, proximity_topology
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
@@ -214,11 +214,6 @@ _WALL_AXIS = np.array([0, 0, 1, 1])  # walls x = 0, x = width, y = 0, y = height
 _WALL_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])  # and the direction from the robot to the wall along it
 
 
-def _in_frame(offsets: np.ndarray, turn: np.ndarray) -> np.ndarray:
-    """(K, 2) world vectors turned by the unit complex numbers `turn` (K,): one complex product per vector."""
-    return (as_complex(offsets) * turn).view(np.float64).reshape(-1, 2)
-
-
 def _empty(shape, dtype=float) -> np.ndarray:
     return np.zeros(shape, dtype=dtype)
 
@@ -314,7 +309,7 @@ class Sensor:
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
             world_offset = world_offset.take(kept, axis=0)
         into_receiver = compass_sensed.conj().take(receiver)  # turns world vectors into the receiver's frame
-        relative_position = _in_frame(world_offset, into_receiver)
+        relative_position = rotate_unit(world_offset, into_receiver)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
         heading_unit = compass_sensed.take(sender) * into_receiver  # exp(1j (theta_j - theta_i))
@@ -329,11 +324,11 @@ class Sensor:
             near_receiver, near_sender = both_ways(near_pairs, n)
             near_offset = positions.take(near_sender, axis=0) - positions.take(near_receiver, axis=0)
         into_near = compass_now.conj().take(near_receiver)
-        near_relative = _in_frame(near_offset, into_near)
+        near_relative = rotate_unit(near_offset, into_near)
         near_heading_unit = compass_now.take(near_sender) * into_near
 
         wall_receiver, wall_offset = self._walls(positions)
-        wall_relative = _in_frame(wall_offset, compass_now.conj().take(wall_receiver))
+        wall_relative = rotate_unit(wall_offset, compass_now.conj().take(wall_receiver))
 
         leader_pose = None
         if leader is not None and 0 <= leader < n:

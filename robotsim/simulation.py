@@ -16,7 +16,7 @@ import numpy as np
 from .actuation import point_to_unicycle
 from .config import World
 from .controllers import make_controller
-from .geometry import as_complex, hex_packing_radius, rotate, to_body_frame, unit_complex, wrap_angle
+from .geometry import hex_packing_radius, rotate, rotate_unit, to_body_frame, unit_complex, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .physics import Physics, clearance
 from .recorder import Recorder
@@ -219,7 +219,7 @@ class Simulation:
             return np.zeros((self.count, 3)), np.ones(self.count, dtype=np.complex128)
         back = self._compass(before).conj()
         odometry = np.empty((self.count, 3))
-        odometry[:, :2] = (as_complex(self._poses[:, :2] - before[:, :2]) * back).view(np.float64).reshape(-1, 2)
+        odometry[:, :2] = rotate_unit(self._poses[:, :2] - before[:, :2], back)
         odometry[:, 2] = wrap_angle(self._poses[:, 2] - before[:, 2])
         return odometry, self._compass(self._poses) * back
 

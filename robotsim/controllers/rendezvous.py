@@ -25,7 +25,7 @@ import numpy as np
 
 from ..actuation import saturate_norm
 from ..config import World
-from ..geometry import as_complex, rotate
+from ..geometry import as_complex, rotate, rotate_unit
 from ..sensing import Measurements
 from . import register
 from .common import bounded_edge_terms, edge_sum, relative_points
@@ -64,8 +64,7 @@ class Rendezvous:
             moved = self.offset + self.rate * (time - self.time)
             if m.odometry is not None and len(m.odometry) == n:
                 if m.odometry_turn is not None:  # turned back by the odometry's turn: one complex product
-                    moved = (as_complex(moved - m.odometry[:, :2]) * m.odometry_turn.conj()).view(np.float64)
-                    moved = moved.reshape(-1, 2)
+                    moved = rotate_unit(moved - m.odometry[:, :2], m.odometry_turn.conj())
                 else:
                     moved = rotate(moved - m.odometry[:, :2], -m.odometry[:, 2])
             self.offset = moved
