@@ -152,7 +152,6 @@ class SafetyFilter:
         self._side = np.zeros(0)
         self._until = np.zeros(0, dtype=np.int64)
         self._step = 0
-        self._starts = np.zeros(0, dtype=np.int64)  # group starts of the last constraints' rows
         self._uniform_key: tuple | None = None  # (radius, max_speed, _uniform's answer) of the last arrays seen
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -181,9 +180,7 @@ class SafetyFilter:
         wall_b = gamma * (dot2(w, w) - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
         order = rows.argsort(kind="stable")  # grouped by robot, once: _segment relies on it
-        rows = rows.take(order)
-        self._starts = group_starts(rows)  # each robot's first half-plane (for _segment)
-        return rows, np.concatenate((z, w)).reshape(-1, 2).take(order, axis=0), \
+        return rows.take(order), np.concatenate((z, w)).reshape(-1, 2).take(order, axis=0), \
             np.concatenate((robot_b, wall_b)).take(order)
 
     def _wall_distance(self, radius: np.ndarray | float) -> np.ndarray | float:
@@ -206,14 +203,14 @@ class SafetyFilter:
             self._uniform_key = key = (m.radius, m.max_speed, value)
         return key[2]
 
-    def _segment(self, rows: np.ndarray, values: np.ndarray, n: int, reduce, empty: float) -> np.ndarray:
-        """(n,) reduce (np.minimum / np.maximum) of `values` grouped by this step's sorted `rows` (their
-        group starts come from constraints()); `empty` for none."""
+    @staticmethod
+    def _segment(rows: np.ndarray, starts: np.ndarray, values: np.ndarray, n: int, reduce, empty: float) -> np.ndarray:
+        """(n,) reduce (np.minimum / np.maximum) of `values` grouped by sorted `rows`, whose groups begin at
+        `starts` (group_starts(rows)); `empty` for none."""
         out = np.empty(n)
         out.fill(empty)
         if len(rows) == 0:
             return out
-        starts = self._starts
         out[rows.take(starts)] = reduce.reduceat(values, starts)
         return out
 
@@ -244,6 +241,7 @@ class SafetyFilter:
         turn = self.lookahead * m.max_turn_rate
         uy = np.minimum(np.maximum(wanted[:, 1], -turn), turn)
         zx = normals[:, 0]
+        starts = group_starts(rows)  # each robot's first half-plane (rows are sorted)
         relaxed = np.zeros(n, dtype=bool)
         for attempt in range(2):
             b = bounds if attempt == 0 else np.where(relaxed[rows], np.maximum(bounds, 0.0), bounds)
@@ -251,8 +249,8 @@ class SafetyFilter:
             behind = zx < -1e-12
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = b / zx
-            hi = self._segment(rows, np.where(ahead, ratio, np.inf), n, np.minimum, np.inf)
-            lo = self._segment(rows, np.where(behind, ratio, -np.inf), n, np.maximum, -np.inf)
+            hi = self._segment(rows, starts, np.where(ahead, ratio, np.inf), n, np.minimum, np.inf)
+            lo = self._segment(rows, starts, np.where(behind, ratio, -np.inf), n, np.maximum, -np.inf)
             # (a sensed robot straight abeam gives no bound: no forward speed changes that distance)
             infeasible = lo > hi
             if attempt == 0 and np.count_nonzero(infeasible):
