@@ -102,11 +102,10 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     bad = infeasible[active]
     slack = TOLERANCE * (1.0 + np.abs(B))  # a half-plane counts as violated beyond b + slack
     reach = B + slack
-    rows_of = np.arange(len(active))
+    live = np.arange(len(active))  # the rows with a k-th half-plane (the others are padded there)
     for k in range(slots):
-        # the rows with a k-th half-plane (the others are padded there), and of those the ones it cuts off
-        live = rows_of if k == 0 else rows_of[per_row.take(rows_of) > k]
-        rows_of = live
+        if k:
+            live = live[per_row.take(live) > k]
         Ak, Bk = A[k], B[k]
         hit = live[dot2(Ak.take(live, axis=0), x.take(live, axis=0)) > reach[k].take(live)]
         if hit.size == 0:
