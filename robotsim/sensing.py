@@ -291,6 +291,8 @@ class Sensor:
         # a gather and one complex product per edge, no trigonometry per edge.
         compass_now = unit_complex(headings) if compass is None else compass
         compass_sensed = compass_now if sensed_poses is poses else unit_complex(sensed_headings)
+        back_now = compass_now.conj()  # turns world vectors into each robot's current frame
+        back = back_now if sensed_poses is poses else compass_sensed.conj()  # and into its sensed frame
         reused = self._graph_offset if sensed_poses is poses else None
         if reused is not None and reused[0] is topology and reused[1] is search:
             world_offset = reused[2]  # this proximity graph's own offsets, already within its radius
@@ -308,7 +310,7 @@ class Sensor:
             kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
             world_offset = world_offset.take(kept, axis=0)
-        into_receiver = compass_sensed.conj().take(receiver)  # turns world vectors into the receiver's frame
+        into_receiver = back.take(receiver)
         relative_position = rotate_unit(world_offset, into_receiver)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
@@ -323,12 +325,12 @@ class Sensor:
         else:
             near_receiver, near_sender = both_ways(near_pairs, n)
             near_offset = positions.take(near_sender, axis=0) - positions.take(near_receiver, axis=0)
-        into_near = compass_now.conj().take(near_receiver)
+        into_near = back_now.take(near_receiver)
         near_relative = rotate_unit(near_offset, into_near)
         near_heading_unit = compass_now.take(near_sender) * into_near
 
         wall_receiver, wall_offset = self._walls(positions)
-        wall_relative = rotate_unit(wall_offset, compass_now.conj().take(wall_receiver))
+        wall_relative = rotate_unit(wall_offset, back_now.take(wall_receiver))
 
         leader_pose = None
         if leader is not None and 0 <= leader < n:
