@@ -170,14 +170,17 @@ def laplacian(topology: Topology, *, dense: bool = True) -> np.ndarray | sparse.
     return lap.toarray() if dense else lap.tocsr()
 
 
-def consensus_weights(topology: Topology) -> np.ndarray | None:
-    """p with p^T L = 0, sum(p) = 1: x' = -L x meets at c = sum_i p_i x_i(0). None without a spanning tree."""
+def consensus_weights(topology: Topology, *, spanning: bool | None = None,
+                      balanced: bool | None = None) -> np.ndarray | None:
+    """p with p^T L = 0, sum(p) = 1: x' = -L x meets at c = sum_i p_i x_i(0). None without a spanning tree.
+
+    `spanning` and `balanced`, if the caller knows them already, spare working them out again."""
     n = topology.count
-    if n == 1:
-        return np.ones(1)
-    if not has_spanning_tree(topology):
+    if n <= 1:
+        return np.ones(n)  # one robot meets at itself; no robots, no weights
+    if not (has_spanning_tree(topology) if spanning is None else spanning):
         return None
-    if _balanced(topology):
+    if _balanced(topology) if balanced is None else balanced:
         return np.full(n, 1.0 / n)
     lap = laplacian(topology, dense=False).T.tolil()
     lap[0, :] = np.ones(n)  # replace one (redundant) equation with the normalisation
@@ -264,8 +267,8 @@ class GraphReport:
         return self.eigenvalues if self.eigenvalues is not None else self.extremes
 
     def predicted(self, values: np.ndarray) -> np.ndarray | None:
-        """c = sum_i p_i x_i(0) for (N,) or (N, d) initial values, or None without a spanning tree."""
-        if self.consensus_weights is None:
+        """c = sum_i p_i x_i(0) for (N,) or (N, d) initial values, or None without a spanning tree (or robots)."""
+        if self.consensus_weights is None or len(self.consensus_weights) == 0:
             return None
         return self.consensus_weights @ values
 
@@ -322,7 +325,7 @@ def analyze(topology: Topology) -> GraphReport:
         strongly_connected=bool(strongly),
         has_spanning_tree=bool(spanning),
         balanced=balanced,
-        consensus_weights=consensus_weights(topology),
-        roots=_roots(label, sources) if n > 1 else [0],
+        consensus_weights=consensus_weights(topology, spanning=spanning, balanced=balanced),
+        roots=_roots(label, sources) if n > 1 else list(range(n)),
         extremes=extremes,
     )

@@ -273,7 +273,7 @@ class Sensor:
     def measure(self, poses: np.ndarray, speeds: np.ndarray, topology: Topology, search: NeighbourSearch, *,
                 turn_rates: np.ndarray | None = None,
                 radius: np.ndarray, max_speed: np.ndarray, max_turn_rate: np.ndarray,
-                leader: int | None = None, near_pairs: np.ndarray | None = None,
+                leader: int | None = None,
                 odometry: np.ndarray | None = None, compass: np.ndarray | None = None,
                 odometry_turn: np.ndarray | None = None) -> Measurements:
         """All measurements for one control step (`compass`: exp(1j heading) of `poses`, if known already)."""
@@ -320,11 +320,7 @@ class Sensor:
         budget_of.fill(np.inf)
         np.divide(max_speed, in_degree, out=budget_of, where=in_degree > 0)
 
-        if near_pairs is None:
-            near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
-        else:
-            near_receiver, near_sender = both_ways(near_pairs, n)
-            near_offset = positions.take(near_sender, axis=0) - positions.take(near_receiver, axis=0)
+        near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
         into_near = back_now.take(near_receiver)
         near_relative = rotate_unit(near_offset, into_near)
         near_heading_unit = compass_now.take(near_sender) * into_near

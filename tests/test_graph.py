@@ -80,6 +80,18 @@ def test_no_spanning_tree():
     assert report.consensus_weights is None and report.predicted(np.zeros(4)) is None
 
 
+def test_a_graph_of_no_robots_or_one_robot():
+    # the sandbox can be left with few robots; an empty group has no meeting point, a single robot meets at itself
+    from robotsim.graph import Topology
+
+    empty = analyze(Topology(0, np.zeros(0, int), np.zeros(0, int), np.zeros(0), False))
+    assert len(empty.consensus_weights) == 0 and empty.roots == []
+    assert empty.predicted(np.zeros((0, 2))) is None
+    single = analyze(Topology(1, np.zeros(0, int), np.zeros(0, int), np.zeros(0), False))
+    np.testing.assert_allclose(single.predicted(np.array([[1.5, -2.0]])), [1.5, -2.0])
+    assert single.roots == [0]
+
+
 def test_world_graph_round_trip():
     world = loads(world_text(graph='kind = "explicit"\nedges = [[0, 1], [1, 2]]\ndirected = true'), source="w")
     top = static_topology(world.graph, world.robots.count, world.seed)
