@@ -54,6 +54,10 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     assert row.split(" | ")[8:11] == ["-", "-", "-"]
     big = dict(results["robots"][0], robots=bench.MEMORY_FROM, peak_bytes=-4096)
     assert "-0.04" in bench._memory(big)
+    # with the leanest pymunk robots measured (from MEMORY_FROM robots on), the memory note gives them
+    assert "leanest robots pymunk" not in text
+    results["robots"][1]["pymunk_least_bytes_per_robot"] = 2200.0
+    assert "take 2.15 KB per robot at N = 8" in bench.markdown(results)
 
 
 def test_bench_world_is_the_stated_scenario():
@@ -71,3 +75,18 @@ def test_bench_world_is_the_stated_scenario():
     assert world.safety.enabled and world.controller.kind == "rendezvous"
     area = world.arena.width * world.arena.height
     assert abs(area / 50 - 1.6) < 1e-6
+
+
+def test_bench_measures_the_leanest_pymunk_robots_below_the_tank_pattern():
+    # the floor under the memory target: one body and one circle per robot hold less than the simulation's
+    # own pymunk robots (a control body and two joints more each), each measured in a fresh process
+    env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
+
+    def held(kind: str) -> int:
+        done = subprocess.run([sys.executable, str(BENCH), f"--one-{kind}", "400"], capture_output=True, text=True,
+                              env=env, timeout=120)
+        assert done.returncode == 0, done.stderr
+        return next(iter(json.loads(done.stdout.strip().splitlines()[-1]).values()))
+
+    least, tank = held("least"), held("physics")
+    assert 0 < least < tank

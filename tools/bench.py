@@ -201,6 +201,30 @@ def physics_bytes(n: int, seed: int = 5) -> int:
     return max(0, _rss_bytes() - baseline)
 
 
+def least_pymunk_bytes(n: int, seed: int = 5) -> int:
+    """Resident bytes of the leanest robots pymunk can hold: one dynamic body and one circle shape each, no
+    control body, no joints, the same positions (what any robot of a pymunk simulation costs at least), in a
+    fresh process."""
+    import pymunk
+
+    def space_of(positions: np.ndarray) -> pymunk.Space:
+        space = pymunk.Space()
+        for x, y in positions:
+            body = pymunk.Body(1.0, pymunk.moment_for_circle(1.0, 0.0, RADIUS))
+            body.position = (float(x), float(y))
+            space.add(body, pymunk.Circle(body, RADIUS))
+        for _ in range(3):
+            space.step(DT)
+        return space
+
+    warm = space_of(loads(world_text(12, seed), source="bench-warm.toml").robots.positions)  # one-off costs
+    baseline = _rss_bytes()
+    space = space_of(loads(world_text(n, seed), source=f"bench-{n}.toml").robots.positions)
+    held = max(0, _rss_bytes() - baseline)
+    del space, warm
+    return held
+
+
 def bench_video(n: int, *, frames: int = 120, seed: int = 5, preset: str = PRESET) -> dict:
     """Frames/s of draw, convert, encode and end to end for n robots at 1280 x 720."""
     from robotsim.cli import make_renderer
@@ -331,6 +355,12 @@ def markdown(results: dict) -> str:
                   "analysis at start-up); the recorder's preallocated arrays are listed apart (`[record] every`). "
                   f"Below {MEMORY_FROM} robots resident memory per robot is page-size noise (a 4 KB page is "
                   "400 B per robot at N = 10, and the figure can even come out below zero): not shown."]
+        least = [r for r in results["robots"] if r.get("pymunk_least_bytes_per_robot") is not None]
+        if least:
+            r = max(least, key=lambda r: r["robots"])
+            lines[-1] += (f" For scale, the leanest robots pymunk can hold (one dynamic body and one circle each, no "
+                          f"control body or joints) take {r['pymunk_least_bytes_per_robot'] / 1024:.2f} KB per robot "
+                          f"at N = {r['robots']} by themselves.")
         lines += ["", "Median ms per stage (25th-75th percentile):", "",
                   "| N | " + " | ".join(STAGES) + " |", "|---:|" + "---:|" * len(STAGES)]
         for r in results["robots"]:
@@ -438,6 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--extra", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--one-video", type=int, help=argparse.SUPPRESS)
     p.add_argument("--one-physics", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--one-least", type=int, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one_robots is not None:
         print(json.dumps(bench_robots(args.one_robots, steps=args.steps, warmup=args.warmup, seed=args.seed,
@@ -445,6 +476,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.one_physics is not None:
         print(json.dumps({"physics_bytes": physics_bytes(args.one_physics, seed=args.seed)}))
+        return 0
+    if args.one_least is not None:
+        print(json.dumps({"least_bytes": least_pymunk_bytes(args.one_least, seed=args.seed)}))
         return 0
     if args.one_video is not None:
         print(json.dumps(bench_video(args.one_video, frames=args.frames, seed=args.seed)))
@@ -462,6 +496,8 @@ def main(argv: list[str] | None = None) -> int:
             r["repeat_medians_ms"] = [run["total"]["median_ms"] for run in runs]
             r["pymunk_bytes_per_robot"] = _child("physics", n, args)["physics_bytes"] / max(n, 1)
             r["pipeline_bytes_per_robot"] = r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
+            if n >= MEMORY_FROM:  # what any pymunk robot costs at least: the floor under the memory target
+                r["pymunk_least_bytes_per_robot"] = _child("least", n, args)["least_bytes"] / n
             results["robots"].append(r)
             print(f"N = {n:>6}: {r['total']['median_ms']:8.3f} ms/step ({r['steps_per_second']:7.0f} steps/s, "
                   f"{r['us_per_robot_step']:.2f} us/robot-step), physics floor {r['physics_floor']['median_ms']:.3f} ms, "
