@@ -364,7 +364,7 @@ class Sensor:
             offset.reshape(-1)[2 * np.arange(close.size) + _WALL_AXIS.take(wall)] = _WALL_SIGN.take(wall) * gaps.take(close)
             receivers.append(robot)
             offsets.append(offset)
-        for cx, cy, radius in self.obstacles:
+        for cx, cy, radius in self.obstacles.tolist():  # (a list: iterating numpy rows costs us even when empty)
             dx, dy = cx - x, cy - y
             dist = np.hypot(dx, dy)
             close = (dist - radius < r).nonzero()[0]
@@ -374,4 +374,6 @@ class Sensor:
                 offsets.append(np.stack((dx[close] * scale, dy[close] * scale), 1))
         if not receivers:
             return _empty(0, np.int64), _empty((0, 2))
+        if len(receivers) == 1:  # walls alone (or one obstacle alone): nothing to join
+            return receivers[0].astype(np.int64, copy=False), offsets[0]
         return np.concatenate(receivers).astype(np.int64), np.concatenate(offsets).reshape(-1, 2)
