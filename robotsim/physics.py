@@ -101,7 +101,10 @@ class Physics:
         self._set_slop()
         self.space.on_collision(ROBOT, ROBOT, begin=self._on_robot_contact)
         self.space.on_collision(ROBOT, WALL, begin=self._on_wall_contact)
-        self._buffer = batch.Buffer()
+        self._buffer = batch.Buffer()  # reads
+        # writes: one Buffer for the whole run, pointed at each step's array (pymunk frees no Buffer's C
+        # arrays: a new one per step leaked 160 bytes a step)
+        self._write_buffer = batch.Buffer()
         self._refresh_order()
 
     # ---------------------------------------------------------------- construction
@@ -234,10 +237,9 @@ class Physics:
         write[at, _SET_VX + 1] = speed * np.sin(aim)
         write[at, _SET_SPIN] = turn_rate
         flat = write.reshape(-1)
-        self._write = flat  # keep the buffer alive while pymunk reads it
-        buffer = batch.Buffer()
-        buffer.set_float_buf(flat)
-        batch.set_space_bodies(self.space, _SET_FIELDS, buffer)
+        self._write = flat  # keep the array alive while pymunk reads it
+        self._write_buffer.set_float_buf(flat)
+        batch.set_space_bodies(self.space, _SET_FIELDS, self._write_buffer)
 
     def step(self, dt: float) -> None:
         self.space.step(dt)

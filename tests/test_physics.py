@@ -2,6 +2,8 @@
 
 import math
 
+import pytest
+
 import numpy as np
 
 import robotsim
@@ -96,3 +98,39 @@ def test_removing_a_robot_keeps_every_robot_driven_by_its_own_command():
     along = moved[:, 0] * np.cos(start[:, 2]) + moved[:, 1] * np.sin(start[:, 2])
     np.testing.assert_allclose(along, speed * 1.0, atol=0.02)
     assert sideways < 0.01
+
+
+def _c_heap_in_use() -> int | None:
+    """Bytes malloc has handed out and not had back (glibc's mallinfo2), or None where there is none."""
+    import ctypes
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [(name, ctypes.c_size_t) for name in
+                    "arena ordblks smblks hblks hblkhd usmblks fsmblks uordblks fordblks keepcost".split()]
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallinfo2.restype = MallInfo2
+    except (OSError, AttributeError):
+        return None
+    return int(libc.mallinfo2().uordblks)
+
+
+def test_the_batched_state_exchange_keeps_no_memory_per_step():
+    # pymunk never frees a batch Buffer's C arrays: a Buffer made per step leaked 160 bytes a step (57 MB an
+    # hour of simulated time at dt = 0.01 s), which no Python-side measurement sees
+    if _c_heap_in_use() is None:
+        pytest.skip("needs glibc's mallinfo2 to see C allocations")
+    physics = _square()
+    speed, turn = np.full(9, 0.2), np.full(9, 0.5)  # the robots circle in place
+    for _ in range(200):  # settle whatever is made once
+        physics.command(speed, turn, 0.01)
+        physics.step(0.01)
+        physics.read()
+    before = _c_heap_in_use()
+    for _ in range(20000):
+        physics.command(speed, turn, 0.01)
+        physics.step(0.01)
+        physics.read()
+    # (what malloc holds moves by some 100 KB on its own; 160 bytes a step would be 3.2 MB)
+    assert _c_heap_in_use() - before < 20000 * 50
