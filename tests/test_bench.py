@@ -31,6 +31,7 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     packed = results["packed"][0]
     assert packed["robots"] == 5 and packed["warmup"] == 5 and packed["after_s"] == 0.05
     assert packed["growth_steps"] == 3 + 4
+    assert packed["malloc_growth_bytes_per_step"] is None or isinstance(packed["malloc_growth_bytes_per_step"], float)
     assert "Late in the run" in done.stdout
     video = results["video"][0]
     assert video["robots"] == 4 and video["end_to_end_fps"] > 0
@@ -90,3 +91,19 @@ def test_bench_measures_the_leanest_pymunk_robots_below_the_tank_pattern():
 
     least, tank = held("least"), held("physics")
     assert 0 < least < tank
+
+
+def test_bench_growth_check_catches_a_leak_of_bytes_per_step_at_any_n():
+    # per robot-step, 160 bytes a step at N = 1000 is 0.16 B: resident memory alone let such a leak pass
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import bench
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    packed = {"robots": 1000, "after_s": 20.0, "steps": 200, "growth_steps": 2200, "growth_bytes_per_step": 160.0}
+    [(name, met, measured)] = bench.check_targets({"packed": [dict(packed, malloc_growth_bytes_per_step=160.0)]})
+    assert not met and "malloc'd" in name and measured == "0.160 B, 160.0 B" and "over the last 2200" in name
+    [(_, met, _)] = bench.check_targets({"packed": [dict(packed, malloc_growth_bytes_per_step=3.0)]})
+    assert met
+    [(name, met, _)] = bench.check_targets({"packed": [dict(packed, malloc_growth_bytes_per_step=None)]})
+    assert met and "malloc" not in name  # no mallinfo2 (not glibc): resident memory alone

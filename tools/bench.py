@@ -61,6 +61,7 @@ TARGET_MS = {100: 0.3, 1000: 2.0, 10000: 30.0}
 TARGET_RATIO = {1000: 6.0}
 TARGET_BYTES_PER_ROBOT = 2048
 TARGET_VIDEO_FPS = {50: 60.0}
+MALLOC_GROWTH_LIMIT = 64.0  # bytes per control step: malloc's count still moves with the state (edges), ~10-20 B a step
 
 BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
 
@@ -103,6 +104,25 @@ def _rss_bytes() -> int:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
+def _malloc_bytes() -> int | None:
+    """Bytes malloc has handed out and not had back (glibc's mallinfo2: heap plus mmapped blocks), None
+    elsewhere. Unlike the resident set it does not move with the allocator's free holes, so it shows a leak
+    of a few dozen bytes a step, in C (pymunk, numpy) or in numpy's own buffers."""
+    import ctypes
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [(name, ctypes.c_size_t) for name in
+                    "arena ordblks smblks hblks hblkhd usmblks fsmblks uordblks fordblks keepcost".split()]
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallinfo2.restype = MallInfo2
+    except (OSError, AttributeError):
+        return None
+    info = libc.mallinfo2()
+    return int(info.uordblks + info.hblkhd)
+
+
 def _peak_bytes() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux reports KiB
 
@@ -130,6 +150,7 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
     for _ in range(warmup):
         sim.step()
     settled = _rss_bytes()
+    settled_malloc = _malloc_bytes()
     stage = np.zeros((steps, len(STAGES)))
     total = np.zeros(steps)
     clock = time.perf_counter
@@ -142,9 +163,17 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
     clearance = float(sim.min_clearance) if math.isfinite(sim.min_clearance) else None
     active = float(sim.safety.active_fraction) if sim.safety is not None else None
     peak = _peak_bytes()
-    for _ in range(extra):  # untimed steps on, so that growth is judged over a long stretch
+    # malloc's count is judged over the second half of the extra steps (or the timed steps, without extra):
+    # for the first thousand steps or so after packing it still rises with the state (tens of KB at N = 1000)
+    half = extra // 2
+    malloc_from, malloc_steps = (settled_malloc, steps) if extra == 0 else (None, extra - half)
+    for k in range(extra):  # untimed steps on, so that growth is judged over a long stretch
+        if k == half:
+            malloc_from = _malloc_bytes()
         sim.step()
     growth = _rss_bytes() - settled  # resident growth over the timed (and extra) steps: long runs must not grow
+    now_malloc = _malloc_bytes()
+    malloc_growth = None if malloc_from is None or now_malloc is None else now_malloc - malloc_from
     # The physics floor: the same space (bodies, joints, positions, contacts) stepped on with the last
     # commands held, pymunk's step and the batched state read only. (The robots drift on unfiltered, so a few
     # may touch: that only makes the floor slower, the ratio kinder.)
@@ -173,6 +202,8 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
         "recorder_bytes": recorder_bytes,
         "growth_bytes_per_step": growth / (steps + extra),
         "growth_steps": steps + extra,
+        "malloc_growth_bytes_per_step": None if malloc_growth is None else malloc_growth / malloc_steps,
+        "malloc_growth_steps": malloc_steps,
         "bytes_per_robot": (peak - baseline - recorder_bytes) / max(n, 1),
         "robot_contacts": contacts,
         "floor_contacts": int(sim.contacts) - contacts,
@@ -321,10 +352,21 @@ def check_targets(results: dict) -> list[tuple[str, bool, str]]:
                              f"recorder and pymunk)", own <= TARGET_BYTES_PER_ROBOT, f"{own / 1024:.2f} KB"))
     # Per-step growth is judged late in the run: early on the graph densifies as robots close in (more edges,
     # larger arrays), which is growth with the state, not with the step count.
+    # Resident memory is judged per robot-step (the allocator's free holes make it move by a megabyte or so);
+    # malloc's own count, where there is one, per step: a leak of a few dozen bytes a step, whatever N, shows.
     for r in results.get("packed", []):
         per = r["growth_bytes_per_step"] / max(r["robots"], 1)
-        rows.append((f"N = {r['robots']}, after {r['after_s']:g} s: no per-step growth (resident growth < 1 byte "
-                     f"per robot-step over {r.get('growth_steps', r['steps'])} steps)", per < 1.0, f"{per:.3f} B"))
+        steps = r.get("growth_steps", r["steps"])
+        malloc = r.get("malloc_growth_bytes_per_step")
+        if malloc is None:
+            rows.append((f"N = {r['robots']}, after {r['after_s']:g} s: no per-step growth (resident growth < 1 "
+                         f"byte per robot-step over {steps} steps)", per < 1.0, f"{per:.3f} B"))
+        else:
+            late = r.get("malloc_growth_steps", steps)
+            rows.append((f"N = {r['robots']}, after {r['after_s']:g} s: no per-step growth (resident < 1 byte per "
+                         f"robot-step over {steps} steps, malloc'd < {MALLOC_GROWTH_LIMIT:g} bytes per step over the "
+                         f"last {late})",
+                         per < 1.0 and malloc < MALLOC_GROWTH_LIMIT, f"{per:.3f} B, {malloc:.1f} B"))
     for v in results.get("video", []):
         limit = TARGET_VIDEO_FPS.get(v["robots"])
         if limit is not None:
