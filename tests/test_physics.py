@@ -1,16 +1,16 @@
 """Unicycle bodies in pymunk: commanded motion, no sideways slip, saturation, contacts."""
 
 import math
-
-import pytest
+import sys
 
 import numpy as np
+import pytest
 
 import robotsim
 from robotsim.config import ArenaSpec, loads
 from robotsim.physics import Physics
 
-from conftest import world_text
+from conftest import ROOT, world_text
 
 
 def drive(physics, speed, turn, steps, dt=0.01):
@@ -101,19 +101,13 @@ def test_removing_a_robot_keeps_every_robot_driven_by_its_own_command():
 
 
 def _c_heap_in_use() -> int | None:
-    """Bytes malloc has handed out and not had back (glibc's mallinfo2), or None where there is none."""
-    import ctypes
-
-    class MallInfo2(ctypes.Structure):
-        _fields_ = [(name, ctypes.c_size_t) for name in
-                    "arena ordblks smblks hblks hblkhd usmblks fsmblks uordblks fordblks keepcost".split()]
-
+    """malloc's count of bytes in use (the benchmark's measure), or None where there is none."""
+    sys.path.insert(0, str(ROOT / "tools"))
     try:
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallinfo2.restype = MallInfo2
-    except (OSError, AttributeError):
-        return None
-    return int(libc.mallinfo2().uordblks)
+        from bench import malloc_bytes
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    return malloc_bytes()
 
 
 def test_the_batched_state_exchange_keeps_no_memory_per_step():

@@ -104,7 +104,7 @@ def _rss_bytes() -> int:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def _malloc_bytes() -> int | None:
+def malloc_bytes() -> int | None:
     """Bytes malloc has handed out and not had back (glibc's mallinfo2: heap plus mmapped blocks), None
     elsewhere. Unlike the resident set it does not move with the allocator's free holes, so it shows a leak
     of a few dozen bytes a step, in C (pymunk, numpy) or in numpy's own buffers."""
@@ -150,7 +150,7 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
     for _ in range(warmup):
         sim.step()
     settled = _rss_bytes()
-    settled_malloc = _malloc_bytes()
+    settled_malloc = malloc_bytes()
     stage = np.zeros((steps, len(STAGES)))
     total = np.zeros(steps)
     clock = time.perf_counter
@@ -169,10 +169,10 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
     malloc_from, malloc_steps = (settled_malloc, steps) if extra == 0 else (None, extra - half)
     for k in range(extra):  # untimed steps on, so that growth is judged over a long stretch
         if k == half:
-            malloc_from = _malloc_bytes()
+            malloc_from = malloc_bytes()
         sim.step()
     growth = _rss_bytes() - settled  # resident growth over the timed (and extra) steps: long runs must not grow
-    now_malloc = _malloc_bytes()
+    now_malloc = malloc_bytes()
     malloc_growth = None if malloc_from is None or now_malloc is None else now_malloc - malloc_from
     # The physics floor: the same space (bodies, joints, positions, contacts) stepped on with the last
     # commands held, pymunk's step and the batched state read only. (The robots drift on unfiltered, so a few
