@@ -55,6 +55,20 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     assert row.split(" | ")[8:11] == ["-", "-", "-"]
     big = dict(results["robots"][0], robots=bench.MEMORY_FROM, peak_bytes=-4096)
     assert "-0.04" in bench._memory(big)
+    # saved runs merge: per N the quickest run, its repeats counted with the others', the lowest floor
+    import copy
+
+    other = copy.deepcopy(results)
+    other["robots"][0]["total"]["median_ms"] = results["robots"][0]["total"]["median_ms"] / 2
+    other["robots"][1]["total"]["median_ms"] = results["robots"][1]["total"]["median_ms"] * 2
+    other["robots"][1]["physics_floor"]["median_ms"] = results["robots"][1]["physics_floor"]["median_ms"] / 4
+    merged = bench.merge([results, other])
+    assert [r["total"]["median_ms"] for r in merged["robots"]] == [other["robots"][0]["total"]["median_ms"],
+                                                                   results["robots"][1]["total"]["median_ms"]]
+    assert merged["robots"][1]["physics_floor"]["median_ms"] == other["robots"][1]["physics_floor"]["median_ms"]
+    assert merged["robots"][0]["repeats"] == 4 and len(merged["robots"][0]["repeat_medians_ms"]) == 4
+    assert merged["packed"] == results["packed"] and merged["video"] == results["video"]
+    assert "best of 4 runs" in bench.markdown(merged)
     # with the leanest pymunk robots measured (from MEMORY_FROM robots on), the memory note gives them
     assert "leanest robots pymunk" not in text
     results["robots"][1]["pymunk_least_bytes_per_robot"] = 2200.0

@@ -5,6 +5,7 @@
     python tools/bench.py --markdown                       # print the results as Markdown tables
     python tools/bench.py --update-docs                    # rerun, rewrite the tables in README + docs
     python tools/bench.py --from-json out.json --update-docs   # rewrite the tables from saved results
+    python tools/bench.py --from-json a.json,b.json --markdown  # several saved runs: the quickest per N
 
 Scenario (issue 5): rendezvous on a proximity graph (range 2 m), safety on, control every physics step
 (control_dt = dt = 0.01 s), robots of radius 0.1 m placed at random (seeded) at one per 1.6 m^2 in a walled
@@ -479,6 +480,31 @@ def _fastest(n: int, args: argparse.Namespace) -> tuple[dict, list[dict]]:
     return min(runs, key=lambda run: run["total"]["median_ms"]), runs
 
 
+def merge(runs: list[dict]) -> dict:
+    """Several saved benchmark results as one: per N the run with the lowest median (its floor the lowest of
+    all, its repeats counted together), per packed N the quickest, per video size the fastest end to end.
+    A shared machine's load only ever adds time, so more runs only bring the figures nearer its speed."""
+    if len(runs) == 1:
+        return runs[0]
+    merged = {"machine": runs[0]["machine"], "robots": [], "packed": [], "video": []}
+    for n in sorted({r["robots"] for run in runs for r in run.get("robots", [])}):
+        same = [r for run in runs for r in run.get("robots", []) if r["robots"] == n]
+        best = dict(min(same, key=lambda r: r["total"]["median_ms"]))
+        best["physics_floor"] = min((r["physics_floor"] for r in same), key=lambda f: f["median_ms"])
+        floor = best["physics_floor"]["median_ms"]
+        best["ratio"] = best["total"]["median_ms"] / floor if floor > 0 else None
+        best["repeats"] = sum(r.get("repeats", 1) for r in same)
+        best["repeat_medians_ms"] = [m for r in same for m in r.get("repeat_medians_ms", [r["total"]["median_ms"]])]
+        merged["robots"].append(best)
+    for n in sorted({r["robots"] for run in runs for r in run.get("packed", [])}):
+        same = [r for run in runs for r in run.get("packed", []) if r["robots"] == n]
+        merged["packed"].append(min(same, key=lambda r: r["total"]["median_ms"]))
+    for n in sorted({v["robots"] for run in runs for v in run.get("video", [])}):
+        same = [v for run in runs for v in run.get("video", []) if v["robots"] == n]
+        merged["video"].append(max(same, key=lambda v: v["end_to_end_fps"]))
+    return merged
+
+
 def _stage_text(r: dict) -> str:
     return ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in r["stages"].items())
 
@@ -503,7 +529,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--video", type=_sizes, default=list(VIDEO_ROBOTS), help="robots for the video bench ('' for none)")
     p.add_argument("--frames", type=int, default=180, help="frames per video measurement")
     p.add_argument("--json", help="write the results here")
-    p.add_argument("--from-json", help="load results instead of measuring")
+    p.add_argument("--from-json", help="load results instead of measuring; several files (comma-separated) are "
+                                        "merged, the quickest run per N kept, as --repeat does within one run")
     p.add_argument("--markdown", action="store_true", help="print Markdown tables")
     p.add_argument("--update-docs", action="store_true", help="rewrite the tables in README.md and docs/performance.md")
     p.add_argument("--one-robots", type=int, help=argparse.SUPPRESS)
@@ -526,7 +553,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(bench_video(args.one_video, frames=args.frames, seed=args.seed)))
         return 0
     if args.from_json:
-        results = json.loads(Path(args.from_json).read_text())
+        results = merge([json.loads(Path(path).read_text()) for path in args.from_json.split(",") if path])
     else:
         results = {"machine": machine(), "robots": [], "video": []}
         for n in args.robots:
