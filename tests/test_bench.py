@@ -68,7 +68,8 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     assert merged["robots"][1]["physics_floor"]["median_ms"] == other["robots"][1]["physics_floor"]["median_ms"]
     assert merged["robots"][0]["repeats"] == 4 and len(merged["robots"][0]["repeat_medians_ms"]) == 4
     assert merged["packed"] == results["packed"] and merged["video"] == results["video"]
-    assert "best of 4 runs" in bench.markdown(merged)
+    assert "best of 4 runs per N" in bench.markdown(merged) and "2 runs of `python tools/bench.py`" in bench.markdown(merged)
+    assert "merged" not in bench.markdown(results)
     # with the leanest pymunk robots measured (from MEMORY_FROM robots on), the memory note gives them
     assert "leanest robots pymunk" not in text
     results["robots"][1]["pymunk_least_bytes_per_robot"] = 2200.0

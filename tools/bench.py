@@ -381,8 +381,8 @@ def markdown(results: dict) -> str:
     m = results["machine"]
     lines = [f"Measured on {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB, {m['system']}; Python "
              f"{m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, pymunk {m['pymunk']} "
-             f"(`python tools/bench.py --update-docs`, {results['robots'][0]['steps'] if results['robots'] else 0} "
-             f"timed steps per N, medians, best of {results['robots'][0].get('repeats', 1) if results['robots'] else 1} runs).", ""]
+             f"({_how(results)}, {results['robots'][0]['steps'] if results['robots'] else 0} "
+             f"timed steps per N, medians, best of {results['robots'][0].get('repeats', 1) if results['robots'] else 1} runs per N).", ""]
     if results["robots"]:
         lines += ["| N | edges | total ms | steps/s | us/robot-step | physics floor ms | total / floor | "
                   "safety ms | KB/robot: total | pymunk | ours | recorder | contacts |",
@@ -432,6 +432,13 @@ def markdown(results: dict) -> str:
         for name, met, measured in targets:
             lines.append(f"| {name} | {measured} | {'yes' if met else 'no'} |")
     return "\n".join(lines) + "\n"
+
+
+def _how(results: dict) -> str:
+    runs = results.get("runs", 1)
+    if runs > 1:
+        return f"{runs} runs of `python tools/bench.py` taken apart, merged with `--from-json`"
+    return "`python tools/bench.py --update-docs`"
 
 
 MEMORY_FROM = 100  # fewer robots: a page (4 KB) is 400 B per robot at N = 10, so per-robot memory is noise
@@ -486,7 +493,8 @@ def merge(runs: list[dict]) -> dict:
     A shared machine's load only ever adds time, so more runs only bring the figures nearer its speed."""
     if len(runs) == 1:
         return runs[0]
-    merged = {"machine": runs[0]["machine"], "robots": [], "packed": [], "video": []}
+    merged = {"machine": runs[0]["machine"], "robots": [], "packed": [], "video": [],
+              "runs": sum(run.get("runs", 1) for run in runs)}
     for n in sorted({r["robots"] for run in runs for r in run.get("robots", [])}):
         same = [r for run in runs for r in run.get("robots", []) if r["robots"] == n]
         best = dict(min(same, key=lambda r: r["total"]["median_ms"]))
