@@ -28,6 +28,7 @@ here and printed as met / not met.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -109,6 +110,16 @@ def malloc_bytes() -> int | None:
     """Bytes malloc has handed out and not had back (glibc's mallinfo2: heap plus mmapped blocks), None
     elsewhere. Unlike the resident set it does not move with the allocator's free holes, so it shows a leak
     of a few dozen bytes a step, in C (pymunk, numpy) or in numpy's own buffers."""
+    mallinfo2 = _mallinfo2()
+    if mallinfo2 is None:
+        return None
+    info = mallinfo2()
+    return int(info.uordblks + info.hblkhd)
+
+
+@functools.cache
+def _mallinfo2():
+    """glibc's mallinfo2, bound once (a ctypes binding made per call keeps kilobytes of its own), or None."""
     import ctypes
 
     class MallInfo2(ctypes.Structure):
@@ -116,12 +127,11 @@ def malloc_bytes() -> int | None:
                     "arena ordblks smblks hblks hblkhd usmblks fsmblks uordblks fordblks keepcost".split()]
 
     try:
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallinfo2.restype = MallInfo2
+        function = ctypes.CDLL("libc.so.6").mallinfo2
     except (OSError, AttributeError):
         return None
-    info = libc.mallinfo2()
-    return int(info.uordblks + info.hblkhd)
+    function.restype = MallInfo2
+    return function
 
 
 def _peak_bytes() -> int:
