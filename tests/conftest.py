@@ -1,6 +1,8 @@
 """Headless by default: no display, no audio device, for every test."""
 
+import importlib
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -10,6 +12,15 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 ROOT = Path(__file__).resolve().parent.parent
 WORLDS = ROOT / "worlds"
+
+
+def bench_module():
+    """tools/bench.py as a module (it is a script, not part of the package)."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        return importlib.import_module("bench")
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
 
 
 @pytest.fixture

@@ -5,7 +5,7 @@ import os
 import subprocess
 import sys
 
-from conftest import ROOT
+from conftest import ROOT, bench_module
 
 BENCH = ROOT / "tools" / "bench.py"
 
@@ -41,11 +41,7 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     # the docs tables are regenerated from saved results by one command, between the markers
     doc = tmp_path / "doc.md"
     doc.write_text("before\n<!-- bench:begin -->\nold\n<!-- bench:end -->\nafter\n")
-    sys.path.insert(0, str(ROOT / "tools"))
-    try:
-        import bench
-    finally:
-        sys.path.remove(str(ROOT / "tools"))
+    bench = bench_module()
     assert bench.update_block(doc, bench.markdown(results))
     text = doc.read_text()
     assert "old" not in text and "| N | edges" in text and text.startswith("before") and text.endswith("after\n")
@@ -77,11 +73,7 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
 
 
 def test_bench_world_is_the_stated_scenario():
-    sys.path.insert(0, str(ROOT / "tools"))
-    try:
-        import bench
-    finally:
-        sys.path.remove(str(ROOT / "tools"))
+    bench = bench_module()
     from robotsim.config import loads
 
     world = loads(bench.world_text(50), source="bench.toml")
@@ -110,11 +102,7 @@ def test_bench_measures_the_leanest_pymunk_robots_below_the_tank_pattern():
 
 def test_bench_growth_check_catches_a_leak_of_bytes_per_step_at_any_n():
     # per robot-step, 160 bytes a step at N = 1000 is 0.16 B: resident memory alone let such a leak pass
-    sys.path.insert(0, str(ROOT / "tools"))
-    try:
-        import bench
-    finally:
-        sys.path.remove(str(ROOT / "tools"))
+    bench = bench_module()
     packed = {"robots": 1000, "after_s": 20.0, "steps": 200, "growth_steps": 2200, "growth_bytes_per_step": 160.0}
     [(name, met, measured)] = bench.check_targets({"packed": [dict(packed, malloc_growth_bytes_per_step=160.0)]})
     assert not met and "malloc'd" in name and measured == "0.160 B, 160.0 B" and "over the last 2200" in name

@@ -1,7 +1,6 @@
 """Unicycle bodies in pymunk: commanded motion, no sideways slip, saturation, contacts."""
 
 import math
-import sys
 
 import numpy as np
 import pytest
@@ -10,7 +9,7 @@ import robotsim
 from robotsim.config import ArenaSpec, loads
 from robotsim.physics import Physics
 
-from conftest import ROOT, world_text
+from conftest import bench_module, world_text
 
 
 def drive(physics, speed, turn, steps, dt=0.01):
@@ -102,12 +101,7 @@ def test_removing_a_robot_keeps_every_robot_driven_by_its_own_command():
 
 def _c_heap_in_use() -> int | None:
     """malloc's count of bytes in use (the benchmark's measure), or None where there is none."""
-    sys.path.insert(0, str(ROOT / "tools"))
-    try:
-        from bench import malloc_bytes
-    finally:
-        sys.path.remove(str(ROOT / "tools"))
-    return malloc_bytes()
+    return bench_module().malloc_bytes()
 
 
 def test_the_batched_state_exchange_keeps_no_memory_per_step():
