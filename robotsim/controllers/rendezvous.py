@@ -81,7 +81,7 @@ class Rendezvous:
         # each edge's gain capped at 1 / (2 T max(d_i, d_j)): the smaller of the two robots' own caps
         cap = np.minimum(self.gain, 0.5 / (self.period * np.maximum(m.in_degree, 1e-12)))
         edge_gain = m.weight * np.minimum(cap.take(m.receiver), cap.take(m.sender))
-        rate = np.empty((n, 2))
+        rate = np.empty((n, 2))  # edge_sum's sum, by hand: its strided (E, 2) columns cost ~10 us more here
         rate[:, 0] = np.bincount(m.receiver, weights=edge_gain * difference.real, minlength=n)
         rate[:, 1] = np.bincount(m.receiver, weights=edge_gain * difference.imag, minlength=n)
         self.rate = rate
