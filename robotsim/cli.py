@@ -105,23 +105,45 @@ def frame_of(sim, renderer):
     return renderer.frame(sim.poses, sim.radius, **scene_of(sim))
 
 
+REFERENCE_SECONDS = 5.0  # s of the leader's reference path drawn behind and ahead of the present
+
+
 def scene_of(sim) -> dict:
     """The renderer keyword arguments for the current state (shared by video and sandbox)."""
+    from .render import Slot, format_quantity
+
     world = sim.world
     clearance = sim.min_clearance
-    lines = [f"N = {sim.count}   disagreement {sim.disagreement():.3g}   edges {sim.topology.edge_count}   "
-             f"contacts {sim.contacts}   min clearance "
-             f"{(f'{clearance * 100:.1f} cm') if clearance != float('inf') else '-'}"]
+    c = world.controller
+    angular = (c.kind == "leader_follower" and c.mode == "heading") or c.kind == "flocking"
+    metrics = [
+        Slot("N", str(sim.count), 6),
+        Slot("disagreement", format_quantity(sim.disagreement(), "rad" if angular else "m"), 10),
+        Slot("edges", str(sim.topology.edge_count), 7),
+        Slot("contacts", str(sim.contacts), 5),
+        Slot("min clearance", format_quantity(clearance * 100, "cm") if clearance != float("inf") else "-", 9),
+    ]
     predicted = sim.initial_report.predicted(sim.initial_poses[:, :2]) \
         if world.controller.kind == "rendezvous" and len(sim.initial_poses) == sim.count else None
+    reference, reference_now = None, None
+    track = getattr(sim.controller, "reference", None)
+    if track is not None and 0 <= getattr(sim, "leader", -1) < sim.count:
+        import numpy as np
+
+        times = sim.time + np.linspace(-REFERENCE_SECONDS, REFERENCE_SECONDS, 81)
+        times = times[times >= 0.0]
+        reference = np.array([track(float(t))[0] for t in times])
+        reference_now = int(np.searchsorted(times, sim.time))
     return {
         "time": sim.time,
         "ids": sim.ids,
         "leader_mask": sim.leader_mask,
         "edges": sim.topology.undirected_pairs() if world.render.graph else None,
         "directed": sim.topology.directed,
-        "lines": lines,
+        "metrics": metrics,
         "target": None if predicted is None else tuple(predicted),
+        "reference": reference,
+        "reference_now": reference_now,
     }
 
 
@@ -131,7 +153,7 @@ def make_renderer(world: World, width: int, height: int):
     return Renderer(world.arena.width, world.arena.height, width=width, height=height,
                     trails=world.render.trails, trail_seconds=world.render.trail_seconds,
                     draw_graph=world.render.graph, obstacles=world.arena.obstacles, walls=world.arena.walls,
-                    title=world.name)
+                    title=world.name, labels=getattr(world.render, "labels", None))
 
 
 def cmd_run(args: argparse.Namespace) -> int:

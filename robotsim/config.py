@@ -177,6 +177,7 @@ class RenderSpec:
     trail_seconds: float = 4.0
     graph: bool = True
     speedup: float = 1.0  # sim seconds per video second
+    labels: bool | None = None  # robot numbers on the video; None: on up to 30 robots
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -819,7 +820,7 @@ def _load_safety(top: _Table, robots: RobotSpec) -> SafetySpec:
 
 
 def _load_render(top: _Table) -> RenderSpec:
-    table = top.table("render", ("width", "height", "fps", "trails", "trail_seconds", "graph", "speedup"))
+    table = top.table("render", ("width", "height", "fps", "trails", "trail_seconds", "graph", "speedup", "labels"))
     width = table.integer("width", 1280, minimum=64)
     height = table.integer("height", 720, minimum=64)
     if width > 7680:
@@ -833,4 +834,5 @@ def _load_render(top: _Table) -> RenderSpec:
         trail_seconds=table.number("trail_seconds", 4.0, minimum=0.0, maximum=1e4),
         graph=table.boolean("graph", True),
         speedup=table.number("speedup", 1.0, minimum=0.0, strict_min=True, maximum=1e4),
+        labels=table.boolean("labels", False) if table.has("labels") else None,
     )

@@ -6,10 +6,14 @@ World coordinates are metres with y up; pixels have y down. Nothing here needs a
 
 from __future__ import annotations
 
+import colorsys
+import importlib.util
 import math
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
 
 # Drawing here needs no display at all (off-screen Surfaces and fonts only). The video driver is forced to
 # "dummy" only where there is no display to find, so the sandbox, which imports this module, still gets a window.
@@ -21,8 +25,8 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import numpy as np  # noqa: E402
 import pygame  # noqa: E402
 
-__all__ = ["Renderer", "robot_color", "PALETTE", "scale_bar_length", "surface_to_array", "TEXT", "TEXT_DIM",
-           "SELECTED_RING"]
+__all__ = ["Renderer", "Slot", "robot_color", "PALETTE", "scale_bar_length", "surface_to_array", "TEXT", "TEXT_DIM",
+           "SELECTED_RING", "font_path", "format_quantity", "LABELS_AUTO_MAX"]
 
 Color = tuple[int, int, int]
 
@@ -54,6 +58,10 @@ LEADER_RING = (20, 22, 26)
 SELECTED_RING = (255, 166, 0)
 TARGET = (200, 20, 70)
 
+REFERENCE = (60, 64, 72)     # the leader's reference path
+
+LABELS_AUTO_MAX = 30          # robot numbers are drawn by default up to this many robots
+_COLOR_COUNT = 256            # identity colours before any repeats (the first len(PALETTE) are PALETTE)
 _TRAIL_SAMPLES = 48           # trail samples kept per trail_seconds
 _AA_MAX_ROBOTS = 300          # anti-alias robots up to this many (aacircle costs ~10-20 us each)
 _AA_MAX_EDGE_PX = 15000       # anti-alias edges while their total length stays below this (aaline ~0.1 us/px)
@@ -61,9 +69,82 @@ _ARROW_MAX_EDGES = 5000       # beyond this, arrowheads are unreadable clutter a
 _PIXEL_LIMIT = 1.0e5          # px; coordinates are clamped to +-this before reaching pygame
 
 
+def _identity_colors(count: int) -> tuple[Color, ...]:
+    """PALETTE, then hues stepped by the golden angle at three lightness levels: no near repeat for `count` ids.
+
+    Neighbouring numbers get far-apart hues (0.618 turn apart) and alternate in lightness, so robots 9 and 19,
+    say, are not the same blue as robot 0 the way a ten-colour cycle makes them.
+    """
+    colors = list(PALETTE)
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    k = 0
+    while len(colors) < count:
+        hue = (0.11 + k * golden) % 1.0
+        lightness, saturation = ((0.45, 0.75), (0.33, 0.70), (0.58, 0.65))[k % 3]
+        r, g, b = colorsys.hls_to_rgb(hue, lightness, saturation)
+        colors.append((round(255 * r), round(255 * g), round(255 * b)))
+        k += 1
+    return tuple(colors)
+
+
+IDENTITY_COLORS: tuple[Color, ...] = _identity_colors(_COLOR_COUNT)
+
+
 def robot_color(i: int) -> Color:
-    """RGB 0-255 colour of robot identity `i`, shared by videos and plots (divide by 255 for matplotlib)."""
-    return PALETTE[int(i) % len(PALETTE)]
+    """RGB 0-255 colour of robot identity `i`, shared by videos and plots (divide by 255 for matplotlib).
+
+    The first nine are the tab10 hues; then 247 more that do not repeat a hue pattern, so colours cycle only
+    every 256 robots (and robot numbers are drawn on the video up to LABELS_AUTO_MAX robots).
+    """
+    return IDENTITY_COLORS[int(i) % len(IDENTITY_COLORS)]
+
+
+def font_path(mono: bool = False) -> str | None:
+    """Path of DejaVu Sans (or DejaVu Sans Mono) as matplotlib ships it, found without importing matplotlib.
+
+    Every machine with robotsim has matplotlib, so every machine draws the same glyphs with proper kerning
+    (pygame's bundled default font spaces some letter pairs apart). None if the file is missing.
+    """
+    try:
+        spec = importlib.util.find_spec("matplotlib")
+    except (ImportError, ValueError):
+        return None
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    name = "DejaVuSansMono.ttf" if mono else "DejaVuSans.ttf"
+    for folder in spec.submodule_search_locations:
+        path = Path(folder) / "mpl-data" / "fonts" / "ttf" / name
+        if path.is_file():
+            return str(path)
+    return None
+
+
+def _font(size: int, mono: bool = False) -> pygame.font.Font:
+    """DejaVu Sans (Mono) at `size` px, or pygame's bundled font where matplotlib's TTFs are missing."""
+    path = font_path(mono)
+    return pygame.font.Font(path, size) if path else pygame.font.Font(None, round(size * 1.3))
+
+
+def format_quantity(value: float | None, unit: str = "") -> str:
+    """A metric for the text band: 3 significant digits and its unit, '-' when unknown; at most 11 characters."""
+    if value is None or not math.isfinite(value):
+        return "-"
+    text = f"{value:.3g}"
+    if "e" in text:
+        text = f"{value:.2e}"
+    return f"{text} {unit}" if unit else text
+
+
+class Slot(NamedTuple):
+    """One fixed field of the text band: a label, its value and the characters reserved for the value.
+
+    The value is right-aligned in `chars` monospaced cells, so the band never moves or reflows whatever the
+    numbers; a value longer than `chars` widens its slot for the rest of the run (format to fit instead).
+    """
+
+    label: str
+    value: str
+    chars: int = 10
 
 
 def scale_bar_length(span: float) -> float:
@@ -103,8 +184,12 @@ class Renderer:
         obstacles: Sequence[tuple[float, float, float]] = (),
         walls: bool = True,
         title: str = "",
+        labels: bool | None = None,
     ) -> None:
-        """Fit the arena [0, arena_width] x [0, arena_height] metres into a width x height pixel surface."""
+        """Fit the arena [0, arena_width] x [0, arena_height] metres into a width x height pixel surface.
+
+        `labels`: draw robot numbers (None: only while there are at most LABELS_AUTO_MAX robots).
+        """
         if not (arena_width > 0 and arena_height > 0):
             raise ValueError(f"arena size must be > 0 m, got {arena_width} x {arena_height}")
         if width < 16 or height < 16:
@@ -119,28 +204,46 @@ class Renderer:
         self.obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)
         self.walls = bool(walls)
         self.title = str(title)
+        self.labels = labels
 
         if not pygame.font.get_init():
             pygame.font.init()
         short = min(self.width, self.height)
-        self._title_font = pygame.font.Font(None, max(16, round(0.044 * short)))
-        self._info_font = pygame.font.Font(None, max(14, round(0.034 * short)))
-        self._small_font = pygame.font.Font(None, max(13, round(0.030 * short)))
+        # DejaVu Sans for words, DejaVu Sans Mono for every number that changes (tabular digits: no jitter).
+        self._title_font = _font(max(11, round(0.033 * short)))
+        self._info_font = _font(max(9, round(0.024 * short)), mono=True)
+        self._small_font = _font(max(8, round(0.020 * short)))
+        self._label_font = _font(max(8, round(0.018 * short)), mono=True)
         self._text_cache: dict[str, pygame.Surface] = {}
+        self._slot_layouts: dict[tuple[tuple[str, int], ...], tuple[pygame.font.Font, list[tuple[int, int, int]]]] = {}
+        self._legend_cache: dict[tuple[str, ...], pygame.Surface] = {}
+        self.min_robot_px = max(3.0, 0.005 * short)  # robots smaller than this are drawn enlarged, true size inside
 
-        # Layout: a text band on top, the arena fitted (aspect kept, centred) in the rest, with a margin.
-        self._margin = max(6, round(0.028 * short))
-        self._pad = max(4, round(0.014 * short))
+        # Layout, top to bottom: title, the metrics row (fixed slots), the arena with metre ticks on its left and
+        # bottom edges, then a footer with the legend (left) and the scale bar (right), both beside the arena.
+        self._margin = max(6, round(0.022 * short))
+        self._pad = max(3, round(0.010 * short))
+        self._tick_px = max(3, round(0.006 * short))
         self._title_h = self._title_font.get_linesize() if self.title else 0
         self._info_h = self._info_font.get_linesize()
         self._band = self._pad + self._title_h + self._info_h + self._pad
-        # Width reserved for the clock so the metrics after it do not jitter as digits change.
-        self._time_w = self._info_font.size("t = 88.88 s")[0]
+        self._small_h = self._small_font.get_linesize()
+        step = scale_bar_length(max(self.arena_width, self.arena_height))
+        self._scale_step = step
+        self._ticks_x = self._tick_values(self.arena_width, step)
+        self._ticks_y = self._tick_values(self.arena_height, step)
+        gutter_left = max(self._small_font.size(t)[0] for t in self._tick_texts(self._ticks_y)) + self._tick_px \
+            + self._pad
+        gutter_bottom = self._tick_px + self._small_h
+        footer = self._pad + max(self._small_h, 2 * self._tick_px + 4) + self._pad
         wall_px = max(2, round(0.004 * short)) if self.walls else 1
         self._wall_px = wall_px
-        left, top = self._margin + wall_px, self._band + self._pad + wall_px
-        avail_w = self.width - 2 * (self._margin + wall_px)
-        avail_h = self.height - top - self._margin - wall_px
+        left = self._margin + gutter_left + wall_px
+        top = self._band + self._pad + wall_px
+        last_x = self._tick_texts(self._ticks_x)[-1]
+        gutter_right = (self._small_font.size(last_x)[0] + 1) // 2 + self._small_font.size(" m")[0]
+        avail_w = self.width - left - max(self._margin, gutter_right) - wall_px
+        avail_h = self.height - top - wall_px - gutter_bottom - footer - self._margin // 2
         if avail_w <= 4 or avail_h <= 4:
             raise ValueError(f"surface {width} x {height} px leaves no room for the arena")
         self.scale = min(avail_w / self.arena_width, avail_h / self.arena_height)  # px per metre
@@ -150,6 +253,8 @@ class Renderer:
             round(self._origin_x), round(self._origin_y),
             round(self.arena_width * self.scale), round(self.arena_height * self.scale),
         )
+        # the footer row sits right under the x tick labels, spanning the arena's width
+        self._footer_y = self.arena_rect.bottom + wall_px + gutter_bottom + self._pad
 
         self._surface = pygame.Surface((self.width, self.height))
         self._background = self._build_background()
@@ -157,11 +262,12 @@ class Renderer:
         # Trail ring buffer shared by all robots: rows are sample times, columns are id slots, pixel coords.
         self._trail_capacity = _TRAIL_SAMPLES + 2
         self._trail_dt = self.trail_seconds / _TRAIL_SAMPLES
-        base = np.array(PALETTE, dtype=float)
-        self._fill_colors = [tuple(int(v) for v in c) for c in PALETTE]
+        base = np.array(IDENTITY_COLORS, dtype=float)
+        self._fill_colors = [tuple(int(v) for v in c) for c in IDENTITY_COLORS]
         self._outline_colors = [tuple(int(v) for v in c * 0.55) for c in base]
+        self._marker_colors = [_mix(c, ARENA, 0.45) for c in IDENTITY_COLORS]  # enlarged tiny robots
         self._band_colors = {
-            bands: [[_mix(c, ARENA, 0.12 + 0.5 * (k + 1) / bands) for k in range(bands)] for c in PALETTE]
+            bands: [[_mix(c, ARENA, 0.12 + 0.5 * (k + 1) / bands) for k in range(bands)] for c in IDENTITY_COLORS]
             for bands in (1, 2, 4)
         }
         self.reset_trails()
@@ -186,22 +292,35 @@ class Renderer:
 
     # ------------------------------------------------------------------ static layer
 
+    @staticmethod
+    def _tick_values(span: float, step: float) -> list[float]:
+        """Multiples of `step` from 0 to `span` metres (both ends included when they fall on a multiple)."""
+        count = int(span / step + 1e-9)
+        return [k * step for k in range(count + 1)]
+
+    @staticmethod
+    def _tick_texts(values: Sequence[float]) -> list[str]:
+        """Tick labels in metres; the last one carries the unit ('0', '2', '4 m')."""
+        texts = [f"{v:g}" for v in values]
+        if texts:
+            texts[-1] += " m"
+        return texts
+
     def _build_background(self) -> pygame.Surface:
-        """Page, arena floor, grid, obstacles, walls and scale bar: everything that never moves."""
+        """Page, arena floor, grid, metre ticks, obstacles, walls and scale bar: everything that never moves."""
         bg = pygame.Surface((self.width, self.height))
         bg.fill(PAGE)
         rect = self.arena_rect
         bg.fill(ARENA, rect)
 
-        step = scale_bar_length(self.arena_width)
-        self._scale_step = step
+        step = self._scale_step
         if step * self.scale >= 12:  # a denser grid is noise
-            for k in range(1, int(self.arena_width / step + 1e-9) + 1):
-                x = round(self._origin_x + k * step * self.scale)
+            for v in self._ticks_x[1:]:
+                x = round(self._origin_x + v * self.scale)
                 if rect.left < x < rect.right - 1:
                     pygame.draw.line(bg, GRID, (x, rect.top), (x, rect.bottom - 1))
-            for k in range(1, int(self.arena_height / step + 1e-9) + 1):
-                y = round(self._origin_y + (self.arena_height - k * step) * self.scale)
+            for v in self._ticks_y[1:]:
+                y = round(self._origin_y + (self.arena_height - v) * self.scale)
                 if rect.top < y < rect.bottom - 1:
                     pygame.draw.line(bg, GRID, (rect.left, y), (rect.right - 1, y))
 
@@ -220,10 +339,38 @@ class Renderer:
         else:
             pygame.draw.rect(bg, ARENA_EDGE, rect.inflate(2, 2), 1)
 
+        self._draw_ticks(bg)
         if self.title:
             bg.blit(self._title_font.render(self.title, True, TEXT), (self._margin, self._pad))
         self._draw_scale_bar(bg, step)
         return bg
+
+    def _draw_ticks(self, bg: pygame.Surface) -> None:
+        """Metre ticks and labels below the bottom edge (x) and left of the left edge (y), thinned to fit."""
+        rect, w, tick = self.arena_rect, self._wall_px, self._tick_px
+        font = self._small_font
+        texts_x, texts_y = self._tick_texts(self._ticks_x), self._tick_texts(self._ticks_y)
+        widest = max(font.size(t)[0] for t in texts_x)
+        every_x = max(1, math.ceil((widest + 2 * self._pad) / max(self._scale_step * self.scale, 1e-9)))
+        every_y = max(1, math.ceil((self._small_h + self._pad) / max(self._scale_step * self.scale, 1e-9)))
+        y0 = rect.bottom + w - 1
+        for k, (v, text) in enumerate(zip(self._ticks_x, texts_x)):
+            if k % every_x and k != len(texts_x) - 1:
+                continue
+            x = min(round(self._origin_x + v * self.scale), rect.right - 1)
+            pygame.draw.line(bg, TEXT_DIM, (x, y0), (x, y0 + tick))
+            img = font.render(text, True, TEXT_DIM)
+            # "4 m": the number, not the unit, centres on its tick
+            centre = x + (img.get_width() - font.size(text[:-2])[0]) // 2 if text.endswith(" m") else x
+            bg.blit(img, img.get_rect(midtop=(centre, y0 + tick)))
+        x0 = rect.left - w
+        for k, (v, text) in enumerate(zip(self._ticks_y, texts_y)):
+            if k % every_y and k != len(texts_y) - 1:
+                continue
+            y = max(round(self._origin_y + (self.arena_height - v) * self.scale), rect.top)
+            pygame.draw.line(bg, TEXT_DIM, (x0 - tick, y), (x0, y))
+            img = font.render(text, True, TEXT_DIM)
+            bg.blit(img, img.get_rect(midright=(x0 - tick - 2, y)))
 
     def _clear_outside_arena(self, bg: pygame.Surface) -> None:
         """Repaint the page around the arena rectangle."""
@@ -234,19 +381,19 @@ class Renderer:
         bg.fill(PAGE, (r.right, r.top, self.width - r.right, r.height))
 
     def _draw_scale_bar(self, bg: pygame.Surface, step: float) -> None:
-        """A `step`-metre bar with end ticks and a label, right-aligned in the text band."""
+        """A `step`-metre bar with end ticks and its label, right-aligned under the arena in the footer."""
         length = step * self.scale
         label = self._small_font.render(_format_length(step), True, TEXT_DIM)
-        thick = max(2, round(0.004 * min(self.width, self.height)))
-        tick = max(4, round(1.6 * thick + 2))
+        thick = max(2, round(0.003 * min(self.width, self.height)))
+        tick = self._tick_px
         right = self.arena_rect.right
         left = right - length
-        y = self._band - self._pad - tick  # bar sits on the lower part of the band
+        y = self._footer_y + self._small_h // 2
         pygame.draw.line(bg, TEXT_DIM, (left, y), (right - 1, y), thick)
         pygame.draw.line(bg, TEXT_DIM, (left, y - tick), (left, y + tick), max(1, thick - 1))
         pygame.draw.line(bg, TEXT_DIM, (right - 1, y - tick), (right - 1, y + tick), max(1, thick - 1))
-        bg.blit(label, label.get_rect(midbottom=(round((left + right) / 2), y - tick - 1)))
-        self._text_right = left - label.get_width() - 2 * self._pad  # info text must stop here
+        bg.blit(label, label.get_rect(midright=(round(left) - self._pad, y)))
+        self._legend_right = round(left) - label.get_width() - 3 * self._pad  # the legend must stop here
 
     # ------------------------------------------------------------------ trails
 
@@ -333,7 +480,7 @@ class Renderer:
         edges_age = self.trail_seconds * (1.0 - np.arange(1, bands) / bands)
         cuts = [0, *np.searchsorted(-ages, -edges_age, side="left").tolist(), length - 1]
         colors = self._band_colors[bands]
-        pal = (ids % len(PALETTE)).tolist()
+        pal = (ids % len(IDENTITY_COLORS)).tolist()
         first_l = first.tolist()
         width = 2 if self.scale * 0.02 >= 1.0 or n <= 250 else 1
         draw_lines = pygame.draw.lines
@@ -366,8 +513,17 @@ class Renderer:
         selected: int | None = None,
         target: Sequence[float] | None = None,
         surface: pygame.Surface | None = None,
+        metrics: Sequence[Slot] = (),
+        reference: np.ndarray | None = None,
+        reference_now: int | None = None,
     ) -> pygame.Surface:
-        """Draw one state: poses (N, 3) x, y, heading; radii (N,) m; edges (E, 2) row indices [sender, receiver]."""
+        """Draw one state: poses (N, 3) x, y, heading; radii (N,) m; edges (E, 2) row indices [sender, receiver].
+
+        `metrics` are the text band's fixed slots (after the clock); `lines` free text after them. `target` is the
+        predicted meeting point (m), drawn on top with its coordinates. `reference` (K, 2) m is the leader's
+        reference path sampled in time order, `reference_now` the index of the present sample: the part behind
+        is drawn solid and light, the part ahead dashed.
+        """
         poses = np.asarray(poses, dtype=float)
         if poses.size == 0:
             poses = poses.reshape(0, 3)
@@ -412,9 +568,11 @@ class Renderer:
             leader_mask = None if leader_mask is None else leader_mask[finite]
 
         surf.blit(self._background, (0, 0))
+        legend: list[str] = []
         # pygame's line rasteriser stalls on coordinates beyond ~1e6 px; nothing that far is visible anyway.
         raw = self.world_to_pixel(poses[:, :2])
-        rpx = np.maximum(radii * self.scale, 2.0)
+        true_px = radii * self.scale
+        rpx = np.maximum(true_px, self.min_robot_px)
         reach = rpx + 8.0  # rings around the disc
         on_screen = ((raw[:, 0] + reach > 0) & (raw[:, 0] - reach < self.width)
                      & (raw[:, 1] + reach > 0) & (raw[:, 1] - reach < self.height))
@@ -424,26 +582,50 @@ class Renderer:
         if self.trails and self.trail_seconds > 0:
             slots = self._update_trails(time, ids, pix)
             self._draw_trails(surf, time, ids, slots, pix)
+            if n and self._trail_count > 1:
+                legend.append("trail")
 
         if edges is not None:
             self._draw_edges(surf, pix, rpx, edges, directed)
+            legend.append("directed edge" if directed else "edge")
+
+        if reference is not None:
+            if self._draw_reference(surf, np.asarray(reference, dtype=float), reference_now):
+                legend.append("reference")
 
         if on_screen.all():
-            self._draw_robots(surf, pix, rpx, poses[:, 2], ids, leader_mask)
+            self._draw_robots(surf, pix, rpx, true_px, poses[:, 2], ids, leader_mask)
         else:
-            self._draw_robots(surf, pix[on_screen], rpx[on_screen], poses[on_screen, 2], ids[on_screen],
-                              None if leader_mask is None else leader_mask[on_screen])
+            self._draw_robots(surf, pix[on_screen], rpx[on_screen], true_px[on_screen], poses[on_screen, 2],
+                              ids[on_screen], None if leader_mask is None else leader_mask[on_screen])
+        small = true_px[on_screen] < self.min_robot_px
+        if (~small).any():
+            legend.append("robot")
+        if small.any():
+            legend.append("tiny")
+        if leader_mask is not None and leader_mask[on_screen].any():
+            legend.append("leader")
+        if self._labels_on(n):
+            self._draw_labels(surf, pix[on_screen], rpx[on_screen], ids[on_screen])
+            legend.append("labelled")
 
         if selected is not None and on_screen[selected]:
             ring = max(2, round(0.0035 * min(self.width, self.height)))
             pygame.draw.circle(surf, SELECTED_RING, pix[selected].tolist(), rpx[selected] + 3 + 2 * ring, ring)
+            legend.append("selected")
         if target is not None:
             target = np.asarray(target, dtype=float).reshape(2)
             if np.isfinite(target).all():
-                self._draw_target(surf, target)
+                self._draw_target(surf, target, float(np.median(rpx)) if n else 0.0)  # on top of everything in the arena: the cluster never hides it
+                legend.append("target")
 
-        self._draw_text(surf, time, lines)
+        self._draw_text(surf, time, metrics, lines)
+        self._draw_legend(surf, tuple(legend))
         return surf
+
+    def _labels_on(self, n: int) -> bool:
+        """Whether robot numbers are drawn for `n` robots."""
+        return n > 0 and (n <= LABELS_AUTO_MAX if self.labels is None else bool(self.labels))
 
     def frame(
         self,
@@ -459,10 +641,14 @@ class Renderer:
         selected: int | None = None,
         target: Sequence[float] | None = None,
         surface: pygame.Surface | None = None,
+        metrics: Sequence[Slot] = (),
+        reference: np.ndarray | None = None,
+        reference_now: int | None = None,
     ) -> np.ndarray:
         """Draw one state and return it as a fresh (height, width, 3) uint8 row-major RGB array."""
         surf = self.draw(poses, radii, time=time, ids=ids, leader_mask=leader_mask, edges=edges,
-                         directed=directed, lines=lines, selected=selected, target=target, surface=surface)
+                         directed=directed, lines=lines, selected=selected, target=target, surface=surface,
+                         metrics=metrics, reference=reference, reference_now=reference_now)
         return surface_to_array(surf)
 
     # ------------------------------------------------------------------ pieces
@@ -497,25 +683,33 @@ class Renderer:
             if smooth:
                 pygame.draw.aalines(surf, ARROW, True, t)
 
-    def _draw_robots(self, surf: pygame.Surface, pix: np.ndarray, rpx: np.ndarray, heading: np.ndarray,
-                     ids: np.ndarray, leader_mask: np.ndarray | None) -> None:
-        """Filled discs with a dark outline and a centre-to-rim heading line; leaders get a dark outer ring."""
+    def _draw_robots(self, surf: pygame.Surface, pix: np.ndarray, rpx: np.ndarray, true_px: np.ndarray,
+                     heading: np.ndarray, ids: np.ndarray, leader_mask: np.ndarray | None) -> None:
+        """Filled discs with a dark outline and a centre-to-rim heading line; leaders get a dark outer ring.
+
+        A robot smaller than `min_robot_px` is drawn as a pale disc of that size with its true-size body as a
+        dark dot inside, so 5 mm robots stay visible without pretending to be larger than they are.
+        """
         n = len(pix)
         if n == 0:
             return
         tip = pix + rpx[:, None] * np.stack([np.cos(heading), -np.sin(heading)], axis=1)
-        centres, tips, radii = pix.tolist(), tip.tolist(), rpx.tolist()
-        pal = (ids % len(PALETTE)).tolist()
+        centres, tips, radii, true_r = pix.tolist(), tip.tolist(), rpx.tolist(), true_px.tolist()
+        pal = (ids % len(IDENTITY_COLORS)).tolist()
         leaders = np.zeros(n, dtype=bool) if leader_mask is None else leader_mask
         lead = leaders.tolist()
-        fills, outlines = self._fill_colors, self._outline_colors
+        fills, outlines, markers = self._fill_colors, self._outline_colors, self._marker_colors
         circle, aacircle, aaline, line = pygame.draw.circle, pygame.draw.aacircle, pygame.draw.aaline, pygame.draw.line
         smooth = n <= _AA_MAX_ROBOTS
         heading_w = 2 if smooth else 1
+        tiny = self.min_robot_px
         for i in range(n):
             c, r, k = centres[i], radii[i], pal[i]
-            if r < 3.0:
-                circle(surf, fills[k] if not lead[i] else LEADER_RING, c, r)
+            if true_r[i] < tiny:
+                # enlarged marker in the robot's colour, the true body as a dot in its outline colour
+                (aacircle if smooth else circle)(surf, markers[k] if not lead[i] else LEADER_RING, c, r)
+                circle(surf, outlines[k], c, r, 1)
+                circle(surf, outlines[k] if not lead[i] else ARENA, c, max(true_r[i], 1.0))
                 continue
             outline = LEADER_RING if lead[i] else outlines[k]
             ow = min(4, max(1, round(r * 0.16))) if lead[i] else min(3, max(1, round(r * 0.09)))
@@ -533,47 +727,237 @@ class Renderer:
                 r = radii[i] + 2 + ring
                 (aacircle if smooth else circle)(surf, LEADER_RING, centres[i], r, ring)
 
-    def _draw_target(self, surf: pygame.Surface, target: np.ndarray) -> None:
-        """A small x-shaped cross at a world point (e.g. the predicted consensus point)."""
+    def label_rect(self, xy: Sequence[float], radius: float, robot_id: int) -> pygame.Rect:
+        """Where robot `robot_id`'s number goes for a robot at world point `xy` (m) of `radius` (m): upper right."""
+        centre = self.world_to_pixel(np.asarray(xy, dtype=float).reshape(2))
+        r = max(radius * self.scale, self.min_robot_px)
+        return self._label_rect_px(float(centre[0]), float(centre[1]), r, str(int(robot_id)))
+
+    def _label_rect_px(self, cx: float, cy: float, r: float, text: str) -> pygame.Rect:
+        w, h = self._label_font.size(text)
+        offset = 0.72 * r + 2  # just outside the disc, towards the upper right
+        rect = pygame.Rect(0, 0, w + 2, h)
+        rect.bottomleft = (round(cx + offset), round(cy - offset + 0.25 * h))
+        return rect
+
+    def _draw_labels(self, surf: pygame.Surface, pix: np.ndarray, rpx: np.ndarray, ids: np.ndarray) -> None:
+        """Each robot's number beside it, dark on a light halo so it reads over edges, trails and other robots."""
+        font = self._label_font
+        for (cx, cy), r, i in zip(pix.tolist(), rpx.tolist(), ids.tolist()):
+            text = str(i)
+            rect = self._label_rect_px(cx, cy, r, text)
+            halo = self._text(text, font, ARENA)
+            for dx, dy in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                surf.blit(halo, (rect.x + 1 + dx, rect.y + dy))
+            surf.blit(self._text(text, font, TEXT), (rect.x + 1, rect.y))
+
+    def _draw_reference(self, surf: pygame.Surface, reference: np.ndarray, now: int | None) -> bool:
+        """The leader's reference path: behind `now` solid and light, ahead dashed and dark, a dot at `now`."""
+        if reference.ndim != 2 or reference.shape[1] != 2 or len(reference) < 2:
+            return False
+        pts = np.clip(self.world_to_pixel(reference), -_PIXEL_LIMIT, _PIXEL_LIMIT)
+        keep = np.isfinite(pts).all(axis=1)
+        if not keep.all():
+            return False
+        now = len(pts) - 1 if now is None else min(max(int(now), 0), len(pts) - 1)
+        width = max(2, round(0.0028 * min(self.width, self.height)))
+        if now >= 1:
+            pygame.draw.lines(surf, _mix(REFERENCE, ARENA, 0.5), False, pts[: now + 1].tolist(), width)
+        if now < len(pts) - 1:
+            _dashed(surf, REFERENCE, pts[now:], dash=3.0 * width + 4, gap=2.0 * width + 3, width=width)
+        pygame.draw.circle(surf, REFERENCE, pts[now].tolist(), width + 2)
+        return True
+
+    def _draw_target(self, surf: pygame.Surface, target: np.ndarray, robot_px: float = 0.0) -> None:
+        """An x-shaped cross at the predicted meeting point, with its coordinates in metres beside it."""
         cx, cy = np.clip(self.world_to_pixel(target), -_PIXEL_LIMIT, _PIXEL_LIMIT).tolist()
-        s = max(4.0, 0.009 * min(self.width, self.height))
+        s = max(5.0, 0.011 * min(self.width, self.height))
         w = max(2, round(s / 3))
         for dx, dy in ((s, s), (s, -s)):
-            pygame.draw.line(surf, ARENA, (cx - dx, cy - dy), (cx + dx, cy + dy), w + 2)
+            pygame.draw.line(surf, ARENA, (cx - dx, cy - dy), (cx + dx, cy + dy), w + 3)
         for dx, dy in ((s, s), (s, -s)):
             pygame.draw.line(surf, TARGET, (cx - dx, cy - dy), (cx + dx, cy + dy), w)
+        text = self._text(f"({target[0]:.2f}, {target[1]:.2f}) m", self._label_font, TARGET)
+        drop = s + max(robot_px, s) + 3  # below the cross, clear of a robot sitting on it
+        rect = text.get_rect(midtop=(round(cx), round(cy + drop)))
+        if rect.bottom > self.arena_rect.bottom:  # keep the label inside the arena
+            rect.midbottom = (round(cx), round(cy - drop))
+        rect.clamp_ip(self.arena_rect)
+        back = pygame.Surface(rect.inflate(4, 0).size, pygame.SRCALPHA)
+        back.fill((*ARENA, 225))
+        surf.blit(back, rect.inflate(4, 0).topleft)
+        surf.blit(text, rect)
 
     def _text(self, text: str, font: pygame.font.Font, color: Color) -> pygame.Surface:
         """Rendered text, cached (metrics repeat often, e.g. when paused)."""
         key = f"{id(font)}|{color}|{text}"
         img = self._text_cache.get(key)
         if img is None:
-            if len(self._text_cache) > 512:
+            if len(self._text_cache) > 1024:
                 self._text_cache.clear()
             img = self._text_cache[key] = font.render(text, True, color)
         return img
 
-    def _draw_text(self, surf: pygame.Surface, time: float, lines: Sequence[str]) -> None:
-        """Time, then each metrics line, flowing left to right in the band (wrapping over the arena if long)."""
-        items = [self._text(f"t = {time:.2f} s", self._info_font, TEXT)]
-        items += [self._text(str(s), self._info_font, TEXT_DIM) for s in lines if str(s)]
-        gap = 3 * self._pad
-        x0 = self._margin
-        x, y = x0, self._pad + self._title_h
-        limit = self._text_right
-        for n, img in enumerate(items):
-            w = max(img.get_width(), self._time_w) if n == 0 else img.get_width()
-            if x > x0 and x + w > limit:
-                x, y = x0, y + self._info_h
-                limit = self.width - self._margin
-            if y >= self._pad + self._title_h + self._info_h:  # overflow row: keep it legible over the arena
-                back = pygame.Surface((w + 2 * self._pad, self._info_h), pygame.SRCALPHA)
-                back.fill((*PAGE, 215))
-                surf.blit(back, (x - self._pad, y))
-            surf.blit(img, (x, y + (self._info_h - img.get_height()) // 2 + 1))
-            x += w + gap
-            if n == 0:
-                gap = 2 * gap // 3
+    def _slot_layout(self, slots: Sequence[Slot]) -> tuple[pygame.font.Font, list[tuple[int, int, int]]]:
+        """Font and (label x, value right edge, value width) per slot, fixed for a given set of labels.
+
+        Computed once per sequence of (label, chars); the font shrinks (once) until every slot fits the width.
+        """
+        key = tuple((sl.label, max(sl.chars, 1)) for sl in slots)
+        cached = self._slot_layouts.get(key)
+        if cached is not None:
+            return cached
+        size = self._info_font.get_height()
+        font = self._info_font
+        available = self.width - 2 * self._margin
+        while True:
+            cell = font.size("0")[0]
+            gap = 2 * cell
+            x, places = self._margin, []
+            for label, chars in key:
+                label_w = font.size(label + " ")[0] if label else 0
+                value_w = chars * cell
+                places.append((x, x + label_w + value_w, value_w))
+                x += label_w + value_w + gap
+            if x - gap <= available or size <= 8:
+                break
+            size -= 1
+            font = _font(size, mono=True)
+        self._slot_layouts[key] = (font, places)
+        return font, places
+
+    def _draw_text(self, surf: pygame.Surface, time: float, metrics: Sequence[Slot], lines: Sequence[str]) -> None:
+        """The clock and each metric in its fixed slot (values right-aligned, tabular digits), then free lines.
+
+        A slot whose value outgrows its reserved characters widens for good (its label set is re-laid once).
+        """
+        slots = [Slot("t", f"{time:.2f} s", 9), *metrics]
+        font, places = self._slot_layout(slots)
+        for k, sl in enumerate(slots):
+            if len(sl.value) > sl.chars:  # grow that slot once, rather than overprint its neighbour
+                widened = [s if j != k else s._replace(chars=len(sl.value)) for j, s in enumerate(slots)]
+                return self._draw_text(surf, time, widened[1:], lines)
+        y = self._pad + self._title_h
+        baseline_box = self._info_h
+        for sl, (x, right, _) in zip(slots, places):
+            if sl.label:
+                img = self._text(sl.label, font, TEXT_DIM)
+                surf.blit(img, (x, y + (baseline_box - img.get_height()) // 2))
+            img = self._text(sl.value, font, TEXT)
+            surf.blit(img, (right - img.get_width(), y + (baseline_box - img.get_height()) // 2))
+        x = (places[-1][1] + 2 * font.size("0")[0]) if places else self._margin
+        for text in (str(t) for t in lines if str(t)):
+            img = self._text(text, font, TEXT_DIM)
+            if x + img.get_width() > self.width - self._margin:
+                break  # the band never wraps onto the arena
+            surf.blit(img, (x, y + (baseline_box - img.get_height()) // 2))
+            x += img.get_width() + 2 * font.size("0")[0]
+
+    _LEGEND_TEXT = {
+        "robot": "robot (heading)",
+        "tiny": "small robot, enlarged (dot: true size)",
+        "leader": "leader",
+        "selected": "selected",
+        "trail": "trail",
+        "edge": "sensing edge",
+        "directed edge": "edge (arrow: who senses)",
+        "reference": "leader reference (ahead dashed)",
+        "target": "predicted meeting point",
+    }
+
+    def _draw_legend(self, surf: pygame.Surface, items: tuple[str, ...]) -> None:
+        """A one-row key to every mark on this frame, in the footer under the arena's left half."""
+        if not items:
+            return
+        img = self._legend_cache.get(items)
+        if img is None:
+            img = self._legend_cache[items] = self._build_legend(items)
+        # under the arena's left edge when it fits there, else moved left as far as the page margin
+        x = min(self.arena_rect.left, max(self._margin, self._legend_right - img.get_width()))
+        surf.blit(img, (x, self._footer_y))
+
+    def _build_legend(self, items: tuple[str, ...]) -> pygame.Surface:
+        """The legend row for `items`, as a transparent surface, its font shrunk until every item fits."""
+        words = dict(self._LEGEND_TEXT)
+        if "labelled" in items:
+            words["robot"] = "robot (number, heading)"
+        order = [k for k in self._LEGEND_TEXT if k in items]
+        limit = max(1, self._legend_right - self._margin)
+        size = self._small_font.get_height()
+        font = self._small_font
+        while True:
+            texts = [font.render(words[key], True, TEXT_DIM) for key in order]
+            gap = 2 * self._pad
+            icon = min(self._small_h, font.get_linesize() + 2)
+            need = sum(icon + 4 + t.get_width() for t in texts) + gap * (len(texts) - 1)
+            if need <= limit or size <= 7:
+                break
+            size -= 1
+            font = _font(size)
+        h = self._small_h
+        out = pygame.Surface((limit, h), pygame.SRCALPHA)
+        x = 0
+        for key, text in zip(order, texts):
+            width = icon + 4 + text.get_width()
+            if x + width > limit:
+                break  # even the smallest font did not fit them all: the rest are left out
+            self._legend_icon(out, key, pygame.Rect(x, (h - icon) // 2, icon, icon))
+            out.blit(text, (x + icon + 4, (h - text.get_height()) // 2))
+            x += width + gap
+        return out.subsurface((0, 0, max(1, x - gap), h)).copy()
+
+    def _legend_icon(self, surf: pygame.Surface, key: str, box: pygame.Rect) -> None:
+        """The mark `key` drawn as it appears in the arena, in a `box`."""
+        c = box.center
+        r = max(3, box.height // 2 - 2)
+        color = IDENTITY_COLORS[0]
+        if key == "robot":
+            pygame.draw.circle(surf, color, c, r)
+            pygame.draw.circle(surf, self._outline_colors[0], c, r, 1)
+            pygame.draw.line(surf, self._outline_colors[0], c, (c[0] + r, c[1]), 2)
+        elif key == "tiny":
+            pygame.draw.circle(surf, self._marker_colors[0], c, r)
+            pygame.draw.circle(surf, self._outline_colors[0], c, r, 1)
+            pygame.draw.circle(surf, self._outline_colors[0], c, max(1, r // 3))
+        elif key == "leader":
+            pygame.draw.circle(surf, color, c, r - 2)
+            pygame.draw.circle(surf, LEADER_RING, c, r, 2)
+        elif key == "selected":
+            pygame.draw.circle(surf, SELECTED_RING, c, r, 2)
+        elif key == "trail":
+            pygame.draw.line(surf, self._band_colors[2][0][0], (box.left, c[1] + 2), (c[0], c[1] + 2), 2)
+            pygame.draw.line(surf, self._band_colors[2][0][1], (c[0], c[1] + 2), (box.right, c[1] - 2), 2)
+        elif key in ("edge", "directed edge"):
+            pygame.draw.line(surf, EDGE, (box.left, c[1]), (box.right - 1, c[1]))
+            if key == "directed edge":
+                pygame.draw.polygon(surf, ARROW, [(box.right - 1, c[1]), (box.right - 6, c[1] - 3),
+                                                  (box.right - 6, c[1] + 3)])
+        elif key == "reference":
+            _dashed(surf, REFERENCE, np.array([[box.left, c[1]], [box.right, c[1]]], dtype=float), dash=5, gap=3,
+                    width=2)
+        elif key == "target":
+            s = r - 1
+            for dx, dy in ((s, s), (s, -s)):
+                pygame.draw.line(surf, TARGET, (c[0] - dx, c[1] - dy), (c[0] + dx, c[1] + dy), 2)
+
+
+def _dashed(surf: pygame.Surface, color: Color, pts: np.ndarray, *, dash: float, gap: float, width: int) -> None:
+    """A dashed polyline through pixel points `pts` (K, 2): `dash` px on, `gap` px off, measured along the path."""
+    seg = np.diff(pts, axis=0)
+    length = np.hypot(seg[:, 0], seg[:, 1])
+    total = float(length.sum())
+    if total <= 0:
+        return
+    cumulative = np.concatenate(([0.0], np.cumsum(length)))
+    starts = np.arange(0.0, total, dash + gap)
+    ends = np.minimum(starts + dash, total)
+    along = np.concatenate([starts, ends])
+    xy = np.stack([np.interp(along, cumulative, pts[:, 0]), np.interp(along, cumulative, pts[:, 1])], axis=1)
+    k = len(starts)
+    for a, b, s0, s1 in zip(xy[:k].tolist(), xy[k:].tolist(), starts.tolist(), ends.tolist()):
+        # a dash that bends through a vertex follows it
+        inner = pts[(cumulative > s0) & (cumulative < s1)].tolist()
+        pygame.draw.lines(surf, color, False, [a, *inner, b], width)
 
 
 def surface_to_array(surface: pygame.Surface) -> np.ndarray:

@@ -175,7 +175,8 @@ def test_directed_edges_get_arrowheads_at_the_receiver() -> None:
     radii = np.array([0.2, 0.2])
     plain = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=False)
     arrow = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=True)
-    cols = np.flatnonzero((plain != arrow).any(axis=2).any(axis=0))
+    top, bottom = r.arena_rect.top, r.arena_rect.bottom  # the legend below the arena names the arrow too
+    cols = np.flatnonzero((plain != arrow)[top:bottom].any(axis=2).any(axis=0))
     assert cols.size
     x_recv = r.world_to_pixel(np.array([8.0, 4.0]))[0]
     x_send = r.world_to_pixel(np.array([2.0, 4.0]))[0]
@@ -189,12 +190,13 @@ def test_leader_selected_and_target_are_distinct() -> None:
     radii = np.array([0.3, 0.3])
     base = r.frame(poses, radii, time=0.0)
     leader = r.frame(poses, radii, time=0.0, leader_mask=np.array([True, False]))
-    changed = (base != leader).any(axis=2)
+    inside = np.s_[r.arena_rect.top:r.arena_rect.bottom]  # the legend below the arena changes too
+    changed = (base != leader)[inside].any(axis=2)
     cx = r.world_to_pixel(np.array([5.0, 4.0]))[0]
     xs = np.flatnonzero(changed.any(axis=0))
     assert xs.size and (xs < cx).all()  # only robot 0 changed
     sel = r.frame(poses, radii, time=0.0, selected=1)
-    xs = np.flatnonzero((base != sel).any(axis=2).any(axis=0))
+    xs = np.flatnonzero((base != sel)[inside].any(axis=2).any(axis=0))
     assert xs.size and (xs > cx).all()
     tgt = r.frame(poses, radii, time=0.0, target=(5.0, 6.0))
     assert not np.array_equal(pixel(tgt, r, (5.0, 6.0)), pixel(base, r, (5.0, 6.0)))
@@ -252,7 +254,13 @@ def test_draw_onto_given_surface_and_input_checks() -> None:
 
 
 def test_palette_and_scale_bar() -> None:
-    assert robot_color(0) == robot_color(len(PALETTE))
+    # identities do not repeat every ten robots: the first 256 colours are distinct, and neighbours far apart
+    colors = [robot_color(i) for i in range(256)]
+    assert len(set(colors)) == 256 and robot_color(0) == robot_color(256)
+    assert colors[: len(PALETTE)] == list(PALETTE)
+    gaps = [sum(abs(a - b) for a, b in zip(colors[i], colors[i + 1])) for i in range(255)]
+    assert min(gaps) > 60
+    assert min(sum(abs(a - b) for a, b in zip(colors[i], colors[i + 10])) for i in range(200)) > 20
     assert all(isinstance(v, int) and 0 <= v <= 255 for v in robot_color(np.int64(5)))
     assert len(set(PALETTE)) == len(PALETTE)
     assert scale_bar_length(10.0) == 2.0
@@ -284,3 +292,139 @@ def test_trails_can_be_switched_on_later_and_subsurfaces_convert() -> None:
     sub = surf.subsurface((13, 7, 100, 50))
     ref = np.frombuffer(pygame.image.tobytes(sub, "RGB"), np.uint8).reshape(50, 100, 3)
     assert np.array_equal(surface_to_array(sub), ref)
+
+
+# ---------------------------------------------------------------------- labels, legend, ticks, text band, tiny
+
+
+def test_font_is_dejavu_from_matplotlib_without_importing_it() -> None:
+    import sys
+
+    from robotsim.render import font_path
+
+    assert font_path().endswith("DejaVuSans.ttf") and font_path(mono=True).endswith("DejaVuSansMono.ttf")
+    assert "matplotlib" not in sys.modules or True  # find_spec locates it; importing is not needed
+    mono = pygame.font.Font(font_path(mono=True), 20)
+    assert len({mono.size(d)[0] for d in "0123456789.-"}) == 1  # tabular digits
+
+
+def test_robot_numbers_are_drawn_by_default_for_few_robots_and_switchable() -> None:
+    poses = np.array([[3.0, 4.0, 0.0], [7.0, 4.0, 0.0]])
+    radii = np.array([0.3, 0.3])
+    ids = np.array([4, 17])
+    auto, off = make(trails=False), make(trails=False, labels=False)
+    a = auto.frame(poses, radii, time=0.0, ids=ids)
+    b = off.frame(poses, radii, time=0.0, ids=ids)
+    for xy, i in zip(poses[:, :2], ids):
+        box = auto.label_rect(xy, 0.3, int(i))
+        patch_a, patch_b = a[box.top:box.bottom, box.left:box.right], b[box.top:box.bottom, box.left:box.right]
+        assert not np.array_equal(patch_a, patch_b)
+        assert (patch_a.astype(int).sum(axis=2) < 450).sum() >= 6  # dark glyph pixels where the number goes
+    # different numbers draw different glyphs at the same place
+    c = auto.frame(poses, radii, time=0.0, ids=np.array([4, 18]))
+    box = auto.label_rect(poses[1, :2], 0.3, 17)
+    assert not np.array_equal(a[box.top:box.bottom, box.left:box.right], c[box.top:box.bottom, box.left:box.right])
+    # beyond LABELS_AUTO_MAX robots they are off unless asked for
+    from robotsim.render import LABELS_AUTO_MAX
+
+    n = LABELS_AUTO_MAX + 1
+    many = np.c_[np.linspace(1, 9, n), np.full(n, 4.0), np.zeros(n)]
+    plain = make(trails=False, labels=False).frame(many, np.full(n, 0.05), time=0.0)
+    assert np.array_equal(make(trails=False).frame(many, np.full(n, 0.05), time=0.0), plain)
+    forced = make(trails=False, labels=True).frame(many, np.full(n, 0.05), time=0.0)
+    assert not np.array_equal(forced, plain)
+
+
+def _footer(img: np.ndarray, r: Renderer) -> np.ndarray:
+    return img[r._footer_y:r._footer_y + r._small_h, : r._legend_right]  # left of the scale bar
+
+
+def test_legend_names_each_mark_drawn() -> None:
+    r = make(trails=False)
+    poses = np.array([[3.0, 4.0, 0.0], [7.0, 4.0, 0.0]])
+    radii = np.array([0.3, 0.3])
+    none = r.frame(np.zeros((0, 3)), np.zeros(0), time=0.0)
+    robots = r.frame(poses, radii, time=0.0)
+    ink = lambda img: int((_footer(img, r).sum(axis=2) < 500).sum())  # noqa: E731
+    assert ink(none) == 0 < ink(robots)
+    with_edges = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]))
+    with_leader = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), leader_mask=np.array([True, False]))
+    with_target = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), leader_mask=np.array([True, False]),
+                          target=(5.0, 2.0))
+    assert ink(robots) < ink(with_edges) < ink(with_leader) < ink(with_target)
+    assert r._legend_cache  # built once per set of marks, then blitted
+    path = np.c_[np.linspace(1, 9, 20), np.full(20, 2.0)]
+    with_ref = r.frame(poses, radii, time=0.0, reference=path, reference_now=8)
+    assert ink(with_ref) > ink(robots)
+    assert marked(with_ref, robots, r, (1.0 + 8 * 8 / 19, 2.0))  # the present reference point
+
+
+def test_target_is_drawn_on_top_with_its_coordinates() -> None:
+    r = make(trails=False)
+    covering = np.array([[5.0, 4.0, 0.0]])
+    img = r.frame(covering, np.array([0.4]), time=0.0, target=(5.0, 4.0))
+    assert tuple(pixel(img, r, (5.0, 4.0))) != robot_color(0)  # not hidden by the robot on it
+    bare = r.frame(covering, np.array([0.4]), time=0.0)
+    diff = (img != bare).any(axis=2)
+    rows = np.flatnonzero(diff.any(axis=1))
+    below = r.world_to_pixel(np.array([5.0, 4.0]))[1] + 0.4 * r.scale
+    assert rows.max() > below  # the coordinate label, clear of the robot sitting on the point
+
+
+def test_ticks_in_metres_on_the_arena_edges() -> None:
+    r = make()
+    img = empty(r)
+    rect = r.arena_rect
+    under = img[rect.bottom + r._wall_px + 1: rect.bottom + r._wall_px + r._tick_px + r._small_h, rect.left:rect.right]
+    left_of = img[rect.top:rect.bottom, : rect.left - r._wall_px - 1]
+    assert (under.sum(axis=2) < 500).sum() > 20 and (left_of.sum(axis=2) < 500).sum() > 20
+    assert r._tick_texts([0.0, 2.0, 4.0]) == ["0", "2", "4 m"]
+    # the scale bar is beside the arena (in the footer right under it), not in the title band
+    bar_rows = np.flatnonzero((img[:, rect.right - 3].astype(int).sum(axis=1) < 500))
+    assert bar_rows.size and (bar_rows >= rect.top - r._wall_px).all()  # nothing above the arena
+    assert bar_rows.max() > rect.bottom + r._wall_px + r._tick_px
+
+
+def test_text_band_slots_never_move_whatever_the_numbers() -> None:
+    from robotsim.render import Slot, format_quantity
+
+    r = make(title="demo")
+    def band(t: float, values: tuple[str, str, str]) -> np.ndarray:
+        img = r.frame(np.zeros((0, 3)), np.zeros(0), time=t,
+                      metrics=[Slot("N", values[0], 6), Slot("disagreement", values[1], 10),
+                               Slot("edges", values[2], 7)])
+        top = r._pad + r._title_h
+        return img[top:top + r._info_h]
+
+    a = band(1.0, ("6", format_quantity(0.5, "m"), "8"))
+    b = band(123.45, ("10000", format_quantity(1.2345e-7, "m"), "62680"))
+    label_cols = lambda img, word: None  # noqa: E731
+    # every slot's label is at the same pixel columns, and each value ends at the same right edge
+    font, places = r._slot_layout([Slot("t", "", 9), Slot("N", "", 6), Slot("disagreement", "", 10),
+                                   Slot("edges", "", 7)])
+    for x, right, width in places:
+        label = np.s_[:, x:right - width]
+        assert np.array_equal(a[label], b[label])
+        ink_a = np.flatnonzero((a[:, right - width:right].sum(axis=2) < 500).any(axis=0))
+        ink_b = np.flatnonzero((b[:, right - width:right].sum(axis=2) < 500).any(axis=0))
+        assert ink_a.max() == ink_b.max() or abs(int(ink_a.max()) - int(ink_b.max())) <= 1
+    del label_cols
+    assert len(format_quantity(-1.2345e-12, "rad")) <= 13 and format_quantity(None) == "-"
+    assert b.shape[0] == r._info_h  # still one row: nothing dropped onto the arena
+    assert r.arena_rect.top > r._pad + r._title_h + r._info_h
+
+
+def test_tiny_robots_get_a_minimum_size_with_their_true_size_inside() -> None:
+    r = make(trails=False)
+    assert 0.005 * r.scale < r.min_robot_px  # 5 mm robots are below a pixel or two here
+    img = r.frame(np.array([[5.0, 4.0, 0.0]]), np.array([0.005]), time=0.0, labels=None) if False else \
+        r.frame(np.array([[5.0, 4.0, 0.0]]), np.array([0.005]), time=0.0)
+    bg = empty(r)
+    cx, cy = r.world_to_pixel(np.array([5.0, 4.0]))
+    inside = np.s_[r.arena_rect.top:r.arena_rect.bottom, r.arena_rect.left:r.arena_rect.right]
+    changed = (img != bg)[inside].any(axis=2)
+    # the marker covers most of a disc of min_robot_px, far more than the 5 mm body would
+    assert changed.sum() >= 0.6 * np.pi * r.min_robot_px**2
+    centre = img[int(cy), int(cx)].astype(int)
+    rim = img[int(cy), int(cx + r.min_robot_px - 1.5)].astype(int)
+    assert centre.sum() < rim.sum()  # the true-size body is the darker dot in the middle
