@@ -238,7 +238,10 @@ SANDBOX_WORLDS = ("showcase_ring30.toml", "paper_fig9_rendezvous.toml")  # the f
 
 def default_sandbox_world() -> Path:
     """The shipped world `robotsim sandbox` opens without an argument (from ./worlds or the source tree)."""
-    for folder in (Path("worlds"), Path(__file__).resolve().parent.parent / "worlds"):
+    from .catalog import shipped_dir
+
+    shipped = shipped_dir()
+    for folder in (Path("worlds"), *([shipped] if shipped is not None else [])):
         for name in SANDBOX_WORLDS:
             if (folder / name).is_file():
                 return folder / name
@@ -282,7 +285,7 @@ def command(register: Callable[[argparse._SubParsersAction], None]):
 @command
 def _run_parser(sub) -> None:
     p = sub.add_parser("run", help="run a world file to an MP4 video and a JSON summary")
-    p.add_argument("world", help="world file (.toml)")
+    p.add_argument("world", help="world file (.toml) or a shipped world's name (robotsim worlds)")
     p.add_argument("-o", "--output", help="video path (default out/<world>.mp4)")
     p.add_argument("--summary", help="summary JSON path (default out/<world>.json)")
     p.add_argument("--no-video", action="store_true", help="skip the video (numbers only, fast)")
@@ -307,7 +310,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 @command
 def _analyze_parser(sub) -> None:
     p = sub.add_parser("analyze", help="what consensus theory predicts for a world: spectrum, c, rates, bounds")
-    p.add_argument("world", help="world file (.toml)")
+    p.add_argument("world", help="world file (.toml) or a shipped world's name (robotsim worlds)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_analyze)
 
@@ -338,6 +341,41 @@ def _plot_parser(sub) -> None:
     p.add_argument("-o", "--output", help="figure path (.png, .pdf or .svg; default beside the log)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_plot)
+
+
+def cmd_worlds(args: argparse.Namespace) -> int:
+    from .catalog import copy_worlds, describe, shipped_dir, shipped_worlds
+
+    worlds = shipped_worlds()
+    if not worlds:
+        raise UsageError("worlds: no shipped worlds found in this installation")
+    if args.copy:
+        destination = Path(args.copy)
+        if destination.exists() and not destination.is_dir():
+            raise UsageError(f"--copy {destination}: is not a directory")
+        try:
+            written = copy_worlds(destination)
+        except FileExistsError as exc:
+            raise UsageError(f"--copy {destination}: {exc} already exists; nothing copied") from None
+        except OSError as exc:
+            raise UsageError(f"--copy {destination}: {exc.strerror or exc}") from None
+        if not args.quiet:
+            info(f"{len(written)} worlds -> {destination}/ (edit them, then robotsim run {destination}/NAME.toml)")
+        return 0
+    width = max(len(name) for name in worlds)
+    for name, path in worlds.items():
+        print(f"{name:<{width}}  {describe(path)}")
+    if not args.quiet:
+        info(f"{len(worlds)} worlds in {shipped_dir()}; run one by name: robotsim run {next(iter(worlds))}")
+    return 0
+
+
+@command
+def _worlds_parser(sub) -> None:
+    p = sub.add_parser("worlds", help="list the shipped worlds (any command takes their names), or copy them")
+    p.add_argument("--copy", metavar="DIR", help="copy every shipped world file into DIR for editing")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_worlds)
 
 
 @command

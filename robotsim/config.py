@@ -362,6 +362,13 @@ _GROUP_KEYS = ("position", "heading", "count", "placement", "role") + _ROBOT_DEF
 def load(path: str | os.PathLike) -> World:
     """Read and validate a world file; raise ConfigError (one line) on any problem."""
     source = os.fspath(path)
+    if not os.path.exists(source):  # a shipped world's name ('paper_fig9_rendezvous'); a path that exists wins
+        from .catalog import shipped_world, unknown_world_message
+
+        shipped = shipped_world(source)
+        if shipped is None:
+            raise ConfigError(unknown_world_message(source))
+        source = os.fspath(shipped)
     try:
         with open(source, "rb") as handle:
             raw = handle.read()

@@ -1,0 +1,108 @@
+"""The worlds shipped with robotsim: find them wherever robotsim is installed, list, resolve by name, copy.
+
+They install as the package data `robotsim.worlds` (mapped from the repository's top-level worlds/ folder), so
+`robotsim run paper_fig9_rendezvous` works from any folder, in a wheel as in a source checkout. A path that
+exists always wins over a shipped name.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import shutil
+import tempfile
+import tomllib
+from pathlib import Path
+
+__all__ = ["shipped_dir", "shipped_worlds", "shipped_world", "describe", "unknown_world_message", "copy_worlds"]
+
+SUFFIX = ".toml"
+
+
+def shipped_dir() -> Path | None:
+    """The folder holding the shipped world files (installed package data, else the source tree's worlds/)."""
+    try:
+        from importlib.resources import files
+
+        root = files("robotsim.worlds")
+        for candidate in getattr(root, "_paths", [root]):  # a MultiplexedPath for a namespace package
+            path = Path(str(candidate))
+            if path.is_dir() and any(path.glob(f"*{SUFFIX}")):
+                return path
+    except (ModuleNotFoundError, TypeError, ValueError, OSError):
+        pass
+    source_tree = Path(__file__).resolve().parent.parent / "worlds"
+    return source_tree if source_tree.is_dir() else None
+
+
+def shipped_worlds() -> dict[str, Path]:
+    """Shipped world name (file stem) -> file, sorted by name."""
+    folder = shipped_dir()
+    if folder is None:
+        return {}
+    return {p.stem: p for p in sorted(folder.glob(f"*{SUFFIX}"))}
+
+
+def shipped_world(name: str | os.PathLike[str]) -> Path | None:
+    """The shipped file for `name` ('paper_fig9_rendezvous', with or without .toml), or None."""
+    text = os.fspath(name)
+    if os.sep in text or (os.altsep and os.altsep in text):
+        return None  # a path, not a name
+    stem = text[: -len(SUFFIX)] if text.endswith(SUFFIX) else text
+    return shipped_worlds().get(stem)
+
+
+def unknown_world_message(name: str) -> str:
+    """One line for a world that is neither a file nor a shipped name, with the nearest shipped names."""
+    if os.sep in name or (os.altsep and os.altsep in name):
+        return f"{name}: file not found"
+    stem = Path(name).stem
+    close = difflib.get_close_matches(stem, list(shipped_worlds()), n=1, cutoff=0.5)
+    hint = f"; did you mean '{close[0]}'?" if close else " (robotsim worlds lists them)"
+    return f"{name}: file not found, nor a shipped world{hint}"
+
+
+def describe(path: Path) -> str:
+    """One line about a world file: its `name`, else its first comment line, else ''."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return ""
+    try:
+        name = tomllib.loads(text).get("name")
+    except tomllib.TOMLDecodeError:
+        name = None
+    if isinstance(name, str) and name.strip():
+        return name.strip()
+    for line in text.splitlines():
+        if line.startswith("#"):
+            return line.lstrip("# ").strip()
+    return ""
+
+
+def copy_worlds(destination: Path) -> list[Path]:
+    """Copy every shipped world into `destination` (created); existing files are never overwritten.
+
+    Raises FileExistsError naming the first file already there, before anything is copied. Each file is written
+    under a temporary name and renamed, so an interrupted copy leaves no half file.
+    """
+    worlds = shipped_worlds()
+    destination.mkdir(parents=True, exist_ok=True)
+    for name in worlds:
+        target = destination / f"{name}{SUFFIX}"
+        if target.exists():
+            raise FileExistsError(str(target))
+    written = []
+    for name, source in worlds.items():
+        target = destination / f"{name}{SUFFIX}"
+        handle, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=destination)
+        os.close(handle)
+        try:
+            shutil.copyfile(source, tmp)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        written.append(target)
+    return written
