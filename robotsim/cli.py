@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from .config import ConfigError, World, load
+from .progress import Progress
 
 __all__ = ["main", "UsageError"]
 
@@ -52,30 +53,6 @@ def check_output_path(path: Path, option: str, suffixes: tuple[str, ...]) -> Pat
     if not probe.is_dir() or not os.access(probe, os.W_OK):
         raise UsageError(f"{option} {path}: directory {probe} is not writable")
     return path
-
-
-class Progress:
-    """A one-line progress bar on a terminal; silent when stderr is not a TTY (pipes, CI)."""
-
-    def __init__(self, label: str, stream=None) -> None:
-        self.stream = stream or sys.stderr
-        self.enabled = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.label = label
-        self._last = -1
-
-    def __call__(self, done: int, total: int) -> None:
-        if not self.enabled or total <= 0:
-            return
-        percent = int(100 * done / total)
-        if percent == self._last and done != total:
-            return
-        self._last = percent
-        width = 30
-        filled = width * done // total
-        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {percent:3d}%")
-        if done == total:
-            self.stream.write("\n")
-        self.stream.flush()
 
 
 def info(message: str) -> None:
@@ -173,7 +150,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     sim = Simulation(world)
     if sim.safety_range_warning:  # a real hazard: printed even with --quiet
         info(f"{world.source}: {sim.safety_range_warning}")
-    progress = None if args.quiet else Progress(world.stem)
+    progress = None if args.quiet else Progress(world.stem, step_seconds=world.sim.control_dt)
     observers = []
     writer = None
     if video is not None:
@@ -191,6 +168,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         if writer is not None:
             writer.close()
     except BaseException:
+        if progress is not None:
+            progress.close()  # the interruption message must not land on the bar's line
         if writer is not None:
             writer.abort()
         raise

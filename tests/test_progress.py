@@ -1,0 +1,105 @@
+"""The run's progress: elapsed, rate and ETA on a terminal; a clean line when interrupted; plain lines in pipes."""
+
+import io
+
+import pytest
+
+from robotsim.cli import main
+from robotsim.progress import Progress, format_duration
+
+from conftest import world_text
+
+
+class Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_format_duration():
+    assert [format_duration(s) for s in (0, 7.4, 754, 3723)] == ["0:00", "0:07", "12:34", "1:02:03"]
+    assert format_duration(float("inf")) == "-" and format_duration(float("nan")) == "-"
+
+
+def test_terminal_bar_shows_elapsed_rate_and_eta_and_ends_its_line():
+    out, clock = Terminal(), Clock()
+    bar = Progress("fig9", out, step_seconds=0.01, clock=clock)
+    bar(0, 2000)
+    clock.now += 30.0
+    bar(500, 2000)  # a quarter in 30 s: 3 more quarters take 90 s
+    text = out.getvalue()
+    last = text.split("\r")[-1]
+    assert "25%" in last and "5.0/20 s" in last and "elapsed 0:30" in last and "ETA 1:30" in last
+    assert "0.17x real time" in last
+    assert "\n" not in text
+    clock.now += 90.0
+    bar(2000, 2000)
+    assert out.getvalue().endswith("\n") and "100%" in out.getvalue().split("\r")[-1]
+
+
+def test_terminal_bar_redraws_at_most_every_interval():
+    out, clock = Terminal(), Clock()
+    bar = Progress("x", out, interval=0.5, clock=clock)
+    for k in range(100):
+        bar(k, 1000)
+        clock.now += 0.01
+    assert out.getvalue().count("\r") == 2  # at t = 0 and t = 0.5 s
+
+
+def test_interrupt_leaves_a_clean_line():
+    out, clock = Terminal(), Clock()
+    bar = Progress("x", out, clock=clock)
+    bar(1, 10)
+    bar.close()
+    out.write("interrupted; no output written\n")
+    assert out.getvalue().splitlines()[-1] == "interrupted; no output written"
+    bar.close()  # twice is harmless
+    assert out.getvalue().count("\n") == 2
+
+
+def test_pipe_gets_plain_lines_only_for_long_runs():
+    out, clock = io.StringIO(), Clock()
+    bar = Progress("swarm", out, step_seconds=0.01, clock=clock)
+    for k in range(0, 1001):
+        bar(k, 1000)
+        clock.now += 0.025  # 25 s in all: a line at 10 s and at 20 s
+    lines = out.getvalue().splitlines()
+    assert "\r" not in out.getvalue() and len(lines) == 2
+    assert lines[0].startswith("swarm:  40%") and "ETA 0:15" in lines[0]
+    quick = io.StringIO()
+    short = Progress("quick", quick, clock=Clock())
+    for k in range(11):
+        short(k, 10)
+    assert quick.getvalue() == ""
+
+
+def test_ctrl_c_during_run_prints_its_message_on_its_own_line(tmp_path, monkeypatch):
+    from robotsim import simulation
+
+    world = tmp_path / "w.toml"
+    world.write_text(world_text(sim="dt = 0.01\nduration = 5.0"))
+    calls = {"n": 0}
+    step = simulation.Simulation.step
+
+    def interrupted(self):
+        calls["n"] += 1
+        if calls["n"] == 50:
+            raise KeyboardInterrupt
+        step(self)
+
+    monkeypatch.setattr(simulation.Simulation, "step", interrupted)
+    err = Terminal()
+    monkeypatch.setattr("sys.stderr", err)
+    code = main(["run", str(world), "--no-video", "--summary", str(tmp_path / "s.json")])
+    assert code == 130
+    text = err.getvalue()
+    assert "\r" in text  # the bar was drawn
+    assert text.split("\n")[-2].startswith("interrupted")  # its own line
+    assert not (tmp_path / "s.json").exists()
