@@ -145,6 +145,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     plot_path = check_output_path(Path(args.plot), "--plot", PLOT_SUFFIXES) if args.plot else None
     log_path = check_output_path(Path(args.log), "--log", LOG_SUFFIXES) if args.log else None
+    report_path = check_output_path(Path(args.report), "--report", (".html", ".htm")) if args.report else None
     from .simulation import Simulation
 
     sim = Simulation(world)
@@ -188,6 +189,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
             save_figure(logs.RunLog(arrays, logs.world_dict(world), summary), plot_path)
             extra += f", {plot_path}"
+    if report_path is not None:
+        from .report import write_report
+
+        command = ["robotsim", "run", str(args.world)] + ([] if video is None else ["-o", str(video)]) \
+            + (["--no-video"] if video is None else []) + ["--report", str(report_path)]
+        write_report(report_path, world, result, video=video, command=command)
+        extra += f", {report_path}"
     if not args.quiet:
         met = summary.get("convergence_time")
         state = f"converged at t = {met:g} s" if summary["converged"] and met is not None else "not converged"
@@ -270,6 +278,8 @@ def _run_parser(sub) -> None:
     p.add_argument("--no-video", action="store_true", help="skip the video (numbers only, fast)")
     p.add_argument("--plot", metavar="FIG.png", help="also draw the paper's figure types (.png, .pdf or .svg)")
     p.add_argument("--log", metavar="RUN.npz", help="also write the recorded run (.npz or .csv) for numpy/pandas")
+    p.add_argument("--report", metavar="PAGE.html", help="also write a self-contained report page (video, plots, "
+                                                       "theory against measurement, world, versions)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or final line")
     p.set_defaults(func=cmd_run)
 
