@@ -1,0 +1,109 @@
+"""Runs shown inline in Jupyter: `robotsim.show(world)` renders a quick clip and returns an object whose
+`_repr_html_` embeds the video (as a data URI) beside the run's key numbers; `Result` shows the numbers too.
+
+Nothing here needs Jupyter: `_repr_html_` is the plain-HTML protocol IPython calls, so tests call it directly.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["show", "Clip", "summary_html", "KEY_NUMBERS"]
+
+# (summary key, label, unit) shown inline for a run
+KEY_NUMBERS = (
+    ("robots", "robots", ""),
+    ("sim_time", "simulated", "s"),
+    ("converged", "converged", ""),
+    ("convergence_time", "converged at", "s"),
+    ("predicted_convergence_time", "predicted to converge by", "s"),
+    ("final_meeting_point", "met at", "m"),
+    ("predicted_meeting_point", "predicted meeting point", "m"),
+    ("final_spread", "final spread", "m"),
+    ("disagreement_final", "final disagreement", ""),
+    ("measured_rate", "measured rate", "1/s"),
+    ("predicted_rate", "predicted rate", "1/s"),
+    ("robot_contacts", "robot contacts", ""),
+    ("min_clearance", "minimum clearance", "m"),
+)
+
+
+def _value(value: Any, unit: str) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, (list, tuple)):
+        text = "(" + ", ".join(f"{float(v):.4g}" for v in value) + ")"
+    elif isinstance(value, float):
+        text = f"{value:.4g}"
+    else:
+        text = str(value)
+    return f"{text} {unit}" if unit else text
+
+
+def summary_html(summary: dict, *, title: str | None = None) -> str:
+    """A small table of the run's key numbers (those the summary has), with units."""
+    e = html.escape
+    rows = "".join(
+        f"<tr><td style=\"color:#585d66;padding:1px 10px 1px 0\">{e(label)}</td>"
+        f"<td style=\"font-family:monospace\">{e(_value(summary[key], unit))}</td></tr>"
+        for key, label, unit in KEY_NUMBERS if summary.get(key) is not None)
+    head = f"<b>{e(title)}</b>" if title else ""
+    return f"<div>{head}<table style=\"border-collapse:collapse\">{rows}</table></div>"
+
+
+@dataclass
+class Clip:
+    """A rendered run: the MP4's bytes, the run's result and its world; shows itself in a notebook."""
+
+    video: bytes
+    result: Any
+    world: Any
+
+    def _repr_html_(self) -> str:
+        data = base64.b64encode(self.video).decode("ascii")
+        video = (f"<video controls autoplay muted loop playsinline style=\"max-width:100%\" "
+                 f"src=\"data:video/mp4;base64,{data}\"></video>")
+        return (f"<div style=\"display:flex;gap:16px;align-items:flex-start;flex-wrap:wrap\">"
+                f"<div>{video}</div>{summary_html(self.result.summary, title=self.world.name)}</div>")
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the clip's MP4 to `path` (temporary name, then rename)."""
+        from .logs import write_atomic
+
+        path = Path(path)
+        write_atomic(path, lambda out: out.write(self.video))
+        return path
+
+
+def show(world: Any, *, duration: float | None = None, width: int = 640, height: int = 368) -> Clip:
+    """Run `world` (a World, a path or a shipped world's name) to `duration` s (default its own) and film it.
+
+    The clip is small (640 x 368 px by default) so it embeds well; no file is left behind.
+    """
+    from .cli import _video_observer, make_renderer
+    from .config import World, load
+    from .simulation import Simulation
+    from .video import VideoWriter, even_size
+
+    if not isinstance(world, World):
+        world = load(world)
+    width, height = even_size(width, height)
+    sim = Simulation(world)
+    renderer = make_renderer(world, width, height)
+    with tempfile.TemporaryDirectory(prefix="robotsim-show-") as folder:
+        path = Path(folder) / "clip.mp4"
+        writer = VideoWriter(path, width, height, world.render.fps)
+        try:
+            result = sim.run(duration, observers=[_video_observer(sim, writer, renderer, world)])
+            writer.close()
+        except BaseException:
+            writer.abort()
+            raise
+        video = path.read_bytes()
+    return Clip(video=video, result=result, world=world)
