@@ -98,7 +98,8 @@ def scene_of(sim) -> dict:
         Slot("disagreement", format_quantity(sim.disagreement(), "rad" if angular else "m"), 10),
         Slot("edges", str(sim.topology.edge_count), 7),
         Slot("contacts", str(sim.contacts), 5),
-        Slot("min clearance", format_quantity(clearance * 100, "cm") if clearance != float("inf") else "-", 9),
+        Slot("min clearance", "-" if clearance == float("inf") else (
+            format_quantity(clearance * 100, "cm") if clearance < 1.0 else format_quantity(clearance, "m")), 9),
     ]
     predicted = sim.initial_report.predicted(sim.initial_poses[:, :2]) \
         if world.controller.kind == "rendezvous" and len(sim.initial_poses) == sim.count else None

@@ -58,7 +58,7 @@ LEADER_RING = (20, 22, 26)
 SELECTED_RING = (255, 166, 0)
 TARGET = (200, 20, 70)
 
-REFERENCE = (60, 64, 72)     # the leader's reference path
+REFERENCE = (88, 44, 150)    # the leader's reference path (violet: apart from grey edges and trails)
 
 LABELS_AUTO_MAX = 30          # robot numbers are drawn by default up to this many robots
 _COLOR_COUNT = 256            # identity colours before any repeats (the first len(PALETTE) are PALETTE)
@@ -393,7 +393,7 @@ class Renderer:
         pygame.draw.line(bg, TEXT_DIM, (left, y - tick), (left, y + tick), max(1, thick - 1))
         pygame.draw.line(bg, TEXT_DIM, (right - 1, y - tick), (right - 1, y + tick), max(1, thick - 1))
         bg.blit(label, label.get_rect(midright=(round(left) - self._pad, y)))
-        self._legend_right = round(left) - label.get_width() - 3 * self._pad  # the legend must stop here
+        self._legend_right = round(left) - label.get_width() - 6 * self._pad  # the legend must stop here
 
     # ------------------------------------------------------------------ trails
 
