@@ -216,7 +216,8 @@ class Renderer:
         self._label_font = _font(max(8, round(0.018 * short)), mono=True)
         self._text_cache: dict[str, pygame.Surface] = {}
         self._slot_layouts: dict[tuple[tuple[str, int], ...], tuple[pygame.font.Font, list[tuple[int, int, int]]]] = {}
-        self._legend_cache: dict[tuple[str, ...], pygame.Surface] = {}
+        self._legend_cache: dict[tuple[str, ...], tuple[pygame.Surface, tuple[str, ...]]] = {}
+        self.legend_shown: tuple[str, ...] = ()  # the marks the last frame's legend names
         self.min_robot_px = max(3.0, 0.005 * short)  # robots smaller than this are drawn enlarged, true size inside
 
         # Layout, top to bottom: title, the metrics row (fixed slots), the arena with metre ticks on its left and
@@ -235,7 +236,11 @@ class Renderer:
         gutter_left = max(self._small_font.size(t)[0] for t in self._tick_texts(self._ticks_y)) + self._tick_px \
             + self._pad
         gutter_bottom = self._tick_px + self._small_h
-        footer = self._pad + max(self._small_h, 2 * self._tick_px + 4) + self._pad
+        # the legend takes a second row only where a row cannot hold every mark's short name (small frames)
+        every_mark = sum(self._small_h + 4 + self._small_font.size(t)[0] + 2 * self._pad
+                         for t in self._LEGEND_SHORT.values())
+        self._legend_rows = 1 if every_mark <= 0.72 * (self.width - 2 * self._margin) else 2
+        footer = self._pad + max(self._small_h * self._legend_rows, 2 * self._tick_px + 4) + self._pad
         wall_px = max(2, round(0.004 * short)) if self.walls else 1
         self._wall_px = wall_px
         left = self._margin + gutter_left + wall_px
@@ -865,46 +870,77 @@ class Renderer:
         "target": "predicted meeting point",
     }
 
+    _LEGEND_SHORT = {
+        "robot": "robot",
+        "tiny": "enlarged (dot: true size)",
+        "leader": "leader",
+        "selected": "selected",
+        "trail": "trail",
+        "edge": "edge",
+        "directed edge": "edge (arrow: senses)",
+        "reference": "reference (ahead dashed)",
+        "target": "predicted point",
+    }
+
     def _draw_legend(self, surf: pygame.Surface, items: tuple[str, ...]) -> None:
         """A one-row key to every mark on this frame, in the footer under the arena's left half."""
         if not items:
+            self.legend_shown = ()
             return
-        img = self._legend_cache.get(items)
-        if img is None:
-            img = self._legend_cache[items] = self._build_legend(items)
+        cached = self._legend_cache.get(items)
+        if cached is None:
+            cached = self._legend_cache[items] = self._build_legend(items)
+        img, self.legend_shown = cached
         # under the arena's left edge when it fits there, else moved left as far as the page margin
         x = min(self.arena_rect.left, max(self._margin, self._legend_right - img.get_width()))
+        if img.get_height() > self._small_h:
+            x = self._margin  # two rows: laid out from the page margin (the first row stops before the scale bar)
         surf.blit(img, (x, self._footer_y))
 
-    def _build_legend(self, items: tuple[str, ...]) -> pygame.Surface:
-        """The legend row for `items`, as a transparent surface, its font shrunk until every item fits."""
-        words = dict(self._LEGEND_TEXT)
-        if "labelled" in items:
-            words["robot"] = "robot (number, heading)"
+    def _build_legend(self, items: tuple[str, ...]) -> tuple[pygame.Surface, tuple[str, ...]]:
+        """The legend for `items` as a transparent surface and the marks it names.
+
+        Full words on one row where they fit, else short words, on as many rows as were reserved (the first row
+        stops before the scale bar, a second may run under it), the font shrinking down to 8 px before anything
+        is left out.
+        """
         order = [k for k in self._LEGEND_TEXT if k in items]
-        limit = max(1, self._legend_right - self._margin)
-        size = self._small_font.get_height()
-        font = self._small_font
-        while True:
-            texts = [font.render(words[key], True, TEXT_DIM) for key in order]
-            gap = 2 * self._pad
+        first_row = max(1, self._legend_right - self._margin)
+        full_row = max(1, self.arena_rect.right - self._margin)
+        limits = [first_row] + [full_row] * (self._legend_rows - 1)
+        small = self._small_font.get_height()
+        attempts = [(self._LEGEND_TEXT, small, limits[:1]), (self._LEGEND_SHORT, small, limits[:1])]
+        attempts += [(self._LEGEND_SHORT, k, limits) for k in range(small, 7, -1)]
+        for table, size, rows in attempts:
+            words = dict(table)
+            if "labelled" in items:
+                words["robot"] = "robot (number, heading)" if table is self._LEGEND_TEXT else "robot (no., heading)"
+            font = self._small_font if size == small else _font(size)
             icon = min(self._small_h, font.get_linesize() + 2)
-            need = sum(icon + 4 + t.get_width() for t in texts) + gap * (len(texts) - 1)
-            if need <= limit or size <= 7:
+            gap = 2 * self._pad
+            texts = [font.render(words[key], True, TEXT_DIM) for key in order]
+            places, row, x = [], 0, 0
+            for text in texts:
+                width = icon + 4 + text.get_width()
+                if x and x + width > rows[row]:
+                    row, x = row + 1, 0
+                if row >= len(rows) or width > rows[row]:
+                    break
+                places.append((x, row))
+                x += width + gap
+            if len(places) == len(texts):
                 break
-            size -= 1
-            font = _font(size)
-        h = self._small_h
-        out = pygame.Surface((limit, h), pygame.SRCALPHA)
-        x = 0
-        for key, text in zip(order, texts):
-            width = icon + 4 + text.get_width()
-            if x + width > limit:
-                break  # even the smallest font did not fit them all: the rest are left out
-            self._legend_icon(out, key, pygame.Rect(x, (h - icon) // 2, icon, icon))
-            out.blit(text, (x + icon + 4, (h - text.get_height()) // 2))
-            x += width + gap
-        return out.subsurface((0, 0, max(1, x - gap), h)).copy()
+        height = self._small_h * len(rows)
+        out = pygame.Surface((max(limits), height), pygame.SRCALPHA)
+        shown = []
+        right = 1
+        for key, text, (x, row) in zip(order, texts, places):
+            y = row * self._small_h
+            self._legend_icon(out, key, pygame.Rect(x, y + (self._small_h - icon) // 2, icon, icon))
+            out.blit(text, (x + icon + 4, y + (self._small_h - text.get_height()) // 2))
+            right = max(right, x + icon + 4 + text.get_width())
+            shown.append(key)
+        return out.subsurface((0, 0, right, height)).copy(), tuple(shown)
 
     def _legend_icon(self, surf: pygame.Surface, key: str, box: pygame.Rect) -> None:
         """The mark `key` drawn as it appears in the arena, in a `box`."""

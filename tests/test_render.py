@@ -340,23 +340,24 @@ def _footer(img: np.ndarray, r: Renderer) -> np.ndarray:
 
 
 def test_legend_names_each_mark_drawn() -> None:
-    r = make(trails=False)
+    r = make()
     poses = np.array([[3.0, 4.0, 0.0], [7.0, 4.0, 0.0]])
     radii = np.array([0.3, 0.3])
+    ink = lambda img: int((_footer(img, r).astype(int).sum(axis=2) < 500).sum())  # noqa: E731
     none = r.frame(np.zeros((0, 3)), np.zeros(0), time=0.0)
+    assert ink(none) == 0 and r.legend_shown == ()
     robots = r.frame(poses, radii, time=0.0)
-    ink = lambda img: int((_footer(img, r).sum(axis=2) < 500).sum())  # noqa: E731
-    assert ink(none) == 0 < ink(robots)
-    with_edges = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]))
-    with_leader = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), leader_mask=np.array([True, False]))
-    with_target = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), leader_mask=np.array([True, False]),
-                          target=(5.0, 2.0))
-    assert ink(robots) < ink(with_edges) < ink(with_leader) < ink(with_target)
-    assert r._legend_cache  # built once per set of marks, then blitted
+    assert ink(robots) > 0 and r.legend_shown == ("robot",)
+    r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=True)
+    assert r.legend_shown == ("robot", "directed edge")
     path = np.c_[np.linspace(1, 9, 20), np.full(20, 2.0)]
-    with_ref = r.frame(poses, radii, time=0.0, reference=path, reference_now=8)
-    assert ink(with_ref) > ink(robots)
-    assert marked(with_ref, robots, r, (1.0 + 8 * 8 / 19, 2.0))  # the present reference point
+    every = r.frame(poses + [0.1, 0, 0], np.array([0.3, 0.002]), time=0.5, edges=np.array([[0, 1]]),
+                    leader_mask=np.array([True, False]), selected=1, target=(5.0, 2.0), reference=path,
+                    reference_now=8)
+    # every mark on the frame is named, even at 640 px wide (the legend's font shrinks to fit)
+    assert set(r.legend_shown) == {"robot", "tiny", "leader", "selected", "trail", "edge", "reference", "target"}
+    assert ink(every) > ink(robots)
+    assert marked(every, robots, r, (1.0 + 8 * 8 / 19, 2.0))  # the present reference point
 
 
 def test_target_is_drawn_on_top_with_its_coordinates() -> None:
