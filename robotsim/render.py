@@ -217,6 +217,7 @@ class Renderer:
         self._text_cache: dict[str, pygame.Surface] = {}
         self._slot_layouts: dict[tuple[tuple[str, int], ...], tuple[pygame.font.Font, list[tuple[int, int, int]]]] = {}
         self._legend_cache: dict[tuple[str, ...], tuple[pygame.Surface, tuple[str, ...]]] = {}
+        self._slot_widest: dict[str, int] = {}  # label -> characters its slot has needed so far
         self.legend_shown: tuple[str, ...] = ()  # the marks the last frame's legend names
         self.min_robot_px = max(3.0, 0.005 * short)  # robots smaller than this are drawn enlarged, true size inside
 
@@ -359,7 +360,7 @@ class Renderer:
         every_x = max(1, math.ceil((widest + 2 * self._pad) / max(self._scale_step * self.scale, 1e-9)))
         every_y = max(1, math.ceil((self._small_h + self._pad) / max(self._scale_step * self.scale, 1e-9)))
         y0 = rect.bottom + w - 1
-        for k, (v, text) in enumerate(zip(self._ticks_x, texts_x)):
+        for k, (v, text) in enumerate(zip(self._ticks_x, texts_x, strict=True)):
             if k % every_x and k != len(texts_x) - 1:
                 continue
             x = min(round(self._origin_x + v * self.scale), rect.right - 1)
@@ -369,7 +370,7 @@ class Renderer:
             centre = x + (img.get_width() - font.size(text[:-2])[0]) // 2 if text.endswith(" m") else x
             bg.blit(img, img.get_rect(midtop=(centre, y0 + tick)))
         x0 = rect.left - w
-        for k, (v, text) in enumerate(zip(self._ticks_y, texts_y)):
+        for k, (v, text) in enumerate(zip(self._ticks_y, texts_y, strict=True)):
             if k % every_y and k != len(texts_y) - 1:
                 continue
             y = max(round(self._origin_y + (self.arena_height - v) * self.scale), rect.top)
@@ -748,7 +749,7 @@ class Renderer:
     def _draw_labels(self, surf: pygame.Surface, pix: np.ndarray, rpx: np.ndarray, ids: np.ndarray) -> None:
         """Each robot's number beside it, dark on a light halo so it reads over edges, trails and other robots."""
         font = self._label_font
-        for (cx, cy), r, i in zip(pix.tolist(), rpx.tolist(), ids.tolist()):
+        for (cx, cy), r, i in zip(pix.tolist(), rpx.tolist(), ids.tolist(), strict=True):
             text = str(i)
             rect = self._label_rect_px(cx, cy, r, text)
             halo = self._text(text, font, ARENA)
@@ -836,15 +837,16 @@ class Renderer:
 
         A slot whose value outgrows its reserved characters widens for good (its label set is re-laid once).
         """
-        slots = [Slot("t", f"{time:.2f} s", 9), *metrics]
+        slots = []
+        for sl in (Slot("t", f"{time:.2f} s", 9), *metrics):
+            # a value longer than its slot widens that slot for the rest of the run, rather than overprint
+            chars = max(sl.chars, len(sl.value), self._slot_widest.get(sl.label, 0))
+            self._slot_widest[sl.label] = chars
+            slots.append(sl._replace(chars=chars))
         font, places = self._slot_layout(slots)
-        for k, sl in enumerate(slots):
-            if len(sl.value) > sl.chars:  # grow that slot once, rather than overprint its neighbour
-                widened = [s if j != k else s._replace(chars=len(sl.value)) for j, s in enumerate(slots)]
-                return self._draw_text(surf, time, widened[1:], lines)
         y = self._pad + self._title_h
         baseline_box = self._info_h
-        for sl, (x, right, _) in zip(slots, places):
+        for sl, (x, right, _) in zip(slots, places, strict=True):
             if sl.label:
                 img = self._text(sl.label, font, TEXT_DIM)
                 surf.blit(img, (x, y + (baseline_box - img.get_height()) // 2))
@@ -934,7 +936,7 @@ class Renderer:
         out = pygame.Surface((max(limits), height), pygame.SRCALPHA)
         shown = []
         right = 1
-        for key, text, (x, row) in zip(order, texts, places):
+        for key, text, (x, row) in zip(order, texts, places, strict=False):  # places may stop short
             y = row * self._small_h
             self._legend_icon(out, key, pygame.Rect(x, y + (self._small_h - icon) // 2, icon, icon))
             out.blit(text, (x + icon + 4, y + (self._small_h - text.get_height()) // 2))
@@ -990,7 +992,8 @@ def _dashed(surf: pygame.Surface, color: Color, pts: np.ndarray, *, dash: float,
     along = np.concatenate([starts, ends])
     xy = np.stack([np.interp(along, cumulative, pts[:, 0]), np.interp(along, cumulative, pts[:, 1])], axis=1)
     k = len(starts)
-    for a, b, s0, s1 in zip(xy[:k].tolist(), xy[k:].tolist(), starts.tolist(), ends.tolist()):
+    for a, b, s0, s1 in zip(xy[:k].tolist(), xy[k:].tolist(), starts.tolist(), ends.tolist(),
+                              strict=True):
         # a dash that bends through a vertex follows it
         inner = pts[(cumulative > s0) & (cumulative < s1)].tolist()
         pygame.draw.lines(surf, color, False, [a, *inner, b], width)

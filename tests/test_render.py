@@ -412,6 +412,12 @@ def test_text_band_slots_never_move_whatever_the_numbers() -> None:
     del label_cols
     assert len(format_quantity(-1.2345e-12, "rad")) <= 13 and format_quantity(None) == "-"
     assert b.shape[0] == r._info_h  # still one row: nothing dropped onto the arena
+    # an overlong value widens its slot once and for good: the next short value does not move things back
+    long = band(2.0, ("6", "123456789012 m", "8"))
+    after = band(3.0, ("6", format_quantity(0.5, "m"), "8"))
+    assert r._slot_widest["disagreement"] == 14
+    edges_label = lambda img: np.flatnonzero((img.sum(axis=2) < 500).any(axis=0)).max()  # noqa: E731
+    assert edges_label(long) == edges_label(after)
     assert r.arena_rect.top > r._pad + r._title_h + r._info_h
 
 
@@ -429,3 +435,26 @@ def test_tiny_robots_get_a_minimum_size_with_their_true_size_inside() -> None:
     centre = img[int(cy), int(cx)].astype(int)
     rim = img[int(cy), int(cx + r.min_robot_px - 1.5)].astype(int)
     assert centre.sum() < rim.sum()  # the true-size body is the darker dot in the middle
+
+
+def test_scene_gives_units_and_the_leaders_reference_path() -> None:
+    from robotsim.cli import scene_of
+    from robotsim.config import load
+    from robotsim.simulation import Simulation
+
+    sim = Simulation(load("showcase_figure_eight"), record=False)
+    for _ in range(100):
+        sim.step()
+    scene = scene_of(sim)
+    reference, now = scene["reference"], scene["reference_now"]
+    assert reference.ndim == 2 and reference.shape[1] == 2 and 0 < now < len(reference) - 1
+    track = sim.controller.reference
+    assert np.allclose(reference[now], track(sim.time)[0], atol=0.1)
+    assert np.allclose(reference[-1], track(sim.time + 5.0)[0])  # drawn ahead ...
+    assert np.allclose(reference[0], track(0.0)[0])  # ... and behind, from t = 0 at the start
+    values = {slot.label: slot.value for slot in scene["metrics"]}
+    assert values["disagreement"].endswith(" m") and values["min clearance"].endswith("cm")
+    heading = Simulation(load("paper_fig5_leader_follower"), record=False)
+    assert scene_of(heading)["metrics"][1].value.endswith(" rad")  # the law's quantity is an angle
+    rendezvous = scene_of(Simulation(load("paper_fig9_rendezvous"), record=False))
+    assert rendezvous["reference"] is None and rendezvous["target"] is not None
