@@ -298,12 +298,17 @@ def test_trails_can_be_switched_on_later_and_subsurfaces_convert() -> None:
 
 
 def test_font_is_dejavu_from_matplotlib_without_importing_it() -> None:
+    import subprocess
     import sys
 
     from robotsim.render import font_path
 
     assert font_path().endswith("DejaVuSans.ttf") and font_path(mono=True).endswith("DejaVuSansMono.ttf")
-    assert "matplotlib" not in sys.modules or True  # find_spec locates it; importing is not needed
+    probe = ("import sys, robotsim.render as r; r.Renderer(4, 3, width=320, height=240); "
+             "print(r.font_path() is not None, 'matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.split()[-2:] == ["True", "False"]  # found by find_spec; matplotlib itself never imported
+    pygame.font.init()
     mono = pygame.font.Font(font_path(mono=True), 20)
     assert len({mono.size(d)[0] for d in "0123456789.-"}) == 1  # tabular digits
 
@@ -399,7 +404,6 @@ def test_text_band_slots_never_move_whatever_the_numbers() -> None:
 
     a = band(1.0, ("6", format_quantity(0.5, "m"), "8"))
     b = band(123.45, ("10000", format_quantity(1.2345e-7, "m"), "62680"))
-    label_cols = lambda img, word: None  # noqa: E731
     # every slot's label is at the same pixel columns, and each value ends at the same right edge
     font, places = r._slot_layout([Slot("t", "", 9), Slot("N", "", 6), Slot("disagreement", "", 10),
                                    Slot("edges", "", 7)])
@@ -409,7 +413,6 @@ def test_text_band_slots_never_move_whatever_the_numbers() -> None:
         ink_a = np.flatnonzero((a[:, right - width:right].sum(axis=2) < 500).any(axis=0))
         ink_b = np.flatnonzero((b[:, right - width:right].sum(axis=2) < 500).any(axis=0))
         assert ink_a.max() == ink_b.max() or abs(int(ink_a.max()) - int(ink_b.max())) <= 1
-    del label_cols
     assert len(format_quantity(-1.2345e-12, "rad")) <= 13 and format_quantity(None) == "-"
     assert b.shape[0] == r._info_h  # still one row: nothing dropped onto the arena
     # an overlong value widens its slot once and for good: the next short value does not move things back
@@ -424,8 +427,7 @@ def test_text_band_slots_never_move_whatever_the_numbers() -> None:
 def test_tiny_robots_get_a_minimum_size_with_their_true_size_inside() -> None:
     r = make(trails=False)
     assert 0.005 * r.scale < r.min_robot_px  # 5 mm robots are below a pixel or two here
-    img = r.frame(np.array([[5.0, 4.0, 0.0]]), np.array([0.005]), time=0.0, labels=None) if False else \
-        r.frame(np.array([[5.0, 4.0, 0.0]]), np.array([0.005]), time=0.0)
+    img = r.frame(np.array([[5.0, 4.0, 0.0]]), np.array([0.005]), time=0.0)
     bg = empty(r)
     cx, cy = r.world_to_pixel(np.array([5.0, 4.0]))
     inside = np.s_[r.arena_rect.top:r.arena_rect.bottom, r.arena_rect.left:r.arena_rect.right]
