@@ -21,7 +21,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, Sequence
 
-__all__ = ["theory_rows", "versions", "render_report", "write_report", "SUFFIXES"]
+__all__ = ["theory_rows", "versions", "render_report", "write_report", "html_page", "SUFFIXES"]
 
 SUFFIXES = (".html", ".htm")
 _PACKAGES = ("robotsim", "numpy", "scipy", "pymunk", "networkx", "pygame-ce", "imageio", "imageio-ffmpeg",
@@ -139,11 +139,7 @@ def render_report(world, result, *, video: str | None = None, command: Sequence[
     """The page as a string. `video` is the MP4's path relative to the page (None: no video)."""
     summary = dict(result.summary)
     e = html.escape
-    parts = [f"<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-             f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-             f"<title>{e(world.name)}: robotsim run report</title>\n<style>{_STYLE}</style>\n</head>\n<body>\n"
-             f"<h1>{e(world.name)}</h1>\n"
-             f"<p class=\"sub\">robotsim run report, {e(datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC'))}"
+    parts = [f"<p class=\"sub\">robotsim run report, {e(datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC'))}"
              f" &middot; {summary.get('robots', '-')} robots &middot; seed {summary.get('seed', '-')}</p>\n"]
     met = summary.get("convergence_time")
     state = (f"converged at t = {met:g} s" if summary.get("converged") and met is not None else "not converged")
@@ -185,8 +181,19 @@ def render_report(world, result, *, video: str | None = None, command: Sequence[
     if world_text is not None:
         parts.append(f"<h2>World file</h2>\n<p class=\"sub\">{e(str(world.source))}</p>\n"
                      f"<pre><code>{e(world_text)}</code></pre>\n")
-    parts.append("</body>\n</html>\n")
-    return "".join(parts)
+    return html_page(f"{world.name}: robotsim run report", world.name, "".join(parts))
+
+
+def html_page(title: str, heading: str, body: str) -> str:
+    """A whole page in the report's design (inline styles, nothing fetched): `body` is trusted HTML.
+
+    Other pages (a sweep's report, say) reuse it so every robotsim page looks alike.
+    """
+    e = html.escape
+    return (f"<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
+            f"<title>{e(title)}</title>\n<style>{_STYLE}</style>\n</head>\n<body>\n"
+            f"<h1>{e(heading)}</h1>\n{body}</body>\n</html>\n")
 
 
 def write_report(path: str | os.PathLike[str], world, result, *, video: str | os.PathLike[str] | None = None,
