@@ -22,8 +22,8 @@ if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.env
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")  # robotsim plays no sound
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-import numpy as np  # noqa: E402
-import pygame  # noqa: E402
+import numpy as np
+import pygame
 
 __all__ = ["Renderer", "Slot", "robot_color", "PALETTE", "scale_bar_length", "surface_to_array", "TEXT", "TEXT_DIM",
            "SELECTED_RING", "font_path", "format_quantity", "LABELS_AUTO_MAX"]
@@ -622,7 +622,8 @@ class Renderer:
         if target is not None:
             target = np.asarray(target, dtype=float).reshape(2)
             if np.isfinite(target).all():
-                self._draw_target(surf, target, float(np.median(rpx)) if n else 0.0)  # on top of everything in the arena: the cluster never hides it
+                # on top of everything in the arena: the cluster never hides it
+                self._draw_target(surf, target, float(np.median(rpx)) if n else 0.0)
                 legend.append("target")
 
         self._draw_text(surf, time, metrics, lines)

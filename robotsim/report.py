@@ -16,10 +16,11 @@ import os
 import platform
 import shlex
 import sys
-from datetime import datetime, timezone
+from collections.abc import Sequence
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 __all__ = ["theory_rows", "versions", "render_report", "write_report", "html_page", "SUFFIXES"]
 
@@ -70,12 +71,13 @@ def theory_rows(summary: dict) -> list[tuple[str, str, str, str, str]]:
         d = _distance(s("predicted_consensus"), s("final_centroid"))
         rows.append(("consensus of the centres", _number(s("predicted_consensus"), "m"),
                      _number(s("final_centroid"), "m"), _number(d, "m"), "final centroid; distance"))
-    if s("predicted_heading") is not None:
+    predicted_heading = s("predicted_heading")
+    if predicted_heading is not None:
         headings = s("final_headings") or []
         measured = math.atan2(sum(math.sin(h) for h in headings), sum(math.cos(h) for h in headings)) \
             if headings else None
-        diff = None if measured is None else abs(math.remainder(measured - s("predicted_heading"), 2 * math.pi))
-        rows.append(("common heading", _number(s("predicted_heading"), "rad"), _number(measured, "rad"),
+        diff = None if measured is None else abs(math.remainder(measured - float(predicted_heading), 2 * math.pi))
+        rows.append(("common heading", _number(predicted_heading, "rad"), _number(measured, "rad"),
                      _number(diff, "rad"), "circular mean of the final headings"))
     rate, measured_rate = s("predicted_rate"), s("measured_rate")
     if rate is not None or measured_rate is not None:
@@ -101,7 +103,7 @@ def theory_rows(summary: dict) -> list[tuple[str, str, str, str, str]]:
     return rows
 
 
-def _plot_png(world, result) -> bytes | None:
+def _plot_png(world: Any, result: Any) -> bytes | None:
     """The paper-style figure as PNG bytes (None without a recorder)."""
     if result.recorder is None:
         return None
@@ -134,12 +136,12 @@ code { font-family: "DejaVu Sans Mono", monospace; }
 """
 
 
-def render_report(world, result, *, video: str | None = None, command: Sequence[str] | None = None,
+def render_report(world: Any, result: Any, *, video: str | None = None, command: Sequence[str] | None = None,
                   world_text: str | None = None, plot_png: bytes | None = None) -> str:
     """The page as a string. `video` is the MP4's path relative to the page (None: no video)."""
     summary = dict(result.summary)
     e = html.escape
-    parts = [f"<p class=\"sub\">robotsim run report, {e(datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC'))}"
+    parts = [f"<p class=\"sub\">robotsim run report, {e(datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC'))}"
              f" &middot; {summary.get('robots', '-')} robots &middot; seed {summary.get('seed', '-')}</p>\n"]
     met = summary.get("convergence_time")
     state = (f"converged at t = {met:g} s" if summary.get("converged") and met is not None else "not converged")
@@ -196,7 +198,7 @@ def html_page(title: str, heading: str, body: str) -> str:
             f"<h1>{e(heading)}</h1>\n{body}</body>\n</html>\n")
 
 
-def write_report(path: str | os.PathLike[str], world, result, *, video: str | os.PathLike[str] | None = None,
+def write_report(path: str | os.PathLike[str], world: Any, result: Any, *, video: str | os.PathLike[str] | None = None,
                  command: Sequence[str] | None = None) -> Path:
     """Write the report page to `path` (temporary name, then rename); `video` is the MP4's real path."""
     from .logs import write_atomic

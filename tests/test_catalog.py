@@ -5,12 +5,11 @@ import subprocess
 import sys
 
 import pytest
+from conftest import WORLDS, world_text
 
 from robotsim.catalog import copy_worlds, describe, shipped_dir, shipped_world, shipped_worlds
 from robotsim.cli import main
 from robotsim.config import ConfigError, load
-
-from conftest import WORLDS, world_text
 
 
 def test_every_file_in_worlds_is_shipped_and_described():

@@ -3,10 +3,10 @@
 import base64
 import re
 
+from conftest import world_text
+
 import robotsim
 from robotsim.notebook import summary_html
-
-from conftest import world_text
 
 SMALL = world_text(sim="dt = 0.01\nduration = 1.0\ncontrol_dt = 0.02", render="fps = 10")
 

@@ -2,12 +2,10 @@
 
 import io
 
-import pytest
+from conftest import world_text
 
 from robotsim.cli import main
 from robotsim.progress import Progress, format_duration
-
-from conftest import world_text
 
 
 class Terminal(io.StringIO):
@@ -67,7 +65,7 @@ def test_interrupt_leaves_a_clean_line():
 def test_pipe_gets_plain_lines_only_for_long_runs():
     out, clock = io.StringIO(), Clock()
     bar = Progress("swarm", out, step_seconds=0.01, clock=clock)
-    for k in range(0, 1001):
+    for k in range(1001):
         bar(k, 1000)
         clock.now += 0.025  # 25 s in all: a line at 10 s and at 20 s
     lines = out.getvalue().splitlines()

@@ -6,11 +6,10 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import world_text
 
 from robotsim.cli import main
 from robotsim.report import render_report, theory_rows, versions
-
-from conftest import world_text
 
 SMALL = world_text(sim="dt = 0.01\nduration = 2.0\ncontrol_dt = 0.02", render="width = 320\nheight = 240\nfps = 10")
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
@@ -65,7 +64,7 @@ def test_bad_report_path_is_one_line_exit_2(tmp_path, capsys):
 def test_interrupted_report_leaves_no_file(tmp_path, monkeypatch):
     import robotsim.report as report_module
 
-    def boom(*args, **kwargs):
+    def boom(*_args, **_kwargs):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(report_module, "render_report", boom)
