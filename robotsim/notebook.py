@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["show", "Clip", "summary_html", "KEY_NUMBERS"]
+__all__ = ["show", "Clip", "summary_html", "summary_dict", "KEY_NUMBERS"]
 
 # (summary key, label, unit) shown inline for a run
 KEY_NUMBERS = (
@@ -46,8 +46,15 @@ def _value(value: Any, unit: str) -> str:
     return f"{text} {unit}" if unit else text
 
 
-def summary_html(summary: dict, *, title: str | None = None) -> str:
+def summary_dict(summary: Any) -> dict[str, Any]:
+    """A run's summary as a plain dict, whether it is one already or a typed summary with `to_dict()`."""
+    to_dict = getattr(summary, "to_dict", None)
+    return dict(to_dict()) if callable(to_dict) else dict(summary)
+
+
+def summary_html(summary: Any, *, title: str | None = None) -> str:
     """A small table of the run's key numbers (those the summary has), with units."""
+    summary = summary_dict(summary)
     e = html.escape
     rows = "".join(
         f"<tr><td style=\"color:#585d66;padding:1px 10px 1px 0\">{e(label)}</td>"

@@ -22,6 +22,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from .notebook import summary_dict
+
 __all__ = ["theory_rows", "versions", "render_report", "write_report", "html_page", "SUFFIXES"]
 
 SUFFIXES = (".html", ".htm")
@@ -111,7 +113,7 @@ def _plot_png(world: Any, result: Any) -> bytes | None:
     from .plots import figure
 
     arrays = result.recorder.arrays()
-    run = logs.RunLog(arrays, logs.world_dict(world), dict(result.summary))
+    run = logs.RunLog(arrays, logs.world_dict(world), summary_dict(result.summary))
     fig = figure(run)
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=90)
@@ -139,7 +141,7 @@ code { font-family: "DejaVu Sans Mono", monospace; }
 def render_report(world: Any, result: Any, *, video: str | None = None, command: Sequence[str] | None = None,
                   world_text: str | None = None, plot_png: bytes | None = None) -> str:
     """The page as a string. `video` is the MP4's path relative to the page (None: no video)."""
-    summary = dict(result.summary)
+    summary = summary_dict(result.summary)
     e = html.escape
     parts = [f"<p class=\"sub\">robotsim run report, {e(datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC'))}"
              f" &middot; {summary.get('robots', '-')} robots &middot; seed {summary.get('seed', '-')}</p>\n"]

@@ -71,11 +71,12 @@ def plot_png(world_name: str, path: Path) -> int:
     from PIL import Image
 
     from robotsim import logs
+    from robotsim.notebook import summary_dict
     from robotsim.plots import figure
 
     world = load(world_name)
     result = Simulation(world).run()
-    fig = figure(logs.RunLog(result.recorder.arrays(), logs.world_dict(world), dict(result.summary)))
+    fig = figure(logs.RunLog(result.recorder.arrays(), logs.world_dict(world), summary_dict(result.summary)))
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=60)
     image = np.asarray(Image.open(io.BytesIO(buffer.getvalue())).convert("RGB"))
