@@ -82,7 +82,7 @@ def frame_of(sim, renderer):
     return renderer.frame(sim.poses, sim.radius, **scene_of(sim))
 
 
-REFERENCE_SECONDS = 5.0  # s of the leader's reference path drawn behind and ahead of the present
+REFERENCE_SECONDS = 5.0  # s, least of the leader's reference path drawn behind and ahead of the present
 
 
 def scene_of(sim) -> dict:
@@ -108,7 +108,8 @@ def scene_of(sim) -> dict:
     if track is not None and 0 <= getattr(sim, "leader", -1) < sim.count:
         import numpy as np
 
-        times = sim.time + np.linspace(-REFERENCE_SECONDS, REFERENCE_SECONDS, 81)
+        span = max(REFERENCE_SECONDS, world.render.trail_seconds)  # at least as far back as the trails reach
+        times = sim.time + np.linspace(-span, span, 81)
         times = times[times >= 0.0]
         reference = np.array([track(float(t))[0] for t in times])
         reference_now = int(np.searchsorted(times, sim.time))

@@ -452,7 +452,8 @@ def test_scene_gives_units_and_the_leaders_reference_path() -> None:
     assert reference.ndim == 2 and reference.shape[1] == 2 and 0 < now < len(reference) - 1
     track = sim.controller.reference
     assert np.allclose(reference[now], track(sim.time)[0], atol=0.1)
-    assert np.allclose(reference[-1], track(sim.time + 5.0)[0])  # drawn ahead ...
+    span = max(5.0, sim.world.render.trail_seconds)
+    assert np.allclose(reference[-1], track(sim.time + span)[0])  # drawn ahead ...
     assert np.allclose(reference[0], track(0.0)[0])  # ... and behind, from t = 0 at the start
     values = {slot.label: slot.value for slot in scene["metrics"]}
     assert values["disagreement"].endswith(" m") and values["min clearance"].endswith("cm")
