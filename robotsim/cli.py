@@ -15,6 +15,9 @@ from .config import ConfigError, World, load
 __all__ = ["main", "UsageError"]
 
 
+LAPLACIAN_PRINT_LIMIT = 12  # robots; larger Laplacians are left out of the analyze report
+
+
 class UsageError(Exception):
     """A problem with the command line or an output path, worded for the user."""
 
@@ -87,7 +90,7 @@ def info(message: str) -> None:
 
 def _video_observer(sim, writer, renderer, world: World):
     """Draw a frame whenever video time passes a frame boundary (world.render.fps, speedup)."""
-    from .render import Renderer  # noqa: F401  (pygame only here)
+    from .scene import frame_of
 
     interval = world.render.speedup / world.render.fps  # sim seconds per video frame
     state = {"next": 0.0}
@@ -98,40 +101,6 @@ def _video_observer(sim, writer, renderer, world: World):
             state["next"] += interval
 
     return observe
-
-
-def frame_of(sim, renderer):
-    """One video frame of the simulation's current state."""
-    return renderer.frame(sim.poses, sim.radius, **scene_of(sim))
-
-
-def scene_of(sim) -> dict:
-    """The renderer keyword arguments for the current state (shared by video and sandbox)."""
-    world = sim.world
-    clearance = sim.min_clearance
-    lines = [f"N = {sim.count}   disagreement {sim.disagreement():.3g}   edges {sim.topology.edge_count}   "
-             f"contacts {sim.contacts}   min clearance "
-             f"{(f'{clearance * 100:.1f} cm') if clearance != float('inf') else '-'}"]
-    predicted = sim.initial_report.predicted(sim.initial_poses[:, :2]) \
-        if world.controller.kind == "rendezvous" and len(sim.initial_poses) == sim.count else None
-    return {
-        "time": sim.time,
-        "ids": sim.ids,
-        "leader_mask": sim.leader_mask,
-        "edges": sim.topology.undirected_pairs() if world.render.graph else None,
-        "directed": sim.topology.directed,
-        "lines": lines,
-        "target": None if predicted is None else tuple(predicted),
-    }
-
-
-def make_renderer(world: World, width: int, height: int):
-    from .render import Renderer
-
-    return Renderer(world.arena.width, world.arena.height, width=width, height=height,
-                    trails=world.render.trails, trail_seconds=world.render.trail_seconds,
-                    draw_graph=world.render.graph, obstacles=world.arena.obstacles, walls=world.arena.walls,
-                    title=world.name)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -161,6 +130,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         if (width, height) != (world.render.width, world.render.height):
             info(f"note: video size {world.render.width}x{world.render.height} rounded to {width}x{height} "
                  f"(H.264 needs multiples of 16)")
+        from .scene import make_renderer
+
         renderer = make_renderer(world, width, height)
         writer = VideoWriter(video, width, height, world.render.fps)
         observers.append(_video_observer(sim, writer, renderer, world))
@@ -172,7 +143,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if writer is not None:
             writer.abort()
         raise
-    summary = result.summary
+    summary = result.summary.to_dict()
     write_json_atomic(summary_path, summary)
     extra = ""
     if plot_path is not None or log_path is not None:
@@ -191,9 +162,28 @@ def cmd_run(args: argparse.Namespace) -> int:
         met = summary.get("convergence_time")
         state = f"converged at t = {met:g} s" if summary["converged"] and met is not None else "not converged"
         where = "" if video is None else f"{video}, "
-        info(f"{world.name}: {state} (ran {summary['sim_time']:g} s), spread {summary['final_spread']:.3g} m, "
+        info(f"{world.name}: {state} (ran {summary['sim_time']:g} s), {_measured_line(summary)}, "
              f"contacts {summary['robot_contacts']} -> {where}{summary_path}{extra}")
+        info(f"  {summary['convergence']}")
     return 0
+
+
+def _measured_line(summary: dict) -> str:
+    """The driven quantity's disagreement beside the prediction, e.g. the meeting point against c."""
+    text = f"{summary['quantity']} disagreement {summary['disagreement_final']:.3g} {summary['quantity_unit']}"
+    predicted, final = summary.get("predicted_meeting_point"), summary.get("final_meeting_point")
+    if predicted is not None and final is not None:
+        text += f", meeting point {_point(final)} m (predicted {_point(predicted)})"
+    if summary.get("predicted_heading") is not None and summary.get("final_heading") is not None:
+        text += f", heading {summary['final_heading']:.4g} rad (predicted {summary['predicted_heading']:.4g})"
+    floor = summary.get("predicted_noise_disagreement")
+    if floor:
+        text += f", predicted noise floor {floor:.3g} {summary['quantity_unit']}"
+    return text + f", spread {summary['final_spread']:.3g} m"
+
+
+def _point(values) -> str:
+    return "(" + ", ".join(f"{v:.4g}" for v in values) + ")"
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -270,8 +260,68 @@ def _run_parser(sub) -> None:
     p.set_defaults(func=cmd_run)
 
 
+def _number(value, digits: int = 4) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}"
+    return str(value)
+
+
+def format_report(data: dict) -> str:
+    """The plain-text `robotsim analyze` report."""
+    lines = [f"{data['world']} ({data['source']})",
+             f"  {data['robots']} robots, {data['graph_kind']} graph ({'directed' if data['directed'] else 'undirected'}, "
+             f"{data['edges']} edges), controller {data['controller']}, gain {_number(data['gain'])}"]
+    if data["laplacian"] is not None and data["robots"] <= LAPLACIAN_PRINT_LIMIT:
+        lines.append("  Laplacian L = D - A (row i: robot i's in-neighbours):")
+        for row in data["laplacian"]:
+            lines.append("    [" + " ".join(f"{v:6.3g}" for v in row) + " ]")
+    eig = data["eigenvalues"]
+    if eig is not None:
+        shown = eig if len(eig) <= 16 else eig[:8] + ["..."] + eig[-4:]
+        text = ", ".join(x if isinstance(x, str) else (f"{x[0]:.4g}{x[1]:+.4g}j" if isinstance(x, list) else f"{x:.4g}")
+                         for x in shown)
+        lines.append(f"  eigenvalues: {text}")
+    lines.append(f"  algebraic connectivity lambda_2 = {_number(data['algebraic_connectivity'])}, "
+                 f"lambda_max = {_number(data['lambda_max'])}")
+    if data["fiedler_vector"] is not None and data["robots"] <= LAPLACIAN_PRINT_LIMIT:
+        lines.append("  Fiedler vector: [" + ", ".join(f"{v:.3g}" for v in data["fiedler_vector"]) + "]")
+    connectivity = ("strongly connected" if data["strongly_connected"] else
+                    "has a directed spanning tree" if data["has_spanning_tree"] else
+                    f"no spanning tree; {len(data['components'])} component(s)")
+    roots = data["roots"]
+    roots_text = ("every robot" if len(roots) == data["robots"] and len(roots) > 1 else
+                  str(roots) if len(roots) <= 16 else f"{roots[:16]} ... ({len(roots)} robots)")
+    lines.append(f"  connectivity: {connectivity}; roots: {roots_text}; "
+                 f"{'balanced' if data['balanced'] else 'not balanced'}")
+    if data["consensus_weights"] is not None:
+        p = data["consensus_weights"]
+        lines.append("  consensus weights p: [" + ", ".join(f"{v:.3g}" for v in p[:16])
+                     + (", ..." if len(p) > 16 else "") + "]")
+        lines.append(f"  predicted consensus ({data['consensus_quantity']}): c = sum p_i x_i(0) = "
+                     f"{[round(v, 4) for v in data['predicted_consensus']]} (plain average {[round(v, 4) for v in data['average']]})")
+    lines.append(f"  time constant 1 / (gain Re lambda_2) = {_number(data['time_constant'])} s; "
+                 f"100x smaller disagreement after {_number(data['shrink_100x_time'])} s")
+    lines.append(f"  predicted rate of ln(disagreement) for this world's discrete law: {_number(data['predicted_rate'])} 1/s")
+    if data.get("predicted_noise_disagreement"):
+        lines.append(f"  noise {data['noise']:g} m: predicted steady-state disagreement "
+                     f"{data['predicted_noise_disagreement']:.3g} m (RMS)")
+    lines.append(f"  delay bound tau* = pi / (2 gain lambda_max) = {_number(data['delay_bound'])} s "
+                 f"(world: {_number(data['delay_effective'])} s)")
+    lines.append(f"  period bound T* = {'2 / (gain lambda_max)' if not data['directed'] else 'min 2 Re(lambda) / (gain |lambda|^2)'} = {_number(data['period_bound'])} s "
+                 f"(world: {_number(data['period'] if data['period'] is not None else data['control_dt'])} s)")
+    if data["leader"] is not None:
+        lines.append(f"  leader robot {data['leader']}: {'root of a spanning tree' if data['leader_is_root'] else 'NOT a root'}")
+    for note in data["notes"]:
+        lines.append(f"  note: {note}")
+    for warning in data["warnings"]:
+        lines.append(f"  WARNING: {warning}")
+    return "\n".join(lines)
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from .analysis import analyze_world, format_report
+    from .theory import analyze_world
 
     world = load(args.world)
     data = analyze_world(world)
@@ -307,6 +357,29 @@ def cmd_plot(args: argparse.Namespace) -> int:
     if not args.quiet:
         info(f"{run.summary.get('world', source.stem)} -> {output}")
     return 0
+
+
+def cmd_laws(args: argparse.Namespace) -> int:
+    from .laws import available
+
+    laws = available()
+    for name in sorted(laws):
+        law = laws[name]
+        print(f"{name}: {law.doc()}")
+        print(f"  drives: {law.quantity.name} ({law.quantity.unit}); common keys: gain (1/s), lookahead (m), period (s)")
+        for parameter in law.parameters:
+            print(f"  {parameter.describe()}")
+    if not args.quiet:
+        info("your own: [controller] kind = \"MODULE:NAME\" (MODULE.py beside the world file), "
+             "robotsim.laws.register, or the entry-point group robotsim.laws")
+    return 0
+
+
+@command
+def _laws_parser(sub) -> None:
+    p = sub.add_parser("laws", help="list every available consensus law with its parameters, defaults and units")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_laws)
 
 
 @command

@@ -11,6 +11,7 @@ import difflib
 import math
 import os
 import tomllib
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,12 +35,10 @@ __all__ = [
     "load",
     "loads",
     "GRAPH_KINDS",
-    "CONTROLLER_KINDS",
+    "COMMON_CONTROLLER_KEYS",
 ]
 
 GRAPH_KINDS = ("explicit", "complete", "ring", "path", "star", "tree", "random", "proximity")
-CONTROLLER_KINDS = ("rendezvous", "leader_follower", "flocking")
-LEADER_MODES = ("heading", "formation")
 TRAJECTORY_KINDS = ("line", "circle", "figure_eight", "waypoints")
 PLACEMENT_KINDS = ("random", "line", "circle", "grid")
 
@@ -133,17 +132,23 @@ class TrajectorySpec:
 
 @dataclass(frozen=True, kw_only=True)
 class ControllerSpec:
-    """The consensus law and its parameters."""
+    """The consensus law: the keys every law shares, and the law's own parameters (robotsim.laws)."""
 
-    kind: str = "rendezvous"
-    gain: float = 1.0
+    kind: str = "rendezvous"  # a shipped or registered law's name, or MODULE:NAME
+    gain: float = 1.0  # 1/s
     lookahead: float | None = None  # m; point-offset distance (default: half the smallest radius)
-    leader: int = 0
-    mode: str = "heading"
-    speed: float = 0.2  # m/s, leader-follower / flocking cruise speed
-    offsets: np.ndarray | None = None  # (N-1, 2) formation offsets in the leader's frame, m
     period: float | None = None  # s; sample-and-hold period of discrete-time consensus
-    trajectory: TrajectorySpec | None = None
+    params: dict[str, Any] = field(default_factory=dict)  # the law's declared parameters, validated
+    leader: int = -1  # the leader's robot number for laws with a leader, else -1
+    trajectory: TrajectorySpec | None = None  # the leader's reference ([leader] trajectory)
+
+    def __getitem__(self, name: str) -> Any:
+        """A law parameter's value: `world.controller["speed"]`."""
+        return self.params[name]
+
+
+COMMON_CONTROLLER_KEYS = ("kind", "gain", "lookahead", "period")
+_CONTROLLER_DEFAULTS = {f.name: f.default for f in dataclasses.fields(ControllerSpec)}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -202,6 +207,13 @@ class World:
     sensing: SensingSpec
     render: RenderSpec
     record: RecordSpec = field(default_factory=RecordSpec)
+
+    @property
+    def lookahead(self) -> float:
+        """The look-ahead distance (m): `[controller] lookahead`, by default half the smallest robot radius."""
+        if self.controller.lookahead:
+            return self.controller.lookahead
+        return 0.5 * (float(np.min(self.robots.radius)) if self.robots.count else 0.1)
 
     @property
     def stem(self) -> str:
@@ -742,60 +754,66 @@ def _load_trajectory(top: _Table, robots: RobotSpec, leader: int, speed: float) 
 
 
 def _load_controller(top: _Table, robots: RobotSpec, sim: SimSpec) -> ControllerSpec:
-    probe = top.table("controller", ("kind", "gain", "lookahead", "leader", "mode", "speed", "offsets", "period"))
-    kind = probe.string("kind", "rendezvous", choices=CONTROLLER_KINDS)
-    allowed = {
-        "rendezvous": ("kind", "gain", "lookahead", "period"),
-        "leader_follower": ("kind", "gain", "lookahead", "leader", "mode", "speed", "offsets", "period"),
-        "flocking": ("kind", "gain", "speed", "period"),
-    }[kind]
-    table = _Table(top.source, "controller", probe.data, allowed)
-    gain = table.number("gain", 1.0, minimum=0.0, strict_min=True, maximum=1e4)
-    lookahead = table.number("lookahead", None, minimum=0.0, strict_min=True)
-    period = table.number("period", None, minimum=0.0, strict_min=True)
+    from .laws.registry import find  # numpy only; a user's MODULE:NAME is imported here
+
+    raw = top.data.get("controller", {})
+    probe = _Table(top.source, "controller", raw, tuple(raw) if isinstance(raw, dict) else ())
+    kind = probe.string("kind", _CONTROLLER_DEFAULTS["kind"])
+    assert kind is not None
+    law = find(kind, top.source)
+    table = _Table(top.source, "controller", raw, COMMON_CONTROLLER_KEYS + tuple(p.name for p in law.parameters))
+    gain = table.number("gain", _CONTROLLER_DEFAULTS["gain"], minimum=0.0, strict_min=True, maximum=1e4)
+    lookahead = table.number("lookahead", _CONTROLLER_DEFAULTS["lookahead"], minimum=0.0, strict_min=True)
+    period = table.number("period", _CONTROLLER_DEFAULTS["period"], minimum=0.0, strict_min=True)
     if period is not None:
         ratio = period / sim.control_dt
         if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
             raise table.error("period", f"must be a whole multiple of sim.control_dt = {_fmt(sim.control_dt)}, got {_fmt(period)}")
-    speed = table.number("speed", 0.2, minimum=0.0)
+    params = {p.name: _read_parameter(table, p) for p in law.parameters}
+    params = law.configure(params, table, robots)
     mask = robots.leader_mask
-    leader = 0
-    mode = "heading"
-    offsets = None
-    if kind == "leader_follower":
-        if table.has("leader"):
-            leader = table.integer("leader", minimum=0)
-            if leader >= robots.count:
-                raise table.error("leader", f"names robot {leader}, but robots are numbered 0..{robots.count - 1}")
-        elif mask.any():
-            leader = int(np.argmax(mask))
-        if mask.sum() > 1:
-            raise top.error_at("robots", "more than one robot has role = 'leader'")
-        if mask.any() and int(np.argmax(mask)) != leader:
-            raise table.error("leader", f"is robot {leader}, but robot {int(np.argmax(mask))} has role = 'leader'")
-        mode = table.string("mode", "heading", choices=LEADER_MODES)
-        if float(np.max(robots.max_speed)) < speed and speed > 0:
-            slow = int(np.argmin(robots.max_speed))
-            raise table.error("speed", f"{_fmt(speed)} m/s exceeds robot {slow}'s max_speed {_fmt(robots.max_speed[slow])} m/s")
-        if mode == "formation":
-            rows = table.vectors("offsets", required=True)
-            if len(rows) != robots.count - 1:
-                raise table.error("offsets", f"needs one [dx, dy] per follower ({robots.count - 1}), got {len(rows)}")
-            offsets = _frozen_array(rows, float).reshape(-1, 2)
-        elif table.has("offsets"):
-            raise table.error("offsets", "is only used with mode = 'formation'")
+    leader = -1
+    trajectory = None
+    if law.has_leader:
+        leader = int(params["leader"])
+        trajectory = _load_trajectory(top, robots, leader, float(params.get("speed", 0.2)))
+        if not mask.any():
+            leader_mask = np.zeros(robots.count, dtype=bool)
+            leader_mask[leader] = True
+            object.__setattr__(robots, "leader_mask", _frozen_array(leader_mask, bool))
     elif top.has("leader"):
-        raise top.error("leader", f"is only used with controller.kind = 'leader_follower' (this world is '{kind}')")
+        raise top.error("leader", f"is only used with a law that has a leader, e.g. controller.kind = "
+                                  f"'leader_follower' (this world is '{kind}')")
     elif mask.any():
         raise top.error_at(f"robots[{_group_of(top, int(np.argmax(mask)))}].role",
                            f"a robot has role = 'leader', but controller.kind is '{kind}'")
-    trajectory = _load_trajectory(top, robots, leader, speed) if kind == "leader_follower" else None
-    if kind == "leader_follower" and not mask.any():
-        leader_mask = np.zeros(robots.count, dtype=bool)
-        leader_mask[leader] = True
-        object.__setattr__(robots, "leader_mask", _frozen_array(leader_mask, bool))
-    return ControllerSpec(kind=kind, gain=gain, lookahead=lookahead, leader=leader, mode=mode, speed=speed,
-                          offsets=offsets, period=period, trajectory=trajectory)
+    return ControllerSpec(kind=kind, gain=gain, lookahead=lookahead, period=period, params=params, leader=leader,
+                          trajectory=trajectory)
+
+
+def _read_parameter(table: _Table, parameter: Any) -> Any:
+    """One declared law parameter (robotsim.laws.Parameter) from `[controller]`, checked like every key."""
+    p = parameter
+    name, kind = p.name, p.kind
+    if kind is float:
+        value: Any = table.number(name, p.default, minimum=p.minimum, maximum=p.maximum, strict_min=p.strict_min)
+    elif kind is int:
+        value = table.integer(name, p.default, minimum=None if p.minimum is None else int(p.minimum))
+        if value is not None and p.maximum is not None and value > p.maximum:
+            raise table.error(name, f"must be <= {_fmt(p.maximum)}, got {value}")
+    elif kind is bool:
+        value = table.boolean(name, p.default)
+    elif kind is str:
+        value = table.string(name, p.default, choices=p.choices)
+    elif kind == "vectors":
+        value = table.vectors(name)
+    else:
+        raise TypeError(f"law parameter {name}: unknown kind {kind!r} (float, int, bool, str or 'vectors')")
+    if p.check is not None and table.has(name):
+        message = p.check(value)
+        if message:
+            raise table.error(name, message)
+    return value
 
 
 def _group_of(top: _Table, robot: int) -> int:

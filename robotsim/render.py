@@ -118,7 +118,7 @@ class Renderer:
         self.draw_graph = bool(draw_graph)
         self.obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)
         self.walls = bool(walls)
-        self.title = str(title)
+        self._title = str(title)
 
         if not pygame.font.get_init():
             pygame.font.init()
@@ -165,6 +165,20 @@ class Renderer:
             for bands in (1, 2, 4)
         }
         self.reset_trails()
+
+    @property
+    def title(self) -> str:
+        """The title drawn above the arena; setting a different one redraws the background once."""
+        return self._title
+
+    @title.setter
+    def title(self, value: str) -> None:
+        value = str(value)
+        if value != self._title:
+            if not value or not self._title:
+                raise ValueError("a renderer keeps its layout: change a title, do not add or remove one")
+            self._title = value
+            self._background = self._build_background()
 
     # ------------------------------------------------------------------ transform
 
@@ -365,9 +379,11 @@ class Renderer:
         lines: Sequence[str] = (),
         selected: int | None = None,
         target: Sequence[float] | None = None,
+        points: np.ndarray | None = None,
         surface: pygame.Surface | None = None,
     ) -> pygame.Surface:
-        """Draw one state: poses (N, 3) x, y, heading; radii (N,) m; edges (E, 2) row indices [sender, receiver]."""
+        """Draw one state: poses (N, 3) x, y, heading; radii (N,) m; edges (E, 2) row indices [sender, receiver];
+        points (N, 2) m, what the law drives (e.g. look-ahead points), drawn as dots; target on top of all."""
         poses = np.asarray(poses, dtype=float)
         if poses.size == 0:
             poses = poses.reshape(0, 3)
@@ -437,6 +453,8 @@ class Renderer:
         if selected is not None and on_screen[selected]:
             ring = max(2, round(0.0035 * min(self.width, self.height)))
             pygame.draw.circle(surf, SELECTED_RING, pix[selected].tolist(), rpx[selected] + 3 + 2 * ring, ring)
+        if points is not None:
+            self._draw_points(surf, np.asarray(points, dtype=float).reshape(-1, 2))
         if target is not None:
             target = np.asarray(target, dtype=float).reshape(2)
             if np.isfinite(target).all():
@@ -458,11 +476,13 @@ class Renderer:
         lines: Sequence[str] = (),
         selected: int | None = None,
         target: Sequence[float] | None = None,
+        points: np.ndarray | None = None,
         surface: pygame.Surface | None = None,
     ) -> np.ndarray:
         """Draw one state and return it as a fresh (height, width, 3) uint8 row-major RGB array."""
         surf = self.draw(poses, radii, time=time, ids=ids, leader_mask=leader_mask, edges=edges,
-                         directed=directed, lines=lines, selected=selected, target=target, surface=surface)
+                         directed=directed, lines=lines, selected=selected, target=target, points=points,
+                         surface=surface)
         return surface_to_array(surf)
 
     # ------------------------------------------------------------------ pieces
@@ -532,6 +552,17 @@ class Renderer:
             for i in np.flatnonzero(leaders).tolist():
                 r = radii[i] + 2 + ring
                 (aacircle if smooth else circle)(surf, LEADER_RING, centres[i], r, ring)
+
+    def _draw_points(self, surf: pygame.Surface, points: np.ndarray) -> None:
+        """Small dark dots with a light rim at world points (the points the law drives)."""
+        finite = points[np.isfinite(points).all(axis=1)]
+        if not len(finite):
+            return
+        pix = np.clip(self.world_to_pixel(finite), -_PIXEL_LIMIT, _PIXEL_LIMIT)
+        r = max(1.5, 0.004 * min(self.width, self.height))
+        for centre in pix.tolist():
+            pygame.draw.circle(surf, ARENA, centre, r + 1)
+            pygame.draw.circle(surf, TEXT, centre, r)
 
     def _draw_target(self, surf: pygame.Surface, target: np.ndarray) -> None:
         """A small x-shaped cross at a world point (e.g. the predicted consensus point)."""

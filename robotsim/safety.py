@@ -107,9 +107,7 @@ def barrier_reach(world: World, lookahead: float | None = None) -> float:
 
 
 def _lookahead(world: World) -> float:
-    if world.controller.lookahead:
-        return world.controller.lookahead
-    return 0.5 * (float(np.min(world.robots.radius)) if world.robots.count else 0.1)
+    return world.lookahead
 
 
 def default_safety_range(world: World) -> float:

@@ -1,6 +1,6 @@
 """The interactive sandbox: a pygame window that runs a world live, driven and disturbed from keyboard and mouse.
 
-The only windowed loop in robotsim. It draws with the same `Renderer` as the videos (through `cli.scene_of`) onto
+The only windowed loop in robotsim. It draws with the same `Renderer` as the videos (through `scene.scene_of`) onto
 the upper part of the window and adds a two-line HUD strip below it, so a screenshot or an MP4 recording of the
 window looks like the videos plus the controls. `Sandbox(world).run(max_frames)` consumes pygame events, so it is
 tested headless by posting events under SDL_VIDEODRIVER=dummy, where it also runs without waiting for real time.
@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 import pygame  # noqa: E402
 
 from . import render  # noqa: E402
-from .cli import make_renderer, scene_of  # noqa: E402
+from .scene import make_renderer, scene_of, title_of  # noqa: E402
 from .config import World  # noqa: E402
 from .graph import analyze  # noqa: E402
 from .simulation import Simulation  # noqa: E402
@@ -542,6 +542,7 @@ class Sandbox:
         """The scene (the video renderer), the HUD strip and, with H, the help overlay."""
         sim = self.sim
         scene = scene_of(sim)
+        self.renderer.title = title_of(self.world.name, sim.safety_enabled)
         if self.renderer.draw_graph and scene["edges"] is None:
             scene["edges"] = sim.topology.undirected_pairs()
         selected = self.selected if self.selected is not None and self.selected < sim.count else None

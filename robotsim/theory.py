@@ -20,23 +20,86 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from typing import Any
+
 from .config import World
+from .geometry import wrap_angle
 from .graph import DENSE_LIMIT, GraphReport, Topology, analyze, has_spanning_tree, laplacian
+from .laws import Group, Law, circular_mean, make_law
 
 __all__ = ["Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector", "analyze_world",
-           "predicted_noise_disagreement", "rate_window",
-           "format_report", "consensus_gain"]
+           "predicted_noise_disagreement", "rate_window", "run_predictions", "is_symmetric",
+           "consensus_gain", "delay_steps", "period_steps"]
 
-LAPLACIAN_PRINT_LIMIT = 12  # robots; larger Laplacians are left out of the text report
 SHRINK = 100.0  # the "time to shrink disagreement by 100x"
+NOISE_LIMIT = 400  # robots; the noise floor's Lyapunov equation is dense
+
+
+def delay_steps(world: World) -> int:
+    """`[sensing] delay` in whole control steps (nearest; at least 1 when a delay is set)."""
+    delay = world.sensing.delay
+    if not delay > 0:
+        return 0
+    return max(1, int(round(delay / world.sim.control_dt)))
+
+
+def period_steps(world: World) -> int:
+    """`[controller] period` in control steps (1: the controller runs every control step)."""
+    period = world.controller.period
+    if period is None:
+        return 1
+    return max(1, int(round(period / world.sim.control_dt)))
 
 
 def consensus_gain(world: World) -> float | None:
     """The g in x' = -g L x for the world's law, or None when the law is not of that form (formation mode)."""
-    c = world.controller
-    if c.kind == "leader_follower" and c.mode == "formation":
+    return make_law(world).consensus_gain()
+
+
+def is_symmetric(topology: Topology) -> bool:
+    """The graph's Laplacian equals its transpose (to 1e-8): undirected in fact, however the file wrote it.
+
+    The delay bound is proven for symmetric Laplacians, so `directed = true` with both directions of every
+    edge at equal weights gets one too (in `analyze` and in the run summary alike).
+    """
+    lap = laplacian(topology, dense=False)
+    asymmetry = abs(lap - lap.T)
+    return bool(asymmetry.nnz == 0 or float(asymmetry.max()) <= 1e-8)
+
+
+def _noise_floor(law: Law, topology: Topology, world: World, d_steps: int, p_steps: int) -> float | None:
+    """The predicted steady-state disagreement under sensing noise, for a linear point law run every step."""
+    gain = law.consensus_gain()
+    if (not law.quantity.points or gain is None or world.sensing.noise <= 0 or p_steps > 1 or d_steps
+            or topology.count > NOISE_LIMIT):
         return None
-    return c.gain
+    return predicted_noise_disagreement(topology, gain, world.sim.control_dt, world.sensing.noise)
+
+
+def run_predictions(law: Law, report: GraphReport, topology: Topology, group: Group, world: World, *,
+                    gain: float | None, d_steps: int, p_steps: int) -> dict[str, Any]:
+    """What linear consensus theory predicts for a run from its graph at the start (the summary's keys).
+
+    `gain` is the law's consensus gain now (the sandbox scales it live); the law turns the consensus weights
+    into a prediction of the quantity it drives (a meeting point, a heading).
+    """
+    b = bounds(report, gain, is_symmetric(topology))
+    # without a spanning tree there is no one consensus to converge to: no rate, no convergence time
+    spectrum = report.spectrum if report.has_spanning_tree else None
+    rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps)
+    floor = _noise_floor(law, topology, world, d_steps, p_steps)
+    out: dict[str, Any] = {
+        "predicted_rate": None if rate is None else round(rate, 9),
+        "predicted_convergence_time": (round(math.log(SHRINK) / -rate, 9) if rate is not None and rate < 0
+                                       else None),
+        "time_constant": None if b.time_constant is None else round(b.time_constant, 9),
+        "delay_bound": None if b.delay_bound is None else round(b.delay_bound, 9),
+        "period_bound": None if b.period_bound is None else round(b.period_bound, 9),
+        "predicted_noise_disagreement": None if floor is None else round(floor, 9),
+    }
+    if report.consensus_weights is not None and group.count:
+        out.update(law.predict(report.consensus_weights, group))
+    return out
 
 
 @dataclass(frozen=True)
@@ -192,25 +255,10 @@ def fiedler_vector(topology: Topology) -> np.ndarray | None:
     return vector * (1.0 if vector[k] >= 0 else -1.0)  # a fixed sign, so output is reproducible
 
 
-def _consensus_values(world: World, topology: Topology, lookahead: float) -> tuple[str, np.ndarray]:
-    """The quantity the law drives to agreement, at t = 0, and its name."""
-    robots = world.robots
-    if world.controller.kind in ("flocking",) or (world.controller.kind == "leader_follower"
-                                                  and world.controller.mode == "heading"):
-        headings = robots.headings
-        reference = math.atan2(np.mean(np.sin(headings)), np.mean(np.cos(headings))) if len(headings) else 0.0
-        from .geometry import wrap_angle
-
-        return "heading (rad)", reference + np.asarray(wrap_angle(headings - reference)).reshape(-1)
-    h = robots.headings
-    return "look-ahead point (m)", robots.positions + lookahead * np.stack((np.cos(h), np.sin(h)), axis=1)
-
-
 def analyze_world(world: World) -> dict:
     """Everything `robotsim analyze` reports, JSON-able: the graph at t = 0, predictions, bounds, warnings."""
     from .graph import components, proximity_topology, static_topology
     from .sensing import NeighbourSearch
-    from .simulation import delay_steps, period_steps
 
     robots = world.robots
     topology = static_topology(world.graph, robots.count, world.seed)
@@ -218,12 +266,18 @@ def analyze_world(world: World) -> dict:
         topology = proximity_topology(robots.count, NeighbourSearch(robots.positions).pairs(world.graph.radius))
     report = analyze(topology)
     lap = laplacian(topology, dense=False)
-    asymmetry = abs(lap - lap.T)
-    symmetric = asymmetry.nnz == 0 or float(asymmetry.max()) <= 1e-8
-    gain = consensus_gain(world)
+    symmetric = is_symmetric(topology)
+    law = make_law(world)
+    gain = law.consensus_gain()
     b = bounds(report, gain, symmetric)
-    lookahead = world.controller.lookahead or 0.5 * float(robots.radius.min())
-    name, values = _consensus_values(world, topology, lookahead)
+    poses = np.column_stack((robots.positions, robots.headings)) if robots.count else np.zeros((0, 3))
+    group = Group(poses=poses, velocities=np.zeros_like(poses), radius=robots.radius, max_speed=robots.max_speed,
+                  lookahead=world.lookahead, cluster_radius=0.0)
+    values = law.driven(group)
+    if law.quantity.unit == "rad" and len(values):  # unwrapped around their circular mean
+        reference = circular_mean(values)
+        values = reference + np.asarray(wrap_angle(values - reference)).reshape(-1)
+    name = f"{law.quantity.name} ({law.quantity.unit})"
     predicted = report.predicted(values)
     d_steps, p_steps = delay_steps(world), period_steps(world)
     # without a spanning tree there is no one consensus to converge to: no rate
@@ -231,7 +285,7 @@ def analyze_world(world: World) -> dict:
     rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps)
     fiedler = fiedler_vector(topology)
     groups = components(topology, "weak")
-    warnings = _warnings(world, report, b, rate, d_steps, p_steps, symmetric)
+    warnings = _warnings(world, law, report, b, rate, d_steps, p_steps)
     c = world.controller
     out = {
         "world": world.name,
@@ -241,6 +295,8 @@ def analyze_world(world: World) -> dict:
         "directed": bool(topology.directed),
         "edges": topology.edge_count,
         "controller": c.kind,
+        "law": law.name,
+        "law_doc": law.doc(),
         "gain": gain,
         "laplacian": np.round(lap.toarray(), 9).tolist() if robots.count <= DENSE_LIMIT else None,
         "eigenvalues": report.as_dict()["laplacian_eigenvalues"],
@@ -261,17 +317,15 @@ def analyze_world(world: World) -> dict:
         "shrink_100x_time": b.shrink_time,
         "predicted_rate": rate,
         "noise": world.sensing.noise,
-        "predicted_noise_disagreement": (predicted_noise_disagreement(topology, gain, world.sim.control_dt,
-                                                                      world.sensing.noise)
-                                         if c.kind == "rendezvous" and p_steps <= 1 and d_steps == 0 else None),
+        "predicted_noise_disagreement": _noise_floor(law, topology, world, d_steps, p_steps),
         "delay": world.sensing.delay,
         "delay_effective": d_steps * world.sim.control_dt,
         "delay_bound": b.delay_bound,
         "period": c.period,
         "period_bound": b.period_bound,
         "control_dt": world.sim.control_dt,
-        "leader": c.leader if c.kind == "leader_follower" else None,
-        "leader_is_root": (c.leader in report.roots) if c.kind == "leader_follower" else None,
+        "leader": law.leader if law.has_leader else None,
+        "leader_is_root": (law.leader in report.roots) if law.has_leader else None,
         "notes": b.notes,
         "warnings": warnings,
     }
@@ -280,9 +334,8 @@ def analyze_world(world: World) -> dict:
     return out
 
 
-def _warnings(world: World, report: GraphReport, b: Bounds, rate: float | None, d_steps: int, p_steps: int,
-              symmetric: bool) -> list[str]:
-    c = world.controller
+def _warnings(world: World, law: Law, report: GraphReport, b: Bounds, rate: float | None, d_steps: int,
+              p_steps: int) -> list[str]:
     out = []
     dt = world.sim.control_dt
     if not report.has_spanning_tree:
@@ -292,11 +345,12 @@ def _warnings(world: World, report: GraphReport, b: Bounds, rate: float | None, 
         else:
             out.append("the graph is split into separate groups at t = 0: each group agrees on its own value"
                        + (" (a proximity graph may join them later)" if world.graph.kind == "proximity" else ""))
-    if c.kind == "leader_follower" and c.leader not in report.roots:
-        out.append(f"the leader (robot {c.leader}) is not a root of the graph: its heading does not reach every "
+    leader = law.leader
+    if law.has_leader and leader not in report.roots:
+        out.append(f"the leader (robot {leader}) is not a root of the graph: its heading does not reach every "
                    f"follower, so not everyone can follow it")
-    if c.kind == "leader_follower" and len(report.roots) > 1:
-        out.append(f"the leader shares the root with robots {[r for r in report.roots if r != c.leader]}: "
+    if law.has_leader and len(report.roots) > 1:
+        out.append(f"the leader shares the root with robots {[r for r in report.roots if r != leader]}: "
                    f"it listens to them, yet ignores what it hears (it follows its trajectory)")
     tau = d_steps * dt
     if d_steps and b.delay_bound is not None and tau >= b.delay_bound:
@@ -311,63 +365,3 @@ def _warnings(world: World, report: GraphReport, b: Bounds, rate: float | None, 
     if rate is not None and rate > 0 and not out:
         out.append(f"the discrete-time model predicts growth (rate {rate:.3g} 1/s): expect no convergence")
     return out
-
-
-def _fmt(value, digits: int = 4) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}"
-    return str(value)
-
-
-def format_report(data: dict) -> str:
-    """The plain-text `robotsim analyze` report."""
-    lines = [f"{data['world']} ({data['source']})",
-             f"  {data['robots']} robots, {data['graph_kind']} graph ({'directed' if data['directed'] else 'undirected'}, "
-             f"{data['edges']} edges), controller {data['controller']}, gain {_fmt(data['gain'])}"]
-    if data["laplacian"] is not None and data["robots"] <= LAPLACIAN_PRINT_LIMIT:
-        lines.append("  Laplacian L = D - A (row i: robot i's in-neighbours):")
-        for row in data["laplacian"]:
-            lines.append("    [" + " ".join(f"{v:6.3g}" for v in row) + " ]")
-    eig = data["eigenvalues"]
-    if eig is not None:
-        shown = eig if len(eig) <= 16 else eig[:8] + ["..."] + eig[-4:]
-        text = ", ".join(x if isinstance(x, str) else (f"{x[0]:.4g}{x[1]:+.4g}j" if isinstance(x, list) else f"{x:.4g}")
-                         for x in shown)
-        lines.append(f"  eigenvalues: {text}")
-    lines.append(f"  algebraic connectivity lambda_2 = {_fmt(data['algebraic_connectivity'])}, "
-                 f"lambda_max = {_fmt(data['lambda_max'])}")
-    if data["fiedler_vector"] is not None and data["robots"] <= LAPLACIAN_PRINT_LIMIT:
-        lines.append("  Fiedler vector: [" + ", ".join(f"{v:.3g}" for v in data["fiedler_vector"]) + "]")
-    connectivity = ("strongly connected" if data["strongly_connected"] else
-                    "has a directed spanning tree" if data["has_spanning_tree"] else
-                    f"no spanning tree; {len(data['components'])} component(s)")
-    roots = data["roots"]
-    roots_text = ("every robot" if len(roots) == data["robots"] and len(roots) > 1 else
-                  str(roots) if len(roots) <= 16 else f"{roots[:16]} ... ({len(roots)} robots)")
-    lines.append(f"  connectivity: {connectivity}; roots: {roots_text}; "
-                 f"{'balanced' if data['balanced'] else 'not balanced'}")
-    if data["consensus_weights"] is not None:
-        p = data["consensus_weights"]
-        lines.append("  consensus weights p: [" + ", ".join(f"{v:.3g}" for v in p[:16])
-                     + (", ..." if len(p) > 16 else "") + "]")
-        lines.append(f"  predicted consensus ({data['consensus_quantity']}): c = sum p_i x_i(0) = "
-                     f"{[round(v, 4) for v in data['predicted_consensus']]} (plain average {[round(v, 4) for v in data['average']]})")
-    lines.append(f"  time constant 1 / (gain Re lambda_2) = {_fmt(data['time_constant'])} s; "
-                 f"100x smaller disagreement after {_fmt(data['shrink_100x_time'])} s")
-    lines.append(f"  predicted rate of ln(disagreement) for this world's discrete law: {_fmt(data['predicted_rate'])} 1/s")
-    if data.get("predicted_noise_disagreement"):
-        lines.append(f"  noise {data['noise']:g} m: predicted steady-state disagreement "
-                     f"{data['predicted_noise_disagreement']:.3g} m (RMS)")
-    lines.append(f"  delay bound tau* = pi / (2 gain lambda_max) = {_fmt(data['delay_bound'])} s "
-                 f"(world: {_fmt(data['delay_effective'])} s)")
-    lines.append(f"  period bound T* = {'2 / (gain lambda_max)' if not data['directed'] else 'min 2 Re(lambda) / (gain |lambda|^2)'} = {_fmt(data['period_bound'])} s "
-                 f"(world: {_fmt(data['period'] if data['period'] is not None else data['control_dt'])} s)")
-    if data["leader"] is not None:
-        lines.append(f"  leader robot {data['leader']}: {'root of a spanning tree' if data['leader_is_root'] else 'NOT a root'}")
-    for note in data["notes"]:
-        lines.append(f"  note: {note}")
-    for warning in data["warnings"]:
-        lines.append(f"  WARNING: {warning}")
-    return "\n".join(lines)

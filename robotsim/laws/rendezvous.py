@@ -21,39 +21,53 @@ own odometry (Measurements.odometry): no absolute state.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..actuation import saturate_norm
-from ..config import World
 from ..geometry import as_complex, rotate, rotate_unit
-from ..sensing import Measurements
-from . import register
+from .base import POINTS, Law, LawContext
 from .common import bounded_edge_terms, edge_sum, relative_points
 
+if TYPE_CHECKING:
+    from ..sensing import Measurements
 
-class Rendezvous:
-    """Linear consensus on each robot's look-ahead point (or, with `estimator`, on its consensus estimate)."""
+__all__ = ["Rendezvous"]
 
+
+class Rendezvous(Law):
+    """Linear consensus on look-ahead points, u_i = gain sum_j a_ij (x_j - x_i) (paper eq. 2), speed-bounded."""
+
+    name = "rendezvous"
+    quantity = POINTS
+    state = ("offset", "rate")
     hold_in_world_frame = True  # sample and hold keeps the point's world velocity (x[k+1] = x[k] + T u[k])
 
-    def __init__(self, gain: float, lookahead: float, estimator: bool = False, period: float = 0.01) -> None:
-        self.gain = gain  # 1/s
-        self.period = period  # s, the control period the estimates step at
-        self.lookahead = lookahead  # m
-        self.estimator = estimator
+    def __init__(self, context: LawContext) -> None:
+        super().__init__(context)
+        world = context.world
+        self.period = world.sim.control_dt  # s, the control period the estimates step at
+        self.estimator = world.safety.enabled  # with bodies kept apart, consensus runs on carried estimates
         self.offset: np.ndarray | None = None  # (N, 2) m, own estimate minus own centre, own body frame
         self.rate: np.ndarray | None = None  # (N, 2) m/s, the estimate's velocity last step, own body frame
         self.time: float | None = None  # s, when the estimates were last moved
         self.targets: np.ndarray | None = None  # (N, 2) m, where each robot wants its centre (body frame)
 
-    def restart(self, count: int | None = None) -> None:
+    def restart(self, count: int) -> None:
         """Start every estimate again at its robot's centre (after robots were added, removed or moved)."""
-        count = len(self.offset) if count is None and self.offset is not None else (count or 0)
         self.offset = np.zeros((count, 2))
         self.rate = np.zeros((count, 2))
         self.time = None
 
-    def __call__(self, m: Measurements, time: float) -> np.ndarray:
+    def safety_changed(self, enabled: bool) -> None:
+        """The estimator runs exactly when the safety filter does (see the module docstring)."""
+        if enabled != self.estimator:
+            self.estimator = enabled
+            self.restart(len(self.offset) if self.offset is not None else 0)
+            self.targets = None
+
+    def step(self, m: Measurements, time: float) -> np.ndarray:
         if not self.estimator:
             z = relative_points(m, self.lookahead)
             return edge_sum(m, bounded_edge_terms(m, z, self.gain)).reshape(m.count, 2)
@@ -88,8 +102,3 @@ class Rendezvous:
         self.targets = self.offset.copy()
         return saturate_norm(self.rate + self.gain * self.offset, m.max_speed)
 
-
-@register("rendezvous")
-def _factory(world: World, lookahead: float) -> Rendezvous:
-    return Rendezvous(world.controller.gain, lookahead, estimator=world.safety.enabled,
-                      period=world.sim.control_dt)

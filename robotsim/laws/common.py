@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..actuation import saturate_norm
 from ..geometry import rotate
-from ..sensing import Measurements
+
+if TYPE_CHECKING:
+    from ..sensing import Measurements
 
 __all__ = ["relative_points", "edge_sum", "bounded_edge_terms"]
 

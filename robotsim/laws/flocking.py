@@ -10,33 +10,33 @@ of the initial headings.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..actuation import unicycle_to_point
-from ..config import World
-from ..sensing import Measurements
-from . import register
+from .base import HEADINGS, Law, LawContext, Parameter
 from .common import edge_sum
+
+if TYPE_CHECKING:
+    from ..sensing import Measurements
 
 __all__ = ["Flocking"]
 
 
-class Flocking:
-    """Constant-speed heading consensus with no leader."""
+class Flocking(Law):
+    """Leaderless flocking: constant cruise speed, heading consensus theta_i' = gain sum_j a_ij wrap(theta_j - theta_i)."""
 
+    name = "flocking"
+    parameters = (Parameter("speed", float, 0.2, "m/s", "cruise speed of every robot", minimum=0.0),)
+    quantity = HEADINGS
     hold_in_world_frame = False  # sample and hold keeps (v, omega), the heading law's own output
 
-    def __init__(self, gain: float, speed: float, lookahead: float) -> None:
-        self.gain = gain  # 1/s
-        self.speed = speed  # m/s
-        self.lookahead = lookahead  # m
+    def __init__(self, context: LawContext) -> None:
+        super().__init__(context)
+        self.speed = float(context.params["speed"])  # m/s
 
-    def __call__(self, m: Measurements, time: float) -> np.ndarray:
+    def step(self, m: Measurements, time: float) -> np.ndarray:
         turn = self.gain * edge_sum(m, m.weight * m.relative_heading)
         return unicycle_to_point(np.full(m.count, self.speed), turn, self.lookahead)
 
-
-@register("flocking")
-def _factory(world: World, lookahead: float) -> Flocking:
-    c = world.controller
-    return Flocking(c.gain, c.speed, lookahead)

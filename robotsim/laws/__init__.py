@@ -1,0 +1,38 @@
+"""Consensus laws: the contract (`Law`, `Parameter`), the shipped laws and the registry of users' laws.
+
+Write a law by subclassing `Law` and declaring its parameters and state; make it available by `register`,
+by naming it in a world file as `[controller] kind = "MODULE:NAME"`, or through the entry-point group
+`robotsim.laws`. See docs/laws.md ("Write your own law"). `make_law(world)` builds the law a world asks for.
+This package imports numpy only (the shipped laws' step code needs nothing more).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .base import (FORMATION, HEADINGS, HOLD_TIME, POINTS, Condition, Group, Law, LawContext, Parameter,
+                   Quantity, circular_mean, default_lookahead, lookahead_points)
+from .common import bounded_edge_terms, edge_sum, relative_points
+from .registry import ENTRY_POINT_GROUP, LawError, available, find, register
+
+if TYPE_CHECKING:
+    from ..config import World
+
+__all__ = ["Law", "Parameter", "Quantity", "Group", "LawContext", "Condition", "POINTS", "HEADINGS", "FORMATION",
+           "HOLD_TIME", "register", "find", "available", "make_law", "LawError", "ENTRY_POINT_GROUP",
+           "lookahead_points", "circular_mean", "default_lookahead", "relative_points", "edge_sum",
+           "bounded_edge_terms"]
+
+
+def make_law(world: World, lookahead: float | None = None) -> Law:
+    """The law a world asks for, built for its robots (`lookahead` m, default the world's)."""
+    law_class = find(world.controller.kind, world.source)
+    context = LawContext(world=world, lookahead=world.lookahead if lookahead is None else lookahead,
+                         params=world.controller.params)
+    try:
+        return law_class(context)
+    except Exception as exc:
+        if law_class.__module__.startswith("robotsim.laws."):
+            raise
+        raise LawError(f"{world.source}: controller.kind: law '{world.controller.kind}': building it failed: "
+                       f"{type(exc).__name__}: {exc}") from None

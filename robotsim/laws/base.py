@@ -1,0 +1,298 @@
+"""The law contract: everything robotsim needs to know about a consensus law, in one object.
+
+A law is a subclass of `Law`. Its class declares
+- `name` and a docstring whose first line is the one-line doc `robotsim laws` prints;
+- `parameters`: the world file's `[controller]` keys it reads beyond the common ones (kind, gain, lookahead,
+  period), each a `Parameter` with a type, default, unit, check and doc; `robotsim.config` validates them with
+  the same `FILE: controller.KEY: message` errors as every other key;
+- `state`: the names of its per-robot arrays (one row per robot), which live edits resize without the
+  simulation knowing what they mean;
+- `quantity`: what it drives to agreement (look-ahead points in m, headings in rad, formation errors in m),
+  from which the disagreement, the convergence test and the theory's prediction follow.
+An instance is built once per simulation, `Law(context)`, and its `step(measurements, time)` returns the
+(N, 2) body-frame velocity of each robot's look-ahead point (robotsim.actuation maps it to v, omega). `step`
+sees `Measurements` (relative, body-frame) and its own state only, never absolute poses.
+
+The observer side (`driven`, `disagreement`, `condition`, `predict`) judges the run from a `Group` of absolute
+poses: that is for the summary and the pictures, never for control.
+
+This module imports numpy only, so world files can be validated without the simulator's heavy dependencies.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from ..geometry import wrap_angle
+
+if TYPE_CHECKING:
+    from ..config import World
+    from ..sensing import Measurements
+
+__all__ = ["Law", "Parameter", "Quantity", "Group", "LawContext", "Condition", "POINTS", "HEADINGS",
+           "FORMATION", "lookahead_points", "circular_mean", "default_lookahead", "HOLD_TIME"]
+
+HOLD_TIME = 1.0  # s, how long a law's condition must hold to count as converged
+SETTLED_SPEED_FRACTION = 0.02  # a group is at rest when its mean speed is below 2 % of max_speed
+POINT_TOLERANCE = 0.01  # m, look-ahead points closer than this (RMS) to their mean have met
+HEADING_TOLERANCE = 0.05  # rad
+FORMATION_TOLERANCE = 0.05  # m
+NOISE_FLOOR_FACTOR = 2.0  # with sensing noise, met = disagreement within this factor of the predicted floor
+
+
+def default_lookahead(radius: np.ndarray) -> float:
+    """The default look-ahead distance (m): half the smallest robot radius (0.05 m with no robots)."""
+    return 0.5 * (float(np.min(radius)) if len(radius) else 0.1)
+
+
+def lookahead_points(poses: np.ndarray, lookahead: float) -> np.ndarray:
+    """(..., 2) the points `lookahead` m ahead of each pose's centre along its heading: (..., 3) poses."""
+    h = poses[..., 2]
+    return poses[..., :2] + lookahead * np.stack((np.cos(h), np.sin(h)), axis=-1)
+
+
+def circular_mean(angles: np.ndarray) -> float:
+    """The mean direction of `angles` (rad), atan2 of the mean sine and cosine; 0 for no angles."""
+    angles = np.asarray(angles, dtype=float)
+    if angles.size == 0:
+        return 0.0
+    return math.atan2(float(np.mean(np.sin(angles))), float(np.mean(np.cos(angles))))
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One `[controller]` key a law reads: its type, default, unit, bounds, an optional check, one line of doc.
+
+    `kind` is float, int, bool, str or "vectors" (a list of [x, y] pairs, e.g. formation offsets). `check`
+    takes the value and returns an error message (or None when it is fine).
+    """
+
+    name: str
+    kind: type | str
+    default: Any
+    unit: str = ""
+    doc: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
+    strict_min: bool = False
+    choices: tuple[str, ...] | None = None
+    check: Callable[[Any], str | None] | None = None
+
+    def describe(self) -> str:
+        """`name = default unit: doc` for `robotsim laws`."""
+        kind = self.kind if isinstance(self.kind, str) else self.kind.__name__
+        default = "(required)" if self.default is None and self.kind == "vectors" else repr(self.default)
+        bounds = []
+        if self.minimum is not None:
+            bounds.append(f"{'>' if self.strict_min else '>='} {self.minimum:g}")
+        if self.maximum is not None:
+            bounds.append(f"<= {self.maximum:g}")
+        if self.choices:
+            bounds.append(" | ".join(self.choices))
+        extra = f" [{', '.join(bounds)}]" if bounds else ""
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{self.name} ({kind}{extra}) = {default}{unit}: {self.doc}"
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """What a law drives to agreement: its name, unit and whether it is a point in the plane (drawn as one)."""
+
+    name: str
+    unit: str  # "m" or "rad"
+    points: bool  # (N, 2) points in the plane; else (N,) values (headings: circular)
+
+
+POINTS = Quantity("look-ahead point", "m", points=True)
+HEADINGS = Quantity("heading", "rad", points=False)
+FORMATION = Quantity("formation error", "m", points=False)
+
+
+@dataclass(frozen=True)
+class LawContext:
+    """What a law is built from: the validated world, its look-ahead (m) and its own parameters' values."""
+
+    world: World
+    lookahead: float
+    params: Mapping[str, Any]
+
+    @property
+    def count(self) -> int:
+        return self.world.robots.count
+
+
+@dataclass
+class Group:
+    """The robots as an observer sees them (absolute, for metrics and pictures; never for control)."""
+
+    poses: np.ndarray  # (N, 3) x, y, heading
+    velocities: np.ndarray  # (N, 3) vx, vy, omega
+    radius: np.ndarray  # (N,) m
+    max_speed: np.ndarray  # (N,) m/s
+    lookahead: float  # m
+    cluster_radius: float  # m, how far from their centroid packed bodies may sit (1.5 hexagonal-packing radii)
+    noise_floor: float | None = None  # predicted steady-state disagreement under sensing noise (law's unit)
+
+    @property
+    def count(self) -> int:
+        return len(self.poses)
+
+    def at_rest(self) -> bool:
+        """The group's mean speed is below SETTLED_SPEED_FRACTION of the fastest robot's max_speed."""
+        if self.count == 0:
+            return True
+        speed = np.hypot(self.velocities[:, 0], self.velocities[:, 1])
+        return bool(speed.mean() < SETTLED_SPEED_FRACTION * max(float(self.max_speed.max()), 1e-9))
+
+
+@dataclass(frozen=True)
+class Condition:
+    """Whether a law's convergence condition holds now, and how it was met, in words and numbers."""
+
+    holds: bool
+    how: str = ""  # e.g. "look-ahead points agree (RMS 3e-07 m < 0.01 m)"
+    numbers: dict[str, float] = field(default_factory=dict)
+
+
+class Law:
+    """Base class of a consensus law (see the module docstring); by default it drives look-ahead points."""
+
+    name: ClassVar[str] = ""
+    parameters: ClassVar[tuple[Parameter, ...]] = ()
+    state: ClassVar[tuple[str, ...]] = ()  # names of per-robot arrays, first axis = robots (None until used)
+    quantity: Quantity = POINTS  # a class attribute; a law may choose per instance (e.g. by mode)
+    # with [controller] period: hold the look-ahead point's world velocity (position laws) or (v, omega)
+    hold_in_world_frame: ClassVar[bool] = True
+    has_leader: ClassVar[bool] = False  # the law reads [controller] leader and [leader] trajectory
+
+    def __init__(self, context: LawContext) -> None:
+        self.context = context
+        self.gain = float(context.world.controller.gain)  # 1/s; the sandbox scales it live
+        self.lookahead = float(context.lookahead)  # m
+        self.leader = -1  # the leader's robot number (it shifts when robots are removed), -1 for none
+        self.targets: np.ndarray | None = None  # (N, 2) body-frame centre targets for the safety filter, or None
+
+    # ------------------------------------------------------------------ the step
+
+    def step(self, measurements: Measurements, time: float) -> np.ndarray:
+        """(N, 2) body-frame velocity of each robot's look-ahead point (m/s) from what it sensed at `time` s."""
+        raise NotImplementedError(f"law {self.name!r} has no step()")
+
+    # ------------------------------------------------------------------ live edits
+
+    def restart(self, count: int) -> None:
+        """Start internal estimates again (after robots were moved, added or removed); `count` robots now."""
+
+    def robot_added(self, position: np.ndarray, poses: np.ndarray) -> None:
+        """A robot was appended at `position` (m; `poses` are everyone's before): one zero row per state array."""
+        for name in self.state:
+            array = getattr(self, name, None)
+            if isinstance(array, np.ndarray) and len(array) == len(poses):
+                setattr(self, name, np.concatenate((array, np.zeros((1, *array.shape[1:])))))
+
+    def robot_removed(self, index: int) -> None:
+        """Robot `index` was removed (later ones renumbered down): its rows go; the leader's number follows."""
+        for name in self.state:
+            array = getattr(self, name, None)
+            if isinstance(array, np.ndarray) and index < len(array):
+                setattr(self, name, np.delete(array, index, axis=0))
+        if index == self.leader:
+            self.leader = -1
+        elif index < self.leader:
+            self.leader -= 1
+
+    def safety_changed(self, enabled: bool) -> None:
+        """The safety filter was switched on or off live (a law may switch its own estimator mode with it)."""
+
+    # ------------------------------------------------------------------ what it drives (observer side)
+
+    def consensus_gain(self) -> float | None:
+        """The g in x' = -g L x this law runs, or None when it is not of that form (no rates or bounds)."""
+        return self.gain
+
+    def driven(self, group: Group) -> np.ndarray:
+        """The quantity the law drives, now: (N, 2) look-ahead points in m, or (N,) headings in rad."""
+        if self.quantity is HEADINGS:
+            return group.poses[:, 2].copy()
+        return lookahead_points(group.poses, group.lookahead)
+
+    def disagreement(self, group: Group) -> float:
+        """How far the group is from agreement on the driven quantity (RMS over robots, the quantity's unit)."""
+        if group.count == 0:
+            return 0.0
+        values = self.driven(group)
+        if self.quantity is HEADINGS:
+            return float(np.sqrt(np.mean(wrap_angle(values - circular_mean(values)) ** 2)))
+        centred = values - values.mean(axis=0)
+        return float(np.sqrt(np.mean(np.sum(np.reshape(centred, (group.count, -1)) ** 2, axis=1))))
+
+    def condition(self, group: Group) -> Condition:
+        """Whether the group has met now. Points: they agree (RMS below POINT_TOLERANCE, or within twice the
+        predicted noise floor), or, where bodies keep them apart, the group is at rest packed within the
+        cluster radius. Values: the disagreement is below the tolerance of the quantity."""
+        if group.count <= 1:
+            return Condition(True, "one robot or none")
+        d = self.disagreement(group)
+        unit = self.quantity.unit
+        if not self.quantity.points:
+            tolerance = HEADING_TOLERANCE if unit == "rad" else FORMATION_TOLERANCE
+            floor = group.noise_floor
+            if floor is not None and floor * NOISE_FLOOR_FACTOR > tolerance:
+                tolerance = floor * NOISE_FLOOR_FACTOR
+            return Condition(d < tolerance, f"{self.quantity.name} RMS {d:.3g} {unit} < {tolerance:.3g} {unit}",
+                             {"disagreement": d, "tolerance": tolerance})
+        floor = group.noise_floor
+        if floor is not None and floor > 0:
+            tolerance = max(POINT_TOLERANCE, NOISE_FLOOR_FACTOR * floor)
+            if d < tolerance:
+                return Condition(True, f"at the noise floor: {self.quantity.name}s RMS {d:.3g} m, predicted floor "
+                                       f"{floor:.3g} m", {"disagreement": d, "noise_floor": floor})
+        elif d < POINT_TOLERANCE:
+            return Condition(True, f"{self.quantity.name}s agree: RMS {d:.3g} m < {POINT_TOLERANCE:g} m",
+                             {"disagreement": d, "tolerance": POINT_TOLERANCE})
+        centres = group.poses[:, :2]
+        spread = float(np.hypot(*(centres - centres.mean(axis=0)).T).max())
+        packed = spread <= group.cluster_radius and group.at_rest()
+        return Condition(packed, f"bodies keep the points apart: centres packed within {spread:.3g} m of their "
+                                 f"centroid (cluster radius {group.cluster_radius:.3g} m), at rest",
+                         {"disagreement": d, "spread": spread, "cluster_radius": group.cluster_radius})
+
+    def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:
+        """What linear consensus predicts the driven quantity meets at, from consensus weights p (sum p_i = 1):
+        c = sum_i p_i z_i(0). Keys go into the summary beside the measured values."""
+        values = self.driven(group)
+        if self.quantity is HEADINGS:
+            reference = circular_mean(values)
+            return {"predicted_heading": round(float(wrap_angle(reference + weights @ wrap_angle(values - reference))), 9)}
+        if self.quantity.points:
+            return {"predicted_meeting_point": np.round(weights @ values, 9).tolist()}
+        return {}
+
+    def measured(self, group: Group) -> dict[str, Any]:
+        """The measured counterpart of `predict` (summary keys), e.g. the final mean of the driven points."""
+        values = self.driven(group)
+        if self.quantity is HEADINGS:
+            return {"final_heading": round(circular_mean(values), 9)}
+        if self.quantity.points and group.count:
+            return {"final_meeting_point": np.round(values.mean(axis=0), 9).tolist()}
+        return {}
+
+    @classmethod
+    def configure(cls, params: dict[str, Any], table: Any, robots: Any) -> dict[str, Any]:
+        """Cross-checks between parameters, and with the robots, after each was validated on its own.
+
+        `table.error(key, message)` returns the ConfigError to raise (`FILE: controller.KEY: message`).
+        Returns the parameters to keep (a law may add derived ones).
+        """
+        return params
+
+    @classmethod
+    def doc(cls) -> str:
+        """The first line of the law's docstring."""
+        text = (cls.__doc__ or "").strip()
+        return text.splitlines()[0] if text else ""

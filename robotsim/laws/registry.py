@@ -1,0 +1,165 @@
+"""Where laws come from: the shipped ones, `register()`ed ones, `MODULE:NAME` in a world file, entry points.
+
+`find(kind, source)` resolves a world file's `[controller] kind`:
+- a registered or shipped name (`rendezvous`, `leader_follower`, `flocking`, or one passed to `register`);
+- `MODULE:NAME`: the class (or registered name) NAME in MODULE.py, looked for beside the world file first,
+  then on sys.path (a dotted MODULE is imported as a package module);
+- a name an installed package offers through the entry-point group `robotsim.laws`.
+Every failure is a `LawError` (a ConfigError: one line, exit status 2) that names the world file and the law.
+Importing this module imports numpy only; the shipped laws are imported when first asked for.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import importlib.util
+import os
+import sys
+from collections.abc import Callable
+from typing import TypeVar, overload
+
+from ..config import ConfigError
+from .base import Law
+
+__all__ = ["register", "find", "available", "LawError", "ENTRY_POINT_GROUP", "SHIPPED"]
+
+ENTRY_POINT_GROUP = "robotsim.laws"
+SHIPPED = {  # name -> module:class, imported on first use
+    "rendezvous": "robotsim.laws.rendezvous:Rendezvous",
+    "leader_follower": "robotsim.laws.leader_follower:LeaderFollower",
+    "flocking": "robotsim.laws.flocking:Flocking",
+}
+_REGISTERED: dict[str, type[Law]] = {}
+
+L = TypeVar("L", bound=type[Law])
+
+
+class LawError(ConfigError):
+    """A law that cannot be found, imported, configured or run, worded for the user (one line)."""
+
+
+@overload
+def register(law: L, *, name: str | None = None) -> L: ...
+@overload
+def register(law: None = None, *, name: str | None = None) -> Callable[[L], L]: ...
+
+
+def register(law: L | None = None, *, name: str | None = None) -> L | Callable[[L], L]:
+    """Make a Law subclass available under `name` (default: its `name` attribute) to world files.
+
+    Use it directly, `register(MyLaw)`, or as a decorator, `@register` or `@register(name="mine")`.
+    """
+
+    def add(cls: L) -> L:
+        if not (isinstance(cls, type) and issubclass(cls, Law)):
+            raise TypeError(f"register() takes a subclass of robotsim.laws.Law, got {cls!r}")
+        key = name or cls.name
+        if not key:
+            raise ValueError(f"law {cls.__name__} has no name: set its `name` attribute or pass name=")
+        if not cls.name:
+            cls.name = key
+        _REGISTERED[key] = cls
+        return cls
+
+    return add if law is None else add(law)
+
+
+def _shipped(name: str) -> type[Law]:
+    module, _, attribute = SHIPPED[name].partition(":")
+    law: type[Law] = getattr(importlib.import_module(module), attribute)
+    return law
+
+
+def _entry_points() -> dict[str, object]:
+    from importlib.metadata import entry_points
+
+    return {point.name: point for point in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def available() -> dict[str, type[Law]]:
+    """Every law this installation knows (shipped, registered, installed), by name; broken plugins skipped."""
+    out = {name: _shipped(name) for name in SHIPPED}
+    for name, point in _entry_points().items():
+        try:
+            law = point.load()  # type: ignore[attr-defined]
+        except Exception:  # noqa: BLE001  (a broken plugin must not hide the others; `find` reports it)
+            continue
+        if isinstance(law, type) and issubclass(law, Law):
+            out.setdefault(name, law)
+    out.update(_REGISTERED)
+    return out
+
+
+def _import_beside(module: str, source: str) -> object:
+    """Import MODULE from beside the world file if MODULE.py is there, else from sys.path."""
+    folder = os.path.dirname(os.path.abspath(source)) if source and not source.startswith("<") else None
+    candidate = os.path.join(folder, *module.split(".")) + ".py" if folder else None
+    if candidate and os.path.isfile(candidate):
+        known = sys.modules.get(module)
+        if known is not None and os.path.abspath(getattr(known, "__file__", "") or "") == candidate:
+            return known
+        spec = importlib.util.spec_from_file_location(module, candidate)
+        assert spec is not None and spec.loader is not None
+        loaded = importlib.util.module_from_spec(spec)
+        sys.modules[module] = loaded
+        try:
+            spec.loader.exec_module(loaded)
+        except BaseException:
+            sys.modules.pop(module, None)
+            raise
+        return loaded
+    return importlib.import_module(module)
+
+
+def find(kind: str, source: str = "<string>") -> type[Law]:
+    """The Law class a world file's `[controller] kind` names (see the module docstring)."""
+    where = f"{source}: controller.kind"
+    if ":" in kind:
+        module, _, attribute = kind.partition(":")
+        if not module or not attribute:
+            raise LawError(f"{where}: '{kind}' is not MODULE:NAME")
+        try:
+            loaded = _import_beside(module, source)
+        except ModuleNotFoundError as exc:
+            if exc.name and module.startswith(exc.name.split(".")[0]) and exc.name in module:
+                raise LawError(f"{where}: law '{kind}': no module '{module}' (looked for {module}.py beside the "
+                               f"world file, then on sys.path)") from None
+            raise LawError(f"{where}: law '{kind}': importing {module} failed: {exc}") from None
+        except Exception as exc:  # noqa: BLE001  (a user module's own error, reported in one line)
+            raise LawError(f"{where}: law '{kind}': importing {module} failed: {type(exc).__name__}: "
+                           f"{exc}") from None
+        law = getattr(loaded, attribute, None)
+        if law is None and attribute in _REGISTERED:
+            law = _REGISTERED[attribute]
+        if law is None:
+            names = [n for n, v in vars(loaded).items() if isinstance(v, type) and issubclass(v, Law) and v is not Law]
+            hint = difflib.get_close_matches(attribute, names, n=1, cutoff=0.6)
+            more = f"; did you mean '{module}:{hint[0]}'?" if hint else (
+                f" (it has {', '.join(names)})" if names else " (it defines no Law subclass)")
+            raise LawError(f"{where}: law '{kind}': module {module} has no '{attribute}'{more}")
+        if not (isinstance(law, type) and issubclass(law, Law)):
+            raise LawError(f"{where}: law '{kind}': {attribute} is not a subclass of robotsim.laws.Law")
+        if not law.name:
+            law.name = kind
+        return law
+    if kind in _REGISTERED:
+        return _REGISTERED[kind]
+    if kind in SHIPPED:
+        return _shipped(kind)
+    points = _entry_points()
+    if kind in points:
+        try:
+            law = points[kind].load()  # type: ignore[attr-defined]
+        except Exception as exc:  # noqa: BLE001
+            raise LawError(f"{where}: law '{kind}' (entry point {ENTRY_POINT_GROUP}): loading failed: "
+                           f"{type(exc).__name__}: {exc}") from None
+        if not (isinstance(law, type) and issubclass(law, Law)):
+            raise LawError(f"{where}: law '{kind}' (entry point {ENTRY_POINT_GROUP}) is not a subclass of "
+                           f"robotsim.laws.Law")
+        return law
+    names = sorted({*SHIPPED, *_REGISTERED, *points})
+    hint = difflib.get_close_matches(kind, names, n=1, cutoff=0.6)
+    suggestion = f"; did you mean '{hint[0]}'?" if hint else ""
+    raise LawError(f"{where}: unknown value '{kind}' (one of {', '.join(names)}, or MODULE:NAME for a law in "
+                   f"MODULE.py){suggestion}")

@@ -1,0 +1,207 @@
+"""Metrics of a run, as an observer: disagreement, convergence timing and the typed summary.
+
+`Metrics(sim)` is called after every control step. What counts as agreement comes from the law
+(robotsim.laws.Law.condition): the quantity it drives, look-ahead points, headings or formation errors. A
+condition must hold for HOLD_TIME seconds; the summary then says when it began and how it was met, in numbers
+(agreement, packed bodies around the point, or the predicted noise floor).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .geometry import hex_packing_radius
+from .laws import HOLD_TIME, Condition, Group
+
+if TYPE_CHECKING:
+    from .simulation import Simulation
+
+__all__ = ["Metrics", "Summary", "CLUSTER_FACTOR", "cluster_base_radius"]
+
+CLUSTER_FACTOR = 1.5  # cluster radius allowed, in hexagonal-packing radii
+
+
+def cluster_base_radius(count: int, radius: np.ndarray, margin: float, safety_enabled: bool) -> float:
+    """The hexagonal-packing radius (m) of `count` discs of the mean radius, each with half the safety margin
+    when the filter is on: the one base of both the convergence test and `cluster_ratio`."""
+    if count == 0:
+        return 0.0
+    r = float(np.mean(radius)) + (margin / 2 if safety_enabled else 0.0)
+    return hex_packing_radius(count, r)
+
+
+def _round(values: Any, digits: int = 9) -> Any:
+    return np.round(np.asarray(values, dtype=float), digits).tolist()
+
+
+@dataclass
+class Summary(Mapping[str, Any]):
+    """The summary of a run so far; `to_dict()` is its JSON form and `summary["key"]` reads one entry."""
+
+    world: str
+    source: str
+    seed: int
+    law: str
+    quantity: str  # what the law drives, e.g. "look-ahead point"
+    quantity_unit: str  # m or rad
+    quantity_points: bool  # the driven quantity is a point in the plane (the pictures draw it)
+    leader: int | None
+    robots: int
+    steps: int
+    sim_time: float
+    wall_time: float
+    initial_positions: list[Any]
+    final_positions: list[Any]
+    final_headings: list[Any]
+    initial_centroid: list[float] | None
+    final_centroid: list[float] | None
+    final_meeting_point: list[float] | None
+    predicted_consensus: list[float] | None
+    final_spread: float
+    cluster_radius: float  # m, the allowed spread of packed bodies
+    cluster_ratio: float | None
+    robot_contacts: int
+    wall_contacts: int
+    min_clearance: float | None
+    safety_active_fraction: float
+    disagreement_final: float
+    predictions: dict[str, Any]  # theory: rates, bounds, predicted meeting point or heading, noise floor
+    measured_rate: float | None
+    delay_effective: float
+    period_effective: float
+    converged: bool
+    convergence_time: float | None
+    convergence: str  # how the condition was met (or why not), in numbers
+    heading_error_final: float | None
+    lookahead: float
+    safety_range: float
+    graph: dict[str, Any]
+    measured: dict[str, Any] = field(default_factory=dict)  # the law's measured counterparts of predictions
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-able summary: every field, with `predictions` and `measured` merged in at the top level."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("predictions", "measured"):
+                out.update(value)
+            else:
+                out[f.name] = value
+        return out
+
+    def __getitem__(self, key: str) -> Any:
+        return self.to_dict()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.to_dict())
+
+    def __len__(self) -> int:
+        return len(self.to_dict())
+
+    def result_line(self) -> str:
+        """The one-line result: converged when, on what, and how; or not, and how far."""
+        unit = self.quantity_unit
+        if self.converged and self.convergence_time is not None:
+            return f"converged at t = {self.convergence_time:g} s ({self.convergence})"
+        return f"not converged: {self.quantity} disagreement {self.disagreement_final:.3g} {unit} ({self.convergence})"
+
+
+class Metrics:
+    """Disagreement and convergence of the law's driven quantity, updated after every control step."""
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+        self.since: float | None = None  # when the condition last became true (s)
+        self.last = Condition(False, "not yet measured")
+
+    def restart(self) -> None:
+        """Convergence is timed again from now (after a live change)."""
+        self.since = None
+
+    def cluster_radius(self) -> float:
+        """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (m)."""
+        sim = self.sim
+        return CLUSTER_FACTOR * cluster_base_radius(sim.count, sim.radius, sim.world.safety.margin,
+                                                    sim.safety_enabled)
+
+    def group(self) -> Group:
+        """The robots as the law's observer side sees them now."""
+        sim = self.sim
+        noise_floor = sim.theory.get("predicted_noise_disagreement")
+        return Group(poses=sim.poses, velocities=sim.velocities, radius=sim.radius, max_speed=sim.max_speed,
+                     lookahead=sim.lookahead, cluster_radius=self.cluster_radius(), noise_floor=noise_floor)
+
+    def disagreement(self) -> float:
+        return self.sim.law.disagreement(self.group())
+
+    def __call__(self, sim: Simulation) -> None:
+        self.last = sim.law.condition(self.group())
+        if self.last.holds:
+            if self.since is None:
+                self.since = sim.time
+        else:
+            self.since = None
+
+    @property
+    def converged(self) -> bool:
+        return self.since is not None and self.sim.time - self.since >= HOLD_TIME - 1e-9
+
+    def measured_rate(self) -> float | None:
+        """Fitted slope of ln(disagreement) over the middle of the recorded run (1/s); None without a recorder."""
+        from .theory import measured_rate
+
+        recorder = self.sim.recorder
+        if recorder is None or recorder.rows < 5:
+            return None
+        arrays = recorder.arrays()
+        rate = measured_rate(arrays["time"], arrays["disagreement"])
+        return None if rate is None else round(rate, 9)
+
+    def summary(self) -> Summary:
+        """The summary of the run so far."""
+        sim = self.sim
+        world = sim.world
+        law = sim.law
+        poses = sim.poses
+        initial = sim.initial_poses
+        report = sim.initial_report
+        count = sim.count
+        group = self.group()
+        predicted = report.predicted(initial[:, :2]) if len(initial) == count else None
+        centred = poses[:, :2] - poses[:, :2].mean(axis=0) if count else np.zeros((0, 2))
+        spread = float(np.hypot(centred[:, 0], centred[:, 1]).max()) if count else 0.0
+        base = cluster_base_radius(count, sim.radius, world.safety.margin, sim.safety_enabled)
+        measured = {"final_meeting_point": None, "heading_error_final": None, **law.measured(group)}
+        converged = self.converged
+        condition = self.last
+        how = condition.how if converged or not condition.holds else f"{condition.how}, held {sim.time - (self.since or 0):.3g} s of {HOLD_TIME:g} s"
+        clearance = sim.min_clearance
+        return Summary(
+            world=world.name, source=world.source, seed=world.seed, law=law.name, quantity=law.quantity.name,
+            quantity_unit=law.quantity.unit, quantity_points=law.quantity.points,
+            leader=law.leader if 0 <= law.leader < count else None,
+            robots=count, steps=sim.steps, sim_time=round(sim.time, 9), wall_time=round(sim.wall_time, 6),
+            initial_positions=_round(initial[:, :2]), final_positions=_round(poses[:, :2]),
+            final_headings=_round(poses[:, 2]),
+            initial_centroid=_round(initial[:, :2].mean(axis=0)) if len(initial) else None,
+            final_centroid=_round(poses[:, :2].mean(axis=0)) if count else None,
+            final_meeting_point=measured.pop("final_meeting_point"),
+            predicted_consensus=None if predicted is None else _round(predicted),
+            final_spread=round(spread, 9), cluster_radius=round(CLUSTER_FACTOR * base, 9),
+            cluster_ratio=round(spread / base, 6) if base > 0 else None,
+            robot_contacts=int(sim.physics.contacts_begun), wall_contacts=int(sim.physics.wall_contacts_begun),
+            min_clearance=None if not math.isfinite(clearance) else round(clearance, 9),
+            safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
+            disagreement_final=round(law.disagreement(group), 9),
+            predictions=dict(sim.theory), measured_rate=self.measured_rate(),
+            delay_effective=round(sim.delay_steps * world.sim.control_dt, 9),
+            period_effective=round(sim.period_steps * world.sim.control_dt, 9),
+            converged=converged, convergence_time=round(self.since, 9) if converged and self.since is not None else None,
+            convergence=how, heading_error_final=measured.pop("heading_error_final"),
+            lookahead=sim.lookahead, safety_range=sim.safety_range,
+            graph={**report.as_dict(), "edges": sim.topology.edge_count}, measured=measured)
