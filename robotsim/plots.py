@@ -13,39 +13,27 @@ from pathlib import Path
 
 import numpy as np
 
+from .laws import lookahead_points
 from .logs import RunLog, write_atomic
+from .palette import robot_color
+from .scene import VISIBLE_OFFSET
 
 __all__ = ["robot_color", "figure", "save_figure", "SUFFIXES"]
 
 SUFFIXES = (".png", ".pdf", ".svg")
-
-# The video's palette (robotsim.render.PALETTE: tab10 without its grey), used when the renderer is absent.
-_PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-            (227, 119, 194), (188, 189, 34), (23, 190, 207))
-
-
-def robot_color(i: int) -> tuple[int, int, int]:
-    """Robot i's colour (r, g, b) 0-255, the same as in the video (robotsim.render.robot_color)."""
-    try:
-        from .render import robot_color as video_color
-    except ImportError:
-        return _PALETTE[int(i) % len(_PALETTE)]
-    return tuple(video_color(i))
-
 
 def _rgb(i: int) -> tuple[float, float, float]:
     r, g, b = robot_color(i)
     return (r / 255.0, g / 255.0, b / 255.0)
 
 
-def _quantity(world: dict) -> tuple[str, str]:
-    controller = world.get("controller", {})
-    if controller.get("kind") == "flocking" or (controller.get("kind") == "leader_follower"
-                                                and controller.get("mode") == "heading"):
-        return "heading disagreement", "rad"
-    if controller.get("kind") == "leader_follower":
-        return "formation error", "m"
-    return "disagreement |p - 1c| (look-ahead points)", "m"
+def _quantity(summary: dict) -> tuple[str, str]:
+    """The disagreement panel's title and unit: the quantity the law drives (from the run's summary)."""
+    name = summary.get("quantity") or "look-ahead point"
+    unit = summary.get("quantity_unit") or "m"
+    if summary.get("quantity_points", True):
+        return f"disagreement |p - 1c| ({name}s)", unit
+    return f"{name} disagreement", unit
 
 
 def figure(run: RunLog, *, title: str | None = None):
@@ -60,9 +48,8 @@ def figure(run: RunLog, *, title: str | None = None):
     t = np.asarray(a["time"], dtype=float)
     poses = np.asarray(a["poses"], dtype=float)
     n = poses.shape[1]
-    controller = world.get("controller", {})
-    kind = controller.get("kind", "")
-    leader = controller.get("leader") if kind == "leader_follower" else None
+    leader = summary.get("leader")
+    drives_points = bool(summary.get("quantity_points", False))  # the law drives points in the plane
 
     fig = Figure(figsize=(15, 8.6), dpi=110)
     FigureCanvasAgg(fig)
@@ -80,9 +67,11 @@ def figure(run: RunLog, *, title: str | None = None):
 
     headings = np.unwrap(poses[:, :, 2], axis=0) if len(t) else poses[:, :, 2]
     lookahead = float(summary.get("lookahead") or 0.0)
-    points = poses[:, :, :2]
-    if kind == "rendezvous":  # the law drives the look-ahead points; show what it drives
-        points = points + lookahead * np.stack((np.cos(poses[:, :, 2]), np.sin(poses[:, :, 2])), axis=2)
+    centres = poses[:, :, :2]
+    points = lookahead_points(poses, lookahead) if drives_points else centres  # show what the law drives
+    radius = float(np.median(world.get("robots", {}).get("radius") or [0.0]))
+    # the look-ahead points' paths, where they differ visibly from the centres' (robotsim.scene's rule)
+    draw_points = drives_points and lookahead >= VISIBLE_OFFSET * radius
     for i in range(n):
         color = _rgb(i)
         kw = dict(color=color, lw=width * (1.6 if leader == i else 1.0), label=label(i))
@@ -93,12 +82,16 @@ def figure(run: RunLog, *, title: str | None = None):
         mark = 3 if many else 6
         ax_path.plot(poses[0, i, 0], poses[0, i, 1], "o", color=color, ms=mark, mfc="white", mew=1.6 * mark / 6)
         ax_path.plot(poses[-1, i, 0], poses[-1, i, 1], "s", color=color, ms=mark)
+        if draw_points:
+            ax_path.plot(points[:, i, 0], points[:, i, 1], color=color, lw=0.6 * width, ls=":")
+            ax_path.plot(points[-1, i, 0], points[-1, i, 1], ".", color="black", ms=mark * 0.8)
 
     predicted = summary.get("predicted_meeting_point") or summary.get("predicted_consensus")
-    if kind == "rendezvous" and predicted is not None and len(predicted) == 2:
+    if drives_points and predicted is not None and len(predicted) == 2:
         for ax, value in ((ax_x, predicted[0]), (ax_y, predicted[1])):
             ax.axhline(value, color="black", ls="--", lw=1.0, label=f"predicted c = {value:.3g} m")
-        ax_path.plot(*predicted, marker="*", color="black", ms=14, ls="none")
+        # on top of every path and mark, never hidden
+        ax_path.plot(*predicted, marker="*", color="black", mfc="gold", ms=15, ls="none", zorder=10)
     heading_target = summary.get("predicted_heading")
     if heading_target is not None and len(t):
         # drawn on the branch nearest the robots' final unwrapped headings
@@ -106,20 +99,21 @@ def figure(run: RunLog, *, title: str | None = None):
         level = heading_target + 2 * math.pi * round((final - heading_target) / (2 * math.pi))
         ax_h.axhline(level, color="black", ls="--", lw=1.0, label=f"balanced average {heading_target:.3g} rad")
 
-    what = f"look-ahead point ({lookahead:g} m ahead) " if kind == "rendezvous" else ""
+    what = f"look-ahead point ({lookahead:g} m ahead) " if drives_points else ""
     ax_x.set(title=f"{what}x against time", xlabel="time t (s)", ylabel="x (m)")
     ax_y.set(title=f"{what}y against time", xlabel="time t (s)", ylabel="y (m)")
     ax_h.set(title="headings against time", xlabel="time t (s)", ylabel="heading θ (rad, unwrapped)")
-    ax_path.set(title="paths (○ start, ■ end" + (", ★ predicted c)" if kind == "rendezvous" and predicted else ")"),
+    marks = ", · look-ahead point" if draw_points else ""
+    ax_path.set(title="paths (○ start, ■ end" + marks + (", ★ predicted c)" if drives_points and predicted else ")"),
                 xlabel="x (m)", ylabel="y (m)")
     ax_path.set_aspect("equal", adjustable="datalim")
 
     # disagreement, log scale, measured fit and predicted slope
     d = np.asarray(a["disagreement"], dtype=float)
-    quantity, unit = _quantity(world)
+    quantity, unit = _quantity(summary)
     positive = np.isfinite(d) & (d > 0)
     ax_d.semilogy(t[positive], d[positive], color="black", lw=1.6, label="simulated")
-    from .analysis import rate_window
+    from .theory import rate_window
 
     window = rate_window(t, d)
     rate = summary.get("predicted_rate")
@@ -168,7 +162,7 @@ def figure(run: RunLog, *, title: str | None = None):
     handles, labels = ax_x.get_legend_handles_labels()
     if not many:
         ax_h.legend(*ax_h.get_legend_handles_labels(), loc="best", fontsize=8, ncol=1 if n <= 6 else 2)
-        if kind == "rendezvous" and predicted is not None:
+        if drives_points and predicted is not None:
             ax_x.legend([h for h, lab in zip(handles, labels) if lab.startswith("predicted")],
                         [lab for lab in labels if lab.startswith("predicted")], loc="best", fontsize=8)
     return fig
@@ -193,7 +187,8 @@ def _facts(world: dict, summary: dict) -> str:
         return "-" if value is None else f"{value:.3g}{unit}"
 
     lines = [f"robots {summary.get('robots')}, {world.get('graph', {}).get('kind')} graph, "
-             f"{world.get('controller', {}).get('kind')}, gain {world.get('controller', {}).get('gain')}",
+             f"{summary.get('law') or world.get('controller', {}).get('kind')}, gain "
+             f"{world.get('controller', {}).get('gain')}",
              f"rate: measured {fmt(summary.get('measured_rate'))}, predicted {fmt(summary.get('predicted_rate'))} 1/s",
              f"bounds: delay τ* {fmt(summary.get('delay_bound'), ' s')}, period T* {fmt(summary.get('period_bound'), ' s')}",
              f"final disagreement {fmt(summary.get('disagreement_final'))}, contacts {summary.get('robot_contacts')}"]

@@ -24,20 +24,7 @@ import pygame  # noqa: E402
 __all__ = ["Renderer", "robot_color", "PALETTE", "scale_bar_length", "surface_to_array", "TEXT", "TEXT_DIM",
            "SELECTED_RING"]
 
-Color = tuple[int, int, int]
-
-# Qualitative palette (tab10 hues without its grey, which would read as an obstacle or a graph edge).
-PALETTE: tuple[Color, ...] = (
-    (31, 119, 180),   # blue
-    (255, 127, 14),   # orange
-    (44, 160, 44),    # green
-    (214, 39, 40),    # red
-    (148, 103, 189),  # purple
-    (140, 86, 75),    # brown
-    (227, 119, 194),  # pink
-    (188, 189, 34),   # olive
-    (23, 190, 207),   # cyan
-)
+from .palette import PALETTE, Color, robot_color  # noqa: E402  (re-exported: render.robot_color)
 
 PAGE = (241, 242, 245)        # outside the arena
 ARENA = (255, 255, 255)       # arena floor
@@ -59,11 +46,6 @@ _AA_MAX_ROBOTS = 300          # anti-alias robots up to this many (aacircle cost
 _AA_MAX_EDGE_PX = 15000       # anti-alias edges while their total length stays below this (aaline ~0.1 us/px)
 _ARROW_MAX_EDGES = 5000       # beyond this, arrowheads are unreadable clutter anyway
 _PIXEL_LIMIT = 1.0e5          # px; coordinates are clamped to +-this before reaching pygame
-
-
-def robot_color(i: int) -> Color:
-    """RGB 0-255 colour of robot identity `i`, shared by videos and plots (divide by 255 for matplotlib)."""
-    return PALETTE[int(i) % len(PALETTE)]
 
 
 def scale_bar_length(span: float) -> float:

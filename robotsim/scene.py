@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 
 __all__ = ["scene_of", "frame_of", "make_renderer", "title_of", "VISIBLE_OFFSET"]
 
-VISIBLE_OFFSET = 0.25  # look-ahead points are drawn when they sit this many radii or more from the centres
+VISIBLE_OFFSET = 1.0  # look-ahead points are drawn when they sit this many radii or more ahead (outside the body)
 _SAFETY_WORDS = re.compile(r"\bsafety (on|off)\b", re.IGNORECASE)
 
 
@@ -34,11 +34,9 @@ def _drawn_points(sim: Simulation) -> np.ndarray | None:
     law = sim.law
     if not law.quantity.points or sim.count == 0:
         return None
-    points = sim.driven()
-    offset = np.hypot(*(points - sim.poses[:, :2]).T)
-    if float(np.median(offset)) < VISIBLE_OFFSET * float(np.median(sim.radius)):
+    if sim.lookahead < VISIBLE_OFFSET * float(np.median(sim.radius)):
         return None
-    return points
+    return sim.driven()
 
 
 def scene_of(sim: Simulation) -> dict[str, Any]:

@@ -8,7 +8,7 @@ import pytest
 
 import robotsim
 from robotsim.config import TrajectorySpec, loads
-from robotsim.controllers.leader_follower import Reference
+from robotsim.laws.leader_follower import Reference
 
 from conftest import WORLDS
 

@@ -112,7 +112,7 @@ def test_roots_and_components_of_a_directed_graph():
 
 
 def test_a_large_ring_keeps_its_rate_and_bounds_from_the_sparse_extremes():
-    from robotsim.analysis import predicted_rate
+    from robotsim.theory import predicted_rate
 
     n = DENSE_LIMIT + 100
     report = analyze(topology("ring", n))

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import robotsim
-from robotsim.analysis import analyze_world, measured_rate, predicted_rate
+from robotsim.theory import analyze_world, measured_rate, predicted_rate
 from robotsim.config import loads
 from robotsim.geometry import wrap_angle
 

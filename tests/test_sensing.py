@@ -5,7 +5,7 @@ import math
 import numpy as np
 
 from robotsim.config import loads
-from robotsim.controllers import make_controller
+from robotsim.laws import make_law
 from robotsim.geometry import rotate
 from robotsim.graph import static_topology
 from robotsim.sensing import NeighbourSearch, Sensor
@@ -29,8 +29,8 @@ def commands(w, poses, *, controller=None):
     topology = sensor.topology(search, static_topology(w.graph, w.robots.count, w.seed))
     m = sensor.measure(poses, np.zeros(len(poses)), topology, search, radius=w.robots.radius,
                        max_speed=w.robots.max_speed, max_turn_rate=w.robots.max_turn_rate)
-    controller = controller or make_controller(w, 0.05)
-    return controller(m, 0.0)
+    step = controller or make_law(w, 0.05).step
+    return step(m, 0.0)
 
 
 def poses_of(w):

@@ -269,7 +269,7 @@ def least_pymunk_bytes(n: int, seed: int = 5) -> int:
 
 def bench_video(n: int, *, frames: int = 120, seed: int = 5, preset: str = PRESET) -> dict:
     """Frames/s of draw, convert, encode and end to end for n robots at 1280 x 720."""
-    from robotsim.cli import make_renderer
+    from robotsim.scene import make_renderer
     from robotsim.render import surface_to_array
     from robotsim.video import VideoWriter
 
