@@ -136,6 +136,11 @@ class Simulation:
         return self._velocities[:, 0] * compass.real + self._velocities[:, 1] * compass.imag
 
     @property
+    def leader(self) -> int:
+        """The leader's robot number for laws with a leader (it shifts when robots are removed), else -1."""
+        return self.law.leader
+
+    @property
     def contacts(self) -> int:
         return self.physics.contacts_begun
 

@@ -81,7 +81,7 @@ kind = "complete"
 enabled = false
 """
     sim = robotsim.Simulation(loads(text, source="b.toml"))
-    u = sim.controller(sim.measure(), 0.0)
+    u = sim.law.step(sim.measure(), 0.0)
     assert np.all(np.hypot(u[:, 0], u[:, 1]) <= 0.5 + 1e-12)
     # robots 0 and 1 pull robot 2 equally hard in opposite directions: odd edge terms cancel exactly
     assert abs(u[2, 0]) < 1e-12
@@ -100,8 +100,8 @@ def test_estimates_follow_the_odometry_turn_as_complex_or_as_an_angle():
     assert m.odometry_turn is not None
     np.testing.assert_allclose(np.angle(m.odometry_turn), m.odometry[:, 2], atol=1e-12)
     assert np.abs(m.odometry[:, 2]).max() > 1e-4  # the robots did turn
-    a, b = (copy.deepcopy(sim.controller) for _ in range(2))
-    u_complex = a(m, sim.time + 0.01)
-    u_angle = b(dataclasses.replace(m, odometry_turn=None), sim.time + 0.01)
+    a, b = (copy.deepcopy(sim.law) for _ in range(2))
+    u_complex = a.step(m, sim.time + 0.01)
+    u_angle = b.step(dataclasses.replace(m, odometry_turn=None), sim.time + 0.01)
     np.testing.assert_allclose(u_complex, u_angle, atol=1e-12)
     np.testing.assert_allclose(a.offset, b.offset, atol=1e-12)

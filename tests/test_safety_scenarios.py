@@ -134,8 +134,8 @@ def crowd_sim(transform=None) -> Simulation:
 
 def filtered(sim: Simulation) -> np.ndarray:
     m = sim.measure()
-    nominal = np.asarray(sim.controller(m, sim.time), dtype=float)
-    return SafetyFilter(sim.world, sim.lookahead)(m, nominal, getattr(sim.controller, "targets", None)), nominal
+    nominal = np.asarray(sim.law.step(m, sim.time), dtype=float)
+    return SafetyFilter(sim.world, sim.lookahead)(m, nominal, sim.law.targets), nominal
 
 
 def test_filter_sees_only_relative_measurements():

@@ -220,11 +220,11 @@ def test_gain_keys_change_the_gain(box):
     assert sim.gain == pytest.approx(1.0)
     tap(pygame.K_PLUS)
     sandbox.run(1)
-    assert sim.gain == pytest.approx(1.25) and sim.controller.gain == pytest.approx(1.25)
+    assert sim.gain == pytest.approx(1.25) and sim.law.gain == pytest.approx(1.25)
     tap(pygame.K_MINUS)
     tap(pygame.K_KP_MINUS)
     sandbox.run(1)
-    assert sim.gain == pytest.approx(0.8) and sim.controller.gain == pytest.approx(0.8)
+    assert sim.gain == pytest.approx(0.8) and sim.law.gain == pytest.approx(0.8)
 
 
 def test_time_scale_and_toggles(box):

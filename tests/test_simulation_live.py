@@ -74,13 +74,13 @@ def test_removing_robots_below_the_leader_renumbers_it_and_formation_state():
         follower = sim.count - 1
     else:
         follower = 0
-    offsets = sim.controller.offsets.copy()
+    offsets = sim.law.offsets.copy()
     sim.remove_robot(follower)
     expected = leader - 1 if follower < leader else leader
-    assert sim.leader == expected and sim.controller.leader == expected
+    assert sim.leader == expected and sim.law.leader == expected
     assert sim.leader_mask[sim.leader]
-    np.testing.assert_array_equal(sim.controller.offsets, np.delete(offsets, follower, axis=0))
-    assert len(sim.controller.frame) == sim.count
+    np.testing.assert_array_equal(sim.law.offsets, np.delete(offsets, follower, axis=0))
+    assert len(sim.law.frame) == sim.count
     for _ in range(10):
         sim.step()
     assert np.all(np.isfinite(sim.poses))
@@ -88,7 +88,7 @@ def test_removing_robots_below_the_leader_renumbers_it_and_formation_state():
 
 def test_added_follower_holds_the_slot_where_it_was_put():
     sim = robotsim.Simulation(load(WORLDS / "showcase_figure_eight.toml"))
-    if getattr(sim.controller, "offsets", None) is None:
+    if getattr(sim.law, "offsets", None) is None:
         pytest.skip("not a formation world")
     leader = sim.poses[sim.leader]
     spot = leader[:2] + [-0.8, -0.8]
@@ -134,7 +134,7 @@ def test_gain_scale_changes_the_controllers_gain_live():
     close = "\n[[robots]]\nposition = [1.0, 2.0]\n[[robots]]\nposition = [1.4, 2.0]\n"  # linear regime
     slow, fast = sim_of(robots=close, safety="enabled = false"), sim_of(robots=close, safety="enabled = false")
     fast.gain_scale = 0.5
-    assert fast.gain == pytest.approx(0.5) and fast.controller.gain == pytest.approx(0.5)
+    assert fast.gain == pytest.approx(0.5) and fast.law.gain == pytest.approx(0.5)
     slow.gain_scale = 0.25
     slow.step()
     fast.step()

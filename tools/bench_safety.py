@@ -65,8 +65,8 @@ def bench_filter(n: int, *, settle: float = 3.0, steps: int = 20, seed: int = 1)
     original = filt.__call__
     for _ in range(steps):
         m = sim.measure()
-        u = sim.controller(m, sim.time)
-        targets = getattr(sim.controller, "targets", None)
+        u = sim.law.step(m, sim.time)
+        targets = sim.law.targets
         t0 = time.perf_counter()
         original(m, u, targets)
         filter_times.append(time.perf_counter() - t0)

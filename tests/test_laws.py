@@ -1,0 +1,222 @@
+"""The law contract from a user's side: a law defined here, outside the package, through every front end;
+MODULE:NAME and entry points; `robotsim laws`; bad plugins as one line, exit 2, nothing written."""
+
+import json
+import os
+import subprocess
+import sys
+from importlib.metadata import EntryPoint
+
+import numpy as np
+import pytest
+
+from robotsim.cli import main
+from robotsim.config import ConfigError, loads
+from robotsim.laws import HEADINGS, Law, Parameter, available, edge_sum, register, relative_points
+from robotsim.laws import registry
+from robotsim.simulation import Simulation
+
+from conftest import ROOT, world_text
+
+
+class HalfSpeed(Law):
+    """Rendezvous at a fraction of the speed: u_i = share * gain sum_j a_ij z_ij (a law defined in a test)."""
+
+    name = "test_half_speed"
+    parameters = (Parameter("share", float, 0.5, "", "fraction of the linear law's command", minimum=0.0,
+                            strict_min=True, maximum=1.0),)
+    state = ("steps_seen",)
+
+    def __init__(self, context):
+        super().__init__(context)
+        self.share = context.params["share"]
+        self.steps_seen = np.zeros(context.count)  # per-robot state: resized by live edits
+
+    def step(self, m, time):
+        self.steps_seen = self.steps_seen + 1 if len(self.steps_seen) == m.count else np.ones(m.count)
+        z = relative_points(m, self.lookahead)
+        u = self.share * self.gain * edge_sum(m, m.weight[:, None] * z).reshape(m.count, 2)
+        norm = np.maximum(np.hypot(u[:, 0], u[:, 1]) / m.max_speed, 1.0)
+        return u / norm[:, None]
+
+
+register(HalfSpeed)
+
+SMALL = dict(robot="radius = 0.02\nmax_speed = 1.0\nmax_turn_rate = 20.0", safety="enabled = false",
+             sim="dt = 0.01\nduration = 3.0", render="width = 320\nheight = 192\nfps = 10")
+
+
+def write_world(tmp_path, controller, name="w.toml", **tables):
+    path = tmp_path / name
+    path.write_text(world_text(controller=controller, **{**SMALL, **tables}))
+    return path
+
+
+def test_a_law_from_a_test_file_runs_through_run_analyze_plot_and_sandbox(tmp_path, capsys):
+    world = write_world(tmp_path, 'kind = "test_half_speed"\ngain = 0.2\nshare = 0.5\nlookahead = 0.05')
+    video, summary, log, figure = (tmp_path / n for n in ("w.mp4", "w.json", "w.npz", "w.png"))
+    assert main(["run", str(world), "-o", str(video), "--summary", str(summary), "--log", str(log), "-q"]) == 0
+    data = json.loads(summary.read_text())
+    assert data["law"] == "test_half_speed" and data["quantity"] == "look-ahead point"
+    assert video.stat().st_size > 1000
+    # the law's own parameter reached its step: half the gain meets more slowly than the full one
+    full = Simulation(loads(world.read_text().replace("share = 0.5", "share = 1.0"), source=str(world)))
+    half = Simulation(loads(world.read_text(), source=str(world)))
+    for sim in (full, half):
+        sim.run(1.0)
+    assert half.disagreement() > 1.2 * full.disagreement()
+    assert main(["analyze", str(world), "--json"]) == 0
+    analyzed = json.loads(capsys.readouterr().out)
+    assert analyzed["law"] == "test_half_speed" and analyzed["consensus_quantity"] == "look-ahead point (m)"
+    assert main(["plot", str(log), "-o", str(figure), "-q"]) == 0
+    assert figure.stat().st_size > 10000
+
+    from robotsim.sandbox import Sandbox
+
+    box = Sandbox(loads(world.read_text(), source=str(world)), size=(320, 240), output_dir=tmp_path)
+    try:
+        box.run(3)
+        box.sim.add_robot((1.5, 1.5))
+        assert box.sim.law.steps_seen.shape == (4,)  # declared state resized, its name unknown to robotsim
+        box.sim.remove_robot(0)
+        assert box.sim.law.steps_seen.shape == (3,)
+        box.run(2)
+    finally:
+        box.close()
+
+
+def test_laws_lists_every_law_with_parameters_defaults_units(capsys):
+    assert main(["laws", "-q"]) == 0
+    out = capsys.readouterr().out
+    for name in ("rendezvous", "leader_follower", "flocking", "test_half_speed"):
+        assert f"\n{name}: " in "\n" + out
+    assert "speed (float [>= 0]) = 0.2 m/s: cruise speed of every robot" in out
+    assert "share (float [> 0, <= 1]) = 0.5: fraction of the linear law's command" in out
+    assert "mode (str [heading | formation]) = 'heading'" in out
+
+
+def test_parameters_are_validated_like_every_key():
+    def error(controller):
+        with pytest.raises(ConfigError) as info:
+            loads(world_text(controller=controller), source="x.toml")
+        return str(info.value)
+
+    assert error('kind = "test_half_speed"\nshare = 2.0') == "x.toml: controller.share: must be <= 1, got 2"
+    assert error('kind = "test_half_speed"\nshar = 0.3') == "x.toml: controller.shar: unknown key; did you mean 'share'?"
+    assert error('kind = "flocking"\nmode = "heading"').startswith("x.toml: controller.mode: unknown key")
+    assert "did you mean 'flocking'" in error('kind = "flockin"')
+    world = loads(world_text(controller='kind = "test_half_speed"'), source="x.toml")
+    assert world.controller.params == {"share": 0.5} and world.controller["share"] == 0.5
+
+
+def test_register_as_decorator_and_entry_points(monkeypatch, tmp_path):
+    @register(name="test_still")
+    class Still(Law):
+        """Nobody moves."""
+
+        def step(self, m, time):
+            return np.zeros((m.count, 2))
+
+    assert available()["test_still"] is Still
+    module = tmp_path / "robotsim_test_plugin.py"
+    module.write_text("from robotsim.laws import Law, HEADINGS\nimport numpy as np\n\n"
+                      "class Spin(Law):\n    '''Everyone turns in place.'''\n    quantity = HEADINGS\n"
+                      "    def step(self, m, time):\n        u = np.zeros((m.count, 2))\n"
+                      "        u[:, 1] = 0.1\n        return u\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    points = {"test_spin": EntryPoint(name="test_spin", value="robotsim_test_plugin:Spin", group=registry.ENTRY_POINT_GROUP),
+              "test_broken": EntryPoint(name="test_broken", value="robotsim_no_such_module:X",
+                                        group=registry.ENTRY_POINT_GROUP)}
+    monkeypatch.setattr(registry, "_entry_points", lambda: points)
+    sim = Simulation(loads(world_text(controller='kind = "test_spin"', safety="enabled = false"), source="e.toml"))
+    sim.run(0.5)
+    assert sim.law.quantity is HEADINGS and np.all(sim.poses[:, 2] != 0)
+    assert "test_spin" in available() and "test_broken" not in available()
+    with pytest.raises(ConfigError, match=r"^e.toml: controller.kind: law 'test_broken' \(entry point robotsim.laws\): "
+                                          r"loading failed: ModuleNotFoundError"):
+        loads(world_text(controller='kind = "test_broken"'), source="e.toml")
+
+
+BAD = {
+    "no module": ('kind = "no_such_module_here:Law"',
+                  "controller.kind: law 'no_such_module_here:Law': no module 'no_such_module_here' (looked for "
+                  "no_such_module_here.py beside the world file, then on sys.path)"),
+    "no name": ('kind = "plugin:Nope"', "controller.kind: law 'plugin:Nope': module plugin has no 'Nope'; did you "
+                                       "mean 'plugin:Nop'?"),
+    "import error": ('kind = "broken:Law"', "controller.kind: law 'broken:Law': importing broken failed: "
+                                           "ZeroDivisionError: division by zero"),
+    "wrong parameter": ('kind = "plugin:Nop"\nsize = -1.0', "controller.size: must be > 0, got -1"),
+    "step raises": ('kind = "plugin:Raises"', "controller.kind: law 'plugin:Raises': step raised KeyError: 'oops' "
+                                             "(t = 0 s)"),
+    "wrong shape": ('kind = "plugin:Shape"', "controller.kind: law 'plugin:Shape': step must return an (N, 2) = "
+                                            "(3, 2) array, got shape (3,)"),
+    "non-finite": ('kind = "plugin:Nan"', "controller.kind: law 'plugin:Nan': step returned non-finite values "
+                                         "(t = 0.5 s)"),
+}
+PLUGIN = '''import numpy as np
+from robotsim.laws import Law, Parameter
+
+class Nop(Law):
+    """Stands still."""
+    parameters = (Parameter("size", float, 1.0, "m", "unused", minimum=0.0, strict_min=True),)
+    def step(self, m, time):
+        return np.zeros((m.count, 2))
+
+class Raises(Nop):
+    def step(self, m, time):
+        raise KeyError("oops")
+
+class Shape(Nop):
+    def step(self, m, time):
+        return np.zeros(m.count)
+
+class Nan(Nop):
+    def step(self, m, time):
+        return np.full((m.count, 2), np.nan if time >= 0.5 else 0.0)
+'''
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_a_bad_plugin_is_one_line_exit_2_nothing_written(case, tmp_path, capsys, monkeypatch):
+    controller, message = BAD[case]
+    (tmp_path / "plugin.py").write_text(PLUGIN)
+    (tmp_path / "broken.py").write_text("x = 1 / 0\n")
+    world = write_world(tmp_path, controller)
+    out = tmp_path / "out"
+    monkeypatch.chdir(tmp_path)
+    for module in ("plugin", "broken"):
+        monkeypatch.delitem(sys.modules, module, raising=False)
+    code = main(["run", str(world), "-o", str(out / "w.mp4"), "--summary", str(out / "w.json"), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err == f"{world}: {message}\n"
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_the_example_runs_end_to_end_from_another_directory(tmp_path):
+    """examples/finite_time.toml by MODULE:NAME, run from elsewhere: MP4, summary, analyze, plot; finite time."""
+    world = ROOT / "examples" / "finite_time.toml"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    run = subprocess.run([sys.executable, "-m", "robotsim", "run", str(world), "-o", "ft.mp4", "--summary", "ft.json",
+                          "--log", "ft.npz"], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert "converged at t = " in run.stderr and (tmp_path / "ft.mp4").stat().st_size > 10000
+    summary = json.loads((tmp_path / "ft.json").read_text())
+    assert summary["law"] == "finite_time" and summary["converged"]
+    predicted, final = np.array(summary["predicted_meeting_point"]), np.array(summary["final_meeting_point"])
+    assert np.hypot(*(final - predicted)) < 0.03  # m: they meet at the linear law's predicted point
+    analyze = subprocess.run([sys.executable, "-m", "robotsim", "analyze", str(world)], cwd=tmp_path, env=env,
+                             capture_output=True, text=True)
+    assert analyze.returncode == 0 and "look-ahead point (m)" in analyze.stdout
+    plot = subprocess.run([sys.executable, "-m", "robotsim", "plot", "ft.npz", "-q"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True)
+    assert plot.returncode == 0 and (tmp_path / "ft.png").stat().st_size > 10000
+    # finite time: the disagreement falls to 1e-4 of its start far sooner than the linear law's exponential
+    # decay at the predicted rate would take, and each decade goes faster than the one before
+    log = np.load(tmp_path / "ft.npz")
+    t, d = log["time"], log["disagreement"]
+    reached = [float(t[np.argmax(d < d[0] * 10.0 ** -k)]) for k in (1, 2, 3, 4)]
+    linear = np.log(1e4) / -summary["predicted_rate"]
+    assert reached[-1] < 0.5 * linear
+    steps = np.diff([0.0] + reached)
+    assert steps[2] < steps[0] and steps[3] < steps[0]
