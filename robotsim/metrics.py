@@ -179,7 +179,9 @@ class Metrics:
         measured = {"final_meeting_point": None, "heading_error_final": None, **law.measured(group)}
         converged = self.converged
         condition = self.last
-        how = condition.how if converged or not condition.holds else f"{condition.how}, held {sim.time - (self.since or 0):.3g} s of {HOLD_TIME:g} s"
+        how = condition.how
+        if condition.holds and not converged:
+            how += f", held {sim.time - (self.since or 0.0):.3g} s of {HOLD_TIME:g} s"
         clearance = sim.min_clearance
         return Summary(
             world=world.name, source=world.source, seed=world.seed, law=law.name, quantity=law.quantity.name,
@@ -201,7 +203,8 @@ class Metrics:
             predictions=dict(sim.theory), measured_rate=self.measured_rate(),
             delay_effective=round(sim.delay_steps * world.sim.control_dt, 9),
             period_effective=round(sim.period_steps * world.sim.control_dt, 9),
-            converged=converged, convergence_time=round(self.since, 9) if converged and self.since is not None else None,
+            converged=converged,
+            convergence_time=round(self.since, 9) if converged and self.since is not None else None,
             convergence=how, heading_error_final=measured.pop("heading_error_final"),
             lookahead=sim.lookahead, safety_range=sim.safety_range,
             graph={**report.as_dict(), "edges": sim.topology.edge_count}, measured=measured)

@@ -220,3 +220,33 @@ def test_the_example_runs_end_to_end_from_another_directory(tmp_path):
     assert reached[-1] < 0.5 * linear
     steps = np.diff([0.0] + reached)
     assert steps[2] < steps[0] and steps[3] < steps[0]
+
+
+def test_a_symmetric_graph_written_directed_gets_its_delay_bound_in_the_run_summary_too():
+    from robotsim.theory import analyze_world
+
+    world = loads(world_text(graph='kind = "complete"\ndirected = true', safety="enabled = false"), source="d.toml")
+    summary = Simulation(world).summary()
+    assert summary["delay_bound"] == pytest.approx(0.5236, abs=1e-4)  # pi / (2 * 3) for 3 robots, gain 1
+    assert analyze_world(world)["delay_bound"] == pytest.approx(summary["delay_bound"])
+
+
+@pytest.mark.parametrize("safety", ["enabled = false", "enabled = true\nmargin = 0.1"])
+def test_one_cluster_radius_for_convergence_and_cluster_ratio(safety):
+    sim = Simulation(loads(world_text(safety=safety), source="c.toml"))
+    sim.run(1.0)
+    summary = sim.summary()
+    assert summary["cluster_radius"] == pytest.approx(sim.metrics.cluster_radius())
+    assert summary["cluster_ratio"] == pytest.approx(1.5 * summary["final_spread"] / summary["cluster_radius"],
+                                                     rel=1e-5)
+
+
+def test_the_summary_is_typed_and_reads_like_a_dict():
+    sim = Simulation(loads(world_text(), source="s.toml"))
+    result = sim.run(0.5)
+    summary = result.summary
+    as_dict = summary.to_dict()
+    assert json.loads(json.dumps(as_dict)) == as_dict
+    assert summary["converged"] is summary.converged and summary["law"] == "rendezvous"
+    assert set(summary) == set(as_dict) and "predicted_meeting_point" in as_dict
+    assert summary.result_line().startswith("not converged: look-ahead point disagreement")

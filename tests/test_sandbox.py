@@ -1,5 +1,6 @@
 """The interactive sandbox, headless: posted pygame events under SDL_VIDEODRIVER=dummy (see conftest)."""
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -346,3 +347,20 @@ def test_cli_user_errors_are_one_line_and_exit_2(tmp_path, capsys):
         assert main(["sandbox", *argv]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and words in err, err
+
+
+def test_s_key_switches_the_laws_estimator_with_the_filter_and_the_title_follows(box):
+    w = loads(world_text(safety="enabled = true"), source="sandbox-test.toml")
+    w = dataclasses.replace(w, name="Three robots, safety on")
+    sandbox = box(w)
+    assert sandbox.sim.law.estimator and sandbox.sim.safety_enabled
+    sandbox.run(2)
+    assert sandbox.renderer.title == "Three robots, safety on"
+    tap(pygame.K_s)
+    sandbox.run(2)
+    assert not sandbox.sim.safety_enabled and not sandbox.sim.law.estimator
+    assert sandbox.renderer.title == "Three robots, safety OFF"
+    tap(pygame.K_s)
+    sandbox.run(2)
+    assert sandbox.sim.safety_enabled and sandbox.sim.law.estimator
+    assert sandbox.renderer.title == "Three robots, safety on"

@@ -268,7 +268,8 @@ class Law:
         values = self.driven(group)
         if self.quantity is HEADINGS:
             reference = circular_mean(values)
-            return {"predicted_heading": round(float(wrap_angle(reference + weights @ wrap_angle(values - reference))), 9)}
+            heading = wrap_angle(reference + weights @ wrap_angle(values - reference))
+            return {"predicted_heading": round(float(heading), 9)}
         if self.quantity.points:
             return {"predicted_meeting_point": np.round(weights @ values, 9).tolist()}
         return {}

@@ -25,7 +25,7 @@ __all__ = ["Flocking"]
 
 
 class Flocking(Law):
-    """Leaderless flocking: constant cruise speed, heading consensus theta_i' = gain sum_j a_ij wrap(theta_j - theta_i)."""
+    """Leaderless flocking: constant speed, heading consensus theta_i' = gain sum_j a_ij wrap(theta_j - theta_i)."""
 
     name = "flocking"
     parameters = (Parameter("speed", float, 0.2, "m/s", "cruise speed of every robot", minimum=0.0),)
