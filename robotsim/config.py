@@ -782,8 +782,8 @@ def _load_controller(top: _Table, robots: RobotSpec, sim: SimSpec) -> Controller
             leader_mask[leader] = True
             object.__setattr__(robots, "leader_mask", _frozen_array(leader_mask, bool))
     elif top.has("leader"):
-        raise top.error("leader", f"is only used with a law that has a leader, e.g. controller.kind = "
-                                  f"'leader_follower' (this world is '{kind}')")
+        raise top.error("leader", f"is only used with controller.kind = 'leader_follower' or another law with a "
+                                  f"leader (this world is '{kind}')")
     elif mask.any():
         raise top.error_at(f"robots[{_group_of(top, int(np.argmax(mask)))}].role",
                            f"a robot has role = 'leader', but controller.kind is '{kind}'")

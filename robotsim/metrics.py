@@ -118,6 +118,7 @@ class Metrics:
         self.sim = sim
         self.since: float | None = None  # when the condition last became true (s)
         self.last = Condition(False, "not yet measured")
+        self._measured: tuple[object, float] | None = None  # (poses array, its disagreement): once per step
 
     def restart(self) -> None:
         """Convergence is timed again from now (after a live change)."""
@@ -137,10 +138,18 @@ class Metrics:
                      lookahead=sim.lookahead, cluster_radius=self.cluster_radius(), noise_floor=noise_floor)
 
     def disagreement(self) -> float:
-        return self.sim.law.disagreement(self.group())
+        """The law's disagreement now (computed once per state: the condition and the recorder share it)."""
+        poses = self.sim._poses  # replaced, never edited, by every physics read and live change
+        if self._measured is not None and self._measured[0] is poses:
+            return self._measured[1]
+        value = self.sim.law.disagreement(self.group())
+        self._measured = (poses, value)
+        return value
 
     def __call__(self, sim: Simulation) -> None:
         self.last = sim.law.condition(self.group())
+        if "disagreement" in self.last.numbers:
+            self._measured = (sim._poses, self.last.numbers["disagreement"])
         if self.last.holds:
             if self.since is None:
                 self.since = sim.time

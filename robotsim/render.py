@@ -408,6 +408,8 @@ class Renderer:
             selected = int(keep[selected]) if selected is not None and finite[selected] else None
             poses, radii, ids = poses[finite], radii[finite], ids[finite]
             leader_mask = None if leader_mask is None else leader_mask[finite]
+            if points is not None and len(points) == len(finite):
+                points = np.asarray(points)[finite]
 
         surf.blit(self._background, (0, 0))
         # pygame's line rasteriser stalls on coordinates beyond ~1e6 px; nothing that far is visible anyway.
@@ -436,7 +438,7 @@ class Renderer:
             ring = max(2, round(0.0035 * min(self.width, self.height)))
             pygame.draw.circle(surf, SELECTED_RING, pix[selected].tolist(), rpx[selected] + 3 + 2 * ring, ring)
         if points is not None:
-            self._draw_points(surf, np.asarray(points, dtype=float).reshape(-1, 2))
+            self._draw_points(surf, np.asarray(points, dtype=float).reshape(-1, 2), ids)
         if target is not None:
             target = np.asarray(target, dtype=float).reshape(2)
             if np.isfinite(target).all():
@@ -535,16 +537,17 @@ class Renderer:
                 r = radii[i] + 2 + ring
                 (aacircle if smooth else circle)(surf, LEADER_RING, centres[i], r, ring)
 
-    def _draw_points(self, surf: pygame.Surface, points: np.ndarray) -> None:
-        """Small dark dots with a light rim at world points (the points the law drives)."""
-        finite = points[np.isfinite(points).all(axis=1)]
-        if not len(finite):
+    def _draw_points(self, surf: pygame.Surface, points: np.ndarray, ids: np.ndarray) -> None:
+        """Dots in each robot's colour with a dark rim at world points (the points the law drives)."""
+        keep = np.isfinite(points).all(axis=1)
+        if len(points) != len(ids) or not keep.any():
             return
-        pix = np.clip(self.world_to_pixel(finite), -_PIXEL_LIMIT, _PIXEL_LIMIT)
-        r = max(1.5, 0.004 * min(self.width, self.height))
-        for centre in pix.tolist():
-            pygame.draw.circle(surf, ARENA, centre, r + 1)
-            pygame.draw.circle(surf, TEXT, centre, r)
+        pix = np.clip(self.world_to_pixel(points[keep]), -_PIXEL_LIMIT, _PIXEL_LIMIT)
+        r = max(2.0, 0.0045 * min(self.width, self.height))
+        colours = self._fill_colors
+        for centre, robot in zip(pix.tolist(), ids[keep].tolist()):
+            pygame.draw.circle(surf, TEXT, centre, r + 1)
+            pygame.draw.circle(surf, colours[robot % len(colours)], centre, r)
 
     def _draw_target(self, surf: pygame.Surface, target: np.ndarray) -> None:
         """A small x-shaped cross at a world point (e.g. the predicted consensus point)."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from .base import (FORMATION, HEADINGS, HOLD_TIME, POINTS, Condition, Group, Law, LawContext, Parameter,
-                   Quantity, circular_mean, default_lookahead, lookahead_points)
+                   Quantity, circular_mean, lookahead_points)
 from .common import bounded_edge_terms, edge_sum, relative_points
 from .registry import ENTRY_POINT_GROUP, LawError, available, find, register
 
@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Law", "Parameter", "Quantity", "Group", "LawContext", "Condition", "POINTS", "HEADINGS", "FORMATION",
            "HOLD_TIME", "register", "find", "available", "make_law", "LawError", "ENTRY_POINT_GROUP",
-           "lookahead_points", "circular_mean", "default_lookahead", "relative_points", "edge_sum",
+           "lookahead_points", "circular_mean", "relative_points", "edge_sum",
            "bounded_edge_terms"]
 
 

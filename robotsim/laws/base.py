@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from ..sensing import Measurements
 
 __all__ = ["Law", "Parameter", "Quantity", "Group", "LawContext", "Condition", "POINTS", "HEADINGS",
-           "FORMATION", "lookahead_points", "circular_mean", "default_lookahead", "HOLD_TIME"]
+           "FORMATION", "lookahead_points", "circular_mean", "HOLD_TIME"]
 
 HOLD_TIME = 1.0  # s, how long a law's condition must hold to count as converged
 SETTLED_SPEED_FRACTION = 0.02  # a group is at rest when its mean speed is below 2 % of max_speed
@@ -43,11 +43,6 @@ POINT_TOLERANCE = 0.01  # m, look-ahead points closer than this (RMS) to their m
 HEADING_TOLERANCE = 0.05  # rad
 FORMATION_TOLERANCE = 0.05  # m
 NOISE_FLOOR_FACTOR = 2.0  # with sensing noise, met = disagreement within this factor of the predicted floor
-
-
-def default_lookahead(radius: np.ndarray) -> float:
-    """The default look-ahead distance (m): half the smallest robot radius (0.05 m with no robots)."""
-    return 0.5 * (float(np.min(radius)) if len(radius) else 0.1)
 
 
 def lookahead_points(poses: np.ndarray, lookahead: float) -> np.ndarray:
