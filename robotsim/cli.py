@@ -366,12 +366,13 @@ def cmd_laws(args: argparse.Namespace) -> int:
     for name in sorted(laws):
         law = laws[name]
         print(f"{name}: {law.doc()}")
-        print(f"  drives: {law.quantity.name} ({law.quantity.unit}); common keys: gain (1/s), lookahead (m), period (s)")
+        drives = law.drives or f"{law.quantity.name} ({law.quantity.unit})"
+        print(f"  drives: {drives}; common keys: gain (1/s), lookahead (m), period (s)")
         for parameter in law.parameters:
             print(f"  {parameter.describe()}")
     if not args.quiet:
-        info("your own: [controller] kind = \"MODULE:NAME\" (MODULE.py beside the world file), "
-             "robotsim.laws.register, or the entry-point group robotsim.laws")
+        print("your own: [controller] kind = \"MODULE:NAME\" (MODULE.py beside the world file), "
+              "robotsim.laws.register, or the entry-point group robotsim.laws (see docs/laws.md)")
     return 0
 
 

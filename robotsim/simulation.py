@@ -59,7 +59,7 @@ class Simulation:
         """Everything that `reset()` puts back: the world's initial state, its seed and graph."""
         world = self.world
         robots = world.robots
-        sensing_seed = np.random.SeedSequence(world.seed).spawn(3)[0]  # children 1, 2: reserved for laws
+        sensing_seed = np.random.SeedSequence(world.seed).spawn(1)[0]  # child 1 is the law's (LawContext.rng)
         self.radius, self.max_speed = robots.radius.copy(), robots.max_speed.copy()
         self.max_turn_rate, self.mass = robots.max_turn_rate.copy(), robots.mass.copy()
         self.leader_mask = robots.leader_mask.copy()

@@ -250,3 +250,23 @@ def test_the_summary_is_typed_and_reads_like_a_dict():
     assert summary["converged"] is summary.converged and summary["law"] == "rendezvous"
     assert set(summary) == set(as_dict) and "predicted_meeting_point" in as_dict
     assert summary.result_line().startswith("not converged: look-ahead point disagreement")
+
+
+def test_a_law_that_draws_random_numbers_is_reproducible_and_leaves_sensing_noise_alone():
+    @register(name="test_jitter")
+    class Jitter(Law):
+        """Random steps from the law's own stream."""
+
+        def step(self, m, time):
+            return self.context.rng.normal(0.0, 0.05, (m.count, 2))
+
+    text = world_text(controller='kind = "test_jitter"', sensing="noise = 0.01", safety="enabled = false")
+    runs = []
+    for _ in range(2):
+        sim = Simulation(loads(text, source="j.toml"))
+        sim.run(0.3)
+        runs.append((sim.poses.copy(), sim.sensor.rng.random()))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    plain = Simulation(loads(world_text(sensing="noise = 0.01", safety="enabled = false"), source="j.toml"))
+    plain.run(0.3)
+    assert plain.sensor.rng.random() == runs[0][1]  # the sensing stream drew the same, law or no law

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from .base import (FORMATION, HEADINGS, HOLD_TIME, POINTS, Condition, Group, Law, LawContext, Parameter,
                    Quantity, circular_mean, lookahead_points)
 from .common import bounded_edge_terms, edge_sum, relative_points
@@ -17,6 +19,8 @@ from .registry import ENTRY_POINT_GROUP, LawError, available, find, register
 
 if TYPE_CHECKING:
     from ..config import World
+
+LAW_STREAM = 1  # the law's child of the world's SeedSequence (0 is sensing's)
 
 __all__ = ["Law", "Parameter", "Quantity", "Group", "LawContext", "Condition", "POINTS", "HEADINGS", "FORMATION",
            "HOLD_TIME", "register", "find", "available", "make_law", "LawError", "ENTRY_POINT_GROUP",
@@ -27,8 +31,9 @@ __all__ = ["Law", "Parameter", "Quantity", "Group", "LawContext", "Condition", "
 def make_law(world: World, lookahead: float | None = None) -> Law:
     """The law a world asks for, built for its robots (`lookahead` m, default the world's)."""
     law_class = find(world.controller.kind, world.source)
+    law_seed = np.random.SeedSequence(world.seed).spawn(LAW_STREAM + 1)[LAW_STREAM]
     context = LawContext(world=world, lookahead=world.lookahead if lookahead is None else lookahead,
-                         params=world.controller.params)
+                         params=world.controller.params, rng=np.random.Generator(np.random.PCG64(law_seed)))
     try:
         return law_class(context)
     except Exception as exc:

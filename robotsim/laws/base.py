@@ -81,7 +81,7 @@ class Parameter:
     def describe(self) -> str:
         """`name = default unit: doc` for `robotsim laws`."""
         kind = self.kind if isinstance(self.kind, str) else self.kind.__name__
-        default = "(required)" if self.default is None and self.kind == "vectors" else repr(self.default)
+        default = "none" if self.default is None else repr(self.default)
         bounds = []
         if self.minimum is not None:
             bounds.append(f"{'>' if self.strict_min else '>='} {self.minimum:g}")
@@ -110,11 +110,14 @@ FORMATION = Quantity("formation error", "m", points=False)
 
 @dataclass(frozen=True)
 class LawContext:
-    """What a law is built from: the validated world, its look-ahead (m) and its own parameters' values."""
+    """What a law is built from: the validated world, its look-ahead (m), its own parameters' values, and its
+    own random stream (seeded from the world's seed, apart from sensing's: a law that draws keeps runs
+    reproducible and leaves every other stream as it was)."""
 
     world: World
     lookahead: float
     params: Mapping[str, Any]
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
 
     @property
     def count(self) -> int:
@@ -161,6 +164,7 @@ class Law:
     parameters: ClassVar[tuple[Parameter, ...]] = ()
     state: ClassVar[tuple[str, ...]] = ()  # names of per-robot arrays, first axis = robots (None until used)
     quantity: Quantity = POINTS  # a class attribute; a law may choose per instance (e.g. by mode)
+    drives: ClassVar[str] = ""  # what `robotsim laws` says it drives, when `quantity` depends on parameters
     # with [controller] period: hold the look-ahead point's world velocity (position laws) or (v, omega)
     hold_in_world_frame: ClassVar[bool] = True
     has_leader: ClassVar[bool] = False  # the law reads [controller] leader and [leader] trajectory

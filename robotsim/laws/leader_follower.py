@@ -106,6 +106,8 @@ class LeaderFollower(Law):
         Parameter("offsets", "vectors", None, "m", "formation mode: one [dx, dy] per follower, leader frame"),
     )
     state = ("offsets", "frame", "frame_rate")
+    quantity = HEADINGS
+    drives = "heading (rad) in heading mode, formation error (m) in formation mode"
     has_leader = True
 
     def __init__(self, context: LawContext) -> None:
