@@ -17,13 +17,56 @@ import numpy as np
 
 from .geometry import hex_packing_radius
 from .laws import HOLD_TIME, Condition, Group
+from .physics import clearance
 
 if TYPE_CHECKING:
     from .simulation import Simulation
 
-__all__ = ["Metrics", "Summary", "CLUSTER_FACTOR", "cluster_base_radius"]
+__all__ = ["Metrics", "Summary", "Clearance", "CLUSTER_FACTOR", "CONTACT_SLACK", "cluster_base_radius",
+           "contact_reach"]
 
 CLUSTER_FACTOR = 1.5  # cluster radius allowed, in hexagonal-packing radii
+CONTACT_SLACK = 0.05  # m, added to the contact reach: pairs farther apart keep at least this gap for a step
+
+
+def contact_reach(radius: np.ndarray, max_speed: np.ndarray, control_dt: float) -> float:
+    """Centre distance (m) within which two robots could touch before the next control step."""
+    return 2 * float(radius.max(initial=0.0)) + 2 * float(max_speed.max(initial=0.0)) * control_dt + CONTACT_SLACK
+
+
+class Clearance:
+    """The smallest gap between any two robots so far (m), checked after every physics step."""
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+        self.smallest = math.inf
+
+    def candidate_pairs(self) -> np.ndarray:
+        """Pairs that could touch before the next control step (from this step's neighbour search)."""
+        sim = self.sim
+        return sim._search.pairs(contact_reach(sim.radius, sim.max_speed, sim.world.sim.control_dt))
+
+    def update(self, pairs: np.ndarray) -> None:
+        """Account for the current poses: the smallest gap over `pairs` (or, with none, the nearest gap)."""
+        self.smallest = min(self.smallest, self._now(pairs))
+
+    def _now(self, pairs: np.ndarray) -> float:
+        sim = self.sim
+        poses = sim._poses
+        if len(pairs) == 0 and sim.count > 1:
+            # No pair was within contact reach at the step's start, and no two robots close more than
+            # 2 max_speed control_dt in a step: every gap stays above CONTACT_SLACK. If the smallest gap so
+            # far is already below that, this step cannot lower it: skip the exact search.
+            if self.smallest <= CONTACT_SLACK:
+                return math.inf
+            search = sim._search
+            if search.cutoff > 0:  # any pair within the list's cutoff includes the nearest one
+                near = search.pairs(search.cutoff)
+                if len(near):
+                    return clearance(poses[:, :2], sim.radius, near)
+            distance, index = search.tree.query(poses[:, :2], k=2)
+            return float(np.min(distance[:, 1] - sim.radius - sim.radius[index[:, 1]]))
+        return clearance(poses[:, :2], sim.radius, pairs)
 
 
 def cluster_base_radius(count: int, radius: np.ndarray, margin: float, safety_enabled: bool) -> float:

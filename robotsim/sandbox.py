@@ -327,7 +327,7 @@ class Sandbox:
             self.renderer.reset_trails()
         elif key == pygame.K_s:
             self.safety_enabled = not self.safety_enabled
-            sim.set_safety(self.safety_enabled)
+            sim.live.set_safety(self.safety_enabled)
             self.say(f"safety filter {'on' if self.safety_enabled else 'OFF'}")
         elif key == pygame.K_a:
             self.add_robot_at(self.mouse)
@@ -398,15 +398,15 @@ class Sandbox:
     def set_gain_scale(self, scale: float) -> None:
         """Scale the world's consensus gain (HUD shows the gain in use)."""
         self.gain_scale = float(np.clip(scale, *GAIN_SCALES))
-        self.sim.gain_scale = self.gain_scale
+        self.sim.live.set_gain_scale(self.gain_scale)
 
     def reset(self) -> None:
         """The world's initial state again; the gain, time scale and toggles you set are kept."""
         self.dragging = None
         self.driving = False
         self.sim.reset()
-        self.sim.gain_scale = self.gain_scale
-        self.sim.set_safety(self.safety_enabled)
+        self.sim.live.set_gain_scale(self.gain_scale)
+        self.sim.live.set_safety(self.safety_enabled)
         self.selected = self._default_selection()
         self.renderer.reset_trails()
         self._accumulator = 0.0
@@ -449,7 +449,7 @@ class Sandbox:
             return
         target = self._inside(self.world_at(pixel) + self._drag_offset, float(self.sim.radius[k]))
         self.sim.overrides[k] = (0.0, 0.0)  # held in the hand, not driving away
-        self.sim.teleport(k, target)
+        self.sim.live.teleport(k, target)
 
     def _release_drag(self) -> None:
         k = self.dragging
@@ -470,7 +470,7 @@ class Sandbox:
             to_centre = sim.poses[:, :2].mean(axis=0) - point
             if np.hypot(*to_centre) > 1e-9:
                 heading = math.atan2(to_centre[1], to_centre[0])
-        index = sim.add_robot(point, heading)
+        index = sim.live.add_robot(point, heading)
         self.say(f"added robot {index}: N = {sim.count}")
         return index
 
@@ -486,7 +486,7 @@ class Sandbox:
         self._disengage()
         if self.dragging is not None:
             self.dragging = None
-        sim.remove_robot(i)
+        sim.live.remove_robot(i)
         self.selected = min(i, sim.count - 1)
         self.say(f"removed robot {i}: N = {sim.count}")
 

@@ -8,7 +8,6 @@ robotsim.theory, and live edits for the sandbox live in robotsim.live.
 
 from __future__ import annotations
 
-import math
 import time as _time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -22,8 +21,8 @@ from .geometry import rotate, rotate_unit, unit_complex, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology
 from .laws import Group, LawError, make_law
 from .live import Live
-from .metrics import Metrics, Summary
-from .physics import Physics, clearance
+from .metrics import Clearance, Metrics, Summary, contact_reach
+from .physics import Physics
 from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import Measurements, NeighbourList, Sensor
@@ -32,7 +31,6 @@ from .theory import delay_steps, period_steps, run_predictions
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
 
 NEIGHBOUR_SKIN = 0.4  # m, Verlet skin: the neighbour list is rebuilt once some robot has moved half of it
-CONTACT_SLACK = 0.05  # m, added to the contact reach: pairs farther apart keep at least this gap for a step
 STAGES = ("sense", "control", "safety", "actuate", "physics", "record")  # Simulation.stage_seconds order
 
 
@@ -93,7 +91,6 @@ class Simulation:
         self.initial_poses = self._poses.copy()  # the prediction's start: t = 0, or the last live change
         self.speed_command = np.zeros(robots.count)
         self.turn_command = np.zeros(robots.count)
-        self.min_clearance = math.inf
         self.safety_active_steps = 0.0
         # one Verlet neighbour list feeds the proximity graph, safety sensing and clearance accounting
         self._neighbours = self.neighbour_list()
@@ -102,7 +99,8 @@ class Simulation:
         self.initial_report: GraphReport = analyze(self.topology)
         self.metrics = Metrics(self)
         self.theory = self.predictions()
-        self.min_clearance = min(self.min_clearance, self._clearance_now(self._candidate_pairs()))
+        self.clearance = Clearance(self)  # geometric clearance accounting, every physics step
+        self.clearance.update(self.clearance.candidate_pairs())
         self.wall_time = 0.0
         self.stage_seconds = np.zeros(len(STAGES))  # the last step's time per stage (s)
         self.recorder = Recorder(world, robots.count) if self._record else None
@@ -185,40 +183,19 @@ class Simulation:
 
     # ------------------------------------------------------------------ the loop
 
-    def _contact_reach(self) -> float:
-        """Centre distance (m) within which two robots could touch before the next control step."""
-        return 2 * float(self.radius.max(initial=0.0)) + 2 * float(self.max_speed.max(initial=0.0)) * \
-            self.world.sim.control_dt + CONTACT_SLACK
-
     def _neighbour_cutoff(self) -> float:
         """The farthest any neighbour query reaches (m): graph radius, safety range, contact reach."""
         graph = self.world.graph.radius if self.static_topology is None and self.world.graph.radius else 0.0
-        return max(graph, self.safety_range, self._contact_reach())
+        return max(graph, self.safety_range, contact_reach(self.radius, self.max_speed, self.world.sim.control_dt))
 
     def neighbour_list(self) -> NeighbourList:
         """A Verlet neighbour list for the current robots' reach."""
         return NeighbourList(self._neighbour_cutoff(), NEIGHBOUR_SKIN)
 
-    def _candidate_pairs(self) -> np.ndarray:
-        """Pairs that could touch before the next control step (for geometric clearance)."""
-        return self._search.pairs(self._contact_reach())
-
-    def _clearance_now(self, pairs: np.ndarray) -> float:
-        """Smallest gap over `pairs`; with no pair that close, the exact nearest-neighbour gap."""
-        if len(pairs) == 0 and self.count > 1:
-            # No pair was within contact reach at the step's start, and no two robots close more than
-            # 2 max_speed control_dt in a step: every gap stays above CONTACT_SLACK. If the smallest gap so
-            # far is already below that, this step cannot lower it: skip the exact search.
-            if self.min_clearance <= CONTACT_SLACK:
-                return math.inf
-            search = self._search
-            if search.cutoff > 0:  # any pair within the list's cutoff includes the nearest one
-                near = search.pairs(search.cutoff)
-                if len(near):
-                    return clearance(self._poses[:, :2], self.radius, near)
-            distance, index = search.tree.query(self._poses[:, :2], k=2)
-            return float(np.min(distance[:, 1] - self.radius - self.radius[index[:, 1]]))
-        return clearance(self._poses[:, :2], self.radius, pairs)
+    @property
+    def min_clearance(self) -> float:
+        """The smallest gap between two robots so far (m; negative: they overlapped; inf: never close)."""
+        return self.clearance.smallest
 
     def measure(self) -> Measurements:
         """Measurements for the current state (what every robot senses now)."""
@@ -267,7 +244,7 @@ class Simulation:
         self.speed_command, self.turn_command = point_to_unicycle(u, self.lookahead, self.max_speed,
                                                                   self.max_turn_rate)
         t4 = clock()
-        pairs = self._candidate_pairs()
+        pairs = self.clearance.candidate_pairs()
         actuate, physics, record = 0.0, 0.0, clock() - t4
         for _ in range(sim.substeps):
             a = clock()
@@ -276,7 +253,7 @@ class Simulation:
             self.physics.step(sim.dt)
             self._poses, self._velocities = self.physics.read()
             c = clock()
-            self.min_clearance = min(self.min_clearance, self._clearance_now(pairs))
+            self.clearance.update(pairs)
             actuate += b - a
             physics += c - b
             record += clock() - c
@@ -356,30 +333,14 @@ class Simulation:
         self.law = make_law(self.world)
         self._start()
 
-    # ------------------------------------------------------------------ live changes (robotsim.live)
+    # ------------------------------------------------------------------ live changes: robotsim.live (sim.live)
 
     @property
     def gain_scale(self) -> float:
-        """Factor on the world's consensus gain, applied to the law at once (robotsim.live.Live.set_gain_scale)."""
+        """Factor on the world's consensus gain (set it live with `sim.live.set_gain_scale`)."""
         return self._gain_scale
-
-    @gain_scale.setter
-    def gain_scale(self, value: float) -> None:
-        self.live.set_gain_scale(value)
 
     @property
     def gain(self) -> float:
         """The consensus gain in use now: the world's gain times gain_scale (1/s)."""
         return self._base_gain * self._gain_scale
-
-    def set_safety(self, enabled: bool) -> None:
-        self.live.set_safety(enabled)
-
-    def teleport(self, index: int, position: Any, heading: float | None = None) -> None:
-        self.live.teleport(index, position, heading)
-
-    def add_robot(self, position: Any, heading: float = 0.0) -> int:
-        return self.live.add_robot(position, heading)
-
-    def remove_robot(self, index: int) -> None:
-        self.live.remove_robot(index)

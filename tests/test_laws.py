@@ -76,9 +76,9 @@ def test_a_law_from_a_test_file_runs_through_run_analyze_plot_and_sandbox(tmp_pa
     box = Sandbox(loads(world.read_text(), source=str(world)), size=(320, 240), output_dir=tmp_path)
     try:
         box.run(3)
-        box.sim.add_robot((1.5, 1.5))
+        box.sim.live.add_robot((1.5, 1.5))
         assert box.sim.law.steps_seen.shape == (4,)  # declared state resized, its name unknown to robotsim
-        box.sim.remove_robot(0)
+        box.sim.live.remove_robot(0)
         assert box.sim.law.steps_seen.shape == (3,)
         box.run(2)
     finally:

@@ -292,11 +292,11 @@ def test_dropout_loses_about_p_of_the_measurements_each_step():
 def test_predictions_follow_live_changes(worlds_dir):
     sim = robotsim.Simulation(world(worlds_dir, "future_delay.toml", ("delay = 0.2 ", "delay = 0.0 ")))
     assert sim.summary()["delay_bound"] == pytest.approx(0.2962, abs=1e-4)
-    sim.gain_scale = 2.0  # the sandbox's + key
+    sim.live.set_gain_scale(2.0)  # the sandbox's + key
     summary = sim.summary()
     assert summary["delay_bound"] == pytest.approx(0.2962 / 2, abs=1e-4)
     assert summary["predicted_rate"] == pytest.approx(predicted_rate(np.array(FIG4_EIGENVALUES), 2.0, 0.01))
-    sim.add_robot((3.0, 1.5))  # joins its nearest robot: a new graph and a new meeting point
+    sim.live.add_robot((3.0, 1.5))  # joins its nearest robot: a new graph and a new meeting point
     summary = sim.summary()
     assert summary["robots"] == 7
     assert len(summary["predicted_meeting_point"]) == 2

@@ -36,16 +36,16 @@ def test_with_and_without_robot_keep_fixed_graphs_consistent():
 def test_add_robot_extends_every_per_robot_array_and_keeps_ids_stable():
     sim = sim_of()
     sim.step()
-    index = sim.add_robot([2.0, 3.0], 0.5)
+    index = sim.live.add_robot([2.0, 3.0], 0.5)
     assert index == 3 and sim.count == 4
     for name in ("radius", "max_speed", "max_turn_rate", "mass", "leader_mask", "ids", "speed_command"):
         assert len(getattr(sim, name)) == 4, name
     assert sim.ids.tolist() == [0, 1, 2, 3]
     np.testing.assert_allclose(sim.poses[3], [2.0, 3.0, 0.5])
     assert sim.topology.count == 4 and sim.topology.edge_count == 4
-    sim.remove_robot(0)
+    sim.live.remove_robot(0)
     assert sim.ids.tolist() == [1, 2, 3]
-    assert sim.add_robot([4.0, 1.0]) == 3 and sim.ids.tolist() == [1, 2, 3, 4]  # ids never reused
+    assert sim.live.add_robot([4.0, 1.0]) == 3 and sim.ids.tolist() == [1, 2, 3, 4]  # ids never reused
     for _ in range(20):
         sim.step()
     assert np.all(np.isfinite(sim.poses)) and len(sim.summary()["final_positions"]) == 4
@@ -55,8 +55,8 @@ def test_recorder_stops_when_n_changes():
     sim = sim_of()
     sim.step()
     rows = sim.recorder.rows
-    sim.add_robot([2.0, 3.0])
-    sim.remove_robot(3)  # same N again, other robots: still stopped
+    sim.live.add_robot([2.0, 3.0])
+    sim.live.remove_robot(3)  # same N again, other robots: still stopped
     sim.step()
     assert sim.recorder.rows == rows
 
@@ -69,13 +69,13 @@ def test_removing_robots_below_the_leader_renumbers_it_and_formation_state():
     for _ in range(5):
         sim.step()
     if leader == 0:  # make a robot below the leader first
-        sim.remove_robot(1)
-        sim.add_robot(sim.poses[0, :2] + [0.5, 0.5])
+        sim.live.remove_robot(1)
+        sim.live.add_robot(sim.poses[0, :2] + [0.5, 0.5])
         follower = sim.count - 1
     else:
         follower = 0
     offsets = sim.law.offsets.copy()
-    sim.remove_robot(follower)
+    sim.live.remove_robot(follower)
     expected = leader - 1 if follower < leader else leader
     assert sim.leader == expected and sim.law.leader == expected
     assert sim.leader_mask[sim.leader]
@@ -92,13 +92,13 @@ def test_added_follower_holds_the_slot_where_it_was_put():
         pytest.skip("not a formation world")
     leader = sim.poses[sim.leader]
     spot = leader[:2] + [-0.8, -0.8]
-    index = sim.add_robot(spot, leader[2])
+    index = sim.live.add_robot(spot, leader[2])
     assert sim.law.formation_errors(sim.metrics.group())[index] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_removing_the_leader_leaves_a_leaderless_group_that_still_runs():
     sim = robotsim.Simulation(load(WORLDS / "paper_fig5_leader_follower.toml"))
-    sim.remove_robot(sim.leader)
+    sim.live.remove_robot(sim.leader)
     assert sim.leader == -1
     for _ in range(10):
         sim.step()
@@ -109,7 +109,7 @@ def test_removing_the_leader_leaves_a_leaderless_group_that_still_runs():
 
 def test_teleport_moves_a_robot_and_the_prediction_restarts_there():
     sim = sim_of()
-    sim.teleport(1, [3.0, 3.5])
+    sim.live.teleport(1, [3.0, 3.5])
     np.testing.assert_allclose(sim.poses[1, :2], [3.0, 3.5])
     np.testing.assert_allclose(sim.initial_poses[1, :2], [3.0, 3.5])
     assert sim.velocities[1, :2] == pytest.approx([0.0, 0.0])
@@ -120,8 +120,8 @@ def test_reset_gives_the_same_state_as_a_fresh_simulation():
     fresh = sim_of()
     for _ in range(30):
         sim.step()
-    sim.add_robot([2.0, 3.0])
-    sim.gain_scale = 2.0
+    sim.live.add_robot([2.0, 3.0])
+    sim.live.set_gain_scale(2.0)
     sim.reset()
     assert sim.count == 3 and sim.steps == 0 and sim.gain_scale == 1.0
     for _ in range(30):
@@ -133,20 +133,20 @@ def test_reset_gives_the_same_state_as_a_fresh_simulation():
 def test_gain_scale_changes_the_controllers_gain_live():
     close = "\n[[robots]]\nposition = [1.0, 2.0]\n[[robots]]\nposition = [1.4, 2.0]\n"  # linear regime
     slow, fast = sim_of(robots=close, safety="enabled = false"), sim_of(robots=close, safety="enabled = false")
-    fast.gain_scale = 0.5
+    fast.live.set_gain_scale(0.5)
     assert fast.gain == pytest.approx(0.5) and fast.law.gain == pytest.approx(0.5)
-    slow.gain_scale = 0.25
+    slow.live.set_gain_scale(0.25)
     slow.step()
     fast.step()
     np.testing.assert_allclose(fast.speed_command, 2 * slow.speed_command, rtol=1e-9)
     assert abs(fast.speed_command[0]) > 0.01
     with pytest.raises(ValueError):
-        fast.gain_scale = 0.0
+        fast.live.set_gain_scale(0.0)
 
 
 def test_safety_can_be_switched_on_in_a_world_without_it():
     sim = sim_of(safety="enabled = false")
     assert sim.safety is None and not sim.safety_enabled
-    sim.set_safety(True)
+    sim.live.set_safety(True)
     sim.step()
     assert sim.safety is not None and sim.safety_enabled
