@@ -243,8 +243,9 @@ class Law:
             floor = group.noise_floor
             if floor is not None and floor * NOISE_FLOOR_FACTOR > tolerance:
                 tolerance = floor * NOISE_FLOOR_FACTOR
-            return Condition(d < tolerance, f"{self.quantity.name} RMS {d:.3g} {unit} < {tolerance:.3g} {unit}",
-                             {"disagreement": d, "tolerance": tolerance})
+            holds = d < tolerance
+            return Condition(holds, f"{self.quantity.name} RMS {d:.3g} {unit} {'<' if holds else 'not <'} "
+                                    f"{tolerance:.3g} {unit}", {"disagreement": d, "tolerance": tolerance})
         floor = group.noise_floor
         if floor is not None and floor > 0:
             tolerance = max(POINT_TOLERANCE, NOISE_FLOOR_FACTOR * floor)
@@ -256,10 +257,15 @@ class Law:
                              {"disagreement": d, "tolerance": POINT_TOLERANCE})
         centres = group.poses[:, :2]
         spread = float(np.hypot(*(centres - centres.mean(axis=0)).T).max())
-        packed = spread <= group.cluster_radius and group.at_rest()
-        return Condition(packed, f"bodies keep the points apart: centres packed within {spread:.3g} m of their "
-                                 f"centroid (cluster radius {group.cluster_radius:.3g} m), at rest",
-                         {"disagreement": d, "spread": spread, "cluster_radius": group.cluster_radius})
+        resting = group.at_rest()
+        numbers = {"disagreement": d, "spread": spread, "cluster_radius": group.cluster_radius}
+        if spread <= group.cluster_radius and resting:
+            return Condition(True, f"bodies keep the points apart: centres packed within {spread:.3g} m of their "
+                                   f"centroid (cluster radius {group.cluster_radius:.3g} m), at rest", numbers)
+        floor_text = f", predicted noise floor {floor:.3g} m" if floor else ""
+        return Condition(False, f"{self.quantity.name}s RMS {d:.3g} m{floor_text}; centres within {spread:.3g} m "
+                                f"of their centroid (packed: <= {group.cluster_radius:.3g} m)"
+                                f"{'' if resting else ', still moving'}", numbers)
 
     def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:
         """What linear consensus predicts the driven quantity meets at, from consensus weights p (sum p_i = 1):

@@ -216,11 +216,13 @@ class LeaderFollower(Law):
             return Condition(True, "the leader alone")
         if self.mode == "heading":
             worst = float(self.heading_errors(group)[followers].max())
-            return Condition(worst < HEADING_TOLERANCE, f"followers' heading error {worst:.3g} rad < "
-                             f"{HEADING_TOLERANCE:g} rad", {"heading_error": worst})
+            holds = worst < HEADING_TOLERANCE
+            return Condition(holds, f"followers' largest heading error {worst:.3g} rad {'<' if holds else 'not <'} "
+                                    f"{HEADING_TOLERANCE:g} rad", {"heading_error": worst})
         worst = float(self.formation_errors(group)[followers].max())
-        return Condition(worst < FORMATION_TOLERANCE, f"followers' formation error {worst:.3g} m < "
-                         f"{FORMATION_TOLERANCE:g} m", {"formation_error": worst})
+        holds = worst < FORMATION_TOLERANCE
+        return Condition(holds, f"followers' largest formation error {worst:.3g} m {'<' if holds else 'not <'} "
+                                f"{FORMATION_TOLERANCE:g} m", {"formation_error": worst})
 
     def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:
         """Followers agree with the leader, whatever the weights: nothing to predict from them."""
