@@ -270,3 +270,28 @@ def test_a_law_that_draws_random_numbers_is_reproducible_and_leaves_sensing_nois
     plain = Simulation(loads(world_text(sensing="noise = 0.01", safety="enabled = false"), source="j.toml"))
     plain.run(0.3)
     assert plain.sensor.rng.random() == runs[0][1]  # the sensing stream drew the same, law or no law
+
+
+def test_world_files_and_law_declarations_load_with_numpy_only():
+    """config and the law registry (shipped laws' parameters included) import no scipy, networkx, pymunk,
+    pygame or imageio, so `robotsim check` can stay cheap."""
+    code = f"""
+import sys, types
+for heavy in ("scipy", "networkx", "pymunk", "pygame", "imageio", "imageio_ffmpeg", "matplotlib"):
+    sys.modules[heavy] = None  # importing any of them now fails
+package = types.ModuleType("robotsim")
+package.__path__ = [{str(ROOT / "robotsim")!r}]
+sys.modules["robotsim"] = package  # the package without its __init__ (which builds the whole simulator)
+from robotsim.config import load
+from robotsim.laws import available
+print(sorted(available()))
+del sys.modules["scipy"]  # config's own overlap check uses scipy's KD-tree (not the laws)
+for name in ("paper_fig5_leader_follower", "future_flocking", "paper_fig9_rendezvous"):
+    load({str(ROOT / "worlds")!r} + "/" + name + ".toml")
+load({str(ROOT / "examples" / "finite_time.toml")!r})
+assert not any(name in sys.modules for name in ("networkx", "pymunk", "pygame", "imageio_ffmpeg", "matplotlib")
+               if sys.modules.get(name) is not None)
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "'flocking', 'leader_follower', 'rendezvous'" in done.stdout
