@@ -27,11 +27,17 @@ def _rgb(i: int) -> tuple[float, float, float]:
     return (r / 255.0, g / 255.0, b / 255.0)
 
 
+def _drives_points(summary: dict) -> bool:
+    """The law drives points in the plane (logs from before the law contract: they had a meeting point)."""
+    return bool(summary.get("quantity_points", summary.get("final_meeting_point") is not None))
+
+
 def _quantity(summary: dict) -> tuple[str, str]:
     """The disagreement panel's title and unit: the quantity the law drives (from the run's summary)."""
-    name = summary.get("quantity") or "look-ahead point"
-    unit = summary.get("quantity_unit") or "m"
-    if summary.get("quantity_points", True):
+    points = _drives_points(summary)
+    name = summary.get("quantity") or ("look-ahead point" if points else "heading")
+    unit = summary.get("quantity_unit") or ("m" if points else "rad")
+    if points:
         return f"disagreement |p - 1c| ({name}s)", unit
     return f"{name} disagreement", unit
 
@@ -49,7 +55,7 @@ def figure(run: RunLog, *, title: str | None = None):
     poses = np.asarray(a["poses"], dtype=float)
     n = poses.shape[1]
     leader = summary.get("leader")
-    drives_points = bool(summary.get("quantity_points", False))  # the law drives points in the plane
+    drives_points = _drives_points(summary)
 
     fig = Figure(figsize=(15, 8.6), dpi=110)
     FigureCanvasAgg(fig)

@@ -295,3 +295,31 @@ assert not any(name in sys.modules for name in ("networkx", "pymunk", "pygame", 
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert "'flocking', 'leader_follower', 'rendezvous'" in done.stdout
+
+
+def test_pictures_draw_what_the_law_drives_and_the_predicted_point_on_top(tmp_path):
+    from robotsim import logs
+    from robotsim.plots import figure
+    from robotsim.scene import make_renderer, scene_of
+
+    path = ROOT / "worlds" / "future_unbalanced.toml"
+    world = loads(path.read_text().replace("duration = 15.0", "duration = 1.0"), source=str(path))
+    sim = Simulation(world)
+    result = sim.run()
+    fig = figure(logs.RunLog(result.recorder.arrays(), logs.world_dict(world), result.summary))
+    paths = next(ax for ax in fig.axes if ax.get_title().startswith("paths"))
+    assert "look-ahead point" in paths.get_title()
+    dotted = [line for line in paths.get_lines() if line.get_linestyle() == ":"]
+    assert len(dotted) == sim.count  # one look-ahead path per robot, beside the centres'
+    star = next(line for line in paths.get_lines() if line.get_marker() == "*")
+    assert star.get_zorder() > max(line.get_zorder() for line in paths.get_lines() if line is not star)
+    np.testing.assert_allclose(star.get_xydata()[0], result.summary["predicted_meeting_point"])
+    scene = scene_of(sim)  # the video: the same points, and the predicted point as the target
+    np.testing.assert_allclose(scene["points"], sim.driven())
+    assert scene["target"] == tuple(result.summary["predicted_meeting_point"])
+    renderer = make_renderer(world, 320, 192)
+    with_points = renderer.frame(sim.poses, sim.radius, **scene)
+    without = renderer.frame(sim.poses, sim.radius, **{**scene, "points": None})
+    assert (with_points != without).any()
+    small = Simulation(loads(world_text(), source="w.toml"))  # look-ahead inside the bodies: no dots
+    assert scene_of(small)["points"] is None
