@@ -19,7 +19,7 @@ from .actuation import point_to_unicycle
 from .config import World
 from .geometry import rotate, rotate_unit, unit_complex, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology
-from .laws import Group, LawError, make_law
+from .laws import Group, checked_step, make_law
 from .live import Live
 from .metrics import Clearance, Metrics, Summary, contact_reach
 from .physics import Physics
@@ -276,20 +276,11 @@ class Simulation:
         self.wall_time += t7 - started
 
     def _call_law(self, measurements: Measurements) -> np.ndarray:
-        """The law's step, checked: (N, 2) finite values, or a one-line LawError naming the world and the law."""
-        law = self.law
+        """The law's step; a user's law is checked (robotsim.laws.checked_step), a shipped one trusted."""
         if not self._user_law:
-            return law.step(measurements, self.time)
-        where = f"{self.world.source}: controller.kind: law '{self.world.controller.kind}'"
-        try:
-            u = np.asarray(law.step(measurements, self.time), dtype=float)
-        except Exception as exc:  # noqa: BLE001  (a user's law: one line, no traceback)
-            raise LawError(f"{where}: step raised {type(exc).__name__}: {exc} (t = {self.time:g} s)") from None
-        if u.shape != (self.count, 2):
-            raise LawError(f"{where}: step must return an (N, 2) = ({self.count}, 2) array, got shape {u.shape}")
-        if not np.isfinite(u).all():
-            raise LawError(f"{where}: step returned non-finite values (t = {self.time:g} s)")
-        return u
+            return self.law.step(measurements, self.time)
+        return checked_step(self.law, measurements, self.time, f"{self.world.source}: controller.kind: law "
+                                                               f"'{self.world.controller.kind}'")
 
     def _control(self, measurements: Measurements) -> np.ndarray:
         """The law's output; with `[controller] period = T`, sampled every T and held in between.

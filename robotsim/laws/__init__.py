@@ -19,13 +19,29 @@ from .registry import ENTRY_POINT_GROUP, LawError, available, find, register
 
 if TYPE_CHECKING:
     from ..config import World
+    from ..sensing import Measurements
 
 LAW_STREAM = 1  # the law's child of the world's SeedSequence (0 is sensing's)
 
 __all__ = ["Law", "Parameter", "Quantity", "Group", "LawContext", "Condition", "POINTS", "HEADINGS", "FORMATION",
-           "HOLD_TIME", "register", "find", "available", "make_law", "LawError", "ENTRY_POINT_GROUP",
+           "HOLD_TIME", "register", "find", "available", "make_law", "checked_step", "LawError", "ENTRY_POINT_GROUP",
            "lookahead_points", "circular_mean", "relative_points", "edge_sum",
            "bounded_edge_terms"]
+
+
+def checked_step(law: Law, measurements: Measurements, time: float, where: str) -> np.ndarray:
+    """`law.step(...)`, checked cheaply: an (N, 2) array of finite values, else a one-line LawError that
+    starts with `where` (the world file and the law). A step that raises becomes one too (no traceback)."""
+    count = measurements.count
+    try:
+        u = np.asarray(law.step(measurements, time), dtype=float)
+    except Exception as exc:  # noqa: BLE001  (a user's law: one line, no traceback)
+        raise LawError(f"{where}: step raised {type(exc).__name__}: {exc} (t = {time:g} s)") from None
+    if u.shape != (count, 2):
+        raise LawError(f"{where}: step must return an (N, 2) = ({count}, 2) array, got shape {u.shape}")
+    if not np.isfinite(u).all():
+        raise LawError(f"{where}: step returned non-finite values (t = {time:g} s)")
+    return u
 
 
 def make_law(world: World, lookahead: float | None = None) -> Law:
