@@ -97,17 +97,13 @@ def barrier_distance(contact: np.ndarray | float, margin: float, world: World,
 def barrier_reach(world: World, lookahead: float | None = None) -> float:
     """The largest centre distance (m) at which any barrier half-plane can bind, plus one step of motion."""
     v, w, r = _limits(world)
-    l = _lookahead(world) if lookahead is None else lookahead
+    l = world.lookahead if lookahead is None else lookahead
     s = world.safety
     D = float(barrier_distance(2 * r, s.margin, world))
     U = math.hypot(v, l * w)  # the largest command the box allows (m/s)
     gamma = s.gamma
     reach = (2 * U + math.sqrt(4 * U * U + gamma * gamma * D * D)) / gamma  # |a| U = gamma (d^2 - D^2) / 4
     return reach + 2 * l + 2 * v * world.sim.control_dt
-
-
-def _lookahead(world: World) -> float:
-    return world.lookahead
 
 
 def default_safety_range(world: World) -> float:
@@ -136,7 +132,7 @@ class SafetyFilter:
     def __init__(self, world: World, lookahead: float | None = None) -> None:
         self.margin = world.safety.margin  # m
         self.gamma = world.safety.gamma  # 1/s, barrier decay rate
-        self.lookahead = _lookahead(world) if lookahead is None else lookahead  # m
+        self.lookahead = world.lookahead if lookahead is None else lookahead  # m
         self.world = world
         self.limits = _limits(world)  # the largest max_speed, max_turn_rate and radius (fixed by the world)
         # The traffic convention, seeded: +1 pass on the right (turn the command clockwise), -1 on the left.
