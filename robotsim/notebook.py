@@ -93,8 +93,9 @@ def show(world: Any, *, duration: float | None = None, width: int = 640, height:
 
     The clip is small (640 x 368 px by default) so it embeds well; no file is left behind.
     """
-    from .cli import _video_observer, make_renderer
+    from .cli import _video_observer
     from .config import World, load
+    from .scene import make_renderer
     from .simulation import Simulation
     from .video import VideoWriter, even_size
 

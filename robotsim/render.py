@@ -6,7 +6,6 @@ World coordinates are metres with y up; pixels have y down. Nothing here needs a
 
 from __future__ import annotations
 
-import colorsys
 import importlib.util
 import math
 import os
@@ -28,20 +27,7 @@ import pygame
 __all__ = ["Renderer", "Slot", "robot_color", "PALETTE", "scale_bar_length", "surface_to_array", "TEXT", "TEXT_DIM",
            "SELECTED_RING", "font_path", "format_quantity", "LABELS_AUTO_MAX"]
 
-Color = tuple[int, int, int]
-
-# Qualitative palette (tab10 hues without its grey, which would read as an obstacle or a graph edge).
-PALETTE: tuple[Color, ...] = (
-    (31, 119, 180),   # blue
-    (255, 127, 14),   # orange
-    (44, 160, 44),    # green
-    (214, 39, 40),    # red
-    (148, 103, 189),  # purple
-    (140, 86, 75),    # brown
-    (227, 119, 194),  # pink
-    (188, 189, 34),   # olive
-    (23, 190, 207),   # cyan
-)
+from .palette import IDENTITY_COLORS, PALETTE, Color, robot_color  # re-exported: render.robot_color
 
 PAGE = (241, 242, 245)        # outside the arena
 ARENA = (255, 255, 255)       # arena floor
@@ -61,42 +47,11 @@ TARGET = (200, 20, 70)
 REFERENCE = (88, 44, 150)    # the leader's reference path (violet: apart from grey edges and trails)
 
 LABELS_AUTO_MAX = 30          # robot numbers are drawn by default up to this many robots
-_COLOR_COUNT = 256            # identity colours before any repeats (the first len(PALETTE) are PALETTE)
 _TRAIL_SAMPLES = 48           # trail samples kept per trail_seconds
 _AA_MAX_ROBOTS = 300          # anti-alias robots up to this many (aacircle costs ~10-20 us each)
 _AA_MAX_EDGE_PX = 15000       # anti-alias edges while their total length stays below this (aaline ~0.1 us/px)
 _ARROW_MAX_EDGES = 5000       # beyond this, arrowheads are unreadable clutter anyway
 _PIXEL_LIMIT = 1.0e5          # px; coordinates are clamped to +-this before reaching pygame
-
-
-def _identity_colors(count: int) -> tuple[Color, ...]:
-    """PALETTE, then hues stepped by the golden angle at three lightness levels: no near repeat for `count` ids.
-
-    Neighbouring numbers get far-apart hues (0.618 turn apart) and alternate in lightness, so robots 9 and 19,
-    say, are not the same blue as robot 0 the way a ten-colour cycle makes them.
-    """
-    colors = list(PALETTE)
-    golden = (math.sqrt(5.0) - 1.0) / 2.0
-    k = 0
-    while len(colors) < count:
-        hue = (0.11 + k * golden) % 1.0
-        lightness, saturation = ((0.45, 0.75), (0.33, 0.70), (0.58, 0.65))[k % 3]
-        r, g, b = colorsys.hls_to_rgb(hue, lightness, saturation)
-        colors.append((round(255 * r), round(255 * g), round(255 * b)))
-        k += 1
-    return tuple(colors)
-
-
-IDENTITY_COLORS: tuple[Color, ...] = _identity_colors(_COLOR_COUNT)
-
-
-def robot_color(i: int) -> Color:
-    """RGB 0-255 colour of robot identity `i`, shared by videos and plots (divide by 255 for matplotlib).
-
-    The first nine are the tab10 hues; then 247 more that do not repeat a hue pattern, so colours cycle only
-    every 256 robots (and robot numbers are drawn on the video up to LABELS_AUTO_MAX robots).
-    """
-    return IDENTITY_COLORS[int(i) % len(IDENTITY_COLORS)]
 
 
 def font_path(mono: bool = False) -> str | None:
@@ -203,7 +158,7 @@ class Renderer:
         self.draw_graph = bool(draw_graph)
         self.obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)
         self.walls = bool(walls)
-        self.title = str(title)
+        self._title = str(title)
         self.labels = labels
 
         if not pygame.font.get_init():
@@ -277,6 +232,20 @@ class Renderer:
             for bands in (1, 2, 4)
         }
         self.reset_trails()
+
+    @property
+    def title(self) -> str:
+        """The title drawn above the arena; setting a different one redraws the background once."""
+        return self._title
+
+    @title.setter
+    def title(self, value: str) -> None:
+        value = str(value)
+        if value != self._title:
+            if not value or not self._title:
+                raise ValueError("a renderer keeps its layout: change a title, do not add or remove one")
+            self._title = value
+            self._background = self._build_background()
 
     # ------------------------------------------------------------------ transform
 
@@ -518,6 +487,7 @@ class Renderer:
         lines: Sequence[str] = (),
         selected: int | None = None,
         target: Sequence[float] | None = None,
+        points: np.ndarray | None = None,
         surface: pygame.Surface | None = None,
         metrics: Sequence[Slot] = (),
         reference: np.ndarray | None = None,
@@ -525,10 +495,11 @@ class Renderer:
     ) -> pygame.Surface:
         """Draw one state: poses (N, 3) x, y, heading; radii (N,) m; edges (E, 2) row indices [sender, receiver].
 
-        `metrics` are the text band's fixed slots (after the clock); `lines` free text after them. `target` is the
-        predicted meeting point (m), drawn on top with its coordinates. `reference` (K, 2) m is the leader's
-        reference path sampled in time order, `reference_now` the index of the present sample: the part behind
-        is drawn solid and light, the part ahead dashed.
+        `points` (N, 2) m are what the law drives (e.g. look-ahead points), drawn as dots. `metrics` are the text
+        band's fixed slots (after the clock); `lines` free text after them. `target` is the predicted meeting
+        point (m), drawn on top of all with its coordinates. `reference` (K, 2) m is the leader's reference path
+        sampled in time order, `reference_now` the index of the present sample: the part behind is drawn solid
+        and light, the part ahead dashed.
         """
         poses = np.asarray(poses, dtype=float)
         if poses.size == 0:
@@ -572,6 +543,8 @@ class Renderer:
             selected = int(keep[selected]) if selected is not None and finite[selected] else None
             poses, radii, ids = poses[finite], radii[finite], ids[finite]
             leader_mask = None if leader_mask is None else leader_mask[finite]
+            if points is not None and len(points) == len(finite):
+                points = np.asarray(points)[finite]
 
         surf.blit(self._background, (0, 0))
         legend: list[str] = []
@@ -619,6 +592,9 @@ class Renderer:
             ring = max(2, round(0.0035 * min(self.width, self.height)))
             pygame.draw.circle(surf, SELECTED_RING, pix[selected].tolist(), rpx[selected] + 3 + 2 * ring, ring)
             legend.append("selected")
+        if points is not None:
+            self._draw_points(surf, np.asarray(points, dtype=float).reshape(-1, 2), ids)
+            legend.append("points")
         if target is not None:
             target = np.asarray(target, dtype=float).reshape(2)
             if np.isfinite(target).all():
@@ -647,6 +623,7 @@ class Renderer:
         lines: Sequence[str] = (),
         selected: int | None = None,
         target: Sequence[float] | None = None,
+        points: np.ndarray | None = None,
         surface: pygame.Surface | None = None,
         metrics: Sequence[Slot] = (),
         reference: np.ndarray | None = None,
@@ -654,8 +631,8 @@ class Renderer:
     ) -> np.ndarray:
         """Draw one state and return it as a fresh (height, width, 3) uint8 row-major RGB array."""
         surf = self.draw(poses, radii, time=time, ids=ids, leader_mask=leader_mask, edges=edges,
-                         directed=directed, lines=lines, selected=selected, target=target, surface=surface,
-                         metrics=metrics, reference=reference, reference_now=reference_now)
+                         directed=directed, lines=lines, selected=selected, target=target, points=points,
+                         surface=surface, metrics=metrics, reference=reference, reference_now=reference_now)
         return surface_to_array(surf)
 
     # ------------------------------------------------------------------ pieces
@@ -733,6 +710,18 @@ class Renderer:
             for i in np.flatnonzero(leaders).tolist():
                 r = radii[i] + 2 + ring
                 (aacircle if smooth else circle)(surf, LEADER_RING, centres[i], r, ring)
+
+    def _draw_points(self, surf: pygame.Surface, points: np.ndarray, ids: np.ndarray) -> None:
+        """Dots in each robot's colour with a dark rim at world points (the points the law drives)."""
+        keep = np.isfinite(points).all(axis=1)
+        if len(points) != len(ids) or not keep.any():
+            return
+        pix = np.clip(self.world_to_pixel(points[keep]), -_PIXEL_LIMIT, _PIXEL_LIMIT)
+        r = max(2.0, 0.0045 * min(self.width, self.height))
+        colours = self._fill_colors
+        for centre, robot in zip(pix.tolist(), ids[keep].tolist(), strict=True):
+            pygame.draw.circle(surf, TEXT, centre, r + 1)
+            pygame.draw.circle(surf, colours[robot % len(colours)], centre, r)
 
     def label_rect(self, xy: Sequence[float], radius: float, robot_id: int) -> pygame.Rect:
         """Where robot `robot_id`'s number goes for a robot at world point `xy` (m) of `radius` (m): upper right."""
@@ -870,6 +859,7 @@ class Renderer:
         "edge": "sensing edge",
         "directed edge": "edge (arrow: who senses)",
         "reference": "leader reference (ahead dashed)",
+        "points": "driven point (look-ahead)",
         "target": "predicted meeting point",
     }
 
@@ -882,6 +872,7 @@ class Renderer:
         "edge": "edge",
         "directed edge": "edge (arrow: senses)",
         "reference": "reference (ahead dashed)",
+        "points": "driven point",
         "target": "predicted point",
     }
 
@@ -974,6 +965,10 @@ class Renderer:
         elif key == "reference":
             _dashed(surf, REFERENCE, np.array([[box.left, c[1]], [box.right, c[1]]], dtype=float), dash=5, gap=3,
                     width=2)
+        elif key == "points":
+            dot = max(2, r // 2)
+            pygame.draw.circle(surf, TEXT, c, dot + 1)
+            pygame.draw.circle(surf, color, c, dot)
         elif key == "target":
             s = r - 1
             for dx, dy in ((s, s), (s, -s)):

@@ -41,3 +41,12 @@ def test_summary_html_has_units_and_skips_missing():
                          "predicted_meeting_point": [3.55, 1.5]}, title="a <b>")
     assert "0.3752 m" in page and "(3.55, 1.5) m" in page and "no" in page
     assert "converged at" not in page and "a &lt;b&gt;" in page
+
+
+def test_a_result_shows_its_key_numbers_in_a_notebook(tmp_path):
+    world_file = tmp_path / "w.toml"
+    world_file.write_text(SMALL)
+    result = robotsim.run(str(world_file))
+    page = result._repr_html_()
+    assert "<table" in page and "robots" in page and "final spread" in page and " m<" in page
+    assert "test" in page  # the world's name as the title

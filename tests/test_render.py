@@ -440,7 +440,7 @@ def test_tiny_robots_get_a_minimum_size_with_their_true_size_inside() -> None:
 
 
 def test_scene_gives_units_and_the_leaders_reference_path() -> None:
-    from robotsim.cli import scene_of
+    from robotsim.scene import scene_of
     from robotsim.config import load
     from robotsim.simulation import Simulation
 
@@ -450,7 +450,7 @@ def test_scene_gives_units_and_the_leaders_reference_path() -> None:
     scene = scene_of(sim)
     reference, now = scene["reference"], scene["reference_now"]
     assert reference.ndim == 2 and reference.shape[1] == 2 and 0 < now < len(reference) - 1
-    track = sim.controller.reference
+    track = sim.law.reference
     assert np.allclose(reference[now], track(sim.time)[0], atol=0.1)
     span = max(5.0, sim.world.render.trail_seconds)
     assert np.allclose(reference[-1], track(sim.time + span)[0])  # drawn ahead ...

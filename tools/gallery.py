@@ -18,8 +18,8 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from robotsim.cli import frame_of, make_renderer  # noqa: E402
 from robotsim.config import load  # noqa: E402
+from robotsim.scene import frame_of, make_renderer  # noqa: E402
 from robotsim.simulation import Simulation  # noqa: E402
 
 OUT = ROOT / "docs" / "gallery"
@@ -61,7 +61,7 @@ def shoot(world_name: str, time: float) -> np.ndarray:
 
 
 def _scene(sim):
-    from robotsim.cli import scene_of
+    from robotsim.scene import scene_of
 
     return scene_of(sim)
 
