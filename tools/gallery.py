@@ -3,8 +3,8 @@
     python tools/gallery.py            # all of them (about a minute: swarm_1000 runs 15 s of 1000 robots)
     python tools/gallery.py fig9       # only the named ones (keys of SHOTS, or "plot")
 
-Each frame is drawn by the same renderer as the videos, at the moment given below, then reduced to a 128-colour
-palette (the frames are flat colours: this keeps each file near 50 KB without visible loss).
+Each frame is drawn by the same renderer as the videos, at the moment given below, and written as a compressed
+RGB PNG (flat colours: 20-40 KB each).
 """
 
 from __future__ import annotations
@@ -34,13 +34,16 @@ SHOTS = {
 PLOT_WORLD = "paper_fig9_rendezvous"
 
 
-def save_png(image: np.ndarray, path: Path, colours: int = 128) -> int:
-    """Write an (H, W, 3) uint8 frame as a palette PNG; returns its size in bytes."""
+def save_png(image: np.ndarray, path: Path) -> int:
+    """Write an (H, W, 3) uint8 frame as a compressed RGB PNG; returns its size in bytes.
+
+    The frames are mostly flat colour, so plain RGB compresses to 20-40 KB; a reduced palette would save half
+    of that but shifts the robots' colours away from the video's.
+    """
     from PIL import Image
 
-    picture = Image.fromarray(image, "RGB").quantize(colors=colours, method=Image.Quantize.MEDIANCUT)
     buffer = io.BytesIO()
-    picture.save(buffer, format="PNG", optimize=True)
+    Image.fromarray(image, "RGB").save(buffer, format="PNG", optimize=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(buffer.getvalue())
     return len(buffer.getvalue())
@@ -80,7 +83,7 @@ def plot_png(world_name: str, path: Path) -> int:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=60)
     image = np.asarray(Image.open(io.BytesIO(buffer.getvalue())).convert("RGB"))
-    return save_png(image, path, colours=96)
+    return save_png(image, path)
 
 
 def main(argv: list[str]) -> int:
