@@ -56,9 +56,11 @@ def summary_html(summary: Any, *, title: str | None = None) -> str:
     """A small table of the run's key numbers (those the summary has), with units."""
     summary = summary_dict(summary)
     e = html.escape
+    quantity_unit = str(summary.get("quantity_unit") or "")  # the law's: m or rad
     rows = "".join(
         f"<tr><td style=\"color:#585d66;padding:1px 10px 1px 0\">{e(label)}</td>"
-        f"<td style=\"font-family:monospace\">{e(_value(summary[key], unit))}</td></tr>"
+        f"<td style=\"font-family:monospace\">"
+        f"{e(_value(summary[key], quantity_unit if key == 'disagreement_final' else unit))}</td></tr>"
         for key, label, unit in KEY_NUMBERS if summary.get(key) is not None)
     head = f"<b>{e(title)}</b>" if title else ""
     return f"<div>{head}<table style=\"border-collapse:collapse\">{rows}</table></div>"

@@ -99,6 +99,11 @@ def theory_rows(summary: dict) -> list[tuple[str, str, str, str, str]]:
         bound, used = s("period_bound"), s("period_effective")
         rows.append(("sample period bound T*", _number(bound, "s"), _number(used, "s") + " used",
                      _number(None if used is None else bound - used, "s"), "stable while the period is below it"))
+    if s("predicted_noise_disagreement") is not None:
+        unit = s("quantity_unit") or "m"
+        pred, meas = s("predicted_noise_disagreement"), s("disagreement_final")
+        rows.append(("steady disagreement under measurement noise", _number(pred, unit), _number(meas, unit),
+                     _number(None if meas is None else meas - pred, unit), "final value; measured minus predicted"))
     if s("time_constant") is not None:
         rows.append(("time constant 1 / (gain lambda2)", _number(s("time_constant"), "s"), "-", "-",
                      "the slowest mode of the graph at t = 0"))
@@ -149,7 +154,11 @@ def render_report(world: Any, result: Any, *, video: str | None = None, command:
     state = (f"converged at t = {met:g} s" if summary.get("converged") and met is not None else "not converged")
     parts.append("<table class=\"facts\">\n" + "".join(
         f"<tr><td>{e(k)}</td><td class=\"num\">{e(v)}</td></tr>\n" for k, v in (
+            ("law", " driving ".join(str(v) for v in (summary.get("law"), summary.get("quantity")) if v)
+             or "-"),
             ("outcome", f"{state} (ran {summary.get('sim_time', 0):g} s)"),
+            ("how it met", str(summary.get("convergence") or "-")),
+            ("final disagreement", _number(summary.get("disagreement_final"), summary.get("quantity_unit") or "")),
             ("final spread", _number(summary.get("final_spread"), "m")),
             ("robot contacts", str(summary.get("robot_contacts", "-"))),
             ("minimum clearance", _number(summary.get("min_clearance"), "m")),

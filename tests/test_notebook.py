@@ -41,6 +41,8 @@ def test_summary_html_has_units_and_skips_missing():
                          "predicted_meeting_point": [3.55, 1.5]}, title="a <b>")
     assert "0.3752 m" in page and "(3.55, 1.5) m" in page and "no" in page
     assert "converged at" not in page and "a &lt;b&gt;" in page
+    angle = summary_html({"disagreement_final": 0.02, "quantity_unit": "rad"})
+    assert "0.02 rad" in angle  # the law's own unit
 
 
 def test_a_result_shows_its_key_numbers_in_a_notebook(tmp_path):

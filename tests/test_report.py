@@ -37,11 +37,14 @@ def test_theory_rows_compare_prediction_and_measurement():
     assert rows["time to converge"][3] == "0.7 s"
     assert rows["delay bound tau*"][3] == "0.096 s"
     assert theory_rows({}) == []
+    noisy = {r[0]: r for r in theory_rows({"predicted_noise_disagreement": 0.01, "disagreement_final": 0.012,
+                                           "quantity_unit": "m"})}
+    assert noisy["steady disagreement under measurement noise"][1:4] == ("0.01 m", "0.012 m", "0.002 m")
 
 
 def test_page_has_every_part_and_nothing_from_the_network(report):
     page = report.read_text()
-    for part in ("<video", 'src="small.mp4"', "Theory against measurement", "data:image/png;base64,",
+    for part in ("<video", 'src="small.mp4"', "Theory against measurement", "data:image/png;base64,", "how it met",
                  "World file", "[controller]", "Versions", "pymunk", "robotsim run"):
         assert part in page, part
     # self-contained: no address of any server in a src, href or url()
