@@ -323,3 +323,32 @@ def test_pictures_draw_what_the_law_drives_and_the_predicted_point_on_top(tmp_pa
     assert (with_points != without).any()
     small = Simulation(loads(world_text(), source="w.toml"))  # look-ahead inside the bodies: no dots
     assert scene_of(small)["points"] is None
+
+
+def test_installed_package_entry_point_found_without_patching(tmp_path):
+    """A law installed as a package (a real dist-info with entry_points.txt on the path) is listed by
+    `robotsim laws` and runs by its entry-point name, through importlib.metadata as pip would leave it."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "robotsim_ep_plugin.py").write_text(
+        "import numpy as np\nfrom robotsim.laws import Law, HEADINGS\n\n"
+        "class Spin(Law):\n    '''Everyone turns in place (an installed plugin).'''\n    quantity = HEADINGS\n"
+        "    def step(self, m, time):\n        u = np.zeros((m.count, 2))\n        u[:, 1] = 0.1\n        return u\n")
+    info = site / "robotsim_ep_plugin-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: robotsim-ep-plugin\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[robotsim.laws]\nep_spin = robotsim_ep_plugin:Spin\n")
+    world = tmp_path / "w.toml"
+    world.write_text(world_text(controller='kind = "ep_spin"', safety="enabled = false",
+                                sim="dt = 0.01\nduration = 0.5"))
+    env = {**os.environ, "PYTHONPATH": str(site), "SDL_VIDEODRIVER": "dummy"}
+    listed = subprocess.run([sys.executable, "-m", "robotsim", "laws"], capture_output=True, text=True, env=env,
+                            cwd=tmp_path, timeout=120)
+    assert listed.returncode == 0, listed.stderr
+    assert "ep_spin: Everyone turns in place (an installed plugin)." in listed.stdout
+    ran = subprocess.run([sys.executable, "-m", "robotsim", "run", str(world), "--no-video", "--quiet",
+                          "--summary", str(tmp_path / "s.json")], capture_output=True, text=True, env=env,
+                         cwd=tmp_path, timeout=120)
+    assert ran.returncode == 0, ran.stderr
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert all(h != 0 for h in summary["final_headings"])
