@@ -596,10 +596,10 @@ class Renderer:
             self._draw_points(surf, np.asarray(points, dtype=float).reshape(-1, 2), ids)
             legend.append("points")
         if target is not None:
-            target = np.asarray(target, dtype=float).reshape(2)
-            if np.isfinite(target).all():
+            point = np.asarray(target, dtype=float).reshape(2)
+            if np.isfinite(point).all():
                 # on top of everything in the arena: the cluster never hides it
-                self._draw_target(surf, target, float(np.median(rpx)) if n else 0.0)
+                self._draw_target(surf, point, float(np.median(rpx)) if n else 0.0)
                 legend.append("target")
 
         self._draw_text(surf, time, metrics, lines)
