@@ -47,17 +47,13 @@ import numpy as np
 
 from .config import World
 from .geometry import dot2
-from .qp import group_starts, solve_box_halfplanes
+from .safety_kernel import DEADLOCK_FLOOR, DEADLOCK_KEPT, GOAL_TAKEN, POCKET_STEP, filter_commands  # noqa: F401
 from .sensing import Measurements
 
 __all__ = ["SafetyFilter", "default_safety_range", "safety_range_warning", "sampling_margin", "barrier_distance",
            "barrier_reach"]
 
-DEADLOCK_KEPT = 0.1  # a robot is blocked when the filter keeps less than this share of its command
-DEADLOCK_FLOOR = 0.02  # blocked only if the nominal command exceeds this share of max_speed
 ESCAPE_TIME = 1.5  # s, how long a robot keeps sliding round its blocker once it has started (hysteresis)
-POCKET_STEP = 0.25  # a touching robot is ahead when it is this many contact distances nearer the goal
-GOAL_TAKEN = 1.0  # a goal within this many contact distances D+ of the blocking robot's centre is taken
 
 
 def _limits(world: World) -> tuple[float, float, float]:
@@ -179,7 +175,7 @@ class SafetyFilter:
         robot_b = share * gamma * (zz - D * D) / 2.0
         wall_b = gamma * (dot2(w, w) - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
-        order = rows.argsort(kind="stable")  # grouped by robot, once: _segment relies on it
+        order = rows.argsort(kind="stable")  # grouped by robot, once: the compiled filter relies on it
         return rows.take(order), np.concatenate((z, w)).reshape(-1, 2).take(order, axis=0), \
             np.concatenate((robot_b, wall_b)).take(order)
 
@@ -203,177 +199,32 @@ class SafetyFilter:
             self._uniform_key = key = (m.radius, m.max_speed, value)
         return key[2]
 
-    @staticmethod
-    def _segment(rows: np.ndarray, starts: np.ndarray, values: np.ndarray, n: int, reduce, empty: float) -> np.ndarray:
-        """(n,) reduce (np.minimum / np.maximum) of `values` grouped by sorted `rows`, whose groups begin at
-        `starts` (group_starts(rows)); `empty` for none."""
-        out = np.empty(n)
-        out.fill(empty)
-        if len(rows) == 0:
-            return out
-        out[rows.take(starts)] = reduce.reduceat(values, starts)
-        return out
-
     def __call__(self, m: Measurements, u: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
         """Filtered commands (N, 2) for nominal commands u (N, 2); `targets` (N, 2), if given, is where each
-        robot's controller wants its centre (own body frame), used to tell a packed cluster from a jam."""
+        robot's controller wants its centre (own body frame), used to tell a packed cluster from a jam.
+
+        The per-robot work (the slide QP, the deadlock rule, the unicycle projection) runs in one compiled
+        pass, robotsim.safety_kernel.filter_commands; this builds its inputs and keeps its memory."""
         n = m.count
-        u = np.asarray(u, dtype=float)
+        u = np.ascontiguousarray(u, dtype=float)
         if n == 0:
             self.active_fraction = self.blocked_fraction = 0.0
             return u
         rows, normals, bounds = self.constraints(m)
-        # 1. the centre as a single integrator: the closest velocity that keeps every barrier (it slides)
-        disc = m.max_speed[:, None].repeat(2, axis=1)
-        slide = self._solve(u, disc, rows, normals, bounds)
-        # 2. the deadlock rule, where the slide keeps almost nothing of the command
-        slide = self._deadlock(m, u, slide, targets, disc, rows, normals, bounds)
-        # 3. the unicycle: its centre moves at (u_x, 0), so the barriers bound u_x only (exact)
-        out = self._unicycle(m, slide, rows, normals, bounds)
-        changed = np.abs(out - u) > 1e-9
-        self.active_fraction = np.count_nonzero(changed[:, 0] | changed[:, 1]) / n
-        return out
-
-    def _unicycle(self, m: Measurements, wanted: np.ndarray, rows, normals, bounds) -> np.ndarray:
-        """Exact QP for the realisable command: min |u - wanted|^2 s.t. z_x u_x <= b, the box (separable)."""
-        n = m.count
-        ux = np.minimum(np.maximum(wanted[:, 0], -m.max_speed), m.max_speed)
-        turn = self.lookahead * m.max_turn_rate
-        uy = np.minimum(np.maximum(wanted[:, 1], -turn), turn)
-        zx = normals[:, 0]
-        starts = group_starts(rows)  # each robot's first half-plane (rows are sorted)
-        relaxed = np.zeros(n, dtype=bool)
-        for attempt in range(2):
-            b = bounds if attempt == 0 else np.where(relaxed[rows], np.maximum(bounds, 0.0), bounds)
-            ahead = zx > 1e-12
-            behind = zx < -1e-12
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = b / zx
-            hi = self._segment(rows, starts, np.where(ahead, ratio, np.inf), n, np.minimum, np.inf)
-            lo = self._segment(rows, starts, np.where(behind, ratio, -np.inf), n, np.maximum, -np.inf)
-            # (a sensed robot straight abeam gives no bound: no forward speed changes that distance)
-            infeasible = lo > hi
-            if attempt == 0 and np.count_nonzero(infeasible):
-                relaxed = infeasible
-                continue
-            break
-        self.relaxed = int(relaxed.sum())
-        out = np.empty((n, 2))
-        out[:, 0] = np.minimum(np.maximum(ux, lo), np.maximum(lo, hi))
-        out[:, 1] = uy
-        return out
-
-    def _deadlock(self, m, u, slide, targets, disc, rows, normals, bounds) -> np.ndarray:
-        """Replace the slide of robots stuck in a symmetric jam by a slide round their blocker."""
-        n = m.count
-        nominal = np.hypot(u[:, 0], u[:, 1])
-        kept = np.hypot(slide[:, 0], slide[:, 1])
         if len(self._side) != n:
             self._side = np.zeros(n)
             self._until = np.zeros(n, dtype=np.int64)
         self._step += 1
-        escaping = self._until >= self._step
-        moving = nominal > DEADLOCK_FLOOR * m.max_speed
-        blocked = moving & ((kept < DEADLOCK_KEPT * nominal) | escaping)
-        if np.count_nonzero(blocked) and targets is not None:
-            blocked &= ~self._goal_taken(m, targets, blocked)
-        if np.count_nonzero(blocked):
-            blocked &= ~self._pocketed(m, u if targets is None else targets, blocked)
-        if np.count_nonzero(blocked):
-            sub = blocked.nonzero()[0]
-            escape, side = self._escape_commands(m, u, targets, blocked, self._side)
-            which = blocked[rows]
-            local = np.full(n, -1)
-            local[sub] = np.arange(sub.size)
-            freed = self._solve(escape[sub], disc[sub], local[rows[which]], normals[which], bounds[which])
-            # keep the escape where it frees the robot more than its own command (or, once started, at all)
-            size = np.hypot(freed[:, 0], freed[:, 1])
-            better = (side[sub] != 0) & ((size > kept[sub]) | (escaping[sub] & (size > DEADLOCK_KEPT * nominal[sub])))
-            slide = slide.copy()
-            slide[sub[better]] = freed[better]
-            blocked[sub[~better]] = False
-            starting = blocked & ~escaping
-            self._until[starting] = self._step + self.escape_steps
-            self._side[blocked] = side[blocked]
-        self._until[~blocked] = 0
-        self.blocked_fraction = np.count_nonzero(blocked) / n
-        return slide
-
-    def _solve(self, u, box, rows, normals, bounds) -> np.ndarray:
-        out, infeasible = solve_box_halfplanes(u, box, rows, normals, bounds)
-        if np.count_nonzero(infeasible):
-            # Started inside a margin: close no gap further (b >= 0 keeps u = 0 feasible).
-            which = infeasible[rows]
-            sub = infeasible.nonzero()[0]
-            local = np.full(len(u), -1)
-            local[sub] = np.arange(sub.size)
-            out[sub], _ = solve_box_halfplanes(u[sub], box[sub], local[rows[which]], normals[which],
-                                               np.maximum(bounds[which], 0.0))
+        D, dist, touching = self._pair
+        has_targets = targets is not None
+        out = np.empty((n, 2))
+        changed, blocked, relaxed = filter_commands(
+            u, np.ascontiguousarray(targets, dtype=float) if has_targets else u, has_targets,
+            np.ascontiguousarray(m.max_speed, dtype=float), self.lookahead * m.max_turn_rate,
+            rows, np.ascontiguousarray(normals), bounds, np.ascontiguousarray(m.near_receiver, dtype=np.int64),
+            np.ascontiguousarray(m.near_relative_position, dtype=float), D, dist, touching, self.side,
+            self._side, self._until, self._step, self.escape_steps, out)
+        self.active_fraction = changed / n
+        self.blocked_fraction = blocked / n
+        self.relaxed = relaxed
         return out
-
-    def _escape_commands(self, m: Measurements, u: np.ndarray, targets: np.ndarray | None,
-                         blocked: np.ndarray, remembered: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """For blocked robots, the command to slide round the robot that blocks them, at full size, and the
-        side (+1 round its left, -1 round its right, 0 no blocker found): (N, 2), (N,).
-
-        The blocker is the touching robot most directly in the way of the nominal command. The slide goes
-        round it on the side already chosen (`remembered`, nonzero while a robot is escaping), else on the
-        side of the robot's goal (or of its command, without a goal); when the goal is straight behind the
-        blocker (the symmetric jam), on the side the traffic convention says.
-        """
-        _, dist, touching = self._pair
-        pick = (blocked[m.near_receiver] & touching).nonzero()[0]
-        i = m.near_receiver[pick]
-        z = m.near_relative_position[pick]
-        dist = dist[pick]
-        nominal = np.hypot(u[:, 0], u[:, 1])
-        direction = u / np.maximum(nominal, 1e-12)[:, None]
-        along = dot2(z, direction.take(i, axis=0)) / np.maximum(dist, 1e-12)
-        score = np.where(along > 0, along, -np.inf)
-        order = np.lexsort((-score, i))
-        first = order[group_starts(i[order])] if order.size else order
-        first = first[np.isfinite(score[first])]
-        escape = u.copy()
-        sides = np.zeros(m.count)
-        if first.size == 0:
-            return escape, sides
-        robot = i[first]
-        unit = z[first] / dist[first][:, None]
-        goal = u[robot] if targets is None else targets[robot]
-        cross = unit[:, 0] * goal[:, 1] - unit[:, 1] * goal[:, 0]  # > 0: the goal is left of the blocker
-        goal_size = np.hypot(goal[:, 0], goal[:, 1])
-        side = np.where(np.abs(cross) > 0.05 * goal_size, np.sign(cross), -self.side)
-        side = np.where(remembered[robot] != 0, remembered[robot], side)
-        tangent = np.stack((-side * unit[:, 1], side * unit[:, 0]), axis=1)  # unit turned by side * 90 deg
-        escape[robot] = tangent * nominal[robot][:, None]
-        sides[robot] = side
-        return escape, sides
-
-    def _pocketed(self, m: Measurements, goal: np.ndarray, among: np.ndarray) -> np.ndarray:
-        """(N,) True where a robot in `among` sits in a pocket: touching robots ahead of it (towards its goal,
-        `goal` (N, 2) in its own frame; nearer the goal than it) on both sides of the line to the goal. Sliding round one of them only
-        leads into the other, so the robot has reached the cluster's surface and stays (the group settles).
-        A single blocker, or blockers all on one side (two robots head-on, a line of robots), is a jam to
-        escape."""
-        D, _, touching = self._pair
-        pick = (among[m.near_receiver] & touching).nonzero()[0]
-        i = m.near_receiver[pick]
-        z = m.near_relative_position[pick]
-        g = goal[i]
-        # ahead: nearer the goal by a real step (POCKET_STEP contact distances), not merely beside the robot
-        # (robots side by side on a ring all heading in block each other, but none of them is ahead)
-        ahead = np.hypot(*(g - z).T) < np.hypot(*g.T) - POCKET_STEP * D[pick]
-        cross = g[:, 0] * z[:, 1] - g[:, 1] * z[:, 0]  # > 0: the touching robot is left of the goal line
-        left = np.bincount(i[ahead & (cross > 0)], minlength=m.count) > 0
-        right = np.bincount(i[ahead & (cross < 0)], minlength=m.count) > 0
-        return left & right
-
-    def _goal_taken(self, m: Measurements, targets: np.ndarray, among: np.ndarray) -> np.ndarray:
-        """(N,) True where a robot close enough to block it sits on its goal (within GOAL_TAKEN contact
-        distances), for the robots in `among` (N,) bool."""
-        D, _, touching = self._pair
-        pick = (among[m.near_receiver] & touching).nonzero()[0]  # robots that can be blocking it
-        i = m.near_receiver[pick]
-        gap = targets[i] - m.near_relative_position[pick]
-        taken = np.hypot(gap[:, 0], gap[:, 1]) < GOAL_TAKEN * D[pick]
-        return np.bincount(i[taken], minlength=m.count) > 0
