@@ -5,7 +5,7 @@ For every robot i (rows of `nominal`) the problem is
     minimise |u - n_i|^2   subject to   |u_x| <= box_i,x,  |u_y| <= box_i,y,   a_k . u <= b_k  (k in K_i)
 
 with a handful of half-planes K_i. It is solved exactly by the incremental (Seidel) method, one robot at a
-time in compiled code (numba): start from the optimum over the box (a clip); take the half-planes one at a
+time in compiled code (numba, robotsim.kernels): start from the optimum over the box (a clip); take the half-planes one at a
 time; if the current optimum violates half-plane k, move to the best point on the line a_k . u = b_k that
 the box and half-planes 0..k-1 allow (a clipped 1D problem). Because the objective is strictly convex, the
 optimum of a problem with one more constraint is either the old optimum or lies on the new constraint's
@@ -21,16 +21,12 @@ of it numpy call overhead. The compiled loop does the same arithmetic in the sam
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from ._jit import njit
+from .kernels import TOLERANCE, solve_all
 
-__all__ = ["solve_box_halfplanes", "group_starts", "solve_one", "TOLERANCE"]
+__all__ = ["solve_box_halfplanes", "group_starts", "TOLERANCE"]
 
-TOLERANCE = 1e-12  # m/s: a constraint counts as violated beyond this
-PARALLEL = 1e-15  # a direction component (or slope) below this counts as zero
 
 
 def group_starts(rows: np.ndarray) -> np.ndarray:
@@ -61,113 +57,7 @@ def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray,
         raise ValueError(f"rows must index the {len(nominal)} rows of nominal")
     solution = np.empty_like(nominal)
     infeasible = np.zeros(len(nominal), dtype=np.bool_)
-    _solve_all(nominal, box, rows, normals, bounds, solution, infeasible)
+    solve_all(nominal, box, rows, normals, bounds, solution, infeasible)
     return solution, infeasible
 
 
-@njit
-def _solve_all(nominal, box, rows, normals, bounds, solution, infeasible):  # pragma: no cover - compiled
-    """Group the constraints by row (a stable counting sort) and solve every row."""
-    n = nominal.shape[0]
-    count = np.zeros(n + 1, dtype=np.int64)
-    for c in range(rows.shape[0]):
-        count[rows[c] + 1] += 1
-    for i in range(n):
-        count[i + 1] += count[i]
-    fill = count[:n].copy()
-    a = np.empty((rows.shape[0], 2))
-    b = np.empty(rows.shape[0])
-    for c in range(rows.shape[0]):
-        slot = fill[rows[c]]
-        fill[rows[c]] += 1
-        a[slot, 0] = normals[c, 0]
-        a[slot, 1] = normals[c, 1]
-        b[slot] = bounds[c]
-    work_a = np.empty((rows.shape[0], 2))
-    work_b = np.empty(rows.shape[0])
-    key = np.empty(rows.shape[0])
-    for i in range(n):
-        start, stop = count[i], count[i + 1]
-        x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], a[start:stop], b[start:stop],
-                              float(i), work_a, work_b, key)
-        solution[i, 0] = x
-        solution[i, 1] = y
-        infeasible[i] = bad
-
-
-@njit
-def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cover - compiled
-    """The exact optimum (x, y, infeasible) of one robot's problem: nominal (nx, ny), box half-widths
-    (hx, hy), half-planes a (K, 2) . u <= b (K,). work_a, work_b, key are scratch of at least K rows;
-    `tie` is the robot's number, which the ordering key adds (as the batched numpy solver's sort did)."""
-    x = min(max(nx, -hx), hx)
-    y = min(max(ny, -hy), hy)
-    bad = False
-    count = 0
-    needy = False
-    for c in range(a.shape[0]):
-        ax, ay, bc = a[c, 0], a[c, 1], b[c]
-        if not abs(ax) * hx + abs(ay) * hy > bc:
-            continue  # the half-plane holds on the whole box: it can never bind
-        if ax * ax + ay * ay < 1e-24:
-            bad = True  # a zero normal with b < 0: no command meets it
-            continue
-        violation = ax * x + ay * y - bc
-        if violation > TOLERANCE * (1.0 + abs(bc)):
-            needy = True
-        # insertion by decreasing violation (stable: ties keep their order)
-        k = tie + (0.5 - math.atan(violation) / math.pi)
-        j = count
-        while j > 0 and key[j - 1] > k:
-            key[j] = key[j - 1]
-            work_a[j, 0] = work_a[j - 1, 0]
-            work_a[j, 1] = work_a[j - 1, 1]
-            work_b[j] = work_b[j - 1]
-            j -= 1
-        key[j] = k
-        work_a[j, 0] = ax
-        work_a[j, 1] = ay
-        work_b[j] = bc
-        count += 1
-    if not needy:
-        return x, y, bad
-    for k in range(count):
-        ax, ay, bk = work_a[k, 0], work_a[k, 1], work_b[k]
-        if not ax * x + ay * y > bk + TOLERANCE * (1.0 + abs(bk)):
-            continue
-        a2 = ax * ax + ay * ay
-        ratio = bk / a2
-        qx, qy = ax * ratio, ay * ratio  # the line's point nearest the origin
-        s = 1.0 / math.sqrt(a2)
-        dx, dy = ay * -s, ax * s  # unit direction along the line, (-a_y, a_x)
-        lo, hi = -math.inf, math.inf
-        outside = False
-        if abs(dx) > PARALLEL:
-            t1, t2 = (-hx - qx) / dx, (hx - qx) / dx
-            lo, hi = min(t1, t2), max(t1, t2)
-        elif abs(qx) > hx + TOLERANCE:
-            outside = True
-        if abs(dy) > PARALLEL:
-            t1, t2 = (-hy - qy) / dy, (hy - qy) / dy
-            lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
-        elif abs(qy) > hy + TOLERANCE:
-            outside = True
-        if outside:
-            lo = math.inf
-        for j in range(k):  # the earlier half-planes: (a_j . d) t <= b_j - a_j . q
-            bx, by, bj = work_a[j, 0], work_a[j, 1], work_b[j]
-            slope = bx * dx + by * dy
-            room = bj - (bx * qx + by * qy)
-            if slope > PARALLEL:
-                hi = min(hi, room / slope)
-            elif slope < -PARALLEL:
-                lo = max(lo, room / slope)
-            elif room < -TOLERANCE * (1.0 + abs(bj)):
-                lo = math.inf
-        if lo > hi + 1e-12:
-            bad = True  # infeasible: the row keeps its optimum so far
-            continue
-        target = dx * (nx - qx) + dy * (ny - qy)
-        t = min(max(target, lo), max(lo, hi))
-        x, y = qx + dx * t, qy + dy * t
-    return x, y, bad

@@ -47,7 +47,7 @@ import numpy as np
 
 from .config import World
 from .geometry import dot2
-from .safety_kernel import DEADLOCK_FLOOR, DEADLOCK_KEPT, GOAL_TAKEN, POCKET_STEP, filter_commands  # noqa: F401
+from .kernels import DEADLOCK_FLOOR, DEADLOCK_KEPT, GOAL_TAKEN, POCKET_STEP, filter_commands  # noqa: F401
 from .sensing import Measurements
 
 __all__ = ["SafetyFilter", "default_safety_range", "safety_range_warning", "sampling_margin", "barrier_distance",
@@ -204,7 +204,7 @@ class SafetyFilter:
         robot's controller wants its centre (own body frame), used to tell a packed cluster from a jam.
 
         The per-robot work (the slide QP, the deadlock rule, the unicycle projection) runs in one compiled
-        pass, robotsim.safety_kernel.filter_commands; this builds its inputs and keeps its memory."""
+        pass, robotsim.kernels.filter_commands; this builds its inputs and keeps its memory."""
         n = m.count
         u = np.ascontiguousarray(u, dtype=float)
         if n == 0:

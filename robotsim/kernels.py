@@ -1,12 +1,39 @@
-"""The safety filter's per-robot work in one compiled pass (numba): the slide QP, the deadlock rule, the
-unicycle projection.
+"""Every compiled kernel of robotsim, in one module (numba).
 
-robotsim.safety builds the barrier half-planes (arrays over constraints) and says what the rule means; this
-module runs it, robot by robot, in compiled code, so that a step is a handful of calls whatever N and
+Kernels are compiled on first call and cached on disk (robotsim._jit). numba checks a cached function
+against its own source file only, not against the kernels it calls: with kernels spread over several files,
+editing a callee in one file would leave a stale caller cached from another. In one file, any edit
+recompiles them all.
+
+The QP (used by robotsim.qp and the safety filter)
+--------------------------------------------------
+For every robot i (rows of `nominal`) the problem is
+
+    minimise |u - n_i|^2   subject to   |u_x| <= box_i,x,  |u_y| <= box_i,y,   a_k . u <= b_k  (k in K_i)
+
+with a handful of half-planes K_i. It is solved exactly by the incremental (Seidel) method, one robot at a
+time in compiled code (numba): start from the optimum over the box (a clip); take the half-planes one at a
+time; if the current optimum violates half-plane k, move to the best point on the line a_k . u = b_k that
+the box and half-planes 0..k-1 allow (a clipped 1D problem). Because the objective is strictly convex, the
+optimum of a problem with one more constraint is either the old optimum or lies on the new constraint's
+line, so after the last half-plane the robot holds the exact optimum.
+
+Half-planes are taken in order of decreasing violation at the box optimum, so the first ones usually settle
+the answer and the later ones are only tested. Half-planes that contain the whole box are dropped first.
+
+(An earlier version ran the same method batched over robots with numpy, one Python pass per constraint
+slot; in packed clusters, a dozen half-planes per robot, that cost about 3 ms a step at N = 1000, almost all
+of it numpy call overhead. The compiled loop does the same arithmetic in the same order.)
+
+The safety filter (robotsim.safety builds its inputs)
+-----------------------------------------------------
+The slide QP, the deadlock rule and the unicycle projection in one compiled pass. robotsim.safety builds
+the barrier half-planes (arrays over constraints) and says what the rule means; filter_commands runs it,
+robot by robot, in compiled code, so that a step is a handful of calls whatever N and
 however packed the robots are. For robot i, with its half-planes a . u <= b (normals z, the sensed offsets):
 
 1. slide: the exact QP  min |u - u_nom|^2  over the disc's box |u_x|, |u_y| <= max_speed and the half-planes
-   (robotsim.qp.solve_one); if it is infeasible (started inside a margin), again with b relaxed to max(b, 0).
+   (solve_one); if it is infeasible (started inside a margin), again with b relaxed to max(b, 0).
 2. deadlock: i is blocked when its nominal command exceeds DEADLOCK_FLOOR max_speed and the slide keeps less
    than DEADLOCK_KEPT of it (or it is escaping already); not if a touching robot sits on its goal, nor if it
    is in a pocket (touching robots ahead of it on both sides of the line to its goal). A blocked robot's
@@ -27,10 +54,11 @@ import math
 import numpy as np
 
 from ._jit import njit
-from .qp import solve_one
 
-__all__ = ["filter_commands", "group_by"]
+__all__ = ["solve_all", "solve_one", "filter_commands", "group_by"]
 
+TOLERANCE = 1e-12  # m/s: a constraint counts as violated beyond this
+PARALLEL = 1e-15  # a direction component (or slope) below this counts as zero
 DEADLOCK_KEPT = 0.1  # a robot is blocked when the filter keeps less than this share of its command
 DEADLOCK_FLOOR = 0.02  # blocked only if the nominal command exceeds this share of max_speed
 POCKET_STEP = 0.25  # a touching robot is ahead when it is this many contact distances nearer the goal
@@ -210,3 +238,117 @@ def _forward_interval(a, b, relaxed):  # pragma: no cover - compiled
         elif zx < -AHEAD_SLOPE:
             lo = max(lo, bound / zx)
     return lo, hi
+
+
+@njit
+def solve_all(nominal, box, rows, normals, bounds, solution, infeasible):  # pragma: no cover - compiled
+    """Group the constraints by row (a stable counting sort) and solve every row."""
+    n = nominal.shape[0]
+    count = np.zeros(n + 1, dtype=np.int64)
+    for c in range(rows.shape[0]):
+        count[rows[c] + 1] += 1
+    for i in range(n):
+        count[i + 1] += count[i]
+    fill = count[:n].copy()
+    a = np.empty((rows.shape[0], 2))
+    b = np.empty(rows.shape[0])
+    for c in range(rows.shape[0]):
+        slot = fill[rows[c]]
+        fill[rows[c]] += 1
+        a[slot, 0] = normals[c, 0]
+        a[slot, 1] = normals[c, 1]
+        b[slot] = bounds[c]
+    work_a = np.empty((rows.shape[0], 2))
+    work_b = np.empty(rows.shape[0])
+    key = np.empty(rows.shape[0])
+    for i in range(n):
+        start, stop = count[i], count[i + 1]
+        x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], a[start:stop], b[start:stop],
+                              float(i), work_a, work_b, key)
+        solution[i, 0] = x
+        solution[i, 1] = y
+        infeasible[i] = bad
+
+
+@njit
+def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cover - compiled
+    """The exact optimum (x, y, infeasible) of one robot's problem: nominal (nx, ny), box half-widths
+    (hx, hy), half-planes a (K, 2) . u <= b (K,). work_a, work_b, key are scratch of at least K rows;
+    `tie` is the robot's number, which the ordering key adds (as the batched numpy solver's sort did)."""
+    x = min(max(nx, -hx), hx)
+    y = min(max(ny, -hy), hy)
+    bad = False
+    needy = False
+    for c in range(a.shape[0]):  # a first pass: is the box optimum violated at all?
+        ax, ay, bc = a[c, 0], a[c, 1], b[c]
+        if not abs(ax) * hx + abs(ay) * hy > bc:
+            continue  # the half-plane holds on the whole box: it can never bind
+        if ax * ax + ay * ay < 1e-24:
+            bad = True  # a zero normal with b < 0: no command meets it
+        elif ax * x + ay * y - bc > TOLERANCE * (1.0 + abs(bc)):
+            needy = True
+    if not needy:
+        return x, y, bad
+    count = 0
+    for c in range(a.shape[0]):
+        ax, ay, bc = a[c, 0], a[c, 1], b[c]
+        if not abs(ax) * hx + abs(ay) * hy > bc or ax * ax + ay * ay < 1e-24:
+            continue
+        violation = ax * x + ay * y - bc
+        # insertion by decreasing violation, stable. The key is the batched numpy solver's sort key: the robot's
+        # number plus a number in (0, 1) that falls as the violation grows. Its rounding merges violations
+        # that differ by less than about 1e-16 (tie + 1): symmetric worlds (a ring of robots) have such
+        # near-ties, and taking them in the old order keeps those worlds' trajectories the same bits.
+        k = tie + (0.5 - math.atan(violation) / math.pi)
+        j = count
+        while j > 0 and key[j - 1] > k:
+            key[j] = key[j - 1]
+            work_a[j, 0] = work_a[j - 1, 0]
+            work_a[j, 1] = work_a[j - 1, 1]
+            work_b[j] = work_b[j - 1]
+            j -= 1
+        key[j] = k
+        work_a[j, 0] = ax
+        work_a[j, 1] = ay
+        work_b[j] = bc
+        count += 1
+    for k in range(count):
+        ax, ay, bk = work_a[k, 0], work_a[k, 1], work_b[k]
+        if not ax * x + ay * y > bk + TOLERANCE * (1.0 + abs(bk)):
+            continue
+        a2 = ax * ax + ay * ay
+        ratio = bk / a2
+        qx, qy = ax * ratio, ay * ratio  # the line's point nearest the origin
+        s = 1.0 / math.sqrt(a2)
+        dx, dy = ay * -s, ax * s  # unit direction along the line, (-a_y, a_x)
+        lo, hi = -math.inf, math.inf
+        outside = False
+        if abs(dx) > PARALLEL:
+            t1, t2 = (-hx - qx) / dx, (hx - qx) / dx
+            lo, hi = min(t1, t2), max(t1, t2)
+        elif abs(qx) > hx + TOLERANCE:
+            outside = True
+        if abs(dy) > PARALLEL:
+            t1, t2 = (-hy - qy) / dy, (hy - qy) / dy
+            lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+        elif abs(qy) > hy + TOLERANCE:
+            outside = True
+        if outside:
+            lo = math.inf
+        for j in range(k):  # the earlier half-planes: (a_j . d) t <= b_j - a_j . q
+            bx, by, bj = work_a[j, 0], work_a[j, 1], work_b[j]
+            slope = bx * dx + by * dy
+            room = bj - (bx * qx + by * qy)
+            if slope > PARALLEL:
+                hi = min(hi, room / slope)
+            elif slope < -PARALLEL:
+                lo = max(lo, room / slope)
+            elif room < -TOLERANCE * (1.0 + abs(bj)):
+                lo = math.inf
+        if lo > hi + 1e-12:
+            bad = True  # infeasible: the row keeps its optimum so far
+            continue
+        target = dx * (nx - qx) + dy * (ny - qy)
+        t = min(max(target, lo), max(lo, hi))
+        x, y = qx + dx * t, qy + dy * t
+    return x, y, bad
