@@ -11,8 +11,9 @@ from __future__ import annotations
 from typing import Callable, TypeVar
 
 import numba
+import numba.extending
 
-__all__ = ["njit"]
+__all__ = ["njit", "fma"]
 
 F = TypeVar("F", bound=Callable)
 
@@ -20,3 +21,18 @@ F = TypeVar("F", bound=Callable)
 def njit(function: F) -> F:
     """`function` compiled lazily on first call, cached across processes."""
     return numba.njit(cache=True, error_model="numpy", nogil=True)(function)
+
+
+@numba.extending.intrinsic
+def fma(typingctx, a, b, c):  # pragma: no cover - compiled
+    """a * b + c rounded once (LLVM's llvm.fma: the CPU's fused multiply-add, or an exact software one).
+
+    numpy's complex product uses fused multiply-adds where the CPU has them ((a + ib)(c + id) has real part
+    fma(a, c, -(b d)) and imaginary part fma(a, d, b c)); kernels that replace such products use this, so
+    they give the same bits, and the same bits on every CPU."""
+    signature = numba.types.float64(numba.types.float64, numba.types.float64, numba.types.float64)
+
+    def codegen(context, builder, sig, args):
+        return builder.fma(*args)
+
+    return signature, codegen

@@ -53,7 +53,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit
+from ._jit import fma, njit
 
 __all__ = ["solve_all", "solve_one", "filter_commands", "group_by"]
 
@@ -352,3 +352,63 @@ def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cov
         t = min(max(target, lo), max(lo, hi))
         x, y = qx + dx * t, qy + dy * t
     return x, y, bad
+
+
+# ---------------------------------------------------------------------------------------------- sensing
+
+
+@njit
+def pair_geometry(positions, receiver, sender):  # pragma: no cover - compiled
+    """(C, 2) offsets position[sender] - position[receiver] (world frame) and (C,) their squared lengths."""
+    count = receiver.shape[0]
+    offset = np.empty((count, 2))
+    d2 = np.empty(count)
+    for c in range(count):
+        i, j = receiver[c], sender[c]
+        dx = positions[j, 0] - positions[i, 0]
+        dy = positions[j, 1] - positions[i, 1]
+        offset[c, 0] = dx
+        offset[c, 1] = dy
+        d2[c] = dx * dx + dy * dy
+    return offset, d2
+
+
+@njit
+def pairs_within(receiver, sender, offset, d2, limit):  # pragma: no cover - compiled
+    """The candidate pairs with d2 <= limit (a squared radius), in their order: receiver, sender, offset."""
+    kept = 0
+    for c in range(d2.shape[0]):
+        if d2[c] <= limit:
+            kept += 1
+    out_receiver = np.empty(kept, dtype=np.int64)
+    out_sender = np.empty(kept, dtype=np.int64)
+    out_offset = np.empty((kept, 2))
+    k = 0
+    for c in range(d2.shape[0]):
+        if d2[c] <= limit:
+            out_receiver[k] = receiver[c]
+            out_sender[k] = sender[c]
+            out_offset[k, 0] = offset[c, 0]
+            out_offset[k, 1] = offset[c, 1]
+            k += 1
+    return out_receiver, out_sender, out_offset
+
+
+@njit
+def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no cover - compiled
+    """Each pair's world offset turned into its receiver's frame, (K, 2), and exp(1j (theta_sender -
+    theta_receiver)), (K,): one complex product each, (x + iy) back[receiver] and compass[sender]
+    back[receiver], as numpy forms it: fma(a, c, -(b d)) + i fma(a, d, b c)."""
+    count = receiver.shape[0]
+    relative = np.empty((count, 2))
+    heading = np.empty(count, dtype=np.complex128)
+    for c in range(count):
+        turn = back[receiver[c]]
+        tr, ti = turn.real, turn.imag
+        x, y = offset[c, 0], offset[c, 1]
+        relative[c, 0] = fma(x, tr, -(y * ti))
+        relative[c, 1] = fma(x, ti, y * tr)
+        own = compass[sender[c]]
+        sr, si = own.real, own.imag
+        heading[c] = complex(fma(sr, tr, -(si * ti)), fma(sr, ti, si * tr))
+    return relative, heading

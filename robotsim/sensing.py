@@ -30,6 +30,7 @@ from scipy.spatial import cKDTree
 
 from .geometry import dot2, rotate_unit, unit_complex, wrap_angle
 from .graph import Topology, proximity_topology
+from .kernels import into_receiver_frames, pair_geometry, pairs_within
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
@@ -132,9 +133,7 @@ class NeighbourSearch:
     def _candidate_geometry(self) -> tuple[np.ndarray, np.ndarray]:
         if self._d2 is None:
             receiver, sender = self._candidates
-            offset = self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
-            self._offset = offset
-            self._d2 = offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1]
+            self._offset, self._d2 = pair_geometry(self.positions, receiver, sender)
         return self._offset, self._d2
 
     def neighbours(self, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -147,8 +146,7 @@ class NeighbourSearch:
         if self._candidates is not None and radius <= self.cutoff:
             offset, d2 = self._candidate_geometry()
             receiver, sender = self._candidates
-            keep = (d2 <= radius * radius).nonzero()[0]
-            hit = receiver.take(keep), sender.take(keep), offset.take(keep, axis=0)
+            hit = pairs_within(receiver, sender, offset, d2, radius * radius)
         else:
             receiver, sender = both_ways(self._tree_pairs(radius), n)
             hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
@@ -310,20 +308,19 @@ class Sensor:
             kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
             world_offset = world_offset.take(kept, axis=0)
-        into_receiver = back.take(receiver)
-        relative_position = rotate_unit(world_offset, into_receiver)
+        # world offsets into each receiver's frame, and exp(1j (theta_j - theta_i)): one compiled pass
+        relative_position, heading_unit = into_receiver_frames(np.ascontiguousarray(world_offset), back,
+                                                               compass_sensed, receiver, sender)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
-        heading_unit = compass_sensed.take(sender) * into_receiver  # exp(1j (theta_j - theta_i))
         in_degree = np.bincount(receiver, weights=weight, minlength=n)
         budget_of = np.empty(n)
         budget_of.fill(np.inf)
         np.divide(max_speed, in_degree, out=budget_of, where=in_degree > 0)
 
         near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
-        into_near = back_now.take(near_receiver)
-        near_relative = rotate_unit(near_offset, into_near)
-        near_heading_unit = compass_now.take(near_sender) * into_near
+        near_relative, near_heading_unit = into_receiver_frames(near_offset, back_now, compass_now, near_receiver,
+                                                                near_sender)
 
         wall_receiver, wall_offset = self._walls(positions)
         wall_relative = rotate_unit(wall_offset, back_now.take(wall_receiver))
