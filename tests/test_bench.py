@@ -15,7 +15,7 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
     done = subprocess.run([sys.executable, str(BENCH), "--robots", "3,8", "--steps", "3", "--warmup", "1",
                            "--video", "4", "--frames", "3", "--repeat", "2", "--packed", "5", "--packed-after", "0.05", "--growth-steps", "4",
-                           "--json", str(out), "--markdown"],
+                           "--whole", "paper_fig6_robot2_moves", "--no-startup", "--json", str(out), "--markdown"],
                           capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     results = json.loads(out.read_text())
@@ -33,6 +33,11 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     assert packed["growth_steps"] == 3 + 4
     assert packed["malloc_growth_bytes_per_step"] is None or isinstance(packed["malloc_growth_bytes_per_step"], float)
     assert "Late in the run" in done.stdout
+    [whole] = results["whole"]
+    assert whole["world"] == "paper_fig6_robot2_moves" and whole["wall_s"] > 0
+    assert whole["wall_per_simulated_s"] == whole["wall_s"] / whole["simulated_s"]
+    assert "| paper_fig6_robot2_moves |" in done.stdout
+    assert "| 5 packed (0.05 s) |" in done.stdout  # the packed timing is a row of the main table
     video = results["video"][0]
     assert video["robots"] == 4 and video["end_to_end_fps"] > 0
     assert "| N | edges | total ms" in done.stdout and "end to end" in done.stdout
@@ -110,3 +115,29 @@ def test_bench_growth_check_catches_a_leak_of_bytes_per_step_at_any_n():
     assert met
     [(name, met, _)] = bench.check_targets({"packed": [dict(packed, malloc_growth_bytes_per_step=None)]})
     assert met and "malloc" not in name  # no mallinfo2 (not glibc): resident memory alone
+
+
+def test_bench_reports_start_up_and_the_kernels_compile_time():
+    bench = bench_module()
+    results = {"startup": {"check": {"command": "robotsim check w.toml", "best_s": 0.25, "walls_s": [0.25, 0.3]},
+                           "run": {"command": "robotsim run w.toml --no-video", "best_s": 1.7, "walls_s": [1.7]}},
+               "jit": {"compile_s": 9.0, "cold_first_step_s": 9.001, "cold_next_step_s": 0.001,
+                       "cached_first_step_s": 0.04, "cached_next_step_s": 0.001, "cold_run_s": 11.0, "cached_run_s": 1.2}}
+    targets = {name: (met, measured) for name, met, measured in bench.check_targets(results)}
+    assert targets["start-up: `robotsim check w.toml` <= 0.3 s wall (fresh process)"] == (True, "0.25 s")
+    assert targets["start-up: `robotsim run w.toml --no-video` <= 1.5 s wall (fresh process)"] == (False, "1.70 s")
+    [(jit_met, jit_measured)] = [v for k, v in targets.items() if k.startswith("JIT")]
+    assert jit_met and jit_measured == "40.0 ms"
+    results["jit"]["cached_first_step_s"] = 5.0  # a second process that compiles again
+    assert not [met for name, met, _ in bench.check_targets(results) if name.startswith("JIT")][0]
+    text = bench.markdown(dict(results, machine=bench.machine(), robots=[], video=[]))
+    assert "compiles the kernels (9.0 s)" in text and "then 1.20 s in a second process" in text
+
+
+def test_jit_child_times_import_and_first_steps():
+    env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
+    done = subprocess.run([sys.executable, str(BENCH), "--one-jit", "5"], capture_output=True, text=True, env=env,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    step = json.loads(done.stdout.strip().splitlines()[-1])
+    assert set(step) == {"import_s", "first_step_s", "next_step_s"} and all(v > 0 for v in step.values())

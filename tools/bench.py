@@ -58,11 +58,15 @@ VIDEO_ROBOTS = (50, 500)
 VIDEO_SIZE = (1280, 720)  # px
 PRESET = "veryfast"  # libx264 preset the video writer uses (robotsim.video.VideoWriter default)
 
-# targets on the reference 2-core machine (issue 5): median ms per control step, ratio, bytes, frames/s
-TARGET_MS = {100: 0.3, 1000: 2.0, 10000: 30.0}
-TARGET_RATIO = {1000: 6.0}
-TARGET_BYTES_PER_ROBOT = 2048
+# targets on the reference 2-core machine (issue 13): median ms per control step, ratios, bytes, seconds
+TARGET_MS = {10: 0.1, 100: 0.2, 1000: 1.0, 10000: 12.0}
+TARGET_RATIO = {1000: 2.5}
+TARGET_PACKED = {1000: (2.0, 5.0)}  # after packed_after s: (ms per control step, total / physics floor)
+TARGET_OURS_BYTES_PER_ROBOT = {1000: 4096}  # beyond pymunk's objects and the recorder
 TARGET_VIDEO_FPS = {50: 60.0}
+TARGET_STARTUP_S = {"check": 0.3, "run": 1.5}  # wall seconds of a fresh process (STARTUP_WORLD)
+STARTUP_WORLD = "worlds/paper_fig9_rendezvous.toml"
+WHOLE_WORLDS = ("swarm_1000", "swarm_10000")  # timed as whole `robotsim run --no-video` processes
 MALLOC_GROWTH_LIMIT = 64.0  # bytes per control step: malloc's count still moves with the state (edges), ~10-20 B a step
 
 BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
@@ -315,6 +319,94 @@ def bench_video(n: int, *, frames: int = 120, seed: int = 5, preset: str = PRESE
             "end_to_end_fps": frames / end_s}
 
 
+def _wall(command: list[str], env: dict | None = None) -> float:
+    """Wall seconds of one fresh process running `command` (it must succeed)."""
+    t0 = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True, env=env, cwd=ROOT, check=False)
+    wall = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(command)} failed:\n{done.stderr}")
+    return wall
+
+
+def _cli(*arguments: str) -> list[str]:
+    return [sys.executable, "-m", "robotsim", *arguments]
+
+
+def bench_startup(repeat: int = 5) -> dict:
+    """Wall seconds of fresh `robotsim check` and `robotsim run --no-video` processes on STARTUP_WORLD (the
+    kernels' cache warm, as after the first run on a machine): best and all of `repeat` runs each."""
+    env = _env()
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        commands = {"check": ("check", STARTUP_WORLD),
+                    "run": ("run", STARTUP_WORLD, "--no-video", "-q", "--summary", str(Path(tmp) / "summary.json"))}
+        _wall(_cli(*commands["run"]), env)  # compiles the kernels if this machine has no cache yet
+        for kind, arguments in commands.items():
+            walls = [_wall(_cli(*arguments), env) for _ in range(max(1, repeat))]
+            shown = " ".join(a for a in arguments if not a.startswith(tmp))
+            shown = shown.replace(" --summary", "")
+            results[kind] = {"command": f"robotsim {shown}", "best_s": min(walls), "walls_s": walls}
+    return results
+
+
+def bench_jit() -> dict:
+    """Compile time of the kernels: two fresh processes on one empty numba cache directory each build a small
+    simulation and time its first control step (which compiles, or loads from the cache, every kernel a
+    step calls) and the next one; then two fresh `robotsim run --no-video` processes on another empty cache."""
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = _env(NUMBA_CACHE_DIR=str(Path(tmp) / "steps"))
+        for name in ("cold", "cached"):
+            done = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--one-jit", "12"],
+                                  capture_output=True, text=True, env=env, check=False)
+            if done.returncode != 0:
+                raise RuntimeError(f"JIT bench failed:\n{done.stderr}")
+            step = json.loads(done.stdout.strip().splitlines()[-1])
+            out[f"{name}_first_step_s"] = step["first_step_s"]
+            out[f"{name}_next_step_s"] = step["next_step_s"]
+            out[f"{name}_import_s"] = step["import_s"]
+        env = _env(NUMBA_CACHE_DIR=str(Path(tmp) / "runs"))
+        summary = str(Path(tmp) / "summary.json")
+        for name in ("cold", "cached"):
+            out[f"{name}_run_s"] = _wall(_cli("run", STARTUP_WORLD, "--no-video", "-q", "--summary", summary), env)
+    out["compile_s"] = out["cold_first_step_s"] - out["cold_next_step_s"]
+    return out
+
+
+def jit_steps(n: int) -> dict:
+    """In this fresh process: seconds to import the simulation, then of the first and the next control step."""
+    t0 = time.perf_counter()
+    from robotsim.config import loads as load_text
+    from robotsim.simulation import Simulation as Sim
+
+    t1 = time.perf_counter()
+    sim = Sim(load_text(world_text(n, duration=0.1), source="jit.toml"), record=True)
+    t2 = time.perf_counter()
+    sim.step()
+    t3 = time.perf_counter()
+    sim.step()
+    t4 = time.perf_counter()
+    return {"import_s": t1 - t0, "first_step_s": t3 - t2, "next_step_s": t4 - t3}
+
+
+def bench_whole(name: str) -> dict:
+    """Wall seconds of a whole `robotsim run worlds/NAME.toml --no-video` (fresh process, recorder on, as a
+    user runs it), and per simulated second."""
+    world = ROOT / "worlds" / f"{name}.toml"
+    duration = loads(world.read_text(), source=str(world)).sim.duration
+    with tempfile.TemporaryDirectory() as tmp:
+        wall = _wall(_cli("run", str(world.relative_to(ROOT)), "--no-video", "-q", "--summary",
+                          str(Path(tmp) / "summary.json")), _env())
+    return {"world": name, "simulated_s": duration, "wall_s": wall, "wall_per_simulated_s": wall / duration}
+
+
+def _env(**extra: str) -> dict:
+    env = dict(os.environ, SDL_VIDEODRIVER=os.environ.get("SDL_VIDEODRIVER", "dummy"), **extra)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH", "")) if p)
+    return env
+
+
 def machine() -> dict:
     """What the numbers were measured on."""
     cpu = platform.processor() or platform.machine()
@@ -352,15 +444,31 @@ def check_targets(results: dict) -> list[tuple[str, bool, str]]:
         if n in by_n and by_n[n]["ratio"] is not None:
             ratio = by_n[n]["ratio"]
             rows.append((f"N = {n}: total / physics floor <= {limit:g}", ratio <= limit, f"{ratio:.3g}"))
-    for n, r in sorted(by_n.items()):
-        if n >= 1000:
-            per = r["bytes_per_robot"]
-            rows.append((f"N = {n}: <= {TARGET_BYTES_PER_ROBOT / 1024:g} KB per robot beyond the recorder "
-                         f"(pymunk + ours)", per <= TARGET_BYTES_PER_ROBOT, f"{per / 1024:.2f} KB"))
-            own = r.get("pipeline_bytes_per_robot")
-            if own is not None:
-                rows.append((f"N = {n}: <= {TARGET_BYTES_PER_ROBOT / 1024:g} KB per robot of ours (beyond the "
-                             f"recorder and pymunk)", own <= TARGET_BYTES_PER_ROBOT, f"{own / 1024:.2f} KB"))
+    for n, limit in TARGET_OURS_BYTES_PER_ROBOT.items():
+        own = by_n[n].get("pipeline_bytes_per_robot") if n in by_n else None
+        if own is not None:
+            rows.append((f"N = {n}: <= {limit / 1024:g} KB per robot of ours (beyond pymunk and the recorder)",
+                         own <= limit, f"{own / 1024:.2f} KB"))
+    for r in results.get("packed", []):
+        limits = TARGET_PACKED.get(r["robots"])
+        if limits is not None and "total" in r:
+            ms, ratio = r["total"]["median_ms"], r["ratio"]
+            rows.append((f"N = {r['robots']} packed (after {r['after_s']:g} s): <= {limits[0]:g} ms per control step",
+                         ms <= limits[0], f"{ms:.3g} ms"))
+            if ratio is not None:
+                rows.append((f"N = {r['robots']} packed: total / physics floor <= {limits[1]:g}", ratio <= limits[1],
+                             f"{ratio:.3g}"))
+    startup = results.get("startup") or {}
+    for kind, limit in TARGET_STARTUP_S.items():
+        if kind in startup:
+            wall = startup[kind]["best_s"]
+            rows.append((f"start-up: `{startup[kind]['command']}` <= {limit:g} s wall (fresh process)", wall <= limit,
+                         f"{wall:.2f} s"))
+    jit = results.get("jit")
+    if jit:
+        rows.append(("JIT: a second process pays no compile (its first step, loading the cached kernels, within "
+                     "0.1 s of its next)", jit["cached_first_step_s"] - jit["cached_next_step_s"] < 0.1,
+                     f"{jit['cached_first_step_s'] * 1e3:.1f} ms"))
     # Per-step growth is judged late in the run: early on the graph densifies as robots close in (more edges,
     # larger arrays), which is growth with the state, not with the step count.
     # Resident memory is judged per robot-step (the allocator's free holes make it move by a megabyte or so);
@@ -397,9 +505,9 @@ def markdown(results: dict) -> str:
         lines += ["| N | edges | total ms | steps/s | us/robot-step | physics floor ms | total / floor | "
                   "safety ms | KB/robot: total | pymunk | ours | recorder | contacts |",
                   "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-        for r in results["robots"]:
+        for r in results["robots"] + results.get("packed", []):
             lines.append(
-                f"| {r['robots']} | {r['edges']} | {r['total']['median_ms']:.3g} | {r['steps_per_second']:.0f} | "
+                f"| {_label(r)} | {r['edges']} | {r['total']['median_ms']:.3g} | {r['steps_per_second']:.0f} | "
                 f"{r['us_per_robot_step']:.3g} | {r['physics_floor']['median_ms']:.3g} | {r['ratio']:.3g} | "
                 f"{r['stages']['safety']['median_ms']:.3g} | {_memory(r)} | {r['robot_contacts']} |")
         lines += ["", "Memory is the peak resident set of the N's own process beyond what it held before building "
@@ -416,10 +524,10 @@ def markdown(results: dict) -> str:
                           f"at N = {r['robots']} by themselves.")
         lines += ["", "Median ms per stage (25th-75th percentile):", "",
                   "| N | " + " | ".join(STAGES) + " |", "|---:|" + "---:|" * len(STAGES)]
-        for r in results["robots"]:
+        for r in results["robots"] + results.get("packed", []):
             cells = [f"{s['median_ms']:.3g} ({s['p25_ms']:.2g}-{s['p75_ms']:.2g})"
                      for s in (r["stages"][name] for name in STAGES)]
-            lines.append(f"| {r['robots']} | " + " | ".join(cells) + " |")
+            lines.append(f"| {_label(r)} | " + " | ".join(cells) + " |")
     if results.get("packed"):
         lines += ["", "Late in the run, once the robots have packed into clusters (the safety filter is then active "
                   "for most robots and every robot has a dozen neighbours within its safety range):", "",
@@ -429,6 +537,25 @@ def markdown(results: dict) -> str:
             lines.append(f"| {r['robots']} | {r['after_s']:g} s | {r['edges']} | {r['total']['median_ms']:.3g} | "
                          + " | ".join(f"{r['stages'][name]['median_ms']:.3g}" for name in STAGES)
                          + f" | {r['safety_active_fraction']:.0%} | {r['robot_contacts']} |")
+    if results.get("whole"):
+        lines += ["", "Whole runs of the shipped swarm worlds, as a user runs them (`robotsim run WORLD --no-video`, "
+                  "a fresh process: start-up, the whole simulated time, packed clusters included, the recorder and "
+                  "the summary):", "", "| world | simulated s | wall s | wall s per simulated s |",
+                  "|---|---:|---:|---:|"]
+        for w in results["whole"]:
+            lines.append(f"| {w['world']} | {w['simulated_s']:g} | {w['wall_s']:.1f} | {w['wall_per_simulated_s']:.2f} |")
+    if results.get("startup") or results.get("jit"):
+        lines += ["", "Start-up and compiled kernels (fresh processes, wall seconds):", ""]
+        for kind, r in (results.get("startup") or {}).items():
+            lines.append(f"- `{r['command']}`: {r['best_s']:.2f} s (best of {len(r['walls_s'])}; the kernels' "
+                         f"cache warm)")
+        jit = results.get("jit")
+        if jit:
+            lines.append(f"- JIT: the first control step of the first process on a machine compiles the kernels "
+                         f"({jit['compile_s']:.1f} s); the next process loads them from numba's cache (its first step "
+                         f"{jit['cached_first_step_s'] * 1e3:.0f} ms against {jit['cached_next_step_s'] * 1e3:.1f} ms "
+                         f"for the next). `robotsim run {STARTUP_WORLD} --no-video` on an empty cache: "
+                         f"{jit['cold_run_s']:.2f} s, then {jit['cached_run_s']:.2f} s in a second process.")
     if results.get("video"):
         v0 = results["video"][0]
         lines += ["", f"Video at {v0['size'][0]} x {v0['size'][1]}, libx264 preset `{v0['preset']}` (frames/s):", "",
@@ -449,6 +576,11 @@ def _how(results: dict) -> str:
     if runs > 1:
         return f"{runs} runs of `python tools/bench.py` taken apart, merged with `--from-json`"
     return "`python tools/bench.py --update-docs`"
+
+
+def _label(r: dict) -> str:
+    """The N cell of a table row: the robot count, and for the packed timing when it was taken."""
+    return f"{r['robots']} packed ({r['after_s']:g} s)" if "after_s" in r else str(r["robots"])
 
 
 MEMORY_FROM = 100  # fewer robots: a page (4 KB) is 400 B per robot at N = 10, so per-robot memory is noise
@@ -517,6 +649,16 @@ def merge(runs: list[dict]) -> dict:
     for n in sorted({r["robots"] for run in runs for r in run.get("packed", [])}):
         same = [r for run in runs for r in run.get("packed", []) if r["robots"] == n]
         merged["packed"].append(min(same, key=lambda r: r["total"]["median_ms"]))
+    for name in sorted({w["world"] for run in runs for w in run.get("whole", [])}):
+        merged.setdefault("whole", []).append(min((w for run in runs for w in run.get("whole", []) if w["world"] == name),
+                                                  key=lambda w: w["wall_s"]))
+    for run in runs:
+        for kind, r in (run.get("startup") or {}).items():
+            best = merged.setdefault("startup", {}).get(kind)
+            if best is None or r["best_s"] < best["best_s"]:
+                merged["startup"][kind] = r
+        if run.get("jit") and ("jit" not in merged or run["jit"]["cached_run_s"] < merged["jit"]["cached_run_s"]):
+            merged["jit"] = run["jit"]
     for n in sorted({v["robots"] for run in runs for v in run.get("video", [])}):
         same = [v for run in runs for v in run.get("video", []) if v["robots"] == n]
         merged["video"].append(max(same, key=lambda v: v["end_to_end_fps"]))
@@ -546,6 +688,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="untimed steps after the packed timing, over which resident growth per step is judged")
     p.add_argument("--video", type=_sizes, default=list(VIDEO_ROBOTS), help="robots for the video bench ('' for none)")
     p.add_argument("--frames", type=int, default=180, help="frames per video measurement")
+    p.add_argument("--whole", type=lambda t: [w for w in t.split(",") if w], default=list(WHOLE_WORLDS),
+                   help="shipped worlds timed as whole `robotsim run --no-video` processes ('' for none)")
+    p.add_argument("--no-startup", action="store_true", help="skip the start-up and JIT measurements")
     p.add_argument("--json", help="write the results here")
     p.add_argument("--from-json", help="load results instead of measuring; several files (comma-separated) are "
                                         "merged, the quickest run per N kept, as --repeat does within one run")
@@ -556,6 +701,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--one-video", type=int, help=argparse.SUPPRESS)
     p.add_argument("--one-physics", type=int, help=argparse.SUPPRESS)
     p.add_argument("--one-least", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--one-jit", type=int, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one_robots is not None:
         print(json.dumps(bench_robots(args.one_robots, steps=args.steps, warmup=args.warmup, seed=args.seed,
@@ -566,6 +712,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.one_least is not None:
         print(json.dumps({"least_bytes": least_pymunk_bytes(args.one_least, seed=args.seed)}))
+        return 0
+    if args.one_jit is not None:
+        print(json.dumps(jit_steps(args.one_jit)))
         return 0
     if args.one_video is not None:
         print(json.dumps(bench_video(args.one_video, frames=args.frames, seed=args.seed)))
@@ -601,6 +750,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f"N = {n:>6} after {args.packed_after:g} s: {r['total']['median_ms']:8.3f} ms/step, "
                   + _stage_text(r) + f", safety active {r['safety_active_fraction']:.2f}, contacts {r['robot_contacts']}",
                   file=sys.stderr, flush=True)
+        results["whole"] = []
+        for name in args.whole:
+            w = bench_whole(name)
+            results["whole"].append(w)
+            print(f"{name}: {w['wall_s']:.1f} s wall for {w['simulated_s']:g} s simulated "
+                  f"({w['wall_per_simulated_s']:.2f} s per simulated s)", file=sys.stderr, flush=True)
+        if not args.no_startup:
+            results["startup"] = bench_startup(repeat=max(1, args.repeat) + 2)
+            results["jit"] = bench_jit()
+            print("start-up: " + ", ".join(f"{k} {v['best_s']:.2f} s" for k, v in results["startup"].items())
+                  + f"; JIT compile {results['jit']['compile_s']:.1f} s, cached first step "
+                  f"{results['jit']['cached_first_step_s'] * 1e3:.1f} ms", file=sys.stderr, flush=True)
         for n in args.video:
             v = max((_child("video", n, args) for _ in range(max(1, args.repeat))),
                     key=lambda run: run["end_to_end_fps"])

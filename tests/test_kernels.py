@@ -1,0 +1,81 @@
+"""The compiled kernels against plain references: numpy's own formulas (bit for bit) and brute force."""
+
+from decimal import Decimal, getcontext
+
+import numpy as np
+
+from robotsim.geometry import rotate_unit, unit_complex
+from robotsim.kernels import filter_commands, group_by, into_receiver_frames, pair_geometry, pairs_within
+
+from test_qp import brute_force
+
+
+def test_fma_rounds_once():
+    from robotsim._jit import fma, njit
+
+    fused = njit(lambda a, b, c: fma(a, b, c))
+    getcontext().prec = 80
+    rng = np.random.default_rng(2)
+    for a, b, c in rng.normal(size=(200, 3)):
+        exact = float(Decimal(float(a)) * Decimal(float(b)) + Decimal(float(c)))
+        assert fused(a, b, c) == exact
+    a = 1.0 + 2.0 ** -30  # a * a - 1 loses its last bits unless fused
+    assert fused(a, a, -1.0) == 2.0 ** -29 + 2.0 ** -60 and a * a - 1.0 != fused(a, a, -1.0)
+
+
+def test_sensing_kernels_give_numpys_bits():
+    rng = np.random.default_rng(5)
+    n, k = 300, 5000
+    positions = rng.uniform(0, 10, size=(n, 3))[:, :2]  # a strided view, as poses[:, :2] is
+    receiver, sender = rng.integers(0, n, k), rng.integers(0, n, k)
+    offset, d2 = pair_geometry(positions, receiver, sender)
+    expected = positions.take(sender, axis=0) - positions.take(receiver, axis=0)
+    np.testing.assert_array_equal(offset, expected)
+    np.testing.assert_array_equal(d2, expected[:, 0] * expected[:, 0] + expected[:, 1] * expected[:, 1])
+    keep = (d2 <= 9.0).nonzero()[0]
+    for got, want in zip(pairs_within(receiver, sender, offset, d2, 9.0),
+                         (receiver[keep], sender[keep], offset[keep])):
+        np.testing.assert_array_equal(got, want)
+    compass = unit_complex(rng.uniform(-4, 4, n))
+    back = compass.conj()
+    relative, heading = into_receiver_frames(offset, back, compass, receiver, sender)
+    np.testing.assert_array_equal(relative, rotate_unit(offset, back.take(receiver)))
+    np.testing.assert_array_equal(heading, compass.take(sender) * back.take(receiver))
+
+
+def test_group_by_is_a_stable_counting_sort():
+    rows = np.array([2, 0, 2, 1, 0, 2])
+    start, order = group_by(rows, 4)
+    np.testing.assert_array_equal(start, [0, 2, 3, 6, 6])
+    np.testing.assert_array_equal(order, [1, 4, 3, 0, 2, 5])
+
+
+def test_filter_is_the_exact_qp_then_the_unicycle_projection_on_random_problems():
+    # no proximity pairs: the deadlock rule finds no blocker, so each command is the slide QP's optimum
+    # (over the disc's box and the half-planes), then u_x clipped to what z_x u_x <= b allows
+    rng = np.random.default_rng(8)
+    n = 300
+    u = rng.normal(0, 0.6, size=(n, 2))
+    max_speed = rng.uniform(0.2, 0.8, n)
+    turn = rng.uniform(0.1, 0.5, n)
+    per_row = rng.integers(0, 7, n)
+    rows = np.repeat(np.arange(n), per_row)
+    normals = rng.normal(0, 1.0, size=(len(rows), 2))
+    bounds = rng.uniform(0.0, 1.0, size=len(rows))  # b >= 0: u = 0 is always allowed
+    none = np.zeros(0, dtype=np.int64)
+    out = np.empty((n, 2))
+    side, until = np.zeros(n), np.zeros(n, dtype=np.int64)
+    filter_commands(u, u, False, max_speed, turn, rows, normals, bounds, none, np.zeros((0, 2)), np.zeros(0),
+                    np.zeros(0), np.zeros(0, dtype=np.bool_), 1.0, side, until, 1, 150, out)
+    moved = 0
+    for i in range(n):
+        mine = rows == i
+        slide = brute_force(u[i], np.array([max_speed[i], max_speed[i]]), normals[mine], bounds[mine])
+        zx, b = normals[mine, 0], bounds[mine]
+        hi = min([bi / z for z, bi in zip(zx, b) if z > 1e-12], default=np.inf)
+        lo = max([bi / z for z, bi in zip(zx, b) if z < -1e-12], default=-np.inf)
+        expected = (np.clip(np.clip(slide[0], -max_speed[i], max_speed[i]), lo, hi),
+                    np.clip(slide[1], -turn[i], turn[i]))
+        np.testing.assert_allclose(out[i], expected, atol=1e-7)
+        moved += np.abs(out[i] - u[i]).max() > 1e-3
+    assert moved > n // 2
