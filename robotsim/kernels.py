@@ -412,3 +412,19 @@ def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no
         sr, si = own.real, own.imag
         heading[c] = complex(fma(sr, tr, -(si * ti)), fma(sr, ti, si * tr))
     return relative, heading
+
+
+# ---------------------------------------------------------------------------------------------- physics
+
+
+@njit
+def smallest_clearance(positions, radii, pairs):  # pragma: no cover - compiled
+    """min over pairs (a, b) of |c_a - c_b| - r_a - r_b (m); inf for no pairs."""
+    best = math.inf
+    for k in range(pairs.shape[0]):
+        a, b = pairs[k, 0], pairs[k, 1]
+        dx = positions[a, 0] - positions[b, 0]
+        dy = positions[a, 1] - positions[b, 1]
+        gap = math.sqrt(dx * dx + dy * dy) - radii[a] - radii[b]
+        best = min(best, gap)
+    return best

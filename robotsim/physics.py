@@ -15,7 +15,8 @@ import pymunk
 import pymunk.batch as batch
 
 from .config import ArenaSpec
-from .geometry import dot2, wrap_angle
+from .geometry import wrap_angle
+from .kernels import smallest_clearance
 
 __all__ = ["Physics", "ROBOT", "WALL"]
 
@@ -259,7 +260,4 @@ def clearance(positions: np.ndarray, radii: np.ndarray, pairs: np.ndarray) -> fl
     """Smallest centre distance minus the two radii over the candidate `pairs` (m); inf if none."""
     if len(pairs) == 0:
         return math.inf
-    a, b = pairs[:, 0], pairs[:, 1]
-    offset = positions.take(a, axis=0) - positions.take(b, axis=0)  # (take: fancy row gathers are slow)
-    d = np.sqrt(dot2(offset, offset))
-    return float((d - radii.take(a) - radii.take(b)).min())
+    return float(smallest_clearance(positions, radii, pairs))  # one compiled pass, no per-pair temporaries
