@@ -271,6 +271,26 @@ def solve_all(nominal, box, rows, normals, bounds, solution, infeasible):  # pra
 
 
 @njit
+def _sort_key(tie, violation):  # pragma: no cover - compiled
+    """The batched numpy solver's sort key: the robot's number plus a number in (0, 1) that falls as the
+    violation grows. Its rounding merges violations less than about 1e-16 (tie + 1) apart; symmetric worlds
+    (a ring of robots) have such near-ties, and ordering them as it did keeps their trajectories' bits."""
+    return tie + (0.5 - math.atan(violation) / math.pi)
+
+
+@njit
+def _later(tie, earlier, violation):  # pragma: no cover - compiled
+    """Whether a half-plane of violation `earlier` sorts after one of `violation` by _sort_key. Far apart, the
+    violations decide (the key falls as they grow); the arctangent is taken only when the keys' rounding
+    (under 1e-15 (tie + 1) for the two) could merge or swap them: |atan v - atan w| / pi >= |v - w| /
+    (pi (1 + max(v^2, w^2)))."""
+    gap = violation - earlier
+    if abs(gap) > 1.8e-15 * (tie + 1.0) * math.pi * (1.0 + max(earlier * earlier, violation * violation)):
+        return gap > 0
+    return _sort_key(tie, earlier) > _sort_key(tie, violation)
+
+
+@njit
 def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cover - compiled
     """The exact optimum (x, y, infeasible) of one robot's problem: nominal (nx, ny), box half-widths
     (hx, hy), half-planes a (K, 2) . u <= b (K,). work_a, work_b, key are scratch of at least K rows;
@@ -295,19 +315,15 @@ def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cov
         if not abs(ax) * hx + abs(ay) * hy > bc or ax * ax + ay * ay < 1e-24:
             continue
         violation = ax * x + ay * y - bc
-        # insertion by decreasing violation, stable. The key is the batched numpy solver's sort key: the robot's
-        # number plus a number in (0, 1) that falls as the violation grows. Its rounding merges violations
-        # that differ by less than about 1e-16 (tie + 1): symmetric worlds (a ring of robots) have such
-        # near-ties, and taking them in the old order keeps those worlds' trajectories the same bits.
-        k = tie + (0.5 - math.atan(violation) / math.pi)
+        # insertion by decreasing violation, stable (key holds the violations)
         j = count
-        while j > 0 and key[j - 1] > k:
+        while j > 0 and _later(tie, key[j - 1], violation):
             key[j] = key[j - 1]
             work_a[j, 0] = work_a[j - 1, 0]
             work_a[j, 1] = work_a[j - 1, 1]
             work_b[j] = work_b[j - 1]
             j -= 1
-        key[j] = k
+        key[j] = violation
         work_a[j, 0] = ax
         work_a[j, 1] = ay
         work_b[j] = bc

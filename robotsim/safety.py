@@ -43,12 +43,15 @@ from __future__ import annotations
 
 import math
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .config import World
 from .geometry import dot2
-from .kernels import DEADLOCK_FLOOR, DEADLOCK_KEPT, GOAL_TAKEN, POCKET_STEP, filter_commands  # noqa: F401
-from .sensing import Measurements
+
+if TYPE_CHECKING:  # the filter's kernels (numba) and the sensor (scipy) load where they are used, so that
+    from .sensing import Measurements  # `robotsim check` can ask for safety_range_warning without them
 
 __all__ = ["SafetyFilter", "default_safety_range", "safety_range_warning", "sampling_margin", "barrier_distance",
            "barrier_reach"]
@@ -205,6 +208,7 @@ class SafetyFilter:
 
         The per-robot work (the slide QP, the deadlock rule, the unicycle projection) runs in one compiled
         pass, robotsim.kernels.filter_commands; this builds its inputs and keeps its memory."""
+        from .kernels import filter_commands
         n = m.count
         u = np.ascontiguousarray(u, dtype=float)
         if n == 0:
