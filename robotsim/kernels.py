@@ -444,3 +444,54 @@ def smallest_clearance(positions, radii, pairs):  # pragma: no cover - compiled
         gap = math.sqrt(dx * dx + dy * dy) - radii[a] - radii[b]
         best = min(best, gap)
     return best
+
+
+@njit
+def wall_offsets(positions, arena, walls, reach, obstacles):  # pragma: no cover - compiled
+    """The closest wall and obstacle surface points within `reach` (m) of each robot: (K,) robot and (K, 2)
+    world offset, walls first (x = 0, x = width, y = 0, y = height, each over all robots), then each
+    obstacle (cx, cy, radius) over all robots: the order the numpy version built them in."""
+    n = positions.shape[0]
+    count = 0
+    for w in range(4 if walls else 0):
+        for i in range(n):
+            if _wall_gap(positions, arena, w, i) < reach:
+                count += 1
+    for o in range(obstacles.shape[0]):
+        for i in range(n):
+            dx, dy = obstacles[o, 0] - positions[i, 0], obstacles[o, 1] - positions[i, 1]
+            if math.hypot(dx, dy) - obstacles[o, 2] < reach:
+                count += 1
+    robot = np.empty(count, dtype=np.int64)
+    offset = np.zeros((count, 2))
+    k = 0
+    for w in range(4 if walls else 0):
+        for i in range(n):
+            gap = _wall_gap(positions, arena, w, i)
+            if gap < reach:
+                robot[k] = i
+                offset[k, w // 2] = (1.0 if w % 2 else -1.0) * gap
+                k += 1
+    for o in range(obstacles.shape[0]):
+        for i in range(n):
+            dx, dy = obstacles[o, 0] - positions[i, 0], obstacles[o, 1] - positions[i, 1]
+            dist = math.hypot(dx, dy)
+            if dist - obstacles[o, 2] < reach:
+                scale = (dist - obstacles[o, 2]) / max(dist, 1e-12)
+                robot[k] = i
+                offset[k, 0] = dx * scale
+                offset[k, 1] = dy * scale
+                k += 1
+    return robot, offset
+
+
+@njit
+def _wall_gap(positions, arena, wall, i):  # pragma: no cover - compiled
+    """Distance (m) from robot i's centre to wall 0 (x = 0), 1 (x = width), 2 (y = 0) or 3 (y = height)."""
+    if wall == 0:
+        return positions[i, 0]
+    if wall == 1:
+        return arena[0] - positions[i, 0]
+    if wall == 2:
+        return positions[i, 1]
+    return arena[1] - positions[i, 1]

@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 
 from .geometry import dot2, rotate_unit, unit_complex, wrap_angle
 from .graph import Topology, proximity_topology
-from .kernels import into_receiver_frames, pair_geometry, pairs_within
+from .kernels import into_receiver_frames, pair_geometry, pairs_within, wall_offsets
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
@@ -208,10 +208,6 @@ class NeighbourList:
         return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree)
 
 
-_WALL_AXIS = np.array([0, 0, 1, 1])  # walls x = 0, x = width, y = 0, y = height: the axis of their normal
-_WALL_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])  # and the direction from the robot to the wall along it
-
-
 def _empty(shape, dtype=float) -> np.ndarray:
     return np.zeros(shape, dtype=dtype)
 
@@ -345,32 +341,9 @@ class Sensor:
         )
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Closest wall and obstacle surface points within the safety range: (K,) robot, (K, 2) world offset."""
-        receivers = []
-        offsets = []
-        x, y = positions[:, 0], positions[:, 1]
-        r = self.safety_range
-        if self.arena_size is not None:
-            width, height = self.arena_size
-            # the four walls at once: the robots closer than r to each, wall by wall, and the offset to their
-            # nearest wall point (only those rows are built: most robots of a large arena are far from walls)
-            gaps = np.concatenate((x, width - x, y, height - y))
-            close = (gaps < r).nonzero()[0]
-            wall, robot = np.divmod(close, len(x))
-            offset = np.zeros((close.size, 2))
-            offset.reshape(-1)[2 * np.arange(close.size) + _WALL_AXIS.take(wall)] = _WALL_SIGN.take(wall) * gaps.take(close)
-            receivers.append(robot)
-            offsets.append(offset)
-        for cx, cy, radius in self.obstacles.tolist():  # (a list: iterating numpy rows costs us even when empty)
-            dx, dy = cx - x, cy - y
-            dist = np.hypot(dx, dy)
-            close = (dist - radius < r).nonzero()[0]
-            if close.size:
-                scale = (dist[close] - radius) / np.maximum(dist[close], 1e-12)
-                receivers.append(close)
-                offsets.append(np.stack((dx[close] * scale, dy[close] * scale), 1))
-        if not receivers:
+        """Closest wall and obstacle surface points within the safety range: (K,) robot, (K, 2) world offset
+        (one compiled pass over robots: most robots of a large arena are far from every wall)."""
+        if self.arena_size is None and not len(self.obstacles):
             return _empty(0, np.int64), _empty((0, 2))
-        if len(receivers) == 1:  # walls alone (or one obstacle alone): nothing to join
-            return receivers[0].astype(np.int64, copy=False), offsets[0]
-        return np.concatenate(receivers).astype(np.int64), np.concatenate(offsets).reshape(-1, 2)
+        arena = np.array(self.arena_size if self.arena_size is not None else (0.0, 0.0), dtype=float)
+        return wall_offsets(positions, arena, self.arena_size is not None, float(self.safety_range), self.obstacles)

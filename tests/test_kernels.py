@@ -79,3 +79,33 @@ def test_filter_is_the_exact_qp_then_the_unicycle_projection_on_random_problems(
         np.testing.assert_allclose(out[i], expected, atol=1e-7)
         moved += np.abs(out[i] - u[i]).max() > 1e-3
     assert moved > n // 2
+
+
+def test_wall_offsets_against_a_loop_over_robots_walls_and_obstacles():
+    from robotsim.kernels import wall_offsets
+
+    rng = np.random.default_rng(4)
+    positions = rng.uniform(0, 6, size=(200, 2))
+    obstacles = np.array([[2.0, 2.0, 0.5], [4.5, 1.0, 0.3]])
+    reach = 0.8
+    expected_robot, expected_offset = [], []
+    for wall, (axis, sign) in enumerate(((0, -1.0), (0, 1.0), (1, -1.0), (1, 1.0))):
+        for i, p in enumerate(positions):
+            gap = (p[axis], 6.0 - p[axis])[int(sign > 0)]
+            if gap < reach:
+                offset = [0.0, 0.0]
+                offset[axis] = sign * gap
+                expected_robot.append(i)
+                expected_offset.append(offset)
+    for cx, cy, radius in obstacles:
+        for i, (x, y) in enumerate(positions):
+            dist = np.hypot(cx - x, cy - y)
+            if dist - radius < reach:
+                expected_robot.append(i)
+                expected_offset.append([(cx - x) * (dist - radius) / dist, (cy - y) * (dist - radius) / dist])
+    robot, offset = wall_offsets(positions, np.array([6.0, 6.0]), True, reach, obstacles)
+    np.testing.assert_array_equal(robot, expected_robot)
+    np.testing.assert_allclose(offset, expected_offset, rtol=0, atol=1e-15)
+    assert len(robot) > 50
+    robot, offset = wall_offsets(positions, np.zeros(2), False, reach, np.zeros((0, 3)))
+    assert robot.shape == (0,) and offset.shape == (0, 2)
