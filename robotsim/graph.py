@@ -8,13 +8,16 @@ directed ones. networkx is used for generators (always seeded) and for graph con
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import networkx as nx
 import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
 from .config import GraphSpec
+
+if TYPE_CHECKING:  # networkx is imported where a graph is drawn at random or exported (it takes 0.1-0.2 s)
+    import networkx as nx
 
 __all__ = [
     "Topology",
@@ -64,7 +67,9 @@ class Topology:
         pairs = np.sort(pairs, axis=1)
         return np.unique(pairs, axis=0)
 
-    def to_networkx(self) -> nx.DiGraph:
+    def to_networkx(self) -> "nx.DiGraph":
+        import networkx as nx
+
         graph = nx.DiGraph()
         graph.add_nodes_from(range(self.count))
         graph.add_weighted_edges_from(zip(self.sender.tolist(), self.receiver.tolist(), self.weight.tolist()))
@@ -112,6 +117,8 @@ def static_topology(spec: GraphSpec, count: int, seed: int) -> Topology | None:
         parent = (child - 1) // spec.branching
         return _from_pairs(n, np.stack((parent, child), axis=1), None, True)
     if kind == "random":
+        import networkx as nx
+
         graph_seed = int(np.random.SeedSequence([seed, 0x6EA9]).generate_state(1)[0])
         graph = nx.gnp_random_graph(n, spec.p, seed=graph_seed, directed=spec.directed)
         pairs = np.array(sorted(graph.edges()), dtype=np.int64).reshape(-1, 2)
