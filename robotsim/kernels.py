@@ -142,7 +142,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         if blocked and has_targets:  # a touching robot sits on the goal: the cluster is packed there
             for q in range(p0, p1):
                 p = pair_order[q]
-                if touching[p] and math.hypot(gx - near_z[p, 0], gy - near_z[p, 1]) < GOAL_TAKEN * pair_distance[p]:
+                if touching[p] and _hypot_below(gx - near_z[p, 0], gy - near_z[p, 1], GOAL_TAKEN * pair_distance[p]):
                     blocked = False
                     break
         if blocked:  # a pocket: touching robots ahead on both sides of the line to the goal
@@ -153,7 +153,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
                 if not touching[p]:
                     continue
                 zx, zy = near_z[p, 0], near_z[p, 1]
-                if math.hypot(gx - zx, gy - zy) < goal_distance - POCKET_STEP * pair_distance[p]:
+                if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[p]):
                     cross = gx * zy - gy * zx
                     if cross > 0:
                         left = True
@@ -224,6 +224,21 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         if abs(ox - ux) > 1e-9 or abs(wy - uy) > 1e-9:
             changed += 1
     return changed, blocked_count, relaxed_count
+
+
+@njit
+def _hypot_below(x, y, limit):  # pragma: no cover - compiled
+    """math.hypot(x, y) < limit, exactly, with the hypotenuse itself (a libm call, several times a product)
+    taken only when x^2 + y^2 is within a relative 1e-9 of limit^2 (their rounding is below 1e-15)."""
+    if not limit > 0:
+        return math.hypot(x, y) < limit
+    square = x * x + y * y
+    bound = limit * limit
+    if square < bound * (1.0 - 1e-9):
+        return True
+    if square > bound * (1.0 + 1e-9):
+        return False
+    return math.hypot(x, y) < limit
 
 
 @njit
