@@ -406,7 +406,7 @@ def pair_geometry(positions, receiver, sender):  # pragma: no cover - compiled
 
 @njit
 def pairs_within(receiver, sender, offset, d2, limit):  # pragma: no cover - compiled
-    """The candidate pairs with d2 <= limit (a squared radius), in their order: receiver, sender, offset."""
+    """The candidate pairs with d2 <= limit (a squared radius), in their order: receiver, sender, offset, d2."""
     kept = 0
     for c in range(d2.shape[0]):
         if d2[c] <= limit:
@@ -414,6 +414,7 @@ def pairs_within(receiver, sender, offset, d2, limit):  # pragma: no cover - com
     out_receiver = np.empty(kept, dtype=np.int64)
     out_sender = np.empty(kept, dtype=np.int64)
     out_offset = np.empty((kept, 2))
+    out_d2 = np.empty(kept)
     k = 0
     for c in range(d2.shape[0]):
         if d2[c] <= limit:
@@ -421,8 +422,9 @@ def pairs_within(receiver, sender, offset, d2, limit):  # pragma: no cover - com
             out_sender[k] = sender[c]
             out_offset[k, 0] = offset[c, 0]
             out_offset[k, 1] = offset[c, 1]
+            out_d2[k] = d2[c]
             k += 1
-    return out_receiver, out_sender, out_offset
+    return out_receiver, out_sender, out_offset, out_d2
 
 
 @njit

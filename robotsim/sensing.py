@@ -122,6 +122,7 @@ class NeighbourSearch:
         self._offset: np.ndarray | None = None  # (C, 2) sender minus receiver, world frame
         self._d2: np.ndarray | None = None  # (C,) squared distances
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._within: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}  # and their d2
 
     @property
     def tree(self) -> cKDTree | None:
@@ -144,9 +145,17 @@ class NeighbourSearch:
             return hit
         n = len(self.positions)
         if self._candidates is not None and radius <= self.cutoff:
-            offset, d2 = self._candidate_geometry()
-            receiver, sender = self._candidates
-            hit = pairs_within(receiver, sender, offset, d2, radius * radius)
+            # filter the smallest answer so far that holds every pair within `radius` (the graph's, usually,
+            # for the safety range): a subset in the same order, so the same pairs as from the candidates
+            larger = [r for r in self._within if r >= radius]
+            if larger:
+                receiver, sender, offset, d2 = self._within[min(larger)]
+            else:
+                offset, d2 = self._candidate_geometry()
+                receiver, sender = self._candidates
+            receiver, sender, offset, d2 = pairs_within(receiver, sender, offset, d2, radius * radius)
+            self._within[radius] = receiver, sender, offset, d2
+            hit = receiver, sender, offset
         else:
             receiver, sender = both_ways(self._tree_pairs(radius), n)
             hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)

@@ -34,7 +34,7 @@ def test_sensing_kernels_give_numpys_bits():
     np.testing.assert_array_equal(d2, expected[:, 0] * expected[:, 0] + expected[:, 1] * expected[:, 1])
     keep = (d2 <= 9.0).nonzero()[0]
     for got, want in zip(pairs_within(receiver, sender, offset, d2, 9.0),
-                         (receiver[keep], sender[keep], offset[keep])):
+                         (receiver[keep], sender[keep], offset[keep], d2[keep])):
         np.testing.assert_array_equal(got, want)
     compass = unit_complex(rng.uniform(-4, 4, n))
     back = compass.conj()
