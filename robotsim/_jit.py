@@ -3,11 +3,14 @@
 cache=True writes the machine code next to the module (or to NUMBA_CACHE_DIR), so only the first process
 on a machine pays the compile; error_model="numpy" makes a float division by zero give inf or nan as numpy
 does, instead of raising (and keeps the check out of the inner loops). No fastmath: the kernels must give
-the same bits as the arithmetic they replace, so no reassociation or fused multiply-adds.
+the same bits as the arithmetic they replace, so nothing is reassociated, and a multiply-add is fused only
+where a kernel asks for it (fma, below).
 """
 
 from __future__ import annotations
 
+import math
+from fractions import Fraction
 from typing import Callable, TypeVar
 
 import numba
@@ -23,8 +26,15 @@ def njit(function: F) -> F:
     return numba.njit(cache=True, error_model="numpy", nogil=True)(function)
 
 
+def _exact_fma(a: float, b: float, c: float) -> float:
+    """a * b + c rounded once, in Python (Fraction arithmetic is exact; its float() rounds correctly)."""
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        return a * b + c
+    return float(Fraction(a) * Fraction(b) + Fraction(c))
+
+
 @numba.extending.intrinsic
-def fma(typingctx, a, b, c):  # pragma: no cover - compiled
+def _fma(typingctx, a, b, c):  # pragma: no cover - compiled
     """a * b + c rounded once (LLVM's llvm.fma: the CPU's fused multiply-add, or an exact software one).
 
     numpy's complex product uses fused multiply-adds where the CPU has them ((a + ib)(c + id) has real part
@@ -36,3 +46,8 @@ def fma(typingctx, a, b, c):  # pragma: no cover - compiled
         return builder.fma(*args)
 
     return signature, codegen
+
+
+# With NUMBA_DISABLE_JIT=1 (to step through a kernel in a debugger) the kernels run as Python, which cannot
+# call an LLVM intrinsic: the exact Python version stands in.
+fma = _exact_fma if numba.config.DISABLE_JIT else _fma

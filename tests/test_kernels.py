@@ -21,6 +21,11 @@ def test_fma_rounds_once():
         assert fused(a, b, c) == exact
     a = 1.0 + 2.0 ** -30  # a * a - 1 loses its last bits unless fused
     assert fused(a, a, -1.0) == 2.0 ** -29 + 2.0 ** -60 and a * a - 1.0 != fused(a, a, -1.0)
+    # the Python stand-in (NUMBA_DISABLE_JIT=1) rounds the same
+    from robotsim._jit import _exact_fma
+
+    assert _exact_fma(a, a, -1.0) == fused(a, a, -1.0)
+    assert all(_exact_fma(x, y, z) == fused(x, y, z) for x, y, z in rng.normal(size=(50, 3)))
 
 
 def test_sensing_kernels_give_numpys_bits():
