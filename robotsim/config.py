@@ -569,8 +569,6 @@ def _random_non_overlapping(table: _Table, count: int, radius: float, lo: np.nda
                             rng: np.random.Generator, existing: list[tuple[float, float]],
                             existing_radii: list[float]) -> list[tuple[float, float]]:
     """Seeded random sequential placement of discs that touch neither each other nor earlier robots."""
-    from scipy.spatial import cKDTree
-
     area = float(np.prod(hi - lo + 2 * radius))
     if count * math.pi * radius**2 > 0.5 * area:
         raise table.error("region", f"too small for {count} robots of radius {_fmt(radius)} m "
@@ -580,7 +578,11 @@ def _random_non_overlapping(table: _Table, count: int, radius: float, lo: np.nda
     other_radii = np.array(existing_radii, dtype=float)
     gap = 1e-3  # m, keeps random robots from starting in exact contact
     max_other = float(other_radii.max()) if other_radii.size else 0.0
-    tree = cKDTree(others) if len(others) else None
+    tree = None
+    if len(others):  # (scipy only when there are earlier robots to avoid: validation stays light)
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(others)
     # A uniform grid of cell size 2 * radius for the new robots: a candidate checks the 3 x 3 cells around it.
     cell = 2 * radius + gap
     grid: dict[tuple[int, int], list[int]] = {}
@@ -629,12 +631,19 @@ def _check_inside(source: str, keypaths: list[str], pos: np.ndarray, radius: np.
                           f"{_fmt(radius[i])} m is not inside the arena {_fmt(arena.width)} x {_fmt(arena.height)} m")
 
 
-def _check_no_overlap(source: str, keypaths: list[str], pos: np.ndarray, radius: np.ndarray, arena: ArenaSpec) -> None:
-    from scipy.spatial import cKDTree
+ALL_PAIRS_UP_TO = 64  # robots: below this, overlaps are checked over all pairs (no KD-tree, so no scipy import)
 
+
+def _check_no_overlap(source: str, keypaths: list[str], pos: np.ndarray, radius: np.ndarray, arena: ArenaSpec) -> None:
     if len(pos) > 1:
-        tree = cKDTree(pos)
-        pairs = tree.query_pairs(2 * float(radius.max()), output_type="ndarray")
+        if len(pos) <= ALL_PAIRS_UP_TO:
+            i, j = np.triu_indices(len(pos), k=1)
+            near = np.hypot(*(pos[i] - pos[j]).T) <= 2 * float(radius.max())
+            pairs = np.stack((i[near], j[near]), axis=1)
+        else:
+            from scipy.spatial import cKDTree
+
+            pairs = cKDTree(pos).query_pairs(2 * float(radius.max()), output_type="ndarray")
         if len(pairs):
             gaps = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1) - radius[pairs[:, 0]] - radius[pairs[:, 1]]
             bad = np.flatnonzero(gaps < 0)

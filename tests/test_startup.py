@@ -1,0 +1,48 @@
+"""Start-up: validating a world file loads no simulation machinery (nothing here is timed)."""
+
+import os
+import subprocess
+import sys
+
+from conftest import ROOT
+
+HEAVY = ("scipy", "networkx", "pymunk", "pygame", "imageio", "imageio_ffmpeg", "numba", "matplotlib")
+
+
+def modules_after(*arguments: str) -> tuple[int, list[str]]:
+    """Exit status of `robotsim ARGUMENTS` in a fresh interpreter, and the heavy packages it imported."""
+    code = ("import sys\nfrom robotsim.cli import main\nstatus = main(sys.argv[1:])\n"
+            f"print(status, sorted({{m.split('.')[0] for m in sys.modules}} & set({HEAVY!r})))")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), SDL_VIDEODRIVER="dummy")
+    done = subprocess.run([sys.executable, "-c", code, *arguments], capture_output=True, text=True, env=env,
+                          cwd=ROOT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    status, heavy = done.stdout.strip().splitlines()[-1].split(" ", 1)
+    return int(status), eval(heavy)
+
+
+def test_check_imports_no_scipy_networkx_pymunk_pygame_imageio_or_numba():
+    status, heavy = modules_after("check", "worlds/paper_fig9_rendezvous.toml", "worlds/head_on_ring.toml",
+                                  "worlds/crowd_rendezvous.toml")
+    assert status == 0 and heavy == []
+
+
+def test_checking_a_randomly_placed_swarm_needs_only_scipys_kd_tree():
+    # random placement of 1000 robots and its overlap check use a KD-tree; nothing else heavy is loaded
+    status, heavy = modules_after("check", "worlds/swarm_1000.toml")
+    assert status == 0 and heavy == ["scipy"]
+
+
+def test_import_robotsim_is_light_and_the_simulation_loads_on_first_use():
+    code = ("import sys, robotsim\nlight = 'pymunk' not in sys.modules and 'numba' not in sys.modules\n"
+            "from robotsim import Simulation\nprint(light, Simulation.__module__, 'pymunk' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["True", "robotsim.simulation", "True"]
+
+
+def test_a_run_still_imports_what_it_uses(tmp_path):
+    status, heavy = modules_after("run", "worlds/paper_fig6_robot2_moves.toml", "--no-video", "-q", "--summary",
+                                  str(tmp_path / "summary.json"))
+    assert status == 0 and {"scipy", "pymunk", "numba"} <= set(heavy) and "pygame" not in heavy
