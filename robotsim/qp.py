@@ -25,16 +25,7 @@ import numpy as np
 
 from .kernels import TOLERANCE, solve_all
 
-__all__ = ["solve_box_halfplanes", "group_starts", "TOLERANCE"]
-
-
-
-def group_starts(rows: np.ndarray) -> np.ndarray:
-    """Indices where a new value starts in the sorted (C,) `rows` (np.r_ is several times slower)."""
-    change = np.empty(len(rows), dtype=bool)
-    change[:1] = True
-    np.not_equal(rows[1:], rows[:-1], out=change[1:])
-    return change.nonzero()[0]
+__all__ = ["solve_box_halfplanes", "TOLERANCE"]
 
 
 def solve_box_halfplanes(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.ndarray,

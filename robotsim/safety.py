@@ -42,7 +42,6 @@ are relaxed to max(b, 0): it may not close any gap further, and u = 0 is always 
 from __future__ import annotations
 
 import math
-
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -203,6 +202,7 @@ class SafetyFilter:
         The per-robot work (the slide QP, the deadlock rule, the unicycle projection) runs in one compiled
         pass, robotsim.kernels.filter_commands; this builds its inputs and keeps its memory."""
         from .kernels import filter_commands
+
         n = m.count
         u = np.ascontiguousarray(u, dtype=float)
         if n == 0:
