@@ -140,4 +140,4 @@ def test_jit_child_times_import_and_first_steps():
                           timeout=300)
     assert done.returncode == 0, done.stderr
     step = json.loads(done.stdout.strip().splitlines()[-1])
-    assert set(step) == {"import_s", "first_step_s", "next_step_s"} and all(v > 0 for v in step.values())
+    assert set(step) == {"first_step_s", "next_step_s"} and all(v > 0 for v in step.values())

@@ -365,7 +365,6 @@ def bench_jit() -> dict:
             step = json.loads(done.stdout.strip().splitlines()[-1])
             out[f"{name}_first_step_s"] = step["first_step_s"]
             out[f"{name}_next_step_s"] = step["next_step_s"]
-            out[f"{name}_import_s"] = step["import_s"]
         env = _env(NUMBA_CACHE_DIR=str(Path(tmp) / "runs"))
         summary = str(Path(tmp) / "summary.json")
         for name in ("cold", "cached"):
@@ -375,19 +374,15 @@ def bench_jit() -> dict:
 
 
 def jit_steps(n: int) -> dict:
-    """In this fresh process: seconds to import the simulation, then of the first and the next control step."""
+    """In this fresh process: seconds of the first control step of a small simulation (which compiles, or
+    loads from the cache, every kernel a step calls) and of the next one. (Imports are bench_startup's.)"""
+    sim = Simulation(loads(world_text(n, duration=0.1), source="jit.toml"), record=True)
     t0 = time.perf_counter()
-    from robotsim.config import loads as load_text
-    from robotsim.simulation import Simulation as Sim
-
+    sim.step()
     t1 = time.perf_counter()
-    sim = Sim(load_text(world_text(n, duration=0.1), source="jit.toml"), record=True)
+    sim.step()
     t2 = time.perf_counter()
-    sim.step()
-    t3 = time.perf_counter()
-    sim.step()
-    t4 = time.perf_counter()
-    return {"import_s": t1 - t0, "first_step_s": t3 - t2, "next_step_s": t4 - t3}
+    return {"first_step_s": t1 - t0, "next_step_s": t2 - t1}
 
 
 def bench_whole(name: str) -> dict:
@@ -589,6 +584,8 @@ MEMORY_FROM = 100  # fewer robots: a page (4 KB) is 400 B per robot at N = 10, s
 def _memory(r: dict) -> str:
     """Cells total | pymunk | ours | recorder, in KB per robot ("-" below MEMORY_FROM robots)."""
     n = max(r["robots"], 1)
+    if "after_s" in r:  # the packed timing: its peak is the run's, the memory columns belong to the spread rows
+        return " | ".join(("-",) * 4)
     if n < MEMORY_FROM:
         return " | ".join(("-", "-", "-", f"{r['recorder_bytes'] / n / 1024:.2f}"))
     total = r["peak_bytes"] / n
