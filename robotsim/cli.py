@@ -78,6 +78,24 @@ class Progress:
         self.stream.flush()
 
 
+def parse_sets(assignments: Sequence[str] | None) -> dict[str, object]:
+    """`--set KEY=VALUE` options as an overrides dict; VALUE is a TOML value (`2`, `0.1`, `true`, `[1, 2]`,
+    `{kind = "ring"}`), and a bare word that is not one is taken as a string (`--set graph.kind=ring`)."""
+    import tomllib
+
+    overrides: dict[str, object] = {}
+    for text in assignments or ():
+        key, sep, value = text.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"--set {text}: expected KEY=VALUE, e.g. --set controller.gain=2")
+        try:
+            overrides[key] = tomllib.loads(f"value = {value.strip()}")["value"]
+        except tomllib.TOMLDecodeError:
+            overrides[key] = value.strip()
+    return overrides
+
+
 def info(message: str) -> None:
     print(message, file=sys.stderr)
 
@@ -135,7 +153,7 @@ def make_renderer(world: World, width: int, height: int):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    world = load(args.world)
+    world = load(args.world, overrides=parse_sets(args.set))
     out_dir = Path("out")
     video = None if args.no_video else check_output_path(
         Path(args.output) if args.output else out_dir / f"{world.stem}.mp4", "-o", (".mp4",))
@@ -266,6 +284,9 @@ def _run_parser(sub) -> None:
     p.add_argument("--no-video", action="store_true", help="skip the video (numbers only, fast)")
     p.add_argument("--plot", metavar="FIG.png", help="also draw the paper's figure types (.png, .pdf or .svg)")
     p.add_argument("--log", metavar="RUN.npz", help="also write the recorded run (.npz or .csv) for numpy/pandas")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a world key before validation, e.g. --set controller.gain=2 --set "
+                        "robots[0].count=50 (VALUE is a TOML value; repeatable)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or final line")
     p.set_defaults(func=cmd_run)
 

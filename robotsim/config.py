@@ -10,7 +10,9 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import re
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +35,7 @@ __all__ = [
     "RecordSpec",
     "load",
     "loads",
+    "apply_overrides",
     "GRAPH_KINDS",
     "CONTROLLER_KINDS",
 ]
@@ -358,8 +361,12 @@ _ROBOT_DEFAULT_KEYS = ("radius", "max_speed", "max_turn_rate", "mass")
 _GROUP_KEYS = ("position", "heading", "count", "placement", "role") + _ROBOT_DEFAULT_KEYS
 
 
-def load(path: str | os.PathLike) -> World:
-    """Read and validate a world file; raise ConfigError (one line) on any problem."""
+def load(path: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> World:
+    """Read and validate a world file; raise ConfigError (one line) on any problem.
+
+    `overrides` maps key paths to values (`{"controller.gain": 2.0, "robots[0].count": 50, "seed": 7}`); they
+    replace the file's values before validation, so they are checked exactly like the file (see apply_overrides).
+    """
     source = os.fspath(path)
     try:
         with open(source, "rb") as handle:
@@ -374,16 +381,82 @@ def load(path: str | os.PathLike) -> World:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(f"{source}: not a UTF-8 text file") from None
-    return loads(text, source=source)
+    return loads(text, source=source, overrides=overrides)
 
 
-def loads(text: str, *, source: str = "<string>") -> World:
-    """Validate a world given as TOML text."""
+def loads(text: str, *, source: str = "<string>", overrides: Mapping[str, Any] | None = None) -> World:
+    """Validate a world given as TOML text, with optional key-path `overrides` (see load)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    if overrides:
+        data = apply_overrides(data, overrides, source=source)
     return from_dict(data, source=source)
+
+
+_KEY_PART = re.compile(r"([A-Za-z_][A-Za-z0-9_-]*)((?:\[\d+\])*)$")
+
+
+def _plain_value(value: Any) -> Any:
+    """numpy scalars and tuples as the plain values tomllib would give (so validation treats them alike)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [_plain_value(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): _plain_value(v) for k, v in value.items()}
+    return value
+
+
+def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], *, source: str = "<dict>") -> dict[str, Any]:
+    """A copy of parsed world `data` with each key path set to its value (the file itself is untouched).
+
+    Key paths are dotted names with list indices, as errors print them: `controller.gain`, `sensing.delay`,
+    `seed`, `robots[0].count`. Missing tables on the way are created (validation then rejects unknown names
+    with a "did you mean"); a table value replaces the whole table (`graph = {kind = "ring"}`). Indices must
+    name an existing array element.
+    """
+    import copy
+
+    data = copy.deepcopy(data)
+    for keypath, value in overrides.items():
+        parts = keypath.split(".") if isinstance(keypath, str) else []
+        matches = [_KEY_PART.match(part) for part in parts]
+        if not parts or not all(matches):
+            raise ConfigError(f"{source}: {keypath}: not a key path (like controller.gain or robots[0].count)")
+        node: Any = data
+        walked = ""
+        steps: list[tuple[str, str | int]] = []  # (key path so far, key or index)
+        for match in matches:
+            assert match is not None
+            name = match.group(1)
+            walked = f"{walked}.{name}" if walked else name
+            steps.append((walked, name))
+            for index in re.findall(r"\[(\d+)\]", match.group(2)):
+                walked = f"{walked}[{index}]"
+                steps.append((walked, int(index)))
+        for k, (where, key) in enumerate(steps):
+            last = k == len(steps) - 1
+            if isinstance(key, int):
+                if not isinstance(node, list):
+                    raise ConfigError(f"{source}: {where}: {where.rsplit('[', 1)[0]} is not an array")
+                if key >= len(node):
+                    raise ConfigError(f"{source}: {where}: no such element (the file has {len(node)})")
+                if last:
+                    node[key] = _plain_value(value)
+                else:
+                    node = node[key]
+                continue
+            if not isinstance(node, dict):
+                raise ConfigError(f"{source}: {where}: {steps[k - 1][0]} is not a table")
+            if last:
+                node[key] = _plain_value(value)
+            else:
+                if key not in node:
+                    node[key] = [] if isinstance(steps[k + 1][1], int) else {}
+                node = node[key]
+    return data
 
 
 def from_dict(data: dict[str, Any], *, source: str = "<dict>") -> World:
