@@ -357,6 +357,66 @@ def _sandbox_parser(sub) -> None:
     p.set_defaults(func=cmd_sandbox)
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep)  # every run resolved and validated: nothing starts on a bad sweep
+    out = Path(args.output) if args.output else Path("out") / sweep.stem
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be >= 1")
+    if args.retries < 0:
+        raise UsageError(f"--retries {args.retries}: must be >= 0")
+    plot_path = None
+    metrics = sweep.metrics
+    if args.plot is not None:
+        from .plots import SUFFIXES as PLOT_SUFFIXES
+
+        plot_path = check_output_path(Path(args.plot) if args.plot else out / "sweep.png", "--plot", PLOT_SUFFIXES)
+        if args.metrics:
+            metrics = tuple(m.strip() for m in args.metrics.split(",") if m.strip())
+    outcome = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler, serial=args.serial,
+                        resume=args.resume, force=args.force, logs=args.logs, retries=args.retries,
+                        dashboard=not args.no_dashboard, progress=not args.quiet, info=info)
+    if outcome.status != "complete":
+        info(f"{sweep.stem}: interrupted; {outcome.ok + outcome.failed} of {outcome.total} runs recorded in "
+             f"{outcome.runs_csv} (robotsim sweep {args.sweep} -o {out} --resume continues)")
+        return outcome.exit_status
+    extra = ""
+    if plot_path is not None:
+        from .sweep_plots import plot_sweep
+
+        plot_sweep(outcome.runs_csv, sweep, plot_path, metrics=metrics)
+        extra = f", {plot_path}"
+    if not args.quiet:
+        resumed = f" ({outcome.resumed} from before)" if outcome.resumed else ""
+        info(f"{sweep.stem}: {outcome.ok} ok, {outcome.failed} failed of {outcome.total} runs{resumed} -> "
+             f"{outcome.runs_csv}, {outcome.sweep_json}{extra}")
+    return 0
+
+
+@command
+def _sweep_parser(sub) -> None:
+    p = sub.add_parser("sweep", help="run a sweep file (parameters x seeds) on Dask; one CSV row per run")
+    p.add_argument("sweep", help="sweep file (.toml)")
+    p.add_argument("-o", "--output", metavar="DIR", help="output folder (default out/<sweep>/): runs.csv, sweep.json")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (default $DASK_SCHEDULER_ADDRESS; "
+                        "else a local cluster)")
+    p.add_argument("--serial", action="store_true", help="run in this process, no Dask (debugging)")
+    p.add_argument("--resume", action="store_true", help="keep the runs already in DIR/runs.csv, run the rest")
+    p.add_argument("--force", action="store_true", help="start over even if DIR/runs.csv exists")
+    p.add_argument("--logs", action="store_true", help="also bring back each run's recording: DIR/logs/run-NNNNN.npz")
+    p.add_argument("--retries", type=int, default=2,
+                   help="times a run is retried when its worker dies (default 2), then recorded failed")
+    p.add_argument("--plot", nargs="?", const="", metavar="FIG.png",
+                   help="draw metrics against each axis, mean and 5-95%% band over seeds (default DIR/sweep.png)")
+    p.add_argument("--metrics", metavar="A,B", help="summary names to plot (default the sweep's metrics)")
+    p.add_argument("--no-dashboard", action="store_true", help="do not start the Dask dashboard")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress or final line")
+    p.set_defaults(func=cmd_sweep)
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2, like every other user error
         raise UsageError(f"{self.prog}: {message}")
