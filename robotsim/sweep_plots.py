@@ -1,0 +1,159 @@
+"""A sweep's figure: each chosen metric against each axis, mean and 5-95 % band over seeds, theory overlaid.
+
+One row per axis, one column per metric. Where the other axes take several values, each combination is its
+own line (up to six; beyond that the runs are pooled). Theory from the runs' summaries: the delay and period
+stability bounds (`delay_bound`, `period_bound`) as vertical lines on a delay or period axis, and the
+predicted rate and convergence time as dashed curves beside the measured ones. Matplotlib's Agg backend:
+no display needed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Sequence
+
+import numpy as np
+
+from .logs import write_atomic
+from .sweep import read_runs
+
+if TYPE_CHECKING:
+    from .sweep import Sweep
+
+__all__ = ["plot_sweep", "sweep_figure", "THEORY_CURVES", "BOUND_LINES"]
+
+THEORY_CURVES = {"measured_rate": "predicted_rate", "convergence_time": "predicted_convergence_time"}
+BOUND_LINES = {"sensing.delay": ("delay_bound", "tau*"), "controller.period": ("period_bound", "T*")}
+MAX_LINES = 6  # combinations of the other axes drawn as separate lines
+
+
+def _number(cell: str | None) -> float | None:
+    """A CSV cell as a number: booleans as 0 / 1 (so `converged` plots as the fraction converged)."""
+    if cell is None or cell == "":
+        return None
+    if cell in ("true", "True"):
+        return 1.0
+    if cell in ("false", "False"):
+        return 0.0
+    try:
+        value = float(cell)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _band(samples: list[float]) -> tuple[float, float, float]:
+    values = np.asarray(samples, dtype=float)
+    return float(values.mean()), float(np.percentile(values, 5)), float(np.percentile(values, 95))
+
+
+def _label(cell: str) -> str:
+    try:
+        value = json.loads(cell)
+    except ValueError:
+        return cell
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={v}" for k, v in value.items())
+    return cell
+
+
+def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metrics: Sequence[str], *,
+                 title: str = "") -> Any:
+    """The matplotlib Figure of a sweep's ok rows (see the module docstring)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    ok = [row for row in rows if row.get("status") == "ok"]
+    failed = len(rows) - len(ok)
+    fig = Figure(figsize=(4.2 * len(metrics), 3.3 * len(axis_keys) + 0.6), layout="constrained")
+    grid = fig.subplots(len(axis_keys), len(metrics), squeeze=False)
+    for a, key in enumerate(axis_keys):
+        others = [k for k in axis_keys if k != key]
+        combos = sorted({tuple(row.get(k, "") for k in others) for row in ok})
+        if len(combos) > MAX_LINES:
+            combos = [None]  # pooled
+        x_cells = sorted({row.get(key, "") for row in ok}, key=lambda c: (_number(c) is None, _number(c) or 0, c))
+        numeric = all(_number(c) is not None for c in x_cells)
+        position = {c: (_number(c) if numeric else float(i)) for i, c in enumerate(x_cells)}
+        for m, metric in enumerate(metrics):
+            ax = grid[a][m]
+            theory_name = THEORY_CURVES.get(metric)
+            drawn: list[float] = []
+            for c, combo in enumerate(combos):
+                group = [row for row in ok if combo is None or tuple(row.get(k, "") for k in others) == combo]
+                xs, means, lows, highs, theory_x, theory_y = [], [], [], [], [], []
+                for cell in x_cells:
+                    at = [row for row in group if row.get(key, "") == cell]
+                    values = [v for v in (_number(row.get(metric)) for row in at) if v is not None]
+                    if values:
+                        mean, low, high = _band(values)
+                        xs.append(position[cell])
+                        means.append(mean)
+                        lows.append(low)
+                        highs.append(high)
+                    if theory_name:
+                        predicted = [v for v in (_number(row.get(theory_name)) for row in at) if v is not None]
+                        if predicted:
+                            theory_x.append(position[cell])
+                            theory_y.append(float(np.mean(predicted)))
+                color = f"C{c % 10}"
+                label = None
+                if combo is not None and others:
+                    label = ", ".join(f"{k} = {_label(v)}" for k, v in zip(others, combo))
+                drawn.extend(lows)
+                if xs:
+                    ax.plot(xs, means, "o-", color=color, markersize=3.5, label=label or "mean over seeds")
+                    if any(h > lo for lo, h in zip(lows, highs)):
+                        ax.fill_between(xs, lows, highs, color=color, alpha=0.2, linewidth=0,
+                                        label="5-95 % over seeds" if c == 0 else None)
+                if theory_x:
+                    ax.plot(theory_x, theory_y, "--", color=color, linewidth=1.2,
+                            label=f"theory ({theory_name})" if c == 0 else None)
+            bound = BOUND_LINES.get(key)
+            if bound and numeric:
+                bounds = sorted({round(v, 6) for v in (_number(row.get(bound[0])) for row in ok) if v is not None})
+                for k, value in enumerate(bounds[:MAX_LINES]):
+                    ax.axvline(value, color="k", linestyle=":", linewidth=1.2,
+                               label=f"{bound[1]} = {value:.3g} ({bound[0]})" if k == 0 else None)
+            if not numeric:
+                ax.set_xticks([position[c] for c in x_cells], [_label(c) for c in x_cells], rotation=20,
+                              fontsize="small")
+            ax.set_xlabel(key)
+            ax.set_ylabel(f"fraction {metric}" if metric == "converged" else metric)
+            ax.grid(True, alpha=0.3)
+            if metric.startswith("disagreement") and any(v > 0 for v in drawn):
+                # consensus decays exponentially: log scale (summaries round below 1e-9 to 0: those are not drawn)
+                ax.set_yscale("log", nonpositive="mask")
+            handles, _ = ax.get_legend_handles_labels()
+            if handles:
+                ax.legend(fontsize="x-small", loc="best")
+    runs = len({row.get("run") for row in rows})
+    fig.suptitle(f"{title}: {runs} runs" + (f", {failed} failed (not drawn)" if failed else ""), fontsize="medium")
+    return fig
+
+
+def plot_sweep(runs_csv: str | os.PathLike, sweep: "Sweep", path: str | os.PathLike, *,
+               metrics: Sequence[str] | None = None) -> Path:
+    """Draw runs.csv's metrics against the sweep's axes and write the figure (temporary name, then rename)."""
+    from .cli import UsageError
+
+    path = Path(path)
+    rows = read_runs(runs_csv)
+    chosen = list(metrics or sweep.metrics)
+    columns = set(rows[0]) if rows else set()
+    unknown = [m for m in chosen if rows and m not in columns]
+    if unknown:
+        import difflib
+
+        hint = difflib.get_close_matches(unknown[0], sorted(columns), n=1, cutoff=0.6)
+        raise UsageError(f"--metrics {unknown[0]}: not a column of {runs_csv}"
+                         + (f"; did you mean '{hint[0]}'?" if hint else ""))
+    fig = sweep_figure(rows, sweep.axis_keys, chosen, title=sweep.stem)
+    suffix = path.suffix.lower()
+    write_atomic(path, lambda out: fig.savefig(out, format=suffix[1:], dpi=110))
+    return path
