@@ -61,8 +61,8 @@ def _label(cell: str) -> str:
 
 
 def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metrics: Sequence[str], *,
-                 title: str = "") -> Any:
-    """The matplotlib Figure of a sweep's ok rows (see the module docstring)."""
+                 title: str = "", mode: str = "grid") -> Any:
+    """The matplotlib Figure of a sweep's ok rows (see the module docstring); random mode: one dot per run."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -84,7 +84,19 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
             ax = grid[a][m]
             theory_name = THEORY_CURVES.get(metric)
             drawn: list[float] = []
-            for c, combo in enumerate(combos):
+            if mode == "random" and numeric:  # every run is its own point in parameter space: no lines, no bands
+                pairs = [(position[row.get(key, "")], _number(row.get(metric))) for row in ok]
+                pairs = [(x, y) for x, y in pairs if y is not None]
+                if pairs:
+                    ax.plot(*zip(*pairs), "o", color="C0", markersize=3.5, alpha=0.7, label="one run each")
+                    drawn.extend(y for _, y in pairs)
+                combos_here: list[Any] = []
+            else:
+                combos_here = list(combos)
+            if key == "safety.margin" and metric == "min_clearance" and numeric:
+                span = [min(position.values()), max(position.values())]
+                ax.plot(span, span, "k:", linewidth=1.2, label="guarantee: clearance >= margin")
+            for c, combo in enumerate(combos_here):
                 group = [row for row in ok if combo is None or tuple(row.get(k, "") for k in others) == combo]
                 xs, means, lows, highs, theory_x, theory_y = [], [], [], [], [], []
                 for cell in x_cells:
@@ -153,7 +165,7 @@ def plot_sweep(runs_csv: str | os.PathLike, sweep: "Sweep", path: str | os.PathL
         hint = difflib.get_close_matches(unknown[0], sorted(columns), n=1, cutoff=0.6)
         raise UsageError(f"--metrics {unknown[0]}: not a column of {runs_csv}"
                          + (f"; did you mean '{hint[0]}'?" if hint else ""))
-    fig = sweep_figure(rows, sweep.axis_keys, chosen, title=sweep.stem)
+    fig = sweep_figure(rows, sweep.axis_keys, chosen, title=sweep.stem, mode=sweep.mode)
     suffix = path.suffix.lower()
     write_atomic(path, lambda out: fig.savefig(out, format=suffix[1:], dpi=110))
     return path

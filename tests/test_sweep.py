@@ -1,0 +1,429 @@
+"""`robotsim sweep`: sweep files, the runs table, Dask execution, resume, failures, interrupts, plots.
+
+The cluster tests use a real distributed.LocalCluster of two worker processes on 127.0.0.1 (one per module);
+the interrupt test starts the command in a subprocess with its own cluster and sends it SIGINT.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robotsim.cli import UsageError, main
+from robotsim.config import ConfigError
+from robotsim.sweep import (FIXED_TAIL, RunTable, SweepProgress, load_sweep, loads_sweep, read_runs, run_sweep,
+                            run_task)
+
+ROOT = Path(__file__).resolve().parent.parent
+FIG9 = ROOT / "worlds" / "paper_fig9_rendezvous.toml"
+TIMINGS = ("wall_time", "step_time_median", "step_time_max")
+
+TINY = f"""
+world = "{FIG9.as_posix()}"
+seed = 5
+seeds = 2
+[set]
+"sim.duration" = 1.5
+"sensing.noise" = 0.01      # the seed matters: replicates differ
+[[axes]]
+key = "controller.gain"
+values = [0.5, 1.0]
+[[axes]]
+key = "sensing.delay"
+range = {{ start = 0.0, stop = 0.05, num = 2 }}
+"""
+
+
+def write_sweep(folder: Path, text: str = TINY, name: str = "tiny.toml") -> Path:
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def table(path: Path) -> list[dict[str, str]]:
+    """runs.csv without the timing columns (they differ between any two runs)."""
+    return [{k: v for k, v in row.items() if k not in TIMINGS} for row in read_runs(path)]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed")
+    import dask
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        local = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                         dashboard_address=None, silence_logs=logging.ERROR)
+    yield local
+    local.close()
+
+
+# --------------------------------------------------------------------------- sweep files
+
+
+def test_grid_resolves_point_major_with_common_seeds_per_replicate(tmp_path):
+    sweep = load_sweep(write_sweep(tmp_path))
+    assert len(sweep.runs) == 8
+    assert [r.values for r in sweep.runs[::2]] == [
+        {"controller.gain": 0.5, "sensing.delay": 0.0}, {"controller.gain": 0.5, "sensing.delay": 0.05},
+        {"controller.gain": 1.0, "sensing.delay": 0.0}, {"controller.gain": 1.0, "sensing.delay": 0.05}]
+    seeds = [r.seed for r in sweep.runs]
+    assert seeds[0] != seeds[1] and seeds[0::2] == [seeds[0]] * 4 and seeds[1::2] == [seeds[1]] * 4
+    assert all(0 <= s < 2**31 for s in seeds)
+    assert len({r.world_hash for r in sweep.runs}) == 8
+    again = load_sweep(write_sweep(tmp_path))
+    assert [(r.seed, r.world_hash) for r in again.runs] == [(r.seed, r.world_hash) for r in sweep.runs]
+    other = loads_sweep(TINY.replace("seed = 5", "seed = 6"), source=str(tmp_path / "x.toml"))
+    assert [r.seed for r in other.runs] != seeds
+
+
+def test_ranges_logspace_integers_and_zip(tmp_path):
+    text = f"""
+world = "{FIG9.as_posix()}"
+mode = "zip"
+[[axes]]
+key = "controller.gain"
+logspace = {{ start = 0.1, stop = 10, num = 3 }}
+[[axes]]
+key = "render.width"
+range = {{ start = 640, stop = 1280, step = 320 }}
+[[axes]]
+key = "sensing.delay"
+range = {{ start = 0.0, stop = 0.3, num = 3 }}
+"""
+    sweep = loads_sweep(text, source=str(tmp_path / "z.toml"))
+    assert [r.values["controller.gain"] for r in sweep.runs] == [0.1, 1.0, 10.0]
+    widths = [r.values["render.width"] for r in sweep.runs]
+    assert widths == [640, 960, 1280] and all(isinstance(w, int) for w in widths)
+    assert [r.values["sensing.delay"] for r in sweep.runs] == [0.0, 0.15, 0.3]
+
+
+def test_random_mode_draws_in_range_reproducibly_with_a_seed_per_run(tmp_path):
+    text = f"""
+world = "{(ROOT / 'worlds' / 'crowd_rendezvous.toml').as_posix()}"
+mode = "random"
+samples = 12
+seed = 3
+[set]
+"sim.duration" = 0.1
+[[axes]]
+key = "robots[0].count"
+range = {{ start = 5, stop = 9 }}
+[[axes]]
+key = "safety.gamma"
+logspace = {{ start = 1.0, stop = 10.0 }}
+[[axes]]
+key = "graph"
+values = [{{ kind = "complete" }}, {{ kind = "proximity", radius = 2.0 }}]
+"""
+    sweep = loads_sweep(text, source=str(tmp_path / "r.toml"))
+    counts = [r.values["robots[0].count"] for r in sweep.runs]
+    gammas = [r.values["safety.gamma"] for r in sweep.runs]
+    assert all(isinstance(c, int) and 5 <= c <= 9 for c in counts) and len(set(counts)) > 1
+    assert all(1.0 <= g <= 10.0 for g in gammas)
+    assert {r.values["graph"]["kind"] for r in sweep.runs} == {"complete", "proximity"}
+    assert len({r.seed for r in sweep.runs}) == 12  # every random world its own seed
+    again = loads_sweep(text, source=str(tmp_path / "r.toml"))
+    assert [r.values for r in again.runs] == [r.values for r in sweep.runs]
+
+
+BAD_SWEEPS = [
+    ("sedes = 2", "sedes: unknown key; did you mean 'seeds'?"),
+    ("mode = 'grd'", "mode: unknown value 'grd'"),
+    ("[[axes]]\nkey = 'controller.gian'\nvalues = [1.0]", "controller.gian: unknown key; did you mean 'gain'?"),
+    ("[[axes]]\nkey = 'sensing.delay'\nvalues = [0.1, -1.0]", "run 1 (sensing.delay = -1.0, seed = "),
+    ("[[axes]]\nkey = 'robots[4].count'\nvalues = [3]", "robots[4].count"),
+    ("[[axes]]\nkey = 'seed'\nvalues = [1, 2]", "axes[0].key: the sweep sets each run's seed"),
+    ("[[axes]]\nkey = 'controller.gain'\nrange = { start = 1, stop = 2 }", "axes[0].range: needs num"),
+    ("[[axes]]\nkey = 'controller.gain'\nvalues = []", "axes[0].values: must be a non-empty list"),
+    ("[[axes]]\nkey = 'controller.gain'\nlogspace = { start = 0, stop = 2, num = 3 }", "axes[0].logspace.start"),
+    ("[[axes]]\nkey = 'controller.gain'\nvalues = [1.0]\nrange = { start = 1, stop = 2, num = 2 }",
+     "axes[0]: needs exactly one of values, range, logspace"),
+    ("[set]\n'sensing.noise' = 'loud'", "sensing.noise: must be a number"),
+]
+
+
+@pytest.mark.parametrize("extra, message", BAD_SWEEPS)
+def test_bad_sweep_exits_2_naming_the_sweep_file_and_key_with_nothing_written(tmp_path, capsys, extra, message):
+    axes = "" if "[[axes]]" in extra else "[[axes]]\nkey = 'controller.gain'\nvalues = [1.0, 2.0]\n"
+    text = f'world = "{FIG9.as_posix()}"\n' + extra + "\n" + axes
+    path = write_sweep(tmp_path, text, "bad.toml")
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "-o", str(out), "--serial"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"{path}: ") and message in err and "\n" not in err, err
+    assert not out.exists()
+
+
+def test_zip_lengths_random_num_and_missing_world(tmp_path):
+    def error(text: str) -> str:
+        with pytest.raises(ConfigError) as info:
+            loads_sweep(text, source=str(tmp_path / "s.toml"))
+        return str(info.value)
+
+    world = f'world = "{FIG9.as_posix()}"\n'
+    assert "axes[1]: has 3 values, but axes[0] has 2" in error(
+        world + "mode = 'zip'\n[[axes]]\nkey = 'controller.gain'\nvalues = [1, 2]\n"
+                "[[axes]]\nkey = 'sensing.delay'\nvalues = [0.0, 0.1, 0.2]\n")
+    assert "axes[0].range.num: is for grid and zip modes" in error(
+        world + "mode = 'random'\nsamples = 3\n[[axes]]\nkey = 'controller.gain'\n"
+                "range = { start = 1, stop = 2, num = 3 }\n")
+    assert "samples: is required" in error(world + "mode = 'random'\n[[axes]]\nkey = 'controller.gain'\nvalues = [1]\n")
+    assert "world: " in error('world = "nowhere.toml"\n[[axes]]\nkey = "controller.gain"\nvalues = [1]\n')
+    assert "file not found" in error('world = "nowhere.toml"\n[[axes]]\nkey = "controller.gain"\nvalues = [1]\n')
+
+
+def test_shipped_sweeps_resolve_and_validate():
+    files = sorted((ROOT / "sweeps").glob("*.toml"))
+    assert files
+    for path in files:
+        sweep = load_sweep(path)
+        assert sweep.runs and sweep.metrics
+
+
+# --------------------------------------------------------------------------- one run, the table
+
+
+def test_run_task_returns_scalars_timings_and_no_arrays():
+    row = run_task({"index": 0, "world_text": FIG9.read_text(), "source": str(FIG9),
+                    "overrides": {"sim.duration": 0.2}, "logs": False})
+    assert row["status"] == "ok" and row["error"] == "" and row["nonfinite"] is False
+    summary = row["summary"]
+    assert summary["steps"] == 20 and "final_spread" in summary and "graph.connected" in summary
+    assert "final_positions" not in summary and "arrays" not in row and "seed" not in summary
+    assert 0 < row["step_time_median"] <= row["step_time_max"] < row["wall_time"]
+
+
+def test_run_table_widens_its_header_and_ends_sorted(tmp_path):
+    path = tmp_path / "runs.csv"
+    runs = RunTable(path, ["a"])
+    runs.append(2, {"run": "2", "a": "x", "seed": "1", "m": "1.5", "status": "ok"})
+    runs.append(0, {"run": "0", "a": "y", "seed": "1", "m": "2.5", "n": "7", "status": "ok"})
+    assert [r["run"] for r in read_runs(path)] == ["2", "0"] and read_runs(path)[0]["n"] == ""
+    runs.append(1, {"run": "1", "a": "z", "seed": "1", "m": "0.5", "status": "failed", "error": "boom"})
+    runs.close()
+    header = path.read_text().splitlines()[0].split(",")
+    assert header == ["run", "a", "seed", "m", "n", *FIXED_TAIL]
+    assert [r["run"] for r in read_runs(path)] == ["0", "1", "2"]
+    with open(path, "a") as handle:  # a sweep killed hard mid-line
+        handle.write("3,w,1,0.")
+    assert [r["run"] for r in read_runs(path)] == ["0", "1", "2"]
+
+
+def test_progress_is_a_bar_on_a_terminal_and_lines_in_pipes():
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    pipe, terminal = io.StringIO(), Terminal()
+    for stream in (pipe, terminal):
+        bar = SweepProgress(20, stream=stream)
+        for done in range(1, 21):
+            bar.update(done, failed=done // 10)
+        bar.update(20, 2, final=True)
+    lines = pipe.getvalue().splitlines()
+    assert 5 <= len(lines) <= 11 and lines[-1].startswith("sweep: 20/20 runs, 2 failed")
+    assert all("\r" not in line for line in lines) and "ETA" in lines[0]
+    assert terminal.getvalue().count("\r") == 21 and "[" in terminal.getvalue() and "elapsed" in terminal.getvalue()
+
+
+# --------------------------------------------------------------------------- running
+
+
+def test_cluster_gives_the_serial_table(tmp_path, cluster):
+    path = write_sweep(tmp_path)
+    sweep = load_sweep(path)
+    serial = run_sweep(sweep, tmp_path / "serial", serial=True, progress=False)
+    dask = run_sweep(sweep, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
+    assert serial.ok == dask.ok == 8 and dask.engine["engine"] == "dask"
+    rows = table(tmp_path / "dask" / "runs.csv")
+    assert rows == table(tmp_path / "serial" / "runs.csv")
+    assert [r["run"] for r in rows] == [str(i) for i in range(8)] and {r["status"] for r in rows} == {"ok"}
+    assert rows[0]["final_spread"] != rows[1]["final_spread"]  # replicates differ (noise seeded per run)
+    for row in read_runs(tmp_path / "dask" / "runs.csv"):
+        assert float(row["wall_time"]) > 0 and float(row["step_time_max"]) >= float(row["step_time_median"]) > 0
+    import json
+
+    meta = json.loads((tmp_path / "dask" / "sweep.json").read_text())
+    assert meta["status"] == "complete" and meta["ok"] == 8 and meta["sweep"]["total_runs"] == 8
+    assert meta["versions"]["distributed"] and meta["machine"]["cores"] and meta["start"] <= meta["end"]
+
+
+def test_failing_runs_are_recorded_and_the_sweep_goes_on(tmp_path, cluster):
+    sweep = load_sweep(write_sweep(tmp_path))
+
+    def runner(task):  # pickled by value: runs on the workers
+        if task["index"] == 3:
+            raise RuntimeError("boom in run 3")
+        if task["index"] == 5:
+            os._exit(1)  # the worker process dies every time it tries this run
+        return run_task(task)
+
+    outcome = run_sweep(sweep, tmp_path / "out", scheduler=cluster.scheduler_address, runner=runner,
+                        progress=False)
+    assert (outcome.ok, outcome.failed, outcome.status) == (6, 2, "complete")
+    rows = read_runs(tmp_path / "out" / "runs.csv")
+    assert [r["status"] for r in rows] == ["ok", "ok", "ok", "failed", "ok", "failed", "ok", "ok"]
+    assert rows[3]["error"] == "RuntimeError: boom in run 3"
+    assert rows[5]["error"].startswith("KilledWorker")
+
+
+def test_a_raising_or_nonfinite_run_is_a_failed_row(tmp_path, monkeypatch):
+    from robotsim.simulation import Simulation
+
+    real_step = Simulation.step
+    real_poses = Simulation.poses
+
+    def step(self):
+        if self.world.controller.gain == 0.5 and self.world.sensing.delay > 0 and self.steps == 3:
+            raise FloatingPointError("solver diverged")
+        real_step(self)
+
+    def poses(self):
+        value = real_poses.fget(self)
+        if self.world.controller.gain == 1.0 and self.world.sensing.delay == 0 and self.steps >= 7:
+            value = value.copy()
+            value[0, 0] = np.nan
+        return value
+
+    monkeypatch.setattr(Simulation, "step", step)
+    monkeypatch.setattr(Simulation, "poses", property(poses))
+    outcome = run_sweep(load_sweep(write_sweep(tmp_path)), tmp_path / "out", serial=True, progress=False)
+    assert (outcome.ok, outcome.failed) == (4, 4)
+    rows = read_runs(tmp_path / "out" / "runs.csv")
+    assert [r["status"] for r in rows] == ["ok", "ok", "failed", "failed", "failed", "failed", "ok", "ok"]
+    assert rows[2]["error"] == "FloatingPointError: solver diverged" and rows[2]["nonfinite"] == "false"
+    assert rows[4]["nonfinite"] == "true" and "non-finite robot pose at t = 0.07 s" in rows[4]["error"]
+
+
+def test_existing_results_need_resume_or_force_and_resume_skips_done_runs(tmp_path, capsys):
+    path = write_sweep(tmp_path)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "-o", str(out), "--serial", "-q"]) == 0
+    first = table(out / "runs.csv")
+    assert main(["sweep", str(path), "-o", str(out), "--serial", "-q"]) == 2
+    assert "runs.csv exists; --resume" in capsys.readouterr().err
+    rows = read_runs(out / "runs.csv")  # keep runs 0-4, and make run 2 a failure: resume retries it
+    rows[2]["status"] = "failed"
+    with open(out / "runs.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows[:5])
+    assert main(["sweep", str(path), "-o", str(out), "--serial", "--resume"]) == 0
+    assert "8 ok, 0 failed of 8 runs (4 from before)" in capsys.readouterr().err
+    assert table(out / "runs.csv") == first
+    changed = write_sweep(tmp_path, TINY.replace("0.5, 1.0", "0.5, 2.0"), "changed.toml")
+    assert main(["sweep", str(changed), "-o", str(out), "--serial", "--resume"]) == 2
+    assert "runs of another sweep" in capsys.readouterr().err
+    assert main(["sweep", str(changed), "-o", str(out), "--serial", "--force", "-q"]) == 0
+
+
+def test_logs_and_plot(tmp_path):
+    path = write_sweep(tmp_path)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "-o", str(out), "--serial", "-q", "--logs", "--plot",
+                 "--metrics", "final_spread,measured_rate,converged"]) == 0
+    logs = sorted((out / "logs").glob("run-*.npz"))
+    assert [p.name for p in logs] == [f"run-{i:05d}.npz" for i in range(8)]
+    from robotsim import logs as run_logs
+
+    run = run_logs.load(logs[3])
+    assert run.arrays["time"][-1] == pytest.approx(1.5)
+    png = out / "sweep.png"
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    assert main(["sweep", str(path), "-o", str(out), "--serial", "-q", "--resume", "--plot",
+                 "--metrics", "final_sprad"]) == 2
+
+
+def test_sweep_figure_draws_bands_theory_and_bounds(tmp_path):
+    from robotsim.sweep_plots import sweep_figure
+
+    rows = []
+    for run, (delay, seed) in enumerate([(d, s) for d in (0.0, 0.1, 0.2) for s in (1, 2)]):
+        rows.append({"run": str(run), "sensing.delay": str(delay), "graph": '{"kind": "ring"}', "seed": str(seed),
+                     "measured_rate": str(-1.0 + delay + 0.01 * seed), "predicted_rate": str(-1.0 + delay),
+                     "delay_bound": "0.296", "status": "ok"})
+    fig = sweep_figure(rows, ["sensing.delay", "graph"], ["measured_rate"], title="t")
+    ax = fig.axes[0]
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert any(label.startswith("theory") for label in labels) and any("tau*" in label for label in labels)
+    assert len(ax.collections) == 1  # the 5-95 % band
+    assert [t.get_text() for t in fig.axes[1].get_xticklabels()] == ["kind=ring"]
+
+
+# --------------------------------------------------------------------------- interrupts
+
+
+def _children(pid: int) -> list[int]:
+    psutil = pytest.importorskip("psutil")
+    try:
+        return [p.pid for p in psutil.Process(pid).children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return []
+
+
+def _interrupt_mid_sweep(tmp_path: Path, signum: int) -> tuple[subprocess.CompletedProcess, Path, Path, list[int]]:
+    text = TINY.replace("seeds = 2", "seeds = 6").replace('"sim.duration" = 1.5', '"sim.duration" = 4.0')
+    path = write_sweep(tmp_path, text, "long.toml")
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    process = subprocess.Popen([sys.executable, "-m", "robotsim", "sweep", str(path), "-o", str(out), "--workers", "2",
+                                "--no-dashboard"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 120
+    children: list[int] = []
+    while time.monotonic() < deadline:
+        children = _children(process.pid) or children
+        if (out / "runs.csv").exists() and len(read_runs(out / "runs.csv")) >= 2:
+            break
+        if process.poll() is not None:
+            break
+        time.sleep(0.05)
+    assert process.poll() is None, "the sweep ended before it could be interrupted"
+    children = _children(process.pid) or children
+    process.send_signal(signum)
+    stdout, stderr = process.communicate(timeout=60)
+    return subprocess.CompletedProcess(process.args, process.returncode, stdout, stderr), path, out, children
+
+
+def _check_interrupted(result, path: Path, out: Path, children: list[int], status: int) -> None:
+    assert result.returncode == status, result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert "interrupted" in last and "--resume" in last and "Traceback" not in result.stderr
+    rows = read_runs(out / "runs.csv")
+    assert 2 <= len(rows) < 24 and [int(r["run"]) for r in rows] == sorted(int(r["run"]) for r in rows)
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
+    import json
+
+    assert json.loads((out / "sweep.json").read_text())["status"] == "interrupted"
+    assert children, "the sweep had no worker processes"
+    time.sleep(0.5)
+    psutil = pytest.importorskip("psutil")
+    alive = [pid for pid in children if psutil.pid_exists(pid) and psutil.Process(pid).status() != "zombie"]
+    assert not alive, f"worker processes left running: {alive}"
+
+
+def test_sigint_mid_sweep_then_resume_gives_the_full_table(tmp_path):
+    result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGINT)
+    _check_interrupted(result, path, out, children, 130)
+    done = {r["run"]: r for r in table(out / "runs.csv")}
+    assert main(["sweep", str(path), "-o", str(out), "--serial", "--resume", "-q"]) == 0
+    resumed = table(out / "runs.csv")
+    assert len(resumed) == 24 and all(resumed[int(run)] == row for run, row in done.items())
+    full = tmp_path / "full"
+    assert main(["sweep", str(path), "-o", str(full), "--serial", "-q"]) == 0
+    assert table(full / "runs.csv") == resumed
+
+
+@pytest.mark.slow
+def test_sigterm_mid_sweep_exits_143_and_leaves_no_worker(tmp_path):
+    result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGTERM)
+    _check_interrupted(result, path, out, children, 143)
