@@ -689,7 +689,10 @@ class _Engine:
         from distributed import Client, LocalCluster
 
         # a lost worker's task is retried on another worker this many times, then reported KilledWorker
-        dask.config.set({"distributed.scheduler.allowed-failures": retries})
+        # Each worker holds only the task it runs (saturation 1.0; the default 1.1 queues a second one on a
+        # one-thread worker), so a worker that dies takes the blame only for the run that killed it.
+        dask.config.set({"distributed.scheduler.allowed-failures": retries,
+                         "distributed.scheduler.worker-saturation": 1.0})
         if scheduler:
             self.client = Client(scheduler, timeout="20s")
             self.describe = {"engine": "dask", "scheduler": scheduler}
@@ -893,10 +896,10 @@ def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Call
             futures[future.key] = (future, run)
         for future in as_completed([f for f, _ in futures.values()]):
             _, run = futures.pop(future.key)
-            if future.status == "finished":
+            try:  # waits again if the result was lost with its worker and is being recomputed
                 result = future.result()
-            else:
-                result = _lost(future)
+            except Exception as exc:  # KilledWorker after allowed-failures, or a runner that raised
+                result = _lost(exc)
             future.release()
             yield run, result
     finally:
@@ -907,9 +910,8 @@ def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Call
                 pass
 
 
-def _lost(future: Any) -> dict[str, Any]:
-    """The row of a task Dask gave up on (its worker died more often than allowed-failures)."""
-    exc = future.exception()
+def _lost(exc: BaseException) -> dict[str, Any]:
+    """The row of a task Dask gave up on: its worker died more often than allowed-failures, or it raised."""
     name = type(exc).__name__
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
     if name == "KilledWorker":

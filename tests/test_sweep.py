@@ -60,7 +60,7 @@ def cluster():
     distributed = pytest.importorskip("distributed")
     import dask
 
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.scheduler.worker-saturation": 1.0}):
         local = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                          dashboard_address=None, silence_logs=logging.ERROR)
     yield local
@@ -264,17 +264,31 @@ def test_failing_runs_are_recorded_and_the_sweep_goes_on(tmp_path, cluster):
     def runner(task):  # pickled by value: runs on the workers
         if task["index"] == 3:
             raise RuntimeError("boom in run 3")
+        return run_task(task)
+
+    outcome = run_sweep(sweep, tmp_path / "out", scheduler=cluster.scheduler_address, runner=runner,
+                        progress=False)
+    assert (outcome.ok, outcome.failed, outcome.status) == (7, 1, "complete")
+    rows = read_runs(tmp_path / "out" / "runs.csv")
+    assert [r["status"] for r in rows] == ["ok"] * 3 + ["failed"] + ["ok"] * 4
+    assert rows[3]["error"] == "RuntimeError: boom in run 3"
+
+
+@pytest.mark.slow
+def test_a_run_that_kills_its_worker_is_retried_then_failed(tmp_path, cluster):
+    sweep = load_sweep(write_sweep(tmp_path))
+
+    def runner(task):
         if task["index"] == 5:
             os._exit(1)  # the worker process dies every time it tries this run
         return run_task(task)
 
     outcome = run_sweep(sweep, tmp_path / "out", scheduler=cluster.scheduler_address, runner=runner,
                         progress=False)
-    assert (outcome.ok, outcome.failed, outcome.status) == (6, 2, "complete")
+    assert (outcome.ok, outcome.failed, outcome.status) == (7, 1, "complete")
     rows = read_runs(tmp_path / "out" / "runs.csv")
-    assert [r["status"] for r in rows] == ["ok", "ok", "ok", "failed", "ok", "failed", "ok", "ok"]
-    assert rows[3]["error"] == "RuntimeError: boom in run 3"
-    assert rows[5]["error"].startswith("KilledWorker")
+    assert [r["status"] for r in rows] == ["ok"] * 5 + ["failed"] + ["ok"] * 2
+    assert rows[5]["error"].startswith("KilledWorker: its worker died each time")
 
 
 def test_a_raising_or_nonfinite_run_is_a_failed_row(tmp_path, monkeypatch):
@@ -372,7 +386,7 @@ def _children(pid: int) -> list[int]:
 
 
 def _interrupt_mid_sweep(tmp_path: Path, signum: int) -> tuple[subprocess.CompletedProcess, Path, Path, list[int]]:
-    text = TINY.replace("seeds = 2", "seeds = 6").replace('"sim.duration" = 1.5', '"sim.duration" = 4.0')
+    text = TINY.replace("seeds = 2", "seeds = 3").replace('"sim.duration" = 1.5', '"sim.duration" = 2.0')
     path = write_sweep(tmp_path, text, "long.toml")
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -399,7 +413,7 @@ def _check_interrupted(result, path: Path, out: Path, children: list[int], statu
     last = result.stderr.strip().splitlines()[-1]
     assert "interrupted" in last and "--resume" in last and "Traceback" not in result.stderr
     rows = read_runs(out / "runs.csv")
-    assert 2 <= len(rows) < 24 and [int(r["run"]) for r in rows] == sorted(int(r["run"]) for r in rows)
+    assert 2 <= len(rows) < 12 and [int(r["run"]) for r in rows] == sorted(int(r["run"]) for r in rows)
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
     import json
 
@@ -417,7 +431,7 @@ def test_sigint_mid_sweep_then_resume_gives_the_full_table(tmp_path):
     done = {r["run"]: r for r in table(out / "runs.csv")}
     assert main(["sweep", str(path), "-o", str(out), "--serial", "--resume", "-q"]) == 0
     resumed = table(out / "runs.csv")
-    assert len(resumed) == 24 and all(resumed[int(run)] == row for run, row in done.items())
+    assert len(resumed) == 12 and all(resumed[int(run)] == row for run, row in done.items())
     full = tmp_path / "full"
     assert main(["sweep", str(path), "-o", str(full), "--serial", "-q"]) == 0
     assert table(full / "runs.csv") == resumed
