@@ -618,6 +618,9 @@ class SweepOutcome:
     runs_csv: Path | None = None
     sweep_json: Path | None = None
     engine: dict[str, Any] = field(default_factory=dict)
+    startup_seconds: float = 0.0  # starting or connecting to the cluster and warming up its workers
+    run_seconds: float = 0.0  # from the engine being ready to the last result
+    task_seconds: float = 0.0  # the sum of the runs' own wall times (measured in the tasks)
 
 
 def _versions() -> dict[str, str]:
@@ -839,15 +842,20 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
             (out / "logs").mkdir(exist_ok=True)
         bar.update(outcome.ok + outcome.failed, outcome.failed)
         if pending:
+            clock = time.perf_counter()
             engine = _Engine(serial=serial, workers=workers, scheduler=scheduler, retries=retries,
                              dashboard=dashboard, info=say)
             meta["engine"] = outcome.engine = engine.describe
             _write_json(json_path, meta)
             bar.mark_ready()
+            ready = time.perf_counter()
+            outcome.startup_seconds = ready - clock
             for run, result in _execute(engine, sweep, pending, runner, logs):
                 if logs and "arrays" in result:
                     _save_log(out / "logs" / f"run-{run.index:05d}.npz", result)
                 table.append(run.index, _row_cells(run, result))
+                outcome.run_seconds = time.perf_counter() - ready
+                outcome.task_seconds += result.get("wall_time") or 0.0
                 if result.get("status") == "ok":
                     outcome.ok += 1
                 else:
