@@ -149,7 +149,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     return loads_sweep(text, source=source)
 
 
-_SWEEP_KEYS = ("name", "world", "seed", "seeds", "mode", "samples", "metrics", "set", "axes")
+_SWEEP_KEYS = ("world", "seed", "seeds", "mode", "samples", "metrics", "set", "axes")
 
 
 def loads_sweep(text: str, *, source: str = "<string>", world_text: str | None = None) -> Sweep:
@@ -696,8 +696,14 @@ class _Engine:
         # one-thread worker), so a worker that dies takes the blame only for the run that killed it.
         dask.config.set({"distributed.scheduler.allowed-failures": retries,
                          "distributed.scheduler.worker-saturation": 1.0})
+        from .cli import UsageError
+
         if scheduler:
-            self.client = Client(scheduler, timeout="20s")
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise UsageError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: "
+                                 f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
             self.describe = {"engine": "dask", "scheduler": scheduler}
         else:
             count = workers or default_workers()
@@ -705,9 +711,22 @@ class _Engine:
             address: str | None = None
             if dashboard and has_bokeh:
                 address = "127.0.0.1:8787" if _free_port(8787) else "127.0.0.1:0"
-            self.cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                        dashboard_address=address, silence_logs=logging.ERROR)
+            # Ctrl-C on a terminal reaches the whole process group: the workers must leave it to us (we cancel
+            # and close them in order). A child started while SIGINT is ignored keeps ignoring it; the
+            # plugin does the same for workers the nanny restarts later.
+            main_thread = __import__("threading").current_thread() is __import__("threading").main_thread()
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+            try:
+                self.cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
+                                            host="127.0.0.1", dashboard_address=address,
+                                            silence_logs=logging.ERROR)
+            finally:
+                if main_thread:
+                    signal.signal(signal.SIGINT, previous)
             self.client = Client(self.cluster)
+            from .sweep_worker import IgnoreInterrupts
+
+            self.client.register_plugin(IgnoreInterrupts(), name="robotsim-ignore-interrupts")
             self.describe = {"engine": "dask LocalCluster", "scheduler": self.cluster.scheduler_address,
                              "workers": count}
             if dashboard and not has_bokeh:
@@ -727,8 +746,9 @@ class _Engine:
         wrong = {worker: v for worker, v in versions.items() if v != __version__}
         if wrong:
             worker, version = next(iter(wrong.items()))
-            raise RuntimeError(f"worker {worker} runs robotsim {version}, this machine {__version__}: "
-                               f"install the same version on every worker")
+            self.close()
+            raise UsageError(f"worker {worker} runs robotsim {version}, this machine {__version__}: "
+                             f"install the same version on every worker")
         self.describe.setdefault("workers", len(versions))
 
     def close(self) -> None:
@@ -779,18 +799,41 @@ def _resumable_rows(path: Path, sweep: Sweep) -> dict[int, dict[str, str]]:
     return kept
 
 
+_SIGNALS: dict[str, Any] = {"defer": False, "pending": None}
+
+
 def _install_signal_handlers() -> dict[int, Any]:
-    """SIGINT and SIGTERM raise SweepInterrupted in the main thread (restored by the caller)."""
-    if sys.platform == "win32" or __import__("threading").current_thread() is not __import__("threading").main_thread():
+    """SIGINT and SIGTERM raise SweepInterrupted in the main thread, or wait until a deferred section ends."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
         return {}
 
     def handler(signum: int, frame: Any) -> None:
+        if _SIGNALS["defer"]:
+            _SIGNALS["pending"] = signum
+            return
         raise SweepInterrupted(signum)
 
+    _SIGNALS.update(defer=False, pending=None)
     previous = {}
     for signum in (signal.SIGINT, signal.SIGTERM):
         previous[signum] = signal.signal(signum, handler)
     return previous
+
+
+class _Deferred:
+    """Hold SIGINT / SIGTERM while a cluster starts or a row is written; raise once the section ends."""
+
+    def __enter__(self) -> None:
+        _SIGNALS["defer"] = True
+
+    def __exit__(self, *exc: Any) -> None:
+        _SIGNALS["defer"] = False
+        signum = _SIGNALS["pending"]
+        if signum is not None and exc[0] is None:
+            _SIGNALS["pending"] = None
+            raise SweepInterrupted(signum)
 
 
 def _restore_signals(previous: Mapping[int, Any], *, ignore: bool = False) -> None:
@@ -835,25 +878,27 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
     table: RunTable | None = None
     bar = SweepProgress(len(sweep.runs), already=len(kept), enabled=progress)
     try:
+        if pending:  # before any file: a cluster that cannot start or be reached leaves nothing behind
+            clock = time.perf_counter()
+            with _Deferred():  # a half-started cluster could leave worker processes behind
+                engine = _Engine(serial=serial, workers=workers, scheduler=scheduler, retries=retries,
+                                 dashboard=dashboard, info=say)
+            meta["engine"] = outcome.engine = engine.describe
         out.mkdir(parents=True, exist_ok=True)
         table = RunTable(runs_path, sweep.axis_keys, kept)
         _write_json(json_path, meta)
         if logs:
             (out / "logs").mkdir(exist_ok=True)
         bar.update(outcome.ok + outcome.failed, outcome.failed)
-        if pending:
-            clock = time.perf_counter()
-            engine = _Engine(serial=serial, workers=workers, scheduler=scheduler, retries=retries,
-                             dashboard=dashboard, info=say)
-            meta["engine"] = outcome.engine = engine.describe
-            _write_json(json_path, meta)
+        if engine is not None:
             bar.mark_ready()
             ready = time.perf_counter()
             outcome.startup_seconds = ready - clock
             for run, result in _execute(engine, sweep, pending, runner, logs):
-                if logs and "arrays" in result:
-                    _save_log(out / "logs" / f"run-{run.index:05d}.npz", result)
-                table.append(run.index, _row_cells(run, result))
+                with _Deferred():  # a row is written whole, with its log
+                    if logs and "arrays" in result:
+                        _save_log(out / "logs" / f"run-{run.index:05d}.npz", result)
+                    table.append(run.index, _row_cells(run, result))
                 outcome.run_seconds = time.perf_counter() - ready
                 outcome.task_seconds += result.get("wall_time") or 0.0
                 if result.get("status") == "ok":
