@@ -708,9 +708,10 @@ class _Engine:
         else:
             count = workers or default_workers()
             has_bokeh = _has_bokeh()
-            address: str | None = None
-            if dashboard and has_bokeh:
-                address = "127.0.0.1:8787" if _free_port(8787) else "127.0.0.1:0"
+            show = dashboard and has_bokeh
+            # the scheduler's HTTP server (health, metrics; the dashboard when shown) always listens: on
+            # 127.0.0.1, at 8787 for a shown dashboard when that is free, else on any free port
+            address = "127.0.0.1:8787" if show and _free_port(8787) else "127.0.0.1:0"
             # Ctrl-C on a terminal reaches the whole process group: the workers must leave it to us (we cancel
             # and close them in order). A child started while SIGINT is ignored keeps ignoring it; the
             # plugin does the same for workers the nanny restarts later.
@@ -719,7 +720,7 @@ class _Engine:
             try:
                 self.cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
                                             host="127.0.0.1", dashboard_address=address,
-                                            silence_logs=logging.ERROR)
+                                            scheduler_kwargs={"dashboard": show}, silence_logs=logging.ERROR)
             finally:
                 if main_thread:
                     signal.signal(signal.SIGINT, previous)

@@ -62,7 +62,8 @@ def cluster():
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.scheduler.worker-saturation": 1.0}):
         local = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                         dashboard_address=None, silence_logs=logging.ERROR)
+                                         dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
+                                         silence_logs=logging.ERROR)
     yield local
     local.close()
 
@@ -441,3 +442,16 @@ def test_sigint_mid_sweep_then_resume_gives_the_full_table(tmp_path):
 def test_sigterm_mid_sweep_exits_143_and_leaves_no_worker(tmp_path):
     result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGTERM)
     _check_interrupted(result, path, out, children, 143)
+
+
+@pytest.mark.slow
+def test_without_bokeh_the_sweep_says_how_to_get_the_dashboard_and_runs(tmp_path, monkeypatch):
+    import robotsim.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "_has_bokeh", lambda: False)
+    text = TINY.replace("seeds = 2", "seeds = 1").replace("values = [0.5, 1.0]", "values = [1.0]")
+    messages: list[str] = []
+    outcome = run_sweep(load_sweep(write_sweep(tmp_path, text)), tmp_path / "out", workers=1, progress=False,
+                        info=messages.append)
+    assert outcome.ok == 2 and "dashboard" not in outcome.engine
+    assert any("needs bokeh: pip install" in m for m in messages)
