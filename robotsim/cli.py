@@ -385,7 +385,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if plot_path is not None:
         from .sweep_plots import plot_sweep
 
-        plot_sweep(outcome.runs_csv, sweep, plot_path, metrics=metrics)
+        plot_sweep(out / "runs.csv", sweep, plot_path, metrics=metrics)
         extra = f", {plot_path}"
     if not args.quiet:
         resumed = f" ({outcome.resumed} from before)" if outcome.resumed else ""

@@ -23,17 +23,29 @@ import statistics
 import sys
 import time
 import tomllib
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence, TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
 from .config import ConfigError, _Table, apply_overrides, from_dict
 
-__all__ = ["Axis", "Run", "Sweep", "SweepInterrupted", "SweepOutcome", "load_sweep", "loads_sweep", "run_sweep",
-           "run_task", "read_runs", "MODES"]
+__all__ = [
+    "MODES",
+    "Axis",
+    "Run",
+    "Sweep",
+    "SweepInterrupted",
+    "SweepOutcome",
+    "load_sweep",
+    "loads_sweep",
+    "read_runs",
+    "run_sweep",
+    "run_task",
+]
 
 MODES = ("grid", "zip", "random")
 MAX_RUNS = 1_000_000
@@ -263,7 +275,7 @@ def _load_axes(top: _Table, mode: str) -> tuple[Axis, ...]:
         if mode == "random":
             for name in ("num", "step"):
                 if sub.has(name):
-                    raise sub.error(name, f"is for grid and zip modes; random mode draws uniformly in [start, stop]")
+                    raise sub.error(name, "is for grid and zip modes; random mode draws uniformly in [start, stop]")
             if not stop >= start:
                 raise sub.error("stop", f"must be >= start ({start:g}), got {stop:g}")
             axes.append(Axis(key=key, values=None, spec=spec, kind=kind, start=start, stop=stop, integer=integer))
@@ -438,8 +450,10 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
 
 def _warm_up() -> str:
     """Run once on each worker before the first task: import the simulator and report its version."""
-    from . import __version__
-    from . import simulation  # noqa: F401  (pymunk, scipy, networkx: imported once per worker)
+    from . import (
+        __version__,
+        simulation,  # noqa: F401  (pymunk, scipy, networkx: imported once per worker)
+    )
 
     return __version__
 
@@ -641,7 +655,7 @@ def _machine() -> dict[str, Any]:
 
 
 def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return datetime.now(UTC).isoformat(timespec="seconds")
 
 
 def _row_cells(run: Run, result: Mapping[str, Any]) -> dict[str, str]:
@@ -817,7 +831,7 @@ def _install_signal_handlers() -> dict[int, Any]:
         raise SweepInterrupted(signum)
 
     _SIGNALS.update(defer=False, pending=None)
-    previous = {}
+    previous: dict[int, Any] = {}
     for signum in (signal.SIGINT, signal.SIGTERM):
         previous[signum] = signal.signal(signum, handler)
     return previous
@@ -829,7 +843,7 @@ class _Deferred:
     def __enter__(self) -> None:
         _SIGNALS["defer"] = True
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         _SIGNALS["defer"] = False
         signum = _SIGNALS["pending"]
         if signum is not None and exc[0] is None:

@@ -12,8 +12,9 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,7 +24,7 @@ from .sweep import read_runs
 if TYPE_CHECKING:
     from .sweep import Sweep
 
-__all__ = ["plot_sweep", "sweep_figure", "THEORY_CURVES", "BOUND_LINES"]
+__all__ = ["BOUND_LINES", "THEORY_CURVES", "plot_sweep", "sweep_figure"]
 
 THEORY_CURVES = {"measured_rate": "predicted_rate", "convergence_time": "predicted_convergence_time"}
 BOUND_LINES = {"sensing.delay": ("delay_bound", "tau*"), "controller.period": ("period_bound", "T*")}
@@ -74,19 +75,19 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
     grid = fig.subplots(len(axis_keys), len(metrics), squeeze=False)
     for a, key in enumerate(axis_keys):
         others = [k for k in axis_keys if k != key]
-        combos = sorted({tuple(row.get(k, "") for k in others) for row in ok})
+        combos: list[tuple[str, ...] | None] = list(sorted({tuple(row.get(k, "") for k in others) for row in ok}))
         if len(combos) > MAX_LINES:
             combos = [None]  # pooled
         x_cells = sorted({row.get(key, "") for row in ok}, key=lambda c: (_number(c) is None, _number(c) or 0, c))
         numeric = all(_number(c) is not None for c in x_cells)
-        position = {c: (_number(c) if numeric else float(i)) for i, c in enumerate(x_cells)}
+        position: dict[str, float] = {c: (_number(c) or 0.0) if numeric else float(i) for i, c in enumerate(x_cells)}
         for m, metric in enumerate(metrics):
             ax = grid[a][m]
             theory_name = THEORY_CURVES.get(metric)
             drawn: list[float] = []
             if mode == "random" and numeric:  # every run is its own point in parameter space: no lines, no bands
-                pairs = [(position[row.get(key, "")], _number(row.get(metric))) for row in ok]
-                pairs = [(x, y) for x, y in pairs if y is not None]
+                pairs = [(position[row.get(key, "")], y) for row in ok
+                         if (y := _number(row.get(metric))) is not None]
                 if pairs:
                     ax.plot(*zip(*pairs), "o", color="C0", markersize=3.5, alpha=0.7, label="one run each")
                     drawn.extend(y for _, y in pairs)
@@ -149,7 +150,7 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
     return fig
 
 
-def plot_sweep(runs_csv: str | os.PathLike, sweep: "Sweep", path: str | os.PathLike, *,
+def plot_sweep(runs_csv: str | os.PathLike, sweep: Sweep, path: str | os.PathLike, *,
                metrics: Sequence[str] | None = None) -> Path:
     """Draw runs.csv's metrics against the sweep's axes and write the figure (temporary name, then rename)."""
     from .cli import UsageError

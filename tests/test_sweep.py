@@ -19,10 +19,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robotsim.cli import UsageError, main
+from robotsim.cli import main
 from robotsim.config import ConfigError
-from robotsim.sweep import (FIXED_TAIL, RunTable, SweepProgress, load_sweep, loads_sweep, read_runs, run_sweep,
-                            run_task)
+from robotsim.sweep import (
+    FIXED_TAIL,
+    RunTable,
+    SweepProgress,
+    load_sweep,
+    loads_sweep,
+    read_runs,
+    run_sweep,
+    run_task,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 FIG9 = ROOT / "worlds" / "paper_fig9_rendezvous.toml"

@@ -22,9 +22,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from robotsim.config import loads  # noqa: E402
-from robotsim.simulation import Simulation  # noqa: E402
-from robotsim.sweep import loads_sweep, run_sweep  # noqa: E402
+from robotsim.config import loads
+from robotsim.simulation import Simulation
+from robotsim.sweep import loads_sweep, run_sweep
 
 WORLD = """
 name = "bench_sweep: 20 robots, 5 s"
