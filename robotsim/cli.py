@@ -361,6 +361,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import load_sweep, run_sweep
 
     sweep = load_sweep(args.sweep)  # every run resolved and validated: nothing starts on a bad sweep
+    if args.dry_run:
+        print(f"{args.sweep}: {len(sweep.runs)} runs of {sweep.world_path} ({sweep.mode}, {sweep.seeds} seed"
+              f"{'s' if sweep.seeds != 1 else ''} per point), every world valid")
+        for run in sweep.runs:
+            print(f"  run {run.index}: {run.describe()}")
+        return 0
     out = Path(args.output) if args.output else Path("out") / sweep.stem
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be >= 1")
@@ -404,6 +410,7 @@ def _sweep_parser(sub) -> None:
                    help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (default $DASK_SCHEDULER_ADDRESS; "
                         "else a local cluster)")
     p.add_argument("--serial", action="store_true", help="run in this process, no Dask (debugging)")
+    p.add_argument("--dry-run", action="store_true", help="validate every run's world and list the runs; run nothing")
     p.add_argument("--resume", action="store_true", help="keep the runs already in DIR/runs.csv, run the rest")
     p.add_argument("--force", action="store_true", help="start over even if DIR/runs.csv exists")
     p.add_argument("--logs", action="store_true", help="also bring back each run's recording: DIR/logs/run-NNNNN.npz")

@@ -191,6 +191,15 @@ def test_zip_lengths_random_num_and_missing_world(tmp_path):
     assert "file not found" in error('world = "nowhere.toml"\n[[axes]]\nkey = "controller.gain"\nvalues = [1]\n')
 
 
+def test_dry_run_lists_the_runs_and_writes_nothing(tmp_path, capsys):
+    path = write_sweep(tmp_path)
+    assert main(["sweep", str(path), "-o", str(tmp_path / "out"), "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].endswith("8 runs of " + str(FIG9) + " (grid, 2 seeds per point), every world valid")
+    assert lines[3].startswith("  run 2: controller.gain = 0.5, sensing.delay = 0.05, seed = ")
+    assert len(lines) == 9 and not (tmp_path / "out").exists()
+
+
 def test_shipped_sweeps_resolve_and_validate():
     files = sorted((ROOT / "sweeps").glob("*.toml"))
     assert files
