@@ -56,8 +56,12 @@ SKIPPED_SUMMARY = ("seed", "wall_time")  # the run's seed is its own column; wal
 DEFAULT_METRICS = ("converged", "convergence_time", "measured_rate", "final_spread")
 
 
-class SweepInterrupted(Exception):
-    """SIGINT or SIGTERM arrived during a sweep; `exit_status` is 130 or 143."""
+class SweepInterrupted(BaseException):
+    """SIGINT or SIGTERM arrived during a sweep; `exit_status` is 130 or 143.
+
+    A BaseException, like KeyboardInterrupt: a run's `except Exception` (a failed run is a row) must not
+    swallow it.
+    """
 
     def __init__(self, signum: int) -> None:
         super().__init__(signal.Signals(signum).name)
@@ -928,6 +932,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
         outcome.exit_status = stop.exit_status
         if bar.tty and progress:
             bar.stream.write("\n")
+    except BaseException:
+        outcome.status = "aborted"  # sweep.json says so; the runs recorded so far stay in runs.csv
+        raise
     finally:
         _restore_signals(previous, ignore=True)  # a second Ctrl-C must not leave the files half-closed
         try:

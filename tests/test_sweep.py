@@ -403,12 +403,13 @@ def _children(pid: int) -> list[int]:
         return []
 
 
-def _interrupt_mid_sweep(tmp_path: Path, signum: int) -> tuple[subprocess.CompletedProcess, Path, Path, list[int]]:
+def _interrupt_mid_sweep(tmp_path: Path, signum: int, engine: tuple[str, ...] = ("--workers", "2")
+                         ) -> tuple[subprocess.CompletedProcess, Path, Path, list[int]]:
     text = TINY.replace("seeds = 2", "seeds = 3").replace('"sim.duration" = 1.5', '"sim.duration" = 2.0')
     path = write_sweep(tmp_path, text, "long.toml")
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    process = subprocess.Popen([sys.executable, "-m", "robotsim", "sweep", str(path), "-o", str(out), "--workers", "2",
+    process = subprocess.Popen([sys.executable, "-m", "robotsim", "sweep", str(path), "-o", str(out), *engine,
                                 "--no-dashboard"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.monotonic() + 120
     children: list[int] = []
@@ -436,7 +437,9 @@ def _check_interrupted(result, path: Path, out: Path, children: list[int], statu
     import json
 
     assert json.loads((out / "sweep.json").read_text())["status"] == "interrupted"
-    assert children, "the sweep had no worker processes"
+    assert not [r for r in rows if "Interrupt" in r["error"]]  # the signal is not a failed run
+    if not children:
+        return  # --serial
     time.sleep(0.5)
     psutil = pytest.importorskip("psutil")
     alive = [pid for pid in children if psutil.pid_exists(pid) and psutil.Process(pid).status() != "zombie"]
@@ -445,6 +448,7 @@ def _check_interrupted(result, path: Path, out: Path, children: list[int], statu
 
 def test_sigint_mid_sweep_then_resume_gives_the_full_table(tmp_path):
     result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGINT)
+    assert children, "the sweep had no worker processes"
     _check_interrupted(result, path, out, children, 130)
     done = {r["run"]: r for r in table(out / "runs.csv")}
     assert main(["sweep", str(path), "-o", str(out), "--serial", "--resume", "-q"]) == 0
@@ -455,9 +459,15 @@ def test_sigint_mid_sweep_then_resume_gives_the_full_table(tmp_path):
     assert table(full / "runs.csv") == resumed
 
 
+def test_sigint_in_a_serial_sweep_stops_it_between_rows(tmp_path):
+    result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGINT, ("--serial",))
+    _check_interrupted(result, path, out, [], 130)
+
+
 @pytest.mark.slow
 def test_sigterm_mid_sweep_exits_143_and_leaves_no_worker(tmp_path):
     result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGTERM)
+    assert children, "the sweep had no worker processes"
     _check_interrupted(result, path, out, children, 143)
 
 
