@@ -372,6 +372,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError(f"--workers {args.workers}: must be >= 1")
     if args.retries < 0:
         raise UsageError(f"--retries {args.retries}: must be >= 0")
+    scheduler = args.scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+    if scheduler and args.workers is not None:
+        raise UsageError(f"--workers {args.workers}: only for the local cluster; the cluster at {scheduler} "
+                         f"(--scheduler or DASK_SCHEDULER_ADDRESS) has its own workers")
+    if scheduler and args.serial:
+        raise UsageError(f"--serial: runs in this process, not on the cluster at {scheduler}")
     plot_path = None
     metrics = sweep.metrics
     if args.plot is not None:
@@ -380,7 +386,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         plot_path = check_output_path(Path(args.plot) if args.plot else out / "sweep.png", "--plot", PLOT_SUFFIXES)
         if args.metrics:
             metrics = tuple(m.strip() for m in args.metrics.split(",") if m.strip())
-    outcome = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler, serial=args.serial,
+    outcome = run_sweep(sweep, out, workers=args.workers, scheduler=scheduler, serial=args.serial,
                         resume=args.resume, force=args.force, logs=args.logs, retries=args.retries,
                         dashboard=not args.no_dashboard, progress=not args.quiet, info=info)
     if outcome.status != "complete":

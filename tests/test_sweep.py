@@ -200,6 +200,18 @@ def test_dry_run_lists_the_runs_and_writes_nothing(tmp_path, capsys):
     assert len(lines) == 9 and not (tmp_path / "out").exists()
 
 
+def test_engine_options_that_contradict_each_other_exit_2(tmp_path, capsys, monkeypatch):
+    path = write_sweep(tmp_path)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "-o", str(out), "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"]) == 2
+    assert "--workers 2: only for the local cluster" in capsys.readouterr().err
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", "tcp://127.0.0.1:1")
+    assert main(["sweep", str(path), "-o", str(out), "--serial"]) == 2
+    assert "--serial: runs in this process" in capsys.readouterr().err
+    assert main(["sweep", str(path), "-o", str(out), "--workers", "0"]) == 2
+    assert not out.exists()
+
+
 def test_shipped_sweeps_resolve_and_validate():
     files = sorted((ROOT / "sweeps").glob("*.toml"))
     assert files
