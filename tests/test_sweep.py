@@ -415,9 +415,9 @@ def _children(pid: int) -> list[int]:
         return []
 
 
-def _interrupt_mid_sweep(tmp_path: Path, signum: int, engine: tuple[str, ...] = ("--workers", "2")
-                         ) -> tuple[subprocess.CompletedProcess, Path, Path, list[int]]:
-    text = TINY.replace("seeds = 2", "seeds = 3").replace('"sim.duration" = 1.5', '"sim.duration" = 2.0')
+def _interrupt_mid_sweep(tmp_path: Path, signum: int, engine: tuple[str, ...] = ("--workers", "2"),
+                         duration: float = 2.0) -> tuple[subprocess.CompletedProcess, Path, Path, list[int]]:
+    text = TINY.replace("seeds = 2", "seeds = 3").replace('"sim.duration" = 1.5', f'"sim.duration" = {duration}')
     path = write_sweep(tmp_path, text, "long.toml")
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -472,7 +472,7 @@ def test_sigint_mid_sweep_then_resume_gives_the_full_table(tmp_path):
 
 
 def test_sigint_in_a_serial_sweep_stops_it_between_rows(tmp_path):
-    result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGINT, ("--serial",))
+    result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGINT, ("--serial",), duration=4.0)
     _check_interrupted(result, path, out, [], 130)
 
 
