@@ -8,7 +8,7 @@ import pytest
 
 import robotsim
 from robotsim.config import TrajectorySpec, loads
-from robotsim.controllers.leader_follower import Reference
+from robotsim.laws.leader_follower import Reference
 
 from conftest import WORLDS
 
@@ -43,7 +43,7 @@ def test_leader_tracks_a_circle():
         sim.step()
     radius = np.hypot(*(sim.poses[0, :2] - [6.0, 4.0]))
     assert radius == pytest.approx(2.5, abs=0.08)
-    errors = sim.formation_errors()
+    errors = sim.law.formation_errors(sim.metrics.group())
     assert errors.max() < 0.06  # m: every follower in its slot while the formation turns
 
 
@@ -53,7 +53,7 @@ def test_figure_eight_formation_is_tracked(worlds_dir):
     for _ in range(2500):
         sim.step()
         if sim.time > 30:
-            worst.append(sim.formation_errors().max())
+            worst.append(sim.law.formation_errors(sim.metrics.group()).max())
     assert np.percentile(worst, 90) < 0.15  # m (measured 0.10: the formation frame lags one hop per step)
     assert sim.contacts == 0
 
@@ -81,7 +81,7 @@ kind = "complete"
 enabled = false
 """
     sim = robotsim.Simulation(loads(text, source="b.toml"))
-    u = sim.controller(sim.measure(), 0.0)
+    u = sim.law.step(sim.measure(), 0.0)
     assert np.all(np.hypot(u[:, 0], u[:, 1]) <= 0.5 + 1e-12)
     # robots 0 and 1 pull robot 2 equally hard in opposite directions: odd edge terms cancel exactly
     assert abs(u[2, 0]) < 1e-12
@@ -100,8 +100,8 @@ def test_estimates_follow_the_odometry_turn_as_complex_or_as_an_angle():
     assert m.odometry_turn is not None
     np.testing.assert_allclose(np.angle(m.odometry_turn), m.odometry[:, 2], atol=1e-12)
     assert np.abs(m.odometry[:, 2]).max() > 1e-4  # the robots did turn
-    a, b = (copy.deepcopy(sim.controller) for _ in range(2))
-    u_complex = a(m, sim.time + 0.01)
-    u_angle = b(dataclasses.replace(m, odometry_turn=None), sim.time + 0.01)
+    a, b = (copy.deepcopy(sim.law) for _ in range(2))
+    u_complex = a.step(m, sim.time + 0.01)
+    u_angle = b.step(dataclasses.replace(m, odometry_turn=None), sim.time + 0.01)
     np.testing.assert_allclose(u_complex, u_angle, atol=1e-12)
     np.testing.assert_allclose(a.offset, b.offset, atol=1e-12)
