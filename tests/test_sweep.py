@@ -116,6 +116,26 @@ range = {{ start = 0.0, stop = 0.3, num = 3 }}
     assert [r.values["sensing.delay"] for r in sweep.runs] == [0.0, 0.15, 0.3]
 
 
+def test_set_table_merges_nested_keys_and_axis_tables_replace(tmp_path):
+    text = f"""
+world = "{FIG9.as_posix()}"
+[set.sim]
+duration = 3.0
+[set]
+"controller.gain" = 2.0
+[[axes]]
+key = "graph"
+values = [{{ kind = "ring" }}, {{ kind = "star" }}]
+"""
+    sweep = loads_sweep(text, source=str(tmp_path / "s.toml"))
+    assert sweep.fixed == {"sim.duration": 3.0, "controller.gain": 2.0}
+    from robotsim.config import loads
+
+    world = loads(sweep.world_text, source=sweep.world_path, overrides=sweep.runs[1].overrides)
+    assert world.sim.duration == 3.0 and world.sim.dt == 0.01  # [sim] merged, its other keys kept
+    assert world.graph.kind == "star" and world.graph.edges is None  # the explicit edges replaced
+
+
 def test_random_mode_draws_in_range_reproducibly_with_a_seed_per_run(tmp_path):
     text = f"""
 world = "{(ROOT / 'worlds' / 'crowd_rendezvous.toml').as_posix()}"
