@@ -129,10 +129,21 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
                             label=f"theory ({theory_name})" if c == 0 else None)
             bound = BOUND_LINES.get(key)
             if bound and numeric:
-                bounds = sorted({round(v, 6) for v in (_number(row.get(bound[0])) for row in ok) if v is not None})
-                for k, value in enumerate(bounds[:MAX_LINES]):
-                    ax.axvline(value, color="k", linestyle=":", linewidth=1.2,
-                               label=f"{bound[1]} = {value:.3g} ({bound[0]})" if k == 0 else None)
+                # the bound can depend on the other axes (tau* = pi / (2 gain lambda_max)): one line per value,
+                # in the colour of the line it belongs to when it differs between lines, else black
+                groups = combos_here or [None]
+                found: dict[float, set[int]] = {}
+                for c, combo in enumerate(groups):
+                    for row in ok:
+                        if combo is None or tuple(row.get(k, "") for k in others) == combo:
+                            value = _number(row.get(bound[0]))
+                            if value is not None:
+                                found.setdefault(round(value, 6), set()).add(c)
+                shared = len(found) == 1
+                for k, (value, owners) in enumerate(sorted(found.items())[:MAX_LINES]):
+                    color = "k" if shared or len(owners) > 1 else f"C{min(owners) % 10}"
+                    ax.axvline(value, color=color, linestyle=":", linewidth=1.2,
+                               label=f"{bound[1]} = {value:.3g} ({bound[0]})" if shared or k < MAX_LINES else None)
             if not numeric:
                 ax.set_xticks([position[c] for c in x_cells], [_label(c) for c in x_cells], rotation=20,
                               fontsize="small")
