@@ -424,6 +424,18 @@ def test_sweep_figure_draws_bands_theory_and_bounds(tmp_path):
     assert [t.get_text() for t in fig.axes[1].get_xticklabels()] == ["kind=ring"]
 
 
+def test_a_bound_that_depends_on_another_axis_is_drawn_per_line():
+    from robotsim.sweep_plots import sweep_figure
+
+    rows = [{"run": str(k), "sensing.delay": str(delay), "controller.gain": str(gain), "seed": "1",
+             "measured_rate": str(-gain + delay), "delay_bound": str(0.296 / gain), "status": "ok"}
+            for k, (gain, delay) in enumerate((g, d) for g in (0.5, 1.0) for d in (0.0, 0.1))]
+    ax = sweep_figure(rows, ["sensing.delay", "controller.gain"], ["measured_rate"]).axes[0]
+    bounds = [line for line in ax.get_lines() if line.get_linestyle() == ":"]
+    assert sorted(round(line.get_xdata()[0], 3) for line in bounds) == [0.296, 0.592]
+    assert len({line.get_color() for line in bounds}) == 2  # each in its own line's colour
+
+
 # --------------------------------------------------------------------------- interrupts
 
 
