@@ -297,18 +297,18 @@ def _load_axes(top: _Table, mode: str) -> tuple[Axis, ...]:
             else:
                 points = np.geomspace(start, stop, num)
             if integer and np.allclose(points, np.round(points), rtol=0, atol=1e-9):
-                values = tuple(int(round(v)) for v in points)
+                values = tuple(round(v) for v in points)
             else:
                 values = tuple(_tidy(float(v)) for v in points)
         else:
             step = sub.number("step", minimum=0.0, strict_min=True)
             assert step is not None
-            count = int(math.floor((stop - start) / step + 1e-9)) + 1
+            count = math.floor((stop - start) / step + 1e-9) + 1
             if count < 1:
                 raise sub.error("stop", f"must be >= start ({start:g}) with a positive step, got {stop:g}")
             if count > MAX_RUNS:
                 raise sub.error("step", f"gives {count} values; at most {MAX_RUNS}")
-            values = tuple(int(round(start + i * step)) if integer else _tidy(start + i * step)
+            values = tuple(round(start + i * step) if integer else _tidy(start + i * step)
                            for i in range(count))
         axes.append(Axis(key=key, values=values, spec=spec, kind=kind, start=start, stop=stop, integer=integer))
     if mode == "zip":
@@ -428,8 +428,8 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
                 raise _NonFinite(f"non-finite robot pose at t = {s.time:g} s (control step {s.steps})")
 
         result = sim.run(observers=[observe])
-        summary = result.summary
-        summary = summary.to_dict() if hasattr(summary, "to_dict") else dict(summary)
+        summary: dict[str, Any] = (result.summary.to_dict() if hasattr(result.summary, "to_dict")
+                                   else dict(result.summary))
         scalars = _scalars(summary)
         bad = [key for key, value in scalars.items() if isinstance(value, float) and not math.isfinite(value)]
         if bad:
@@ -443,7 +443,7 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
             row["full_summary"] = summary
     except _NonFinite as exc:
         row.update(nonfinite=True, status="failed", error=str(exc))
-    except Exception as exc:  # a failed run is a row, never the end of the sweep
+    except Exception as exc:  # noqa: BLE001  (a failed run is a row, never the end of the sweep)
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         row.update(status="failed", error=f"{type(exc).__name__}: {message}" if message else type(exc).__name__)
     row["step_time_median"] = round(statistics.median(step_times), 9) if step_times else None
@@ -526,7 +526,7 @@ class RunTable:
                 self._learn(self.rows[index])
         text = self._line({c: c for c in self.columns}) + "".join(self._line(self.rows[i]) for i in order)
         _write_text_atomic(self.path, text)
-        self._handle = open(self.path, "a", encoding="utf-8", newline="")
+        self._handle = open(self.path, "a", encoding="utf-8", newline="")  # noqa: SIM115  (open across appends)
 
     def append(self, index: int, row: dict[str, str]) -> None:
         """Add a finished run: one line written and flushed (or the whole file, if its header must widen)."""
@@ -614,7 +614,7 @@ class SweepProgress:
 
 
 def _clock(seconds: float) -> str:
-    seconds = int(round(seconds))
+    seconds = round(seconds)
     hours, rest = divmod(seconds, 3600)
     minutes, secs = divmod(rest, 60)
     return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
@@ -754,7 +754,7 @@ class _Engine:
         if dashboard:
             try:
                 link = self.client.dashboard_link
-            except Exception:  # a remote scheduler without a dashboard
+            except Exception:  # noqa: BLE001  (a remote scheduler without a dashboard)
                 link = None
             if link:
                 self.describe["dashboard"] = link
@@ -774,12 +774,12 @@ class _Engine:
         if self.client is not None:
             try:
                 self.client.close(timeout=10)
-            except Exception:
+            except Exception:  # noqa: BLE001, S110  (closing after an interrupt or a lost scheduler: best effort)
                 pass
         if self.cluster is not None:
             try:
                 self.cluster.close(timeout=20)
-            except Exception:
+            except Exception:  # noqa: BLE001, S110  (best effort, as above)
                 pass
         self.client = self.cluster = None
 
@@ -973,7 +973,7 @@ def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Call
             _, run = futures.pop(future.key)
             try:  # waits again if the result was lost with its worker and is being recomputed
                 result = future.result()
-            except Exception as exc:  # KilledWorker after allowed-failures, or a runner that raised
+            except Exception as exc:  # noqa: BLE001  (KilledWorker after allowed-failures, or a runner that raised)
                 result = _lost(exc)
             future.release()
             yield run, result
@@ -981,7 +981,7 @@ def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Call
         if futures:  # interrupted: stop what is queued or in flight
             try:
                 client.cancel([f for f, _ in futures.values()], force=True)
-            except Exception:
+            except Exception:  # noqa: BLE001, S110  (the cluster may already be closing)
                 pass
 
 

@@ -75,7 +75,7 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
     grid = fig.subplots(len(axis_keys), len(metrics), squeeze=False)
     for a, key in enumerate(axis_keys):
         others = [k for k in axis_keys if k != key]
-        combos: list[tuple[str, ...] | None] = list(sorted({tuple(row.get(k, "") for k in others) for row in ok}))
+        combos: list[tuple[str, ...] | None] = sorted({tuple(row.get(k, "") for k in others) for row in ok})  # type: ignore[assignment]
         if len(combos) > MAX_LINES:
             combos = [None]  # pooled
         x_cells = sorted({row.get(key, "") for row in ok}, key=lambda c: (_number(c) is None, _number(c) or 0, c))

@@ -504,7 +504,7 @@ def test_sigint_mid_sweep_then_resume_gives_the_full_table(tmp_path):
 
 
 def test_sigint_in_a_serial_sweep_stops_it_between_rows(tmp_path):
-    result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGINT, ("--serial",), duration=4.0)
+    result, path, out, _ = _interrupt_mid_sweep(tmp_path, signal.SIGINT, ("--serial",), duration=4.0)
     _check_interrupted(result, path, out, [], 130)
 
 
