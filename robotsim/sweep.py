@@ -452,13 +452,28 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
-def _warm_up() -> str:
-    """Run once on each worker before the first task: import the simulator and report its version."""
-    from . import (
-        __version__,
-        simulation,  # noqa: F401  (pymunk, scipy, networkx: imported once per worker)
-    )
+WARM_UP_STEPS = 3  # control steps of the sweep's first world each worker runs before its first task
 
+
+def _warm_up(world_text: str | None = None, source: str = "<warm-up>",
+             overrides: Mapping[str, Any] | None = None) -> str:
+    """Run once in each worker before the first task: import the simulator, load its compiled kernels by
+    stepping the sweep's own world a few times, and report robotsim's version.
+
+    Without it the first run on every worker would carry the imports and the kernels' loading (0.1 s from
+    numba's cache, seconds when it compiles) in its wall time and in its slowest step, which the safety
+    campaign reads as a stall. A problem here is left for the real run to report as a failed row.
+    """
+    from . import __version__
+    from .config import loads
+    from .simulation import Simulation
+
+    if world_text is not None:
+        try:
+            world = loads(world_text, source=source, overrides=overrides)
+            Simulation(world).run(WARM_UP_STEPS * world.sim.control_dt)  # steps, recorder and summary
+        except Exception:  # noqa: BLE001, S110  (the run itself reports it)
+            pass
     return __version__
 
 
@@ -697,12 +712,13 @@ class _Engine:
     """Where runs execute: `serial` (this process), a LocalCluster we own, or an existing scheduler."""
 
     def __init__(self, *, serial: bool, workers: int | None, scheduler: str | None, retries: int,
-                 dashboard: bool, info: Callable[[str], None]) -> None:
+                 dashboard: bool, info: Callable[[str], None], warm_up: tuple[Any, ...] = ()) -> None:
         self.serial = serial
         self.client: Any = None
         self.cluster: Any = None
         self.describe: dict[str, Any] = {"engine": "serial"} if serial else {}
         if serial:
+            _warm_up(*warm_up)
             return
         import logging
 
@@ -759,7 +775,7 @@ class _Engine:
             if link:
                 self.describe["dashboard"] = link
                 info(f"dashboard: {link}")
-        versions = self.client.run(_warm_up)
+        versions = self.client.run(_warm_up, *warm_up)
         from . import __version__
 
         wrong = {worker: v for worker, v in versions.items() if v != __version__}
@@ -901,7 +917,8 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
             clock = time.perf_counter()
             with _Deferred():  # a half-started cluster could leave worker processes behind
                 engine = _Engine(serial=serial, workers=workers, scheduler=scheduler, retries=retries,
-                                 dashboard=dashboard, info=say)
+                                 dashboard=dashboard, info=say,
+                                 warm_up=(sweep.world_text, sweep.world_path, pending[0].overrides))
             meta["engine"] = outcome.engine = engine.describe
         out.mkdir(parents=True, exist_ok=True)
         table = RunTable(runs_path, sweep.axis_keys, kept)
