@@ -58,6 +58,24 @@ def check_output_path(path: Path, option: str, suffixes: tuple[str, ...]) -> Pat
     return path
 
 
+def parse_sets(assignments: Sequence[str] | None) -> dict[str, object]:
+    """`--set KEY=VALUE` options as an overrides dict; VALUE is a TOML value (`2`, `0.1`, `true`, `[1, 2]`,
+    `{kind = "ring"}`), and a bare word that is not one is taken as a string (`--set graph.kind=ring`)."""
+    import tomllib
+
+    overrides: dict[str, object] = {}
+    for text in assignments or ():
+        key, sep, value = text.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"--set {text}: expected KEY=VALUE, e.g. --set controller.gain=2")
+        try:
+            overrides[key] = tomllib.loads(f"value = {value.strip()}")["value"]
+        except tomllib.TOMLDecodeError:
+            overrides[key] = value.strip()
+    return overrides
+
+
 def info(message: str) -> None:
     print(message, file=sys.stderr)
 
@@ -81,7 +99,7 @@ def _video_observer(sim, writer, renderer, world: World):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    world = load(args.world)
+    world = load(args.world, overrides=parse_sets(args.set))
     out_dir = Path("out")
     video = None if args.no_video else check_output_path(
         Path(args.output) if args.output else out_dir / f"{world.stem}.mp4", "-o", (".mp4",))
@@ -141,8 +159,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if report_path is not None:
         from .report import write_report
 
-        command = ["robotsim", "run", str(args.world)] + ([] if video is None else ["-o", str(video)]) \
-            + (["--no-video"] if video is None else []) + ["--report", str(report_path)]
+        command = ["robotsim", "run", str(args.world)] + [f"--set={s}" for s in args.set or ()] \
+            + ([] if video is None else ["-o", str(video)]) + (["--no-video"] if video is None else []) \
+            + ["--report", str(report_path)]
         write_report(report_path, world, result, video=video, command=command)
         extra += f", {report_path}"
     if not args.quiet:
@@ -248,6 +267,9 @@ def _run_parser(sub) -> None:
     p.add_argument("--log", metavar="RUN.npz", help="also write the recorded run (.npz or .csv) for numpy/pandas")
     p.add_argument("--report", metavar="PAGE.html", help="also write a self-contained report page (video, plots, "
                                                        "theory against measurement, world, versions)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a world key before validation, e.g. --set controller.gain=2 --set "
+                        "robots[0].count=50 (VALUE is a TOML value; repeatable)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or final line")
     p.set_defaults(func=cmd_run)
 
@@ -435,6 +457,79 @@ def _sandbox_parser(sub) -> None:
     p.add_argument("--frames", type=int, help="run this many frames, then exit (smoke tests, docs)")
     p.add_argument("--screenshot", help="save the last frame as this PNG")
     p.set_defaults(func=cmd_sandbox)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep)  # every run resolved and validated: nothing starts on a bad sweep
+    if args.dry_run:
+        print(f"{args.sweep}: {len(sweep.runs)} runs of {sweep.world_path} ({sweep.mode}, {sweep.seeds} seed"
+              f"{'s' if sweep.seeds != 1 else ''} per point), every world valid")
+        for run in sweep.runs:
+            print(f"  run {run.index}: {run.describe()}")
+        return 0
+    out = Path(args.output) if args.output else Path("out") / sweep.stem
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be >= 1")
+    if args.retries < 0:
+        raise UsageError(f"--retries {args.retries}: must be >= 0")
+    scheduler = args.scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+    if scheduler and args.workers is not None:
+        raise UsageError(f"--workers {args.workers}: only for the local cluster; the cluster at {scheduler} "
+                         f"(--scheduler or DASK_SCHEDULER_ADDRESS) has its own workers")
+    if scheduler and args.serial:
+        raise UsageError(f"--serial: runs in this process, not on the cluster at {scheduler}")
+    plot_path = None
+    metrics = sweep.metrics
+    if args.plot is not None:
+        from .plots import SUFFIXES as PLOT_SUFFIXES
+
+        plot_path = check_output_path(Path(args.plot) if args.plot else out / "sweep.png", "--plot", PLOT_SUFFIXES)
+        if args.metrics:
+            metrics = tuple(m.strip() for m in args.metrics.split(",") if m.strip())
+    outcome = run_sweep(sweep, out, workers=args.workers, scheduler=scheduler, serial=args.serial,
+                        resume=args.resume, force=args.force, logs=args.logs, retries=args.retries,
+                        dashboard=not args.no_dashboard, progress=not args.quiet, info=info)
+    if outcome.status != "complete":
+        info(f"{sweep.stem}: interrupted; {outcome.ok + outcome.failed} of {outcome.total} runs recorded in "
+             f"{outcome.runs_csv} (robotsim sweep {args.sweep} -o {out} --resume continues)")
+        return outcome.exit_status
+    extra = ""
+    if plot_path is not None:
+        from .sweep_plots import plot_sweep
+
+        plot_sweep(out / "runs.csv", sweep, plot_path, metrics=metrics)
+        extra = f", {plot_path}"
+    if not args.quiet:
+        resumed = f" ({outcome.resumed} from before)" if outcome.resumed else ""
+        info(f"{sweep.stem}: {outcome.ok} ok, {outcome.failed} failed of {outcome.total} runs{resumed} -> "
+             f"{outcome.runs_csv}, {outcome.sweep_json}{extra}")
+    return 0
+
+
+@command
+def _sweep_parser(sub) -> None:
+    p = sub.add_parser("sweep", help="run a sweep file (parameters x seeds) on Dask; one CSV row per run")
+    p.add_argument("sweep", help="sweep file (.toml)")
+    p.add_argument("-o", "--output", metavar="DIR", help="output folder (default out/<sweep>/): runs.csv, sweep.json")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (default $DASK_SCHEDULER_ADDRESS; "
+                        "else a local cluster)")
+    p.add_argument("--serial", action="store_true", help="run in this process, no Dask (debugging)")
+    p.add_argument("--dry-run", action="store_true", help="validate every run's world and list the runs; run nothing")
+    p.add_argument("--resume", action="store_true", help="keep the runs already in DIR/runs.csv, run the rest")
+    p.add_argument("--force", action="store_true", help="start over even if DIR/runs.csv exists")
+    p.add_argument("--logs", action="store_true", help="also bring back each run's recording: DIR/logs/run-NNNNN.npz")
+    p.add_argument("--retries", type=int, default=2,
+                   help="times a run is retried when its worker dies (default 2), then recorded failed")
+    p.add_argument("--plot", nargs="?", const="", metavar="FIG.png",
+                   help="draw metrics against each axis, mean and 5-95%% band over seeds (default DIR/sweep.png)")
+    p.add_argument("--metrics", metavar="A,B", help="summary names to plot (default the sweep's metrics)")
+    p.add_argument("--no-dashboard", action="store_true", help="do not start the Dask dashboard")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress or final line")
+    p.set_defaults(func=cmd_sweep)
 
 
 class _Parser(argparse.ArgumentParser):

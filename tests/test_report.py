@@ -55,6 +55,16 @@ def test_page_has_every_part_and_nothing_from_the_network(report):
     assert versions()["numpy"][0].isdigit()
 
 
+def test_the_reproduce_command_carries_the_overrides(tmp_path):
+    world = tmp_path / "w.toml"
+    world.write_text(SMALL)
+    page_path = tmp_path / "r.html"
+    assert main(["run", str(world), "--no-video", "--summary", str(tmp_path / "s.json"), "--set",
+                 "controller.gain=2", "--report", str(page_path), "-q"]) == 0
+    page = page_path.read_text()
+    assert "--set=controller.gain=2" in page and "--no-video" in page
+
+
 def test_bad_report_path_is_one_line_exit_2(tmp_path, capsys):
     world = tmp_path / "w.toml"
     world.write_text(SMALL)
