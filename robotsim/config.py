@@ -42,6 +42,18 @@ CONTROLLER_KINDS = ("rendezvous", "leader_follower", "flocking")
 LEADER_MODES = ("heading", "formation")
 TRAJECTORY_KINDS = ("line", "circle", "figure_eight", "waypoints")
 PLACEMENT_KINDS = ("random", "line", "circle", "grid")
+FAULT_CHANNELS = ("graph", "all")
+RANDOM_GAP = 1e-3  # m, the least gap between randomly placed robots (never in exact contact)
+
+# Limits that protect the machine. `check` and `run` both go through `load`, so a world that passes check
+# cannot fail on them later; each message names the limit.
+MAX_SEED = 2**64 - 1  # numpy's SeedSequence takes any size; 64 bits is what a user can write down and repeat
+MAX_ROBOTS = 200_000  # robots in a world, all groups together
+MAX_PHYSICS_STEPS = 10**8  # duration / dt: about a day of wall time even for a handful of robots
+MAX_RECORD_BYTES = 2**30  # what the recorder may preallocate (poses and commands of every kept row)
+RECORD_BYTES_PER_ROBOT = 5 * 8  # x, y, heading, v, omega as float64, per robot per kept row
+RECORD_BYTES_PER_ROW = 4 * 8  # time, edges, disagreement, min_clearance per kept row
+MAX_FRAMES = 10**6  # video frames (about nine hours at 30 fps, several hours of encoding)
 
 
 class ConfigError(ValueError):
@@ -154,6 +166,7 @@ class SafetySpec:
     margin: float = 0.05  # m
     gamma: float = 5.0  # 1/s, barrier decay rate
     range: float | None = None  # m, proximity sensing radius (default from max_speed and gamma)
+    robust: bool = True  # tighten the barriers by the sensing error bound when proximity sensing is faulty
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -164,6 +177,7 @@ class SensingSpec:
     noise: float = 0.0  # m, std of relative-position noise
     delay: float = 0.0  # s, age of every measurement
     dropout: float = 0.0  # probability an edge's measurement is lost in a control step
+    faults: str = "graph"  # where noise, delay and dropout apply: "graph" (consensus only) or "all" (+ proximity)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -181,9 +195,11 @@ class RenderSpec:
 
 @dataclass(frozen=True, kw_only=True)
 class RecordSpec:
-    """What the recorder keeps: every `every`-th control step."""
+    """What the recorder keeps: every `every`-th control step (`chosen`: decimated by load to fit the
+    recorder's memory limit, because the file did not say)."""
 
     every: int = 1
+    chosen: bool = False
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -269,7 +285,7 @@ class _Table:
         return value
 
     def integer(self, name: str, default: int | None = None, *, minimum: int | None = None,
-                required: bool = False) -> int | None:
+                maximum: int | None = None, required: bool = False) -> int | None:
         if name not in self.data:
             if required:
                 raise self.error(name, "is required")
@@ -278,7 +294,9 @@ class _Table:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"must be an integer, got {_describe(value)}")
         if minimum is not None and value < minimum:
-            raise self.error(name, f"must be >= {minimum}, got {value}")
+            raise self.error(name, f"must be >= {minimum}, got {_short_int(value)}")
+        if maximum is not None and value > maximum:
+            raise self.error(name, f"must be <= {maximum}, got {_short_int(value)}")
         return value
 
     def boolean(self, name: str, default: bool) -> bool:
@@ -350,6 +368,12 @@ def _fmt(value: float) -> str:
     return f"{value:g}"
 
 
+def _short_int(value: int) -> str:
+    """An integer for a message: in full, or (past 30 digits) its first digits and length."""
+    text = str(value)
+    return text if len(text) <= 30 else f"{text[:12]}... ({len(text.lstrip('-'))} digits)"
+
+
 # --------------------------------------------------------------------------- loading
 
 _TOP_KEYS = ("name", "seed", "sim", "arena", "robot", "robots", "obstacles", "graph", "controller", "leader",
@@ -379,6 +403,8 @@ def load(path: str | os.PathLike) -> World:
 
 def loads(text: str, *, source: str = "<string>") -> World:
     """Validate a world given as TOML text."""
+    if text.startswith("\ufeff"):  # a UTF-8 byte-order mark (some Windows editors write one) is not TOML
+        text = text[1:]
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -390,20 +416,50 @@ def from_dict(data: dict[str, Any], *, source: str = "<dict>") -> World:
     """Validate a world given as the dict a TOML file parses to."""
     top = _Table(source, "", data, _TOP_KEYS)
     name = top.string("name", default=None) or os.path.splitext(os.path.basename(source))[0]
-    seed = top.integer("seed", default=0, minimum=0)
+    seed = top.integer("seed", default=0, minimum=0, maximum=MAX_SEED)
 
     sim = _load_sim(top)
     arena = _load_arena(top)
-    robots = _load_robots(top, arena, seed)
+    safety = _load_safety(top)  # before the robots: random placement keeps the safety margin
+    robots = _load_robots(top, arena, seed, safety)
     graph = _load_graph(top, robots.count, seed)
     sensing = _load_sensing(top)
     controller = _load_controller(top, robots, sim)
-    safety = _load_safety(top, robots)
-    render = _load_render(top)
-    record_table = top.table("record", ("every",))
-    record = RecordSpec(every=record_table.integer("every", 1, minimum=1))
+    render = _load_render(top, sim)
+    record = _load_record(top, sim, robots.count)
     return World(name=name, seed=seed, source=source, sim=sim, arena=arena, robots=robots, graph=graph,
                  controller=controller, safety=safety, sensing=sensing, render=render, record=record)
+
+
+def _load_record(top: _Table, sim: SimSpec, count: int) -> RecordSpec:
+    """[record]: `every` as given, refused if the rows it keeps would not fit MAX_RECORD_BYTES; without it,
+    every control step, or the smallest decimation that fits (`chosen` says so, for a note)."""
+    table = top.table("record", ("every",))
+    per_row = count * RECORD_BYTES_PER_ROBOT + RECORD_BYTES_PER_ROW
+
+    def size(every: int) -> int:
+        return (sim.control_steps // every + 1) * per_row
+
+    if table.has("every"):
+        every = table.integer("every", 1, minimum=1)
+        if size(every) > MAX_RECORD_BYTES:
+            fits = _smallest_every(sim.control_steps, per_row)
+            raise table.error("every", f"keeps {sim.control_steps // every + 1} rows of {count} robots "
+                                       f"({size(every) / 2**20:.0f} MiB), over the recorder's limit of "
+                                       f"{MAX_RECORD_BYTES // 2**20} MiB; set every >= {fits}")
+        return RecordSpec(every=every)
+    if size(1) <= MAX_RECORD_BYTES:
+        return RecordSpec(every=1)
+    return RecordSpec(every=_smallest_every(sim.control_steps, per_row), chosen=True)
+
+
+def _smallest_every(control_steps: int, per_row: int) -> int:
+    """The smallest `every` whose rows (control_steps // every + 1) of `per_row` bytes fit MAX_RECORD_BYTES."""
+    rows = max(1, MAX_RECORD_BYTES // per_row - 1)
+    every = max(1, -(-control_steps // rows))
+    while (control_steps // every + 1) * per_row > MAX_RECORD_BYTES:
+        every += 1
+    return every
 
 
 def _load_sim(top: _Table) -> SimSpec:
@@ -416,6 +472,10 @@ def _load_sim(top: _Table) -> SimSpec:
         raise table.error("control_dt", f"must be a whole multiple of sim.dt = {_fmt(dt)}, got {_fmt(control_dt)}")
     if duration < control_dt:
         raise table.error("duration", f"must be at least one control step ({_fmt(control_dt)} s), got {_fmt(duration)}")
+    if duration / dt > MAX_PHYSICS_STEPS:
+        raise table.error("duration", f"{_fmt(duration)} s at dt = {_fmt(dt)} s is {duration / dt:.3g} physics "
+                                      f"steps, over the limit of {MAX_PHYSICS_STEPS:.0e}; shorten it to "
+                                      f"<= {_fmt(MAX_PHYSICS_STEPS * dt)} s or raise dt")
     return SimSpec(dt=dt, duration=duration, control_dt=control_dt)
 
 
@@ -447,7 +507,20 @@ def _robot_defaults(table: _Table, inherited: dict[str, float]) -> dict[str, flo
     }
 
 
-def _load_robots(top: _Table, arena: ArenaSpec, seed: int) -> RobotSpec:
+def _check_total_count(top: _Table, groups: list) -> None:
+    """Refuse a world whose groups add up to more than MAX_ROBOTS before placing any of them (placement is
+    the slow part: seconds per hundred thousand robots)."""
+    total = 0
+    for g, raw in enumerate(groups):
+        count = raw.get("count", 1) if isinstance(raw, dict) else 1
+        if isinstance(count, int) and not isinstance(count, bool) and count > 0:
+            total += count
+            if total > MAX_ROBOTS:
+                raise top.error_at(f"robots[{g}].count", f"brings the total to {_short_int(total)} robots, over "
+                                                         f"the limit of {MAX_ROBOTS} robots per world")
+
+
+def _load_robots(top: _Table, arena: ArenaSpec, seed: int, safety: SafetySpec | None = None) -> RobotSpec:
     base = {"radius": 0.1, "max_speed": 0.5, "max_turn_rate": 4.0, "mass": 1.0}
     defaults = _robot_defaults(top.table("robot", _ROBOT_DEFAULT_KEYS), base)
     groups = top.data.get("robots")
@@ -455,6 +528,7 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int) -> RobotSpec:
         raise top.error("robots", "is required: add at least one [[robots]] group")
     if not isinstance(groups, list) or not groups:
         raise top.error("robots", "must be a non-empty array of tables ([[robots]])")
+    _check_total_count(top, groups)
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5EED]))  # placement stream
     positions: list[tuple[float, float]] = []
     headings: list[float] = []
@@ -471,7 +545,7 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int) -> RobotSpec:
             count = group.integer("count", required=True, minimum=1)
             if count > 200_000:
                 raise group.error("count", f"must be <= 200000, got {count}")
-            points = _place(group, count, params["radius"], arena, rng, positions, attrs["radius"])
+            points = _place(group, count, params["radius"], arena, rng, positions, attrs["radius"], safety)
         else:
             points = [group.vector("position", required=True)]
             count = 1
@@ -516,15 +590,16 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int) -> RobotSpec:
 
 
 def _place(group: _Table, count: int, radius: float, arena: ArenaSpec, rng: np.random.Generator,
-           existing: list[tuple[float, float]], existing_radii: list[float]) -> list[tuple[float, float]]:
+           existing: list[tuple[float, float]], existing_radii: list[float],
+           safety: SafetySpec | None = None) -> list[tuple[float, float]]:
     """Expand a placement table into `count` positions (m)."""
     raw = group.data.get("placement")
     if raw is None:
         raise group.error("placement", "is required with count (kind = random | line | circle | grid)")
     probe = _Table(group.source, group.key("placement"), raw, ("kind", "region", "start", "end", "center",
-                                                               "radius", "origin", "spacing", "columns"))
+                                                               "radius", "origin", "spacing", "columns", "gap"))
     kind = probe.string("kind", required=True, choices=PLACEMENT_KINDS)
-    allowed = {"random": ("kind", "region"), "line": ("kind", "start", "end"), "circle": ("kind", "center", "radius"),
+    allowed = {"random": ("kind", "region", "gap"), "line": ("kind", "start", "end"), "circle": ("kind", "center", "radius"),
                "grid": ("kind", "origin", "spacing", "columns")}[kind]
     table = _Table(group.source, group.key("placement"), raw, allowed)
     if kind == "line":
@@ -546,27 +621,36 @@ def _place(group: _Table, count: int, radius: float, arena: ArenaSpec, rng: np.r
     x0, y0, x1, y1 = region
     if not (x1 > x0 and y1 > y0):
         raise table.error("region", f"must be [x0, y0, x1, y1] with x1 > x0 and y1 > y0, got {list(region)}")
-    lo = np.array([max(x0, radius), max(y0, radius)])
-    hi = np.array([min(x1, arena.width - radius), min(y1, arena.height - radius)])
+    # The gap kept between placed robots: by default the safety margin, so that the filter's promise (centres
+    # at least r_i + r_j + margin apart) holds from t = 0; walls and obstacles keep half of it, as the filter does.
+    default_gap = safety.margin if safety is not None and safety.enabled else 0.0
+    gap = table.number("gap", max(default_gap, RANDOM_GAP), minimum=0.0, maximum=1e3)
+    wall_gap = gap / 2 if arena.walls else 0.0
+    lo = np.array([max(x0, radius + wall_gap), max(y0, radius + wall_gap)])
+    hi = np.array([min(x1, arena.width - radius - wall_gap), min(y1, arena.height - radius - wall_gap)])
     if np.any(hi < lo):
-        raise table.error("region", "leaves no room for a robot of this radius inside the arena")
-    return _random_non_overlapping(table, count, radius, lo, hi, rng, existing, existing_radii)
+        raise table.error("region", f"leaves no room for a robot of radius {_fmt(radius)} m (and gap "
+                                    f"{_fmt(gap)} m) inside the arena")
+    return _random_non_overlapping(table, count, radius, lo, hi, rng, existing, existing_radii, gap,
+                                   arena.obstacles)
 
 
 def _random_non_overlapping(table: _Table, count: int, radius: float, lo: np.ndarray, hi: np.ndarray,
                             rng: np.random.Generator, existing: list[tuple[float, float]],
-                            existing_radii: list[float]) -> list[tuple[float, float]]:
-    """Seeded random sequential placement of discs that touch neither each other nor earlier robots."""
+                            existing_radii: list[float], gap: float = RANDOM_GAP,
+                            obstacles: tuple[tuple[float, float, float], ...] = ()) -> list[tuple[float, float]]:
+    """Seeded random sequential placement of discs at least `gap` (m) from each other and from earlier robots
+    (and gap / 2 from obstacles)."""
     from scipy.spatial import cKDTree
 
     area = float(np.prod(hi - lo + 2 * radius))
-    if count * math.pi * radius**2 > 0.5 * area:
-        raise table.error("region", f"too small for {count} robots of radius {_fmt(radius)} m "
-                                    f"(they would cover over half of it)")
+    if count * math.pi * (radius + gap / 2) ** 2 > 0.5 * area:
+        raise table.error("region", f"too small for {count} robots of radius {_fmt(radius)} m with gap "
+                                    f"{_fmt(gap)} m (they would cover over half of it)")
     placed = np.empty((count, 2))
     others = np.array(existing, dtype=float).reshape(-1, 2)
     other_radii = np.array(existing_radii, dtype=float)
-    gap = 1e-3  # m, keeps random robots from starting in exact contact
+    blocks = np.array(obstacles, dtype=float).reshape(-1, 3)
     max_other = float(other_radii.max()) if other_radii.size else 0.0
     tree = cKDTree(others) if len(others) else None
     # A uniform grid of cell size 2 * radius for the new robots: a candidate checks the 3 x 3 cells around it.
@@ -581,6 +665,9 @@ def _random_non_overlapping(table: _Table, count: int, radius: float, lo: np.nda
             raise table.error("region", f"could not place {count} non-overlapping robots of radius "
                                         f"{_fmt(radius)} m; enlarge the region or use fewer robots")
         batch = rng.uniform(lo, hi, size=(min(256, 2 * (count - n) + 8), 2))
+        if len(blocks):  # clear of every obstacle by half the gap, as the filter keeps them
+            reach = np.hypot(batch[:, None, 0] - blocks[None, :, 0], batch[:, None, 1] - blocks[None, :, 1])
+            batch = batch[np.all(reach >= blocks[None, :, 2] + radius + gap / 2, axis=1)]
         for point in batch:
             if tree is not None:
                 hits = tree.query_ball_point(point, radius + max_other + gap)
@@ -702,12 +789,13 @@ def _load_graph(top: _Table, count: int, seed: int) -> GraphSpec:
 
 
 def _load_sensing(top: _Table) -> SensingSpec:
-    table = top.table("sensing", ("range", "noise", "delay", "dropout"))
+    table = top.table("sensing", ("range", "noise", "delay", "dropout", "faults"))
     return SensingSpec(
         range=table.number("range", math.inf, minimum=0.0, strict_min=True),
         noise=table.number("noise", 0.0, minimum=0.0, maximum=1e3),
         delay=table.number("delay", 0.0, minimum=0.0, maximum=1e3),
         dropout=table.number("dropout", 0.0, minimum=0.0, maximum=1.0, strict_max=True),
+        faults=table.string("faults", "graph", choices=FAULT_CHANNELS),
     )
 
 
@@ -808,17 +896,18 @@ def _group_of(top: _Table, robot: int) -> int:
     return 0
 
 
-def _load_safety(top: _Table, robots: RobotSpec) -> SafetySpec:
-    table = top.table("safety", ("enabled", "margin", "gamma", "range"))
+def _load_safety(top: _Table) -> SafetySpec:
+    table = top.table("safety", ("enabled", "margin", "gamma", "range", "robust"))
     return SafetySpec(
         enabled=table.boolean("enabled", True),
         margin=table.number("margin", 0.05, minimum=0.0, maximum=1e3),
         gamma=table.number("gamma", 5.0, minimum=0.0, strict_min=True, maximum=1e4),
         range=table.number("range", None, minimum=0.0, strict_min=True),
+        robust=table.boolean("robust", True),
     )
 
 
-def _load_render(top: _Table) -> RenderSpec:
+def _load_render(top: _Table, sim: SimSpec) -> RenderSpec:
     table = top.table("render", ("width", "height", "fps", "trails", "trail_seconds", "graph", "speedup"))
     width = table.integer("width", 1280, minimum=64)
     height = table.integer("height", 720, minimum=64)
@@ -826,11 +915,17 @@ def _load_render(top: _Table) -> RenderSpec:
         raise table.error("width", f"must be <= 7680, got {width}")
     if height > 4320:
         raise table.error("height", f"must be <= 4320, got {height}")
+    fps = table.number("fps", 30.0, minimum=1.0, maximum=240.0)
+    speedup = table.number("speedup", 1.0, minimum=0.0, strict_min=True, maximum=1e4)
+    frames = sim.duration / speedup * fps
+    if frames > MAX_FRAMES:
+        raise table.error("speedup", f"{_fmt(speedup)} makes {frames:.3g} video frames of {_fmt(sim.duration)} s at "
+                                     f"{_fmt(fps)} fps, over the limit of {MAX_FRAMES:.0e}; set speedup >= "
+                                     f"{math.ceil(sim.duration * fps / MAX_FRAMES)}")
     return RenderSpec(
-        width=width, height=height,
-        fps=table.number("fps", 30.0, minimum=1.0, maximum=240.0),
+        width=width, height=height, fps=fps,
         trails=table.boolean("trails", True),
         trail_seconds=table.number("trail_seconds", 4.0, minimum=0.0, maximum=1e4),
         graph=table.boolean("graph", True),
-        speedup=table.number("speedup", 1.0, minimum=0.0, strict_min=True, maximum=1e4),
+        speedup=speedup,
     )

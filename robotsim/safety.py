@@ -112,18 +112,27 @@ def _lookahead(world: World) -> float:
     return 0.5 * (float(np.min(world.robots.radius)) if world.robots.count else 0.1)
 
 
+def needed_range(world: World) -> float:
+    """The proximity range (m) the guarantee needs: the barrier's reach, plus (faulty proximity sensing)
+    twice the worst measurement error, once for the tightened barrier and once for a robot that moves in
+    unseen (robotsim.faults)."""
+    from .faults import worst_error
+
+    return barrier_reach(world) + 2 * worst_error(world)
+
+
 def default_safety_range(world: World) -> float:
-    """Proximity sensing radius (m): world.safety.range, or by default the reach of the barrier."""
+    """Proximity sensing radius (m): world.safety.range, or by default the range the guarantee needs."""
     if world.safety.range is not None:
         return world.safety.range
-    return barrier_reach(world)
+    return needed_range(world)
 
 
 def safety_range_warning(world: World, safety_range: float) -> str | None:
     """A plain-words warning when the proximity range is shorter than the barrier's reach, else None."""
     if not world.safety.enabled or world.robots.count < 1:
         return None
-    needed = barrier_reach(world)
+    needed = needed_range(world)
     if safety_range < needed and not math.isclose(safety_range, needed):
         v, _, _ = _limits(world)
         return (f"warning: safety.range = {safety_range:g} m is shorter than the {needed:.3g} m at which robots "
@@ -153,6 +162,9 @@ class SafetyFilter:
         self._until = np.zeros(0, dtype=np.int64)
         self._step = 0
         self._uniform_key: tuple | None = None  # (radius, max_speed, _uniform's answer) of the last arrays seen
+        # tighten the barriers by the sensing error bound when the measurements carry one (faulty sensing)
+        self.robust = world.safety.robust
+        self._row_uncertainty: np.ndarray | None = None
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
@@ -176,10 +188,23 @@ class SafetyFilter:
         zz = dot2(z, z)
         dist = np.sqrt(zz)
         self._pair = (D, dist, dist < D + 2 * self.lookahead)  # reused by the deadlock rule this step
+        ww = dot2(w, w)
+        robust = self.robust and m.near_uncertainty is not None
+        if robust:
+            # Faulty sensing (robotsim.faults): the true offset lies within E of the measured one, so the
+            # barrier is kept against the nearest point of that disc, |z| - E (docs/safety.md).
+            E = m.near_uncertainty
+            E_wall = m.wall_uncertainty if m.wall_uncertainty is not None else np.zeros(len(k))
+            near = np.maximum(dist - E, 0.0)
+            zz = near * near
+            wall_near = np.maximum(np.sqrt(ww) - E_wall, 0.0)
+            ww = wall_near * wall_near
         robot_b = share * gamma * (zz - D * D) / 2.0
-        wall_b = gamma * (dot2(w, w) - rho * rho) / 2.0
+        wall_b = gamma * (ww - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
         order = rows.argsort(kind="stable")  # grouped by robot, once: _segment relies on it
+        # each row's error bound (m), for the unicycle step's worst case over the disc; None: exact sensing
+        self._row_uncertainty = np.concatenate((E, E_wall)).take(order) if robust else None
         return rows.take(order), np.concatenate((z, w)).reshape(-1, 2).take(order, axis=0), \
             np.concatenate((robot_b, wall_b)).take(order)
 
@@ -243,14 +268,24 @@ class SafetyFilter:
         zx = normals[:, 0]
         starts = group_starts(rows)  # each robot's first half-plane (rows are sorted)
         relaxed = np.zeros(n, dtype=bool)
+        # Exact sensing: z_x u_x <= b. With an error bound E on z (faulty sensing), the worst z in the disc
+        # gives z_x u_x + E |u_x| <= b, which is exactly the two half-planes (z_x + E) u_x <= b and
+        # (z_x - E) u_x <= b.
+        uncertainty = self._row_uncertainty
+        variants = (zx,) if uncertainty is None else (zx + uncertainty, zx - uncertainty)
         for attempt in range(2):
             b = bounds if attempt == 0 else np.where(relaxed[rows], np.maximum(bounds, 0.0), bounds)
-            ahead = zx > 1e-12
-            behind = zx < -1e-12
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = b / zx
-            hi = self._segment(rows, starts, np.where(ahead, ratio, np.inf), n, np.minimum, np.inf)
-            lo = self._segment(rows, starts, np.where(behind, ratio, -np.inf), n, np.maximum, -np.inf)
+            hi = np.full(n, np.inf)
+            lo = np.full(n, -np.inf)
+            for normal in variants:
+                ahead = normal > 1e-12
+                behind = normal < -1e-12
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ratio = b / normal
+                hi = np.minimum(hi, self._segment(rows, starts, np.where(ahead, ratio, np.inf), n, np.minimum,
+                                                  np.inf))
+                lo = np.maximum(lo, self._segment(rows, starts, np.where(behind, ratio, -np.inf), n, np.maximum,
+                                                  -np.inf))
             # (a sensed robot straight abeam gives no bound: no forward speed changes that distance)
             infeasible = lo > hi
             if attempt == 0 and np.count_nonzero(infeasible):

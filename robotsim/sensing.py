@@ -70,6 +70,10 @@ class Measurements:
     # odometry: own motion since the previous control step (dx, dy in the previous body frame, dtheta)
     odometry: np.ndarray | None = None  # (N, 3)
     odometry_turn: np.ndarray | None = None  # (N,) complex exp(1j dtheta): the odometry's turn, ready to rotate by
+    # faulty proximity sensing (robotsim.faults): how far each near_ / wall_ relative position may be from the
+    # truth (m); None: exact
+    near_uncertainty: np.ndarray | None = None  # (P,)
+    wall_uncertainty: np.ndarray | None = None  # (K,)
 
     @property
     def edge_count(self) -> int:

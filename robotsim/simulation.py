@@ -16,6 +16,7 @@ import numpy as np
 from .actuation import point_to_unicycle
 from .config import World
 from .controllers import make_controller
+from .faults import ProximityFaults, faulty_proximity
 from .geometry import hex_packing_radius, rotate, rotate_unit, to_body_frame, unit_complex, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .physics import Physics, clearance
@@ -86,6 +87,8 @@ class Simulation:
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
             obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
             delay_steps=self.delay_steps, dropout=world.sensing.dropout)
+        # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
+        self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
         self.controller = make_controller(world, self.lookahead)
         self._held: tuple[np.ndarray, np.ndarray] | None = None  # sample and hold: (u, own headings at the sample)
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
@@ -205,11 +208,15 @@ class Simulation:
         turn_rates = self._velocities[:, 2]
         self.sensor.remember(self.steps, self._poses, speeds, turn_rates)
         odometry, turn = self._odometry()
-        return self.sensor.measure(
+        measured = self.sensor.measure(
             self._poses, speeds, self.topology, self._search, turn_rates=turn_rates,
             radius=self.radius, max_speed=self.max_speed,
             max_turn_rate=self.max_turn_rate, leader=leader, odometry=odometry, odometry_turn=turn,
             compass=self._compass(self._poses))
+        if self.proximity_faults is not None:
+            measured = self.proximity_faults.apply(measured, self.steps, self._poses[:, :2],
+                                                   self._compass(self._poses), self._search, self.sensor)
+        return measured
 
     def _odometry(self) -> tuple[np.ndarray, np.ndarray]:
         """Each robot's own motion since the last control step: (N, 3) dx, dy in its previous frame and

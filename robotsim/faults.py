@@ -1,0 +1,161 @@
+"""Imperfect proximity sensing, and how wrong each measurement can be.
+
+With `[sensing] faults = "all"` the collision channel (the `near_` and `wall_` measurements the safety filter
+uses) suffers the same faults as the consensus channel:
+
+- noise: every relative position carries isotropic Gaussian noise of standard deviation sigma (m) per axis;
+- delay: every relative position is `delay` seconds old (the offset between the two robots' positions then,
+  turned into the receiver's current frame by its own gyro);
+- dropout: each measurement of robot j by robot i is lost with probability p in every control step; a lost
+  measurement is replaced by the last one i received of j, aged (a pair never seen yet is not sensed at all).
+
+Alongside each measurement it reports the bound E (m) on the distance between the measured and the true
+relative position that holds by construction, with the stated probability for the noise:
+
+    E = NOISE_SIGMAS sigma + (vmax_i + vmax_j) age          (walls and obstacles: vmax_i age; they stand still)
+
+where age = delay, plus the time since the last measurement received for a lost one. The noise term fails
+with probability exp(-NOISE_SIGMAS^2 / 2) per measurement (the tail of the 2-D Gaussian's radius, a Rayleigh
+distribution: 3.4e-4 at 4 sigma). robotsim.safety tightens every barrier by E (docs/safety.md).
+
+Nothing here is used with `faults = "graph"` (the default), so such worlds run exactly as before.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .config import World
+from .geometry import rotate_unit
+from .sensing import Measurements, NeighbourSearch, Sensor
+
+__all__ = ["ProximityFaults", "NOISE_SIGMAS", "DROPOUT_CONFIDENCE", "worst_error", "faulty_proximity"]
+
+NOISE_SIGMAS = 4.0  # the noise bound in standard deviations: exceeded with probability exp(-8) = 3.4e-4
+DROPOUT_CONFIDENCE = 1e-6  # the range allows for this many lost steps in a row: p^k <= 1e-6
+
+
+def faulty_proximity(world: World) -> bool:
+    """True when the world's noise, delay or dropout apply to the collision channel too."""
+    s = world.sensing
+    return s.faults == "all" and (s.noise > 0 or s.delay > 0 or s.dropout > 0)
+
+
+def lost_steps_allowed(dropout: float) -> int:
+    """How many control steps in a row a measurement may be lost before it counts as improbable:
+    the least k with dropout^k <= DROPOUT_CONFIDENCE (0 without dropout)."""
+    if not dropout > 0:
+        return 0
+    return max(1, math.ceil(math.log(DROPOUT_CONFIDENCE) / math.log(dropout)))
+
+
+def delay_steps_of(world: World) -> int:
+    """`[sensing] delay` in whole control steps (nearest; at least 1 when a delay is set), as the sensor
+    rounds it (robotsim.simulation.delay_steps)."""
+    delay = world.sensing.delay
+    return max(1, int(round(delay / world.sim.control_dt))) if delay > 0 else 0
+
+
+def worst_error(world: World, delay_steps: int | None = None) -> float:
+    """The largest error bound E (m) a measurement of this world can have within the stated probabilities
+    (noise within NOISE_SIGMAS sigma, at most lost_steps_allowed losses in a row): what the default safety
+    range adds, so that a robot is sensed before its tightened barrier can bind."""
+    if not faulty_proximity(world):
+        return 0.0
+    speed = float(np.max(world.robots.max_speed)) if world.robots.count else 0.0
+    delay_steps = delay_steps_of(world) if delay_steps is None else delay_steps
+    age = (delay_steps + lost_steps_allowed(world.sensing.dropout)) * world.sim.control_dt
+    return NOISE_SIGMAS * world.sensing.noise + 2 * speed * age
+
+
+class ProximityFaults:
+    """Applies noise, delay and dropout (with memory) to the proximity measurements of one simulation."""
+
+    def __init__(self, world: World, delay_steps: int) -> None:
+        self.noise = world.sensing.noise  # m, per axis
+        self.dropout = world.sensing.dropout
+        self.delay_steps = int(delay_steps)
+        self.control_dt = world.sim.control_dt  # s
+        noise_seed, dropout_seed = np.random.SeedSequence([world.seed, 0xFA17]).spawn(2)
+        self.noise_rng = np.random.Generator(np.random.PCG64(noise_seed))
+        self.dropout_rng = np.random.Generator(np.random.PCG64(dropout_seed))
+        self._history: np.ndarray | None = None  # (delay_steps + 1, N, 2) positions of the last steps
+        self._history_step = -1
+        # the last measurement each receiver got of each sender: key receiver * N + sender (sorted),
+        # world-frame offset (noise included) and the control step it was taken at
+        self._keys = np.zeros(0, dtype=np.int64)
+        self._offsets = np.zeros((0, 2))
+        self._taken = np.zeros(0, dtype=np.int64)
+        self._count = -1
+        self.lost = 0  # measurements lost this step (replaced by memory or not sensed)
+        self.sender = np.zeros(0, dtype=np.int64)
+
+    def _delayed_positions(self, step: int, positions: np.ndarray) -> np.ndarray:
+        """Positions `delay_steps` control steps ago (the present until there is a past)."""
+        if self.delay_steps <= 0:
+            return positions
+        slots = self.delay_steps + 1
+        history = self._history
+        if history is None or history.shape[1] != len(positions) or step < self._history_step:
+            history = self._history = np.repeat(positions[None], slots, axis=0)
+        if step != self._history_step:
+            history[step % slots] = positions
+            self._history_step = step
+        return history[(step - self.delay_steps) % slots]
+
+    def apply(self, m: Measurements, step: int, positions: np.ndarray, compass: np.ndarray,
+              search: NeighbourSearch, sensor: Sensor) -> Measurements:
+        """`m` with its proximity fields replaced by faulty ones and their error bounds (near_uncertainty,
+        wall_uncertainty). `positions` (N, 2) and `compass` (N,) exp(1j heading) are the true state now."""
+        n = len(positions)
+        if n != self._count:  # robots added or removed: rows are renumbered, the memory is void
+            self._keys = np.zeros(0, dtype=np.int64)
+            self._offsets = np.zeros((0, 2))
+            self._taken = np.zeros(0, dtype=np.int64)
+            self._history = None
+            self._count = n
+        T = self.control_dt
+        sensed = self._delayed_positions(step, positions)
+        receiver, sender, offset = search.neighbours(sensor.safety_range)
+        if sensed is not positions:
+            offset = sensed.take(sender, axis=0) - sensed.take(receiver, axis=0)
+        if self.noise > 0 and len(receiver):
+            offset = offset + self.noise_rng.normal(0.0, self.noise, size=offset.shape)
+        age = np.full(len(receiver), self.delay_steps * T)
+        keys = receiver.astype(np.int64) * n + sender
+        taken = np.full(len(receiver), step, dtype=np.int64)
+        self.lost = 0
+        if self.dropout > 0 and len(receiver):
+            lost = self.dropout_rng.random(len(receiver)) < self.dropout
+            self.lost = int(np.count_nonzero(lost))
+            where = np.searchsorted(self._keys, keys)
+            where = np.minimum(where, max(len(self._keys) - 1, 0))
+            known = (self._keys.take(where) == keys) if len(self._keys) else np.zeros(len(keys), dtype=bool)
+            aged = lost & known
+            offset = offset.copy()
+            offset[aged] = self._offsets[where[aged]]
+            taken[aged] = self._taken[where[aged]]
+            age = age + (step - taken) * T
+            keep = ~lost | known
+            receiver, sender, offset, age, keys, taken = (receiver[keep], sender[keep], offset[keep], age[keep],
+                                                          keys[keep], taken[keep])
+            self._keys, self._offsets, self._taken = keys, offset, taken  # pairs out of range are forgotten
+        self.sender = sender  # the sensed robot of each row this step (for tests and diagnostics)
+        back = compass.conj()
+        into = back.take(receiver)
+        max_speed = m.max_speed
+        uncertainty = NOISE_SIGMAS * self.noise + (max_speed.take(receiver) + max_speed.take(sender)) * age
+        wall_receiver, wall_offset = sensor._walls(sensed)
+        if self.noise > 0 and len(wall_receiver):
+            wall_offset = wall_offset + self.noise_rng.normal(0.0, self.noise, size=wall_offset.shape)
+        wall_uncertainty = NOISE_SIGMAS * self.noise + max_speed.take(wall_receiver) * self.delay_steps * T
+        return dataclasses.replace(
+            m,
+            near_receiver=receiver, near_relative_position=rotate_unit(offset, into),
+            near_radius=m.radius.take(sender), near_relative_heading_unit=compass.take(sender) * into,
+            near_max_speed=max_speed.take(sender),
+            wall_receiver=wall_receiver, wall_relative_position=rotate_unit(wall_offset, back.take(wall_receiver)),
+            near_uncertainty=uncertainty, wall_uncertainty=wall_uncertainty)

@@ -1,0 +1,126 @@
+"""Safety under imperfect proximity sensing (robotsim.faults + the robust barriers in robotsim.safety).
+
+The worlds are the head-on ring (20 robots through the middle) at 1 m/s with a 2 cm margin, with the collision
+channel noisy (2 cm), delayed (0.1 s) and lossy (50 %). The robust filter keeps its margin in each; the
+unmodified filter, fed the same measurements, loses most of it (docs/safety.md has the table).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robotsim.config import loads
+from robotsim.faults import NOISE_SIGMAS
+from robotsim.geometry import rotate_unit
+from robotsim.simulation import Simulation
+
+RING = """
+seed = 7
+[sim]
+dt = 0.01
+duration = {duration}
+control_dt = 0.02
+[arena]
+width = 7.0
+height = 7.0
+[robot]
+radius = 0.12
+max_speed = 1.0
+max_turn_rate = 4.0
+[[robots]]
+count = 20
+placement = {{ kind = "circle", center = [3.5, 3.5], radius = 2.5 }}
+heading = "inward"
+[graph]
+kind = "ring"
+[controller]
+kind = "rendezvous"
+gain = 4.0
+[safety]
+enabled = true
+margin = 0.02
+robust = {robust}
+[sensing]
+noise = {noise}
+delay = {delay}
+dropout = {dropout}
+faults = "{faults}"
+"""
+
+FAULTS = {"noise 2 cm": (0.02, 0.0, 0.0), "delay 0.1 s": (0.0, 0.1, 0.0), "dropout 50 %": (0.0, 0.0, 0.5),
+          "all three": (0.02, 0.1, 0.5)}
+
+
+def ring(noise=0.0, delay=0.0, dropout=0.0, robust=True, faults="all", duration=8.0):
+    return loads(RING.format(noise=noise, delay=delay, dropout=dropout, robust=str(robust).lower(), faults=faults,
+                             duration=duration), source="ring.toml")
+
+
+def run(world) -> dict:
+    sim = Simulation(world, record=False)
+    for _ in range(world.sim.control_steps):
+        sim.step()
+    return sim.summary()
+
+
+@pytest.mark.parametrize("case", list(FAULTS))
+def test_robust_filter_keeps_its_margin_where_the_unmodified_one_does_not(case):
+    noise, delay, dropout = FAULTS[case]
+    robust = run(ring(noise, delay, dropout, robust=True))
+    plain = run(ring(noise, delay, dropout, robust=False))
+    margin = 0.02
+    assert robust["robot_contacts"] == 0 and robust["wall_contacts"] == 0
+    assert robust["min_clearance"] >= margin, robust["min_clearance"]
+    # the unmodified filter, fed the same faulty measurements, collides or eats into its margin
+    assert plain["robot_contacts"] > 0 or plain["min_clearance"] < robust["min_clearance"]
+    if noise or delay:
+        assert plain["robot_contacts"] > 0 or plain["min_clearance"] < margin
+
+
+def test_error_bound_holds_for_every_measurement():
+    """Without noise, |measured - true| <= E for every proximity measurement (delay and dropout are exact
+    bounds); with noise the excess beyond the delay part stays within NOISE_SIGMAS sigma almost always."""
+    for noise in (0.0, 0.02):
+        world = ring(noise=noise, delay=0.1, dropout=0.5, duration=4.0)
+        sim = Simulation(world, record=False)
+        worst, total, beyond = 0.0, 0, 0
+        for _ in range(150):
+            m = sim.measure()
+            assert m.near_uncertainty is not None and len(m.near_uncertainty) == len(m.near_receiver)
+            # the true offset of each measured pair now, in the receiver's frame
+            receiver, sender = m.near_receiver, sim.proximity_faults.sender
+            compass = np.exp(1j * sim.poses[:, 2])
+            truth = rotate_unit(sim.poses[sender, :2] - sim.poses[receiver, :2], compass.conj()[receiver])
+            error = np.hypot(*(truth - m.near_relative_position).T)
+            excess = error - m.near_uncertainty
+            worst = max(worst, float(excess.max(initial=-np.inf)))
+            total += len(error)
+            beyond += int(np.count_nonzero(excess > 0))
+            sim.step()
+        assert total > 1000
+        if noise == 0.0:
+            assert worst <= 1e-9, worst
+        else:
+            assert beyond <= 0.01 * total, (beyond, total)
+
+
+def test_faults_graph_leaves_the_collision_channel_exact():
+    sim = Simulation(ring(noise=0.02, delay=0.1, dropout=0.5, faults="graph"), record=False)
+    m = sim.measure()
+    assert m.near_uncertainty is None and sim.proximity_faults is None
+
+
+def test_faulty_runs_are_deterministic():
+    a = Simulation(ring(0.02, 0.1, 0.5, duration=2.0), record=False)
+    b = Simulation(ring(0.02, 0.1, 0.5, duration=2.0), record=False)
+    for _ in range(60):
+        a.step()
+        b.step()
+    assert np.array_equal(a.poses, b.poses)
+
+
+def test_range_grows_with_the_error_bound():
+    exact = Simulation(ring(), record=False).safety_range
+    noisy = Simulation(ring(noise=0.02), record=False).safety_range
+    assert noisy == pytest.approx(exact + 2 * NOISE_SIGMAS * 0.02)
