@@ -148,9 +148,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     log_path = check_output_path(Path(args.log), "--log", LOG_SUFFIXES) if args.log else None
     from .simulation import Simulation
 
+    from .advice import world_warnings
+
+    for warning in world_warnings(world):  # real hazards: printed even with --quiet
+        info(f"{world.source}: {warning}")
     sim = Simulation(world)
-    if sim.safety_range_warning:  # a real hazard: printed even with --quiet
-        info(f"{world.source}: {sim.safety_range_warning}")
     progress = None if args.quiet else Progress(world.stem)
     observers = []
     writer = None
@@ -199,10 +201,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     for path in args.worlds:
         world = load(path)
-        from .safety import default_safety_range, safety_range_warning
+        from .advice import world_warnings
 
-        warning = safety_range_warning(world, default_safety_range(world))
-        if warning:
+        for warning in world_warnings(world):
             info(f"{path}: {warning}")
         if not args.quiet:
             print(f"{path}: ok ({world.robots.count} robots, {world.graph.kind} graph, {world.controller.kind})")
