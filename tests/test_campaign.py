@@ -1,0 +1,76 @@
+"""The safety campaign's world generator (tools/campaign.py) and the soak tool (tools/soak.py): designs
+checked here, the campaign itself run under the slow marker (60 worlds) and by hand (docs/safety.md)."""
+
+from __future__ import annotations
+
+import importlib.util
+import io
+import math
+import os
+
+import pytest
+
+TOOLS = os.path.join(os.path.dirname(__file__), "..", "tools")
+
+
+def _tool(name):
+    spec = importlib.util.spec_from_file_location(name, os.path.join(TOOLS, f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+campaign = _tool("campaign")
+
+
+def test_generator_is_seeded_per_world_and_covers_the_design():
+    assert campaign.generate(5) == campaign.generate(5)
+    assert campaign.generate(5) != campaign.generate(6)
+    worlds = [campaign.generate(k) for k in range(300)]
+    counts = [sum(g["count"] for g in w["robots"]) for w in worlds]
+    assert min(counts) >= 2 and max(counts) <= 200 and max(counts) > 100 and min(counts) <= 3
+    radii = [g["radius"] for w in worlds for g in w["robots"]]
+    assert 0.05 <= min(radii) < 0.07 and 0.28 < max(radii) <= 0.3
+    assert len({g["max_speed"] for w in worlds for g in w["robots"]}) > 100  # heterogeneous speeds
+    assert {w["controller"]["kind"] for w in worlds} == {"rendezvous", "leader_follower", "flocking"}
+    kinds = {(w["graph"]["kind"], w["graph"].get("directed", False)) for w in worlds}
+    assert {("random", False), ("proximity", False), ("tree", False), ("ring", True), ("random", True)} <= kinds
+    assert any("obstacles" in w for w in worlds) and any(not w["arena"]["walls"] for w in worlds)
+    assert max(w["sensing"]["noise"] for w in worlds) <= 0.02 and max(w["sensing"]["dropout"] for w in worlds) <= 0.5
+    assert all(w["sensing"]["faults"] == "all" and w["safety"]["enabled"] for w in worlds)
+
+
+def test_delay_stays_within_half_the_stability_bound():
+    from robotsim.analysis import bounds, consensus_gain
+    from robotsim.graph import analyze
+
+    for k in range(12):
+        world, topology = campaign.finish(campaign.generate(k))
+        b = bounds(analyze(topology), consensus_gain(world), True)
+        if b.lambda_max:
+            tau_star = math.pi / (2 * world.controller.gain * b.lambda_max)
+            assert world.sensing.delay <= tau_star / 2 + 1e-12
+
+
+def test_one_world_runs_and_is_judged():
+    row = campaign.run_world(6, duration=1.0)
+    assert set(campaign.COLUMNS) >= set(row)
+    assert row["nonfinite"] == 0 and row["robot_contacts"] == 0 and row["passed"], row
+    assert "| all | all | 1 | 1 |" in campaign.table([row])
+
+
+@pytest.mark.slow
+def test_sixty_campaign_worlds_pass():
+    rows = [campaign.run_world(k, duration=15.0) for k in range(60)]
+    failed = [(r["world"], r["why"]) for r in rows if not r["passed"]]
+    assert not failed, failed
+
+
+def test_soak_smoke():
+    soak = _tool("soak")
+    out = io.StringIO()
+    rows = soak.soak(robots=20, duration=1.0, every=10, window=0.5, out=out)
+    assert len(rows) == 2 and all(r["rss"] > 0 and r["steps_per_second"] > 0 for r in rows)
+    ok, line = soak.verdict(rows, max_growth=1e9, max_slowdown=1e9)
+    assert ok and "RSS growth" in line
+    assert not soak.verdict(rows[:1] + [dict(rows[1], rss=rows[0]["rss"] + 2e6)], 1e6, 1e9)[0]

@@ -1,0 +1,235 @@
+"""The safety campaign: seeded random worlds under faulty sensing, each checked against the pass criteria.
+
+    python tools/campaign.py --count 1000 --csv campaign.csv     # the full campaign (hours on 2 cores)
+    python tools/campaign.py --count 20 --start 100              # worlds 100..119 only
+
+World k is drawn from its own seed (CAMPAIGN_SEED, k), so any world can be rerun alone, and the worlds do
+not depend on how many are run. Each world:
+
+- N from 2 to 200 (log-uniform), one to three robot groups with radii 0.05-0.3 m and max speeds 0.2-1 m/s;
+- an arena sized for the robots (6 to 20 times their area), walls or not, up to three disc obstacles;
+- a random (Erdos-Renyi), proximity, directed (directed random or directed ring) or tree graph;
+- rendezvous, leader-follower (heading) or flocking, safety on with its default margin;
+- noise up to 2 cm, a delay up to half the stability bound tau* = pi / (2 gain lambda_max) (capped at 0.2 s),
+  dropout up to 50 %, on the collision channel too (`[sensing] faults = "all"`).
+
+Pass: 0 robot and 0 wall contacts, no non-finite pose or command, no exception, no control step slower than
+50 times the run's median step, and (rendezvous on a fixed graph with a spanning tree) a final cluster within
+1.5 times the hexagonal packing of discs of radius r + margin/2 + E/2, where E is the world's sensing error
+bound without dropout (robotsim.faults): the filter keeps centres r_i + r_j + margin + E apart, so that is
+the tightest cluster it allows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import sys
+import time
+import traceback
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from robotsim.config import from_dict  # noqa: E402
+
+CAMPAIGN_SEED = 20261216
+DURATION = 30.0  # s of simulated time per world
+STEP_SLOWDOWN = 50.0  # no step slower than this many median steps
+CLUSTER_FACTOR = 1.5
+GRAPHS = ("random", "proximity", "directed", "tree")
+LAWS = ("rendezvous", "leader_follower", "flocking")
+COLUMNS = ("world", "robots", "graph", "law", "noise", "delay", "dropout", "walls", "obstacles", "robot_contacts",
+           "wall_contacts", "min_clearance", "nonfinite", "step_time_median", "step_time_max", "cluster_ratio",
+           "passed", "why", "wall_seconds")
+
+
+def generate(k: int) -> dict:
+    """World k of the campaign, as the dict a world file parses to (delay still relative: see `finish`)."""
+    rng = np.random.default_rng([CAMPAIGN_SEED, k])
+    n = int(round(math.exp(rng.uniform(math.log(2), math.log(200)))))
+    groups = int(rng.integers(1, 4)) if n >= 3 else 1
+    sizes = np.diff(np.sort(np.concatenate(([0, n], rng.choice(np.arange(1, n), size=groups - 1, replace=False)))))
+    radii = rng.uniform(0.05, 0.3, size=groups)
+    speeds = rng.uniform(0.2, 1.0, size=groups)
+    area = float(np.sum(sizes * math.pi * (radii + 0.05) ** 2)) * rng.uniform(6.0, 20.0)
+    side = max(3.0, math.sqrt(area))
+    aspect = rng.uniform(0.7, 1.4)
+    width, height = round(side * aspect, 2), round(side / aspect, 2)
+    walls = bool(rng.random() < 0.7)
+    obstacles = []
+    for _ in range(int(rng.integers(0, 4))):
+        r = float(rng.uniform(0.2, 0.8))
+        obstacles.append({"center": [round(float(rng.uniform(r, width - r)), 3),
+                                     round(float(rng.uniform(r, height - r)), 3)], "radius": round(r, 3)})
+    graph_kind = GRAPHS[int(rng.integers(len(GRAPHS)))]
+    if graph_kind == "random":
+        graph = {"kind": "random", "p": round(min(1.0, 3 * math.log(max(n, 2)) / n + 0.05), 4)}
+    elif graph_kind == "proximity":
+        graph = {"kind": "proximity", "radius": round(float(rng.uniform(1.5, 3.0)), 3)}
+    elif graph_kind == "directed":
+        graph = ({"kind": "ring", "directed": True} if rng.random() < 0.5 else
+                 {"kind": "random", "directed": True, "p": round(min(1.0, 4 * math.log(max(n, 2)) / n + 0.05), 4)})
+    else:
+        graph = {"kind": "tree", "branching": int(rng.integers(2, 4))}
+    law = LAWS[int(rng.integers(len(LAWS)))]
+    controller: dict = {"kind": law, "gain": round(float(rng.uniform(0.5, 2.0)), 3)}
+    if law != "rendezvous":
+        controller["speed"] = round(float(min(speeds)) * 0.5, 3)
+    world = {
+        "name": f"campaign {k}", "seed": int(rng.integers(0, 2**32)),
+        "sim": {"dt": 0.01, "control_dt": 0.02, "duration": DURATION},
+        "arena": {"width": width, "height": height, "walls": walls},
+        "robots": [{"count": int(c), "placement": {"kind": "random"}, "heading": "random",
+                    "radius": round(float(r), 3), "max_speed": round(float(v), 3)} for c, r, v in
+                   zip(sizes, radii, speeds)],
+        "obstacles": obstacles,
+        "graph": graph,
+        "controller": controller,
+        "safety": {"enabled": True},
+        "sensing": {"noise": round(float(rng.uniform(0.0, 0.02)), 4), "dropout": round(float(rng.uniform(0.0, 0.5)), 3),
+                    "faults": "all"},
+        "record": {"every": 10},
+        "_delay_fraction": float(rng.uniform(0.0, 0.5)),  # of tau*, resolved by `finish`
+    }
+    if not obstacles:
+        del world["obstacles"]
+    return world
+
+
+def finish(data: dict):
+    """The World for a generated dict: the delay set to its fraction of tau* (from the graph at t = 0)."""
+    from robotsim.advice import SPECTRUM_LIMIT  # noqa: F401  (the same spectrum the warnings use)
+    from robotsim.analysis import bounds, consensus_gain
+    from robotsim.graph import analyze, proximity_topology, static_topology
+
+    data = dict(data)
+    fraction = data.pop("_delay_fraction")
+    world = from_dict(data, source=f"<{data['name']}>")
+    n = world.robots.count
+    topology = static_topology(world.graph, n, world.seed)
+    if topology is None:
+        from scipy.spatial import cKDTree
+
+        topology = proximity_topology(n, cKDTree(world.robots.positions).query_pairs(
+            world.graph.radius, output_type="ndarray"))
+    b = bounds(analyze(topology), consensus_gain(world), True)
+    lam = b.lambda_max or 0.0
+    tau_star = math.pi / (2 * world.controller.gain * lam) if lam > 0 else math.inf
+    delay = min(0.2, fraction * tau_star)
+    delay = math.floor(delay / world.sim.control_dt) * world.sim.control_dt  # whole steps, never above
+    data["sensing"] = dict(data["sensing"], delay=round(delay, 6))
+    return from_dict(data, source=f"<{data['name']}>"), topology
+
+
+def run_world(k: int, duration: float | None = None) -> dict:
+    """Run world k (for `duration` s, default DURATION) and judge it: one row of COLUMNS."""
+    from robotsim.faults import NOISE_SIGMAS
+    from robotsim.geometry import hex_packing_radius
+    from robotsim.graph import analyze
+    from robotsim.simulation import Simulation
+
+    data = generate(k)
+    if duration is not None:
+        data["sim"] = dict(data["sim"], duration=duration)
+    row: dict = {"world": k, "robots": sum(g["count"] for g in data["robots"]),
+                 "graph": data["graph"]["kind"] + ("(directed)" if data["graph"].get("directed") else ""),
+                 "law": data["controller"]["kind"], "noise": data["sensing"]["noise"],
+                 "dropout": data["sensing"]["dropout"], "walls": data["arena"]["walls"],
+                 "obstacles": len(data.get("obstacles", ())), "delay": None}
+    started = time.perf_counter()
+    why = []
+    try:
+        world, topology = finish(data)
+        row["delay"] = world.sensing.delay
+        sim = Simulation(world)
+        times = np.empty(world.sim.control_steps)
+        nonfinite = 0
+        for s in range(world.sim.control_steps):
+            t0 = time.perf_counter()
+            sim.step()
+            times[s] = time.perf_counter() - t0
+            if not (np.isfinite(sim.poses).all() and np.isfinite(sim.speed_command).all()
+                    and np.isfinite(sim.turn_command).all()):
+                nonfinite += 1
+        summary = sim.summary()
+        median = float(np.median(times))
+        row.update(robot_contacts=summary["robot_contacts"], wall_contacts=summary["wall_contacts"],
+                   min_clearance=summary["min_clearance"], nonfinite=nonfinite,
+                   step_time_median=round(median, 6), step_time_max=round(float(times.max()), 6))
+        if summary["robot_contacts"]:
+            why.append("robot contacts")
+        if summary["wall_contacts"]:
+            why.append("wall contacts")
+        if nonfinite:
+            why.append("non-finite")
+        if times.max() > STEP_SLOWDOWN * median:
+            why.append("slow step")
+        report = analyze(topology)
+        if world.controller.kind == "rendezvous" and world.graph.kind != "proximity" and report.has_spanning_tree:
+            E = NOISE_SIGMAS * world.sensing.noise + 2 * float(world.robots.max_speed.max()) * world.sensing.delay
+            packing = hex_packing_radius(sim.count, float(sim.radius.mean()) + world.safety.margin / 2 + E / 2)
+            ratio = sim.spread() / packing
+            row["cluster_ratio"] = round(ratio, 3)
+            if ratio > CLUSTER_FACTOR:
+                why.append("cluster")
+    except Exception as exc:  # noqa: BLE001  (an exception is a failed world, reported, not a crash)
+        why.append(f"exception {type(exc).__name__}: {exc}".replace("\n", " ")[:200])
+        traceback.print_exc(file=sys.stderr)
+    row["passed"] = not why
+    row["why"] = "; ".join(why)
+    row["wall_seconds"] = round(time.perf_counter() - started, 2)
+    return row
+
+
+def table(rows: list[dict]) -> str:
+    """A Markdown summary: worlds, passes and failures by cause, by law and graph."""
+    lines = ["| law | graph | worlds | passed | robot contacts | wall contacts | non-finite | slow step | cluster | exception |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    keys = sorted({(r["law"], r["graph"]) for r in rows})
+    for law, graph in keys + [("all", "all")]:
+        sel = [r for r in rows if (law == "all" or (r["law"], r["graph"]) == (law, graph))]
+        count = lambda word: sum(word in r["why"] for r in sel)  # noqa: E731
+        lines.append(f"| {law} | {graph} | {len(sel)} | {sum(bool(r['passed']) for r in sel)} | {count('robot contacts')} "
+                     f"| {count('wall contacts')} | {count('non-finite')} | {count('slow step')} | {count('cluster')} "
+                     f"| {count('exception')} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=1000)
+    parser.add_argument("--start", type=int, default=0)
+    parser.add_argument("--csv", help="append one row per world here (a partial run keeps what it did)")
+    args = parser.parse_args(argv)
+    rows = []
+    handle = None
+    if args.csv:
+        fresh = not os.path.exists(args.csv)
+        handle = open(args.csv, "a", newline="", encoding="utf-8")
+        writer = csv.DictWriter(handle, COLUMNS)
+        if fresh:
+            writer.writeheader()
+    try:
+        for k in range(args.start, args.start + args.count):
+            row = run_world(k)
+            rows.append(row)
+            print(f"world {k}: N {row['robots']} {row['law']} {row['graph']} -> "
+                  f"{'pass' if row['passed'] else 'FAIL ' + row['why']} ({row['wall_seconds']} s)", flush=True)
+            if handle is not None:
+                writer.writerow(row)
+                handle.flush()
+    except KeyboardInterrupt:
+        print(f"interrupted after {len(rows)} worlds", file=sys.stderr)
+    finally:
+        if handle is not None:
+            handle.close()
+    print(table(rows))
+    return 0 if all(r["passed"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
