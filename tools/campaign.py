@@ -14,7 +14,8 @@ not depend on how many are run. Each world:
   dropout up to 50 %, on the collision channel too (`[sensing] faults = "all"`).
 
 Pass: 0 robot and 0 wall contacts, no non-finite pose or command, no exception, no control step slower than
-50 times the run's median step, and (rendezvous on a fixed graph with a spanning tree) a final cluster within
+50 times the run's median step (CPU time of the process, after WARM_UP steps: on a shared machine wall time
+measures the neighbours), and (rendezvous on a fixed graph with a spanning tree) a final cluster within
 1.5 times the hexagonal packing of discs of radius r + margin/2 + E/2, where E is the world's sensing error
 bound without dropout (robotsim.faults): the filter keeps centres r_i + r_j + margin + E apart, so that is
 the tightest cluster it allows.
@@ -40,6 +41,7 @@ CAMPAIGN_SEED = 20261216
 DURATION = 30.0  # s of simulated time per world
 STEP_SLOWDOWN = 50.0  # no step slower than this many median steps
 CLUSTER_FACTOR = 1.5
+WARM_UP = 2  # first control steps left out of the step times (first neighbour lists, lazy imports)
 GRAPHS = ("random", "proximity", "directed", "tree")
 LAWS = ("rendezvous", "leader_follower", "flocking")
 COLUMNS = ("world", "robots", "graph", "law", "noise", "delay", "dropout", "walls", "obstacles", "robot_contacts",
@@ -149,13 +151,14 @@ def run_world(k: int, duration: float | None = None) -> dict:
         times = np.empty(world.sim.control_steps)
         nonfinite = 0
         for s in range(world.sim.control_steps):
-            t0 = time.perf_counter()
+            t0 = time.process_time()  # CPU time: a shared machine's scheduler does not make a step slow
             sim.step()
-            times[s] = time.perf_counter() - t0
+            times[s] = time.process_time() - t0
             if not (np.isfinite(sim.poses).all() and np.isfinite(sim.speed_command).all()
                     and np.isfinite(sim.turn_command).all()):
                 nonfinite += 1
         summary = sim.summary()
+        times = times[WARM_UP:] if len(times) > 2 * WARM_UP else times
         median = float(np.median(times))
         row.update(robot_contacts=summary["robot_contacts"], wall_contacts=summary["wall_contacts"],
                    min_clearance=summary["min_clearance"], nonfinite=nonfinite,
