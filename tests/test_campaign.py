@@ -74,3 +74,16 @@ def test_soak_smoke():
     ok, line = soak.verdict(rows, max_growth=1e9, max_slowdown=1e9)
     assert ok and "RSS growth" in line
     assert not soak.verdict(rows[:1] + [dict(rows[1], rss=rows[0]["rss"] + 2e6)], 1e6, 1e9)[0]
+
+
+def test_sweep_file_lists_each_world_as_zipped_tables():
+    import tomllib
+
+    data = tomllib.loads(campaign.sweep_text(4))
+    assert data["mode"] == "zip" and data["world"] == "campaign_world.toml"
+    axes = {axis["key"]: axis["values"] for axis in data["axes"]}
+    assert set(axes) == set(campaign.SWEEP_AXES) and all(len(v) == 4 for v in axes.values())
+    for k in range(4):
+        world, _ = campaign.finish(campaign.generate(k))
+        assert axes["graph"][k] == campaign.generate(k)["graph"]
+        assert axes["sensing"][k]["delay"] == world.sensing.delay
