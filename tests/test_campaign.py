@@ -57,6 +57,7 @@ def test_one_world_runs_and_is_judged():
     assert set(campaign.COLUMNS) >= set(row)
     assert row["nonfinite"] == 0 and row["robot_contacts"] == 0 and row["passed"], row
     assert "| all | all | 1 | 1 |" in campaign.table([row])
+    assert row["cluster"] in ("pass", "fail", "n/a") or row["cluster"].startswith("n/a")
 
 
 @pytest.mark.slow

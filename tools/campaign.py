@@ -45,7 +45,7 @@ WARM_UP = 2  # first control steps left out of the step times (first neighbour l
 GRAPHS = ("random", "proximity", "directed", "tree")
 LAWS = ("rendezvous", "leader_follower", "flocking")
 COLUMNS = ("world", "robots", "graph", "law", "noise", "delay", "dropout", "walls", "obstacles", "robot_contacts",
-           "wall_contacts", "min_clearance", "nonfinite", "step_time_median", "step_time_max", "cluster_ratio",
+           "wall_contacts", "min_clearance", "nonfinite", "step_time_median", "step_time_max", "cluster_ratio", "cluster",
            "passed", "why", "wall_seconds")
 
 
@@ -127,11 +127,44 @@ def finish(data: dict):
     return from_dict(data, source=f"<{data['name']}>"), topology
 
 
-def run_world(k: int, duration: float | None = None) -> dict:
-    """Run world k (for `duration` s, default DURATION) and judge it: one row of COLUMNS."""
+def cluster_verdict(world, topology, summary: dict, spread: float) -> tuple[float | None, str]:
+    """(cluster ratio, "pass" | "fail" | why it is not judged) for a rendezvous world.
+
+    The ratio is the final spread over the hexagonal-packing radius of N discs of the robots' area-equivalent
+    radius sqrt(mean r^2) plus margin/2 plus E/2 (what the filter keeps, E the sensing error bound without
+    dropout). It is judged where it means something: rendezvous on a fixed graph with a spanning tree, whose
+    predicted convergence time (linear theory, robotsim.analysis) is within half the run, and no obstacle
+    within 1.5 packing radii of the predicted meeting point (robots cannot pack on top of an obstacle)."""
     from robotsim.faults import NOISE_SIGMAS
     from robotsim.geometry import hex_packing_radius
     from robotsim.graph import analyze
+
+    if world.controller.kind != "rendezvous":
+        return None, "n/a"
+    E = NOISE_SIGMAS * world.sensing.noise + 2 * float(world.robots.max_speed.max()) * world.sensing.delay
+    radius = math.sqrt(float(np.mean(world.robots.radius ** 2))) + world.safety.margin / 2 + E / 2
+    packing = hex_packing_radius(world.robots.count, radius)
+    ratio = round(spread / packing, 3)
+    spanning = summary.get("graph.has_spanning_tree")
+    if spanning is None:
+        spanning = analyze(topology).has_spanning_tree
+    if world.graph.kind == "proximity" or not spanning:
+        return ratio, "n/a: switching or split graph"
+    meets = summary.get("predicted_convergence_time")
+    if meets is None or meets > world.sim.duration / 2:
+        return ratio, "n/a: too slow to meet in the run"
+    point = summary.get("predicted_meeting_point")
+    if point is None and world.arena.obstacles:
+        return ratio, "n/a: obstacles, meeting point unknown"
+    if point is not None:
+        for cx, cy, r in world.arena.obstacles:
+            if math.hypot(point[0] - cx, point[1] - cy) < r + CLUSTER_FACTOR * packing:
+                return ratio, "n/a: obstacle at the meeting point"
+    return ratio, "pass" if ratio <= CLUSTER_FACTOR else "fail"
+
+
+def run_world(k: int, duration: float | None = None) -> dict:
+    """Run world k (for `duration` s, default DURATION) and judge it: one row of COLUMNS."""
     from robotsim.simulation import Simulation
 
     data = generate(k)
@@ -171,14 +204,10 @@ def run_world(k: int, duration: float | None = None) -> dict:
             why.append("non-finite")
         if times.max() > STEP_SLOWDOWN * median:
             why.append("slow step")
-        report = analyze(topology)
-        if world.controller.kind == "rendezvous" and world.graph.kind != "proximity" and report.has_spanning_tree:
-            E = NOISE_SIGMAS * world.sensing.noise + 2 * float(world.robots.max_speed.max()) * world.sensing.delay
-            packing = hex_packing_radius(sim.count, float(sim.radius.mean()) + world.safety.margin / 2 + E / 2)
-            ratio = sim.spread() / packing
-            row["cluster_ratio"] = round(ratio, 3)
-            if ratio > CLUSTER_FACTOR:
-                why.append("cluster")
+        row["cluster_ratio"], verdict = cluster_verdict(world, topology, summary, sim.spread())
+        row["cluster"] = verdict
+        if verdict == "fail":
+            why.append("cluster")
     except Exception as exc:  # noqa: BLE001  (an exception is a failed world, reported, not a crash)
         why.append(f"exception {type(exc).__name__}: {exc}".replace("\n", " ")[:200])
         traceback.print_exc(file=sys.stderr)
@@ -190,14 +219,15 @@ def run_world(k: int, duration: float | None = None) -> dict:
 
 def table(rows: list[dict]) -> str:
     """A Markdown summary: worlds, passes and failures by cause, by law and graph."""
-    lines = ["| law | graph | worlds | passed | robot contacts | wall contacts | non-finite | slow step | cluster | exception |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| law | graph | worlds | passed | robot contacts | wall contacts | non-finite | slow step | cluster judged | cluster failed | exception |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     keys = sorted({(r["law"], r["graph"]) for r in rows})
     for law, graph in keys + [("all", "all")]:
         sel = [r for r in rows if (law == "all" or (r["law"], r["graph"]) == (law, graph))]
         count = lambda word: sum(word in r["why"] for r in sel)  # noqa: E731
         lines.append(f"| {law} | {graph} | {len(sel)} | {sum(bool(r['passed']) for r in sel)} | {count('robot contacts')} "
-                     f"| {count('wall contacts')} | {count('non-finite')} | {count('slow step')} | {count('cluster')} "
+                     f"| {count('wall contacts')} | {count('non-finite')} | {count('slow step')} "
+                     f"| {sum(r.get('cluster') in ('pass', 'fail') for r in sel)} | {count('cluster')} "
                      f"| {count('exception')} |")
     return "\n".join(lines)
 
@@ -255,9 +285,6 @@ def sweep_text(count: int) -> str:
 def judge(path: str) -> list[dict]:
     """Rows of COLUMNS for a sweep's runs.csv (run k is world k): the campaign's criteria, applied to what
     the sweep recorded (its step times are wall seconds, so on a shared machine read `slow step` with care)."""
-    from robotsim.faults import NOISE_SIGMAS
-    from robotsim.geometry import hex_packing_radius
-
     rows = []
     with open(path, newline="", encoding="utf-8") as handle:
         for record in csv.DictReader(handle):
@@ -284,15 +311,15 @@ def judge(path: str) -> list[dict]:
                    "walls": world.arena.walls, "obstacles": len(world.arena.obstacles), "robot_contacts": contacts,
                    "wall_contacts": walls, "min_clearance": number("min_clearance"),
                    "nonfinite": record.get("nonfinite"), "step_time_median": median, "step_time_max": worst}
-            from robotsim.graph import analyze
-
             spread = number("final_spread")
-            if (world.controller.kind == "rendezvous" and world.graph.kind != "proximity" and spread is not None
-                    and analyze(topology).has_spanning_tree):
-                E = NOISE_SIGMAS * world.sensing.noise + 2 * float(world.robots.max_speed.max()) * world.sensing.delay
-                radius = float(world.robots.radius.mean()) + world.safety.margin / 2 + E / 2
-                row["cluster_ratio"] = round(spread / hex_packing_radius(world.robots.count, radius), 3)
-                if row["cluster_ratio"] > CLUSTER_FACTOR:
+            if spread is not None:
+                # the sweep's run seed differs from the generator's: take the run's own graph facts
+                spanning = record.get("graph.has_spanning_tree")
+                summary = {"predicted_convergence_time": number("predicted_convergence_time"),
+                           "predicted_meeting_point": None,
+                           "graph.has_spanning_tree": None if spanning in (None, "", "None") else spanning == "True"}
+                row["cluster_ratio"], row["cluster"] = cluster_verdict(world, topology, summary, spread)
+                if row["cluster"] == "fail":
                     why.append("cluster")
             row["passed"] = not why
             row["why"] = "; ".join(why)
