@@ -225,7 +225,7 @@ def table(rows: list[dict]) -> str:
     for law, graph in keys + [("all", "all")]:
         sel = [r for r in rows if (law == "all" or (r["law"], r["graph"]) == (law, graph))]
         count = lambda word: sum(word in r["why"] for r in sel)  # noqa: E731
-        lines.append(f"| {law} | {graph} | {len(sel)} | {sum(bool(r['passed']) for r in sel)} | {count('robot contacts')} "
+        lines.append(f"| {law} | {graph} | {len(sel)} | {sum(r['passed'] in (True, 'True') for r in sel)} | {count('robot contacts')} "
                      f"| {count('wall contacts')} | {count('non-finite')} | {count('slow step')} "
                      f"| {sum(r.get('cluster') in ('pass', 'fail') for r in sel)} | {count('cluster')} "
                      f"| {count('exception')} |")
@@ -334,7 +334,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--csv", help="append one row per world here (a partial run keeps what it did)")
     parser.add_argument("--write-sweep", metavar="FILE", help="write the sweep file for --count worlds and exit")
     parser.add_argument("--judge", metavar="RUNS_CSV", help="judge a finished sweep's runs.csv and exit")
+    parser.add_argument("--table", metavar="CSV", nargs="+", help="print the table of --csv files (a later row "
+                                                                   "of the same world replaces an earlier one)")
     args = parser.parse_args(argv)
+    if args.table:
+        by_world: dict = {}
+        for path in args.table:
+            with open(path, newline="", encoding="utf-8") as handle:
+                for record in csv.DictReader(handle):
+                    by_world[int(record["world"])] = record
+        rows = [by_world[k] for k in sorted(by_world)]
+        print(f"{len(rows)} worlds: {min(by_world)}..{max(by_world)}")
+        print(table(rows))
+        return 0
     if args.write_sweep:
         with open(args.write_sweep, "w", encoding="utf-8") as handle:
             handle.write(sweep_text(args.count))
