@@ -41,7 +41,7 @@ def test_generator_is_seeded_per_world_and_covers_the_design():
 
 
 def test_delay_stays_within_half_the_stability_bound():
-    from robotsim.analysis import bounds, consensus_gain
+    from robotsim.theory import bounds, consensus_gain
     from robotsim.graph import analyze
 
     for k in range(12):

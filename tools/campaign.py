@@ -104,8 +104,7 @@ def generate(k: int) -> dict:
 
 def finish(data: dict):
     """The World for a generated dict: the delay set to its fraction of tau* (from the graph at t = 0)."""
-    from robotsim.advice import SPECTRUM_LIMIT  # noqa: F401  (the same spectrum the warnings use)
-    from robotsim.analysis import bounds, consensus_gain
+    from robotsim.theory import bounds, consensus_gain
     from robotsim.graph import analyze, proximity_topology, static_topology
 
     data = dict(data)
@@ -133,7 +132,7 @@ def cluster_verdict(world, topology, summary: dict, spread: float) -> tuple[floa
     The ratio is the final spread over the hexagonal-packing radius of N discs of the robots' area-equivalent
     radius sqrt(mean r^2) plus margin/2 plus E/2 (what the filter keeps, E the sensing error bound without
     dropout). It is judged where it means something: rendezvous on a fixed graph with a spanning tree, whose
-    predicted convergence time (linear theory, robotsim.analysis) is within half the run, and no obstacle
+    predicted convergence time (linear theory, robotsim.theory) is within half the run, and no obstacle
     within 1.5 packing radii of the predicted meeting point (robots cannot pack on top of an obstacle)."""
     from robotsim.faults import NOISE_SIGMAS
     from robotsim.geometry import hex_packing_radius
@@ -204,7 +203,7 @@ def run_world(k: int, duration: float | None = None) -> dict:
             why.append("non-finite")
         if times.max() > STEP_SLOWDOWN * median:
             why.append("slow step")
-        row["cluster_ratio"], verdict = cluster_verdict(world, topology, summary, sim.spread())
+        row["cluster_ratio"], verdict = cluster_verdict(world, topology, summary, summary["final_spread"])
         row["cluster"] = verdict
         if verdict == "fail":
             why.append("cluster")
