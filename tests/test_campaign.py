@@ -88,3 +88,17 @@ def test_sweep_file_lists_each_world_as_zipped_tables():
         world, _ = campaign.finish(campaign.generate(k))
         assert axes["graph"][k] == campaign.generate(k)["graph"]
         assert axes["sensing"][k]["delay"] == world.sensing.delay
+
+
+def test_shipped_sweep_file_is_the_generator_s():
+    """sweeps/campaign.toml is generated: its first worlds must be what the generator draws today (regenerate
+    with `python tools/campaign.py --write-sweep sweeps/campaign.toml` after changing the design)."""
+    import tomllib
+
+    path = os.path.join(os.path.dirname(__file__), "..", "sweeps", "campaign.toml")
+    with open(path, "rb") as handle:
+        shipped = {axis["key"]: axis["values"] for axis in tomllib.load(handle)["axes"]}
+    assert all(len(values) == 1000 for values in shipped.values())
+    fresh = {axis["key"]: axis["values"] for axis in tomllib.loads(campaign.sweep_text(15))["axes"]}
+    for key, values in fresh.items():
+        assert shipped[key][:15] == values, key
