@@ -15,10 +15,10 @@ not depend on how many are run. Each world:
 
 Pass: 0 robot and 0 wall contacts, no non-finite pose or command, no exception, no control step slower than
 50 times the run's median step (CPU time of the process, after WARM_UP steps: on a shared machine wall time
-measures the neighbours), and (rendezvous on a fixed graph with a spanning tree) a final cluster within
-1.5 times the hexagonal packing of discs of radius r + margin/2 + E/2, where E is the world's sensing error
-bound without dropout (robotsim.faults): the filter keeps centres r_i + r_j + margin + E apart, so that is
-the tightest cluster it allows.
+measures the neighbours), and, for rendezvous worlds that could meet within the run, a final cluster within
+1.5 times the hexagonal packing of discs of radius sqrt(mean r^2) + margin/2 + E/2, where E is the world's
+sensing error bound without dropout (robotsim.faults): the filter keeps centres r_i + r_j + margin + E apart,
+so that is the tightest cluster it allows (`cluster_verdict` says which worlds are judged, and why not).
 """
 
 from __future__ import annotations
@@ -132,7 +132,8 @@ def cluster_verdict(world, topology, summary: dict, spread: float) -> tuple[floa
     The ratio is the final spread over the hexagonal-packing radius of N discs of the robots' area-equivalent
     radius sqrt(mean r^2) plus margin/2 plus E/2 (what the filter keeps, E the sensing error bound without
     dropout). It is judged where it means something: rendezvous on a fixed graph with a spanning tree, whose
-    predicted convergence time (linear theory, robotsim.theory) is within half the run, and no obstacle
+    predicted convergence time (linear theory, robotsim.theory) plus the slowest robot's travel to the meeting
+    point at its max_speed is within half the run, and no obstacle
     within 1.5 packing radii of the predicted meeting point (robots cannot pack on top of an obstacle)."""
     from robotsim.faults import NOISE_SIGMAS
     from robotsim.geometry import hex_packing_radius
@@ -150,9 +151,16 @@ def cluster_verdict(world, topology, summary: dict, spread: float) -> tuple[floa
     if world.graph.kind == "proximity" or not spanning:
         return ratio, "n/a: switching or split graph"
     meets = summary.get("predicted_convergence_time")
-    if meets is None or meets > world.sim.duration / 2:
-        return ratio, "n/a: too slow to meet in the run"
     point = summary.get("predicted_meeting_point")
+    # travel at max_speed to the meeting point (saturation, which the linear prediction leaves out); without
+    # the point, half the arena's diagonal at the slowest robot's speed bounds it
+    speed = np.maximum(world.robots.max_speed, 1e-9)
+    if point is not None:
+        travel = float(np.max(np.hypot(*(world.robots.positions - np.asarray(point)).T) / speed))
+    else:
+        travel = 0.5 * math.hypot(world.arena.width, world.arena.height) / float(speed.min())
+    if meets is None or meets + travel > world.sim.duration / 2:
+        return ratio, "n/a: too slow to meet in the run"
     if point is None and world.arena.obstacles:
         return ratio, "n/a: obstacles, meeting point unknown"
     if point is not None:
