@@ -268,8 +268,9 @@ def _toml(value) -> str:
     raise TypeError(f"cannot write {type(value).__name__} as TOML")
 
 
-def sweep_text(count: int) -> str:
-    """sweeps/campaign.toml for worlds 0 .. count - 1: zip mode over whole tables."""
+def sweep_text(count: int, duration: float | None = None, world: str = "campaign_world.toml") -> str:
+    """sweeps/campaign.toml for worlds 0 .. count - 1: zip mode over whole tables (`duration`: a shorter run
+    for every world, as a [set] override; `world`: the base world's path from the sweep file)."""
     worlds = []
     for k in range(count):
         world, _ = finish(generate(k))  # the delay resolved against tau*
@@ -278,8 +279,10 @@ def sweep_text(count: int) -> str:
         data["sensing"] = dict(data["sensing"], delay=world.sensing.delay)
         data.setdefault("obstacles", [])
         worlds.append(data)
-    lines = [SWEEP_HEADER, 'world = "campaign_world.toml"', "seed = 1", "seeds = 1", 'mode = "zip"',
+    lines = [SWEEP_HEADER, f"world = {_toml(world)}", "seed = 1", "seeds = 1", 'mode = "zip"',
              'metrics = ["robot_contacts", "wall_contacts", "min_clearance", "cluster_ratio"]', ""]
+    if duration is not None:
+        lines += ["[set]", f'"sim.duration" = {float(duration)!r}', ""]
     for key in SWEEP_AXES:
         lines.append("[[axes]]")
         lines.append(f'key = "{key}"')
