@@ -273,10 +273,10 @@ def sweep_text(count: int, duration: float | None = None, world: str = "campaign
     for every world, as a [set] override; `world`: the base world's path from the sweep file)."""
     worlds = []
     for k in range(count):
-        world, _ = finish(generate(k))  # the delay resolved against tau*
+        resolved, _ = finish(generate(k))  # the delay resolved against tau*
         data = generate(k)
         data.pop("_delay_fraction")
-        data["sensing"] = dict(data["sensing"], delay=world.sensing.delay)
+        data["sensing"] = dict(data["sensing"], delay=resolved.sensing.delay)
         data.setdefault("obstacles", [])
         worlds.append(data)
     lines = [SWEEP_HEADER, f"world = {_toml(world)}", "seed = 1", "seeds = 1", 'mode = "zip"',
