@@ -102,3 +102,20 @@ def test_shipped_sweep_file_is_the_generator_s():
     fresh = {axis["key"]: axis["values"] for axis in tomllib.loads(campaign.sweep_text(15))["axes"]}
     for key, values in fresh.items():
         assert shipped[key][:15] == values, key
+
+
+@pytest.mark.slow
+def test_sixty_campaign_worlds_pass_through_robotsim_sweep(tmp_path):
+    """The first 60 worlds of the campaign, 15 s each, through `robotsim sweep` (serial), judged from runs.csv."""
+    import shutil
+
+    from robotsim import cli
+
+    shutil.copy(os.path.join(os.path.dirname(__file__), "..", "sweeps", "campaign_world.toml"), tmp_path)
+    (tmp_path / "campaign.toml").write_text(campaign.sweep_text(60, duration=15.0), encoding="utf-8")
+    assert cli.main(["sweep", str(tmp_path / "campaign.toml"), "-o", str(tmp_path / "out"), "--serial",
+                     "--quiet"]) == 0
+    rows = campaign.judge(str(tmp_path / "out" / "runs.csv"))
+    assert len(rows) == 60
+    failed = [(r["world"], r["why"]) for r in rows if not r["passed"]]
+    assert not failed, failed
