@@ -81,7 +81,7 @@ def test_sweep_file_lists_each_world_as_zipped_tables():
     import tomllib
 
     data = tomllib.loads(campaign.sweep_text(4))
-    assert data["mode"] == "zip" and data["world"] == "campaign_world.toml"
+    assert data["mode"] == "zip" and data["world"] == "worlds/campaign_world.toml"
     axes = {axis["key"]: axis["values"] for axis in data["axes"]}
     assert set(axes) == set(campaign.SWEEP_AXES) and all(len(v) == 4 for v in axes.values())
     for k in range(4):
@@ -111,7 +111,9 @@ def test_sixty_campaign_worlds_pass_through_robotsim_sweep(tmp_path):
 
     from robotsim import cli
 
-    shutil.copy(os.path.join(os.path.dirname(__file__), "..", "sweeps", "campaign_world.toml"), tmp_path)
+    (tmp_path / "worlds").mkdir()
+    shutil.copy(os.path.join(os.path.dirname(__file__), "..", "sweeps", "worlds", "campaign_world.toml"),
+                tmp_path / "worlds")
     (tmp_path / "campaign.toml").write_text(campaign.sweep_text(60, duration=15.0), encoding="utf-8")
     assert cli.main(["sweep", str(tmp_path / "campaign.toml"), "-o", str(tmp_path / "out"), "--serial",
                      "--quiet"]) == 0

@@ -268,7 +268,7 @@ def _toml(value) -> str:
     raise TypeError(f"cannot write {type(value).__name__} as TOML")
 
 
-def sweep_text(count: int, duration: float | None = None, world: str = "campaign_world.toml") -> str:
+def sweep_text(count: int, duration: float | None = None, world: str = "worlds/campaign_world.toml") -> str:
     """sweeps/campaign.toml for worlds 0 .. count - 1: zip mode over whole tables (`duration`: a shorter run
     for every world, as a [set] override; `world`: the base world's path from the sweep file)."""
     worlds = []
