@@ -5,6 +5,9 @@ second (0.25, 0.5, 0.75, 1 s, rounded to control steps), for every robot of worl
 even subset of ~500 robots of larger ones. reference_numpy.npz was made with the numpy implementation of the
 safety filter, QP and sensing (commit f7da270, before the compiled kernels), run from a checkout of it:
     PYTHONPATH=OLD_CHECKOUT python tests/data/record_reference.py tests/data/reference_numpy.npz
+The four random-placement worlds (crowd_rendezvous, showcase_proximity100, swarm_1000, swarm_10000) were
+re-recorded the same way from commit 931a476 (f7da270's numpy filter, plus random placement keeping the
+safety margin, which moved their starts), run from outside the repository so the old checkout is imported.
 """
 
 from __future__ import annotations
