@@ -294,7 +294,8 @@ def sweep_text(count: int, duration: float | None = None, world: str = "worlds/c
 
 def judge(path: str) -> list[dict]:
     """Rows of COLUMNS for a sweep's runs.csv (run k is world k): the campaign's criteria, applied to what
-    the sweep recorded (its step times are wall seconds, so on a shared machine read `slow step` with care)."""
+    the sweep recorded (all but the step-time one: its step times are wall seconds, warm-up included, and
+    are reported as they are)."""
     rows = []
     with open(path, newline="", encoding="utf-8") as handle:
         for record in csv.DictReader(handle):
@@ -312,9 +313,10 @@ def judge(path: str) -> list[dict]:
                 why.append("wall contacts")
             if str(record.get("nonfinite")).lower() == "true":
                 why.append("non-finite")
+            # runs.csv's step times are wall seconds with the first steps included (imports, the kernels'
+            # compile in a fresh worker): not the criterion's measure, so reported, not judged; the plain loop
+            # (run_world) judges CPU time after WARM_UP steps
             median, worst = number("step_time_median"), number("step_time_max")
-            if median and worst and worst > STEP_SLOWDOWN * median:
-                why.append("slow step")
             row = {"world": k, "robots": world.robots.count, "graph": data["graph"]["kind"]
                    + ("(directed)" if data["graph"].get("directed") else ""), "law": world.controller.kind,
                    "noise": world.sensing.noise, "delay": world.sensing.delay, "dropout": world.sensing.dropout,
