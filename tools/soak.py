@@ -79,12 +79,14 @@ def soak_world(robots: int, duration: float, every: int, seed: int = 1000):
                               inner=side - 0.5), source="<soak>")
 
 
-def soak(robots: int, duration: float, every: int, window: float, out=sys.stdout) -> list[dict]:
-    """Run the soak; one dict per window: t (s, simulated), rss (bytes), steps_per_second."""
+def soak(robots: int, duration: float, every: int, window: float, out=sys.stdout,
+         collect: list[dict] | None = None) -> list[dict]:
+    """Run the soak; one dict per window: t (s, simulated), rss (bytes), steps_per_second (appended to
+    `collect` as they come, if given, so an interrupted soak keeps its windows)."""
     sim = Simulation(soak_world(robots, duration, every))
     steps_per_window = max(1, int(round(window / sim.world.sim.control_dt)))
     total = sim.world.sim.control_steps
-    rows = []
+    rows = [] if collect is None else collect
     print(f"{'t (s)':>8} {'RSS (MB)':>10} {'steps/s':>9}", file=out, flush=True)
     while sim.steps < total:
         todo = min(steps_per_window, total - sim.steps)
@@ -124,7 +126,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-slowdown", type=float, default=1.5, help="slowest window vs the median")
     parser.add_argument("--json", help="write every window's figures here")
     args = parser.parse_args(argv)
-    rows = soak(args.robots, args.duration, args.every, args.window)
+    rows: list[dict] = []
+    try:
+        rows = soak(args.robots, args.duration, args.every, args.window, collect=rows)
+    except KeyboardInterrupt:  # Ctrl-C: judge the windows so far (a soak is long; its first hour tells)
+        print(f"interrupted after {len(rows)} windows; the verdict on those:", flush=True)
     ok, line = verdict(rows, args.max_growth, args.max_slowdown)
     print(("pass: " if ok else "FAIL: ") + line, flush=True)
     if args.json:
