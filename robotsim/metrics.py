@@ -162,16 +162,24 @@ class Metrics:
         self.since: float | None = None  # when the condition last became true (s)
         self.last = Condition(False, "not yet measured")
         self._measured: tuple[object, float] | None = None  # (poses array, its disagreement): once per step
+        self._cluster: tuple[tuple[Any, ...], float] | None = None  # (what it depends on, cluster radius)
 
     def restart(self) -> None:
         """Convergence is timed again from now (after a live change)."""
         self.since = None
 
     def cluster_radius(self) -> float:
-        """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (m)."""
+        """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (m); recomputed only when the robots'
+        radii (an array replaced, never edited, when robots come or go), the margin or the filter change."""
         sim = self.sim
-        return CLUSTER_FACTOR * cluster_base_radius(sim.count, sim.radius, sim.world.safety.margin,
-                                                    sim.safety_enabled)
+        key = (sim.radius, sim.count, sim.world.safety.margin, sim.safety_enabled)
+        cached = self._cluster
+        if cached is not None and cached[0][0] is key[0] and cached[0][1:] == key[1:]:
+            return cached[1]
+        value = CLUSTER_FACTOR * cluster_base_radius(sim.count, sim.radius, sim.world.safety.margin,
+                                                     sim.safety_enabled)
+        self._cluster = (key, value)
+        return value
 
     def group(self) -> Group:
         """The robots as the law's observer side sees them now."""

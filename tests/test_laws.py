@@ -352,3 +352,30 @@ def test_installed_package_entry_point_found_without_patching(tmp_path):
     assert ran.returncode == 0, ran.stderr
     summary = json.loads((tmp_path / "s.json").read_text())
     assert all(h != 0 for h in summary["final_headings"])
+
+
+def test_condition_formats_its_sentence_once_and_only_when_read():
+    from robotsim.laws import Condition
+
+    calls = []
+    condition = Condition(False, numbers={"disagreement": 1.0}, explain=lambda: calls.append(1) or "why not")
+    assert calls == [] and condition.numbers == {"disagreement": 1.0}
+    assert condition.how == "why not" and condition.how == "why not"
+    assert calls == [1]
+    assert Condition(True, "met").how == "met"
+    assert condition == Condition(False, "why not", {"disagreement": 1.0})
+
+
+@pytest.mark.parametrize("world", ["paper_fig9_rendezvous", "paper_fig5_leader_follower"])
+def test_convergence_test_formats_no_message_per_step(world):
+    """The per-step test computes numbers only; the sentence appears, the same, when the summary asks."""
+    from robotsim.config import load
+
+    sim = Simulation(load(ROOT / "worlds" / f"{world}.toml"), record=False)
+    lasts = []
+    for _ in range(30):
+        sim.step()
+        lasts.append(sim.metrics.last)
+    assert all(c._how is None for c in lasts[:-1])  # never formatted
+    summary = sim.summary()
+    assert summary["convergence"].startswith(lasts[-1].how) and lasts[-1].how

@@ -48,7 +48,11 @@ NOISE_FLOOR_FACTOR = 2.0  # with sensing noise, met = disagreement within this f
 def lookahead_points(poses: np.ndarray, lookahead: float) -> np.ndarray:
     """(..., 2) the points `lookahead` m ahead of each pose's centre along its heading: (..., 3) poses."""
     h = poses[..., 2]
-    return poses[..., :2] + lookahead * np.stack((np.cos(h), np.sin(h)), axis=-1)
+    ahead = np.empty((*h.shape, 2))  # filled in place: np.stack costs more than the rest at small N
+    np.cos(h, out=ahead[..., 0])
+    np.sin(h, out=ahead[..., 1])
+    ahead *= lookahead
+    return poses[..., :2] + ahead
 
 
 def circular_mean(angles: np.ndarray) -> float:
@@ -145,16 +149,44 @@ class Group:
         if self.count == 0:
             return True
         speed = np.hypot(self.velocities[:, 0], self.velocities[:, 1])
-        return bool(speed.mean() < SETTLED_SPEED_FRACTION * max(float(self.max_speed.max()), 1e-9))
+        mean_speed = np.add.reduce(speed) / self.count  # np.mean's sum and division, without its wrapper
+        return bool(mean_speed < SETTLED_SPEED_FRACTION * max(float(self.max_speed.max()), 1e-9))
 
 
-@dataclass(frozen=True)
 class Condition:
-    """Whether a law's convergence condition holds now, and how it was met, in words and numbers."""
+    """Whether a law's convergence condition holds now, and how it was met, in words and numbers.
 
-    holds: bool
-    how: str = ""  # e.g. "look-ahead points agree (RMS 3e-07 m < 0.01 m)"
-    numbers: dict[str, float] = field(default_factory=dict)
+    `how` is the sentence the summary prints (e.g. "look-ahead points agree: RMS 3e-07 m < 0.01 m"). The
+    condition is tested after every control step but its sentence is read only when a summary is asked for,
+    so a law may pass `explain`, a function that formats it on first use, instead of the text itself:
+    formatting a few floats costs more than the test.
+    """
+
+    __slots__ = ("holds", "numbers", "_how", "_explain")
+
+    def __init__(self, holds: bool, how: str = "", numbers: dict[str, float] | None = None, *,
+                 explain: Callable[[], str] | None = None) -> None:
+        self.holds = bool(holds)
+        self.numbers: dict[str, float] = {} if numbers is None else numbers
+        self._how: str | None = None if explain is not None and not how else how
+        self._explain = explain
+
+    @property
+    def how(self) -> str:
+        """The sentence saying how the condition was met, or why not (formatted once, when first read)."""
+        if self._how is None:
+            self._how = self._explain() if self._explain is not None else ""
+        return self._how
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Condition):
+            return NotImplemented
+        return (self.holds, self.how, self.numbers) == (other.holds, other.how, other.numbers)
+
+    __hash__ = None  # type: ignore[assignment]  # mutable numbers, as the dataclass it replaced
+
+    def __repr__(self) -> str:
+        return f"Condition(holds={self.holds!r}, how={self.how!r}, numbers={self.numbers!r})"
 
 
 class Law:
@@ -227,8 +259,11 @@ class Law:
         values = self.driven(group)
         if self.quantity is HEADINGS:
             return float(np.sqrt(np.mean(wrap_angle(values - circular_mean(values)) ** 2)))
-        centred = values - values.mean(axis=0)
-        return float(np.sqrt(np.mean(np.sum(np.reshape(centred, (group.count, -1)) ** 2, axis=1))))
+        # np.mean's own sum and division, without its Python-level wrapper (the same bits, a step's fixed cost)
+        count = group.count
+        centred = values - np.add.reduce(values, axis=0) / count
+        squares = centred * centred
+        return math.sqrt(float(np.add.reduce(np.add.reduce(squares.reshape(count, -1), axis=1)) / count))
 
     def condition(self, group: Group) -> Condition:
         """Whether the group has met now. Points: they agree (RMS below POINT_TOLERANCE, or within twice the
@@ -238,34 +273,40 @@ class Law:
             return Condition(True, "one robot or none")
         d = self.disagreement(group)
         unit = self.quantity.unit
+        name = self.quantity.name
         if not self.quantity.points:
             tolerance = HEADING_TOLERANCE if unit == "rad" else FORMATION_TOLERANCE
             floor = group.noise_floor
             if floor is not None and floor * NOISE_FLOOR_FACTOR > tolerance:
                 tolerance = floor * NOISE_FLOOR_FACTOR
             holds = d < tolerance
-            return Condition(holds, f"{self.quantity.name} RMS {d:.3g} {unit} {'<' if holds else 'not <'} "
-                                    f"{tolerance:.3g} {unit}", {"disagreement": d, "tolerance": tolerance})
+            return Condition(holds, numbers={"disagreement": d, "tolerance": tolerance},
+                             explain=lambda: f"{name} RMS {d:.3g} {unit} {'<' if holds else 'not <'} "
+                                             f"{tolerance:.3g} {unit}")
         floor = group.noise_floor
         if floor is not None and floor > 0:
-            tolerance = max(POINT_TOLERANCE, NOISE_FLOOR_FACTOR * floor)
-            if d < tolerance:
-                return Condition(True, f"at the noise floor: {self.quantity.name}s RMS {d:.3g} m, predicted floor "
-                                       f"{floor:.3g} m", {"disagreement": d, "noise_floor": floor})
+            if d < max(POINT_TOLERANCE, NOISE_FLOOR_FACTOR * floor):
+                return Condition(True, numbers={"disagreement": d, "noise_floor": floor},
+                                 explain=lambda: f"at the noise floor: {name}s RMS {d:.3g} m, predicted floor "
+                                                 f"{floor:.3g} m")
         elif d < POINT_TOLERANCE:
-            return Condition(True, f"{self.quantity.name}s agree: RMS {d:.3g} m < {POINT_TOLERANCE:g} m",
-                             {"disagreement": d, "tolerance": POINT_TOLERANCE})
+            return Condition(True, numbers={"disagreement": d, "tolerance": POINT_TOLERANCE},
+                             explain=lambda: f"{name}s agree: RMS {d:.3g} m < {POINT_TOLERANCE:g} m")
         centres = group.poses[:, :2]
-        spread = float(np.hypot(*(centres - centres.mean(axis=0)).T).max())
+        offsets = centres - np.add.reduce(centres, axis=0) / group.count
+        spread = float(np.hypot(offsets[:, 0], offsets[:, 1]).max())
         resting = group.at_rest()
-        numbers = {"disagreement": d, "spread": spread, "cluster_radius": group.cluster_radius}
-        if spread <= group.cluster_radius and resting:
-            return Condition(True, f"bodies keep the points apart: centres packed within {spread:.3g} m of their "
-                                   f"centroid (cluster radius {group.cluster_radius:.3g} m), at rest", numbers)
-        floor_text = f", predicted noise floor {floor:.3g} m" if floor else ""
-        return Condition(False, f"{self.quantity.name}s RMS {d:.3g} m{floor_text}; centres within {spread:.3g} m "
-                                f"of their centroid (packed: <= {group.cluster_radius:.3g} m)"
-                                f"{'' if resting else ', still moving'}", numbers)
+        cluster = group.cluster_radius
+        numbers = {"disagreement": d, "spread": spread, "cluster_radius": cluster}
+        if spread <= cluster and resting:
+            return Condition(True, numbers=numbers,
+                             explain=lambda: f"bodies keep the points apart: centres packed within {spread:.3g} m "
+                                             f"of their centroid (cluster radius {cluster:.3g} m), at rest")
+        return Condition(False, numbers=numbers,
+                         explain=lambda: f"{name}s RMS {d:.3g} m"
+                                         f"{f', predicted noise floor {floor:.3g} m' if floor else ''}; centres "
+                                         f"within {spread:.3g} m of their centroid (packed: <= {cluster:.3g} m)"
+                                         f"{'' if resting else ', still moving'}")
 
     def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:
         """What linear consensus predicts the driven quantity meets at, from consensus weights p (sum p_i = 1):

@@ -217,12 +217,14 @@ class LeaderFollower(Law):
         if self.mode == "heading":
             worst = float(self.heading_errors(group)[followers].max())
             holds = worst < HEADING_TOLERANCE
-            return Condition(holds, f"followers' largest heading error {worst:.3g} rad {'<' if holds else 'not <'} "
-                                    f"{HEADING_TOLERANCE:g} rad", {"heading_error": worst})
+            return Condition(holds, numbers={"heading_error": worst},
+                             explain=lambda: f"followers' largest heading error {worst:.3g} rad "
+                                             f"{'<' if holds else 'not <'} {HEADING_TOLERANCE:g} rad")
         worst = float(self.formation_errors(group)[followers].max())
         holds = worst < FORMATION_TOLERANCE
-        return Condition(holds, f"followers' largest formation error {worst:.3g} m {'<' if holds else 'not <'} "
-                                f"{FORMATION_TOLERANCE:g} m", {"formation_error": worst})
+        return Condition(holds, numbers={"formation_error": worst},
+                         explain=lambda: f"followers' largest formation error {worst:.3g} m "
+                                         f"{'<' if holds else 'not <'} {FORMATION_TOLERANCE:g} m")
 
     def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:
         """Followers agree with the leader, whatever the weights: nothing to predict from them."""
