@@ -447,6 +447,41 @@ def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no
     return relative, heading
 
 
+# ---------------------------------------------------------------------------------------------- laws
+
+
+@njit
+def rendezvous_rates(offset, receiver, sender, heading_unit, relative, turn, weight, cap):  # pragma: no cover
+    """The rendezvous estimator's edge sums (robotsim.laws.rendezvous): the (N, 2) rate
+    sum_j a_ij min(cap_i, cap_j) (p_ij + e_j h_ij - e_i) of each receiver i, in its own frame.
+
+    offset (N, 2) the estimates e (own frame); receiver, sender (E,); heading_unit (E,) h_ij = exp(1j
+    (theta_j - theta_i)); relative (E, 2) the sensed offsets p_ij; turn (N,) complex turns into each
+    receiver's current frame (delayed measurements) or (0,) for none; weight (E,) a_ij; cap (N,) gains.
+    The complex products are numpy's, fma(a, c, -(b d)) + i fma(a, d, b c), and the sums run edge by edge
+    from 0 as np.bincount's do: the same bits as the numpy it replaced."""
+    n = offset.shape[0]
+    rate = np.zeros((n, 2))
+    turned = turn.shape[0] > 0
+    for c in range(receiver.shape[0]):
+        i, j = receiver[c], sender[c]
+        hr, hi = heading_unit[c].real, heading_unit[c].imag
+        ex, ey = offset[j, 0], offset[j, 1]
+        rx = fma(ex, hr, -(ey * hi))  # e_j turned into the receiver's frame
+        ry = fma(ex, hi, ey * hr)
+        px, py = relative[c, 0], relative[c, 1]
+        if turned:
+            tr, ti = turn[i].real, turn[i].imag
+            px, py = fma(px, tr, -(py * ti)), fma(px, ti, py * tr)
+            rx, ry = fma(rx, tr, -(ry * ti)), fma(rx, ti, ry * tr)
+        dx = (px + rx) - offset[i, 0]
+        dy = (py + ry) - offset[i, 1]
+        gain = weight[c] * min(cap[i], cap[j])
+        rate[i, 0] += gain * dx
+        rate[i, 1] += gain * dy
+    return rate
+
+
 # ---------------------------------------------------------------------------------------------- physics
 
 

@@ -114,3 +114,43 @@ def test_wall_offsets_against_a_loop_over_robots_walls_and_obstacles():
     assert len(robot) > 50
     robot, offset = wall_offsets(positions, np.zeros(2), False, reach, np.zeros((0, 3)))
     assert robot.shape == (0,) and offset.shape == (0, 2)
+
+
+def _rendezvous_rates_numpy(offset, receiver, sender, heading_unit, relative, turn, weight, cap):
+    """The rendezvous estimator's edge sums as the law computed them in numpy before the kernel."""
+    offset_c = offset.copy().view(np.complex128)[:, 0]
+    reported = offset_c.take(sender) * heading_unit
+    relative_c = relative.copy().view(np.complex128)[:, 0]
+    if turn is not None:
+        edge_turn = turn.take(receiver)
+        relative_c = relative_c * edge_turn
+        reported = reported * edge_turn
+    difference = relative_c + reported - offset_c.take(receiver)
+    edge_gain = weight * np.minimum(cap.take(receiver), cap.take(sender))
+    n = len(offset)
+    rate = np.empty((n, 2))
+    rate[:, 0] = np.bincount(receiver, weights=edge_gain * difference.real, minlength=n)
+    rate[:, 1] = np.bincount(receiver, weights=edge_gain * difference.imag, minlength=n)
+    return rate
+
+
+def test_rendezvous_kernel_gives_numpys_bits_with_and_without_delayed_frames():
+    from robotsim.kernels import rendezvous_rates
+
+    rng = np.random.default_rng(11)
+    n, k = 200, 3000
+    offset = rng.normal(size=(n, 2))
+    receiver, sender = rng.integers(0, n, k), rng.integers(0, n, k)
+    heading_unit = unit_complex(rng.uniform(-4, 4, k))
+    relative = rng.normal(size=(k, 2)) * 3
+    weight = rng.uniform(0.1, 2, k)
+    cap = rng.uniform(0.1, 5, n)
+    turn = np.exp(-1j * rng.uniform(-0.3, 0.3, n))
+    for frames in (None, turn):
+        got = rendezvous_rates(offset, receiver, sender, heading_unit, relative,
+                               np.zeros(0, complex) if frames is None else frames, weight, cap)
+        want = _rendezvous_rates_numpy(offset, receiver, sender, heading_unit, relative, frames, weight, cap)
+        np.testing.assert_array_equal(got, want)
+    # a robot with no in-edges gets a zero rate
+    assert np.all(rendezvous_rates(offset, receiver[:0], sender[:0], heading_unit[:0], relative[:0],
+                                   np.zeros(0, complex), weight[:0], cap) == 0)

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..actuation import saturate_norm
-from ..geometry import as_complex, rotate, rotate_unit
+from ..geometry import rotate, rotate_unit
 from .base import POINTS, Law, LawContext
 from .common import bounded_edge_terms, edge_sum, relative_points
 
@@ -34,6 +34,15 @@ if TYPE_CHECKING:
     from ..sensing import Measurements
 
 __all__ = ["Rendezvous"]
+
+_NO_TURN = np.zeros(0, dtype=np.complex128)  # no delayed measurements: nothing to turn
+
+
+def _kernels():
+    """robotsim.kernels, imported on the first step (numba loads then, not when a world is validated)."""
+    from .. import kernels
+
+    return kernels
 
 
 class Rendezvous(Law):
@@ -83,21 +92,12 @@ class Rendezvous(Law):
                     moved = rotate(moved - m.odometry[:, :2], -m.odometry[:, 2])
             self.offset = moved
         self.time = time
-        # as complex numbers x + iy: e_j turned into the receiver's frame is one product per edge
-        offset = as_complex(self.offset)
-        reported = offset.take(m.sender) * m.relative_heading_unit  # e_j, own frame
-        relative = as_complex(m.relative_position)
-        if m.frame_turn is not None:  # delayed measurements: into the receiver's current frame
-            turn = np.exp(-1j * m.frame_turn).take(m.receiver)
-            relative = relative * turn
-            reported = reported * turn
-        difference = relative + reported - offset.take(m.receiver)
         # each edge's gain capped at 1 / (2 T max(d_i, d_j)): the smaller of the two robots' own caps
         cap = np.minimum(self.gain, 0.5 / (self.period * np.maximum(m.in_degree, 1e-12)))
-        edge_gain = m.weight * np.minimum(cap.take(m.receiver), cap.take(m.sender))
-        rate = np.empty((n, 2))  # edge_sum's sum, by hand: its strided (E, 2) columns cost ~10 us more here
-        rate[:, 0] = np.bincount(m.receiver, weights=edge_gain * difference.real, minlength=n)
-        rate[:, 1] = np.bincount(m.receiver, weights=edge_gain * difference.imag, minlength=n)
+        # e_j turned into the receiver's frame, p_ij + e_j - e_i per edge, summed into receivers: compiled
+        turn = _NO_TURN if m.frame_turn is None else np.exp(-1j * m.frame_turn)
+        rate = _kernels().rendezvous_rates(np.ascontiguousarray(self.offset, dtype=float), m.receiver, m.sender,
+                                           m.relative_heading_unit, m.relative_position, turn, m.weight, cap)
         self.rate = rate
         self.targets = self.offset.copy()
         return saturate_norm(self.rate + self.gain * self.offset, m.max_speed)
