@@ -335,8 +335,13 @@ def _cli(*arguments: str) -> list[str]:
 
 def bench_startup(repeat: int = 5) -> dict:
     """Wall seconds of fresh `robotsim check` and `robotsim run --no-video` processes on STARTUP_WORLD (the
-    kernels' cache warm, as after the first run on a machine): best and all of `repeat` runs each."""
+    kernels' cache warm, as after the first run on a machine): best and all of `repeat` runs each.
+
+    Python's bytecode cache is warm too, as for an installed package (pip byte-compiles it; an editable
+    install writes it on first import): a shell with PYTHONDONTWRITEBYTECODE set would otherwise compile all
+    of robotsim's source again in every process, 0.1-0.2 s of a `robotsim run` that no user pays."""
     env = _env()
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         commands = {"check": ("check", STARTUP_WORLD),
