@@ -16,13 +16,13 @@ import dataclasses
 import io
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .config import World
+from .fileio import write_atomic
 
 __all__ = ["RunLog", "world_dict", "save", "load", "write_atomic", "SUFFIXES"]
 
@@ -64,22 +64,6 @@ def world_dict(world: World) -> dict:
         value = getattr(world, f.name)
         out[f.name] = _plain(dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value)
     return out
-
-
-def write_atomic(path: Path, write) -> None:
-    """Call `write(binary_file)` on a temporary file beside `path`, then rename it to `path` (never half a file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
-        with os.fdopen(handle, "wb") as out:
-            write(out)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def save(path: str | os.PathLike, arrays: dict[str, np.ndarray], world: World | dict, summary: dict) -> Path:

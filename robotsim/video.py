@@ -1,11 +1,13 @@
 """Streaming H.264 MP4 writer over imageio-ffmpeg: frames are piped to one ffmpeg process, never to image files.
 
-The video is written under a hidden temporary name in the destination directory and renamed into place only
-when encoding finished cleanly, so an interrupted or failed run never leaves a truncated file under the final name.
+The video is written under a hidden temporary name in the destination directory (robotsim.fileio.PendingFile) and
+renamed into place only when encoding finished cleanly, so an interrupted or failed run never leaves a truncated
+file under the final name, nor the temporary.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import subprocess
@@ -16,6 +18,8 @@ from typing import Any
 
 import imageio_ffmpeg
 import numpy as np
+
+from .fileio import PendingFile
 
 __all__ = ["VideoWriter", "even_size", "probe", "read_frame", "MACRO_BLOCK"]
 
@@ -32,13 +36,6 @@ def even_size(width: int, height: int) -> tuple[int, int]:
     return snap(width), snap(height)
 
 
-def temporary_path(path: str | os.PathLike[str]) -> Path:
-    """Hidden sibling of `path` that keeps an .mp4-style suffix so ffmpeg still picks the container."""
-    final = Path(path)
-    suffix = final.suffix or ".mp4"
-    return final.with_name(f".{final.stem}.partial{suffix}")
-
-
 def _pump(frames: queue.Queue[Any], gen: Any, state: dict[str, Any]) -> None:
     """Writer thread: send queued frames to ffmpeg in order; remember the first error and keep draining."""
     while True:
@@ -49,7 +46,7 @@ def _pump(frames: queue.Queue[Any], gen: Any, state: dict[str, Any]) -> None:
             continue
         try:
             gen.send(item)
-        except BaseException as err:  # noqa: BLE001 - handed to the caller on its next write/close
+        except BaseException as err:  # handed to the caller on its next write/close
             state["error"] = err
 
 
@@ -84,8 +81,8 @@ class VideoWriter:
         self.path = Path(path)
         self.width, self.height, self.fps = width, height, float(fps)
         self.frames_written = 0
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = temporary_path(self.path)
+        self._pending = PendingFile(self.path)  # ffmpeg overwrites the empty temporary (-y); suffix picks MP4
+        self._tmp = self._pending.path
         self._gen = imageio_ffmpeg.write_frames(
             str(self._tmp),
             (width, height),
@@ -101,7 +98,7 @@ class VideoWriter:
         try:
             self._gen.send(None)  # runs the generator up to its first yield: ffmpeg is now running
         except BaseException:
-            self._tmp.unlink(missing_ok=True)
+            self._pending.discard()
             raise
         # The ffmpeg process, so abort can stop it at once and close can check its exit status. It is a local
         # of the imageio-ffmpeg generator; without it we fall back to the generator's own shutdown.
@@ -151,10 +148,10 @@ class VideoWriter:
                 raise RuntimeError(f"ffmpeg exited with status {code} while writing {self.path}")
             if not self._tmp.is_file() or self._tmp.stat().st_size == 0:
                 raise RuntimeError(f"ffmpeg produced no output for {self.path}")
-            os.replace(self._tmp, self.path)
+            self._pending.commit()
         except BaseException:
             self._kill()
-            self._tmp.unlink(missing_ok=True)
+            self._pending.discard()
             raise
 
     def abort(self) -> None:
@@ -179,7 +176,7 @@ class VideoWriter:
                 self._gen.close()
         except (KeyboardInterrupt, StopIteration, Exception):
             pass
-        self._tmp.unlink(missing_ok=True)
+        self._pending.discard()
 
     def _kill(self) -> None:
         """Kill ffmpeg if it is still running and reap it."""
@@ -214,10 +211,8 @@ class VideoWriter:
     def __del__(self) -> None:
         """A writer dropped without close() is aborted, so it leaves no temporary file."""
         if not getattr(self, "_finished", True):
-            try:
+            with contextlib.suppress(Exception):
                 self.abort()
-            except Exception:
-                pass
 
 
 def probe(path: str | os.PathLike[str]) -> tuple[int, float]:

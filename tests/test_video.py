@@ -11,7 +11,7 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from robotsim.video import VideoWriter, even_size, probe, read_frame, temporary_path  # noqa: E402
+from robotsim.video import VideoWriter, even_size, probe, read_frame  # noqa: E402
 
 COLOR = (200, 60, 30)
 
@@ -81,7 +81,7 @@ def test_final_file_appears_only_on_close(tmp_path: Path) -> None:
         video.write(solid())
         assert not path.exists()
     video.close()
-    assert path.is_file() and not temporary_path(path).exists()
+    assert path.is_file() and sorted(os.listdir(tmp_path)) == ["run.mp4"]
     video.close()  # idempotent
     with pytest.raises(ValueError):
         video.write(solid())

@@ -1,0 +1,136 @@
+"""Write-to-a-temporary-then-rename: an output file is either complete under its final name or absent.
+
+Every file robotsim writes (summary JSON, run logs, figures, videos, screenshots) goes through `PendingFile`:
+the data goes to a hidden temporary beside the target (same directory, so the rename cannot cross file systems),
+named `.<stem>.<random>.partial<suffix>` (the suffix is kept so tools that pick a format by extension, ffmpeg,
+matplotlib, pygame, still do). It gets the permissions of an ordinary new file (0666 less the umask, not the 0600
+of `tempfile.mkstemp`). `commit()` renames it onto the target in one step; any exception, KeyboardInterrupt or
+signal turned into an exception (see robotsim.cli) removes it instead. `discard_pending()` removes whatever is
+still pending, for a last-moment cleanup.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+__all__ = ["PendingFile", "write_atomic", "write_json_atomic", "replacing", "discard_pending", "committed"]
+
+_PENDING: set[Path] = set()  # temporaries not yet committed or discarded, in this process
+_COMMITTED: list[Path] = []  # final paths renamed into place, in order (what an interrupted command did write)
+
+
+class PendingFile:
+    """A hidden temporary file beside `target` that becomes `target` on `commit()` and vanishes on `discard()`.
+
+    Use as a context manager (commit on a clean exit, discard on any exception) or call the two methods directly
+    when the writer lives longer than one block (the video writer). `fsync=True` flushes the data and the
+    directory entry to the disk before and after the rename, for outputs that must survive a power cut.
+    """
+
+    def __init__(self, target: str | os.PathLike[str], *, fsync: bool = False) -> None:
+        self.target = Path(target)
+        self.fsync = fsync
+        self.target.parent.mkdir(parents=True, exist_ok=True)
+        stem, suffix = self.target.stem, self.target.suffix
+        while True:  # O_EXCL: a fresh name, never someone else's file; mode 0666 lets the umask decide
+            temporary = self.target.with_name(f".{stem}.{secrets.token_hex(4)}.partial{suffix}")
+            try:
+                descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            except FileExistsError:
+                continue
+            break
+        os.close(descriptor)
+        _PENDING.add(temporary)
+        self.path = temporary  # where the data goes until commit()
+        self.done = False
+
+    def open(self, mode: str = "wb", **kwargs: Any) -> IO[Any]:
+        """Open the temporary file (truncating it) for writing."""
+        return open(self.path, mode, **kwargs)
+
+    def commit(self) -> Path:
+        """Rename the temporary onto the target (atomic on POSIX) and return the target."""
+        if self.done:
+            raise ValueError(f"{self.target}: already committed or discarded")
+        try:
+            if self.fsync:
+                with open(self.path, "rb+") as handle:
+                    os.fsync(handle.fileno())
+            os.replace(self.path, self.target)
+        except BaseException:
+            self.discard()
+            raise
+        self.done = True
+        _PENDING.discard(self.path)
+        _COMMITTED.append(self.target)
+        if self.fsync:
+            directory = os.open(self.target.parent, os.O_RDONLY)
+            try:
+                os.fsync(directory)
+            finally:
+                os.close(directory)
+        return self.target
+
+    def discard(self) -> None:
+        """Remove the temporary; the target is left as it was. Safe to call twice."""
+        self.done = True
+        self.path.unlink(missing_ok=True)
+        _PENDING.discard(self.path)
+
+    def __enter__(self) -> PendingFile:
+        """Return self."""
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        """Commit after a clean block, discard after any exception."""
+        if self.done:
+            return
+        if exc_type is None:
+            self.commit()
+        else:
+            self.discard()
+
+
+@contextmanager
+def replacing(target: str | os.PathLike[str], *, fsync: bool = False) -> Iterator[Path]:
+    """Yield a temporary path to write `target` to (by any library); rename it into place if the block succeeds."""
+    with PendingFile(target, fsync=fsync) as pending:
+        yield pending.path
+
+
+def write_atomic(target: str | os.PathLike[str], write: Callable[[IO[bytes]], object], *,
+                 fsync: bool = False) -> Path:
+    """Call `write(binary_file)` on a temporary beside `target`, then rename it to `target` (never half a file)."""
+    with PendingFile(target, fsync=fsync) as pending:
+        with pending.open("wb") as out:
+            write(out)
+    return pending.target
+
+
+def write_json_atomic(target: str | os.PathLike[str], data: Any, *, fsync: bool = False) -> Path:
+    """Write `data` as indented JSON (with a final newline) to `target` atomically."""
+    text = json.dumps(data, indent=2) + "\n"  # serialise first: a TypeError leaves no temporary at all
+    return write_atomic(target, lambda out: out.write(text.encode("utf-8")), fsync=fsync)
+
+
+def discard_pending() -> list[Path]:
+    """Remove every temporary this process still has pending (last-moment cleanup); return what was removed."""
+    removed = sorted(_PENDING)
+    for temporary in removed:
+        temporary.unlink(missing_ok=True)
+    _PENDING.clear()
+    return removed
+
+
+def committed() -> list[Path]:
+    """The final paths this process has renamed into place so far, oldest first."""
+    return list(_COMMITTED)
