@@ -4,18 +4,56 @@
     world = robotsim.load_world("worlds/paper_fig9_rendezvous.toml")
     sim = robotsim.Simulation(world)
     result = sim.run()
+
+The names below are imported on first use (PEP 562), so `import robotsim` costs nothing until they are needed and
+the command line can install its signal handlers before numpy, scipy and pymunk load (Ctrl-C in the first second
+is then one line, not a traceback).
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
 
-from .config import ConfigError, World, load as load_world, loads as loads_world
-from .simulation import Result, Simulation
+if TYPE_CHECKING:
+    from .config import ConfigError, World
+    from .config import load as load_world
+    from .config import loads as loads_world
+    from .simulation import Result, Simulation
 
 __all__ = ["load_world", "loads_world", "Simulation", "Result", "World", "ConfigError", "run", "__version__"]
+
+_LAZY = {  # public name -> (module, attribute)
+    "load_world": ("config", "load"),
+    "loads_world": ("config", "loads"),
+    "World": ("config", "World"),
+    "ConfigError": ("config", "ConfigError"),
+    "Simulation": ("simulation", "Simulation"),
+    "Result": ("simulation", "Result"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name's module on first access and cache the name here."""
+    if name not in _LAZY:
+        raise AttributeError(f"module 'robotsim' has no attribute {name!r}")
+    from importlib import import_module
+
+    module, attribute = _LAZY[name]
+    value = getattr(import_module(f".{module}", __name__), attribute)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    """The module's names, lazy ones included (for tab completion)."""
+    return sorted(set(globals()) | set(__all__))
 
 
 def run(path: str) -> Result:
     """Load a world file and run it to its duration (no video)."""
-    return Simulation(load_world(path)).run()
+    from .config import load
+    from .simulation import Simulation
+
+    return Simulation(load(path)).run()

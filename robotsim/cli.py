@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from .config import ConfigError, World, load
-from .fileio import write_json_atomic
+from .fileio import together, write_json_atomic
+from .interrupts import guarded
 
 __all__ = ["main", "UsageError"]
 
@@ -117,6 +118,7 @@ def make_renderer(world: World, width: int, height: int):
                     title=world.name)
 
 
+@together()  # the video, summary, log and figure of a run: all of them or, if it fails or is interrupted, none
 def cmd_run(args: argparse.Namespace) -> int:
     world = load(args.world)
     out_dir = Path("out")
@@ -336,16 +338,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point for `robotsim` and `python -m robotsim`."""
+    """The command line: user errors are one line and exit 2; signals and closed pipes see robotsim.interrupts."""
+    return guarded(_main, argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (ConfigError, UsageError) as exc:
         print(str(exc), file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted; no output written", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -6,7 +6,8 @@ named `.<stem>.<random>.partial<suffix>` (the suffix is kept so tools that pick 
 matplotlib, pygame, still do). It gets the permissions of an ordinary new file (0666 less the umask, not the 0600
 of `tempfile.mkstemp`). `commit()` renames it onto the target in one step; any exception, KeyboardInterrupt or
 signal turned into an exception (see robotsim.cli) removes it instead. `discard_pending()` removes whatever is
-still pending, for a last-moment cleanup.
+still pending, for a last-moment cleanup. Inside `together()` commits are held back until the block ends, so a
+command that writes several outputs (video, summary, log, figure) leaves all of them or none.
 """
 
 from __future__ import annotations
@@ -20,10 +21,12 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-__all__ = ["PendingFile", "write_atomic", "write_json_atomic", "replacing", "discard_pending", "committed"]
+__all__ = ["PendingFile", "write_atomic", "write_json_atomic", "replacing", "together", "discard_pending",
+           "committed"]
 
 _PENDING: set[Path] = set()  # temporaries not yet committed or discarded, in this process
 _COMMITTED: list[Path] = []  # final paths renamed into place, in order (what an interrupted command did write)
+_HELD: list[list[PendingFile]] = []  # open together() blocks, innermost last: commits waiting for the block's end
 
 
 class PendingFile:
@@ -59,6 +62,9 @@ class PendingFile:
         """Rename the temporary onto the target (atomic on POSIX) and return the target."""
         if self.done:
             raise ValueError(f"{self.target}: already committed or discarded")
+        if _HELD and self not in _HELD[0]:
+            _HELD[0].append(self)  # renamed when the outermost together() block ends cleanly
+            return self.target
         try:
             if self.fsync:
                 with open(self.path, "rb+") as handle:
@@ -98,6 +104,36 @@ class PendingFile:
             self.commit()
         else:
             self.discard()
+
+
+@contextmanager
+def together() -> Iterator[None]:
+    """Hold back every commit made inside the block; rename them all when it ends cleanly, discard all if it raises.
+
+    A run that is interrupted while writing its third output then leaves none of them, rather than a summary that
+    belongs to a run whose figure was never drawn.
+    """
+    if _HELD:  # nested: the outermost block decides
+        yield
+        return
+    held: list[PendingFile] = []
+    _HELD.append(held)
+    try:
+        yield
+    except BaseException:
+        _HELD.clear()
+        for pending in held:
+            pending.discard()
+        raise
+    _HELD.clear()
+    try:
+        for pending in held:
+            pending.commit()
+    except BaseException:
+        for pending in held:
+            if not pending.done:
+                pending.discard()
+        raise
 
 
 @contextmanager

@@ -1,0 +1,113 @@
+"""Signals and closed pipes for the command line: one line, a conventional exit status, nothing half-written.
+
+SIGINT (Ctrl-C) and SIGTERM (`kill`, `timeout`, a batch system's time limit) both become `Interrupted`, a
+KeyboardInterrupt raised in the main thread, so every `finally` and `except BaseException` on the way out runs:
+the video writer kills ffmpeg and every `robotsim.fileio.PendingFile` removes its temporary. After the first signal
+further ones are ignored until the cleanup is done (a second Ctrl-C must not cut it short). The command then prints
+one line and exits 130 (SIGINT) or 143 (SIGTERM), 128 + the signal number as shells report it.
+
+A closed stdout or stderr (`robotsim analyze --json W | head -1`) ends quietly with status 141 (128 + SIGPIPE, what
+a C tool killed by SIGPIPE reports), without Python's "Exception ignored ... BrokenPipeError" at exit.
+
+Only the standard library is imported here: `robotsim.__main__` uses it before numpy and friends load.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from types import FrameType
+from typing import TypeVar
+
+from . import fileio
+
+__all__ = ["Interrupted", "guarded", "EXIT_BROKEN_PIPE"]
+
+EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE  # 141
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+_NAMES = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
+_depth = 0  # guarded() calls in progress on the main thread; only the outermost installs and reports
+
+T = TypeVar("T")
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived; `signum` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum: int, _frame: FrameType | None) -> None:
+    """Signal handler: ignore further SIGINT/SIGTERM while unwinding, then raise in the main thread."""
+    for other in HANDLED:
+        signal.signal(other, signal.SIG_IGN)
+    raise Interrupted(signum)
+
+
+def _say(line: str) -> None:
+    """Print one line on stderr, unless stderr is gone too."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (BrokenPipeError, OSError, ValueError):
+        pass
+
+
+def _silence_output() -> None:
+    """Point stdout and stderr at /dev/null so the interpreter's final flush cannot fail on a closed pipe."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            os.dup2(devnull, stream.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass  # not a real file (a test's capture): nothing to flush at exit
+    os.close(devnull)
+
+
+def guarded(command: Callable[..., int], *args: object) -> int:
+    """Run `command(*args)` (an exit status) with SIGINT/SIGTERM and closed pipes turned into one line and a status.
+
+    Nested calls (the console script calls the CLI's `main`, which guards itself too) leave the handling to the
+    outermost one. Off the main thread signal handlers cannot be installed; the command then runs as it is.
+    """
+    global _depth
+    if threading.current_thread() is not threading.main_thread():
+        return command(*args)
+    outermost = _depth == 0
+    previous = {signum: signal.getsignal(signum) for signum in HANDLED} if outermost else {}
+    if outermost:
+        for signum in HANDLED:
+            signal.signal(signum, _on_signal)
+    _depth += 1
+    already = len(fileio.committed())
+    try:
+        status = command(*args)
+        if outermost:
+            sys.stdout.flush()  # a closed pipe shows here, inside the handling, not at interpreter exit
+        return status
+    except KeyboardInterrupt as exc:
+        if not outermost:
+            raise
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        for signum_ in HANDLED:  # hold further signals off until the line is out
+            signal.signal(signum_, signal.SIG_IGN)
+        fileio.discard_pending()
+        kept = fileio.committed()[already:]
+        written = "no output written" if not kept else "kept complete: " + ", ".join(str(p) for p in kept)
+        _say(f"robotsim: {_NAMES[signum]}; {written}")
+        return 128 + signum
+    except BrokenPipeError:
+        if not outermost:
+            raise
+        fileio.discard_pending()
+        _silence_output()
+        return EXIT_BROKEN_PIPE
+    finally:
+        _depth -= 1
+        if outermost:
+            for signum, handler in previous.items():
+                signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
