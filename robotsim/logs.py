@@ -16,6 +16,8 @@ import dataclasses
 import io
 import json
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,29 +104,78 @@ def save(path: str | os.PathLike, arrays: dict[str, np.ndarray], world: World | 
     return path
 
 
+_UNREADABLE = (OSError, EOFError, ValueError, KeyError, IndexError, TypeError, UnicodeDecodeError,
+               zipfile.BadZipFile, zlib.error)  # what a truncated, corrupt or foreign file raises while parsed
+
+
 def load(path: str | os.PathLike) -> RunLog:
-    """Read a run log written by `save` (.npz or .csv). Raises ValueError with a one-line reason."""
+    """Read a run log written by `save` (.npz or .csv). Raises ValueError with a one-line reason naming the file.
+
+    A truncated, corrupt or foreign file (another program's .npz, one holding Python objects, arrays of the wrong
+    shape, metadata that is not robotsim's JSON) is refused with that reason. Pickled data is never loaded: it could
+    run code from the file.
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     if not path.is_file():
         raise ValueError(f"{path}: file not found")
+    if suffix not in SUFFIXES:
+        raise ValueError(f"{path}: a run log must end in .npz or .csv")
     try:
-        if suffix == ".npz":
-            with np.load(path, allow_pickle=False) as data:
-                missing = [k for k in ARRAYS + ("world", "summary") if k not in data.files]
-                if missing:
-                    raise ValueError(f"{path}: not a robotsim run log (missing {', '.join(missing)})")
-                arrays = {k: np.array(data[k]) for k in ARRAYS}
-                return RunLog(arrays, json.loads(str(data["world"])), json.loads(str(data["summary"])))
-        if suffix == ".csv":
-            return _load_csv(path)
-    except (OSError, json.JSONDecodeError, KeyError, IndexError) as exc:
-        raise ValueError(f"{path}: not a readable robotsim run log ({exc.__class__.__name__})") from None
-    except ValueError as exc:
-        if str(exc).startswith(str(path)):
+        run = _load_npz(path) if suffix == ".npz" else _load_csv(path)
+    except _UNREADABLE as exc:
+        if isinstance(exc, ValueError) and str(exc).startswith(f"{path}: "):
             raise
-        raise ValueError(f"{path}: not a readable robotsim run log ({exc})") from None
-    raise ValueError(f"{path}: a run log must end in .npz or .csv")
+        raise ValueError(f"{path}: not a readable robotsim run log ({_reason(exc)})") from None
+    _check_shapes(path, run)
+    return run
+
+
+def _reason(exc: BaseException) -> str:
+    """A short, safe wording of why parsing failed (never numpy's advice to load pickles)."""
+    text = str(exc)
+    if "pickle" in text:
+        return "it holds Python objects, which robotsim never loads"
+    if isinstance(exc, (zipfile.BadZipFile, EOFError, zlib.error)):
+        return f"truncated or corrupt archive: {text}" if text else "truncated or corrupt archive"
+    return f"{exc.__class__.__name__}: {text}" if text else exc.__class__.__name__
+
+
+def _load_npz(path: Path) -> RunLog:
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not a robotsim run log (not an .npz archive; truncated or another format)")
+    with np.load(path, allow_pickle=False) as data:
+        missing = [k for k in ARRAYS + ("world", "summary") if k not in data.files]
+        if missing:
+            raise ValueError(f"{path}: not a robotsim run log (missing {', '.join(missing)})")
+        arrays = {k: np.array(data[k]) for k in ARRAYS}
+        meta = {}
+        for key in ("world", "summary"):
+            value = data[key]
+            if value.shape != () or value.dtype.kind != "U":
+                raise ValueError(f"{path}: not a robotsim run log ({key} is not JSON text)")
+            meta[key] = json.loads(str(value))
+    return RunLog(arrays, meta["world"], meta["summary"])
+
+
+def _check_shapes(path: Path, run: RunLog) -> None:
+    """Refuse arrays a robotsim run could not have written, before a plot trips over them."""
+    if not isinstance(run.world, dict) or not isinstance(run.summary, dict):
+        raise ValueError(f"{path}: not a robotsim run log (world and summary must be JSON objects)")
+    a = run.arrays
+    poses, commands = a["poses"], a["commands"]
+    if poses.ndim != 3 or poses.shape[2] != 3:
+        raise ValueError(f"{path}: not a robotsim run log (poses must be (T, N, 3), got {poses.shape})")
+    steps, count = poses.shape[:2]
+    if commands.shape != (steps, count, 2):
+        raise ValueError(f"{path}: not a robotsim run log (commands must be ({steps}, {count}, 2), "
+                         f"got {commands.shape})")
+    for key in ("time", "edges", "disagreement", "min_clearance"):
+        if a[key].shape != (steps,):
+            raise ValueError(f"{path}: not a robotsim run log ({key} must be ({steps},), got {a[key].shape})")
+    for key in ARRAYS:
+        if a[key].dtype.kind not in "fiub":
+            raise ValueError(f"{path}: not a robotsim run log ({key} is not numeric: {a[key].dtype})")
 
 
 def _load_csv(path: Path) -> RunLog:
