@@ -8,6 +8,7 @@ directed ones. networkx is used for generators (always seeded) and for graph con
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import networkx as nx
 import numpy as np
@@ -64,12 +65,6 @@ class Topology:
         pairs = np.sort(pairs, axis=1)
         return np.unique(pairs, axis=0)
 
-    def to_networkx(self) -> nx.DiGraph:
-        graph = nx.DiGraph()
-        graph.add_nodes_from(range(self.count))
-        graph.add_weighted_edges_from(zip(self.sender.tolist(), self.receiver.tolist(), self.weight.tolist()))
-        return graph
-
 
 def _from_pairs(count: int, pairs: np.ndarray, weights: np.ndarray | None, directed: bool) -> Topology:
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
@@ -91,6 +86,8 @@ def static_topology(spec: GraphSpec, count: int, seed: int) -> Topology | None:
     if kind == "proximity":
         return None
     if kind == "explicit":
+        if spec.edges is None:  # config.load always sets them for this kind
+            raise ValueError("an explicit graph needs its edges")
         return _from_pairs(n, spec.edges, spec.weights, spec.directed)
     if kind == "complete":
         i, j = np.triu_indices(n, k=1)
@@ -162,6 +159,14 @@ def proximity_topology(count: int, pairs: np.ndarray) -> Topology:
     return _from_pairs(count, pairs, None, False)
 
 
+@overload
+def laplacian(topology: Topology, *, dense: Literal[True] = ...) -> np.ndarray: ...
+@overload
+def laplacian(topology: Topology, *, dense: Literal[False]) -> sparse.csr_matrix: ...
+@overload
+def laplacian(topology: Topology, *, dense: bool) -> np.ndarray | sparse.csr_matrix: ...
+
+
 def laplacian(topology: Topology, *, dense: bool = True) -> np.ndarray | sparse.csr_matrix:
     """The in-degree Laplacian L = D - A (row i: robot i's in-neighbours)."""
     n = topology.count
@@ -220,13 +225,6 @@ def has_spanning_tree(topology: Topology) -> bool:
     return len(_source_components(topology)[1]) == 1
 
 
-def root_set(topology: Topology) -> list[int]:
-    """Robots whose information reaches everyone (the root strongly connected component), or []."""
-    if topology.count == 0:
-        return []
-    return _roots(*_source_components(topology))
-
-
 def _roots(label: np.ndarray, sources: np.ndarray) -> list[int]:
     return np.flatnonzero(label == sources[0]).tolist() if len(sources) == 1 else []
 
@@ -275,11 +273,12 @@ class GraphReport:
     def as_dict(self) -> dict:
         eig = None
         if self.eigenvalues is not None:
-            eig = [round(float(v.real), 6) if abs(v.imag) < 1e-9 else [round(float(v.real), 6), round(float(v.imag), 6)]
-                   for v in self.eigenvalues]
+            eig = [round(float(v.real), 6) if abs(v.imag) < 1e-9
+                   else [round(float(v.real), 6), round(float(v.imag), 6)] for v in self.eigenvalues]
         return {
             "laplacian_eigenvalues": eig,
-            "algebraic_connectivity": None if self.algebraic_connectivity is None else round(self.algebraic_connectivity, 9),
+            "algebraic_connectivity": None if self.algebraic_connectivity is None
+            else round(self.algebraic_connectivity, 9),
             "connected": self.connected,
             "strongly_connected": self.strongly_connected,
             "has_spanning_tree": self.has_spanning_tree,

@@ -28,7 +28,7 @@ __all__ = ["Interrupted", "guarded", "EXIT_BROKEN_PIPE"]
 
 EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE  # 141
 HANDLED = (signal.SIGINT, signal.SIGTERM)
-_NAMES = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
+_NAMES: dict[int, str] = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
 _depth = 0  # guarded() calls in progress on the main thread; only the outermost installs and reports
 
 T = TypeVar("T")
@@ -92,14 +92,14 @@ def guarded(command: Callable[..., int], *args: object) -> int:
     except KeyboardInterrupt as exc:
         if not outermost:
             raise
-        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
-        for signum_ in HANDLED:  # hold further signals off until the line is out
-            signal.signal(signum_, signal.SIG_IGN)
+        number = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
+        for other in HANDLED:  # hold further signals off until the line is out
+            signal.signal(other, signal.SIG_IGN)
         fileio.discard_pending()
         kept = fileio.committed()[already:]
         written = "no output written" if not kept else "kept complete: " + ", ".join(str(p) for p in kept)
-        _say(f"robotsim: {_NAMES[signum]}; {written}")
-        return 128 + signum
+        _say(f"robotsim: {_NAMES[number]}; {written}")
+        return 128 + number
     except BrokenPipeError:
         if not outermost:
             raise

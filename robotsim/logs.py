@@ -20,6 +20,7 @@ import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO, Any
 
 import numpy as np
 
@@ -64,7 +65,8 @@ def world_dict(world: World) -> dict:
     out = {}
     for f in dataclasses.fields(world):
         value = getattr(world, f.name)
-        out[f.name] = _plain(dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value)
+        is_instance = dataclasses.is_dataclass(value) and not isinstance(value, type)
+        out[f.name] = _plain(dataclasses.asdict(value) if is_instance else value)
     return out
 
 
@@ -76,11 +78,12 @@ def save(path: str | os.PathLike, arrays: dict[str, np.ndarray], world: World | 
     summary_json = json.dumps(_plain(summary))
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        def write(out):
-            np.savez_compressed(out, **{k: np.asarray(arrays[k]) for k in ARRAYS},
-                                world=np.array(world_json), summary=np.array(summary_json))
+        payload: dict[str, Any] = {k: np.asarray(arrays[k]) for k in ARRAYS}
+
+        def write(out: IO[bytes]) -> None:
+            np.savez_compressed(out, **payload, world=np.array(world_json), summary=np.array(summary_json))
     elif suffix == ".csv":
-        def write(out):
+        def write(out: IO[bytes]) -> None:
             text = io.StringIO()
             text.write(f"# world: {world_json}\n# summary: {summary_json}\n")
             n = arrays["poses"].shape[1]

@@ -9,6 +9,8 @@ bodies at once with pymunk.batch, never by a Python loop over bodies.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -94,7 +96,6 @@ class Physics:
         self._radii = np.zeros(0)
         self.contacts_begun = 0  # robot-robot contacts begun
         self.wall_contacts_begun = 0
-        self._touching: set[tuple[int, int]] = set()
         self._add_static(arena)
         for k in range(len(positions)):
             self._add_body(positions[k], headings[k], radii[k], masses[k])
@@ -117,7 +118,7 @@ class Physics:
             thickness = 0.05 * max(w, h)  # m; walls are thick segments just outside the arena
             t = thickness
             corners = [(-t, -t), (w + t, -t), (w + t, h + t), (-t, h + t)]
-            for a, b in zip(corners, corners[1:] + corners[:1]):
+            for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
                 shapes.append(pymunk.Segment(static, a, b, t))
         for cx, cy, r in arena.obstacles:
             shapes.append(pymunk.Circle(static, r, (cx, cy)))
@@ -127,7 +128,7 @@ class Physics:
             shape.elasticity = 0.0
         self.space.add(*shapes)
 
-    def _add_body(self, position, heading: float, radius: float, mass: float) -> None:
+    def _add_body(self, position: Sequence[float] | np.ndarray, heading: float, radius: float, mass: float) -> None:
         moment = pymunk.moment_for_circle(mass, 0.0, radius)
         body = pymunk.Body(mass, moment)
         body.position = (float(position[0]), float(position[1]))
@@ -168,10 +169,8 @@ class Physics:
         self._control_at = _rows_of(self._control_rows)
         self._rows = len(ids)
         self._state = np.zeros((self._rows, _STRIDE))  # the last read, in pymunk's record layout
-        self._body_index = {b.id: k for k, b in enumerate(self._robots)}
-        self._touching = {pair for pair in self._touching if max(pair) < len(self._robots)}
 
-    def add_robot(self, position, heading: float, radius: float, mass: float) -> int:
+    def add_robot(self, position: Sequence[float] | np.ndarray, heading: float, radius: float, mass: float) -> int:
         """Add a robot; returns its number."""
         self._add_body(position, heading, radius, mass)
         self._set_slop()
@@ -186,15 +185,16 @@ class Physics:
         shape = self._shapes.pop(index)
         self.space.remove(pivot, gear, shape, body, control)
         self._radii = np.delete(self._radii, index)
-        self._touching.clear()
         self._refresh_order()
 
     # ---------------------------------------------------------------- contacts
 
-    def _on_robot_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+    def _on_robot_contact(self, _arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: dict[Any, Any]) -> None:
+        """pymunk `begin` callback: count a robot-robot contact."""
         self.contacts_begun += 1
 
-    def _on_wall_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+    def _on_wall_contact(self, _arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: dict[Any, Any]) -> None:
+        """pymunk `begin` callback: count a robot-wall or robot-obstacle contact."""
         self.wall_contacts_begun += 1
 
     # ---------------------------------------------------------------- state exchange
@@ -244,7 +244,7 @@ class Physics:
     def step(self, dt: float) -> None:
         self.space.step(dt)
 
-    def teleport(self, index: int, position, heading: float | None = None) -> None:
+    def teleport(self, index: int, position: Sequence[float] | np.ndarray, heading: float | None = None) -> None:
         """Move a robot (sandbox dragging); its velocity is zeroed."""
         body = self._robots[index]
         body.position = (float(position[0]), float(position[1]))

@@ -18,8 +18,8 @@ if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.env
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")  # robotsim plays no sound
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-import numpy as np  # noqa: E402
-import pygame  # noqa: E402
+import numpy as np
+import pygame
 
 __all__ = ["Renderer", "robot_color", "PALETTE", "scale_bar_length", "surface_to_array", "TEXT", "TEXT_DIM",
            "SELECTED_RING"]
@@ -78,7 +78,7 @@ def scale_bar_length(span: float) -> float:
 
 def _mix(color: Sequence[float], other: Sequence[float], weight: float) -> Color:
     """`weight` of `color` plus (1 - weight) of `other`, as an int RGB triple."""
-    r, g, b = (int(round(weight * c + (1.0 - weight) * o)) for c, o in zip(color, other))
+    r, g, b = (int(round(weight * c + (1.0 - weight) * o)) for c, o in zip(color, other, strict=True))
     return (r, g, b)
 
 
@@ -194,7 +194,6 @@ class Renderer:
         bg.fill(ARENA, rect)
 
         step = scale_bar_length(self.arena_width)
-        self._scale_step = step
         if step * self.scale >= 12:  # a denser grid is noise
             for k in range(1, int(self.arena_width / step + 1e-9) + 1):
                 x = round(self._origin_x + k * step * self.scale)
@@ -207,7 +206,7 @@ class Renderer:
 
         if len(self.obstacles):
             centres = self.world_to_pixel(self.obstacles[:, :2])
-            for (cx, cy), r in zip(centres.tolist(), (self.obstacles[:, 2] * self.scale).tolist()):
+            for (cx, cy), r in zip(centres.tolist(), (self.obstacles[:, 2] * self.scale).tolist(), strict=True):
                 r = max(r, 2.0)
                 pygame.draw.aacircle(bg, OBSTACLE, (cx, cy), r)
                 pygame.draw.aacircle(bg, OBSTACLE_EDGE, (cx, cy), r, min(3, max(1, round(r * 0.06))))
@@ -438,9 +437,9 @@ class Renderer:
             ring = max(2, round(0.0035 * min(self.width, self.height)))
             pygame.draw.circle(surf, SELECTED_RING, pix[selected].tolist(), rpx[selected] + 3 + 2 * ring, ring)
         if target is not None:
-            target = np.asarray(target, dtype=float).reshape(2)
-            if np.isfinite(target).all():
-                self._draw_target(surf, target)
+            point = np.asarray(target, dtype=float).reshape(2)
+            if np.isfinite(point).all():
+                self._draw_target(surf, point)
 
         self._draw_text(surf, time, lines)
         return surf
@@ -584,7 +583,9 @@ def surface_to_array(surface: pygame.Surface) -> np.ndarray:
         # Straight from the 32-bit pixel buffer: ~2.5x faster than tobytes at 1280 x 720, same bytes.
         offsets = [s // 8 if np.little_endian else 3 - s // 8 for s in shifts]
         try:
-            raw = np.frombuffer(surface.get_buffer(), dtype=np.uint8).reshape(h, surface.get_pitch())
+            # BufferProxy implements the buffer protocol; its stub does not declare it
+            raw = np.frombuffer(surface.get_buffer(), dtype=np.uint8).reshape(  # type: ignore[call-overload]
+                h, surface.get_pitch())
         except ValueError:
             pass  # a buffer layout we did not expect: use the general path
         else:
