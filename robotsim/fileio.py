@@ -40,7 +40,9 @@ class PendingFile:
     def __init__(self, target: str | os.PathLike[str], *, fsync: bool = False) -> None:
         self.target = Path(target)
         self.fsync = fsync
+        missing = [d for d in (self.target.parent, *self.target.parent.parents) if not d.exists()]
         self.target.parent.mkdir(parents=True, exist_ok=True)
+        self._created = missing  # directories made for this file, innermost first: removed again on discard
         stem, suffix = self.target.stem, self.target.suffix
         while True:  # O_EXCL: a fresh name, never someone else's file; mode 0666 lets the umask decide
             temporary = self.target.with_name(f".{stem}.{secrets.token_hex(4)}.partial{suffix}")
@@ -85,10 +87,16 @@ class PendingFile:
         return self.target
 
     def discard(self) -> None:
-        """Remove the temporary; the target is left as it was. Safe to call twice."""
+        """Remove the temporary (and the directories made for it, if empty); the target is left as it was."""
         self.done = True
         self.path.unlink(missing_ok=True)
         _PENDING.discard(self.path)
+        for directory in self._created:  # only if still empty: another output may live there by now
+            try:
+                directory.rmdir()
+            except OSError:
+                break
+        self._created = []
 
     def __enter__(self) -> PendingFile:
         """Return self."""

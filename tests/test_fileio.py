@@ -94,3 +94,14 @@ def test_two_writers_to_one_target_do_not_share_a_temporary(tmp_path: Path) -> N
     assert first.path != second.path
     first.discard()
     second.discard()
+
+
+def test_discard_removes_directories_it_made_when_empty(tmp_path: Path) -> None:
+    pending = PendingFile(tmp_path / "a" / "b" / "x.json")
+    pending.discard()
+    assert os.listdir(tmp_path) == []
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "keep.txt").write_text("mine")
+    pending = PendingFile(tmp_path / "a" / "b" / "x.json")
+    pending.discard()
+    assert os.listdir(tmp_path / "a") == ["keep.txt"]

@@ -150,7 +150,7 @@ def test_signal_mid_video_leaves_nothing_and_no_ffmpeg(tmp_path: Path, signum: i
     assert code == STATUS[signum][0]
     assert_one_line(err, STATUS[signum][1])
     assert "no output written" in err
-    assert sorted(os.listdir(out)) == []
+    assert not out.exists()  # not even the directory the run made for its outputs
     assert ffmpeg_processes_writing_to(out) == []
 
 
