@@ -12,7 +12,7 @@ import math
 import os
 import tomllib
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -243,6 +243,19 @@ class _Table:
     def table(self, name: str, allowed: tuple[str, ...]) -> "_Table":
         return _Table(self.source, self.key(name), self.data.get(name, {}), allowed)
 
+    # The overloads tell the type checker what the code guarantees: with a default or `required=True` the value
+    # is never None.
+    @overload
+    def number(self, name: str, default: float, *, minimum: float | None = ..., maximum: float | None = ...,
+               strict_min: bool = ..., strict_max: bool = ..., required: bool = ...) -> float: ...
+    @overload
+    def number(self, name: str, default: None = ..., *, minimum: float | None = ..., maximum: float | None = ...,
+               strict_min: bool = ..., strict_max: bool = ..., required: Literal[True]) -> float: ...
+    @overload
+    def number(self, name: str, default: float | None = ..., *, minimum: float | None = ...,
+               maximum: float | None = ..., strict_min: bool = ..., strict_max: bool = ...,
+               required: bool = ...) -> float | None: ...
+
     def number(self, name: str, default: float | None = None, *, minimum: float | None = None,
                maximum: float | None = None, strict_min: bool = False, strict_max: bool = False,
                required: bool = False) -> float | None:
@@ -268,6 +281,15 @@ class _Table:
                 raise self.error(name, f"must be <= {_fmt(maximum)}, got {_fmt(value)}")
         return value
 
+    @overload
+    def integer(self, name: str, default: int, *, minimum: int | None = ..., required: bool = ...) -> int: ...
+    @overload
+    def integer(self, name: str, default: None = ..., *, minimum: int | None = ...,
+                required: Literal[True]) -> int: ...
+    @overload
+    def integer(self, name: str, default: int | None = ..., *, minimum: int | None = ...,
+                required: bool = ...) -> int | None: ...
+
     def integer(self, name: str, default: int | None = None, *, minimum: int | None = None,
                 required: bool = False) -> int | None:
         if name not in self.data:
@@ -289,6 +311,16 @@ class _Table:
             raise self.error(name, f"must be true or false, got {_describe(value)}")
         return value
 
+    @overload
+    def string(self, name: str, default: str, *, choices: tuple[str, ...] | None = ...,
+               required: bool = ...) -> str: ...
+    @overload
+    def string(self, name: str, default: None = ..., *, choices: tuple[str, ...] | None = ...,
+               required: Literal[True]) -> str: ...
+    @overload
+    def string(self, name: str, default: str | None = ..., *, choices: tuple[str, ...] | None = ...,
+               required: bool = ...) -> str | None: ...
+
     def string(self, name: str, default: str | None = None, *, choices: tuple[str, ...] | None = None,
                required: bool = False) -> str | None:
         if name not in self.data:
@@ -304,6 +336,19 @@ class _Table:
             raise self.error(name, f"unknown value '{value}' (one of {', '.join(choices)}){suggestion}")
         return value
 
+    @overload
+    def vector(self, name: str, length: int = ..., *, default: tuple[float, ...],
+               required: bool = ...) -> tuple[float, ...]: ...
+    @overload
+    def vector(self, name: str, length: int, default: tuple[float, ...], *,
+               required: bool = ...) -> tuple[float, ...]: ...
+    @overload
+    def vector(self, name: str, length: int = ..., default: None = ..., *,
+               required: Literal[True]) -> tuple[float, ...]: ...
+    @overload
+    def vector(self, name: str, length: int = ..., default: tuple[float, ...] | None = ..., *,
+               required: bool = ...) -> tuple[float, ...] | None: ...
+
     def vector(self, name: str, length: int = 2, default: tuple[float, ...] | None = None, *,
                required: bool = False) -> tuple[float, ...] | None:
         if name not in self.data:
@@ -311,6 +356,13 @@ class _Table:
                 raise self.error(name, f"is required ({length} numbers)")
             return default
         return _vector(self, self.key(name), self.data[name], length)
+
+    @overload
+    def vectors(self, name: str, length: int = ..., *, required: Literal[True],
+                minimum_count: int = ...) -> tuple[tuple[float, ...], ...]: ...
+    @overload
+    def vectors(self, name: str, length: int = ..., *, required: bool = ...,
+                minimum_count: int = ...) -> tuple[tuple[float, ...], ...] | None: ...
 
     def vectors(self, name: str, length: int = 2, *, required: bool = False,
                 minimum_count: int = 0) -> tuple[tuple[float, ...], ...] | None:
