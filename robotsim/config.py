@@ -447,10 +447,10 @@ def from_dict(data: dict[str, Any], *, source: str = "<dict>") -> World:
     sim = _load_sim(top)
     arena = _load_arena(top)
     robots = _load_robots(top, arena, seed)
-    graph = _load_graph(top, robots.count, seed)
+    graph = _load_graph(top, robots.count)
     sensing = _load_sensing(top)
     controller = _load_controller(top, robots, sim)
-    safety = _load_safety(top, robots)
+    safety = _load_safety(top)
     render = _load_render(top)
     record_table = top.table("record", ("every",))
     record = RecordSpec(every=record_table.integer("every", 1, minimum=1))
@@ -690,7 +690,7 @@ def _check_no_overlap(source: str, keypaths: list[str], pos: np.ndarray, radius:
             raise ConfigError(f"{source}: {keypaths[i]}: robot {i} overlaps obstacles[{k}]")
 
 
-def _load_graph(top: _Table, count: int, seed: int) -> GraphSpec:
+def _load_graph(top: _Table, count: int) -> GraphSpec:
     probe = top.table("graph", ("kind", "edges", "directed", "weights", "radius", "p", "branching"))
     kind = probe.string("kind", "complete", choices=GRAPH_KINDS)
     allowed = {
@@ -860,7 +860,7 @@ def _group_of(top: _Table, robot: int) -> int:
     return 0
 
 
-def _load_safety(top: _Table, robots: RobotSpec) -> SafetySpec:
+def _load_safety(top: _Table) -> SafetySpec:
     table = top.table("safety", ("enabled", "margin", "gamma", "range"))
     return SafetySpec(
         enabled=table.boolean("enabled", True),
