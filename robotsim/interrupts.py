@@ -50,8 +50,10 @@ def _on_signal(signum: int, _frame: FrameType | None) -> None:
 
 
 def _say(line: str) -> None:
-    """Print one line on stderr, unless stderr is gone too."""
+    """Print one line on stderr (over a progress bar on a terminal), unless stderr is gone too."""
     try:
+        if sys.stderr.isatty():
+            line = "\r\x1b[K" + line  # back to the line's start and clear it: a progress bar may be half drawn
         print(line, file=sys.stderr, flush=True)
     except (BrokenPipeError, OSError, ValueError):
         pass

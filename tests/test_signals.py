@@ -229,3 +229,35 @@ def test_pipe_into_head_has_no_traceback(tmp_path: Path) -> None:
     done = subprocess.run(["bash", "-c", shell], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert done.stderr == ""
     assert done.stdout.count("\n") == 1 and "ok" in done.stdout
+
+
+def test_on_a_terminal_the_line_replaces_the_progress_bar(tmp_path: Path) -> None:
+    """With stderr on a terminal the progress bar is drawn; the interrupt line clears it rather than trailing it."""
+    import pty
+
+    world = write_world(tmp_path, LONG_WORLD)
+    leader, follower = pty.openpty()
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "SDL_VIDEODRIVER": "dummy"}
+    proc = subprocess.Popen([sys.executable, "-m", "robotsim", "run", str(world), "--no-video", "--summary",
+                             str(tmp_path / "s.json")], cwd=tmp_path, env=env, stderr=follower,
+                            stdout=subprocess.DEVNULL)
+    os.close(follower)
+    seen = b""
+    deadline = time.monotonic() + 60
+    while b"%" not in seen and time.monotonic() < deadline:  # the bar is on screen
+        seen += os.read(leader, 4096)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+    while True:
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:  # the terminal closed with the process
+            break
+        if not chunk:
+            break
+        seen += chunk
+    os.close(leader)
+    text = seen.decode()
+    assert "%" in text and "Traceback" not in text
+    assert "\r\x1b[Krobotsim: interrupted (SIGINT); no output written" in text
+    assert os.listdir(tmp_path) == ["w.toml"]
