@@ -138,7 +138,7 @@ def test_signal_mid_video_leaves_nothing_and_no_ffmpeg(tmp_path: Path, signum: i
     world = write_world(tmp_path, LONG_WORLD)
     out = tmp_path / "out"
     proc, _ = launch(tmp_path, ["run", str(world), "-o", str(out / "v.mp4"), "--summary", str(out / "s.json"),
-                                "--log", str(out / "l.npz"), "--plot", str(out / "p.png")])
+                                "--log", str(out / "l.npz"), "--plot", str(out / "p.png"), "-q"])
 
     def encoding() -> bool:  # ffmpeg is running and has written into the hidden temporary
         return out.is_dir() and any(p.name.endswith(".partial.mp4") and p.stat().st_size > 0 for p in out.iterdir())
