@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .geometry import dot2, rotate_unit, unit_complex, wrap_angle
-from .graph import Topology, proximity_topology
+from .graph import Topology
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
@@ -130,7 +130,10 @@ class NeighbourSearch:
         return self._tree
 
     def _candidate_geometry(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._d2 is None:
+        """(C, 2) offsets and (C,) squared distances of the candidate pairs, computed once."""
+        if self._offset is None or self._d2 is None:
+            if self._candidates is None:
+                raise ValueError("candidate geometry needs candidates (NeighbourList.search)")
             receiver, sender = self._candidates
             offset = self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
             self._offset = offset
@@ -172,7 +175,10 @@ class NeighbourSearch:
         if not math.isfinite(radius):
             i, j = np.triu_indices(len(self.positions), k=1)
             return np.stack((i, j), axis=1)
-        return self.tree.query_pairs(radius, output_type="ndarray").astype(np.int64)
+        tree = self.tree
+        if tree is None:  # no positions (handled above); keeps the type checker's None out
+            return np.zeros((0, 2), dtype=np.int64)
+        return tree.query_pairs(radius, output_type="ndarray").astype(np.int64)
 
 
 class NeighbourList:
@@ -214,7 +220,7 @@ _WALL_AXIS = np.array([0, 0, 1, 1])  # walls x = 0, x = width, y = 0, y = height
 _WALL_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])  # and the direction from the robot to the wall along it
 
 
-def _empty(shape, dtype=float) -> np.ndarray:
+def _empty(shape: int | tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:
     return np.zeros(shape, dtype=dtype)
 
 
@@ -234,8 +240,9 @@ class Sensor:
         self.delay_steps = int(delay_steps)  # control steps of measurement age
         self.dropout = float(dropout)  # probability a graph measurement is lost per control step
         # its own stream, so switching dropout on does not change the noise sequence
-        self.dropout_rng = np.random.Generator(np.random.PCG64(rng.bit_generator.seed_seq.spawn(1)[0])) \
-            if dropout > 0 and getattr(rng.bit_generator, "seed_seq", None) is not None else rng
+        seed_seq = getattr(rng.bit_generator, "seed_seq", None)
+        self.dropout_rng = np.random.Generator(np.random.PCG64(seed_seq.spawn(1)[0])) \
+            if dropout > 0 and isinstance(seed_seq, np.random.SeedSequence) else rng
         self._history: np.ndarray | None = None  # (delay_steps + 1, N, 5): x, y, heading, speed, turn rate
         self._graph_offset: tuple | None = None  # (topology, search, offsets) of the last proximity graph
         self._history_step = -1
@@ -265,6 +272,8 @@ class Sensor:
         """The graph at this instant: the static one, or the proximity graph of the current positions."""
         if static is not None:
             return static
+        if self.graph_radius is None:
+            raise ValueError("a proximity graph needs graph_radius")
         receiver, sender, offset = search.neighbours(self.graph_radius)
         topology = Topology(len(search.positions), sender, receiver, np.ones(len(sender)), False)
         self._graph_offset = (topology, search, offset)  # measure() reuses these offsets for this graph
@@ -296,16 +305,16 @@ class Sensor:
         reused = self._graph_offset if sensed_poses is poses else None
         if reused is not None and reused[0] is topology and reused[1] is search:
             world_offset = reused[2]  # this proximity graph's own offsets, already within its radius
-            within_range = self.graph_radius <= self.sensing_range
+            within_range = self.graph_radius is not None and self.graph_radius <= self.sensing_range
         else:
             world_offset = sensed_positions.take(sender, axis=0) - sensed_positions.take(receiver, axis=0)
             within_range = not math.isfinite(self.sensing_range)
         if not within_range:
             seen = dot2(world_offset, world_offset) <= self.sensing_range ** 2
             if not seen.all():
-                seen = seen.nonzero()[0]
-                receiver, sender, weight = receiver[seen], sender[seen], weight[seen]
-                world_offset = world_offset.take(seen, axis=0)
+                visible = seen.nonzero()[0]
+                receiver, sender, weight = receiver[visible], sender[visible], weight[visible]
+                world_offset = world_offset.take(visible, axis=0)
         if self.dropout > 0 and len(receiver):
             kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
@@ -361,7 +370,8 @@ class Sensor:
             close = (gaps < r).nonzero()[0]
             wall, robot = np.divmod(close, len(x))
             offset = np.zeros((close.size, 2))
-            offset.reshape(-1)[2 * np.arange(close.size) + _WALL_AXIS.take(wall)] = _WALL_SIGN.take(wall) * gaps.take(close)
+            columns = 2 * np.arange(close.size) + _WALL_AXIS.take(wall)  # flat index of each row's normal axis
+            offset.reshape(-1)[columns] = _WALL_SIGN.take(wall) * gaps.take(close)
             receivers.append(robot)
             offsets.append(offset)
         for cx, cy, radius in self.obstacles.tolist():  # (a list: iterating numpy rows costs us even when empty)
