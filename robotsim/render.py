@@ -24,20 +24,7 @@ import pygame
 __all__ = ["Renderer", "robot_color", "PALETTE", "scale_bar_length", "surface_to_array", "TEXT", "TEXT_DIM",
            "SELECTED_RING"]
 
-Color = tuple[int, int, int]
-
-# Qualitative palette (tab10 hues without its grey, which would read as an obstacle or a graph edge).
-PALETTE: tuple[Color, ...] = (
-    (31, 119, 180),   # blue
-    (255, 127, 14),   # orange
-    (44, 160, 44),    # green
-    (214, 39, 40),    # red
-    (148, 103, 189),  # purple
-    (140, 86, 75),    # brown
-    (227, 119, 194),  # pink
-    (188, 189, 34),   # olive
-    (23, 190, 207),   # cyan
-)
+from .palette import PALETTE, Color, robot_color  # noqa: E402  (re-exported: render.robot_color)
 
 PAGE = (241, 242, 245)        # outside the arena
 ARENA = (255, 255, 255)       # arena floor
@@ -59,11 +46,6 @@ _AA_MAX_ROBOTS = 300          # anti-alias robots up to this many (aacircle cost
 _AA_MAX_EDGE_PX = 15000       # anti-alias edges while their total length stays below this (aaline ~0.1 us/px)
 _ARROW_MAX_EDGES = 5000       # beyond this, arrowheads are unreadable clutter anyway
 _PIXEL_LIMIT = 1.0e5          # px; coordinates are clamped to +-this before reaching pygame
-
-
-def robot_color(i: int) -> Color:
-    """RGB 0-255 colour of robot identity `i`, shared by videos and plots (divide by 255 for matplotlib)."""
-    return PALETTE[int(i) % len(PALETTE)]
 
 
 def scale_bar_length(span: float) -> float:
@@ -118,7 +100,7 @@ class Renderer:
         self.draw_graph = bool(draw_graph)
         self.obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)
         self.walls = bool(walls)
-        self.title = str(title)
+        self._title = str(title)
 
         if not pygame.font.get_init():
             pygame.font.init()
@@ -165,6 +147,20 @@ class Renderer:
             for bands in (1, 2, 4)
         }
         self.reset_trails()
+
+    @property
+    def title(self) -> str:
+        """The title drawn above the arena; setting a different one redraws the background once."""
+        return self._title
+
+    @title.setter
+    def title(self, value: str) -> None:
+        value = str(value)
+        if value != self._title:
+            if not value or not self._title:
+                raise ValueError("a renderer keeps its layout: change a title, do not add or remove one")
+            self._title = value
+            self._background = self._build_background()
 
     # ------------------------------------------------------------------ transform
 
@@ -364,9 +360,11 @@ class Renderer:
         lines: Sequence[str] = (),
         selected: int | None = None,
         target: Sequence[float] | None = None,
+        points: np.ndarray | None = None,
         surface: pygame.Surface | None = None,
     ) -> pygame.Surface:
-        """Draw one state: poses (N, 3) x, y, heading; radii (N,) m; edges (E, 2) row indices [sender, receiver]."""
+        """Draw one state: poses (N, 3) x, y, heading; radii (N,) m; edges (E, 2) row indices [sender, receiver];
+        points (N, 2) m, what the law drives (e.g. look-ahead points), drawn as dots; target on top of all."""
         poses = np.asarray(poses, dtype=float)
         if poses.size == 0:
             poses = poses.reshape(0, 3)
@@ -409,6 +407,8 @@ class Renderer:
             selected = int(keep[selected]) if selected is not None and finite[selected] else None
             poses, radii, ids = poses[finite], radii[finite], ids[finite]
             leader_mask = None if leader_mask is None else leader_mask[finite]
+            if points is not None and len(points) == len(finite):
+                points = np.asarray(points)[finite]
 
         surf.blit(self._background, (0, 0))
         # pygame's line rasteriser stalls on coordinates beyond ~1e6 px; nothing that far is visible anyway.
@@ -436,6 +436,8 @@ class Renderer:
         if selected is not None and on_screen[selected]:
             ring = max(2, round(0.0035 * min(self.width, self.height)))
             pygame.draw.circle(surf, SELECTED_RING, pix[selected].tolist(), rpx[selected] + 3 + 2 * ring, ring)
+        if points is not None:
+            self._draw_points(surf, np.asarray(points, dtype=float).reshape(-1, 2), ids)
         if target is not None:
             point = np.asarray(target, dtype=float).reshape(2)
             if np.isfinite(point).all():
@@ -457,11 +459,13 @@ class Renderer:
         lines: Sequence[str] = (),
         selected: int | None = None,
         target: Sequence[float] | None = None,
+        points: np.ndarray | None = None,
         surface: pygame.Surface | None = None,
     ) -> np.ndarray:
         """Draw one state and return it as a fresh (height, width, 3) uint8 row-major RGB array."""
         surf = self.draw(poses, radii, time=time, ids=ids, leader_mask=leader_mask, edges=edges,
-                         directed=directed, lines=lines, selected=selected, target=target, surface=surface)
+                         directed=directed, lines=lines, selected=selected, target=target, points=points,
+                         surface=surface)
         return surface_to_array(surf)
 
     # ------------------------------------------------------------------ pieces
@@ -531,6 +535,18 @@ class Renderer:
             for i in np.flatnonzero(leaders).tolist():
                 r = radii[i] + 2 + ring
                 (aacircle if smooth else circle)(surf, LEADER_RING, centres[i], r, ring)
+
+    def _draw_points(self, surf: pygame.Surface, points: np.ndarray, ids: np.ndarray) -> None:
+        """Dots in each robot's colour with a dark rim at world points (the points the law drives)."""
+        keep = np.isfinite(points).all(axis=1)
+        if len(points) != len(ids) or not keep.any():
+            return
+        pix = np.clip(self.world_to_pixel(points[keep]), -_PIXEL_LIMIT, _PIXEL_LIMIT)
+        r = max(2.0, 0.0045 * min(self.width, self.height))
+        colours = self._fill_colors
+        for centre, robot in zip(pix.tolist(), ids[keep].tolist()):
+            pygame.draw.circle(surf, TEXT, centre, r + 1)
+            pygame.draw.circle(surf, colours[robot % len(colours)], centre, r)
 
     def _draw_target(self, surf: pygame.Surface, target: np.ndarray) -> None:
         """A small x-shaped cross at a world point (e.g. the predicted consensus point)."""
