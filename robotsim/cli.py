@@ -6,8 +6,8 @@ import argparse
 import json
 import os
 import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 from .config import ConfigError, World, load
 from .fileio import together, write_json_atomic
@@ -72,7 +72,7 @@ def info(message: str) -> None:
 # --------------------------------------------------------------------------- run
 
 
-def _video_observer(sim, writer, renderer, world: World):
+def _video_observer(writer, renderer, world: World):
     """Draw a frame whenever video time passes a frame boundary (world.render.fps, speedup)."""
     from .scene import frame_of
 
@@ -119,7 +119,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         renderer = make_renderer(world, width, height)
         writer = VideoWriter(video, width, height, world.render.fps)
-        observers.append(_video_observer(sim, writer, renderer, world))
+        observers.append(_video_observer(writer, renderer, world))
     try:
         result = sim.run(observers=observers, progress=progress)
         if writer is not None:
@@ -256,7 +256,8 @@ def _number(value, digits: int = 4) -> str:
 def format_report(data: dict) -> str:
     """The plain-text `robotsim analyze` report."""
     lines = [f"{data['world']} ({data['source']})",
-             f"  {data['robots']} robots, {data['graph_kind']} graph ({'directed' if data['directed'] else 'undirected'}, "
+             f"  {data['robots']} robots, {data['graph_kind']} graph "
+             f"({'directed' if data['directed'] else 'undirected'}, "
              f"{data['edges']} edges), controller {data['controller']}, gain {_number(data['gain'])}"]
     if data["laplacian"] is not None and data["robots"] <= LAPLACIAN_PRINT_LIMIT:
         lines.append("  Laplacian L = D - A (row i: robot i's in-neighbours):")
@@ -285,19 +286,24 @@ def format_report(data: dict) -> str:
         lines.append("  consensus weights p: [" + ", ".join(f"{v:.3g}" for v in p[:16])
                      + (", ..." if len(p) > 16 else "") + "]")
         lines.append(f"  predicted consensus ({data['consensus_quantity']}): c = sum p_i x_i(0) = "
-                     f"{[round(v, 4) for v in data['predicted_consensus']]} (plain average {[round(v, 4) for v in data['average']]})")
+                     f"{[round(v, 4) for v in data['predicted_consensus']]} "
+                     f"(plain average {[round(v, 4) for v in data['average']]})")
     lines.append(f"  time constant 1 / (gain Re lambda_2) = {_number(data['time_constant'])} s; "
                  f"100x smaller disagreement after {_number(data['shrink_100x_time'])} s")
-    lines.append(f"  predicted rate of ln(disagreement) for this world's discrete law: {_number(data['predicted_rate'])} 1/s")
+    lines.append("  predicted rate of ln(disagreement) for this world's discrete law: "
+                 f"{_number(data['predicted_rate'])} 1/s")
     if data.get("predicted_noise_disagreement"):
         lines.append(f"  noise {data['noise']:g} m: predicted steady-state disagreement "
                      f"{data['predicted_noise_disagreement']:.3g} m (RMS)")
     lines.append(f"  delay bound tau* = pi / (2 gain lambda_max) = {_number(data['delay_bound'])} s "
                  f"(world: {_number(data['delay_effective'])} s)")
-    lines.append(f"  period bound T* = {'2 / (gain lambda_max)' if not data['directed'] else 'min 2 Re(lambda) / (gain |lambda|^2)'} = {_number(data['period_bound'])} s "
-                 f"(world: {_number(data['period'] if data['period'] is not None else data['control_dt'])} s)")
+    formula = "min 2 Re(lambda) / (gain |lambda|^2)" if data["directed"] else "2 / (gain lambda_max)"
+    world_period = data["period"] if data["period"] is not None else data["control_dt"]
+    lines.append(f"  period bound T* = {formula} = {_number(data['period_bound'])} s "
+                 f"(world: {_number(world_period)} s)")
     if data["leader"] is not None:
-        lines.append(f"  leader robot {data['leader']}: {'root of a spanning tree' if data['leader_is_root'] else 'NOT a root'}")
+        root = "root of a spanning tree" if data["leader_is_root"] else "NOT a root"
+        lines.append(f"  leader robot {data['leader']}: {root}")
     for note in data["notes"]:
         lines.append(f"  note: {note}")
     for warning in data["warnings"]:
@@ -327,7 +333,8 @@ def _analyze_parser(sub) -> None:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from . import logs
-    from .plots import SUFFIXES as PLOT_SUFFIXES, save_figure
+    from .plots import SUFFIXES as PLOT_SUFFIXES
+    from .plots import save_figure
 
     source = Path(args.run)
     if source.suffix.lower() not in logs.SUFFIXES:

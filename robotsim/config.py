@@ -7,11 +7,11 @@ This module imports neither pymunk nor pygame.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import os
 import tomllib
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Literal, overload
 
@@ -252,7 +252,7 @@ class _Table:
     def has(self, name: str) -> bool:
         return name in self.data
 
-    def table(self, name: str, allowed: tuple[str, ...]) -> "_Table":
+    def table(self, name: str, allowed: tuple[str, ...]) -> _Table:
         return _Table(self.source, self.key(name), self.data.get(name, {}), allowed)
 
     # The overloads tell the type checker what the code guarantees: with a default or `required=True` the value
@@ -497,7 +497,8 @@ def _load_arena(top: _Table) -> ArenaSpec:
         cx, cy = obstacle.vector("center", required=True)
         radius = obstacle.number("radius", minimum=0.0, strict_min=True, required=True)
         if not (0 <= cx <= width and 0 <= cy <= height):
-            raise obstacle.error("center", f"({_fmt(cx)}, {_fmt(cy)}) is outside the arena {_fmt(width)} x {_fmt(height)} m")
+            raise obstacle.error("center", f"({_fmt(cx)}, {_fmt(cy)}) is outside the arena "
+                                           f"{_fmt(width)} x {_fmt(height)} m")
         obstacles.append((cx, cy, radius))
     return ArenaSpec(width=width, height=height, walls=walls, obstacles=tuple(obstacles))
 
@@ -553,7 +554,8 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int) -> RobotSpec:
             towards = np.arctan2(centre[1] - pts[:, 1], centre[0] - pts[:, 0])
             group_headings = list(towards if heading_value == "inward" else wrap_angle(towards + math.pi))
         elif isinstance(heading_value, str):
-            raise group.error("heading", f"must be a number (rad), 'random', 'inward' or 'outward', got '{heading_value}'")
+            raise group.error("heading",
+                              f"must be a number (rad), 'random', 'inward' or 'outward', got '{heading_value}'")
         else:
             h = group.number("heading", 0.0)
             group_headings = [h] * count
@@ -688,7 +690,8 @@ def _check_no_overlap(source: str, keypaths: list[str], pos: np.ndarray, radius:
         tree = cKDTree(pos)
         pairs = tree.query_pairs(2 * float(radius.max()), output_type="ndarray")
         if len(pairs):
-            gaps = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1) - radius[pairs[:, 0]] - radius[pairs[:, 1]]
+            a, b = pairs[:, 0], pairs[:, 1]
+            gaps = np.linalg.norm(pos[a] - pos[b], axis=1) - radius[a] - radius[b]
             bad = np.flatnonzero(gaps < 0)
             if bad.size:
                 i, j = sorted(int(v) for v in pairs[bad[0]])
@@ -730,11 +733,13 @@ def _load_graph(top: _Table, count: int) -> GraphSpec:
         for k, pair in enumerate(raw):
             if (not isinstance(pair, list) or len(pair) != 2
                     or any(isinstance(v, bool) or not isinstance(v, int) for v in pair)):
-                raise table.error_at(f"graph.edges[{k}]", f"must be a pair of robot numbers [i, j], got {_describe(pair)}")
+                raise table.error_at(f"graph.edges[{k}]",
+                                     f"must be a pair of robot numbers [i, j], got {_describe(pair)}")
             i, j = pair
             for v in (i, j):
                 if not 0 <= v < count:
-                    raise table.error_at(f"graph.edges[{k}]", f"names robot {v}, but robots are numbered 0..{count - 1}")
+                    raise table.error_at(f"graph.edges[{k}]",
+                                         f"names robot {v}, but robots are numbered 0..{count - 1}")
             if i == j:
                 raise table.error_at(f"graph.edges[{k}]", f"is a self-loop [{i}, {j}]")
             rows.append((i, j))
@@ -748,7 +753,8 @@ def _load_graph(top: _Table, count: int) -> GraphSpec:
             if not isinstance(w, list) or len(w) != len(rows):
                 raise table.error("weights", f"must be a list of {len(rows)} positive numbers (one per edge)")
             for k, value in enumerate(w):
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not (value > 0) or not math.isfinite(value):
+                if (isinstance(value, bool) or not isinstance(value, (int, float)) or not (value > 0)
+                        or not math.isfinite(value)):
                     raise table.error_at(f"graph.weights[{k}]", f"must be a positive number, got {_describe(value)}")
             weights = np.array(w, dtype=float)
         else:
@@ -780,8 +786,10 @@ def _load_trajectory(top: _Table, robots: RobotSpec, leader: int, speed: float) 
         return None
     outer = top.table("leader", ("trajectory",))
     if not outer.has("trajectory"):
-        raise outer.error("trajectory", "is required in [leader] (a table with kind = line | circle | figure_eight | waypoints)")
-    probe = outer.table("trajectory", ("kind", "heading", "speed", "center", "radius", "size", "period", "points", "loop"))
+        raise outer.error("trajectory",
+                          "is required in [leader] (a table with kind = line | circle | figure_eight | waypoints)")
+    probe = outer.table("trajectory",
+                        ("kind", "heading", "speed", "center", "radius", "size", "period", "points", "loop"))
     kind = probe.string("kind", required=True, choices=TRAJECTORY_KINDS)
     allowed = {"line": ("kind", "heading", "speed"), "circle": ("kind", "center", "radius", "speed"),
                "figure_eight": ("kind", "center", "size", "period"),
@@ -820,7 +828,8 @@ def _load_controller(top: _Table, robots: RobotSpec, sim: SimSpec) -> Controller
     if period is not None:
         ratio = period / sim.control_dt
         if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
-            raise table.error("period", f"must be a whole multiple of sim.control_dt = {_fmt(sim.control_dt)}, got {_fmt(period)}")
+            raise table.error("period", f"must be a whole multiple of sim.control_dt = {_fmt(sim.control_dt)}, "
+                                        f"got {_fmt(period)}")
     params = {p.name: _read_parameter(table, p) for p in law.parameters}
     params = law.configure(params, table, robots)
     mask = robots.leader_mask

@@ -27,7 +27,7 @@ import numpy as np
 from .config import World
 from .fileio import write_atomic
 
-__all__ = ["RunLog", "world_dict", "save", "load", "write_atomic", "SUFFIXES"]
+__all__ = ["RunLog", "world_dict", "save", "load", "write_atomic", "SUFFIXES"]  # write_atomic: robotsim.fileio's
 
 SUFFIXES = (".npz", ".csv")
 ARRAYS = ("time", "poses", "commands", "edges", "disagreement", "min_clearance")
@@ -179,6 +179,15 @@ def _check_shapes(path: Path, run: RunLog) -> None:
     for key in ARRAYS:
         if a[key].dtype.kind not in "fiub":
             raise ValueError(f"{path}: not a robotsim run log ({key} is not numeric: {a[key].dtype})")
+    # A file cut at a row boundary still parses: the recorder's last row is the run's last instant, so a log that
+    # ends more than one recording interval before the summary's sim_time has lost rows.
+    ran = run.summary.get("sim_time")
+    time = a["time"]
+    if isinstance(ran, (int, float)) and len(time):
+        spacing = float(np.max(np.diff(time))) if len(time) > 1 else 0.0
+        if float(time[-1]) + 1.01 * spacing + 1e-9 < float(ran):
+            raise ValueError(f"{path}: not a readable robotsim run log (truncated: rows end at t = "
+                             f"{float(time[-1]):g} s of a {float(ran):g} s run)")
 
 
 def _load_csv(path: Path) -> RunLog:

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .fileio import write_atomic
 from .laws import lookahead_points
-from .logs import RunLog, write_atomic
+from .logs import RunLog
 from .palette import robot_color
 from .scene import VISIBLE_OFFSET
 
@@ -44,8 +45,8 @@ def _quantity(summary: dict) -> tuple[str, str]:
 
 def figure(run: RunLog, *, title: str | None = None):
     """A matplotlib Figure of a run (Agg canvas; the caller saves or closes it)."""
-    from matplotlib.figure import Figure
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
     a = run.arrays
@@ -169,7 +170,7 @@ def figure(run: RunLog, *, title: str | None = None):
     if not many:
         ax_h.legend(*ax_h.get_legend_handles_labels(), loc="best", fontsize=8, ncol=1 if n <= 6 else 2)
         if drives_points and predicted is not None:
-            ax_x.legend([h for h, lab in zip(handles, labels) if lab.startswith("predicted")],
+            ax_x.legend([h for h, lab in zip(handles, labels, strict=True) if lab.startswith("predicted")],
                         [lab for lab in labels if lab.startswith("predicted")], loc="best", fontsize=8)
     return fig
 
@@ -196,7 +197,8 @@ def _facts(world: dict, summary: dict) -> str:
              f"{summary.get('law') or world.get('controller', {}).get('kind')}, gain "
              f"{world.get('controller', {}).get('gain')}",
              f"rate: measured {fmt(summary.get('measured_rate'))}, predicted {fmt(summary.get('predicted_rate'))} 1/s",
-             f"bounds: delay τ* {fmt(summary.get('delay_bound'), ' s')}, period T* {fmt(summary.get('period_bound'), ' s')}",
+             f"bounds: delay τ* {fmt(summary.get('delay_bound'), ' s')}, "
+             f"period T* {fmt(summary.get('period_bound'), ' s')}",
              f"final disagreement {fmt(summary.get('disagreement_final'))}, contacts {summary.get('robot_contacts')}"]
     return "\n".join(lines)
 

@@ -72,7 +72,8 @@ def _solve(nominal: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.n
     needy = np.zeros(count, dtype=bool)
     needy[rows[violation > TOLERANCE * (1.0 + np.abs(bounds))]] = True
     keep = needy[rows].nonzero()[0]
-    rows, normals, bounds, violation = rows.take(keep), normals.take(keep, axis=0), bounds.take(keep), violation.take(keep)
+    rows, normals = rows.take(keep), normals.take(keep, axis=0)
+    bounds, violation = bounds.take(keep), violation.take(keep)
     if len(rows) == 0:
         return solution, infeasible
     # Slot layout: the robots that need work, most violated constraint first.

@@ -34,7 +34,7 @@ class Recorder:
         self.min_clearance = np.full(rows, np.nan)  # m, smallest so far
         self.rows = 0
 
-    def record(self, sim: "Simulation") -> None:
+    def record(self, sim: Simulation) -> None:
         """Keep the current state if this step is due and there is room (robots added/removed: stop)."""
         if sim.steps % self.every or self.rows >= len(self.time) or sim.count != self.count:
             return

@@ -24,7 +24,7 @@ import pygame
 __all__ = ["Renderer", "robot_color", "PALETTE", "scale_bar_length", "surface_to_array", "TEXT", "TEXT_DIM",
            "SELECTED_RING"]
 
-from .palette import PALETTE, Color, robot_color  # noqa: E402  (re-exported: render.robot_color)
+from .palette import PALETTE, Color, robot_color
 
 PAGE = (241, 242, 245)        # outside the arena
 ARENA = (255, 255, 255)       # arena floor
@@ -544,7 +544,7 @@ class Renderer:
         pix = np.clip(self.world_to_pixel(points[keep]), -_PIXEL_LIMIT, _PIXEL_LIMIT)
         r = max(2.0, 0.0045 * min(self.width, self.height))
         colours = self._fill_colors
-        for centre, robot in zip(pix.tolist(), ids[keep].tolist()):
+        for centre, robot in zip(pix.tolist(), ids[keep].tolist(), strict=True):
             pygame.draw.circle(surf, TEXT, centre, r + 1)
             pygame.draw.circle(surf, colours[robot % len(colours)], centre, r)
 

@@ -97,13 +97,13 @@ def barrier_distance(contact: np.ndarray | float, margin: float, world: World,
 def barrier_reach(world: World, lookahead: float | None = None) -> float:
     """The largest centre distance (m) at which any barrier half-plane can bind, plus one step of motion."""
     v, w, r = _limits(world)
-    l = world.lookahead if lookahead is None else lookahead
+    ahead = world.lookahead if lookahead is None else lookahead  # m
     s = world.safety
     D = float(barrier_distance(2 * r, s.margin, world))
-    U = math.hypot(v, l * w)  # the largest command the box allows (m/s)
+    U = math.hypot(v, ahead * w)  # the largest command the box allows (m/s)
     gamma = s.gamma
     reach = (2 * U + math.sqrt(4 * U * U + gamma * gamma * D * D)) / gamma  # |a| U = gamma (d^2 - D^2) / 4
-    return reach + 2 * l + 2 * v * world.sim.control_dt
+    return reach + 2 * ahead + 2 * v * world.sim.control_dt
 
 
 def default_safety_range(world: World) -> float:
@@ -345,10 +345,10 @@ class SafetyFilter:
 
     def _pocketed(self, m: Measurements, goal: np.ndarray, among: np.ndarray) -> np.ndarray:
         """(N,) True where a robot in `among` sits in a pocket: touching robots ahead of it (towards its goal,
-        `goal` (N, 2) in its own frame; nearer the goal than it) on both sides of the line to the goal. Sliding round one of them only
-        leads into the other, so the robot has reached the cluster's surface and stays (the group settles).
-        A single blocker, or blockers all on one side (two robots head-on, a line of robots), is a jam to
-        escape."""
+        `goal` (N, 2) in its own frame; nearer the goal than it) on both sides of the line to the goal. Sliding
+        round one of them only leads into the other, so the robot has reached the cluster's surface and stays (the
+        group settles). A single blocker, or blockers all on one side (two robots head-on, a line of robots), is a
+        jam to escape."""
         D, _, touching = self._pair
         pick = (among[m.near_receiver] & touching).nonzero()[0]
         i = m.near_receiver[pick]

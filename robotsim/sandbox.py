@@ -25,9 +25,10 @@ import numpy as np  # noqa: E402
 import pygame  # noqa: E402
 
 from . import render  # noqa: E402
-from .scene import make_renderer, scene_of, title_of  # noqa: E402
 from .config import World  # noqa: E402
+from .fileio import replacing  # noqa: E402
 from .graph import analyze  # noqa: E402
+from .scene import make_renderer, scene_of, title_of  # noqa: E402
 from .simulation import Simulation  # noqa: E402
 
 if _RENDER_FRESH and _DRIVER_BEFORE is None:
@@ -493,10 +494,8 @@ class Sandbox:
     def save_screenshot(self, path: str | Path | None = None) -> Path:
         """Save the window as a PNG (default: a numbered file in output_dir); returns its path."""
         path = Path(path) if path is not None else _free_path(self.output_dir, f"sandbox-{self.world.stem}", ".png")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        partial = path.with_name(f".{path.stem}.partial.png")
-        pygame.image.save(self.window, str(partial))
-        os.replace(partial, path)
+        with replacing(path) as temporary:  # a hidden .png beside it, renamed when pygame has written it all
+            pygame.image.save(self.window, str(temporary))
         self.last_screenshot = path
         return path
 
@@ -530,7 +529,7 @@ class Sandbox:
         self.closed = True
         pygame.display.quit()
 
-    def __enter__(self) -> "Sandbox":
+    def __enter__(self) -> Sandbox:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -664,7 +663,7 @@ class Sandbox:
         panel = pygame.Surface((w, h), pygame.SRCALPHA)
         pygame.draw.rect(panel, (24, 27, 33, 240), panel.get_rect(), border_radius=2 * self._pad)
         panel.blit(title, (pad, pad))
-        for n, (key, word) in enumerate(zip(keys, words)):
+        for n, (key, word) in enumerate(zip(keys, words, strict=True)):
             y = pad * 2 + (n + 1) * line
             panel.blit(key, (pad, y))
             panel.blit(word, (pad + key_w + 2 * pad, y))

@@ -17,10 +17,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-
-from typing import Any
 
 from .config import World
 from .geometry import wrap_angle
@@ -309,7 +308,8 @@ def analyze_world(world: World) -> dict:
         "components": groups,
         "roots": report.roots,
         "balanced": report.balanced,
-        "consensus_weights": None if report.consensus_weights is None else np.round(report.consensus_weights, 9).tolist(),
+        "consensus_weights": None if report.consensus_weights is None
+        else np.round(report.consensus_weights, 9).tolist(),
         "consensus_quantity": name,
         "predicted_consensus": None if predicted is None else np.round(np.atleast_1d(predicted), 9).tolist(),
         "average": np.round(np.atleast_1d(values.mean(axis=0)), 9).tolist() if robots.count else None,

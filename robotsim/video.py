@@ -26,6 +26,8 @@ __all__ = ["VideoWriter", "even_size", "probe", "read_frame", "MACRO_BLOCK"]
 MACRO_BLOCK = 16  # px; H.264 codes 16 x 16 macroblocks, and imageio-ffmpeg rescales other sizes
 _QUEUE_FRAMES = 4  # frames buffered between the drawing thread and the ffmpeg pipe
 _STOP = object()
+_POLL_SECONDS = 0.1  # s; how often an idle writer thread looks whether the writer was aborted
+_ABORT_JOIN_SECONDS = 5.0  # s; abort() waits this long for the writer thread (a daemon) to finish
 
 
 def even_size(width: int, height: int) -> tuple[int, int]:
@@ -39,7 +41,14 @@ def even_size(width: int, height: int) -> tuple[int, int]:
 def _pump(frames: queue.Queue[Any], gen: Any, state: dict[str, Any]) -> None:
     """Writer thread: send queued frames to ffmpeg in order; remember the first error and keep draining."""
     while True:
-        item = frames.get()
+        try:
+            # A timeout, not a bare get(): an interrupt (SIGINT/SIGTERM) raised in the main thread in the middle
+            # of a queue operation can lose the wake-up for the stop marker; the aborting flag still ends us.
+            item = frames.get(timeout=_POLL_SECONDS)
+        except queue.Empty:
+            if state["aborting"]:
+                return
+            continue
         if item is _STOP:
             return
         if state["error"] is not None or state["aborting"]:
@@ -166,8 +175,9 @@ class VideoWriter:
                 self._queue.get_nowait()
             except queue.Empty:
                 break
-        self._queue.put(_STOP)
-        self._thread.join()
+        with contextlib.suppress(queue.Full):
+            self._queue.put_nowait(_STOP)
+        self._thread.join(_ABORT_JOIN_SECONDS)  # ffmpeg is dead, so its pipe write fails at once; bounded anyway
         try:
             if self._proc is None:
                 # imageio-ffmpeg kills (rather than waits for) ffmpeg when interrupted.

@@ -132,6 +132,10 @@ def test_truncated_and_foreign_csv(tmp_path: Path, capsys) -> None:
     cut = tmp_path / "cut.csv"
     cut.write_text(text[: int(len(text) * 0.7)])
     refused(cut, capsys, "not a readable robotsim run log")
+    rows = text.splitlines(keepends=True)
+    whole_rows = tmp_path / "rows.csv"  # cut at a line boundary: parses, but the run's last rows are gone
+    whole_rows.write_text("".join(rows[: len(rows) // 2]))
+    refused(whole_rows, capsys, "truncated: rows end at t =")
     foreign = tmp_path / "foreign.csv"
     foreign.write_text("a,b\n1,2\n")
     refused(foreign, capsys, "not a robotsim run log")

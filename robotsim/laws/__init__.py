@@ -12,8 +12,20 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .base import (FORMATION, HEADINGS, HOLD_TIME, POINTS, Condition, Group, Law, LawContext, Parameter,
-                   Quantity, circular_mean, lookahead_points)
+from .base import (
+    FORMATION,
+    HEADINGS,
+    HOLD_TIME,
+    POINTS,
+    Condition,
+    Group,
+    Law,
+    LawContext,
+    Parameter,
+    Quantity,
+    circular_mean,
+    lookahead_points,
+)
 from .common import bounded_edge_terms, edge_sum, relative_points
 from .registry import ENTRY_POINT_GROUP, LawError, available, find, register
 
@@ -35,7 +47,7 @@ def checked_step(law: Law, measurements: Measurements, time: float, where: str) 
     count = measurements.count
     try:
         u = np.asarray(law.step(measurements, time), dtype=float)
-    except Exception as exc:  # noqa: BLE001  (a user's law: one line, no traceback)
+    except Exception as exc:
         raise LawError(f"{where}: step raised {type(exc).__name__}: {exc} (t = {time:g} s)") from None
     if u.shape != (count, 2):
         raise LawError(f"{where}: step must return an (N, 2) = ({count}, 2) array, got shape {u.shape}")

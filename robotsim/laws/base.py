@@ -187,7 +187,7 @@ class Law:
     def restart(self, count: int) -> None:
         """Start internal estimates again (after robots were moved, added or removed); `count` robots now."""
 
-    def robot_added(self, position: np.ndarray, poses: np.ndarray) -> None:
+    def robot_added(self, position: np.ndarray, poses: np.ndarray) -> None:  # noqa: ARG002 - the hook's signature
         """A robot was appended at `position` (m; `poses` are everyone's before): one zero row per state array."""
         for name in self.state:
             array = getattr(self, name, None)
@@ -289,7 +289,7 @@ class Law:
         return {}
 
     @classmethod
-    def configure(cls, params: dict[str, Any], table: Any, robots: Any) -> dict[str, Any]:
+    def configure(cls, params: dict[str, Any], table: Any, robots: Any) -> dict[str, Any]:  # noqa: ARG003 - hook
         """Cross-checks between parameters, and with the robots, after each was validated on its own.
 
         `table.error(key, message)` returns the ConfigError to raise (`FILE: controller.KEY: message`).

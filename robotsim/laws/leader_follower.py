@@ -15,10 +15,9 @@ not only its heading, with no absolute state.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
-from typing import TYPE_CHECKING, Any
 
 from ..actuation import saturate_norm, unicycle_to_point
 from ..config import TrajectorySpec
@@ -224,7 +223,7 @@ class LeaderFollower(Law):
         return Condition(holds, f"followers' largest formation error {worst:.3g} m {'<' if holds else 'not <'} "
                                 f"{FORMATION_TOLERANCE:g} m", {"formation_error": worst})
 
-    def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:
+    def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:  # noqa: ARG002 - Law.predict's
         """Followers agree with the leader, whatever the weights: nothing to predict from them."""
         return {}
 
@@ -276,8 +275,9 @@ class LeaderFollower(Law):
         slot = rotate(offsets[m.receiver] - offsets[m.sender], frame[m.receiver])  # R(beta_i)(o_i - o_j), own frame
         error = relative_points(m, self.lookahead) + slot
         sweep = frame_rate[m.receiver][:, None] * np.stack((-slot[:, 1], slot[:, 0]), axis=1)
-        v, w, l = m.sender_speed, m.sender_turn_rate, self.lookahead
-        point_velocity = np.stack((v * np.cos(dh) - l * w * np.sin(dh), v * np.sin(dh) + l * w * np.cos(dh)), axis=1)
+        v, w, ahead = m.sender_speed, m.sender_turn_rate, self.lookahead  # m/s, rad/s, m
+        point_velocity = np.stack((v * np.cos(dh) - ahead * w * np.sin(dh), v * np.sin(dh) + ahead * w * np.cos(dh)),
+                                  axis=1)
         terms = m.weight[:, None] * (point_velocity + sweep + self.gain * error)
         degree = np.maximum(m.in_degree, 1e-12)[:, None]
         u = edge_sum(m, terms).reshape(n, 2) / degree

@@ -83,7 +83,7 @@ def available() -> dict[str, type[Law]]:
     for name, point in _entry_points().items():
         try:
             law = point.load()  # type: ignore[attr-defined]
-        except Exception:  # noqa: BLE001  (a broken plugin must not hide the others; `find` reports it)
+        except Exception:
             continue
         if isinstance(law, type) and issubclass(law, Law):
             out.setdefault(name, law)
@@ -126,7 +126,7 @@ def find(kind: str, source: str = "<string>") -> type[Law]:
                 raise LawError(f"{where}: law '{kind}': no module '{module}' (looked for {module}.py beside the "
                                f"world file, then on sys.path)") from None
             raise LawError(f"{where}: law '{kind}': importing {module} failed: {exc}") from None
-        except Exception as exc:  # noqa: BLE001  (a user module's own error, reported in one line)
+        except Exception as exc:
             raise LawError(f"{where}: law '{kind}': importing {module} failed: {type(exc).__name__}: "
                            f"{exc}") from None
         law = getattr(loaded, attribute, None)
@@ -151,7 +151,7 @@ def find(kind: str, source: str = "<string>") -> type[Law]:
     if kind in points:
         try:
             law = points[kind].load()  # type: ignore[attr-defined]
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             raise LawError(f"{where}: law '{kind}' (entry point {ENTRY_POINT_GROUP}): loading failed: "
                            f"{type(exc).__name__}: {exc}") from None
         if not (isinstance(law, type) and issubclass(law, Law)):

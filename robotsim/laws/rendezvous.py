@@ -12,8 +12,8 @@ carries, started at its own centre) and drives its centre towards it:
 Estimates are virtual: no speed cap, so no bounded-edge jam (a star's hub would cap every leaf at
 max_speed / degree). They step by Euler at the control period T with each edge's gain capped at
 1 / (2 T max(d_i, d_j)) (symmetric, so the average is kept, and stable for any degree; it is the plain law
-when gain <= that cap). Nobody blocks an estimate, so every x_i reaches the paper's consensus point exactly (the average on an
-undirected graph, sum p_i x_i(0) in general); every robot is then pulled towards the same point and the
+when gain <= that cap). Nobody blocks an estimate, so every x_i reaches the paper's consensus point exactly (the
+average on an undirected graph, sum p_i x_i(0) in general); every robot is then pulled towards the same point and the
 group packs around it. While nothing blocks anyone, x_i = c_i and the robots follow the paper's law.
 The estimate is held in the robot's own frame, as the offset e_i = x_i - c_i, and moved with the robot's
 own odometry (Measurements.odometry): no absolute state.
