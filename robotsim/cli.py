@@ -8,10 +8,16 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn, TextIO
 
 from .config import ConfigError, World, load
 from .fileio import together, write_json_atomic
 from .interrupts import guarded
+
+if TYPE_CHECKING:
+    from .render import Renderer
+    from .simulation import Simulation
+    from .video import VideoWriter
 
 __all__ = ["main", "UsageError"]
 
@@ -44,7 +50,7 @@ def check_output_path(path: Path, option: str, suffixes: tuple[str, ...]) -> Pat
 class Progress:
     """A one-line progress bar on a terminal; silent when stderr is not a TTY (pipes, CI)."""
 
-    def __init__(self, label: str, stream=None) -> None:
+    def __init__(self, label: str, stream: TextIO | None = None) -> None:
         self.stream = stream or sys.stderr
         self.enabled = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.label = label
@@ -72,14 +78,14 @@ def info(message: str) -> None:
 # --------------------------------------------------------------------------- run
 
 
-def _video_observer(writer, renderer, world: World):
+def _video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[Simulation], None]:
     """Draw a frame whenever video time passes a frame boundary (world.render.fps, speedup)."""
     from .scene import frame_of
 
     interval = world.render.speedup / world.render.fps  # sim seconds per video frame
     state = {"next": 0.0}
 
-    def observe(s) -> None:
+    def observe(s: Simulation) -> None:
         while s.time + 1e-9 >= state["next"]:
             writer.write(frame_of(s, renderer))
             state["next"] += interval
@@ -134,6 +140,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if plot_path is not None or log_path is not None:
         from . import logs
 
+        if result.recorder is None:  # Simulation(world) records unless told not to
+            raise RuntimeError("the run kept no record to log or plot")
         arrays = result.recorder.arrays()
         if log_path is not None:
             logs.save(log_path, arrays, world, summary)
@@ -167,7 +175,7 @@ def _measured_line(summary: dict) -> str:
     return text + f", spread {summary['final_spread']:.3g} m"
 
 
-def _point(values) -> str:
+def _point(values: Sequence[float]) -> str:
     return "(" + ", ".join(f"{v:.4g}" for v in values) + ")"
 
 
@@ -226,14 +234,14 @@ def cmd_sandbox(args: argparse.Namespace) -> int:
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
 
-def command(register: Callable[[argparse._SubParsersAction], None]):
+def command(register: Callable[[argparse._SubParsersAction], None]) -> Callable[[argparse._SubParsersAction], None]:
     """Add a subcommand: `register(subparsers)` adds its parser and sets `func`."""
     COMMANDS.append(register)
     return register
 
 
 @command
-def _run_parser(sub) -> None:
+def _run_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a world file to an MP4 video and a JSON summary")
     p.add_argument("world", help="world file (.toml)")
     p.add_argument("-o", "--output", help="video path (default out/<world>.mp4)")
@@ -245,7 +253,7 @@ def _run_parser(sub) -> None:
     p.set_defaults(func=cmd_run)
 
 
-def _number(value, digits: int = 4) -> str:
+def _number(value: object, digits: int = 4) -> str:
     if value is None:
         return "-"
     if isinstance(value, float):
@@ -324,7 +332,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 @command
-def _analyze_parser(sub) -> None:
+def _analyze_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("analyze", help="what consensus theory predicts for a world: spectrum, c, rates, bounds")
     p.add_argument("world", help="world file (.toml)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -369,14 +377,14 @@ def cmd_laws(args: argparse.Namespace) -> int:
 
 
 @command
-def _laws_parser(sub) -> None:
+def _laws_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("laws", help="list every available consensus law with its parameters, defaults and units")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_laws)
 
 
 @command
-def _plot_parser(sub) -> None:
+def _plot_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="draw the paper's figure types from a run log (robotsim run --log)")
     p.add_argument("run", help="run log (.npz or .csv)")
     p.add_argument("-o", "--output", help="figure path (.png, .pdf or .svg; default beside the log)")
@@ -385,7 +393,7 @@ def _plot_parser(sub) -> None:
 
 
 @command
-def _check_parser(sub) -> None:
+def _check_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("check", help="validate world files; exit 2 on the first bad one")
     p.add_argument("worlds", nargs="+", help="world files")
     p.add_argument("-q", "--quiet", action="store_true")
@@ -393,7 +401,7 @@ def _check_parser(sub) -> None:
 
 
 @command
-def _sandbox_parser(sub) -> None:
+def _sandbox_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sandbox", help="open a world in a window: drive, drag, add and remove robots live (H: help)")
     p.add_argument("world", nargs="?", help=f"world file (.toml; default worlds/{SANDBOX_WORLDS[0]} or "
                                              f"{SANDBOX_WORLDS[-1]})")
@@ -403,7 +411,7 @@ def _sandbox_parser(sub) -> None:
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit 2, like every other user error
+    def error(self, message: str) -> NoReturn:  # one line, exit 2, like every other user error
         raise UsageError(f"{self.prog}: {message}")
 
 

@@ -148,7 +148,7 @@ class ControllerSpec:
 
 
 COMMON_CONTROLLER_KEYS = ("kind", "gain", "lookahead", "period")
-_CONTROLLER_DEFAULTS = {f.name: f.default for f in dataclasses.fields(ControllerSpec)}
+_CONTROLLER_DEFAULTS: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(ControllerSpec)}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -401,6 +401,11 @@ def _vector(table: _Table, keypath: str, value: Any, length: int) -> tuple[float
     return tuple(out)
 
 
+def _pair(vector: tuple[float, ...]) -> tuple[float, float]:
+    """A 2-vector read by `_Table.vector` (length checked there) as the pair type the dataclasses declare."""
+    return (vector[0], vector[1])
+
+
 def _describe(value: Any) -> str:
     kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
             dict: "a table"}.get(type(value), type(value).__name__)
@@ -538,7 +543,7 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int) -> RobotSpec:
                 raise group.error("count", f"must be <= 200000, got {count}")
             points = _place(group, count, params["radius"], arena, rng, positions, attrs["radius"])
         else:
-            points = [group.vector("position", required=True)]
+            points = [_pair(group.vector("position", required=True))]
             count = 1
         heading_value = group.data.get("heading", 0.0)
         if heading_value == "random":
@@ -552,7 +557,7 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int) -> RobotSpec:
             if count == 1 and np.allclose(pts[0], centre):
                 raise group.error("heading", f"'{heading_value}' needs a group of robots around a centre")
             towards = np.arctan2(centre[1] - pts[:, 1], centre[0] - pts[:, 0])
-            group_headings = list(towards if heading_value == "inward" else wrap_angle(towards + math.pi))
+            group_headings = list(np.asarray(towards if heading_value == "inward" else wrap_angle(towards + math.pi)))
         elif isinstance(heading_value, str):
             raise group.error("heading",
                               f"must be a number (rad), 'random', 'inward' or 'outward', got '{heading_value}'")
@@ -799,16 +804,16 @@ def _load_trajectory(top: _Table, robots: RobotSpec, leader: int, speed: float) 
         return TrajectorySpec(kind=kind, heading=table.number("heading", float(robots.headings[leader])),
                               speed=table.number("speed", speed, minimum=0.0))
     if kind == "circle":
-        return TrajectorySpec(kind=kind, center=table.vector("center", required=True),
+        return TrajectorySpec(kind=kind, center=_pair(table.vector("center", required=True)),
                               radius=table.number("radius", required=True, minimum=0.0, strict_min=True),
                               speed=table.number("speed", speed, minimum=0.0))
     if kind == "figure_eight":
         size = table.vector("size", required=True)
         if min(size) <= 0:
             raise table.error("size", f"must be two positive half-extents [ax, ay] in m, got {list(size)}")
-        return TrajectorySpec(kind=kind, center=table.vector("center", required=True), size=size,
+        return TrajectorySpec(kind=kind, center=_pair(table.vector("center", required=True)), size=_pair(size),
                               period=table.number("period", required=True, minimum=0.0, strict_min=True))
-    points = table.vectors("points", required=True, minimum_count=1)
+    points = tuple(_pair(p) for p in table.vectors("points", required=True, minimum_count=1))
     return TrajectorySpec(kind=kind, points=points, speed=table.number("speed", speed, minimum=0.0, strict_min=True),
                           loop=table.boolean("loop", False))
 

@@ -64,7 +64,10 @@ class Clearance:
                 near = search.pairs(search.cutoff)
                 if len(near):
                     return clearance(poses[:, :2], sim.radius, near)
-            distance, index = search.tree.query(poses[:, :2], k=2)
+            tree = search.tree
+            if tree is None:  # no robots
+                return math.inf
+            distance, index = tree.query(poses[:, :2], k=2)
             return float(np.min(distance[:, 1] - sim.radius - sim.radius[index[:, 1]]))
         return clearance(poses[:, :2], sim.radius, pairs)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from .laws import lookahead_points
 from .logs import RunLog
 from .palette import robot_color
 from .scene import VISIBLE_OFFSET
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["robot_color", "figure", "save_figure", "SUFFIXES"]
 
@@ -43,7 +47,7 @@ def _quantity(summary: dict) -> tuple[str, str]:
     return f"{name} disagreement", unit
 
 
-def figure(run: RunLog, *, title: str | None = None):
+def figure(run: RunLog, *, title: str | None = None) -> Figure:
     """A matplotlib Figure of a run (Agg canvas; the caller saves or closes it)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure

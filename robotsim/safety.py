@@ -157,12 +157,14 @@ class SafetyFilter:
         k = m.wall_receiver
         w = m.wall_relative_position
         uniform = self._uniform(m)
+        rho: np.ndarray | float  # m, the wall barrier distance: one for all, or per wall row
+        share: np.ndarray | float  # each robot's share of a pair's barrier
         if uniform is not None:  # every robot alike: one barrier distance, even shares (the same numbers)
             D0, rho = uniform
             D = np.full(len(i), D0)
             share = 0.5
         else:
-            D = barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits)
+            D = np.asarray(barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits))
             own_speed = m.max_speed[i]
             total = own_speed + m.near_max_speed
             share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
@@ -198,7 +200,8 @@ class SafetyFilter:
         return key[2]
 
     @staticmethod
-    def _segment(rows: np.ndarray, starts: np.ndarray, values: np.ndarray, n: int, reduce, empty: float) -> np.ndarray:
+    def _segment(rows: np.ndarray, starts: np.ndarray, values: np.ndarray, n: int, reduce: np.ufunc,
+                 empty: float) -> np.ndarray:
         """(n,) reduce (np.minimum / np.maximum) of `values` grouped by sorted `rows`, whose groups begin at
         `starts` (group_starts(rows)); `empty` for none."""
         out = np.empty(n)
@@ -228,7 +231,8 @@ class SafetyFilter:
         self.active_fraction = np.count_nonzero(changed[:, 0] | changed[:, 1]) / n
         return out
 
-    def _unicycle(self, m: Measurements, wanted: np.ndarray, rows, normals, bounds) -> np.ndarray:
+    def _unicycle(self, m: Measurements, wanted: np.ndarray, rows: np.ndarray, normals: np.ndarray,
+                  bounds: np.ndarray) -> np.ndarray:
         """Exact QP for the realisable command: min |u - wanted|^2 s.t. z_x u_x <= b, the box (separable)."""
         n = m.count
         ux = np.minimum(np.maximum(wanted[:, 0], -m.max_speed), m.max_speed)
@@ -257,7 +261,8 @@ class SafetyFilter:
         out[:, 1] = uy
         return out
 
-    def _deadlock(self, m, u, slide, targets, disc, rows, normals, bounds) -> np.ndarray:
+    def _deadlock(self, m: Measurements, u: np.ndarray, slide: np.ndarray, targets: np.ndarray | None,
+                  disc: np.ndarray, rows: np.ndarray, normals: np.ndarray, bounds: np.ndarray) -> np.ndarray:
         """Replace the slide of robots stuck in a symmetric jam by a slide round their blocker."""
         n = m.count
         nominal = np.hypot(u[:, 0], u[:, 1])
@@ -293,7 +298,8 @@ class SafetyFilter:
         self.blocked_fraction = np.count_nonzero(blocked) / n
         return slide
 
-    def _solve(self, u, box, rows, normals, bounds) -> np.ndarray:
+    def _solve(self, u: np.ndarray, box: np.ndarray, rows: np.ndarray, normals: np.ndarray,
+               bounds: np.ndarray) -> np.ndarray:
         out, infeasible = solve_box_halfplanes(u, box, rows, normals, bounds)
         if np.count_nonzero(infeasible):
             # Started inside a margin: close no gap further (b >= 0 keeps u = 0 feasible).

@@ -13,7 +13,9 @@ import math
 import os
 import sys
 import time as _time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 # render.py may default SDL_VIDEODRIVER to "dummy" for off-screen video; the sandbox wants the real display,
 # so remember what the user had before it is imported and undo a default it set.
@@ -30,6 +32,11 @@ from .fileio import replacing  # noqa: E402
 from .graph import analyze  # noqa: E402
 from .scene import make_renderer, scene_of, title_of  # noqa: E402
 from .simulation import Simulation  # noqa: E402
+
+if TYPE_CHECKING:
+    from .graph import Topology
+    from .render import Color
+    from .video import VideoWriter
 
 if _RENDER_FRESH and _DRIVER_BEFORE is None:
     os.environ.pop("SDL_VIDEODRIVER", None)
@@ -91,7 +98,7 @@ class NoDisplayError(RuntimeError):
         super().__init__(NO_DISPLAY)
 
 
-def display_available(environ=None) -> bool:
+def display_available(environ: Mapping[str, str] | None = None) -> bool:
     """False when a window certainly cannot open: on Linux, no DISPLAY or WAYLAND_DISPLAY and no SDL driver set."""
     environ = os.environ if environ is None else environ
     driver = environ.get("SDL_VIDEODRIVER", _DRIVER_BEFORE if environ is os.environ else None)
@@ -106,8 +113,8 @@ def _fit_window(width: int, height: int, limit: tuple[int, int] | None) -> tuple
     """The world's render size, shrunk to fit `limit` (90 % of the desktop), in multiples of 16 px (for MP4)."""
     if limit is not None and limit[0] > 0 and limit[1] > 0:
         shrink = min(1.0, 0.9 * limit[0] / width, 0.9 * limit[1] / height)
-        width, height = width * shrink, height * shrink
-    return max(320, int(width) // 16 * 16), max(240, int(height) // 16 * 16)
+        width, height = int(width * shrink), int(height * shrink)
+    return max(320, width // 16 * 16), max(240, height // 16 * 16)
 
 
 def _free_path(directory: Path, stem: str, suffix: str) -> Path:
@@ -178,7 +185,7 @@ class Sandbox:
         self.frames = 0
         self.quitting = False
         self.closed = False
-        self.recording = None  # a VideoWriter while V is on
+        self.recording: VideoWriter | None = None  # a VideoWriter while V is on
         self.recording_path: Path | None = None
         self._recorded_frames = 0
         self._record_due = 0.0  # frames owed to the recording (RECORD_FPS x wall time)
@@ -186,7 +193,7 @@ class Sandbox:
         self._message = ""
         self._message_until = 0
         self._accumulator = 0.0  # s of sim time owed to the clock
-        self._graph_seen = None  # the topology the HUD's graph words describe
+        self._graph_seen: Topology | None = None  # the topology the HUD's graph words describe
         self._graph_next = 0
         self._graph_text = "graph on"
         self._clock = pygame.time.Clock()
@@ -237,7 +244,7 @@ class Sandbox:
         due = int(self._record_due + 1e-9)
         self._record_due = max(0.0, self._record_due - due)
         copies = min(due, 2)  # a stalled frame is held, but not for long (the rest is dropped)
-        if copies:
+        if copies and self.recording is not None:
             frame = render.surface_to_array(self.window)
             for _ in range(copies):
                 self.recording.write(frame)
@@ -413,7 +420,7 @@ class Sandbox:
         self._accumulator = 0.0
         self.say("reset")
 
-    def world_at(self, pixel) -> np.ndarray:
+    def world_at(self, pixel: tuple[float, float]) -> np.ndarray:
         """World point (m) under a window pixel."""
         return self.renderer.pixel_to_world(np.asarray(pixel, dtype=float))
 
@@ -424,7 +431,7 @@ class Sandbox:
             return point
         return np.clip(point, radius * 1.05, [arena.width - radius * 1.05, arena.height - radius * 1.05])
 
-    def robot_at(self, pixel) -> int | None:
+    def robot_at(self, pixel: tuple[float, float]) -> int | None:
         """The robot drawn under a window pixel (with a few px of slack), nearest first, or None."""
         sim = self.sim
         if sim.count == 0:
@@ -435,7 +442,7 @@ class Sandbox:
         k = int(np.argmin(distance - reach))
         return k if distance[k] <= reach[k] else None
 
-    def _press(self, pixel) -> None:
+    def _press(self, pixel: tuple[float, float]) -> None:
         k = self.robot_at(pixel)
         if k is None:
             return
@@ -443,7 +450,7 @@ class Sandbox:
         self.dragging = k
         self._drag_offset = self.sim.poses[k, :2] - self.world_at(pixel)
 
-    def _drag_to(self, pixel) -> None:
+    def _drag_to(self, pixel: tuple[float, float]) -> None:
         k = self.dragging
         if k is None or k >= self.sim.count:
             self.dragging = None
@@ -461,7 +468,7 @@ class Sandbox:
         if not (self.driving and k == self.selected):
             self.sim.overrides.pop(k, None)
 
-    def add_robot_at(self, pixel) -> int:
+    def add_robot_at(self, pixel: tuple[float, float]) -> int:
         """Add a robot at a window pixel (inside the arena), facing the group's centre; returns its number."""
         sim = self.sim
         radius = float(np.median(sim.radius)) if sim.count else 0.1
@@ -532,7 +539,7 @@ class Sandbox:
     def __enter__(self) -> Sandbox:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # ------------------------------------------------------------------ drawing
@@ -551,10 +558,10 @@ class Sandbox:
             self._draw_help()
         return self.window
 
-    def _text(self, text: str, color, font=None) -> pygame.Surface:
+    def _text(self, text: str, color: Color, font: pygame.font.Font | None = None) -> pygame.Surface:
         return (font or self._font).render(text, True, color)
 
-    def _chip(self, text: str, color, x: int, y: int) -> int:
+    def _chip(self, text: str, color: Color, x: int, y: int) -> int:
         """A filled rounded label at (x, y); returns the x after it."""
         img = self._text(text, CHIP_TEXT, self._bold)
         rect = pygame.Rect(x, y, img.get_width() + 2 * self._pad, self._font.get_linesize())
@@ -562,7 +569,7 @@ class Sandbox:
         self.window.blit(img, img.get_rect(center=rect.center))
         return rect.right + self._pad * 2
 
-    def _row(self, items, x: int, y: int) -> int:
+    def _row(self, items: Sequence[tuple[str, Color]], x: int, y: int) -> int:
         gap = 3 * self._pad
         for text, color in items:
             img = self._text(text, color)

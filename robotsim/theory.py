@@ -262,6 +262,8 @@ def analyze_world(world: World) -> dict:
     robots = world.robots
     topology = static_topology(world.graph, robots.count, world.seed)
     if topology is None:  # proximity graph: the one at t = 0
+        if world.graph.radius is None:  # config.load sets it for proximity graphs
+            raise ValueError(f"{world.source}: graph.radius: a proximity graph needs one")
         topology = proximity_topology(robots.count, NeighbourSearch(robots.positions).pairs(world.graph.radius))
     report = analyze(topology)
     lap = laplacian(topology, dense=False)

@@ -15,7 +15,7 @@ not only its heading, with no absolute state.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -31,6 +31,15 @@ if TYPE_CHECKING:
 __all__ = ["Reference", "LeaderFollower"]
 
 TRACKING_GAIN = 1.0  # 1/s, the leader's position correction towards its reference point
+
+T = TypeVar("T")
+
+
+def _given(value: T | None, key: str) -> T:
+    """A trajectory field its kind requires (config.load always sets it for that kind)."""
+    if value is None:
+        raise ValueError(f"leader.trajectory.{key}: required for this kind of trajectory")
+    return value
 
 
 class Reference:
@@ -55,17 +64,19 @@ class Reference:
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         s = self.spec
         if s.kind == "line":
-            direction = np.array([math.cos(s.heading), math.sin(s.heading)])
-            return self.start + s.speed * t * direction, s.speed * direction
+            heading, speed = _given(s.heading, "heading"), _given(s.speed, "speed")
+            direction = np.array([math.cos(heading), math.sin(heading)])
+            return self.start + speed * t * direction, speed * direction
         if s.kind == "circle":
-            rate = s.speed / s.radius
+            r = _given(s.radius, "radius")
+            rate = _given(s.speed, "speed") / r
             angle = self.phase + rate * t
-            c, r = np.asarray(s.center), s.radius
+            c = np.asarray(s.center)
             return (c + r * np.array([math.cos(angle), math.sin(angle)]),
                     r * rate * np.array([-math.sin(angle), math.cos(angle)]))
         if s.kind == "figure_eight":
-            w = 2 * math.pi / s.period
-            (ax, ay), c = s.size, np.asarray(s.center)
+            w = 2 * math.pi / _given(s.period, "period")
+            (ax, ay), c = _given(s.size, "size"), np.asarray(s.center)
             return (c + np.array([ax * math.sin(w * t), ay * math.sin(2 * w * t)]),
                     np.array([ax * w * math.cos(w * t), 2 * ay * w * math.cos(2 * w * t)]))
         return self._waypoint(t)
@@ -75,7 +86,7 @@ class Reference:
         total = self.cumulative[-1]
         if total <= 0:
             return self.points[-1].copy(), np.zeros(2)
-        distance = s.speed * t
+        distance = _given(s.speed, "speed") * t
         if s.loop:
             first = self.lengths[0]  # the run-in from the start to the first waypoint is not repeated
             if distance > total:
@@ -237,6 +248,8 @@ class LeaderFollower(Law):
     def leader_command(self, m: Measurements, time: float) -> np.ndarray:
         """Body-frame look-ahead velocity that moves the leader's point along its reference."""
         pose = m.leader_pose
+        if pose is None:  # Measurements carry the leader's pose whenever the law has a leader
+            raise ValueError("leader-follower: the measurements carry no leader pose")
         target, velocity = self.reference(time)
         point = pose[:2] + self.lookahead * np.array([math.cos(pose[2]), math.sin(pose[2])])
         u_world = velocity + TRACKING_GAIN * (target - point)

@@ -74,7 +74,7 @@ class Rendezvous(Law):
         n = m.count
         if self.offset is None or len(self.offset) != n:
             self.restart(n)
-        elif self.time is not None and time > self.time:
+        elif self.time is not None and self.rate is not None and time > self.time:
             moved = self.offset + self.rate * (time - self.time)
             if m.odometry is not None and len(m.odometry) == n:
                 if m.odometry_turn is not None:  # turned back by the odometry's turn: one complex product
@@ -83,8 +83,11 @@ class Rendezvous(Law):
                     moved = rotate(moved - m.odometry[:, :2], -m.odometry[:, 2])
             self.offset = moved
         self.time = time
+        own = self.offset
+        if own is None:  # restart() above always sets it
+            raise RuntimeError("rendezvous estimator: no estimate after restart")
         # as complex numbers x + iy: e_j turned into the receiver's frame is one product per edge
-        offset = as_complex(self.offset)
+        offset = as_complex(own)
         reported = offset.take(m.sender) * m.relative_heading_unit  # e_j, own frame
         relative = as_complex(m.relative_position)
         if m.frame_turn is not None:  # delayed measurements: into the receiver's current frame
@@ -99,6 +102,6 @@ class Rendezvous(Law):
         rate[:, 0] = np.bincount(m.receiver, weights=edge_gain * difference.real, minlength=n)
         rate[:, 1] = np.bincount(m.receiver, weights=edge_gain * difference.imag, minlength=n)
         self.rate = rate
-        self.targets = self.offset.copy()
-        return saturate_norm(self.rate + self.gain * self.offset, m.max_speed)
+        self.targets = own.copy()
+        return saturate_norm(rate + self.gain * own, m.max_speed)
 
