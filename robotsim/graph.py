@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, overload
 
-import networkx as nx
 import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
@@ -109,6 +108,8 @@ def static_topology(spec: GraphSpec, count: int, seed: int) -> Topology | None:
         parent = (child - 1) // spec.branching
         return _from_pairs(n, np.stack((parent, child), axis=1), None, True)
     if kind == "random":
+        import networkx as nx
+
         graph_seed = int(np.random.SeedSequence([seed, 0x6EA9]).generate_state(1)[0])
         graph = nx.gnp_random_graph(n, spec.p, seed=graph_seed, directed=spec.directed)
         pairs = np.array(sorted(graph.edges()), dtype=np.int64).reshape(-1, 2)

@@ -30,6 +30,7 @@ from scipy.spatial import cKDTree
 
 from .geometry import dot2, rotate_unit, unit_complex, wrap_angle
 from .graph import Topology
+from .kernels import into_receiver_frames, pair_geometry, pairs_within, wall_offsets
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
@@ -121,6 +122,7 @@ class NeighbourSearch:
         self._offset: np.ndarray | None = None  # (C, 2) sender minus receiver, world frame
         self._d2: np.ndarray | None = None  # (C,) squared distances
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._within: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}  # and their d2
 
     @property
     def tree(self) -> cKDTree | None:
@@ -135,9 +137,7 @@ class NeighbourSearch:
             if self._candidates is None:
                 raise ValueError("candidate geometry needs candidates (NeighbourList.search)")
             receiver, sender = self._candidates
-            offset = self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
-            self._offset = offset
-            self._d2 = offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1]
+            self._offset, self._d2 = pair_geometry(self.positions, receiver, sender)
         return self._offset, self._d2
 
     def neighbours(self, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -148,10 +148,17 @@ class NeighbourSearch:
             return hit
         n = len(self.positions)
         if self._candidates is not None and radius <= self.cutoff:
-            offset, d2 = self._candidate_geometry()
-            receiver, sender = self._candidates
-            keep = (d2 <= radius * radius).nonzero()[0]
-            hit = receiver.take(keep), sender.take(keep), offset.take(keep, axis=0)
+            # filter the smallest answer so far that holds every pair within `radius` (the graph's, usually,
+            # for the safety range): a subset in the same order, so the same pairs as from the candidates
+            larger = [r for r in self._within if r >= radius]
+            if larger:
+                receiver, sender, offset, d2 = self._within[min(larger)]
+            else:
+                offset, d2 = self._candidate_geometry()
+                receiver, sender = self._candidates
+            receiver, sender, offset, d2 = pairs_within(receiver, sender, offset, d2, radius * radius)
+            self._within[radius] = receiver, sender, offset, d2
+            hit = receiver, sender, offset
         else:
             receiver, sender = both_ways(self._tree_pairs(radius), n)
             hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
@@ -214,10 +221,6 @@ class NeighbourList:
             self._anchor = positions.copy()
             self.rebuilds += 1
         return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree)
-
-
-_WALL_AXIS = np.array([0, 0, 1, 1])  # walls x = 0, x = width, y = 0, y = height: the axis of their normal
-_WALL_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])  # and the direction from the robot to the wall along it
 
 
 def _empty(shape: int | tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:
@@ -319,20 +322,19 @@ class Sensor:
             kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
             world_offset = world_offset.take(kept, axis=0)
-        into_receiver = back.take(receiver)
-        relative_position = rotate_unit(world_offset, into_receiver)
+        # world offsets into each receiver's frame, and exp(1j (theta_j - theta_i)): one compiled pass
+        relative_position, heading_unit = into_receiver_frames(np.ascontiguousarray(world_offset), back,
+                                                               compass_sensed, receiver, sender)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
-        heading_unit = compass_sensed.take(sender) * into_receiver  # exp(1j (theta_j - theta_i))
         in_degree = np.bincount(receiver, weights=weight, minlength=n)
         budget_of = np.empty(n)
         budget_of.fill(np.inf)
         np.divide(max_speed, in_degree, out=budget_of, where=in_degree > 0)
 
         near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
-        into_near = back_now.take(near_receiver)
-        near_relative = rotate_unit(near_offset, into_near)
-        near_heading_unit = compass_now.take(near_sender) * into_near
+        near_relative, near_heading_unit = into_receiver_frames(near_offset, back_now, compass_now, near_receiver,
+                                                                near_sender)
 
         wall_receiver, wall_offset = self._walls(positions)
         wall_relative = rotate_unit(wall_offset, back_now.take(wall_receiver))
@@ -357,33 +359,9 @@ class Sensor:
         )
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Closest wall and obstacle surface points within the safety range: (K,) robot, (K, 2) world offset."""
-        receivers = []
-        offsets = []
-        x, y = positions[:, 0], positions[:, 1]
-        r = self.safety_range
-        if self.arena_size is not None:
-            width, height = self.arena_size
-            # the four walls at once: the robots closer than r to each, wall by wall, and the offset to their
-            # nearest wall point (only those rows are built: most robots of a large arena are far from walls)
-            gaps = np.concatenate((x, width - x, y, height - y))
-            close = (gaps < r).nonzero()[0]
-            wall, robot = np.divmod(close, len(x))
-            offset = np.zeros((close.size, 2))
-            columns = 2 * np.arange(close.size) + _WALL_AXIS.take(wall)  # flat index of each row's normal axis
-            offset.reshape(-1)[columns] = _WALL_SIGN.take(wall) * gaps.take(close)
-            receivers.append(robot)
-            offsets.append(offset)
-        for cx, cy, radius in self.obstacles.tolist():  # (a list: iterating numpy rows costs us even when empty)
-            dx, dy = cx - x, cy - y
-            dist = np.hypot(dx, dy)
-            close = (dist - radius < r).nonzero()[0]
-            if close.size:
-                scale = (dist[close] - radius) / np.maximum(dist[close], 1e-12)
-                receivers.append(close)
-                offsets.append(np.stack((dx[close] * scale, dy[close] * scale), 1))
-        if not receivers:
+        """Closest wall and obstacle surface points within the safety range: (K,) robot, (K, 2) world offset
+        (one compiled pass over robots: most robots of a large arena are far from every wall)."""
+        if self.arena_size is None and not len(self.obstacles):
             return _empty(0, np.int64), _empty((0, 2))
-        if len(receivers) == 1:  # walls alone (or one obstacle alone): nothing to join
-            return receivers[0].astype(np.int64, copy=False), offsets[0]
-        return np.concatenate(receivers).astype(np.int64), np.concatenate(offsets).reshape(-1, 2)
+        arena = np.array(self.arena_size if self.arena_size is not None else (0.0, 0.0), dtype=float)
+        return wall_offsets(positions, arena, self.arena_size is not None, float(self.safety_range), self.obstacles)

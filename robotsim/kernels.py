@@ -1,0 +1,514 @@
+"""Every compiled kernel of robotsim, in one module (numba).
+
+Kernels are compiled on first call and cached on disk (robotsim._jit). numba checks a cached function
+against its own source file only, not against the kernels it calls: with kernels spread over several files,
+editing a callee in one file would leave a stale caller cached from another. In one file, any edit
+recompiles them all.
+
+The QP (used by robotsim.qp and the safety filter)
+--------------------------------------------------
+For every robot i (rows of `nominal`) the problem is
+
+    minimise |u - n_i|^2   subject to   |u_x| <= box_i,x,  |u_y| <= box_i,y,   a_k . u <= b_k  (k in K_i)
+
+with a handful of half-planes K_i. It is solved exactly by the incremental (Seidel) method, one robot at a
+time in compiled code (numba): start from the optimum over the box (a clip); take the half-planes one at a
+time; if the current optimum violates half-plane k, move to the best point on the line a_k . u = b_k that
+the box and half-planes 0..k-1 allow (a clipped 1D problem). Because the objective is strictly convex, the
+optimum of a problem with one more constraint is either the old optimum or lies on the new constraint's
+line, so after the last half-plane the robot holds the exact optimum.
+
+Half-planes are taken in order of decreasing violation at the box optimum, so the first ones usually settle
+the answer and the later ones are only tested. Half-planes that contain the whole box are dropped first.
+
+(An earlier version ran the same method batched over robots with numpy, one Python pass per constraint
+slot; in packed clusters, a dozen half-planes per robot, that cost about 3 ms a step at N = 1000, almost all
+of it numpy call overhead. The compiled loop does the same arithmetic in the same order.)
+
+The safety filter (robotsim.safety builds its inputs)
+-----------------------------------------------------
+The slide QP, the deadlock rule and the unicycle projection in one compiled pass. robotsim.safety builds
+the barrier half-planes (arrays over constraints) and says what the rule means; filter_commands runs it,
+robot by robot, in compiled code, so that a step is a handful of calls whatever N and
+however packed the robots are. For robot i, with its half-planes a . u <= b (normals z, the sensed offsets):
+
+1. slide: the exact QP  min |u - u_nom|^2  over the disc's box |u_x|, |u_y| <= max_speed and the half-planes
+   (solve_one); if it is infeasible (started inside a margin), again with b relaxed to max(b, 0).
+2. deadlock: i is blocked when its nominal command exceeds DEADLOCK_FLOOR max_speed and the slide keeps less
+   than DEADLOCK_KEPT of it (or it is escaping already); not if a touching robot sits on its goal, nor if it
+   is in a pocket (touching robots ahead of it on both sides of the line to its goal). A blocked robot's
+   blocker is the touching robot most directly in the way of its command; it slides round it at full speed
+   on the side already chosen, else the goal's side, else the traffic convention; the escape is filtered by
+   the same QP and kept where it frees the robot more than its own command (or, once started, at all).
+3. unicycle: min |u - wanted|^2 s.t. z_x u_x <= b and the box, separable: u_x clipped to the interval the
+   half-planes allow (relaxed as in 1 if empty), u_y clipped to l max_turn_rate.
+
+The arithmetic is that of the numpy code it replaced, operation for operation, so trajectories are the same
+bits (tests/test_determinism.py holds recordings of every shipped world made with the numpy path).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import fma, njit
+
+__all__ = ["solve_all", "solve_one", "filter_commands", "group_by"]
+
+TOLERANCE = 1e-12  # m/s: a constraint counts as violated beyond this
+PARALLEL = 1e-15  # a direction component (or slope) below this counts as zero
+DEADLOCK_KEPT = 0.1  # a robot is blocked when the filter keeps less than this share of its command
+DEADLOCK_FLOOR = 0.02  # blocked only if the nominal command exceeds this share of max_speed
+POCKET_STEP = 0.25  # a touching robot is ahead when it is this many contact distances nearer the goal
+GOAL_TAKEN = 1.0  # a goal within this many contact distances D+ of the blocking robot's centre is taken
+AHEAD_SLOPE = 1e-12  # |z_x| below this: a sensed robot abeam, which no forward speed brings nearer
+
+
+@njit
+def group_by(rows, n):  # pragma: no cover - compiled
+    """(n + 1,) offsets and (C,) order that group `rows` (values in 0..n-1) by value, keeping their order
+    within a group (a counting sort)."""
+    start = np.zeros(n + 1, dtype=np.int64)
+    for c in range(rows.shape[0]):
+        start[rows[c] + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    fill = start[:n].copy()
+    order = np.empty(rows.shape[0], dtype=np.int64)
+    for c in range(rows.shape[0]):
+        order[fill[rows[c]]] = c
+        fill[rows[c]] += 1
+    return start, order
+
+
+@njit
+def _qp(nx, ny, h, a, b, tie, relaxed_tie, work_a, work_b, key, relaxed_b):  # pragma: no cover - compiled
+    """slide QP of one robot over the box |u| <= h per axis, retried with b relaxed to max(b, 0) if empty:
+    (x, y, was infeasible)."""
+    x, y, bad = solve_one(nx, ny, h, h, a, b, tie, work_a, work_b, key)
+    if bad:
+        for c in range(b.shape[0]):
+            relaxed_b[c] = max(b[c], 0.0)
+        x, y, _ = solve_one(nx, ny, h, h, a, relaxed_b[:b.shape[0]], relaxed_tie, work_a, work_b, key)
+    return x, y, bad
+
+
+@njit
+def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals, bounds, near_receiver, near_z,
+                    pair_distance, pair_dist, touching, convention, side_memory, until, step,
+                    escape_steps, out):  # pragma: no cover - compiled
+    """Filtered commands into out (N, 2); returns (robots changed, robots blocked, robots relaxed in the
+    unicycle step). rows (C,) must be sorted; near_* (P,) are the proximity pairs; side_memory and until
+    (N,) are the deadlock rule's memory, updated in place; step is this step's number."""
+    n = u.shape[0]
+    start = np.zeros(n + 1, dtype=np.int64)
+    for c in range(rows.shape[0]):
+        start[rows[c] + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    pair_start, pair_order = group_by(near_receiver, n)
+    work_a = np.empty((rows.shape[0], 2))
+    work_b = np.empty(rows.shape[0])
+    key = np.empty(rows.shape[0])
+    relaxed_b = np.empty(rows.shape[0])
+    changed = 0
+    blocked_count = 0
+    relaxed_count = 0
+    infeasible_slide = 0  # robots whose slide was infeasible so far (the relaxed solve's row number)
+    sub_count = 0  # blocked robots so far (the escape solve's row number)
+    infeasible_escape = 0
+    for i in range(n):
+        c0, c1 = start[i], start[i + 1]
+        a = normals[c0:c1]
+        b = bounds[c0:c1]
+        vmax = max_speed[i]
+        ux, uy = u[i, 0], u[i, 1]
+        # 1. the slide
+        sx, sy, bad = _qp(ux, uy, vmax, a, b, float(i), float(infeasible_slide), work_a, work_b, key, relaxed_b)
+        if bad:
+            infeasible_slide += 1
+        # 2. the deadlock rule
+        nominal = math.hypot(ux, uy)
+        kept = math.hypot(sx, sy)
+        escaping = until[i] >= step
+        blocked = nominal > DEADLOCK_FLOOR * vmax and (kept < DEADLOCK_KEPT * nominal or escaping)
+        if has_targets:
+            gx, gy = targets[i, 0], targets[i, 1]
+        else:
+            gx, gy = ux, uy
+        p0, p1 = pair_start[i], pair_start[i + 1]
+        if blocked and has_targets:  # a touching robot sits on the goal: the cluster is packed there
+            for q in range(p0, p1):
+                p = pair_order[q]
+                if touching[p] and _hypot_below(gx - near_z[p, 0], gy - near_z[p, 1], GOAL_TAKEN * pair_distance[p]):
+                    blocked = False
+                    break
+        if blocked:  # a pocket: touching robots ahead on both sides of the line to the goal
+            left = right = False
+            goal_distance = math.hypot(gx, gy)
+            for q in range(p0, p1):
+                p = pair_order[q]
+                if not touching[p]:
+                    continue
+                zx, zy = near_z[p, 0], near_z[p, 1]
+                if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[p]):
+                    cross = gx * zy - gy * zx
+                    if cross > 0:
+                        left = True
+                    elif cross < 0:
+                        right = True
+            if left and right:
+                blocked = False
+        if blocked:
+            local = float(sub_count)
+            sub_count += 1
+            # the blocker: the touching robot most directly in the way of the command
+            scale = max(nominal, 1e-12)
+            dx, dy = ux / scale, uy / scale
+            best = -math.inf
+            blocker = -1
+            for q in range(p0, p1):
+                p = pair_order[q]
+                if not touching[p]:
+                    continue
+                along = (near_z[p, 0] * dx + near_z[p, 1] * dy) / max(pair_dist[p], 1e-12)
+                if along > 0 and along > best:
+                    best = along
+                    blocker = p
+            side = 0.0
+            ex, ey = ux, uy
+            if blocker >= 0:
+                unit_x = near_z[blocker, 0] / pair_dist[blocker]
+                unit_y = near_z[blocker, 1] / pair_dist[blocker]
+                cross = unit_x * gy - unit_y * gx  # > 0: the goal is left of the blocker
+                if abs(cross) > 0.05 * math.hypot(gx, gy):
+                    side = 1.0 if cross > 0 else -1.0
+                else:
+                    side = -convention
+                if side_memory[i] != 0:
+                    side = side_memory[i]
+                ex, ey = -side * unit_y * nominal, side * unit_x * nominal
+            if side != 0:
+                fx, fy, escape_bad = _qp(ex, ey, vmax, a, b, local, float(infeasible_escape), work_a, work_b, key,
+                                         relaxed_b)
+                size = math.hypot(fx, fy)
+                better = size > kept or (escaping and size > DEADLOCK_KEPT * nominal)
+            else:
+                escape_bad = bad  # the escape is the command itself: the same problem
+                better = False
+            if escape_bad:
+                infeasible_escape += 1
+            if better:
+                sx, sy = fx, fy
+                if not escaping:
+                    until[i] = step + escape_steps
+                side_memory[i] = side
+                blocked_count += 1
+            else:
+                blocked = False
+        if not blocked:
+            until[i] = 0
+        # 3. the unicycle: its centre moves at (u_x, 0), so the barriers bound u_x only
+        wx = min(max(sx, -vmax), vmax)
+        turn = turn_box[i]
+        wy = min(max(sy, -turn), turn)
+        lo, hi = _forward_interval(a, b, False)
+        if lo > hi:
+            relaxed_count += 1
+            lo, hi = _forward_interval(a, b, True)
+        ox = min(max(wx, lo), max(lo, hi))
+        out[i, 0] = ox
+        out[i, 1] = wy
+        if abs(ox - ux) > 1e-9 or abs(wy - uy) > 1e-9:
+            changed += 1
+    return changed, blocked_count, relaxed_count
+
+
+@njit
+def _hypot_below(x, y, limit):  # pragma: no cover - compiled
+    """math.hypot(x, y) < limit, exactly, with the hypotenuse itself (a libm call, several times a product)
+    taken only when x^2 + y^2 is within a relative 1e-9 of limit^2 (their rounding is below 1e-15)."""
+    if not limit > 0:
+        return math.hypot(x, y) < limit
+    square = x * x + y * y
+    bound = limit * limit
+    if square < bound * (1.0 - 1e-9):
+        return True
+    if square > bound * (1.0 + 1e-9):
+        return False
+    return math.hypot(x, y) < limit
+
+
+@njit
+def _forward_interval(a, b, relaxed):  # pragma: no cover - compiled
+    """The forward speeds u_x with z_x u_x <= b for every half-plane (b relaxed to max(b, 0) if asked)."""
+    lo, hi = -math.inf, math.inf
+    for c in range(a.shape[0]):
+        zx = a[c, 0]
+        bound = max(b[c], 0.0) if relaxed else b[c]
+        if zx > AHEAD_SLOPE:
+            hi = min(hi, bound / zx)
+        elif zx < -AHEAD_SLOPE:
+            lo = max(lo, bound / zx)
+    return lo, hi
+
+
+@njit
+def solve_all(nominal, box, rows, normals, bounds, solution, infeasible):  # pragma: no cover - compiled
+    """Group the constraints by row (a stable counting sort) and solve every row."""
+    n = nominal.shape[0]
+    count = np.zeros(n + 1, dtype=np.int64)
+    for c in range(rows.shape[0]):
+        count[rows[c] + 1] += 1
+    for i in range(n):
+        count[i + 1] += count[i]
+    fill = count[:n].copy()
+    a = np.empty((rows.shape[0], 2))
+    b = np.empty(rows.shape[0])
+    for c in range(rows.shape[0]):
+        slot = fill[rows[c]]
+        fill[rows[c]] += 1
+        a[slot, 0] = normals[c, 0]
+        a[slot, 1] = normals[c, 1]
+        b[slot] = bounds[c]
+    work_a = np.empty((rows.shape[0], 2))
+    work_b = np.empty(rows.shape[0])
+    key = np.empty(rows.shape[0])
+    for i in range(n):
+        start, stop = count[i], count[i + 1]
+        x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], a[start:stop], b[start:stop],
+                              float(i), work_a, work_b, key)
+        solution[i, 0] = x
+        solution[i, 1] = y
+        infeasible[i] = bad
+
+
+@njit
+def _sort_key(tie, violation):  # pragma: no cover - compiled
+    """The batched numpy solver's sort key: the robot's number plus a number in (0, 1) that falls as the
+    violation grows. Its rounding merges violations less than about 1e-16 (tie + 1) apart; symmetric worlds
+    (a ring of robots) have such near-ties, and ordering them as it did keeps their trajectories' bits."""
+    return tie + (0.5 - math.atan(violation) / math.pi)
+
+
+@njit
+def _later(tie, earlier, violation):  # pragma: no cover - compiled
+    """Whether a half-plane of violation `earlier` sorts after one of `violation` by _sort_key. Far apart, the
+    violations decide (the key falls as they grow); the arctangent is taken only when the keys' rounding
+    (under 1e-15 (tie + 1) for the two) could merge or swap them: |atan v - atan w| / pi >= |v - w| /
+    (pi (1 + max(v^2, w^2)))."""
+    gap = violation - earlier
+    if abs(gap) > 1.8e-15 * (tie + 1.0) * math.pi * (1.0 + max(earlier * earlier, violation * violation)):
+        return gap > 0
+    return _sort_key(tie, earlier) > _sort_key(tie, violation)
+
+
+@njit
+def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cover - compiled
+    """The exact optimum (x, y, infeasible) of one robot's problem: nominal (nx, ny), box half-widths
+    (hx, hy), half-planes a (K, 2) . u <= b (K,). work_a, work_b, key are scratch of at least K rows;
+    `tie` is the robot's number, which the ordering key adds (as the batched numpy solver's sort did)."""
+    x = min(max(nx, -hx), hx)
+    y = min(max(ny, -hy), hy)
+    bad = False
+    needy = False
+    for c in range(a.shape[0]):  # a first pass: is the box optimum violated at all?
+        ax, ay, bc = a[c, 0], a[c, 1], b[c]
+        if not abs(ax) * hx + abs(ay) * hy > bc:
+            continue  # the half-plane holds on the whole box: it can never bind
+        if ax * ax + ay * ay < 1e-24:
+            bad = True  # a zero normal with b < 0: no command meets it
+        elif ax * x + ay * y - bc > TOLERANCE * (1.0 + abs(bc)):
+            needy = True
+    if not needy:
+        return x, y, bad
+    count = 0
+    for c in range(a.shape[0]):
+        ax, ay, bc = a[c, 0], a[c, 1], b[c]
+        if not abs(ax) * hx + abs(ay) * hy > bc or ax * ax + ay * ay < 1e-24:
+            continue
+        violation = ax * x + ay * y - bc
+        # insertion by decreasing violation, stable (key holds the violations)
+        j = count
+        while j > 0 and _later(tie, key[j - 1], violation):
+            key[j] = key[j - 1]
+            work_a[j, 0] = work_a[j - 1, 0]
+            work_a[j, 1] = work_a[j - 1, 1]
+            work_b[j] = work_b[j - 1]
+            j -= 1
+        key[j] = violation
+        work_a[j, 0] = ax
+        work_a[j, 1] = ay
+        work_b[j] = bc
+        count += 1
+    for k in range(count):
+        ax, ay, bk = work_a[k, 0], work_a[k, 1], work_b[k]
+        if not ax * x + ay * y > bk + TOLERANCE * (1.0 + abs(bk)):
+            continue
+        a2 = ax * ax + ay * ay
+        ratio = bk / a2
+        qx, qy = ax * ratio, ay * ratio  # the line's point nearest the origin
+        s = 1.0 / math.sqrt(a2)
+        dx, dy = ay * -s, ax * s  # unit direction along the line, (-a_y, a_x)
+        lo, hi = -math.inf, math.inf
+        outside = False
+        if abs(dx) > PARALLEL:
+            t1, t2 = (-hx - qx) / dx, (hx - qx) / dx
+            lo, hi = min(t1, t2), max(t1, t2)
+        elif abs(qx) > hx + TOLERANCE:
+            outside = True
+        if abs(dy) > PARALLEL:
+            t1, t2 = (-hy - qy) / dy, (hy - qy) / dy
+            lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+        elif abs(qy) > hy + TOLERANCE:
+            outside = True
+        if outside:
+            lo = math.inf
+        for j in range(k):  # the earlier half-planes: (a_j . d) t <= b_j - a_j . q
+            bx, by, bj = work_a[j, 0], work_a[j, 1], work_b[j]
+            slope = bx * dx + by * dy
+            room = bj - (bx * qx + by * qy)
+            if slope > PARALLEL:
+                hi = min(hi, room / slope)
+            elif slope < -PARALLEL:
+                lo = max(lo, room / slope)
+            elif room < -TOLERANCE * (1.0 + abs(bj)):
+                lo = math.inf
+        if lo > hi + 1e-12:
+            bad = True  # infeasible: the row keeps its optimum so far
+            continue
+        target = dx * (nx - qx) + dy * (ny - qy)
+        t = min(max(target, lo), max(lo, hi))
+        x, y = qx + dx * t, qy + dy * t
+    return x, y, bad
+
+
+# ---------------------------------------------------------------------------------------------- sensing
+
+
+@njit
+def pair_geometry(positions, receiver, sender):  # pragma: no cover - compiled
+    """(C, 2) offsets position[sender] - position[receiver] (world frame) and (C,) their squared lengths."""
+    count = receiver.shape[0]
+    offset = np.empty((count, 2))
+    d2 = np.empty(count)
+    for c in range(count):
+        i, j = receiver[c], sender[c]
+        dx = positions[j, 0] - positions[i, 0]
+        dy = positions[j, 1] - positions[i, 1]
+        offset[c, 0] = dx
+        offset[c, 1] = dy
+        d2[c] = dx * dx + dy * dy
+    return offset, d2
+
+
+@njit
+def pairs_within(receiver, sender, offset, d2, limit):  # pragma: no cover - compiled
+    """The candidate pairs with d2 <= limit (a squared radius), in their order: receiver, sender, offset, d2."""
+    kept = 0
+    for c in range(d2.shape[0]):
+        if d2[c] <= limit:
+            kept += 1
+    out_receiver = np.empty(kept, dtype=np.int64)
+    out_sender = np.empty(kept, dtype=np.int64)
+    out_offset = np.empty((kept, 2))
+    out_d2 = np.empty(kept)
+    k = 0
+    for c in range(d2.shape[0]):
+        if d2[c] <= limit:
+            out_receiver[k] = receiver[c]
+            out_sender[k] = sender[c]
+            out_offset[k, 0] = offset[c, 0]
+            out_offset[k, 1] = offset[c, 1]
+            out_d2[k] = d2[c]
+            k += 1
+    return out_receiver, out_sender, out_offset, out_d2
+
+
+@njit
+def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no cover - compiled
+    """Each pair's world offset turned into its receiver's frame, (K, 2), and exp(1j (theta_sender -
+    theta_receiver)), (K,): one complex product each, (x + iy) back[receiver] and compass[sender]
+    back[receiver], as numpy forms it: fma(a, c, -(b d)) + i fma(a, d, b c)."""
+    count = receiver.shape[0]
+    relative = np.empty((count, 2))
+    heading = np.empty(count, dtype=np.complex128)
+    for c in range(count):
+        turn = back[receiver[c]]
+        tr, ti = turn.real, turn.imag
+        x, y = offset[c, 0], offset[c, 1]
+        relative[c, 0] = fma(x, tr, -(y * ti))
+        relative[c, 1] = fma(x, ti, y * tr)
+        own = compass[sender[c]]
+        sr, si = own.real, own.imag
+        heading[c] = complex(fma(sr, tr, -(si * ti)), fma(sr, ti, si * tr))
+    return relative, heading
+
+
+# ---------------------------------------------------------------------------------------------- physics
+
+
+@njit
+def smallest_clearance(positions, radii, pairs):  # pragma: no cover - compiled
+    """min over pairs (a, b) of |c_a - c_b| - r_a - r_b (m); inf for no pairs."""
+    best = math.inf
+    for k in range(pairs.shape[0]):
+        a, b = pairs[k, 0], pairs[k, 1]
+        dx = positions[a, 0] - positions[b, 0]
+        dy = positions[a, 1] - positions[b, 1]
+        gap = math.sqrt(dx * dx + dy * dy) - radii[a] - radii[b]
+        best = min(best, gap)
+    return best
+
+
+@njit
+def wall_offsets(positions, arena, walls, reach, obstacles):  # pragma: no cover - compiled
+    """The closest wall and obstacle surface points within `reach` (m) of each robot: (K,) robot and (K, 2)
+    world offset, walls first (x = 0, x = width, y = 0, y = height, each over all robots), then each
+    obstacle (cx, cy, radius) over all robots: the order the numpy version built them in."""
+    n = positions.shape[0]
+    count = 0
+    for w in range(4 if walls else 0):
+        for i in range(n):
+            if _wall_gap(positions, arena, w, i) < reach:
+                count += 1
+    for o in range(obstacles.shape[0]):
+        for i in range(n):
+            dx, dy = obstacles[o, 0] - positions[i, 0], obstacles[o, 1] - positions[i, 1]
+            if math.hypot(dx, dy) - obstacles[o, 2] < reach:
+                count += 1
+    robot = np.empty(count, dtype=np.int64)
+    offset = np.zeros((count, 2))
+    k = 0
+    for w in range(4 if walls else 0):
+        for i in range(n):
+            gap = _wall_gap(positions, arena, w, i)
+            if gap < reach:
+                robot[k] = i
+                offset[k, w // 2] = (1.0 if w % 2 else -1.0) * gap
+                k += 1
+    for o in range(obstacles.shape[0]):
+        for i in range(n):
+            dx, dy = obstacles[o, 0] - positions[i, 0], obstacles[o, 1] - positions[i, 1]
+            dist = math.hypot(dx, dy)
+            if dist - obstacles[o, 2] < reach:
+                scale = (dist - obstacles[o, 2]) / max(dist, 1e-12)
+                robot[k] = i
+                offset[k, 0] = dx * scale
+                offset[k, 1] = dy * scale
+                k += 1
+    return robot, offset
+
+
+@njit
+def _wall_gap(positions, arena, wall, i):  # pragma: no cover - compiled
+    """Distance (m) from robot i's centre to wall 0 (x = 0), 1 (x = width), 2 (y = 0) or 3 (y = height)."""
+    if wall == 0:
+        return positions[i, 0]
+    if wall == 1:
+        return arena[0] - positions[i, 0]
+    if wall == 2:
+        return positions[i, 1]
+    return arena[1] - positions[i, 1]
