@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from fractions import Fraction
-from typing import TypeVar
+from typing import TypeVar, cast
 
 import numba
 import numba.extending
@@ -24,7 +24,8 @@ F = TypeVar("F", bound=Callable)
 
 def njit(function: F) -> F:
     """`function` compiled lazily on first call, cached across processes."""
-    return numba.njit(cache=True, error_model="numpy", nogil=True)(function)
+    # a Dispatcher, called like `function`: that is what callers need to know of it
+    return cast(F, numba.njit(cache=True, error_model="numpy", nogil=True)(function))
 
 
 def _exact_fma(a: float, b: float, c: float) -> float:
@@ -51,4 +52,6 @@ def _fma(_typingctx, _a, _b, _c):  # pragma: no cover - compiled (the arguments 
 
 # With NUMBA_DISABLE_JIT=1 (to step through a kernel in a debugger) the kernels run as Python, which cannot
 # call an LLVM intrinsic: the exact Python version stands in.
-fma = _exact_fma if numba.config.DISABLE_JIT else _fma
+# (_fma is typed by numba as its typing function, typingctx included; to callers it takes three floats.)
+fma: Callable[[float, float, float], float] = (
+    _exact_fma if getattr(numba.config, "DISABLE_JIT", False) else cast(Callable[[float, float, float], float], _fma))

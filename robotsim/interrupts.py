@@ -50,11 +50,20 @@ def _on_signal(signum: int, _frame: FrameType | None) -> None:
 
 
 def _say(line: str) -> None:
-    """Print one line on stderr (over a progress bar on a terminal), unless stderr is gone too."""
+    """Print one line on stderr (over a progress bar on a terminal), unless stderr is gone too.
+
+    The signal may have arrived in the middle of a write to stderr (a progress bar's redraw): Python's buffered
+    stream then refuses another write ("reentrant call"), so the line goes to the file descriptor directly.
+    """
     try:
         if sys.stderr.isatty():
             line = "\r\x1b[K" + line  # back to the line's start and clear it: a progress bar may be half drawn
         print(line, file=sys.stderr, flush=True)
+    except RuntimeError:
+        try:
+            os.write(sys.stderr.fileno(), (line + "\n").encode("utf-8", "replace"))
+        except (OSError, ValueError, AttributeError):
+            pass
     except (BrokenPipeError, OSError, ValueError):
         pass
 

@@ -247,7 +247,7 @@ def test_on_a_terminal_the_line_replaces_the_progress_bar(tmp_path: Path) -> Non
     while b"%" not in seen and time.monotonic() < deadline:  # the bar is on screen
         seen += os.read(leader, 4096)
     proc.send_signal(signal.SIGINT)
-    assert proc.wait(timeout=60) == 130
+    code = proc.wait(timeout=60)
     while True:
         try:
             chunk = os.read(leader, 4096)
@@ -258,6 +258,36 @@ def test_on_a_terminal_the_line_replaces_the_progress_bar(tmp_path: Path) -> Non
         seen += chunk
     os.close(leader)
     text = seen.decode()
+    assert code == 130, text[-3000:]
     assert "%" in text and "Traceback" not in text
     assert "\r\x1b[Krobotsim: interrupted (SIGINT); no output written" in text
     assert os.listdir(tmp_path) == ["w.toml"]
+
+
+def test_interrupt_in_the_middle_of_a_stderr_write_still_prints_its_line(capfd) -> None:
+    """A signal that lands inside a buffered write to stderr leaves the stream refusing writes; the line gets out."""
+    from robotsim import interrupts
+
+    class Reentrant:
+        def isatty(self) -> bool:
+            return False
+
+        def write(self, _text: str) -> int:
+            raise RuntimeError("reentrant call inside <_io.BufferedWriter name='<stderr>'>")
+
+        def flush(self) -> None:
+            raise RuntimeError("reentrant call")
+
+        def fileno(self) -> int:
+            return 2
+
+    def interrupted() -> int:
+        raise KeyboardInterrupt
+
+    real = sys.stderr
+    sys.stderr = Reentrant()
+    try:
+        assert interrupts.guarded(interrupted) == 130
+    finally:
+        sys.stderr = real
+    assert capfd.readouterr().err == "robotsim: interrupted (SIGINT); no output written\n"
