@@ -79,6 +79,22 @@ def _silence_output() -> None:
     os.close(devnull)
 
 
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt (or Interrupted) that is `exc` or that caused it, else None.
+
+    Some libraries catch an interrupt and raise their own error from it (numba does while it loads compiled code
+    from its cache); the interrupt is still what happened.
+    """
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        if isinstance(current, KeyboardInterrupt):
+            return current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return None
+
+
 def guarded(command: Callable[..., int], *args: object) -> int:
     """Run `command(*args)` (an exit status) with SIGINT/SIGTERM and closed pipes turned into one line and a status.
 
@@ -100,10 +116,17 @@ def guarded(command: Callable[..., int], *args: object) -> int:
         if outermost:
             sys.stdout.flush()  # a closed pipe shows here, inside the handling, not at interpreter exit
         return status
-    except KeyboardInterrupt as exc:
+    except BrokenPipeError:
         if not outermost:
             raise
-        number = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
+        fileio.discard_pending()
+        _silence_output()
+        return EXIT_BROKEN_PIPE
+    except BaseException as exc:
+        interrupt = _interrupt_behind(exc)
+        if interrupt is None or not outermost:
+            raise
+        number = interrupt.signum if isinstance(interrupt, Interrupted) else int(signal.SIGINT)
         for other in HANDLED:  # hold further signals off until the line is out
             signal.signal(other, signal.SIG_IGN)
         fileio.discard_pending()
@@ -111,12 +134,6 @@ def guarded(command: Callable[..., int], *args: object) -> int:
         written = "no output written" if not kept else "kept complete: " + ", ".join(str(p) for p in kept)
         _say(f"robotsim: {_NAMES[number]}; {written}")
         return 128 + number
-    except BrokenPipeError:
-        if not outermost:
-            raise
-        fileio.discard_pending()
-        _silence_output()
-        return EXIT_BROKEN_PIPE
     finally:
         _depth -= 1
         if outermost:

@@ -147,7 +147,7 @@ def test_signal_mid_video_leaves_nothing_and_no_ffmpeg(tmp_path: Path, signum: i
     assert ffmpeg_processes_writing_to(out), "the test should see ffmpeg while the video is written"
     proc.send_signal(signum)
     code, stdout, err = finish(proc)
-    assert code == STATUS[signum][0]
+    assert code == STATUS[signum][0], err
     assert_one_line(err, STATUS[signum][1])
     assert "no output written" in err
     assert not out.exists()  # not even the directory the run made for its outputs
@@ -203,7 +203,7 @@ def test_signal_in_the_sandbox(tmp_path: Path) -> None:
     assert proc.poll() is None
     proc.send_signal(signal.SIGTERM)
     code, _, err = finish(proc)
-    assert code == 143
+    assert code == 143, err
     assert_one_line(err, "terminated (SIGTERM)")
     assert os.listdir(shots) == []
 
@@ -291,3 +291,22 @@ def test_interrupt_in_the_middle_of_a_stderr_write_still_prints_its_line(capfd) 
     finally:
         sys.stderr = real
     assert capfd.readouterr().err == "robotsim: interrupted (SIGINT); no output written\n"
+
+
+def test_an_interrupt_a_library_wrapped_is_still_an_interrupt(capsys) -> None:
+    """numba, loading cached code, turns an interrupt into its own error ('... direct cause of ...')."""
+    from robotsim import interrupts
+
+    def wrapped() -> int:
+        try:
+            raise interrupts.Interrupted(signal.SIGTERM)
+        except KeyboardInterrupt as exc:
+            raise RuntimeError("unpickling failed") from exc
+
+    def unrelated() -> int:
+        raise RuntimeError("a real bug")
+
+    assert interrupts.guarded(wrapped) == 143
+    assert capsys.readouterr().err == "robotsim: terminated (SIGTERM); no output written\n"
+    with pytest.raises(RuntimeError, match="a real bug"):
+        interrupts.guarded(unrelated)
