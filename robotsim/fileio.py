@@ -27,6 +27,7 @@ __all__ = ["PendingFile", "write_atomic", "write_json_atomic", "replacing", "tog
 _PENDING: set[Path] = set()  # temporaries not yet committed or discarded, in this process
 _COMMITTED: list[Path] = []  # final paths renamed into place, in order (what an interrupted command did write)
 _HELD: list[list[PendingFile]] = []  # open together() blocks, innermost last: commits waiting for the block's end
+stop_requested: int | None = None  # a signal number once SIGINT/SIGTERM arrived (robotsim.interrupts sets it)
 
 
 class PendingFile:
@@ -64,6 +65,9 @@ class PendingFile:
         """Rename the temporary onto the target (atomic on POSIX) and return the target."""
         if self.done:
             raise ValueError(f"{self.target}: already committed or discarded")
+        if stop_requested is not None:  # the interrupt was swallowed on the way (a library's except): still stop
+            self.discard()
+            raise KeyboardInterrupt(stop_requested)
         if _HELD and self not in _HELD[0]:
             _HELD[0].append(self)  # renamed when the outermost together() block ends cleanly
             return self.target

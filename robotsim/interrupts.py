@@ -46,6 +46,7 @@ def _on_signal(signum: int, _frame: FrameType | None) -> None:
     """Signal handler: ignore further SIGINT/SIGTERM while unwinding, then raise in the main thread."""
     for other in HANDLED:
         signal.signal(other, signal.SIG_IGN)
+    fileio.stop_requested = signum  # in case some library swallows the exception: nothing is committed after it
     raise Interrupted(signum)
 
 
@@ -113,6 +114,8 @@ def guarded(command: Callable[..., int], *args: object) -> int:
     already = len(fileio.committed())
     try:
         status = command(*args)
+        if outermost and fileio.stop_requested is not None:  # a library swallowed the interrupt: it still counts
+            raise Interrupted(fileio.stop_requested)
         if outermost:
             sys.stdout.flush()  # a closed pipe shows here, inside the handling, not at interpreter exit
         return status
@@ -137,5 +140,6 @@ def guarded(command: Callable[..., int], *args: object) -> int:
     finally:
         _depth -= 1
         if outermost:
+            fileio.stop_requested = None
             for signum, handler in previous.items():
                 signal.signal(signum, handler if handler is not None else signal.SIG_DFL)

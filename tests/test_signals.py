@@ -310,3 +310,21 @@ def test_an_interrupt_a_library_wrapped_is_still_an_interrupt(capsys) -> None:
     assert capsys.readouterr().err == "robotsim: terminated (SIGTERM); no output written\n"
     with pytest.raises(RuntimeError, match="a real bug"):
         interrupts.guarded(unrelated)
+
+
+def test_a_swallowed_interrupt_still_stops_the_outputs(tmp_path: Path, capsys) -> None:
+    """A library that catches the interrupt and carries on cannot make robotsim write its outputs anyway."""
+    from robotsim import fileio, interrupts
+
+    def swallowing() -> int:
+        try:
+            interrupts._on_signal(signal.SIGINT, None)
+        except KeyboardInterrupt:
+            pass  # what a careless library does
+        fileio.write_json_atomic(tmp_path / "s.json", {"done": True})
+        return 0
+
+    assert interrupts.guarded(swallowing) == 130
+    assert capsys.readouterr().err == "robotsim: interrupted (SIGINT); no output written\n"
+    assert os.listdir(tmp_path) == []
+    assert fileio.stop_requested is None
