@@ -6,11 +6,18 @@ import argparse
 import json
 import os
 import sys
-import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, NoReturn, TextIO
 
 from .config import ConfigError, World, load
+from .fileio import together, write_json_atomic
+from .interrupts import guarded
+
+if TYPE_CHECKING:
+    from .render import Renderer
+    from .simulation import Simulation
+    from .video import VideoWriter
 
 __all__ = ["main", "UsageError"]
 
@@ -23,23 +30,6 @@ class UsageError(Exception):
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    """Write JSON to a temporary file beside `path`, then rename: never a half-written file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
-        with os.fdopen(handle, "w") as out:
-            json.dump(data, out, indent=2)
-            out.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def check_output_path(path: Path, option: str, suffixes: tuple[str, ...]) -> Path:
@@ -60,7 +50,7 @@ def check_output_path(path: Path, option: str, suffixes: tuple[str, ...]) -> Pat
 class Progress:
     """A one-line progress bar on a terminal; silent when stderr is not a TTY (pipes, CI)."""
 
-    def __init__(self, label: str, stream=None) -> None:
+    def __init__(self, label: str, stream: TextIO | None = None) -> None:
         self.stream = stream or sys.stderr
         self.enabled = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.label = label
@@ -106,14 +96,14 @@ def info(message: str) -> None:
 # --------------------------------------------------------------------------- run
 
 
-def _video_observer(sim, writer, renderer, world: World):
+def _video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[Simulation], None]:
     """Draw a frame whenever video time passes a frame boundary (world.render.fps, speedup)."""
     from .scene import frame_of
 
     interval = world.render.speedup / world.render.fps  # sim seconds per video frame
     state = {"next": 0.0}
 
-    def observe(s) -> None:
+    def observe(s: Simulation) -> None:
         while s.time + 1e-9 >= state["next"]:
             writer.write(frame_of(s, renderer))
             state["next"] += interval
@@ -121,6 +111,7 @@ def _video_observer(sim, writer, renderer, world: World):
     return observe
 
 
+@together()  # the video, summary, log and figure of a run: all of them or, if it fails or is interrupted, none
 def cmd_run(args: argparse.Namespace) -> int:
     world = load(args.world, overrides=parse_sets(args.set))
     out_dir = Path("out")
@@ -133,9 +124,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     plot_path = check_output_path(Path(args.plot), "--plot", PLOT_SUFFIXES) if args.plot else None
     log_path = check_output_path(Path(args.log), "--log", LOG_SUFFIXES) if args.log else None
-    from .simulation import Simulation
-
     from .advice import world_warnings
+    from .simulation import Simulation
 
     for warning in world_warnings(world):  # real hazards: printed even with --quiet
         info(f"{world.source}: {warning}")
@@ -154,7 +144,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         renderer = make_renderer(world, width, height)
         writer = VideoWriter(video, width, height, world.render.fps)
-        observers.append(_video_observer(sim, writer, renderer, world))
+        observers.append(_video_observer(writer, renderer, world))
     try:
         result = sim.run(observers=observers, progress=progress)
         if writer is not None:
@@ -169,6 +159,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if plot_path is not None or log_path is not None:
         from . import logs
 
+        if result.recorder is None:  # Simulation(world) records unless told not to
+            raise RuntimeError("the run kept no record to log or plot")
         arrays = result.recorder.arrays()
         if log_path is not None:
             logs.save(log_path, arrays, world, summary)
@@ -202,7 +194,7 @@ def _measured_line(summary: dict) -> str:
     return text + f", spread {summary['final_spread']:.3g} m"
 
 
-def _point(values) -> str:
+def _point(values: Sequence[float]) -> str:
     return "(" + ", ".join(f"{v:.4g}" for v in values) + ")"
 
 
@@ -260,14 +252,14 @@ def cmd_sandbox(args: argparse.Namespace) -> int:
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
 
-def command(register: Callable[[argparse._SubParsersAction], None]):
+def command(register: Callable[[argparse._SubParsersAction], None]) -> Callable[[argparse._SubParsersAction], None]:
     """Add a subcommand: `register(subparsers)` adds its parser and sets `func`."""
     COMMANDS.append(register)
     return register
 
 
 @command
-def _run_parser(sub) -> None:
+def _run_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a world file to an MP4 video and a JSON summary")
     p.add_argument("world", help="world file (.toml)")
     p.add_argument("-o", "--output", help="video path (default out/<world>.mp4)")
@@ -282,7 +274,7 @@ def _run_parser(sub) -> None:
     p.set_defaults(func=cmd_run)
 
 
-def _number(value, digits: int = 4) -> str:
+def _number(value: object, digits: int = 4) -> str:
     if value is None:
         return "-"
     if isinstance(value, float):
@@ -293,7 +285,8 @@ def _number(value, digits: int = 4) -> str:
 def format_report(data: dict) -> str:
     """The plain-text `robotsim analyze` report."""
     lines = [f"{data['world']} ({data['source']})",
-             f"  {data['robots']} robots, {data['graph_kind']} graph ({'directed' if data['directed'] else 'undirected'}, "
+             f"  {data['robots']} robots, {data['graph_kind']} graph "
+             f"({'directed' if data['directed'] else 'undirected'}, "
              f"{data['edges']} edges), controller {data['controller']}, gain {_number(data['gain'])}"]
     if data["laplacian"] is not None and data["robots"] <= LAPLACIAN_PRINT_LIMIT:
         lines.append("  Laplacian L = D - A (row i: robot i's in-neighbours):")
@@ -322,19 +315,24 @@ def format_report(data: dict) -> str:
         lines.append("  consensus weights p: [" + ", ".join(f"{v:.3g}" for v in p[:16])
                      + (", ..." if len(p) > 16 else "") + "]")
         lines.append(f"  predicted consensus ({data['consensus_quantity']}): c = sum p_i x_i(0) = "
-                     f"{[round(v, 4) for v in data['predicted_consensus']]} (plain average {[round(v, 4) for v in data['average']]})")
+                     f"{[round(v, 4) for v in data['predicted_consensus']]} "
+                     f"(plain average {[round(v, 4) for v in data['average']]})")
     lines.append(f"  time constant 1 / (gain Re lambda_2) = {_number(data['time_constant'])} s; "
                  f"100x smaller disagreement after {_number(data['shrink_100x_time'])} s")
-    lines.append(f"  predicted rate of ln(disagreement) for this world's discrete law: {_number(data['predicted_rate'])} 1/s")
+    lines.append("  predicted rate of ln(disagreement) for this world's discrete law: "
+                 f"{_number(data['predicted_rate'])} 1/s")
     if data.get("predicted_noise_disagreement"):
         lines.append(f"  noise {data['noise']:g} m: predicted steady-state disagreement "
                      f"{data['predicted_noise_disagreement']:.3g} m (RMS)")
     lines.append(f"  delay bound tau* = pi / (2 gain lambda_max) = {_number(data['delay_bound'])} s "
                  f"(world: {_number(data['delay_effective'])} s)")
-    lines.append(f"  period bound T* = {'2 / (gain lambda_max)' if not data['directed'] else 'min 2 Re(lambda) / (gain |lambda|^2)'} = {_number(data['period_bound'])} s "
-                 f"(world: {_number(data['period'] if data['period'] is not None else data['control_dt'])} s)")
+    formula = "min 2 Re(lambda) / (gain |lambda|^2)" if data["directed"] else "2 / (gain lambda_max)"
+    world_period = data["period"] if data["period"] is not None else data["control_dt"]
+    lines.append(f"  period bound T* = {formula} = {_number(data['period_bound'])} s "
+                 f"(world: {_number(world_period)} s)")
     if data["leader"] is not None:
-        lines.append(f"  leader robot {data['leader']}: {'root of a spanning tree' if data['leader_is_root'] else 'NOT a root'}")
+        root = "root of a spanning tree" if data["leader_is_root"] else "NOT a root"
+        lines.append(f"  leader robot {data['leader']}: {root}")
     for note in data["notes"]:
         lines.append(f"  note: {note}")
     for warning in data["warnings"]:
@@ -355,7 +353,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 @command
-def _analyze_parser(sub) -> None:
+def _analyze_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("analyze", help="what consensus theory predicts for a world: spectrum, c, rates, bounds")
     p.add_argument("world", help="world file (.toml)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -364,7 +362,8 @@ def _analyze_parser(sub) -> None:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from . import logs
-    from .plots import SUFFIXES as PLOT_SUFFIXES, save_figure
+    from .plots import SUFFIXES as PLOT_SUFFIXES
+    from .plots import save_figure
 
     source = Path(args.run)
     if source.suffix.lower() not in logs.SUFFIXES:
@@ -399,14 +398,14 @@ def cmd_laws(args: argparse.Namespace) -> int:
 
 
 @command
-def _laws_parser(sub) -> None:
+def _laws_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("laws", help="list every available consensus law with its parameters, defaults and units")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_laws)
 
 
 @command
-def _plot_parser(sub) -> None:
+def _plot_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="draw the paper's figure types from a run log (robotsim run --log)")
     p.add_argument("run", help="run log (.npz or .csv)")
     p.add_argument("-o", "--output", help="figure path (.png, .pdf or .svg; default beside the log)")
@@ -415,7 +414,7 @@ def _plot_parser(sub) -> None:
 
 
 @command
-def _check_parser(sub) -> None:
+def _check_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("check", help="validate world files; exit 2 on the first bad one")
     p.add_argument("worlds", nargs="+", help="world files")
     p.add_argument("-q", "--quiet", action="store_true")
@@ -423,7 +422,7 @@ def _check_parser(sub) -> None:
 
 
 @command
-def _sandbox_parser(sub) -> None:
+def _sandbox_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sandbox", help="open a world in a window: drive, drag, add and remove robots live (H: help)")
     p.add_argument("world", nargs="?", help=f"world file (.toml; default worlds/{SANDBOX_WORLDS[0]} or "
                                              f"{SANDBOX_WORLDS[-1]})")
@@ -482,7 +481,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 @command
-def _sweep_parser(sub) -> None:
+def _sweep_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="run a sweep file (parameters x seeds) on Dask; one CSV row per run")
     p.add_argument("sweep", help="sweep file (.toml)")
     p.add_argument("-o", "--output", metavar="DIR", help="output folder (default out/<sweep>/): runs.csv, sweep.json")
@@ -506,7 +505,7 @@ def _sweep_parser(sub) -> None:
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit 2, like every other user error
+    def error(self, message: str) -> NoReturn:  # one line, exit 2, like every other user error
         raise UsageError(f"{self.prog}: {message}")
 
 
@@ -522,16 +521,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point for `robotsim` and `python -m robotsim`."""
+    """The command line: user errors are one line and exit 2; signals and closed pipes see robotsim.interrupts."""
+    return guarded(_main, argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (ConfigError, UsageError) as exc:
         print(str(exc), file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted; no output written", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

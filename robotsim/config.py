@@ -7,15 +7,15 @@ This module imports neither pymunk nor pygame.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import os
 import re
 import tomllib
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -163,7 +163,7 @@ class ControllerSpec:
 
 
 COMMON_CONTROLLER_KEYS = ("kind", "gain", "lookahead", "period")
-_CONTROLLER_DEFAULTS = {f.name: f.default for f in dataclasses.fields(ControllerSpec)}
+_CONTROLLER_DEFAULTS: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(ControllerSpec)}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -271,8 +271,21 @@ class _Table:
     def has(self, name: str) -> bool:
         return name in self.data
 
-    def table(self, name: str, allowed: tuple[str, ...]) -> "_Table":
+    def table(self, name: str, allowed: tuple[str, ...]) -> _Table:
         return _Table(self.source, self.key(name), self.data.get(name, {}), allowed)
+
+    # The overloads tell the type checker what the code guarantees: with a default or `required=True` the value
+    # is never None.
+    @overload
+    def number(self, name: str, default: float, *, minimum: float | None = ..., maximum: float | None = ...,
+               strict_min: bool = ..., strict_max: bool = ..., required: bool = ...) -> float: ...
+    @overload
+    def number(self, name: str, default: None = ..., *, minimum: float | None = ..., maximum: float | None = ...,
+               strict_min: bool = ..., strict_max: bool = ..., required: Literal[True]) -> float: ...
+    @overload
+    def number(self, name: str, default: float | None = ..., *, minimum: float | None = ...,
+               maximum: float | None = ..., strict_min: bool = ..., strict_max: bool = ...,
+               required: bool = ...) -> float | None: ...
 
     def number(self, name: str, default: float | None = None, *, minimum: float | None = None,
                maximum: float | None = None, strict_min: bool = False, strict_max: bool = False,
@@ -299,6 +312,16 @@ class _Table:
                 raise self.error(name, f"must be <= {_fmt(maximum)}, got {_fmt(value)}")
         return value
 
+    @overload
+    def integer(self, name: str, default: int, *, minimum: int | None = ..., maximum: int | None = ...,
+                required: bool = ...) -> int: ...
+    @overload
+    def integer(self, name: str, default: None = ..., *, minimum: int | None = ..., maximum: int | None = ...,
+                required: Literal[True]) -> int: ...
+    @overload
+    def integer(self, name: str, default: int | None = ..., *, minimum: int | None = ..., maximum: int | None = ...,
+                required: bool = ...) -> int | None: ...
+
     def integer(self, name: str, default: int | None = None, *, minimum: int | None = None,
                 maximum: int | None = None, required: bool = False) -> int | None:
         if name not in self.data:
@@ -322,6 +345,16 @@ class _Table:
             raise self.error(name, f"must be true or false, got {_describe(value)}")
         return value
 
+    @overload
+    def string(self, name: str, default: str, *, choices: tuple[str, ...] | None = ...,
+               required: bool = ...) -> str: ...
+    @overload
+    def string(self, name: str, default: None = ..., *, choices: tuple[str, ...] | None = ...,
+               required: Literal[True]) -> str: ...
+    @overload
+    def string(self, name: str, default: str | None = ..., *, choices: tuple[str, ...] | None = ...,
+               required: bool = ...) -> str | None: ...
+
     def string(self, name: str, default: str | None = None, *, choices: tuple[str, ...] | None = None,
                required: bool = False) -> str | None:
         if name not in self.data:
@@ -337,6 +370,19 @@ class _Table:
             raise self.error(name, f"unknown value '{value}' (one of {', '.join(choices)}){suggestion}")
         return value
 
+    @overload
+    def vector(self, name: str, length: int = ..., *, default: tuple[float, ...],
+               required: bool = ...) -> tuple[float, ...]: ...
+    @overload
+    def vector(self, name: str, length: int, default: tuple[float, ...], *,
+               required: bool = ...) -> tuple[float, ...]: ...
+    @overload
+    def vector(self, name: str, length: int = ..., default: None = ..., *,
+               required: Literal[True]) -> tuple[float, ...]: ...
+    @overload
+    def vector(self, name: str, length: int = ..., default: tuple[float, ...] | None = ..., *,
+               required: bool = ...) -> tuple[float, ...] | None: ...
+
     def vector(self, name: str, length: int = 2, default: tuple[float, ...] | None = None, *,
                required: bool = False) -> tuple[float, ...] | None:
         if name not in self.data:
@@ -344,6 +390,13 @@ class _Table:
                 raise self.error(name, f"is required ({length} numbers)")
             return default
         return _vector(self, self.key(name), self.data[name], length)
+
+    @overload
+    def vectors(self, name: str, length: int = ..., *, required: Literal[True],
+                minimum_count: int = ...) -> tuple[tuple[float, ...], ...]: ...
+    @overload
+    def vectors(self, name: str, length: int = ..., *, required: bool = ...,
+                minimum_count: int = ...) -> tuple[tuple[float, ...], ...] | None: ...
 
     def vectors(self, name: str, length: int = 2, *, required: bool = False,
                 minimum_count: int = 0) -> tuple[tuple[float, ...], ...] | None:
@@ -368,6 +421,11 @@ def _vector(table: _Table, keypath: str, value: Any, length: int) -> tuple[float
             raise table.error_at(keypath, f"must be a list of {length} finite numbers, got {_describe(value)}")
         out.append(float(item))
     return tuple(out)
+
+
+def _pair(vector: tuple[float, ...]) -> tuple[float, float]:
+    """A 2-vector read by `_Table.vector` (length checked there) as the pair type the dataclasses declare."""
+    return (vector[0], vector[1])
 
 
 def _describe(value: Any) -> str:
@@ -507,7 +565,7 @@ def from_dict(data: dict[str, Any], *, source: str = "<dict>") -> World:
     arena = _load_arena(top)
     safety = _load_safety(top)  # before the robots: random placement keeps the safety margin
     robots = _load_robots(top, arena, seed, safety)
-    graph = _load_graph(top, robots.count, seed)
+    graph = _load_graph(top, robots.count)
     sensing = _load_sensing(top)
     controller = _load_controller(top, robots, sim)
     render = _load_render(top, sim)
@@ -578,7 +636,8 @@ def _load_arena(top: _Table) -> ArenaSpec:
         cx, cy = obstacle.vector("center", required=True)
         radius = obstacle.number("radius", minimum=0.0, strict_min=True, required=True)
         if not (0 <= cx <= width and 0 <= cy <= height):
-            raise obstacle.error("center", f"({_fmt(cx)}, {_fmt(cy)}) is outside the arena {_fmt(width)} x {_fmt(height)} m")
+            raise obstacle.error("center", f"({_fmt(cx)}, {_fmt(cy)}) is outside the arena "
+                                           f"{_fmt(width)} x {_fmt(height)} m")
         obstacles.append((cx, cy, radius))
     return ArenaSpec(width=width, height=height, walls=walls, obstacles=tuple(obstacles))
 
@@ -632,7 +691,7 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int, safety: SafetySpec | 
                 raise group.error("count", f"must be <= 200000, got {count}")
             points = _place(group, count, params["radius"], arena, rng, positions, attrs["radius"], safety)
         else:
-            points = [group.vector("position", required=True)]
+            points = [_pair(group.vector("position", required=True))]
             count = 1
         heading_value = group.data.get("heading", 0.0)
         if heading_value == "random":
@@ -646,9 +705,10 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int, safety: SafetySpec | 
             if count == 1 and np.allclose(pts[0], centre):
                 raise group.error("heading", f"'{heading_value}' needs a group of robots around a centre")
             towards = np.arctan2(centre[1] - pts[:, 1], centre[0] - pts[:, 0])
-            group_headings = list(towards if heading_value == "inward" else wrap_angle(towards + math.pi))
+            group_headings = list(np.asarray(towards if heading_value == "inward" else wrap_angle(towards + math.pi)))
         elif isinstance(heading_value, str):
-            raise group.error("heading", f"must be a number (rad), 'random', 'inward' or 'outward', got '{heading_value}'")
+            raise group.error("heading",
+                              f"must be a number (rad), 'random', 'inward' or 'outward', got '{heading_value}'")
         else:
             h = group.number("heading", 0.0)
             group_headings = [h] * count
@@ -684,8 +744,8 @@ def _place(group: _Table, count: int, radius: float, arena: ArenaSpec, rng: np.r
     probe = _Table(group.source, group.key("placement"), raw, ("kind", "region", "start", "end", "center",
                                                                "radius", "origin", "spacing", "columns", "gap"))
     kind = probe.string("kind", required=True, choices=PLACEMENT_KINDS)
-    allowed = {"random": ("kind", "region", "gap"), "line": ("kind", "start", "end"), "circle": ("kind", "center", "radius"),
-               "grid": ("kind", "origin", "spacing", "columns")}[kind]
+    allowed = {"random": ("kind", "region", "gap"), "line": ("kind", "start", "end"),
+               "circle": ("kind", "center", "radius"), "grid": ("kind", "origin", "spacing", "columns")}[kind]
     table = _Table(group.source, group.key("placement"), raw, allowed)
     if kind == "line":
         start = np.array(table.vector("start", required=True))
@@ -805,21 +865,22 @@ def _check_no_overlap(source: str, keypaths: list[str], pos: np.ndarray, radius:
 
             pairs = cKDTree(pos).query_pairs(2 * float(radius.max()), output_type="ndarray")
         if len(pairs):
-            gaps = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1) - radius[pairs[:, 0]] - radius[pairs[:, 1]]
+            a, b = pairs[:, 0], pairs[:, 1]
+            gaps = np.linalg.norm(pos[a] - pos[b], axis=1) - radius[a] - radius[b]
             bad = np.flatnonzero(gaps < 0)
             if bad.size:
-                i, j = sorted(int(v) for v in pairs[bad[0]])
-                raise ConfigError(f"{source}: {keypaths[j]}: robots {i} and {j} overlap "
-                                  f"(centres {np.hypot(*(pos[i] - pos[j])):.3g} m apart, radii "
-                                  f"{_fmt(radius[i])} + {_fmt(radius[j])} m)")
+                one, other = sorted(int(v) for v in pairs[bad[0]])
+                raise ConfigError(f"{source}: {keypaths[other]}: robots {one} and {other} overlap "
+                                  f"(centres {np.hypot(*(pos[one] - pos[other])):.3g} m apart, radii "
+                                  f"{_fmt(radius[one])} + {_fmt(radius[other])} m)")
     for k, (cx, cy, r) in enumerate(arena.obstacles):
         gaps = np.hypot(pos[:, 0] - cx, pos[:, 1] - cy) - radius - r
         if np.any(gaps < 0):
-            i = int(np.argmax(gaps < 0))
-            raise ConfigError(f"{source}: {keypaths[i]}: robot {i} overlaps obstacles[{k}]")
+            robot = int(np.argmax(gaps < 0))
+            raise ConfigError(f"{source}: {keypaths[robot]}: robot {robot} overlaps obstacles[{k}]")
 
 
-def _load_graph(top: _Table, count: int, seed: int) -> GraphSpec:
+def _load_graph(top: _Table, count: int) -> GraphSpec:
     probe = top.table("graph", ("kind", "edges", "directed", "weights", "radius", "p", "branching"))
     kind = probe.string("kind", "complete", choices=GRAPH_KINDS)
     allowed = {
@@ -847,11 +908,13 @@ def _load_graph(top: _Table, count: int, seed: int) -> GraphSpec:
         for k, pair in enumerate(raw):
             if (not isinstance(pair, list) or len(pair) != 2
                     or any(isinstance(v, bool) or not isinstance(v, int) for v in pair)):
-                raise table.error_at(f"graph.edges[{k}]", f"must be a pair of robot numbers [i, j], got {_describe(pair)}")
+                raise table.error_at(f"graph.edges[{k}]",
+                                     f"must be a pair of robot numbers [i, j], got {_describe(pair)}")
             i, j = pair
             for v in (i, j):
                 if not 0 <= v < count:
-                    raise table.error_at(f"graph.edges[{k}]", f"names robot {v}, but robots are numbered 0..{count - 1}")
+                    raise table.error_at(f"graph.edges[{k}]",
+                                         f"names robot {v}, but robots are numbered 0..{count - 1}")
             if i == j:
                 raise table.error_at(f"graph.edges[{k}]", f"is a self-loop [{i}, {j}]")
             rows.append((i, j))
@@ -865,7 +928,8 @@ def _load_graph(top: _Table, count: int, seed: int) -> GraphSpec:
             if not isinstance(w, list) or len(w) != len(rows):
                 raise table.error("weights", f"must be a list of {len(rows)} positive numbers (one per edge)")
             for k, value in enumerate(w):
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not (value > 0) or not math.isfinite(value):
+                if (isinstance(value, bool) or not isinstance(value, (int, float)) or not (value > 0)
+                        or not math.isfinite(value)):
                     raise table.error_at(f"graph.weights[{k}]", f"must be a positive number, got {_describe(value)}")
             weights = np.array(w, dtype=float)
         else:
@@ -898,8 +962,10 @@ def _load_trajectory(top: _Table, robots: RobotSpec, leader: int, speed: float) 
         return None
     outer = top.table("leader", ("trajectory",))
     if not outer.has("trajectory"):
-        raise outer.error("trajectory", "is required in [leader] (a table with kind = line | circle | figure_eight | waypoints)")
-    probe = outer.table("trajectory", ("kind", "heading", "speed", "center", "radius", "size", "period", "points", "loop"))
+        raise outer.error("trajectory",
+                          "is required in [leader] (a table with kind = line | circle | figure_eight | waypoints)")
+    probe = outer.table("trajectory",
+                        ("kind", "heading", "speed", "center", "radius", "size", "period", "points", "loop"))
     kind = probe.string("kind", required=True, choices=TRAJECTORY_KINDS)
     allowed = {"line": ("kind", "heading", "speed"), "circle": ("kind", "center", "radius", "speed"),
                "figure_eight": ("kind", "center", "size", "period"),
@@ -909,16 +975,16 @@ def _load_trajectory(top: _Table, robots: RobotSpec, leader: int, speed: float) 
         return TrajectorySpec(kind=kind, heading=table.number("heading", float(robots.headings[leader])),
                               speed=table.number("speed", speed, minimum=0.0))
     if kind == "circle":
-        return TrajectorySpec(kind=kind, center=table.vector("center", required=True),
+        return TrajectorySpec(kind=kind, center=_pair(table.vector("center", required=True)),
                               radius=table.number("radius", required=True, minimum=0.0, strict_min=True),
                               speed=table.number("speed", speed, minimum=0.0))
     if kind == "figure_eight":
         size = table.vector("size", required=True)
         if min(size) <= 0:
             raise table.error("size", f"must be two positive half-extents [ax, ay] in m, got {list(size)}")
-        return TrajectorySpec(kind=kind, center=table.vector("center", required=True), size=size,
+        return TrajectorySpec(kind=kind, center=_pair(table.vector("center", required=True)), size=_pair(size),
                               period=table.number("period", required=True, minimum=0.0, strict_min=True))
-    points = table.vectors("points", required=True, minimum_count=1)
+    points = tuple(_pair(p) for p in table.vectors("points", required=True, minimum_count=1))
     return TrajectorySpec(kind=kind, points=points, speed=table.number("speed", speed, minimum=0.0, strict_min=True),
                           loop=table.boolean("loop", False))
 
@@ -938,7 +1004,8 @@ def _load_controller(top: _Table, robots: RobotSpec, sim: SimSpec) -> Controller
     if period is not None:
         ratio = period / sim.control_dt
         if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
-            raise table.error("period", f"must be a whole multiple of sim.control_dt = {_fmt(sim.control_dt)}, got {_fmt(period)}")
+            raise table.error("period", f"must be a whole multiple of sim.control_dt = {_fmt(sim.control_dt)}, "
+                                        f"got {_fmt(period)}")
     params = {p.name: _read_parameter(table, p) for p in law.parameters}
     params = law.configure(params, table, robots)
     mask = robots.leader_mask

@@ -95,13 +95,13 @@ def barrier_distance(contact: np.ndarray | float, margin: float, world: World,
 def barrier_reach(world: World, lookahead: float | None = None) -> float:
     """The largest centre distance (m) at which any barrier half-plane can bind, plus one step of motion."""
     v, w, r = _limits(world)
-    l = world.lookahead if lookahead is None else lookahead
+    ahead = world.lookahead if lookahead is None else lookahead  # m
     s = world.safety
     D = float(barrier_distance(2 * r, s.margin, world))
-    U = math.hypot(v, l * w)  # the largest command the box allows (m/s)
+    U = math.hypot(v, ahead * w)  # the largest command the box allows (m/s)
     gamma = s.gamma
     reach = (2 * U + math.sqrt(4 * U * U + gamma * gamma * D * D)) / gamma  # |a| U = gamma (d^2 - D^2) / 4
-    return reach + 2 * l + 2 * v * world.sim.control_dt
+    return reach + 2 * ahead + 2 * v * world.sim.control_dt
 
 
 def needed_range(world: World) -> float:
@@ -166,12 +166,14 @@ class SafetyFilter:
         k = m.wall_receiver
         w = m.wall_relative_position
         uniform = self._uniform(m)
+        rho: np.ndarray | float  # m, the wall barrier distance: one for all, or per wall row
+        share: np.ndarray | float  # each robot's share of a pair's barrier
         if uniform is not None:  # every robot alike: one barrier distance, even shares (the same numbers)
             D0, rho = uniform
             D = np.full(len(i), D0)
             share = 0.5
         else:
-            D = barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits)
+            D = np.asarray(barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits))
             own_speed = m.max_speed[i]
             total = own_speed + m.near_max_speed
             share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
@@ -197,7 +199,7 @@ class SafetyFilter:
             # The unicycle step bounds u_x alone: z_x u_x + E |u_x| <= b (the worst offset in the disc) is
             # exactly the two half-planes (z_x + E) u_x <= b and (z_x - E) u_x <= b, given as two rows each.
             # (The slide sees them too: z . w + E |w_x| <= b, a robust-leaning steer.)
-            shift = np.concatenate((E, E_wall))
+            shift: np.ndarray = np.concatenate((np.asarray(E, dtype=float), np.asarray(E_wall, dtype=float)))
             normals = np.concatenate((z, w)).reshape(-1, 2)
             plus, minus = normals.copy(), normals.copy()
             plus[:, 0] += shift

@@ -89,7 +89,8 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
                 pairs = [(position[row.get(key, "")], y) for row in ok
                          if (y := _number(row.get(metric))) is not None]
                 if pairs:
-                    ax.plot(*zip(*pairs), "o", color="C0", markersize=3.5, alpha=0.7, label="one run each")
+                    ax.plot(*zip(*pairs, strict=False), "o", color="C0", markersize=3.5, alpha=0.7,
+                            label="one run each")
                     drawn.extend(y for _, y in pairs)
                 combos_here: list[Any] = []
             else:
@@ -117,11 +118,11 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
                 color = f"C{c % 10}"
                 label = None
                 if combo is not None and others:
-                    label = ", ".join(f"{k} = {_label(v)}" for k, v in zip(others, combo))
+                    label = ", ".join(f"{k} = {_label(v)}" for k, v in zip(others, combo, strict=False))
                 drawn.extend(lows)
                 if xs:
                     ax.plot(xs, means, "o-", color=color, markersize=3.5, label=label or "mean over seeds")
-                    if any(h > lo for lo, h in zip(lows, highs)):
+                    if any(h > lo for lo, h in zip(lows, highs, strict=False)):
                         ax.fill_between(xs, lows, highs, color=color, alpha=0.2, linewidth=0,
                                         label="5-95 % over seeds" if c == 0 else None)
                 if theory_x:

@@ -17,18 +17,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-
-from typing import Any
 
 from .config import World
 from .geometry import wrap_angle
 from .graph import DENSE_LIMIT, GraphReport, Topology, analyze, has_spanning_tree, laplacian
 from .laws import Group, Law, circular_mean, make_law
 
-__all__ = ["parameter_warnings", "Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector", "analyze_world",
-           "predicted_noise_disagreement", "rate_window", "run_predictions", "is_symmetric",
+__all__ = ["parameter_warnings", "Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector",
+           "analyze_world", "predicted_noise_disagreement", "rate_window", "run_predictions", "is_symmetric",
            "consensus_gain", "delay_steps", "period_steps"]
 
 SHRINK = 100.0  # the "time to shrink disagreement by 100x"
@@ -263,6 +262,8 @@ def analyze_world(world: World) -> dict:
     robots = world.robots
     topology = static_topology(world.graph, robots.count, world.seed)
     if topology is None:  # proximity graph: the one at t = 0
+        if world.graph.radius is None:  # config.load sets it for proximity graphs
+            raise ValueError(f"{world.source}: graph.radius: a proximity graph needs one")
         topology = proximity_topology(robots.count, NeighbourSearch(robots.positions).pairs(world.graph.radius))
     report = analyze(topology)
     lap = laplacian(topology, dense=False)
@@ -309,7 +310,8 @@ def analyze_world(world: World) -> dict:
         "components": groups,
         "roots": report.roots,
         "balanced": report.balanced,
-        "consensus_weights": None if report.consensus_weights is None else np.round(report.consensus_weights, 9).tolist(),
+        "consensus_weights": None if report.consensus_weights is None
+        else np.round(report.consensus_weights, 9).tolist(),
         "consensus_quantity": name,
         "predicted_consensus": None if predicted is None else np.round(np.atleast_1d(predicted), 9).tolist(),
         "average": np.round(np.atleast_1d(values.mean(axis=0)), 9).tolist() if robots.count else None,

@@ -12,8 +12,8 @@ carries, started at its own centre) and drives its centre towards it:
 Estimates are virtual: no speed cap, so no bounded-edge jam (a star's hub would cap every leaf at
 max_speed / degree). They step by Euler at the control period T with each edge's gain capped at
 1 / (2 T max(d_i, d_j)) (symmetric, so the average is kept, and stable for any degree; it is the plain law
-when gain <= that cap). Nobody blocks an estimate, so every x_i reaches the paper's consensus point exactly (the average on an
-undirected graph, sum p_i x_i(0) in general); every robot is then pulled towards the same point and the
+when gain <= that cap). Nobody blocks an estimate, so every x_i reaches the paper's consensus point exactly (the
+average on an undirected graph, sum p_i x_i(0) in general); every robot is then pulled towards the same point and the
 group packs around it. While nothing blocks anyone, x_i = c_i and the robots follow the paper's law.
 The estimate is held in the robot's own frame, as the offset e_i = x_i - c_i, and moved with the robot's
 own odometry (Measurements.odometry): no absolute state.
@@ -83,7 +83,7 @@ class Rendezvous(Law):
         n = m.count
         if self.offset is None or len(self.offset) != n:
             self.restart(n)
-        elif self.time is not None and time > self.time:
+        elif self.time is not None and self.rate is not None and time > self.time:
             moved = self.offset + self.rate * (time - self.time)
             if m.odometry is not None and len(m.odometry) == n:
                 if m.odometry_turn is not None:  # turned back by the odometry's turn: one complex product
@@ -92,13 +92,16 @@ class Rendezvous(Law):
                     moved = rotate(moved - m.odometry[:, :2], -m.odometry[:, 2])
             self.offset = moved
         self.time = time
+        own = self.offset
+        if own is None:  # restart() above always sets it
+            raise RuntimeError("rendezvous estimator: no estimate after restart")
         # each edge's gain capped at 1 / (2 T max(d_i, d_j)): the smaller of the two robots' own caps
         cap = np.minimum(self.gain, 0.5 / (self.period * np.maximum(m.in_degree, 1e-12)))
         # e_j turned into the receiver's frame, p_ij + e_j - e_i per edge, summed into receivers: compiled
         turn = _NO_TURN if m.frame_turn is None else np.exp(-1j * m.frame_turn)
-        rate = _kernels().rendezvous_rates(np.ascontiguousarray(self.offset, dtype=float), m.receiver, m.sender,
+        rate = _kernels().rendezvous_rates(np.ascontiguousarray(own, dtype=float), m.receiver, m.sender,
                                            m.relative_heading_unit, m.relative_position, turn, m.weight, cap)
         self.rate = rate
-        self.targets = self.offset.copy()
-        return saturate_norm(self.rate + self.gain * self.offset, m.max_speed)
+        self.targets = own.copy()
+        return saturate_norm(rate + self.gain * own, m.max_speed)
 
