@@ -16,15 +16,18 @@ import dataclasses
 import io
 import json
 import os
-import tempfile
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO, Any
 
 import numpy as np
 
 from .config import World
+from .fileio import write_atomic
 
-__all__ = ["RunLog", "world_dict", "save", "load", "write_atomic", "SUFFIXES"]
+__all__ = ["RunLog", "world_dict", "save", "load", "write_atomic", "SUFFIXES"]  # write_atomic: robotsim.fileio's
 
 SUFFIXES = (".npz", ".csv")
 ARRAYS = ("time", "poses", "commands", "edges", "disagreement", "min_clearance")
@@ -62,24 +65,9 @@ def world_dict(world: World) -> dict:
     out = {}
     for f in dataclasses.fields(world):
         value = getattr(world, f.name)
-        out[f.name] = _plain(dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value)
+        is_instance = dataclasses.is_dataclass(value) and not isinstance(value, type)
+        out[f.name] = _plain(dataclasses.asdict(value) if is_instance else value)
     return out
-
-
-def write_atomic(path: Path, write) -> None:
-    """Call `write(binary_file)` on a temporary file beside `path`, then rename it to `path` (never half a file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
-        with os.fdopen(handle, "wb") as out:
-            write(out)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def save(path: str | os.PathLike, arrays: dict[str, np.ndarray], world: World | dict, summary: dict) -> Path:
@@ -90,11 +78,12 @@ def save(path: str | os.PathLike, arrays: dict[str, np.ndarray], world: World | 
     summary_json = json.dumps(_plain(summary))
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        def write(out):
-            np.savez_compressed(out, **{k: np.asarray(arrays[k]) for k in ARRAYS},
-                                world=np.array(world_json), summary=np.array(summary_json))
+        payload: dict[str, Any] = {k: np.asarray(arrays[k]) for k in ARRAYS}
+
+        def write(out: IO[bytes]) -> None:
+            np.savez_compressed(out, **payload, world=np.array(world_json), summary=np.array(summary_json))
     elif suffix == ".csv":
-        def write(out):
+        def write(out: IO[bytes]) -> None:
             text = io.StringIO()
             text.write(f"# world: {world_json}\n# summary: {summary_json}\n")
             n = arrays["poses"].shape[1]
@@ -118,29 +107,87 @@ def save(path: str | os.PathLike, arrays: dict[str, np.ndarray], world: World | 
     return path
 
 
+_UNREADABLE = (OSError, EOFError, ValueError, KeyError, IndexError, TypeError, UnicodeDecodeError,
+               zipfile.BadZipFile, zlib.error)  # what a truncated, corrupt or foreign file raises while parsed
+
+
 def load(path: str | os.PathLike) -> RunLog:
-    """Read a run log written by `save` (.npz or .csv). Raises ValueError with a one-line reason."""
+    """Read a run log written by `save` (.npz or .csv). Raises ValueError with a one-line reason naming the file.
+
+    A truncated, corrupt or foreign file (another program's .npz, one holding Python objects, arrays of the wrong
+    shape, metadata that is not robotsim's JSON) is refused with that reason. Pickled data is never loaded: it could
+    run code from the file.
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     if not path.is_file():
         raise ValueError(f"{path}: file not found")
+    if suffix not in SUFFIXES:
+        raise ValueError(f"{path}: a run log must end in .npz or .csv")
     try:
-        if suffix == ".npz":
-            with np.load(path, allow_pickle=False) as data:
-                missing = [k for k in ARRAYS + ("world", "summary") if k not in data.files]
-                if missing:
-                    raise ValueError(f"{path}: not a robotsim run log (missing {', '.join(missing)})")
-                arrays = {k: np.array(data[k]) for k in ARRAYS}
-                return RunLog(arrays, json.loads(str(data["world"])), json.loads(str(data["summary"])))
-        if suffix == ".csv":
-            return _load_csv(path)
-    except (OSError, json.JSONDecodeError, KeyError, IndexError) as exc:
-        raise ValueError(f"{path}: not a readable robotsim run log ({exc.__class__.__name__})") from None
-    except ValueError as exc:
-        if str(exc).startswith(str(path)):
+        run = _load_npz(path) if suffix == ".npz" else _load_csv(path)
+    except _UNREADABLE as exc:
+        if isinstance(exc, ValueError) and str(exc).startswith(f"{path}: "):
             raise
-        raise ValueError(f"{path}: not a readable robotsim run log ({exc})") from None
-    raise ValueError(f"{path}: a run log must end in .npz or .csv")
+        raise ValueError(f"{path}: not a readable robotsim run log ({_reason(exc)})") from None
+    _check_shapes(path, run)
+    return run
+
+
+def _reason(exc: BaseException) -> str:
+    """A short, safe wording of why parsing failed (never numpy's advice to load pickles)."""
+    text = str(exc)
+    if "pickle" in text:
+        return "it holds Python objects, which robotsim never loads"
+    if isinstance(exc, (zipfile.BadZipFile, EOFError, zlib.error)):
+        return f"truncated or corrupt archive: {text}" if text else "truncated or corrupt archive"
+    return f"{exc.__class__.__name__}: {text}" if text else exc.__class__.__name__
+
+
+def _load_npz(path: Path) -> RunLog:
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not a robotsim run log (not an .npz archive; truncated or another format)")
+    with np.load(path, allow_pickle=False) as data:
+        missing = [k for k in ARRAYS + ("world", "summary") if k not in data.files]
+        if missing:
+            raise ValueError(f"{path}: not a robotsim run log (missing {', '.join(missing)})")
+        arrays = {k: np.array(data[k]) for k in ARRAYS}
+        meta = {}
+        for key in ("world", "summary"):
+            value = data[key]
+            if value.shape != () or value.dtype.kind != "U":
+                raise ValueError(f"{path}: not a robotsim run log ({key} is not JSON text)")
+            meta[key] = json.loads(str(value))
+    return RunLog(arrays, meta["world"], meta["summary"])
+
+
+def _check_shapes(path: Path, run: RunLog) -> None:
+    """Refuse arrays a robotsim run could not have written, before a plot trips over them."""
+    if not isinstance(run.world, dict) or not isinstance(run.summary, dict):
+        raise ValueError(f"{path}: not a robotsim run log (world and summary must be JSON objects)")
+    a = run.arrays
+    poses, commands = a["poses"], a["commands"]
+    if poses.ndim != 3 or poses.shape[2] != 3:
+        raise ValueError(f"{path}: not a robotsim run log (poses must be (T, N, 3), got {poses.shape})")
+    steps, count = poses.shape[:2]
+    if commands.shape != (steps, count, 2):
+        raise ValueError(f"{path}: not a robotsim run log (commands must be ({steps}, {count}, 2), "
+                         f"got {commands.shape})")
+    for key in ("time", "edges", "disagreement", "min_clearance"):
+        if a[key].shape != (steps,):
+            raise ValueError(f"{path}: not a robotsim run log ({key} must be ({steps},), got {a[key].shape})")
+    for key in ARRAYS:
+        if a[key].dtype.kind not in "fiub":
+            raise ValueError(f"{path}: not a robotsim run log ({key} is not numeric: {a[key].dtype})")
+    # A file cut at a row boundary still parses: the recorder's last row is the run's last instant, so a log that
+    # ends more than one recording interval before the summary's sim_time has lost rows.
+    ran = run.summary.get("sim_time")
+    time = a["time"]
+    if isinstance(ran, (int, float)) and len(time):
+        spacing = float(np.max(np.diff(time))) if len(time) > 1 else 0.0
+        if float(time[-1]) + 1.01 * spacing + 1e-9 < float(ran):
+            raise ValueError(f"{path}: not a readable robotsim run log (truncated: rows end at t = "
+                             f"{float(time[-1]):g} s of a {float(ran):g} s run)")
 
 
 def _load_csv(path: Path) -> RunLog:

@@ -35,11 +35,16 @@ def contact_reach(radius: np.ndarray, max_speed: np.ndarray, control_dt: float) 
 
 
 class Clearance:
-    """The smallest gap between any two robots so far (m), checked after every physics step."""
+    """The smallest gap between any two robots so far (m), checked after every physics step; and apart, the
+    gap at the start (where the world put them) and the smallest gap reached after it (what the robots did):
+    a start inside the safety margin is the world file's doing, not a breach of the filter."""
 
     def __init__(self, sim: Simulation) -> None:
         self.sim = sim
         self.smallest = math.inf
+        self.at_start = math.inf  # m, the gap at the first update (t = 0)
+        self.after_start = math.inf  # m, the smallest gap over every later update
+        self._started = False
 
     def candidate_pairs(self) -> np.ndarray:
         """Pairs that could touch before the next control step (from this step's neighbour search)."""
@@ -48,7 +53,13 @@ class Clearance:
 
     def update(self, pairs: np.ndarray) -> None:
         """Account for the current poses: the smallest gap over `pairs` (or, with none, the nearest gap)."""
-        self.smallest = min(self.smallest, self._now(pairs))
+        now = self._now(pairs)
+        self.smallest = min(self.smallest, now)
+        if self._started:
+            self.after_start = min(self.after_start, now)
+        else:
+            self.at_start = now
+            self._started = True
 
     def _now(self, pairs: np.ndarray) -> float:
         sim = self.sim
@@ -56,15 +67,19 @@ class Clearance:
         if len(pairs) == 0 and sim.count > 1:
             # No pair was within contact reach at the step's start, and no two robots close more than
             # 2 max_speed control_dt in a step: every gap stays above CONTACT_SLACK. If the smallest gap so
-            # far is already below that, this step cannot lower it: skip the exact search.
-            if self.smallest <= CONTACT_SLACK:
+            # far (after the start, which is never skipped) is already below that, this step cannot lower it:
+            # skip the exact search.
+            if self._started and self.after_start <= CONTACT_SLACK:
                 return math.inf
             search = sim._search
             if search.cutoff > 0:  # any pair within the list's cutoff includes the nearest one
                 near = search.pairs(search.cutoff)
                 if len(near):
                     return clearance(poses[:, :2], sim.radius, near)
-            distance, index = search.tree.query(poses[:, :2], k=2)
+            tree = search.tree
+            if tree is None:  # no robots
+                return math.inf
+            distance, index = tree.query(poses[:, :2], k=2)
             return float(np.min(distance[:, 1] - sim.radius - sim.radius[index[:, 1]]))
         return clearance(poses[:, :2], sim.radius, pairs)
 
@@ -76,6 +91,11 @@ def cluster_base_radius(count: int, radius: np.ndarray, margin: float, safety_en
         return 0.0
     r = float(np.mean(radius)) + (margin / 2 if safety_enabled else 0.0)
     return hex_packing_radius(count, r)
+
+
+def _finite(value: float) -> float | None:
+    """A clearance for the summary: rounded to the nanometre, None when no two robots were ever compared."""
+    return round(value, 9) if math.isfinite(value) else None
 
 
 def _round(values: Any, digits: int = 9) -> Any:
@@ -110,7 +130,9 @@ class Summary(Mapping[str, Any]):
     cluster_ratio: float | None
     robot_contacts: int
     wall_contacts: int
-    min_clearance: float | None
+    min_clearance: float | None  # m, over the whole run, the start included
+    start_clearance: float | None  # m, the gap where the world put the robots (t = 0)
+    min_clearance_after_start: float | None  # m, the smallest gap the robots reached after the start
     safety_active_fraction: float
     disagreement_final: float
     predictions: dict[str, Any]  # theory: rates, bounds, predicted meeting point or heading, noise floor
@@ -162,16 +184,24 @@ class Metrics:
         self.since: float | None = None  # when the condition last became true (s)
         self.last = Condition(False, "not yet measured")
         self._measured: tuple[object, float] | None = None  # (poses array, its disagreement): once per step
+        self._cluster: tuple[tuple[Any, ...], float] | None = None  # (what it depends on, cluster radius)
 
     def restart(self) -> None:
         """Convergence is timed again from now (after a live change)."""
         self.since = None
 
     def cluster_radius(self) -> float:
-        """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (m)."""
+        """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (m); recomputed only when the robots'
+        radii (an array replaced, never edited, when robots come or go), the margin or the filter change."""
         sim = self.sim
-        return CLUSTER_FACTOR * cluster_base_radius(sim.count, sim.radius, sim.world.safety.margin,
-                                                    sim.safety_enabled)
+        key = (sim.radius, sim.count, sim.world.safety.margin, sim.safety_enabled)
+        cached = self._cluster
+        if cached is not None and cached[0][0] is key[0] and cached[0][1:] == key[1:]:
+            return cached[1]
+        value = CLUSTER_FACTOR * cluster_base_radius(sim.count, sim.radius, sim.world.safety.margin,
+                                                     sim.safety_enabled)
+        self._cluster = (key, value)
+        return value
 
     def group(self) -> Group:
         """The robots as the law's observer side sees them now."""
@@ -250,6 +280,8 @@ class Metrics:
             cluster_ratio=round(spread / base, 6) if base > 0 else None,
             robot_contacts=int(sim.physics.contacts_begun), wall_contacts=int(sim.physics.wall_contacts_begun),
             min_clearance=None if not math.isfinite(clearance) else round(clearance, 9),
+            start_clearance=_finite(sim.clearance.at_start),
+            min_clearance_after_start=_finite(sim.clearance.after_start),
             safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
             disagreement_final=round(law.disagreement(group), 9),
             predictions=dict(sim.theory), measured_rate=self.measured_rate(),

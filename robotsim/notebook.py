@@ -110,7 +110,7 @@ def show(world: Any, *, duration: float | None = None, width: int = 640, height:
         path = Path(folder) / "clip.mp4"
         writer = VideoWriter(path, width, height, world.render.fps)
         try:
-            result = sim.run(duration, observers=[_video_observer(sim, writer, renderer, world)])
+            result = sim.run(duration, observers=[_video_observer(writer, renderer, world)])
             writer.close()
         except BaseException:
             writer.abort()

@@ -5,11 +5,11 @@ For every robot i (rows of `nominal`) the problem is
     minimise |u - n_i|^2   subject to   |u_x| <= box_i,x,  |u_y| <= box_i,y,   a_k . u <= b_k  (k in K_i)
 
 with a handful of half-planes K_i. It is solved exactly by the incremental (Seidel) method, one robot at a
-time in compiled code (numba, robotsim.kernels): start from the optimum over the box (a clip); take the half-planes one at a
-time; if the current optimum violates half-plane k, move to the best point on the line a_k . u = b_k that
-the box and half-planes 0..k-1 allow (a clipped 1D problem). Because the objective is strictly convex, the
-optimum of a problem with one more constraint is either the old optimum or lies on the new constraint's
-line, so after the last half-plane the robot holds the exact optimum.
+time in compiled code (numba, robotsim.kernels): start from the optimum over the box (a clip); take the
+half-planes one at a time; if the current optimum violates half-plane k, move to the best point on the line
+a_k . u = b_k that the box and half-planes 0..k-1 allow (a clipped 1D problem). Because the objective is
+strictly convex, the optimum of a problem with one more constraint is either the old optimum or lies on the
+new constraint's line, so after the last half-plane the robot holds the exact optimum.
 
 Half-planes are taken in order of decreasing violation at the box optimum, so the first ones usually settle
 the answer and the later ones are only tested. Half-planes that contain the whole box are dropped first.

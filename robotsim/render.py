@@ -114,7 +114,7 @@ def scale_bar_length(span: float) -> float:
 
 def _mix(color: Sequence[float], other: Sequence[float], weight: float) -> Color:
     """`weight` of `color` plus (1 - weight) of `other`, as an int RGB triple."""
-    r, g, b = (int(round(weight * c + (1.0 - weight) * o)) for c, o in zip(color, other))
+    r, g, b = (int(round(weight * c + (1.0 - weight) * o)) for c, o in zip(color, other, strict=True))
     return (r, g, b)
 
 
@@ -301,7 +301,7 @@ class Renderer:
 
         if len(self.obstacles):
             centres = self.world_to_pixel(self.obstacles[:, :2])
-            for (cx, cy), r in zip(centres.tolist(), (self.obstacles[:, 2] * self.scale).tolist()):
+            for (cx, cy), r in zip(centres.tolist(), (self.obstacles[:, 2] * self.scale).tolist(), strict=True):
                 r = max(r, 2.0)
                 pygame.draw.aacircle(bg, OBSTACLE, (cx, cy), r)
                 pygame.draw.aacircle(bg, OBSTACLE_EDGE, (cx, cy), r, min(3, max(1, round(r * 0.06))))
@@ -1003,7 +1003,9 @@ def surface_to_array(surface: pygame.Surface) -> np.ndarray:
         # Straight from the 32-bit pixel buffer: ~2.5x faster than tobytes at 1280 x 720, same bytes.
         offsets = [s // 8 if np.little_endian else 3 - s // 8 for s in shifts]
         try:
-            raw = np.frombuffer(surface.get_buffer(), dtype=np.uint8).reshape(h, surface.get_pitch())
+            # BufferProxy implements the buffer protocol; its stub does not declare it
+            raw = np.frombuffer(surface.get_buffer(), dtype=np.uint8).reshape(  # type: ignore[call-overload]
+                h, surface.get_pitch())
         except ValueError:
             pass  # a buffer layout we did not expect: use the general path
         else:

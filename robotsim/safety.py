@@ -95,27 +95,36 @@ def barrier_distance(contact: np.ndarray | float, margin: float, world: World,
 def barrier_reach(world: World, lookahead: float | None = None) -> float:
     """The largest centre distance (m) at which any barrier half-plane can bind, plus one step of motion."""
     v, w, r = _limits(world)
-    l = world.lookahead if lookahead is None else lookahead
+    ahead = world.lookahead if lookahead is None else lookahead  # m
     s = world.safety
     D = float(barrier_distance(2 * r, s.margin, world))
-    U = math.hypot(v, l * w)  # the largest command the box allows (m/s)
+    U = math.hypot(v, ahead * w)  # the largest command the box allows (m/s)
     gamma = s.gamma
     reach = (2 * U + math.sqrt(4 * U * U + gamma * gamma * D * D)) / gamma  # |a| U = gamma (d^2 - D^2) / 4
-    return reach + 2 * l + 2 * v * world.sim.control_dt
+    return reach + 2 * ahead + 2 * v * world.sim.control_dt
+
+
+def needed_range(world: World) -> float:
+    """The proximity range (m) the guarantee needs: the barrier's reach, plus (faulty proximity sensing)
+    twice the worst measurement error, once for the tightened barrier and once for a robot that moves in
+    unseen (robotsim.faults)."""
+    from .faults import worst_error
+
+    return barrier_reach(world) + 2 * worst_error(world)
 
 
 def default_safety_range(world: World) -> float:
-    """Proximity sensing radius (m): world.safety.range, or by default the reach of the barrier."""
+    """Proximity sensing radius (m): world.safety.range, or by default the range the guarantee needs."""
     if world.safety.range is not None:
         return world.safety.range
-    return barrier_reach(world)
+    return needed_range(world)
 
 
 def safety_range_warning(world: World, safety_range: float) -> str | None:
     """A plain-words warning when the proximity range is shorter than the barrier's reach, else None."""
     if not world.safety.enabled or world.robots.count < 1:
         return None
-    needed = barrier_reach(world)
+    needed = needed_range(world)
     if safety_range < needed and not math.isclose(safety_range, needed):
         v, _, _ = _limits(world)
         return (f"warning: safety.range = {safety_range:g} m is shorter than the {needed:.3g} m at which robots "
@@ -145,6 +154,8 @@ class SafetyFilter:
         self._until = np.zeros(0, dtype=np.int64)
         self._step = 0
         self._uniform_key: tuple | None = None  # (radius, max_speed, _uniform's answer) of the last arrays seen
+        # tighten the barriers by the sensing error bound when the measurements carry one (faulty sensing)
+        self.robust = world.safety.robust
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
@@ -155,12 +166,14 @@ class SafetyFilter:
         k = m.wall_receiver
         w = m.wall_relative_position
         uniform = self._uniform(m)
+        rho: np.ndarray | float  # m, the wall barrier distance: one for all, or per wall row
+        share: np.ndarray | float  # each robot's share of a pair's barrier
         if uniform is not None:  # every robot alike: one barrier distance, even shares (the same numbers)
             D0, rho = uniform
             D = np.full(len(i), D0)
             share = 0.5
         else:
-            D = barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits)
+            D = np.asarray(barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits))
             own_speed = m.max_speed[i]
             total = own_speed + m.near_max_speed
             share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
@@ -168,9 +181,34 @@ class SafetyFilter:
         zz = dot2(z, z)
         dist = np.sqrt(zz)
         self._pair = (D, dist, dist < D + 2 * self.lookahead)  # reused by the deadlock rule this step
+        ww = dot2(w, w)
+        robust = self.robust and m.near_uncertainty is not None
+        if robust:
+            # Faulty sensing (robotsim.faults): the true offset lies within E of the measured one, so the
+            # barrier is kept against the nearest point of that disc, |z| - E (docs/safety.md).
+            E = m.near_uncertainty
+            E_wall = m.wall_uncertainty if m.wall_uncertainty is not None else np.zeros(len(k))
+            near = np.maximum(dist - E, 0.0)
+            zz = near * near
+            wall_near = np.maximum(np.sqrt(ww) - E_wall, 0.0)
+            ww = wall_near * wall_near
         robot_b = share * gamma * (zz - D * D) / 2.0
-        wall_b = gamma * (dot2(w, w) - rho * rho) / 2.0
+        wall_b = gamma * (ww - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
+        if robust:
+            # The unicycle step bounds u_x alone: z_x u_x + E |u_x| <= b (the worst offset in the disc) is
+            # exactly the two half-planes (z_x + E) u_x <= b and (z_x - E) u_x <= b, given as two rows each.
+            # (The slide sees them too: z . w + E |w_x| <= b, a robust-leaning steer.)
+            shift: np.ndarray = np.concatenate((np.asarray(E, dtype=float), np.asarray(E_wall, dtype=float)))
+            normals = np.concatenate((z, w)).reshape(-1, 2)
+            plus, minus = normals.copy(), normals.copy()
+            plus[:, 0] += shift
+            minus[:, 0] -= shift
+            rows = np.concatenate((rows, rows))
+            normals = np.concatenate((plus, minus))
+            bounds = np.concatenate((robot_b, wall_b, robot_b, wall_b))
+            order = rows.argsort(kind="stable")  # grouped by robot, once: the compiled filter relies on it
+            return rows.take(order), normals.take(order, axis=0), bounds.take(order)
         order = rows.argsort(kind="stable")  # grouped by robot, once: the compiled filter relies on it
         return rows.take(order), np.concatenate((z, w)).reshape(-1, 2).take(order, axis=0), \
             np.concatenate((robot_b, wall_b)).take(order)

@@ -41,11 +41,23 @@ def _drawn_points(sim: Simulation) -> np.ndarray | None:
     return sim.driven()
 
 
+def clearance_text(sim: Simulation) -> str:
+    """The clearance the robots reached since the start, and the start's own when it was smaller (a start
+    inside the margin is where the world put them, not something the robots did)."""
+    def cm(value: float) -> str:
+        return f"{value * 100:.1f} cm" if value != float("inf") else "-"
+
+    after, start = sim.clearance.after_start, sim.clearance.at_start
+    text = f"min clearance {cm(after)}"
+    if start < after:
+        text += f" (start {cm(start)})"
+    return text
+
 def _metrics(sim: Simulation) -> list[Any]:
     """The text band's fixed slots: counts, and every quantity with its unit (the law's: m or rad)."""
     from .render import Slot, format_quantity
 
-    clearance = sim.min_clearance
+    clearance = sim.clearance.after_start  # what the robots reached (clearance_text also names the start's)
     if clearance == float("inf"):
         shown = "-"
     else:

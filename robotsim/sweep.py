@@ -345,7 +345,7 @@ def _resolve(top: _Table, world_data: dict[str, Any], world_path: str, seed: int
             raise top.error("axes", f"the grid has {total_points * seeds} runs; at most {MAX_RUNS}")
         points: Iterable[tuple[Any, ...]] = itertools.product(*(axis.values or () for axis in axes))
     elif mode == "zip":
-        points = zip(*(axis.values or () for axis in axes))
+        points = zip(*(axis.values or () for axis in axes), strict=False)
     else:
         assert samples is not None
         if samples * seeds > MAX_RUNS:
@@ -360,7 +360,7 @@ def _resolve(top: _Table, world_data: dict[str, Any], world_path: str, seed: int
         run_seeds = replicate_seeds * len(points)
     runs = []
     for p, point in enumerate(points):
-        values = {axis.key: value for axis, value in zip(axes, point)}
+        values = {axis.key: value for axis, value in zip(axes, point, strict=False)}
         for r in range(seeds):
             index = p * seeds + r
             overrides = {**fixed, **values, "seed": run_seeds[index]}
@@ -443,7 +443,7 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
             row["full_summary"] = summary
     except _NonFinite as exc:
         row.update(nonfinite=True, status="failed", error=str(exc))
-    except Exception as exc:  # noqa: BLE001  (a failed run is a row, never the end of the sweep)
+    except Exception as exc:
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         row.update(status="failed", error=f"{type(exc).__name__}: {message}" if message else type(exc).__name__)
     row["step_time_median"] = round(statistics.median(step_times), 9) if step_times else None
@@ -472,7 +472,7 @@ def _warm_up(world_text: str | None = None, source: str = "<warm-up>",
         try:
             world = loads(world_text, source=source, overrides=overrides)
             Simulation(world).run(WARM_UP_STEPS * world.sim.control_dt)  # steps, recorder and summary
-        except Exception:  # noqa: BLE001, S110  (the run itself reports it)
+        except Exception:
             pass
     return __version__
 
@@ -541,7 +541,7 @@ class RunTable:
                 self._learn(self.rows[index])
         text = self._line({c: c for c in self.columns}) + "".join(self._line(self.rows[i]) for i in order)
         _write_text_atomic(self.path, text)
-        self._handle = open(self.path, "a", encoding="utf-8", newline="")  # noqa: SIM115  (open across appends)
+        self._handle = open(self.path, "a", encoding="utf-8", newline="")
 
     def append(self, index: int, row: dict[str, str]) -> None:
         """Add a finished run: one line written and flushed (or the whole file, if its header must widen)."""
@@ -575,7 +575,7 @@ def read_runs(path: str | os.PathLike) -> list[dict[str, str]]:
         header = next(reader, None)
         if header is None:
             return []
-        return [dict(zip(header, cells)) for cells in reader if len(cells) == len(header)]
+        return [dict(zip(header, cells, strict=False)) for cells in reader if len(cells) == len(header)]
 
 
 # --------------------------------------------------------------------------- progress
@@ -770,7 +770,7 @@ class _Engine:
         if dashboard:
             try:
                 link = self.client.dashboard_link
-            except Exception:  # noqa: BLE001  (a remote scheduler without a dashboard)
+            except Exception:
                 link = None
             if link:
                 self.describe["dashboard"] = link
@@ -790,12 +790,12 @@ class _Engine:
         if self.client is not None:
             try:
                 self.client.close(timeout=10)
-            except Exception:  # noqa: BLE001, S110  (closing after an interrupt or a lost scheduler: best effort)
+            except Exception:
                 pass
         if self.cluster is not None:
             try:
                 self.cluster.close(timeout=20)
-            except Exception:  # noqa: BLE001, S110  (best effort, as above)
+            except Exception:
                 pass
         self.client = self.cluster = None
 
@@ -844,7 +844,7 @@ def _install_signal_handlers() -> dict[int, Any]:
     if threading.current_thread() is not threading.main_thread():
         return {}
 
-    def handler(signum: int, frame: Any) -> None:
+    def handler(signum: int, _frame: Any) -> None:
         if _SIGNALS["defer"]:
             _SIGNALS["pending"] = signum
             return
@@ -990,7 +990,7 @@ def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Call
             _, run = futures.pop(future.key)
             try:  # waits again if the result was lost with its worker and is being recomputed
                 result = future.result()
-            except Exception as exc:  # noqa: BLE001  (KilledWorker after allowed-failures, or a runner that raised)
+            except Exception as exc:
                 result = _lost(exc)
             future.release()
             yield run, result
@@ -998,7 +998,7 @@ def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Call
         if futures:  # interrupted: stop what is queued or in flight
             try:
                 client.cancel([f for f, _ in futures.values()], force=True)
-            except Exception:  # noqa: BLE001, S110  (the cluster may already be closing)
+            except Exception:
                 pass
 
 

@@ -17,18 +17,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-
-from typing import Any
 
 from .config import World
 from .geometry import wrap_angle
 from .graph import DENSE_LIMIT, GraphReport, Topology, analyze, has_spanning_tree, laplacian
 from .laws import Group, Law, circular_mean, make_law
 
-__all__ = ["Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector", "analyze_world",
-           "predicted_noise_disagreement", "rate_window", "run_predictions", "is_symmetric",
+__all__ = ["parameter_warnings", "Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector",
+           "analyze_world", "predicted_noise_disagreement", "rate_window", "run_predictions", "is_symmetric",
            "consensus_gain", "delay_steps", "period_steps"]
 
 SHRINK = 100.0  # the "time to shrink disagreement by 100x"
@@ -263,6 +262,8 @@ def analyze_world(world: World) -> dict:
     robots = world.robots
     topology = static_topology(world.graph, robots.count, world.seed)
     if topology is None:  # proximity graph: the one at t = 0
+        if world.graph.radius is None:  # config.load sets it for proximity graphs
+            raise ValueError(f"{world.source}: graph.radius: a proximity graph needs one")
         topology = proximity_topology(robots.count, NeighbourSearch(robots.positions).pairs(world.graph.radius))
     report = analyze(topology)
     lap = laplacian(topology, dense=False)
@@ -309,7 +310,8 @@ def analyze_world(world: World) -> dict:
         "components": groups,
         "roots": report.roots,
         "balanced": report.balanced,
-        "consensus_weights": None if report.consensus_weights is None else np.round(report.consensus_weights, 9).tolist(),
+        "consensus_weights": None if report.consensus_weights is None
+        else np.round(report.consensus_weights, 9).tolist(),
         "consensus_quantity": name,
         "predicted_consensus": None if predicted is None else np.round(np.atleast_1d(predicted), 9).tolist(),
         "average": np.round(np.atleast_1d(values.mean(axis=0)), 9).tolist() if robots.count else None,
@@ -364,4 +366,42 @@ def _warnings(world: World, law: Law, report: GraphReport, b: Bounds, rate: floa
         out.append(f"control step {dt:g} s is at or above T* = {b.period_bound:.3g} s: the discrete law diverges")
     if rate is not None and rate > 0 and not out:
         out.append(f"the discrete-time model predicts growth (rate {rate:.3g} 1/s): expect no convergence")
+    return out
+
+
+SPECTRUM_LIMIT = 2000  # robots: beyond this parameter_warnings skips the dense spectrum (seconds of work)
+
+
+def parameter_warnings(world: World) -> list[str]:
+    """One-line warnings where the world's parameters break the linear theory's bounds, for `check` and
+    `run` (robotsim.advice): the control step or controller period at or beyond T* = 2 / (gain lambda_max),
+    the delay at or beyond tau* = pi / (2 gain lambda_max). From the graph at t = 0; skipped beyond
+    SPECTRUM_LIMIT robots and for laws not of the form x' = -g L x."""
+    from .graph import proximity_topology, static_topology
+
+    n = world.robots.count
+    if n < 2 or n > SPECTRUM_LIMIT:
+        return []
+    gain = consensus_gain(world)
+    if gain is None:
+        return []
+    topology = static_topology(world.graph, n, world.seed)
+    if topology is None:  # a proximity graph: the one at t = 0
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(world.robots.positions).query_pairs(world.graph.radius, output_type="ndarray")
+        topology = proximity_topology(n, pairs)
+    b = bounds(analyze(topology), gain, is_symmetric(topology))
+    out = []
+    c, sim = world.controller, world.sim
+    step = c.period if c.period is not None else sim.control_dt
+    name = "controller.period" if c.period is not None else "sim.control_dt"
+    if b.period_bound is not None and step >= b.period_bound:
+        out.append(f"warning: {name} = {step:g} s is at or above the discrete-time bound T* = 2 / (gain lambda_max) "
+                   f"= {b.period_bound:.3g} s (gain {gain:g}, lambda_max {b.lambda_max:.3g}): the sampled law "
+                   f"overshoots; only saturation keeps it bounded")
+    delay = delay_steps(world) * sim.control_dt
+    if delay > 0 and b.delay_bound is not None and delay >= b.delay_bound:
+        out.append(f"warning: sensing.delay = {delay:g} s is at or above tau* = pi / (2 gain lambda_max) = "
+                   f"{b.delay_bound:.3g} s: the linear law oscillates with growing amplitude")
     return out

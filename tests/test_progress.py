@@ -99,5 +99,6 @@ def test_ctrl_c_during_run_prints_its_message_on_its_own_line(tmp_path, monkeypa
     assert code == 130
     text = err.getvalue()
     assert "\r" in text  # the bar was drawn
-    assert text.split("\n")[-2].startswith("interrupted")  # its own line
+    last = text.split("\n")[-2].replace("\r", "").replace("\x1b[K", "")
+    assert "interrupted" in last and "#" not in last  # its own line, not the bar's
     assert not (tmp_path / "s.json").exists()
