@@ -59,7 +59,7 @@ def run(path: str) -> Result:
     return Simulation(load(path)).run()
 
 
-def show(world, *, duration: float | None = None, width: int = 640, height: int = 368):
+def show(world: Any, *, duration: float | None = None, width: int = 640, height: int = 368) -> Any:
     """Run a world (World, path or shipped name) and return a clip that plays inline in Jupyter.
 
     The returned object's `_repr_html_` embeds the MP4 as a data URI beside the run's key numbers; `.save(path)`

@@ -8,12 +8,12 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn, TextIO
+from typing import TYPE_CHECKING, NoReturn
 
 from .config import ConfigError, World, load
-from .progress import Progress
 from .fileio import together, write_json_atomic
 from .interrupts import guarded
+from .progress import Progress
 
 if TYPE_CHECKING:
     from .render import Renderer
@@ -434,7 +434,7 @@ def cmd_worlds(args: argparse.Namespace) -> int:
 
 
 @command
-def _worlds_parser(sub) -> None:
+def _worlds_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("worlds", help="list the shipped worlds (any command takes their names), or copy them")
     p.add_argument("--copy", metavar="DIR", help="copy every shipped world file into DIR for editing")
     p.add_argument("-q", "--quiet", action="store_true")
