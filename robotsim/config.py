@@ -470,20 +470,24 @@ def load(path: str | os.PathLike, overrides: Mapping[str, Any] | None = None) ->
         if shipped is None:
             raise ConfigError(unknown_world_message(source))
         source = os.fspath(shipped)
+    return loads(read_text_file(source, "a world file"), source=source, overrides=overrides)
+
+
+def read_text_file(source: str, what: str) -> str:
+    """The UTF-8 text of a world or sweep file; ConfigError (one line naming the file) if it cannot be read."""
     try:
         with open(source, "rb") as handle:
             raw = handle.read()
     except FileNotFoundError:
         raise ConfigError(f"{source}: file not found") from None
     except IsADirectoryError:
-        raise ConfigError(f"{source}: is a directory, not a world file") from None
+        raise ConfigError(f"{source}: is a directory, not {what}") from None
     except OSError as exc:
         raise ConfigError(f"{source}: cannot read: {exc.strerror}") from None
     try:
-        text = raw.decode("utf-8")
+        return raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(f"{source}: not a UTF-8 text file") from None
-    return loads(text, source=source, overrides=overrides)
 
 
 def loads(text: str, *, source: str = "<string>", overrides: Mapping[str, Any] | None = None) -> World:

@@ -31,7 +31,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from .config import ConfigError, _Table, apply_overrides, from_dict
+from .config import ConfigError, _Table, apply_overrides, from_dict, read_text_file
 
 __all__ = [
     "MODES",
@@ -152,17 +152,7 @@ class Sweep:
 def load_sweep(path: str | os.PathLike) -> Sweep:
     """Read a sweep file and resolve and validate every run; ConfigError (one line naming the file) on a problem."""
     source = os.fspath(path)
-    try:
-        text = Path(source).read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{source}: file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{source}: is a directory, not a sweep file") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{source}: not a UTF-8 text file") from None
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read: {exc.strerror}") from None
-    return loads_sweep(text, source=source)
+    return loads_sweep(read_text_file(source, "a sweep file"), source=source)
 
 
 _SWEEP_KEYS = ("world", "seed", "seeds", "mode", "samples", "metrics", "set", "axes")
@@ -170,6 +160,7 @@ _SWEEP_KEYS = ("world", "seed", "seeds", "mode", "samples", "metrics", "set", "a
 
 def loads_sweep(text: str, *, source: str = "<string>", world_text: str | None = None) -> Sweep:
     """Validate a sweep given as TOML text; `world` is read relative to `source`'s folder unless `world_text`."""
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark, as world files allow
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -186,7 +177,7 @@ def loads_sweep(text: str, *, source: str = "<string>", world_text: str | None =
                 getattr(exc, "strerror", None) or "not a UTF-8 text file"
             raise top.error("world", f"{world_path}: {reason}") from None
     try:
-        world_data = tomllib.loads(world_text)
+        world_data = tomllib.loads(world_text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
         raise top.error("world", f"{world_path}: invalid TOML: {exc}") from None
     seed = top.integer("seed", 0, minimum=0)

@@ -526,3 +526,19 @@ def test_without_bokeh_the_sweep_says_how_to_get_the_dashboard_and_runs(tmp_path
                         info=messages.append)
     assert outcome.ok == 2 and "dashboard" not in outcome.engine
     assert any("needs bokeh: pip install" in m for m in messages)
+
+
+def test_sweep_file_with_byte_order_mark_and_directory(tmp_path):
+    """A sweep file saved with a UTF-8 byte-order mark reads like a world file does; a folder is one line."""
+    from conftest import world_text
+
+    from robotsim.config import ConfigError
+    from robotsim.sweep import load_sweep
+
+    world = tmp_path / "w.toml"
+    world.write_bytes(b"\xef\xbb\xbf" + world_text().encode())
+    sweep = tmp_path / "s.toml"
+    sweep.write_bytes(b"\xef\xbb\xbf" + b'world = "w.toml"\n[[axes]]\nkey = "controller.gain"\nvalues = [1.0, 2.0]\n')
+    assert len(load_sweep(sweep).runs) == 2
+    with pytest.raises(ConfigError, match=r"is a directory, not a sweep file$"):
+        load_sweep(tmp_path)
