@@ -259,17 +259,11 @@ def _forward_interval(a, b, relaxed):  # pragma: no cover - compiled
 def solve_all(nominal, box, rows, normals, bounds, solution, infeasible):  # pragma: no cover - compiled
     """Group the constraints by row (a stable counting sort) and solve every row."""
     n = nominal.shape[0]
-    count = np.zeros(n + 1, dtype=np.int64)
-    for c in range(rows.shape[0]):
-        count[rows[c] + 1] += 1
-    for i in range(n):
-        count[i + 1] += count[i]
-    fill = count[:n].copy()
+    count, order = group_by(rows, n)
     a = np.empty((rows.shape[0], 2))
     b = np.empty(rows.shape[0])
-    for c in range(rows.shape[0]):
-        slot = fill[rows[c]]
-        fill[rows[c]] += 1
+    for slot in range(rows.shape[0]):
+        c = order[slot]
         a[slot, 0] = normals[c, 0]
         a[slot, 1] = normals[c, 1]
         b[slot] = bounds[c]
