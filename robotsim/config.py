@@ -19,6 +19,7 @@ from typing import Any, Literal, overload
 
 import numpy as np
 
+from .errors import ConfigError
 from .geometry import wrap_angle
 
 __all__ = [
@@ -56,10 +57,6 @@ MAX_RECORD_BYTES = 2**30  # what the recorder may preallocate (poses and command
 RECORD_BYTES_PER_ROBOT = 5 * 8  # x, y, heading, v, omega as float64, per robot per kept row
 RECORD_BYTES_PER_ROW = 4 * 8  # time, edges, disagreement, min_clearance per kept row
 MAX_FRAMES = 10**6  # video frames (about nine hours at 30 fps, several hours of encoding)
-
-
-class ConfigError(ValueError):
-    """A problem in a world file, worded for the user: ``FILE: key.path: what is wrong``."""
 
 
 # --------------------------------------------------------------------------- specs

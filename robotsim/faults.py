@@ -25,12 +25,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .config import World
 from .geometry import rotate_unit
-from .sensing import Measurements, NeighbourSearch, Sensor
+
+if TYPE_CHECKING:  # the bounds (worst_error) serve `robotsim check`, which must not load sensing's KD-tree
+    from .sensing import Measurements, NeighbourSearch, Sensor
 
 __all__ = ["ProximityFaults", "NOISE_SIGMAS", "DROPOUT_CONFIDENCE", "worst_error", "faulty_proximity"]
 

@@ -8,13 +8,14 @@ directed ones. networkx is used for generators (always seeded) and for graph con
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, overload
+from typing import TYPE_CHECKING, Literal, overload
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse import csgraph
 
 from .config import GraphSpec
+
+if TYPE_CHECKING:  # scipy is imported where a graph is analysed, not by `robotsim check` (start-up)
+    from scipy import sparse
 
 __all__ = [
     "Topology",
@@ -171,9 +172,30 @@ def laplacian(topology: Topology, *, dense: bool) -> np.ndarray | sparse.csr_mat
 def laplacian(topology: Topology, *, dense: bool = True) -> np.ndarray | sparse.csr_matrix:
     """The in-degree Laplacian L = D - A (row i: robot i's in-neighbours)."""
     n = topology.count
+    from scipy import sparse
+
     adjacency = sparse.csr_matrix((topology.weight, (topology.receiver, topology.sender)), shape=(n, n))
     lap = sparse.diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency
     return lap.toarray() if dense else lap.tocsr()
+
+
+def dense_laplacian(topology: Topology) -> np.ndarray:
+    """L = D - A as a dense (N, N) array with numpy alone (for small graphs where scipy need not load)."""
+    n = topology.count
+    lap = np.zeros((n, n))
+    np.add.at(lap, (topology.receiver, topology.sender), -topology.weight)
+    lap[np.diag_indices(n)] -= lap.sum(axis=1)
+    return lap
+
+
+def dense_spectrum(lap: np.ndarray, directed: bool) -> np.ndarray:
+    """All eigenvalues of a dense Laplacian, complex, sorted by real part then imaginary, tiny ones set to 0."""
+    if not directed or np.allclose(lap, lap.T):
+        eigenvalues = np.linalg.eigvalsh(lap).astype(complex)
+    else:
+        eigenvalues = np.linalg.eigvals(lap)
+    eigenvalues = eigenvalues[np.lexsort((eigenvalues.imag, np.round(eigenvalues.real, 9)))]
+    return np.where(np.abs(eigenvalues) < 1e-10, 0.0, eigenvalues)
 
 
 def consensus_weights(topology: Topology, *, spanning: bool | None = None,
@@ -202,6 +224,8 @@ def consensus_weights(topology: Topology, *, spanning: bool | None = None,
 def _adjacency(topology: Topology) -> sparse.csr_matrix:
     """Sparse adjacency with an entry (sender, receiver) per edge: information flows along it."""
     n = topology.count
+    from scipy import sparse
+
     return sparse.csr_matrix((np.ones(topology.sender.size), (topology.sender, topology.receiver)), shape=(n, n))
 
 
@@ -212,6 +236,8 @@ def _source_components(topology: Topology,
     The condensation of the graph is a DAG; its sources are the components with no edge coming in from
     another component. Sparse index arrays throughout (no Python object per robot or per edge)."""
     adjacency = _adjacency(topology) if adjacency is None else adjacency
+    from scipy.sparse import csgraph
+
     _, label = csgraph.connected_components(adjacency, directed=True, connection="strong")
     across = label[topology.sender] != label[topology.receiver]
     fed = np.zeros(int(label.max(initial=-1)) + 1, dtype=bool)
@@ -234,6 +260,8 @@ def components(topology: Topology, connection: str = "weak") -> list[list[int]]:
     """The (weakly or strongly) connected components as sorted lists of robots, ordered by first robot."""
     if topology.count == 0:
         return []
+    from scipy.sparse import csgraph
+
     _, label = csgraph.connected_components(_adjacency(topology), directed=True, connection=connection)
     order = np.argsort(label, kind="stable")
     groups = np.split(order, np.flatnonzero(np.diff(label[order])) + 1)
@@ -291,6 +319,8 @@ def analyze(topology: Topology) -> GraphReport:
     """Spectrum, connectivity and consensus weights of a topology."""
     n = topology.count
     adjacency = _adjacency(topology)
+    from scipy.sparse import csgraph
+
     connected = n <= 1 or csgraph.connected_components(adjacency, directed=True, connection="weak")[0] == 1
     label, sources = _source_components(topology, adjacency)  # one strong-component pass serves three answers
     strongly = n <= 1 or int(label.max(initial=0)) == 0
@@ -300,13 +330,7 @@ def analyze(topology: Topology) -> GraphReport:
     extremes = None
     lambda2 = None
     if n <= DENSE_LIMIT:
-        lap = laplacian(topology)
-        if not topology.directed or np.allclose(lap, lap.T):
-            eigenvalues = np.linalg.eigvalsh(lap).astype(complex)
-        else:
-            eigenvalues = np.linalg.eigvals(lap)
-        eigenvalues = eigenvalues[np.lexsort((eigenvalues.imag, np.round(eigenvalues.real, 9)))]
-        eigenvalues = np.where(np.abs(eigenvalues) < 1e-10, 0.0, eigenvalues)
+        eigenvalues = dense_spectrum(laplacian(topology), topology.directed)
         if n >= 2:
             lambda2 = float(eigenvalues[1].real)
     elif not topology.directed:

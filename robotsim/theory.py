@@ -23,7 +23,16 @@ import numpy as np
 
 from .config import World
 from .geometry import wrap_angle
-from .graph import DENSE_LIMIT, GraphReport, Topology, analyze, has_spanning_tree, laplacian
+from .graph import (
+    DENSE_LIMIT,
+    GraphReport,
+    Topology,
+    analyze,
+    dense_laplacian,
+    dense_spectrum,
+    has_spanning_tree,
+    laplacian,
+)
 from .laws import Group, Law, circular_mean, make_law
 
 __all__ = ["parameter_warnings", "Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector",
@@ -391,7 +400,13 @@ def parameter_warnings(world: World) -> list[str]:
 
         pairs = cKDTree(world.robots.positions).query_pairs(world.graph.radius, output_type="ndarray")
         topology = proximity_topology(n, pairs)
-    b = bounds(analyze(topology), gain, is_symmetric(topology))
+    if n <= DENSE_LIMIT:  # the dense spectrum with numpy alone: `robotsim check` loads no scipy for it
+        lap = dense_laplacian(topology)
+        symmetric = float(np.abs(lap - lap.T).max(initial=0.0)) <= 1e-8  # as is_symmetric, densely
+        b = bounds(GraphReport(dense_spectrum(lap, topology.directed), None, True, True, False, False, None, []),
+                   gain, symmetric)
+    else:
+        b = bounds(analyze(topology), gain, is_symmetric(topology))
     out = []
     c, sim = world.controller, world.sim
     step = c.period if c.period is not None else sim.control_dt

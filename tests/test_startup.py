@@ -23,8 +23,15 @@ def modules_after(*arguments: str) -> tuple[int, list[str]]:
 
 def test_check_imports_no_scipy_networkx_pymunk_pygame_imageio_or_numba():
     status, heavy = modules_after("check", "worlds/paper_fig9_rendezvous.toml", "worlds/head_on_ring.toml",
-                                  "worlds/crowd_rendezvous.toml")
+                                  "worlds/future_delay.toml")
     assert status == 0 and heavy == []
+
+
+def test_checking_a_random_graph_loads_networkx_only_to_draw_it():
+    # check's stability warnings need the graph at t = 0; an Erdos-Renyi graph is drawn by networkx's seeded
+    # generator (the one the simulation uses), its spectrum by numpy
+    status, heavy = modules_after("check", "worlds/crowd_rendezvous.toml")
+    assert status == 0 and heavy == ["networkx"]
 
 
 def test_checking_a_randomly_placed_swarm_needs_only_scipys_kd_tree():

@@ -19,7 +19,7 @@ import sys
 from collections.abc import Callable
 from typing import TypeVar, overload
 
-from ..config import ConfigError
+from ..errors import ConfigError
 from .base import Law
 
 __all__ = ["register", "find", "available", "LawError", "ENTRY_POINT_GROUP", "SHIPPED"]
