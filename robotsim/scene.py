@@ -41,34 +41,29 @@ def _drawn_points(sim: Simulation) -> np.ndarray | None:
     return sim.driven()
 
 
-def clearance_text(sim: Simulation) -> str:
-    """The clearance the robots reached since the start, and the start's own when it was smaller (a start
-    inside the margin is where the world put them, not something the robots did)."""
-    def cm(value: float) -> str:
-        return f"{value * 100:.1f} cm" if value != float("inf") else "-"
+def _length(metres: float) -> str:
+    """A clearance for the text band: cm below a metre, m above, '-' before there is one."""
+    from .render import format_quantity
 
-    after, start = sim.clearance.after_start, sim.clearance.at_start
-    text = f"min clearance {cm(after)}"
-    if start < after:
-        text += f" (start {cm(start)})"
-    return text
+    if metres == float("inf"):
+        return "-"
+    return format_quantity(metres * 100, "cm") if metres < 1.0 else format_quantity(metres, "m")
+
 
 def _metrics(sim: Simulation) -> list[Any]:
     """The text band's fixed slots: counts, and every quantity with its unit (the law's: m or rad)."""
     from .render import Slot, format_quantity
 
-    clearance = sim.clearance.after_start  # what the robots reached (clearance_text also names the start's)
-    if clearance == float("inf"):
-        shown = "-"
-    else:
-        shown = format_quantity(clearance * 100, "cm") if clearance < 1.0 else format_quantity(clearance, "m")
-    return [
+    slots = [
         Slot("N", str(sim.count), 6),
         Slot("disagreement", format_quantity(sim.disagreement(), sim.law.quantity.unit), 10),
         Slot("edges", str(sim.topology.edge_count), 7),
         Slot("contacts", str(sim.contacts), 5),
-        Slot("min clearance", shown, 9),
+        Slot("min clearance", _length(sim.clearance.after_start), 9),  # what the robots reached
     ]
+    if sim.clearance.at_start < sim.world.safety.margin:  # a start inside the margin is where the world put them
+        slots.append(Slot("at start", _length(sim.clearance.at_start), 9))
+    return slots
 
 
 def _reference_path(sim: Simulation) -> tuple[np.ndarray | None, int | None]:
