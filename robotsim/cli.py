@@ -10,15 +10,13 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
-from .config import ConfigError, World, load
+from .config import ConfigError, load
 from .fileio import together, write_json_atomic
 from .interrupts import guarded
 from .progress import Progress
 
 if TYPE_CHECKING:
-    from .render import Renderer
-    from .simulation import Simulation
-    from .video import VideoWriter
+    pass
 
 __all__ = ["main", "UsageError"]
 
@@ -73,21 +71,6 @@ def info(message: str) -> None:
 # --------------------------------------------------------------------------- run
 
 
-def _video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[Simulation], None]:
-    """Draw a frame whenever video time passes a frame boundary (world.render.fps, speedup)."""
-    from .scene import frame_of
-
-    interval = world.render.speedup / world.render.fps  # sim seconds per video frame
-    state = {"next": 0.0}
-
-    def observe(s: Simulation) -> None:
-        while s.time + 1e-9 >= state["next"]:
-            writer.write(frame_of(s, renderer))
-            state["next"] += interval
-
-    return observe
-
-
 @together()  # the video, summary, log and figure of a run: all of them or, if it fails or is interrupted, none
 def cmd_run(args: argparse.Namespace) -> int:
     world = load(args.world, overrides=parse_sets(args.set))
@@ -118,11 +101,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         if (width, height) != (world.render.width, world.render.height):
             info(f"note: video size {world.render.width}x{world.render.height} rounded to {width}x{height} "
                  f"(H.264 needs multiples of 16)")
-        from .scene import make_renderer
+        from .scene import make_renderer, video_observer
 
         renderer = make_renderer(world, width, height)
         writer = VideoWriter(video, width, height, world.render.fps)
-        observers.append(_video_observer(writer, renderer, world))
+        observers.append(video_observer(writer, renderer, world))
     try:
         result = sim.run(observers=observers, progress=progress)
         if writer is not None:

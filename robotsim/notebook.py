@@ -95,9 +95,8 @@ def show(world: Any, *, duration: float | None = None, width: int = 640, height:
 
     The clip is small (640 x 368 px by default) so it embeds well; no file is left behind.
     """
-    from .cli import _video_observer
     from .config import World, load
-    from .scene import make_renderer
+    from .scene import make_renderer, video_observer
     from .simulation import Simulation
     from .video import VideoWriter, even_size
 
@@ -110,7 +109,7 @@ def show(world: Any, *, duration: float | None = None, width: int = 640, height:
         path = Path(folder) / "clip.mp4"
         writer = VideoWriter(path, width, height, world.render.fps)
         try:
-            result = sim.run(duration, observers=[_video_observer(writer, renderer, world)])
+            result = sim.run(duration, observers=[video_observer(writer, renderer, world)])
             writer.close()
         except BaseException:
             writer.abort()

@@ -9,6 +9,7 @@ path ahead and behind, and the predicted meeting point on top.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -18,6 +19,7 @@ from .config import World
 if TYPE_CHECKING:
     from .render import Renderer
     from .simulation import Simulation
+    from .video import VideoWriter
 
 __all__ = ["scene_of", "frame_of", "make_renderer", "title_of", "VISIBLE_OFFSET", "REFERENCE_SECONDS"]
 
@@ -112,3 +114,16 @@ def make_renderer(world: World, width: int, height: int) -> Renderer:
                     trails=world.render.trails, trail_seconds=world.render.trail_seconds,
                     draw_graph=world.render.graph, obstacles=world.arena.obstacles, walls=world.arena.walls,
                     title=world.name, labels=world.render.labels)
+
+
+def video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[Simulation], None]:
+    """An observer that draws a frame whenever video time passes a frame boundary (world.render.fps, speedup)."""
+    interval = world.render.speedup / world.render.fps  # sim seconds per video frame
+    state = {"next": 0.0}
+
+    def observe(s: Simulation) -> None:
+        while s.time + 1e-9 >= state["next"]:
+            writer.write(frame_of(s, renderer))
+            state["next"] += interval
+
+    return observe
