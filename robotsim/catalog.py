@@ -10,9 +10,10 @@ from __future__ import annotations
 import difflib
 import os
 import shutil
-import tempfile
 import tomllib
 from pathlib import Path
+
+from .fileio import replacing
 
 __all__ = ["shipped_dir", "shipped_worlds", "shipped_world", "describe", "unknown_world_message", "copy_worlds"]
 
@@ -95,14 +96,7 @@ def copy_worlds(destination: Path) -> list[Path]:
     written = []
     for name, source in worlds.items():
         target = destination / f"{name}{SUFFIX}"
-        handle, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=destination)
-        os.close(handle)
-        try:
+        with replacing(target) as tmp:  # hidden temporary beside it, removed on an error or a signal
             shutil.copyfile(source, tmp)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         written.append(target)
     return written

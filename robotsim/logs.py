@@ -27,7 +27,7 @@ import numpy as np
 from .config import World
 from .fileio import write_atomic
 
-__all__ = ["RunLog", "world_dict", "save", "load", "write_atomic", "SUFFIXES"]  # write_atomic: robotsim.fileio's
+__all__ = ["RunLog", "world_dict", "save", "load", "SUFFIXES"]
 
 SUFFIXES = (".npz", ".csv")
 ARRAYS = ("time", "poses", "commands", "edges", "disagreement", "min_clearance")

@@ -83,7 +83,7 @@ class Clip:
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the clip's MP4 to `path` (temporary name, then rename)."""
-        from .logs import write_atomic
+        from .fileio import write_atomic
 
         path = Path(path)
         write_atomic(path, lambda out: out.write(self.video))

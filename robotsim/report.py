@@ -212,7 +212,7 @@ def html_page(title: str, heading: str, body: str) -> str:
 def write_report(path: str | os.PathLike[str], world: Any, result: Any, *, video: str | os.PathLike[str] | None = None,
                  command: Sequence[str] | None = None) -> Path:
     """Write the report page to `path` (temporary name, then rename); `video` is the MP4's real path."""
-    from .logs import write_atomic
+    from .fileio import write_atomic
 
     path = Path(path)
     relative = None

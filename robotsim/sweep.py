@@ -554,7 +554,7 @@ class RunTable:
 
 def _write_text_atomic(path: Path, text: str) -> None:
     """Write to a temporary file beside `path`, then rename: never half a file under the real name."""
-    from .logs import write_atomic
+    from .fileio import write_atomic
 
     write_atomic(path, lambda out: out.write(text.encode("utf-8")))
 

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .logs import write_atomic
+from .fileio import write_atomic
 from .sweep import read_runs
 
 if TYPE_CHECKING:
