@@ -32,6 +32,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from .config import ConfigError, _Table, apply_overrides, from_dict, read_text_file
+from .progress import format_duration
 
 __all__ = [
     "MODES",
@@ -599,8 +600,8 @@ class SweepProgress:
         fresh = done - self.already
         remaining = self.total - done
         eta = (now - self.ready) / fresh * remaining if fresh > 0 else None
-        text = (f"{done}/{self.total} runs, {failed} failed, {_clock(elapsed)} elapsed"
-                + (f", ETA {_clock(eta)}" if eta is not None and remaining else ""))
+        text = (f"{done}/{self.total} runs, {failed} failed, {format_duration(elapsed)} elapsed"
+                + (f", ETA {format_duration(eta)}" if eta is not None and remaining else ""))
         if self.tty:
             width = 30
             filled = width * done // self.total
@@ -617,13 +618,6 @@ class SweepProgress:
             self._last_done = done
             self._last_line = now
             print(f"sweep: {text}", file=self.stream, flush=True)
-
-
-def _clock(seconds: float) -> str:
-    seconds = round(seconds)
-    hours, rest = divmod(seconds, 3600)
-    minutes, secs = divmod(rest, 60)
-    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
 
 
 # --------------------------------------------------------------------------- the engine
