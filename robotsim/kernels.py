@@ -227,6 +227,61 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
 
 
 @njit
+def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho, gamma, reach, n):
+    # pragma: no cover - compiled
+    """The centre barriers of one step (robotsim.safety.SafetyFilter.constraints) as half-planes
+    z . u <= b grouped by robot: (C,) rows, (C, 2) normals, (C,) bounds, each robot's proximity pairs in
+    their order, then its walls in theirs (a stable sort of the rows, as numpy's argsort(kind="stable") of
+    the two concatenated); and per proximity pair (P,) its centre distance |z| and whether it is touching,
+    |z| < D + reach. distance (P,) is the pair's barrier distance D; share (P,) or (1,) each robot's share
+    of a pair's barrier; rho (K,) or (1,) the wall distance. b = share gamma (|z|^2 - D^2) / 2 for robots,
+    gamma (|w|^2 - rho^2) / 2 for walls, in numpy's order of operations."""
+    pairs = near_receiver.shape[0]
+    walls = wall_receiver.shape[0]
+    start = np.zeros(n + 1, dtype=np.int64)
+    for p in range(pairs):
+        start[near_receiver[p] + 1] += 1
+    for q in range(walls):
+        start[wall_receiver[q] + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    fill = start[:n].copy()
+    total = pairs + walls
+    rows = np.empty(total, dtype=np.int64)
+    normals = np.empty((total, 2))
+    bounds = np.empty(total)
+    dist = np.empty(pairs)
+    touching = np.empty(pairs, dtype=np.bool_)
+    one_share = share.shape[0] == 1
+    for p in range(pairs):
+        zx, zy = z[p, 0], z[p, 1]
+        zz = zx * zx + zy * zy
+        d = distance[p]
+        dist[p] = math.sqrt(zz)
+        touching[p] = dist[p] < d + reach
+        s = share[0] if one_share else share[p]
+        i = near_receiver[p]
+        row = fill[i]
+        fill[i] = row + 1
+        rows[row] = i
+        normals[row, 0] = zx
+        normals[row, 1] = zy
+        bounds[row] = s * gamma * (zz - d * d) / 2.0
+    one_rho = rho.shape[0] == 1
+    for q in range(walls):
+        wx, wy = w[q, 0], w[q, 1]
+        r = rho[0] if one_rho else rho[q]
+        i = wall_receiver[q]
+        row = fill[i]
+        fill[i] = row + 1
+        rows[row] = i
+        normals[row, 0] = wx
+        normals[row, 1] = wy
+        bounds[row] = gamma * (wx * wx + wy * wy - r * r) / 2.0
+    return rows, normals, bounds, dist, touching
+
+
+@njit
 def _hypot_below(x, y, limit):  # pragma: no cover - compiled
     """math.hypot(x, y) < limit, exactly, with the hypotenuse itself (a libm call, several times a product)
     taken only when x^2 + y^2 is within a relative 1e-9 of limit^2 (their rounding is below 1e-15)."""
@@ -383,9 +438,24 @@ def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cov
 
 
 @njit
-def pair_geometry(positions, receiver, sender):  # pragma: no cover - compiled
-    """(C, 2) offsets position[sender] - position[receiver] (world frame) and (C,) their squared lengths."""
+def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cover - compiled
+    """Every neighbour query of a step in one call over the Verlet list's candidate pairs.
+
+    receiver, sender (C,) are the candidates (sorted by receiver, then sender); limits (R,) squared radii;
+    once (R,) bool. For query k the candidates with |p_sender - p_receiver|^2 <= limits[k] are kept, in
+    the candidates' order: directed pairs (receiver, sender and world offset p_sender - p_receiver) in
+    rows start[k]:start[k + 1] of the first three outputs, and where once[k], the same pairs with
+    receiver < sender as (K, 2) unordered pairs in rows pair_start[k]:pair_start[k + 1] of the last.
+    The offsets and squared distances are the numpy formulas' (a difference, then dx dx + dy dy).
+
+    The geometry of every candidate is computed once (a loop without branches); each query then filters
+    the answer of the smallest wider query taken so far (the queries are taken widest first), so that its
+    comparisons run over what the wider one kept. The filters write every row and advance by the
+    comparison's outcome instead of branching on it: about half the candidates pass, and a mispredicted
+    branch per candidate cost more than the rest of the work (measured: 193 against 60-odd us for the
+    safety range's 22,000 candidates in the packed case)."""
     count = receiver.shape[0]
+    queries = limits.shape[0]
     offset = np.empty((count, 2))
     d2 = np.empty(count)
     for c in range(count):
@@ -395,30 +465,58 @@ def pair_geometry(positions, receiver, sender):  # pragma: no cover - compiled
         offset[c, 0] = dx
         offset[c, 1] = dy
         d2[c] = dx * dx + dy * dy
-    return offset, d2
+    widest_first = np.argsort(-limits, kind="mergesort")
+    kept_of = [np.empty(0, dtype=np.int64) for _ in range(queries)]  # candidate numbers kept by each query
+    source = np.arange(count)
+    for q in range(queries):
+        k = widest_first[q]
+        limit = limits[k]
+        chosen = np.empty(source.shape[0] + 1, dtype=np.int64)  # every candidate is written, the kept
+        row = 0  # ones advance the row: no branch to mispredict on a coin-flip comparison
+        for c in range(source.shape[0]):
+            index = source[c]
+            chosen[row] = index
+            row += d2[index] <= limit
+        chosen = chosen[:row]
+        kept_of[k] = chosen
+        source = chosen
+    start = np.zeros(queries + 1, dtype=np.int64)
+    pair_start = np.zeros(queries + 1, dtype=np.int64)
+    for k in range(queries):
+        start[k + 1] = start[k] + kept_of[k].shape[0]
+        one_way = 0
+        if once[k]:
+            chosen = kept_of[k]
+            for c in range(chosen.shape[0]):
+                one_way += receiver[chosen[c]] < sender[chosen[c]]
+        pair_start[k + 1] = pair_start[k] + one_way
+    out_receiver = np.empty(start[queries], dtype=np.int64)
+    out_sender = np.empty(start[queries], dtype=np.int64)
+    out_offset = np.empty((start[queries], 2))
+    out_pairs = np.empty((pair_start[queries] + 1, 2), dtype=np.int64)  # one spare row, as above
+    for k in range(queries):
+        chosen = kept_of[k]
+        row = start[k]
+        for c in range(chosen.shape[0]):
+            index = chosen[c]
+            out_receiver[row + c] = receiver[index]
+            out_sender[row + c] = sender[index]
+            out_offset[row + c, 0] = offset[index, 0]
+            out_offset[row + c, 1] = offset[index, 1]
+        if once[k]:
+            pair_row = pair_start[k]
+            for c in range(chosen.shape[0]):
+                i, j = receiver[chosen[c]], sender[chosen[c]]
+                out_pairs[pair_row, 0] = i
+                out_pairs[pair_row, 1] = j
+                pair_row += i < j
+    return start, out_receiver, out_sender, out_offset, pair_start, out_pairs[:pair_start[queries]]
 
 
 @njit
-def pairs_within(receiver, sender, offset, d2, limit):  # pragma: no cover - compiled
-    """The candidate pairs with d2 <= limit (a squared radius), in their order: receiver, sender, offset, d2."""
-    kept = 0
-    for c in range(d2.shape[0]):
-        if d2[c] <= limit:
-            kept += 1
-    out_receiver = np.empty(kept, dtype=np.int64)
-    out_sender = np.empty(kept, dtype=np.int64)
-    out_offset = np.empty((kept, 2))
-    out_d2 = np.empty(kept)
-    k = 0
-    for c in range(d2.shape[0]):
-        if d2[c] <= limit:
-            out_receiver[k] = receiver[c]
-            out_sender[k] = sender[c]
-            out_offset[k, 0] = offset[c, 0]
-            out_offset[k, 1] = offset[c, 1]
-            out_d2[k] = d2[c]
-            k += 1
-    return out_receiver, out_sender, out_offset, out_d2
+def _turn_into(x, y, tr, ti):  # pragma: no cover - compiled
+    """(x + iy)(tr + i ti) as numpy's complex product forms it: fma(x, tr, -(y ti)) + i fma(x, ti, y tr)."""
+    return fma(x, tr, -(y * ti)), fma(x, ti, y * tr)
 
 
 @njit
@@ -432,13 +530,52 @@ def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no
     for c in range(count):
         turn = back[receiver[c]]
         tr, ti = turn.real, turn.imag
-        x, y = offset[c, 0], offset[c, 1]
-        relative[c, 0] = fma(x, tr, -(y * ti))
-        relative[c, 1] = fma(x, ti, y * tr)
+        relative[c, 0], relative[c, 1] = _turn_into(offset[c, 0], offset[c, 1], tr, ti)
         own = compass[sender[c]]
-        sr, si = own.real, own.imag
-        heading[c] = complex(fma(sr, tr, -(si * ti)), fma(sr, ti, si * tr))
+        hr, hi = _turn_into(own.real, own.imag, tr, ti)
+        heading[c] = complex(hr, hi)
     return relative, heading
+
+
+@njit
+def graph_measurements(offset, back, compass, receiver, sender, weight, speed, turn_rate, max_speed,
+                       n):  # pragma: no cover - compiled
+    """The graph measurements of one step in one pass: into_receiver_frames' relative positions and
+    headings, each sender's reported speed, turn rate and budget max_speed_j / in-degree_j (inf for none),
+    and the (n,) in-degrees, sum of the weights into each receiver edge by edge from 0 (np.bincount's
+    order and bits)."""
+    count = receiver.shape[0]
+    in_degree = np.zeros(n)
+    for c in range(count):
+        in_degree[receiver[c]] += weight[c]
+    budget = np.empty(n)
+    for i in range(n):
+        budget[i] = max_speed[i] / in_degree[i] if in_degree[i] > 0 else math.inf
+    relative, heading = into_receiver_frames(offset, back, compass, receiver, sender)
+    sender_speed = np.empty(count)
+    sender_turn_rate = np.empty(count)
+    sender_budget = np.empty(count)
+    for c in range(count):
+        j = sender[c]
+        sender_speed[c] = speed[j]
+        sender_turn_rate[c] = turn_rate[j]
+        sender_budget[c] = budget[j]
+    return relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree
+
+
+@njit
+def proximity_measurements(offset, back, compass, receiver, sender, radius, max_speed):  # pragma: no cover
+    """The proximity measurements of one step in one pass: into_receiver_frames' relative positions and
+    headings, and each sensed robot's radius and max_speed (what it reports)."""
+    relative, heading = into_receiver_frames(offset, back, compass, receiver, sender)
+    count = receiver.shape[0]
+    near_radius = np.empty(count)
+    near_max_speed = np.empty(count)
+    for c in range(count):
+        j = sender[c]
+        near_radius[c] = radius[j]
+        near_max_speed[c] = max_speed[j]
+    return relative, heading, near_radius, near_max_speed
 
 
 # ---------------------------------------------------------------------------------------------- laws

@@ -178,11 +178,23 @@ class SafetyFilter:
             total = own_speed + m.near_max_speed
             share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
             rho = self._wall_distance(m.radius[k])
+        robust = self.robust and m.near_uncertainty is not None
+        if not robust:  # one compiled pass: the half-planes grouped by robot, and the pairs' distances
+            from .kernels import barrier_constraints
+
+            shares = np.ascontiguousarray(share, dtype=float).reshape(-1)  # (P,), or (1,) for all alike
+            wall_distance = np.ascontiguousarray(rho, dtype=float).reshape(-1)  # (K,), or (1,)
+            rows, normals, bounds, dist, touching = barrier_constraints(
+                np.ascontiguousarray(i, dtype=np.int64), np.ascontiguousarray(z, dtype=float),
+                np.ascontiguousarray(k, dtype=np.int64), np.ascontiguousarray(w, dtype=float), D, shares,
+                wall_distance, float(gamma), 2 * self.lookahead, m.count)
+            self._pair = (D, dist, touching)  # reused by the deadlock rule this step
+            return rows, normals, bounds
+        # faulty proximity sensing with a robust filter: the barriers tightened by the sensing error bound
         zz = dot2(z, z)
         dist = np.sqrt(zz)
         self._pair = (D, dist, dist < D + 2 * self.lookahead)  # reused by the deadlock rule this step
         ww = dot2(w, w)
-        robust = self.robust and m.near_uncertainty is not None
         if robust:
             # Faulty sensing (robotsim.faults): the true offset lies within E of the measured one, so the
             # barrier is kept against the nearest point of that disc, |z| - E (docs/safety.md).
@@ -209,9 +221,6 @@ class SafetyFilter:
             bounds = np.concatenate((robot_b, wall_b, robot_b, wall_b))
             order = rows.argsort(kind="stable")  # grouped by robot, once: the compiled filter relies on it
             return rows.take(order), normals.take(order, axis=0), bounds.take(order)
-        order = rows.argsort(kind="stable")  # grouped by robot, once: the compiled filter relies on it
-        return rows.take(order), np.concatenate((z, w)).reshape(-1, 2).take(order, axis=0), \
-            np.concatenate((robot_b, wall_b)).take(order)
 
     def _wall_distance(self, radius: np.ndarray | float) -> np.ndarray | float:
         """The centre-to-surface distance kept from walls and obstacles: radius + margin / 2, or more to absorb

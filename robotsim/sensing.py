@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 
 from .geometry import dot2, rotate_unit, unit_complex, wrap_angle
 from .graph import Topology
-from .kernels import into_receiver_frames, pair_geometry, pairs_within, wall_offsets
+from .kernels import graph_measurements, proximity_measurements, radius_queries, wall_offsets
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
@@ -113,20 +113,29 @@ class NeighbourSearch:
 
     Built from a KD-tree, or (the fast path, `NeighbourList.search`) from a Verlet list's candidate pairs: a
     superset of every pair within `cutoff`, as directed index arrays sorted by receiver, then sender. Queries
-    within the cutoff then cost one gather and one comparison per candidate, with no tree and no sort, and
-    return the same pairs a KD-tree would (distance <= radius, compared as squared distances).
+    within the cutoff then cost one compiled pass over the candidates, with no tree and no sort, and return
+    the same pairs a KD-tree would (distance <= radius, compared as squared distances). The radii a step
+    asks for (`radii` as directed neighbours, `pair_radii` as unordered pairs) are answered together by one
+    pass, kernels.radius_queries, on the first query of any of them.
     """
 
     def __init__(self, positions: np.ndarray, *, candidates: tuple[np.ndarray, np.ndarray] | None = None,
-                 cutoff: float = 0.0, tree: cKDTree | None = None) -> None:
+                 cutoff: float = 0.0, tree: cKDTree | None = None, radii: tuple[float, ...] = (),
+                 pair_radii: tuple[float, ...] = ()) -> None:
         self.positions = positions
         self._tree = tree
         self._candidates = candidates
         self.cutoff = cutoff if candidates is not None else 0.0  # m, queries up to here use the candidates
-        self._offset: np.ndarray | None = None  # (C, 2) sender minus receiver, world frame
-        self._d2: np.ndarray | None = None  # (C,) squared distances
+        # the step's own queries, answered in one pass on first use: {radius: wants unordered pairs too}
+        self._planned: dict[float, bool] = {}
+        for radius in radii:
+            if 0 < radius <= self.cutoff:
+                self._planned[float(radius)] = False
+        for radius in pair_radii:
+            if 0 < radius <= self.cutoff:
+                self._planned[float(radius)] = True
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._within: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}  # and their d2
+        self._pair_cache: dict[float, np.ndarray] = {}
 
     @property
     def tree(self) -> cKDTree | None:
@@ -135,14 +144,29 @@ class NeighbourSearch:
             self._tree = cKDTree(self.positions)
         return self._tree
 
-    def _candidate_geometry(self) -> tuple[np.ndarray, np.ndarray]:
-        """(C, 2) offsets and (C,) squared distances of the candidate pairs, computed once."""
-        if self._offset is None or self._d2 is None:
-            if self._candidates is None:
-                raise ValueError("candidate geometry needs candidates (NeighbourList.search)")
-            receiver, sender = self._candidates
-            self._offset, self._d2 = pair_geometry(self.positions, receiver, sender)
-        return self._offset, self._d2
+    def _query(self, radii: dict[float, bool]) -> None:
+        """Answer the queries `radii` ({radius: unordered pairs too}) from the candidates, in one pass."""
+        if self._candidates is None:
+            raise ValueError("candidate queries need candidates (NeighbourList.search)")
+        receiver, sender = self._candidates
+        order = list(radii)
+        limits = np.array([r * r for r in order])
+        once = np.array([radii[r] for r in order], dtype=np.bool_)
+        start, near_receiver, near_sender, offset, pair_start, pairs = radius_queries(
+            self.positions, receiver, sender, limits, once)
+        for k, radius in enumerate(order):
+            a, b = start[k], start[k + 1]
+            self._cache[radius] = near_receiver[a:b], near_sender[a:b], offset[a:b]
+            if radii[radius]:
+                self._pair_cache[radius] = pairs[pair_start[k]:pair_start[k + 1]]
+
+    def _answered(self, radius: float, pairs: bool) -> None:
+        """Run the step's planned queries if `radius` is one of them, else this query alone."""
+        if radius in self._planned and (self._planned[radius] or not pairs):
+            planned, self._planned = self._planned, {}
+            self._query(planned)
+        if radius not in self._cache or (pairs and radius not in self._pair_cache):
+            self._query({radius: pairs})
 
     def neighbours(self, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Directed pairs within `radius` (m), both ways: receiver (K,), sender (K,) sorted by receiver then
@@ -152,32 +176,21 @@ class NeighbourSearch:
             return hit
         n = len(self.positions)
         if self._candidates is not None and radius <= self.cutoff:
-            # filter the smallest answer so far that holds every pair within `radius` (the graph's, usually,
-            # for the safety range): a subset in the same order, so the same pairs as from the candidates
-            larger = [r for r in self._within if r >= radius]
-            if larger:
-                receiver, sender, offset, d2 = self._within[min(larger)]
-            else:
-                offset, d2 = self._candidate_geometry()
-                receiver, sender = self._candidates
-            receiver, sender, offset, d2 = pairs_within(receiver, sender, offset, d2, radius * radius)
-            self._within[radius] = receiver, sender, offset, d2
-            hit = receiver, sender, offset
-        else:
-            receiver, sender = both_ways(self._tree_pairs(radius), n)
-            hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
+            self._answered(radius, False)
+            return self._cache[radius]
+        receiver, sender = both_ways(self._tree_pairs(radius), n)
+        hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
         self._cache[radius] = hit
         return hit
 
     def pairs(self, radius: float) -> np.ndarray:
         """(K, 2) unordered pairs i < j closer than `radius` (m)."""
         if self._candidates is not None and 0 < radius <= self.cutoff:
-            receiver, sender, _ = self.neighbours(radius)
-            once = (receiver < sender).nonzero()[0]
-            pairs = np.empty((len(once), 2), dtype=np.int64)
-            pairs[:, 0] = receiver.take(once)
-            pairs[:, 1] = sender.take(once)
-            return pairs
+            hit = self._pair_cache.get(radius)
+            if hit is None:
+                self._answered(radius, True)
+                hit = self._pair_cache[radius]
+            return hit
         return self._tree_pairs(radius)
 
     def _tree_pairs(self, radius: float) -> np.ndarray:
@@ -198,11 +211,15 @@ class NeighbourList:
     It is rebuilt (one KD-tree, one sort) only once some robot has moved more than skin / 2 since the last
     build: until then no pair can have come from beyond cutoff + skin to within cutoff, so queries within the
     cutoff are exact. At 0.5 m/s and a 0.4 m skin that is a rebuild every 40 control steps of 0.01 s.
+    `radii` and `pair_radii` (m) are the queries every step asks (NeighbourSearch answers them in one pass).
     """
 
-    def __init__(self, cutoff: float, skin: float) -> None:
+    def __init__(self, cutoff: float, skin: float, *, radii: tuple[float, ...] = (),
+                 pair_radii: tuple[float, ...] = ()) -> None:
         self.cutoff = float(cutoff)  # m
         self.skin = float(skin)  # m
+        self.radii = tuple(radii)
+        self.pair_radii = tuple(pair_radii)
         self.rebuilds = 0
         self._anchor: np.ndarray | None = None  # positions at the last build
         self._receiver = self._sender = np.zeros(0, dtype=np.int64)
@@ -224,7 +241,8 @@ class NeighbourList:
             self._receiver, self._sender = both_ways(pairs, n)
             self._anchor = positions.copy()
             self.rebuilds += 1
-        return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree)
+        return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree,
+                               radii=self.radii, pair_radii=self.pair_radii)
 
 
 def _empty(shape: int | tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:
@@ -326,19 +344,18 @@ class Sensor:
             kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
             world_offset = world_offset.take(kept, axis=0)
-        # world offsets into each receiver's frame, and exp(1j (theta_j - theta_i)): one compiled pass
-        relative_position, heading_unit = into_receiver_frames(np.ascontiguousarray(world_offset), back,
-                                                               compass_sensed, receiver, sender)
+        # world offsets into each receiver's frame, exp(1j (theta_j - theta_i)), what each sender reports and
+        # the in-degrees: one compiled pass over the edges
+        relative_position, heading_unit, sender_speed, sender_turn_rate, sender_budget, in_degree = \
+            graph_measurements(np.ascontiguousarray(world_offset), back, compass_sensed, receiver, sender,
+                               np.ascontiguousarray(weight, dtype=float), sensed_speeds,
+                               np.zeros(n) if sensed_turn_rates is None else sensed_turn_rates, max_speed, n)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
-        in_degree = np.bincount(receiver, weights=weight, minlength=n)
-        budget_of = np.empty(n)
-        budget_of.fill(np.inf)
-        np.divide(max_speed, in_degree, out=budget_of, where=in_degree > 0)
 
         near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
-        near_relative, near_heading_unit = into_receiver_frames(near_offset, back_now, compass_now, near_receiver,
-                                                                near_sender)
+        near_relative, near_heading_unit, near_radius, near_max_speed = proximity_measurements(
+            near_offset, back_now, compass_now, near_receiver, near_sender, radius, max_speed)
 
         wall_receiver, wall_offset = self._walls(positions)
         wall_relative = rotate_unit(wall_offset, back_now.take(wall_receiver))
@@ -350,11 +367,10 @@ class Sensor:
             count=n,
             receiver=receiver, sender=sender, weight=weight,
             relative_position=relative_position, relative_heading_unit=heading_unit,
-            sender_speed=sensed_speeds.take(sender),
-            sender_turn_rate=np.zeros(len(sender)) if sensed_turn_rates is None else sensed_turn_rates.take(sender),
-            sender_budget=budget_of.take(sender), in_degree=in_degree,
-            near_receiver=near_receiver, near_relative_position=near_relative, near_radius=radius.take(near_sender),
-            near_relative_heading_unit=near_heading_unit, near_max_speed=max_speed.take(near_sender),
+            sender_speed=sender_speed, sender_turn_rate=sender_turn_rate, sender_budget=sender_budget,
+            in_degree=in_degree,
+            near_receiver=near_receiver, near_relative_position=near_relative, near_radius=near_radius,
+            near_relative_heading_unit=near_heading_unit, near_max_speed=near_max_speed,
             wall_receiver=wall_receiver, wall_relative_position=wall_relative,
             radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
             turn_rate=np.zeros(n) if turn_rates is None else turn_rates,

@@ -198,8 +198,13 @@ class Simulation:
         return max(graph, self.safety_range, contact_reach(self.radius, self.max_speed, self.world.sim.control_dt))
 
     def neighbour_list(self) -> NeighbourList:
-        """A Verlet neighbour list for the current robots' reach."""
-        return NeighbourList(self._neighbour_cutoff(), NEIGHBOUR_SKIN)
+        """A Verlet neighbour list for the current robots' reach, told the radii every step asks (the
+        proximity graph's and the safety range as neighbours, the contact reach as pairs): one pass answers
+        them all."""
+        graph = self.world.graph.radius if self.static_topology is None and self.world.graph.radius else 0.0
+        reach = contact_reach(self.radius, self.max_speed, self.world.sim.control_dt)
+        return NeighbourList(self._neighbour_cutoff(), NEIGHBOUR_SKIN, radii=(graph, self.safety_range),
+                             pair_radii=(reach,))
 
     @property
     def min_clearance(self) -> float:
