@@ -578,6 +578,50 @@ def proximity_measurements(offset, back, compass, receiver, sender, radius, max_
     return relative, heading, near_radius, near_max_speed
 
 
+_TWO_PI = 2 * np.pi
+_INVERSE_TWO_PI = 1.0 / _TWO_PI
+
+
+@njit
+def _wrap(angle):  # pragma: no cover - compiled
+    """robotsim.geometry.wrap_angle of one angle, the same operations: to (-pi, pi]."""
+    wrapped = angle - _TWO_PI * np.rint(angle * _INVERSE_TWO_PI)
+    if wrapped <= -np.pi:
+        wrapped += _TWO_PI
+    if wrapped > np.pi:
+        wrapped -= _TWO_PI
+    return wrapped
+
+
+@njit
+def odometry(before, poses, compass_before, compass_now, out, turn):  # pragma: no cover - compiled
+    """Each robot's own motion since `before` (N, 3) into out (N, 3): the displacement turned into the
+    earlier frame, (dx + i dy) conj(compass_before), and the heading change wrapped; and into turn (N,) the
+    turn as a unit complex number, compass_now conj(compass_before): numpy's complex products (fma)."""
+    for i in range(poses.shape[0]):
+        br, bi = compass_before[i].real, -compass_before[i].imag
+        out[i, 0], out[i, 1] = _turn_into(poses[i, 0] - before[i, 0], poses[i, 1] - before[i, 1], br, bi)
+        out[i, 2] = _wrap(poses[i, 2] - before[i, 2])
+        tr, ti = _turn_into(compass_now[i].real, compass_now[i].imag, br, bi)
+        turn[i] = complex(tr, ti)
+
+
+@njit
+def largest_move_squared(positions, anchor):  # pragma: no cover - compiled
+    """max over robots of |positions - anchor|^2 (m^2), dx dx + dy dy as numpy forms it; -inf for none, nan
+    if any is nan (as numpy's max: a robot thrown out of the world forces a rebuild)."""
+    largest = -math.inf
+    for i in range(positions.shape[0]):
+        dx = positions[i, 0] - anchor[i, 0]
+        dy = positions[i, 1] - anchor[i, 1]
+        square = dx * dx + dy * dy
+        if not square <= largest:
+            if square != square:
+                return math.nan
+            largest = square
+    return largest
+
+
 # ---------------------------------------------------------------------------------------------- laws
 
 

@@ -49,7 +49,7 @@ class Clearance:
     def candidate_pairs(self) -> np.ndarray:
         """Pairs that could touch before the next control step (from this step's neighbour search)."""
         sim = self.sim
-        return sim._search.pairs(contact_reach(sim.radius, sim.max_speed, sim.world.sim.control_dt))
+        return sim._search.pairs(sim.contact_reach)  # contact_reach() of the robots, kept with the list
 
     def update(self, pairs: np.ndarray) -> None:
         """Account for the current poses: the smallest gap over `pairs` (or, with none, the nearest gap)."""

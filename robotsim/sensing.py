@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 
 from .geometry import dot2, rotate_unit, unit_complex, wrap_angle
 from .graph import Topology
-from .kernels import graph_measurements, proximity_measurements, radius_queries, wall_offsets
+from .kernels import graph_measurements, largest_move_squared, proximity_measurements, radius_queries, wall_offsets
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
@@ -149,9 +149,7 @@ class NeighbourSearch:
         if self._candidates is None:
             raise ValueError("candidate queries need candidates (NeighbourList.search)")
         receiver, sender = self._candidates
-        order = list(radii)
-        limits = np.array([r * r for r in order])
-        once = np.array([radii[r] for r in order], dtype=np.bool_)
+        order, limits, once = _query_plan(tuple(radii.items()))
         start, near_receiver, near_sender, offset, pair_start, pairs = radius_queries(
             self.positions, receiver, sender, limits, once)
         for k, radius in enumerate(order):
@@ -233,8 +231,7 @@ class NeighbourList:
         anchor = self._anchor
         moved = np.inf
         if anchor is not None and anchor.shape == positions.shape:
-            d = positions - anchor
-            moved = float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max())
+            moved = largest_move_squared(positions, anchor)
         if not moved <= (0.5 * self.skin) ** 2:
             tree = cKDTree(positions)
             pairs = tree.query_pairs(self.cutoff + self.skin, output_type="ndarray").astype(np.int64)
@@ -243,6 +240,18 @@ class NeighbourList:
             self.rebuilds += 1
         return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree,
                                radii=self.radii, pair_radii=self.pair_radii)
+
+
+@functools.lru_cache(maxsize=64)
+def _query_plan(radii: tuple[tuple[float, bool], ...]) -> tuple[tuple[float, ...], np.ndarray, np.ndarray]:
+    """The radii (m), their squares and whether each wants unordered pairs, as kernels.radius_queries takes
+    them (the same few queries every step: made once)."""
+    order = tuple(radius for radius, _ in radii)
+    limits = np.array([radius * radius for radius in order], dtype=float)
+    once = np.array([pairs for _, pairs in radii], dtype=np.bool_)
+    limits.setflags(write=False)
+    once.setflags(write=False)
+    return order, limits, once
 
 
 def _empty(shape: int | tuple[int, ...], dtype: type | np.dtype = float) -> np.ndarray:

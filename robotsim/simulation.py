@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from . import kernels
 from .actuation import point_to_unicycle
 from .config import World
 from .faults import ProximityFaults, faulty_proximity
-from .geometry import rotate, rotate_unit, unit_complex, wrap_angle
+from .geometry import rotate, unit_complex, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology
 from .laws import Group, checked_step, make_law
 from .live import Live
@@ -202,9 +203,11 @@ class Simulation:
         proximity graph's and the safety range as neighbours, the contact reach as pairs): one pass answers
         them all."""
         graph = self.world.graph.radius if self.static_topology is None and self.world.graph.radius else 0.0
-        reach = contact_reach(self.radius, self.max_speed, self.world.sim.control_dt)
+        # m, the clearance accounting's query (robots' radii and speeds change only with the population,
+        # which builds a new list)
+        self.contact_reach = contact_reach(self.radius, self.max_speed, self.world.sim.control_dt)
         return NeighbourList(self._neighbour_cutoff(), NEIGHBOUR_SKIN, radii=(graph, self.safety_range),
-                             pair_radii=(reach,))
+                             pair_radii=(self.contact_reach,))
 
     @property
     def min_clearance(self) -> float:
@@ -236,11 +239,10 @@ class Simulation:
         before = self._odometry_poses
         if before.shape != self._poses.shape:
             return np.zeros((self.count, 3)), np.ones(self.count, dtype=np.complex128)
-        back = self._compass(before).conj()
         odometry = np.empty((self.count, 3))
-        odometry[:, :2] = rotate_unit(self._poses[:, :2] - before[:, :2], back)
-        odometry[:, 2] = wrap_angle(self._poses[:, 2] - before[:, 2])
-        return odometry, self._compass(self._poses) * back
+        turn = np.empty(self.count, dtype=np.complex128)
+        kernels.odometry(before, self._poses, self._compass(before), self._compass(self._poses), odometry, turn)
+        return odometry, turn
 
     def step(self) -> None:
         """One control step: sense -> control -> safety -> actuate -> physics (control_dt / dt substeps)."""

@@ -185,3 +185,26 @@ def test_rendezvous_kernel_gives_numpys_bits_with_and_without_delayed_frames():
     # a robot with no in-edges gets a zero rate
     assert np.all(rendezvous_rates(offset, receiver[:0], sender[:0], heading_unit[:0], relative[:0],
                                    np.zeros(0, complex), weight[:0], cap) == 0)
+
+
+def test_odometry_and_largest_move_give_numpys_bits():
+    from robotsim.geometry import wrap_angle
+    from robotsim.kernels import largest_move_squared, odometry
+
+    rng = np.random.default_rng(8)
+    n = 500
+    before = np.column_stack((rng.uniform(0, 10, (n, 2)), rng.uniform(-np.pi, np.pi, n)))
+    poses = before + np.column_stack((rng.normal(0, 0.05, (n, 2)), rng.normal(0, 2.5, n)))
+    poses[:5, 2] = before[:5, 2] + np.array([np.pi, -np.pi, 3 * np.pi, 0.0, -3 * np.pi])  # the wrap's ends
+    poses[:, 2] = wrap_angle(poses[:, 2])
+    compass_before, compass_now = unit_complex(before[:, 2]), unit_complex(poses[:, 2])
+    out, turn = np.empty((n, 3)), np.empty(n, dtype=np.complex128)
+    odometry(before, poses, compass_before, compass_now, out, turn)
+    back = compass_before.conj()
+    np.testing.assert_array_equal(out[:, :2], rotate_unit(poses[:, :2] - before[:, :2], back))
+    np.testing.assert_array_equal(out[:, 2], wrap_angle(poses[:, 2] - before[:, 2]))
+    np.testing.assert_array_equal(turn, compass_now * back)
+    d = poses[:, :2] - before[:, :2]
+    assert largest_move_squared(poses[:, :2], before[:, :2]) == (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()
+    poses[7, 0] = np.nan  # a robot gone to nan forces a rebuild, as numpy's max gave
+    assert np.isnan(largest_move_squared(poses[:, :2], before[:, :2]))
