@@ -1,30 +1,41 @@
 """Sweep throughput: a plain serial loop in one process against `robotsim sweep` on 1 and 2 Dask workers.
 
 The scenario is the issue's: 200 runs of a 20-robot, 5 s world (random starts, a random graph, the safety
-filter on), 10 gains x 20 seeds. For each engine it prints runs/s over the runs themselves (the cluster's
-start-up apart, since a real sweep pays it once), the start-up, and the overhead per run beyond the run
-itself: (run time x workers - the tasks' own wall time) / runs, i.e. what scheduling, transfer and the
-results table cost per run. Targets: >= 1.7x the serial loop's runs/s with 2 workers, <= 20 ms overhead.
+filter on), 10 gains x 20 seeds. Every engine runs the same task function as a sweep's worker
+(`robotsim.sweep.run_task`: the world parsed from its text, run, summarised). Engines:
 
-    python tools/bench_sweep.py                 # the full benchmark (a few minutes on 2 cores)
-    python tools/bench_sweep.py --runs 20       # a quick look
+- the serial loop: every run in this process, one after the other;
+- two plain processes (the machine's own ceiling for two of anything): the runs split over two fresh
+  processes with no Dask at all, so its ratio to the serial loop says what two cores give this workload;
+- `run_sweep` on a LocalCluster of 1 and of 2 worker processes.
+
+On a machine whose speed drifts minute to minute the engines run in rounds, serial, two plain processes, then
+the sweeps, again and again (`--rounds`); each ratio is taken within a round and the median over rounds is
+quoted. runs/s count from the moment the engine is ready (a cluster's start-up is listed apart: a real sweep
+pays it once); the overhead per run is (run time x workers - the tasks' own wall time) / runs, i.e. what
+scheduling, transfer and the results table cost per run. Targets: >= 1.7x the serial loop's runs/s with 2
+workers, <= 20 ms overhead per run.
+
+    python tools/bench_sweep.py                 # the full benchmark (about ten minutes on 2 cores)
+    python tools/bench_sweep.py --runs 20 --rounds 1     # a quick look
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
+import statistics
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from robotsim.config import loads
-from robotsim.simulation import Simulation
-from robotsim.sweep import loads_sweep, run_sweep
+from robotsim.sweep import loads_sweep, run_sweep, run_task
 
 WORLD = """
 name = "bench_sweep: 20 robots, 5 s"
@@ -57,12 +68,35 @@ def sweep_text(world_path: Path, runs: int) -> str:
             f"[[axes]]\nkey = \"controller.gain\"\nrange = {{ start = 0.5, stop = 2.0, num = {points} }}\n")
 
 
-def serial_loop(sweep) -> float:
-    """The baseline: load and run every world in a plain loop in this process; seconds."""
+def tasks_of(sweep) -> list[dict]:
+    """The sweep's runs as the plain-data tasks its workers receive."""
+    return [{"index": run.index, "world_text": sweep.world_text, "source": sweep.world_path,
+             "overrides": run.overrides, "logs": False} for run in sweep.runs]
+
+
+def run_tasks(tasks: list[dict]) -> float:
+    """Run tasks one after the other in this process; the seconds they took."""
     started = time.perf_counter()
-    for run in sweep.runs:
-        Simulation(loads(sweep.world_text, source=sweep.world_path, overrides=run.overrides)).run()
+    for task in tasks:
+        row = run_task(task)
+        assert row["status"] == "ok", row["error"]
     return time.perf_counter() - started
+
+
+def _warm(task: dict) -> None:
+    """A plain process's warm-up, as a sweep's worker does before its first task: imports and kernels."""
+    run_task(task)
+
+
+def two_processes(tasks: list[dict]) -> tuple[float, float]:
+    """The runs split over two fresh processes (started and warmed up first): (run seconds, task seconds)."""
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for warm in [pool.submit(_warm, tasks[0]) for _ in range(2)]:
+            warm.result()
+        started = time.perf_counter()
+        parts = [pool.submit(run_tasks, tasks[k::2]) for k in range(2)]
+        seconds = [part.result() for part in parts]
+        return time.perf_counter() - started, sum(seconds)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,28 +105,52 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--robots", type=int, default=20)
     parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds per run")
     parser.add_argument("--workers", default="1,2", help="worker counts to try (comma-separated)")
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of every engine, in turn")
     args = parser.parse_args(argv)
+    worker_counts = [int(w) for w in args.workers.split(",") if w]
     with tempfile.TemporaryDirectory() as folder:
         world_path = Path(folder) / "world.toml"
         world_path.write_text(WORLD.format(robots=args.robots, duration=args.duration))
         sweep = loads_sweep(sweep_text(world_path, args.runs), source=str(Path(folder) / "bench.toml"))
-        runs = len(sweep.runs)
-        print(f"{runs} runs of a {args.robots}-robot, {args.duration:g} s world; {os.cpu_count()} cores\n")
-        print("| engine | runs/s | vs serial | start-up s | run s | task s per run | overhead ms per run |")
-        print("|---|---:|---:|---:|---:|---:|---:|")
-        serial = serial_loop(sweep)
-        serial_rate = runs / serial
-        print(f"| serial loop, one process | {serial_rate:.2f} | 1.00 | - | {serial:.1f} | {serial / runs:.3f} | - |",
-              flush=True)
-        for workers in (int(w) for w in args.workers.split(",")):
-            out = Path(folder) / f"w{workers}"
-            outcome = run_sweep(sweep, out, workers=workers, dashboard=False, progress=False)
-            assert outcome.ok == runs, f"{outcome.failed} runs failed"
-            rate = runs / outcome.run_seconds
-            overhead = (outcome.run_seconds * workers - outcome.task_seconds) / runs
-            print(f"| dask, {workers} worker{'s' if workers > 1 else ''} | {rate:.2f} | {rate / serial_rate:.2f} | "
-                  f"{outcome.startup_seconds:.1f} | {outcome.run_seconds:.1f} | {outcome.task_seconds / runs:.3f} | "
-                  f"{overhead * 1e3:.1f} |", flush=True)
+        tasks = tasks_of(sweep)
+        runs = len(tasks)
+        run_task(tasks[0])  # this process's own warm-up (imports, kernels), as the others get theirs
+        print(f"{runs} runs of a {args.robots}-robot, {args.duration:g} s world; {os.cpu_count()} cores; "
+              f"{args.rounds} round(s)\n")
+        print("| round | engine | runs/s | vs serial | start-up s | run s | task s per run | overhead ms per run |")
+        print("|---:|---|---:|---:|---:|---:|---:|---:|")
+        ratios: dict[str, list[float]] = {}
+        overheads: dict[str, list[float]] = {}
+        for round_ in range(1, args.rounds + 1):
+            serial = run_tasks(tasks)
+            serial_rate = runs / serial
+            print(f"| {round_} | serial loop, one process | {serial_rate:.2f} | 1.00 | - | {serial:.1f} | "
+                  f"{serial / runs:.3f} | - |", flush=True)
+            seconds, task_seconds = two_processes(tasks)
+            rate = runs / seconds
+            ratios.setdefault("two plain processes", []).append(rate / serial_rate)
+            print(f"| {round_} | two plain processes, no Dask | {rate:.2f} | {rate / serial_rate:.2f} | - | "
+                  f"{seconds:.1f} | {task_seconds / runs:.3f} | - |", flush=True)
+            for workers in worker_counts:
+                name = f"dask, {workers} worker{'s' if workers > 1 else ''}"
+                out = Path(folder) / f"r{round_}w{workers}"
+                outcome = run_sweep(sweep, out, workers=workers, dashboard=False, progress=False)
+                assert outcome.ok == runs, f"{outcome.failed} runs failed"
+                rate = runs / outcome.run_seconds
+                overhead = (outcome.run_seconds * workers - outcome.task_seconds) / runs
+                ratios.setdefault(name, []).append(rate / serial_rate)
+                overheads.setdefault(name, []).append(overhead)
+                print(f"| {round_} | {name} | {rate:.2f} | {rate / serial_rate:.2f} | "
+                      f"{outcome.startup_seconds:.1f} | {outcome.run_seconds:.1f} | "
+                      f"{outcome.task_seconds / runs:.3f} | {overhead * 1e3:.1f} |", flush=True)
+        print("\nMedian over rounds, each ratio taken within its round:\n")
+        print("| engine | runs/s vs serial | vs two plain processes | overhead ms per run |")
+        print("|---|---:|---:|---:|")
+        ceiling = ratios["two plain processes"]
+        for name, values in ratios.items():
+            against = [v / c for v, c in zip(values, ceiling)]
+            overhead = f"{statistics.median(overheads[name]) * 1e3:.1f}" if name in overheads else "-"
+            print(f"| {name} | {statistics.median(values):.2f} | {statistics.median(against):.2f} | {overhead} |")
     return 0
 
 
