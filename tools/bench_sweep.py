@@ -35,7 +35,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from robotsim.sweep import loads_sweep, run_sweep, run_task
+from robotsim.sweep import loads_sweep, run_sweep, run_task  # noqa: E402
 
 WORLD = """
 name = "bench_sweep: 20 robots, 5 s"
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         print("|---|---:|---:|---:|")
         ceiling = ratios["two plain processes"]
         for name, values in ratios.items():
-            against = [v / c for v, c in zip(values, ceiling)]
+            against = [v / c for v, c in zip(values, ceiling, strict=True)]
             overhead = f"{statistics.median(overheads[name]) * 1e3:.1f}" if name in overheads else "-"
             print(f"| {name} | {statistics.median(values):.2f} | {statistics.median(against):.2f} | {overhead} |")
     return 0
