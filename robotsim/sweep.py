@@ -55,6 +55,10 @@ FIXED_HEAD = ("run",)  # then each axis key, then "seed"
 FIXED_TAIL = ("step_time_median", "step_time_max", "nonfinite", "wall_time", "status", "error", "world_hash")
 SKIPPED_SUMMARY = ("seed", "wall_time")  # the run's seed is its own column; wall_time is the task's, not the loop's
 DEFAULT_METRICS = ("converged", "convergence_time", "measured_rate", "final_spread")
+# the summary's points (a rendezvous law's meeting point, say) as `NAME.x` and `NAME.y` columns; per-robot lists
+# (final positions, headings) stay out of the table (`--logs` keeps them)
+POINT_KEYS = ("initial_centroid", "final_centroid", "final_meeting_point", "predicted_consensus",
+              "predicted_meeting_point")
 
 
 class SweepInterrupted(BaseException):
@@ -389,7 +393,14 @@ def _scalars(summary: Mapping[str, Any]) -> dict[str, Any]:
                     out[f"{key}.{inner}"] = item
         elif value is None or isinstance(value, (bool, int, float, str)):
             out[key] = value
+        elif key in POINT_KEYS and _is_point(value):
+            out.update({f"{key}.{axis}": float(item) for axis, item in zip("xyz", value, strict=False)})
     return out
+
+
+def _is_point(value: Any) -> bool:
+    return (isinstance(value, (list, tuple)) and len(value) in (2, 3)
+            and all(isinstance(item, (int, float)) and not isinstance(item, bool) for item in value))
 
 
 def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
@@ -665,7 +676,9 @@ def _now() -> str:
 def _row_cells(run: Run, result: Mapping[str, Any]) -> dict[str, str]:
     cells = {"run": str(run.index), **{key: _cell(value) for key, value in run.values.items()}, "seed": str(run.seed)}
     for key, value in result.get("summary", {}).items():
-        cells[key] = _cell(value)
+        # an axis column keeps the value as swept (a whole `robots` table, say); a summary name that is also
+        # an axis key (the summary's own `robots`, a count) goes under `summary.NAME` instead of replacing it
+        cells[f"summary.{key}" if key in run.values else key] = _cell(value)
     for key in FIXED_TAIL:
         if key == "world_hash":
             cells[key] = run.world_hash

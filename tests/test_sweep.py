@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import logging
 import os
 import signal
@@ -251,6 +252,31 @@ def test_run_task_returns_scalars_timings_and_no_arrays():
     assert summary["steps"] == 20 and "final_spread" in summary and "graph.connected" in summary
     assert "final_positions" not in summary and "arrays" not in row and "seed" not in summary
     assert 0 < row["step_time_median"] <= row["step_time_max"] < row["wall_time"]
+
+
+def test_run_task_keeps_the_summary_s_points_as_x_and_y_columns():
+    row = run_task({"index": 0, "world_text": FIG9.read_text(), "source": str(FIG9),
+                    "overrides": {"sim.duration": 0.2}, "logs": False})
+    summary = row["summary"]
+    assert summary["predicted_meeting_point.x"] == pytest.approx(3.55)
+    assert summary["predicted_meeting_point.y"] == pytest.approx(1.5)
+    assert {"final_meeting_point.x", "final_meeting_point.y", "final_centroid.x"} <= set(summary)
+    assert "predicted_meeting_point" not in summary and "final_headings.x" not in summary
+
+
+def test_an_axis_named_like_a_summary_value_keeps_its_column(tmp_path):
+    """Sweeping whole `robots` tables: the axis column holds the tables as swept; the summary's own `robots` (a
+    count) goes under summary.robots instead of overwriting it."""
+    (tmp_path / "w.toml").write_text('name = "w"\n[sim]\nduration = 0.2\n[[robots]]\ncount = 4\n'
+                                     'placement = { kind = "random" }\n[graph]\nkind = "complete"\n')
+    text = ('world = "w.toml"\nseed = 1\n[[axes]]\nkey = "robots"\nvalues = [[{ count = 3, placement = { kind = '
+            '"random" } }], [{ count = 2, placement = { kind = "random" } }]]\n')
+    outcome = run_sweep(loads_sweep(text, source=str(tmp_path / "s.toml")), tmp_path / "out", serial=True,
+                        progress=False)
+    assert outcome.ok == 2
+    rows = read_runs(tmp_path / "out" / "runs.csv")
+    assert [json.loads(r["robots"])[0]["count"] for r in rows] == [3, 2]
+    assert [r["summary.robots"] for r in rows] == ["3", "2"]
 
 
 def test_run_table_widens_its_header_and_ends_sorted(tmp_path):

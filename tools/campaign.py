@@ -292,16 +292,41 @@ def sweep_text(count: int, duration: float | None = None, world: str = "worlds/c
     return "\n".join(lines) + "\n"
 
 
+BASE_WORLD = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "sweeps", "worlds", "campaign_world.toml")
+
+
+def sweep_world(values: dict, seed: int, fixed: dict | None = None):
+    """The exact World a sweep ran: the base world with the run's zipped tables, its run seed and the sweep's
+    [set] overrides (all three as sweep.json records them), resolved as `robotsim sweep` resolves them."""
+    from robotsim.config import loads
+
+    with open(BASE_WORLD, encoding="utf-8") as handle:
+        text = handle.read()
+    return loads(text, source=BASE_WORLD, overrides={**(fixed or {}), **values, "seed": int(seed)})
+
+
 def judge(path: str) -> list[dict]:
     """Rows of COLUMNS for a sweep's runs.csv (run k is world k): the campaign's criteria, applied to what
     the sweep recorded (all but the step-time one: its step times are wall seconds, warm-up included, and
-    are reported as they are)."""
+    are reported as they are). Each run's world is rebuilt exactly as the sweep ran it (its tables, its run
+    seed and the sweep's [set], from the sweep.json beside runs.csv), and the theory's predictions for the cluster
+    verdict (meeting point, convergence time) come from that world at t = 0."""
+    import json
+
+    from robotsim.graph import static_topology
+    from robotsim.simulation import Simulation
+
+    meta = os.path.join(os.path.dirname(os.path.abspath(path)), "sweep.json")
+    with open(meta, encoding="utf-8") as handle:
+        resolved = json.load(handle)["sweep"]
+    fixed = dict(resolved.get("set") or {})
+    runs = {int(run["run"]): run for run in resolved["runs"]}
     rows = []
     with open(path, newline="", encoding="utf-8") as handle:
         for record in csv.DictReader(handle):
             k = int(record["run"])
             data = generate(k)
-            world, topology = finish(data)
+            world = sweep_world(runs[k]["values"], runs[k]["seed"], fixed)
             number = lambda key: float(record[key]) if record.get(key) not in (None, "", "None") else None  # noqa: E731
             why = []
             if record.get("status") != "ok":
@@ -324,12 +349,13 @@ def judge(path: str) -> list[dict]:
                    "wall_contacts": walls, "min_clearance": number("min_clearance"),
                    "nonfinite": record.get("nonfinite"), "step_time_median": median, "step_time_max": worst}
             spread = number("final_spread")
-            if spread is not None:
-                # the sweep's run seed differs from the generator's: take the run's own graph facts
-                spanning = record.get("graph.has_spanning_tree")
-                summary = {"predicted_convergence_time": number("predicted_convergence_time"),
-                           "predicted_meeting_point": None,
-                           "graph.has_spanning_tree": None if spanning in (None, "", "None") else spanning == "True"}
+            if spread is not None and world.controller.kind == "rendezvous":
+                spanning = str(record.get("graph.has_spanning_tree", "")).lower()
+                theory = Simulation(world).theory
+                summary = {"predicted_convergence_time": theory.get("predicted_convergence_time"),
+                           "predicted_meeting_point": theory.get("predicted_meeting_point"),
+                           "graph.has_spanning_tree": {"true": True, "false": False}.get(spanning)}
+                topology = static_topology(world.graph, world.robots.count, world.seed)
                 row["cluster_ratio"], row["cluster"] = cluster_verdict(world, topology, summary, spread)
                 if row["cluster"] == "fail":
                     why.append("cluster")
