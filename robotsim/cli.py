@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
 from .config import ConfigError, load
+from .errors import UsageError
 from .fileio import together, write_json_atomic
 from .interrupts import guarded
 from .progress import Progress
@@ -22,10 +23,6 @@ __all__ = ["main", "UsageError"]
 
 
 LAPLACIAN_PRINT_LIMIT = 12  # robots; larger Laplacians are left out of the analyze report
-
-
-class UsageError(Exception):
-    """A problem with the command line or an output path, worded for the user."""
 
 
 # --------------------------------------------------------------------------- helpers

@@ -728,7 +728,7 @@ class _Engine:
         # one-thread worker), so a worker that dies takes the blame only for the run that killed it.
         dask.config.set({"distributed.scheduler.allowed-failures": retries,
                          "distributed.scheduler.worker-saturation": 1.0})
-        from .cli import UsageError
+        from .errors import UsageError
 
         if scheduler:
             try:
@@ -806,7 +806,7 @@ def _has_bokeh() -> bool:
 
 def _resumable_rows(path: Path, sweep: Sweep) -> dict[int, dict[str, str]]:
     """Rows of an earlier runs.csv that this sweep can keep: status ok, matched by world hash."""
-    from .cli import UsageError
+    from .errors import UsageError
 
     by_hash: dict[str, list[Run]] = {}
     for run in sweep.runs:
@@ -885,7 +885,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
     `workers` processes (default: the cores) is started and closed; `serial` runs in this process.
     SIGINT / SIGTERM cancel what is in flight, leave both files consistent and raise SweepInterrupted.
     """
-    from .cli import UsageError
+    from .errors import UsageError
 
     say = info or (lambda message: print(message, file=sys.stderr))
     out = Path(out_dir)

@@ -165,7 +165,7 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
 def plot_sweep(runs_csv: str | os.PathLike, sweep: Sweep, path: str | os.PathLike, *,
                metrics: Sequence[str] | None = None) -> Path:
     """Draw runs.csv's metrics against the sweep's axes and write the figure (temporary name, then rename)."""
-    from .cli import UsageError
+    from .errors import UsageError
 
     path = Path(path)
     rows = read_runs(runs_csv)
