@@ -52,7 +52,9 @@ MODES = ("grid", "zip", "random")
 MAX_RUNS = 1_000_000
 SEED_BITS = 31  # run seeds are in [0, 2**31): valid in every world file
 FIXED_HEAD = ("run",)  # then each axis key, then "seed"
-FIXED_TAIL = ("step_time_median", "step_time_max", "nonfinite", "wall_time", "status", "error", "world_hash")
+FIXED_TAIL = ("step_time_median", "step_time_max", "step_cpu_median", "step_cpu_max", "nonfinite", "wall_time",
+              "status", "error", "world_hash")
+CPU_SKIP = 2  # first control steps left out of the CPU step times (first neighbour lists, lazy loading)
 SKIPPED_SUMMARY = ("seed", "wall_time")  # the run's seed is its own column; wall_time is the task's, not the loop's
 DEFAULT_METRICS = ("converged", "convergence_time", "measured_rate", "final_spread")
 # the summary's points (a rendezvous law's meeting point, say) as `NAME.x` and `NAME.y` columns; per-robot lists
@@ -407,8 +409,10 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """Run one sweep task on this process and return its small result row (never raises for a failed run).
 
     `task` is plain data (it travels to a worker): `index`, `world_text`, `source`, `overrides`, `logs`. The row
-    has the summary's scalars, per-step wall times, a non-finite flag, the task's wall time, status and error;
-    with `logs` also the recorder's arrays and the world as data.
+    has the summary's scalars, per-step wall times, per-step CPU times of the thread that runs the task (after
+    its first CPU_SKIP steps: on a shared machine, or beside a worker's event loop, wall time also measures
+    the neighbours), a non-finite flag, the task's wall time, status and error; with `logs` also the
+    recorder's arrays and the world as data.
     """
     started = time.perf_counter()
     from .config import loads
@@ -416,16 +420,18 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
 
     row: dict[str, Any] = {"index": task["index"], "summary": {}, "status": "ok", "error": "", "nonfinite": False}
     step_times: list[float] = []
+    cpu_times: list[float] = []
     try:
         world = loads(task["world_text"], source=task["source"], overrides=task["overrides"])
         sim = Simulation(world)
-        clock = {"last": time.perf_counter()}
+        clock = {"last": time.perf_counter(), "cpu": time.thread_time()}
 
         def observe(s: Any) -> None:
-            now = time.perf_counter()
+            now, cpu = time.perf_counter(), time.thread_time()
             if s.steps:
                 step_times.append(now - clock["last"])
-            clock["last"] = now
+                cpu_times.append(cpu - clock["cpu"])
+            clock["last"], clock["cpu"] = now, cpu
             poses = s.poses
             if not np.isfinite(poses).all():
                 raise _NonFinite(f"non-finite robot pose at t = {s.time:g} s (control step {s.steps})")
@@ -451,6 +457,9 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
         row.update(status="failed", error=f"{type(exc).__name__}: {message}" if message else type(exc).__name__)
     row["step_time_median"] = round(statistics.median(step_times), 9) if step_times else None
     row["step_time_max"] = round(max(step_times), 9) if step_times else None
+    cpu_times = cpu_times[CPU_SKIP:] if len(cpu_times) > 2 * CPU_SKIP else cpu_times
+    row["step_cpu_median"] = round(statistics.median(cpu_times), 9) if cpu_times else None
+    row["step_cpu_max"] = round(max(cpu_times), 9) if cpu_times else None
     row["wall_time"] = round(time.perf_counter() - started, 6)
     return row
 
@@ -1007,7 +1016,8 @@ def _lost(exc: BaseException) -> dict[str, Any]:
     if name == "KilledWorker":
         text = "its worker died each time it was tried (a crash or out of memory)"
     return {"summary": {}, "status": "failed", "error": f"{name}: {text}" if text else name, "nonfinite": False,
-            "step_time_median": None, "step_time_max": None, "wall_time": None}
+            "step_time_median": None, "step_time_max": None, "step_cpu_median": None, "step_cpu_max": None,
+            "wall_time": None}
 
 
 def _save_log(path: Path, result: Mapping[str, Any]) -> None:

@@ -123,3 +123,37 @@ def test_sixty_campaign_worlds_pass_through_robotsim_sweep(tmp_path):
     assert sum(r.get("cluster") in ("pass", "fail") for r in rows) >= 3
     failed = [(r["world"], r["why"]) for r in rows if not r["passed"]]
     assert not failed, failed
+
+
+def test_judge_rebuilds_the_sweep_s_world_and_judges_cpu_step_times(tmp_path):
+    """--judge on a sweep's runs.csv: the world comes from sweep.json (its count, not the summary's column), and
+    a step whose CPU time is 50 medians fails the step criterion (wall times are not judged)."""
+    import csv
+    import shutil
+
+    from robotsim.sweep import loads_sweep, run_sweep
+
+    (tmp_path / "worlds").mkdir()
+    shutil.copy(os.path.join(os.path.dirname(__file__), "..", "sweeps", "worlds", "campaign_world.toml"),
+                tmp_path / "worlds")
+    sweep = loads_sweep(campaign.sweep_text(1, duration=0.3), source=str(tmp_path / "campaign.toml"))
+    assert run_sweep(sweep, tmp_path / "out", serial=True, progress=False).ok == 1
+    runs = tmp_path / "out" / "runs.csv"
+    (row,) = campaign.judge(str(runs))
+    assert row["passed"], row["why"]
+    assert row["robots"] == sum(g["count"] for g in campaign.generate(0)["robots"])
+    with open(runs, newline="", encoding="utf-8") as handle:
+        records = list(csv.DictReader(handle))
+    records[0]["step_time_max"] = str(1000 * float(records[0]["step_time_median"]))  # a wall stall: not judged
+    with open(runs, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, list(records[0]))
+        writer.writeheader()
+        writer.writerows(records)
+    assert campaign.judge(str(runs))[0]["passed"]
+    records[0]["step_cpu_max"] = str(60 * float(records[0]["step_cpu_median"]))
+    with open(runs, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, list(records[0]))
+        writer.writeheader()
+        writer.writerows(records)
+    (row,) = campaign.judge(str(runs))
+    assert not row["passed"] and "slow step" in row["why"]

@@ -35,7 +35,7 @@ from robotsim.sweep import (
 
 ROOT = Path(__file__).resolve().parent.parent
 FIG9 = ROOT / "worlds" / "paper_fig9_rendezvous.toml"
-TIMINGS = ("wall_time", "step_time_median", "step_time_max")
+TIMINGS = ("wall_time", "step_time_median", "step_time_max", "step_cpu_median", "step_cpu_max")
 
 TINY = f"""
 world = "{FIG9.as_posix()}"
@@ -252,6 +252,7 @@ def test_run_task_returns_scalars_timings_and_no_arrays():
     assert summary["steps"] == 20 and "final_spread" in summary and "graph.connected" in summary
     assert "final_positions" not in summary and "arrays" not in row and "seed" not in summary
     assert 0 < row["step_time_median"] <= row["step_time_max"] < row["wall_time"]
+    assert 0 < row["step_cpu_median"] <= row["step_cpu_max"] < row["wall_time"]
 
 
 def test_run_task_keeps_the_summary_s_points_as_x_and_y_columns():

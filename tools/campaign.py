@@ -307,8 +307,7 @@ def sweep_world(values: dict, seed: int, fixed: dict | None = None):
 
 def judge(path: str) -> list[dict]:
     """Rows of COLUMNS for a sweep's runs.csv (run k is world k): the campaign's criteria, applied to what
-    the sweep recorded (all but the step-time one: its step times are wall seconds, warm-up included, and
-    are reported as they are). Each run's world is rebuilt exactly as the sweep ran it (its tables, its run
+    the sweep recorded (the step-time one on the task thread's CPU time per step, step_cpu_*). Each run's world is rebuilt exactly as the sweep ran it (its tables, its run
     seed and the sweep's [set], from the sweep.json beside runs.csv), and the theory's predictions for the cluster
     verdict (meeting point, convergence time) come from that world at t = 0."""
     import json
@@ -338,10 +337,12 @@ def judge(path: str) -> list[dict]:
                 why.append("wall contacts")
             if str(record.get("nonfinite")).lower() == "true":
                 why.append("non-finite")
-            # runs.csv's step times are wall seconds with the first steps included (imports, the kernels'
-            # compile in a fresh worker): not the criterion's measure, so reported, not judged; the plain loop
-            # (run_world) judges CPU time after WARM_UP steps
-            median, worst = number("step_time_median"), number("step_time_max")
+            # the criterion's measure is CPU time after the first steps (step_cpu_*: the task thread's, after
+            # two steps, as the plain loop's after WARM_UP); wall times (step_time_*) also measure the machine's
+            # other processes and are not judged. A runs.csv from before the CPU columns is not judged on it.
+            median, worst = number("step_cpu_median"), number("step_cpu_max")
+            if median is not None and worst is not None and worst > STEP_SLOWDOWN * median:
+                why.append("slow step")
             row = {"world": k, "robots": world.robots.count, "graph": data["graph"]["kind"]
                    + ("(directed)" if data["graph"].get("directed") else ""), "law": world.controller.kind,
                    "noise": world.sensing.noise, "delay": world.sensing.delay, "dropout": world.sensing.dropout,
