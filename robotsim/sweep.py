@@ -52,9 +52,15 @@ MODES = ("grid", "zip", "random")
 MAX_RUNS = 1_000_000
 SEED_BITS = 31  # run seeds are in [0, 2**31): valid in every world file
 FIXED_HEAD = ("run",)  # then each axis key, then "seed"
-FIXED_TAIL = ("step_time_median", "step_time_max", "nonfinite", "wall_time", "status", "error", "world_hash")
+FIXED_TAIL = ("step_time_median", "step_time_max", "step_cpu_median", "step_cpu_max", "nonfinite", "wall_time",
+              "status", "error", "world_hash")
+CPU_SKIP = 2  # first control steps left out of the CPU step times (first neighbour lists, lazy loading)
 SKIPPED_SUMMARY = ("seed", "wall_time")  # the run's seed is its own column; wall_time is the task's, not the loop's
 DEFAULT_METRICS = ("converged", "convergence_time", "measured_rate", "final_spread")
+# the summary's points (a rendezvous law's meeting point, say) as `NAME.x` and `NAME.y` columns; per-robot lists
+# (final positions, headings) stay out of the table (`--logs` keeps them)
+POINT_KEYS = ("initial_centroid", "final_centroid", "final_meeting_point", "predicted_consensus",
+              "predicted_meeting_point")
 
 
 class SweepInterrupted(BaseException):
@@ -389,15 +395,24 @@ def _scalars(summary: Mapping[str, Any]) -> dict[str, Any]:
                     out[f"{key}.{inner}"] = item
         elif value is None or isinstance(value, (bool, int, float, str)):
             out[key] = value
+        elif key in POINT_KEYS and _is_point(value):
+            out.update({f"{key}.{axis}": float(item) for axis, item in zip("xyz", value, strict=False)})
     return out
+
+
+def _is_point(value: Any) -> bool:
+    return (isinstance(value, (list, tuple)) and len(value) in (2, 3)
+            and all(isinstance(item, (int, float)) and not isinstance(item, bool) for item in value))
 
 
 def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """Run one sweep task on this process and return its small result row (never raises for a failed run).
 
     `task` is plain data (it travels to a worker): `index`, `world_text`, `source`, `overrides`, `logs`. The row
-    has the summary's scalars, per-step wall times, a non-finite flag, the task's wall time, status and error;
-    with `logs` also the recorder's arrays and the world as data.
+    has the summary's scalars, per-step wall times, per-step CPU times of the thread that runs the task (after
+    its first CPU_SKIP steps: on a shared machine, or beside a worker's event loop, wall time also measures
+    the neighbours), a non-finite flag, the task's wall time, status and error; with `logs` also the
+    recorder's arrays and the world as data.
     """
     started = time.perf_counter()
     from .config import loads
@@ -405,16 +420,18 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
 
     row: dict[str, Any] = {"index": task["index"], "summary": {}, "status": "ok", "error": "", "nonfinite": False}
     step_times: list[float] = []
+    cpu_times: list[float] = []
     try:
         world = loads(task["world_text"], source=task["source"], overrides=task["overrides"])
         sim = Simulation(world)
-        clock = {"last": time.perf_counter()}
+        clock = {"last": time.perf_counter(), "cpu": time.thread_time()}
 
         def observe(s: Any) -> None:
-            now = time.perf_counter()
+            now, cpu = time.perf_counter(), time.thread_time()
             if s.steps:
                 step_times.append(now - clock["last"])
-            clock["last"] = now
+                cpu_times.append(cpu - clock["cpu"])
+            clock["last"], clock["cpu"] = now, cpu
             poses = s.poses
             if not np.isfinite(poses).all():
                 raise _NonFinite(f"non-finite robot pose at t = {s.time:g} s (control step {s.steps})")
@@ -440,6 +457,9 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
         row.update(status="failed", error=f"{type(exc).__name__}: {message}" if message else type(exc).__name__)
     row["step_time_median"] = round(statistics.median(step_times), 9) if step_times else None
     row["step_time_max"] = round(max(step_times), 9) if step_times else None
+    cpu_times = cpu_times[CPU_SKIP:] if len(cpu_times) > 2 * CPU_SKIP else cpu_times
+    row["step_cpu_median"] = round(statistics.median(cpu_times), 9) if cpu_times else None
+    row["step_cpu_max"] = round(max(cpu_times), 9) if cpu_times else None
     row["wall_time"] = round(time.perf_counter() - started, 6)
     return row
 
@@ -665,7 +685,9 @@ def _now() -> str:
 def _row_cells(run: Run, result: Mapping[str, Any]) -> dict[str, str]:
     cells = {"run": str(run.index), **{key: _cell(value) for key, value in run.values.items()}, "seed": str(run.seed)}
     for key, value in result.get("summary", {}).items():
-        cells[key] = _cell(value)
+        # an axis column keeps the value as swept (a whole `robots` table, say); a summary name that is also
+        # an axis key (the summary's own `robots`, a count) goes under `summary.NAME` instead of replacing it
+        cells[f"summary.{key}" if key in run.values else key] = _cell(value)
     for key in FIXED_TAIL:
         if key == "world_hash":
             cells[key] = run.world_hash
@@ -715,7 +737,7 @@ class _Engine:
         # one-thread worker), so a worker that dies takes the blame only for the run that killed it.
         dask.config.set({"distributed.scheduler.allowed-failures": retries,
                          "distributed.scheduler.worker-saturation": 1.0})
-        from .cli import UsageError
+        from .errors import UsageError
 
         if scheduler:
             try:
@@ -793,7 +815,7 @@ def _has_bokeh() -> bool:
 
 def _resumable_rows(path: Path, sweep: Sweep) -> dict[int, dict[str, str]]:
     """Rows of an earlier runs.csv that this sweep can keep: status ok, matched by world hash."""
-    from .cli import UsageError
+    from .errors import UsageError
 
     by_hash: dict[str, list[Run]] = {}
     for run in sweep.runs:
@@ -872,7 +894,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
     `workers` processes (default: the cores) is started and closed; `serial` runs in this process.
     SIGINT / SIGTERM cancel what is in flight, leave both files consistent and raise SweepInterrupted.
     """
-    from .cli import UsageError
+    from .errors import UsageError
 
     say = info or (lambda message: print(message, file=sys.stderr))
     out = Path(out_dir)
@@ -994,7 +1016,8 @@ def _lost(exc: BaseException) -> dict[str, Any]:
     if name == "KilledWorker":
         text = "its worker died each time it was tried (a crash or out of memory)"
     return {"summary": {}, "status": "failed", "error": f"{name}: {text}" if text else name, "nonfinite": False,
-            "step_time_median": None, "step_time_max": None, "wall_time": None}
+            "step_time_median": None, "step_time_max": None, "step_cpu_median": None, "step_cpu_max": None,
+            "wall_time": None}
 
 
 def _save_log(path: Path, result: Mapping[str, Any]) -> None:
