@@ -438,6 +438,91 @@ def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cov
 
 
 @njit
+def _first_at_least(ordered, value):  # pragma: no cover - compiled
+    """The first index of the ascending `ordered` whose value is >= value (a binary search)."""
+    low, high = 0, ordered.shape[0]
+    while low < high:
+        middle = (low + high) // 2
+        if ordered[middle] < value:
+            low = middle + 1
+        else:
+            high = middle
+    return low
+
+
+@njit
+def _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, fill, sender, counting):
+    # pragma: no cover - compiled
+    """pairs_within_radius' pass over each robot's 3 x 3 cells: counting, fill[i] += 1 per neighbour of i;
+    else sender[fill[i]] = j, fill[i] += 1."""
+    for i in range(positions.shape[0]):
+        xi, yi = positions[i, 0], positions[i, 1]
+        low_y, high_y = max(cell_y[i] - 1, 0), min(cell_y[i] + 1, rows - 1)
+        for column in range(max(cell_x[i] - 1, 0), min(cell_x[i] + 1, columns - 1) + 1):
+            first = _first_at_least(sorted_key, column * rows + low_y)
+            last = _first_at_least(sorted_key, column * rows + high_y + 1)
+            for t in range(first, last):
+                j = order[t]
+                dx = positions[j, 0] - xi
+                dy = positions[j, 1] - yi
+                if j != i and dx * dx + dy * dy <= limit:
+                    if not counting:
+                        sender[fill[i]] = j
+                    fill[i] += 1
+
+
+@njit
+def pairs_within_radius(positions, radius):  # pragma: no cover - compiled
+    """Every pair of robots at most `radius` (m) apart, both ways, as directed index arrays receiver (K,)
+    and sender (K,) sorted by receiver, then sender: the Verlet list's build, from a uniform cell grid.
+
+    Cells of side `radius` (or wider, so that the cell numbers of a far-flung group still fit in an int64:
+    a wider cell is as exact, only slower) over the robots' bounding box; robots sorted by cell, so each
+    robot's 3 x 3 block of cells is three runs of the sorted order, found by binary search. A pair is kept
+    when dx dx + dy dy <= radius^2. Positions must be finite."""
+    n = positions.shape[0]
+    limit = radius * radius
+    xmin = ymin = math.inf
+    xmax = ymax = -math.inf
+    for i in range(n):
+        xmin = min(xmin, positions[i, 0])
+        xmax = max(xmax, positions[i, 0])
+        ymin = min(ymin, positions[i, 1])
+        ymax = max(ymax, positions[i, 1])
+    side_x = max(radius, (xmax - xmin) / 2.0 ** 24)
+    side_y = max(radius, (ymax - ymin) / 2.0 ** 24)
+    columns = int((xmax - xmin) / side_x) + 1 if n else 1
+    rows = int((ymax - ymin) / side_y) + 1 if n else 1
+    cell_x = np.empty(n, dtype=np.int64)
+    cell_y = np.empty(n, dtype=np.int64)
+    key = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        cell_x[i] = min(int((positions[i, 0] - xmin) / side_x), columns - 1)
+        cell_y[i] = min(int((positions[i, 1] - ymin) / side_y), rows - 1)
+        key[i] = cell_x[i] * rows + cell_y[i]
+    order = np.argsort(key)
+    sorted_key = key[order]
+    count = np.zeros(n + 1, dtype=np.int64)
+    _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[1:], count[1:], True)
+    for i in range(n):  # count each robot's neighbours, then fill them in
+        count[i + 1] += count[i]
+    sender = np.empty(count[n], dtype=np.int64)
+    _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[:n].copy(), sender,
+                False)
+    receiver = np.empty(count[n], dtype=np.int64)
+    for i in range(n):
+        for t in range(count[i], count[i + 1]):  # an insertion sort of the few neighbours of robot i
+            receiver[t] = i
+            j = sender[t]
+            u = t
+            while u > count[i] and sender[u - 1] > j:
+                sender[u] = sender[u - 1]
+                u -= 1
+            sender[u] = j
+    return receiver, sender
+
+
+@njit
 def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cover - compiled
     """Every neighbour query of a step in one call over the Verlet list's candidate pairs.
 
@@ -670,6 +755,29 @@ def smallest_clearance(positions, radii, pairs):  # pragma: no cover - compiled
         dy = positions[a, 1] - positions[b, 1]
         gap = math.sqrt(dx * dx + dy * dy) - radii[a] - radii[b]
         best = min(best, gap)
+    return best
+
+
+@njit
+def nearest_centre_gap(positions, radii):  # pragma: no cover - compiled
+    """min over robots i of |c_i - c_j| - r_i - r_j (m) with j the robot whose centre is nearest i's, over
+    all pairs (for a few robots: what a KD-tree's two-nearest query gave); inf for fewer than two."""
+    n = positions.shape[0]
+    best = math.inf
+    for i in range(n):
+        nearest = math.inf
+        other = -1
+        for j in range(n):
+            if j == i:
+                continue
+            dx = positions[j, 0] - positions[i, 0]
+            dy = positions[j, 1] - positions[i, 1]
+            distance = math.sqrt(dx * dx + dy * dy)
+            if distance < nearest:
+                nearest = distance
+                other = j
+        if other >= 0:
+            best = min(best, nearest - radii[i] - radii[other])
     return best
 
 

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .geometry import hex_packing_radius
+from .kernels import nearest_centre_gap
 from .laws import HOLD_TIME, Condition, Group
 from .physics import clearance
 
@@ -27,6 +28,7 @@ __all__ = ["Metrics", "Summary", "Clearance", "CLUSTER_FACTOR", "CONTACT_SLACK",
 
 CLUSTER_FACTOR = 1.5  # cluster radius allowed, in hexagonal-packing radii
 CONTACT_SLACK = 0.05  # m, added to the contact reach: pairs farther apart keep at least this gap for a step
+NEAREST_BY_ALL_PAIRS = 64  # robots: up to this many, the nearest gap beyond the neighbour list is all pairs
 
 
 def contact_reach(radius: np.ndarray, max_speed: np.ndarray, control_dt: float) -> float:
@@ -76,6 +78,8 @@ class Clearance:
                 near = search.pairs(search.cutoff)
                 if len(near):
                     return clearance(poses[:, :2], sim.radius, near)
+            if sim.count <= NEAREST_BY_ALL_PAIRS:  # a few robots: no KD-tree, so no scipy import
+                return float(nearest_centre_gap(poses[:, :2], sim.radius))
             tree = search.tree
             if tree is None:  # no robots
                 return math.inf

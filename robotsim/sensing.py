@@ -6,7 +6,8 @@ forward speed and its speed budget per unit edge weight). For collision avoidanc
 relative positions of every robot and wall surface within its safety range, graph neighbour or not.
 Nothing absolute is handed out, with one stated exception: a leader that tracks a world-fixed reference
 trajectory is given its own pose (it localises itself; followers never are).
-Everything is arrays over edges; neighbour search is one KD-tree per control step.
+Everything is arrays over edges; the neighbour search is a Verlet list (NeighbourList) built from a
+cell grid in compiled code, and every query of a step is one compiled pass over it.
 
 Delay (`[sensing] delay = tau`): every graph measurement is tau seconds old, on both ends of the edge, the
 standard delayed consensus x_i' = sum_j a_ij (x_j(t - tau) - x_i(t - tau)) (Olfati-Saber and Murray 2004,
@@ -24,13 +25,23 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .geometry import dot2, rotate_unit, unit_complex, wrap_angle
 from .graph import Topology
-from .kernels import graph_measurements, largest_move_squared, proximity_measurements, radius_queries, wall_offsets
+from .kernels import (
+    graph_measurements,
+    largest_move_squared,
+    pairs_within_radius,
+    proximity_measurements,
+    radius_queries,
+    wall_offsets,
+)
+
+if TYPE_CHECKING:  # the KD-tree serves only queries beyond the list's cutoff: scipy loads where it is used
+    from scipy.spatial import cKDTree
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
@@ -141,6 +152,8 @@ class NeighbourSearch:
     def tree(self) -> cKDTree | None:
         """A KD-tree of the positions (built on first use: the Verlet path rarely needs one)."""
         if self._tree is None and len(self.positions):
+            from scipy.spatial import cKDTree
+
             self._tree = cKDTree(self.positions)
         return self._tree
 
@@ -206,9 +219,10 @@ class NeighbourSearch:
 class NeighbourList:
     """A Verlet neighbour list, as molecular-dynamics codes keep one: every pair within cutoff + skin.
 
-    It is rebuilt (one KD-tree, one sort) only once some robot has moved more than skin / 2 since the last
-    build: until then no pair can have come from beyond cutoff + skin to within cutoff, so queries within the
-    cutoff are exact. At 0.5 m/s and a 0.4 m skin that is a rebuild every 40 control steps of 0.01 s.
+    It is rebuilt (one compiled pass over a uniform cell grid, kernels.pairs_within_radius) only once some
+    robot has moved more than skin / 2 since the last build: until then no pair can have come from beyond
+    cutoff + skin to within cutoff, so queries within the cutoff are exact. At 0.5 m/s and a 0.4 m skin that
+    is a rebuild every 40 control steps of 0.01 s.
     `radii` and `pair_radii` (m) are the queries every step asks (NeighbourSearch answers them in one pass).
     """
 
@@ -227,18 +241,17 @@ class NeighbourList:
         n = len(positions)
         if n < 2 or not (math.isfinite(self.cutoff) and self.cutoff > 0):
             return NeighbourSearch(positions)
-        tree = None
         anchor = self._anchor
         moved = np.inf
         if anchor is not None and anchor.shape == positions.shape:
             moved = largest_move_squared(positions, anchor)
         if not moved <= (0.5 * self.skin) ** 2:
-            tree = cKDTree(positions)
-            pairs = tree.query_pairs(self.cutoff + self.skin, output_type="ndarray").astype(np.int64)
-            self._receiver, self._sender = both_ways(pairs, n)
+            if not np.isfinite(positions).all():  # as a KD-tree would refuse them
+                raise ValueError("robot positions must be finite (a nan or inf position)")
+            self._receiver, self._sender = pairs_within_radius(positions, self.cutoff + self.skin)
             self._anchor = positions.copy()
             self.rebuilds += 1
-        return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff, tree=tree,
+        return NeighbourSearch(positions, candidates=(self._receiver, self._sender), cutoff=self.cutoff,
                                radii=self.radii, pair_radii=self.pair_radii)
 
 

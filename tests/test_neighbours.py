@@ -1,6 +1,7 @@
 """The Verlet neighbour list returns exactly the pairs a fresh KD-tree would, while robots move."""
 
 import numpy as np
+import pytest
 
 from robotsim.sensing import NeighbourList, NeighbourSearch
 
@@ -40,3 +41,59 @@ def test_a_moved_robot_forces_a_rebuild():
     positions = np.array([[0.0, 0.0], [0.5, 0.0]])  # a jump far beyond half the skin
     assert [tuple(p) for p in verlet.search(positions).pairs(1.0)] == [(0, 1)]
     assert verlet.rebuilds == 2
+
+
+def test_the_cell_grid_build_gives_a_kd_trees_pairs_in_the_lists_order():
+    from scipy.spatial import cKDTree
+
+    from robotsim.kernels import pairs_within_radius
+    from robotsim.sensing import both_ways
+
+    rng = np.random.default_rng(11)
+    for trial in range(24):
+        n = int(rng.integers(2, 300))
+        if trial % 3 == 0:
+            positions = rng.uniform(0, 20, (n, 2))
+        elif trial % 3 == 1:  # a packed cluster on a coarse lattice: ties, coincident robots
+            positions = np.round(rng.normal(0, 1, (n, 2)), 1)
+        else:  # a far-flung group: the cells widen so that their numbers fit, the answer stays exact
+            positions = rng.uniform(-1e9, 1e9, (n, 2))
+            positions[: n // 2] = rng.uniform(0, 3, (n // 2, 2))
+        radius = float(rng.uniform(0.1, 3.0))
+        want = both_ways(cKDTree(positions).query_pairs(radius, output_type="ndarray").astype(np.int64), n)
+        receiver, sender = pairs_within_radius(positions, radius)
+        np.testing.assert_array_equal(receiver, want[0])
+        np.testing.assert_array_equal(sender, want[1])
+
+
+def test_a_non_finite_position_is_refused_as_a_kd_tree_refuses_it():
+    positions = np.array([[0.0, 0.0], [np.nan, 1.0]])
+    with pytest.raises(ValueError, match="finite"):
+        NeighbourList(cutoff=1.0, skin=0.4).search(positions)
+
+
+def test_the_nearest_gap_of_a_few_robots_is_a_kd_trees():
+    from scipy.spatial import cKDTree
+
+    from robotsim.kernels import nearest_centre_gap
+
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        n = int(rng.integers(2, 64))
+        positions, radii = rng.uniform(0, 30, (n, 2)), rng.uniform(0.05, 0.3, n)
+        distance, index = cKDTree(positions).query(positions, k=2)
+        assert nearest_centre_gap(positions, radii) == np.min(distance[:, 1] - radii - radii[index[:, 1]])
+
+
+def test_stepping_a_world_with_given_positions_loads_no_kd_tree():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = ("import sys, robotsim; from robotsim.simulation import Simulation; "
+            f"sim = Simulation(robotsim.load_world({str(root / 'worlds' / 'paper_fig9_rendezvous.toml')!r})); "
+            "[sim.step() for _ in range(30)]; print('scipy.spatial' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=root)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"  # the Verlet list and the clearance accounting built without scipy
