@@ -25,6 +25,7 @@ from .config import World
 from .geometry import wrap_angle
 from .graph import (
     DENSE_LIMIT,
+    SMALL_GRAPH,
     GraphReport,
     Topology,
     analyze,
@@ -70,8 +71,11 @@ def is_symmetric(topology: Topology) -> bool:
     The delay bound is proven for symmetric Laplacians, so `directed = true` with both directions of every
     edge at equal weights gets one too (in `analyze` and in the run summary alike).
     """
-    lap = laplacian(topology, dense=False)
-    asymmetry = abs(lap - lap.T)
+    if topology.count <= SMALL_GRAPH:  # numpy alone: a run of a small world loads no scipy.sparse
+        lap = laplacian(topology)
+        return bool(float(np.abs(lap - lap.T).max(initial=0.0)) <= 1e-8)
+    sparse_lap = laplacian(topology, dense=False)
+    asymmetry = abs(sparse_lap - sparse_lap.T)
     return bool(asymmetry.nnz == 0 or float(asymmetry.max()) <= 1e-8)
 
 

@@ -53,3 +53,38 @@ def test_a_run_still_imports_what_it_uses(tmp_path):
     status, heavy = modules_after("run", "worlds/paper_fig6_robot2_moves.toml", "--no-video", "-q", "--summary",
                                   str(tmp_path / "summary.json"))
     assert status == 0 and {"scipy", "pymunk", "numba"} <= set(heavy) and "pygame" not in heavy
+
+
+def fresh(code: str) -> str:
+    """stdout of `code` run in a fresh interpreter on this source tree."""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT), SDL_VIDEODRIVER="dummy"))
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip().splitlines()[-1]
+
+
+def test_a_small_graphs_analysis_and_predictions_load_no_scipy():
+    # the start-up analysis of a run (connectivity, spectrum, consensus weights, the summary's predictions) of
+    # a small fixed graph is numpy alone; scipy.sparse with csgraph and linalg would cost ~0.2 s of CPU to load
+    code = ("import sys\nfrom robotsim.config import load\nfrom robotsim.graph import analyze, components, "
+            "static_topology\nfrom robotsim.laws import make_law\nfrom robotsim.theory import bounds, is_symmetric,"
+            " predicted_rate\nfor name in ('paper_fig9_rendezvous', 'future_unbalanced', 'paper_fig6_robot2_moves',"
+            " 'showcase_ring30'):\n    world = load(f'worlds/{name}.toml')\n"
+            "    topology = static_topology(world.graph, world.robots.count, world.seed)\n"
+            "    report = analyze(topology)\n    assert report.consensus_weights is not None, name\n"
+            "    components(topology, 'strong')\n"
+            "    b = bounds(report, make_law(world).consensus_gain(), is_symmetric(topology))\n"
+            "    predicted_rate(report.spectrum, 1.0, world.sim.control_dt)\n"
+            "print(sorted({m for m in sys.modules if m.split('.')[0] in ('scipy', 'networkx')}))")
+    assert fresh(code) == "[]"
+
+
+def test_a_run_of_a_small_world_loads_no_sparse_graph_routines_pygame_or_imageio(tmp_path):
+    # scipy.sparse itself may come with sensing's KD-tree; its graph and linear-algebra parts must not
+    status, heavy = modules_after("run", "worlds/paper_fig9_rendezvous.toml", "--no-video", "-q", "--summary",
+                                  str(tmp_path / "summary.json"))
+    assert status == 0 and not {"pygame", "imageio", "imageio_ffmpeg", "matplotlib", "networkx"} & set(heavy)
+    code = ("import sys\nfrom robotsim.cli import main\nassert main(['run', 'worlds/paper_fig9_rendezvous.toml', "
+            f"'--no-video', '-q', '--summary', {str(tmp_path / 'again.json')!r}]) == 0\n"
+            "print(sorted(m for m in ('scipy.sparse.csgraph', 'scipy.sparse.linalg') if m in sys.modules))")
+    assert fresh(code) == "[]"
