@@ -88,3 +88,17 @@ def test_a_run_of_a_small_world_loads_no_sparse_graph_routines_pygame_or_imageio
             f"'--no-video', '-q', '--summary', {str(tmp_path / 'again.json')!r}]) == 0\n"
             "print(sorted(m for m in ('scipy.sparse.csgraph', 'scipy.sparse.linalg') if m in sys.modules))")
     assert fresh(code) == "[]"
+
+
+def test_the_command_line_runs_blas_on_one_thread_unless_told_otherwise():
+    # OpenBLAS starts a thread per core as numpy loads (tens of ms of every command); no step uses BLAS
+    code = ("import os, sys\nfrom robotsim.__main__ import main\n"
+            "assert main(['check', '-q', 'worlds/paper_fig9_rendezvous.toml']) == 0\n"
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'))")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    for given, expected in ((None, "1"), ("3", "3")):
+        run_env = dict(env, PYTHONPATH=str(ROOT), **({} if given is None else {"OPENBLAS_NUM_THREADS": given}))
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120,
+                              env=run_env)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.split()[-1] == expected
