@@ -102,3 +102,15 @@ def test_the_command_line_runs_blas_on_one_thread_unless_told_otherwise():
                               env=run_env)
         assert done.returncode == 0, done.stderr
         assert done.stdout.split()[-1] == expected
+
+
+def test_loading_the_kernels_skips_numbas_blas_probe_and_leaves_numbas_linear_algebra_working():
+    # numba's target set-up probes for BLAS by importing scipy.linalg (~0.13 s of CPU); robotsim._jit answers
+    # that one probe "no BLAS" (its kernels call none), and numba's np.dot still works in other code after
+    code = ("import sys\nimport numpy as np\nfrom robotsim import kernels\n"
+            "offsets, order = kernels.group_by(np.array([1, 0, 1]), 2)\nassert offsets.tolist() == [0, 1, 3]\n"
+            "skipped = 'scipy.linalg' not in sys.modules\nimport numba\nimport scipy.linalg\n"
+            "from robotsim._jit import _BLAS_HOOK\n"
+            "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
+            "print(skipped, _BLAS_HOOK in sys.meta_path, dot(np.ones(3), np.arange(3.0)))")
+    assert fresh(code) == "True False 3.0"
