@@ -860,7 +860,7 @@ def _check_inside(source: str, keypaths: list[str], pos: np.ndarray, radius: np.
                           f"{_fmt(radius[i])} m is not inside the arena {_fmt(arena.width)} x {_fmt(arena.height)} m")
 
 
-ALL_PAIRS_UP_TO = 64  # robots: below this, overlaps are checked over all pairs (no KD-tree, so no scipy import)
+ALL_PAIRS_UP_TO = 200  # robots: up to this, overlaps are checked over all pairs (no KD-tree, so no scipy import)
 
 
 def _check_no_overlap(source: str, keypaths: list[str], pos: np.ndarray, radius: np.ndarray, arena: ArenaSpec) -> None:

@@ -27,6 +27,14 @@ def test_check_imports_no_scipy_networkx_pymunk_pygame_imageio_or_numba():
     assert status == 0 and heavy == []
 
 
+def test_checking_proximity_graphs_and_random_placement_up_to_200_robots_loads_no_scipy():
+    # the graph at t = 0 for the stability warnings and the overlap check take all pairs with numpy up to 200
+    # robots (showcase_proximity100: 100 robots placed at random on a proximity graph)
+    status, heavy = modules_after("check", "worlds/future_dropout.toml", "worlds/future_flocking.toml",
+                                  "worlds/showcase_proximity100.toml")
+    assert status == 0 and heavy == []
+
+
 def test_checking_a_random_graph_loads_networkx_only_to_draw_it():
     # check's stability warnings need the graph at t = 0; an Erdos-Renyi graph is drawn by networkx's seeded
     # generator (the one the simulation uses), its spectrum by numpy
