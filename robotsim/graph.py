@@ -188,10 +188,11 @@ def laplacian(topology: Topology, *, dense: bool = True) -> np.ndarray | sparse.
 
 
 def dense_laplacian(topology: Topology) -> np.ndarray:
-    """L = D - A as a dense (N, N) array with numpy alone, the same bits as the sparse one densified.
+    """L = D - A as a dense (N, N) array with numpy alone: the sparse one densified, to rounding.
 
-    The degrees are summed edge by edge in the topology's order (by receiver, then sender), as a CSR row sum
-    adds a row's entries; the diagonal is D - A like the sparse difference, so a self-loop counts as there."""
+    The degrees are summed edge by edge in the topology's order (by receiver, then sender): with unit weights
+    exactly scipy's; with other weights scipy's row sums may differ in the last bit. The diagonal is D - A like
+    the sparse difference, so a self-loop counts as there."""
     n = topology.count
     adjacency = np.zeros((n, n))
     np.add.at(adjacency, (topology.receiver, topology.sender), topology.weight)
