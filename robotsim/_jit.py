@@ -20,7 +20,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from fractions import Fraction
-from types import ModuleType
+from types import FrameType, ModuleType
 from typing import TypeVar, cast
 
 import numba
@@ -35,7 +35,8 @@ PROBED_MODULE = "scipy.linalg"  # it imports scipy.linalg.cython_blas; a finder 
 
 
 class _SkipNumbasBlasProbe(importlib.abc.MetaPathFinder):
-    """An import hook that fails one import: numba's BLAS probe, while numba.np.arraymath is being imported.
+    """An import hook that fails one import: numba's BLAS probe, scipy.linalg imported from numba.np.arraymath's
+    import on this thread (another thread's import of scipy.linalg goes through).
 
     numba then records that it has no BLAS (numba.np.arraymath._HAVE_BLAS), which changes one thing: np.convolve
     and np.correlate in code numba compiles later in this process sum with a plain loop. robotsim's kernels
@@ -49,18 +50,29 @@ class _SkipNumbasBlasProbe(importlib.abc.MetaPathFinder):
         if fullname != PROBED_MODULE:
             return None
         _remove_blas_hook()  # asked once (a finder is asked only while scipy.linalg is not loaded)
-        probing = sys.modules.get(PROBING_MODULE)
-        if probing is not None and getattr(getattr(probing, "__spec__", None), "_initializing", False):
+        if _imported_from(PROBING_MODULE):
             raise ImportError(f"{PROBED_MODULE} not loaded for numba's BLAS probe (robotsim._jit)", name=fullname)
         return None
+
+
+def _imported_from(module: str) -> bool:
+    """True when code of `module` is on this thread's stack (its import is running here, not in another thread)."""
+    frame: FrameType | None = sys._getframe(1)
+    while frame is not None:
+        if frame.f_globals.get("__name__") == module:
+            return True
+        frame = frame.f_back
+    return False
 
 
 _BLAS_HOOK = _SkipNumbasBlasProbe()
 
 
 def _remove_blas_hook() -> None:
-    if _BLAS_HOOK in sys.meta_path:
+    try:
         sys.meta_path.remove(_BLAS_HOOK)
+    except ValueError:  # removed already (by another thread's import)
+        pass
 
 
 if PROBING_MODULE not in sys.modules:  # numba's target is not set up yet in this process

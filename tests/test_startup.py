@@ -122,3 +122,9 @@ def test_loading_the_kernels_skips_numbas_blas_probe_and_leaves_numbas_linear_al
             "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
             "print(skipped, _BLAS_HOOK in sys.meta_path, dot(np.ones(3), np.arange(3.0)))")
     assert fresh(code) == "True False 3.0"
+
+
+def test_the_blas_probe_hook_lets_any_other_import_of_scipy_linalg_through():
+    code = ("import sys\nimport robotsim.kernels\nfrom robotsim._jit import _BLAS_HOOK\nhooked = _BLAS_HOOK in sys.meta_path\n"
+            "import scipy.linalg\nprint(hooked, _BLAS_HOOK in sys.meta_path, scipy.linalg.solve([[2.0]], [4.0])[0])")
+    assert fresh(code) == "True False 2.0"
