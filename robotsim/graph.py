@@ -2,12 +2,7 @@
 
 Edges are directed index arrays: `sender[e] -> receiver[e]` with weight a_ij (i = receiver, j = sender), so
 row i of L holds robot i's in-neighbours: L[i, i] = sum_j a_ij, L[i, j] = -a_ij. An undirected edge is two
-directed ones. networkx is used for random generators only (always seeded).
-
-A small graph (up to SMALL_GRAPH robots: every shipped world with a fixed graph) is analysed with numpy alone,
-densely: connectivity from its reachability matrix, the consensus weights from a dense solve. Larger ones use
-scipy's sparse graph routines. scipy.sparse with its csgraph and linalg costs about 0.2 s of CPU to import,
-more than a small world's whole analysis, so a run of a small world does not load it (tests/test_startup.py).
+directed ones. networkx is used for generators (always seeded) and for graph connectivity.
 """
 
 from __future__ import annotations
@@ -35,7 +30,6 @@ __all__ = [
 ]
 
 DENSE_LIMIT = 500  # robots; above this the spectrum is not computed densely (an N x N matrix: 2 MB at 500)
-SMALL_GRAPH = 200  # robots; up to this connectivity and consensus weights are found densely with numpy alone
 
 
 @dataclass(frozen=True)
@@ -176,27 +170,22 @@ def laplacian(topology: Topology, *, dense: bool) -> np.ndarray | sparse.csr_mat
 
 
 def laplacian(topology: Topology, *, dense: bool = True) -> np.ndarray | sparse.csr_matrix:
-    """The in-degree Laplacian L = D - A (row i: robot i's in-neighbours); dense with numpy alone, or sparse."""
-    if dense:
-        return dense_laplacian(topology)
+    """The in-degree Laplacian L = D - A (row i: robot i's in-neighbours)."""
     n = topology.count
     from scipy import sparse
 
     adjacency = sparse.csr_matrix((topology.weight, (topology.receiver, topology.sender)), shape=(n, n))
     lap = sparse.diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency
-    return lap.tocsr()
+    return lap.toarray() if dense else lap.tocsr()
 
 
 def dense_laplacian(topology: Topology) -> np.ndarray:
-    """L = D - A as a dense (N, N) array with numpy alone: the sparse one densified, to rounding.
-
-    The degrees are summed edge by edge in the topology's order (by receiver, then sender): with unit weights
-    exactly scipy's; with other weights scipy's row sums may differ in the last bit. The diagonal is D - A like
-    the sparse difference, so a self-loop counts as there."""
+    """L = D - A as a dense (N, N) array with numpy alone (for small graphs where scipy need not load)."""
     n = topology.count
-    adjacency = np.zeros((n, n))
-    np.add.at(adjacency, (topology.receiver, topology.sender), topology.weight)
-    return np.diag(topology.in_degree()) - adjacency
+    lap = np.zeros((n, n))
+    np.add.at(lap, (topology.receiver, topology.sender), -topology.weight)
+    lap[np.diag_indices(n)] -= lap.sum(axis=1)
+    return lap
 
 
 def dense_spectrum(lap: np.ndarray, directed: bool) -> np.ndarray:
@@ -221,14 +210,6 @@ def consensus_weights(topology: Topology, *, spanning: bool | None = None,
         return None
     if _balanced(topology) if balanced is None else balanced:
         return np.full(n, 1.0 / n)
-    if n <= SMALL_GRAPH:
-        system = dense_laplacian(topology).T
-        system[0, :] = 1.0  # replace one (redundant) equation with the normalisation
-        rhs = np.zeros(n)
-        rhs[0] = 1.0
-        p = np.linalg.solve(system, rhs)
-        p[np.abs(p) < 1e-12] = 0.0
-        return p
     lap = laplacian(topology, dense=False).T.tolil()
     lap[0, :] = np.ones(n)  # replace one (redundant) equation with the normalisation
     rhs = np.zeros(n)
@@ -248,44 +229,16 @@ def _adjacency(topology: Topology) -> sparse.csr_matrix:
     return sparse.csr_matrix((np.ones(topology.sender.size), (topology.sender, topology.receiver)), shape=(n, n))
 
 
-def _dense_reach(count: int, sender: np.ndarray, receiver: np.ndarray) -> np.ndarray:
-    """(N, N) bool: reach[i, j] when j can be reached from i along edges sender -> receiver (i reaches itself).
-
-    Warshall's transitive closure, one numpy pass per robot: N passes over N x N booleans (a few ms at
-    SMALL_GRAPH robots)."""
-    reach = np.eye(count, dtype=bool)
-    reach[sender, receiver] = True
-    for k in range(count):
-        reach |= reach[:, k, None] & reach[None, k, :]
-    return reach
-
-
-def _labels(topology: Topology, connection: str, adjacency: sparse.csr_matrix | None = None) -> np.ndarray:
-    """The weakly or strongly connected component of each robot (N,), numbered 0, 1, ... (any order)."""
-    n = topology.count
-    if n == 0:
-        return np.zeros(0, dtype=np.int64)
-    if n <= SMALL_GRAPH:
-        sender, receiver = topology.sender, topology.receiver
-        if connection == "weak":
-            sender, receiver = np.concatenate((sender, receiver)), np.concatenate((receiver, sender))
-        reach = _dense_reach(n, sender, receiver)
-        together = reach & reach.T  # i and j reach each other (both ways, when weak: connected)
-        first = np.argmax(together, axis=1)  # the lowest robot of i's component
-        return np.unique(first, return_inverse=True)[1].reshape(n)
-    from scipy.sparse import csgraph
-
-    adjacency = _adjacency(topology) if adjacency is None else adjacency
-    return csgraph.connected_components(adjacency, directed=True, connection=connection)[1]
-
-
 def _source_components(topology: Topology,
                        adjacency: sparse.csr_matrix | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Strongly connected component of each robot (N,) and the components no other one feeds (sources).
 
     The condensation of the graph is a DAG; its sources are the components with no edge coming in from
-    another component. Index arrays throughout (no Python object per robot or per edge)."""
-    label = _labels(topology, "strong", adjacency)
+    another component. Sparse index arrays throughout (no Python object per robot or per edge)."""
+    adjacency = _adjacency(topology) if adjacency is None else adjacency
+    from scipy.sparse import csgraph
+
+    _, label = csgraph.connected_components(adjacency, directed=True, connection="strong")
     across = label[topology.sender] != label[topology.receiver]
     fed = np.zeros(int(label.max(initial=-1)) + 1, dtype=bool)
     fed[label[topology.receiver[across]]] = True
@@ -307,7 +260,9 @@ def components(topology: Topology, connection: str = "weak") -> list[list[int]]:
     """The (weakly or strongly) connected components as sorted lists of robots, ordered by first robot."""
     if topology.count == 0:
         return []
-    label = _labels(topology, connection)
+    from scipy.sparse import csgraph
+
+    _, label = csgraph.connected_components(_adjacency(topology), directed=True, connection=connection)
     order = np.argsort(label, kind="stable")
     groups = np.split(order, np.flatnonzero(np.diff(label[order])) + 1)
     return sorted((g.tolist() for g in groups), key=lambda g: g[0])
@@ -363,8 +318,10 @@ class GraphReport:
 def analyze(topology: Topology) -> GraphReport:
     """Spectrum, connectivity and consensus weights of a topology."""
     n = topology.count
-    adjacency = None if n <= SMALL_GRAPH else _adjacency(topology)
-    connected = n <= 1 or int(_labels(topology, "weak", adjacency).max(initial=0)) == 0
+    adjacency = _adjacency(topology)
+    from scipy.sparse import csgraph
+
+    connected = n <= 1 or csgraph.connected_components(adjacency, directed=True, connection="weak")[0] == 1
     label, sources = _source_components(topology, adjacency)  # one strong-component pass serves three answers
     strongly = n <= 1 or int(label.max(initial=0)) == 0
     spanning = n <= 1 or len(sources) == 1

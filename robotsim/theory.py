@@ -21,11 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from .config import World
+from .config import ALL_PAIRS_UP_TO, World
 from .geometry import wrap_angle
 from .graph import (
     DENSE_LIMIT,
-    SMALL_GRAPH,
     GraphReport,
     Topology,
     analyze,
@@ -71,11 +70,8 @@ def is_symmetric(topology: Topology) -> bool:
     The delay bound is proven for symmetric Laplacians, so `directed = true` with both directions of every
     edge at equal weights gets one too (in `analyze` and in the run summary alike).
     """
-    if topology.count <= SMALL_GRAPH:  # numpy alone: a run of a small world loads no scipy.sparse
-        lap = laplacian(topology)
-        return bool(float(np.abs(lap - lap.T).max(initial=0.0)) <= 1e-8)
-    sparse_lap = laplacian(topology, dense=False)
-    asymmetry = abs(sparse_lap - sparse_lap.T)
+    lap = laplacian(topology, dense=False)
+    asymmetry = abs(lap - lap.T)
     return bool(asymmetry.nnz == 0 or float(asymmetry.max()) <= 1e-8)
 
 
@@ -403,7 +399,7 @@ def parameter_warnings(world: World) -> list[str]:
         positions, radius = world.robots.positions, world.graph.radius
         if radius is None:  # config.load sets it for proximity graphs
             raise ValueError(f"{world.source}: graph.radius: a proximity graph needs one")
-        if n <= SMALL_GRAPH:  # all pairs with numpy (as the KD-tree: distance <= radius): `check` loads no scipy
+        if n <= ALL_PAIRS_UP_TO:  # all pairs (as the KD-tree: distance <= radius), as config's overlap check
             i, j = np.triu_indices(n, k=1)
             offsets = positions[j] - positions[i]
             near = np.einsum("ij,ij->i", offsets, offsets) <= radius ** 2

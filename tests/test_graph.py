@@ -130,32 +130,3 @@ def test_a_large_split_graph_reports_lambda_2_as_zero():
     report = analyze(topology("explicit", 2 * half, edges=edges, weights=np.ones(len(edges))))
     assert report.eigenvalues is None and not report.connected
     assert report.algebraic_connectivity == 0.0
-
-
-def test_the_dense_small_graph_analysis_agrees_with_scipys_sparse_one(monkeypatch):
-    # graphs up to SMALL_GRAPH robots are analysed with numpy alone (start-up); larger ones with scipy.sparse
-    import robotsim.graph as graph_module
-
-    rng = np.random.default_rng(7)
-    for _ in range(300):
-        n = int(rng.integers(1, 40))
-        directed = bool(rng.integers(0, 2))
-        mask = rng.random((n, n)) < rng.uniform(0.0, 0.3)
-        np.fill_diagonal(mask, False)
-        if not directed:
-            mask = np.triu(mask)
-        weights = rng.uniform(0.1, 3.0, int(mask.sum())) if rng.random() < 0.5 else None
-        topology = graph_module._from_pairs(n, np.argwhere(mask), weights, directed)
-        dense = analyze(topology)
-        dense_parts = [graph_module.components(topology, c) for c in ("weak", "strong")]
-        monkeypatch.setattr(graph_module, "SMALL_GRAPH", 0)
-        sparse = analyze(topology)
-        assert [graph_module.components(topology, c) for c in ("weak", "strong")] == dense_parts
-        monkeypatch.setattr(graph_module, "SMALL_GRAPH", 200)
-        for name in ("connected", "strongly_connected", "has_spanning_tree", "balanced", "roots"):
-            assert getattr(dense, name) == getattr(sparse, name), name
-        assert np.allclose(laplacian(topology), laplacian(topology, dense=False).toarray(), rtol=1e-14, atol=1e-14)
-        if sparse.consensus_weights is None:
-            assert dense.consensus_weights is None
-        else:
-            assert np.allclose(dense.consensus_weights, sparse.consensus_weights, rtol=1e-12, atol=1e-12)

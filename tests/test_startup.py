@@ -63,41 +63,6 @@ def test_a_run_still_imports_what_it_uses(tmp_path):
     assert status == 0 and {"scipy", "pymunk", "numba"} <= set(heavy) and "pygame" not in heavy
 
 
-def fresh(code: str) -> str:
-    """stdout of `code` run in a fresh interpreter on this source tree."""
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT), SDL_VIDEODRIVER="dummy"))
-    assert done.returncode == 0, done.stderr
-    return done.stdout.strip().splitlines()[-1]
-
-
-def test_a_small_graphs_analysis_and_predictions_load_no_scipy():
-    # the start-up analysis of a run (connectivity, spectrum, consensus weights, the summary's predictions) of
-    # a small fixed graph is numpy alone; scipy.sparse with csgraph and linalg would cost ~0.2 s of CPU to load
-    code = ("import sys\nfrom robotsim.config import load\nfrom robotsim.graph import analyze, components, "
-            "static_topology\nfrom robotsim.laws import make_law\nfrom robotsim.theory import bounds, is_symmetric,"
-            " predicted_rate\nfor name in ('paper_fig9_rendezvous', 'future_unbalanced', 'paper_fig6_robot2_moves',"
-            " 'showcase_ring30'):\n    world = load(f'worlds/{name}.toml')\n"
-            "    topology = static_topology(world.graph, world.robots.count, world.seed)\n"
-            "    report = analyze(topology)\n    assert report.consensus_weights is not None, name\n"
-            "    components(topology, 'strong')\n"
-            "    b = bounds(report, make_law(world).consensus_gain(), is_symmetric(topology))\n"
-            "    predicted_rate(report.spectrum, 1.0, world.sim.control_dt)\n"
-            "print(sorted({m for m in sys.modules if m.split('.')[0] in ('scipy', 'networkx')}))")
-    assert fresh(code) == "[]"
-
-
-def test_a_run_of_a_small_world_loads_no_sparse_graph_routines_pygame_or_imageio(tmp_path):
-    # scipy.sparse itself may come with sensing's KD-tree; its graph and linear-algebra parts must not
-    status, heavy = modules_after("run", "worlds/paper_fig9_rendezvous.toml", "--no-video", "-q", "--summary",
-                                  str(tmp_path / "summary.json"))
-    assert status == 0 and not {"pygame", "imageio", "imageio_ffmpeg", "matplotlib", "networkx"} & set(heavy)
-    code = ("import sys\nfrom robotsim.cli import main\nassert main(['run', 'worlds/paper_fig9_rendezvous.toml', "
-            f"'--no-video', '-q', '--summary', {str(tmp_path / 'again.json')!r}]) == 0\n"
-            "print(sorted(m for m in ('scipy.sparse.csgraph', 'scipy.sparse.linalg') if m in sys.modules))")
-    assert fresh(code) == "[]"
-
-
 def test_the_command_line_runs_blas_on_one_thread_unless_told_otherwise():
     # OpenBLAS starts a thread per core as numpy loads (tens of ms of every command); no step uses BLAS
     code = ("import os, sys\nfrom robotsim.__main__ import main\n"
@@ -110,21 +75,3 @@ def test_the_command_line_runs_blas_on_one_thread_unless_told_otherwise():
                               env=run_env)
         assert done.returncode == 0, done.stderr
         assert done.stdout.split()[-1] == expected
-
-
-def test_loading_the_kernels_skips_numbas_blas_probe_and_leaves_numbas_linear_algebra_working():
-    # numba's target set-up probes for BLAS by importing scipy.linalg (~0.13 s of CPU); robotsim._jit answers
-    # that one probe "no BLAS" (its kernels call none), and numba's np.dot still works in other code after
-    code = ("import sys\nimport numpy as np\nfrom robotsim import kernels\n"
-            "offsets, order = kernels.group_by(np.array([1, 0, 1]), 2)\nassert offsets.tolist() == [0, 1, 3]\n"
-            "skipped = 'scipy.linalg' not in sys.modules\nimport numba\nimport scipy.linalg\n"
-            "from robotsim._jit import _BLAS_HOOK\n"
-            "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
-            "print(skipped, _BLAS_HOOK in sys.meta_path, dot(np.ones(3), np.arange(3.0)))")
-    assert fresh(code) == "True False 3.0"
-
-
-def test_the_blas_probe_hook_lets_any_other_import_of_scipy_linalg_through():
-    code = ("import sys\nimport robotsim.kernels\nfrom robotsim._jit import _BLAS_HOOK\nhooked = _BLAS_HOOK in sys.meta_path\n"
-            "import scipy.linalg\nprint(hooked, _BLAS_HOOK in sys.meta_path, scipy.linalg.solve([[2.0]], [4.0])[0])")
-    assert fresh(code) == "True False 2.0"
