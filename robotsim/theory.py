@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import World
+from .config import ALL_PAIRS_UP_TO, World
 from .geometry import wrap_angle
 from .graph import (
     DENSE_LIMIT,
@@ -396,9 +396,18 @@ def parameter_warnings(world: World) -> list[str]:
         return []
     topology = static_topology(world.graph, n, world.seed)
     if topology is None:  # a proximity graph: the one at t = 0
-        from scipy.spatial import cKDTree
+        positions, radius = world.robots.positions, world.graph.radius
+        if radius is None:  # config.load sets it for proximity graphs
+            raise ValueError(f"{world.source}: graph.radius: a proximity graph needs one")
+        if n <= ALL_PAIRS_UP_TO:  # all pairs (as the KD-tree: distance <= radius), as config's overlap check
+            i, j = np.triu_indices(n, k=1)
+            offsets = positions[j] - positions[i]
+            near = np.einsum("ij,ij->i", offsets, offsets) <= radius ** 2
+            pairs = np.stack((i[near], j[near]), axis=1)
+        else:
+            from scipy.spatial import cKDTree
 
-        pairs = cKDTree(world.robots.positions).query_pairs(world.graph.radius, output_type="ndarray")
+            pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
         topology = proximity_topology(n, pairs)
     if n <= DENSE_LIMIT:  # the dense spectrum with numpy alone: `robotsim check` loads no scipy for it
         lap = dense_laplacian(topology)

@@ -27,6 +27,14 @@ def test_check_imports_no_scipy_networkx_pymunk_pygame_imageio_or_numba():
     assert status == 0 and heavy == []
 
 
+def test_checking_proximity_graphs_and_random_placement_up_to_200_robots_loads_no_scipy():
+    # the graph at t = 0 for the stability warnings and the overlap check take all pairs with numpy up to 200
+    # robots (showcase_proximity100: 100 robots placed at random on a proximity graph)
+    status, heavy = modules_after("check", "worlds/future_dropout.toml", "worlds/future_flocking.toml",
+                                  "worlds/showcase_proximity100.toml")
+    assert status == 0 and heavy == []
+
+
 def test_checking_a_random_graph_loads_networkx_only_to_draw_it():
     # check's stability warnings need the graph at t = 0; an Erdos-Renyi graph is drawn by networkx's seeded
     # generator (the one the simulation uses), its spectrum by numpy
@@ -53,3 +61,17 @@ def test_a_run_still_imports_what_it_uses(tmp_path):
     status, heavy = modules_after("run", "worlds/paper_fig6_robot2_moves.toml", "--no-video", "-q", "--summary",
                                   str(tmp_path / "summary.json"))
     assert status == 0 and {"scipy", "pymunk", "numba"} <= set(heavy) and "pygame" not in heavy
+
+
+def test_the_command_line_runs_blas_on_one_thread_unless_told_otherwise():
+    # OpenBLAS starts a thread per core as numpy loads (tens of ms of every command); no step uses BLAS
+    code = ("import os, sys\nfrom robotsim.__main__ import main\n"
+            "assert main(['check', '-q', 'worlds/paper_fig9_rendezvous.toml']) == 0\n"
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'))")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    for given, expected in ((None, "1"), ("3", "3")):
+        run_env = dict(env, PYTHONPATH=str(ROOT), **({} if given is None else {"OPENBLAS_NUM_THREADS": given}))
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120,
+                              env=run_env)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.split()[-1] == expected
