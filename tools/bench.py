@@ -264,8 +264,10 @@ def least_pymunk_bytes(n: int, seed: int = 5) -> int:
         return space
 
     warm = space_of(loads(world_text(12, seed), source="bench-warm.toml").robots.positions)  # one-off costs
+    # placed before the baseline: placing many robots loads scipy's KD-tree, which is not pymunk's
+    positions = loads(world_text(n, seed), source=f"bench-{n}.toml").robots.positions
     baseline = _rss_bytes()
-    space = space_of(loads(world_text(n, seed), source=f"bench-{n}.toml").robots.positions)
+    space = space_of(positions)
     held = max(0, _rss_bytes() - baseline)
     del space, warm
     return held
