@@ -53,7 +53,7 @@ if TYPE_CHECKING:  # the filter's kernels (numba) and the sensor (scipy) load wh
     from .sensing import Measurements  # `robotsim check` can ask for safety_range_warning without them
 
 __all__ = ["SafetyFilter", "default_safety_range", "safety_range_warning", "sampling_margin", "barrier_distance",
-           "barrier_reach"]
+           "barrier_reach", "listen_steps"]
 
 ESCAPE_TIME = 1.5  # s, how long a robot keeps sliding round its blocker once it has started (hysteresis)
 
@@ -102,6 +102,17 @@ def barrier_reach(world: World, lookahead: float | None = None) -> float:
     gamma = s.gamma
     reach = (2 * U + math.sqrt(4 * U * U + gamma * gamma * D * D)) / gamma  # |a| U = gamma (d^2 - D^2) / 4
     return reach + 2 * ahead + 2 * v * world.sim.control_dt
+
+
+def listen_steps(world: World) -> int:
+    """Control steps a robot holds still at the start under lossy proximity sensing (0 without dropout on
+    the collision channel): the least k with dropout^k <= DROPOUT_CONFIDENCE, so that every robot already in
+    range at the start has been received at least once before anyone moves (robotsim.faults)."""
+    from .faults import faulty_proximity, lost_steps_allowed
+
+    if not faulty_proximity(world) or world.sensing.dropout <= 0:
+        return 0
+    return lost_steps_allowed(world.sensing.dropout)
 
 
 def needed_range(world: World) -> float:
@@ -156,6 +167,13 @@ class SafetyFilter:
         self._uniform_key: tuple | None = None  # (radius, max_speed, _uniform's answer) of the last arrays seen
         # tighten the barriers by the sensing error bound when the measurements carry one (faulty sensing)
         self.robust = world.safety.robust
+        # Lossy proximity sensing: a robot has no memory of a pair it has never received, so at the start (and
+        # whenever the robots are renumbered, which voids the memory) it listens before it moves: it holds
+        # still for `listen_steps` control steps, after which every robot in range has been received with
+        # probability 1 - dropout^listen_steps >= 1 - DROPOUT_CONFIDENCE, the confidence the range already
+        # allows for a robot moving in unseen (robotsim.faults, docs/safety.md).
+        self.listen_steps = listen_steps(world) if self.robust else 0
+        self._listen_until = 0  # the filter's step count up to which every command is held at zero
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
@@ -250,7 +268,13 @@ class SafetyFilter:
         if len(self._side) != n:
             self._side = np.zeros(n)
             self._until = np.zeros(n, dtype=np.int64)
+            self._listen_until = self._step + self.listen_steps  # the sensing memory starts empty again
         self._step += 1
+        if self._step <= self._listen_until:  # listening: u = 0 satisfies every barrier, seen or not
+            self.active_fraction = float(np.count_nonzero(np.any(u != 0.0, axis=1))) / n
+            self.blocked_fraction = 0.0
+            self.relaxed = 0
+            return np.zeros((n, 2))
         D, dist, touching = self._pair
         has_targets = targets is not None
         out = np.empty((n, 2))

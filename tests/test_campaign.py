@@ -121,3 +121,21 @@ def test_sixty_campaign_worlds_pass_through_robotsim_sweep(tmp_path):
     assert len(rows) == 60
     failed = [(r["world"], r["why"]) for r in rows if not r["passed"]]
     assert not failed, failed
+
+
+def test_world_230_keeps_its_margin_from_the_start():
+    """Campaign world 230 (the sweep's seed): robot 10 never received robot 23, 7.8 cm away at the start, in
+    its first nine control steps (dropout 37.5 %), drove at it blind and came within 2.3 cm against the 5 cm
+    margin at 0.2 s. Listening before moving (robotsim.safety.listen_steps) keeps the margin."""
+    from robotsim.simulation import Simulation
+
+    data = campaign.generate(230)
+    data["seed"] = 541850471  # the seed sweeps/campaign.toml runs it with
+    data["sim"] = dict(data["sim"], duration=1.0)
+    world, _ = campaign.finish(data)
+    sim = Simulation(world, record=False)
+    for _ in range(world.sim.control_steps):
+        sim.step()
+    summary = sim.summary()
+    assert summary["start_clearance"] >= world.safety.margin
+    assert summary["min_clearance_after_start"] >= world.safety.margin

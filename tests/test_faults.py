@@ -124,3 +124,28 @@ def test_range_grows_with_the_error_bound():
     exact = Simulation(ring(), record=False).safety_range
     noisy = Simulation(ring(noise=0.02), record=False).safety_range
     assert noisy == pytest.approx(exact + 2 * NOISE_SIGMAS * 0.02)
+
+
+def test_robots_listen_before_they_move_under_dropout():
+    """With dropout on the collision channel a robot has no memory of a pair it has never received: every
+    robot holds still for listen_steps control steps (the least k with p^k <= 1e-6), then moves; the
+    unmodified filter (robust = false) does not wait."""
+    from robotsim.faults import lost_steps_allowed
+    from robotsim.safety import listen_steps
+
+    world = ring(dropout=0.5, duration=2.0)
+    hold = listen_steps(world)
+    assert hold == lost_steps_allowed(0.5) == 20
+    assert listen_steps(ring(noise=0.02, delay=0.1)) == 0  # nothing is lost: nothing to wait for
+    assert listen_steps(ring(dropout=0.5, faults="graph")) == 0  # the collision channel is exact
+    sim = Simulation(world, record=False)
+    start = sim.poses.copy()
+    for _ in range(hold):
+        sim.step()
+        assert not sim.speed_command.any() and not sim.turn_command.any()
+    assert np.allclose(sim.poses, start)
+    sim.step()
+    assert np.abs(sim.speed_command).max() > 0.1  # and then the group sets off
+    plain = Simulation(ring(dropout=0.5, duration=2.0, robust=False), record=False)
+    plain.step()
+    assert np.abs(plain.speed_command).max() > 0.1
