@@ -12,11 +12,17 @@ uses) suffers the same faults as the consensus channel:
 Alongside each measurement it reports the bound E (m) on the distance between the measured and the true
 relative position that holds by construction, with the stated probability for the noise:
 
-    E = NOISE_SIGMAS sigma + (vmax_i + vmax_j) age          (walls and obstacles: vmax_i age; they stand still)
+    E = NOISE_SIGMAS sigma + |c_i(t) - c_i(t - age)| + vmax_j age     (walls and obstacles: no vmax_j term)
 
-where age = delay, plus the time since the last measurement received for a lost one. The noise term fails
-with probability exp(-NOISE_SIGMAS^2 / 2) per measurement (the tail of the 2-D Gaussian's radius, a Rayleigh
-distribution: 3.4e-4 at 4 sigma). robotsim.safety tightens every barrier by E (docs/safety.md).
+where age = delay, plus the time since the last measurement received for a lost one, and |c_i(t) - c_i(t - age)|
+is how far the receiver itself moved since the instant measured: its own odometry tells it (the same odometry
+the consensus estimator and the gyro turn use), so a robot standing still is not charged for its own
+max_speed (at most vmax_i age, which `worst_error` keeps). The offset's error is the sender's motion minus the
+receiver's, so the triangle inequality bounds it; for walls and obstacles (convex sets) the map from a
+position to its offset from the closest surface point is 1-Lipschitz, so the receiver's motion bounds it.
+The noise term fails with probability exp(-NOISE_SIGMAS^2 / 2) per measurement (the tail of the 2-D
+Gaussian's radius, a Rayleigh distribution: 3.4e-4 at 4 sigma). robotsim.safety tightens every barrier by E
+(docs/safety.md).
 
 Nothing here is used with `faults = "graph"` (the default), so such worlds run exactly as before.
 """
@@ -92,6 +98,7 @@ class ProximityFaults:
         self._keys = np.zeros(0, dtype=np.int64)
         self._offsets = np.zeros((0, 2))
         self._taken = np.zeros(0, dtype=np.int64)
+        self._anchor = np.zeros((0, 2))  # the receiver's position at the instant each remembered one shows
         self._count = -1
         self.lost = 0  # measurements lost this step (replaced by memory or not sensed)
         self.sender = np.zeros(0, dtype=np.int64)
@@ -118,6 +125,7 @@ class ProximityFaults:
             self._keys = np.zeros(0, dtype=np.int64)
             self._offsets = np.zeros((0, 2))
             self._taken = np.zeros(0, dtype=np.int64)
+            self._anchor = np.zeros((0, 2))
             self._history = None
             self._count = n
         T = self.control_dt
@@ -130,6 +138,7 @@ class ProximityFaults:
         age = np.full(len(receiver), self.delay_steps * T)
         keys = receiver.astype(np.int64) * n + sender
         taken = np.full(len(receiver), step, dtype=np.int64)
+        anchor = sensed.take(receiver, axis=0)  # where the receiver was at the instant measured
         self.lost = 0
         if self.dropout > 0 and len(receiver):
             lost = self.dropout_rng.random(len(receiver)) < self.dropout
@@ -141,20 +150,24 @@ class ProximityFaults:
             offset = offset.copy()
             offset[aged] = self._offsets[where[aged]]
             taken[aged] = self._taken[where[aged]]
+            anchor[aged] = self._anchor[where[aged]]
             age = age + (step - taken) * T
             keep = ~lost | known
-            receiver, sender, offset, age, keys, taken = (receiver[keep], sender[keep], offset[keep], age[keep],
-                                                          keys[keep], taken[keep])
-            self._keys, self._offsets, self._taken = keys, offset, taken  # pairs out of range are forgotten
+            receiver, sender, offset, age, keys, taken, anchor = (
+                receiver[keep], sender[keep], offset[keep], age[keep], keys[keep], taken[keep], anchor[keep])
+            # pairs out of range are forgotten
+            self._keys, self._offsets, self._taken, self._anchor = keys, offset, taken, anchor
         self.sender = sender  # the sensed robot of each row this step (for tests and diagnostics)
         back = compass.conj()
         into = back.take(receiver)
         max_speed = m.max_speed
-        uncertainty = NOISE_SIGMAS * self.noise + (max_speed.take(receiver) + max_speed.take(sender)) * age
+        moved = positions.take(receiver, axis=0) - anchor  # the receiver's own motion since (odometry)
+        uncertainty = NOISE_SIGMAS * self.noise + np.hypot(moved[:, 0], moved[:, 1]) + max_speed.take(sender) * age
         wall_receiver, wall_offset = sensor._walls(sensed)
         if self.noise > 0 and len(wall_receiver):
             wall_offset = wall_offset + self.noise_rng.normal(0.0, self.noise, size=wall_offset.shape)
-        wall_uncertainty = NOISE_SIGMAS * self.noise + max_speed.take(wall_receiver) * self.delay_steps * T
+        own = positions - sensed  # each robot's own motion over the delay (zero without one)
+        wall_uncertainty = NOISE_SIGMAS * self.noise + np.hypot(own[:, 0], own[:, 1]).take(wall_receiver)
         return dataclasses.replace(
             m,
             near_receiver=receiver, near_relative_position=rotate_unit(offset, into),

@@ -149,3 +149,50 @@ def test_robots_listen_before_they_move_under_dropout():
     plain = Simulation(ring(dropout=0.5, duration=2.0, robust=False), record=False)
     plain.step()
     assert np.abs(plain.speed_command).max() > 0.1
+
+
+def test_wall_error_bound_holds_and_charges_only_the_robot_s_own_motion():
+    """Walls and obstacles stand still: a delayed wall reading is off by at most the robot's own motion over
+    the delay (the offset to a convex set's closest point is 1-Lipschitz in the position), so without noise
+    every wall row is within its E of the wall now, and a robot that has not moved is charged nothing."""
+    world = ring(delay=0.1, duration=4.0)
+    sim = Simulation(world, record=False)
+    m = sim.measure()
+    assert len(m.wall_receiver) and np.all(m.wall_uncertainty == 0.0)  # nobody has moved yet
+    worst, charged = -np.inf, 0.0
+    for _ in range(150):
+        sim.step()
+        m = sim.measure()
+        charged = max(charged, float(m.wall_uncertainty.max(initial=0.0)))
+        now_receiver, now_offset = sim.sensor._walls(sim.poses[:, :2])
+        compass = np.exp(1j * sim.poses[:, 2])
+        measured = rotate_unit(m.wall_relative_position, compass[m.wall_receiver])  # back into the world frame
+        for row, robot in enumerate(m.wall_receiver):
+            candidates = now_offset[now_receiver == robot]  # the same wall's row is among them
+            if len(candidates):
+                error = np.hypot(*(candidates - measured[row]).T).min()
+                worst = max(worst, error - m.wall_uncertainty[row])
+    assert worst <= 1e-9, worst
+    assert charged > 0.05  # the robots did move: their own motion is charged
+
+
+def test_a_robot_still_inside_its_wall_bound_is_not_frozen():
+    """Campaign world 180 (delay 0.2 s, max_speed 0.94 m/s): robot 15 starts 0.29 m from two walls of a
+    corner. Charged its own max_speed over the delay (0.19 m) while standing still, its robust wall barriers
+    were violated from the start and it could move neither forward nor back nor turn for the whole run (the
+    cluster failed at 1.57 packing radii). Charged its own motion instead, it leaves the corner."""
+    import importlib.util
+    import os
+
+    path = os.path.join(os.path.dirname(__file__), "..", "tools", "campaign.py")
+    spec = importlib.util.spec_from_file_location("campaign", path)
+    campaign = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(campaign)
+    data = campaign.generate(180)
+    data["sim"] = dict(data["sim"], duration=3.0)
+    world, _ = campaign.finish(data)
+    sim = Simulation(world, record=False)
+    start = sim.poses[15, :2].copy()
+    for _ in range(world.sim.control_steps):
+        sim.step()
+    assert np.hypot(*(sim.poses[15, :2] - start)) > 0.5
