@@ -75,6 +75,21 @@ def test_soak_smoke():
     ok, line = soak.verdict(rows, max_growth=1e9, max_slowdown=1e9)
     assert ok and "RSS growth" in line
     assert not soak.verdict(rows[:1] + [dict(rows[1], rss=rows[0]["rss"] + 2e6)], 1e6, 1e9)[0]
+    assert all(r["steps_per_cpu_second"] > 0 and r["steps_per_second"] > 0 for r in rows)
+    assert "steps/s CPU" in out.getvalue() and "steps/s wall" in out.getvalue()
+
+
+def test_soak_judges_speed_on_cpu_time_not_wall_time():
+    """A window that the machine's load slowed in wall time only (the same CPU time) passes; one slower in CPU
+    time fails."""
+    soak = _tool("soak")
+    steady = {"t": 0.0, "rss": 100e6, "steps_per_cpu_second": 100.0, "steps_per_second": 100.0}
+    rows = [dict(steady, t=60.0 * k) for k in range(5)]
+    loaded = rows[:4] + [dict(rows[4], steps_per_second=20.0)]  # neighbours took 80 % of the core
+    ok, line = soak.verdict(loaded, max_growth=1e6, max_slowdown=1.5)
+    assert ok and "wall steps/s median 100.0, slowest 20.0" in line
+    slower = rows[:4] + [dict(rows[4], steps_per_cpu_second=50.0)]
+    assert not soak.verdict(slower, max_growth=1e6, max_slowdown=1.5)[0]
 
 
 def test_sweep_file_lists_each_world_as_zipped_tables():

@@ -5,10 +5,14 @@
 
 It builds a swarm world (proximity graph, safety on, random start at the benchmark's density), runs it for
 `--duration` simulated seconds, and every `--window` simulated seconds prints the resident set size (RSS, from
-/proc/self/status) and the control steps per second of wall time in that window. The run passes when, after
-the first window (imports, allocation, the first neighbour lists), RSS grows by at most `--max-growth` bytes
-and no window is more than `--max-slowdown` times slower than the median window. The exit status is 0 on a
-pass, 1 on a fail; `--json FILE` keeps every window's figures.
+/proc/self/status) and the control steps per second in that window, twice: per second of this process's CPU
+time (time.process_time) and per second of wall time. The run passes when, after the first window (imports,
+allocation, the first neighbour lists), RSS grows by at most `--max-growth` bytes and no window is more than
+`--max-slowdown` times slower than the median window in CPU time. Speed is judged on CPU time because on a
+shared machine wall time measures the neighbours (a window in which the scheduler gave this process half a
+core looks twice as slow, with nothing in the simulation slower); the wall figures are shown beside it, so a
+quiet machine's run can still be read in wall time. The exit status is 0 on a pass, 1 on a fail; `--json
+FILE` keeps every window's figures.
 
 The recorder's arrays are allocated (and filled with NaN, so touched) before the first step, which is why a
 flat RSS is the expected result: anything that grows per step is a leak. This tool is never run by the test
@@ -81,22 +85,25 @@ def soak_world(robots: int, duration: float, every: int, seed: int = 1000):
 
 def soak(robots: int, duration: float, every: int, window: float, out=sys.stdout,
          collect: list[dict] | None = None) -> list[dict]:
-    """Run the soak; one dict per window: t (s, simulated), rss (bytes), steps_per_second (appended to
-    `collect` as they come, if given, so an interrupted soak keeps its windows)."""
+    """Run the soak; one dict per window: t (s, simulated), rss (bytes), steps_per_cpu_second (control steps
+    per second of this process's CPU time) and steps_per_second (per second of wall time), appended to
+    `collect` as they come, if given, so an interrupted soak keeps its windows."""
     sim = Simulation(soak_world(robots, duration, every))
     steps_per_window = max(1, int(round(window / sim.world.sim.control_dt)))
     total = sim.world.sim.control_steps
     rows = [] if collect is None else collect
-    print(f"{'t (s)':>8} {'RSS (MB)':>10} {'steps/s':>9}", file=out, flush=True)
+    print(f"{'t (s)':>8} {'RSS (MB)':>10} {'steps/s CPU':>12} {'steps/s wall':>13}", file=out, flush=True)
     while sim.steps < total:
         todo = min(steps_per_window, total - sim.steps)
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.process_time()
         for _ in range(todo):
             sim.step()
-        elapsed = time.perf_counter() - started
-        row = {"t": round(sim.time, 6), "rss": resident_bytes(), "steps_per_second": todo / max(elapsed, 1e-9)}
+        elapsed, cpu = time.perf_counter() - started, time.process_time() - started_cpu
+        row = {"t": round(sim.time, 6), "rss": resident_bytes(), "steps_per_cpu_second": todo / max(cpu, 1e-9),
+               "steps_per_second": todo / max(elapsed, 1e-9)}
         rows.append(row)
-        print(f"{row['t']:8.0f} {row['rss'] / 1e6:10.2f} {row['steps_per_second']:9.1f}", file=out, flush=True)
+        print(f"{row['t']:8.0f} {row['rss'] / 1e6:10.2f} {row['steps_per_cpu_second']:12.1f} "
+              f"{row['steps_per_second']:13.1f}", file=out, flush=True)
     summary = sim.summary()
     print(f"robot contacts {summary['robot_contacts']}, wall contacts {summary['wall_contacts']}, "
           f"recorded rows {sim.recorder.rows}", file=out, flush=True)
@@ -104,16 +111,20 @@ def soak(robots: int, duration: float, every: int, window: float, out=sys.stdout
 
 
 def verdict(rows: list[dict], max_growth: float, max_slowdown: float) -> tuple[bool, str]:
-    """(passed, one line): RSS growth after the first window and the slowest window against the median."""
+    """(passed, one line): RSS growth after the first window, and the slowest window against the median in
+    steps per CPU second (judged), with the same in wall time (shown only: it measures the machine's load)."""
     if len(rows) < 2:
         return True, "too short to judge (one window)"
     growth = max(r["rss"] for r in rows[1:]) - rows[0]["rss"]
-    rates = [r["steps_per_second"] for r in rows[1:]]
+    rates = [r["steps_per_cpu_second"] for r in rows[1:]]
     median = statistics.median(rates)
     slowest = min(rates)
+    wall = [r["steps_per_second"] for r in rows[1:]]
     ok = growth <= max_growth and slowest * max_slowdown >= median
     return ok, (f"RSS growth after the first window {growth / 1e6:+.3f} MB (limit {max_growth / 1e6:g} MB); "
-                f"steps/s median {median:.1f}, slowest {slowest:.1f}, fastest {max(rates):.1f}")
+                f"steps per CPU second median {median:.1f}, slowest {slowest:.1f}, fastest {max(rates):.1f} "
+                f"(limit {max_slowdown:g}x); wall steps/s median {statistics.median(wall):.1f}, "
+                f"slowest {min(wall):.1f}, fastest {max(wall):.1f} (not judged)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--every", type=int, default=100, help="[record] every (control steps per kept row)")
     parser.add_argument("--window", type=float, default=60.0, help="simulated seconds per report line")
     parser.add_argument("--max-growth", type=float, default=1e6, help="bytes of RSS growth allowed")
-    parser.add_argument("--max-slowdown", type=float, default=1.5, help="slowest window vs the median")
+    parser.add_argument("--max-slowdown", type=float, default=1.5,
+                        help="slowest window vs the median, in steps per CPU second")
     parser.add_argument("--json", help="write every window's figures here")
     args = parser.parse_args(argv)
     rows: list[dict] = []
