@@ -156,3 +156,27 @@ def test_world_230_keeps_its_margin_from_the_start():
     summary = sim.summary()
     assert summary["start_clearance"] >= world.safety.margin
     assert summary["min_clearance_after_start"] >= world.safety.margin
+
+
+def test_a_world_with_an_obstacle_across_a_robot_s_way_is_not_judged_on_its_cluster():
+    """Sweep run 287 (the sweep's seed): robot 10 starts between the arena's wall and an obstacle that lies
+    on its straight way to the meeting point, and stays behind it (the filter slides robots round robots,
+    not round obstacles): 5.1 packing radii. cluster_verdict does not judge such a world; a world with the
+    way clear (run 180) is judged."""
+    import numpy as np
+
+    from robotsim.simulation import Simulation
+
+    assert campaign.segment_distance(np.array([[0.0, 0.0], [0.0, 1.0]]), (2.0, 0.0), (1.0, 1.0)) \
+        == pytest.approx([1.0, math.sqrt(0.2)])
+    verdicts = {}
+    for k in (287, 180):
+        data = campaign.generate(k)
+        data["seed"] = 541850471
+        world, topology = campaign.finish(data)
+        theory = Simulation(world, record=False).theory
+        summary = {"predicted_convergence_time": theory.get("predicted_convergence_time"),
+                   "predicted_meeting_point": theory.get("predicted_meeting_point")}
+        verdicts[k] = campaign.cluster_verdict(world, topology, summary, 1.0)[1]
+    assert verdicts[287] == "n/a: obstacle between a robot and the meeting point"
+    assert verdicts[180] in ("pass", "fail")

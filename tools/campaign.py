@@ -17,8 +17,10 @@ Pass: 0 robot and 0 wall contacts, no non-finite pose or command, no exception, 
 50 times the run's median step (CPU time of the process, after WARM_UP steps: on a shared machine wall time
 measures the neighbours), and, for rendezvous worlds that could meet within the run, a final cluster within
 1.5 times the hexagonal packing of discs of radius sqrt(mean r^2) + margin/2 + E/2, where E is the world's
-sensing error bound without dropout (robotsim.faults): the filter keeps centres r_i + r_j + margin + E apart,
-so that is the tightest cluster it allows (`cluster_verdict` says which worlds are judged, and why not).
+sensing error bound for a robot at rest without dropout (robotsim.faults: 4 sigma + max_speed delay): the filter
+keeps resting centres r_i + r_j + margin + E apart, so that is the tightest cluster it allows (`cluster_verdict`
+says which worlds are judged, and why not: among others, none with an obstacle across a robot's way to the
+meeting point, since the filter does not plan round obstacles).
 """
 
 from __future__ import annotations
@@ -126,22 +128,37 @@ def finish(data: dict):
     return from_dict(data, source=f"<{data['name']}>"), topology
 
 
+def segment_distance(starts: np.ndarray, end, point) -> np.ndarray:
+    """(N,) distance (m) from `point` to each segment from starts[i] (N, 2) to `end`."""
+    starts = np.asarray(starts, dtype=float).reshape(-1, 2)
+    direction = np.asarray(end, dtype=float) - starts
+    length2 = np.einsum("ij,ij->i", direction, direction)
+    along = np.einsum("ij,ij->i", np.asarray(point, dtype=float) - starts, direction)
+    t = np.clip(np.divide(along, length2, out=np.zeros(len(starts)), where=length2 > 0), 0.0, 1.0)
+    closest = starts + t[:, None] * direction
+    return np.hypot(*(closest - np.asarray(point, dtype=float)).T)
+
+
 def cluster_verdict(world, topology, summary: dict, spread: float) -> tuple[float | None, str]:
     """(cluster ratio, "pass" | "fail" | why it is not judged) for a rendezvous world.
 
     The ratio is the final spread over the hexagonal-packing radius of N discs of the robots' area-equivalent
-    radius sqrt(mean r^2) plus margin/2 plus E/2 (what the filter keeps, E the sensing error bound without
-    dropout). It is judged where it means something: rendezvous on a fixed graph with a spanning tree, whose
-    predicted convergence time (linear theory, robotsim.theory) plus the slowest robot's travel to the meeting
-    point at its max_speed is within half the run, and no obstacle
-    within 1.5 packing radii of the predicted meeting point (robots cannot pack on top of an obstacle)."""
+    radius sqrt(mean r^2) plus margin/2 plus E/2 (what the filter keeps between robots at rest: E is the
+    sensing error bound of a measurement of a neighbour by a robot standing still, without dropout,
+    NOISE_SIGMAS sigma + max_speed delay, robotsim.faults). It is judged where it means something: rendezvous
+    on a fixed graph with a spanning tree, whose predicted convergence time (linear theory, robotsim.theory)
+    plus the slowest robot's travel to the meeting point at its max_speed is within half the run, no obstacle
+    within 1.5 packing radii of the predicted meeting point (robots cannot pack on top of an obstacle), and no
+    obstacle across any robot's straight way to it: the filter is reactive, not a planner, and its deadlock
+    rule slides robots round robots, not round obstacles, so a robot whose goal lies behind an obstacle may
+    stay there (docs/safety.md, "The 1000-world campaign")."""
     from robotsim.faults import NOISE_SIGMAS
     from robotsim.geometry import hex_packing_radius
     from robotsim.graph import analyze
 
     if world.controller.kind != "rendezvous":
         return None, "n/a"
-    E = NOISE_SIGMAS * world.sensing.noise + 2 * float(world.robots.max_speed.max()) * world.sensing.delay
+    E = NOISE_SIGMAS * world.sensing.noise + float(world.robots.max_speed.max()) * world.sensing.delay
     radius = math.sqrt(float(np.mean(world.robots.radius ** 2))) + world.safety.margin / 2 + E / 2
     packing = hex_packing_radius(world.robots.count, radius)
     ratio = round(spread / packing, 3)
@@ -167,6 +184,11 @@ def cluster_verdict(world, topology, summary: dict, spread: float) -> tuple[floa
         for cx, cy, r in world.arena.obstacles:
             if math.hypot(point[0] - cx, point[1] - cy) < r + CLUSTER_FACTOR * packing:
                 return ratio, "n/a: obstacle at the meeting point"
+        # the filter keeps r_i + margin/2 (+ the noise bound) from an obstacle's surface
+        keep = world.robots.radius + world.safety.margin / 2 + NOISE_SIGMAS * world.sensing.noise
+        for cx, cy, r in world.arena.obstacles:
+            if np.any(segment_distance(world.robots.positions, point, (cx, cy)) < r + keep):
+                return ratio, "n/a: obstacle between a robot and the meeting point"
     return ratio, "pass" if ratio <= CLUSTER_FACTOR else "fail"
 
 
