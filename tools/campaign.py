@@ -147,7 +147,8 @@ def cluster_verdict(world, topology, summary: dict, spread: float) -> tuple[floa
     sensing error bound of a measurement of a neighbour by a robot standing still, without dropout,
     NOISE_SIGMAS sigma + max_speed delay, robotsim.faults). It is judged where it means something: rendezvous
     on a fixed graph with a spanning tree, whose predicted convergence time (linear theory, robotsim.theory)
-    plus the slowest robot's travel to the meeting point at its max_speed is within half the run, no obstacle
+    plus the slowest robot's travel to the meeting point at its max_speed (plus the start's listening time,
+    robotsim.safety.listen_steps) is within half the run, no obstacle
     within 1.5 packing radii of the predicted meeting point (robots cannot pack on top of an obstacle), and no
     obstacle across any robot's straight way to it: the filter is reactive, not a planner, and its deadlock
     rule slides robots round robots, not round obstacles, so a robot whose goal lies behind an obstacle may
@@ -176,7 +177,10 @@ def cluster_verdict(world, topology, summary: dict, spread: float) -> tuple[floa
         travel = float(np.max(np.hypot(*(world.robots.positions - np.asarray(point)).T) / speed))
     else:
         travel = 0.5 * math.hypot(world.arena.width, world.arena.height) / float(speed.min())
-    if meets is None or meets + travel > world.sim.duration / 2:
+    from robotsim.safety import listen_steps
+
+    waits = listen_steps(world) * world.sim.control_dt  # s the robots hold still at the start (dropout)
+    if meets is None or meets + travel + waits > world.sim.duration / 2:
         return ratio, "n/a: too slow to meet in the run"
     if point is None and world.arena.obstacles:
         return ratio, "n/a: obstacles, meeting point unknown"
