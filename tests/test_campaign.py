@@ -134,8 +134,9 @@ def test_sixty_campaign_worlds_pass_through_robotsim_sweep(tmp_path):
                      "--quiet"]) == 0
     rows = campaign.judge(str(tmp_path / "out" / "runs.csv"))
     assert len(rows) == 60
-    # the cluster criterion is applied to the sweep's runs too (the worlds rebuilt from sweep.json)
-    assert sum(r.get("cluster") in ("pass", "fail") for r in rows) >= 3
+    # the cluster criterion is applied to the sweep's runs too (the worlds rebuilt from sweep.json): two of
+    # these 60 can meet within 15 s with no obstacle across a robot's way (cluster_verdict)
+    assert sum(r.get("cluster") in ("pass", "fail") for r in rows) >= 2
     failed = [(r["world"], r["why"]) for r in rows if not r["passed"]]
     assert not failed, failed
 
