@@ -75,6 +75,21 @@ def test_soak_smoke():
     ok, line = soak.verdict(rows, max_growth=1e9, max_slowdown=1e9)
     assert ok and "RSS growth" in line
     assert not soak.verdict(rows[:1] + [dict(rows[1], rss=rows[0]["rss"] + 2e6)], 1e6, 1e9)[0]
+    assert all(r["steps_per_cpu_second"] > 0 and r["steps_per_second"] > 0 for r in rows)
+    assert "steps/s CPU" in out.getvalue() and "steps/s wall" in out.getvalue()
+
+
+def test_soak_judges_speed_on_cpu_time_not_wall_time():
+    """A window that the machine's load slowed in wall time only (the same CPU time) passes; one slower in CPU
+    time fails."""
+    soak = _tool("soak")
+    steady = {"t": 0.0, "rss": 100e6, "steps_per_cpu_second": 100.0, "steps_per_second": 100.0}
+    rows = [dict(steady, t=60.0 * k) for k in range(5)]
+    loaded = rows[:4] + [dict(rows[4], steps_per_second=20.0)]  # neighbours took 80 % of the core
+    ok, line = soak.verdict(loaded, max_growth=1e6, max_slowdown=1.5)
+    assert ok and "wall steps/s median 100.0, slowest 20.0" in line
+    slower = rows[:4] + [dict(rows[4], steps_per_cpu_second=50.0)]
+    assert not soak.verdict(slower, max_growth=1e6, max_slowdown=1.5)[0]
 
 
 def test_sweep_file_lists_each_world_as_zipped_tables():
@@ -119,10 +134,53 @@ def test_sixty_campaign_worlds_pass_through_robotsim_sweep(tmp_path):
                      "--quiet"]) == 0
     rows = campaign.judge(str(tmp_path / "out" / "runs.csv"))
     assert len(rows) == 60
-    # the cluster criterion is applied to the sweep's runs too (the worlds rebuilt from sweep.json)
-    assert sum(r.get("cluster") in ("pass", "fail") for r in rows) >= 3
+    # the cluster criterion is applied to the sweep's runs too (the worlds rebuilt from sweep.json): two of
+    # these 60 can meet within 15 s with no obstacle across a robot's way (cluster_verdict)
+    assert sum(r.get("cluster") in ("pass", "fail") for r in rows) >= 2
     failed = [(r["world"], r["why"]) for r in rows if not r["passed"]]
     assert not failed, failed
+
+
+def test_world_230_keeps_its_margin_from_the_start():
+    """Campaign world 230 (the sweep's seed): robot 10 never received robot 23, 7.8 cm away at the start, in
+    its first nine control steps (dropout 37.5 %), drove at it blind and came within 2.3 cm against the 5 cm
+    margin at 0.2 s. Listening before moving (robotsim.safety.listen_steps) keeps the margin."""
+    from robotsim.simulation import Simulation
+
+    data = campaign.generate(230)
+    data["seed"] = 541850471  # the seed sweeps/campaign.toml runs it with
+    data["sim"] = dict(data["sim"], duration=1.0)
+    world, _ = campaign.finish(data)
+    sim = Simulation(world, record=False)
+    for _ in range(world.sim.control_steps):
+        sim.step()
+    summary = sim.summary()
+    assert summary["start_clearance"] >= world.safety.margin
+    assert summary["min_clearance_after_start"] >= world.safety.margin
+
+
+def test_a_world_with_an_obstacle_across_a_robot_s_way_is_not_judged_on_its_cluster():
+    """Sweep run 287 (the sweep's seed): robot 10 starts between the arena's wall and an obstacle that lies
+    on its straight way to the meeting point, and stays behind it (the filter slides robots round robots,
+    not round obstacles): 5.1 packing radii. cluster_verdict does not judge such a world; a world with the
+    way clear (run 180) is judged."""
+    import numpy as np
+
+    from robotsim.simulation import Simulation
+
+    assert campaign.segment_distance(np.array([[0.0, 0.0], [0.0, 1.0]]), (2.0, 0.0), (1.0, 1.0)) \
+        == pytest.approx([1.0, math.sqrt(0.2)])
+    verdicts = {}
+    for k in (287, 180):
+        data = campaign.generate(k)
+        data["seed"] = 541850471
+        world, topology = campaign.finish(data)
+        theory = Simulation(world, record=False).theory
+        summary = {"predicted_convergence_time": theory.get("predicted_convergence_time"),
+                   "predicted_meeting_point": theory.get("predicted_meeting_point")}
+        verdicts[k] = campaign.cluster_verdict(world, topology, summary, 1.0)[1]
+    assert verdicts[287] == "n/a: obstacle between a robot and the meeting point"
+    assert verdicts[180] in ("pass", "fail")
 
 
 def test_judge_rebuilds_the_sweep_s_world_and_judges_cpu_step_times(tmp_path):

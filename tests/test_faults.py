@@ -124,3 +124,75 @@ def test_range_grows_with_the_error_bound():
     exact = Simulation(ring(), record=False).safety_range
     noisy = Simulation(ring(noise=0.02), record=False).safety_range
     assert noisy == pytest.approx(exact + 2 * NOISE_SIGMAS * 0.02)
+
+
+def test_robots_listen_before_they_move_under_dropout():
+    """With dropout on the collision channel a robot has no memory of a pair it has never received: every
+    robot holds still for listen_steps control steps (the least k with p^k <= 1e-6), then moves; the
+    unmodified filter (robust = false) does not wait."""
+    from robotsim.faults import lost_steps_allowed
+    from robotsim.safety import listen_steps
+
+    world = ring(dropout=0.5, duration=2.0)
+    hold = listen_steps(world)
+    assert hold == lost_steps_allowed(0.5) == 20
+    assert listen_steps(ring(noise=0.02, delay=0.1)) == 0  # nothing is lost: nothing to wait for
+    assert listen_steps(ring(dropout=0.5, faults="graph")) == 0  # the collision channel is exact
+    sim = Simulation(world, record=False)
+    start = sim.poses.copy()
+    for _ in range(hold):
+        sim.step()
+        assert not sim.speed_command.any() and not sim.turn_command.any()
+    assert np.allclose(sim.poses, start)
+    sim.step()
+    assert np.abs(sim.speed_command).max() > 0.1  # and then the group sets off
+    plain = Simulation(ring(dropout=0.5, duration=2.0, robust=False), record=False)
+    plain.step()
+    assert np.abs(plain.speed_command).max() > 0.1
+
+
+def test_wall_error_bound_holds_and_charges_only_the_robot_s_own_motion():
+    """Walls and obstacles stand still: a delayed wall reading is off by at most the robot's own motion over
+    the delay (the offset to a convex set's closest point is 1-Lipschitz in the position), so without noise
+    every wall row is within its E of the wall now, and a robot that has not moved is charged nothing."""
+    world = ring(delay=0.1, duration=4.0)
+    sim = Simulation(world, record=False)
+    m = sim.measure()
+    assert len(m.wall_receiver) and np.all(m.wall_uncertainty == 0.0)  # nobody has moved yet
+    worst, charged = -np.inf, 0.0
+    for _ in range(150):
+        sim.step()
+        m = sim.measure()
+        charged = max(charged, float(m.wall_uncertainty.max(initial=0.0)))
+        now_receiver, now_offset = sim.sensor._walls(sim.poses[:, :2])
+        compass = np.exp(1j * sim.poses[:, 2])
+        measured = rotate_unit(m.wall_relative_position, compass[m.wall_receiver])  # back into the world frame
+        for row, robot in enumerate(m.wall_receiver):
+            candidates = now_offset[now_receiver == robot]  # the same wall's row is among them
+            if len(candidates):
+                error = np.hypot(*(candidates - measured[row]).T).min()
+                worst = max(worst, error - m.wall_uncertainty[row])
+    assert worst <= 1e-9, worst
+    assert charged > 0.05  # the robots did move: their own motion is charged
+
+
+def test_a_robot_still_inside_its_wall_bound_is_not_frozen():
+    """Campaign world 180 (delay 0.2 s, max_speed 0.94 m/s): robot 15 starts 0.29 m from two walls of a
+    corner. Charged its own max_speed over the delay (0.19 m) while standing still, its robust wall barriers
+    were violated from the start and it could move neither forward nor back nor turn for the whole run (the
+    cluster failed at 1.57 packing radii). Charged its own motion instead, it leaves the corner."""
+    import importlib.util
+    import os
+
+    path = os.path.join(os.path.dirname(__file__), "..", "tools", "campaign.py")
+    spec = importlib.util.spec_from_file_location("campaign", path)
+    campaign = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(campaign)
+    data = campaign.generate(180)
+    data["sim"] = dict(data["sim"], duration=3.0)
+    world, _ = campaign.finish(data)
+    sim = Simulation(world, record=False)
+    start = sim.poses[15, :2].copy()
+    for _ in range(world.sim.control_steps):
+        sim.step()
+    assert np.hypot(*(sim.poses[15, :2] - start)) > 0.5
