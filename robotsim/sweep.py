@@ -470,7 +470,8 @@ WARM_UP_STEPS = 3  # control steps of the sweep's first world each worker runs b
 def _warm_up(world_text: str | None = None, source: str = "<warm-up>",
              overrides: Mapping[str, Any] | None = None) -> str:
     """Run once in each worker before the first task: import the simulator, load its compiled kernels by
-    stepping the sweep's own world a few times, and report robotsim's version.
+    stepping the sweep's own world a few times and a crowded built-in one (the safety filter's pass), and
+    report robotsim's version.
 
     Without it the first run on every worker would carry the imports and the kernels' loading (0.1 s from
     numba's cache, seconds when it compiles) in its wall time and in its slowest step, which the safety
@@ -480,13 +481,45 @@ def _warm_up(world_text: str | None = None, source: str = "<warm-up>",
     from .config import loads
     from .simulation import Simulation
 
+    texts: list[tuple[str, str, Mapping[str, Any] | None]] = [(CROWDED_WARM_UP, "<warm-up: crowded>", None)]
     if world_text is not None:
+        texts.insert(0, (world_text, source, overrides))
+    for text, name, changes in texts:
         try:
-            world = loads(world_text, source=source, overrides=overrides)
+            world = loads(text, source=name, overrides=changes)
             Simulation(world).run(WARM_UP_STEPS * world.sim.control_dt)  # steps, recorder and summary
         except Exception:
             pass
     return __version__
+
+
+# Three robots closer than their safety range from the start: a sweep's own world may reach the safety filter's
+# compiled QP pass only after its first steps (robots start apart), and with numba's cache empty (the first
+# sweep after an install) that pass would compile inside a task, one control step of seconds.
+CROWDED_WARM_UP = """
+name = "warm-up"
+[sim]
+dt = 0.01
+duration = 0.1
+[arena]
+width = 3.0
+height = 2.0
+[[robots]]
+position = [1.0, 1.0]
+heading = 0.0
+[[robots]]
+position = [1.3, 1.0]
+heading = 3.14159
+[[robots]]
+position = [1.15, 1.3]
+heading = -1.5708
+[graph]
+kind = "complete"
+[safety]
+enabled = true
+[record]
+every = 1
+"""
 
 
 # --------------------------------------------------------------------------- the results table

@@ -280,6 +280,16 @@ def test_an_axis_named_like_a_summary_value_keeps_its_column(tmp_path):
     assert [r["summary.robots"] for r in rows] == ["3", "2"]
 
 
+def test_a_worker_s_warm_up_reaches_the_safety_filter_s_compiled_pass():
+    """The warm-up steps a crowded built-in world as well as the sweep's own: with numba's cache empty (the first
+    sweep after an install) the filter's pass would otherwise compile inside the first task that needs it."""
+    code = ("from robotsim.sweep import _warm_up; _warm_up(); import robotsim.kernels as k; "
+            "print(len(k.filter_commands.signatures))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert int(done.stdout.strip()) >= 1
+
+
 def test_run_table_widens_its_header_and_ends_sorted(tmp_path):
     path = tmp_path / "runs.csv"
     runs = RunTable(path, ["a"])
