@@ -202,16 +202,17 @@ def test_judge_rebuilds_the_sweep_s_world_and_judges_cpu_step_times(tmp_path):
     assert row["robots"] == sum(g["count"] for g in campaign.generate(0)["robots"])
     with open(runs, newline="", encoding="utf-8") as handle:
         records = list(csv.DictReader(handle))
+
+    def rewrite(rows):
+        with open(runs, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+
     records[0]["step_time_max"] = str(1000 * float(records[0]["step_time_median"]))  # a wall stall: not judged
-    with open(runs, "w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, list(records[0]))
-        writer.writeheader()
-        writer.writerows(records)
+    rewrite(records)
     assert campaign.judge(str(runs))[0]["passed"]
     records[0]["step_cpu_max"] = str(60 * float(records[0]["step_cpu_median"]))
-    with open(runs, "w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, list(records[0]))
-        writer.writeheader()
-        writer.writerows(records)
+    rewrite(records)
     (row,) = campaign.judge(str(runs))
     assert not row["passed"] and "slow step" in row["why"]

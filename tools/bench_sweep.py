@@ -83,16 +83,11 @@ def run_tasks(tasks: list[dict]) -> float:
     return time.perf_counter() - started
 
 
-def _warm(task: dict) -> None:
-    """A plain process's warm-up, as a sweep's worker does before its first task: imports and kernels."""
-    run_task(task)
-
-
 def two_processes(tasks: list[dict]) -> tuple[float, float]:
     """The runs split over two fresh processes (started and warmed up first): (run seconds, task seconds)."""
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
-        for warm in [pool.submit(_warm, tasks[0]) for _ in range(2)]:
-            warm.result()
+        for warm in [pool.submit(run_task, tasks[0]) for _ in range(2)]:  # imports and kernels, as a worker's
+            warm.result()                                                    # warm-up before its first task
         started = time.perf_counter()
         parts = [pool.submit(run_tasks, tasks[k::2]) for k in range(2)]
         seconds = [part.result() for part in parts]

@@ -338,7 +338,6 @@ def judge(path: str) -> list[dict]:
     verdict (meeting point, convergence time) come from that world at t = 0."""
     import json
 
-    from robotsim.graph import static_topology
     from robotsim.simulation import Simulation
 
     meta = os.path.join(os.path.dirname(os.path.abspath(path)), "sweep.json")
@@ -378,12 +377,11 @@ def judge(path: str) -> list[dict]:
             spread = number("final_spread")
             if spread is not None and world.controller.kind == "rendezvous":
                 spanning = str(record.get("graph.has_spanning_tree", "")).lower()
-                theory = Simulation(world).theory
-                summary = {"predicted_convergence_time": theory.get("predicted_convergence_time"),
-                           "predicted_meeting_point": theory.get("predicted_meeting_point"),
+                sim = Simulation(world)  # the run's theory and graph at t = 0, as the sweep's run had them
+                summary = {"predicted_convergence_time": sim.theory.get("predicted_convergence_time"),
+                           "predicted_meeting_point": sim.theory.get("predicted_meeting_point"),
                            "graph.has_spanning_tree": {"true": True, "false": False}.get(spanning)}
-                topology = static_topology(world.graph, world.robots.count, world.seed)
-                row["cluster_ratio"], row["cluster"] = cluster_verdict(world, topology, summary, spread)
+                row["cluster_ratio"], row["cluster"] = cluster_verdict(world, sim.topology, summary, spread)
                 if row["cluster"] == "fail":
                     why.append("cluster")
             row["passed"] = not why
