@@ -830,3 +830,145 @@ def _wall_gap(positions, arena, wall, i):  # pragma: no cover - compiled
     if wall == 2:
         return positions[i, 1]
     return arena[1] - positions[i, 1]
+
+
+# ---------------------------------------------------------------------------------------------- metrics
+
+
+@njit
+def _block_sum(values, start, n):  # pragma: no cover - compiled
+    """values[start:start + n], n <= 128, summed as numpy's pairwise summation sums a block: sequentially
+    below 8 values, else in eight running sums combined pairwise, then the rest."""
+    if n < 8:
+        total = 0.0
+        for i in range(start, start + n):
+            total += values[i]
+        return total
+    r0, r1, r2, r3 = values[start], values[start + 1], values[start + 2], values[start + 3]
+    r4, r5, r6, r7 = values[start + 4], values[start + 5], values[start + 6], values[start + 7]
+    i = 8
+    whole = n - n % 8
+    while i < whole:
+        k = start + i
+        r0 += values[k]
+        r1 += values[k + 1]
+        r2 += values[k + 2]
+        r3 += values[k + 3]
+        r4 += values[k + 4]
+        r5 += values[k + 5]
+        r6 += values[k + 6]
+        r7 += values[k + 7]
+        i += 8
+    total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        total += values[start + i]
+        i += 1
+    return total
+
+
+@njit
+def _pairwise_half(n):  # pragma: no cover - compiled
+    """Where numpy's pairwise summation splits n > 128 values: half of them, rounded down to a multiple of 8."""
+    half = n // 2
+    return half - half % 8
+
+
+@njit
+def _pairwise_sum(values, start, n):  # pragma: no cover - compiled
+    """values[start:start + n] summed as numpy's add-reduction of a contiguous float64 array sums them
+    (pairwise summation: blocks of up to 128 values, _block_sum, whose sums are added as the halves they
+    were split into), so the reductions below give np.add.reduce's bits; a reduction's result is 0.0 plus
+    this. The halving runs on an explicit stack (numba's cache does not take recursive functions)."""
+    if n <= 128:
+        return _block_sum(values, start, n)
+    stack_start = np.empty(64, dtype=np.int64)  # depth <= log2(n / 128) + 1, far below 64
+    stack_n = np.empty(64, dtype=np.int64)
+    left_done = np.zeros(64, dtype=np.bool_)
+    left_sum = np.empty(64)
+    depth = 0
+    stack_start[0], stack_n[0] = start, n
+    while True:
+        m = stack_n[depth]
+        if m > 128:  # split: the left half first
+            child = depth + 1
+            stack_start[child], stack_n[child], left_done[child] = stack_start[depth], _pairwise_half(m), False
+            depth = child
+            continue
+        value = _block_sum(values, stack_start[depth], m)
+        depth -= 1
+        while depth >= 0 and left_done[depth]:  # a right half: add it to its left half's sum, and up
+            value = left_sum[depth] + value
+            depth -= 1
+        if depth < 0:
+            return value
+        left_sum[depth], left_done[depth] = value, True  # a left half: now its right half
+        half = _pairwise_half(stack_n[depth])
+        child = depth + 1
+        stack_start[child], stack_n[child], left_done[child] = stack_start[depth] + half, stack_n[depth] - half, False
+        depth = child
+
+
+@njit
+def _nan_max(largest, value):  # pragma: no cover - compiled
+    """max as ndarray.max takes it: a nan anywhere makes the result nan."""
+    if largest != largest or value != value:
+        return math.nan
+    return value if value > largest else largest
+
+
+@njit
+def _column_means(values, pairwise):  # pragma: no cover - compiled
+    """(k,) the mean of each column of `values` (N, k) as np.add.reduce(values, axis=0) / N sums them: each
+    column pairwise when the rows are numpy's inner loop (`pairwise`: one column, or columns laid out
+    contiguously), else down the rows with one running sum per column (rows laid out contiguously)."""
+    count, width = values.shape
+    mean = np.zeros(width)
+    if pairwise:
+        for k in range(width):
+            mean[k] = 0.0 + _pairwise_sum(values[:, k], 0, count)
+    else:
+        for i in range(count):
+            for k in range(width):
+                mean[k] += values[i, k]
+    for k in range(width):
+        mean[k] /= count
+    return mean
+
+
+@njit
+def rms_disagreement(values, pairwise):  # pragma: no cover - compiled
+    """RMS over rows of the distance of each row of `values` (N, k), k < 8, to the rows' mean: the
+    look-ahead points' disagreement (robotsim.laws.Law.disagreement), with numpy's order of operations
+    (the column sums as _column_means says, each row's squares in order, as numpy sums rows shorter than
+    8 in any layout, and the N squared distances pairwise, as np.add.reduce does), so the same bits as
+    sqrt(mean(|v - mean(v)|^2)) in numpy."""
+    count, width = values.shape
+    mean = _column_means(values, pairwise)
+    distances = np.empty(count)
+    for i in range(count):
+        total = 0.0
+        for k in range(width):
+            centred = values[i, k] - mean[k]
+            total += centred * centred
+        distances[i] = total
+    return math.sqrt((0.0 + _pairwise_sum(distances, 0, count)) / count)
+
+
+@njit
+def spread_and_speed(poses, velocities, max_speed, pairwise):  # pragma: no cover - compiled
+    """(largest distance of a centre from the centroid (m), mean speed (m/s), largest max_speed (m/s)) of
+    N > 0 robots (poses (N, 3), velocities (N, 3), max_speed (N,)): what the convergence test of point laws
+    reads (robotsim.laws.Law.condition, Group.at_rest), in numpy's order of operations (the centroid as
+    _column_means sums it, the mean speed pairwise, as np.add.reduce does), so the same bits."""
+    count = poses.shape[0]
+    centroid = _column_means(poses[:, :2], pairwise)
+    cx, cy = centroid[0], centroid[1]
+    spread = -math.inf
+    speeds = np.empty(count)
+    fastest = -math.inf
+    for i in range(count):
+        spread = _nan_max(spread, math.hypot(poses[i, 0] - cx, poses[i, 1] - cy))
+        speeds[i] = math.hypot(velocities[i, 0], velocities[i, 1])
+    for i in range(max_speed.shape[0]):
+        fastest = _nan_max(fastest, max_speed[i])
+    return spread, (0.0 + _pairwise_sum(speeds, 0, count)) / count, fastest

@@ -211,8 +211,10 @@ class Metrics:
         """The robots as the law's observer side sees them now."""
         sim = self.sim
         noise_floor = sim.theory.get("predicted_noise_disagreement")
+        # the compass of these poses serves the look-ahead points here and the next step's sensing
         return Group(poses=sim.poses, velocities=sim.velocities, radius=sim.radius, max_speed=sim.max_speed,
-                     lookahead=sim.lookahead, cluster_radius=self.cluster_radius(), noise_floor=noise_floor)
+                     lookahead=sim.lookahead, cluster_radius=self.cluster_radius(), noise_floor=noise_floor,
+                     compass=sim._compass(sim._poses))
 
     def disagreement(self) -> float:
         """The law's disagreement now (computed once per state: the condition and the recorder share it)."""

@@ -45,8 +45,15 @@ FORMATION_TOLERANCE = 0.05  # m
 NOISE_FLOOR_FACTOR = 2.0  # with sensing noise, met = disagreement within this factor of the predicted floor
 
 
-def lookahead_points(poses: np.ndarray, lookahead: float) -> np.ndarray:
-    """(..., 2) the points `lookahead` m ahead of each pose's centre along its heading: (..., 3) poses."""
+def lookahead_points(poses: np.ndarray, lookahead: float, compass: np.ndarray | None = None) -> np.ndarray:
+    """(..., 2) the points `lookahead` m ahead of each pose's centre along its heading: (..., 3) poses.
+
+    `compass`, for (N, 3) poses, is their exp(1j heading) (N,) when the caller has it already (the
+    simulation computes it once per state): its real and imaginary parts are the cosine and sine this
+    would take, so the points are the same bits without the trigonometry."""
+    if compass is not None and poses.ndim == 2:
+        return poses[:, :2] + np.ascontiguousarray(compass, dtype=np.complex128).view(np.float64).reshape(-1, 2) \
+            * lookahead
     h = poses[..., 2]
     ahead = np.empty((*h.shape, 2))  # filled in place: np.stack costs more than the rest at small N
     np.cos(h, out=ahead[..., 0])
@@ -139,6 +146,7 @@ class Group:
     lookahead: float  # m
     cluster_radius: float  # m, how far from their centroid packed bodies may sit (1.5 hexagonal-packing radii)
     noise_floor: float | None = None  # predicted steady-state disagreement under sensing noise (law's unit)
+    compass: np.ndarray | None = None  # (N,) complex exp(1j heading) of poses, when the simulation has it
 
     @property
     def count(self) -> int:
@@ -148,9 +156,35 @@ class Group:
         """The group's mean speed is below SETTLED_SPEED_FRACTION of the fastest robot's max_speed."""
         if self.count == 0:
             return True
-        speed = np.hypot(self.velocities[:, 0], self.velocities[:, 1])
-        mean_speed = np.add.reduce(speed) / self.count  # np.mean's sum and division, without its wrapper
-        return bool(mean_speed < SETTLED_SPEED_FRACTION * max(float(self.max_speed.max()), 1e-9))
+        return self._spread_and_speed()[1]
+
+    def _spread_and_speed(self) -> tuple[float, bool]:
+        """(largest centre distance from the centroid (m), at rest) of a non-empty group: one compiled pass
+        (robotsim.kernels.spread_and_speed, numpy's bits)."""
+        spread, mean_speed, fastest = _kernels().spread_and_speed(
+            _floats(self.poses), _floats(self.velocities), _floats(self.max_speed),
+            _sums_columns_pairwise(self.poses))
+        return spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
+
+
+def _kernels():
+    """robotsim.kernels, imported on first use (numba loads then, not when a world is validated)."""
+    from .. import kernels
+
+    return kernels
+
+
+def _floats(values: np.ndarray) -> np.ndarray:
+    """`values` as a C-contiguous float64 array (itself when it is one), as the compiled helpers take them."""
+    return np.ascontiguousarray(values, dtype=np.float64)
+
+
+def _sums_columns_pairwise(values: np.ndarray) -> bool:
+    """Whether numpy's add-reduction over axis 0 of `values` (N,) or (N, k) sums each column pairwise (the
+    rows are its inner loop: one column, or columns laid out contiguously, as the physics' batched read
+    leaves poses) rather than down the rows with a running sum per column (rows laid out contiguously).
+    The compiled helpers take the answer, so that their sums are numpy's bits for either layout."""
+    return values.ndim == 1 or values.shape[1] == 1 or abs(values.strides[0]) < abs(values.strides[1])
 
 
 class Condition:
@@ -250,7 +284,7 @@ class Law:
         """The quantity the law drives, now: (N, 2) look-ahead points in m, or (N,) headings in rad."""
         if self.quantity is HEADINGS:
             return group.poses[:, 2].copy()
-        return lookahead_points(group.poses, group.lookahead)
+        return lookahead_points(group.poses, group.lookahead, group.compass)
 
     def disagreement(self, group: Group) -> float:
         """How far the group is from agreement on the driven quantity (RMS over robots, the quantity's unit)."""
@@ -259,11 +293,12 @@ class Law:
         values = self.driven(group)
         if self.quantity is HEADINGS:
             return float(np.sqrt(np.mean(wrap_angle(values - circular_mean(values)) ** 2)))
-        # np.mean's own sum and division, without its Python-level wrapper (the same bits, a step's fixed cost)
-        count = group.count
-        centred = values - np.add.reduce(values, axis=0) / count
-        squares = centred * centred
-        return math.sqrt(float(np.add.reduce(np.add.reduce(squares.reshape(count, -1), axis=1)) / count))
+        # sqrt(mean(|v - mean(v)|^2)) in one compiled pass, in numpy's order of operations (the same bits)
+        rows = _floats(values).reshape(group.count, -1)
+        if rows.shape[1] >= 8:
+            raise ValueError(f"law {self.name!r}: driven() gave {values.shape} values; it gives (N, 2) points "
+                             f"or (N,) values")
+        return float(_kernels().rms_disagreement(rows, _sums_columns_pairwise(values)))
 
     def condition(self, group: Group) -> Condition:
         """Whether the group has met now. Points: they agree (RMS below POINT_TOLERANCE, or within twice the
@@ -292,10 +327,7 @@ class Law:
         elif d < POINT_TOLERANCE:
             return Condition(True, numbers={"disagreement": d, "tolerance": POINT_TOLERANCE},
                              explain=lambda: f"{name}s agree: RMS {d:.3g} m < {POINT_TOLERANCE:g} m")
-        centres = group.poses[:, :2]
-        offsets = centres - np.add.reduce(centres, axis=0) / group.count
-        spread = float(np.hypot(offsets[:, 0], offsets[:, 1]).max())
-        resting = group.at_rest()
+        spread, resting = group._spread_and_speed()  # the centres' spread and at_rest(), in one pass
         cluster = group.cluster_radius
         numbers = {"disagreement": d, "spread": spread, "cluster_radius": cluster}
         if spread <= cluster and resting:

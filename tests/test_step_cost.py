@@ -1,0 +1,113 @@
+"""The fixed per-step cost at small N (issue 13): what was moved into compiled helpers, or done less often,
+gives the numbers the numpy code it replaced gave, bit for bit, and a run reports what it reported."""
+
+import math
+
+import numpy as np
+import pytest
+import robotsim
+from robotsim.geometry import unit_complex
+from robotsim.kernels import rms_disagreement, spread_and_speed
+from robotsim.laws import lookahead_points
+from robotsim.laws.base import _sums_columns_pairwise
+
+from conftest import WORLDS
+
+
+def numpy_rms(values: np.ndarray) -> float:
+    """The disagreement as Law.disagreement computed it with numpy (the reference)."""
+    count = len(values)
+    centred = values - np.add.reduce(values, axis=0) / count
+    squares = centred * centred
+    return math.sqrt(float(np.add.reduce(np.add.reduce(squares.reshape(count, -1), axis=1)) / count))
+
+
+def numpy_spread_and_speed(poses: np.ndarray, velocities: np.ndarray, max_speed: np.ndarray):
+    """The centres' spread, mean speed and largest max_speed as Law.condition and Group.at_rest took them."""
+    centres = poses[:, :2]
+    offsets = centres - np.add.reduce(centres, axis=0) / len(poses)
+    spread = float(np.hypot(offsets[:, 0], offsets[:, 1]).max())
+    speed = np.hypot(velocities[:, 0], velocities[:, 1])
+    return spread, float(np.add.reduce(speed) / len(poses)), float(max_speed.max())
+
+
+SIZES = [1, 2, 3, 7, 8, 9, 15, 16, 17, 127, 128, 129, 130, 255, 256, 257, 1000, 1023, 4099]
+
+
+def layouts(array: np.ndarray) -> list[np.ndarray]:
+    """`array` laid out by rows (C), by columns (F, as the physics' batched read leaves poses) and as a
+    column slice of a wider array."""
+    wider = np.concatenate((array, array[:, :1]), axis=1)
+    return [np.ascontiguousarray(array), np.asfortranarray(array), wider[:, :array.shape[1]]]
+
+
+def rms(values: np.ndarray) -> float:
+    """The kernel as Law.disagreement calls it."""
+    return rms_disagreement(np.ascontiguousarray(values).reshape(len(values), -1), _sums_columns_pairwise(values))
+
+
+def spread(poses: np.ndarray, velocities: np.ndarray, max_speed: np.ndarray):
+    """The kernel as Group._spread_and_speed calls it."""
+    return spread_and_speed(np.ascontiguousarray(poses), np.ascontiguousarray(velocities), max_speed,
+                            _sums_columns_pairwise(poses))
+
+
+@pytest.mark.parametrize("n", SIZES)
+def test_agreement_kernels_give_numpys_bits(n):
+    rng = np.random.default_rng(n)
+    for _ in range(12):
+        scale = 10.0 ** rng.integers(-6, 4, size=(n, 1))  # magnitudes apart, so summation order shows
+        poses = rng.normal(size=(n, 3)) * scale + rng.normal() * 50
+        velocities = rng.normal(size=(n, 3)) * scale
+        max_speed = rng.uniform(0.1, 2.0, size=n)
+        for values in layouts(rng.normal(size=(n, 2)) * scale + 3.0):
+            assert rms(values) == numpy_rms(values)
+            assert rms(values[:, 0]) == numpy_rms(values[:, 0])  # (N,) values
+        for wide in layouts(rng.normal(size=(n, 7))):  # the widest rows the kernel takes
+            assert rms(wide) == numpy_rms(wide)
+        for laid_out in layouts(poses):
+            assert spread(laid_out, velocities, max_speed) == numpy_spread_and_speed(laid_out, velocities,
+                                                                                     max_speed)
+    poses[n // 2, 0] = np.nan  # a nan anywhere makes the spread nan, as ndarray.max does
+    assert math.isnan(spread(poses, velocities, max_speed)[0])
+
+
+def test_the_sum_kernels_are_not_a_plain_loop():
+    """The references above tell pairwise from sequential summation (else the test would prove nothing)."""
+    differs = 0
+    for seed in range(20):
+        values = np.random.default_rng(seed).normal(size=(1000, 1)) + 3.0
+        centred = values[:, 0] - np.add.reduce(values[:, 0]) / 1000
+        sequential = 0.0
+        for v in centred:
+            sequential += v * v
+        differs += math.sqrt(sequential / 1000) != numpy_rms(values)
+    assert differs > 0
+
+
+def test_lookahead_points_from_the_compass_are_the_same_bits():
+    rng = np.random.default_rng(3)
+    poses = rng.uniform(-10, 10, size=(257, 3))
+    poses[:, 2] = rng.uniform(-np.pi, np.pi, size=257)
+    compass = unit_complex(poses[:, 2])
+    for lookahead in (0.05, 0.1, 0.3):
+        assert np.array_equal(lookahead_points(poses, lookahead, compass), lookahead_points(poses, lookahead))
+
+
+@pytest.mark.parametrize("world", ["paper_fig9_rendezvous", "future_noise", "showcase_proximity100",
+                                   "paper_fig5_leader_follower", "future_flocking"])
+def test_the_convergence_test_reads_what_numpy_read_every_step(world):
+    """Every step's condition (the summary's convergence time and sentence come from it) holds the numbers
+    the numpy formulas give on the same state."""
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / f"{world}.toml"), record=True)
+    law = sim.law
+    for _ in range(300):
+        sim.step()
+        numbers = sim.metrics.last.numbers
+        group = sim.metrics.group()
+        if law.quantity.points:
+            assert numbers["disagreement"] == numpy_rms(lookahead_points(np.array(sim.poses), sim.lookahead))
+            if "spread" in numbers:
+                assert numbers["spread"] == numpy_spread_and_speed(group.poses, group.velocities,
+                                                                   group.max_speed)[0]
+        assert sim.disagreement() == law.disagreement(group)
