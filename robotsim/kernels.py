@@ -972,3 +972,51 @@ def spread_and_speed(poses, velocities, max_speed, pairwise):  # pragma: no cove
     for i in range(max_speed.shape[0]):
         fastest = _nan_max(fastest, max_speed[i])
     return spread, (0.0 + _pairwise_sum(speeds, 0, count)) / count, fastest
+
+
+# ---------------------------------------------------------------------------------------------- laws, whole steps
+
+
+@njit
+def rendezvous_step(offset, rate, elapsed, move, odometry, odometry_turn, receiver, sender, heading_unit, relative,
+                    frame_turn, weight, in_degree, gain, period, max_speed):  # pragma: no cover - compiled
+    """The rendezvous estimator's whole step (robotsim.laws.rendezvous) in one pass, the numpy code's
+    arithmetic in its order: (estimates e (N, 2), their rate, a copy of e for the safety filter's targets,
+    the command u (N, 2)).
+
+    With `move`, each estimate first moves on at last step's rate for `elapsed` s and is carried with the
+    robot's own odometry, (e + rate elapsed - d) conj(turn) (numpy's complex product: fma), when
+    `odometry` (N, 3) and `odometry_turn` (N,) are given (else (0, 3) and (0,)); then the edge sums
+    (rendezvous_rates) with each edge's gain capped at min(gain, 0.5 / (period max(d_i, 1e-12))), and
+    u = rate + gain e, each row scaled down to at most max_speed (robotsim.actuation.saturate_norm)."""
+    n = offset.shape[0]
+    own = np.empty((n, 2))
+    carried = odometry.shape[0] == n and odometry_turn.shape[0] == n
+    for i in range(n):
+        x, y = offset[i, 0], offset[i, 1]
+        if move:
+            x = x + rate[i, 0] * elapsed
+            y = y + rate[i, 1] * elapsed
+            if carried:
+                turn = odometry_turn[i]
+                x, y = _turn_into(x - odometry[i, 0], y - odometry[i, 1], turn.real, -turn.imag)
+        own[i, 0], own[i, 1] = x, y
+    cap = np.empty(n)
+    for i in range(n):
+        degree = in_degree[i] if in_degree[i] >= 1e-12 or in_degree[i] != in_degree[i] else 1e-12
+        limit = 0.5 / (period * degree)
+        cap[i] = limit if limit < gain or limit != limit else gain
+    new_rate = rendezvous_rates(own, receiver, sender, heading_unit, relative, frame_turn, weight, cap)
+    command = np.empty((n, 2))
+    for i in range(n):
+        ux = new_rate[i, 0] + gain * own[i, 0]
+        uy = new_rate[i, 1] + gain * own[i, 1]
+        norm = math.hypot(ux, uy)
+        scale = 1.0
+        if norm > 0:
+            share = max_speed[i] / norm
+            if share < 1.0 or share != share:
+                scale = share
+        command[i, 0] = ux * scale
+        command[i, 1] = uy * scale
+    return own, new_rate, own.copy(), command

@@ -111,3 +111,55 @@ def test_the_convergence_test_reads_what_numpy_read_every_step(world):
                 assert numbers["spread"] == numpy_spread_and_speed(group.poses, group.velocities,
                                                                    group.max_speed)[0]
         assert sim.disagreement() == law.disagreement(group)
+
+
+def numpy_rendezvous(offset, rate, elapsed, odometry, odometry_turn, m_receiver, m_sender, heading_unit, relative,
+                     frame_turn, weight, in_degree, gain, period, max_speed):
+    """The rendezvous estimator's step as the numpy code took it (rendezvous_rates for the edge sums)."""
+    from robotsim.actuation import saturate_norm
+    from robotsim.geometry import rotate_unit
+    from robotsim.kernels import rendezvous_rates
+
+    moved = offset + rate * elapsed
+    if odometry is not None:
+        moved = rotate_unit(moved - odometry[:, :2], odometry_turn.conj())
+    cap = np.minimum(gain, 0.5 / (period * np.maximum(in_degree, 1e-12)))
+    turn = np.zeros(0, dtype=np.complex128) if frame_turn is None else np.exp(-1j * frame_turn)
+    new_rate = rendezvous_rates(np.ascontiguousarray(moved), m_receiver, m_sender, heading_unit, relative, turn,
+                                weight, cap)
+    return moved, new_rate, saturate_norm(new_rate + gain * moved, max_speed)
+
+
+@pytest.mark.parametrize("delayed", [False, True])
+def test_the_rendezvous_step_kernel_gives_numpys_bits(delayed):
+    from robotsim.kernels import rendezvous_step
+
+    rng = np.random.default_rng(11 + delayed)
+    for n in (1, 2, 10, 100, 700):
+        e = 6 * n
+        receiver, sender = np.sort(rng.integers(0, n, e)), rng.integers(0, n, e)
+        heading_unit = unit_complex(rng.uniform(-np.pi, np.pi, e))
+        relative = rng.normal(size=(e, 2))
+        weight = rng.uniform(0.5, 2.0, e)
+        in_degree = np.bincount(receiver, weights=weight, minlength=n)
+        in_degree[:: 3] = 0.0  # robots that measure nobody
+        offset, rate = rng.normal(size=(n, 2)) * 0.1, rng.normal(size=(n, 2))
+        odometry = rng.normal(size=(n, 3)) * 0.01
+        odometry_turn = unit_complex(odometry[:, 2])
+        frame_turn = rng.uniform(-0.1, 0.1, n) if delayed else None
+        turn = np.zeros(0, dtype=np.complex128) if frame_turn is None else np.exp(-1j * frame_turn)
+        max_speed = rng.uniform(0.05, 0.5, n)
+        for gain, period in ((0.5, 0.01), (80.0, 0.01), (3.0, 0.1)):  # linear, capped, saturated commands
+            own, new_rate, targets, command = rendezvous_step(
+                offset, rate, 0.01, True, odometry, odometry_turn, receiver, sender, heading_unit, relative,
+                turn, weight, in_degree, gain, period, max_speed)
+            expected = numpy_rendezvous(offset, rate, 0.01, odometry, odometry_turn, receiver, sender,
+                                        heading_unit, relative, frame_turn, weight, in_degree, gain, period,
+                                        max_speed)
+            assert np.array_equal(own, expected[0]) and np.array_equal(targets, own) and targets is not own
+            assert np.array_equal(new_rate, expected[1]) and np.array_equal(command, expected[2])
+        # no move: the estimates stay as they were (the first step, or a restart)
+        own, _, _, _ = rendezvous_step(offset, rate, 0.01, False, np.zeros((0, 3)), np.zeros(0, np.complex128),
+                                       receiver, sender, heading_unit, relative, turn, weight, in_degree, 0.5,
+                                       0.01, max_speed)
+        assert np.array_equal(own, offset)

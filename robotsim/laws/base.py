@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -167,11 +168,17 @@ class Group:
         return spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
 
-def _kernels():
+def _kernels() -> ModuleType:
     """robotsim.kernels, imported on first use (numba loads then, not when a world is validated)."""
-    from .. import kernels
+    global _KERNELS
+    if _KERNELS is None:
+        from .. import kernels
 
-    return kernels
+        _KERNELS = kernels
+    return _KERNELS
+
+
+_KERNELS: ModuleType | None = None
 
 
 def _floats(values: np.ndarray) -> np.ndarray:

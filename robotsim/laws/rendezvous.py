@@ -21,12 +21,12 @@ own odometry (Measurements.odometry): no absolute state.
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..actuation import saturate_norm
-from ..geometry import rotate, rotate_unit
+from ..geometry import rotate
 from .base import POINTS, Law, LawContext
 from .common import bounded_edge_terms, edge_sum, relative_points
 
@@ -35,14 +35,21 @@ if TYPE_CHECKING:
 
 __all__ = ["Rendezvous"]
 
-_NO_TURN = np.zeros(0, dtype=np.complex128)  # no delayed measurements: nothing to turn
+_NO_TURN = np.zeros(0, dtype=np.complex128)  # no delayed measurements, or no odometry: nothing to turn
+_NO_ODOMETRY = np.zeros((0, 3))
 
 
-def _kernels():
+def _kernels() -> ModuleType:
     """robotsim.kernels, imported on the first step (numba loads then, not when a world is validated)."""
-    from .. import kernels
+    global _KERNELS
+    if _KERNELS is None:
+        from .. import kernels
 
-    return kernels
+        _KERNELS = kernels
+    return _KERNELS
+
+
+_KERNELS: ModuleType | None = None
 
 
 class Rendezvous(Law):
@@ -81,27 +88,29 @@ class Rendezvous(Law):
             z = relative_points(m, self.lookahead)
             return edge_sum(m, bounded_edge_terms(m, z, self.gain)).reshape(m.count, 2)
         n = m.count
-        if self.offset is None or len(self.offset) != n:
+        move = False
+        elapsed = 0.0  # s since the estimates were last moved
+        if self.offset is None or self.rate is None or len(self.offset) != n:
             self.restart(n)
-        elif self.time is not None and self.rate is not None and time > self.time:
-            moved = self.offset + self.rate * (time - self.time)
-            if m.odometry is not None and len(m.odometry) == n:
-                if m.odometry_turn is not None:  # turned back by the odometry's turn: one complex product
-                    moved = rotate_unit(moved - m.odometry[:, :2], m.odometry_turn.conj())
-                else:
-                    moved = rotate(moved - m.odometry[:, :2], -m.odometry[:, 2])
-            self.offset = moved
-        self.time = time
-        own = self.offset
-        if own is None:  # restart() above always sets it
+        elif self.time is not None and time > self.time:
+            move, elapsed = True, time - self.time
+        if self.offset is None or self.rate is None:  # restart() above always sets them
             raise RuntimeError("rendezvous estimator: no estimate after restart")
-        # each edge's gain capped at 1 / (2 T max(d_i, d_j)): the smaller of the two robots' own caps
-        cap = np.minimum(self.gain, 0.5 / (self.period * np.maximum(m.in_degree, 1e-12)))
-        # e_j turned into the receiver's frame, p_ij + e_j - e_i per edge, summed into receivers: compiled
+        odometry, odometry_turn = _NO_ODOMETRY, _NO_TURN  # each estimate is carried with its robot's motion
+        if move and m.odometry is not None and len(m.odometry) == n:
+            if m.odometry_turn is not None:  # turned back by the odometry's turn: one complex product
+                odometry, odometry_turn = m.odometry, m.odometry_turn
+            else:  # only the angle: turned back by it here (a hand-made Measurements)
+                self.offset = rotate(self.offset + self.rate * elapsed - m.odometry[:, :2], -m.odometry[:, 2])
+                move = False
+        self.time = time
+        # in one compiled pass: the estimates moved on and carried, each edge's gain capped at
+        # 1 / (2 T max(d_i, d_j)) (the smaller of the two robots' caps), e_j turned into the receiver's
+        # frame, p_ij + e_j - e_i per edge summed into receivers, and u = rate + gain e speed-bounded
         turn = _NO_TURN if m.frame_turn is None else np.exp(-1j * m.frame_turn)
-        rate = _kernels().rendezvous_rates(np.ascontiguousarray(own, dtype=float), m.receiver, m.sender,
-                                           m.relative_heading_unit, m.relative_position, turn, m.weight, cap)
-        self.rate = rate
-        self.targets = own.copy()
-        return saturate_norm(rate + self.gain * own, m.max_speed)
-
+        self.offset, self.rate, self.targets, command = _kernels().rendezvous_step(
+            np.ascontiguousarray(self.offset, dtype=float), np.ascontiguousarray(self.rate, dtype=float),
+            float(elapsed), move, odometry, odometry_turn, m.receiver, m.sender, m.relative_heading_unit,
+            m.relative_position, turn, m.weight, m.in_degree, float(self.gain), float(self.period),
+            m.max_speed)
+        return command
