@@ -1020,3 +1020,18 @@ def rendezvous_step(offset, rate, elapsed, move, odometry, odometry_turn, receiv
         command[i, 0] = ux * scale
         command[i, 1] = uy * scale
     return own, new_rate, own.copy(), command
+
+
+# ---------------------------------------------------------------------------------------------- sensing, whole steps
+
+
+@njit
+def wall_measurements(positions, arena, walls, reach, obstacles, back):  # pragma: no cover - compiled
+    """wall_offsets' surface points turned into each robot's frame: (K,) robot and (K, 2) offsets, each
+    (x + iy) back[robot] as numpy's complex product forms it (fma), the same bits as turning
+    wall_offsets' answer with robotsim.geometry.rotate_unit."""
+    robot, offset = wall_offsets(positions, arena, walls, reach, obstacles)
+    for k in range(robot.shape[0]):
+        turn = back[robot[k]]
+        offset[k, 0], offset[k, 1] = _turn_into(offset[k, 0], offset[k, 1], turn.real, turn.imag)
+    return robot, offset

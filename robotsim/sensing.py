@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .geometry import dot2, rotate_unit, unit_complex, wrap_angle
+from .geometry import dot2, unit_complex, wrap_angle
 from .graph import Topology
 from .kernels import (
     graph_measurements,
@@ -37,6 +37,7 @@ from .kernels import (
     pairs_within_radius,
     proximity_measurements,
     radius_queries,
+    wall_measurements,
     wall_offsets,
 )
 
@@ -90,6 +91,17 @@ class Measurements:
     @property
     def edge_count(self) -> int:
         return int(self.receiver.size)
+
+    @classmethod
+    def of(cls, fields: dict[str, object]) -> Measurements:
+        """The record of `fields`, every field by name: what Measurements(**fields) makes, made the quick way.
+
+        The frozen dataclass's own __init__ sets its 30 fields one object.__setattr__ call at a time (about
+        5 us a step at N = 10, a twentieth of the step); this fills the instance's dict at once. The sensor
+        builds every step's record so; tests check it equals the dataclass's own construction."""
+        record = object.__new__(cls)
+        record.__dict__.update(fields)
+        return record
 
     @functools.cached_property
     def relative_heading(self) -> np.ndarray:
@@ -283,6 +295,7 @@ class Sensor:
         self.graph_radius = graph_radius  # proximity graphs only
         self.arena_size = arena_size  # None when there are no walls
         self.obstacles = np.array(obstacles, dtype=float).reshape(-1, 3)
+        self._arena = np.array(arena_size if arena_size is not None else (0.0, 0.0), dtype=float)  # m, the walls'
         self.rng = rng
         self.delay_steps = int(delay_steps)  # control steps of measurement age
         self.dropout = float(dropout)  # probability a graph measurement is lost per control step
@@ -379,31 +392,38 @@ class Sensor:
         near_relative, near_heading_unit, near_radius, near_max_speed = proximity_measurements(
             near_offset, back_now, compass_now, near_receiver, near_sender, radius, max_speed)
 
-        wall_receiver, wall_offset = self._walls(positions)
-        wall_relative = rotate_unit(wall_offset, back_now.take(wall_receiver))
+        wall_receiver, wall_relative = self._walls_sensed(positions, back_now)
 
         leader_pose = None
         if leader is not None and 0 <= leader < n:
             leader_pose = poses[leader].copy()
-        return Measurements(
-            count=n,
-            receiver=receiver, sender=sender, weight=weight,
-            relative_position=relative_position, relative_heading_unit=heading_unit,
-            sender_speed=sender_speed, sender_turn_rate=sender_turn_rate, sender_budget=sender_budget,
-            in_degree=in_degree,
-            near_receiver=near_receiver, near_relative_position=near_relative, near_radius=near_radius,
-            near_relative_heading_unit=near_heading_unit, near_max_speed=near_max_speed,
-            wall_receiver=wall_receiver, wall_relative_position=wall_relative,
-            radius=radius, max_speed=max_speed, max_turn_rate=max_turn_rate, speed=speeds,
-            turn_rate=np.zeros(n) if turn_rates is None else turn_rates,
-            leader=leader, leader_pose=leader_pose, frame_turn=frame_turn, odometry=odometry,
-            odometry_turn=odometry_turn,
-        )
+        return Measurements.of({
+            "count": n,
+            "receiver": receiver, "sender": sender, "weight": weight,
+            "relative_position": relative_position, "relative_heading_unit": heading_unit,
+            "sender_speed": sender_speed, "sender_turn_rate": sender_turn_rate, "sender_budget": sender_budget,
+            "in_degree": in_degree,
+            "near_receiver": near_receiver, "near_relative_position": near_relative, "near_radius": near_radius,
+            "near_relative_heading_unit": near_heading_unit, "near_max_speed": near_max_speed,
+            "wall_receiver": wall_receiver, "wall_relative_position": wall_relative,
+            "radius": radius, "max_speed": max_speed, "max_turn_rate": max_turn_rate, "speed": speeds,
+            "turn_rate": np.zeros(n) if turn_rates is None else turn_rates,
+            "leader": leader, "leader_pose": leader_pose, "frame_turn": frame_turn, "odometry": odometry,
+            "odometry_turn": odometry_turn, "near_uncertainty": None, "wall_uncertainty": None,
+        })
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closest wall and obstacle surface points within the safety range: (K,) robot, (K, 2) world offset
         (one compiled pass over robots: most robots of a large arena are far from every wall)."""
         if self.arena_size is None and not len(self.obstacles):
             return _empty(0, np.int64), _empty((0, 2))
-        arena = np.array(self.arena_size if self.arena_size is not None else (0.0, 0.0), dtype=float)
-        return wall_offsets(positions, arena, self.arena_size is not None, float(self.safety_range), self.obstacles)
+        return wall_offsets(positions, self._arena, self.arena_size is not None, float(self.safety_range),
+                            self.obstacles)
+
+    def _walls_sensed(self, positions: np.ndarray, back: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """_walls with each offset turned into its robot's frame (`back`: each robot's conj(compass)), in the
+        same compiled pass."""
+        if self.arena_size is None and not len(self.obstacles):
+            return _empty(0, np.int64), _empty((0, 2))
+        return wall_measurements(positions, self._arena, self.arena_size is not None, float(self.safety_range),
+                                 self.obstacles, back)

@@ -163,3 +163,39 @@ def test_the_rendezvous_step_kernel_gives_numpys_bits(delayed):
                                        receiver, sender, heading_unit, relative, turn, weight, in_degree, 0.5,
                                        0.01, max_speed)
         assert np.array_equal(own, offset)
+
+
+def test_the_sensors_record_is_the_dataclass_with_every_field():
+    """Measurements.of fills the record's dict at once: every field set, nothing else, and a record made so
+    reads, compares, replaces and derives as one made by the dataclass's own __init__."""
+    import dataclasses
+
+    from robotsim.sensing import Measurements
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "crowd_rendezvous.toml"), record=False)
+    for _ in range(5):
+        sim.step()
+    m = sim.measure()
+    names = [f.name for f in dataclasses.fields(Measurements)]
+    assert sorted(vars(m)) == sorted(names)
+    again = Measurements(**{name: getattr(m, name) for name in names})
+    assert all(getattr(again, name) is getattr(m, name) for name in names)
+    assert np.array_equal(m.relative_heading, again.relative_heading)  # derived on first use, as before
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.count = 3  # type: ignore[misc]
+    assert dataclasses.replace(m, count=m.count).receiver is m.receiver
+
+
+def test_wall_measurements_are_the_offsets_turned_as_numpy_turns_them():
+    from robotsim.geometry import rotate_unit
+    from robotsim.kernels import wall_measurements, wall_offsets
+
+    rng = np.random.default_rng(4)
+    positions = rng.uniform(0, 6, size=(400, 3))[:, :2]
+    obstacles = np.array([[2.0, 2.0, 0.5], [4.0, 5.0, 0.3]])
+    back = unit_complex(rng.uniform(-np.pi, np.pi, 400)).conj()
+    for walls in (True, False):
+        robot, offset = wall_offsets(positions, np.array([6.0, 6.0]), walls, 0.8, obstacles)
+        turned_robot, turned = wall_measurements(positions, np.array([6.0, 6.0]), walls, 0.8, obstacles, back)
+        assert len(robot) > 50 and np.array_equal(turned_robot, robot)
+        assert np.array_equal(turned, rotate_unit(offset, back.take(robot)))
