@@ -34,6 +34,7 @@ __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
 
 NEIGHBOUR_SKIN = 0.4  # m, Verlet skin: the neighbour list is rebuilt once some robot has moved half of it
 STAGES = ("sense", "control", "safety", "actuate", "physics", "record")  # Simulation.stage_seconds order
+_NO_POSES = np.zeros((0, 3))  # odometry's "before" when robots came or went: no motion to tell
 
 
 @dataclass
@@ -96,6 +97,7 @@ class Simulation:
         self.steps = 0  # control steps taken
         self.overrides: dict[int, tuple[float, float]] = {}  # robot -> (v, omega), e.g. keyboard driving
         self._poses, self._velocities = self.physics.read()
+        self._views: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # name -> (state array, read-only view)
         self._compasses: list[tuple[np.ndarray, np.ndarray]] = []  # (poses, their compass), newest first
         self._odometry_poses = self._poses.copy()  # poses at the last control step, for odometry
         self.initial_poses = self._poses.copy()  # the prediction's start: t = 0, or the last live change
@@ -126,15 +128,23 @@ class Simulation:
     @property
     def poses(self) -> np.ndarray:
         """(N, 3) x, y, heading of every robot: read-only, for users and observers, never for laws."""
-        view = self._poses.view()
-        view.setflags(write=False)
-        return view
+        return self._read_only("_poses")
 
     @property
     def velocities(self) -> np.ndarray:
         """(N, 3) vx, vy, omega of every robot (read-only)."""
-        view = self._velocities.view()
+        return self._read_only("_velocities")
+
+    def _read_only(self, name: str) -> np.ndarray:
+        """A read-only view of the state array `name`, made once per array (the physics read replaces the
+        arrays, never edits them, and the metrics, the recorder and users ask for them several times a step)."""
+        array = getattr(self, name)
+        kept = self._views.get(name)
+        if kept is not None and kept[0] is array:
+            return kept[1]
+        view = array.view()
         view.setflags(write=False)
+        self._views[name] = (array, view)
         return view
 
     @property
@@ -219,30 +229,36 @@ class Simulation:
         leader: int | None = self.law.leader
         if not (leader is not None and 0 <= leader < self.count and self.leader_mask[leader]):
             leader = None
-        speeds = self.speeds
+        poses = self._poses
+        compass = self._compass(poses)
+        speeds, odometry, turn = self._own_motion(compass)
         turn_rates = self._velocities[:, 2]
-        self.sensor.remember(self.steps, self._poses, speeds, turn_rates)
-        odometry, turn = self._odometry()
+        self.sensor.remember(self.steps, poses, speeds, turn_rates)
         measured = self.sensor.measure(
-            self._poses, speeds, self.topology, self._search, turn_rates=turn_rates,
+            poses, speeds, self.topology, self._search, turn_rates=turn_rates,
             radius=self.radius, max_speed=self.max_speed,
             max_turn_rate=self.max_turn_rate, leader=leader, odometry=odometry, odometry_turn=turn,
-            compass=self._compass(self._poses))
+            compass=compass)
         if self.proximity_faults is not None:
-            measured = self.proximity_faults.apply(measured, self.steps, self._poses[:, :2],
-                                                   self._compass(self._poses), self._search, self.sensor)
+            measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self._search,
+                                                   self.sensor)
         return measured
 
-    def _odometry(self) -> tuple[np.ndarray, np.ndarray]:
-        """Each robot's own motion since the last control step: (N, 3) dx, dy in its previous frame and
+    def _own_motion(self, compass: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What each robot senses of its own motion, in one compiled pass (`compass`: of the current poses):
+        (N,) forward speeds (m/s); and since the last control step, (N, 3) dx, dy in its previous frame and
         dtheta, and (N,) exp(1j dtheta) (a product of the two compass readings: no trigonometry)."""
-        before = self._odometry_poses
-        if before.shape != self._poses.shape:
-            return np.zeros((self.count, 3)), np.ones(self.count, dtype=np.complex128)
-        odometry = np.empty((self.count, 3))
-        turn = np.empty(self.count, dtype=np.complex128)
-        kernels.odometry(before, self._poses, self._compass(before), self._compass(self._poses), odometry, turn)
-        return odometry, turn
+        before, n = self._odometry_poses, self.count
+        speeds = np.empty(n)
+        if before.shape != self._poses.shape:  # robots came or went since: no motion to tell
+            odometry, turn = np.zeros((n, 3)), np.ones(n, dtype=np.complex128)
+            kernels.own_motion(_NO_POSES, self._poses, compass, compass, self._velocities, odometry, turn, speeds)
+            return speeds, odometry, turn
+        odometry = np.empty((n, 3))
+        turn = np.empty(n, dtype=np.complex128)
+        kernels.own_motion(before, self._poses, self._compass(before), compass, self._velocities, odometry, turn,
+                           speeds)
+        return speeds, odometry, turn
 
     def step(self) -> None:
         """One control step: sense -> control -> safety -> actuate -> physics (control_dt / dt substeps)."""

@@ -199,3 +199,22 @@ def test_wall_measurements_are_the_offsets_turned_as_numpy_turns_them():
         turned_robot, turned = wall_measurements(positions, np.array([6.0, 6.0]), walls, 0.8, obstacles, back)
         assert len(robot) > 50 and np.array_equal(turned_robot, robot)
         assert np.array_equal(turned, rotate_unit(offset, back.take(robot)))
+
+
+def test_own_motion_gives_the_speeds_and_odometry_of_the_numpy_and_kernel_paths():
+    from robotsim import kernels
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_figure_eight.toml"), record=False)
+    for _ in range(30):
+        sim.step()
+        compass = sim._compass(sim._poses)
+        speeds, odometry, turn = sim._own_motion(compass)
+        assert np.array_equal(speeds, sim.speeds)  # the property: numpy's products and sum
+        before = sim._odometry_poses
+        expected, expected_turn = np.empty((sim.count, 3)), np.empty(sim.count, dtype=np.complex128)
+        kernels.odometry(before, sim._poses, unit_complex(before[:, 2]), compass, expected, expected_turn)
+        assert np.array_equal(odometry, expected) and np.array_equal(turn, expected_turn)
+        assert np.abs(speeds).max() > 0
+    sim._odometry_poses = sim._poses[:-1].copy()  # robots came or went: no motion, the speeds still
+    speeds, odometry, turn = sim._own_motion(sim._compass(sim._poses))
+    assert np.array_equal(speeds, sim.speeds) and not odometry.any() and (turn == 1).all()

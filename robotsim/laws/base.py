@@ -162,9 +162,10 @@ class Group:
     def _spread_and_speed(self) -> tuple[float, bool]:
         """(largest centre distance from the centroid (m), at rest) of a non-empty group: one compiled pass
         (robotsim.kernels.spread_and_speed, numpy's bits)."""
+        # the arrays as they are laid out (the physics' read leaves them by columns): no copies
         spread, mean_speed, fastest = _kernels().spread_and_speed(
-            _floats(self.poses), _floats(self.velocities), _floats(self.max_speed),
-            _sums_columns_pairwise(self.poses))
+            np.asarray(self.poses, dtype=np.float64), np.asarray(self.velocities, dtype=np.float64),
+            _floats(self.max_speed), _sums_columns_pairwise(self.poses))
         return spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
 
