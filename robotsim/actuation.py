@@ -8,6 +8,8 @@ each robot's centre, in the robot's own frame. The unicycle realises it exactly:
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 __all__ = ["point_to_unicycle", "unicycle_to_point", "saturate_norm"]
@@ -15,10 +17,22 @@ __all__ = ["point_to_unicycle", "unicycle_to_point", "saturate_norm"]
 
 def point_to_unicycle(u: np.ndarray, lookahead: float, max_speed: np.ndarray,
                       max_turn_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 2) body-frame look-ahead velocities -> forward speed v (m/s) and turn rate omega (rad/s), saturated."""
-    speed = np.minimum(np.maximum(u[:, 0], -max_speed), max_speed)  # (np.clip's wrapper costs more)
-    turn_rate = np.minimum(np.maximum(u[:, 1] / lookahead, -max_turn_rate), max_turn_rate)
-    return speed, turn_rate
+    """(N, 2) body-frame look-ahead velocities -> forward speed v (m/s) and turn rate omega (rad/s), saturated
+    to each robot's (N,) limits: v = clip(u_x, +-max_speed), omega = clip(u_y / lookahead, +-max_turn_rate).
+
+    One compiled pass (robotsim.kernels.unicycle_commands, the bits of np.minimum(np.maximum(...)) in numpy):
+    on the few robots of a small world the numpy version's half a dozen calls cost more than the arithmetic."""
+    global _UNICYCLE_COMMANDS
+    if _UNICYCLE_COMMANDS is None:  # numba loads with the simulation, not with this module
+        from .kernels import unicycle_commands
+
+        _UNICYCLE_COMMANDS = unicycle_commands
+    return _UNICYCLE_COMMANDS(np.ascontiguousarray(u, dtype=np.float64), float(lookahead),
+                              np.ascontiguousarray(max_speed, dtype=np.float64),
+                              np.ascontiguousarray(max_turn_rate, dtype=np.float64))
+
+
+_UNICYCLE_COMMANDS: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
 
 
 def unicycle_to_point(speed: np.ndarray, turn_rate: np.ndarray, lookahead: float) -> np.ndarray:

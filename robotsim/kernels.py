@@ -1048,3 +1048,40 @@ def own_motion(before, poses, compass_before, compass_now, velocities, odometry_
         odometry(before, poses, compass_before, compass_now, odometry_out, turn_out)
     for i in range(poses.shape[0]):
         speed_out[i] = velocities[i, 0] * compass_now[i].real + velocities[i, 1] * compass_now[i].imag
+
+
+# ---------------------------------------------------------------------------------------------- actuation
+
+
+@njit
+def _np_maximum(a, b):  # pragma: no cover - compiled
+    """np.maximum of two floats as its loops take it: nan if either is, the second on a tie (so of 0.0 and
+    -0.0 the second)."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a > b else b
+
+
+@njit
+def _np_minimum(a, b):  # pragma: no cover - compiled
+    """np.minimum of two floats as its loops take it: nan if either is, the second on a tie."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a < b else b
+
+
+@njit
+def unicycle_commands(u, lookahead, max_speed, max_turn_rate):  # pragma: no cover - compiled
+    """robotsim.actuation.point_to_unicycle in one pass: (N,) v = u_x and (N,) omega = u_y / lookahead,
+    each clipped to +-its limit as np.minimum(np.maximum(x, -limit), limit) clips it (the same bits)."""
+    n = u.shape[0]
+    speed = np.empty(n)
+    turn_rate = np.empty(n)
+    for i in range(n):
+        speed[i] = _np_minimum(_np_maximum(u[i, 0], -max_speed[i]), max_speed[i])
+        turn_rate[i] = _np_minimum(_np_maximum(u[i, 1] / lookahead, -max_turn_rate[i]), max_turn_rate[i])
+    return speed, turn_rate

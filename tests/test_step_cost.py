@@ -218,3 +218,25 @@ def test_own_motion_gives_the_speeds_and_odometry_of_the_numpy_and_kernel_paths(
     sim._odometry_poses = sim._poses[:-1].copy()  # robots came or went: no motion, the speeds still
     speeds, odometry, turn = sim._own_motion(sim._compass(sim._poses))
     assert np.array_equal(speeds, sim.speeds) and not odometry.any() and (turn == 1).all()
+
+
+def test_unicycle_commands_clip_as_numpy_clips_signed_zeros_and_nans_included():
+    from robotsim.actuation import point_to_unicycle
+
+    rng = np.random.default_rng(8)
+    n = 500
+    u = rng.normal(size=(n, 2))
+    u[::7] = 0.0
+    u[1::7] = -0.0
+    u[2::11, 0] = np.nan
+    max_speed = rng.uniform(0.0, 1.0, n)
+    max_speed[::3] = 0.0  # a robot that cannot move: the clip's ends are -0.0 and 0.0
+    max_turn_rate = rng.uniform(0.0, 4.0, n)
+    max_turn_rate[::5] = 0.0
+    max_speed[3::13] = np.abs(u[3::13, 0])  # ties at the limits
+    for lookahead in (0.1, 0.05):
+        speed, turn_rate = point_to_unicycle(u, lookahead, max_speed, max_turn_rate)
+        expected_speed = np.minimum(np.maximum(u[:, 0], -max_speed), max_speed)
+        expected_turn = np.minimum(np.maximum(u[:, 1] / lookahead, -max_turn_rate), max_turn_rate)
+        for got, expected in ((speed, expected_speed), (turn_rate, expected_turn)):
+            assert got.tobytes() == expected.tobytes()  # the bits, signs of zeros and nans included
