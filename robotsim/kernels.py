@@ -1085,3 +1085,22 @@ def unicycle_commands(u, lookahead, max_speed, max_turn_rate):  # pragma: no cov
         speed[i] = _np_minimum(_np_maximum(u[i, 0], -max_speed[i]), max_speed[i])
         turn_rate[i] = _np_minimum(_np_maximum(u[i, 1] / lookahead, -max_turn_rate[i]), max_turn_rate[i])
     return speed, turn_rate
+
+
+# ---------------------------------------------------------------------------------------------- physics exchange
+
+
+@njit
+def unpack_robots(state, rows, columns, poses, velocities):  # pragma: no cover - compiled
+    """The robots' rows of one batched pymunk read (robotsim.physics.Physics.read): for each robot k, row
+    rows[k] of state (bodies, 6), its x, y, angle into poses[k] (the angle wrapped to (-pi, pi] as
+    robotsim.geometry.wrap_angle wraps it) and vx, vy, omega into velocities[k]; `columns` says where each
+    of the six sits in a record."""
+    for k in range(rows.shape[0]):
+        r = rows[k]
+        poses[k, 0] = state[r, columns[0]]
+        poses[k, 1] = state[r, columns[1]]
+        poses[k, 2] = _wrap(state[r, columns[2]])
+        velocities[k, 0] = state[r, columns[3]]
+        velocities[k, 1] = state[r, columns[4]]
+        velocities[k, 2] = state[r, columns[5]]

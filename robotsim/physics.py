@@ -17,8 +17,7 @@ import pymunk
 import pymunk.batch as batch
 
 from .config import ArenaSpec
-from .geometry import wrap_angle
-from .kernels import smallest_clearance
+from .kernels import smallest_clearance, unpack_robots
 
 __all__ = ["Physics", "ROBOT", "WALL"]
 
@@ -61,8 +60,6 @@ def _set_columns() -> tuple[int, int]:
 
 _SET_VX, _SET_SPIN = _set_columns()
 _X, _Y, _ANGLE, _VX, _VY, _SPIN = (int(c) for c in _COLUMNS)
-_POSE = _COLUMNS[:3]  # record columns of x, y, angle
-_VELOCITY = _COLUMNS[3:]  # and of vx, vy, omega
 _SET_SOURCE = np.array([{_SET_VX: _VX, _SET_VX + 1: _VY, _SET_SPIN: _SPIN}[k] for k in range(3)])  # read column of each
 
 
@@ -214,10 +211,12 @@ class Physics:
         batch.get_space_bodies(self.space, _FIELDS, self._buffer)
         # one copy of every record: command() edits the control rows of it and writes it all back
         self._state = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._rows, _STRIDE).copy()
-        robots = self._robots_of(self._state)
-        poses = robots[:, _POSE]  # (fancy column picks copy)
-        poses[:, 2] = wrap_angle(poses[:, 2])  # headings wrapped to (-pi, pi]
-        return poses, robots[:, _VELOCITY]
+        # the robots' rows picked and the headings wrapped to (-pi, pi] in one compiled pass, into arrays laid
+        # out by columns as numpy's column pick laid them out (numpy's sums over them follow the layout)
+        count = len(self._robot_rows)
+        poses, velocities = np.empty((3, count)).T, np.empty((3, count)).T
+        unpack_robots(self._state, self._robot_rows, _COLUMNS, poses, velocities)
+        return poses, velocities
 
     def _robots_of(self, state: np.ndarray) -> np.ndarray:
         at = self._robot_at

@@ -240,3 +240,22 @@ def test_unicycle_commands_clip_as_numpy_clips_signed_zeros_and_nans_included():
         expected_turn = np.minimum(np.maximum(u[:, 1] / lookahead, -max_turn_rate), max_turn_rate)
         for got, expected in ((speed, expected_speed), (turn_rate, expected_turn)):
             assert got.tobytes() == expected.tobytes()  # the bits, signs of zeros and nans included
+
+
+def test_the_physics_read_gives_the_column_picks_and_wrapped_headings_of_numpy():
+    from robotsim.geometry import wrap_angle
+    from robotsim.physics import _COLUMNS
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_ring30.toml"), record=False)
+    physics = sim.physics
+    for step in range(60):
+        sim.step()
+        if step == 20:
+            sim.live.remove_robot(3)  # pymunk's rows are no longer evenly spaced
+        poses, velocities = physics.read()
+        robots = physics._state.take(physics._robot_rows, axis=0)
+        expected = robots[:, _COLUMNS[:3]]
+        expected[:, 2] = wrap_angle(expected[:, 2])
+        assert poses.tobytes() == expected.tobytes() and poses.strides == expected.strides
+        assert velocities.tobytes() == robots[:, _COLUMNS[3:]].tobytes()
+        assert np.abs(poses[:, 2]).max() <= np.pi
