@@ -42,6 +42,7 @@ are relaxed to max(b, 0): it may not close any gap further, and u = 0 is always 
 from __future__ import annotations
 
 import math
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -144,6 +145,20 @@ def safety_range_warning(world: World, safety_range: float) -> str | None:
     return None
 
 
+def _kernels() -> ModuleType:
+    """robotsim.kernels (numba), imported on the filter's first use and then kept: `robotsim check` asks this
+    module for the range warning without loading it, and an import statement per call costs a step a few us."""
+    global _KERNELS
+    if _KERNELS is None:
+        from . import kernels
+
+        _KERNELS = kernels
+    return _KERNELS
+
+
+_KERNELS: ModuleType | None = None
+
+
 class SafetyFilter:
     """Keeps every sensed robot, wall and obstacle outside the barrier by an exact per-robot QP."""
 
@@ -198,11 +213,9 @@ class SafetyFilter:
             rho = self._wall_distance(m.radius[k])
         robust = self.robust and m.near_uncertainty is not None
         if not robust:  # one compiled pass: the half-planes grouped by robot, and the pairs' distances
-            from .kernels import barrier_constraints
-
             shares = np.ascontiguousarray(share, dtype=float).reshape(-1)  # (P,), or (1,) for all alike
             wall_distance = np.ascontiguousarray(rho, dtype=float).reshape(-1)  # (K,), or (1,)
-            rows, normals, bounds, dist, touching = barrier_constraints(
+            rows, normals, bounds, dist, touching = _kernels().barrier_constraints(
                 np.ascontiguousarray(i, dtype=np.int64), np.ascontiguousarray(z, dtype=float),
                 np.ascontiguousarray(k, dtype=np.int64), np.ascontiguousarray(w, dtype=float), D, shares,
                 wall_distance, float(gamma), 2 * self.lookahead, m.count)
@@ -266,8 +279,6 @@ class SafetyFilter:
 
         The per-robot work (the slide QP, the deadlock rule, the unicycle projection) runs in one compiled
         pass, robotsim.kernels.filter_commands; this builds its inputs and keeps its memory."""
-        from .kernels import filter_commands
-
         n = m.count
         u = np.ascontiguousarray(u, dtype=float)
         if n == 0:
@@ -287,7 +298,7 @@ class SafetyFilter:
         D, dist, touching = self._pair
         has_targets = targets is not None
         out = np.empty((n, 2))
-        changed, blocked, relaxed = filter_commands(
+        changed, blocked, relaxed = _kernels().filter_commands(
             u, np.ascontiguousarray(targets, dtype=float) if has_targets else u, has_targets,
             np.ascontiguousarray(m.max_speed, dtype=float), self.lookahead * m.max_turn_rate,
             rows, np.ascontiguousarray(normals), bounds, np.ascontiguousarray(m.near_receiver, dtype=np.int64),
