@@ -748,6 +748,38 @@ def _free_port(port: int) -> bool:
     return True
 
 
+# What a LocalCluster of ours changes in Dask's defaults. A worker runs one long, CPU-bound task at a time,
+# and on a small machine its cores are the sweep's: the worker's statistical profiler (a thread sampling
+# every stack every 10 ms), its system monitor (psutil every 0.5 s), the event loops' 20 ms ticks, the
+# nannies' memory checks every 0.1 s and the scheduler's work stealing (moot when each worker holds one
+# task) took 6 % of each worker's task CPU and about 4 % of a core in this process (measured: the
+# workers' other threads' CPU against the task thread's, docs/sweep.md). Only keys still at Dask's own
+# default are changed: a value a user set (Dask's config files, DASK_* variables, dask.config.set) wins.
+QUIET_CLUSTER = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.scheduler.work-stealing": False,
+}
+
+
+def quiet_cluster_config() -> dict[str, Any]:
+    """The QUIET_CLUSTER settings whose key the user's Dask configuration leaves alone."""
+    import dask
+    import distributed  # noqa: F401  (its defaults join dask.config.defaults on import)
+
+    defaults = dask.config.merge(*dask.config.defaults)
+    users = dask.config.collect()  # the config files and DASK_* variables alone, without the defaults
+    missing = object()
+
+    def chosen(key: str) -> bool:  # set by the user: in their files or variables, or changed at run time
+        return (dask.config.get(key, missing, config=users) is not missing
+                or dask.config.get(key, missing) != dask.config.get(key, missing, config=defaults))
+
+    return {key: value for key, value in QUIET_CLUSTER.items() if not chosen(key)}
+
+
 class _Engine:
     """Where runs execute: `serial` (this process), a LocalCluster we own, or an existing scheduler."""
 
@@ -792,9 +824,11 @@ class _Engine:
             main_thread = __import__("threading").current_thread() is __import__("threading").main_thread()
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
             try:
-                self.cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
-                                            host="127.0.0.1", dashboard_address=address,
-                                            scheduler_kwargs={"dashboard": show}, silence_logs=logging.ERROR)
+                # the nannies keep the config they start with (a restarted worker gets it too)
+                with dask.config.set(quiet_cluster_config()):
+                    self.cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
+                                                host="127.0.0.1", dashboard_address=address,
+                                                scheduler_kwargs={"dashboard": show}, silence_logs=logging.ERROR)
             finally:
                 if main_thread:
                     signal.signal(signal.SIGINT, previous)

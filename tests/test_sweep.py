@@ -290,6 +290,32 @@ def test_a_worker_s_warm_up_reaches_the_safety_filter_s_compiled_pass():
     assert int(done.stdout.strip()) >= 1
 
 
+def test_our_local_cluster_runs_quiet_but_keeps_what_the_user_set():
+    """The LocalCluster a sweep starts turns off the workers' profiler, slows their monitors and ticks and the
+    scheduler's work stealing (CPU the runs need on a small machine); a key the user set keeps their value."""
+    pytest.importorskip("distributed")
+    import dask
+
+    from robotsim.sweep import QUIET_CLUSTER, _Engine
+
+    keys = sorted(QUIET_CLUSTER)
+
+    def worker_config(keys=keys):
+        import dask
+
+        return [dask.config.get(key) for key in keys]
+
+    with dask.config.set({"distributed.admin.tick.interval": "40ms"}):  # the user's own choice
+        engine = _Engine(serial=False, workers=1, scheduler=None, retries=0, dashboard=False, info=lambda _: None)
+    try:
+        (seen,) = engine.client.run(worker_config).values()
+        expected = dict(QUIET_CLUSTER, **{"distributed.admin.tick.interval": "40ms"})
+        assert seen == [expected[key] for key in keys]
+        assert "stealing" not in engine.cluster.scheduler.extensions
+    finally:
+        engine.close()
+
+
 def test_run_table_widens_its_header_and_ends_sorted(tmp_path):
     path = tmp_path / "runs.csv"
     runs = RunTable(path, ["a"])
