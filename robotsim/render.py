@@ -598,8 +598,10 @@ class Renderer:
         if target is not None:
             point = np.asarray(target, dtype=float).reshape(2)
             if np.isfinite(point).all():
-                # on top of everything in the arena: the cluster never hides it
-                self._draw_target(surf, point, float(np.median(rpx)) if n else 0.0)
+                # on top of everything in the arena: the cluster never hides it, nor its label a robot
+                keep = np.flatnonzero(on_screen)
+                self._draw_target(surf, point, self._robot_rects(pix[keep], rpx[keep], ids[keep],
+                                                                 labels=self._labels_on(n)))
                 legend.append("target")
 
         self._draw_text(surf, time, metrics, lines)
@@ -764,25 +766,67 @@ class Renderer:
         pygame.draw.circle(surf, REFERENCE, pts[now].tolist(), width + 2)
         return True
 
-    def _draw_target(self, surf: pygame.Surface, target: np.ndarray, robot_px: float = 0.0) -> None:
-        """An x-shaped cross at the predicted meeting point, with its coordinates in metres beside it."""
+    def _robot_rects(self, pix: np.ndarray, rpx: np.ndarray, ids: np.ndarray, *, labels: bool) -> list[pygame.Rect]:
+        """The screen boxes of the robots' discs (and of their numbers, when drawn): what a label must not cover."""
+        rects = []
+        for (cx, cy), r, i in zip(pix.tolist(), rpx.tolist(), ids.tolist(), strict=True):
+            rects.append(pygame.Rect(round(cx - r), round(cy - r), round(2 * r) + 1, round(2 * r) + 1))
+            if labels:
+                rects.append(self._label_rect_px(cx, cy, r, str(i)))
+        return rects
+
+    def target_label_rect(self, target: np.ndarray, avoid: Sequence[pygame.Rect]) -> pygame.Rect:
+        """Where the predicted point's coordinates go: the nearest place below, above, right or left of the
+        cross (stepping outwards, inside the arena) that covers none of the `avoid` boxes (robots and their
+        numbers); failing that, the nearest place that covers the fewest of them."""
+        cx, cy = np.clip(self.world_to_pixel(np.asarray(target, dtype=float)), -_PIXEL_LIMIT, _PIXEL_LIMIT).tolist()
+        s = max(5.0, 0.011 * min(self.width, self.height))
+        w, h = self._label_font.size(f"({target[0]:.2f}, {target[1]:.2f}) m")
+        box = pygame.Rect(0, 0, w + 4, h)
+        arena = self.arena_rect
+        reach = max(arena.width, arena.height)
+        step = max(h // 2, 4)
+        gap = round(s) + 3
+        places = []  # nearest first
+        for k in range(reach // step + 1):
+            for side in ("below", "above", "right", "left"):
+                rect = box.copy()
+                if side == "below":
+                    rect.midtop = (round(cx), round(cy) + gap + k * step)
+                elif side == "above":
+                    rect.midbottom = (round(cx), round(cy) - gap - k * step)
+                elif side == "right":
+                    rect.midleft = (round(cx) + gap + k * step, round(cy))
+                else:
+                    rect.midright = (round(cx) - gap - k * step, round(cy))
+                if arena.contains(rect):
+                    if rect.collidelist(avoid) == -1:
+                        return rect
+                    places.append(rect)
+        if places:  # everywhere covers something: the first of those covering the fewest
+            return min(places, key=lambda rect: len(rect.collidelistall(avoid)))
+        box.midtop = (round(cx), round(cy) + gap)
+        return box.clamp(arena)
+
+    def _draw_target(self, surf: pygame.Surface, target: np.ndarray, avoid: Sequence[pygame.Rect] = ()) -> None:
+        """An x-shaped cross at the predicted meeting point, its coordinates in metres nearby, clear of the
+        robots and their numbers (a thin line joins a label pushed away from the cross)."""
         cx, cy = np.clip(self.world_to_pixel(target), -_PIXEL_LIMIT, _PIXEL_LIMIT).tolist()
         s = max(5.0, 0.011 * min(self.width, self.height))
         w = max(2, round(s / 3))
+        rect = self.target_label_rect(target, avoid)
+        if math.hypot(rect.centerx - cx, rect.centery - cy) > 2 * s + max(rect.width, rect.height) / 2 + 6:
+            end = (min(max(cx, rect.left), rect.right), min(max(cy, rect.top), rect.bottom))
+            pygame.draw.line(surf, TARGET, (cx, cy), end, 1)
         for dx, dy in ((s, s), (s, -s)):
             pygame.draw.line(surf, ARENA, (cx - dx, cy - dy), (cx + dx, cy + dy), w + 3)
         for dx, dy in ((s, s), (s, -s)):
             pygame.draw.line(surf, TARGET, (cx - dx, cy - dy), (cx + dx, cy + dy), w)
         text = self._text(f"({target[0]:.2f}, {target[1]:.2f}) m", self._label_font, TARGET)
-        drop = s + max(robot_px, s) + 3  # below the cross, clear of a robot sitting on it
-        rect = text.get_rect(midtop=(round(cx), round(cy + drop)))
-        if rect.bottom > self.arena_rect.bottom:  # keep the label inside the arena
-            rect.midbottom = (round(cx), round(cy - drop))
-        rect.clamp_ip(self.arena_rect)
-        back = pygame.Surface(rect.inflate(4, 0).size, pygame.SRCALPHA)
+        back = pygame.Surface(rect.size, pygame.SRCALPHA)
         back.fill((*ARENA, 225))
-        surf.blit(back, rect.inflate(4, 0).topleft)
-        surf.blit(text, rect)
+        surf.blit(back, rect.topleft)
+        surf.blit(text, text.get_rect(center=rect.center))
 
     def _text(self, text: str, font: pygame.font.Font, color: Color) -> pygame.Surface:
         """Rendered text, cached (metrics repeat often, e.g. when paused)."""

@@ -377,6 +377,36 @@ def test_target_is_drawn_on_top_with_its_coordinates() -> None:
     assert rows.max() > below  # the coordinate label, clear of the robot sitting on the point
 
 
+def test_target_label_covers_no_robot_nor_robot_number_in_a_tight_cluster() -> None:
+    """In a packed cluster around the predicted point its coordinates move out until they cover no robot and
+    no robot's number (drawn right below the cross they covered the robot sitting below it)."""
+    r = make(trails=False)
+    centre = np.array([5.0, 4.0])
+    ring = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    poses = np.c_[centre[0] + 0.62 * np.cos(ring), centre[1] + 0.62 * np.sin(ring), ring]
+    radii = np.full(len(poses), 0.3)
+    ids = np.arange(len(poses)) + 10
+    img = r.frame(poses, radii, time=0.0, target=centre, ids=ids)
+    bare = r.frame(poses, radii, time=0.0, ids=ids)
+    changed = (img != bare).any(axis=2)
+    cx, cy = r.world_to_pixel(centre)
+    cross = max(5.0, 0.011 * min(r.width, r.height)) + 4
+    ys, xs = np.nonzero(changed)
+    far = np.hypot(xs - cx, ys - cy) > cross
+    assert far.sum() > 30  # the coordinates are drawn somewhere
+    boxes = [pygame.Rect(r.label_rect(p[:2], 0.3, int(i))) for p, i in zip(poses, ids)]
+    for (px, py), rad in zip(r.world_to_pixel(poses[:, :2]), radii * r.scale):
+        disc = np.hypot(xs - px, ys - py) < rad - 1
+        # only the thin line from the cross to its label may cross a robot
+        assert (disc & far).sum() <= 2 * rad
+    discs = [pygame.Rect(round(px - rad), round(py - rad), round(2 * rad), round(2 * rad))
+             for (px, py), rad in zip(r.world_to_pixel(poses[:, :2]), radii * r.scale)]
+    label = r.target_label_rect(centre, boxes + discs)
+    assert label.collidelist(boxes + discs) == -1
+    ys_in = (ys >= label.top) & (ys < label.bottom) & (xs >= label.left) & (xs < label.right)
+    assert ys_in.sum() > 30  # ... and it is where the frame drew the coordinates
+
+
 def test_ticks_in_metres_on_the_arena_edges() -> None:
     r = make()
     img = empty(r)
