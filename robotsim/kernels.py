@@ -1104,3 +1104,31 @@ def unpack_robots(state, rows, columns, poses, velocities):  # pragma: no cover 
         velocities[k, 0] = state[r, columns[3]]
         velocities[k, 1] = state[r, columns[4]]
         velocities[k, 2] = state[r, columns[5]]
+
+
+@njit
+def aim_angles(state, rows, angle_column, spin_column, dt):  # pragma: no cover - compiled
+    """(N,) each robot's heading predicted one step on, angle + omega dt, from its record (row rows[k] of
+    the batched read `state`): where robotsim.physics.Physics.command aims the control body."""
+    aim = np.empty(rows.shape[0])
+    for k in range(rows.shape[0]):
+        aim[k] = state[rows[k], angle_column] + state[rows[k], spin_column] * dt
+    return aim
+
+
+@njit
+def command_records(state, source, control_rows, vx_column, spin_column, speed, cos_aim, sin_aim,
+                    turn_rate):  # pragma: no cover - compiled
+    """The batched velocity write of robotsim.physics.Physics.command: every body's record (vx, vy, omega
+    as `source` picks them from the last read `state`), with each control body k's (row control_rows[k])
+    set to speed cos(aim), speed sin(aim) and turn_rate (the cosines and sines are numpy's)."""
+    write = np.empty((state.shape[0], 3))
+    for r in range(state.shape[0]):
+        for c in range(3):
+            write[r, c] = state[r, source[c]]
+    for k in range(control_rows.shape[0]):
+        r = control_rows[k]
+        write[r, vx_column] = speed[k] * cos_aim[k]
+        write[r, vx_column + 1] = speed[k] * sin_aim[k]
+        write[r, spin_column] = turn_rate[k]
+    return write

@@ -17,7 +17,7 @@ import pymunk
 import pymunk.batch as batch
 
 from .config import ArenaSpec
-from .kernels import smallest_clearance, unpack_robots
+from .kernels import aim_angles, command_records, smallest_clearance, unpack_robots
 
 __all__ = ["Physics", "ROBOT", "WALL"]
 
@@ -61,17 +61,6 @@ def _set_columns() -> tuple[int, int]:
 _SET_VX, _SET_SPIN = _set_columns()
 _X, _Y, _ANGLE, _VX, _VY, _SPIN = (int(c) for c in _COLUMNS)
 _SET_SOURCE = np.array([{_SET_VX: _VX, _SET_VX + 1: _VY, _SET_SPIN: _SPIN}[k] for k in range(3)])  # read column of each
-
-
-def _rows_of(rows: np.ndarray) -> slice | np.ndarray:
-    """Record rows as a slice when they are evenly spaced (pymunk lists bodies in the order they were added
-    until one is removed: robot, control, robot, ... ), so reads and writes are strided views, not gathers."""
-    if len(rows) == 0:
-        return rows
-    step = int(rows[1] - rows[0]) if len(rows) > 1 else 1
-    if step > 0 and np.array_equal(rows, np.arange(rows[0], rows[0] + step * len(rows), step)):
-        return slice(int(rows[0]), int(rows[0]) + step * len(rows), step)
-    return rows
 
 
 LINEAR_TRACTION = 20.0  # m/s^2: the most the wheels can accelerate a robot (pivot max_force = mass * this)
@@ -163,8 +152,6 @@ class Physics:
         row_of = {int(v): k for k, v in enumerate(ids)}
         self._robot_rows = np.array([row_of[b.id] for b in self._robots], dtype=np.int64)
         self._control_rows = np.array([row_of[b.id] for b in self._controls], dtype=np.int64)
-        self._robot_at = _rows_of(self._robot_rows)
-        self._control_at = _rows_of(self._control_rows)
         self._rows = len(ids)
         self._state = np.zeros((self._rows, _STRIDE))  # the last read, in pymunk's record layout
 
@@ -218,10 +205,6 @@ class Physics:
         unpack_robots(self._state, self._robot_rows, _COLUMNS, poses, velocities)
         return poses, velocities
 
-    def _robots_of(self, state: np.ndarray) -> np.ndarray:
-        at = self._robot_at
-        return state[at] if isinstance(at, slice) else state.take(at, axis=0)
-
     def command(self, speed: np.ndarray, turn_rate: np.ndarray, dt: float) -> None:
         """Drive each control body at forward `speed` (m/s) and `turn_rate` (rad/s) for the next step.
 
@@ -229,13 +212,12 @@ class Physics:
         which removes a step of lag in turning. Rows of the robot bodies are written back unchanged.
         """
         state = self._state
-        robot = self._robots_of(state)
-        aim = robot[:, _ANGLE] + robot[:, _SPIN] * dt
-        write = state[:, _SET_SOURCE]  # every body's velocities as read (robots' are written back unchanged)
-        at = self._control_at  # a slice (strided view) or the rows
-        write[at, _SET_VX] = speed * np.cos(aim)
-        write[at, _SET_VX + 1] = speed * np.sin(aim)
-        write[at, _SET_SPIN] = turn_rate
+        # two compiled passes around numpy's cosine and sine: the aim, then every body's velocities as read
+        # (robots' are written back unchanged) with the control bodies' set
+        aim = aim_angles(state, self._robot_rows, _ANGLE, _SPIN, float(dt))
+        write = command_records(state, _SET_SOURCE, self._control_rows, _SET_VX, _SET_SPIN,
+                                np.ascontiguousarray(speed, dtype=np.float64), np.cos(aim), np.sin(aim),
+                                np.ascontiguousarray(turn_rate, dtype=np.float64))
         flat = write.reshape(-1)
         self._write = flat  # keep the array alive while pymunk reads it
         self._write_buffer.set_float_buf(flat)

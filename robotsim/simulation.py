@@ -197,9 +197,9 @@ class Simulation:
         return compass
 
     def _keep_odometry_poses(self) -> None:
-        """Odometry counts from here: a copy of the current poses (and their compass)."""
-        self._odometry_poses = self._poses.copy()
-        self._compasses = [(self._odometry_poses, self._compass(self._poses))] + self._compasses[:2]
+        """Odometry counts from here: the current poses (the array itself: poses arrays are replaced by each
+        physics read and live change, never edited, so a reference keeps them, and their compass with them)."""
+        self._odometry_poses = self._poses
 
     # ------------------------------------------------------------------ the loop
 

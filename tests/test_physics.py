@@ -71,25 +71,12 @@ def _square(n=9):
     return Physics(ArenaSpec(width=20, height=20), positions, headings, np.full(n, 0.1), np.full(n, 1.0))
 
 
-def test_strided_and_gathered_state_exchange_agree():
-    """The fast path reads and writes robot and control rows as strided views (pymunk lists the bodies in
-    the order they were added); the general path gathers them by index. Both must drive the same world."""
-    fast, slow = _square(), _square()
-    assert isinstance(fast._robot_at, slice) and isinstance(fast._control_at, slice)
-    slow._robot_at, slow._control_at = slow._robot_rows.copy(), slow._control_rows.copy()
-    speed, turn = np.linspace(-0.4, 0.5, 9), np.linspace(0.8, -0.6, 9)
-    a, _ = drive(fast, speed, turn, 200)
-    b, _ = drive(slow, speed, turn, 200)
-    np.testing.assert_array_equal(a, b)
-    assert np.ptp(a[:, 0]) > 0  # they moved
-
-
 def test_removing_a_robot_keeps_every_robot_driven_by_its_own_command():
     """After a removal pymunk moves its last body into the gap, the rows are no longer evenly spaced and the
     gathered path takes over: each remaining robot must still follow its own (v, omega)."""
     physics = _square()
     physics.remove_robot(2)
-    assert not isinstance(physics._robot_at, slice)
+    assert len(set(np.diff(physics._robot_rows).tolist())) > 1  # the rows are no longer evenly spaced
     start, _ = physics.read()
     speed = np.linspace(0.1, 0.5, 8)
     poses, sideways = drive(physics, speed, np.zeros(8), 100)  # 1 s straight ahead

@@ -259,3 +259,24 @@ def test_the_physics_read_gives_the_column_picks_and_wrapped_headings_of_numpy()
         assert poses.tobytes() == expected.tobytes() and poses.strides == expected.strides
         assert velocities.tobytes() == robots[:, _COLUMNS[3:]].tobytes()
         assert np.abs(poses[:, 2]).max() <= np.pi
+
+
+def test_the_physics_command_writes_what_the_numpy_write_wrote():
+    from robotsim.physics import _ANGLE, _SET_SOURCE, _SET_SPIN, _SET_VX, _SPIN
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_ring30.toml"), record=False)
+    physics = sim.physics
+    for step in range(40):
+        sim.step()
+        if step == 10:
+            sim.live.remove_robot(5)
+        state = physics._state
+        speed, turn_rate = sim.speed_command, sim.turn_command
+        physics.command(speed, turn_rate, 0.01)
+        robot = state.take(physics._robot_rows, axis=0)
+        aim = robot[:, _ANGLE] + robot[:, _SPIN] * 0.01
+        expected = state[:, _SET_SOURCE]
+        expected[physics._control_rows, _SET_VX] = speed * np.cos(aim)
+        expected[physics._control_rows, _SET_VX + 1] = speed * np.sin(aim)
+        expected[physics._control_rows, _SET_SPIN] = turn_rate
+        assert physics._write.tobytes() == expected.reshape(-1).tobytes()
