@@ -1132,3 +1132,20 @@ def command_records(state, source, control_rows, vx_column, spin_column, speed, 
         write[r, vx_column + 1] = speed[k] * sin_aim[k]
         write[r, spin_column] = turn_rate[k]
     return write
+
+
+@njit
+def point_condition(poses, compass, lookahead, velocities, max_speed, pairwise):  # pragma: no cover - compiled
+    """The convergence test's numbers for look-ahead points in one pass (robotsim.laws.Law.condition of a law
+    that drives them): (the points' RMS disagreement, the centres' spread (m), mean speed (m/s), largest
+    max_speed (m/s)) of N > 0 robots. The points are poses[:, :2] + compass lookahead (each product rounded,
+    then the sum, as numpy forms them from the compass), laid out by rows as numpy's new arrays are, so
+    rms_disagreement's sums; the spread and speeds as spread_and_speed takes them (`pairwise`: the poses'
+    layout, _column_means)."""
+    count = poses.shape[0]
+    points = np.empty((count, 2))
+    for i in range(count):
+        points[i, 0] = poses[i, 0] + compass[i].real * lookahead
+        points[i, 1] = poses[i, 1] + compass[i].imag * lookahead
+    spread, mean_speed, fastest = spread_and_speed(poses, velocities, max_speed, pairwise)
+    return rms_disagreement(points, False), spread, mean_speed, fastest

@@ -280,3 +280,34 @@ def test_the_physics_command_writes_what_the_numpy_write_wrote():
         expected[physics._control_rows, _SET_VX + 1] = speed * np.sin(aim)
         expected[physics._control_rows, _SET_SPIN] = turn_rate
         assert physics._write.tobytes() == expected.reshape(-1).tobytes()
+
+
+def test_the_fused_point_test_matches_the_laws_own_methods_and_yields_to_overrides():
+    from robotsim.laws import Group
+    from robotsim.laws.base import Law
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_proximity100.toml"), record=False)
+    law = sim.law
+    rng = np.random.default_rng(9)
+    for _ in range(40):
+        sim.step()
+        group = sim.metrics.group()
+        fused = law._point_numbers(group)
+        assert fused is not None
+        assert fused[0] == law.disagreement(group) and fused[1:] == group._spread_and_speed()
+    for layout in (np.ascontiguousarray, np.asfortranarray):  # C poses too (a group built by hand)
+        poses = layout(rng.normal(size=(50, 3)))
+        group = Group(poses=poses, velocities=layout(rng.normal(size=(50, 3))) * 0.01, radius=np.full(50, 0.1),
+                      max_speed=np.full(50, 0.5), lookahead=0.1, cluster_radius=3.0,
+                      compass=unit_complex(poses[:, 2]))
+        assert law._point_numbers(group) == (law.disagreement(group), *group._spread_and_speed())
+
+    class Centres(type(law)):  # a plugin that drives the centres instead: its own methods decide
+        def driven(self, group):
+            return np.array(group.poses[:, :2])
+
+    centres = Centres.__new__(Centres)
+    centres.__dict__.update(law.__dict__)
+    assert centres._point_numbers(group) is None
+    assert centres.condition(group).numbers["disagreement"] == numpy_rms(np.array(group.poses[:, :2]))
+    assert Law.driven is not Centres.driven

@@ -314,7 +314,8 @@ class Law:
         cluster radius. Values: the disagreement is below the tolerance of the quantity."""
         if group.count <= 1:
             return Condition(True, "one robot or none")
-        d = self.disagreement(group)
+        fused = self._point_numbers(group)  # the look-ahead points' test in one compiled pass, where it is one
+        d = self.disagreement(group) if fused is None else fused[0]
         unit = self.quantity.unit
         name = self.quantity.name
         if not self.quantity.points:
@@ -335,7 +336,7 @@ class Law:
         elif d < POINT_TOLERANCE:
             return Condition(True, numbers={"disagreement": d, "tolerance": POINT_TOLERANCE},
                              explain=lambda: f"{name}s agree: RMS {d:.3g} m < {POINT_TOLERANCE:g} m")
-        spread, resting = group._spread_and_speed()  # the centres' spread and at_rest(), in one pass
+        spread, resting = group._spread_and_speed() if fused is None else fused[1:]  # and at_rest()
         cluster = group.cluster_radius
         numbers = {"disagreement": d, "spread": spread, "cluster_radius": cluster}
         if spread <= cluster and resting:
@@ -347,6 +348,21 @@ class Law:
                                          f"{f', predicted noise floor {floor:.3g} m' if floor else ''}; centres "
                                          f"within {spread:.3g} m of their centroid (packed: <= {cluster:.3g} m)"
                                          f"{'' if resting else ', still moving'}")
+
+    def _point_numbers(self, group: Group) -> tuple[float, float, bool] | None:
+        """(disagreement, centres' spread (m), at rest) of a group of two or more, in one compiled pass, when
+        the law drives the look-ahead points as this class defines them (driven and disagreement not
+        overridden) and the group carries its compass: the same bits as disagreement() and
+        Group._spread_and_speed(). None otherwise: the condition then asks those."""
+        cls = type(self)
+        if (group.compass is None or not self.quantity.points or cls.driven is not Law.driven
+                or cls.disagreement is not Law.disagreement):
+            return None
+        d, spread, mean_speed, fastest = _kernels().point_condition(
+            np.asarray(group.poses, dtype=np.float64), np.ascontiguousarray(group.compass, dtype=np.complex128),
+            float(group.lookahead), np.asarray(group.velocities, dtype=np.float64),
+            _floats(group.max_speed), _sums_columns_pairwise(group.poses))
+        return d, spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
     def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:
         """What linear consensus predicts the driven quantity meets at, from consensus weights p (sum p_i = 1):
