@@ -148,15 +148,51 @@ def _stats(seconds: np.ndarray) -> dict:
             "p75_ms": float(np.percentile(ms, 75))}
 
 
-def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, extra: int = 0) -> dict:
-    """Time `steps` control steps of the scenario with n robots after `warmup`, then the physics floor."""
-    world = loads(world_text(n, seed, duration=(warmup + steps + extra) * DT), source=f"bench-{n}.toml")
-    # A tiny run first, so what the code loads once (lazy imports, scipy's sparse eigensolver, caches) is in
-    # the baseline: the memory counted below is what grows with the robots.
+def warm_up(seed: int = 5) -> None:
+    """Load, before the memory baseline, the code a large run loads once, so that what is counted beyond
+    the baseline is what grows with the robots: a tiny run (lazy imports, the compiled kernels, caches),
+    and the graph analysis of a sparse ring just above the dense limit, which takes the path every
+    N > DENSE_LIMIT run takes (scipy's sparse eigensolver, ARPACK and SuperLU: about 1.2 MB of their
+    machine code paged in on first use, the same at N = 1000 and 5000) at a few kilobytes of its own
+    data. (A warm-up run of that many robots would load it too, but leave its freed heap behind for the
+    measured run to reuse, so it would hide real per-robot memory.)"""
+    from robotsim.config import GraphSpec
+    from robotsim.graph import DENSE_LIMIT, analyze, static_topology
+
     tiny = Simulation(loads(world_text(12, seed, duration=0.1), source="bench-warm.toml"), record=True)
     for _ in range(5):
         tiny.step()
     del tiny
+    ring = static_topology(GraphSpec(kind="ring"), DENSE_LIMIT + 1, seed)
+    if ring is not None:
+        analyze(ring)
+    del ring
+    release_free_heap()
+
+
+def release_free_heap() -> None:
+    """Hand the heap's free pages back to the system (glibc's malloc_trim), so that a measurement that
+    follows pays resident memory for every page it touches, rather than reusing, unseen, pages that the
+    warm-up freed; nothing where there is no glibc."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
+@functools.cache
+def _malloc_trim():
+    import ctypes
+
+    try:
+        return ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, extra: int = 0) -> dict:
+    """Time `steps` control steps of the scenario with n robots after `warmup`, then the physics floor."""
+    world = loads(world_text(n, seed, duration=(warmup + steps + extra) * DT), source=f"bench-{n}.toml")
+    warm_up()
     baseline = _rss_bytes()
     sim = Simulation(world, record=True)
     recorder_bytes = 0 if sim.recorder is None else sum(
@@ -237,6 +273,7 @@ def physics_bytes(n: int, seed: int = 5) -> int:
     warm = Physics(world.arena, small.positions, small.headings, small.radius, small.mass)
     warm.step(DT)
     warm.read()
+    release_free_heap()  # as bench_robots' warm-up does
     baseline = _rss_bytes()
     physics = Physics(world.arena, r.positions, r.headings, r.radius, r.mass)
     for _ in range(3):
@@ -266,6 +303,7 @@ def least_pymunk_bytes(n: int, seed: int = 5) -> int:
     warm = space_of(loads(world_text(12, seed), source="bench-warm.toml").robots.positions)  # one-off costs
     # placed before the baseline: placing many robots loads scipy's KD-tree, which is not pymunk's
     positions = loads(world_text(n, seed), source=f"bench-{n}.toml").robots.positions
+    release_free_heap()  # as bench_robots' warm-up does
     baseline = _rss_bytes()
     space = space_of(positions)
     held = max(0, _rss_bytes() - baseline)
