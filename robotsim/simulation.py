@@ -280,6 +280,10 @@ class Simulation:
         self.steps += 1
         self.time = self.steps * sim.control_dt
         t5 = clock()
+        # This step's measurements and command are done with (a law or observer that keeps them holds its own
+        # reference): let them go before the next step's neighbour search allocates, so that the two are not
+        # alive together at the step's memory peak (about 0.4-0.5 KB per robot of resident peak).
+        del measurements, u
         self._search = self._neighbours.search(self._poses[:, :2])
         self.topology = self.sensor.topology(self._search, self.static_topology)
         t6 = clock()
