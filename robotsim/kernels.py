@@ -475,6 +475,7 @@ def _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_k
 def pairs_within_radius(positions, radius):  # pragma: no cover - compiled
     """Every pair of robots at most `radius` (m) apart, both ways, as directed index arrays receiver (K,)
     and sender (K,) sorted by receiver, then sender: the Verlet list's build, from a uniform cell grid.
+    The two are int32 (robot numbers fit; the list is kept for tens of steps, 8 bytes a pair instead of 16).
 
     Cells of side `radius` (or wider, so that the cell numbers of a far-flung group still fit in an int64:
     a wider cell is as exact, only slower) over the robots' bounding box; robots sorted by cell, so each
@@ -506,10 +507,10 @@ def pairs_within_radius(positions, radius):  # pragma: no cover - compiled
     _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[1:], count[1:], True)
     for i in range(n):  # count each robot's neighbours, then fill them in
         count[i + 1] += count[i]
-    sender = np.empty(count[n], dtype=np.int64)
+    sender = np.empty(count[n], dtype=np.int32)
     _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[:n].copy(), sender,
                 False)
-    receiver = np.empty(count[n], dtype=np.int64)
+    receiver = np.empty(count[n], dtype=np.int32)
     for i in range(n):
         for t in range(count[i], count[i + 1]):  # an insertion sort of the few neighbours of robot i
             receiver[t] = i

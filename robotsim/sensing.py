@@ -234,7 +234,8 @@ class NeighbourList:
         self.pair_radii = tuple(pair_radii)
         self.rebuilds = 0
         self._anchor: np.ndarray | None = None  # positions at the last build
-        self._receiver = self._sender = np.zeros(0, dtype=np.int64)
+        # the candidate pairs (K,) each, int32 (kernels.pairs_within_radius): kept between rebuilds
+        self._receiver = self._sender = np.zeros(0, dtype=np.int32)
 
     def search(self, positions: np.ndarray) -> NeighbourSearch:
         """The neighbour search for `positions` (N, 2), from the list (rebuilt if some robot moved too far)."""

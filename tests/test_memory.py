@@ -1,0 +1,136 @@
+"""What a run allocates and keeps (issue 13, memory per robot): the neighbour list's dtypes and size, the
+step's measurements released before the next search, the ownership rule of `Measurements` (docs/laws.md),
+and the benchmark's memory warm-up. No memory sizes that depend on the allocator are asserted here."""
+
+import copy
+import weakref
+
+import numpy as np
+import pytest
+from conftest import bench_module
+
+from robotsim.config import loads
+from robotsim.graph import DENSE_LIMIT
+from robotsim.sensing import Measurements, NeighbourList
+from robotsim.simulation import Simulation
+
+
+def _swarm(n: int = 60, extra: str = "") -> Simulation:
+    text = f"""
+name = "memory"
+seed = 3
+[sim]
+dt = 0.01
+control_dt = 0.01
+duration = 1.0
+[arena]
+width = 10.0
+height = 10.0
+[robot]
+radius = 0.1
+max_speed = 0.5
+[[robots]]
+count = {n}
+placement = {{ kind = "random" }}
+heading = "random"
+[graph]
+kind = "proximity"
+radius = 2.0
+[controller]
+kind = "rendezvous"
+[safety]
+enabled = true
+{extra}
+"""
+    return Simulation(loads(text, source="memory.toml"), record=False)
+
+
+def test_neighbour_list_keeps_int32_pairs_of_exactly_the_pairs_within_cutoff_plus_skin():
+    rng = np.random.default_rng(1)
+    positions = rng.uniform(0.0, 12.0, size=(300, 2))
+    neighbours = NeighbourList(2.0, 0.4)
+    search = neighbours.search(positions)
+    receiver, sender = neighbours._receiver, neighbours._sender
+    assert receiver.dtype == np.int32 and sender.dtype == np.int32  # 8 bytes a kept pair, not 16
+    offset = positions[sender] - positions[receiver]
+    assert (np.hypot(offset[:, 0], offset[:, 1]) <= 2.4).all()
+    i, j = np.triu_indices(len(positions), k=1)
+    both_ways = 2 * int((np.hypot(*(positions[i] - positions[j]).T) <= 2.4).sum())
+    assert receiver.size == both_ways  # no spare rows kept
+    # the queries over the int32 candidates answer as before: int64 directed pairs within the radius
+    near_receiver, near_sender, _ = search.neighbours(2.0)
+    assert near_receiver.dtype == np.int64 and near_sender.dtype == np.int64
+
+
+def test_a_steps_measurements_are_released_before_the_next_neighbour_search():
+    sim = _swarm()
+    kept: list[weakref.ref] = []
+    alive_at_search: list[bool] = []
+    measure, search = sim.measure, sim._neighbours.search
+
+    def measure_and_watch() -> Measurements:
+        measured = measure()
+        kept.append(weakref.ref(measured))
+        return measured
+
+    def search_and_check(positions):
+        alive_at_search.append(kept[-1]() is not None)
+        return search(positions)
+
+    sim.measure = measure_and_watch
+    sim._neighbours.search = search_and_check
+    for _ in range(3):
+        sim.step()
+    assert alive_at_search == [False, False, False]  # the record's per-edge arrays and the search's not both alive
+
+
+def _frozen(record: Measurements) -> dict:
+    return {name: copy.deepcopy(getattr(record, name)) for name in Measurements.__dataclass_fields__}
+
+
+@pytest.mark.parametrize("extra", [
+    "",
+    "[sensing]\nnoise = 0.01\ndelay = 0.05\ndropout = 0.1\n",
+    "[sensing]\nnoise = 0.01\ndelay = 0.03\nfaults = \"all\"\n",
+])
+def test_a_kept_measurements_record_is_never_overwritten_by_later_steps(extra):
+    """The ownership rule (docs/laws.md): a law or observer may keep a step's Measurements past the step, and
+    every array in it stays as it was; the simulation never reuses a handed-out array as a buffer."""
+    sim = _swarm(40, extra)
+    records: list[tuple[Measurements, dict]] = []
+    measure = sim.measure
+
+    def measure_and_keep() -> Measurements:
+        measured = measure()
+        records.append((measured, _frozen(measured)))
+        return measured
+
+    sim.measure = measure_and_keep
+    for _ in range(25):
+        sim.step()
+    assert len(records) == 25
+    for measured, frozen in records:
+        for name, value in frozen.items():
+            now = getattr(measured, name)
+            if isinstance(value, np.ndarray):
+                assert np.array_equal(now, value, equal_nan=True), name
+            else:
+                assert now == value, name
+
+
+def test_bench_warm_up_takes_the_sparse_graph_analysis_that_large_runs_take(monkeypatch):
+    """The bench's memory baseline is taken after code that every N > DENSE_LIMIT run loads once (scipy's
+    sparse eigensolver), so that it is not counted per robot."""
+    import robotsim.graph
+
+    bench = bench_module()
+    analysed: list[int] = []
+    analyze = robotsim.graph.analyze
+
+    def watched(topology):
+        analysed.append(topology.count)
+        return analyze(topology)
+
+    monkeypatch.setattr(robotsim.graph, "analyze", watched)
+    bench.warm_up()
+    assert max(analysed) > DENSE_LIMIT
