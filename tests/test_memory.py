@@ -134,3 +134,25 @@ def test_bench_warm_up_takes_the_sparse_graph_analysis_that_large_runs_take(monk
     monkeypatch.setattr(robotsim.graph, "analyze", watched)
     bench.warm_up()
     assert max(analysed) > DENSE_LIMIT
+
+
+def test_bench_ours_slope_cancels_what_a_process_pays_once():
+    bench = bench_module()
+    fixed, per_robot = 1.5e6, 2500.0  # bytes once, bytes per robot
+    rows = [{"robots": n, "pipeline_bytes_per_robot": (fixed + per_robot * n) / n} for n in (10, 1000, 5000)]
+    rows.append({"robots": 1000, "after_s": 20.0, "pipeline_bytes_per_robot": 1e9})  # a packed row: not a point
+    [(a, b, slope)] = bench.ours_slopes(rows)
+    assert (a, b) == (1000, 5000) and slope == pytest.approx(per_robot)
+
+
+def test_bench_peak_reset_forgets_an_earlier_peak():
+    import resource
+
+    bench = bench_module()
+    block = np.ones(40_000_000 // 8)  # 40 MB touched, then freed: the process's peak so far
+    del block
+    bench.release_free_heap()
+    if not bench.reset_peak():
+        pytest.skip("no /proc/self/clear_refs here")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    assert peak < bench._rss_bytes() + 20_000_000  # the 40 MB peak is forgotten

@@ -179,6 +179,17 @@ def release_free_heap() -> None:
         trim(0)
 
 
+def reset_peak() -> bool:
+    """Start the process's peak resident set again from what it holds now (Linux: clear_refs "5", which
+    getrusage's ru_maxrss follows), so that a peak read later is what came after; False where it cannot."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        return False
+    return True
+
+
 @functools.cache
 def _malloc_trim():
     import ctypes
@@ -194,6 +205,7 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
     world = loads(world_text(n, seed, duration=(warmup + steps + extra) * DT), source=f"bench-{n}.toml")
     warm_up()
     baseline = _rss_bytes()
+    peak_reset = reset_peak()  # the warm-up's own peak (a first process compiling the kernels) is not the run's
     sim = Simulation(world, record=True)
     recorder_bytes = 0 if sim.recorder is None else sum(
         getattr(sim.recorder, k).nbytes for k in ("time", "poses", "commands", "edges", "disagreement",
@@ -250,6 +262,7 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
         "steps_per_second": 1.0 / median if median > 0 else None,
         "us_per_robot_step": 1e6 * median / max(n, 1),
         "peak_bytes": peak - baseline,
+        "peak_reset": peak_reset,
         "recorder_bytes": recorder_bytes,
         "growth_bytes_per_step": growth / (steps + extra),
         "growth_steps": steps + extra,
@@ -556,6 +569,10 @@ def markdown(results: dict) -> str:
                   "analysis at start-up); the recorder's preallocated arrays are listed apart (`[record] every`). "
                   f"Below {MEMORY_FROM} robots resident memory per robot is page-size noise (a 4 KB page is "
                   "400 B per robot at N = 10, and the figure can even come out below zero): not shown."]
+        slopes = ours_slopes(results["robots"])
+        if slopes:
+            lines[-1] += (" Ours as a slope between two N, what each further robot adds whatever is paid once "
+                          "per process: " + ", ".join(f"{a} to {b}: {v / 1024:.2f} KB" for a, b, v in slopes) + ".")
         least = [r for r in results["robots"] if r.get("pymunk_least_bytes_per_robot") is not None]
         if least:
             r = max(least, key=lambda r: r["robots"])
@@ -624,6 +641,16 @@ def _label(r: dict) -> str:
 
 
 MEMORY_FROM = 100  # fewer robots: a page (4 KB) is 400 B per robot at N = 10, so per-robot memory is noise
+
+
+def ours_slopes(rows: list[dict]) -> list[tuple[int, int, float]]:
+    """(N1, N2, bytes per robot) of ours between consecutive robot counts from MEMORY_FROM on: the rise of
+    ours from N1 to N2 robots over N2 - N1. Whatever a process pays once (code paged in, library state)
+    cancels out, which the per-robot figure of one N divides among its robots instead."""
+    held = sorted((r["robots"], r["pipeline_bytes_per_robot"] * r["robots"]) for r in rows
+                  if r["robots"] >= MEMORY_FROM and r.get("pipeline_bytes_per_robot") is not None
+                  and "after_s" not in r)
+    return [(a, b, (held_b - held_a) / (b - a)) for (a, held_a), (b, held_b) in zip(held, held[1:]) if b > a]
 
 
 def _memory(r: dict) -> str:
@@ -818,6 +845,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         for name, met, measured in check_targets(results):
             print(f"{'met    ' if met else 'NOT MET'}  {name}: {measured}")
+        for a, b, slope in ours_slopes(results.get("robots", [])):
+            print(f"ours as a slope, N = {a} to {b}: {slope / 1024:.2f} KB per further robot")
     if args.update_docs:
         for path in (ROOT / "README.md", ROOT / "docs" / "performance.md"):
             if update_block(path, table):
