@@ -322,6 +322,7 @@ class Sensor:
             return static
         if self.graph_radius is None:
             raise ValueError("a proximity graph needs graph_radius")
+        self._graph_offset = None  # the last graph's offsets go before this one's query allocates
         receiver, sender, offset = search.neighbours(self.graph_radius)
         topology = Topology(len(search.positions), sender, receiver, np.ones(len(sender)), False)
         self._graph_offset = (topology, search, offset)  # measure() reuses these offsets for this graph

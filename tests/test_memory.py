@@ -156,3 +156,33 @@ def test_bench_peak_reset_forgets_an_earlier_peak():
         pytest.skip("no /proc/self/clear_refs here")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     assert peak < bench._rss_bytes() + 20_000_000  # the 40 MB peak is forgotten
+
+
+def test_the_last_graphs_search_is_let_go_before_the_next_query(monkeypatch):
+    """Sensor.topology drops its hold on the last proximity graph's search (kept for measure() to reuse its
+    offsets) before the next query allocates, so the two queries' arrays are not alive together."""
+    import robotsim.sensing
+
+    sim = _swarm()
+    sim.step()
+    last = weakref.ref(sim._search)
+    alive_at_query: list[bool] = []
+    query, topology = robotsim.sensing.radius_queries, sim.sensor.topology
+    building = [False]
+
+    def watched(*args):
+        if building[0]:  # the next graph's query (the clearance accounting may query the last search first)
+            alive_at_query.append(last() is not None)
+        return query(*args)
+
+    def next_graph(*args):
+        building[0] = True
+        try:
+            return topology(*args)
+        finally:
+            building[0] = False
+
+    monkeypatch.setattr(robotsim.sensing, "radius_queries", watched)
+    sim.sensor.topology = next_graph
+    sim.step()
+    assert alive_at_query == [False]
