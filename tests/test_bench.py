@@ -31,6 +31,7 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     packed = results["packed"][0]
     assert packed["robots"] == 5 and packed["warmup"] == 5 and packed["after_s"] == 0.05
     assert packed["growth_steps"] == 3 + 4
+    assert packed["pipeline_bytes_per_robot"] == packed["bytes_per_robot"] - packed["pymunk_bytes_per_robot"]
     assert packed["malloc_growth_bytes_per_step"] is None or isinstance(packed["malloc_growth_bytes_per_step"], float)
     assert "Late in the run" in done.stdout
     [whole] = results["whole"]

@@ -588,12 +588,18 @@ def markdown(results: dict) -> str:
     if results.get("packed"):
         lines += ["", "Late in the run, once the robots have packed into clusters (the safety filter is then active "
                   "for most robots and every robot has a dozen neighbours within its safety range):", "",
-                  "| N | after | edges | total ms | " + " | ".join(STAGES) + " | safety active | contacts |",
-                  "|---:|---:|---:|---:|" + "---:|" * len(STAGES) + "---:|---:|"]
+                  "| N | after | edges | total ms | " + " | ".join(STAGES) + " | safety active | contacts | "
+                  "ours KB/robot |",
+                  "|---:|---:|---:|---:|" + "---:|" * len(STAGES) + "---:|---:|---:|"]
         for r in results["packed"]:
+            ours = r.get("pipeline_bytes_per_robot")
             lines.append(f"| {r['robots']} | {r['after_s']:g} s | {r['edges']} | {r['total']['median_ms']:.3g} | "
                          + " | ".join(f"{r['stages'][name]['median_ms']:.3g}" for name in STAGES)
-                         + f" | {r['safety_active_fraction']:.0%} | {r['robot_contacts']} |")
+                         + f" | {r['safety_active_fraction']:.0%} | {r['robot_contacts']} | "
+                         + ("-" if ours is None or r["robots"] < MEMORY_FROM else f"{ours / 1024:.2f}") + " |")
+        lines += ["", "(ours KB/robot there: the peak resident set of that process beyond pymunk and the recorder, "
+                  "as in the main table, but over the whole run up to the packed state, where every robot has "
+                  "four times the spread start's edges.)"]
     if results.get("whole"):
         lines += ["", "Whole runs of the shipped swarm worlds, as a user runs them (`robotsim run WORLD --no-video`, "
                   "a fresh process: start-up, the whole simulated time, packed clusters included, the recorder and "
@@ -815,6 +821,8 @@ def main(argv: list[str] | None = None) -> int:
             late.extra = args.growth_steps
             r, _ = _fastest(n, late)
             r["after_s"] = args.packed_after
+            r["pymunk_bytes_per_robot"] = _child("physics", n, args)["physics_bytes"] / max(n, 1)
+            r["pipeline_bytes_per_robot"] = r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
             results["packed"].append(r)
             print(f"N = {n:>6} after {args.packed_after:g} s: {r['total']['median_ms']:8.3f} ms/step, "
                   + _stage_text(r) + f", safety active {r['safety_active_fraction']:.2f}, contacts {r['robot_contacts']}",
