@@ -315,6 +315,12 @@ class GraphReport:
         }
 
 
+def _arpack_start(n: int) -> np.ndarray:
+    """A fixed start vector (n,) for ARPACK, the same for every call: uniform in [-1, 1) from a constant seed
+    (not a draw from the world's streams; almost surely not orthogonal to any eigenvector)."""
+    return np.random.Generator(np.random.PCG64(0x5EED)).uniform(-1.0, 1.0, n)
+
+
 def analyze(topology: Topology) -> GraphReport:
     """Spectrum, connectivity and consensus weights of a topology."""
     n = topology.count
@@ -337,10 +343,19 @@ def analyze(topology: Topology) -> GraphReport:
         from scipy.sparse.linalg import eigsh
 
         lap = laplacian(topology, dense=False).astype(float)
-        values = eigsh(lap, k=2, sigma=-1e-3, which="LM", return_eigenvectors=False)
-        lambda2 = float(np.sort(values)[1])
-        lambda2 = 0.0 if abs(lambda2) < 1e-10 else lambda2  # a split graph's second zero, not -2e-19
-        lambda_max = float(eigsh(lap, k=1, which="LA", return_eigenvectors=False)[0])
+        # ARPACK's own start vector comes from a generator whose state persists across calls in a process, so
+        # the last bits of the extremes depended on what the process had solved before (a reset, a sweep
+        # worker's earlier runs): a fixed start vector makes them a function of the graph alone
+        start = _arpack_start(n)
+        if connected:
+            values = eigsh(lap, k=2, sigma=-1e-3, which="LM", v0=start, return_eigenvectors=False)
+            lambda2 = float(np.sort(values)[1])
+            lambda2 = 0.0 if abs(lambda2) < 1e-10 else lambda2
+        else:
+            # A split graph's Laplacian has the eigenvalue 0 once per component, so lambda_2 = 0 exactly: no
+            # shift-invert solve (its sparse LU is the start-up's peak: 11.6 MB at N = 10000, 0.2 s of CPU)
+            lambda2 = 0.0
+        lambda_max = float(eigsh(lap, k=1, which="LA", v0=start, return_eigenvectors=False)[0])
         extremes = np.array([0.0, lambda2, lambda_max], dtype=complex)
     return GraphReport(
         eigenvalues=eigenvalues,

@@ -186,3 +186,50 @@ def test_the_last_graphs_search_is_let_go_before_the_next_query(monkeypatch):
     sim.sensor.topology = next_graph
     sim.step()
     assert alive_at_query == [False]
+
+
+def test_a_large_split_graph_is_analysed_without_the_shift_invert_solve(monkeypatch):
+    """A split graph's lambda_2 is 0 exactly: the analysis skips the shift-invert eigensolve, whose sparse LU
+    was the start-up's memory peak (a random swarm's proximity graph at t = 0 is usually split)."""
+    import scipy.sparse.linalg
+
+    from robotsim.graph import Topology, analyze, dense_laplacian
+
+    half = DENSE_LIMIT // 2 + 50
+    k = np.arange(half)
+    sender = np.concatenate((k, (k + 1) % half))
+    receiver = np.concatenate(((k + 1) % half, k))
+    sender, receiver = np.concatenate((sender, sender + half)), np.concatenate((receiver, receiver + half))
+    order = np.lexsort((sender, receiver))
+    split = Topology(2 * half, sender[order], receiver[order], np.ones(len(sender)), False)
+    shifts: list[object] = []
+    eigsh = scipy.sparse.linalg.eigsh
+
+    def watched(*args, **kwargs):
+        shifts.append(kwargs.get("sigma"))
+        return eigsh(*args, **kwargs)
+
+    monkeypatch.setattr(scipy.sparse.linalg, "eigsh", watched)
+    report = analyze(split)
+    assert shifts == [None]  # lambda_max only
+    assert report.algebraic_connectivity == 0.0 and not report.connected
+    dense = np.linalg.eigvalsh(dense_laplacian(split))
+    assert report.spectrum is not None
+    np.testing.assert_allclose(report.spectrum.real, [0.0, 0.0, dense.max()], rtol=1e-9, atol=1e-12)
+
+
+def test_the_sparse_extremes_depend_on_the_graph_alone_not_on_earlier_solves():
+    """ARPACK's default start vector comes from state that persists across calls in a process; analyze gives
+    it a fixed one, so a reset or a sweep worker's later run predicts the very same bits."""
+    from robotsim.graph import Topology, analyze
+
+    rng = np.random.default_rng(4)
+    positions = rng.uniform(0.0, 30.0, size=(DENSE_LIMIT + 200, 2))
+    search = NeighbourList(2.5, 0.4, radii=(2.5,)).search(positions)
+    receiver, sender, _ = search.neighbours(2.5)
+    graph = Topology(len(positions), sender, receiver, np.ones(len(sender)), False)
+    first = analyze(graph).spectrum
+    analyze(Topology(len(positions), receiver, sender, np.full(len(sender), 2.0), False))  # another solve between
+    again = analyze(graph).spectrum
+    assert first is not None and again is not None
+    assert first.tobytes() == again.tobytes()
