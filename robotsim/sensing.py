@@ -48,7 +48,11 @@ __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
 @dataclass(frozen=True)
 class Measurements:
-    """What the robots sensed in one control step, as arrays (body frames, SI units)."""
+    """What the robots sensed in one control step, as arrays (body frames, SI units).
+
+    Each step's record is new and never written into afterwards, so a law or observer may keep it past the
+    step; read it, do not write into it (some arrays are the simulation's own): docs/laws.md, the ownership
+    rule."""
 
     count: int
     # graph in-neighbours: edge e is "receiver[e] measures sender[e]"
