@@ -1039,13 +1039,13 @@ def wall_measurements(positions, arena, walls, reach, obstacles, back):  # pragm
 
 
 @njit
-def own_motion(before, poses, compass_before, compass_now, velocities, odometry_out, turn_out,
+def own_motion(before, poses, compass_before, compass_now, velocities, moved, odometry_out, turn_out,
                speed_out):  # pragma: no cover - compiled
-    """What each robot senses of its own motion, in one pass (robotsim.simulation.Simulation.measure): the
-    odometry kernel's displacement and turn since `before` into odometry_out (N, 3) and turn_out (N,) (none
-    when `before` is of another population: then only speeds), and its forward speed along its heading into
-    speed_out (N,), vx cos + vy sin as numpy forms it (two products, then their sum; no fma)."""
-    if before.shape[0] == poses.shape[0]:
+    """What each robot senses of its own motion, in one pass (robotsim.simulation.Simulation.measure): with
+    `moved`, the odometry kernel's displacement and turn since `before` into odometry_out (N, 3) and
+    turn_out (N,) (not when robots came or went: then only speeds), and its forward speed along its heading
+    into speed_out (N,), vx cos + vy sin as numpy forms it (two products, then their sum; no fma)."""
+    if moved:
         odometry(before, poses, compass_before, compass_now, odometry_out, turn_out)
     for i in range(poses.shape[0]):
         speed_out[i] = velocities[i, 0] * compass_now[i].real + velocities[i, 1] * compass_now[i].imag

@@ -34,7 +34,6 @@ __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
 
 NEIGHBOUR_SKIN = 0.4  # m, Verlet skin: the neighbour list is rebuilt once some robot has moved half of it
 STAGES = ("sense", "control", "safety", "actuate", "physics", "record")  # Simulation.stage_seconds order
-_NO_POSES = np.zeros((0, 3))  # odometry's "before" when robots came or went: no motion to tell
 
 
 @dataclass
@@ -99,7 +98,9 @@ class Simulation:
         self._poses, self._velocities = self.physics.read()
         self._views: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # name -> (state array, read-only view)
         self._compasses: list[tuple[np.ndarray, np.ndarray]] = []  # (poses, their compass), newest first
-        self._odometry_poses = self._poses.copy()  # poses at the last control step, for odometry
+        # poses at the last control step, for odometry (the array itself, never edited: the same layout every
+        # step, so the compiled odometry sees one argument type from the first step on)
+        self._odometry_poses = self._poses
         self.initial_poses = self._poses.copy()  # the prediction's start: t = 0, or the last live change
         self.speed_command = np.zeros(robots.count)
         self.turn_command = np.zeros(robots.count)
@@ -250,14 +251,15 @@ class Simulation:
         dtheta, and (N,) exp(1j dtheta) (a product of the two compass readings: no trigonometry)."""
         before, n = self._odometry_poses, self.count
         speeds = np.empty(n)
-        if before.shape != self._poses.shape:  # robots came or went since: no motion to tell
+        if before.shape != self._poses.shape:  # robots came or went since: no motion to tell, speeds only
             odometry, turn = np.zeros((n, 3)), np.ones(n, dtype=np.complex128)
-            kernels.own_motion(_NO_POSES, self._poses, compass, compass, self._velocities, odometry, turn, speeds)
+            kernels.own_motion(self._poses, self._poses, compass, compass, self._velocities, False, odometry, turn,
+                               speeds)  # (the same argument types as every step's call: nothing to compile)
             return speeds, odometry, turn
         odometry = np.empty((n, 3))
         turn = np.empty(n, dtype=np.complex128)
-        kernels.own_motion(before, self._poses, self._compass(before), compass, self._velocities, odometry, turn,
-                           speeds)
+        kernels.own_motion(before, self._poses, self._compass(before), compass, self._velocities, True, odometry,
+                           turn, speeds)
         return speeds, odometry, turn
 
     def step(self) -> None:

@@ -311,3 +311,24 @@ def test_the_fused_point_test_matches_the_laws_own_methods_and_yields_to_overrid
     assert centres._point_numbers(group) is None
     assert centres.condition(group).numbers["disagreement"] == numpy_rms(np.array(group.poses[:, :2]))
     assert Law.driven is not Centres.driven
+
+
+@pytest.mark.parametrize("world", ["crowd_rendezvous", "paper_fig5_leader_follower", "future_delay"])
+def test_no_kernel_meets_a_new_argument_type_after_the_first_steps(world):
+    """A kernel that meets new argument types mid-run compiles (or loads from the cache) then: a step of
+    seconds (or milliseconds, 50 medians at small N) that the campaign's slow-step criterion rightly flags.
+    After the first step every kernel has what it needs."""
+    from numba.core.registry import CPUDispatcher
+
+    from robotsim import kernels
+
+    def signatures():
+        return {name: len(f.signatures) for name, f in vars(kernels).items() if isinstance(f, CPUDispatcher)}
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / f"{world}.toml"), record=True)
+    sim.step()
+    before = signatures()
+    for _ in range(60):
+        sim.step()
+    after = signatures()
+    assert after == before, {name: after[name] - before.get(name, 0) for name in after if after[name] != before.get(name)}
