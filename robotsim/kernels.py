@@ -109,9 +109,9 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     for i in range(n):
         start[i + 1] += start[i]
     pair_start, pair_order = group_by(near_receiver, n)
-    work_a = np.empty((rows.shape[0], 2))
-    work_b = np.empty(rows.shape[0])
-    key = np.empty(rows.shape[0])
+    work_a = np.empty((2 * rows.shape[0], 2))  # solve_one's scratch: two rows per half-plane
+    work_b = np.empty(2 * rows.shape[0])
+    key = np.empty(2 * rows.shape[0])
     relaxed_b = np.empty(rows.shape[0])
     changed = 0
     blocked_count = 0
@@ -322,9 +322,9 @@ def solve_all(nominal, box, rows, normals, bounds, solution, infeasible):  # pra
         a[slot, 0] = normals[c, 0]
         a[slot, 1] = normals[c, 1]
         b[slot] = bounds[c]
-    work_a = np.empty((rows.shape[0], 2))
-    work_b = np.empty(rows.shape[0])
-    key = np.empty(rows.shape[0])
+    work_a = np.empty((2 * rows.shape[0], 2))  # solve_one's scratch: two rows per half-plane
+    work_b = np.empty(2 * rows.shape[0])
+    key = np.empty(2 * rows.shape[0])
     for i in range(n):
         start, stop = count[i], count[i + 1]
         x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], a[start:stop], b[start:stop],
@@ -355,43 +355,77 @@ def _later(tie, earlier, violation):  # pragma: no cover - compiled
 
 
 @njit
+def _near_tie(tie, first, second):  # pragma: no cover - compiled
+    """Whether _later must compare the keys of two violations (they are not far apart, or one is nan)."""
+    gap = second - first
+    return not abs(gap) > 1.8e-15 * (tie + 1.0) * math.pi * (1.0 + max(first * first, second * second))
+
+
+@njit
 def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cover - compiled
     """The exact optimum (x, y, infeasible) of one robot's problem: nominal (nx, ny), box half-widths
-    (hx, hy), half-planes a (K, 2) . u <= b (K,). work_a, work_b, key are scratch of at least K rows;
-    `tie` is the robot's number, which the ordering key adds (as the batched numpy solver's sort did)."""
+    (hx, hy), half-planes a (K, 2) . u <= b (K,). work_a, work_b, key are scratch of at least 2K rows;
+    `tie` is the robot's number, which the ordering key adds (as the batched numpy solver's sort did).
+
+    The half-planes are ordered by decreasing violation at the box optimum, stably, as _later orders them.
+    Each row's place is counted without branches (how many rows have a larger violation, or an equal one
+    earlier): an insertion sort mispredicts a branch per row, which cost more than the solve itself. Where
+    two neighbours in that order are not far apart (or a violation is nan) _later's keys decide, so the
+    rows are sorted by _later itself; otherwise every pair is far apart (the gaps and thresholds are
+    monotone along the order), _later orders by the violations alone, and the two orders are the same."""
     x = min(max(nx, -hx), hx)
     y = min(max(ny, -hy), hy)
     bad = False
     needy = False
-    for c in range(a.shape[0]):  # a first pass: is the box optimum violated at all?
+    odd = False
+    rows = a.shape[0]
+    count = 0
+    for c in range(rows):  # the half-planes that can bind, kept in input order in scratch rows K..2K-1
         ax, ay, bc = a[c, 0], a[c, 1], b[c]
         if not abs(ax) * hx + abs(ay) * hy > bc:
             continue  # the half-plane holds on the whole box: it can never bind
         if ax * ax + ay * ay < 1e-24:
             bad = True  # a zero normal with b < 0: no command meets it
-        elif ax * x + ay * y - bc > TOLERANCE * (1.0 + abs(bc)):
-            needy = True
-    if not needy:
-        return x, y, bad
-    count = 0
-    for c in range(a.shape[0]):
-        ax, ay, bc = a[c, 0], a[c, 1], b[c]
-        if not abs(ax) * hx + abs(ay) * hy > bc or ax * ax + ay * ay < 1e-24:
             continue
         violation = ax * x + ay * y - bc
-        # insertion by decreasing violation, stable (key holds the violations)
-        j = count
-        while j > 0 and _later(tie, key[j - 1], violation):
-            key[j] = key[j - 1]
-            work_a[j, 0] = work_a[j - 1, 0]
-            work_a[j, 1] = work_a[j - 1, 1]
-            work_b[j] = work_b[j - 1]
-            j -= 1
-        key[j] = violation
-        work_a[j, 0] = ax
-        work_a[j, 1] = ay
-        work_b[j] = bc
+        needy |= violation > TOLERANCE * (1.0 + abs(bc))  # is the box optimum violated at all?
+        odd |= violation != violation
+        kept = rows + count
+        key[kept] = violation
+        work_a[kept, 0] = ax
+        work_a[kept, 1] = ay
+        work_b[kept] = bc
         count += 1
+    if not needy:
+        return x, y, bad
+    for c in range(count):  # each row's place by decreasing violation, stable
+        violation = key[rows + c]
+        place = 0
+        for d in range(count):
+            other = key[rows + d]
+            place += (other > violation) | ((other == violation) & (d < c))
+        key[place] = violation
+        work_a[place, 0] = work_a[rows + c, 0]
+        work_a[place, 1] = work_a[rows + c, 1]
+        work_b[place] = work_b[rows + c]
+    near = odd
+    for k in range(1, count):
+        near |= _near_tie(tie, key[k - 1], key[k])
+    if near:  # insertion by _later's order, stable (key holds the violations)
+        for c in range(count):
+            violation = key[rows + c]
+            ax, ay, bc = work_a[rows + c, 0], work_a[rows + c, 1], work_b[rows + c]
+            j = c
+            while j > 0 and _later(tie, key[j - 1], violation):
+                key[j] = key[j - 1]
+                work_a[j, 0] = work_a[j - 1, 0]
+                work_a[j, 1] = work_a[j - 1, 1]
+                work_b[j] = work_b[j - 1]
+                j -= 1
+            key[j] = violation
+            work_a[j, 0] = ax
+            work_a[j, 1] = ay
+            work_b[j] = bc
     for k in range(count):
         ax, ay, bk = work_a[k, 0], work_a[k, 1], work_b[k]
         if not ax * x + ay * y > bk + TOLERANCE * (1.0 + abs(bk)):
