@@ -659,26 +659,46 @@ def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no
 @njit
 def graph_measurements(offset, back, compass, receiver, sender, weight, speed, turn_rate, max_speed,
                        n):  # pragma: no cover - compiled
-    """The graph measurements of one step in one pass: into_receiver_frames' relative positions and
-    headings, each sender's reported speed, turn rate and budget max_speed_j / in-degree_j (inf for none),
-    and the (n,) in-degrees, sum of the weights into each receiver edge by edge from 0 (np.bincount's
-    order and bits)."""
+    """The graph measurements of one step: into_receiver_frames' relative positions and headings, each
+    sender's reported speed, turn rate and budget max_speed_j / in-degree_j (inf for none), and the (n,)
+    in-degrees, sum of the weights into each receiver edge by edge from 0 (np.bincount's order and bits).
+
+    Two passes over the edges, not four: the frames, the reported speeds and the in-degrees in one, the
+    budgets (which need every in-degree) in the other. The in-degree of a run of edges into one receiver
+    is summed in a register and stored at the run's end (a sum through memory waits for its own store
+    every edge); a receiver met again later goes on from its stored sum, so the additions are the same."""
     count = receiver.shape[0]
     in_degree = np.zeros(n)
+    relative = np.empty((count, 2))
+    heading = np.empty(count, dtype=np.complex128)
+    sender_speed = np.empty(count)
+    sender_turn_rate = np.empty(count)
+    current = -1
+    total = 0.0
     for c in range(count):
-        in_degree[receiver[c]] += weight[c]
+        i, j = receiver[c], sender[c]
+        if i != current:
+            if current >= 0:
+                in_degree[current] = total
+            current = i
+            total = in_degree[i]
+        total += weight[c]
+        turn = back[i]
+        tr, ti = turn.real, turn.imag
+        relative[c, 0], relative[c, 1] = _turn_into(offset[c, 0], offset[c, 1], tr, ti)
+        own = compass[j]
+        hr, hi = _turn_into(own.real, own.imag, tr, ti)
+        heading[c] = complex(hr, hi)
+        sender_speed[c] = speed[j]
+        sender_turn_rate[c] = turn_rate[j]
+    if current >= 0:
+        in_degree[current] = total
     budget = np.empty(n)
     for i in range(n):
         budget[i] = max_speed[i] / in_degree[i] if in_degree[i] > 0 else math.inf
-    relative, heading = into_receiver_frames(offset, back, compass, receiver, sender)
-    sender_speed = np.empty(count)
-    sender_turn_rate = np.empty(count)
     sender_budget = np.empty(count)
     for c in range(count):
-        j = sender[c]
-        sender_speed[c] = speed[j]
-        sender_turn_rate[c] = turn_rate[j]
-        sender_budget[c] = budget[j]
+        sender_budget[c] = budget[sender[c]]
     return relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree
 
 
