@@ -567,38 +567,51 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
     receiver < sender as (K, 2) unordered pairs in rows pair_start[k]:pair_start[k + 1] of the last.
     The offsets and squared distances are the numpy formulas' (a difference, then dx dx + dy dy).
 
-    The geometry of every candidate is computed once (a loop without branches); each query then filters
-    the answer of the smallest wider query taken so far (the queries are taken widest first), so that its
-    comparisons run over what the wider one kept. The filters write every row and advance by the
+    The queries are taken widest first: the widest computes each candidate's squared distance from the
+    positions, and each narrower one filters the answer of the smallest wider one taken so far, so that
+    its comparisons run over what the wider one kept. The filters write every row and advance by the
     comparison's outcome instead of branching on it: about half the candidates pass, and a mispredicted
     branch per candidate cost more than the rest of the work (measured: 193 against 60-odd us for the
-    safety range's 22,000 candidates in the packed case)."""
+    safety range's 22,000 candidates in the packed case). Memory traffic is the rest of the cost (48,600
+    candidates in, 60,000 rows out, packed at N = 1000), so no per-candidate array is kept beyond the
+    kept candidates' numbers and squared distances: the offsets are taken again from the positions (a few
+    kilobytes, in cache) as the rows are written, the same differences as before."""
     count = receiver.shape[0]
     queries = limits.shape[0]
-    offset = np.empty((count, 2))
-    d2 = np.empty(count)
-    for c in range(count):
-        i, j = receiver[c], sender[c]
-        dx = positions[j, 0] - positions[i, 0]
-        dy = positions[j, 1] - positions[i, 1]
-        offset[c, 0] = dx
-        offset[c, 1] = dy
-        d2[c] = dx * dx + dy * dy
     widest_first = np.argsort(-limits, kind="mergesort")
     kept_of = [np.empty(0, dtype=np.int64) for _ in range(queries)]  # candidate numbers kept by each query
-    source = np.arange(count)
+    source = np.empty(0, dtype=np.int64)
+    source_d2 = np.empty(0)
     for q in range(queries):
         k = widest_first[q]
         limit = limits[k]
-        chosen = np.empty(source.shape[0] + 1, dtype=np.int64)  # every candidate is written, the kept
-        row = 0  # ones advance the row: no branch to mispredict on a coin-flip comparison
-        for c in range(source.shape[0]):
-            index = source[c]
-            chosen[row] = index
-            row += d2[index] <= limit
+        # every candidate is written, the kept ones advance the row: no branch to mispredict on a coin-flip
+        # comparison; each query keeps its squared distances beside its candidates for the next one
+        if q == 0:  # the widest: the geometry of every candidate, from the positions
+            chosen = np.empty(count + 1, dtype=np.int64)
+            chosen_d2 = np.empty(count + 1)
+            row = 0
+            for c in range(count):
+                i, j = receiver[c], sender[c]
+                dx = positions[j, 0] - positions[i, 0]
+                dy = positions[j, 1] - positions[i, 1]
+                d2 = dx * dx + dy * dy
+                chosen[row] = c
+                chosen_d2[row] = d2
+                row += d2 <= limit
+        else:
+            chosen = np.empty(source.shape[0] + 1, dtype=np.int64)
+            chosen_d2 = np.empty(source.shape[0] + 1)
+            row = 0
+            for c in range(source.shape[0]):
+                d2 = source_d2[c]
+                chosen[row] = source[c]
+                chosen_d2[row] = d2
+                row += d2 <= limit
         chosen = chosen[:row]
         kept_of[k] = chosen
         source = chosen
+        source_d2 = chosen_d2[:row]
     start = np.zeros(queries + 1, dtype=np.int64)
     pair_start = np.zeros(queries + 1, dtype=np.int64)
     for k in range(queries):
@@ -616,16 +629,16 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
     for k in range(queries):
         chosen = kept_of[k]
         row = start[k]
-        for c in range(chosen.shape[0]):
+        pair_row = pair_start[k]
+        pairs_too = once[k]
+        for c in range(chosen.shape[0]):  # the offsets again from the positions (in cache), not stored
             index = chosen[c]
-            out_receiver[row + c] = receiver[index]
-            out_sender[row + c] = sender[index]
-            out_offset[row + c, 0] = offset[index, 0]
-            out_offset[row + c, 1] = offset[index, 1]
-        if once[k]:
-            pair_row = pair_start[k]
-            for c in range(chosen.shape[0]):
-                i, j = receiver[chosen[c]], sender[chosen[c]]
+            i, j = receiver[index], sender[index]
+            out_receiver[row + c] = i
+            out_sender[row + c] = j
+            out_offset[row + c, 0] = positions[j, 0] - positions[i, 0]
+            out_offset[row + c, 1] = positions[j, 1] - positions[i, 1]
+            if pairs_too:
                 out_pairs[pair_row, 0] = i
                 out_pairs[pair_row, 1] = j
                 pair_row += i < j
