@@ -108,7 +108,19 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         start[rows[c] + 1] += 1
     for i in range(n):
         start[i + 1] += start[i]
+    # each robot's touching pairs (only those enter the deadlock rule), in the pairs' order: listed once
+    # without branches, so the rule's loops do not branch on touching or not, which comes in no order
     pair_start, pair_order = group_by(near_receiver, n)
+    touch_start = np.empty(n + 1, dtype=np.int64)
+    touch_pairs = np.empty(pair_order.shape[0] + 1, dtype=np.int64)
+    listed = 0
+    for i in range(n):
+        touch_start[i] = listed
+        for q in range(pair_start[i], pair_start[i + 1]):
+            p = pair_order[q]
+            touch_pairs[listed] = p
+            listed += touching[p]
+    touch_start[n] = listed
     work_a = np.empty((2 * rows.shape[0], 2))  # solve_one's scratch: two rows per half-plane
     work_b = np.empty(2 * rows.shape[0])
     key = np.empty(2 * rows.shape[0])
@@ -138,20 +150,18 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             gx, gy = targets[i, 0], targets[i, 1]
         else:
             gx, gy = ux, uy
-        p0, p1 = pair_start[i], pair_start[i + 1]
+        p0, p1 = touch_start[i], touch_start[i + 1]
         if blocked and has_targets:  # a touching robot sits on the goal: the cluster is packed there
             for q in range(p0, p1):
-                p = pair_order[q]
-                if touching[p] and _hypot_below(gx - near_z[p, 0], gy - near_z[p, 1], GOAL_TAKEN * pair_distance[p]):
+                p = touch_pairs[q]
+                if _hypot_below(gx - near_z[p, 0], gy - near_z[p, 1], GOAL_TAKEN * pair_distance[p]):
                     blocked = False
                     break
         if blocked:  # a pocket: touching robots ahead on both sides of the line to the goal
             left = right = False
             goal_distance = math.hypot(gx, gy)
             for q in range(p0, p1):
-                p = pair_order[q]
-                if not touching[p]:
-                    continue
+                p = touch_pairs[q]
                 zx, zy = near_z[p, 0], near_z[p, 1]
                 if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[p]):
                     cross = gx * zy - gy * zx
@@ -170,9 +180,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             best = -math.inf
             blocker = -1
             for q in range(p0, p1):
-                p = pair_order[q]
-                if not touching[p]:
-                    continue
+                p = touch_pairs[q]
                 along = (near_z[p, 0] * dx + near_z[p, 1] * dy) / max(pair_dist[p], 1e-12)
                 if along > 0 and along > best:
                     best = along
@@ -300,13 +308,12 @@ def _hypot_below(x, y, limit):  # pragma: no cover - compiled
 def _forward_interval(a, b, relaxed):  # pragma: no cover - compiled
     """The forward speeds u_x with z_x u_x <= b for every half-plane (b relaxed to max(b, 0) if asked)."""
     lo, hi = -math.inf, math.inf
-    for c in range(a.shape[0]):
-        zx = a[c, 0]
+    for c in range(a.shape[0]):  # the quotient taken for every row and kept by a select, not a branch on
+        zx = a[c, 0]  # the sign of z_x (robots ahead and behind come in no order)
         bound = max(b[c], 0.0) if relaxed else b[c]
-        if zx > AHEAD_SLOPE:
-            hi = min(hi, bound / zx)
-        elif zx < -AHEAD_SLOPE:
-            lo = max(lo, bound / zx)
+        quotient = bound / zx
+        hi = min(hi, quotient) if zx > AHEAD_SLOPE else hi
+        lo = max(lo, quotient) if zx < -AHEAD_SLOPE else lo
     return lo, hi
 
 
