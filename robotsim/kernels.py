@@ -84,14 +84,14 @@ def group_by(rows, n):  # pragma: no cover - compiled
 
 
 @njit
-def _qp(nx, ny, h, a, b, tie, relaxed_tie, work_a, work_b, key, relaxed_b):  # pragma: no cover - compiled
-    """slide QP of one robot over the box |u| <= h per axis, retried with b relaxed to max(b, 0) if empty:
-    (x, y, was infeasible)."""
-    x, y, bad = solve_one(nx, ny, h, h, a, b, tie, work_a, work_b, key)
+def _qp(nx, ny, h, a, b, first, stop, tie, relaxed_tie, work_a, work_b, key, relaxed_b):  # pragma: no cover
+    """slide QP of one robot (its half-planes are rows first..stop-1) over the box |u| <= h per axis,
+    retried with b relaxed to max(b, 0) if empty: (x, y, was infeasible)."""
+    x, y, bad = solve_one(nx, ny, h, h, a, b, first, stop, tie, work_a, work_b, key)
     if bad:
-        for c in range(b.shape[0]):
+        for c in range(first, stop):
             relaxed_b[c] = max(b[c], 0.0)
-        x, y, _ = solve_one(nx, ny, h, h, a, relaxed_b[:b.shape[0]], relaxed_tie, work_a, work_b, key)
+        x, y, _ = solve_one(nx, ny, h, h, a, relaxed_b, first, stop, relaxed_tie, work_a, work_b, key)
     return x, y, bad
 
 
@@ -125,6 +125,8 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     work_b = np.empty(2 * rows.shape[0])
     key = np.empty(2 * rows.shape[0])
     relaxed_b = np.empty(rows.shape[0])
+    # (a robot's half-planes are passed as the whole arrays and its row range, not as slices: a slice
+    # handed to a call costs its reference counting, about a third of the pass for a spread swarm)
     changed = 0
     blocked_count = 0
     relaxed_count = 0
@@ -133,12 +135,39 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     infeasible_escape = 0
     for i in range(n):
         c0, c1 = start[i], start[i + 1]
-        a = normals[c0:c1]
-        b = bounds[c0:c1]
         vmax = max_speed[i]
         ux, uy = u[i, 0], u[i, 1]
         # 1. the slide
-        sx, sy, bad = _qp(ux, uy, vmax, a, b, float(i), float(infeasible_slide), work_a, work_b, key, relaxed_b)
+        # solve_one's first pass here, not in a call: for most robots of a spread swarm no half-plane binds
+        # at the box optimum, and a call (with its arrays) costs more than the pass. The same arithmetic.
+        sx = min(max(ux, -vmax), vmax)
+        sy = min(max(uy, -vmax), vmax)
+        bad = needy = odd = False
+        rows_i = c1 - c0
+        count = 0
+        for c in range(c0, c1):
+            ax, ay, bc = normals[c, 0], normals[c, 1], bounds[c]
+            binds = abs(ax) * vmax + abs(ay) * vmax > bc
+            zero = ax * ax + ay * ay < 1e-24
+            bad |= binds & zero
+            keep = binds & (not zero)
+            violation = ax * sx + ay * sy - bc
+            needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))
+            odd |= keep & (violation != violation)
+            kept = rows_i + count
+            key[kept] = violation
+            work_a[kept, 0] = ax
+            work_a[kept, 1] = ay
+            work_b[kept] = bc
+            count += keep
+        if needy:
+            sx, sy, bad = _ordered_solve(ux, uy, vmax, vmax, sx, sy, bad, odd, rows_i, count, float(i), work_a,
+                                         work_b, key)
+        if bad:  # infeasible (started inside a margin): again with b relaxed to max(b, 0), as _qp does
+            for c in range(c0, c1):
+                relaxed_b[c] = max(bounds[c], 0.0)
+            sx, sy, _ = solve_one(ux, uy, vmax, vmax, normals, relaxed_b, c0, c1, float(infeasible_slide),
+                                  work_a, work_b, key)
         if bad:
             infeasible_slide += 1
         # 2. the deadlock rule
@@ -199,8 +228,8 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
                     side = side_memory[i]
                 ex, ey = -side * unit_y * nominal, side * unit_x * nominal
             if side != 0:
-                fx, fy, escape_bad = _qp(ex, ey, vmax, a, b, local, float(infeasible_escape), work_a, work_b, key,
-                                         relaxed_b)
+                fx, fy, escape_bad = _qp(ex, ey, vmax, normals, bounds, c0, c1, local, float(infeasible_escape),
+                                         work_a, work_b, key, relaxed_b)
                 size = math.hypot(fx, fy)
                 better = size > kept or (escaping and size > DEADLOCK_KEPT * nominal)
             else:
@@ -222,10 +251,10 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         wx = min(max(sx, -vmax), vmax)
         turn = turn_box[i]
         wy = min(max(sy, -turn), turn)
-        lo, hi = _forward_interval(a, b, False)
+        lo, hi = _forward_interval(normals, bounds, c0, c1, False)
         if lo > hi:
             relaxed_count += 1
-            lo, hi = _forward_interval(a, b, True)
+            lo, hi = _forward_interval(normals, bounds, c0, c1, True)
         ox = min(max(wx, lo), max(lo, hi))
         out[i, 0] = ox
         out[i, 1] = wy
@@ -305,10 +334,11 @@ def _hypot_below(x, y, limit):  # pragma: no cover - compiled
 
 
 @njit
-def _forward_interval(a, b, relaxed):  # pragma: no cover - compiled
-    """The forward speeds u_x with z_x u_x <= b for every half-plane (b relaxed to max(b, 0) if asked)."""
+def _forward_interval(a, b, first, stop, relaxed):  # pragma: no cover - compiled
+    """The forward speeds u_x with z_x u_x <= b for every half-plane of rows first..stop-1 (b relaxed to
+    max(b, 0) if asked)."""
     lo, hi = -math.inf, math.inf
-    for c in range(a.shape[0]):  # the quotient taken for every row and kept by a select, not a branch on
+    for c in range(first, stop):  # the quotient taken for every row and kept by a select, not a branch on
         zx = a[c, 0]  # the sign of z_x (robots ahead and behind come in no order)
         bound = max(b[c], 0.0) if relaxed else b[c]
         quotient = bound / zx
@@ -334,7 +364,7 @@ def solve_all(nominal, box, rows, normals, bounds, solution, infeasible):  # pra
     key = np.empty(2 * rows.shape[0])
     for i in range(n):
         start, stop = count[i], count[i + 1]
-        x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], a[start:stop], b[start:stop],
+        x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], a, b, start, stop,
                               float(i), work_a, work_b, key)
         solution[i, 0] = x
         solution[i, 1] = y
@@ -369,9 +399,10 @@ def _near_tie(tie, first, second):  # pragma: no cover - compiled
 
 
 @njit
-def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cover - compiled
+def solve_one(nx, ny, hx, hy, a, b, first, stop, tie, work_a, work_b, key):  # pragma: no cover - compiled
     """The exact optimum (x, y, infeasible) of one robot's problem: nominal (nx, ny), box half-widths
-    (hx, hy), half-planes a (K, 2) . u <= b (K,). work_a, work_b, key are scratch of at least 2K rows;
+    (hx, hy), half-planes a[c] . u <= b[c] for the K rows c = first..stop-1 of a (C, 2) and b (C,).
+    work_a, work_b, key are scratch of at least 2K rows;
     `tie` is the robot's number, which the ordering key adds (as the batched numpy solver's sort did).
 
     The half-planes are ordered by decreasing violation at the box optimum, stably, as _later orders them.
@@ -385,26 +416,33 @@ def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cov
     bad = False
     needy = False
     odd = False
-    rows = a.shape[0]
+    rows = stop - first
     count = 0
-    for c in range(rows):  # the half-planes that can bind, kept in input order in scratch rows K..2K-1
+    for c in range(first, stop):  # the half-planes that can bind, kept in input order in scratch rows K..2K-1
         ax, ay, bc = a[c, 0], a[c, 1], b[c]
-        if not abs(ax) * hx + abs(ay) * hy > bc:
-            continue  # the half-plane holds on the whole box: it can never bind
-        if ax * ax + ay * ay < 1e-24:
-            bad = True  # a zero normal with b < 0: no command meets it
-            continue
+        binds = abs(ax) * hx + abs(ay) * hy > bc  # else it holds on the whole box: it can never bind
+        zero = ax * ax + ay * ay < 1e-24
+        bad |= binds & zero  # a zero normal with b < 0: no command meets it
+        keep = binds & (not zero)
         violation = ax * x + ay * y - bc
-        needy |= violation > TOLERANCE * (1.0 + abs(bc))  # is the box optimum violated at all?
-        odd |= violation != violation
-        kept = rows + count
+        needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))  # is the box optimum violated at all?
+        odd |= keep & (violation != violation)
+        kept = rows + count  # every row is written, the kept ones advance: no branch to mispredict
         key[kept] = violation
         work_a[kept, 0] = ax
         work_a[kept, 1] = ay
         work_b[kept] = bc
-        count += 1
+        count += keep
     if not needy:
         return x, y, bad
+    return _ordered_solve(nx, ny, hx, hy, x, y, bad, odd, rows, count, tie, work_a, work_b, key)
+
+
+@njit
+def _ordered_solve(nx, ny, hx, hy, x, y, bad, odd, rows, count, tie, work_a, work_b, key):  # pragma: no cover
+    """solve_one from its first pass: the `count` half-planes that can bind in scratch rows rows..rows +
+    count - 1 (input order, key their violations at the box optimum (x, y), odd: one is nan), ordered
+    into rows 0..count-1 and solved by Seidel's pass from (x, y); `bad` so far."""
     for c in range(count):  # each row's place by decreasing violation, stable
         violation = key[rows + c]
         place = 0

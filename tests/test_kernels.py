@@ -208,3 +208,43 @@ def test_odometry_and_largest_move_give_numpys_bits():
     assert largest_move_squared(poses[:, :2], before[:, :2]) == (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()
     poses[7, 0] = np.nan  # a robot gone to nan forces a rebuild, as numpy's max gave
     assert np.isnan(largest_move_squared(poses[:, :2], before[:, :2]))
+
+
+def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
+    # filter_commands asks solve_one's first question itself (no call for robots with nothing binding):
+    # its slide must stay solve_one's, bit for bit, infeasible starts (b < 0, zero normals) and their
+    # relaxed retry included. No proximity pairs: no deadlock rule, so out = the slide, then the unicycle step.
+    from robotsim.kernels import _forward_interval, solve_one
+
+    rng = np.random.default_rng(21)
+    n = 400
+    u = rng.normal(0, 0.6, size=(n, 2))
+    max_speed = rng.uniform(0.2, 0.8, n)
+    turn = rng.uniform(0.1, 0.5, n)
+    per_row = rng.integers(0, 9, n)
+    rows = np.repeat(np.arange(n), per_row)
+    normals = rng.normal(0, 1.0, size=(len(rows), 2))
+    normals[rng.random(len(rows)) < 0.03] = 0.0  # zero normals: infeasible where b < 0
+    bounds = rng.uniform(-0.4, 1.0, size=len(rows))  # b < 0 somewhere: infeasible starts
+    none = np.zeros(0, dtype=np.int64)
+    out = np.empty((n, 2))
+    side, until = np.zeros(n), np.zeros(n, dtype=np.int64)
+    filter_commands(u, u, False, max_speed, turn, rows, normals, bounds, none, np.zeros((0, 2)), np.zeros(0),
+                    np.zeros(0), np.zeros(0, dtype=np.bool_), 1.0, side, until, 1, 150, out)
+    start = np.searchsorted(rows, np.arange(n + 1))
+    scratch_a, scratch_b, key = np.empty((64, 2)), np.empty(64), np.empty(64)
+    infeasible = kinds = 0
+    for i in range(n):
+        a, b, h = normals[start[i]:start[i + 1]], bounds[start[i]:start[i + 1]], max_speed[i]
+        sx, sy, bad = solve_one(u[i, 0], u[i, 1], h, h, a, b, 0, len(b), float(i), scratch_a, scratch_b, key)
+        if bad:
+            sx, sy, _ = solve_one(u[i, 0], u[i, 1], h, h, a, np.maximum(b, 0.0), 0, len(b), float(infeasible),
+                                  scratch_a, scratch_b, key)
+            infeasible += 1
+        lo, hi = _forward_interval(a, b, 0, len(b), False)
+        if lo > hi:
+            lo, hi = _forward_interval(a, b, 0, len(b), True)
+        expected = (min(max(min(max(sx, -h), h), lo), max(lo, hi)), min(max(sy, -turn[i]), turn[i]))
+        assert (out[i, 0], out[i, 1]) == expected, i
+        kinds |= 1 if bad else (2 if (sx, sy) != (min(max(u[i, 0], -h), h), min(max(u[i, 1], -h), h)) else 4)
+    assert infeasible > 20 and kinds == 7  # infeasible, binding and free robots are all there

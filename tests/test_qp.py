@@ -105,7 +105,7 @@ def test_half_planes_are_taken_in_the_sort_keys_order_even_at_near_ties():
             continue  # the box optimum is the answer: no order is taken
         solved += 1
         ties += any(0 < w - v < 1e-15 * (tie + 1) for v, w in zip(violations, violations[1:]))
-        solve_one(nominal[0], nominal[1], box[0], box[1], normals, bounds, tie, scratch_a, scratch_b, key)
+        solve_one(nominal[0], nominal[1], box[0], box[1], normals, bounds, 0, k, tie, scratch_a, scratch_b, key)
         np.testing.assert_array_equal(scratch_b[:len(order)], bounds[order], err_msg=f"trial {trial}")
         np.testing.assert_array_equal(scratch_a[:len(order)], normals[order])
     assert solved > 300 and ties > 50  # the near-ties the keys decide against the violations are there
