@@ -171,10 +171,15 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         if bad:
             infeasible_slide += 1
         # 2. the deadlock rule
-        nominal = math.hypot(ux, uy)
-        kept = math.hypot(sx, sy)
+        # blocked: |u| > DEADLOCK_FLOOR vmax and (|s| < DEADLOCK_KEPT |u| or escaping), decided by squares
+        # where they decide it (two hypotenuses, libm calls, were a third of the rule for a spread swarm)
         escaping = until[i] >= step
-        blocked = nominal > DEADLOCK_FLOOR * vmax and (kept < DEADLOCK_KEPT * nominal or escaping)
+        blocked = _hypot_above(ux, uy, DEADLOCK_FLOOR * vmax) and (
+            escaping or _share_below(sx, sy, ux, uy, DEADLOCK_KEPT))
+        nominal = kept = 0.0
+        if blocked:
+            nominal = math.hypot(ux, uy)
+            kept = math.hypot(sx, sy)
         if has_targets:
             gx, gy = targets[i, 0], targets[i, 1]
         else:
@@ -331,6 +336,35 @@ def _hypot_below(x, y, limit):  # pragma: no cover - compiled
     if square > bound * (1.0 + 1e-9):
         return False
     return math.hypot(x, y) < limit
+
+
+@njit
+def _hypot_above(x, y, limit):  # pragma: no cover - compiled
+    """math.hypot(x, y) > limit, exactly, as _hypot_below: x^2 + y^2 decides unless it is within a relative
+    1e-9 of limit^2 (or limit is outside 1e-140..1e140, where the squares could leave float range)."""
+    if 1e-140 < limit < 1e140:
+        square = x * x + y * y
+        bound = limit * limit
+        if square > bound * (1.0 + 1e-9):
+            return True
+        if square < bound * (1.0 - 1e-9):
+            return False
+    return math.hypot(x, y) > limit
+
+
+@njit
+def _share_below(x, y, ux, uy, share):  # pragma: no cover - compiled
+    """math.hypot(x, y) < share * math.hypot(ux, uy), exactly: the squares decide unless they are within a
+    relative 1e-9 of each other (their roundings are below 1e-15) or |u|^2 is outside 1e-280..1e280."""
+    nominal_square = ux * ux + uy * uy
+    if 1e-280 < nominal_square < 1e280:
+        square = x * x + y * y
+        bound = share * share * nominal_square
+        if square < bound * (1.0 - 1e-9):
+            return True
+        if square > bound * (1.0 + 1e-9):
+            return False
+    return math.hypot(x, y) < share * math.hypot(ux, uy)
 
 
 @njit

@@ -248,3 +248,32 @@ def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
         assert (out[i, 0], out[i, 1]) == expected, i
         kinds |= 1 if bad else (2 if (sx, sy) != (min(max(u[i, 0], -h), h), min(max(u[i, 1], -h), h)) else 4)
     assert infeasible > 20 and kinds == 7  # infeasible, binding and free robots are all there
+
+
+def test_hypotenuse_comparisons_by_squares_are_exact():
+    # the deadlock rule decides |u| > floor and |s| < share |u| by squares away from the boundary; at it
+    # (and outside the squares' float range) by the hypotenuses themselves: always the answer of the
+    # compiled math.hypot it replaced (libm's, which can differ from CPython's in the last bit)
+    import math
+
+    from robotsim._jit import njit
+    from robotsim.kernels import _hypot_above, _share_below
+
+    above = njit(lambda a, b, c: math.hypot(a, b) > c)
+    below = njit(lambda a, b, p, q, s: math.hypot(a, b) < s * math.hypot(p, q))
+
+    rng = np.random.default_rng(3)
+    for scale in (1e-200, 1e-150, 1e-3, 1.0, 1e3, 1e150, 1e200):
+        x, y = rng.normal(0, scale, (2, 300))
+        limit = np.hypot(x, y) * (1 + rng.integers(-3, 4, 300) * 2.0 ** -52)  # at the boundary, ulps apart
+        limit[::3] = rng.uniform(0, 2 * scale, 100)
+        for a, b, c in zip(x, y, limit):
+            assert _hypot_above(a, b, c) == above(a, b, c)
+        ux, uy = rng.normal(0, scale, (2, 300))
+        sx, sy = x * 0.1, y * 0.1
+        sx[::2] = (0.1 * np.hypot(ux, uy))[::2]  # |s| = share |u| up to rounding
+        sy[::2] = 0.0
+        for a, b, p, q in zip(sx, sy, ux, uy):
+            assert _share_below(a, b, p, q, 0.1) == below(a, b, p, q, 0.1)
+    assert _hypot_above(math.nan, 1.0, 0.5) is False and _share_below(math.nan, 0.0, 1.0, 0.0, 0.1) is False
+    assert _hypot_above(math.inf, 0.0, 1.0) and not _share_below(math.inf, 0.0, 1e300, 0.0, 0.1)
