@@ -48,7 +48,11 @@ __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
 
 @dataclass(frozen=True)
 class Measurements:
-    """What the robots sensed in one control step, as arrays (body frames, SI units)."""
+    """What the robots sensed in one control step, as arrays (body frames, SI units).
+
+    Each step's record is new and never written into afterwards, so a law or observer may keep it past the
+    step; read it, do not write into it (some arrays are the simulation's own): docs/laws.md, the ownership
+    rule."""
 
     count: int
     # graph in-neighbours: edge e is "receiver[e] measures sender[e]"
@@ -234,7 +238,8 @@ class NeighbourList:
         self.pair_radii = tuple(pair_radii)
         self.rebuilds = 0
         self._anchor: np.ndarray | None = None  # positions at the last build
-        self._receiver = self._sender = np.zeros(0, dtype=np.int64)
+        # the candidate pairs (K,) each, int32 (kernels.pairs_within_radius): kept between rebuilds
+        self._receiver = self._sender = np.zeros(0, dtype=np.int32)
 
     def search(self, positions: np.ndarray) -> NeighbourSearch:
         """The neighbour search for `positions` (N, 2), from the list (rebuilt if some robot moved too far)."""
@@ -321,6 +326,7 @@ class Sensor:
             return static
         if self.graph_radius is None:
             raise ValueError("a proximity graph needs graph_radius")
+        self._graph_offset = None  # the last graph's offsets go before this one's query allocates
         receiver, sender, offset = search.neighbours(self.graph_radius)
         topology = Topology(len(search.positions), sender, receiver, np.ones(len(sender)), False)
         self._graph_offset = (topology, search, offset)  # measure() reuses these offsets for this graph

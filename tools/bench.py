@@ -148,16 +148,64 @@ def _stats(seconds: np.ndarray) -> dict:
             "p75_ms": float(np.percentile(ms, 75))}
 
 
-def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, extra: int = 0) -> dict:
-    """Time `steps` control steps of the scenario with n robots after `warmup`, then the physics floor."""
-    world = loads(world_text(n, seed, duration=(warmup + steps + extra) * DT), source=f"bench-{n}.toml")
-    # A tiny run first, so what the code loads once (lazy imports, scipy's sparse eigensolver, caches) is in
-    # the baseline: the memory counted below is what grows with the robots.
+def warm_up(seed: int = 5) -> None:
+    """Load, before the memory baseline, the code a large run loads once, so that what is counted beyond
+    the baseline is what grows with the robots: a tiny run (lazy imports, the compiled kernels, caches),
+    and the graph analysis of a sparse ring just above the dense limit, which takes the path every
+    N > DENSE_LIMIT run takes (scipy's sparse eigensolver, ARPACK and SuperLU: about 1.2 MB of their
+    machine code paged in on first use, the same at N = 1000 and 5000) at a few kilobytes of its own
+    data. (A warm-up run of that many robots would load it too, but leave its freed heap behind for the
+    measured run to reuse, so it would hide real per-robot memory.)"""
+    from robotsim.config import GraphSpec
+    from robotsim.graph import DENSE_LIMIT, analyze, static_topology
+
     tiny = Simulation(loads(world_text(12, seed, duration=0.1), source="bench-warm.toml"), record=True)
     for _ in range(5):
         tiny.step()
     del tiny
+    ring = static_topology(GraphSpec(kind="ring"), DENSE_LIMIT + 1, seed)
+    if ring is not None:
+        analyze(ring)
+    del ring
+    release_free_heap()
+
+
+def release_free_heap() -> None:
+    """Hand the heap's free pages back to the system (glibc's malloc_trim), so that a measurement that
+    follows pays resident memory for every page it touches, rather than reusing, unseen, pages that the
+    warm-up freed; nothing where there is no glibc."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
+def reset_peak() -> bool:
+    """Start the process's peak resident set again from what it holds now (Linux: clear_refs "5", which
+    getrusage's ru_maxrss follows), so that a peak read later is what came after; False where it cannot."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        return False
+    return True
+
+
+@functools.cache
+def _malloc_trim():
+    import ctypes
+
+    try:
+        return ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, extra: int = 0) -> dict:
+    """Time `steps` control steps of the scenario with n robots after `warmup`, then the physics floor."""
+    world = loads(world_text(n, seed, duration=(warmup + steps + extra) * DT), source=f"bench-{n}.toml")
+    warm_up()
     baseline = _rss_bytes()
+    peak_reset = reset_peak()  # the warm-up's own peak (a first process compiling the kernels) is not the run's
     sim = Simulation(world, record=True)
     recorder_bytes = 0 if sim.recorder is None else sum(
         getattr(sim.recorder, k).nbytes for k in ("time", "poses", "commands", "edges", "disagreement",
@@ -214,6 +262,7 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
         "steps_per_second": 1.0 / median if median > 0 else None,
         "us_per_robot_step": 1e6 * median / max(n, 1),
         "peak_bytes": peak - baseline,
+        "peak_reset": peak_reset,
         "recorder_bytes": recorder_bytes,
         "growth_bytes_per_step": growth / (steps + extra),
         "growth_steps": steps + extra,
@@ -237,6 +286,7 @@ def physics_bytes(n: int, seed: int = 5) -> int:
     warm = Physics(world.arena, small.positions, small.headings, small.radius, small.mass)
     warm.step(DT)
     warm.read()
+    release_free_heap()  # as bench_robots' warm-up does
     baseline = _rss_bytes()
     physics = Physics(world.arena, r.positions, r.headings, r.radius, r.mass)
     for _ in range(3):
@@ -266,6 +316,7 @@ def least_pymunk_bytes(n: int, seed: int = 5) -> int:
     warm = space_of(loads(world_text(12, seed), source="bench-warm.toml").robots.positions)  # one-off costs
     # placed before the baseline: placing many robots loads scipy's KD-tree, which is not pymunk's
     positions = loads(world_text(n, seed), source=f"bench-{n}.toml").robots.positions
+    release_free_heap()  # as bench_robots' warm-up does
     baseline = _rss_bytes()
     space = space_of(positions)
     held = max(0, _rss_bytes() - baseline)
@@ -518,6 +569,10 @@ def markdown(results: dict) -> str:
                   "analysis at start-up); the recorder's preallocated arrays are listed apart (`[record] every`). "
                   f"Below {MEMORY_FROM} robots resident memory per robot is page-size noise (a 4 KB page is "
                   "400 B per robot at N = 10, and the figure can even come out below zero): not shown."]
+        slopes = ours_slopes(results["robots"])
+        if slopes:
+            lines[-1] += (" Ours as a slope between two N, what each further robot adds whatever is paid once "
+                          "per process: " + ", ".join(f"{a} to {b}: {v / 1024:.2f} KB" for a, b, v in slopes) + ".")
         least = [r for r in results["robots"] if r.get("pymunk_least_bytes_per_robot") is not None]
         if least:
             r = max(least, key=lambda r: r["robots"])
@@ -533,12 +588,18 @@ def markdown(results: dict) -> str:
     if results.get("packed"):
         lines += ["", "Late in the run, once the robots have packed into clusters (the safety filter is then active "
                   "for most robots and every robot has a dozen neighbours within its safety range):", "",
-                  "| N | after | edges | total ms | " + " | ".join(STAGES) + " | safety active | contacts |",
-                  "|---:|---:|---:|---:|" + "---:|" * len(STAGES) + "---:|---:|"]
+                  "| N | after | edges | total ms | " + " | ".join(STAGES) + " | safety active | contacts | "
+                  "ours KB/robot |",
+                  "|---:|---:|---:|---:|" + "---:|" * len(STAGES) + "---:|---:|---:|"]
         for r in results["packed"]:
+            ours = r.get("pipeline_bytes_per_robot")
             lines.append(f"| {r['robots']} | {r['after_s']:g} s | {r['edges']} | {r['total']['median_ms']:.3g} | "
                          + " | ".join(f"{r['stages'][name]['median_ms']:.3g}" for name in STAGES)
-                         + f" | {r['safety_active_fraction']:.0%} | {r['robot_contacts']} |")
+                         + f" | {r['safety_active_fraction']:.0%} | {r['robot_contacts']} | "
+                         + ("-" if ours is None or r["robots"] < MEMORY_FROM else f"{ours / 1024:.2f}") + " |")
+        lines += ["", "(ours KB/robot there: the peak resident set of that process beyond pymunk and the recorder, "
+                  "as in the main table, but over the whole run up to the packed state, where every robot has "
+                  "four times the spread start's edges.)"]
     if results.get("whole"):
         lines += ["", "Whole runs of the shipped swarm worlds, as a user runs them (`robotsim run WORLD --no-video`, "
                   "a fresh process: start-up, the whole simulated time, packed clusters included, the recorder and "
@@ -586,6 +647,16 @@ def _label(r: dict) -> str:
 
 
 MEMORY_FROM = 100  # fewer robots: a page (4 KB) is 400 B per robot at N = 10, so per-robot memory is noise
+
+
+def ours_slopes(rows: list[dict]) -> list[tuple[int, int, float]]:
+    """(N1, N2, bytes per robot) of ours between consecutive robot counts from MEMORY_FROM on: the rise of
+    ours from N1 to N2 robots over N2 - N1. Whatever a process pays once (code paged in, library state)
+    cancels out, which the per-robot figure of one N divides among its robots instead."""
+    held = sorted((r["robots"], r["pipeline_bytes_per_robot"] * r["robots"]) for r in rows
+                  if r["robots"] >= MEMORY_FROM and r.get("pipeline_bytes_per_robot") is not None
+                  and "after_s" not in r)
+    return [(a, b, (held_b - held_a) / (b - a)) for (a, held_a), (b, held_b) in zip(held, held[1:]) if b > a]
 
 
 def _memory(r: dict) -> str:
@@ -750,6 +821,8 @@ def main(argv: list[str] | None = None) -> int:
             late.extra = args.growth_steps
             r, _ = _fastest(n, late)
             r["after_s"] = args.packed_after
+            r["pymunk_bytes_per_robot"] = _child("physics", n, args)["physics_bytes"] / max(n, 1)
+            r["pipeline_bytes_per_robot"] = r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
             results["packed"].append(r)
             print(f"N = {n:>6} after {args.packed_after:g} s: {r['total']['median_ms']:8.3f} ms/step, "
                   + _stage_text(r) + f", safety active {r['safety_active_fraction']:.2f}, contacts {r['robot_contacts']}",
@@ -780,6 +853,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         for name, met, measured in check_targets(results):
             print(f"{'met    ' if met else 'NOT MET'}  {name}: {measured}")
+        for a, b, slope in ours_slopes(results.get("robots", [])):
+            print(f"ours as a slope, N = {a} to {b}: {slope / 1024:.2f} KB per further robot")
     if args.update_docs:
         for path in (ROOT / "README.md", ROOT / "docs" / "performance.md"):
             if update_block(path, table):
