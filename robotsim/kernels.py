@@ -84,14 +84,14 @@ def group_by(rows, n):  # pragma: no cover - compiled
 
 
 @njit
-def _qp(nx, ny, h, a, b, tie, relaxed_tie, work_a, work_b, key, relaxed_b):  # pragma: no cover - compiled
-    """slide QP of one robot over the box |u| <= h per axis, retried with b relaxed to max(b, 0) if empty:
-    (x, y, was infeasible)."""
-    x, y, bad = solve_one(nx, ny, h, h, a, b, tie, work_a, work_b, key)
+def _qp(nx, ny, h, a, b, first, stop, tie, relaxed_tie, work_a, work_b, key, relaxed_b):  # pragma: no cover
+    """slide QP of one robot (its half-planes are rows first..stop-1) over the box |u| <= h per axis,
+    retried with b relaxed to max(b, 0) if empty: (x, y, was infeasible)."""
+    x, y, bad = solve_one(nx, ny, h, h, a, b, first, stop, tie, work_a, work_b, key)
     if bad:
-        for c in range(b.shape[0]):
+        for c in range(first, stop):
             relaxed_b[c] = max(b[c], 0.0)
-        x, y, _ = solve_one(nx, ny, h, h, a, relaxed_b[:b.shape[0]], relaxed_tie, work_a, work_b, key)
+        x, y, _ = solve_one(nx, ny, h, h, a, relaxed_b, first, stop, relaxed_tie, work_a, work_b, key)
     return x, y, bad
 
 
@@ -108,11 +108,25 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         start[rows[c] + 1] += 1
     for i in range(n):
         start[i + 1] += start[i]
+    # each robot's touching pairs (only those enter the deadlock rule), in the pairs' order: listed once
+    # without branches, so the rule's loops do not branch on touching or not, which comes in no order
     pair_start, pair_order = group_by(near_receiver, n)
-    work_a = np.empty((rows.shape[0], 2))
-    work_b = np.empty(rows.shape[0])
-    key = np.empty(rows.shape[0])
+    touch_start = np.empty(n + 1, dtype=np.int64)
+    touch_pairs = np.empty(pair_order.shape[0] + 1, dtype=np.int64)
+    listed = 0
+    for i in range(n):
+        touch_start[i] = listed
+        for q in range(pair_start[i], pair_start[i + 1]):
+            p = pair_order[q]
+            touch_pairs[listed] = p
+            listed += touching[p]
+    touch_start[n] = listed
+    work_a = np.empty((2 * rows.shape[0], 2))  # solve_one's scratch: two rows per half-plane
+    work_b = np.empty(2 * rows.shape[0])
+    key = np.empty(2 * rows.shape[0])
     relaxed_b = np.empty(rows.shape[0])
+    # (a robot's half-planes are passed as the whole arrays and its row range, not as slices: a slice
+    # handed to a call costs its reference counting, about a third of the pass for a spread swarm)
     changed = 0
     blocked_count = 0
     relaxed_count = 0
@@ -121,37 +135,67 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     infeasible_escape = 0
     for i in range(n):
         c0, c1 = start[i], start[i + 1]
-        a = normals[c0:c1]
-        b = bounds[c0:c1]
         vmax = max_speed[i]
         ux, uy = u[i, 0], u[i, 1]
         # 1. the slide
-        sx, sy, bad = _qp(ux, uy, vmax, a, b, float(i), float(infeasible_slide), work_a, work_b, key, relaxed_b)
+        # solve_one's first pass here, not in a call: for most robots of a spread swarm no half-plane binds
+        # at the box optimum, and a call (with its arrays) costs more than the pass. The same arithmetic.
+        sx = min(max(ux, -vmax), vmax)
+        sy = min(max(uy, -vmax), vmax)
+        bad = needy = odd = False
+        rows_i = c1 - c0
+        count = 0
+        for c in range(c0, c1):
+            ax, ay, bc = normals[c, 0], normals[c, 1], bounds[c]
+            binds = abs(ax) * vmax + abs(ay) * vmax > bc
+            zero = ax * ax + ay * ay < 1e-24
+            bad |= binds & zero
+            keep = binds & (not zero)
+            violation = ax * sx + ay * sy - bc
+            needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))
+            odd |= keep & (violation != violation)
+            kept = rows_i + count
+            key[kept] = violation
+            work_a[kept, 0] = ax
+            work_a[kept, 1] = ay
+            work_b[kept] = bc
+            count += keep
+        if needy:
+            sx, sy, bad = _ordered_solve(ux, uy, vmax, vmax, sx, sy, bad, odd, rows_i, count, float(i), work_a,
+                                         work_b, key)
+        if bad:  # infeasible (started inside a margin): again with b relaxed to max(b, 0), as _qp does
+            for c in range(c0, c1):
+                relaxed_b[c] = max(bounds[c], 0.0)
+            sx, sy, _ = solve_one(ux, uy, vmax, vmax, normals, relaxed_b, c0, c1, float(infeasible_slide),
+                                  work_a, work_b, key)
         if bad:
             infeasible_slide += 1
         # 2. the deadlock rule
-        nominal = math.hypot(ux, uy)
-        kept = math.hypot(sx, sy)
+        # blocked: |u| > DEADLOCK_FLOOR vmax and (|s| < DEADLOCK_KEPT |u| or escaping), decided by squares
+        # where they decide it (two hypotenuses, libm calls, were a third of the rule for a spread swarm)
         escaping = until[i] >= step
-        blocked = nominal > DEADLOCK_FLOOR * vmax and (kept < DEADLOCK_KEPT * nominal or escaping)
+        blocked = _hypot_above(ux, uy, DEADLOCK_FLOOR * vmax) and (
+            escaping or _share_below(sx, sy, ux, uy, DEADLOCK_KEPT))
+        nominal = kept = 0.0
+        if blocked:
+            nominal = math.hypot(ux, uy)
+            kept = math.hypot(sx, sy)
         if has_targets:
             gx, gy = targets[i, 0], targets[i, 1]
         else:
             gx, gy = ux, uy
-        p0, p1 = pair_start[i], pair_start[i + 1]
+        p0, p1 = touch_start[i], touch_start[i + 1]
         if blocked and has_targets:  # a touching robot sits on the goal: the cluster is packed there
             for q in range(p0, p1):
-                p = pair_order[q]
-                if touching[p] and _hypot_below(gx - near_z[p, 0], gy - near_z[p, 1], GOAL_TAKEN * pair_distance[p]):
+                p = touch_pairs[q]
+                if _hypot_below(gx - near_z[p, 0], gy - near_z[p, 1], GOAL_TAKEN * pair_distance[p]):
                     blocked = False
                     break
         if blocked:  # a pocket: touching robots ahead on both sides of the line to the goal
             left = right = False
             goal_distance = math.hypot(gx, gy)
             for q in range(p0, p1):
-                p = pair_order[q]
-                if not touching[p]:
-                    continue
+                p = touch_pairs[q]
                 zx, zy = near_z[p, 0], near_z[p, 1]
                 if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[p]):
                     cross = gx * zy - gy * zx
@@ -170,9 +214,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             best = -math.inf
             blocker = -1
             for q in range(p0, p1):
-                p = pair_order[q]
-                if not touching[p]:
-                    continue
+                p = touch_pairs[q]
                 along = (near_z[p, 0] * dx + near_z[p, 1] * dy) / max(pair_dist[p], 1e-12)
                 if along > 0 and along > best:
                     best = along
@@ -191,8 +233,8 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
                     side = side_memory[i]
                 ex, ey = -side * unit_y * nominal, side * unit_x * nominal
             if side != 0:
-                fx, fy, escape_bad = _qp(ex, ey, vmax, a, b, local, float(infeasible_escape), work_a, work_b, key,
-                                         relaxed_b)
+                fx, fy, escape_bad = _qp(ex, ey, vmax, normals, bounds, c0, c1, local, float(infeasible_escape),
+                                         work_a, work_b, key, relaxed_b)
                 size = math.hypot(fx, fy)
                 better = size > kept or (escaping and size > DEADLOCK_KEPT * nominal)
             else:
@@ -214,10 +256,10 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         wx = min(max(sx, -vmax), vmax)
         turn = turn_box[i]
         wy = min(max(sy, -turn), turn)
-        lo, hi = _forward_interval(a, b, False)
+        lo, hi = _forward_interval(normals, bounds, c0, c1, False)
         if lo > hi:
             relaxed_count += 1
-            lo, hi = _forward_interval(a, b, True)
+            lo, hi = _forward_interval(normals, bounds, c0, c1, True)
         ox = min(max(wx, lo), max(lo, hi))
         out[i, 0] = ox
         out[i, 1] = wy
@@ -297,16 +339,45 @@ def _hypot_below(x, y, limit):  # pragma: no cover - compiled
 
 
 @njit
-def _forward_interval(a, b, relaxed):  # pragma: no cover - compiled
-    """The forward speeds u_x with z_x u_x <= b for every half-plane (b relaxed to max(b, 0) if asked)."""
+def _hypot_above(x, y, limit):  # pragma: no cover - compiled
+    """math.hypot(x, y) > limit, exactly, as _hypot_below: x^2 + y^2 decides unless it is within a relative
+    1e-9 of limit^2 (or limit is outside 1e-140..1e140, where the squares could leave float range)."""
+    if 1e-140 < limit < 1e140:
+        square = x * x + y * y
+        bound = limit * limit
+        if square > bound * (1.0 + 1e-9):
+            return True
+        if square < bound * (1.0 - 1e-9):
+            return False
+    return math.hypot(x, y) > limit
+
+
+@njit
+def _share_below(x, y, ux, uy, share):  # pragma: no cover - compiled
+    """math.hypot(x, y) < share * math.hypot(ux, uy), exactly: the squares decide unless they are within a
+    relative 1e-9 of each other (their roundings are below 1e-15) or |u|^2 is outside 1e-280..1e280."""
+    nominal_square = ux * ux + uy * uy
+    if 1e-280 < nominal_square < 1e280:
+        square = x * x + y * y
+        bound = share * share * nominal_square
+        if square < bound * (1.0 - 1e-9):
+            return True
+        if square > bound * (1.0 + 1e-9):
+            return False
+    return math.hypot(x, y) < share * math.hypot(ux, uy)
+
+
+@njit
+def _forward_interval(a, b, first, stop, relaxed):  # pragma: no cover - compiled
+    """The forward speeds u_x with z_x u_x <= b for every half-plane of rows first..stop-1 (b relaxed to
+    max(b, 0) if asked)."""
     lo, hi = -math.inf, math.inf
-    for c in range(a.shape[0]):
-        zx = a[c, 0]
+    for c in range(first, stop):  # the quotient taken for every row and kept by a select, not a branch on
+        zx = a[c, 0]  # the sign of z_x (robots ahead and behind come in no order)
         bound = max(b[c], 0.0) if relaxed else b[c]
-        if zx > AHEAD_SLOPE:
-            hi = min(hi, bound / zx)
-        elif zx < -AHEAD_SLOPE:
-            lo = max(lo, bound / zx)
+        quotient = bound / zx
+        hi = min(hi, quotient) if zx > AHEAD_SLOPE else hi
+        lo = max(lo, quotient) if zx < -AHEAD_SLOPE else lo
     return lo, hi
 
 
@@ -322,12 +393,12 @@ def solve_all(nominal, box, rows, normals, bounds, solution, infeasible):  # pra
         a[slot, 0] = normals[c, 0]
         a[slot, 1] = normals[c, 1]
         b[slot] = bounds[c]
-    work_a = np.empty((rows.shape[0], 2))
-    work_b = np.empty(rows.shape[0])
-    key = np.empty(rows.shape[0])
+    work_a = np.empty((2 * rows.shape[0], 2))  # solve_one's scratch: two rows per half-plane
+    work_b = np.empty(2 * rows.shape[0])
+    key = np.empty(2 * rows.shape[0])
     for i in range(n):
         start, stop = count[i], count[i + 1]
-        x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], a[start:stop], b[start:stop],
+        x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], a, b, start, stop,
                               float(i), work_a, work_b, key)
         solution[i, 0] = x
         solution[i, 1] = y
@@ -355,43 +426,85 @@ def _later(tie, earlier, violation):  # pragma: no cover - compiled
 
 
 @njit
-def solve_one(nx, ny, hx, hy, a, b, tie, work_a, work_b, key):  # pragma: no cover - compiled
+def _near_tie(tie, first, second):  # pragma: no cover - compiled
+    """Whether _later must compare the keys of two violations (they are not far apart, or one is nan)."""
+    gap = second - first
+    return not abs(gap) > 1.8e-15 * (tie + 1.0) * math.pi * (1.0 + max(first * first, second * second))
+
+
+@njit
+def solve_one(nx, ny, hx, hy, a, b, first, stop, tie, work_a, work_b, key):  # pragma: no cover - compiled
     """The exact optimum (x, y, infeasible) of one robot's problem: nominal (nx, ny), box half-widths
-    (hx, hy), half-planes a (K, 2) . u <= b (K,). work_a, work_b, key are scratch of at least K rows;
-    `tie` is the robot's number, which the ordering key adds (as the batched numpy solver's sort did)."""
+    (hx, hy), half-planes a[c] . u <= b[c] for the K rows c = first..stop-1 of a (C, 2) and b (C,).
+    work_a, work_b, key are scratch of at least 2K rows;
+    `tie` is the robot's number, which the ordering key adds (as the batched numpy solver's sort did).
+
+    The half-planes are ordered by decreasing violation at the box optimum, stably, as _later orders them.
+    Each row's place is counted without branches (how many rows have a larger violation, or an equal one
+    earlier): an insertion sort mispredicts a branch per row, which cost more than the solve itself. Where
+    two neighbours in that order are not far apart (or a violation is nan) _later's keys decide, so the
+    rows are sorted by _later itself; otherwise every pair is far apart (the gaps and thresholds are
+    monotone along the order), _later orders by the violations alone, and the two orders are the same."""
     x = min(max(nx, -hx), hx)
     y = min(max(ny, -hy), hy)
     bad = False
     needy = False
-    for c in range(a.shape[0]):  # a first pass: is the box optimum violated at all?
+    odd = False
+    rows = stop - first
+    count = 0
+    for c in range(first, stop):  # the half-planes that can bind, kept in input order in scratch rows K..2K-1
         ax, ay, bc = a[c, 0], a[c, 1], b[c]
-        if not abs(ax) * hx + abs(ay) * hy > bc:
-            continue  # the half-plane holds on the whole box: it can never bind
-        if ax * ax + ay * ay < 1e-24:
-            bad = True  # a zero normal with b < 0: no command meets it
-        elif ax * x + ay * y - bc > TOLERANCE * (1.0 + abs(bc)):
-            needy = True
+        binds = abs(ax) * hx + abs(ay) * hy > bc  # else it holds on the whole box: it can never bind
+        zero = ax * ax + ay * ay < 1e-24
+        bad |= binds & zero  # a zero normal with b < 0: no command meets it
+        keep = binds & (not zero)
+        violation = ax * x + ay * y - bc
+        needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))  # is the box optimum violated at all?
+        odd |= keep & (violation != violation)
+        kept = rows + count  # every row is written, the kept ones advance: no branch to mispredict
+        key[kept] = violation
+        work_a[kept, 0] = ax
+        work_a[kept, 1] = ay
+        work_b[kept] = bc
+        count += keep
     if not needy:
         return x, y, bad
-    count = 0
-    for c in range(a.shape[0]):
-        ax, ay, bc = a[c, 0], a[c, 1], b[c]
-        if not abs(ax) * hx + abs(ay) * hy > bc or ax * ax + ay * ay < 1e-24:
-            continue
-        violation = ax * x + ay * y - bc
-        # insertion by decreasing violation, stable (key holds the violations)
-        j = count
-        while j > 0 and _later(tie, key[j - 1], violation):
-            key[j] = key[j - 1]
-            work_a[j, 0] = work_a[j - 1, 0]
-            work_a[j, 1] = work_a[j - 1, 1]
-            work_b[j] = work_b[j - 1]
-            j -= 1
-        key[j] = violation
-        work_a[j, 0] = ax
-        work_a[j, 1] = ay
-        work_b[j] = bc
-        count += 1
+    return _ordered_solve(nx, ny, hx, hy, x, y, bad, odd, rows, count, tie, work_a, work_b, key)
+
+
+@njit
+def _ordered_solve(nx, ny, hx, hy, x, y, bad, odd, rows, count, tie, work_a, work_b, key):  # pragma: no cover
+    """solve_one from its first pass: the `count` half-planes that can bind in scratch rows rows..rows +
+    count - 1 (input order, key their violations at the box optimum (x, y), odd: one is nan), ordered
+    into rows 0..count-1 and solved by Seidel's pass from (x, y); `bad` so far."""
+    for c in range(count):  # each row's place by decreasing violation, stable
+        violation = key[rows + c]
+        place = 0
+        for d in range(count):
+            other = key[rows + d]
+            place += (other > violation) | ((other == violation) & (d < c))
+        key[place] = violation
+        work_a[place, 0] = work_a[rows + c, 0]
+        work_a[place, 1] = work_a[rows + c, 1]
+        work_b[place] = work_b[rows + c]
+    near = odd
+    for k in range(1, count):
+        near |= _near_tie(tie, key[k - 1], key[k])
+    if near:  # insertion by _later's order, stable (key holds the violations)
+        for c in range(count):
+            violation = key[rows + c]
+            ax, ay, bc = work_a[rows + c, 0], work_a[rows + c, 1], work_b[rows + c]
+            j = c
+            while j > 0 and _later(tie, key[j - 1], violation):
+                key[j] = key[j - 1]
+                work_a[j, 0] = work_a[j - 1, 0]
+                work_a[j, 1] = work_a[j - 1, 1]
+                work_b[j] = work_b[j - 1]
+                j -= 1
+            key[j] = violation
+            work_a[j, 0] = ax
+            work_a[j, 1] = ay
+            work_b[j] = bc
     for k in range(count):
         ax, ay, bk = work_a[k, 0], work_a[k, 1], work_b[k]
         if not ax * x + ay * y > bk + TOLERANCE * (1.0 + abs(bk)):
@@ -534,38 +647,51 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
     receiver < sender as (K, 2) unordered pairs in rows pair_start[k]:pair_start[k + 1] of the last.
     The offsets and squared distances are the numpy formulas' (a difference, then dx dx + dy dy).
 
-    The geometry of every candidate is computed once (a loop without branches); each query then filters
-    the answer of the smallest wider query taken so far (the queries are taken widest first), so that its
-    comparisons run over what the wider one kept. The filters write every row and advance by the
+    The queries are taken widest first: the widest computes each candidate's squared distance from the
+    positions, and each narrower one filters the answer of the smallest wider one taken so far, so that
+    its comparisons run over what the wider one kept. The filters write every row and advance by the
     comparison's outcome instead of branching on it: about half the candidates pass, and a mispredicted
     branch per candidate cost more than the rest of the work (measured: 193 against 60-odd us for the
-    safety range's 22,000 candidates in the packed case)."""
+    safety range's 22,000 candidates in the packed case). Memory traffic is the rest of the cost (48,600
+    candidates in, 60,000 rows out, packed at N = 1000), so no per-candidate array is kept beyond the
+    kept candidates' numbers and squared distances: the offsets are taken again from the positions (a few
+    kilobytes, in cache) as the rows are written, the same differences as before."""
     count = receiver.shape[0]
     queries = limits.shape[0]
-    offset = np.empty((count, 2))
-    d2 = np.empty(count)
-    for c in range(count):
-        i, j = receiver[c], sender[c]
-        dx = positions[j, 0] - positions[i, 0]
-        dy = positions[j, 1] - positions[i, 1]
-        offset[c, 0] = dx
-        offset[c, 1] = dy
-        d2[c] = dx * dx + dy * dy
     widest_first = np.argsort(-limits, kind="mergesort")
     kept_of = [np.empty(0, dtype=np.int64) for _ in range(queries)]  # candidate numbers kept by each query
-    source = np.arange(count)
+    source = np.empty(0, dtype=np.int64)
+    source_d2 = np.empty(0)
     for q in range(queries):
         k = widest_first[q]
         limit = limits[k]
-        chosen = np.empty(source.shape[0] + 1, dtype=np.int64)  # every candidate is written, the kept
-        row = 0  # ones advance the row: no branch to mispredict on a coin-flip comparison
-        for c in range(source.shape[0]):
-            index = source[c]
-            chosen[row] = index
-            row += d2[index] <= limit
+        # every candidate is written, the kept ones advance the row: no branch to mispredict on a coin-flip
+        # comparison; each query keeps its squared distances beside its candidates for the next one
+        if q == 0:  # the widest: the geometry of every candidate, from the positions
+            chosen = np.empty(count + 1, dtype=np.int64)
+            chosen_d2 = np.empty(count + 1)
+            row = 0
+            for c in range(count):
+                i, j = receiver[c], sender[c]
+                dx = positions[j, 0] - positions[i, 0]
+                dy = positions[j, 1] - positions[i, 1]
+                d2 = dx * dx + dy * dy
+                chosen[row] = c
+                chosen_d2[row] = d2
+                row += d2 <= limit
+        else:
+            chosen = np.empty(source.shape[0] + 1, dtype=np.int64)
+            chosen_d2 = np.empty(source.shape[0] + 1)
+            row = 0
+            for c in range(source.shape[0]):
+                d2 = source_d2[c]
+                chosen[row] = source[c]
+                chosen_d2[row] = d2
+                row += d2 <= limit
         chosen = chosen[:row]
         kept_of[k] = chosen
         source = chosen
+        source_d2 = chosen_d2[:row]
     start = np.zeros(queries + 1, dtype=np.int64)
     pair_start = np.zeros(queries + 1, dtype=np.int64)
     for k in range(queries):
@@ -583,16 +709,16 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
     for k in range(queries):
         chosen = kept_of[k]
         row = start[k]
-        for c in range(chosen.shape[0]):
+        pair_row = pair_start[k]
+        pairs_too = once[k]
+        for c in range(chosen.shape[0]):  # the offsets again from the positions (in cache), not stored
             index = chosen[c]
-            out_receiver[row + c] = receiver[index]
-            out_sender[row + c] = sender[index]
-            out_offset[row + c, 0] = offset[index, 0]
-            out_offset[row + c, 1] = offset[index, 1]
-        if once[k]:
-            pair_row = pair_start[k]
-            for c in range(chosen.shape[0]):
-                i, j = receiver[chosen[c]], sender[chosen[c]]
+            i, j = receiver[index], sender[index]
+            out_receiver[row + c] = i
+            out_sender[row + c] = j
+            out_offset[row + c, 0] = positions[j, 0] - positions[i, 0]
+            out_offset[row + c, 1] = positions[j, 1] - positions[i, 1]
+            if pairs_too:
                 out_pairs[pair_row, 0] = i
                 out_pairs[pair_row, 1] = j
                 pair_row += i < j
@@ -626,26 +752,46 @@ def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no
 @njit
 def graph_measurements(offset, back, compass, receiver, sender, weight, speed, turn_rate, max_speed,
                        n):  # pragma: no cover - compiled
-    """The graph measurements of one step in one pass: into_receiver_frames' relative positions and
-    headings, each sender's reported speed, turn rate and budget max_speed_j / in-degree_j (inf for none),
-    and the (n,) in-degrees, sum of the weights into each receiver edge by edge from 0 (np.bincount's
-    order and bits)."""
+    """The graph measurements of one step: into_receiver_frames' relative positions and headings, each
+    sender's reported speed, turn rate and budget max_speed_j / in-degree_j (inf for none), and the (n,)
+    in-degrees, sum of the weights into each receiver edge by edge from 0 (np.bincount's order and bits).
+
+    Two passes over the edges, not four: the frames, the reported speeds and the in-degrees in one, the
+    budgets (which need every in-degree) in the other. The in-degree of a run of edges into one receiver
+    is summed in a register and stored at the run's end (a sum through memory waits for its own store
+    every edge); a receiver met again later goes on from its stored sum, so the additions are the same."""
     count = receiver.shape[0]
     in_degree = np.zeros(n)
+    relative = np.empty((count, 2))
+    heading = np.empty(count, dtype=np.complex128)
+    sender_speed = np.empty(count)
+    sender_turn_rate = np.empty(count)
+    current = -1
+    total = 0.0
     for c in range(count):
-        in_degree[receiver[c]] += weight[c]
+        i, j = receiver[c], sender[c]
+        if i != current:
+            if current >= 0:
+                in_degree[current] = total
+            current = i
+            total = in_degree[i]
+        total += weight[c]
+        turn = back[i]
+        tr, ti = turn.real, turn.imag
+        relative[c, 0], relative[c, 1] = _turn_into(offset[c, 0], offset[c, 1], tr, ti)
+        own = compass[j]
+        hr, hi = _turn_into(own.real, own.imag, tr, ti)
+        heading[c] = complex(hr, hi)
+        sender_speed[c] = speed[j]
+        sender_turn_rate[c] = turn_rate[j]
+    if current >= 0:
+        in_degree[current] = total
     budget = np.empty(n)
     for i in range(n):
         budget[i] = max_speed[i] / in_degree[i] if in_degree[i] > 0 else math.inf
-    relative, heading = into_receiver_frames(offset, back, compass, receiver, sender)
-    sender_speed = np.empty(count)
-    sender_turn_rate = np.empty(count)
     sender_budget = np.empty(count)
     for c in range(count):
-        j = sender[c]
-        sender_speed[c] = speed[j]
-        sender_turn_rate[c] = turn_rate[j]
-        sender_budget[c] = budget[j]
+        sender_budget[c] = budget[sender[c]]
     return relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree
 
 
