@@ -453,6 +453,9 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
     except _NonFinite as exc:
         row.update(nonfinite=True, status="failed", error=str(exc))
     except Exception as exc:
+        stop = _signal_behind(exc)
+        if stop is not None:  # a signal that a library wrapped in its own error: the sweep stops, no failed row
+            raise stop from None
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         row.update(status="failed", error=f"{type(exc).__name__}: {message}" if message else type(exc).__name__)
     row["step_time_median"] = round(statistics.median(step_times), 9) if step_times else None
@@ -462,6 +465,20 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
     row["step_cpu_max"] = round(max(cpu_times), 9) if cpu_times else None
     row["wall_time"] = round(time.perf_counter() - started, 6)
     return row
+
+
+def _signal_behind(exc: BaseException) -> BaseException | None:
+    """The SweepInterrupted or KeyboardInterrupt that caused `exc`, else None. A signal's exception raised while
+    numba boxes a kernel's result (its Python-level unpickling of the result's type) comes out of the call as
+    "SystemError: ... returned a result with an exception set", the interrupt its cause: still a stop."""
+    seen: set[int] = set()
+    current = exc.__cause__ or exc.__context__
+    while current is not None and id(current) not in seen:
+        if isinstance(current, (SweepInterrupted, KeyboardInterrupt)):
+            return current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return None
 
 
 WARM_UP_STEPS = 3  # control steps of the sweep's first world each worker runs before its first task

@@ -332,3 +332,31 @@ def test_no_kernel_meets_a_new_argument_type_after_the_first_steps(world):
         sim.step()
     after = signatures()
     assert after == before, {name: after[name] - before.get(name, 0) for name in after if after[name] != before.get(name)}
+
+
+def test_a_sweep_stops_on_a_signal_that_numba_wrapped_in_its_own_error(monkeypatch):
+    """A signal's exception raised while numba boxes a kernel's result leaves the kernel call as a SystemError
+    with the interrupt as its cause (seen once in eight SIGINTs of a serial sweep, now that a step spends
+    more of its time in kernel calls): the sweep stops (no row recorded as a failed run), as for a bare one."""
+    from robotsim.simulation import Simulation
+    from robotsim.sweep import SweepInterrupted, run_task
+
+    def interrupted_step(self):
+        try:
+            raise SweepInterrupted(2)
+        except SweepInterrupted as stop:
+            raise SystemError("CPUDispatcher(...) returned a result with an exception set") from stop
+
+    world = (WORLDS / "paper_fig9_rendezvous.toml")
+    task = {"index": 0, "world_text": world.read_text(), "source": str(world), "overrides": {"sim.duration": 0.2},
+            "logs": False}
+    monkeypatch.setattr(Simulation, "step", interrupted_step)
+    with pytest.raises(SweepInterrupted):
+        run_task(task)
+
+    def failing_step(self):
+        raise SystemError("a library's own error")  # not a signal: a failed run, as before
+
+    monkeypatch.setattr(Simulation, "step", failing_step)
+    row = run_task(task)
+    assert row["status"] == "failed" and row["error"].startswith("SystemError")
