@@ -19,6 +19,7 @@ def test_bench_sweep_runs_every_engine_and_reports_ratios() -> None:
     rows = [line for line in done.stdout.splitlines() if line.startswith("| 1 |")]
     assert [row.split("|")[2].strip() for row in rows] == [
         "serial loop, one process", "two plain processes, no Dask", "dask, 1 worker"]
+    assert any(line.startswith("| end | serial loop, one process |") for line in done.stdout.splitlines())
     summary = done.stdout.split("Median over rounds")[1]
     assert "| two plain processes | " in summary and "| dask, 1 worker | " in summary
     ratio = float(summary.split("| dask, 1 worker | ")[1].split("|")[0])

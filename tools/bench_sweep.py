@@ -9,9 +9,10 @@ filter on), 10 gains x 20 seeds. Every engine runs the same task function as a s
   processes with no Dask at all, so its ratio to the serial loop says what two cores give this workload;
 - `run_sweep` on a LocalCluster of 1 and of 2 worker processes.
 
-On a machine whose speed drifts minute to minute the engines run in rounds, serial, two plain processes, then
-the sweeps, again and again (`--rounds`); each ratio is taken within a round and the median over rounds is
-quoted. runs/s count from the moment the engine is ready (a cluster's start-up is listed apart: a real sweep
+On a machine whose speed drifts minute to minute the engines run in rounds (`--rounds`), two plain
+processes then the sweeps, with the serial loop run before every round and once more after the last: each
+engine's ratio is taken against the serial loops just before and just after it (their geometric mean), and
+the median over rounds is quoted. runs/s count from the moment the engine is ready (a cluster's start-up is listed apart: a real sweep
 pays it once); the overhead per run is (run time x workers - the tasks' own wall time) / runs, i.e. what
 scheduling, transfer and the results table cost per run. Targets: >= 1.7x the serial loop's runs/s with 2
 workers, <= 20 ms overhead per run.
@@ -23,6 +24,7 @@ workers, <= 20 ms overhead per run.
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing
 import os
 import statistics
@@ -116,28 +118,34 @@ def main(argv: list[str] | None = None) -> int:
         print("|---:|---|---:|---:|---:|---:|---:|---:|")
         ratios: dict[str, list[float]] = {}
         overheads: dict[str, list[float]] = {}
+        # A round's engines are compared with the serial loop run just before them and the one run just after
+        # (the next round's, or a last one): the geometric mean of the two brackets the machine's drift.
+        serial = run_tasks(tasks)
         for round_ in range(1, args.rounds + 1):
-            serial = run_tasks(tasks)
-            serial_rate = runs / serial
-            print(f"| {round_} | serial loop, one process | {serial_rate:.2f} | 1.00 | - | {serial:.1f} | "
+            print(f"| {round_} | serial loop, one process | {runs / serial:.2f} | 1.00 | - | {serial:.1f} | "
                   f"{serial / runs:.3f} | - |", flush=True)
+            rows: list[tuple[str, float, str, float, float, str]] = []
             seconds, task_seconds = two_processes(tasks)
-            rate = runs / seconds
-            ratios.setdefault("two plain processes", []).append(rate / serial_rate)
-            print(f"| {round_} | two plain processes, no Dask | {rate:.2f} | {rate / serial_rate:.2f} | - | "
-                  f"{seconds:.1f} | {task_seconds / runs:.3f} | - |", flush=True)
+            rows.append(("two plain processes", runs / seconds, "-", seconds, task_seconds / runs, "-"))
             for workers in worker_counts:
                 name = f"dask, {workers} worker{'s' if workers > 1 else ''}"
                 out = Path(folder) / f"r{round_}w{workers}"
                 outcome = run_sweep(sweep, out, workers=workers, dashboard=False, progress=False)
                 assert outcome.ok == runs, f"{outcome.failed} runs failed"
-                rate = runs / outcome.run_seconds
                 overhead = (outcome.run_seconds * workers - outcome.task_seconds) / runs
-                ratios.setdefault(name, []).append(rate / serial_rate)
                 overheads.setdefault(name, []).append(overhead)
-                print(f"| {round_} | {name} | {rate:.2f} | {rate / serial_rate:.2f} | "
-                      f"{outcome.startup_seconds:.1f} | {outcome.run_seconds:.1f} | "
-                      f"{outcome.task_seconds / runs:.3f} | {overhead * 1e3:.1f} |", flush=True)
+                rows.append((name, runs / outcome.run_seconds, f"{outcome.startup_seconds:.1f}", outcome.run_seconds,
+                             outcome.task_seconds / runs, f"{overhead * 1e3:.1f}"))
+            after = run_tasks(tasks)
+            serial_rate = runs / math.sqrt(serial * after)
+            for name, rate, startup, seconds, per_run, overhead_ms in rows:
+                ratios.setdefault(name, []).append(rate / serial_rate)
+                label = "two plain processes, no Dask" if name == "two plain processes" else name
+                print(f"| {round_} | {label} | {rate:.2f} | {rate / serial_rate:.2f} | {startup} | {seconds:.1f} | "
+                      f"{per_run:.3f} | {overhead_ms} |", flush=True)
+            serial = after
+        print(f"| end | serial loop, one process | {runs / serial:.2f} | 1.00 | - | {serial:.1f} | "
+              f"{serial / runs:.3f} | - |", flush=True)
         print("\nMedian over rounds, each ratio taken within its round:\n")
         print("| engine | runs/s vs serial | vs two plain processes | overhead ms per run |")
         print("|---|---:|---:|---:|")
