@@ -42,11 +42,11 @@ are relaxed to max(b, 0): it may not close any gap further, and u = 0 is always 
 from __future__ import annotations
 
 import math
-from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._lazy import kernels as _kernels
 from .config import World
 from .geometry import dot2
 
@@ -145,18 +145,6 @@ def safety_range_warning(world: World, safety_range: float) -> str | None:
     return None
 
 
-def _kernels() -> ModuleType:
-    """robotsim.kernels (numba), imported on the filter's first use and then kept: `robotsim check` asks this
-    module for the range warning without loading it, and an import statement per call costs a step a few us."""
-    global _KERNELS
-    if _KERNELS is None:
-        from . import kernels
-
-        _KERNELS = kernels
-    return _KERNELS
-
-
-_KERNELS: ModuleType | None = None
 
 
 class SafetyFilter:

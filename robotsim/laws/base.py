@@ -24,11 +24,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from types import ModuleType
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from .._lazy import kernels as _kernels
 from ..geometry import wrap_angle
 
 if TYPE_CHECKING:
@@ -169,17 +169,6 @@ class Group:
         return spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
 
-def _kernels() -> ModuleType:
-    """robotsim.kernels, imported on first use (numba loads then, not when a world is validated)."""
-    global _KERNELS
-    if _KERNELS is None:
-        from .. import kernels
-
-        _KERNELS = kernels
-    return _KERNELS
-
-
-_KERNELS: ModuleType | None = None
 
 
 def _floats(values: np.ndarray) -> np.ndarray:

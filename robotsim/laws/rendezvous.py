@@ -21,11 +21,11 @@ own odometry (Measurements.odometry): no absolute state.
 
 from __future__ import annotations
 
-from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._lazy import kernels as _kernels
 from ..geometry import rotate
 from .base import POINTS, Law, LawContext
 from .common import bounded_edge_terms, edge_sum, relative_points
@@ -39,17 +39,6 @@ _NO_TURN = np.zeros(0, dtype=np.complex128)  # no delayed measurements, or no od
 _NO_ODOMETRY = np.zeros((0, 3))
 
 
-def _kernels() -> ModuleType:
-    """robotsim.kernels, imported on the first step (numba loads then, not when a world is validated)."""
-    global _KERNELS
-    if _KERNELS is None:
-        from .. import kernels
-
-        _KERNELS = kernels
-    return _KERNELS
-
-
-_KERNELS: ModuleType | None = None
 
 
 class Rendezvous(Law):
