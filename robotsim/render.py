@@ -815,8 +815,8 @@ class Renderer:
         s = max(5.0, 0.011 * min(self.width, self.height))
         w = max(2, round(s / 3))
         rect = self.target_label_rect(target, avoid)
-        if math.hypot(rect.centerx - cx, rect.centery - cy) > 2 * s + max(rect.width, rect.height) / 2 + 6:
-            end = (min(max(cx, rect.left), rect.right), min(max(cy, rect.top), rect.bottom))
+        end = (min(max(cx, rect.left), rect.right), min(max(cy, rect.top), rect.bottom))
+        if math.hypot(end[0] - cx, end[1] - cy) > s + 6:  # pushed out past its first place: a line back
             pygame.draw.line(surf, TARGET, (cx, cy), end, 1)
         for dx, dy in ((s, s), (s, -s)):
             pygame.draw.line(surf, ARENA, (cx - dx, cy - dy), (cx + dx, cy + dy), w + 3)
