@@ -102,6 +102,12 @@ def _finite(value: float) -> float | None:
     return round(value, 9) if math.isfinite(value) else None
 
 
+def _significant(value: float, digits: int = 9) -> float:
+    """`value` to `digits` significant digits: a quantity that decays towards 0 (a disagreement) keeps its
+    size at 1e-12 as at 1, where rounding to the nanometre made every value below 5e-10 read 0."""
+    return float(f"{value:.{digits}g}")
+
+
 def _round(values: Any, digits: int = 9) -> Any:
     return np.round(np.asarray(values, dtype=float), digits).tolist()
 
@@ -289,7 +295,7 @@ class Metrics:
             start_clearance=_finite(sim.clearance.at_start),
             min_clearance_after_start=_finite(sim.clearance.after_start),
             safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
-            disagreement_final=round(law.disagreement(group), 9),
+            disagreement_final=_significant(law.disagreement(group)),
             predictions=dict(sim.theory), measured_rate=self.measured_rate(),
             delay_effective=round(sim.delay_steps * world.sim.control_dt, 9),
             period_effective=round(sim.period_steps * world.sim.control_dt, 9),

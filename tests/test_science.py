@@ -53,6 +53,16 @@ def test_delay_below_the_bound_converges(worlds_dir):
     assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.25)
 
 
+def test_a_tiny_final_disagreement_is_kept_not_rounded_to_zero(worlds_dir):
+    """At tau = 0.15 s the Fig. 4 group meets to a few 1e-11 m in 20 s: the summary (and a sweep's runs.csv,
+    plotted on a log axis) keeps it to nine significant digits instead of rounding it to the nanometre."""
+    sim = robotsim.Simulation(world(worlds_dir, "future_delay.toml", ("delay = 0.2", "delay = 0.15")), record=False)
+    summary = sim.run().summary
+    exact = sim.law.disagreement(sim.metrics.group())
+    assert 0 < exact < 5e-10
+    assert summary["disagreement_final"] == pytest.approx(exact, rel=1e-8)
+
+
 @pytest.mark.parametrize("delay", [0.1, 0.15])
 def test_delay_speeds_up_the_slow_modes_as_predicted(worlds_dir, delay):
     """Well inside the bound a delay makes the law more aggressive: -1.64 and -1.84 1/s against -1.39 without."""
