@@ -8,9 +8,9 @@ each robot's centre, in the robot's own frame. The unicycle realises it exactly:
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
+
+from ._lazy import kernels as _kernels
 
 __all__ = ["point_to_unicycle", "unicycle_to_point", "saturate_norm"]
 
@@ -22,17 +22,9 @@ def point_to_unicycle(u: np.ndarray, lookahead: float, max_speed: np.ndarray,
 
     One compiled pass (robotsim.kernels.unicycle_commands, the bits of np.minimum(np.maximum(...)) in numpy):
     on the few robots of a small world the numpy version's half a dozen calls cost more than the arithmetic."""
-    global _UNICYCLE_COMMANDS
-    if _UNICYCLE_COMMANDS is None:  # numba loads with the simulation, not with this module
-        from .kernels import unicycle_commands
-
-        _UNICYCLE_COMMANDS = unicycle_commands
-    return _UNICYCLE_COMMANDS(np.ascontiguousarray(u, dtype=np.float64), float(lookahead),
-                              np.ascontiguousarray(max_speed, dtype=np.float64),
-                              np.ascontiguousarray(max_turn_rate, dtype=np.float64))
-
-
-_UNICYCLE_COMMANDS: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
+    return _kernels().unicycle_commands(np.ascontiguousarray(u, dtype=np.float64), float(lookahead),
+                                        np.ascontiguousarray(max_speed, dtype=np.float64),
+                                        np.ascontiguousarray(max_turn_rate, dtype=np.float64))
 
 
 def unicycle_to_point(speed: np.ndarray, turn_rate: np.ndarray, lookahead: float) -> np.ndarray:

@@ -145,8 +145,6 @@ def safety_range_warning(world: World, safety_range: float) -> str | None:
     return None
 
 
-
-
 class SafetyFilter:
     """Keeps every sensed robot, wall and obstacle outside the barrier by an exact per-robot QP."""
 

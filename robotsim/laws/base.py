@@ -169,8 +169,6 @@ class Group:
         return spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
 
-
-
 def _floats(values: np.ndarray) -> np.ndarray:
     """`values` as a C-contiguous float64 array (itself when it is one), as the compiled helpers take them."""
     return np.ascontiguousarray(values, dtype=np.float64)

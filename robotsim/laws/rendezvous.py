@@ -39,8 +39,6 @@ _NO_TURN = np.zeros(0, dtype=np.complex128)  # no delayed measurements, or no od
 _NO_ODOMETRY = np.zeros((0, 3))
 
 
-
-
 class Rendezvous(Law):
     """Linear consensus on look-ahead points, u_i = gain sum_j a_ij (x_j - x_i) (paper eq. 2), speed-bounded."""
 
