@@ -775,13 +775,18 @@ class Renderer:
                 rects.append(self._label_rect_px(cx, cy, r, str(i)))
         return rects
 
+    def _target_marks(self, target: np.ndarray) -> tuple[tuple[float, float], float, str]:
+        """The predicted point's cross: its centre (px), its half-size (px) and its label's text."""
+        point = np.asarray(target, dtype=float)
+        cx, cy = np.clip(self.world_to_pixel(point), -_PIXEL_LIMIT, _PIXEL_LIMIT).tolist()
+        return (cx, cy), max(5.0, 0.011 * min(self.width, self.height)), f"({point[0]:.2f}, {point[1]:.2f}) m"
+
     def target_label_rect(self, target: np.ndarray, avoid: Sequence[pygame.Rect]) -> pygame.Rect:
         """Where the predicted point's coordinates go: the nearest place below, above, right or left of the
         cross (stepping outwards, inside the arena) that covers none of the `avoid` boxes (robots and their
         numbers); failing that, the nearest place that covers the fewest of them."""
-        cx, cy = np.clip(self.world_to_pixel(np.asarray(target, dtype=float)), -_PIXEL_LIMIT, _PIXEL_LIMIT).tolist()
-        s = max(5.0, 0.011 * min(self.width, self.height))
-        w, h = self._label_font.size(f"({target[0]:.2f}, {target[1]:.2f}) m")
+        (cx, cy), s, label = self._target_marks(target)
+        w, h = self._label_font.size(label)
         box = pygame.Rect(0, 0, w + 4, h)
         arena = self.arena_rect
         reach = max(arena.width, arena.height)
@@ -811,8 +816,7 @@ class Renderer:
     def _draw_target(self, surf: pygame.Surface, target: np.ndarray, avoid: Sequence[pygame.Rect] = ()) -> None:
         """An x-shaped cross at the predicted meeting point, its coordinates in metres nearby, clear of the
         robots and their numbers (a thin line joins a label pushed away from the cross)."""
-        cx, cy = np.clip(self.world_to_pixel(target), -_PIXEL_LIMIT, _PIXEL_LIMIT).tolist()
-        s = max(5.0, 0.011 * min(self.width, self.height))
+        (cx, cy), s, label = self._target_marks(target)
         w = max(2, round(s / 3))
         rect = self.target_label_rect(target, avoid)
         end = (min(max(cx, rect.left), rect.right), min(max(cy, rect.top), rect.bottom))
@@ -822,7 +826,7 @@ class Renderer:
             pygame.draw.line(surf, ARENA, (cx - dx, cy - dy), (cx + dx, cy + dy), w + 3)
         for dx, dy in ((s, s), (s, -s)):
             pygame.draw.line(surf, TARGET, (cx - dx, cy - dy), (cx + dx, cy + dy), w)
-        text = self._text(f"({target[0]:.2f}, {target[1]:.2f}) m", self._label_font, TARGET)
+        text = self._text(label, self._label_font, TARGET)
         back = pygame.Surface(rect.size, pygame.SRCALPHA)
         back.fill((*ARENA, 225))
         surf.blit(back, rect.topleft)
