@@ -798,6 +798,15 @@ def main(argv: list[str] | None = None) -> int:
         results = merge([json.loads(Path(path).read_text()) for path in args.from_json.split(",") if path])
     else:
         results = {"machine": machine(), "robots": [], "video": []}
+
+        @functools.cache
+        def pymunk_bytes(n: int) -> int:  # pymunk's objects alone at n robots, in a fresh process (once per n)
+            return _child("physics", n, args)["physics_bytes"]
+
+        def split_memory(r: dict, n: int) -> None:  # ours = the run's per-robot peak beyond pymunk's share
+            r["pymunk_bytes_per_robot"] = pymunk_bytes(n) / max(n, 1)
+            r["pipeline_bytes_per_robot"] = r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
+
         for n in args.robots:
             r, runs = _fastest(n, args)
             r["physics_floor"] = min((run["physics_floor"] for run in runs), key=lambda f: f["median_ms"])
@@ -805,8 +814,7 @@ def main(argv: list[str] | None = None) -> int:
             r["ratio"] = r["total"]["median_ms"] / floor if floor > 0 else None
             r["repeats"] = len(runs)
             r["repeat_medians_ms"] = [run["total"]["median_ms"] for run in runs]
-            r["pymunk_bytes_per_robot"] = _child("physics", n, args)["physics_bytes"] / max(n, 1)
-            r["pipeline_bytes_per_robot"] = r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
+            split_memory(r, n)
             if n >= MEMORY_FROM:  # what any pymunk robot costs at least: the floor under the memory target
                 r["pymunk_least_bytes_per_robot"] = _child("least", n, args)["least_bytes"] / n
             results["robots"].append(r)
@@ -821,8 +829,7 @@ def main(argv: list[str] | None = None) -> int:
             late.extra = args.growth_steps
             r, _ = _fastest(n, late)
             r["after_s"] = args.packed_after
-            r["pymunk_bytes_per_robot"] = _child("physics", n, args)["physics_bytes"] / max(n, 1)
-            r["pipeline_bytes_per_robot"] = r["bytes_per_robot"] - r["pymunk_bytes_per_robot"]
+            split_memory(r, n)
             results["packed"].append(r)
             print(f"N = {n:>6} after {args.packed_after:g} s: {r['total']['median_ms']:8.3f} ms/step, "
                   + _stage_text(r) + f", safety active {r['safety_active_fraction']:.2f}, contacts {r['robot_contacts']}",
