@@ -86,23 +86,33 @@ def test_group_by_is_a_stable_counting_sort():
     np.testing.assert_array_equal(order, [1, 4, 3, 0, 2, 5])
 
 
-def test_filter_is_the_exact_qp_then_the_unicycle_projection_on_random_problems():
-    # no proximity pairs: the deadlock rule finds no blocker, so each command is the slide QP's optimum
-    # (over the disc's box and the half-planes), then u_x clipped to what z_x u_x <= b allows
-    rng = np.random.default_rng(8)
-    n = 300
+def _filtered_without_pairs(seed: int, n: int, most_rows: int, *, lowest_bound: float, zero_normals: float = 0.0):
+    """Random commands, limits and half-planes (fewer than `most_rows` a robot, bounds drawn from
+    [lowest_bound, 1), a `zero_normals` fraction of normals zero) for n robots, and filter_commands' answer
+    with no proximity pairs (so no deadlock rule): (u, max_speed, turn, rows, normals, bounds, out)."""
+    rng = np.random.default_rng(seed)
     u = rng.normal(0, 0.6, size=(n, 2))
     max_speed = rng.uniform(0.2, 0.8, n)
     turn = rng.uniform(0.1, 0.5, n)
-    per_row = rng.integers(0, 7, n)
-    rows = np.repeat(np.arange(n), per_row)
+    rows = np.repeat(np.arange(n), rng.integers(0, most_rows, n))
     normals = rng.normal(0, 1.0, size=(len(rows), 2))
-    bounds = rng.uniform(0.0, 1.0, size=len(rows))  # b >= 0: u = 0 is always allowed
+    if zero_normals:
+        normals[rng.random(len(rows)) < zero_normals] = 0.0
+    bounds = rng.uniform(lowest_bound, 1.0, size=len(rows))
     none = np.zeros(0, dtype=np.int64)
     out = np.empty((n, 2))
     side, until = np.zeros(n), np.zeros(n, dtype=np.int64)
     filter_commands(u, u, False, max_speed, turn, rows, normals, bounds, none, np.zeros((0, 2)), np.zeros(0),
                     np.zeros(0), np.zeros(0, dtype=np.bool_), 1.0, side, until, 1, 150, out)
+    return u, max_speed, turn, rows, normals, bounds, out
+
+
+def test_filter_is_the_exact_qp_then_the_unicycle_projection_on_random_problems():
+    # no proximity pairs: the deadlock rule finds no blocker, so each command is the slide QP's optimum
+    # (over the disc's box and the half-planes), then u_x clipped to what z_x u_x <= b allows
+    n = 300
+    # b >= 0: u = 0 is always allowed
+    u, max_speed, turn, rows, normals, bounds, out = _filtered_without_pairs(8, n, 7, lowest_bound=0.0)
     moved = 0
     for i in range(n):
         mine = rows == i
@@ -216,21 +226,10 @@ def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
     # relaxed retry included. No proximity pairs: no deadlock rule, so out = the slide, then the unicycle step.
     from robotsim.kernels import _forward_interval, solve_one
 
-    rng = np.random.default_rng(21)
     n = 400
-    u = rng.normal(0, 0.6, size=(n, 2))
-    max_speed = rng.uniform(0.2, 0.8, n)
-    turn = rng.uniform(0.1, 0.5, n)
-    per_row = rng.integers(0, 9, n)
-    rows = np.repeat(np.arange(n), per_row)
-    normals = rng.normal(0, 1.0, size=(len(rows), 2))
-    normals[rng.random(len(rows)) < 0.03] = 0.0  # zero normals: infeasible where b < 0
-    bounds = rng.uniform(-0.4, 1.0, size=len(rows))  # b < 0 somewhere: infeasible starts
-    none = np.zeros(0, dtype=np.int64)
-    out = np.empty((n, 2))
-    side, until = np.zeros(n), np.zeros(n, dtype=np.int64)
-    filter_commands(u, u, False, max_speed, turn, rows, normals, bounds, none, np.zeros((0, 2)), np.zeros(0),
-                    np.zeros(0), np.zeros(0, dtype=np.bool_), 1.0, side, until, 1, 150, out)
+    # zero normals (infeasible where b < 0) and b < 0 somewhere: infeasible starts
+    u, max_speed, turn, rows, normals, bounds, out = _filtered_without_pairs(21, n, 9, lowest_bound=-0.4,
+                                                                             zero_normals=0.03)
     start = np.searchsorted(rows, np.arange(n + 1))
     scratch_a, scratch_b, key = np.empty((64, 2)), np.empty(64), np.empty(64)
     infeasible = kinds = 0

@@ -16,32 +16,9 @@ from robotsim.simulation import Simulation
 
 
 def _swarm(n: int = 60, extra: str = "") -> Simulation:
-    text = f"""
-name = "memory"
-seed = 3
-[sim]
-dt = 0.01
-control_dt = 0.01
-duration = 1.0
-[arena]
-width = 10.0
-height = 10.0
-[robot]
-radius = 0.1
-max_speed = 0.5
-[[robots]]
-count = {n}
-placement = {{ kind = "random" }}
-heading = "random"
-[graph]
-kind = "proximity"
-radius = 2.0
-[controller]
-kind = "rendezvous"
-[safety]
-enabled = true
-{extra}
-"""
+    """The benchmark's scenario (tools/bench.py: proximity graph, safety on, its density) with n robots and
+    `extra` TOML tables."""
+    text = bench_module().world_text(n, seed=3, duration=1.0) + extra
     return Simulation(loads(text, source="memory.toml"), record=False)
 
 
