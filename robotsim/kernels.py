@@ -1296,3 +1296,49 @@ def point_condition(poses, compass, lookahead, velocities, max_speed, pairwise):
         points[i, 1] = poses[i, 1] + compass[i].imag * lookahead
     spread, mean_speed, fastest = spread_and_speed(poses, velocities, max_speed, pairwise)
     return rms_disagreement(points, False), spread, mean_speed, fastest
+
+
+# ---------------------------------------------------------------------------------------------- the step's glue
+# (fifth round, small N: work that was a Python-level sequence of calls, one call each)
+
+
+@njit
+def smallest_clearance_within(candidate_positions, positions, radii, receiver, sender, limit):
+    # pragma: no cover - compiled
+    """(any pair within, smallest gap): the clearance accounting's nearest gap when no pair is within contact
+    reach, in one pass over the Verlet list's directed candidates (receiver, sender). The pairs are those
+    with receiver < sender and |c_sender - c_receiver|^2 <= limit at `candidate_positions` (the search's, as
+    radius_queries keeps them: the same difference, then dx dx + dy dy), in the candidates' order; the gap of
+    each is smallest_clearance's at `positions` (now), so the result is smallest_clearance over
+    radius_queries' unordered pairs of that radius, bit for bit, without the query's arrays."""
+    best = math.inf
+    found = False
+    for c in range(receiver.shape[0]):
+        i, j = receiver[c], sender[c]
+        if i >= j:
+            continue
+        dx = candidate_positions[j, 0] - candidate_positions[i, 0]
+        dy = candidate_positions[j, 1] - candidate_positions[i, 1]
+        if not dx * dx + dy * dy <= limit:
+            continue
+        found = True
+        gx = positions[i, 0] - positions[j, 0]
+        gy = positions[i, 1] - positions[j, 1]
+        gap = math.sqrt(gx * gx + gy * gy) - radii[i] - radii[j]
+        best = min(best, gap)
+    return found, best
+
+
+@njit
+def barrier_filter(u, targets, has_targets, max_speed, turn_box, near_receiver, near_z, wall_receiver, wall_z,
+                   distance, share, rho, gamma, reach, convention, side_memory, until, step, escape_steps, out):
+    # pragma: no cover - compiled
+    """The safety filter of one step (robotsim.safety.SafetyFilter without robust tightening) in one call:
+    barrier_constraints' half-planes, then filter_commands over them, into out (N, 2); returns what
+    filter_commands returns. The half-planes, the pairs' distances and touching flags stay inside: the two
+    calls from Python boxed five arrays and unboxed them again (about 0.5 us each at small N)."""
+    rows, normals, bounds, dist, touching = barrier_constraints(near_receiver, near_z, wall_receiver, wall_z,
+                                                                distance, share, rho, gamma, reach, u.shape[0])
+    return filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals, bounds, near_receiver,
+                           near_z, distance, dist, touching, convention, side_memory, until, step, escape_steps,
+                           out)

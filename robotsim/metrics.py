@@ -56,6 +56,10 @@ class Clearance:
     def update(self, pairs: np.ndarray) -> None:
         """Account for the current poses: the smallest gap over `pairs` (or, with none, the nearest gap)."""
         now = self._now(pairs)
+        if not self._started and len(pairs):
+            # the nearest-gap pass's kernel loaded now, at t = 0, not mid-run at the first step without a pair
+            # within contact reach (a kernel's first call loads or compiles it: a slow step)
+            self.sim._search.smallest_gap_within_cutoff(self.sim._poses[:, :2], self.sim.radius)
         self.smallest = min(self.smallest, now)
         if self._started:
             self.after_start = min(self.after_start, now)
@@ -74,10 +78,10 @@ class Clearance:
             if self._started and self.after_start <= CONTACT_SLACK:
                 return math.inf
             search = sim._search
-            if search.cutoff > 0:  # any pair within the list's cutoff includes the nearest one
-                near = search.pairs(search.cutoff)
-                if len(near):
-                    return clearance(poses[:, :2], sim.radius, near)
+            # any pair within the list's cutoff includes the nearest one (one pass over the list's candidates)
+            near = search.smallest_gap_within_cutoff(poses[:, :2], sim.radius)
+            if near is not None:
+                return near
             if sim.count <= NEAREST_BY_ALL_PAIRS:  # a few robots: no KD-tree, so no scipy import
                 return float(nearest_centre_gap(poses[:, :2], sim.radius))
             tree = search.tree

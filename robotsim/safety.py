@@ -179,65 +179,78 @@ class SafetyFilter:
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
         (C,) robot, (C, 2) z (the sensed robot's or surface point's offset), (C,) b."""
+        if not (self.robust and m.near_uncertainty is not None):
+            # one compiled pass: the half-planes grouped by robot, and the pairs' distances
+            i, z, k, w, D, shares, wall_distance = self._barrier_inputs(m)
+            rows, normals, bounds, dist, touching = _kernels().barrier_constraints(
+                i, z, k, w, D, shares, wall_distance, float(self.gamma), 2 * self.lookahead, m.count)
+            self._pair = (D, dist, touching)  # reused by the deadlock rule this step
+            return rows, normals, bounds
+        return self._robust_constraints(m)
+
+    def _distances(self, m: Measurements) -> tuple[np.ndarray, np.ndarray | float, np.ndarray | float]:
+        """Each proximity pair's barrier distance D (P,) (m), each robot's share of a pair's barrier (P,) or
+        one for all, and the wall barrier distance (K,) or one for all (m)."""
+        uniform = self._uniform(m)
+        i = m.near_receiver
+        if uniform is not None:  # every robot alike: one barrier distance, even shares (the same numbers)
+            D0, rho = uniform
+            return np.full(len(i), D0), 0.5, rho
+        D = np.asarray(barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits))
+        own_speed = m.max_speed[i]
+        total = own_speed + m.near_max_speed
+        share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
+        return D, share, self._wall_distance(m.radius[m.wall_receiver])
+
+    def _barrier_inputs(self, m: Measurements) -> tuple[np.ndarray, ...]:
+        """kernels.barrier_constraints' array arguments for `m` (the filter without robust tightening):
+        proximity receivers and offsets, wall receivers and offsets, D (P,), shares (P,) or (1,) for all
+        alike, wall distances (K,) or (1,)."""
+        D, share, rho = self._distances(m)
+        shares = np.ascontiguousarray(share, dtype=float).reshape(-1)  # (P,), or (1,) for all alike
+        wall_distance = np.ascontiguousarray(rho, dtype=float).reshape(-1)  # (K,), or (1,)
+        return (np.ascontiguousarray(m.near_receiver, dtype=np.int64),
+                np.ascontiguousarray(m.near_relative_position, dtype=float),
+                np.ascontiguousarray(m.wall_receiver, dtype=np.int64),
+                np.ascontiguousarray(m.wall_relative_position, dtype=float), D, shares, wall_distance)
+
+    def _robust_constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """constraints() under faulty proximity sensing with a robust filter: the barriers tightened by the
+        sensing error bound (numpy: each half-plane doubled, below)."""
         gamma = self.gamma
         i = m.near_receiver
         z = m.near_relative_position
         k = m.wall_receiver
         w = m.wall_relative_position
-        uniform = self._uniform(m)
-        rho: np.ndarray | float  # m, the wall barrier distance: one for all, or per wall row
-        share: np.ndarray | float  # each robot's share of a pair's barrier
-        if uniform is not None:  # every robot alike: one barrier distance, even shares (the same numbers)
-            D0, rho = uniform
-            D = np.full(len(i), D0)
-            share = 0.5
-        else:
-            D = np.asarray(barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits))
-            own_speed = m.max_speed[i]
-            total = own_speed + m.near_max_speed
-            share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
-            rho = self._wall_distance(m.radius[k])
-        robust = self.robust and m.near_uncertainty is not None
-        if not robust:  # one compiled pass: the half-planes grouped by robot, and the pairs' distances
-            shares = np.ascontiguousarray(share, dtype=float).reshape(-1)  # (P,), or (1,) for all alike
-            wall_distance = np.ascontiguousarray(rho, dtype=float).reshape(-1)  # (K,), or (1,)
-            rows, normals, bounds, dist, touching = _kernels().barrier_constraints(
-                np.ascontiguousarray(i, dtype=np.int64), np.ascontiguousarray(z, dtype=float),
-                np.ascontiguousarray(k, dtype=np.int64), np.ascontiguousarray(w, dtype=float), D, shares,
-                wall_distance, float(gamma), 2 * self.lookahead, m.count)
-            self._pair = (D, dist, touching)  # reused by the deadlock rule this step
-            return rows, normals, bounds
-        # faulty proximity sensing with a robust filter: the barriers tightened by the sensing error bound
+        D, share, rho = self._distances(m)
         zz = dot2(z, z)
         dist = np.sqrt(zz)
         self._pair = (D, dist, dist < D + 2 * self.lookahead)  # reused by the deadlock rule this step
         ww = dot2(w, w)
-        if robust:
-            # Faulty sensing (robotsim.faults): the true offset lies within E of the measured one, so the
-            # barrier is kept against the nearest point of that disc, |z| - E (docs/safety.md).
-            E = m.near_uncertainty
-            E_wall = m.wall_uncertainty if m.wall_uncertainty is not None else np.zeros(len(k))
-            near = np.maximum(dist - E, 0.0)
-            zz = near * near
-            wall_near = np.maximum(np.sqrt(ww) - E_wall, 0.0)
-            ww = wall_near * wall_near
+        # Faulty sensing (robotsim.faults): the true offset lies within E of the measured one, so the
+        # barrier is kept against the nearest point of that disc, |z| - E (docs/safety.md).
+        E = m.near_uncertainty
+        E_wall = m.wall_uncertainty if m.wall_uncertainty is not None else np.zeros(len(k))
+        near = np.maximum(dist - E, 0.0)
+        zz = near * near
+        wall_near = np.maximum(np.sqrt(ww) - E_wall, 0.0)
+        ww = wall_near * wall_near
         robot_b = share * gamma * (zz - D * D) / 2.0
         wall_b = gamma * (ww - rho * rho) / 2.0
         rows = np.concatenate((i, k)).astype(np.int64)
-        if robust:
-            # The unicycle step bounds u_x alone: z_x u_x + E |u_x| <= b (the worst offset in the disc) is
-            # exactly the two half-planes (z_x + E) u_x <= b and (z_x - E) u_x <= b, given as two rows each.
-            # (The slide sees them too: z . w + E |w_x| <= b, a robust-leaning steer.)
-            shift: np.ndarray = np.concatenate((np.asarray(E, dtype=float), np.asarray(E_wall, dtype=float)))
-            normals = np.concatenate((z, w)).reshape(-1, 2)
-            plus, minus = normals.copy(), normals.copy()
-            plus[:, 0] += shift
-            minus[:, 0] -= shift
-            rows = np.concatenate((rows, rows))
-            normals = np.concatenate((plus, minus))
-            bounds = np.concatenate((robot_b, wall_b, robot_b, wall_b))
-            order = rows.argsort(kind="stable")  # grouped by robot, once: the compiled filter relies on it
-            return rows.take(order), normals.take(order, axis=0), bounds.take(order)
+        # The unicycle step bounds u_x alone: z_x u_x + E |u_x| <= b (the worst offset in the disc) is
+        # exactly the two half-planes (z_x + E) u_x <= b and (z_x - E) u_x <= b, given as two rows each.
+        # (The slide sees them too: z . w + E |w_x| <= b, a robust-leaning steer.)
+        shift: np.ndarray = np.concatenate((np.asarray(E, dtype=float), np.asarray(E_wall, dtype=float)))
+        normals = np.concatenate((z, w)).reshape(-1, 2)
+        plus, minus = normals.copy(), normals.copy()
+        plus[:, 0] += shift
+        minus[:, 0] -= shift
+        rows = np.concatenate((rows, rows))
+        normals = np.concatenate((plus, minus))
+        bounds = np.concatenate((robot_b, wall_b, robot_b, wall_b))
+        order = rows.argsort(kind="stable")  # grouped by robot, once: the compiled filter relies on it
+        return rows.take(order), normals.take(order, axis=0), bounds.take(order)
 
     def _wall_distance(self, radius: np.ndarray | float) -> np.ndarray | float:
         """The centre-to-surface distance kept from walls and obstacles: radius + margin / 2, or more to absorb
@@ -264,13 +277,13 @@ class SafetyFilter:
         robot's controller wants its centre (own body frame), used to tell a packed cluster from a jam.
 
         The per-robot work (the slide QP, the deadlock rule, the unicycle projection) runs in one compiled
-        pass, robotsim.kernels.filter_commands; this builds its inputs and keeps its memory."""
+        pass, robotsim.kernels.filter_commands (with the half-planes built in the same call, barrier_filter,
+        unless the barriers are tightened for faulty sensing); this builds its inputs and keeps its memory."""
         n = m.count
         u = np.ascontiguousarray(u, dtype=float)
         if n == 0:
             self.active_fraction = self.blocked_fraction = 0.0
             return u
-        rows, normals, bounds = self.constraints(m)
         if len(self._side) != n:
             self._side = np.zeros(n)
             self._until = np.zeros(n, dtype=np.int64)
@@ -281,15 +294,26 @@ class SafetyFilter:
             self.blocked_fraction = 0.0
             self.relaxed = 0
             return np.zeros((n, 2))
-        D, dist, touching = self._pair
         has_targets = targets is not None
+        goals = np.ascontiguousarray(targets, dtype=float) if has_targets else u
+        max_speed = np.ascontiguousarray(m.max_speed, dtype=float)
+        turn_box = self.lookahead * m.max_turn_rate
         out = np.empty((n, 2))
-        changed, blocked, relaxed = _kernels().filter_commands(
-            u, np.ascontiguousarray(targets, dtype=float) if has_targets else u, has_targets,
-            np.ascontiguousarray(m.max_speed, dtype=float), self.lookahead * m.max_turn_rate,
-            rows, np.ascontiguousarray(normals), bounds, np.ascontiguousarray(m.near_receiver, dtype=np.int64),
-            np.ascontiguousarray(m.near_relative_position, dtype=float), D, dist, touching, self.side,
-            self._side, self._until, self._step, self.escape_steps, out)
+        if not (self.robust and m.near_uncertainty is not None):
+            # the half-planes and the filter in one compiled call (kernels.barrier_filter)
+            near_receiver, near_z, wall_receiver, wall_z, D, shares, wall_distance = self._barrier_inputs(m)
+            changed, blocked, relaxed = _kernels().barrier_filter(
+                u, goals, has_targets, max_speed, turn_box, near_receiver, near_z, wall_receiver, wall_z, D,
+                shares, wall_distance, float(self.gamma), 2 * self.lookahead, self.side, self._side, self._until,
+                self._step, self.escape_steps, out)
+        else:  # robust tightening: the doubled half-planes are built in numpy
+            rows, normals, bounds = self.constraints(m)
+            D, dist, touching = self._pair
+            changed, blocked, relaxed = _kernels().filter_commands(
+                u, goals, has_targets, max_speed, turn_box, rows, np.ascontiguousarray(normals), bounds,
+                np.ascontiguousarray(m.near_receiver, dtype=np.int64),
+                np.ascontiguousarray(m.near_relative_position, dtype=float), D, dist, touching, self.side,
+                self._side, self._until, self._step, self.escape_steps, out)
         self.active_fraction = changed / n
         self.blocked_fraction = blocked / n
         self.relaxed = relaxed

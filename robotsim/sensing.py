@@ -37,6 +37,7 @@ from .kernels import (
     pairs_within_radius,
     proximity_measurements,
     radius_queries,
+    smallest_clearance_within,
     wall_measurements,
     wall_offsets,
 )
@@ -219,6 +220,17 @@ class NeighbourSearch:
                 hit = self._pair_cache[radius]
             return hit
         return self._tree_pairs(radius)
+
+    def smallest_gap_within_cutoff(self, positions: np.ndarray, radii: np.ndarray) -> float | None:
+        """The smallest gap (m) at `positions` (N, 2) between the robots of the pairs within the cutoff (at the
+        search's own positions), as physics.clearance over pairs(cutoff) gives it; None when no pair is
+        within (or there are no candidates). One compiled pass over the candidates: no query's arrays."""
+        if self._candidates is None or not self.cutoff > 0:
+            return None
+        receiver, sender = self._candidates
+        found, gap = smallest_clearance_within(self.positions, positions, radii, receiver, sender,
+                                               self.cutoff * self.cutoff)
+        return float(gap) if found else None
 
     def _tree_pairs(self, radius: float) -> np.ndarray:
         if len(self.positions) < 2 or not radius > 0:

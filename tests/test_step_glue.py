@@ -1,0 +1,106 @@
+"""The fifth round's merged calls at small N (issue 13): each new kernel gives what the sequence of calls it
+replaced gave, bit for bit (docs/performance.md, "Fifth round: small")."""
+
+import numpy as np
+import pytest
+import robotsim
+from robotsim.kernels import barrier_constraints, filter_commands
+from robotsim.physics import clearance
+from robotsim.sensing import NeighbourList
+
+from conftest import WORLDS
+
+
+def test_the_nearest_gap_within_the_cutoff_is_the_clearance_over_the_cutoffs_pairs():
+    """Clearance's fallback (no pair within contact reach): the smallest gap at the current positions over
+    the pairs within the list's cutoff at the search's positions, as clearance() over pairs(cutoff) gave it,
+    with radii that differ (so the nearest centres are not the smallest gap) and robots that have moved."""
+    rng = np.random.default_rng(13)
+    checked = found = 0
+    for trial in range(60):
+        n = int(rng.integers(2, 40))
+        side = float(rng.uniform(1.0, 12.0))
+        positions = rng.uniform(0.0, side, size=(n, 2))
+        if trial % 5 == 0:  # lattice-rounded, coincident robots among them
+            positions = np.round(positions * 2) / 2
+        radii = rng.uniform(0.05, 0.3, size=n)
+        cutoff = float(rng.uniform(0.05, 2.5) if trial % 3 else rng.uniform(0.01, 0.1))
+        neighbours = NeighbourList(cutoff, 0.4)
+        search = neighbours.search(positions)
+        now = positions + rng.normal(0.0, 0.05, size=(n, 2))
+        pairs = search.pairs(cutoff)
+        expected = clearance(now, radii, pairs) if len(pairs) else None
+        fresh = neighbours.search(positions)  # no query asked of it yet
+        got = fresh.smallest_gap_within_cutoff(now, radii)
+        assert (got is None) == (expected is None)
+        if expected is not None:
+            assert got == expected  # the same bits
+            found += 1
+        checked += 1
+    assert found > 10 and checked - found > 3  # both outcomes were met
+
+
+def test_a_run_without_close_pairs_reports_the_clearance_the_query_gave(monkeypatch):
+    """A sparse world's whole-run clearance (every step takes the fallback) is what the query path gives."""
+    from robotsim import sensing
+
+    world = robotsim.load_world(WORLDS / "paper_fig9_rendezvous.toml")
+
+    def through_query(self, positions, radii):  # the code the kernel replaced
+        if self._candidates is None or not self.cutoff > 0:
+            return None
+        near = self.pairs(self.cutoff)
+        return clearance(positions, radii, near) if len(near) else None
+
+    fast = robotsim.Simulation(world, record=False)
+    for _ in range(150):
+        fast.step()
+    monkeypatch.setattr(sensing.NeighbourSearch, "smallest_gap_within_cutoff", through_query)
+    slow = robotsim.Simulation(world, record=False)
+    for _ in range(150):
+        slow.step()
+    assert (fast.clearance.smallest, fast.clearance.at_start, fast.clearance.after_start) == \
+        (slow.clearance.smallest, slow.clearance.at_start, slow.clearance.after_start)
+
+
+def _filter_in_two_calls(f, m, u, targets, side, until, step):
+    """The filter as two kernel calls (barrier_constraints, then filter_commands), on copies of its memory."""
+    near_receiver, near_z, wall_receiver, wall_z, D, shares, wall_distance = f._barrier_inputs(m)
+    rows, normals, bounds, dist, touching = barrier_constraints(
+        near_receiver, near_z, wall_receiver, wall_z, D, shares, wall_distance, float(f.gamma), 2 * f.lookahead,
+        m.count)
+    out = np.empty((m.count, 2))
+    counts = filter_commands(u, targets, True, np.ascontiguousarray(m.max_speed, dtype=float),
+                             f.lookahead * m.max_turn_rate, rows, normals, bounds, near_receiver, near_z, D, dist,
+                             touching, f.side, side, until, step, f.escape_steps, out)
+    return out, counts
+
+
+@pytest.mark.parametrize("name", ["paper_fig9_rendezvous", "head_on_ring", "showcase_proximity100",
+                                  "crowd_rendezvous"])
+def test_the_fused_filter_is_the_two_calls_it_replaced(name):
+    """SafetyFilter's one call (kernels.barrier_filter) gives the commands, counts and deadlock memory of
+    barrier_constraints then filter_commands, every step of worlds with jams and escapes."""
+    path = WORLDS / f"{name}.toml"
+    if not path.exists():
+        pytest.skip(f"{name} is not shipped")
+    sim = robotsim.Simulation(robotsim.load_world(path), record=False)
+    f = sim.safety
+    assert f is not None
+    active = 0
+    for _ in range(200):
+        m = sim.measure()
+        u = np.ascontiguousarray(sim._control(m), dtype=float)
+        targets = np.ascontiguousarray(sim.law.targets if sim.law.targets is not None else u, dtype=float)
+        side, until = f._side.copy(), f._until.copy()
+        if len(side) == m.count:
+            expected, counts = _filter_in_two_calls(f, m, u, targets, side, until, f._step + 1)
+        got = f(m, u, targets)
+        if len(side) == m.count:
+            assert np.array_equal(got, expected)
+            assert (counts[0] / m.count, counts[1] / m.count, counts[2]) == \
+                (f.active_fraction, f.blocked_fraction, f.relaxed)
+            assert np.array_equal(side, f._side) and np.array_equal(until, f._until)
+            active += counts[0]
+        sim.step()  # on with the simulation's own step (its filter call again: the memory moves on as a run's)
+    assert active > 0
