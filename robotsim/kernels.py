@@ -1342,3 +1342,22 @@ def barrier_filter(u, targets, has_targets, max_speed, turn_box, near_receiver, 
     return filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals, bounds, near_receiver,
                            near_z, distance, dist, touching, convention, side_memory, until, step, escape_steps,
                            out)
+
+
+@njit
+def sensed_measurements(offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate,
+                        max_speed, near_offset, back, compass, near_receiver, near_sender, radius, positions,
+                        arena, walls, reach, obstacles):  # pragma: no cover - compiled
+    """The sensor's compiled work of one step (robotsim.sensing.Sensor.measure) in one call:
+    graph_measurements of the graph's edges in the sensed frames (`back_sensed`, `compass_sensed`: delayed
+    ones under delay), proximity_measurements of the safety range's pairs and wall_measurements of the walls
+    and obstacles, both in the current frames (`back`, `compass`). Returns their twelve arrays in that
+    order. One dispatch instead of three, with the arguments they share passed once."""
+    n = radius.shape[0]
+    relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree = graph_measurements(
+        offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate, max_speed, n)
+    near_relative, near_heading, near_radius, near_max_speed = proximity_measurements(
+        near_offset, back, compass, near_receiver, near_sender, radius, max_speed)
+    wall_receiver, wall_relative = wall_measurements(positions, arena, walls, reach, obstacles, back)
+    return (relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree, near_relative,
+            near_heading, near_radius, near_max_speed, wall_receiver, wall_relative)

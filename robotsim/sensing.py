@@ -32,13 +32,11 @@ import numpy as np
 from .geometry import dot2, unit_complex, wrap_angle
 from .graph import Topology
 from .kernels import (
-    graph_measurements,
     largest_move_squared,
     pairs_within_radius,
-    proximity_measurements,
     radius_queries,
+    sensed_measurements,
     smallest_clearance_within,
-    wall_measurements,
     wall_offsets,
 )
 
@@ -155,13 +153,8 @@ class NeighbourSearch:
         self._candidates = candidates
         self.cutoff = cutoff if candidates is not None else 0.0  # m, queries up to here use the candidates
         # the step's own queries, answered in one pass on first use: {radius: wants unordered pairs too}
-        self._planned: dict[float, bool] = {}
-        for radius in radii:
-            if 0 < radius <= self.cutoff:
-                self._planned[float(radius)] = False
-        for radius in pair_radii:
-            if 0 < radius <= self.cutoff:
-                self._planned[float(radius)] = True
+        self._planned = _planned_queries(tuple(radii), tuple(pair_radii), self.cutoff) if radii or pair_radii \
+            else {}
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._pair_cache: dict[float, np.ndarray] = {}
 
@@ -182,9 +175,11 @@ class NeighbourSearch:
         order, limits, once = _query_plan(tuple(radii.items()))
         start, near_receiver, near_sender, offset, pair_start, pairs = radius_queries(
             self.positions, receiver, sender, limits, once)
+        bounds = start.tolist()  # (Python ints: slicing by them is quicker than by numpy's)
+        cache = self._cache
         for k, radius in enumerate(order):
-            a, b = start[k], start[k + 1]
-            self._cache[radius] = near_receiver[a:b], near_sender[a:b], offset[a:b]
+            a, b = bounds[k], bounds[k + 1]
+            cache[radius] = near_receiver[a:b], near_sender[a:b], offset[a:b]
             if radii[radius]:
                 self._pair_cache[radius] = pairs[pair_start[k]:pair_start[k + 1]]
 
@@ -285,6 +280,20 @@ class NeighbourList:
 
 
 @functools.lru_cache(maxsize=64)
+def _planned_queries(radii: tuple[float, ...], pair_radii: tuple[float, ...], cutoff: float) -> dict[float, bool]:
+    """{radius: wants unordered pairs too} of the step's queries within `cutoff` (m), in the order asked (the
+    same few every step: worked out once, and shared: never edited)."""
+    planned: dict[float, bool] = {}
+    for radius in radii:
+        if 0 < radius <= cutoff:
+            planned[float(radius)] = False
+    for radius in pair_radii:
+        if 0 < radius <= cutoff:
+            planned[float(radius)] = True
+    return planned
+
+
+@functools.lru_cache(maxsize=64)
 def _query_plan(radii: tuple[tuple[float, bool], ...]) -> tuple[tuple[float, ...], np.ndarray, np.ndarray]:
     """The radii (m), their squares and whether each wants unordered pairs, as kernels.radius_queries takes
     them (the same few queries every step: made once)."""
@@ -353,7 +362,9 @@ class Sensor:
             raise ValueError("a proximity graph needs graph_radius")
         self._graph_offset = None  # the last graph's offsets go before this one's query allocates
         receiver, sender, offset = search.neighbours(self.graph_radius)
-        topology = Topology(len(search.positions), sender, receiver, np.ones(len(sender)), False)
+        weight = np.empty(len(sender))
+        weight.fill(1.0)  # (np.ones, without its Python wrapper)
+        topology = Topology(len(search.positions), sender, receiver, weight, False)
         self._graph_offset = (topology, search, offset)  # measure() reuses these offsets for this graph
         return topology
 
@@ -366,18 +377,16 @@ class Sensor:
         """All measurements for one control step (`compass`: exp(1j heading) of `poses`, if known already)."""
         n = len(poses)
         positions = poses[:, :2]
-        headings = poses[:, 2]
         frame_turn = None
         sensed_poses, sensed_speeds, sensed_turn_rates = poses, speeds, turn_rates
         if self.delay_steps > 0:
             sensed_poses, sensed_speeds, sensed_turn_rates = self.delayed(poses, speeds, turn_rates)
-            frame_turn = np.asarray(wrap_angle(headings - sensed_poses[:, 2])).reshape(-1)
-        sensed_positions, sensed_headings = sensed_poses[:, :2], sensed_poses[:, 2]
+            frame_turn = np.asarray(wrap_angle(poses[:, 2] - sensed_poses[:, 2])).reshape(-1)
         receiver, sender, weight = topology.receiver, topology.sender, topology.weight
         # Each robot's own compass as a unit complex number, once per robot: every frame change below is then
         # a gather and one complex product per edge, no trigonometry per edge.
-        compass_now = unit_complex(headings) if compass is None else compass
-        compass_sensed = compass_now if sensed_poses is poses else unit_complex(sensed_headings)
+        compass_now = unit_complex(poses[:, 2]) if compass is None else compass
+        compass_sensed = compass_now if sensed_poses is poses else unit_complex(sensed_poses[:, 2])
         back_now = compass_now.conj()  # turns world vectors into each robot's current frame
         back = back_now if sensed_poses is poses else compass_sensed.conj()  # and into its sensed frame
         reused = self._graph_offset if sensed_poses is poses else None
@@ -385,6 +394,7 @@ class Sensor:
             world_offset = reused[2]  # this proximity graph's own offsets, already within its radius
             within_range = self.graph_radius is not None and self.graph_radius <= self.sensing_range
         else:
+            sensed_positions = sensed_poses[:, :2]
             world_offset = sensed_positions.take(sender, axis=0) - sensed_positions.take(receiver, axis=0)
             within_range = not math.isfinite(self.sensing_range)
         if not within_range:
@@ -398,19 +408,18 @@ class Sensor:
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
             world_offset = world_offset.take(kept, axis=0)
         # world offsets into each receiver's frame, exp(1j (theta_j - theta_i)), what each sender reports and
-        # the in-degrees: one compiled pass over the edges
-        relative_position, heading_unit, sender_speed, sender_turn_rate, sender_budget, in_degree = \
-            graph_measurements(np.ascontiguousarray(world_offset), back, compass_sensed, receiver, sender,
-                               np.ascontiguousarray(weight, dtype=float), sensed_speeds,
-                               np.zeros(n) if sensed_turn_rates is None else sensed_turn_rates, max_speed, n)
+        # the in-degrees, one compiled pass over the edges; the proximity pairs' and the walls' the same way,
+        # in the same call (kernels.sensed_measurements)
+        near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
+        (relative_position, heading_unit, sender_speed, sender_turn_rate, sender_budget, in_degree, near_relative,
+         near_heading_unit, near_radius, near_max_speed, wall_receiver, wall_relative) = sensed_measurements(
+            np.ascontiguousarray(world_offset), back, compass_sensed, receiver, sender,
+            np.ascontiguousarray(weight, dtype=float), sensed_speeds,
+            np.zeros(n) if sensed_turn_rates is None else sensed_turn_rates, max_speed,
+            near_offset, back_now, compass_now, near_receiver, near_sender, radius, positions, self._arena,
+            self.arena_size is not None, float(self.safety_range), self.obstacles)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
-
-        near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
-        near_relative, near_heading_unit, near_radius, near_max_speed = proximity_measurements(
-            near_offset, back_now, compass_now, near_receiver, near_sender, radius, max_speed)
-
-        wall_receiver, wall_relative = self._walls_sensed(positions, back_now)
 
         leader_pose = None
         if leader is not None and 0 <= leader < n:
@@ -437,11 +446,3 @@ class Sensor:
             return _empty(0, np.int64), _empty((0, 2))
         return wall_offsets(positions, self._arena, self.arena_size is not None, float(self.safety_range),
                             self.obstacles)
-
-    def _walls_sensed(self, positions: np.ndarray, back: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """_walls with each offset turned into its robot's frame (`back`: each robot's conj(compass)), in the
-        same compiled pass."""
-        if self.arena_size is None and not len(self.obstacles):
-            return _empty(0, np.int64), _empty((0, 2))
-        return wall_measurements(positions, self._arena, self.arena_size is not None, float(self.safety_range),
-                                 self.obstacles, back)

@@ -104,3 +104,39 @@ def test_the_fused_filter_is_the_two_calls_it_replaced(name):
             active += counts[0]
         sim.step()  # on with the simulation's own step (its filter call again: the memory moves on as a run's)
     assert active > 0
+
+
+@pytest.mark.parametrize("name", ["paper_fig9_rendezvous", "future_delay", "future_noise", "showcase_ring30",
+                                  "crowd_rendezvous"])
+def test_the_sensors_one_call_is_the_three_kernels_it_replaced(name, monkeypatch):
+    """kernels.sensed_measurements gives graph_measurements', proximity_measurements' and
+    wall_measurements' arrays, bit for bit, on every step's real arguments (delayed frames, noise,
+    walls and obstacles among the worlds)."""
+    from robotsim import kernels, sensing
+
+    fused = kernels.sensed_measurements
+    calls = []
+
+    def checked(offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate, max_speed,
+                near_offset, back, compass, near_receiver, near_sender, radius, positions, arena, walls, reach,
+                obstacles):
+        got = fused(offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate, max_speed,
+                    near_offset, back, compass, near_receiver, near_sender, radius, positions, arena, walls,
+                    reach, obstacles)
+        expected = (*kernels.graph_measurements(offset, back_sensed, compass_sensed, receiver, sender, weight,
+                                                speed, turn_rate, max_speed, len(radius)),
+                    *kernels.proximity_measurements(near_offset, back, compass, near_receiver, near_sender, radius,
+                                                    max_speed),
+                    *kernels.wall_measurements(positions, arena, walls, reach, obstacles, back))
+        assert len(got) == len(expected) == 12
+        for a, b in zip(got, expected):
+            assert a.dtype == b.dtype and a.shape == b.shape
+            assert np.array_equal(a, b, equal_nan=True)
+        calls.append((len(receiver), len(near_receiver), len(got[10])))
+        return got
+
+    monkeypatch.setattr(sensing, "sensed_measurements", checked)
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / f"{name}.toml"), record=False)
+    for _ in range(120):
+        sim.step()
+    assert len(calls) == 120 and any(edges for edges, _, _ in calls)
