@@ -1228,9 +1228,7 @@ def unicycle_commands(u, lookahead, max_speed, max_turn_rate):  # pragma: no cov
     n = u.shape[0]
     speed = np.empty(n)
     turn_rate = np.empty(n)
-    for i in range(n):
-        speed[i] = _np_minimum(_np_maximum(u[i, 0], -max_speed[i]), max_speed[i])
-        turn_rate[i] = _np_minimum(_np_maximum(u[i, 1] / lookahead, -max_turn_rate[i]), max_turn_rate[i])
+    _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate)
     return speed, turn_rate
 
 
@@ -1261,24 +1259,6 @@ def aim_angles(state, rows, angle_column, spin_column, dt):  # pragma: no cover 
     for k in range(rows.shape[0]):
         aim[k] = state[rows[k], angle_column] + state[rows[k], spin_column] * dt
     return aim
-
-
-@njit
-def command_records(state, source, control_rows, vx_column, spin_column, speed, cos_aim, sin_aim,
-                    turn_rate):  # pragma: no cover - compiled
-    """The batched velocity write of robotsim.physics.Physics.command: every body's record (vx, vy, omega
-    as `source` picks them from the last read `state`), with each control body k's (row control_rows[k])
-    set to speed cos(aim), speed sin(aim) and turn_rate (the cosines and sines are numpy's)."""
-    write = np.empty((state.shape[0], 3))
-    for r in range(state.shape[0]):
-        for c in range(3):
-            write[r, c] = state[r, source[c]]
-    for k in range(control_rows.shape[0]):
-        r = control_rows[k]
-        write[r, vx_column] = speed[k] * cos_aim[k]
-        write[r, vx_column + 1] = speed[k] * sin_aim[k]
-        write[r, spin_column] = turn_rate[k]
-    return write
 
 
 @njit
@@ -1361,3 +1341,35 @@ def sensed_measurements(offset, back_sensed, compass_sensed, receiver, sender, w
     wall_receiver, wall_relative = wall_measurements(positions, arena, walls, reach, obstacles, back)
     return (relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree, near_relative,
             near_heading, near_radius, near_max_speed, wall_receiver, wall_relative)
+
+
+@njit
+def _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate):  # pragma: no cover - compiled
+    """unicycle_commands' v and omega into speed (N,) and turn_rate (N,)."""
+    for i in range(u.shape[0]):
+        speed[i] = _np_minimum(_np_maximum(u[i, 0], -max_speed[i]), max_speed[i])
+        turn_rate[i] = _np_minimum(_np_maximum(u[i, 1] / lookahead, -max_turn_rate[i]), max_turn_rate[i])
+
+
+@njit
+def unicycle_aim(u, lookahead, max_speed, max_turn_rate, state, rows, angle_column, spin_column, dt, speed,
+                 turn_rate):  # pragma: no cover - compiled
+    """A control step's actuation up to numpy's cosines (robotsim.physics.Physics.command_point) in one
+    call: unicycle_commands of u into speed and turn_rate (N,), and aim_angles of the last read, returned."""
+    _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate)
+    return aim_angles(state, rows, angle_column, spin_column, dt)
+
+
+@njit
+def velocity_records(state, source, control_rows, vx_column, spin_column, speed, cos_aim, sin_aim, turn_rate,
+                     write):  # pragma: no cover - compiled
+    """command_records into `write` (bodies, 3): the physics keeps one write array for the whole run, handed
+    to pymunk once, instead of a new array (and its hand-over) every physics step."""
+    for r in range(state.shape[0]):
+        for c in range(3):
+            write[r, c] = state[r, source[c]]
+    for k in range(control_rows.shape[0]):
+        r = control_rows[k]
+        write[r, vx_column] = speed[k] * cos_aim[k]
+        write[r, vx_column + 1] = speed[k] * sin_aim[k]
+        write[r, spin_column] = turn_rate[k]

@@ -17,7 +17,7 @@ import pymunk
 import pymunk.batch as batch
 
 from .config import ArenaSpec
-from .kernels import aim_angles, command_records, smallest_clearance, unpack_robots
+from .kernels import aim_angles, smallest_clearance, unicycle_aim, unpack_robots, velocity_records
 
 __all__ = ["Physics", "ROBOT", "WALL"]
 
@@ -154,6 +154,11 @@ class Physics:
         self._control_rows = np.array([row_of[b.id] for b in self._controls], dtype=np.int64)
         self._rows = len(ids)
         self._state = np.zeros((self._rows, _STRIDE))  # the last read, in pymunk's record layout
+        # the velocity write: one array per population, written in place every physics step and handed to
+        # pymunk's write Buffer once, here (the Buffer keeps it exported while it points at it)
+        self._write = np.zeros(self._rows * 3)
+        self._write_records = self._write.reshape(self._rows, 3)
+        self._write_buffer.set_float_buf(self._write)
 
     def add_robot(self, position: Sequence[float] | np.ndarray, heading: float, radius: float, mass: float) -> int:
         """Add a robot; returns its number."""
@@ -211,16 +216,28 @@ class Physics:
         The last `read()` state is the base; the velocity is aimed along the heading predicted one step on,
         which removes a step of lag in turning. Rows of the robot bodies are written back unchanged.
         """
-        state = self._state
         # two compiled passes around numpy's cosine and sine: the aim, then every body's velocities as read
         # (robots' are written back unchanged) with the control bodies' set
-        aim = aim_angles(state, self._robot_rows, _ANGLE, _SPIN, float(dt))
-        write = command_records(state, _SET_SOURCE, self._control_rows, _SET_VX, _SET_SPIN,
-                                np.ascontiguousarray(speed, dtype=np.float64), np.cos(aim), np.sin(aim),
-                                np.ascontiguousarray(turn_rate, dtype=np.float64))
-        flat = write.reshape(-1)
-        self._write = flat  # keep the array alive while pymunk reads it
-        self._write_buffer.set_float_buf(flat)
+        self._write_velocities(speed, turn_rate, aim_angles(self._state, self._robot_rows, _ANGLE, _SPIN, float(dt)))
+
+    def command_point(self, u: np.ndarray, lookahead: float, max_speed: np.ndarray, max_turn_rate: np.ndarray,
+                      dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """robotsim.actuation.point_to_unicycle of the (N, 2) look-ahead velocities `u`, then command() of the
+        forward speeds and turn rates it gives, which are returned: the same numbers in one compiled call
+        fewer (the mapping and the aim in one pass). `max_speed`, `max_turn_rate`: (N,) float64 arrays."""
+        n = len(self._robot_rows)
+        speed, turn_rate = np.empty(n), np.empty(n)
+        aim = unicycle_aim(np.ascontiguousarray(u, dtype=np.float64), float(lookahead), max_speed, max_turn_rate,
+                           self._state, self._robot_rows, _ANGLE, _SPIN, float(dt), speed, turn_rate)
+        self._write_velocities(speed, turn_rate, aim)
+        return speed, turn_rate
+
+    def _write_velocities(self, speed: np.ndarray, turn_rate: np.ndarray, aim: np.ndarray) -> None:
+        """Every body's velocities as last read, the control bodies' set to `speed` along `aim` and
+        `turn_rate`, into the write array, and pymunk's batched write of it."""
+        velocity_records(self._state, _SET_SOURCE, self._control_rows, _SET_VX, _SET_SPIN,
+                         np.ascontiguousarray(speed, dtype=np.float64), np.cos(aim), np.sin(aim),
+                         np.ascontiguousarray(turn_rate, dtype=np.float64), self._write_records)
         batch.set_space_bodies(self.space, _SET_FIELDS, self._write_buffer)
 
     def step(self, dt: float) -> None:

@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 
 from . import kernels
-from .actuation import point_to_unicycle
 from .config import World
 from .faults import ProximityFaults, faulty_proximity
 from .geometry import rotate, unit_complex, wrap_angle
@@ -79,6 +78,7 @@ class Simulation:
         self.safety_range_warning = safety_range_warning(world, self.safety_range)
         arena = world.arena
         self.delay_steps, self.period_steps = delay_steps(world), period_steps(world)
+        self._substeps = world.sim.substeps  # physics steps per control step (fixed by the world)
         self.sensor = Sensor(
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
@@ -234,7 +234,8 @@ class Simulation:
         compass = self._compass(poses)
         speeds, odometry, turn = self._own_motion(compass)
         turn_rates = self._velocities[:, 2]
-        self.sensor.remember(self.steps, poses, speeds, turn_rates)
+        if self.sensor.delay_steps > 0:  # the delay ring buffer (the sensor keeps nothing without delay)
+            self.sensor.remember(self.steps, poses, speeds, turn_rates)
         measured = self.sensor.measure(
             poses, speeds, self.topology, self._search, turn_rates=turn_rates,
             radius=self.radius, max_speed=self.max_speed,
@@ -271,22 +272,25 @@ class Simulation:
         measurements = self.measure()
         t1 = clock()
         u = self._control(measurements)
-        for index, (v, omega) in self.overrides.items():
-            if 0 <= index < self.count:
-                u[index] = (v, omega * self.lookahead)
+        if self.overrides:
+            for index, (v, omega) in self.overrides.items():
+                if 0 <= index < self.count:
+                    u[index] = (v, omega * self.lookahead)
         t2 = clock()
         if self.safety is not None and self.safety_enabled:
             u = self.safety(measurements, u, self.law.targets)
             self.safety_active_steps += self.safety.active_fraction
         t3 = clock()
-        self.speed_command, self.turn_command = point_to_unicycle(u, self.lookahead, self.max_speed,
-                                                                  self.max_turn_rate)
-        t4 = clock()
         pairs = self.clearance.candidate_pairs()
-        actuate, physics, record = 0.0, 0.0, clock() - t4
-        for _ in range(sim.substeps):
+        t4 = clock()
+        actuate, physics, record = 0.0, 0.0, t4 - t3
+        for substep in range(self._substeps):
             a = clock()
-            self.physics.command(self.speed_command, self.turn_command, sim.dt)
+            if substep == 0:  # the unicycle mapping and saturation, then the velocity write, in one go
+                self.speed_command, self.turn_command = self.physics.command_point(
+                    u, self.lookahead, self.max_speed, self.max_turn_rate, sim.dt)
+            else:  # the same commands, aimed from this physics step's state
+                self.physics.command(self.speed_command, self.turn_command, sim.dt)
             b = clock()
             self.physics.step(sim.dt)
             self._poses, self._velocities = self.physics.read()
@@ -312,7 +316,7 @@ class Simulation:
         stage[0] = (t1 - started) + (t6 - t5)  # sense: measurements and the next step's neighbour search
         stage[1] = t2 - t1  # control
         stage[2] = t3 - t2  # safety
-        stage[3] = (t4 - t3) + actuate  # actuate: unicycle mapping, saturation, batched command write
+        stage[3] = actuate  # actuate: unicycle mapping, saturation, batched command write
         stage[4] = physics  # physics: pymunk steps and the batched state read
         stage[5] = record + (t7 - t6)  # record: clearance accounting, convergence, recorder
         self.wall_time += t7 - started
