@@ -140,3 +140,30 @@ def test_the_sensors_one_call_is_the_three_kernels_it_replaced(name, monkeypatch
     for _ in range(120):
         sim.step()
     assert len(calls) == 120 and any(edges for edges, _, _ in calls)
+
+
+def test_command_point_is_the_unicycle_mapping_then_the_command():
+    """Physics.command_point(u, ...) returns point_to_unicycle's speeds and turn rates and writes what
+    command() of them writes, bit for bit, before and after the population changes (one write array per
+    population, pointed at by pymunk's Buffer)."""
+    from robotsim.actuation import point_to_unicycle
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_ring30.toml"), record=False)
+    physics = sim.physics
+    rng = np.random.default_rng(3)
+    for step in range(40):
+        sim.step()
+        if step == 10:
+            sim.live.remove_robot(4)
+        if step == 20:
+            sim.live.add_robot((1.0, 1.0))
+        n = sim.count
+        u = rng.normal(scale=0.6, size=(n, 2))
+        u[::5] = -0.0
+        speed, turn = point_to_unicycle(u, sim.lookahead, sim.max_speed, sim.max_turn_rate)
+        physics.command(speed, turn, 0.01)
+        expected = physics._write.copy()
+        got_speed, got_turn = physics.command_point(u, sim.lookahead, sim.max_speed, sim.max_turn_rate, 0.01)
+        assert got_speed.tobytes() == speed.tobytes() and got_turn.tobytes() == turn.tobytes()
+        assert physics._write.tobytes() == expected.tobytes()
+        assert bytes(physics._write_buffer.float_buf()) == expected.tobytes()  # what pymunk reads
