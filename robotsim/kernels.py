@@ -1373,3 +1373,17 @@ def velocity_records(state, source, control_rows, vx_column, spin_column, speed,
         write[r, vx_column] = speed[k] * cos_aim[k]
         write[r, vx_column + 1] = speed[k] * sin_aim[k]
         write[r, spin_column] = turn_rate[k]
+
+
+@njit
+def radius_queries_bounded(positions, receiver, sender, limits, once, bounds):  # pragma: no cover - compiled
+    """radius_queries with its two row-start arrays written into bounds (2 R + 2,) int64 (start, then
+    pair_start) instead of returned: four arrays come back to Python, not six (each returned array is
+    boxed, about 0.5 us at small N)."""
+    start, out_receiver, out_sender, out_offset, pair_start, out_pairs = radius_queries(positions, receiver, sender,
+                                                                                        limits, once)
+    queries = limits.shape[0]
+    for k in range(queries + 1):
+        bounds[k] = start[k]
+        bounds[queries + 1 + k] = pair_start[k]
+    return out_receiver, out_sender, out_offset, out_pairs

@@ -34,7 +34,7 @@ from .graph import Topology
 from .kernels import (
     largest_move_squared,
     pairs_within_radius,
-    radius_queries,
+    radius_queries_bounded,
     sensed_measurements,
     smallest_clearance_within,
     wall_offsets,
@@ -173,15 +173,17 @@ class NeighbourSearch:
             raise ValueError("candidate queries need candidates (NeighbourList.search)")
         receiver, sender = self._candidates
         order, limits, once = _query_plan(tuple(radii.items()))
-        start, near_receiver, near_sender, offset, pair_start, pairs = radius_queries(
-            self.positions, receiver, sender, limits, once)
-        bounds = start.tolist()  # (Python ints: slicing by them is quicker than by numpy's)
+        queries = len(order)
+        rows = np.empty(2 * queries + 2, dtype=np.int64)  # each query's first row, then its first pair
+        near_receiver, near_sender, offset, pairs = radius_queries_bounded(self.positions, receiver, sender, limits,
+                                                                           once, rows)
+        bounds = rows.tolist()  # (Python ints: slicing by them is quicker than by numpy's)
         cache = self._cache
         for k, radius in enumerate(order):
             a, b = bounds[k], bounds[k + 1]
             cache[radius] = near_receiver[a:b], near_sender[a:b], offset[a:b]
             if radii[radius]:
-                self._pair_cache[radius] = pairs[pair_start[k]:pair_start[k + 1]]
+                self._pair_cache[radius] = pairs[bounds[queries + 1 + k]:bounds[queries + 2 + k]]
 
     def _answered(self, radius: float, pairs: bool) -> None:
         """Run the step's planned queries if `radius` is one of them, else this query alone."""
