@@ -208,23 +208,25 @@ class Metrics:
         """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (m); recomputed only when the robots'
         radii (an array replaced, never edited, when robots come or go), the margin or the filter change."""
         sim = self.sim
-        key = (sim.radius, sim.count, sim.world.safety.margin, sim.safety_enabled)
         cached = self._cluster
-        if cached is not None and cached[0][0] is key[0] and cached[0][1:] == key[1:]:
-            return cached[1]
+        if cached is not None:
+            radius, count, margin, enabled = cached[0]
+            if radius is sim.radius and enabled == sim.safety_enabled and count == sim.count \
+                    and margin == sim.world.safety.margin:
+                return cached[1]
         value = CLUSTER_FACTOR * cluster_base_radius(sim.count, sim.radius, sim.world.safety.margin,
                                                      sim.safety_enabled)
-        self._cluster = (key, value)
+        self._cluster = ((sim.radius, sim.count, sim.world.safety.margin, sim.safety_enabled), value)
         return value
 
     def group(self) -> Group:
         """The robots as the law's observer side sees them now."""
         sim = self.sim
-        noise_floor = sim.theory.get("predicted_noise_disagreement")
-        # the compass of these poses serves the look-ahead points here and the next step's sensing
-        return Group(poses=sim.poses, velocities=sim.velocities, radius=sim.radius, max_speed=sim.max_speed,
-                     lookahead=sim.lookahead, cluster_radius=self.cluster_radius(), noise_floor=noise_floor,
-                     compass=sim._compass(sim._poses))
+        # (the fields in their order: positional arguments are the quicker call, once every step) the compass
+        # of these poses serves the look-ahead points here and the next step's sensing
+        return Group(sim._read_only("_poses"), sim._read_only("_velocities"), sim.radius, sim.max_speed,
+                     sim.lookahead, self.cluster_radius(), sim.theory.get("predicted_noise_disagreement"),
+                     sim._compass(sim._poses))
 
     def disagreement(self) -> float:
         """The law's disagreement now (computed once per state: the condition and the recorder share it)."""

@@ -157,6 +157,8 @@ class NeighbourSearch:
             else {}
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._pair_cache: dict[float, np.ndarray] = {}
+        # directed rows of a pairs query, not cut out of the query's arrays until asked: (arrays, first, stop)
+        self._uncut: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray, int, int]] = {}
 
     @property
     def tree(self) -> cKDTree | None:
@@ -181,16 +183,18 @@ class NeighbourSearch:
         cache = self._cache
         for k, radius in enumerate(order):
             a, b = bounds[k], bounds[k + 1]
-            cache[radius] = near_receiver[a:b], near_sender[a:b], offset[a:b]
-            if radii[radius]:
+            if radii[radius]:  # asked for its pairs (the contact reach): its directed rows are cut when asked
                 self._pair_cache[radius] = pairs[bounds[queries + 1 + k]:bounds[queries + 2 + k]]
+                self._uncut[radius] = (near_receiver, near_sender, offset, a, b)
+            else:
+                cache[radius] = near_receiver[a:b], near_sender[a:b], offset[a:b]
 
     def _answered(self, radius: float, pairs: bool) -> None:
         """Run the step's planned queries if `radius` is one of them, else this query alone."""
         if radius in self._planned and (self._planned[radius] or not pairs):
             planned, self._planned = self._planned, {}
             self._query(planned)
-        if radius not in self._cache or (pairs and radius not in self._pair_cache):
+        if radius not in self._pair_cache if pairs else radius not in self._cache and radius not in self._uncut:
             self._query({radius: pairs})
 
     def neighbours(self, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -201,7 +205,12 @@ class NeighbourSearch:
             return hit
         n = len(self.positions)
         if self._candidates is not None and radius <= self.cutoff:
-            self._answered(radius, False)
+            if radius not in self._uncut:
+                self._answered(radius, False)
+            uncut = self._uncut.pop(radius, None)
+            if uncut is not None:  # a pairs query's directed rows, cut now
+                receiver, sender, offset, a, b = uncut
+                self._cache[radius] = receiver[a:b], sender[a:b], offset[a:b]
             return self._cache[radius]
         receiver, sender = both_ways(self._tree_pairs(radius), n)
         hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)

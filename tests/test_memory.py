@@ -144,7 +144,7 @@ def test_the_last_graphs_search_is_let_go_before_the_next_query(monkeypatch):
     sim.step()
     last = weakref.ref(sim._search)
     alive_at_query: list[bool] = []
-    query, topology = robotsim.sensing.radius_queries, sim.sensor.topology
+    query, topology = robotsim.sensing.radius_queries_bounded, sim.sensor.topology
     building = [False]
 
     def watched(*args):
@@ -159,7 +159,7 @@ def test_the_last_graphs_search_is_let_go_before_the_next_query(monkeypatch):
         finally:
             building[0] = False
 
-    monkeypatch.setattr(robotsim.sensing, "radius_queries", watched)
+    monkeypatch.setattr(robotsim.sensing, "radius_queries_bounded", watched)
     sim.sensor.topology = next_graph
     sim.step()
     assert alive_at_query == [False]

@@ -129,7 +129,7 @@ def test_the_sensors_one_call_is_the_three_kernels_it_replaced(name, monkeypatch
                                                     max_speed),
                     *kernels.wall_measurements(positions, arena, walls, reach, obstacles, back))
         assert len(got) == len(expected) == 12
-        for a, b in zip(got, expected):
+        for a, b in zip(got, expected, strict=True):
             assert a.dtype == b.dtype and a.shape == b.shape
             assert np.array_equal(a, b, equal_nan=True)
         calls.append((len(receiver), len(near_receiver), len(got[10])))
@@ -167,3 +167,58 @@ def test_command_point_is_the_unicycle_mapping_then_the_command():
         assert got_speed.tobytes() == speed.tobytes() and got_turn.tobytes() == turn.tobytes()
         assert physics._write.tobytes() == expected.tobytes()
         assert bytes(physics._write_buffer.float_buf()) == expected.tobytes()  # what pymunk reads
+
+
+def test_the_bounded_queries_are_radius_queries_with_the_row_starts_written_out():
+    """kernels.radius_queries_bounded returns radius_queries' four row arrays and writes its two row-start
+    arrays into the given one (starts, then pair starts), on random candidates and query sets."""
+    from robotsim.kernels import radius_queries, radius_queries_bounded
+
+    rng = np.random.default_rng(21)
+    for _trial in range(30):
+        n = int(rng.integers(2, 60))
+        positions = rng.uniform(0.0, 6.0, size=(n, 2))
+        search = NeighbourList(2.5, 0.4).search(positions)
+        receiver, sender = search._candidates
+        queries = int(rng.integers(1, 4))
+        limits = rng.uniform(0.0, 2.5, size=queries) ** 2
+        once = rng.random(queries) < 0.5
+        start, near_receiver, near_sender, offset, pair_start, pairs = radius_queries(positions, receiver, sender,
+                                                                                      limits, once)
+        bounds = np.full(2 * queries + 2, -7, dtype=np.int64)
+        got = radius_queries_bounded(positions, receiver, sender, limits, once, bounds)
+        for a, b in zip(got, (near_receiver, near_sender, offset, pairs), strict=True):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+        assert np.array_equal(bounds, np.concatenate((start, pair_start)))
+
+
+def test_a_searchs_answers_are_the_same_whichever_is_asked_first(monkeypatch):
+    """The step's planned queries run once, whichever of them is asked first, and give the same rows as a
+    query of each radius alone (the contact reach's directed rows, cut only when asked, included)."""
+    from robotsim import kernels, sensing
+
+    calls = []
+
+    def counted(*args):
+        calls.append(len(args[3]))
+        return kernels.radius_queries_bounded(*args)
+
+    monkeypatch.setattr(sensing, "radius_queries_bounded", counted)
+    rng = np.random.default_rng(5)
+    positions = rng.uniform(0.0, 5.0, size=(40, 2))
+    radii, pair_radii = (2.0, 1.5), (0.6,)
+    lone = {r: NeighbourList(2.5, 0.4).search(positions) for r in (2.0, 1.5, 0.6)}
+    for first in ("graph", "pairs", "contact rows"):
+        search = NeighbourList(2.5, 0.4, radii=radii, pair_radii=pair_radii).search(positions)
+        if first == "pairs":
+            search.pairs(0.6)
+        elif first == "contact rows":
+            search.neighbours(0.6)
+        calls.clear()
+        got = {r: search.neighbours(r) for r in (2.0, 1.5, 0.6)}
+        got_pairs = search.pairs(0.6)
+        assert calls == [] if first != "graph" else calls == [3]  # the three radii in one call, once
+        for r in (2.0, 1.5, 0.6):
+            for a, b in zip(got[r], lone[r].neighbours(r), strict=True):
+                assert np.array_equal(a, b)
+        assert np.array_equal(got_pairs, lone[0.6].pairs(0.6))
