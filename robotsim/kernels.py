@@ -1387,3 +1387,18 @@ def radius_queries_bounded(positions, receiver, sender, limits, once, bounds):  
         bounds[k] = start[k]
         bounds[queries + 1 + k] = pair_start[k]
     return out_receiver, out_sender, out_offset, out_pairs
+
+
+@njit
+def sensed_with_own_motion(before, poses, compass_before, velocities, moved, odometry_out, turn_out, speed_out,
+                           offset, back, compass, receiver, sender, weight, turn_rate, max_speed, near_offset,
+                           near_receiver, near_sender, radius, positions, arena, walls, reach,
+                           obstacles):  # pragma: no cover - compiled
+    """A step's measurements without delay in one call: own_motion (each robot's speed into speed_out, its
+    odometry into odometry_out and turn_out when `moved`), then sensed_measurements with those speeds as
+    what each sender reports, every frame the current one (`back`, `compass`: conj(compass) and the
+    compass of `poses`). Returns sensed_measurements' twelve arrays."""
+    own_motion(before, poses, compass_before, compass, velocities, moved, odometry_out, turn_out, speed_out)
+    return sensed_measurements(offset, back, compass, receiver, sender, weight, speed_out, turn_rate, max_speed,
+                               near_offset, back, compass, near_receiver, near_sender, radius, positions, arena,
+                               walls, reach, obstacles)

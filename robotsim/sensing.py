@@ -36,6 +36,7 @@ from .kernels import (
     pairs_within_radius,
     radius_queries_bounded,
     sensed_measurements,
+    sensed_with_own_motion,
     smallest_clearance_within,
     wall_offsets,
 )
@@ -384,8 +385,12 @@ class Sensor:
                 radius: np.ndarray, max_speed: np.ndarray, max_turn_rate: np.ndarray,
                 leader: int | None = None,
                 odometry: np.ndarray | None = None, compass: np.ndarray | None = None,
-                odometry_turn: np.ndarray | None = None) -> Measurements:
-        """All measurements for one control step (`compass`: exp(1j heading) of `poses`, if known already)."""
+                odometry_turn: np.ndarray | None = None, own_motion: tuple | None = None) -> Measurements:
+        """All measurements for one control step (`compass`: exp(1j heading) of `poses`, if known already).
+
+        `own_motion` (without delay): (poses before, their compass, velocities, moved) of kernels.own_motion,
+        whose outputs `speeds`, `odometry` and `odometry_turn` are then filled in this step's compiled call
+        (kernels.sensed_with_own_motion) before the speeds are read; `compass` must then be given."""
         n = len(poses)
         positions = poses[:, :2]
         frame_turn = None
@@ -422,13 +427,27 @@ class Sensor:
         # the in-degrees, one compiled pass over the edges; the proximity pairs' and the walls' the same way,
         # in the same call (kernels.sensed_measurements)
         near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
-        (relative_position, heading_unit, sender_speed, sender_turn_rate, sender_budget, in_degree, near_relative,
-         near_heading_unit, near_radius, near_max_speed, wall_receiver, wall_relative) = sensed_measurements(
-            np.ascontiguousarray(world_offset), back, compass_sensed, receiver, sender,
-            np.ascontiguousarray(weight, dtype=float), sensed_speeds,
-            np.zeros(n) if sensed_turn_rates is None else sensed_turn_rates, max_speed,
-            near_offset, back_now, compass_now, near_receiver, near_sender, radius, positions, self._arena,
-            self.arena_size is not None, float(self.safety_range), self.obstacles)
+        if own_motion is not None and sensed_poses is poses and compass is not None:
+            before, compass_before, velocities, moved = own_motion
+            (relative_position, heading_unit, sender_speed, sender_turn_rate, sender_budget, in_degree,
+             near_relative, near_heading_unit, near_radius, near_max_speed, wall_receiver, wall_relative) = \
+                sensed_with_own_motion(
+                    before, poses, compass_before, velocities, moved, odometry, odometry_turn, speeds,
+                    np.ascontiguousarray(world_offset), back_now, compass_now, receiver, sender,
+                    np.ascontiguousarray(weight, dtype=float), np.zeros(n) if turn_rates is None else turn_rates,
+                    max_speed, near_offset, near_receiver, near_sender, radius, positions, self._arena,
+                    self.arena_size is not None, float(self.safety_range), self.obstacles)
+        else:
+            if own_motion is not None:
+                raise ValueError("own_motion needs measurements without delay and the poses' compass")
+            (relative_position, heading_unit, sender_speed, sender_turn_rate, sender_budget, in_degree,
+             near_relative, near_heading_unit, near_radius, near_max_speed, wall_receiver, wall_relative) = \
+                sensed_measurements(
+                    np.ascontiguousarray(world_offset), back, compass_sensed, receiver, sender,
+                    np.ascontiguousarray(weight, dtype=float), sensed_speeds,
+                    np.zeros(n) if sensed_turn_rates is None else sensed_turn_rates, max_speed,
+                    near_offset, back_now, compass_now, near_receiver, near_sender, radius, positions, self._arena,
+                    self.arena_size is not None, float(self.safety_range), self.obstacles)
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
 

@@ -232,19 +232,34 @@ class Simulation:
             leader = None
         poses = self._poses
         compass = self._compass(poses)
-        speeds, odometry, turn = self._own_motion(compass)
         turn_rates = self._velocities[:, 2]
-        if self.sensor.delay_steps > 0:  # the delay ring buffer (the sensor keeps nothing without delay)
+        motion = None
+        if self.sensor.delay_steps > 0:  # the delay ring buffer needs the speeds before the sensor measures
+            speeds, odometry, turn = self._own_motion(compass)
             self.sensor.remember(self.steps, poses, speeds, turn_rates)
+        else:  # the sensor fills the own-motion arrays in its own compiled call
+            speeds, odometry, turn, motion = self._own_motion_arrays()
         measured = self.sensor.measure(
             poses, speeds, self.topology, self._search, turn_rates=turn_rates,
             radius=self.radius, max_speed=self.max_speed,
             max_turn_rate=self.max_turn_rate, leader=leader, odometry=odometry, odometry_turn=turn,
-            compass=compass)
+            compass=compass, own_motion=motion)
         if self.proximity_faults is not None:
             measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self._search,
                                                    self.sensor)
         return measured
+
+    def _own_motion_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple]:
+        """_own_motion's arrays, empty, and what kernels.own_motion needs to fill them (Sensor.measure's
+        `own_motion`: poses before, their compass, velocities, whether the robots are the same as then)."""
+        before, n = self._odometry_poses, self.count
+        speeds = np.empty(n)
+        if before.shape != self._poses.shape:  # robots came or went since: no motion to tell, speeds only
+            compass = self._compass(self._poses)
+            return speeds, np.zeros((n, 3)), np.ones(n, dtype=np.complex128), (self._poses, compass,
+                                                                                self._velocities, False)
+        return speeds, np.empty((n, 3)), np.empty(n, dtype=np.complex128), (before, self._compass(before),
+                                                                             self._velocities, True)
 
     def _own_motion(self, compass: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """What each robot senses of its own motion, in one compiled pass (`compass`: of the current poses):

@@ -106,40 +106,65 @@ def test_the_fused_filter_is_the_two_calls_it_replaced(name):
     assert active > 0
 
 
+def _three_kernels(offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate, max_speed,
+                   near_offset, back, compass, near_receiver, near_sender, radius, positions, arena, walls, reach,
+                   obstacles):
+    """The sensor's kernels as three calls (what kernels.sensed_measurements replaced)."""
+    from robotsim import kernels
+
+    return (*kernels.graph_measurements(offset, back_sensed, compass_sensed, receiver, sender, weight, speed,
+                                        turn_rate, max_speed, len(radius)),
+            *kernels.proximity_measurements(near_offset, back, compass, near_receiver, near_sender, radius,
+                                            max_speed),
+            *kernels.wall_measurements(positions, arena, walls, reach, obstacles, back))
+
+
+def _same_arrays(got, expected):
+    assert len(got) == len(expected) == 12
+    for a, b in zip(got, expected, strict=True):
+        assert a.dtype == b.dtype and a.shape == b.shape
+        assert np.array_equal(a, b, equal_nan=True)
+
+
 @pytest.mark.parametrize("name", ["paper_fig9_rendezvous", "future_delay", "future_noise", "showcase_ring30",
                                   "crowd_rendezvous"])
-def test_the_sensors_one_call_is_the_three_kernels_it_replaced(name, monkeypatch):
+def test_the_sensors_one_call_is_the_kernels_it_replaced(name, monkeypatch):
     """kernels.sensed_measurements gives graph_measurements', proximity_measurements' and
-    wall_measurements' arrays, bit for bit, on every step's real arguments (delayed frames, noise,
-    walls and obstacles among the worlds)."""
+    wall_measurements' arrays, and kernels.sensed_with_own_motion own_motion's and then those, bit for bit,
+    on every step's real arguments (delayed frames, noise, walls and obstacles among the worlds)."""
     from robotsim import kernels, sensing
 
-    fused = kernels.sensed_measurements
+    fused, with_motion = kernels.sensed_measurements, kernels.sensed_with_own_motion
     calls = []
 
-    def checked(offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate, max_speed,
-                near_offset, back, compass, near_receiver, near_sender, radius, positions, arena, walls, reach,
-                obstacles):
-        got = fused(offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate, max_speed,
-                    near_offset, back, compass, near_receiver, near_sender, radius, positions, arena, walls,
-                    reach, obstacles)
-        expected = (*kernels.graph_measurements(offset, back_sensed, compass_sensed, receiver, sender, weight,
-                                                speed, turn_rate, max_speed, len(radius)),
-                    *kernels.proximity_measurements(near_offset, back, compass, near_receiver, near_sender, radius,
-                                                    max_speed),
-                    *kernels.wall_measurements(positions, arena, walls, reach, obstacles, back))
-        assert len(got) == len(expected) == 12
-        for a, b in zip(got, expected, strict=True):
-            assert a.dtype == b.dtype and a.shape == b.shape
-            assert np.array_equal(a, b, equal_nan=True)
-        calls.append((len(receiver), len(near_receiver), len(got[10])))
+    def checked(*args):
+        got = fused(*args)
+        _same_arrays(got, _three_kernels(*args))
+        calls.append(len(args[3]))
+        return got
+
+    def checked_with_motion(before, poses, compass_before, velocities, moved, odometry, turn, speed, offset, back,
+                            compass, receiver, sender, weight, turn_rate, max_speed, *rest):
+        speed_alone, odometry_alone, turn_alone = speed.copy(), odometry.copy(), turn.copy()
+        kernels.own_motion(before, poses, compass_before, compass, velocities, moved, odometry_alone, turn_alone,
+                           speed_alone)
+        got = with_motion(before, poses, compass_before, velocities, moved, odometry, turn, speed, offset, back,
+                          compass, receiver, sender, weight, turn_rate, max_speed, *rest)
+        assert speed.tobytes() == speed_alone.tobytes() and odometry.tobytes() == odometry_alone.tobytes()
+        assert turn.tobytes() == turn_alone.tobytes()
+        near_offset, near_receiver, near_sender = rest[:3]
+        _same_arrays(got, _three_kernels(offset, back, compass, receiver, sender, weight, speed_alone, turn_rate,
+                                         max_speed, near_offset, back, compass, near_receiver, near_sender,
+                                         *rest[3:]))
+        calls.append(len(receiver))
         return got
 
     monkeypatch.setattr(sensing, "sensed_measurements", checked)
+    monkeypatch.setattr(sensing, "sensed_with_own_motion", checked_with_motion)
     sim = robotsim.Simulation(robotsim.load_world(WORLDS / f"{name}.toml"), record=False)
     for _ in range(120):
         sim.step()
-    assert len(calls) == 120 and any(edges for edges, _, _ in calls)
+    assert len(calls) == 120 and any(calls)
 
 
 def test_command_point_is_the_unicycle_mapping_then_the_command():
