@@ -1399,6 +1399,12 @@ def sensed_with_own_motion(before, poses, compass_before, velocities, moved, odo
     what each sender reports, every frame the current one (`back`, `compass`: conj(compass) and the
     compass of `poses`). Returns sensed_measurements' twelve arrays."""
     own_motion(before, poses, compass_before, compass, velocities, moved, odometry_out, turn_out, speed_out)
-    return sensed_measurements(offset, back, compass, receiver, sender, weight, speed_out, turn_rate, max_speed,
-                               near_offset, back, compass, near_receiver, near_sender, radius, positions, arena,
-                               walls, reach, obstacles)
+    # (the three kernels called here, not through sensed_measurements: each level of calls is compiled again
+    # with its callees, which the first process on a machine pays)
+    relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree = graph_measurements(
+        offset, back, compass, receiver, sender, weight, speed_out, turn_rate, max_speed, radius.shape[0])
+    near_relative, near_heading, near_radius, near_max_speed = proximity_measurements(
+        near_offset, back, compass, near_receiver, near_sender, radius, max_speed)
+    wall_receiver, wall_relative = wall_measurements(positions, arena, walls, reach, obstacles, back)
+    return (relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree, near_relative,
+            near_heading, near_radius, near_max_speed, wall_receiver, wall_relative)
