@@ -166,6 +166,7 @@ class SafetyFilter:
         self._until = np.zeros(0, dtype=np.int64)
         self._step = 0
         self._uniform_key: tuple | None = None  # (radius, max_speed, _uniform's answer) of the last arrays seen
+        self._one_for_all_arrays: tuple | None = None  # (share, rho, their (1,) arrays): _one_for_all
         # tighten the barriers by the sensing error bound when the measurements carry one (faulty sensing)
         self.robust = world.safety.robust
         # Lossy proximity sensing: a robot has no memory of a pair it has never received, so at the start (and
@@ -195,7 +196,9 @@ class SafetyFilter:
         i = m.near_receiver
         if uniform is not None:  # every robot alike: one barrier distance, even shares (the same numbers)
             D0, rho = uniform
-            return np.full(len(i), D0), 0.5, rho
+            D = np.empty(len(i))
+            D.fill(D0)  # (np.full, without its Python wrapper)
+            return D, 0.5, rho
         D = np.asarray(barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits))
         own_speed = m.max_speed[i]
         total = own_speed + m.near_max_speed
@@ -207,12 +210,23 @@ class SafetyFilter:
         proximity receivers and offsets, wall receivers and offsets, D (P,), shares (P,) or (1,) for all
         alike, wall distances (K,) or (1,)."""
         D, share, rho = self._distances(m)
-        shares = np.ascontiguousarray(share, dtype=float).reshape(-1)  # (P,), or (1,) for all alike
-        wall_distance = np.ascontiguousarray(rho, dtype=float).reshape(-1)  # (K,), or (1,)
+        if isinstance(share, float) and isinstance(rho, float):  # all alike: (1,) arrays, made once per value
+            shares, wall_distance = self._one_for_all(share, rho)
+        else:
+            shares = np.ascontiguousarray(share, dtype=float).reshape(-1)  # (P,), or (1,) for all alike
+            wall_distance = np.ascontiguousarray(rho, dtype=float).reshape(-1)  # (K,), or (1,)
         return (np.ascontiguousarray(m.near_receiver, dtype=np.int64),
                 np.ascontiguousarray(m.near_relative_position, dtype=float),
                 np.ascontiguousarray(m.wall_receiver, dtype=np.int64),
                 np.ascontiguousarray(m.wall_relative_position, dtype=float), D, shares, wall_distance)
+
+    def _one_for_all(self, share: float, rho: float) -> tuple[np.ndarray, np.ndarray]:
+        """The (1,) share and wall-distance arrays of robots all alike, kept while the values last (the
+        kernels only read them; writable all the same, so that they are the argument type of every call)."""
+        kept = self._one_for_all_arrays
+        if kept is None or kept[0] != share or kept[1] != rho:
+            self._one_for_all_arrays = kept = (share, rho, np.array([share]), np.array([rho]))
+        return kept[2], kept[3]
 
     def _robust_constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """constraints() under faulty proximity sensing with a robust filter: the barriers tightened by the
