@@ -238,7 +238,12 @@ class Metrics:
         return value
 
     def __call__(self, sim: Simulation) -> None:
-        self.last = sim.law.condition(self.group())
+        last = None
+        if sim.count > 1:  # the law's own test of look-ahead points without building the Group, where it is one
+            last = sim.law.observed_condition(
+                sim._read_only("_poses"), sim._read_only("_velocities"), sim._compass(sim._poses), sim.lookahead,
+                sim.max_speed, sim.theory.get("predicted_noise_disagreement"), self.cluster_radius())
+        self.last = sim.law.condition(self.group()) if last is None else last
         if "disagreement" in self.last.numbers:
             self._measured = (sim._poses, self.last.numbers["disagreement"])
         if self.last.holds:

@@ -247,3 +247,51 @@ def test_a_searchs_answers_are_the_same_whichever_is_asked_first(monkeypatch):
             for a, b in zip(got[r], lone[r].neighbours(r), strict=True):
                 assert np.array_equal(a, b)
         assert np.array_equal(got_pairs, lone[0.6].pairs(0.6))
+
+
+@pytest.mark.parametrize("name", ["paper_fig9_rendezvous", "future_noise", "crowd_rendezvous",
+                                  "paper_fig5_leader_follower", "future_flocking"])
+def test_the_observers_condition_is_the_laws_condition_of_the_group(name):
+    """Metrics' convergence test without building the Group (Law.observed_condition) gives the Condition
+    law.condition(group) gives, sentence and numbers, every step (and heading laws take the Group path)."""
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / f"{name}.toml"), record=False)
+    fused = 0
+    for _ in range(150):
+        sim.step()
+        assert sim.metrics.last == sim.law.condition(sim.metrics.group())
+        fused += sim.law.observed_condition(
+            sim._read_only("_poses"), sim._read_only("_velocities"), sim._compass(sim._poses), sim.lookahead,
+            sim.max_speed, sim.theory.get("predicted_noise_disagreement"), sim.metrics.cluster_radius()) is not None
+    assert fused == (150 if sim.law.quantity.points else 0)
+
+
+def test_a_law_that_overrides_its_test_is_asked_its_own_condition():
+    """A law whose condition, driven quantity or disagreement is its own is never judged by the fused pass."""
+    from robotsim.laws import Condition, register
+    from robotsim.laws.rendezvous import Rendezvous
+
+    class OwnCondition(Rendezvous):
+        name = "own_condition_for_the_fused_test"
+
+        def condition(self, group):  # noqa: ARG002 - the method's signature
+            return Condition(False, "mine")
+
+    class OwnDriven(Rendezvous):
+        name = "own_driven_for_the_fused_test"
+
+        def driven(self, group):
+            return group.poses[:, :2].copy()
+
+    for cls in (OwnCondition, OwnDriven):
+        register(cls)
+        text = (WORLDS / "paper_fig9_rendezvous.toml").read_text().replace('kind = "rendezvous"',
+                                                                             f'kind = "{cls.name}"', 1)
+        sim = robotsim.Simulation(robotsim.loads_world(text, source=f"{cls.name}.toml"), record=False)
+        for _ in range(5):
+            sim.step()
+        assert isinstance(sim.law, cls)
+        assert sim.law.observed_condition(sim._read_only("_poses"), sim._read_only("_velocities"),
+                                          sim._compass(sim._poses), sim.lookahead, sim.max_speed, None, 1.0) is None
+        assert sim.metrics.last == sim.law.condition(sim.metrics.group())
+        if cls is OwnCondition:
+            assert sim.metrics.last.how == "mine"

@@ -169,6 +169,22 @@ class Group:
         return spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
 
+_FUSES_POINT_CONDITION: dict[type, bool] = {}  # law class -> _fuses_point_condition(class)
+
+
+def _fuses_point_condition(cls: type[Law]) -> bool:
+    """Whether law class `cls` tests convergence as Law does, by the fused look-ahead points' pass
+    (condition, driven, disagreement and the pass itself not overridden): Law.observed_condition's check,
+    worked out once per class."""
+    known = _FUSES_POINT_CONDITION.get(cls)
+    if known is None:
+        known = _FUSES_POINT_CONDITION[cls] = (
+            cls.condition is Law.condition and cls._point_numbers is Law._point_numbers
+            and cls._points_verdict is Law._points_verdict and cls.driven is Law.driven
+            and cls.disagreement is Law.disagreement)
+    return known
+
+
 def _floats(values: np.ndarray) -> np.ndarray:
     """`values` as a C-contiguous float64 array (itself when it is one), as the compiled helpers take them."""
     return np.ascontiguousarray(values, dtype=np.float64)
@@ -314,7 +330,15 @@ class Law:
             return Condition(holds, numbers={"disagreement": d, "tolerance": tolerance},
                              explain=lambda: f"{name} RMS {d:.3g} {unit} {'<' if holds else 'not <'} "
                                              f"{tolerance:.3g} {unit}")
-        floor = group.noise_floor
+        return self._points_verdict(d, group.noise_floor, group.cluster_radius,
+                                    group._spread_and_speed if fused is None else fused[1:])  # and at_rest()
+
+    def _points_verdict(self, d: float, floor: float | None, cluster: float,
+                        spread_and_rest: tuple[float, bool] | Callable[[], tuple[float, bool]]) -> Condition:
+        """condition()'s verdict on look-ahead points from their numbers: the RMS disagreement d (m), the
+        predicted noise floor, the cluster radius (m), and (the centres' spread (m), at rest), or a function
+        that gives them (asked only when the points do not agree)."""
+        name = self.quantity.name
         if floor is not None and floor > 0:
             if d < max(POINT_TOLERANCE, NOISE_FLOOR_FACTOR * floor):
                 return Condition(True, numbers={"disagreement": d, "noise_floor": floor},
@@ -323,8 +347,7 @@ class Law:
         elif d < POINT_TOLERANCE:
             return Condition(True, numbers={"disagreement": d, "tolerance": POINT_TOLERANCE},
                              explain=lambda: f"{name}s agree: RMS {d:.3g} m < {POINT_TOLERANCE:g} m")
-        spread, resting = group._spread_and_speed() if fused is None else fused[1:]  # and at_rest()
-        cluster = group.cluster_radius
+        spread, resting = spread_and_rest() if callable(spread_and_rest) else spread_and_rest
         numbers = {"disagreement": d, "spread": spread, "cluster_radius": cluster}
         if spread <= cluster and resting:
             return Condition(True, numbers=numbers,
@@ -335,6 +358,21 @@ class Law:
                                          f"{f', predicted noise floor {floor:.3g} m' if floor else ''}; centres "
                                          f"within {spread:.3g} m of their centroid (packed: <= {cluster:.3g} m)"
                                          f"{'' if resting else ', still moving'}")
+
+    def observed_condition(self, poses: np.ndarray, velocities: np.ndarray, compass: np.ndarray, lookahead: float,
+                           max_speed: np.ndarray, noise_floor: float | None, cluster_radius: float
+                           ) -> Condition | None:
+        """condition() of the Group these would make (two robots or more), in one compiled pass and without
+        building the Group, when condition() is this class's own test of look-ahead points as Law defines
+        them (the fused path); None otherwise, and the caller asks condition(). The observer (robotsim.metrics)
+        calls it after every control step: the same Condition, the Group's construction saved."""
+        cls = type(self)
+        if not (self.quantity.points and _fuses_point_condition(cls)):
+            return None
+        d, spread, mean_speed, fastest = _kernels().point_condition(
+            poses, compass, float(lookahead), velocities, max_speed, _sums_columns_pairwise(poses))
+        return self._points_verdict(d, noise_floor, cluster_radius,
+                                    (spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))))
 
     def _point_numbers(self, group: Group) -> tuple[float, float, bool] | None:
         """(disagreement, centres' spread (m), at rest) of a group of two or more, in one compiled pass, when
