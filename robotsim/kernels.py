@@ -1408,3 +1408,16 @@ def sensed_with_own_motion(before, poses, compass_before, velocities, moved, odo
     wall_receiver, wall_relative = wall_measurements(positions, arena, walls, reach, obstacles, back)
     return (relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree, near_relative,
             near_heading, near_radius, near_max_speed, wall_receiver, wall_relative)
+
+
+@njit
+def unpack_state(records, state, rows, columns, poses, velocities):  # pragma: no cover - compiled
+    """One batched pymunk read (robotsim.physics.Physics.read): its flat records (bodies x 6, pymunk's buffer)
+    copied into `state` (bodies, 6), which command() edits and writes back, then unpack_robots of it."""
+    stride = state.shape[1]
+    if records.shape[0] != state.shape[0] * stride:
+        raise ValueError("the batched read's records do not fit the bodies' rows")
+    for r in range(state.shape[0]):
+        for c in range(stride):
+            state[r, c] = records[r * stride + c]
+    unpack_robots(state, rows, columns, poses, velocities)

@@ -17,7 +17,7 @@ import pymunk
 import pymunk.batch as batch
 
 from .config import ArenaSpec
-from .kernels import aim_angles, smallest_clearance, unicycle_aim, unpack_robots, velocity_records
+from .kernels import aim_angles, smallest_clearance, unicycle_aim, unpack_state, velocity_records
 
 __all__ = ["Physics", "ROBOT", "WALL"]
 
@@ -153,7 +153,7 @@ class Physics:
         self._robot_rows = np.array([row_of[b.id] for b in self._robots], dtype=np.int64)
         self._control_rows = np.array([row_of[b.id] for b in self._controls], dtype=np.int64)
         self._rows = len(ids)
-        self._state = np.zeros((self._rows, _STRIDE))  # the last read, in pymunk's record layout
+        self._state = np.zeros((self._rows, _STRIDE))  # the last read, in pymunk's record layout (refilled by each)
         # the velocity write: one array per population, written in place every physics step and handed to
         # pymunk's write Buffer once, here (the Buffer keeps it exported while it points at it)
         self._write = np.zeros(self._rows * 3)
@@ -201,13 +201,13 @@ class Physics:
         """Poses (N, 3) as x, y, heading and velocities (N, 3) as vx, vy, omega, from one batched read."""
         self._buffer.clear()
         batch.get_space_bodies(self.space, _FIELDS, self._buffer)
-        # one copy of every record: command() edits the control rows of it and writes it all back
-        self._state = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(self._rows, _STRIDE).copy()
-        # the robots' rows picked and the headings wrapped to (-pi, pi] in one compiled pass, into arrays laid
+        # one copy of every record (command() edits the control rows of it and writes it all back), and the
+        # robots' rows picked and the headings wrapped to (-pi, pi], in one compiled pass, into arrays laid
         # out by columns as numpy's column pick laid them out (numpy's sums over them follow the layout)
         count = len(self._robot_rows)
         poses, velocities = np.empty((3, count)).T, np.empty((3, count)).T
-        unpack_robots(self._state, self._robot_rows, _COLUMNS, poses, velocities)
+        unpack_state(np.frombuffer(self._buffer.float_buf(), dtype=np.float64), self._state, self._robot_rows,
+                     _COLUMNS, poses, velocities)
         return poses, velocities
 
     def command(self, speed: np.ndarray, turn_rate: np.ndarray, dt: float) -> None:

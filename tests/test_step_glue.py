@@ -295,3 +295,30 @@ def test_a_law_that_overrides_its_test_is_asked_its_own_condition():
         assert sim.metrics.last == sim.law.condition(sim.metrics.group())
         if cls is OwnCondition:
             assert sim.metrics.last.how == "mine"
+
+
+def test_the_physics_read_copies_every_record_into_the_kept_state():
+    """Physics.read's one compiled pass (kernels.unpack_state) leaves the state the records' copy (what
+    command() edits and writes back) and the poses and velocities unpack_robots makes of it, across
+    population changes; records that do not fit the rows are refused."""
+    from robotsim.kernels import unpack_robots, unpack_state
+    from robotsim.physics import _COLUMNS
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_ring30.toml"), record=False)
+    physics = sim.physics
+    for step in range(30):
+        sim.step()
+        if step == 8:
+            sim.live.remove_robot(2)
+        if step == 16:
+            sim.live.add_robot((0.5, 0.5))
+        poses, velocities = physics.read()
+        records = np.frombuffer(physics._buffer.float_buf(), dtype=np.float64)
+        assert physics._state.tobytes() == records.tobytes()
+        expected_poses, expected_velocities = np.empty((3, sim.count)).T, np.empty((3, sim.count)).T
+        unpack_robots(records.reshape(-1, 6).copy(), physics._robot_rows, _COLUMNS, expected_poses,
+                      expected_velocities)
+        assert poses.tobytes() == expected_poses.tobytes() and velocities.tobytes() == expected_velocities.tobytes()
+    with pytest.raises(ValueError, match="do not fit"):
+        unpack_state(np.zeros(5), np.zeros((2, 6)), np.zeros(1, dtype=np.int64), _COLUMNS, np.empty((1, 3)),
+                     np.empty((1, 3)))
