@@ -477,7 +477,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return outcome.exit_status
     extra = ""
     if plot_path is not None:
-        from .sweep_plots import plot_sweep
+        from .sweep.plots import plot_sweep
 
         plot_sweep(out / "runs.csv", sweep, plot_path, metrics=metrics)
         extra = f", {plot_path}"

@@ -472,7 +472,7 @@ def test_logs_and_plot(tmp_path):
 
 
 def test_sweep_figure_draws_bands_theory_and_bounds(tmp_path):
-    from robotsim.sweep_plots import sweep_figure
+    from robotsim.sweep.plots import sweep_figure
 
     rows = []
     for run, (delay, seed) in enumerate([(d, s) for d in (0.0, 0.1, 0.2) for s in (1, 2)]):
@@ -488,7 +488,7 @@ def test_sweep_figure_draws_bands_theory_and_bounds(tmp_path):
 
 
 def test_a_bound_that_depends_on_another_axis_is_drawn_per_line():
-    from robotsim.sweep_plots import sweep_figure
+    from robotsim.sweep.plots import sweep_figure
 
     rows = [{"run": str(k), "sensing.delay": str(delay), "controller.gain": str(gain), "seed": "1",
              "measured_rate": str(-gain + delay), "delay_bound": str(0.296 / gain), "status": "ok"}
@@ -580,7 +580,7 @@ def test_sigterm_mid_sweep_exits_143_and_leaves_no_worker(tmp_path):
 
 @pytest.mark.slow
 def test_without_bokeh_the_sweep_says_how_to_get_the_dashboard_and_runs(tmp_path, monkeypatch):
-    import robotsim.sweep as sweep_module
+    import robotsim.sweep.engine as sweep_module
 
     monkeypatch.setattr(sweep_module, "_has_bokeh", lambda: False)
     text = TINY.replace("seeds = 2", "seeds = 1").replace("values = [0.5, 1.0]", "values = [1.0]")

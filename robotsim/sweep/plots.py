@@ -18,11 +18,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .fileio import write_atomic
-from .sweep import read_runs
+from ..fileio import write_atomic
+from .table import read_runs
 
 if TYPE_CHECKING:
-    from .sweep import Sweep
+    from .spec import Sweep
 
 __all__ = ["BOUND_LINES", "THEORY_CURVES", "plot_sweep", "sweep_figure"]
 
@@ -165,7 +165,7 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
 def plot_sweep(runs_csv: str | os.PathLike, sweep: Sweep, path: str | os.PathLike, *,
                metrics: Sequence[str] | None = None) -> Path:
     """Draw runs.csv's metrics against the sweep's axes and write the figure (temporary name, then rename)."""
-    from .errors import UsageError
+    from ..errors import UsageError
 
     path = Path(path)
     rows = read_runs(runs_csv)

@@ -1,0 +1,210 @@
+"""Where a sweep's runs execute: this process, a LocalCluster the sweep starts, or an existing Dask cluster."""
+
+from __future__ import annotations
+
+import os
+import signal
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+from .spec import Run, Sweep
+from .task import _warm_up
+
+__all__ = ["QUIET_CLUSTER", "default_workers", "quiet_cluster_config"]
+
+
+def default_workers() -> int:
+    """Worker processes for a local cluster: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _free_port(port: int) -> bool:
+    import socket
+
+    with socket.socket() as probe:
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+# What a LocalCluster of ours changes in Dask's defaults. A worker runs one long, CPU-bound task at a time,
+# and on a small machine its cores are the sweep's: the worker's statistical profiler (a thread sampling
+# every stack every 10 ms), its system monitor (psutil every 0.5 s), the event loops' 20 ms ticks, the
+# nannies' memory checks every 0.1 s and the scheduler's work stealing (moot when each worker holds one
+# task) took 6 % of each worker's task CPU and about 4 % of a core in this process (measured: the
+# workers' other threads' CPU against the task thread's, docs/sweep.md). Only keys still at Dask's own
+# default are changed: a value a user set (Dask's config files, DASK_* variables, dask.config.set) wins.
+QUIET_CLUSTER = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.scheduler.work-stealing": False,
+}
+
+
+def quiet_cluster_config() -> dict[str, Any]:
+    """The QUIET_CLUSTER settings whose key the user's Dask configuration leaves alone."""
+    import dask
+    import distributed  # noqa: F401  (its defaults join dask.config.defaults on import)
+
+    defaults = dask.config.merge(*dask.config.defaults)
+    users = dask.config.collect()  # the config files and DASK_* variables alone, without the defaults
+    missing = object()
+
+    def chosen(key: str) -> bool:  # set by the user: in their files or variables, or changed at run time
+        return (dask.config.get(key, missing, config=users) is not missing
+                or dask.config.get(key, missing) != dask.config.get(key, missing, config=defaults))
+
+    return {key: value for key, value in QUIET_CLUSTER.items() if not chosen(key)}
+
+
+class _Engine:
+    """Where runs execute: `serial` (this process), a LocalCluster we own, or an existing scheduler."""
+
+    def __init__(self, *, serial: bool, workers: int | None, scheduler: str | None, retries: int,
+                 dashboard: bool, info: Callable[[str], None], warm_up: tuple[Any, ...] = ()) -> None:
+        self.serial = serial
+        self.client: Any = None
+        self.cluster: Any = None
+        self.describe: dict[str, Any] = {"engine": "serial"} if serial else {}
+        if serial:
+            _warm_up(*warm_up)
+            return
+        import logging
+
+        import dask
+        from distributed import Client, LocalCluster
+
+        # a lost worker's task is retried on another worker this many times, then reported KilledWorker
+        # Each worker holds only the task it runs (saturation 1.0; the default 1.1 queues a second one on a
+        # one-thread worker), so a worker that dies takes the blame only for the run that killed it.
+        dask.config.set({"distributed.scheduler.allowed-failures": retries,
+                         "distributed.scheduler.worker-saturation": 1.0})
+        from ..errors import UsageError
+
+        if scheduler:
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise UsageError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: "
+                                 f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
+            self.describe = {"engine": "dask", "scheduler": scheduler}
+        else:
+            count = workers or default_workers()
+            has_bokeh = _has_bokeh()
+            show = dashboard and has_bokeh
+            # the scheduler's HTTP server (health, metrics; the dashboard when shown) always listens: on
+            # 127.0.0.1, at 8787 for a shown dashboard when that is free, else on any free port
+            address = "127.0.0.1:8787" if show and _free_port(8787) else "127.0.0.1:0"
+            # Ctrl-C on a terminal reaches the whole process group: the workers must leave it to us (we cancel
+            # and close them in order). A child started while SIGINT is ignored keeps ignoring it; the
+            # plugin does the same for workers the nanny restarts later.
+            main_thread = __import__("threading").current_thread() is __import__("threading").main_thread()
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+            try:
+                # the nannies keep the config they start with (a restarted worker gets it too)
+                with dask.config.set(quiet_cluster_config()):
+                    self.cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
+                                                host="127.0.0.1", dashboard_address=address,
+                                                scheduler_kwargs={"dashboard": show}, silence_logs=logging.ERROR)
+            finally:
+                if main_thread:
+                    signal.signal(signal.SIGINT, previous)
+            self.client = Client(self.cluster)
+            from .worker import IgnoreInterrupts
+
+            self.client.register_plugin(IgnoreInterrupts(), name="robotsim-ignore-interrupts")
+            self.describe = {"engine": "dask LocalCluster", "scheduler": self.cluster.scheduler_address,
+                             "workers": count}
+            if dashboard and not has_bokeh:
+                info("dashboard: not available (the Dask dashboard needs bokeh: pip install \"bokeh>=3.1\")")
+                dashboard = False
+        if dashboard:
+            try:
+                link = self.client.dashboard_link
+            except Exception:
+                link = None
+            if link:
+                self.describe["dashboard"] = link
+                info(f"dashboard: {link}")
+        versions = self.client.run(_warm_up, *warm_up)
+        from .. import __version__
+
+        wrong = {worker: v for worker, v in versions.items() if v != __version__}
+        if wrong:
+            worker, version = next(iter(wrong.items()))
+            self.close()
+            raise UsageError(f"worker {worker} runs robotsim {version}, this machine {__version__}: "
+                             f"install the same version on every worker")
+        self.describe.setdefault("workers", len(versions))
+
+    def close(self) -> None:
+        if self.client is not None:
+            try:
+                self.client.close(timeout=10)
+            except Exception:
+                pass
+        if self.cluster is not None:
+            try:
+                self.cluster.close(timeout=20)
+            except Exception:
+                pass
+        self.client = self.cluster = None
+
+
+def _has_bokeh() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("bokeh") is not None
+
+
+def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Callable[[Mapping[str, Any]], dict],
+             logs: bool) -> Iterable[tuple[Run, dict[str, Any]]]:
+    """Yield (run, result row) as runs finish, in completion order."""
+    def task(run: Run) -> dict[str, Any]:
+        return {"index": run.index, "world_text": sweep.world_text, "source": sweep.world_path,
+                "overrides": run.overrides, "logs": logs}
+
+    if engine.serial:
+        for run in pending:
+            yield run, runner(task(run))
+        return
+    from distributed import as_completed
+
+    client = engine.client
+    futures = {}
+    try:
+        for run in pending:
+            future = client.submit(runner, task(run), key=f"robotsim-run-{run.index}-{run.world_hash}", pure=False)
+            futures[future.key] = (future, run)
+        for future in as_completed([f for f, _ in futures.values()]):
+            _, run = futures.pop(future.key)
+            try:  # waits again if the result was lost with its worker and is being recomputed
+                result = future.result()
+            except Exception as exc:
+                result = _lost(exc)
+            future.release()
+            yield run, result
+    finally:
+        if futures:  # interrupted: stop what is queued or in flight
+            try:
+                client.cancel([f for f, _ in futures.values()], force=True)
+            except Exception:
+                pass
+
+
+def _lost(exc: BaseException) -> dict[str, Any]:
+    """The row of a task Dask gave up on: its worker died more often than allowed-failures, or it raised."""
+    name = type(exc).__name__
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    if name == "KilledWorker":
+        text = "its worker died each time it was tried (a crash or out of memory)"
+    return {"summary": {}, "status": "failed", "error": f"{name}: {text}" if text else name, "nonfinite": False,
+            "step_time_median": None, "step_time_max": None, "step_cpu_median": None, "step_cpu_max": None,
+            "wall_time": None}
