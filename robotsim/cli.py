@@ -503,7 +503,8 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true", help="start over even if DIR/runs.csv exists")
     p.add_argument("--logs", action="store_true", help="also bring back each run's recording: DIR/logs/run-NNNNN.npz")
     p.add_argument("--retries", type=int, default=2,
-                   help="times a run is retried when its worker dies (default 2), then recorded failed")
+                   help="times a run is retried when its worker dies (default 2), then recorded failed; on "
+                        "--scheduler, that scheduler's allowed-failures decides")
     p.add_argument("--plot", nargs="?", const="", metavar="FIG.png",
                    help="draw metrics against each axis, mean and 5-95%% band over seeds (default DIR/sweep.png)")
     p.add_argument("--metrics", metavar="A,B", help="summary names to plot (default the sweep's metrics)")

@@ -404,6 +404,61 @@ def test_a_run_that_kills_its_worker_is_retried_then_failed(tmp_path, cluster):
     assert rows[5]["error"].startswith("KilledWorker: its worker died each time")
 
 
+SHORT = f"""
+world = "{FIG9.as_posix()}"
+seed = 3
+seeds = 10
+[set]
+"sim.duration" = 0.2
+[[axes]]
+key = "controller.gain"
+values = [0.5, 1.0, 1.5]
+"""
+
+
+def test_short_runs_travel_in_chunks_and_give_the_serial_table(tmp_path, cluster):
+    """30 runs of a few hundredths of a second: far fewer Dask tasks than runs (each task costs milliseconds of
+    CPU in the scheduler and the worker), the same table as a serial run, and a raising run inside a chunk is
+    its own failed row."""
+    sweep = load_sweep(write_sweep(tmp_path, SHORT, "short.toml"))
+
+    def runner(task):
+        if task["index"] == 17:
+            raise RuntimeError("boom in run 17")
+        return run_task(task)
+
+    serial = run_sweep(sweep, tmp_path / "serial", serial=True, progress=False, runner=runner)
+    dask = run_sweep(sweep, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False, runner=runner)
+    assert serial.ok == dask.ok == 29 and serial.failed == dask.failed == 1
+    assert serial.tasks == 0 and 4 < dask.tasks < 20
+    assert table(tmp_path / "dask" / "runs.csv") == table(tmp_path / "serial" / "runs.csv")
+    assert read_runs(tmp_path / "dask" / "runs.csv")[17]["error"] == "RuntimeError: boom in run 17"
+    assert json.loads((tmp_path / "dask" / "sweep.json").read_text())["tasks"] == dask.tasks
+
+
+@pytest.mark.slow
+def test_a_run_that_kills_its_worker_inside_a_chunk_is_alone_to_blame(tmp_path):
+    """On a cluster the sweep starts, a dead worker's task comes back at once and the sweep retries it itself: the
+    chunk is split into single runs, the innocent ones finish, and the run that kills workers is retried
+    `retries` times, then recorded failed."""
+    pytest.importorskip("distributed")
+    sweep = load_sweep(write_sweep(tmp_path, SHORT, "short.toml"))
+    killer = 21
+
+    def runner(task):
+        if task["index"] == killer:
+            os._exit(1)
+        return run_task(task)
+
+    outcome = run_sweep(sweep, tmp_path / "out", workers=2, retries=1, dashboard=False, progress=False,
+                        runner=runner)
+    rows = read_runs(tmp_path / "out" / "runs.csv")
+    assert (outcome.ok, outcome.failed, outcome.status) == (29, 1, "complete")
+    assert [r["status"] for r in rows] == ["ok"] * killer + ["failed"] + ["ok"] * (29 - killer)
+    assert rows[killer]["error"].startswith("KilledWorker: its worker died each time")
+    assert outcome.tasks < 30  # chunks were used
+
+
 def test_a_raising_or_nonfinite_run_is_a_failed_row(tmp_path, monkeypatch):
     from robotsim.simulation import Simulation
 

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import math
 import os
 import signal
+import statistics
+import time
+from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 from .spec import Run, Sweep
-from .task import _warm_up
+from .task import _warm_up, failed_row, run_chunk
 
 __all__ = ["QUIET_CLUSTER", "default_workers", "quiet_cluster_config"]
 
@@ -70,6 +74,7 @@ class _Engine:
     def __init__(self, *, serial: bool, workers: int | None, scheduler: str | None, retries: int,
                  dashboard: bool, info: Callable[[str], None], warm_up: tuple[Any, ...] = ()) -> None:
         self.serial = serial
+        self.retries = retries
         self.client: Any = None
         self.cluster: Any = None
         self.describe: dict[str, Any] = {"engine": "serial"} if serial else {}
@@ -81,11 +86,14 @@ class _Engine:
         import dask
         from distributed import Client, LocalCluster
 
-        # a lost worker's task is retried on another worker this many times, then reported KilledWorker
-        # Each worker holds only the task it runs (saturation 1.0; the default 1.1 queues a second one on a
-        # one-thread worker), so a worker that dies takes the blame only for the run that killed it.
-        dask.config.set({"distributed.scheduler.allowed-failures": retries,
-                         "distributed.scheduler.worker-saturation": 1.0})
+        # A cluster we start reports a task whose worker died at once (allowed-failures 0) and the sweep retries
+        # it itself (`retries` times, a chunk split into single runs first: _execute); an existing cluster's
+        # scheduler retries by its own allowed-failures. Each worker holds only the task it runs (saturation
+        # 1.0; the default 1.1 queues a second one on a one-thread worker), so a worker that dies takes the
+        # blame only for the task it was running.
+        self.retries = 0 if scheduler else retries
+        dask.config.set({"distributed.scheduler.worker-saturation": 1.0,
+                         **({} if scheduler else {"distributed.scheduler.allowed-failures": 0})})
         from ..errors import UsageError
 
         if scheduler:
@@ -164,47 +172,112 @@ def _has_bokeh() -> bool:
     return importlib.util.find_spec("bokeh") is not None
 
 
+# A Dask task costs this machine about 4 ms of CPU in the sweep's process (scheduler, client) and 4 ms in its
+# worker (messages, transitions, the result's transfer) whatever it runs (measured with tasks that sleep): a
+# tenth of a 0.1 s run, taken from the cores the runs need. So short runs travel in chunks of about
+# CHUNK_SECONDS of work, one Dask task each, as Dask's best practices advise for small tasks; long runs stay
+# one per task. Chunks shrink as the queue empties (guided scheduling: no worker waits long on another's last
+# chunk), and a chunk whose worker dies is split into single runs, so only the run that kills workers is blamed.
+CHUNK_SECONDS = 0.5
+MAX_CHUNK = 64
+IN_FLIGHT_PER_WORKER = 2  # tasks submitted ahead per worker (each worker holds only the one it runs)
+
+
 def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Callable[[Mapping[str, Any]], dict],
-             logs: bool) -> Iterable[tuple[Run, dict[str, Any]]]:
-    """Yield (run, result row) as runs finish, in completion order."""
+             logs: bool, *, tasks_sent: list[int] | None = None) -> Iterable[tuple[Run, dict[str, Any]]]:
+    """Yield (run, result row) as runs finish, in completion order (on a cluster, as each run's chunk ends).
+
+    `tasks_sent`, if given, gets the number of Dask tasks submitted appended (the runs went in that many)."""
     def task(run: Run) -> dict[str, Any]:
         return {"index": run.index, "world_text": sweep.world_text, "source": sweep.world_path,
                 "overrides": run.overrides, "logs": logs}
 
     if engine.serial:
         for run in pending:
-            yield run, runner(task(run))
+            yield run, run_chunk(runner, [task(run)])[0]
         return
     from distributed import as_completed
 
     client = engine.client
-    futures = {}
-    try:
-        for run in pending:
-            future = client.submit(runner, task(run), key=f"robotsim-run-{run.index}-{run.world_hash}", pure=False)
-            futures[future.key] = (future, run)
-        for future in as_completed([f for f, _ in futures.values()]):
-            _, run = futures.pop(future.key)
-            try:  # waits again if the result was lost with its worker and is being recomputed
-                result = future.result()
-            except Exception as exc:
-                result = _lost(exc)
-            future.release()
-            yield run, result
-    finally:
-        if futures:  # interrupted: stop what is queued or in flight
+    queue = deque(pending)  # not yet submitted, in run order
+    again: deque[tuple[list[Run], int]] = deque()  # (runs, attempt) to submit first: a dead worker's
+    in_flight: dict[str, tuple[Any, list[Run], int]] = {}
+    walls: list[float] = []  # finished runs' wall times: the chunk size
+    counted = {"workers": 1, "at": -math.inf, "tasks": 0}
+    completed = as_completed()
+
+    def workers() -> int:  # asked of the scheduler at most every 2 s (a cluster may grow or shrink)
+        if time.monotonic() - counted["at"] > 2.0:
             try:
-                client.cancel([f for f, _ in futures.values()], force=True)
+                counted["workers"] = max(1, len(client.nthreads()))
+            except Exception:
+                pass
+            counted["at"] = time.monotonic()
+        return int(counted["workers"])
+
+    def chunk_size() -> int:
+        if not walls:
+            return 1  # no run has ended yet: no estimate
+        estimate = statistics.median(walls[-64:])
+        by_time = int(CHUNK_SECONDS / estimate) if estimate > 0 else MAX_CHUNK
+        guided = math.ceil(len(queue) / (IN_FLIGHT_PER_WORKER * workers()))
+        return max(1, min(by_time, guided, MAX_CHUNK))
+
+    def submit(runs: list[Run], attempt: int) -> None:
+        first, last = runs[0], runs[-1]
+        key = (f"robotsim-run-{first.index}-{first.world_hash}" if len(runs) == 1
+               else f"robotsim-runs-{first.index}-{last.index}-{first.world_hash}")
+        if attempt:
+            key += f"-retry{attempt}"
+        future = client.submit(run_chunk, runner, [task(run) for run in runs], key=key, pure=False)
+        in_flight[future.key] = (future, runs, attempt)
+        completed.add(future)
+        counted["tasks"] += 1
+
+    def top_up() -> None:
+        while (again or queue) and len(in_flight) < IN_FLIGHT_PER_WORKER * workers():
+            if again:
+                submit(*again.popleft())
+            else:
+                size = chunk_size()
+                submit([queue.popleft() for _ in range(min(size, len(queue)))], 0)
+
+    try:
+        top_up()
+        for future in completed:
+            _, runs, attempt = in_flight.pop(future.key)
+            rows: list[dict[str, Any]] = []
+            try:  # waits again if the result was lost with its worker and is being recomputed
+                rows = future.result()
+            except Exception as exc:
+                if type(exc).__name__ != "KilledWorker":
+                    rows = [_lost(exc)] * len(runs)
+                elif len(runs) > 1:  # one of them killed the worker: each alone, with its own retries
+                    again.extend(([run], 0) for run in runs)
+                elif attempt < engine.retries:
+                    again.append((runs, attempt + 1))
+                else:
+                    rows = [_lost(exc)]
+            future.release()
+            for run, row in zip(runs, rows, strict=False):
+                if row.get("wall_time"):
+                    walls.append(float(row["wall_time"]))
+                yield run, row
+            top_up()
+    finally:
+        if tasks_sent is not None:
+            tasks_sent.append(int(counted["tasks"]))
+        if in_flight:  # interrupted: stop what is queued or in flight
+            try:
+                client.cancel([f for f, _, _ in in_flight.values()], force=True)
             except Exception:
                 pass
 
 
 def _lost(exc: BaseException) -> dict[str, Any]:
-    """The row of a task Dask gave up on: its worker died more often than allowed-failures, or it raised."""
+    """The row of a run Dask gave up on: its worker died each time it was tried, or its task raised."""
     name = type(exc).__name__
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
     if name == "KilledWorker":
         text = "its worker died each time it was tried (a crash or out of memory)"
-    return {"summary": {}, "status": "failed", "error": f"{name}: {text}" if text else name, "nonfinite": False,
-            "step_time_median": None, "step_time_max": None, "step_cpu_median": None, "step_cpu_max": None,
-            "wall_time": None}
+    return failed_row(f"{name}: {text}" if text else name)

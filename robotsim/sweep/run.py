@@ -88,6 +88,7 @@ class SweepOutcome:
     startup_seconds: float = 0.0  # starting or connecting to the cluster and warming up its workers
     run_seconds: float = 0.0  # from the engine being ready to the last result
     task_seconds: float = 0.0  # the sum of the runs' own wall times (measured in the tasks)
+    tasks: int = 0  # the Dask tasks the runs went in (short runs travel in chunks; 0 when serial)
 
 
 def _versions() -> dict[str, str]:
@@ -249,7 +250,8 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
             bar.mark_ready()
             ready = time.perf_counter()
             outcome.startup_seconds = ready - clock
-            for run, result in _execute(engine, sweep, pending, runner, logs):
+            sent: list[int] = []
+            for run, result in _execute(engine, sweep, pending, runner, logs, tasks_sent=sent):
                 with _Deferred():  # a row is written whole, with its log
                     if logs and "arrays" in result:
                         _save_log(out / "logs" / f"run-{run.index:05d}.npz", result)
@@ -261,6 +263,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
                 else:
                     outcome.failed += 1
                 bar.update(outcome.ok + outcome.failed, outcome.failed)
+            outcome.tasks = sum(sent)
         outcome.status = "complete"
         bar.update(outcome.ok + outcome.failed, outcome.failed, final=True)
     except SweepInterrupted as stop:
@@ -279,7 +282,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
             if table is not None:
                 table.close()
                 meta.update(end=_now(), status=outcome.status, ok=outcome.ok, failed=outcome.failed,
-                            total=outcome.total)
+                            total=outcome.total, tasks=outcome.tasks)
                 _write_json(json_path, meta)
         finally:
             _restore_signals(previous)

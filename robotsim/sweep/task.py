@@ -6,12 +6,12 @@ import math
 import signal
 import statistics
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["SweepInterrupted", "run_task"]
+__all__ = ["SweepInterrupted", "failed_row", "run_chunk", "run_task"]
 
 CPU_SKIP = 2  # first control steps left out of the CPU step times (first neighbour lists, lazy loading)
 SKIPPED_SUMMARY = ("seed", "wall_time")  # the run's seed is its own column; wall_time is the task's, not the loop's
@@ -123,6 +123,26 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
     row["step_cpu_max"] = round(max(cpu_times), 9) if cpu_times else None
     row["wall_time"] = round(time.perf_counter() - started, 6)
     return row
+
+
+def failed_row(error: str) -> dict[str, Any]:
+    """The row of a run that produced nothing: its status failed, its error the one line given."""
+    return {"summary": {}, "status": "failed", "error": error, "nonfinite": False, "step_time_median": None,
+            "step_time_max": None, "step_cpu_median": None, "step_cpu_max": None, "wall_time": None}
+
+
+def run_chunk(runner: Callable[[Mapping[str, Any]], dict[str, Any]],
+              tasks: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Several runs as one Dask task, one after the other: a row each, in order. A runner that raises (a
+    user's own; run_task never does) gives that run a failed row and the chunk goes on."""
+    rows = []
+    for task in tasks:
+        try:
+            rows.append(runner(task))
+        except Exception as exc:
+            message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            rows.append(failed_row(f"{type(exc).__name__}: {message}" if message else type(exc).__name__))
+    return rows
 
 
 def _signal_behind(exc: BaseException) -> BaseException | None:
