@@ -166,7 +166,6 @@ class SafetyFilter:
         self._until = np.zeros(0, dtype=np.int64)
         self._step = 0
         self._uniform_key: tuple | None = None  # (radius, max_speed, _uniform's answer) of the last arrays seen
-        self._one_for_all_arrays: tuple | None = None  # (share, rho, their (1,) arrays): _one_for_all
         # tighten the barriers by the sensing error bound when the measurements carry one (faulty sensing)
         self.robust = world.safety.robust
         # Lossy proximity sensing: a robot has no memory of a pair it has never received, so at the start (and
@@ -195,10 +194,9 @@ class SafetyFilter:
         uniform = self._uniform(m)
         i = m.near_receiver
         if uniform is not None:  # every robot alike: one barrier distance, even shares (the same numbers)
-            D0, rho = uniform
             D = np.empty(len(i))
-            D.fill(D0)  # (np.full, without its Python wrapper)
-            return D, 0.5, rho
+            D.fill(uniform[0])  # (np.full, without its Python wrapper)
+            return D, 0.5, uniform[1]
         D = np.asarray(barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits))
         own_speed = m.max_speed[i]
         total = own_speed + m.near_max_speed
@@ -209,24 +207,19 @@ class SafetyFilter:
         """kernels.barrier_constraints' array arguments for `m` (the filter without robust tightening):
         proximity receivers and offsets, wall receivers and offsets, D (P,), shares (P,) or (1,) for all
         alike, wall distances (K,) or (1,)."""
-        D, share, rho = self._distances(m)
-        if isinstance(share, float) and isinstance(rho, float):  # all alike: (1,) arrays, made once per value
-            shares, wall_distance = self._one_for_all(share, rho)
+        uniform = self._uniform(m)
+        if uniform is not None:  # all alike: one barrier distance, and the (1,) share and wall arrays kept
+            D = np.empty(len(m.near_receiver))
+            D.fill(uniform[0])  # (np.full, without its Python wrapper)
+            shares, wall_distance = uniform[2], uniform[3]
         else:
-            shares = np.ascontiguousarray(share, dtype=float).reshape(-1)  # (P,), or (1,) for all alike
-            wall_distance = np.ascontiguousarray(rho, dtype=float).reshape(-1)  # (K,), or (1,)
+            D, share, rho = self._distances(m)
+            shares = np.ascontiguousarray(share, dtype=float).reshape(-1)  # (P,)
+            wall_distance = np.ascontiguousarray(rho, dtype=float).reshape(-1)  # (K,)
         return (np.ascontiguousarray(m.near_receiver, dtype=np.int64),
                 np.ascontiguousarray(m.near_relative_position, dtype=float),
                 np.ascontiguousarray(m.wall_receiver, dtype=np.int64),
                 np.ascontiguousarray(m.wall_relative_position, dtype=float), D, shares, wall_distance)
-
-    def _one_for_all(self, share: float, rho: float) -> tuple[np.ndarray, np.ndarray]:
-        """The (1,) share and wall-distance arrays of robots all alike, kept while the values last (the
-        kernels only read them; writable all the same, so that they are the argument type of every call)."""
-        kept = self._one_for_all_arrays
-        if kept is None or kept[0] != share or kept[1] != rho:
-            self._one_for_all_arrays = kept = (share, rho, np.array([share]), np.array([rho]))
-        return kept[2], kept[3]
 
     def _robust_constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """constraints() under faulty proximity sensing with a robust filter: the barriers tightened by the
@@ -272,17 +265,20 @@ class SafetyFilter:
         return np.sqrt(np.maximum((radius + self.margin / 2.0) ** 2,
                                   radius ** 2 + sampling_margin(self.world, 2 * radius + self.margin, self.limits) / 4))
 
-    def _uniform(self, m: Measurements) -> tuple[float, float] | None:
-        """(robot barrier distance, wall distance) when all robots have one radius and one positive max_speed,
-        else None; worked out once per radius and max_speed arrays (the simulation replaces, never edits them)."""
+    def _uniform(self, m: Measurements) -> tuple[float, float, np.ndarray, np.ndarray] | None:
+        """(robot barrier distance, wall distance, and as (1,) arrays for the kernel the even share and the
+        wall distance) when all robots have one radius and one positive max_speed, else None; worked out once
+        per radius and max_speed arrays (the simulation replaces, never edits them). The arrays are only read
+        by the kernels (writable all the same: a read-only array is another argument type to numba)."""
         key = self._uniform_key
         if key is None or key[0] is not m.radius or key[1] is not m.max_speed:
             r, v = m.radius, m.max_speed
             alike = len(r) > 0 and bool(np.all(r == r[0]) and np.all(v == v[0])) and v[0] > 0
             value = None
             if alike:
-                value = (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)),
-                         float(self._wall_distance(r[0])))
+                rho = float(self._wall_distance(r[0]))
+                value = (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)), rho,
+                         np.array([0.5]), np.array([rho]))
             self._uniform_key = key = (m.radius, m.max_speed, value)
         return key[2]
 
