@@ -1365,14 +1365,18 @@ def velocity_records(state, source, control_rows, vx_column, spin_column, speed,
                      write):  # pragma: no cover - compiled
     """command_records into `write` (bodies, 3): the physics keeps one write array for the whole run, handed
     to pymunk once, instead of a new array (and its hand-over) every physics step."""
+    # unsigned indices: no negative-index fix-up at each gather and store
+    s0, s1, s2 = np.uint64(source[0]), np.uint64(source[1]), np.uint64(source[2])
     for r in range(state.shape[0]):
-        for c in range(3):
-            write[r, c] = state[r, source[c]]
+        write[r, 0] = state[r, s0]
+        write[r, 1] = state[r, s1]
+        write[r, 2] = state[r, s2]
+    vx, vy, spin = np.uint64(vx_column), np.uint64(vx_column + 1), np.uint64(spin_column)
     for k in range(control_rows.shape[0]):
-        r = control_rows[k]
-        write[r, vx_column] = speed[k] * cos_aim[k]
-        write[r, vx_column + 1] = speed[k] * sin_aim[k]
-        write[r, spin_column] = turn_rate[k]
+        control = np.uint64(control_rows[k])
+        write[control, vx] = speed[k] * cos_aim[k]
+        write[control, vy] = speed[k] * sin_aim[k]
+        write[control, spin] = turn_rate[k]
 
 
 @njit
