@@ -20,11 +20,11 @@ import sys
 import threading
 from collections.abc import Callable
 from types import FrameType
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from . import fileio
 
-__all__ = ["Interrupted", "guarded", "EXIT_BROKEN_PIPE"]
+__all__ = ["Interrupted", "guarded", "quiet_unraisable", "EXIT_BROKEN_PIPE"]
 
 EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE  # 141
 HANDLED = (signal.SIGINT, signal.SIGTERM)
@@ -96,6 +96,18 @@ def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
     return None
 
 
+def quiet_unraisable(hook: Callable[[Any], object],
+                     kinds: tuple[type[BaseException], ...] = (Interrupted,)) -> Callable[[Any], None]:
+    """Python's hook for exceptions it cannot raise (in a finalizer, a ctypes callback), without the traceback of
+    our own signal's exception (`kinds`): that signal is recorded and reported in one line (guarded(), a sweep)."""
+    def quiet(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, kinds):
+            return
+        hook(unraisable)
+
+    return quiet
+
+
 def guarded(command: Callable[..., int], *args: object) -> int:
     """Run `command(*args)` (an exit status) with SIGINT/SIGTERM and closed pipes turned into one line and a status.
 
@@ -107,9 +119,11 @@ def guarded(command: Callable[..., int], *args: object) -> int:
         return command(*args)
     outermost = _depth == 0
     previous = {signum: signal.getsignal(signum) for signum in HANDLED} if outermost else {}
+    unraisable = sys.unraisablehook
     if outermost:
         for signum in HANDLED:
             signal.signal(signum, _on_signal)
+        sys.unraisablehook = quiet_unraisable(unraisable)
     _depth += 1
     already = len(fileio.committed())
     try:
@@ -127,9 +141,16 @@ def guarded(command: Callable[..., int], *args: object) -> int:
         return EXIT_BROKEN_PIPE
     except BaseException as exc:
         interrupt = _interrupt_behind(exc)
-        if interrupt is None or not outermost:
+        # A signal whose exception was lost (raised in a finalizer or a C callback, where Python can only
+        # print it: numba's first compile runs such callbacks) still stopped the command: whatever error the
+        # library raises next is its consequence. The signal's own number says which it was.
+        signalled = fileio.stop_requested
+        if (interrupt is None and signalled is None) or not outermost:
             raise
-        number = interrupt.signum if isinstance(interrupt, Interrupted) else int(signal.SIGINT)
+        if signalled is not None:
+            number = signalled
+        else:
+            number = interrupt.signum if isinstance(interrupt, Interrupted) else int(signal.SIGINT)
         for other in HANDLED:  # hold further signals off until the line is out
             signal.signal(other, signal.SIG_IGN)
         fileio.discard_pending()
@@ -140,6 +161,7 @@ def guarded(command: Callable[..., int], *args: object) -> int:
     finally:
         _depth -= 1
         if outermost:
+            sys.unraisablehook = unraisable
             fileio.stop_requested = None
             for signum, handler in previous.items():
                 signal.signal(signum, handler if handler is not None else signal.SIG_DFL)

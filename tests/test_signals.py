@@ -328,3 +328,39 @@ def test_a_swallowed_interrupt_still_stops_the_outputs(tmp_path: Path, capsys) -
     assert capsys.readouterr().err == "robotsim: interrupted (SIGINT); no output written\n"
     assert os.listdir(tmp_path) == []
     assert fileio.stop_requested is None
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_lost_in_a_callback_still_ends_in_one_line_with_its_own_status(capsys, signum: int) -> None:
+    """A signal that lands in a finalizer or a C callback (numba's first compile runs llvmlite's) raises where
+    Python can only print it; the library then fails with an error of its own that names no interrupt. The
+    command still ends as interrupted by that signal: one line, 128 + its number, no traceback."""
+    from robotsim import interrupts
+
+    class Finalized:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signum)  # the handler raises in here: an "exception ignored"
+
+    def compiling() -> int:
+        Finalized()  # dropped at once
+        raise RuntimeError("no compiled object yet for <Library 'pairs_within_radius'>")
+
+    assert interrupts.guarded(compiling) == 128 + signum
+    assert capsys.readouterr().err == f"robotsim: {STATUS[signum][1]}; no output written\n"
+
+
+def test_a_swallowed_sigterm_that_stops_an_output_is_reported_as_sigterm(tmp_path: Path, capsys) -> None:
+    """The stop an output's commit raises after a swallowed SIGTERM is a plain KeyboardInterrupt: still 143."""
+    from robotsim import fileio, interrupts
+
+    def swallowing() -> int:
+        try:
+            interrupts._on_signal(signal.SIGTERM, None)
+        except KeyboardInterrupt:
+            pass
+        fileio.write_json_atomic(tmp_path / "s.json", {"done": True})
+        return 0
+
+    assert interrupts.guarded(swallowing) == 143
+    assert capsys.readouterr().err == "robotsim: terminated (SIGTERM); no output written\n"
+    assert os.listdir(tmp_path) == []
