@@ -626,6 +626,28 @@ def test_sigint_in_a_serial_sweep_stops_it_between_rows(tmp_path):
     _check_interrupted(result, path, out, [], 130)
 
 
+def test_a_signal_lost_in_a_callback_still_stops_a_serial_sweep(tmp_path, capsys):
+    """A Ctrl-C whose exception is raised where Python can only print it (a finalizer, a C callback: numba's
+    first compile runs llvmlite's) and the library error that follows it: the sweep stops there, and the run it
+    broke is not recorded as failed (a resume runs it)."""
+    sweep = load_sweep(write_sweep(tmp_path))
+
+    class Finalized:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+
+    def runner(task):
+        if task["index"] == 2:
+            Finalized()
+            raise RuntimeError("no compiled object yet for <Library 'pairs_within_radius'>")
+        return run_task(task)
+
+    outcome = run_sweep(sweep, tmp_path / "out", serial=True, progress=False, runner=runner)
+    assert (outcome.status, outcome.exit_status, outcome.ok, outcome.failed) == ("interrupted", 130, 2, 0)
+    assert [row["run"] for row in read_runs(tmp_path / "out" / "runs.csv")] == ["0", "1"]
+    assert "Exception ignored" not in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_sigterm_mid_sweep_exits_143_and_leaves_no_worker(tmp_path):
     result, path, out, children = _interrupt_mid_sweep(tmp_path, signal.SIGTERM)

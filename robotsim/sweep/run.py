@@ -16,6 +16,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
 
+from ..interrupts import quiet_unraisable
 from ..progress import format_duration
 from .engine import _Engine, _execute
 from .spec import Run, Sweep
@@ -154,7 +155,9 @@ def _resumable_rows(path: Path, sweep: Sweep) -> dict[int, dict[str, str]]:
     return kept
 
 
-_SIGNALS: dict[str, Any] = {"defer": False, "pending": None}
+# `seen`: the signal that arrived, kept in case its exception was lost (raised in a finalizer or a C callback,
+# where Python can only print it: numba's first compile runs such callbacks); no row is written after it
+_SIGNALS: dict[str, Any] = {"defer": False, "pending": None, "seen": None}
 
 
 def _install_signal_handlers() -> dict[int, Any]:
@@ -165,12 +168,14 @@ def _install_signal_handlers() -> dict[int, Any]:
         return {}
 
     def handler(signum: int, _frame: Any) -> None:
+        _SIGNALS["seen"] = signum
         if _SIGNALS["defer"]:
             _SIGNALS["pending"] = signum
             return
         raise SweepInterrupted(signum)
 
-    _SIGNALS.update(defer=False, pending=None)
+    _SIGNALS.update(defer=False, pending=None, seen=None, hook=sys.unraisablehook)
+    sys.unraisablehook = quiet_unraisable(sys.unraisablehook, (SweepInterrupted,))
     previous: dict[int, Any] = {}
     for signum in (signal.SIGINT, signal.SIGTERM):
         previous[signum] = signal.signal(signum, handler)
@@ -194,6 +199,8 @@ class _Deferred:
 def _restore_signals(previous: Mapping[int, Any], *, ignore: bool = False) -> None:
     for signum, old in previous.items():
         signal.signal(signum, signal.SIG_IGN if ignore else old)
+    if previous and not ignore and _SIGNALS.get("hook") is not None:
+        sys.unraisablehook = _SIGNALS.pop("hook")
 
 
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None = None, scheduler: str | None = None,
@@ -252,6 +259,8 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
             outcome.startup_seconds = ready - clock
             sent: list[int] = []
             for run, result in _execute(engine, sweep, pending, runner, logs, tasks_sent=sent):
+                if _SIGNALS["seen"] is not None:  # its exception was lost on the way: this row may be its casualty
+                    raise SweepInterrupted(_SIGNALS["seen"])
                 with _Deferred():  # a row is written whole, with its log
                     if logs and "arrays" in result:
                         _save_log(out / "logs" / f"run-{run.index:05d}.npz", result)
