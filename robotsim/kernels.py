@@ -84,6 +84,31 @@ def group_by(rows, n):  # pragma: no cover - compiled
 
 
 @njit
+def _is_sorted(values):  # pragma: no cover - compiled
+    """Whether `values` (K,) is in ascending order (one pass, no early exit: a branch per value would be
+    predicted anyway, but the loop then vectorises)."""
+    ascending = True
+    for k in range(1, values.shape[0]):
+        ascending &= values[k - 1] <= values[k]
+    return ascending
+
+
+@njit
+def _sorted_starts(rows, n):  # pragma: no cover - compiled
+    """(n + 1,) offsets of each value's run in the ascending `rows` (values in 0..n-1): rows start[i] ..
+    start[i + 1] - 1 hold value i, what group_by's counting gives for sorted rows. Each row stores its
+    own end, start[rows[c] + 1] = c + 1 (the last store of a run wins), and the runs of absent values are
+    filled from the left: no count through memory (an increment of the same counter row after row waits
+    for its own store every row)."""
+    start = np.zeros(n + 1, dtype=np.int64)
+    for c in range(rows.shape[0]):
+        start[rows[c] + 1] = c + 1
+    for i in range(n):
+        start[i + 1] = max(start[i + 1], start[i])
+    return start
+
+
+@njit
 def _qp(nx, ny, h, a, b, first, stop, tie, relaxed_tie, work_a, work_b, key, relaxed_b):  # pragma: no cover
     """slide QP of one robot (its half-planes are rows first..stop-1) over the box |u| <= h per axis,
     retried with b relaxed to max(b, 0) if empty: (x, y, was infeasible)."""
@@ -103,23 +128,29 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     unicycle step). rows (C,) must be sorted; near_* (P,) are the proximity pairs; side_memory and until
     (N,) are the deadlock rule's memory, updated in place; step is this step's number."""
     n = u.shape[0]
-    start = np.zeros(n + 1, dtype=np.int64)
-    for c in range(rows.shape[0]):
-        start[rows[c] + 1] += 1
-    for i in range(n):
-        start[i + 1] += start[i]
+    start = _sorted_starts(rows, n)
     # each robot's touching pairs (only those enter the deadlock rule), in the pairs' order: listed once
-    # without branches, so the rule's loops do not branch on touching or not, which comes in no order
-    pair_start, pair_order = group_by(near_receiver, n)
+    # without branches, so the rule's loops do not branch on touching or not, which comes in no order.
+    # The pairs come sorted by receiver from the sensor (then each robot's are a run: no sort needed); the
+    # faulty-sensing path may hand them in another order, grouped by a stable counting sort then.
     touch_start = np.empty(n + 1, dtype=np.int64)
-    touch_pairs = np.empty(pair_order.shape[0] + 1, dtype=np.int64)
+    touch_pairs = np.empty(near_receiver.shape[0] + 1, dtype=np.int64)
     listed = 0
-    for i in range(n):
-        touch_start[i] = listed
-        for q in range(pair_start[i], pair_start[i + 1]):
-            p = pair_order[q]
-            touch_pairs[listed] = p
-            listed += touching[p]
+    if _is_sorted(near_receiver):
+        pair_start = _sorted_starts(near_receiver, n)
+        for i in range(n):
+            touch_start[i] = listed
+            for p in range(pair_start[i], pair_start[i + 1]):
+                touch_pairs[listed] = p
+                listed += touching[p]
+    else:
+        pair_start, pair_order = group_by(near_receiver, n)
+        for i in range(n):
+            touch_start[i] = listed
+            for q in range(pair_start[i], pair_start[i + 1]):
+                p = pair_order[q]
+                touch_pairs[listed] = p
+                listed += touching[p]
     touch_start[n] = listed
     work_a = np.empty((2 * rows.shape[0], 2))  # solve_one's scratch: two rows per half-plane
     work_b = np.empty(2 * rows.shape[0])
@@ -176,10 +207,6 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         escaping = until[i] >= step
         blocked = _hypot_above(ux, uy, DEADLOCK_FLOOR * vmax) and (
             escaping or _share_below(sx, sy, ux, uy, DEADLOCK_KEPT))
-        nominal = kept = 0.0
-        if blocked:
-            nominal = math.hypot(ux, uy)
-            kept = math.hypot(sx, sy)
         if has_targets:
             gx, gy = targets[i, 0], targets[i, 1]
         else:
@@ -206,6 +233,10 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             if left and right:
                 blocked = False
         if blocked:
+            # the two hypotenuses only for robots still blocked here (about one in ten of those found blocked
+            # above, in a packed cluster: most are let go by the goal and pocket tests, which need neither)
+            nominal = math.hypot(ux, uy)
+            kept = math.hypot(sx, sy)
             local = float(sub_count)
             sub_count += 1
             # the blocker: the touching robot most directly in the way of the command
@@ -280,13 +311,24 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
     gamma (|w|^2 - rho^2) / 2 for walls, in numpy's order of operations."""
     pairs = near_receiver.shape[0]
     walls = wall_receiver.shape[0]
-    start = np.zeros(n + 1, dtype=np.int64)
-    for p in range(pairs):
-        start[near_receiver[p] + 1] += 1
+    sorted_pairs = _is_sorted(near_receiver)  # as the sensor hands them: each robot's pairs are a run
+    if sorted_pairs:  # counted by their runs' ends, not one increment through memory per pair (_sorted_starts)
+        start = _sorted_starts(near_receiver, n)
+    else:
+        start = np.zeros(n + 1, dtype=np.int64)
+        for p in range(pairs):
+            start[near_receiver[p] + 1] += 1
+        for i in range(n):
+            start[i + 1] += start[i]
+    # each robot's walls (few, in wall order, not by robot) counted into `wall_before`, then the rows' offsets
+    wall_before = np.zeros(n + 1, dtype=np.int64)
     for q in range(walls):
-        start[wall_receiver[q] + 1] += 1
+        wall_before[wall_receiver[q] + 1] += 1
     for i in range(n):
-        start[i + 1] += start[i]
+        wall_before[i + 1] += wall_before[i]
+    pair_start = start.copy()
+    for i in range(n + 1):
+        start[i] += wall_before[i]
     fill = start[:n].copy()
     total = pairs + walls
     rows = np.empty(total, dtype=np.int64)
@@ -303,12 +345,18 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
         touching[p] = dist[p] < d + reach
         s = share[0] if one_share else share[p]
         i = near_receiver[p]
-        row = fill[i]
-        fill[i] = row + 1
+        if sorted_pairs:  # its place from its run's: no read of the store the pair before made
+            row = p + wall_before[i]
+        else:
+            row = fill[i]
+            fill[i] = row + 1
         rows[row] = i
         normals[row, 0] = zx
         normals[row, 1] = zy
         bounds[row] = s * gamma * (zz - d * d) / 2.0
+    if sorted_pairs:  # the walls go after each robot's pairs
+        for i in range(n):
+            fill[i] = start[i] + (pair_start[i + 1] - pair_start[i])
     one_rho = rho.shape[0] == 1
     for q in range(walls):
         wx, wy = w[q, 0], w[q, 1]
@@ -740,10 +788,10 @@ def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no
     relative = np.empty((count, 2))
     heading = np.empty(count, dtype=np.complex128)
     for c in range(count):
-        turn = back[receiver[c]]
+        turn = back[np.uint64(receiver[c])]  # unsigned: no negative-index fix-up
         tr, ti = turn.real, turn.imag
         relative[c, 0], relative[c, 1] = _turn_into(offset[c, 0], offset[c, 1], tr, ti)
-        own = compass[sender[c]]
+        own = compass[np.uint64(sender[c])]
         hr, hi = _turn_into(own.real, own.imag, tr, ti)
         heading[c] = complex(hr, hi)
     return relative, heading
@@ -770,20 +818,21 @@ def graph_measurements(offset, back, compass, receiver, sender, weight, speed, t
     total = 0.0
     for c in range(count):
         i, j = receiver[c], sender[c]
+        ui, uj = np.uint64(i), np.uint64(j)  # unsigned: indexing without the negative-index fix-up
         if i != current:
             if current >= 0:
                 in_degree[current] = total
             current = i
-            total = in_degree[i]
+            total = in_degree[ui]
         total += weight[c]
-        turn = back[i]
+        turn = back[ui]
         tr, ti = turn.real, turn.imag
         relative[c, 0], relative[c, 1] = _turn_into(offset[c, 0], offset[c, 1], tr, ti)
-        own = compass[j]
+        own = compass[uj]
         hr, hi = _turn_into(own.real, own.imag, tr, ti)
         heading[c] = complex(hr, hi)
-        sender_speed[c] = speed[j]
-        sender_turn_rate[c] = turn_rate[j]
+        sender_speed[c] = speed[uj]
+        sender_turn_rate[c] = turn_rate[uj]
     if current >= 0:
         in_degree[current] = total
     budget = np.empty(n)
@@ -791,7 +840,7 @@ def graph_measurements(offset, back, compass, receiver, sender, weight, speed, t
         budget[i] = max_speed[i] / in_degree[i] if in_degree[i] > 0 else math.inf
     sender_budget = np.empty(count)
     for c in range(count):
-        sender_budget[c] = budget[sender[c]]
+        sender_budget[c] = budget[np.uint64(sender[c])]
     return relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree
 
 
@@ -804,7 +853,7 @@ def proximity_measurements(offset, back, compass, receiver, sender, radius, max_
     near_radius = np.empty(count)
     near_max_speed = np.empty(count)
     for c in range(count):
-        j = sender[c]
+        j = np.uint64(sender[c])  # unsigned: no negative-index fix-up
         near_radius[c] = radius[j]
         near_max_speed[c] = max_speed[j]
     return relative, heading, near_radius, near_max_speed
@@ -866,26 +915,40 @@ def rendezvous_rates(offset, receiver, sender, heading_unit, relative, turn, wei
     (theta_j - theta_i)); relative (E, 2) the sensed offsets p_ij; turn (N,) complex turns into each
     receiver's current frame (delayed measurements) or (0,) for none; weight (E,) a_ij; cap (N,) gains.
     The complex products are numpy's, fma(a, c, -(b d)) + i fma(a, d, b c), and the sums run edge by edge
-    from 0 as np.bincount's do: the same bits as the numpy it replaced."""
+    from 0 as np.bincount's do: the same bits as the numpy it replaced. The sum of a run of edges into one
+    receiver is kept in registers and stored at the run's end (a sum through memory waits for its own
+    store every edge); a receiver met again later goes on from its stored sum: the same additions."""
     n = offset.shape[0]
     rate = np.zeros((n, 2))
     turned = turn.shape[0] > 0
+    current = -1
+    sum_x = sum_y = 0.0
     for c in range(receiver.shape[0]):
         i, j = receiver[c], sender[c]
+        ui, uj = np.uint64(i), np.uint64(j)  # unsigned: indexing without the negative-index fix-up
+        if i != current:
+            if current >= 0:
+                rate[current, 0] = sum_x
+                rate[current, 1] = sum_y
+            current = i
+            sum_x, sum_y = rate[ui, 0], rate[ui, 1]
         hr, hi = heading_unit[c].real, heading_unit[c].imag
-        ex, ey = offset[j, 0], offset[j, 1]
+        ex, ey = offset[uj, 0], offset[uj, 1]
         rx = fma(ex, hr, -(ey * hi))  # e_j turned into the receiver's frame
         ry = fma(ex, hi, ey * hr)
         px, py = relative[c, 0], relative[c, 1]
         if turned:
-            tr, ti = turn[i].real, turn[i].imag
+            tr, ti = turn[ui].real, turn[ui].imag
             px, py = fma(px, tr, -(py * ti)), fma(px, ti, py * tr)
             rx, ry = fma(rx, tr, -(ry * ti)), fma(rx, ti, ry * tr)
-        dx = (px + rx) - offset[i, 0]
-        dy = (py + ry) - offset[i, 1]
-        gain = weight[c] * min(cap[i], cap[j])
-        rate[i, 0] += gain * dx
-        rate[i, 1] += gain * dy
+        dx = (px + rx) - offset[ui, 0]
+        dy = (py + ry) - offset[ui, 1]
+        gain = weight[c] * min(cap[ui], cap[uj])
+        sum_x += gain * dx
+        sum_y += gain * dy
+    if current >= 0:
+        rate[current, 0] = sum_x
+        rate[current, 1] = sum_y
     return rate
 
 

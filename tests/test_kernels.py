@@ -187,11 +187,14 @@ def test_rendezvous_kernel_gives_numpys_bits_with_and_without_delayed_frames():
     weight = rng.uniform(0.1, 2, k)
     cap = rng.uniform(0.1, 5, n)
     turn = np.exp(-1j * rng.uniform(-0.3, 0.3, n))
+    by_receiver = np.argsort(receiver, kind="stable")  # as the sensor hands edges: runs by receiver
     for frames in (None, turn):
-        got = rendezvous_rates(offset, receiver, sender, heading_unit, relative,
-                               np.zeros(0, complex) if frames is None else frames, weight, cap)
-        want = _rendezvous_rates_numpy(offset, receiver, sender, heading_unit, relative, frames, weight, cap)
-        np.testing.assert_array_equal(got, want)
+        for edges in (np.arange(k), by_receiver):  # the sums kept in registers over a run, or met again
+            r, s = receiver[edges], sender[edges]
+            h, p, w = heading_unit[edges], relative[edges], weight[edges]
+            got = rendezvous_rates(offset, r, s, h, p, np.zeros(0, complex) if frames is None else frames, w, cap)
+            want = _rendezvous_rates_numpy(offset, r, s, h, p, frames, w, cap)
+            np.testing.assert_array_equal(got, want)
     # a robot with no in-edges gets a zero rate
     assert np.all(rendezvous_rates(offset, receiver[:0], sender[:0], heading_unit[:0], relative[:0],
                                    np.zeros(0, complex), weight[:0], cap) == 0)
@@ -276,3 +279,85 @@ def test_hypotenuse_comparisons_by_squares_are_exact():
             assert _share_below(a, b, p, q, 0.1) == below(a, b, p, q, 0.1)
     assert _hypot_above(math.nan, 1.0, 0.5) is False and _share_below(math.nan, 0.0, 1.0, 0.0, 0.1) is False
     assert _hypot_above(math.inf, 0.0, 1.0) and not _share_below(math.inf, 0.0, 1e300, 0.0, 0.1)
+
+
+def test_sorted_starts_are_the_counting_sorts_offsets():
+    from robotsim.kernels import _is_sorted, _sorted_starts
+
+    rng = np.random.default_rng(4)
+    for n, k in ((1, 0), (1, 5), (7, 0), (7, 3), (50, 400), (50, 20)):  # values absent at either end too
+        rows = np.sort(rng.integers(0, n, k))
+        assert _is_sorted(rows)
+        np.testing.assert_array_equal(_sorted_starts(rows, n), group_by(rows, n)[0])
+        np.testing.assert_array_equal(_sorted_starts(rows.astype(np.int32), n), group_by(rows, n)[0])
+    assert not _is_sorted(np.array([0, 2, 1])) and _is_sorted(np.zeros(0, dtype=np.int64))
+
+
+def _barrier_numpy(i, z, k, w, distance, share, rho, gamma, reach):
+    """The centre barriers as the numpy code built them: rows grouped by robot by a stable sort of the
+    pairs' then the walls' rows, b = share gamma (|z|^2 - D^2) / 2 and gamma (|w|^2 - rho^2) / 2."""
+    zz = z[:, 0] * z[:, 0] + z[:, 1] * z[:, 1]
+    dist = np.sqrt(zz)
+    robot_b = share * gamma * (zz - distance * distance) / 2.0
+    wall_b = gamma * (w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1] - rho * rho) / 2.0
+    rows = np.concatenate((i, k))
+    order = rows.argsort(kind="stable")
+    normals, bounds = np.concatenate((z, w)), np.concatenate((robot_b, wall_b))
+    return rows[order], normals[order], bounds[order], dist, dist < distance + reach
+
+
+def test_barrier_constraints_are_numpys_rows_for_sorted_and_unsorted_pairs():
+    from robotsim.kernels import barrier_constraints
+
+    rng = np.random.default_rng(12)
+    n, pairs, walls = 80, 900, 60
+    i = np.sort(rng.integers(0, n - 5, pairs))  # the last robots sense nobody
+    z = rng.normal(0, 0.5, (pairs, 2))
+    k = rng.integers(0, n, walls)  # the walls come wall by wall, not by robot
+    w = rng.normal(0, 0.3, (walls, 2))
+    distance = rng.uniform(0.2, 0.3, pairs)
+    for share, rho in ((np.array([0.5]), np.array([0.12])), (rng.uniform(0, 1, pairs), rng.uniform(0.1, 0.2, walls))):
+        for order in (np.arange(pairs), rng.permutation(pairs)):  # as sensed (by receiver), and any order
+            one_share = share if len(share) == 1 else share[order]
+            got = barrier_constraints(i[order], z[order], k, w, distance[order], one_share, rho, 2.0, 0.3, n)
+            want = _barrier_numpy(i[order], z[order], k, w, distance[order], one_share if len(share) > 1 else 0.5,
+                                  rho if len(rho) > 1 else rho[0], 2.0, 0.3)
+            for value, expected in zip(got, want):
+                np.testing.assert_array_equal(value, expected)
+
+
+def test_filter_gives_the_same_bits_whatever_the_order_of_the_robots_pair_runs():
+    # the sensor hands the proximity pairs sorted by receiver (each robot's a run, found without a sort);
+    # the same pairs with the robots' runs in another order (faulty sensing may) go through the counting
+    # sort, and every command, count and escape memory must come out the same, the deadlock rule busy
+    from robotsim.kernels import barrier_constraints
+
+    rng = np.random.default_rng(9)
+    n = 200
+    positions = rng.normal(0, 1.0, (n, 2))  # a dense cluster: robots 0.2 m wide, many touching
+    d = positions[None, :, :] - positions[:, None, :]
+    near = (np.hypot(d[..., 0], d[..., 1]) < 0.7) & ~np.eye(n, dtype=bool)
+    receiver, sender = near.nonzero()
+    z = d[receiver, sender]
+    distance = np.full(len(receiver), 0.22)
+    rows, normals, bounds, dist, touching = barrier_constraints(
+        receiver, z, np.zeros(0, dtype=np.int64), np.zeros((0, 2)), distance, np.array([0.5]), np.array([0.1]),
+        2.0, 0.3, n)
+    targets = -positions + rng.normal(0, 0.1, (n, 2))  # everyone wants the middle
+    u = 0.5 * targets / np.hypot(targets[:, 0], targets[:, 1])[:, None]
+    max_speed, turn = np.full(n, 0.5), np.full(n, 1.2)
+    runs = rng.permutation(n)  # the robots' runs shuffled, each robot's pairs kept in their order
+    shuffled = np.lexsort((np.arange(len(receiver)), runs[receiver]))
+    answers = []
+    for order in (np.arange(len(receiver)), shuffled):
+        side, until = np.zeros(n), np.zeros(n, dtype=np.int64)
+        until[::7] = 10  # some robots escaping already
+        out = np.empty((n, 2))
+        counts = filter_commands(u, targets, True, max_speed, turn, rows, normals, bounds, receiver[order],
+                                 z[order], distance[order], dist[order], touching[order], 1.0, side, until, 5,
+                                 150, out)
+        answers.append((counts, out, side, until))
+    assert answers[0][0][1] > 0 and answers[0][0][0] > n // 2  # robots turned by the deadlock rule, most changed
+    assert answers[0][0] == answers[1][0]
+    for got, want in zip(answers[1][1:], answers[0][1:]):
+        np.testing.assert_array_equal(got, want)
