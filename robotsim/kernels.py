@@ -141,8 +141,8 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         for i in range(n):
             touch_start[i] = listed
             for p in range(pair_start[i], pair_start[i + 1]):
-                touch_pairs[listed] = p
-                listed += touching[p]
+                touch_pairs[np.uint64(listed)] = p
+                listed += touching[np.uint64(p)]
     else:
         pair_start, pair_order = group_by(near_receiver, n)
         for i in range(n):
@@ -177,7 +177,8 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         rows_i = c1 - c0
         count = 0
         for c in range(c0, c1):
-            ax, ay, bc = normals[c, 0], normals[c, 1], bounds[c]
+            uc = np.uint64(c)  # unsigned: indexing without the negative-index fix-up (here and below)
+            ax, ay, bc = normals[uc, 0], normals[uc, 1], bounds[uc]
             binds = abs(ax) * vmax + abs(ay) * vmax > bc
             zero = ax * ax + ay * ay < 1e-24
             bad |= binds & zero
@@ -185,7 +186,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             violation = ax * sx + ay * sy - bc
             needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))
             odd |= keep & (violation != violation)
-            kept = rows_i + count
+            kept = np.uint64(rows_i + count)
             key[kept] = violation
             work_a[kept, 0] = ax
             work_a[kept, 1] = ay
@@ -214,7 +215,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         p0, p1 = touch_start[i], touch_start[i + 1]
         if blocked and has_targets:  # a touching robot sits on the goal: the cluster is packed there
             for q in range(p0, p1):
-                p = touch_pairs[q]
+                p = np.uint64(touch_pairs[np.uint64(q)])
                 if _hypot_below(gx - near_z[p, 0], gy - near_z[p, 1], GOAL_TAKEN * pair_distance[p]):
                     blocked = False
                     break
@@ -222,7 +223,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             left = right = False
             goal_distance = math.hypot(gx, gy)
             for q in range(p0, p1):
-                p = touch_pairs[q]
+                p = np.uint64(touch_pairs[np.uint64(q)])
                 zx, zy = near_z[p, 0], near_z[p, 1]
                 if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[p]):
                     cross = gx * zy - gy * zx
@@ -346,9 +347,9 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
         s = share[0] if one_share else share[p]
         i = near_receiver[p]
         if sorted_pairs:  # its place from its run's: no read of the store the pair before made
-            row = p + wall_before[i]
+            row = np.uint64(p + wall_before[np.uint64(i)])  # unsigned: no negative-index fix-up
         else:
-            row = fill[i]
+            row = np.uint64(fill[i])
             fill[i] = row + 1
         rows[row] = i
         normals[row, 0] = zx
@@ -421,8 +422,9 @@ def _forward_interval(a, b, first, stop, relaxed):  # pragma: no cover - compile
     max(b, 0) if asked)."""
     lo, hi = -math.inf, math.inf
     for c in range(first, stop):  # the quotient taken for every row and kept by a select, not a branch on
-        zx = a[c, 0]  # the sign of z_x (robots ahead and behind come in no order)
-        bound = max(b[c], 0.0) if relaxed else b[c]
+        uc = np.uint64(c)  # the sign of z_x (robots ahead and behind come in no order); unsigned: no fix-up
+        zx = a[uc, 0]
+        bound = max(b[uc], 0.0) if relaxed else b[uc]
         quotient = bound / zx
         hi = min(hi, quotient) if zx > AHEAD_SLOPE else hi
         lo = max(lo, quotient) if zx < -AHEAD_SLOPE else lo
@@ -501,7 +503,8 @@ def solve_one(nx, ny, hx, hy, a, b, first, stop, tie, work_a, work_b, key):  # p
     rows = stop - first
     count = 0
     for c in range(first, stop):  # the half-planes that can bind, kept in input order in scratch rows K..2K-1
-        ax, ay, bc = a[c, 0], a[c, 1], b[c]
+        uc = np.uint64(c)  # unsigned: indexing without the negative-index fix-up
+        ax, ay, bc = a[uc, 0], a[uc, 1], b[uc]
         binds = abs(ax) * hx + abs(ay) * hy > bc  # else it holds on the whole box: it can never bind
         zero = ax * ax + ay * ay < 1e-24
         bad |= binds & zero  # a zero normal with b < 0: no command meets it
@@ -509,7 +512,7 @@ def solve_one(nx, ny, hx, hy, a, b, first, stop, tie, work_a, work_b, key):  # p
         violation = ax * x + ay * y - bc
         needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))  # is the box optimum violated at all?
         odd |= keep & (violation != violation)
-        kept = rows + count  # every row is written, the kept ones advance: no branch to mispredict
+        kept = np.uint64(rows + count)  # every row is written, the kept ones advance: no branch to mispredict
         key[kept] = violation
         work_a[kept, 0] = ax
         work_a[kept, 1] = ay
@@ -526,15 +529,17 @@ def _ordered_solve(nx, ny, hx, hy, x, y, bad, odd, rows, count, tie, work_a, wor
     count - 1 (input order, key their violations at the box optimum (x, y), odd: one is nan), ordered
     into rows 0..count-1 and solved by Seidel's pass from (x, y); `bad` so far."""
     for c in range(count):  # each row's place by decreasing violation, stable
-        violation = key[rows + c]
+        source = np.uint64(rows + c)  # unsigned: indexing without the negative-index fix-up
+        violation = key[source]
         place = 0
         for d in range(count):
-            other = key[rows + d]
+            other = key[np.uint64(rows + d)]
             place += (other > violation) | ((other == violation) & (d < c))
-        key[place] = violation
-        work_a[place, 0] = work_a[rows + c, 0]
-        work_a[place, 1] = work_a[rows + c, 1]
-        work_b[place] = work_b[rows + c]
+        target = np.uint64(place)
+        key[target] = violation
+        work_a[target, 0] = work_a[source, 0]
+        work_a[target, 1] = work_a[source, 1]
+        work_b[target] = work_b[source]
     near = odd
     for k in range(1, count):
         near |= _near_tie(tie, key[k - 1], key[k])
@@ -703,12 +708,16 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
     safety range's 22,000 candidates in the packed case). Memory traffic is the rest of the cost (48,600
     candidates in, 60,000 rows out, packed at N = 1000), so no per-candidate array is kept beyond the
     kept candidates' numbers and squared distances: the offsets are taken again from the positions (a few
-    kilobytes, in cache) as the rows are written, the same differences as before."""
+    kilobytes, in cache) as the rows are written, the same differences as before. The kept candidates'
+    numbers are int32 (fewer than 2^31 candidates: 16 GB of them), and every gather and store indexes
+    with unsigned integers (numba's fix-up of negative indices is a few instructions each)."""
     count = receiver.shape[0]
+    if count >= 2 ** 31:  # the kept candidates' numbers are int32 (half the traffic of int64)
+        raise ValueError("radius_queries: 2^31 candidate pairs or more")
     queries = limits.shape[0]
     widest_first = np.argsort(-limits, kind="mergesort")
-    kept_of = [np.empty(0, dtype=np.int64) for _ in range(queries)]  # candidate numbers kept by each query
-    source = np.empty(0, dtype=np.int64)
+    kept_of = [np.empty(0, dtype=np.int32) for _ in range(queries)]  # candidate numbers kept by each query
+    source = np.empty(0, dtype=np.int32)
     source_d2 = np.empty(0)
     for q in range(queries):
         k = widest_first[q]
@@ -716,25 +725,26 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
         # every candidate is written, the kept ones advance the row: no branch to mispredict on a coin-flip
         # comparison; each query keeps its squared distances beside its candidates for the next one
         if q == 0:  # the widest: the geometry of every candidate, from the positions
-            chosen = np.empty(count + 1, dtype=np.int64)
+            chosen = np.empty(count + 1, dtype=np.int32)
             chosen_d2 = np.empty(count + 1)
             row = 0
             for c in range(count):
-                i, j = receiver[c], sender[c]
+                # unsigned indices (here and below): no negative-index fix-up at each gather and store
+                i, j = np.uint64(receiver[c]), np.uint64(sender[c])
                 dx = positions[j, 0] - positions[i, 0]
                 dy = positions[j, 1] - positions[i, 1]
                 d2 = dx * dx + dy * dy
-                chosen[row] = c
-                chosen_d2[row] = d2
+                chosen[np.uint64(row)] = c
+                chosen_d2[np.uint64(row)] = d2
                 row += d2 <= limit
         else:
-            chosen = np.empty(source.shape[0] + 1, dtype=np.int64)
+            chosen = np.empty(source.shape[0] + 1, dtype=np.int32)
             chosen_d2 = np.empty(source.shape[0] + 1)
             row = 0
             for c in range(source.shape[0]):
                 d2 = source_d2[c]
-                chosen[row] = source[c]
-                chosen_d2[row] = d2
+                chosen[np.uint64(row)] = source[c]
+                chosen_d2[np.uint64(row)] = d2
                 row += d2 <= limit
         chosen = chosen[:row]
         kept_of[k] = chosen
@@ -760,15 +770,16 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
         pair_row = pair_start[k]
         pairs_too = once[k]
         for c in range(chosen.shape[0]):  # the offsets again from the positions (in cache), not stored
-            index = chosen[c]
+            index = np.uint64(chosen[c])
             i, j = receiver[index], sender[index]
-            out_receiver[row + c] = i
-            out_sender[row + c] = j
-            out_offset[row + c, 0] = positions[j, 0] - positions[i, 0]
-            out_offset[row + c, 1] = positions[j, 1] - positions[i, 1]
+            ui, uj, out = np.uint64(i), np.uint64(j), np.uint64(row + c)
+            out_receiver[out] = i
+            out_sender[out] = j
+            out_offset[out, 0] = positions[uj, 0] - positions[ui, 0]
+            out_offset[out, 1] = positions[uj, 1] - positions[ui, 1]
             if pairs_too:
-                out_pairs[pair_row, 0] = i
-                out_pairs[pair_row, 1] = j
+                out_pairs[np.uint64(pair_row), 0] = i
+                out_pairs[np.uint64(pair_row), 1] = j
                 pair_row += i < j
     return start, out_receiver, out_sender, out_offset, pair_start, out_pairs[:pair_start[queries]]
 
