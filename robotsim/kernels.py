@@ -186,11 +186,11 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             violation = ax * sx + ay * sy - bc
             needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))
             odd |= keep & (violation != violation)
-            kept = np.uint64(rows_i + count)
-            key[kept] = violation
-            work_a[kept, 0] = ax
-            work_a[kept, 1] = ay
-            work_b[kept] = bc
+            slot = np.uint64(rows_i + count)
+            key[slot] = violation
+            work_a[slot, 0] = ax
+            work_a[slot, 1] = ay
+            work_b[slot] = bc
             count += keep
         if needy:
             sx, sy, bad = _ordered_solve(ux, uy, vmax, vmax, sx, sy, bad, odd, rows_i, count, float(i), work_a,
@@ -215,17 +215,18 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         p0, p1 = touch_start[i], touch_start[i + 1]
         if blocked and has_targets:  # a touching robot sits on the goal: the cluster is packed there
             for q in range(p0, p1):
-                p = np.uint64(touch_pairs[np.uint64(q)])
-                if _hypot_below(gx - near_z[p, 0], gy - near_z[p, 1], GOAL_TAKEN * pair_distance[p]):
+                touching_pair = np.uint64(touch_pairs[np.uint64(q)])
+                zx, zy = near_z[touching_pair, 0], near_z[touching_pair, 1]
+                if _hypot_below(gx - zx, gy - zy, GOAL_TAKEN * pair_distance[touching_pair]):
                     blocked = False
                     break
         if blocked:  # a pocket: touching robots ahead on both sides of the line to the goal
             left = right = False
             goal_distance = math.hypot(gx, gy)
             for q in range(p0, p1):
-                p = np.uint64(touch_pairs[np.uint64(q)])
-                zx, zy = near_z[p, 0], near_z[p, 1]
-                if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[p]):
+                touching_pair = np.uint64(touch_pairs[np.uint64(q)])
+                zx, zy = near_z[touching_pair, 0], near_z[touching_pair, 1]
+                if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[touching_pair]):
                     cross = gx * zy - gy * zx
                     if cross > 0:
                         left = True
@@ -347,14 +348,14 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
         s = share[0] if one_share else share[p]
         i = near_receiver[p]
         if sorted_pairs:  # its place from its run's: no read of the store the pair before made
-            row = np.uint64(p + wall_before[np.uint64(i)])  # unsigned: no negative-index fix-up
+            place = np.uint64(p + wall_before[np.uint64(i)])  # unsigned: no negative-index fix-up
         else:
-            row = np.uint64(fill[i])
-            fill[i] = row + 1
-        rows[row] = i
-        normals[row, 0] = zx
-        normals[row, 1] = zy
-        bounds[row] = s * gamma * (zz - d * d) / 2.0
+            place = np.uint64(fill[i])
+            fill[i] += 1
+        rows[place] = i
+        normals[place, 0] = zx
+        normals[place, 1] = zy
+        bounds[place] = s * gamma * (zz - d * d) / 2.0
     if sorted_pairs:  # the walls go after each robot's pairs
         for i in range(n):
             fill[i] = start[i] + (pair_start[i + 1] - pair_start[i])
