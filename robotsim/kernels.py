@@ -1181,16 +1181,32 @@ def spread_and_speed(poses, velocities, max_speed, pairwise):  # pragma: no cove
     """(largest distance of a centre from the centroid (m), mean speed (m/s), largest max_speed (m/s)) of
     N > 0 robots (poses (N, 3), velocities (N, 3), max_speed (N,)): what the convergence test of point laws
     reads (robotsim.laws.Law.condition, Group.at_rest), in numpy's order of operations (the centroid as
-    _column_means sums it, the mean speed pairwise, as np.add.reduce does), so the same bits."""
+    _column_means sums it, the mean speed pairwise, as np.add.reduce does), so the same bits.
+
+    The spread is the largest of the centres' hypotenuses, found by their squares: a centre whose square
+    is below (1 - 1e-9) times the largest cannot have the largest hypotenuse (the roundings of both are
+    below 1e-15), so the hypotenuse (a libm call) is taken only for the few near the top; for every centre
+    where a square is nan or could leave float range (libm's hypot then answers what the squares
+    cannot: hypot(nan, inf) is inf)."""
     count = poses.shape[0]
     centroid = _column_means(poses[:, :2], pairwise)
     cx, cy = centroid[0], centroid[1]
-    spread = -math.inf
     speeds = np.empty(count)
     fastest = -math.inf
+    top = -math.inf
+    odd = False
     for i in range(count):
-        spread = _nan_max(spread, math.hypot(poses[i, 0] - cx, poses[i, 1] - cy))
+        dx, dy = poses[i, 0] - cx, poses[i, 1] - cy
+        square = dx * dx + dy * dy
+        top = max(top, square)
+        odd |= square != square
         speeds[i] = math.hypot(velocities[i, 0], velocities[i, 1])
+    near_top = top * (1.0 - 1e-9) if 1e-280 < top < 1e280 and not odd else -math.inf
+    spread = -math.inf
+    for i in range(count):
+        dx, dy = poses[i, 0] - cx, poses[i, 1] - cy
+        if not dx * dx + dy * dy < near_top:
+            spread = _nan_max(spread, math.hypot(dx, dy))
     for i in range(max_speed.shape[0]):
         fastest = _nan_max(fastest, max_speed[i])
     return spread, (0.0 + _pairwise_sum(speeds, 0, count)) / count, fastest

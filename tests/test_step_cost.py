@@ -360,3 +360,24 @@ def test_a_sweep_stops_on_a_signal_that_numba_wrapped_in_its_own_error(monkeypat
     monkeypatch.setattr(Simulation, "step", failing_step)
     row = run_task(task)
     assert row["status"] == "failed" and row["error"].startswith("SystemError")
+
+
+def test_the_spread_found_by_squares_is_the_largest_hypotenuse_at_near_ties_and_float_range_ends():
+    # spread_and_speed takes the hypotenuse only for centres whose square is near the largest: on a ring
+    # (every centre nearly as far as the farthest, ulps apart) and where the squares underflow, overflow or
+    # are nan it must still give np.hypot(...).max()'s bits
+    rng = np.random.default_rng(17)
+    n = 257
+    angle = rng.uniform(-np.pi, np.pi, n)
+    ring = np.column_stack((np.cos(angle), np.sin(angle), angle)) * (1 + rng.integers(-4, 5, (n, 1)) * 2.0 ** -52)
+    ring[:, 2] = angle
+    velocities, max_speed = rng.normal(size=(n, 3)), rng.uniform(0.1, 2.0, n)
+    for scale in (1e-160, 1e-145, 1e-3, 1.0, 1e5, 1e145, 1e160):
+        poses = ring.copy()
+        poses[:, :2] *= scale
+        for laid_out in layouts(poses):
+            assert spread(laid_out, velocities, max_speed) == numpy_spread_and_speed(laid_out, velocities,
+                                                                                     max_speed)
+    poses = ring.copy()
+    poses[3, 1] = np.inf  # the centroid inf: offsets inf and nan (hypot(nan, inf) is inf, of nan and 1 nan)
+    np.testing.assert_equal(spread(poses, velocities, max_speed), numpy_spread_and_speed(poses, velocities, max_speed))
