@@ -37,6 +37,7 @@ from .kernels import (
     pairs_within_radius,
     proximity_measurements,
     radius_queries,
+    unordered_pairs_within,
     wall_measurements,
     wall_offsets,
 )
@@ -214,6 +215,10 @@ class NeighbourSearch:
         """(K, 2) unordered pairs i < j closer than `radius` (m)."""
         if self._candidates is not None and 0 < radius <= self.cutoff:
             hit = self._pair_cache.get(radius)
+            if hit is None and radius not in self._planned:  # pairs alone: no directed rows
+                receiver, sender = self._candidates
+                hit = self._pair_cache[radius] = unordered_pairs_within(self.positions, receiver, sender,
+                                                                        radius * radius)
             if hit is None:
                 self._answered(radius, True)
                 hit = self._pair_cache[radius]
