@@ -315,23 +315,26 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
     walls = wall_receiver.shape[0]
     sorted_pairs = _is_sorted(near_receiver)  # as the sensor hands them: each robot's pairs are a run
     if sorted_pairs:  # counted by their runs' ends, not one increment through memory per pair (_sorted_starts)
-        start = _sorted_starts(near_receiver, n)
+        pair_start = _sorted_starts(near_receiver, n)
     else:
-        start = np.zeros(n + 1, dtype=np.int64)
+        pair_start = np.zeros(n + 1, dtype=np.int64)
         for p in range(pairs):
-            start[near_receiver[p] + 1] += 1
+            pair_start[near_receiver[p] + 1] += 1
         for i in range(n):
-            start[i + 1] += start[i]
-    # each robot's walls (few, in wall order, not by robot) counted into `wall_before`, then the rows' offsets
-    wall_before = np.zeros(n + 1, dtype=np.int64)
+            pair_start[i + 1] += pair_start[i]
+    # each robot's walls (few, in wall order, not by robot) counted, then in one pass over robots: where
+    # each robot's rows start (its pairs, then its walls), how many walls come before them (`wall_before`:
+    # a sorted pair's row is its number plus that), and where its walls go (`fill`)
+    wall_count = np.zeros(n, dtype=np.int64)
     for q in range(walls):
-        wall_before[wall_receiver[q] + 1] += 1
+        wall_count[wall_receiver[q]] += 1
+    wall_before = np.empty(n, dtype=np.int64)
+    fill = np.empty(n, dtype=np.int64)
+    before = 0
     for i in range(n):
-        wall_before[i + 1] += wall_before[i]
-    pair_start = start.copy()
-    for i in range(n + 1):
-        start[i] += wall_before[i]
-    fill = start[:n].copy()
+        wall_before[i] = before
+        fill[i] = pair_start[i] + before  # the pairs' rows first (unsorted pairs fill them in turn)
+        before += wall_count[i]
     total = pairs + walls
     rows = np.empty(total, dtype=np.int64)
     normals = np.empty((total, 2))
@@ -356,9 +359,9 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
         normals[place, 0] = zx
         normals[place, 1] = zy
         bounds[place] = s * gamma * (zz - d * d) / 2.0
-    if sorted_pairs:  # the walls go after each robot's pairs
+    if sorted_pairs and walls:  # the walls go after each robot's pairs
         for i in range(n):
-            fill[i] = start[i] + (pair_start[i + 1] - pair_start[i])
+            fill[i] = pair_start[i + 1] + wall_before[i]
     one_rho = rho.shape[0] == 1
     for q in range(walls):
         wx, wy = w[q, 0], w[q, 1]
