@@ -84,28 +84,27 @@ def group_by(rows, n):  # pragma: no cover - compiled
 
 
 @njit
-def _is_sorted(values):  # pragma: no cover - compiled
-    """Whether `values` (K,) is in ascending order (one pass, no early exit: a branch per value would be
-    predicted anyway, but the loop then vectorises)."""
-    ascending = True
-    for k in range(1, values.shape[0]):
-        ascending &= values[k - 1] <= values[k]
-    return ascending
-
-
-@njit
-def _sorted_starts(rows, n):  # pragma: no cover - compiled
-    """(n + 1,) offsets of each value's run in the ascending `rows` (values in 0..n-1): rows start[i] ..
-    start[i + 1] - 1 hold value i, what group_by's counting gives for sorted rows. Each row stores its
-    own end, start[rows[c] + 1] = c + 1 (the last store of a run wins), and the runs of absent values are
-    filled from the left: no count through memory (an increment of the same counter row after row waits
-    for its own store every row)."""
+def _run_starts(rows, n):  # pragma: no cover - compiled
+    """(n + 1,) offsets of each value's run in `rows` (values in 0..n-1), and whether rows ascend, in one
+    pass: for ascending rows, rows start[i] .. start[i + 1] - 1 hold value i, what group_by's counting
+    gives (for others the offsets mean nothing). Each row stores its own end, start[rows[c] + 1] = c + 1
+    (the last store of a run wins), and the runs of absent values are filled from the left: no count
+    through memory (an increment of the same counter row after row waits for its own store every row),
+    and one pass over rows that are cold in cache (a pass to check the order, then one to count, cost
+    more in a run than the work itself)."""
     start = np.zeros(n + 1, dtype=np.int64)
+    ascending = True
+    previous = rows[0] if rows.shape[0] else 0
     for c in range(rows.shape[0]):
-        start[rows[c] + 1] = c + 1
+        value = rows[c]
+        ascending &= previous <= value
+        previous = value
+        start[np.uint64(value + 1)] = c + 1  # unsigned: no negative-index fix-up
+    last = 0
     for i in range(n):
-        start[i + 1] = max(start[i + 1], start[i])
-    return start
+        last = max(last, start[i + 1])
+        start[i + 1] = last
+    return start, ascending
 
 
 @njit
@@ -128,7 +127,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     unicycle step). rows (C,) must be sorted; near_* (P,) are the proximity pairs; side_memory and until
     (N,) are the deadlock rule's memory, updated in place; step is this step's number."""
     n = u.shape[0]
-    start = _sorted_starts(rows, n)
+    start, _ = _run_starts(rows, n)  # (rows come sorted)
     # each robot's touching pairs (only those enter the deadlock rule), in the pairs' order: listed once
     # without branches, so the rule's loops do not branch on touching or not, which comes in no order.
     # The pairs come sorted by receiver from the sensor (then each robot's are a run: no sort needed); the
@@ -136,8 +135,8 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     touch_start = np.empty(n + 1, dtype=np.int64)
     touch_pairs = np.empty(near_receiver.shape[0] + 1, dtype=np.int64)
     listed = 0
-    if _is_sorted(near_receiver):
-        pair_start = _sorted_starts(near_receiver, n)
+    pair_start, ascending = _run_starts(near_receiver, n)
+    if ascending:
         for i in range(n):
             touch_start[i] = listed
             for p in range(pair_start[i], pair_start[i + 1]):
@@ -313,27 +312,14 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
     gamma (|w|^2 - rho^2) / 2 for walls, in numpy's order of operations."""
     pairs = near_receiver.shape[0]
     walls = wall_receiver.shape[0]
-    sorted_pairs = _is_sorted(near_receiver)  # as the sensor hands them: each robot's pairs are a run
-    if sorted_pairs:  # counted by their runs' ends, not one increment through memory per pair (_sorted_starts)
-        pair_start = _sorted_starts(near_receiver, n)
-    else:
-        pair_start = np.zeros(n + 1, dtype=np.int64)
-        for p in range(pairs):
-            pair_start[near_receiver[p] + 1] += 1
-        for i in range(n):
-            pair_start[i + 1] += pair_start[i]
-    # each robot's walls (few, in wall order, not by robot) counted, then in one pass over robots: where
-    # each robot's rows start (its pairs, then its walls), how many walls come before them (`wall_before`:
-    # a sorted pair's row is its number plus that), and where its walls go (`fill`)
+    # each robot's walls (few, in wall order, not by robot) counted, and how many walls come before its rows
     wall_count = np.zeros(n, dtype=np.int64)
     for q in range(walls):
         wall_count[wall_receiver[q]] += 1
     wall_before = np.empty(n, dtype=np.int64)
-    fill = np.empty(n, dtype=np.int64)
     before = 0
     for i in range(n):
         wall_before[i] = before
-        fill[i] = pair_start[i] + before  # the pairs' rows first (unsorted pairs fill them in turn)
         before += wall_count[i]
     total = pairs + walls
     rows = np.empty(total, dtype=np.int64)
@@ -342,6 +328,12 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
     dist = np.empty(pairs)
     touching = np.empty(pairs, dtype=np.bool_)
     one_share = share.shape[0] == 1
+    # One pass over the pairs, as the sensor hands them, sorted by receiver: a pair's row is then its number
+    # plus the walls of the robots before its own (no count through memory, and no pass just to group them).
+    # Pairs in another order (faulty sensing may reorder them) are placed again below, by a counting sort.
+    pair_end = np.zeros(n + 1, dtype=np.int64)  # one past each robot's last pair (sorted pairs)
+    ascending = True
+    previous = near_receiver[0] if pairs else 0
     for p in range(pairs):
         zx, zy = z[p, 0], z[p, 1]
         zz = zx * zx + zy * zy
@@ -350,18 +342,39 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
         touching[p] = dist[p] < d + reach
         s = share[0] if one_share else share[p]
         i = near_receiver[p]
-        if sorted_pairs:  # its place from its run's: no read of the store the pair before made
-            place = np.uint64(p + wall_before[np.uint64(i)])  # unsigned: no negative-index fix-up
-        else:
-            place = np.uint64(fill[i])
-            fill[i] += 1
+        ascending &= previous <= i
+        previous = i
+        ui = np.uint64(i)  # unsigned: indexing without the negative-index fix-up
+        pair_end[np.uint64(i + 1)] = p + 1
+        place = np.uint64(p + wall_before[ui])
         rows[place] = i
         normals[place, 0] = zx
         normals[place, 1] = zy
         bounds[place] = s * gamma * (zz - d * d) / 2.0
-    if sorted_pairs and walls:  # the walls go after each robot's pairs
+    fill = np.empty(n, dtype=np.int64)  # where each robot's next row goes
+    if ascending:  # its walls after its pairs: the runs' ends filled from the left for robots with none
+        last = 0
         for i in range(n):
-            fill[i] = pair_start[i + 1] + wall_before[i]
+            last = max(last, pair_end[i + 1])
+            fill[i] = last + wall_before[i]
+    else:  # a stable counting sort of the pairs by receiver, the same rows in numpy's order
+        count = np.zeros(n + 1, dtype=np.int64)
+        for p in range(pairs):
+            count[near_receiver[p] + 1] += 1
+        for i in range(n):
+            count[i + 1] += count[i]
+            fill[i] = count[i] + wall_before[i]
+        for p in range(pairs):
+            zx, zy = z[p, 0], z[p, 1]
+            d = distance[p]
+            s = share[0] if one_share else share[p]
+            i = near_receiver[p]
+            row = fill[i]
+            fill[i] = row + 1
+            rows[row] = i
+            normals[row, 0] = zx
+            normals[row, 1] = zy
+            bounds[row] = s * gamma * ((zx * zx + zy * zy) - d * d) / 2.0
     one_rho = rho.shape[0] == 1
     for q in range(walls):
         wx, wy = w[q, 0], w[q, 1]

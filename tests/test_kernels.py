@@ -281,16 +281,18 @@ def test_hypotenuse_comparisons_by_squares_are_exact():
     assert _hypot_above(math.inf, 0.0, 1.0) and not _share_below(math.inf, 0.0, 1e300, 0.0, 0.1)
 
 
-def test_sorted_starts_are_the_counting_sorts_offsets():
-    from robotsim.kernels import _is_sorted, _sorted_starts
+def test_run_starts_are_the_counting_sorts_offsets_and_tell_the_order():
+    from robotsim.kernels import _run_starts
 
     rng = np.random.default_rng(4)
     for n, k in ((1, 0), (1, 5), (7, 0), (7, 3), (50, 400), (50, 20)):  # values absent at either end too
         rows = np.sort(rng.integers(0, n, k))
-        assert _is_sorted(rows)
-        np.testing.assert_array_equal(_sorted_starts(rows, n), group_by(rows, n)[0])
-        np.testing.assert_array_equal(_sorted_starts(rows.astype(np.int32), n), group_by(rows, n)[0])
-    assert not _is_sorted(np.array([0, 2, 1])) and _is_sorted(np.zeros(0, dtype=np.int64))
+        for laid in (rows, rows.astype(np.int32)):
+            start, ascending = _run_starts(laid, n)
+            assert ascending
+            np.testing.assert_array_equal(start, group_by(rows, n)[0])
+    assert not _run_starts(np.array([0, 2, 1]), 3)[1] and not _run_starts(np.array([1, 0]), 2)[1]
+    assert _run_starts(np.zeros(0, dtype=np.int64), 4)[1]
 
 
 def _barrier_numpy(i, z, k, w, distance, share, rho, gamma, reach):
