@@ -127,7 +127,9 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     unicycle step). rows (C,) must be sorted; near_* (P,) are the proximity pairs; side_memory and until
     (N,) are the deadlock rule's memory, updated in place; step is this step's number."""
     n = u.shape[0]
-    start, _ = _run_starts(rows, n)  # (rows come sorted)
+    start, ascending = _run_starts(rows, n)
+    if not ascending:  # the robots' half-planes are taken as runs of rows
+        raise ValueError("filter_commands: rows must be sorted")
     # each robot's touching pairs (only those enter the deadlock rule), in the pairs' order: listed once
     # without branches, so the rule's loops do not branch on touching or not, which comes in no order.
     # The pairs come sorted by receiver from the sensor (then each robot's are a run: no sort needed); the

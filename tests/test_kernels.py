@@ -382,3 +382,16 @@ def test_pairs_alone_are_the_radius_querys_unordered_pairs_in_its_order():
         np.testing.assert_array_equal(got, want)
         if radius == 1.2:
             assert 0 < len(got) < k // 2
+
+
+def test_the_filter_refuses_half_planes_not_grouped_by_robot():
+    import pytest
+
+    n = 3
+    u, out = np.zeros((n, 2)), np.empty((n, 2))
+    rows = np.array([1, 0, 2])  # the runs of rows are each robot's half-planes: they must come sorted
+    none = np.zeros(0, dtype=np.int64)
+    with pytest.raises(ValueError, match="sorted"):
+        filter_commands(u, u, False, np.ones(n), np.ones(n), rows, np.ones((3, 2)), np.ones(3), none,
+                        np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.bool_), 1.0, np.zeros(n),
+                        np.zeros(n, dtype=np.int64), 1, 150, out)
