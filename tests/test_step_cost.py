@@ -380,4 +380,6 @@ def test_the_spread_found_by_squares_is_the_largest_hypotenuse_at_near_ties_and_
                                                                                      max_speed)
     poses = ring.copy()
     poses[3, 1] = np.inf  # the centroid inf: offsets inf and nan (hypot(nan, inf) is inf, of nan and 1 nan)
-    np.testing.assert_equal(spread(poses, velocities, max_speed), numpy_spread_and_speed(poses, velocities, max_speed))
+    with np.errstate(invalid="ignore"):  # inf - inf in the reference's offsets
+        want = numpy_spread_and_speed(poses, velocities, max_speed)
+    np.testing.assert_equal(spread(poses, velocities, max_speed), want)
