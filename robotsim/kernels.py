@@ -1376,14 +1376,17 @@ def unpack_robots(state, rows, columns, poses, velocities):  # pragma: no cover 
     rows[k] of state (bodies, 6), its x, y, angle into poses[k] (the angle wrapped to (-pi, pi] as
     robotsim.geometry.wrap_angle wraps it) and vx, vy, omega into velocities[k]; `columns` says where each
     of the six sits in a record."""
+    # unsigned indices: no negative-index fix-up at each of the seven gathers a robot
+    x, y, angle = np.uint64(columns[0]), np.uint64(columns[1]), np.uint64(columns[2])
+    vx, vy, spin = np.uint64(columns[3]), np.uint64(columns[4]), np.uint64(columns[5])
     for k in range(rows.shape[0]):
-        r = rows[k]
-        poses[k, 0] = state[r, columns[0]]
-        poses[k, 1] = state[r, columns[1]]
-        poses[k, 2] = _wrap(state[r, columns[2]])
-        velocities[k, 0] = state[r, columns[3]]
-        velocities[k, 1] = state[r, columns[4]]
-        velocities[k, 2] = state[r, columns[5]]
+        r = np.uint64(rows[k])
+        poses[k, 0] = state[r, x]
+        poses[k, 1] = state[r, y]
+        poses[k, 2] = _wrap(state[r, angle])
+        velocities[k, 0] = state[r, vx]
+        velocities[k, 1] = state[r, vy]
+        velocities[k, 2] = state[r, spin]
 
 
 @njit
@@ -1391,8 +1394,10 @@ def aim_angles(state, rows, angle_column, spin_column, dt):  # pragma: no cover 
     """(N,) each robot's heading predicted one step on, angle + omega dt, from its record (row rows[k] of
     the batched read `state`): where robotsim.physics.Physics.command aims the control body."""
     aim = np.empty(rows.shape[0])
+    angle, spin = np.uint64(angle_column), np.uint64(spin_column)  # unsigned: no negative-index fix-up
     for k in range(rows.shape[0]):
-        aim[k] = state[rows[k], angle_column] + state[rows[k], spin_column] * dt
+        r = np.uint64(rows[k])
+        aim[k] = state[r, angle] + state[r, spin] * dt
     return aim
 
 
@@ -1403,14 +1408,18 @@ def command_records(state, source, control_rows, vx_column, spin_column, speed, 
     as `source` picks them from the last read `state`), with each control body k's (row control_rows[k])
     set to speed cos(aim), speed sin(aim) and turn_rate (the cosines and sines are numpy's)."""
     write = np.empty((state.shape[0], 3))
+    # unsigned indices: no negative-index fix-up at each gather and store
+    s0, s1, s2 = np.uint64(source[0]), np.uint64(source[1]), np.uint64(source[2])
     for r in range(state.shape[0]):
-        for c in range(3):
-            write[r, c] = state[r, source[c]]
+        write[r, 0] = state[r, s0]
+        write[r, 1] = state[r, s1]
+        write[r, 2] = state[r, s2]
+    vx, vy, spin = np.uint64(vx_column), np.uint64(vx_column + 1), np.uint64(spin_column)
     for k in range(control_rows.shape[0]):
-        r = control_rows[k]
-        write[r, vx_column] = speed[k] * cos_aim[k]
-        write[r, vx_column + 1] = speed[k] * sin_aim[k]
-        write[r, spin_column] = turn_rate[k]
+        control = np.uint64(control_rows[k])
+        write[control, vx] = speed[k] * cos_aim[k]
+        write[control, vy] = speed[k] * sin_aim[k]
+        write[control, spin] = turn_rate[k]
     return write
 
 
