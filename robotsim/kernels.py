@@ -639,21 +639,26 @@ def _first_at_least(ordered, value):  # pragma: no cover - compiled
 def _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, fill, sender, counting):
     # pragma: no cover - compiled
     """pairs_within_radius' pass over each robot's 3 x 3 cells: counting, fill[i] += 1 per neighbour of i;
-    else sender[fill[i]] = j, fill[i] += 1."""
+    else sender[fill[i]] = j, fill[i] += 1. Each robot's count is kept in a register (an increment through
+    memory waits for its own store every neighbour), and every candidate is written, the neighbours
+    advancing the count, without a branch on a comparison that comes out either way (sender must have a
+    spare row at its end for the last robot's last write)."""
     for i in range(positions.shape[0]):
         xi, yi = positions[i, 0], positions[i, 1]
         low_y, high_y = max(cell_y[i] - 1, 0), min(cell_y[i] + 1, rows - 1)
+        found = fill[i]
         for column in range(max(cell_x[i] - 1, 0), min(cell_x[i] + 1, columns - 1) + 1):
             first = _first_at_least(sorted_key, column * rows + low_y)
             last = _first_at_least(sorted_key, column * rows + high_y + 1)
             for t in range(first, last):
-                j = order[t]
-                dx = positions[j, 0] - xi
-                dy = positions[j, 1] - yi
-                if j != i and dx * dx + dy * dy <= limit:
-                    if not counting:
-                        sender[fill[i]] = j
-                    fill[i] += 1
+                j = order[np.uint64(t)]  # unsigned indices: no negative-index fix-up
+                uj = np.uint64(j)
+                dx = positions[uj, 0] - xi
+                dy = positions[uj, 1] - yi
+                if not counting:
+                    sender[np.uint64(found)] = j
+                found += (j != i) & (dx * dx + dy * dy <= limit)
+        fill[i] = found
 
 
 @njit
@@ -692,19 +697,26 @@ def pairs_within_radius(positions, radius):  # pragma: no cover - compiled
     _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[1:], count[1:], True)
     for i in range(n):  # count each robot's neighbours, then fill them in
         count[i + 1] += count[i]
-    sender = np.empty(count[n], dtype=np.int32)
+    sender = np.empty(count[n] + 1, dtype=np.int32)  # one spare row: every candidate is written
     _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[:n].copy(), sender,
                 False)
+    sender = sender[:count[n]]
     receiver = np.empty(count[n], dtype=np.int32)
+    most = 0
     for i in range(n):
-        for t in range(count[i], count[i + 1]):  # an insertion sort of the few neighbours of robot i
-            receiver[t] = i
-            j = sender[t]
-            u = t
-            while u > count[i] and sender[u - 1] > j:
-                sender[u] = sender[u - 1]
-                u -= 1
-            sender[u] = j
+        most = max(most, count[i + 1] - count[i])
+    ordered = np.empty(most, dtype=np.int32)
+    for i in range(n):  # the few neighbours of robot i sorted: each one's place counted without branches
+        a, b = count[i], count[i + 1]  # (the robots are distinct, so the places are too; an insertion sort
+        for t in range(a, b):  # mispredicted a branch per neighbour, which come in no order of number)
+            j = sender[np.uint64(t)]
+            place = 0
+            for u in range(a, b):
+                place += sender[np.uint64(u)] < j
+            ordered[np.uint64(place)] = j
+            receiver[np.uint64(t)] = i
+        for t in range(a, b):
+            sender[np.uint64(t)] = ordered[np.uint64(t - a)]
     return receiver, sender
 
 
