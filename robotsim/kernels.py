@@ -84,6 +84,30 @@ def group_by(rows, n):  # pragma: no cover - compiled
 
 
 @njit
+def _run_starts(rows, n):  # pragma: no cover - compiled
+    """(n + 1,) offsets of each value's run in `rows` (values in 0..n-1), and whether rows ascend, in one
+    pass: for ascending rows, rows start[i] .. start[i + 1] - 1 hold value i, what group_by's counting
+    gives (for others the offsets mean nothing). Each row stores its own end, start[rows[c] + 1] = c + 1
+    (the last store of a run wins), and the runs of absent values are filled from the left: no count
+    through memory (an increment of the same counter row after row waits for its own store every row),
+    and one pass over rows that are cold in cache (a pass to check the order, then one to count, cost
+    more in a run than the work itself)."""
+    start = np.zeros(n + 1, dtype=np.int64)
+    ascending = True
+    previous = rows[0] if rows.shape[0] else 0
+    for c in range(rows.shape[0]):
+        value = rows[c]
+        ascending &= previous <= value
+        previous = value
+        start[np.uint64(value + 1)] = c + 1  # unsigned: no negative-index fix-up
+    last = 0
+    for i in range(n):
+        last = max(last, start[i + 1])
+        start[i + 1] = last
+    return start, ascending
+
+
+@njit
 def _qp(nx, ny, h, a, b, first, stop, tie, relaxed_tie, work_a, work_b, key, relaxed_b):  # pragma: no cover
     """slide QP of one robot (its half-planes are rows first..stop-1) over the box |u| <= h per axis,
     retried with b relaxed to max(b, 0) if empty: (x, y, was infeasible)."""
@@ -103,23 +127,31 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     unicycle step). rows (C,) must be sorted; near_* (P,) are the proximity pairs; side_memory and until
     (N,) are the deadlock rule's memory, updated in place; step is this step's number."""
     n = u.shape[0]
-    start = np.zeros(n + 1, dtype=np.int64)
-    for c in range(rows.shape[0]):
-        start[rows[c] + 1] += 1
-    for i in range(n):
-        start[i + 1] += start[i]
+    start, ascending = _run_starts(rows, n)
+    if not ascending:  # the robots' half-planes are taken as runs of rows
+        raise ValueError("filter_commands: rows must be sorted")
     # each robot's touching pairs (only those enter the deadlock rule), in the pairs' order: listed once
-    # without branches, so the rule's loops do not branch on touching or not, which comes in no order
-    pair_start, pair_order = group_by(near_receiver, n)
+    # without branches, so the rule's loops do not branch on touching or not, which comes in no order.
+    # The pairs come sorted by receiver from the sensor (then each robot's are a run: no sort needed); the
+    # faulty-sensing path may hand them in another order, grouped by a stable counting sort then.
     touch_start = np.empty(n + 1, dtype=np.int64)
-    touch_pairs = np.empty(pair_order.shape[0] + 1, dtype=np.int64)
+    touch_pairs = np.empty(near_receiver.shape[0] + 1, dtype=np.int64)
     listed = 0
-    for i in range(n):
-        touch_start[i] = listed
-        for q in range(pair_start[i], pair_start[i + 1]):
-            p = pair_order[q]
-            touch_pairs[listed] = p
-            listed += touching[p]
+    pair_start, ascending = _run_starts(near_receiver, n)
+    if ascending:
+        for i in range(n):
+            touch_start[i] = listed
+            for p in range(pair_start[i], pair_start[i + 1]):
+                touch_pairs[np.uint64(listed)] = p
+                listed += touching[np.uint64(p)]
+    else:
+        pair_start, pair_order = group_by(near_receiver, n)
+        for i in range(n):
+            touch_start[i] = listed
+            for q in range(pair_start[i], pair_start[i + 1]):
+                p = pair_order[q]
+                touch_pairs[listed] = p
+                listed += touching[p]
     touch_start[n] = listed
     work_a = np.empty((2 * rows.shape[0], 2))  # solve_one's scratch: two rows per half-plane
     work_b = np.empty(2 * rows.shape[0])
@@ -146,7 +178,8 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         rows_i = c1 - c0
         count = 0
         for c in range(c0, c1):
-            ax, ay, bc = normals[c, 0], normals[c, 1], bounds[c]
+            uc = np.uint64(c)  # unsigned: indexing without the negative-index fix-up (here and below)
+            ax, ay, bc = normals[uc, 0], normals[uc, 1], bounds[uc]
             binds = abs(ax) * vmax + abs(ay) * vmax > bc
             zero = ax * ax + ay * ay < 1e-24
             bad |= binds & zero
@@ -154,11 +187,11 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             violation = ax * sx + ay * sy - bc
             needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))
             odd |= keep & (violation != violation)
-            kept = rows_i + count
-            key[kept] = violation
-            work_a[kept, 0] = ax
-            work_a[kept, 1] = ay
-            work_b[kept] = bc
+            slot = np.uint64(rows_i + count)
+            key[slot] = violation
+            work_a[slot, 0] = ax
+            work_a[slot, 1] = ay
+            work_b[slot] = bc
             count += keep
         if needy:
             sx, sy, bad = _ordered_solve(ux, uy, vmax, vmax, sx, sy, bad, odd, rows_i, count, float(i), work_a,
@@ -176,10 +209,6 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         escaping = until[i] >= step
         blocked = _hypot_above(ux, uy, DEADLOCK_FLOOR * vmax) and (
             escaping or _share_below(sx, sy, ux, uy, DEADLOCK_KEPT))
-        nominal = kept = 0.0
-        if blocked:
-            nominal = math.hypot(ux, uy)
-            kept = math.hypot(sx, sy)
         if has_targets:
             gx, gy = targets[i, 0], targets[i, 1]
         else:
@@ -187,17 +216,18 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         p0, p1 = touch_start[i], touch_start[i + 1]
         if blocked and has_targets:  # a touching robot sits on the goal: the cluster is packed there
             for q in range(p0, p1):
-                p = touch_pairs[q]
-                if _hypot_below(gx - near_z[p, 0], gy - near_z[p, 1], GOAL_TAKEN * pair_distance[p]):
+                touching_pair = np.uint64(touch_pairs[np.uint64(q)])
+                zx, zy = near_z[touching_pair, 0], near_z[touching_pair, 1]
+                if _hypot_below(gx - zx, gy - zy, GOAL_TAKEN * pair_distance[touching_pair]):
                     blocked = False
                     break
         if blocked:  # a pocket: touching robots ahead on both sides of the line to the goal
             left = right = False
             goal_distance = math.hypot(gx, gy)
             for q in range(p0, p1):
-                p = touch_pairs[q]
-                zx, zy = near_z[p, 0], near_z[p, 1]
-                if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[p]):
+                touching_pair = np.uint64(touch_pairs[np.uint64(q)])
+                zx, zy = near_z[touching_pair, 0], near_z[touching_pair, 1]
+                if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[touching_pair]):
                     cross = gx * zy - gy * zx
                     if cross > 0:
                         left = True
@@ -206,6 +236,10 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             if left and right:
                 blocked = False
         if blocked:
+            # the two hypotenuses only for robots still blocked here (about one in ten of those found blocked
+            # above, in a packed cluster: most are let go by the goal and pocket tests, which need neither)
+            nominal = math.hypot(ux, uy)
+            kept = math.hypot(sx, sy)
             local = float(sub_count)
             sub_count += 1
             # the blocker: the touching robot most directly in the way of the command
@@ -280,14 +314,15 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
     gamma (|w|^2 - rho^2) / 2 for walls, in numpy's order of operations."""
     pairs = near_receiver.shape[0]
     walls = wall_receiver.shape[0]
-    start = np.zeros(n + 1, dtype=np.int64)
-    for p in range(pairs):
-        start[near_receiver[p] + 1] += 1
+    # each robot's walls (few, in wall order, not by robot) counted, and how many walls come before its rows
+    wall_count = np.zeros(n, dtype=np.int64)
     for q in range(walls):
-        start[wall_receiver[q] + 1] += 1
+        wall_count[wall_receiver[q]] += 1
+    wall_before = np.empty(n, dtype=np.int64)
+    before = 0
     for i in range(n):
-        start[i + 1] += start[i]
-    fill = start[:n].copy()
+        wall_before[i] = before
+        before += wall_count[i]
     total = pairs + walls
     rows = np.empty(total, dtype=np.int64)
     normals = np.empty((total, 2))
@@ -295,6 +330,12 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
     dist = np.empty(pairs)
     touching = np.empty(pairs, dtype=np.bool_)
     one_share = share.shape[0] == 1
+    # One pass over the pairs, as the sensor hands them, sorted by receiver: a pair's row is then its number
+    # plus the walls of the robots before its own (no count through memory, and no pass just to group them).
+    # Pairs in another order (faulty sensing may reorder them) are placed again below, by a counting sort.
+    pair_end = np.zeros(n + 1, dtype=np.int64)  # one past each robot's last pair (sorted pairs)
+    ascending = True
+    previous = near_receiver[0] if pairs else 0
     for p in range(pairs):
         zx, zy = z[p, 0], z[p, 1]
         zz = zx * zx + zy * zy
@@ -303,12 +344,39 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
         touching[p] = dist[p] < d + reach
         s = share[0] if one_share else share[p]
         i = near_receiver[p]
-        row = fill[i]
-        fill[i] = row + 1
-        rows[row] = i
-        normals[row, 0] = zx
-        normals[row, 1] = zy
-        bounds[row] = s * gamma * (zz - d * d) / 2.0
+        ascending &= previous <= i
+        previous = i
+        ui = np.uint64(i)  # unsigned: indexing without the negative-index fix-up
+        pair_end[np.uint64(i + 1)] = p + 1
+        place = np.uint64(p + wall_before[ui])
+        rows[place] = i
+        normals[place, 0] = zx
+        normals[place, 1] = zy
+        bounds[place] = s * gamma * (zz - d * d) / 2.0
+    fill = np.empty(n, dtype=np.int64)  # where each robot's next row goes
+    if ascending:  # its walls after its pairs: the runs' ends filled from the left for robots with none
+        last = 0
+        for i in range(n):
+            last = max(last, pair_end[i + 1])
+            fill[i] = last + wall_before[i]
+    else:  # a stable counting sort of the pairs by receiver, the same rows in numpy's order
+        count = np.zeros(n + 1, dtype=np.int64)
+        for p in range(pairs):
+            count[near_receiver[p] + 1] += 1
+        for i in range(n):
+            count[i + 1] += count[i]
+            fill[i] = count[i] + wall_before[i]
+        for p in range(pairs):
+            zx, zy = z[p, 0], z[p, 1]
+            d = distance[p]
+            s = share[0] if one_share else share[p]
+            i = near_receiver[p]
+            row = fill[i]
+            fill[i] = row + 1
+            rows[row] = i
+            normals[row, 0] = zx
+            normals[row, 1] = zy
+            bounds[row] = s * gamma * ((zx * zx + zy * zy) - d * d) / 2.0
     one_rho = rho.shape[0] == 1
     for q in range(walls):
         wx, wy = w[q, 0], w[q, 1]
@@ -373,8 +441,9 @@ def _forward_interval(a, b, first, stop, relaxed):  # pragma: no cover - compile
     max(b, 0) if asked)."""
     lo, hi = -math.inf, math.inf
     for c in range(first, stop):  # the quotient taken for every row and kept by a select, not a branch on
-        zx = a[c, 0]  # the sign of z_x (robots ahead and behind come in no order)
-        bound = max(b[c], 0.0) if relaxed else b[c]
+        uc = np.uint64(c)  # the sign of z_x (robots ahead and behind come in no order); unsigned: no fix-up
+        zx = a[uc, 0]
+        bound = max(b[uc], 0.0) if relaxed else b[uc]
         quotient = bound / zx
         hi = min(hi, quotient) if zx > AHEAD_SLOPE else hi
         lo = max(lo, quotient) if zx < -AHEAD_SLOPE else lo
@@ -453,7 +522,8 @@ def solve_one(nx, ny, hx, hy, a, b, first, stop, tie, work_a, work_b, key):  # p
     rows = stop - first
     count = 0
     for c in range(first, stop):  # the half-planes that can bind, kept in input order in scratch rows K..2K-1
-        ax, ay, bc = a[c, 0], a[c, 1], b[c]
+        uc = np.uint64(c)  # unsigned: indexing without the negative-index fix-up
+        ax, ay, bc = a[uc, 0], a[uc, 1], b[uc]
         binds = abs(ax) * hx + abs(ay) * hy > bc  # else it holds on the whole box: it can never bind
         zero = ax * ax + ay * ay < 1e-24
         bad |= binds & zero  # a zero normal with b < 0: no command meets it
@@ -461,7 +531,7 @@ def solve_one(nx, ny, hx, hy, a, b, first, stop, tie, work_a, work_b, key):  # p
         violation = ax * x + ay * y - bc
         needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))  # is the box optimum violated at all?
         odd |= keep & (violation != violation)
-        kept = rows + count  # every row is written, the kept ones advance: no branch to mispredict
+        kept = np.uint64(rows + count)  # every row is written, the kept ones advance: no branch to mispredict
         key[kept] = violation
         work_a[kept, 0] = ax
         work_a[kept, 1] = ay
@@ -478,15 +548,17 @@ def _ordered_solve(nx, ny, hx, hy, x, y, bad, odd, rows, count, tie, work_a, wor
     count - 1 (input order, key their violations at the box optimum (x, y), odd: one is nan), ordered
     into rows 0..count-1 and solved by Seidel's pass from (x, y); `bad` so far."""
     for c in range(count):  # each row's place by decreasing violation, stable
-        violation = key[rows + c]
+        source = np.uint64(rows + c)  # unsigned: indexing without the negative-index fix-up
+        violation = key[source]
         place = 0
         for d in range(count):
-            other = key[rows + d]
+            other = key[np.uint64(rows + d)]
             place += (other > violation) | ((other == violation) & (d < c))
-        key[place] = violation
-        work_a[place, 0] = work_a[rows + c, 0]
-        work_a[place, 1] = work_a[rows + c, 1]
-        work_b[place] = work_b[rows + c]
+        target = np.uint64(place)
+        key[target] = violation
+        work_a[target, 0] = work_a[source, 0]
+        work_a[target, 1] = work_a[source, 1]
+        work_b[target] = work_b[source]
     near = odd
     for k in range(1, count):
         near |= _near_tie(tie, key[k - 1], key[k])
@@ -567,21 +639,26 @@ def _first_at_least(ordered, value):  # pragma: no cover - compiled
 def _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, fill, sender, counting):
     # pragma: no cover - compiled
     """pairs_within_radius' pass over each robot's 3 x 3 cells: counting, fill[i] += 1 per neighbour of i;
-    else sender[fill[i]] = j, fill[i] += 1."""
+    else sender[fill[i]] = j, fill[i] += 1. Each robot's count is kept in a register (an increment through
+    memory waits for its own store every neighbour), and every candidate is written, the neighbours
+    advancing the count, without a branch on a comparison that comes out either way (sender must have a
+    spare row at its end for the last robot's last write)."""
     for i in range(positions.shape[0]):
         xi, yi = positions[i, 0], positions[i, 1]
         low_y, high_y = max(cell_y[i] - 1, 0), min(cell_y[i] + 1, rows - 1)
+        found = fill[i]
         for column in range(max(cell_x[i] - 1, 0), min(cell_x[i] + 1, columns - 1) + 1):
             first = _first_at_least(sorted_key, column * rows + low_y)
             last = _first_at_least(sorted_key, column * rows + high_y + 1)
             for t in range(first, last):
-                j = order[t]
-                dx = positions[j, 0] - xi
-                dy = positions[j, 1] - yi
-                if j != i and dx * dx + dy * dy <= limit:
-                    if not counting:
-                        sender[fill[i]] = j
-                    fill[i] += 1
+                j = order[np.uint64(t)]  # unsigned indices: no negative-index fix-up
+                uj = np.uint64(j)
+                dx = positions[uj, 0] - xi
+                dy = positions[uj, 1] - yi
+                if not counting:
+                    sender[np.uint64(found)] = j
+                found += (j != i) & (dx * dx + dy * dy <= limit)
+        fill[i] = found
 
 
 @njit
@@ -620,19 +697,26 @@ def pairs_within_radius(positions, radius):  # pragma: no cover - compiled
     _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[1:], count[1:], True)
     for i in range(n):  # count each robot's neighbours, then fill them in
         count[i + 1] += count[i]
-    sender = np.empty(count[n], dtype=np.int32)
+    sender = np.empty(count[n] + 1, dtype=np.int32)  # one spare row: every candidate is written
     _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[:n].copy(), sender,
                 False)
+    sender = sender[:count[n]]
     receiver = np.empty(count[n], dtype=np.int32)
+    most = 0
     for i in range(n):
-        for t in range(count[i], count[i + 1]):  # an insertion sort of the few neighbours of robot i
-            receiver[t] = i
-            j = sender[t]
-            u = t
-            while u > count[i] and sender[u - 1] > j:
-                sender[u] = sender[u - 1]
-                u -= 1
-            sender[u] = j
+        most = max(most, count[i + 1] - count[i])
+    ordered = np.empty(most, dtype=np.int32)
+    for i in range(n):  # the few neighbours of robot i sorted: each one's place counted without branches
+        a, b = count[i], count[i + 1]  # (the robots are distinct, so the places are too; an insertion sort
+        for t in range(a, b):  # mispredicted a branch per neighbour, which come in no order of number)
+            j = sender[np.uint64(t)]
+            place = 0
+            for u in range(a, b):
+                place += sender[np.uint64(u)] < j
+            ordered[np.uint64(place)] = j
+            receiver[np.uint64(t)] = i
+        for t in range(a, b):
+            sender[np.uint64(t)] = ordered[np.uint64(t - a)]
     return receiver, sender
 
 
@@ -655,12 +739,16 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
     safety range's 22,000 candidates in the packed case). Memory traffic is the rest of the cost (48,600
     candidates in, 60,000 rows out, packed at N = 1000), so no per-candidate array is kept beyond the
     kept candidates' numbers and squared distances: the offsets are taken again from the positions (a few
-    kilobytes, in cache) as the rows are written, the same differences as before."""
+    kilobytes, in cache) as the rows are written, the same differences as before. The kept candidates'
+    numbers are int32 (fewer than 2^31 candidates: 16 GB of them), and every gather and store indexes
+    with unsigned integers (numba's fix-up of negative indices is a few instructions each)."""
     count = receiver.shape[0]
+    if count >= 2 ** 31:  # the kept candidates' numbers are int32 (half the traffic of int64)
+        raise ValueError("radius_queries: 2^31 candidate pairs or more")
     queries = limits.shape[0]
     widest_first = np.argsort(-limits, kind="mergesort")
-    kept_of = [np.empty(0, dtype=np.int64) for _ in range(queries)]  # candidate numbers kept by each query
-    source = np.empty(0, dtype=np.int64)
+    kept_of = [np.empty(0, dtype=np.int32) for _ in range(queries)]  # candidate numbers kept by each query
+    source = np.empty(0, dtype=np.int32)
     source_d2 = np.empty(0)
     for q in range(queries):
         k = widest_first[q]
@@ -668,25 +756,26 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
         # every candidate is written, the kept ones advance the row: no branch to mispredict on a coin-flip
         # comparison; each query keeps its squared distances beside its candidates for the next one
         if q == 0:  # the widest: the geometry of every candidate, from the positions
-            chosen = np.empty(count + 1, dtype=np.int64)
+            chosen = np.empty(count + 1, dtype=np.int32)
             chosen_d2 = np.empty(count + 1)
             row = 0
             for c in range(count):
-                i, j = receiver[c], sender[c]
+                # unsigned indices (here and below): no negative-index fix-up at each gather and store
+                i, j = np.uint64(receiver[c]), np.uint64(sender[c])
                 dx = positions[j, 0] - positions[i, 0]
                 dy = positions[j, 1] - positions[i, 1]
                 d2 = dx * dx + dy * dy
-                chosen[row] = c
-                chosen_d2[row] = d2
+                chosen[np.uint64(row)] = c
+                chosen_d2[np.uint64(row)] = d2
                 row += d2 <= limit
         else:
-            chosen = np.empty(source.shape[0] + 1, dtype=np.int64)
+            chosen = np.empty(source.shape[0] + 1, dtype=np.int32)
             chosen_d2 = np.empty(source.shape[0] + 1)
             row = 0
             for c in range(source.shape[0]):
                 d2 = source_d2[c]
-                chosen[row] = source[c]
-                chosen_d2[row] = d2
+                chosen[np.uint64(row)] = source[c]
+                chosen_d2[np.uint64(row)] = d2
                 row += d2 <= limit
         chosen = chosen[:row]
         kept_of[k] = chosen
@@ -712,17 +801,42 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
         pair_row = pair_start[k]
         pairs_too = once[k]
         for c in range(chosen.shape[0]):  # the offsets again from the positions (in cache), not stored
-            index = chosen[c]
+            index = np.uint64(chosen[c])
             i, j = receiver[index], sender[index]
-            out_receiver[row + c] = i
-            out_sender[row + c] = j
-            out_offset[row + c, 0] = positions[j, 0] - positions[i, 0]
-            out_offset[row + c, 1] = positions[j, 1] - positions[i, 1]
+            ui, uj, out = np.uint64(i), np.uint64(j), np.uint64(row + c)
+            out_receiver[out] = i
+            out_sender[out] = j
+            out_offset[out, 0] = positions[uj, 0] - positions[ui, 0]
+            out_offset[out, 1] = positions[uj, 1] - positions[ui, 1]
             if pairs_too:
-                out_pairs[pair_row, 0] = i
-                out_pairs[pair_row, 1] = j
+                out_pairs[np.uint64(pair_row), 0] = i
+                out_pairs[np.uint64(pair_row), 1] = j
                 pair_row += i < j
     return start, out_receiver, out_sender, out_offset, pair_start, out_pairs[:pair_start[queries]]
+
+
+@njit
+def unordered_pairs_within(positions, receiver, sender, limit):  # pragma: no cover - compiled
+    """(K, 2) the candidates (receiver, sender (C,), the Verlet list's) with receiver < sender and
+    |p_sender - p_receiver|^2 <= limit (m^2), in the candidates' order: what radius_queries gives as the
+    unordered pairs of one query, without its directed rows (a query of pairs alone: the clearance
+    accounting's nearest gap asks the list's whole cutoff every step while no pair is within contact
+    reach, and the directed rows were four fifths of that query's stores). Every candidate is written
+    and the kept ones advance, without a branch; indices unsigned (no negative-index fix-up)."""
+    count = receiver.shape[0]
+    pairs = np.empty((count + 1, 2), dtype=np.int64)  # one spare row: every candidate is written
+    row = 0
+    for c in range(count):
+        i, j = receiver[c], sender[c]
+        ui, uj = np.uint64(i), np.uint64(j)
+        dx = positions[uj, 0] - positions[ui, 0]
+        dy = positions[uj, 1] - positions[ui, 1]
+        d2 = dx * dx + dy * dy
+        place = np.uint64(row)
+        pairs[place, 0] = i
+        pairs[place, 1] = j
+        row += (d2 <= limit) & (i < j)
+    return pairs[:row].copy()
 
 
 @njit
@@ -740,10 +854,10 @@ def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no
     relative = np.empty((count, 2))
     heading = np.empty(count, dtype=np.complex128)
     for c in range(count):
-        turn = back[receiver[c]]
+        turn = back[np.uint64(receiver[c])]  # unsigned: no negative-index fix-up
         tr, ti = turn.real, turn.imag
         relative[c, 0], relative[c, 1] = _turn_into(offset[c, 0], offset[c, 1], tr, ti)
-        own = compass[sender[c]]
+        own = compass[np.uint64(sender[c])]
         hr, hi = _turn_into(own.real, own.imag, tr, ti)
         heading[c] = complex(hr, hi)
     return relative, heading
@@ -770,20 +884,21 @@ def graph_measurements(offset, back, compass, receiver, sender, weight, speed, t
     total = 0.0
     for c in range(count):
         i, j = receiver[c], sender[c]
+        ui, uj = np.uint64(i), np.uint64(j)  # unsigned: indexing without the negative-index fix-up
         if i != current:
             if current >= 0:
                 in_degree[current] = total
             current = i
-            total = in_degree[i]
+            total = in_degree[ui]
         total += weight[c]
-        turn = back[i]
+        turn = back[ui]
         tr, ti = turn.real, turn.imag
         relative[c, 0], relative[c, 1] = _turn_into(offset[c, 0], offset[c, 1], tr, ti)
-        own = compass[j]
+        own = compass[uj]
         hr, hi = _turn_into(own.real, own.imag, tr, ti)
         heading[c] = complex(hr, hi)
-        sender_speed[c] = speed[j]
-        sender_turn_rate[c] = turn_rate[j]
+        sender_speed[c] = speed[uj]
+        sender_turn_rate[c] = turn_rate[uj]
     if current >= 0:
         in_degree[current] = total
     budget = np.empty(n)
@@ -791,7 +906,7 @@ def graph_measurements(offset, back, compass, receiver, sender, weight, speed, t
         budget[i] = max_speed[i] / in_degree[i] if in_degree[i] > 0 else math.inf
     sender_budget = np.empty(count)
     for c in range(count):
-        sender_budget[c] = budget[sender[c]]
+        sender_budget[c] = budget[np.uint64(sender[c])]
     return relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree
 
 
@@ -804,7 +919,7 @@ def proximity_measurements(offset, back, compass, receiver, sender, radius, max_
     near_radius = np.empty(count)
     near_max_speed = np.empty(count)
     for c in range(count):
-        j = sender[c]
+        j = np.uint64(sender[c])  # unsigned: no negative-index fix-up
         near_radius[c] = radius[j]
         near_max_speed[c] = max_speed[j]
     return relative, heading, near_radius, near_max_speed
@@ -866,26 +981,40 @@ def rendezvous_rates(offset, receiver, sender, heading_unit, relative, turn, wei
     (theta_j - theta_i)); relative (E, 2) the sensed offsets p_ij; turn (N,) complex turns into each
     receiver's current frame (delayed measurements) or (0,) for none; weight (E,) a_ij; cap (N,) gains.
     The complex products are numpy's, fma(a, c, -(b d)) + i fma(a, d, b c), and the sums run edge by edge
-    from 0 as np.bincount's do: the same bits as the numpy it replaced."""
+    from 0 as np.bincount's do: the same bits as the numpy it replaced. The sum of a run of edges into one
+    receiver is kept in registers and stored at the run's end (a sum through memory waits for its own
+    store every edge); a receiver met again later goes on from its stored sum: the same additions."""
     n = offset.shape[0]
     rate = np.zeros((n, 2))
     turned = turn.shape[0] > 0
+    current = -1
+    sum_x = sum_y = 0.0
     for c in range(receiver.shape[0]):
         i, j = receiver[c], sender[c]
+        ui, uj = np.uint64(i), np.uint64(j)  # unsigned: indexing without the negative-index fix-up
+        if i != current:
+            if current >= 0:
+                rate[current, 0] = sum_x
+                rate[current, 1] = sum_y
+            current = i
+            sum_x, sum_y = rate[ui, 0], rate[ui, 1]
         hr, hi = heading_unit[c].real, heading_unit[c].imag
-        ex, ey = offset[j, 0], offset[j, 1]
+        ex, ey = offset[uj, 0], offset[uj, 1]
         rx = fma(ex, hr, -(ey * hi))  # e_j turned into the receiver's frame
         ry = fma(ex, hi, ey * hr)
         px, py = relative[c, 0], relative[c, 1]
         if turned:
-            tr, ti = turn[i].real, turn[i].imag
+            tr, ti = turn[ui].real, turn[ui].imag
             px, py = fma(px, tr, -(py * ti)), fma(px, ti, py * tr)
             rx, ry = fma(rx, tr, -(ry * ti)), fma(rx, ti, ry * tr)
-        dx = (px + rx) - offset[i, 0]
-        dy = (py + ry) - offset[i, 1]
-        gain = weight[c] * min(cap[i], cap[j])
-        rate[i, 0] += gain * dx
-        rate[i, 1] += gain * dy
+        dx = (px + rx) - offset[ui, 0]
+        dy = (py + ry) - offset[ui, 1]
+        gain = weight[c] * min(cap[ui], cap[uj])
+        sum_x += gain * dx
+        sum_y += gain * dy
+    if current >= 0:
+        rate[current, 0] = sum_x
+        rate[current, 1] = sum_y
     return rate
 
 
@@ -1106,16 +1235,32 @@ def spread_and_speed(poses, velocities, max_speed, pairwise):  # pragma: no cove
     """(largest distance of a centre from the centroid (m), mean speed (m/s), largest max_speed (m/s)) of
     N > 0 robots (poses (N, 3), velocities (N, 3), max_speed (N,)): what the convergence test of point laws
     reads (robotsim.laws.Law.condition, Group.at_rest), in numpy's order of operations (the centroid as
-    _column_means sums it, the mean speed pairwise, as np.add.reduce does), so the same bits."""
+    _column_means sums it, the mean speed pairwise, as np.add.reduce does), so the same bits.
+
+    The spread is the largest of the centres' hypotenuses, found by their squares: a centre whose square
+    is below (1 - 1e-9) times the largest cannot have the largest hypotenuse (the roundings of both are
+    below 1e-15), so the hypotenuse (a libm call) is taken only for the few near the top; for every centre
+    where a square is nan or could leave float range (libm's hypot then answers what the squares
+    cannot: hypot(nan, inf) is inf)."""
     count = poses.shape[0]
     centroid = _column_means(poses[:, :2], pairwise)
     cx, cy = centroid[0], centroid[1]
-    spread = -math.inf
     speeds = np.empty(count)
     fastest = -math.inf
+    top = -math.inf
+    odd = False
     for i in range(count):
-        spread = _nan_max(spread, math.hypot(poses[i, 0] - cx, poses[i, 1] - cy))
+        dx, dy = poses[i, 0] - cx, poses[i, 1] - cy
+        square = dx * dx + dy * dy
+        top = max(top, square)
+        odd |= square != square
         speeds[i] = math.hypot(velocities[i, 0], velocities[i, 1])
+    near_top = top * (1.0 - 1e-9) if 1e-280 < top < 1e280 and not odd else -math.inf
+    spread = -math.inf
+    for i in range(count):
+        dx, dy = poses[i, 0] - cx, poses[i, 1] - cy
+        if not dx * dx + dy * dy < near_top:
+            spread = _nan_max(spread, math.hypot(dx, dy))
     for i in range(max_speed.shape[0]):
         fastest = _nan_max(fastest, max_speed[i])
     return spread, (0.0 + _pairwise_sum(speeds, 0, count)) / count, fastest
@@ -1243,14 +1388,17 @@ def unpack_robots(state, rows, columns, poses, velocities):  # pragma: no cover 
     rows[k] of state (bodies, 6), its x, y, angle into poses[k] (the angle wrapped to (-pi, pi] as
     robotsim.geometry.wrap_angle wraps it) and vx, vy, omega into velocities[k]; `columns` says where each
     of the six sits in a record."""
+    # unsigned indices: no negative-index fix-up at each of the seven gathers a robot
+    x, y, angle = np.uint64(columns[0]), np.uint64(columns[1]), np.uint64(columns[2])
+    vx, vy, spin = np.uint64(columns[3]), np.uint64(columns[4]), np.uint64(columns[5])
     for k in range(rows.shape[0]):
-        r = rows[k]
-        poses[k, 0] = state[r, columns[0]]
-        poses[k, 1] = state[r, columns[1]]
-        poses[k, 2] = _wrap(state[r, columns[2]])
-        velocities[k, 0] = state[r, columns[3]]
-        velocities[k, 1] = state[r, columns[4]]
-        velocities[k, 2] = state[r, columns[5]]
+        r = np.uint64(rows[k])
+        poses[k, 0] = state[r, x]
+        poses[k, 1] = state[r, y]
+        poses[k, 2] = _wrap(state[r, angle])
+        velocities[k, 0] = state[r, vx]
+        velocities[k, 1] = state[r, vy]
+        velocities[k, 2] = state[r, spin]
 
 
 @njit
@@ -1258,8 +1406,10 @@ def aim_angles(state, rows, angle_column, spin_column, dt):  # pragma: no cover 
     """(N,) each robot's heading predicted one step on, angle + omega dt, from its record (row rows[k] of
     the batched read `state`): where robotsim.physics.Physics.command aims the control body."""
     aim = np.empty(rows.shape[0])
+    angle, spin = np.uint64(angle_column), np.uint64(spin_column)  # unsigned: no negative-index fix-up
     for k in range(rows.shape[0]):
-        aim[k] = state[rows[k], angle_column] + state[rows[k], spin_column] * dt
+        r = np.uint64(rows[k])
+        aim[k] = state[r, angle] + state[r, spin] * dt
     return aim
 
 
@@ -1270,14 +1420,18 @@ def command_records(state, source, control_rows, vx_column, spin_column, speed, 
     as `source` picks them from the last read `state`), with each control body k's (row control_rows[k])
     set to speed cos(aim), speed sin(aim) and turn_rate (the cosines and sines are numpy's)."""
     write = np.empty((state.shape[0], 3))
+    # unsigned indices: no negative-index fix-up at each gather and store
+    s0, s1, s2 = np.uint64(source[0]), np.uint64(source[1]), np.uint64(source[2])
     for r in range(state.shape[0]):
-        for c in range(3):
-            write[r, c] = state[r, source[c]]
+        write[r, 0] = state[r, s0]
+        write[r, 1] = state[r, s1]
+        write[r, 2] = state[r, s2]
+    vx, vy, spin = np.uint64(vx_column), np.uint64(vx_column + 1), np.uint64(spin_column)
     for k in range(control_rows.shape[0]):
-        r = control_rows[k]
-        write[r, vx_column] = speed[k] * cos_aim[k]
-        write[r, vx_column + 1] = speed[k] * sin_aim[k]
-        write[r, spin_column] = turn_rate[k]
+        control = np.uint64(control_rows[k])
+        write[control, vx] = speed[k] * cos_aim[k]
+        write[control, vy] = speed[k] * sin_aim[k]
+        write[control, spin] = turn_rate[k]
     return write
 
 
