@@ -38,6 +38,7 @@ from .kernels import (
     sensed_measurements,
     sensed_with_own_motion,
     smallest_clearance_within,
+    unordered_pairs_within,
     wall_offsets,
 )
 
@@ -222,6 +223,10 @@ class NeighbourSearch:
         """(K, 2) unordered pairs i < j closer than `radius` (m)."""
         if self._candidates is not None and 0 < radius <= self.cutoff:
             hit = self._pair_cache.get(radius)
+            if hit is None and radius not in self._planned:  # pairs alone: no directed rows
+                receiver, sender = self._candidates
+                hit = self._pair_cache[radius] = unordered_pairs_within(self.positions, receiver, sender,
+                                                                        radius * radius)
             if hit is None:
                 self._answered(radius, True)
                 hit = self._pair_cache[radius]
