@@ -172,7 +172,7 @@ def _has_bokeh() -> bool:
     return importlib.util.find_spec("bokeh") is not None
 
 
-# A Dask task costs this machine about 4 ms of CPU in the sweep's process (scheduler, client) and 4 ms in its
+# A Dask task costs this machine about 4-6 ms of CPU in the sweep's process (scheduler, client) and as much in its
 # worker (messages, transitions, the result's transfer) whatever it runs (measured with tasks that sleep): a
 # tenth of a 0.1 s run, taken from the cores the runs need. So short runs travel in chunks of about
 # CHUNK_SECONDS of work, one Dask task each, as Dask's best practices advise for small tasks; long runs stay
