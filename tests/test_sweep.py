@@ -436,6 +436,22 @@ def test_short_runs_travel_in_chunks_and_give_the_serial_table(tmp_path, cluster
     assert json.loads((tmp_path / "dask" / "sweep.json").read_text())["tasks"] == dask.tasks
 
 
+def test_runs_of_a_few_tenths_of_a_second_share_tasks_too(tmp_path, cluster):
+    """Runs of 0.3 s (as their rows report: the chunks are sized from the finished runs' wall times) still go
+    several to a task: a task's own cost and the worker's wait for the next one would otherwise take a tenth
+    of a core from the runs (docs/sweep.md, section The engine)."""
+    sweep = load_sweep(write_sweep(tmp_path, SHORT.replace("seeds = 10", "seeds = 8"), "tenths.toml"))
+
+    def runner(task):
+        row = run_task(task)
+        row["wall_time"] = 0.3
+        return row
+
+    outcome = run_sweep(sweep, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False, runner=runner)
+    assert outcome.ok == 24
+    assert outcome.tasks <= 16  # one run a task would be 24
+
+
 @pytest.mark.slow
 def test_a_run_that_kills_its_worker_inside_a_chunk_is_alone_to_blame(tmp_path):
     """On a cluster the sweep starts, a dead worker's task comes back at once and the sweep retries it itself: the

@@ -2,7 +2,7 @@
 
 A sweep file names a world, the axes to vary and how many seeds per point; `load_sweep` resolves every run
 and validates every resolved world before anything starts. `run_sweep` sends each run to a worker as the
-world's TOML text plus its overrides (no shared file system; short runs in chunks of about half a second,
+world's TOML text plus its overrides (no shared file system; short runs in chunks of about two seconds,
 one Dask task each), appends each finished run to `runs.csv` as it (or its chunk) ends, and writes
 `sweep.json` (the resolved sweep, versions, machine, start and end). Run seeds derive from the sweep's seed
 with `numpy.random.SeedSequence`, never from worker count or completion order, so the table is the same on

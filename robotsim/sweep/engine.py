@@ -173,12 +173,15 @@ def _has_bokeh() -> bool:
 
 
 # A Dask task costs this machine about 4-6 ms of CPU in the sweep's process (scheduler, client) and as much in its
-# worker (messages, transitions, the result's transfer) whatever it runs (measured with tasks that sleep): a
-# tenth of a 0.1 s run, taken from the cores the runs need. So short runs travel in chunks of about
-# CHUNK_SECONDS of work, one Dask task each, as Dask's best practices advise for small tasks; long runs stay
-# one per task. Chunks shrink as the queue empties (guided scheduling: no worker waits long on another's last
-# chunk), and a chunk whose worker dies is split into single runs, so only the run that kills workers is blamed.
-CHUNK_SECONDS = 0.5
+# worker (messages, transitions, the result's transfer) whatever it runs (measured with tasks that sleep), and a
+# one-thread worker waits for the scheduler's next task between two (8-9 ms): a tenth of a 0.1 s run, taken from
+# the cores the runs need. So short runs travel in chunks of about CHUNK_SECONDS of work, one Dask task each, as
+# Dask's best practices advise for small tasks; runs of a second or more go one or two per task. (Two workers on
+# 2 cores, 200 runs of about 0.37 s: the CPU beside the runs 8.5 % of all with 0.5 s chunks, 5.5 % with 1 s,
+# 3.5 % with 2 s; the runs got 1.76, 1.83 and 1.90 of the two cores.) Chunks shrink as the queue empties (guided
+# scheduling: no worker waits long on another's last chunk), and a chunk whose worker dies is split into single
+# runs, so only the run that kills workers is blamed.
+CHUNK_SECONDS = 2.0
 MAX_CHUNK = 64
 IN_FLIGHT_PER_WORKER = 2  # tasks submitted ahead per worker (each worker holds only the one it runs)
 
