@@ -267,17 +267,8 @@ class Simulation:
         """What each robot senses of its own motion, in one compiled pass (`compass`: of the current poses):
         (N,) forward speeds (m/s); and since the last control step, (N, 3) dx, dy in its previous frame and
         dtheta, and (N,) exp(1j dtheta) (a product of the two compass readings: no trigonometry)."""
-        before, n = self._odometry_poses, self.count
-        speeds = np.empty(n)
-        if before.shape != self._poses.shape:  # robots came or went since: no motion to tell, speeds only
-            odometry, turn = np.zeros((n, 3)), np.ones(n, dtype=np.complex128)
-            kernels.own_motion(self._poses, self._poses, compass, compass, self._velocities, False, odometry, turn,
-                               speeds)  # (the same argument types as every step's call: nothing to compile)
-            return speeds, odometry, turn
-        odometry = np.empty((n, 3))
-        turn = np.empty(n, dtype=np.complex128)
-        kernels.own_motion(before, self._poses, self._compass(before), compass, self._velocities, True, odometry,
-                           turn, speeds)
+        speeds, odometry, turn, (before, compass_before, velocities, moved) = self._own_motion_arrays()
+        kernels.own_motion(before, self._poses, compass_before, compass, velocities, moved, odometry, turn, speeds)
         return speeds, odometry, turn
 
     def step(self) -> None:
