@@ -179,7 +179,7 @@ class SafetyFilter:
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
         (C,) robot, (C, 2) z (the sensed robot's or surface point's offset), (C,) b."""
-        if not (self.robust and m.near_uncertainty is not None):
+        if not self._tightened(m):
             # one compiled pass: the half-planes grouped by robot, and the pairs' distances
             i, z, k, w, D, shares, wall_distance = self._barrier_inputs(m)
             rows, normals, bounds, dist, touching = _kernels().barrier_constraints(
@@ -188,34 +188,32 @@ class SafetyFilter:
             return rows, normals, bounds
         return self._robust_constraints(m)
 
-    def _distances(self, m: Measurements) -> tuple[np.ndarray, np.ndarray | float, np.ndarray | float]:
-        """Each proximity pair's barrier distance D (P,) (m), each robot's share of a pair's barrier (P,) or
-        one for all, and the wall barrier distance (K,) or one for all (m)."""
+    def _tightened(self, m: Measurements) -> bool:
+        """Whether this step's barriers are tightened by the sensing error bound (a robust filter, faulty
+        proximity sensing): half-planes built in numpy, not in the compiled pass."""
+        return self.robust and m.near_uncertainty is not None
+
+    def _distances(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each proximity pair's barrier distance D (P,) (m), each robot's share of a pair's barrier (P,) and
+        the wall barrier distance (K,) (m); with every robot alike, one share and one wall distance for all,
+        as (1,) arrays (the same numbers, kept with _uniform's answer)."""
         uniform = self._uniform(m)
         i = m.near_receiver
-        if uniform is not None:  # every robot alike: one barrier distance, even shares (the same numbers)
+        if uniform is not None:  # every robot alike: one barrier distance, even shares
             D = np.empty(len(i))
             D.fill(uniform[0])  # (np.full, without its Python wrapper)
-            return D, 0.5, uniform[1]
+            return D, uniform[1], uniform[2]
         D = np.asarray(barrier_distance(m.radius[i] + m.near_radius, self.margin, self.world, self.limits))
         own_speed = m.max_speed[i]
         total = own_speed + m.near_max_speed
         share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
-        return D, share, self._wall_distance(m.radius[m.wall_receiver])
+        return D, share, np.asarray(self._wall_distance(m.radius[m.wall_receiver]), dtype=float)
 
     def _barrier_inputs(self, m: Measurements) -> tuple[np.ndarray, ...]:
         """kernels.barrier_constraints' array arguments for `m` (the filter without robust tightening):
         proximity receivers and offsets, wall receivers and offsets, D (P,), shares (P,) or (1,) for all
         alike, wall distances (K,) or (1,)."""
-        uniform = self._uniform(m)
-        if uniform is not None:  # all alike: one barrier distance, and the (1,) share and wall arrays kept
-            D = np.empty(len(m.near_receiver))
-            D.fill(uniform[0])  # (np.full, without its Python wrapper)
-            shares, wall_distance = uniform[2], uniform[3]
-        else:
-            D, share, rho = self._distances(m)
-            shares = np.ascontiguousarray(share, dtype=float).reshape(-1)  # (P,)
-            wall_distance = np.ascontiguousarray(rho, dtype=float).reshape(-1)  # (K,)
+        D, shares, wall_distance = self._distances(m)
         return (np.ascontiguousarray(m.near_receiver, dtype=np.int64),
                 np.ascontiguousarray(m.near_relative_position, dtype=float),
                 np.ascontiguousarray(m.wall_receiver, dtype=np.int64),
@@ -265,20 +263,19 @@ class SafetyFilter:
         return np.sqrt(np.maximum((radius + self.margin / 2.0) ** 2,
                                   radius ** 2 + sampling_margin(self.world, 2 * radius + self.margin, self.limits) / 4))
 
-    def _uniform(self, m: Measurements) -> tuple[float, float, np.ndarray, np.ndarray] | None:
-        """(robot barrier distance, wall distance, and as (1,) arrays for the kernel the even share and the
-        wall distance) when all robots have one radius and one positive max_speed, else None; worked out once
-        per radius and max_speed arrays (the simulation replaces, never edits them). The arrays are only read
-        by the kernels (writable all the same: a read-only array is another argument type to numba)."""
+    def _uniform(self, m: Measurements) -> tuple[float, np.ndarray, np.ndarray] | None:
+        """(robot barrier distance, and as (1,) arrays the even share and the wall distance) when all robots
+        have one radius and one positive max_speed, else None; worked out once per radius and max_speed
+        arrays (the simulation replaces, never edits them). The arrays are only read (writable all the
+        same: a read-only array is another argument type to numba)."""
         key = self._uniform_key
         if key is None or key[0] is not m.radius or key[1] is not m.max_speed:
             r, v = m.radius, m.max_speed
             alike = len(r) > 0 and bool(np.all(r == r[0]) and np.all(v == v[0])) and v[0] > 0
             value = None
             if alike:
-                rho = float(self._wall_distance(r[0]))
-                value = (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)), rho,
-                         np.array([0.5]), np.array([rho]))
+                value = (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)),
+                         np.array([0.5]), np.array([float(self._wall_distance(r[0]))]))
             self._uniform_key = key = (m.radius, m.max_speed, value)
         return key[2]
 
@@ -309,7 +306,7 @@ class SafetyFilter:
         max_speed = np.ascontiguousarray(m.max_speed, dtype=float)
         turn_box = self.lookahead * m.max_turn_rate
         out = np.empty((n, 2))
-        if not (self.robust and m.near_uncertainty is not None):
+        if not self._tightened(m):
             # the half-planes and the filter in one compiled call (kernels.barrier_filter)
             near_receiver, near_z, wall_receiver, wall_z, D, shares, wall_distance = self._barrier_inputs(m)
             changed, blocked, relaxed = _kernels().barrier_filter(
