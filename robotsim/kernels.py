@@ -816,30 +816,6 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
 
 
 @njit
-def unordered_pairs_within(positions, receiver, sender, limit):  # pragma: no cover - compiled
-    """(K, 2) the candidates (receiver, sender (C,), the Verlet list's) with receiver < sender and
-    |p_sender - p_receiver|^2 <= limit (m^2), in the candidates' order: what radius_queries gives as the
-    unordered pairs of one query, without its directed rows (a query of pairs alone: the clearance
-    accounting's nearest gap asks the list's whole cutoff every step while no pair is within contact
-    reach, and the directed rows were four fifths of that query's stores). Every candidate is written
-    and the kept ones advance, without a branch; indices unsigned (no negative-index fix-up)."""
-    count = receiver.shape[0]
-    pairs = np.empty((count + 1, 2), dtype=np.int64)  # one spare row: every candidate is written
-    row = 0
-    for c in range(count):
-        i, j = receiver[c], sender[c]
-        ui, uj = np.uint64(i), np.uint64(j)
-        dx = positions[uj, 0] - positions[ui, 0]
-        dy = positions[uj, 1] - positions[ui, 1]
-        d2 = dx * dx + dy * dy
-        place = np.uint64(row)
-        pairs[place, 0] = i
-        pairs[place, 1] = j
-        row += (d2 <= limit) & (i < j)
-    return pairs[:row].copy()
-
-
-@njit
 def _turn_into(x, y, tr, ti):  # pragma: no cover - compiled
     """(x + iy)(tr + i ti) as numpy's complex product forms it: fma(x, tr, -(y ti)) + i fma(x, ti, y tr)."""
     return fma(x, tr, -(y * ti)), fma(x, ti, y * tr)
@@ -1513,7 +1489,9 @@ def unicycle_aim(u, lookahead, max_speed, max_turn_rate, state, rows, angle_colu
 @njit
 def velocity_records(state, source, control_rows, vx_column, spin_column, speed, cos_aim, sin_aim, turn_rate,
                      write):  # pragma: no cover - compiled
-    """command_records into `write` (bodies, 3): the physics keeps one write array for the whole run, handed
+    """The batched velocity write (robotsim.physics.Physics.command) into `write` (bodies, 3): every body's
+    vx, vy, omega as last read (`state`'s columns `source`), the control bodies' rows (`control_rows`) set to
+    speed along (cos_aim, sin_aim) and turn_rate. The physics keeps one write array for the whole run, handed
     to pymunk once, instead of a new array (and its hand-over) every physics step."""
     # unsigned indices: no negative-index fix-up at each gather and store
     s0, s1, s2 = np.uint64(source[0]), np.uint64(source[1]), np.uint64(source[2])

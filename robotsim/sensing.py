@@ -38,7 +38,6 @@ from .kernels import (
     sensed_measurements,
     sensed_with_own_motion,
     smallest_clearance_within,
-    unordered_pairs_within,
     wall_offsets,
 )
 
@@ -196,7 +195,8 @@ class NeighbourSearch:
         if radius in self._planned and (self._planned[radius] or not pairs):
             planned, self._planned = self._planned, {}
             self._query(planned)
-        if radius not in self._pair_cache if pairs else radius not in self._cache and radius not in self._uncut:
+        answered = radius in self._pair_cache if pairs else (radius in self._cache or radius in self._uncut)
+        if not answered:
             self._query({radius: pairs})
 
     def neighbours(self, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -223,10 +223,6 @@ class NeighbourSearch:
         """(K, 2) unordered pairs i < j closer than `radius` (m)."""
         if self._candidates is not None and 0 < radius <= self.cutoff:
             hit = self._pair_cache.get(radius)
-            if hit is None and radius not in self._planned:  # pairs alone: no directed rows
-                receiver, sender = self._candidates
-                hit = self._pair_cache[radius] = unordered_pairs_within(self.positions, receiver, sender,
-                                                                        radius * radius)
             if hit is None:
                 self._answered(radius, True)
                 hit = self._pair_cache[radius]

@@ -365,25 +365,6 @@ def test_filter_gives_the_same_bits_whatever_the_order_of_the_robots_pair_runs()
         np.testing.assert_array_equal(got, want)
 
 
-def test_pairs_alone_are_the_radius_querys_unordered_pairs_in_its_order():
-    # a query of unordered pairs alone (the clearance accounting's nearest gap) skips the directed rows:
-    # the same pairs, in the same order and dtype, as radius_queries gives for that radius
-    from robotsim.kernels import unordered_pairs_within
-
-    rng = np.random.default_rng(6)
-    n, k = 300, 6000
-    positions = np.round(rng.uniform(0, 6, size=(n, 3))[:, :2], 1)  # a strided view, and coincident robots
-    receiver = np.sort(rng.integers(0, n, k)).astype(np.int32)  # the Verlet list's int32 candidates
-    sender = rng.integers(0, n, k).astype(np.int32)
-    for radius in (0.0, 0.3, 1.2, 10.0):
-        want = radius_queries(positions, receiver, sender, np.array([radius * radius]), np.array([True]))[5]
-        got = unordered_pairs_within(positions, receiver, sender, radius * radius)
-        assert got.dtype == want.dtype and got.shape == want.shape
-        np.testing.assert_array_equal(got, want)
-        if radius == 1.2:
-            assert 0 < len(got) < k // 2
-
-
 def test_the_filter_refuses_half_planes_not_grouped_by_robot():
     import pytest
 
