@@ -12,7 +12,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 from .spec import Run, Sweep
-from .task import _warm_up, failed_row, run_chunk
+from .task import _warm_up, error_line, failed_row, run_chunk
 
 __all__ = ["QUIET_CLUSTER", "default_workers", "quiet_cluster_config"]
 
@@ -279,8 +279,6 @@ def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Call
 
 def _lost(exc: BaseException) -> dict[str, Any]:
     """The row of a run Dask gave up on: its worker died each time it was tried, or its task raised."""
-    name = type(exc).__name__
-    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-    if name == "KilledWorker":
-        text = "its worker died each time it was tried (a crash or out of memory)"
-    return failed_row(f"{name}: {text}" if text else name)
+    if type(exc).__name__ == "KilledWorker":
+        return failed_row("KilledWorker: its worker died each time it was tried (a crash or out of memory)")
+    return failed_row(error_line(exc))

@@ -114,8 +114,7 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
         stop = _signal_behind(exc)
         if stop is not None:  # a signal that a library wrapped in its own error: the sweep stops, no failed row
             raise stop from None
-        message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        row.update(status="failed", error=f"{type(exc).__name__}: {message}" if message else type(exc).__name__)
+        row.update(status="failed", error=error_line(exc))
     row["step_time_median"] = round(statistics.median(step_times), 9) if step_times else None
     row["step_time_max"] = round(max(step_times), 9) if step_times else None
     cpu_times = cpu_times[CPU_SKIP:] if len(cpu_times) > 2 * CPU_SKIP else cpu_times
@@ -140,9 +139,14 @@ def run_chunk(runner: Callable[[Mapping[str, Any]], dict[str, Any]],
         try:
             rows.append(runner(task))
         except Exception as exc:
-            message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-            rows.append(failed_row(f"{type(exc).__name__}: {message}" if message else type(exc).__name__))
+            rows.append(failed_row(error_line(exc)))
     return rows
+
+
+def error_line(exc: BaseException) -> str:
+    """A failed run's error column: the exception's type and the first line of its message."""
+    message = str(exc).strip()
+    return f"{type(exc).__name__}: {message.splitlines()[0]}" if message else type(exc).__name__
 
 
 def _signal_behind(exc: BaseException) -> BaseException | None:
