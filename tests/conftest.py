@@ -23,6 +23,22 @@ def bench_module():
         sys.path.remove(str(ROOT / "tools"))
 
 
+def ring30_steps(steps: int, *, remove: tuple[int, int] | None = None,
+                 add: tuple[int, tuple[float, float]] | None = None):
+    """showcase_ring30 (no recorder) stepped `steps` times, yielding the simulation after each step; after
+    step `remove[0]` robot `remove[1]` leaves, after step `add[0]` a robot joins at `add[1]`."""
+    import robotsim
+
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_ring30.toml"), record=False)
+    for step in range(steps):
+        sim.step()
+        if remove is not None and step == remove[0]:
+            sim.live.remove_robot(remove[1])
+        if add is not None and step == add[0]:
+            sim.live.add_robot(add[1])
+        yield sim
+
+
 @pytest.fixture
 def worlds_dir() -> Path:
     return WORLDS

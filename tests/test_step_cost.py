@@ -11,7 +11,7 @@ from robotsim.kernels import rms_disagreement, spread_and_speed
 from robotsim.laws import lookahead_points
 from robotsim.laws.base import _sums_columns_pairwise
 
-from conftest import WORLDS
+from conftest import WORLDS, ring30_steps
 
 
 def numpy_rms(values: np.ndarray) -> float:
@@ -264,12 +264,8 @@ def test_the_physics_read_gives_the_column_picks_and_wrapped_headings_of_numpy()
 def test_the_physics_command_writes_what_the_numpy_write_wrote():
     from robotsim.physics import _ANGLE, _SET_SOURCE, _SET_SPIN, _SET_VX, _SPIN
 
-    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_ring30.toml"), record=False)
-    physics = sim.physics
-    for step in range(40):
-        sim.step()
-        if step == 10:
-            sim.live.remove_robot(5)
+    for sim in ring30_steps(40, remove=(10, 5)):
+        physics = sim.physics
         state = physics._state
         speed, turn_rate = sim.speed_command, sim.turn_command
         physics.command(speed, turn_rate, 0.01)

@@ -8,7 +8,7 @@ from robotsim.kernels import barrier_constraints, filter_commands
 from robotsim.physics import clearance
 from robotsim.sensing import NeighbourList
 
-from conftest import WORLDS
+from conftest import WORLDS, ring30_steps
 
 
 def test_the_nearest_gap_within_the_cutoff_is_the_clearance_over_the_cutoffs_pairs():
@@ -173,15 +173,9 @@ def test_command_point_is_the_unicycle_mapping_then_the_command():
     population, pointed at by pymunk's Buffer)."""
     from robotsim.actuation import point_to_unicycle
 
-    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_ring30.toml"), record=False)
-    physics = sim.physics
     rng = np.random.default_rng(3)
-    for step in range(40):
-        sim.step()
-        if step == 10:
-            sim.live.remove_robot(4)
-        if step == 20:
-            sim.live.add_robot((1.0, 1.0))
+    for sim in ring30_steps(40, remove=(10, 4), add=(20, (1.0, 1.0))):
+        physics = sim.physics
         n = sim.count
         u = rng.normal(scale=0.6, size=(n, 2))
         u[::5] = -0.0
@@ -304,14 +298,8 @@ def test_the_physics_read_copies_every_record_into_the_kept_state():
     from robotsim.kernels import unpack_robots, unpack_state
     from robotsim.physics import _COLUMNS
 
-    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_ring30.toml"), record=False)
-    physics = sim.physics
-    for step in range(30):
-        sim.step()
-        if step == 8:
-            sim.live.remove_robot(2)
-        if step == 16:
-            sim.live.add_robot((0.5, 0.5))
+    for sim in ring30_steps(30, remove=(8, 2), add=(16, (0.5, 0.5))):
+        physics = sim.physics
         poses, velocities = physics.read()
         records = np.frombuffer(physics._buffer.float_buf(), dtype=np.float64)
         assert physics._state.tobytes() == records.tobytes()
