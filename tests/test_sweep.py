@@ -316,6 +316,44 @@ def test_our_local_cluster_runs_quiet_but_keeps_what_the_user_set():
         engine.close()
 
 
+def test_our_local_cluster_s_workers_keep_the_step_s_freed_arrays():
+    """Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536 (and put it in this process's environment):
+    robotsim.heap then took it for the user's choice and left the heap alone, so every step of a large world
+    faulted its arrays in anew inside a sweep. Our cluster drops it; a variable the user exported still wins."""
+    pytest.importorskip("distributed")
+    import os
+
+    from robotsim.sweep import _Engine
+
+    def heap_of_worker():
+        import os
+
+        from robotsim import heap
+
+        return os.environ.get("MALLOC_TRIM_THRESHOLD_"), heap.keep_freed_arrays()
+
+    before = os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    try:
+        engine = _Engine(serial=False, workers=1, scheduler=None, retries=0, dashboard=False, info=lambda _: None)
+        try:
+            (seen,) = engine.client.run(heap_of_worker).values()
+            assert seen == (None, True)
+            assert "MALLOC_TRIM_THRESHOLD_" not in os.environ  # the sweep's own process: not poisoned
+        finally:
+            engine.close()
+        os.environ["MALLOC_TRIM_THRESHOLD_"] = "1048576"  # the user's own
+        engine = _Engine(serial=False, workers=1, scheduler=None, retries=0, dashboard=False, info=lambda _: None)
+        try:
+            (seen,) = engine.client.run(heap_of_worker).values()
+            assert seen == ("1048576", False)
+        finally:
+            engine.close()
+    finally:
+        os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+        if before is not None:
+            os.environ["MALLOC_TRIM_THRESHOLD_"] = before
+
+
 def test_run_table_widens_its_header_and_ends_sorted(tmp_path):
     path = tmp_path / "runs.csv"
     runs = RunTable(path, ["a"])
@@ -350,6 +388,19 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_in_pipes():
 
 
 # --------------------------------------------------------------------------- running
+
+
+def test_an_existing_cluster_whose_workers_trim_their_heap_is_told(cluster):
+    """A cluster started with Dask's defaults (as `dask worker` does) runs large worlds slower: the sweep says so
+    in one line, with where to read how to change it."""
+    from robotsim.sweep import _Engine
+
+    said: list[str] = []
+    engine = _Engine(serial=False, workers=None, scheduler=cluster.scheduler_address, retries=0, dashboard=False,
+                     info=said.append)
+    engine.close()
+    (line,) = [message for message in said if "MALLOC_TRIM_THRESHOLD_" in message]
+    assert "=65536" in line and "A cluster by hand" in line
 
 
 def test_cluster_gives_the_serial_table(tmp_path, cluster):

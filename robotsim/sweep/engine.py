@@ -12,7 +12,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 from .spec import Run, Sweep
-from .task import _warm_up, error_line, failed_row, run_chunk
+from .task import _warm_up, error_line, failed_row, heap_trim, run_chunk
 
 __all__ = ["QUIET_CLUSTER", "default_workers", "quiet_cluster_config"]
 
@@ -43,12 +43,20 @@ def _free_port(port: int) -> bool:
 # task) took 6 % of each worker's task CPU and about 4 % of a core in this process (measured: the
 # workers' other threads' CPU against the task thread's, docs/sweep.md). Only keys still at Dask's own
 # default are changed: a value a user set (Dask's config files, DASK_* variables, dask.config.set) wins.
+# Dask's nannies also start every worker with MALLOC_TRIM_THRESHOLD_=65536 (its pre-spawn environment, so
+# that workers holding data hand freed memory back at once), and set it in this process's os.environ too.
+# For a simulation that is the churn robotsim.heap exists to stop (and, being in the environment, it reads
+# as the user's own choice, so the heap is left alone): a step's freed arrays go back to the system and are
+# faulted in anew at the next step. swarm_1000 for 10 s: 680,000 page faults against 29,000, a third more
+# wall time. None drops it (Dask's way to unset a pre-spawn variable); a user's own variable still reaches
+# the workers, whose environment is this process's.
 QUIET_CLUSTER = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.admin.tick.interval": "1s",
     "distributed.worker.memory.monitor-interval": "1s",
     "distributed.scheduler.work-stealing": False,
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
 }
 
 
@@ -151,6 +159,12 @@ class _Engine:
             raise UsageError(f"worker {worker} runs robotsim {version}, this machine {__version__}: "
                              f"install the same version on every worker")
         self.describe.setdefault("workers", len(versions))
+        if scheduler:
+            trims = {value for value in self.client.run(heap_trim).values() if value is not None}
+            if trims:
+                info(f"workers: MALLOC_TRIM_THRESHOLD_={min(trims, key=len)} (Dask sets 65536): each step's freed "
+                     f"arrays go back to the system, so large worlds run up to a third slower (docs/sweep.md, "
+                     f"\"A cluster by hand\")")
 
     def close(self) -> None:
         if self.client is not None:

@@ -192,6 +192,16 @@ def _warm_up(world_text: str | None = None, source: str = "<warm-up>",
     return __version__
 
 
+def heap_trim() -> str | None:
+    """This process's MALLOC_TRIM_THRESHOLD_ when it keeps robotsim.heap from keeping a step's freed arrays
+    (Dask's nannies start workers with 65536), else None: asked of an existing cluster's workers."""
+    import os
+
+    from ..heap import keep_freed_arrays
+
+    return None if keep_freed_arrays() else os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+
 # Three robots closer than their safety range from the start: a sweep's own world may reach the safety filter's
 # compiled QP pass only after its first steps (robots start apart), and with numba's cache empty (the first
 # sweep after an install) that pass would compile inside a task, one control step of seconds.
