@@ -316,7 +316,7 @@ def test_our_local_cluster_runs_quiet_but_keeps_what_the_user_set():
         engine.close()
 
 
-def test_our_local_cluster_s_workers_keep_the_step_s_freed_arrays():
+def test_our_local_cluster_s_workers_keep_the_step_s_freed_arrays(monkeypatch):
     """Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536 (and put it in this process's environment):
     robotsim.heap then took it for the user's choice and left the heap alone, so every step of a large world
     faulted its arrays in anew inside a sweep. Our cluster drops it; a variable the user exported still wins."""
@@ -332,26 +332,17 @@ def test_our_local_cluster_s_workers_keep_the_step_s_freed_arrays():
 
         return os.environ.get("MALLOC_TRIM_THRESHOLD_"), heap.keep_freed_arrays()
 
-    before = os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    try:
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    for users, expected in ((None, (None, True)), ("1048576", ("1048576", False))):
+        if users is not None:
+            monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", users)
         engine = _Engine(serial=False, workers=1, scheduler=None, retries=0, dashboard=False, info=lambda _: None)
         try:
             (seen,) = engine.client.run(heap_of_worker).values()
-            assert seen == (None, True)
-            assert "MALLOC_TRIM_THRESHOLD_" not in os.environ  # the sweep's own process: not poisoned
+            assert seen == expected
+            assert os.environ.get("MALLOC_TRIM_THRESHOLD_") == users  # the sweep's own process: not written into
         finally:
             engine.close()
-        os.environ["MALLOC_TRIM_THRESHOLD_"] = "1048576"  # the user's own
-        engine = _Engine(serial=False, workers=1, scheduler=None, retries=0, dashboard=False, info=lambda _: None)
-        try:
-            (seen,) = engine.client.run(heap_of_worker).values()
-            assert seen == ("1048576", False)
-        finally:
-            engine.close()
-    finally:
-        os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-        if before is not None:
-            os.environ["MALLOC_TRIM_THRESHOLD_"] = before
 
 
 def test_run_table_widens_its_header_and_ends_sorted(tmp_path):

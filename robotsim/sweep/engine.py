@@ -162,8 +162,8 @@ class _Engine:
         if scheduler:
             trims = {value for value in self.client.run(heap_trim).values() if value is not None}
             if trims:
-                info(f"workers: MALLOC_TRIM_THRESHOLD_={min(trims, key=len)} (Dask sets 65536): each step's freed "
-                     f"arrays go back to the system, so large worlds run up to a third slower (docs/sweep.md, "
+                info(f"workers: MALLOC_TRIM_THRESHOLD_={', '.join(sorted(trims))} (Dask sets 65536): each step's "
+                     f"freed arrays go back to the system, so large worlds run up to a third slower (docs/sweep.md, "
                      f"\"A cluster by hand\")")
 
     def close(self) -> None:
