@@ -726,10 +726,13 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
 
     receiver, sender (C,) are the candidates (sorted by receiver, then sender); limits (R,) squared radii;
     once (R,) bool. For query k the candidates with |p_sender - p_receiver|^2 <= limits[k] are kept, in
-    the candidates' order: directed pairs (receiver, sender and world offset p_sender - p_receiver) in
-    rows start[k]:start[k + 1] of the first three outputs, and where once[k], the same pairs with
-    receiver < sender as (K, 2) unordered pairs in rows pair_start[k]:pair_start[k + 1] of the last.
-    The offsets and squared distances are the numpy formulas' (a difference, then dx dx + dy dy).
+    the candidates' order: directed pairs (receiver, sender) in rows start[k]:start[k + 1] of the two
+    row outputs, and where once[k], the same pairs with receiver < sender as (K, 2) unordered pairs in rows
+    pair_start[k]:pair_start[k + 1] of the last. The squared distances are the numpy formulas' (a
+    difference, then dx dx + dy dy). No offsets are written: whoever needs a row's world offset takes it
+    from the positions, the same difference (the measurement kernels as they turn it into the receiver's
+    frame, NeighbourSearch.neighbours for everyone else), which saves 16 B a row of stores here and of
+    loads there.
 
     The queries are taken widest first: the widest computes each candidate's squared distance from the
     positions, and each narrower one filters the answer of the smallest wider one taken so far, so that
@@ -738,8 +741,7 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
     branch per candidate cost more than the rest of the work (measured: 193 against 60-odd us for the
     safety range's 22,000 candidates in the packed case). Memory traffic is the rest of the cost (48,600
     candidates in, 60,000 rows out, packed at N = 1000), so no per-candidate array is kept beyond the
-    kept candidates' numbers and squared distances: the offsets are taken again from the positions (a few
-    kilobytes, in cache) as the rows are written, the same differences as before. The kept candidates'
+    kept candidates' numbers and squared distances. The kept candidates'
     numbers are int32 (fewer than 2^31 candidates: 16 GB of them), and every gather and store indexes
     with unsigned integers (numba's fix-up of negative indices is a few instructions each)."""
     count = receiver.shape[0]
@@ -793,26 +795,23 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
         pair_start[k + 1] = pair_start[k] + one_way
     out_receiver = np.empty(start[queries], dtype=np.int64)
     out_sender = np.empty(start[queries], dtype=np.int64)
-    out_offset = np.empty((start[queries], 2))
     out_pairs = np.empty((pair_start[queries] + 1, 2), dtype=np.int64)  # one spare row, as above
     for k in range(queries):
         chosen = kept_of[k]
         row = start[k]
         pair_row = pair_start[k]
         pairs_too = once[k]
-        for c in range(chosen.shape[0]):  # the offsets again from the positions (in cache), not stored
+        for c in range(chosen.shape[0]):
             index = np.uint64(chosen[c])
             i, j = receiver[index], sender[index]
-            ui, uj, out = np.uint64(i), np.uint64(j), np.uint64(row + c)
+            out = np.uint64(row + c)
             out_receiver[out] = i
             out_sender[out] = j
-            out_offset[out, 0] = positions[uj, 0] - positions[ui, 0]
-            out_offset[out, 1] = positions[uj, 1] - positions[ui, 1]
             if pairs_too:
                 out_pairs[np.uint64(pair_row), 0] = i
                 out_pairs[np.uint64(pair_row), 1] = j
                 pair_row += i < j
-    return start, out_receiver, out_sender, out_offset, pair_start, out_pairs[:pair_start[queries]]
+    return start, out_receiver, out_sender, pair_start, out_pairs[:pair_start[queries]]
 
 
 @njit
@@ -822,40 +821,43 @@ def _turn_into(x, y, tr, ti):  # pragma: no cover - compiled
 
 
 @njit
-def into_receiver_frames(offset, back, compass, receiver, sender):  # pragma: no cover - compiled
-    """Each pair's world offset turned into its receiver's frame, (K, 2), and exp(1j (theta_sender -
+def into_receiver_frames(positions, back, compass, receiver, sender):  # pragma: no cover - compiled
+    """Each pair's world offset p_sender - p_receiver (taken from `positions`, the difference numpy's
+    take-and-subtract gives) turned into its receiver's frame, (K, 2), and exp(1j (theta_sender -
     theta_receiver)), (K,): one complex product each, (x + iy) back[receiver] and compass[sender]
-    back[receiver], as numpy forms it: fma(a, c, -(b d)) + i fma(a, d, b c)."""
+    back[receiver], as numpy forms it: fma(a, c, -(b d)) + i fma(a, d, b c). These are the proximity
+    measurements; what each sensed robot reports (radius, max_speed) the record gathers on first read."""
     count = receiver.shape[0]
     relative = np.empty((count, 2))
     heading = np.empty(count, dtype=np.complex128)
     for c in range(count):
-        turn = back[np.uint64(receiver[c])]  # unsigned: no negative-index fix-up
+        ui, uj = np.uint64(receiver[c]), np.uint64(sender[c])  # unsigned: no negative-index fix-up
+        turn = back[ui]
         tr, ti = turn.real, turn.imag
-        relative[c, 0], relative[c, 1] = _turn_into(offset[c, 0], offset[c, 1], tr, ti)
-        own = compass[np.uint64(sender[c])]
+        relative[c, 0], relative[c, 1] = _turn_into(positions[uj, 0] - positions[ui, 0],
+                                                    positions[uj, 1] - positions[ui, 1], tr, ti)
+        own = compass[uj]
         hr, hi = _turn_into(own.real, own.imag, tr, ti)
         heading[c] = complex(hr, hi)
     return relative, heading
 
 
 @njit
-def graph_measurements(offset, back, compass, receiver, sender, weight, speed, turn_rate, max_speed,
-                       n):  # pragma: no cover - compiled
-    """The graph measurements of one step: into_receiver_frames' relative positions and headings, each
-    sender's reported speed, turn rate and budget max_speed_j / in-degree_j (inf for none), and the (n,)
-    in-degrees, sum of the weights into each receiver edge by edge from 0 (np.bincount's order and bits).
+def graph_measurements(positions, back, compass, receiver, sender, weight, max_speed, n):  # pragma: no cover
+    """The graph measurements of one step: into_receiver_frames' relative positions and headings (the world
+    offsets taken from `positions`), the (n,) in-degrees, sum of the weights into each receiver edge by
+    edge from 0 (np.bincount's order and bits), and each robot's budget max_speed_i / in-degree_i (n,), inf
+    for none. What each sender reports (speed, turn rate, budget) is not written per edge here: the record
+    gathers it on first read (robotsim.sensing.Measurements), as the rendezvous law never reads it (24 B an
+    edge of stores saved, a second pass over the edges with them).
 
-    Two passes over the edges, not four: the frames, the reported speeds and the in-degrees in one, the
-    budgets (which need every in-degree) in the other. The in-degree of a run of edges into one receiver
-    is summed in a register and stored at the run's end (a sum through memory waits for its own store
-    every edge); a receiver met again later goes on from its stored sum, so the additions are the same."""
+    The in-degree of a run of edges into one receiver is summed in a register and stored at the run's end
+    (a sum through memory waits for its own store every edge); a receiver met again later goes on from its
+    stored sum, so the additions are the same."""
     count = receiver.shape[0]
     in_degree = np.zeros(n)
     relative = np.empty((count, 2))
     heading = np.empty(count, dtype=np.complex128)
-    sender_speed = np.empty(count)
-    sender_turn_rate = np.empty(count)
     current = -1
     total = 0.0
     for c in range(count):
@@ -869,36 +871,17 @@ def graph_measurements(offset, back, compass, receiver, sender, weight, speed, t
         total += weight[c]
         turn = back[ui]
         tr, ti = turn.real, turn.imag
-        relative[c, 0], relative[c, 1] = _turn_into(offset[c, 0], offset[c, 1], tr, ti)
+        relative[c, 0], relative[c, 1] = _turn_into(positions[uj, 0] - positions[ui, 0],
+                                                    positions[uj, 1] - positions[ui, 1], tr, ti)
         own = compass[uj]
         hr, hi = _turn_into(own.real, own.imag, tr, ti)
         heading[c] = complex(hr, hi)
-        sender_speed[c] = speed[uj]
-        sender_turn_rate[c] = turn_rate[uj]
     if current >= 0:
         in_degree[current] = total
     budget = np.empty(n)
     for i in range(n):
         budget[i] = max_speed[i] / in_degree[i] if in_degree[i] > 0 else math.inf
-    sender_budget = np.empty(count)
-    for c in range(count):
-        sender_budget[c] = budget[np.uint64(sender[c])]
-    return relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree
-
-
-@njit
-def proximity_measurements(offset, back, compass, receiver, sender, radius, max_speed):  # pragma: no cover
-    """The proximity measurements of one step in one pass: into_receiver_frames' relative positions and
-    headings, and each sensed robot's radius and max_speed (what it reports)."""
-    relative, heading = into_receiver_frames(offset, back, compass, receiver, sender)
-    count = receiver.shape[0]
-    near_radius = np.empty(count)
-    near_max_speed = np.empty(count)
-    for c in range(count):
-        j = np.uint64(sender[c])  # unsigned: no negative-index fix-up
-        near_radius[c] = radius[j]
-        near_max_speed[c] = max_speed[j]
-    return relative, heading, near_radius, near_max_speed
+    return relative, heading, budget, in_degree
 
 
 _TWO_PI = 2 * np.pi
@@ -1451,22 +1434,20 @@ def barrier_filter(u, targets, has_targets, max_speed, turn_box, near_receiver, 
 
 
 @njit
-def sensed_measurements(offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate,
-                        max_speed, near_offset, back, compass, near_receiver, near_sender, radius, positions,
-                        arena, walls, reach, obstacles):  # pragma: no cover - compiled
+def sensed_measurements(graph_positions, back_sensed, compass_sensed, receiver, sender, weight, max_speed,
+                        near_positions, back, compass, near_receiver, near_sender, positions, arena, walls, reach,
+                        obstacles):  # pragma: no cover - compiled
     """The sensor's compiled work of one step (robotsim.sensing.Sensor.measure) in one call:
     graph_measurements of the graph's edges in the sensed frames (`back_sensed`, `compass_sensed`: delayed
-    ones under delay), proximity_measurements of the safety range's pairs and wall_measurements of the walls
-    and obstacles, both in the current frames (`back`, `compass`). Returns their twelve arrays in that
-    order. One dispatch instead of three, with the arguments they share passed once."""
-    n = radius.shape[0]
-    relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree = graph_measurements(
-        offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate, max_speed, n)
-    near_relative, near_heading, near_radius, near_max_speed = proximity_measurements(
-        near_offset, back, compass, near_receiver, near_sender, radius, max_speed)
+    ones under delay; the world offsets from `graph_positions`), into_receiver_frames of the safety range's
+    pairs (offsets from `near_positions`, the search's) and wall_measurements of the walls and obstacles,
+    both in the current frames (`back`, `compass`). Returns their eight arrays in that order. One dispatch
+    instead of three, with the arguments they share passed once."""
+    relative, heading, budget, in_degree = graph_measurements(graph_positions, back_sensed, compass_sensed,
+                                                              receiver, sender, weight, max_speed, back.shape[0])
+    near_relative, near_heading = into_receiver_frames(near_positions, back, compass, near_receiver, near_sender)
     wall_receiver, wall_relative = wall_measurements(positions, arena, walls, reach, obstacles, back)
-    return (relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree, near_relative,
-            near_heading, near_radius, near_max_speed, wall_receiver, wall_relative)
+    return relative, heading, budget, in_degree, near_relative, near_heading, wall_receiver, wall_relative
 
 
 @njit
@@ -1510,36 +1491,34 @@ def velocity_records(state, source, control_rows, vx_column, spin_column, speed,
 @njit
 def radius_queries_bounded(positions, receiver, sender, limits, once, bounds):  # pragma: no cover - compiled
     """radius_queries with its two row-start arrays written into bounds (2 R + 2,) int64 (start, then
-    pair_start) instead of returned: four arrays come back to Python, not six (each returned array is
+    pair_start) instead of returned: three arrays come back to Python, not five (each returned array is
     boxed, about 0.5 us at small N)."""
-    start, out_receiver, out_sender, out_offset, pair_start, out_pairs = radius_queries(positions, receiver, sender,
-                                                                                        limits, once)
+    start, out_receiver, out_sender, pair_start, out_pairs = radius_queries(positions, receiver, sender, limits,
+                                                                            once)
     queries = limits.shape[0]
     for k in range(queries + 1):
         bounds[k] = start[k]
         bounds[queries + 1 + k] = pair_start[k]
-    return out_receiver, out_sender, out_offset, out_pairs
+    return out_receiver, out_sender, out_pairs
 
 
 @njit
 def sensed_with_own_motion(before, poses, compass_before, velocities, moved, odometry_out, turn_out, speed_out,
-                           offset, back, compass, receiver, sender, weight, turn_rate, max_speed, near_offset,
-                           near_receiver, near_sender, radius, positions, arena, walls, reach,
+                           graph_positions, back, compass, receiver, sender, weight, max_speed, near_positions,
+                           near_receiver, near_sender, positions, arena, walls, reach,
                            obstacles):  # pragma: no cover - compiled
     """A step's measurements without delay in one call: own_motion (each robot's speed into speed_out, its
-    odometry into odometry_out and turn_out when `moved`), then sensed_measurements with those speeds as
-    what each sender reports, every frame the current one (`back`, `compass`: conj(compass) and the
-    compass of `poses`). Returns sensed_measurements' twelve arrays."""
+    odometry into odometry_out and turn_out when `moved`), then sensed_measurements with every frame the
+    current one (`back`, `compass`: conj(compass) and the compass of `poses`). Returns sensed_measurements'
+    eight arrays."""
     own_motion(before, poses, compass_before, compass, velocities, moved, odometry_out, turn_out, speed_out)
     # (the three kernels called here, not through sensed_measurements: each level of calls is compiled again
     # with its callees, which the first process on a machine pays)
-    relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree = graph_measurements(
-        offset, back, compass, receiver, sender, weight, speed_out, turn_rate, max_speed, radius.shape[0])
-    near_relative, near_heading, near_radius, near_max_speed = proximity_measurements(
-        near_offset, back, compass, near_receiver, near_sender, radius, max_speed)
+    relative, heading, budget, in_degree = graph_measurements(graph_positions, back, compass, receiver, sender,
+                                                              weight, max_speed, back.shape[0])
+    near_relative, near_heading = into_receiver_frames(near_positions, back, compass, near_receiver, near_sender)
     wall_receiver, wall_relative = wall_measurements(positions, arena, walls, reach, obstacles, back)
-    return (relative, heading, sender_speed, sender_turn_rate, sender_budget, in_degree, near_relative,
-            near_heading, near_radius, near_max_speed, wall_receiver, wall_relative)
+    return relative, heading, budget, in_degree, near_relative, near_heading, wall_receiver, wall_relative
 
 
 @njit

@@ -53,7 +53,10 @@ class Measurements:
 
     Each step's record is new and never written into afterwards, so a law or observer may keep it past the
     step; read it, do not write into it (some arrays are the simulation's own): docs/laws.md, the ownership
-    rule."""
+    rule. What each neighbour reports of itself (`sender_speed`, `sender_turn_rate`, `sender_budget`,
+    `near_radius`, `near_max_speed`) is a gather of a per-robot array the step made, done on first read and
+    kept: most laws never read it, and it is 40 B an edge a step (packed at N = 1000, 1.2 MB) that would
+    be written for nothing. Reading it gives the same array whenever it is read."""
 
     count: int
     # graph in-neighbours: edge e is "receiver[e] measures sender[e]"
@@ -97,15 +100,31 @@ class Measurements:
         return int(self.receiver.size)
 
     @classmethod
-    def of(cls, fields: dict[str, object]) -> Measurements:
+    def of(cls, fields: dict[str, object],
+           gathered: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> Measurements:
         """The record of `fields`, every field by name: what Measurements(**fields) makes, made the quick way.
+        `gathered`: {field: (source, index)}, fields made on first read as source.take(index) (the arrays
+        must not change afterwards: the sensor hands in only arrays the step made, or copies).
 
         The frozen dataclass's own __init__ sets its 30 fields one object.__setattr__ call at a time (about
         5 us a step at N = 10, a twentieth of the step); this fills the instance's dict at once. The sensor
         builds every step's record so; tests check it equals the dataclass's own construction."""
         record = object.__new__(cls)
         record.__dict__.update(fields)
+        if gathered:
+            record.__dict__["_gathered"] = gathered
         return record
+
+    if not TYPE_CHECKING:  # (to a type checker, a __getattr__ would make every misspelt field an Any)
+        def __getattr__(self, name: str) -> np.ndarray:
+            """A gathered field on its first read (called only for names not already set on the record)."""
+            gathered = self.__dict__.get("_gathered")
+            if gathered is None or name not in gathered:
+                raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+            source, index = gathered[name]
+            value = source.take(index)
+            self.__dict__[name] = value
+            return value
 
     @functools.cached_property
     def relative_heading(self) -> np.ndarray:
@@ -143,7 +162,9 @@ class NeighbourSearch:
     within the cutoff then cost one compiled pass over the candidates, with no tree and no sort, and return
     the same pairs a KD-tree would (distance <= radius, compared as squared distances). The radii a step
     asks for (`radii` as directed neighbours, `pair_radii` as unordered pairs) are answered together by one
-    pass, kernels.radius_queries, on the first query of any of them.
+    pass, kernels.radius_queries, on the first query of any of them. A query's world offsets are taken from
+    the positions only when asked (`neighbours`): the step's own measurements take them as they turn them
+    into the receivers' frames (`neighbour_pairs` and `positions`), so the query writes none.
     """
 
     def __init__(self, positions: np.ndarray, *, candidates: tuple[np.ndarray, np.ndarray] | None = None,
@@ -156,10 +177,11 @@ class NeighbourSearch:
         # the step's own queries, answered in one pass on first use: {radius: wants unordered pairs too}
         self._planned = _planned_queries(tuple(radii), tuple(pair_radii), self.cutoff) if radii or pair_radii \
             else {}
-        self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # {radius: (receiver, sender)}
+        self._offsets: dict[float, np.ndarray] = {}  # {radius: (K, 2) world offsets}, made when asked
         self._pair_cache: dict[float, np.ndarray] = {}
         # directed rows of a pairs query, not cut out of the query's arrays until asked: (arrays, first, stop)
-        self._uncut: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray, int, int]] = {}
+        self._uncut: dict[float, tuple[np.ndarray, np.ndarray, int, int]] = {}
 
     @property
     def tree(self) -> cKDTree | None:
@@ -178,17 +200,17 @@ class NeighbourSearch:
         order, limits, once = _query_plan(tuple(radii.items()))
         queries = len(order)
         rows = np.empty(2 * queries + 2, dtype=np.int64)  # each query's first row, then its first pair
-        near_receiver, near_sender, offset, pairs = radius_queries_bounded(self.positions, receiver, sender, limits,
-                                                                           once, rows)
+        near_receiver, near_sender, pairs = radius_queries_bounded(self.positions, receiver, sender, limits, once,
+                                                                   rows)
         bounds = rows.tolist()  # (Python ints: slicing by them is quicker than by numpy's)
         cache = self._cache
         for k, radius in enumerate(order):
             a, b = bounds[k], bounds[k + 1]
             if radii[radius]:  # asked for its pairs (the contact reach): its directed rows are cut when asked
                 self._pair_cache[radius] = pairs[bounds[queries + 1 + k]:bounds[queries + 2 + k]]
-                self._uncut[radius] = (near_receiver, near_sender, offset, a, b)
+                self._uncut[radius] = (near_receiver, near_sender, a, b)
             else:
-                cache[radius] = near_receiver[a:b], near_sender[a:b], offset[a:b]
+                cache[radius] = near_receiver[a:b], near_sender[a:b]
 
     def _answered(self, radius: float, pairs: bool) -> None:
         """Run the step's planned queries if `radius` is one of them, else this query alone."""
@@ -199,25 +221,33 @@ class NeighbourSearch:
         if not answered:
             self._query({radius: pairs})
 
-    def neighbours(self, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def neighbour_pairs(self, radius: float) -> tuple[np.ndarray, np.ndarray]:
         """Directed pairs within `radius` (m), both ways: receiver (K,), sender (K,) sorted by receiver then
-        sender, and offset (K, 2) = position[sender] - position[receiver] (world frame, m)."""
+        sender (their world offsets: `neighbours`)."""
         hit = self._cache.get(radius)
         if hit is not None:
             return hit
-        n = len(self.positions)
         if self._candidates is not None and radius <= self.cutoff:
             if radius not in self._uncut:
                 self._answered(radius, False)
             uncut = self._uncut.pop(radius, None)
             if uncut is not None:  # a pairs query's directed rows, cut now
-                receiver, sender, offset, a, b = uncut
-                self._cache[radius] = receiver[a:b], sender[a:b], offset[a:b]
+                receiver, sender, a, b = uncut
+                self._cache[radius] = receiver[a:b], sender[a:b]
             return self._cache[radius]
-        receiver, sender = both_ways(self._tree_pairs(radius), n)
-        hit = receiver, sender, self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
+        hit = both_ways(self._tree_pairs(radius), len(self.positions))
         self._cache[radius] = hit
         return hit
+
+    def neighbours(self, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """neighbour_pairs(radius) and their offsets (K, 2) = position[sender] - position[receiver] (world
+        frame, m), taken from the positions on first ask."""
+        receiver, sender = self.neighbour_pairs(radius)
+        offset = self._offsets.get(radius)
+        if offset is None:
+            offset = self.positions.take(sender, axis=0) - self.positions.take(receiver, axis=0)
+            self._offsets[radius] = offset
+        return receiver, sender, offset
 
     def pairs(self, radius: float) -> np.ndarray:
         """(K, 2) unordered pairs i < j closer than `radius` (m)."""
@@ -343,7 +373,7 @@ class Sensor:
         self.dropout_rng = np.random.Generator(np.random.PCG64(seed_seq.spawn(1)[0])) \
             if dropout > 0 and isinstance(seed_seq, np.random.SeedSequence) else rng
         self._history: np.ndarray | None = None  # (delay_steps + 1, N, 5): x, y, heading, speed, turn rate
-        self._graph_offset: tuple | None = None  # (topology, search, offsets) of the last proximity graph
+        self._graph_search: tuple | None = None  # (topology, search) of the last proximity graph
         self._history_step = -1
 
     def remember(self, step: int, poses: np.ndarray, speeds: np.ndarray,
@@ -373,12 +403,12 @@ class Sensor:
             return static
         if self.graph_radius is None:
             raise ValueError("a proximity graph needs graph_radius")
-        self._graph_offset = None  # the last graph's offsets go before this one's query allocates
-        receiver, sender, offset = search.neighbours(self.graph_radius)
+        self._graph_search = None  # the last graph's search (its query's arrays) goes before this one's allocates
+        receiver, sender = search.neighbour_pairs(self.graph_radius)
         weight = np.empty(len(sender))
         weight.fill(1.0)  # (np.ones, without its Python wrapper)
         topology = Topology(len(search.positions), sender, receiver, weight, False)
-        self._graph_offset = (topology, search, offset)  # measure() reuses these offsets for this graph
+        self._graph_search = (topology, search)  # measure() knows this graph's pairs are within its radius
         return topology
 
     def measure(self, poses: np.ndarray, speeds: np.ndarray, topology: Topology, search: NeighbourSearch, *,
@@ -406,49 +436,49 @@ class Sensor:
         compass_sensed = compass_now if sensed_poses is poses else unit_complex(sensed_poses[:, 2])
         back_now = compass_now.conj()  # turns world vectors into each robot's current frame
         back = back_now if sensed_poses is poses else compass_sensed.conj()  # and into its sensed frame
-        reused = self._graph_offset if sensed_poses is poses else None
+        reused = self._graph_search if sensed_poses is poses else None
         if reused is not None and reused[0] is topology and reused[1] is search:
-            world_offset = reused[2]  # this proximity graph's own offsets, already within its radius
+            graph_positions = search.positions  # this proximity graph's own positions: within its radius
             within_range = self.graph_radius is not None and self.graph_radius <= self.sensing_range
         else:
-            sensed_positions = sensed_poses[:, :2]
-            world_offset = sensed_positions.take(sender, axis=0) - sensed_positions.take(receiver, axis=0)
+            graph_positions = sensed_poses[:, :2]
             within_range = not math.isfinite(self.sensing_range)
         if not within_range:
+            world_offset = graph_positions.take(sender, axis=0) - graph_positions.take(receiver, axis=0)
             seen = dot2(world_offset, world_offset) <= self.sensing_range ** 2
             if not seen.all():
                 visible = seen.nonzero()[0]
                 receiver, sender, weight = receiver[visible], sender[visible], weight[visible]
-                world_offset = world_offset.take(visible, axis=0)
         if self.dropout > 0 and len(receiver):
             kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
-            world_offset = world_offset.take(kept, axis=0)
-        # world offsets into each receiver's frame, exp(1j (theta_j - theta_i)), what each sender reports and
-        # the in-degrees, one compiled pass over the edges; the proximity pairs' and the walls' the same way,
-        # in the same call (kernels.sensed_measurements)
-        near_receiver, near_sender, near_offset = search.neighbours(self.safety_range)
+        # world offsets (from the positions) into each receiver's frame, exp(1j (theta_j - theta_i)) and the
+        # in-degrees, one compiled pass over the edges; the proximity pairs' and the walls' the same way, in
+        # the same call (kernels.sensed_measurements). What each sender reports is gathered on first read.
+        near_receiver, near_sender = search.neighbour_pairs(self.safety_range)
+        turn_rates = np.zeros(n) if turn_rates is None else turn_rates
+        weight = np.ascontiguousarray(weight, dtype=float)
         if own_motion is not None and sensed_poses is poses and compass is not None:
             before, compass_before, velocities, moved = own_motion
-            (relative_position, heading_unit, sender_speed, sender_turn_rate, sender_budget, in_degree,
-             near_relative, near_heading_unit, near_radius, near_max_speed, wall_receiver, wall_relative) = \
-                sensed_with_own_motion(
-                    before, poses, compass_before, velocities, moved, odometry, odometry_turn, speeds,
-                    np.ascontiguousarray(world_offset), back_now, compass_now, receiver, sender,
-                    np.ascontiguousarray(weight, dtype=float), np.zeros(n) if turn_rates is None else turn_rates,
-                    max_speed, near_offset, near_receiver, near_sender, radius, positions, self._arena,
-                    self.arena_size is not None, float(self.safety_range), self.obstacles)
+            (relative_position, heading_unit, budget, in_degree, near_relative, near_heading_unit, wall_receiver,
+             wall_relative) = sensed_with_own_motion(
+                before, poses, compass_before, velocities, moved, odometry, odometry_turn, speeds, graph_positions,
+                back_now, compass_now, receiver, sender, weight, max_speed, search.positions, near_receiver,
+                near_sender, positions, self._arena, self.arena_size is not None, float(self.safety_range),
+                self.obstacles)
         else:
             if own_motion is not None:
                 raise ValueError("own_motion needs measurements without delay and the poses' compass")
-            (relative_position, heading_unit, sender_speed, sender_turn_rate, sender_budget, in_degree,
-             near_relative, near_heading_unit, near_radius, near_max_speed, wall_receiver, wall_relative) = \
-                sensed_measurements(
-                    np.ascontiguousarray(world_offset), back, compass_sensed, receiver, sender,
-                    np.ascontiguousarray(weight, dtype=float), sensed_speeds,
-                    np.zeros(n) if sensed_turn_rates is None else sensed_turn_rates, max_speed,
-                    near_offset, back_now, compass_now, near_receiver, near_sender, radius, positions, self._arena,
-                    self.arena_size is not None, float(self.safety_range), self.obstacles)
+            (relative_position, heading_unit, budget, in_degree, near_relative, near_heading_unit, wall_receiver,
+             wall_relative) = sensed_measurements(
+                graph_positions, back, compass_sensed, receiver, sender, weight, max_speed, search.positions,
+                back_now, compass_now, near_receiver, near_sender, positions, self._arena,
+                self.arena_size is not None, float(self.safety_range), self.obstacles)
+        if sensed_poses is not poses:  # the delay ring buffer's rows are written over later: the record's own
+            sensed_speeds = np.array(sensed_speeds, dtype=float)
+            sensed_turn_rates = np.zeros(n) if sensed_turn_rates is None else np.array(sensed_turn_rates, dtype=float)
+        else:
+            sensed_turn_rates = turn_rates
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
 
@@ -459,15 +489,18 @@ class Sensor:
             "count": n,
             "receiver": receiver, "sender": sender, "weight": weight,
             "relative_position": relative_position, "relative_heading_unit": heading_unit,
-            "sender_speed": sender_speed, "sender_turn_rate": sender_turn_rate, "sender_budget": sender_budget,
             "in_degree": in_degree,
-            "near_receiver": near_receiver, "near_relative_position": near_relative, "near_radius": near_radius,
-            "near_relative_heading_unit": near_heading_unit, "near_max_speed": near_max_speed,
+            "near_receiver": near_receiver, "near_relative_position": near_relative,
+            "near_relative_heading_unit": near_heading_unit,
             "wall_receiver": wall_receiver, "wall_relative_position": wall_relative,
             "radius": radius, "max_speed": max_speed, "max_turn_rate": max_turn_rate, "speed": speeds,
-            "turn_rate": np.zeros(n) if turn_rates is None else turn_rates,
+            "turn_rate": turn_rates,
             "leader": leader, "leader_pose": leader_pose, "frame_turn": frame_turn, "odometry": odometry,
             "odometry_turn": odometry_turn, "near_uncertainty": None, "wall_uncertainty": None,
+        }, gathered={
+            "sender_speed": (sensed_speeds, sender), "sender_turn_rate": (sensed_turn_rates, sender),
+            "sender_budget": (budget, sender), "near_radius": (radius, near_sender),
+            "near_max_speed": (max_speed, near_sender),
         })
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

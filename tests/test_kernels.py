@@ -5,8 +5,7 @@ from decimal import Decimal, getcontext
 import numpy as np
 
 from robotsim.geometry import rotate_unit, unit_complex
-from robotsim.kernels import (filter_commands, graph_measurements, group_by, into_receiver_frames,
-                              proximity_measurements, radius_queries)
+from robotsim.kernels import filter_commands, graph_measurements, group_by, into_receiver_frames, radius_queries
 
 from test_qp import brute_force
 
@@ -40,14 +39,13 @@ def test_sensing_kernels_give_numpys_bits():
     d2 = offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1]
     radii = np.array([3.0, 1.5, 0.4, 0.0])  # nested or not, any order; the last keeps coincident pairs only
     once = np.array([False, True, True, False])
-    start, got_receiver, got_sender, got_offset, pair_start, pairs = radius_queries(
-        positions, receiver, sender, radii * radii, once)
+    start, got_receiver, got_sender, pair_start, pairs = radius_queries(positions, receiver, sender, radii * radii,
+                                                                        once)
     for q, radius in enumerate(radii):
         keep = (d2 <= radius * radius).nonzero()[0]
         rows = slice(start[q], start[q + 1])
         np.testing.assert_array_equal(got_receiver[rows], receiver[keep])
         np.testing.assert_array_equal(got_sender[rows], sender[keep])
-        np.testing.assert_array_equal(got_offset[rows], offset[keep])
         unordered = pairs[pair_start[q]:pair_start[q + 1]]
         if once[q]:
             one_way = keep[receiver[keep] < sender[keep]]
@@ -57,25 +55,21 @@ def test_sensing_kernels_give_numpys_bits():
     assert start[1] - start[0] > start[2] - start[1] > start[3] - start[2] > 0  # the test sees each radius
     compass = unit_complex(rng.uniform(-4, 4, n))
     back = compass.conj()
-    relative, heading = into_receiver_frames(offset, back, compass, receiver, sender)
+    # the frames: each pair's offset taken from the positions (numpy's take-and-subtract), then turned
+    relative, heading = into_receiver_frames(positions, back, compass, receiver, sender)
     np.testing.assert_array_equal(relative, rotate_unit(offset, back.take(receiver)))
     np.testing.assert_array_equal(heading, compass.take(sender) * back.take(receiver))
-    # the graph's measurements: the same frames, what the senders report, the in-degrees (np.bincount's sums)
-    weight, speed, turn_rate = rng.uniform(0.1, 2, k), rng.normal(size=n), rng.normal(size=(n, 3))[:, 1]
-    max_speed = rng.uniform(0.1, 1, n)
+    # the graph's measurements: the same frames, the in-degrees (np.bincount's sums) and the budgets
+    weight, max_speed = rng.uniform(0.1, 2, k), rng.uniform(0.1, 1, n)
     graph_receiver = receiver % (n - 30)  # the last 30 robots measure nobody: their budget is inf
-    got = graph_measurements(offset, back, compass, graph_receiver, sender, weight, speed, turn_rate, max_speed, n)
+    graph_offset = positions.take(sender, axis=0) - positions.take(graph_receiver, axis=0)
+    got = graph_measurements(positions, back, compass, graph_receiver, sender, weight, max_speed, n)
     in_degree = np.bincount(graph_receiver, weights=weight, minlength=n)
     budget = np.full(n, np.inf)
     np.divide(max_speed, in_degree, out=budget, where=in_degree > 0)
-    assert np.isinf(budget.take(sender)).any()
-    for value, want in zip(got, (rotate_unit(offset, back.take(graph_receiver)),
-                                 compass.take(sender) * back.take(graph_receiver), speed.take(sender),
-                                 turn_rate.take(sender), budget.take(sender), in_degree)):
-        np.testing.assert_array_equal(value, want)
-    radius = rng.uniform(0.05, 0.2, n)
-    got = proximity_measurements(offset, back, compass, receiver, sender, radius, max_speed)
-    for value, want in zip(got, (relative, heading, radius.take(sender), max_speed.take(sender))):
+    assert np.isinf(budget).any()
+    for value, want in zip(got, (rotate_unit(graph_offset, back.take(graph_receiver)),
+                                 compass.take(sender) * back.take(graph_receiver), budget, in_degree), strict=True):
         np.testing.assert_array_equal(value, want)
 
 

@@ -95,6 +95,47 @@ def test_a_kept_measurements_record_is_never_overwritten_by_later_steps(extra):
                 assert now == value, name
 
 
+GATHERED = ("sender_speed", "sender_turn_rate", "sender_budget", "near_radius", "near_max_speed")
+
+
+@pytest.mark.parametrize("extra", [
+    "",
+    "[sensing]\nnoise = 0.01\ndelay = 0.05\ndropout = 0.1\n",
+])
+def test_what_neighbours_report_is_gathered_on_first_read_and_reads_the_same_steps_later(extra):
+    """A record's reported fields (what each sender or sensed robot says of itself) are not made per edge
+    until read, and a record read 25 steps later gives what a twin run's records read at once gave: the
+    arrays they are gathered from are never written into (under delay, the ring buffer's rows are)."""
+    eager, late = _swarm(40, extra), _swarm(40, extra)
+    read_now: list[dict] = []
+    kept: list[Measurements] = []
+    measure_eager, measure_late = eager.measure, late.measure
+
+    def measure_and_read() -> Measurements:
+        measured = measure_eager()
+        read_now.append({name: getattr(measured, name).copy() for name in GATHERED})
+        return measured
+
+    def measure_and_keep() -> Measurements:
+        measured = measure_late()
+        assert not set(GATHERED) & set(vars(measured))  # nothing gathered before it is read
+        kept.append(measured)
+        return measured
+
+    eager.measure, late.measure = measure_and_read, measure_and_keep
+    for _ in range(25):
+        eager.step()
+        late.step()
+    assert np.array_equal(eager.poses, late.poses)
+    assert any(len(m.sender) and len(m.near_receiver) for m in kept)
+    for measured, want in zip(kept, read_now, strict=True):
+        for name in GATHERED:
+            assert np.array_equal(getattr(measured, name), want[name]), name
+            assert getattr(measured, name) is getattr(measured, name)  # gathered once, then kept
+    with pytest.raises(AttributeError, match="no attribute 'sender_sped'"):
+        kept[0].sender_sped  # noqa: B018 - a misspelt field is still an AttributeError
+
+
 def test_bench_warm_up_takes_the_sparse_graph_analysis_that_large_runs_take(monkeypatch):
     """The bench's memory baseline is taken after code that every N > DENSE_LIMIT run loads once (scipy's
     sparse eigensolver), so that it is not counted per robot."""

@@ -166,8 +166,9 @@ def test_the_rendezvous_step_kernel_gives_numpys_bits(delayed):
 
 
 def test_the_sensors_record_is_the_dataclass_with_every_field():
-    """Measurements.of fills the record's dict at once: every field set, nothing else, and a record made so
-    reads, compares, replaces and derives as one made by the dataclass's own __init__."""
+    """Measurements.of fills the record's dict at once: every field set or gathered on first read, nothing
+    else, and a record made so reads, compares, replaces and derives as one made by the dataclass's own
+    __init__."""
     import dataclasses
 
     from robotsim.sensing import Measurements
@@ -177,7 +178,9 @@ def test_the_sensors_record_is_the_dataclass_with_every_field():
         sim.step()
     m = sim.measure()
     names = [f.name for f in dataclasses.fields(Measurements)]
-    assert sorted(vars(m)) == sorted(names)
+    gathered, filled = set(vars(m)["_gathered"]), set(vars(m)) - {"_gathered"}
+    assert gathered == {"sender_speed", "sender_turn_rate", "sender_budget", "near_radius", "near_max_speed"}
+    assert sorted(filled | gathered) == sorted(names) and not gathered & filled
     again = Measurements(**{name: getattr(m, name) for name in names})
     assert all(getattr(again, name) is getattr(m, name) for name in names)
     assert np.array_equal(m.relative_heading, again.relative_heading)  # derived on first use, as before

@@ -106,21 +106,19 @@ def test_the_fused_filter_is_the_two_calls_it_replaced(name):
     assert active > 0
 
 
-def _three_kernels(offset, back_sensed, compass_sensed, receiver, sender, weight, speed, turn_rate, max_speed,
-                   near_offset, back, compass, near_receiver, near_sender, radius, positions, arena, walls, reach,
-                   obstacles):
+def _three_kernels(graph_positions, back_sensed, compass_sensed, receiver, sender, weight, max_speed, near_positions,
+                   back, compass, near_receiver, near_sender, positions, arena, walls, reach, obstacles):
     """The sensor's kernels as three calls (what kernels.sensed_measurements replaced)."""
     from robotsim import kernels
 
-    return (*kernels.graph_measurements(offset, back_sensed, compass_sensed, receiver, sender, weight, speed,
-                                        turn_rate, max_speed, len(radius)),
-            *kernels.proximity_measurements(near_offset, back, compass, near_receiver, near_sender, radius,
-                                            max_speed),
+    return (*kernels.graph_measurements(graph_positions, back_sensed, compass_sensed, receiver, sender, weight,
+                                        max_speed, len(back)),
+            *kernels.into_receiver_frames(near_positions, back, compass, near_receiver, near_sender),
             *kernels.wall_measurements(positions, arena, walls, reach, obstacles, back))
 
 
 def _same_arrays(got, expected):
-    assert len(got) == len(expected) == 12
+    assert len(got) == len(expected) == 8
     for a, b in zip(got, expected, strict=True):
         assert a.dtype == b.dtype and a.shape == b.shape
         assert np.array_equal(a, b, equal_nan=True)
@@ -129,7 +127,7 @@ def _same_arrays(got, expected):
 @pytest.mark.parametrize("name", ["paper_fig9_rendezvous", "future_delay", "future_noise", "showcase_ring30",
                                   "crowd_rendezvous"])
 def test_the_sensors_one_call_is_the_kernels_it_replaced(name, monkeypatch):
-    """kernels.sensed_measurements gives graph_measurements', proximity_measurements' and
+    """kernels.sensed_measurements gives graph_measurements', into_receiver_frames' and
     wall_measurements' arrays, and kernels.sensed_with_own_motion own_motion's and then those, bit for bit,
     on every step's real arguments (delayed frames, noise, walls and obstacles among the worlds)."""
     from robotsim import kernels, sensing
@@ -143,19 +141,17 @@ def test_the_sensors_one_call_is_the_kernels_it_replaced(name, monkeypatch):
         calls.append(len(args[3]))
         return got
 
-    def checked_with_motion(before, poses, compass_before, velocities, moved, odometry, turn, speed, offset, back,
-                            compass, receiver, sender, weight, turn_rate, max_speed, *rest):
+    def checked_with_motion(before, poses, compass_before, velocities, moved, odometry, turn, speed, graph_positions,
+                            back, compass, receiver, sender, weight, max_speed, near_positions, *rest):
         speed_alone, odometry_alone, turn_alone = speed.copy(), odometry.copy(), turn.copy()
         kernels.own_motion(before, poses, compass_before, compass, velocities, moved, odometry_alone, turn_alone,
                            speed_alone)
-        got = with_motion(before, poses, compass_before, velocities, moved, odometry, turn, speed, offset, back,
-                          compass, receiver, sender, weight, turn_rate, max_speed, *rest)
+        got = with_motion(before, poses, compass_before, velocities, moved, odometry, turn, speed, graph_positions,
+                          back, compass, receiver, sender, weight, max_speed, near_positions, *rest)
         assert speed.tobytes() == speed_alone.tobytes() and odometry.tobytes() == odometry_alone.tobytes()
         assert turn.tobytes() == turn_alone.tobytes()
-        near_offset, near_receiver, near_sender = rest[:3]
-        _same_arrays(got, _three_kernels(offset, back, compass, receiver, sender, weight, speed_alone, turn_rate,
-                                         max_speed, near_offset, back, compass, near_receiver, near_sender,
-                                         *rest[3:]))
+        _same_arrays(got, _three_kernels(graph_positions, back, compass, receiver, sender, weight, max_speed,
+                                         near_positions, back, compass, *rest))
         calls.append(len(receiver))
         return got
 
@@ -189,7 +185,7 @@ def test_command_point_is_the_unicycle_mapping_then_the_command():
 
 
 def test_the_bounded_queries_are_radius_queries_with_the_row_starts_written_out():
-    """kernels.radius_queries_bounded returns radius_queries' four row arrays and writes its two row-start
+    """kernels.radius_queries_bounded returns radius_queries' three row arrays and writes its two row-start
     arrays into the given one (starts, then pair starts), on random candidates and query sets."""
     from robotsim.kernels import radius_queries, radius_queries_bounded
 
@@ -202,11 +198,11 @@ def test_the_bounded_queries_are_radius_queries_with_the_row_starts_written_out(
         queries = int(rng.integers(1, 4))
         limits = rng.uniform(0.0, 2.5, size=queries) ** 2
         once = rng.random(queries) < 0.5
-        start, near_receiver, near_sender, offset, pair_start, pairs = radius_queries(positions, receiver, sender,
-                                                                                      limits, once)
+        start, near_receiver, near_sender, pair_start, pairs = radius_queries(positions, receiver, sender, limits,
+                                                                              once)
         bounds = np.full(2 * queries + 2, -7, dtype=np.int64)
         got = radius_queries_bounded(positions, receiver, sender, limits, once, bounds)
-        for a, b in zip(got, (near_receiver, near_sender, offset, pairs), strict=True):
+        for a, b in zip(got, (near_receiver, near_sender, pairs), strict=True):
             assert a.dtype == b.dtype and np.array_equal(a, b)
         assert np.array_equal(bounds, np.concatenate((start, pair_start)))
 
