@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
 from .config import ConfigError, load
-from .errors import UsageError
-from .fileio import together, write_json_atomic
+from .errors import OutputError, UsageError
+from .fileio import committed, together, write_json_atomic
 from .interrupts import guarded
 from .progress import Progress
 
@@ -530,17 +530,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The command line: user errors are one line and exit 2; signals and closed pipes see robotsim.interrupts."""
+    """The command line: user errors are one line and exit 2, an output that could not be finished one line and
+    exit 1; signals and closed pipes see robotsim.interrupts."""
     return guarded(_main, argv)
 
 
 def _main(argv: Sequence[str] | None) -> int:
+    already = len(committed())
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (ConfigError, UsageError) as exc:
         print(str(exc), file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        raise  # (robotsim.interrupts: a closed pipe ends the command quietly)
+    except (OutputError, OSError) as exc:  # the disk full, a folder removed mid-run, the encoder gone
+        if isinstance(exc, OSError) and exc.filename is not None:
+            reason = f"cannot write {exc.filename}: {exc.strerror or exc}"
+        else:
+            reason = str(exc)
+        kept = committed()[already:]
+        written = "no output written" if not kept else "kept complete: " + ", ".join(str(p) for p in kept)
+        print(f"robotsim: {reason}; {written}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,4 +1,5 @@
-"""The user-facing errors every front end turns into one line and exit status 2.
+"""The user-facing errors every front end turns into one line: exit status 2 for bad input, 1 for an output
+that could not be finished.
 
 They live apart from config and the command line so that the modules those load (the law registry, the
 sweep engine, its plots) can raise them without importing config or the command line back.
@@ -6,7 +7,7 @@ sweep engine, its plots) can raise them without importing config or the command 
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "UsageError"]
+__all__ = ["ConfigError", "OutputError", "UsageError"]
 
 
 class ConfigError(ValueError):
@@ -15,3 +16,8 @@ class ConfigError(ValueError):
 
 class UsageError(Exception):
     """A problem with the command line or an output path, worded for the user."""
+
+
+class OutputError(RuntimeError):
+    """An output that could not be finished while a command ran (its folder removed, the disk full, the encoder
+    gone), worded for the user: the command ends in one line, exit status 1, and keeps nothing half-written."""

@@ -19,6 +19,7 @@ from typing import Any
 import imageio_ffmpeg
 import numpy as np
 
+from .errors import OutputError
 from .fileio import PendingFile
 
 __all__ = ["VideoWriter", "even_size", "probe", "read_frame", "MACRO_BLOCK"]
@@ -101,7 +102,7 @@ class VideoWriter:
             pix_fmt_out="yuv420p",
             quality=None,  # rate control comes from -crf below
             macro_block_size=MACRO_BLOCK,
-            ffmpeg_log_level="error",
+            ffmpeg_log_level="quiet",  # a failure is robotsim's one line (close(): the status and what it found)
             output_params=["-preset", str(preset), "-crf", str(int(crf)), "-movflags", "+faststart"],
         )
         try:
@@ -154,9 +155,10 @@ class VideoWriter:
             self._gen.close()  # closes ffmpeg's stdin and waits for it to finish the file
             code = self._proc.wait() if self._proc is not None else 0
             if code != 0:
-                raise RuntimeError(f"ffmpeg exited with status {code} while writing {self.path}")
+                gone = "" if self._tmp.parent.is_dir() else f" (its folder {self._tmp.parent} is gone)"
+                raise OutputError(f"ffmpeg exited with status {code} while writing {self.path}{gone}")
             if not self._tmp.is_file() or self._tmp.stat().st_size == 0:
-                raise RuntimeError(f"ffmpeg produced no output for {self.path}")
+                raise OutputError(f"ffmpeg produced no output for {self.path}")
             self._pending.commit()
         except BaseException:
             self._kill()
@@ -198,7 +200,7 @@ class VideoWriter:
         """Re-raise (wrapped) the first error the writer thread met."""
         err = self._state["error"]
         if err is not None:
-            raise RuntimeError(f"video encoding to {self.path} failed: {err}") from err
+            raise OutputError(f"video encoding to {self.path} failed: {err}") from err
 
     # ------------------------------------------------------------------ context manager
 

@@ -105,6 +105,38 @@ def test_python_dash_m_and_usage_errors_have_no_traceback(small_world, tmp_path)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
 
 
+def test_a_video_that_cannot_be_finished_is_one_line_exit_1_nothing_kept(small_world, tmp_path, monkeypatch,
+                                                                          capsys):
+    """The output folder removed mid-run (as a full disk or a killed encoder would also end it): one line naming
+    the file, exit status 1, no traceback, and no summary or partial file left under any name."""
+    import shutil
+
+    import robotsim.scene as scene
+
+    out = tmp_path / "out"
+    out.mkdir()
+    observer = scene.video_observer
+
+    def removing_the_folder(writer, renderer, world):
+        draw = observer(writer, renderer, world)
+
+        def observe(s):
+            draw(s)
+            if s.steps == 20:
+                shutil.rmtree(out)
+
+        return observe
+
+    monkeypatch.setattr(scene, "video_observer", removing_the_folder)
+    video, summary = out / "clip.mp4", tmp_path / "run.json"
+    assert main(["run", str(small_world), "-o", str(video), "--summary", str(summary), "-q"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert err.startswith("robotsim: ") and str(video) in err and err.endswith("no output written")
+    assert not out.exists() and not summary.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["small.toml"]
+
+
 def test_interrupted_run_leaves_no_video(small_world, tmp_path, monkeypatch):
     import robotsim.simulation as simulation
 
