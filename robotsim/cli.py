@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, NoReturn
 
 from .config import ConfigError, load
 from .errors import OutputError, UsageError
-from .fileio import committed, together, write_json_atomic
+from .fileio import committed, kept_since, together, write_json_atomic
 from .interrupts import guarded
 from .progress import Progress
 
@@ -550,9 +550,7 @@ def _main(argv: Sequence[str] | None) -> int:
             reason = f"cannot write {exc.filename}: {exc.strerror or exc}"
         else:
             reason = str(exc)
-        kept = committed()[already:]
-        written = "no output written" if not kept else "kept complete: " + ", ".join(str(p) for p in kept)
-        print(f"robotsim: {reason}; {written}", file=sys.stderr)
+        print(f"robotsim: {reason}; {kept_since(already)}", file=sys.stderr)
         return 1
 
 

@@ -182,3 +182,10 @@ def discard_pending() -> list[Path]:
 def committed() -> list[Path]:
     """The final paths this process has renamed into place so far, oldest first."""
     return list(_COMMITTED)
+
+
+def kept_since(already: int) -> str:
+    """What a command that stopped early kept, for its one line: "no output written", or the complete files
+    renamed into place since `already` (len(committed()) when it began)."""
+    kept = _COMMITTED[already:]
+    return "no output written" if not kept else "kept complete: " + ", ".join(str(p) for p in kept)

@@ -154,9 +154,7 @@ def guarded(command: Callable[..., int], *args: object) -> int:
         for other in HANDLED:  # hold further signals off until the line is out
             signal.signal(other, signal.SIG_IGN)
         fileio.discard_pending()
-        kept = fileio.committed()[already:]
-        written = "no output written" if not kept else "kept complete: " + ", ".join(str(p) for p in kept)
-        _say(f"robotsim: {_NAMES[number]}; {written}")
+        _say(f"robotsim: {_NAMES[number]}; {fileio.kept_since(already)}")
         return 128 + number
     finally:
         _depth -= 1
