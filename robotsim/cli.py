@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
+from . import fileio
 from .config import ConfigError, load
 from .errors import OutputError, UsageError
 from .fileio import committed, kept_since, together, write_json_atomic
@@ -546,6 +547,8 @@ def _main(argv: Sequence[str] | None) -> int:
     except BrokenPipeError:
         raise  # (robotsim.interrupts: a closed pipe ends the command quietly)
     except (OutputError, OSError) as exc:  # the disk full, a folder removed mid-run, the encoder gone
+        if fileio.stop_requested is not None:  # a signal stopped the encoder or the write: its line, not this one
+            raise
         if isinstance(exc, OSError) and exc.filename is not None:
             reason = f"cannot write {exc.filename}: {exc.strerror or exc}"
         else:

@@ -137,6 +137,26 @@ def test_a_video_that_cannot_be_finished_is_one_line_exit_1_nothing_kept(small_w
     assert sorted(p.name for p in tmp_path.iterdir()) == ["small.toml"]
 
 
+def test_an_output_that_fails_because_a_signal_came_is_the_signals_line(small_world, monkeypatch, capsys):
+    """A SIGTERM that reaches ffmpeg too ends the encoder as it ends robotsim: the failed output it leaves is the
+    signal's consequence, so the command says it was terminated (143), not that an output failed (1)."""
+    import signal
+
+    import robotsim.cli as cli
+    from robotsim import fileio
+    from robotsim.errors import OutputError
+
+    def terminated_while_encoding(args):
+        fileio.stop_requested = int(signal.SIGTERM)  # what robotsim.interrupts' handler records
+        raise OutputError("ffmpeg exited with status 255 while writing clip.mp4")
+
+    monkeypatch.setattr(cli, "cmd_run", terminated_while_encoding)
+    assert main(["run", str(small_world), "-q"]) == 143
+    err = capsys.readouterr().err.strip()
+    assert err == "robotsim: terminated (SIGTERM); no output written"
+    assert fileio.stop_requested is None
+
+
 def test_interrupted_run_leaves_no_video(small_world, tmp_path, monkeypatch):
     import robotsim.simulation as simulation
 
