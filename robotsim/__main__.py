@@ -1,7 +1,7 @@
 """`python -m robotsim ...` and the `robotsim` console script.
 
-`main` installs the SIGINT/SIGTERM handlers before it imports the command line (and with it numpy, scipy, pymunk),
-so an interrupt at any moment, even during those imports, ends in one line and exit status 130 or 143.
+`main` installs the SIGINT/SIGTERM/SIGHUP handlers before it imports the command line (and with it numpy, scipy,
+pymunk), so an interrupt at any moment, even during those imports, ends in one line and exit status 130, 143 or 129.
 
 It also runs numpy's BLAS (OpenBLAS, in numpy's wheels) on one thread unless OPENBLAS_NUM_THREADS says otherwise:
 OpenBLAS starts a thread per core when numpy loads, about 40 ms of CPU and 60 ms of wall time of every command

@@ -1,10 +1,12 @@
 """Signals and closed pipes for the command line: one line, a conventional exit status, nothing half-written.
 
-SIGINT (Ctrl-C) and SIGTERM (`kill`, `timeout`, a batch system's time limit) both become `Interrupted`, a
-KeyboardInterrupt raised in the main thread, so every `finally` and `except BaseException` on the way out runs:
-the video writer kills ffmpeg and every `robotsim.fileio.PendingFile` removes its temporary. After the first signal
-further ones are ignored until the cleanup is done (a second Ctrl-C must not cut it short). The command then prints
-one line and exits 130 (SIGINT) or 143 (SIGTERM), 128 + the signal number as shells report it.
+SIGINT (Ctrl-C), SIGTERM (`kill`, `timeout`, a batch system's time limit) and SIGHUP (the terminal closed, an ssh
+connection dropped) all become `Interrupted`, a KeyboardInterrupt raised in the main thread, so every `finally`
+and `except BaseException` on the way out runs: the video writer kills ffmpeg and every
+`robotsim.fileio.PendingFile` removes its temporary. After the first signal further ones are ignored until the
+cleanup is done (a second Ctrl-C must not cut it short). The command then prints
+one line and exits 130 (SIGINT), 143 (SIGTERM) or 129 (SIGHUP), 128 + the signal number as shells report it.
+(After a SIGHUP the terminal is usually gone: the line goes nowhere, the status and the clean-up still count.)
 
 A closed stdout or stderr (`robotsim analyze --json W | head -1`) ends quietly with status 141 (128 + SIGPIPE, what
 a C tool killed by SIGPIPE reports), without Python's "Exception ignored ... BrokenPipeError" at exit.
@@ -27,15 +29,16 @@ from . import fileio
 __all__ = ["Interrupted", "guarded", "quiet_unraisable", "EXIT_BROKEN_PIPE"]
 
 EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE  # 141
-HANDLED = (signal.SIGINT, signal.SIGTERM)
-_NAMES: dict[int, str] = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
+HANDLED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+_NAMES: dict[int, str] = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)",
+                          signal.SIGHUP: "hung up (SIGHUP)"}
 _depth = 0  # guarded() calls in progress on the main thread; only the outermost installs and reports
 
 T = TypeVar("T")
 
 
 class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived; `signum` says which."""
+    """SIGINT, SIGTERM or SIGHUP arrived; `signum` says which."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(signum)
@@ -43,7 +46,7 @@ class Interrupted(KeyboardInterrupt):
 
 
 def _on_signal(signum: int, _frame: FrameType | None) -> None:
-    """Signal handler: ignore further SIGINT/SIGTERM while unwinding, then raise in the main thread."""
+    """Signal handler: ignore further SIGINT/SIGTERM/SIGHUP while unwinding, then raise in the main thread."""
     for other in HANDLED:
         signal.signal(other, signal.SIG_IGN)
     fileio.stop_requested = signum  # in case some library swallows the exception: nothing is committed after it
@@ -109,10 +112,12 @@ def quiet_unraisable(hook: Callable[[Any], object],
 
 
 def guarded(command: Callable[..., int], *args: object) -> int:
-    """Run `command(*args)` (an exit status) with SIGINT/SIGTERM and closed pipes turned into one line and a status.
+    """Run `command(*args)` (an exit status) with SIGINT/SIGTERM/SIGHUP and closed pipes turned into one line and
+    a status.
 
-    Nested calls (the console script calls the CLI's `main`, which guards itself too) leave the handling to the
-    outermost one. Off the main thread signal handlers cannot be installed; the command then runs as it is.
+    A SIGHUP that is ignored when the command starts (`nohup robotsim ...`) stays ignored. Nested calls (the
+    console script calls the CLI's `main`, which guards itself too) leave the handling to the outermost one. Off
+    the main thread signal handlers cannot be installed; the command then runs as it is.
     """
     global _depth
     if threading.current_thread() is not threading.main_thread():
@@ -122,7 +127,8 @@ def guarded(command: Callable[..., int], *args: object) -> int:
     unraisable = sys.unraisablehook
     if outermost:
         for signum in HANDLED:
-            signal.signal(signum, _on_signal)
+            if not (signum == signal.SIGHUP and previous[signum] == signal.SIG_IGN):
+                signal.signal(signum, _on_signal)
         sys.unraisablehook = quiet_unraisable(unraisable)
     _depth += 1
     already = len(fileio.committed())

@@ -70,8 +70,10 @@ def command(entry: str) -> list[str]:
     return [sys.executable, "-m", "robotsim"]
 
 
-def launch(tmp_path: Path, args: list[str], entry: str = "module", **stall: str) -> tuple[subprocess.Popen, Path]:
-    """Start robotsim with the stall hook; returns the process and the marker path it writes when stalled."""
+def launch(tmp_path: Path, args: list[str], entry: str = "module", *, nohup: bool = False,
+           **stall: str) -> tuple[subprocess.Popen, Path]:
+    """Start robotsim with the stall hook; returns the process and the marker path it writes when stalled.
+    `nohup`: the child starts with SIGHUP ignored, as `nohup` starts it."""
     hook = tmp_path / "hook"
     hook.mkdir(exist_ok=True)
     (hook / "sitecustomize.py").write_text(HOOK)
@@ -82,7 +84,8 @@ def launch(tmp_path: Path, args: list[str], entry: str = "module", **stall: str)
     for key, value in stall.items():
         env[f"ROBOTSIM_TEST_{key.upper()}"] = value
     proc = subprocess.Popen(command(entry) + args, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=(lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN)) if nohup else None)
     return proc, marker
 
 
@@ -130,10 +133,11 @@ def write_world(tmp_path: Path, text: str) -> Path:
     return path
 
 
-STATUS = {signal.SIGINT: (130, "interrupted (SIGINT)"), signal.SIGTERM: (143, "terminated (SIGTERM)")}
+STATUS = {signal.SIGINT: (130, "interrupted (SIGINT)"), signal.SIGTERM: (143, "terminated (SIGTERM)"),
+          signal.SIGHUP: (129, "hung up (SIGHUP)")}
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_signal_mid_video_leaves_nothing_and_no_ffmpeg(tmp_path: Path, signum: int) -> None:
     world = write_world(tmp_path, LONG_WORLD)
     out = tmp_path / "out"
@@ -155,7 +159,7 @@ def test_signal_mid_video_leaves_nothing_and_no_ffmpeg(tmp_path: Path, signum: i
 
 
 @pytest.mark.parametrize(("suffix", "signum"), [(".npz", signal.SIGTERM), (".png", signal.SIGINT),
-                                                (".json", signal.SIGTERM), (".csv", signal.SIGINT)])
+                                                (".json", signal.SIGHUP), (".csv", signal.SIGINT)])
 def test_signal_while_writing_an_output_leaves_none_of_them(tmp_path: Path, suffix: str, signum: int) -> None:
     """The video, summary, log and figure of a run are all kept or, after an interrupt, none of them."""
     world = write_world(tmp_path, SHORT_WORLD)
@@ -177,8 +181,21 @@ def test_signal_while_writing_an_output_leaves_none_of_them(tmp_path: Path, suff
     assert ffmpeg_processes_writing_to(out) == []
 
 
+def test_sighup_under_nohup_is_ignored(tmp_path: Path) -> None:
+    """`nohup robotsim run ...` outlives its terminal: a SIGHUP ignored at the start stays ignored."""
+    world = write_world(tmp_path, SHORT_WORLD)
+    out = tmp_path / "out"
+    proc, marker = launch(tmp_path, ["run", str(world), "--no-video", "--summary", str(out / "s.json"), "-q"],
+                          nohup=True, stall_open=".json", stall_seconds="1")
+    wait_for(marker.exists, proc, "the summary temporary")
+    proc.send_signal(signal.SIGHUP)
+    code, _, err = finish(proc)
+    assert code == 0, err
+    assert (out / "s.json").is_file()
+
+
 @pytest.mark.parametrize("entry", ["script", "module"])
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_signal_during_imports_is_one_line(tmp_path: Path, entry: str, signum: int) -> None:
     """Ctrl-C in the first second, while numpy is being imported, is one line, not a KeyboardInterrupt traceback."""
     world = write_world(tmp_path, SHORT_WORLD)

@@ -684,6 +684,12 @@ def test_sigint_in_a_serial_sweep_stops_it_between_rows(tmp_path):
     _check_interrupted(result, path, out, [], 130)
 
 
+def test_sighup_in_a_serial_sweep_exits_129_between_rows(tmp_path):
+    """A closed terminal stops a sweep as SIGTERM does: tables consistent, the resume command named."""
+    result, path, out, _ = _interrupt_mid_sweep(tmp_path, signal.SIGHUP, ("--serial",), duration=4.0)
+    _check_interrupted(result, path, out, [], 129)
+
+
 def test_a_signal_lost_in_a_callback_still_stops_a_serial_sweep(tmp_path, capsys):
     """A Ctrl-C whose exception is raised where Python can only print it (a finalizer, a C callback: numba's
     first compile runs llvmlite's) and the library error that follows it: the sweep stops there, and the run it

@@ -161,7 +161,8 @@ _SIGNALS: dict[str, Any] = {"defer": False, "pending": None, "seen": None}
 
 
 def _install_signal_handlers() -> dict[int, Any]:
-    """SIGINT and SIGTERM raise SweepInterrupted in the main thread, or wait until a deferred section ends."""
+    """SIGINT, SIGTERM and SIGHUP raise SweepInterrupted in the main thread, or wait until a deferred section ends
+    (a SIGHUP ignored when the sweep starts, under `nohup`, stays ignored)."""
     import threading
 
     if threading.current_thread() is not threading.main_thread():
@@ -177,13 +178,15 @@ def _install_signal_handlers() -> dict[int, Any]:
     _SIGNALS.update(defer=False, pending=None, seen=None, hook=sys.unraisablehook)
     sys.unraisablehook = quiet_unraisable(sys.unraisablehook, (SweepInterrupted,))
     previous: dict[int, Any] = {}
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        if signum == signal.SIGHUP and signal.getsignal(signum) == signal.SIG_IGN:
+            continue
         previous[signum] = signal.signal(signum, handler)
     return previous
 
 
 class _Deferred:
-    """Hold SIGINT / SIGTERM while a cluster starts or a row is written; raise once the section ends."""
+    """Hold SIGINT / SIGTERM / SIGHUP while a cluster starts or a row is written; raise once the section ends."""
 
     def __enter__(self) -> None:
         _SIGNALS["defer"] = True
@@ -212,7 +215,7 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
 
     `scheduler` (or DASK_SCHEDULER_ADDRESS) uses an existing Dask cluster; otherwise a LocalCluster of
     `workers` processes (default: the cores) is started and closed; `serial` runs in this process.
-    SIGINT / SIGTERM cancel what is in flight, leave both files consistent and raise SweepInterrupted.
+    SIGINT / SIGTERM / SIGHUP cancel what is in flight, leave both files consistent and raise SweepInterrupted.
     """
     from ..errors import UsageError
 

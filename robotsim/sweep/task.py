@@ -22,7 +22,7 @@ POINT_KEYS = ("initial_centroid", "final_centroid", "final_meeting_point", "pred
 
 
 class SweepInterrupted(BaseException):
-    """SIGINT or SIGTERM arrived during a sweep; `exit_status` is 130 or 143.
+    """SIGINT, SIGTERM or SIGHUP arrived during a sweep; `exit_status` is 130, 143 or 129.
 
     A BaseException, like KeyboardInterrupt: a run's `except Exception` (a failed run is a row) must not
     swallow it.
