@@ -2,10 +2,10 @@
 
 import io
 
-from conftest import world_text
-
 from robotsim.cli import main
 from robotsim.progress import Progress, format_duration
+
+from conftest import world_text
 
 
 class Terminal(io.StringIO):
@@ -28,7 +28,7 @@ def test_format_duration():
 
 def test_terminal_bar_shows_elapsed_rate_and_eta_and_ends_its_line():
     out, clock = Terminal(), Clock()
-    bar = Progress("fig9", out, step_seconds=0.01, clock=clock)
+    bar = Progress("fig9", out, step_seconds=0.01, clock=clock, columns=lambda: 120)
     bar(0, 2000)
     clock.now += 30.0
     bar(500, 2000)  # a quarter in 30 s: 3 more quarters take 90 s
@@ -40,6 +40,76 @@ def test_terminal_bar_shows_elapsed_rate_and_eta_and_ends_its_line():
     clock.now += 90.0
     bar(2000, 2000)
     assert out.getvalue().endswith("\n") and "100%" in out.getvalue().split("\r")[-1]
+
+
+def _redraws(out: Terminal) -> list[str]:
+    return [part.rstrip("\n") for part in out.getvalue().split("\r")[1:]]
+
+
+def test_the_bar_fits_the_terminal_at_every_width():
+    """Each redraw is one row: shorter than the terminal (a line as wide as it wraps, and then every redraw starts
+    a new row), with fields dropped as it narrows and the ETA kept as long as there is room."""
+    long_label = "paper_fig9_rendezvous"
+    for columns in (200, 120, 80, 60, 40, 24, 12):
+        out, clock = Terminal(), Clock()
+        bar = Progress(long_label, out, step_seconds=0.01, clock=clock, columns=lambda c=columns: c)
+        for k in range(0, 12001, 100):
+            bar(k, 12000)
+            clock.now += 0.5
+        drawn = _redraws(out)
+        assert len(drawn) > 100
+        assert all(len(line) <= columns - 1 for line in drawn), (columns, max(drawn, key=len))
+        middle = drawn[len(drawn) // 2]
+        if columns >= 24:
+            assert "ETA" in middle and "%" in middle, (columns, middle)
+        if columns >= 80:  # at 80 columns: the label, a bar, the sim time, elapsed and ETA
+            assert middle.startswith(long_label + " [") and "/120 s" in middle and "elapsed" in middle
+        if columns >= 120:
+            assert "x real time" in middle
+    assert max(len(line) for line in drawn) == 11  # what is left is cut to fit
+
+
+def test_a_narrower_redraw_blanks_the_old_line_without_wrapping():
+    out, clock = Terminal(), Clock()
+    width = {"columns": 120}
+    bar = Progress("fig9", out, step_seconds=0.01, clock=clock, columns=lambda: width["columns"])
+    bar(0, 1000)
+    clock.now += 1.0
+    bar(100, 1000)
+    width["columns"] = 50  # the terminal was made narrower
+    clock.now += 1.0
+    bar(200, 1000)
+    assert all(len(line) <= 49 for line in _redraws(out)[-1:])
+
+
+def test_the_terminal_width_comes_from_columns_or_the_stream(monkeypatch):
+    from robotsim.progress import terminal_columns
+
+    monkeypatch.setenv("COLUMNS", "57")
+    assert terminal_columns(Terminal()) == 57
+    monkeypatch.delenv("COLUMNS")
+    assert terminal_columns(Terminal()) >= 1  # a StringIO has no terminal: shutil's answer (stdout's, or 80)
+
+
+def test_eta_follows_the_recent_rate_when_a_run_slows():
+    """10 s at 100 steps/s, then 10 s at 25 steps/s: 1250 of 4000 steps done, 2750 left at 25/s is 110 s. The
+    rate since the start (62.5/s) would promise 44 s."""
+    out, clock = Terminal(), Clock()
+    bar = Progress("slows", out, clock=clock, interval=0.0, columns=lambda: 200)
+    done = 0
+    bar(done, 4000)
+    for _ in range(100):
+        clock.now += 0.1
+        done += 10
+        bar(done, 4000)
+    for _ in range(100):
+        clock.now += 0.1
+        done += 2.5
+        bar(int(done), 4000)
+    eta = _redraws(out)[-1].split("ETA ")[1].split()[0]
+    minutes, seconds = eta.split(":")
+    assert 95 <= 60 * int(minutes) + int(seconds) <= 115, eta
+    assert bar.recent_rate is not None and 24 < bar.recent_rate < 30  # the old rate has faded
 
 
 def test_terminal_bar_redraws_at_most_every_interval():
