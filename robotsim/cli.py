@@ -440,13 +440,32 @@ def _sandbox_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_sandbox)
 
 
+def _sweep_metrics(args: argparse.Namespace, sweep: object) -> tuple[str, ...]:
+    """The metrics `--plot` draws, each checked against the columns runs.csv will have (before any run), the error
+    naming where a bad name came from: `--metrics` or the sweep file's `metrics`."""
+    from .sweep import Sweep
+    from .sweep.columns import check_metrics, sweep_columns
+
+    assert isinstance(sweep, Sweep)
+    columns = sweep_columns(sweep)
+    check_metrics(sweep.metrics, columns, f"{args.sweep}: metrics")
+    if not args.metrics:
+        return sweep.metrics
+    chosen = tuple(m.strip() for m in args.metrics.split(",") if m.strip())
+    if not chosen:
+        raise UsageError(f"--metrics {args.metrics!r}: give summary names, e.g. --metrics converged,final_spread")
+    check_metrics(chosen, columns, "--metrics")
+    return chosen
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import load_sweep, run_sweep
 
     sweep = load_sweep(args.sweep)  # every run resolved and validated: nothing starts on a bad sweep
+    metrics = _sweep_metrics(args, sweep)
     if args.dry_run:
         print(f"{args.sweep}: {len(sweep.runs)} runs of {sweep.world_path} ({sweep.mode}, {sweep.seeds} seed"
-              f"{'s' if sweep.seeds != 1 else ''} per point), every world valid")
+              f"{'s' if sweep.seeds != 1 else ''} per point), every world valid, metrics {', '.join(metrics)}")
         for run in sweep.runs:
             print(f"  run {run.index}: {run.describe()}")
         return 0
@@ -462,16 +481,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if scheduler and args.serial:
         raise UsageError(f"--serial: runs in this process, not on the cluster at {scheduler}")
     plot_path = None
-    metrics = sweep.metrics
     if args.plot is not None:
         from .plots import SUFFIXES as PLOT_SUFFIXES
 
         plot_path = check_output_path(Path(args.plot) if args.plot else out / "sweep.png", "--plot", PLOT_SUFFIXES)
-        if args.metrics:
-            metrics = tuple(m.strip() for m in args.metrics.split(",") if m.strip())
     outcome = run_sweep(sweep, out, workers=args.workers, scheduler=scheduler, serial=args.serial,
                         resume=args.resume, force=args.force, logs=args.logs, retries=args.retries,
-                        dashboard=not args.no_dashboard, progress=not args.quiet, info=info)
+                        dashboard=args.dashboard, progress=not args.quiet, info=info)
     if outcome.status != "complete":
         info(f"{sweep.stem}: interrupted; {outcome.ok + outcome.failed} of {outcome.total} runs recorded in "
              f"{outcome.runs_csv} (robotsim sweep {args.sweep} -o {out} --resume continues)")
@@ -482,16 +498,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
         plot_sweep(out / "runs.csv", sweep, plot_path, metrics=metrics)
         extra = f", {plot_path}"
-    if not args.quiet:
-        resumed = f" ({outcome.resumed} from before)" if outcome.resumed else ""
-        info(f"{sweep.stem}: {outcome.ok} ok, {outcome.failed} failed of {outcome.total} runs{resumed} -> "
-             f"{outcome.runs_csv}, {outcome.sweep_json}{extra}")
-    return 0
+    resumed = f" ({outcome.resumed} from before)" if outcome.resumed else ""
+    # always the last line, -q or not: a sweep whose runs all failed must not pass for a quiet success
+    info(f"{sweep.stem}: {outcome.ok} ok, {outcome.failed} failed of {outcome.total} runs{resumed} -> "
+         f"{outcome.runs_csv}, {outcome.sweep_json}{extra}")
+    return SWEEP_FAILED if outcome.failed else 0
+
+
+SWEEP_FAILED = 1  # exit status of a sweep that ran to its end with at least one failed run
+SWEEP_EPILOG = """exit status: 0 every run ok; 1 the sweep ran to its end but at least one run failed (runs.csv's
+status and error columns say which and why); 2 a bad sweep file, world, metric or option (nothing run);
+130, 143, 129 stopped by SIGINT, SIGTERM, SIGHUP (--resume continues); 141 its output pipe was closed."""
 
 
 @command
 def _sweep_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sweep", help="run a sweep file (parameters x seeds) on Dask; one CSV row per run")
+    p = sub.add_parser("sweep", help="run a sweep file (parameters x seeds) on Dask; one CSV row per run",
+                       epilog=SWEEP_EPILOG)
     p.add_argument("sweep", help="sweep file (.toml)")
     p.add_argument("-o", "--output", metavar="DIR", help="output folder (default out/<sweep>/): runs.csv, sweep.json")
     p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
@@ -499,7 +522,8 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
                    help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (default $DASK_SCHEDULER_ADDRESS; "
                         "else a local cluster)")
     p.add_argument("--serial", action="store_true", help="run in this process, no Dask (debugging)")
-    p.add_argument("--dry-run", action="store_true", help="validate every run's world and list the runs; run nothing")
+    p.add_argument("--dry-run", action="store_true",
+                   help="validate every run's world and the metric names and list the runs; run nothing")
     p.add_argument("--resume", action="store_true", help="keep the runs already in DIR/runs.csv, run the rest")
     p.add_argument("--force", action="store_true", help="start over even if DIR/runs.csv exists")
     p.add_argument("--logs", action="store_true", help="also bring back each run's recording: DIR/logs/run-NNNNN.npz")
@@ -508,10 +532,16 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
                         "--scheduler, that scheduler's allowed-failures decides")
     p.add_argument("--plot", nargs="?", const="", metavar="FIG.png",
                    help="draw metrics against each axis, mean and 5-95%% band over seeds (default DIR/sweep.png)")
-    p.add_argument("--metrics", metavar="A,B", help="summary names to plot (default the sweep's metrics)")
-    p.add_argument("--no-dashboard", action="store_true", help="do not start the Dask dashboard")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress or final line")
-    p.set_defaults(func=cmd_sweep)
+    p.add_argument("--metrics", metavar="A,B", help="runs.csv columns to plot (default the sweep's metrics); "
+                                                    "checked before any run")
+    shown = p.add_mutually_exclusive_group()
+    shown.add_argument("--dashboard", action="store_true", default=None,
+                       help="start the Dask dashboard, and say so if bokeh is missing (default: started when "
+                            "bokeh is installed, silently skipped when not)")
+    shown.add_argument("--no-dashboard", dest="dashboard", action="store_false", help="do not start it")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress; the last line (the counts, or what stopped it) is always printed")
+    p.set_defaults(func=cmd_sweep, dashboard=None)
 
 
 class _Parser(argparse.ArgumentParser):

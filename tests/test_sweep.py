@@ -216,9 +216,49 @@ def test_dry_run_lists_the_runs_and_writes_nothing(tmp_path, capsys):
     path = write_sweep(tmp_path)
     assert main(["sweep", str(path), "-o", str(tmp_path / "out"), "--dry-run"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].endswith("8 runs of " + str(FIG9) + " (grid, 2 seeds per point), every world valid")
+    assert lines[0].endswith("8 runs of " + str(FIG9) + " (grid, 2 seeds per point), every world valid, "
+                             "metrics converged, convergence_time, measured_rate, final_spread")
     assert lines[3].startswith("  run 2: controller.gain = 0.5, sensing.delay = 0.05, seed = ")
     assert len(lines) == 9 and not (tmp_path / "out").exists()
+
+
+def test_metric_names_are_checked_before_any_run_naming_where_they_came_from(tmp_path, capsys):
+    """A misspelt metric in the sweep file or in --metrics: one line naming its origin, exit 2, by --dry-run too,
+    before any run and before any file (it used to surface only at --plot, after the whole sweep)."""
+    out = tmp_path / "out"
+    bad_file = write_sweep(tmp_path, TINY.replace("seeds = 2", 'seeds = 2\nmetrics = ["final_sprad"]'), "bad.toml")
+    for extra in (["--dry-run"], ["--serial"]):
+        assert main(["sweep", str(bad_file), "-o", str(out), *extra]) == 2
+        assert capsys.readouterr().err == (f"{bad_file}: metrics: 'final_sprad' is not a runs.csv column of this "
+                                           f"sweep; did you mean 'final_spread'?\n")
+    good = write_sweep(tmp_path)
+    assert main(["sweep", str(good), "-o", str(out), "--serial", "--plot", "--metrics", "converged,wall_tim"]) == 2
+    assert capsys.readouterr().err == ("--metrics: 'wall_tim' is not a runs.csv column of this sweep; did you mean "
+                                       "'wall_time'?\n")
+    assert main(["sweep", str(good), "--dry-run", "--metrics", "sensing.delay,graph.connected,"
+                 "predicted_meeting_point.x,min_clearance"]) == 0  # axes, tables, points, the summary's own
+    assert not out.exists()
+
+
+def test_a_sweep_whose_runs_failed_exits_1_and_q_still_says_so(tmp_path, capsys, monkeypatch):
+    """30 of 30 failed used to exit 0, and -q said nothing: the counts are always the last line, and any failed run
+    makes the status 1 (documented in --help)."""
+    from robotsim.simulation import Simulation
+
+    def step(self):
+        raise FloatingPointError("solver diverged")
+
+    path = write_sweep(tmp_path)
+    monkeypatch.setattr(Simulation, "step", step)
+    assert main(["sweep", str(path), "-o", str(tmp_path / "out"), "--serial", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert err.splitlines() == [f"tiny: 0 ok, 8 failed of 8 runs -> {tmp_path / 'out' / 'runs.csv'}, "
+                                f"{tmp_path / 'out' / 'sweep.json'}"]
+    from robotsim.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["sweep", "--help"])
+    assert "1 the sweep ran to its end but at least one run failed" in " ".join(capsys.readouterr().out.split())
 
 
 def test_engine_options_that_contradict_each_other_exit_2(tmp_path, capsys, monkeypatch):
@@ -376,6 +416,22 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_in_pipes():
     assert 5 <= len(lines) <= 11 and lines[-1].startswith("sweep: 20/20 runs, 2 failed")
     assert all("\r" not in line for line in lines) and "ETA" in lines[0]
     assert terminal.getvalue().count("\r") == 21 and "[" in terminal.getvalue() and "elapsed" in terminal.getvalue()
+
+
+def test_the_sweep_bar_fits_the_terminal(monkeypatch):
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    for columns in (120, 80, 50, 30):
+        monkeypatch.setenv("COLUMNS", str(columns))
+        terminal = Terminal()
+        bar = SweepProgress(3000, stream=terminal)
+        for done in (1, 1500, 2999):
+            bar.update(done, failed=done // 10)
+        drawn = [part.replace("\033[K", "") for part in terminal.getvalue().split("\r")[1:]]
+        assert all(len(line) <= columns - 1 for line in drawn), (columns, drawn)
+        assert ("[" in drawn[-1]) == (columns >= 80) and "1500/3000" in drawn[1]
 
 
 # --------------------------------------------------------------------------- running
@@ -690,6 +746,24 @@ def test_sighup_in_a_serial_sweep_exits_129_between_rows(tmp_path):
     _check_interrupted(result, path, out, [], 129)
 
 
+def test_a_closed_pipe_stops_a_sweep_with_141_and_resume_continues(tmp_path):
+    """`robotsim sweep S 2>&1 | head -1`: the sweep stops at its next line with status 141 (documented), runs.csv
+    keeps what ran, sweep.json says `interrupted`, and --resume continues."""
+    path = write_sweep(tmp_path)
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "robotsim", "sweep", str(path), "-o", str(out), "--serial"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                               env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert process.stderr is not None
+    assert process.stderr.readline().startswith("sweep: 0/8 runs")
+    process.stderr.close()
+    assert process.wait(timeout=120) == 141
+    assert json.loads((out / "sweep.json").read_text())["status"] == "interrupted"
+    assert len(read_runs(out / "runs.csv")) < 8
+    assert main(["sweep", str(path), "-o", str(out), "--serial", "--resume", "-q"]) == 0
+    assert len(read_runs(out / "runs.csv")) == 8
+
+
 def test_a_signal_lost_in_a_callback_still_stops_a_serial_sweep(tmp_path, capsys):
     """A Ctrl-C whose exception is raised where Python can only print it (a finalizer, a C callback: numba's
     first compile runs llvmlite's) and the library error that follows it: the sweep stops there, and the run it
@@ -720,16 +794,30 @@ def test_sigterm_mid_sweep_exits_143_and_leaves_no_worker(tmp_path):
 
 
 @pytest.mark.slow
-def test_without_bokeh_the_sweep_says_how_to_get_the_dashboard_and_runs(tmp_path, monkeypatch):
+def test_without_bokeh_the_sweep_says_how_to_get_the_dashboard_only_when_asked(tmp_path, monkeypatch):
+    """Without bokeh: silence by default, one line with --dashboard; the workers that ran are in sweep.json; and
+    no scratch folder is left in the temporary directory (Dask's dask-scratch-space used to stay)."""
+    import tempfile
+
     import robotsim.sweep.engine as sweep_module
 
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    monkeypatch.setenv("TMPDIR", str(scratch))
     monkeypatch.setattr(sweep_module, "_has_bokeh", lambda: False)
     text = TINY.replace("seeds = 2", "seeds = 1").replace("values = [0.5, 1.0]", "values = [1.0]")
-    messages: list[str] = []
-    outcome = run_sweep(load_sweep(write_sweep(tmp_path, text)), tmp_path / "out", workers=1, progress=False,
-                        info=messages.append)
-    assert outcome.ok == 2 and "dashboard" not in outcome.engine
-    assert any("needs bokeh: pip install" in m for m in messages)
+    sweep = load_sweep(write_sweep(tmp_path, text))
+    for asked, out in ((None, "auto"), (True, "asked")):
+        messages: list[str] = []
+        outcome = run_sweep(sweep, tmp_path / out, workers=2, progress=False, info=messages.append,
+                            dashboard=asked)
+        assert outcome.ok == 2 and "dashboard" not in outcome.engine
+        assert any("needs bokeh: pip install" in m for m in messages) == bool(asked), messages
+        ran = json.loads((tmp_path / out / "sweep.json").read_text())["workers_ran"]
+        assert sum(ran.values()) == 2 and all(address.startswith("tcp://127.0.0.1:") for address in ran)
+        assert ran == outcome.workers_ran
+        assert os.listdir(scratch) == []
 
 
 def test_sweep_file_with_byte_order_mark_and_directory(tmp_path):
@@ -746,3 +834,67 @@ def test_sweep_file_with_byte_order_mark_and_directory(tmp_path):
     assert len(load_sweep(sweep).runs) == 2
     with pytest.raises(ConfigError, match=r"is a directory, not a sweep file$"):
         load_sweep(tmp_path)
+
+
+# --------------------------------------------------------------------------- a cluster started by hand
+
+
+@pytest.fixture
+def hand_started_cluster(tmp_path):
+    """`dask scheduler` and one `dask worker`, as a user starts them, the worker in a folder of its own (as on
+    another machine: the sweep's files are not where it looks)."""
+    pytest.importorskip("distributed")
+    dask_cli = Path(sys.executable).parent / "dask"
+    if not dask_cli.is_file():
+        pytest.skip("the dask command line is not installed in this environment")
+    elsewhere = tmp_path / "worker-home"
+    elsewhere.mkdir()
+    scheduler_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                  "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(scheduler_file)],
+                                 cwd=elsewhere, env=env, **quiet)
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        worker = subprocess.Popen([str(dask_cli), "worker", "--scheduler-file", str(scheduler_file), "--nthreads",
+                                   "1", "--nworkers", "1", "--no-dashboard", "--local-directory", str(elsewhere)],
+                                  cwd=elsewhere, env=env, **quiet)
+        from distributed import Client
+
+        with Client(scheduler_file=str(scheduler_file), timeout="30s") as client:
+            client.wait_for_workers(1, timeout=60)
+            address = client.scheduler.address
+        yield address
+    finally:
+        for process in (worker, scheduler):
+            if process is not None:
+                process.terminate()
+                try:
+                    process.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+
+
+def test_a_module_law_runs_on_a_cluster_started_by_hand(tmp_path, hand_started_cluster, monkeypatch):
+    """`kind = "finite_time:FiniteTime"` beside the world: the module travels with the tasks, so a worker whose
+    working directory holds none of the sweep's files runs it (before, every run failed "no module")."""
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    for name in ("finite_time.toml", "finite_time.py"):
+        (lab / name).write_text((ROOT / "examples" / name).read_text())
+    (lab / "alpha.toml").write_text('world = "finite_time.toml"\n[set]\n"sim.duration" = 0.6\n'
+                                    '[[axes]]\nkey = "controller.alpha"\nvalues = [0.5, 0.7]\n')
+    monkeypatch.chdir(tmp_path)  # the sweep's paths are relative, as a user types them
+    sweep = load_sweep("lab/alpha.toml")
+    assert [module.name for module in sweep.modules] == ["finite_time"]
+    outcome = run_sweep(sweep, tmp_path / "out", scheduler=hand_started_cluster, progress=False, dashboard=False)
+    rows = read_runs(tmp_path / "out" / "runs.csv")
+    assert [(row["status"], row["error"]) for row in rows] == [("ok", "")] * 2
+    assert outcome.ok == 2 and {row["law"] for row in rows} == {"finite_time"}
+    assert list(outcome.workers_ran.values()) == [2]  # the one worker there is
+    recorded = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert recorded["sweep"]["law_modules"][0]["module"] == "finite_time"

@@ -80,11 +80,14 @@ class _Engine:
     """Where runs execute: `serial` (this process), a LocalCluster we own, or an existing scheduler."""
 
     def __init__(self, *, serial: bool, workers: int | None, scheduler: str | None, retries: int,
-                 dashboard: bool, info: Callable[[str], None], warm_up: tuple[Any, ...] = ()) -> None:
+                 dashboard: bool | None, info: Callable[[str], None], warm_up: tuple[Any, ...] = ()) -> None:
+        """`dashboard`: None shows Dask's dashboard when bokeh is installed and says nothing otherwise; True asks
+        for it (a missing bokeh is then one line saying how to get it); False never starts it."""
         self.serial = serial
         self.retries = retries
         self.client: Any = None
         self.cluster: Any = None
+        self.scratch: str | None = None  # the local cluster's scratch folder, removed at close
         self.describe: dict[str, Any] = {"engine": "serial"} if serial else {}
         if serial:
             _warm_up(*warm_up)
@@ -114,7 +117,7 @@ class _Engine:
         else:
             count = workers or default_workers()
             has_bokeh = _has_bokeh()
-            show = dashboard and has_bokeh
+            show = dashboard is not False and has_bokeh
             # the scheduler's HTTP server (health, metrics; the dashboard when shown) always listens: on
             # 127.0.0.1, at 8787 for a shown dashboard when that is free, else on any free port
             address = "127.0.0.1:8787" if show and _free_port(8787) else "127.0.0.1:0"
@@ -123,12 +126,24 @@ class _Engine:
             # plugin does the same for workers the nanny restarts later.
             main_thread = __import__("threading").current_thread() is __import__("threading").main_thread()
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+            scratch: dict[str, str] = {}
+            if not dask.config.get("temporary-directory", None):
+                # the scheduler's, nannies' and workers' scratch folders go in a folder of the sweep's own,
+                # removed when the cluster closes (Dask would leave dask-scratch-space in the temporary directory)
+                import tempfile
+
+                self.scratch = tempfile.mkdtemp(prefix="robotsim-sweep-")
+                scratch = {"local_directory": self.scratch}
             try:
                 # the nannies keep the config they start with (a restarted worker gets it too)
                 with dask.config.set(quiet_cluster_config()):
                     self.cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
                                                 host="127.0.0.1", dashboard_address=address,
-                                                scheduler_kwargs={"dashboard": show}, silence_logs=logging.ERROR)
+                                                scheduler_kwargs={"dashboard": show, **scratch},
+                                                silence_logs=logging.ERROR, **scratch)
+            except BaseException:
+                self.close()  # the scratch folder too
+                raise
             finally:
                 if main_thread:
                     signal.signal(signal.SIGINT, previous)
@@ -140,8 +155,9 @@ class _Engine:
                              "workers": count}
             if dashboard and not has_bokeh:
                 info("dashboard: not available (the Dask dashboard needs bokeh: pip install \"bokeh>=3.1\")")
+            if not has_bokeh:
                 dashboard = False
-        if dashboard:
+        if dashboard is not False:
             try:
                 link = self.client.dashboard_link
             except Exception:
@@ -178,6 +194,11 @@ class _Engine:
             except Exception:
                 pass
         self.client = self.cluster = None
+        if self.scratch is not None:
+            import shutil
+
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            self.scratch = None
 
 
 def _has_bokeh() -> bool:
@@ -207,7 +228,9 @@ def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Call
     `tasks_sent`, if given, gets the number of Dask tasks submitted appended (the runs went in that many)."""
     def task(run: Run) -> dict[str, Any]:
         return {"index": run.index, "world_text": sweep.world_text, "source": sweep.world_path,
-                "overrides": run.overrides, "logs": logs}
+                "overrides": run.overrides, "logs": logs, "modules": modules}
+
+    modules = [module.as_task() for module in sweep.modules]
 
     if engine.serial:
         for run in pending:

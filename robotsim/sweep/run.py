@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ..interrupts import quiet_unraisable
-from ..progress import format_duration
+from ..progress import format_duration, terminal_columns
 from .engine import _Engine, _execute
 from .spec import Run, Sweep
 from .table import FIXED_TAIL, RunTable, _cell, _write_text_atomic, read_runs
@@ -55,10 +55,13 @@ class SweepProgress:
         eta = (now - self.ready) / fresh * remaining if fresh > 0 else None
         text = (f"{done}/{self.total} runs, {failed} failed, {format_duration(elapsed)} elapsed"
                 + (f", ETA {format_duration(eta)}" if eta is not None and remaining else ""))
-        if self.tty:
-            width = 30
-            filled = width * done // self.total
-            self.stream.write(f"\rsweep [{'#' * filled}{'.' * (width - filled)}] {text}\033[K")
+        if self.tty:  # one row at any width: the bar shortens, then goes; the words are cut last
+            room = terminal_columns(self.stream) - 1 - len("sweep  ") - len(text) - 2
+            width = min(30, room)
+            filled = width * done // self.total if width >= 10 else 0
+            bar = f"[{'#' * filled}{'.' * (width - filled)}] " if width >= 10 else ""
+            line = f"sweep {bar}{text}"[:max(terminal_columns(self.stream) - 1, 1)]
+            self.stream.write(f"\r{line}\033[K")
             if final:
                 self.stream.write("\n")
             self.stream.flush()
@@ -90,6 +93,7 @@ class SweepOutcome:
     run_seconds: float = 0.0  # from the engine being ready to the last result
     task_seconds: float = 0.0  # the sum of the runs' own wall times (measured in the tasks)
     tasks: int = 0  # the Dask tasks the runs went in (short runs travel in chunks; 0 when serial)
+    workers_ran: dict[str, int] = field(default_factory=dict)  # Dask worker address -> runs it ran
 
 
 def _versions() -> dict[str, str]:
@@ -208,13 +212,15 @@ def _restore_signals(previous: Mapping[int, Any], *, ignore: bool = False) -> No
 
 def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None = None, scheduler: str | None = None,
               serial: bool = False, resume: bool = False, force: bool = False, logs: bool = False,
-              retries: int = 2, dashboard: bool = True, progress: bool = True,
+              retries: int = 2, dashboard: bool | None = None, progress: bool = True,
               runner: Callable[[Mapping[str, Any]], dict[str, Any]] = run_task,
               info: Callable[[str], None] | None = None) -> SweepOutcome:
     """Run every run of `sweep` not already done in `out_dir`; write runs.csv and sweep.json there.
 
     `scheduler` (or DASK_SCHEDULER_ADDRESS) uses an existing Dask cluster; otherwise a LocalCluster of
     `workers` processes (default: the cores) is started and closed; `serial` runs in this process.
+    `dashboard`: None shows Dask's dashboard when bokeh is installed, True asks for it (saying so when bokeh is
+    missing), False never starts it.
     SIGINT / SIGTERM / SIGHUP cancel what is in flight, leave both files consistent and raise SweepInterrupted.
     """
     from ..errors import UsageError
@@ -242,13 +248,15 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
     engine: _Engine | None = None
     table: RunTable | None = None
     bar = SweepProgress(len(sweep.runs), already=len(kept), enabled=progress)
+    ran: dict[str, int] = {}  # worker address -> runs it ran
     try:
         if pending:  # before any file: a cluster that cannot start or be reached leaves nothing behind
             clock = time.perf_counter()
             with _Deferred():  # a half-started cluster could leave worker processes behind
                 engine = _Engine(serial=serial, workers=workers, scheduler=scheduler, retries=retries,
                                  dashboard=dashboard, info=say,
-                                 warm_up=(sweep.world_text, sweep.world_path, pending[0].overrides))
+                                 warm_up=(sweep.world_text, sweep.world_path, pending[0].overrides,
+                                          [module.as_task() for module in sweep.modules]))
             meta["engine"] = outcome.engine = engine.describe
         out.mkdir(parents=True, exist_ok=True)
         table = RunTable(runs_path, sweep.axis_keys, kept)
@@ -270,6 +278,8 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
                     table.append(run.index, _row_cells(run, result))
                 outcome.run_seconds = time.perf_counter() - ready
                 outcome.task_seconds += result.get("wall_time") or 0.0
+                if result.get("worker"):
+                    ran[result["worker"]] = ran.get(result["worker"], 0) + 1
                 if result.get("status") == "ok":
                     outcome.ok += 1
                 else:
@@ -283,6 +293,9 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
         outcome.exit_status = stop.exit_status
         if bar.tty and progress:
             bar.stream.write("\n")
+    except BrokenPipeError:  # stderr (the progress, the last line) was closed: stopped from outside, resumable
+        outcome.status = "interrupted"
+        raise
     except BaseException:
         outcome.status = "aborted"  # sweep.json says so; the runs recorded so far stay in runs.csv
         raise
@@ -295,6 +308,11 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
                 table.close()
                 meta.update(end=_now(), status=outcome.status, ok=outcome.ok, failed=outcome.failed,
                             total=outcome.total, tasks=outcome.tasks)
+                if engine is not None and not engine.serial:
+                    # the workers that ran this sweep's runs (a cluster may grow, shrink or lose workers
+                    # mid-sweep): address -> runs; `engine.workers` is how many there were at the start
+                    outcome.workers_ran = dict(sorted(ran.items()))
+                    meta["workers_ran"] = outcome.workers_ran
                 _write_json(json_path, meta)
         finally:
             _restore_signals(previous)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..config import ConfigError, _Table, apply_overrides, from_dict, read_text_file
+from .modules import LawModule, law_modules
 from .table import _cell
 
 __all__ = ["Axis", "MODES", "Run", "Sweep", "load_sweep", "loads_sweep"]
@@ -83,6 +84,7 @@ class Sweep:
     fixed: dict[str, Any]
     metrics: tuple[str, ...]
     runs: tuple[Run, ...]
+    modules: tuple[LawModule, ...] = ()  # `MODULE:NAME` laws' modules beside the world: they travel with the tasks
 
     @property
     def axis_keys(self) -> list[str]:
@@ -98,6 +100,7 @@ class Sweep:
             "file": self.source, "world": self.world_path, "seed": self.seed, "seeds": self.seeds,
             "mode": self.mode, "samples": self.samples, "set": self.fixed, "metrics": list(self.metrics),
             "axes": [axis.spec for axis in self.axes], "total_runs": len(self.runs),
+            "law_modules": [{"module": m.name, "path": m.path, "sha256": m.digest} for m in self.modules],
             "runs": [{"run": r.index, "point": r.point, "replicate": r.replicate, "values": r.values,
                       "seed": r.seed, "world_hash": r.world_hash} for r in self.runs],
         }
@@ -150,8 +153,9 @@ def loads_sweep(text: str, *, source: str = "<string>", world_text: str | None =
             raise top.error_at("set.seed", "the sweep sets each run's seed: use seed = S (the sweep's) and seeds = K")
     axes = _load_axes(top, mode)
     runs = _resolve(top, world_data, world_path, seed, seeds, mode, samples, axes, fixed)
+    modules = law_modules(world_path, world_data, [run.overrides for run in runs])
     return Sweep(source=source, world_path=world_path, world_text=world_text, seed=seed, seeds=seeds, mode=mode,
-                 samples=samples, axes=axes, fixed=fixed, metrics=metrics, runs=runs)
+                 samples=samples, axes=axes, fixed=fixed, metrics=metrics, runs=runs, modules=modules)
 
 
 def _string_list(top: _Table, name: str, default: Sequence[str]) -> list[str]:

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .modules import install_law_modules
+
 __all__ = ["SweepInterrupted", "failed_row", "run_chunk", "run_task"]
 
 CPU_SKIP = 2  # first control steps left out of the CPU step times (first neighbour lists, lazy loading)
@@ -66,7 +68,8 @@ def _is_point(value: Any) -> bool:
 def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """Run one sweep task on this process and return its small result row (never raises for a failed run).
 
-    `task` is plain data (it travels to a worker): `index`, `world_text`, `source`, `overrides`, `logs`. The row
+    `task` is plain data (it travels to a worker): `index`, `world_text`, `source`, `overrides`, `logs`, and
+    `modules`, the sources of `MODULE:NAME` laws' modules (robotsim.sweep.modules). The row
     has the summary's scalars, per-step wall times, per-step CPU times of the thread that runs the task (after
     its first CPU_SKIP steps: on a shared machine, or beside a worker's event loop, wall time also measures
     the neighbours), a non-finite flag, the task's wall time, status and error; with `logs` also the
@@ -80,6 +83,7 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
     step_times: list[float] = []
     cpu_times: list[float] = []
     try:
+        install_law_modules(task.get("modules", ()), task["source"])
         world = loads(task["world_text"], source=task["source"], overrides=task["overrides"])
         sim = Simulation(world)
         clock = {"last": time.perf_counter(), "cpu": time.thread_time()}
@@ -135,12 +139,28 @@ def run_chunk(runner: Callable[[Mapping[str, Any]], dict[str, Any]],
     """Several runs as one Dask task, one after the other: a row each, in order. A runner that raises (a
     user's own; run_task never does) gives that run a failed row and the chunk goes on."""
     rows = []
+    worker = _worker_address()
     for task in tasks:
         try:
-            rows.append(runner(task))
+            row = runner(task)
         except Exception as exc:
-            rows.append(failed_row(error_line(exc)))
+            row = failed_row(error_line(exc))
+        if worker is not None:
+            row["worker"] = worker  # sweep.json counts the runs each worker ran
+        rows.append(row)
     return rows
+
+
+def _worker_address() -> str | None:
+    """The address of the Dask worker running this task, or None outside one (a serial sweep)."""
+    try:
+        from distributed import get_worker
+    except ImportError:
+        return None
+    try:
+        return str(get_worker().address)
+    except ValueError:  # not in a worker
+        return None
 
 
 def error_line(exc: BaseException) -> str:
@@ -167,7 +187,7 @@ WARM_UP_STEPS = 3  # control steps of the sweep's first world each worker runs b
 
 
 def _warm_up(world_text: str | None = None, source: str = "<warm-up>",
-             overrides: Mapping[str, Any] | None = None) -> str:
+             overrides: Mapping[str, Any] | None = None, modules: Sequence[Mapping[str, str]] = ()) -> str:
     """Run once in each worker before the first task: import the simulator, load its compiled kernels by
     stepping the sweep's own world a few times and a crowded built-in one (the safety filter's pass), and
     report robotsim's version.
@@ -185,6 +205,8 @@ def _warm_up(world_text: str | None = None, source: str = "<warm-up>",
         texts.insert(0, (world_text, source, overrides))
     for text, name, changes in texts:
         try:
+            if text is world_text:
+                install_law_modules(modules, name)
             world = loads(text, source=name, overrides=changes)
             Simulation(world).run(WARM_UP_STEPS * world.sim.control_dt)  # steps, recorder and summary
         except Exception:
