@@ -27,6 +27,9 @@ __all__ = ["robot_color", "figure", "save_figure", "SUFFIXES"]
 
 SUFFIXES = (".png", ".pdf", ".svg")
 
+DATA_HEIGHT = 0.6  # of the graph-and-clearance panel's height, where its curves are drawn (the facts go above)
+
+
 def _rgb(i: int) -> tuple[float, float, float]:
     r, g, b = robot_color(i)
     return (r / 255.0, g / 255.0, b / 255.0)
@@ -51,7 +54,6 @@ def figure(run: RunLog, *, title: str | None = None) -> Figure:
     """A matplotlib Figure of a run (Agg canvas; the caller saves or closes it)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
 
     a = run.arrays
     world = run.world
@@ -129,31 +131,38 @@ def figure(run: RunLog, *, title: str | None = None) -> Figure:
     window = rate_window(t, d)
     rate = summary.get("predicted_rate")
     measured = summary.get("measured_rate")
+    low = high = None
+    if positive.any():
+        high = float(d[positive].max()) * 2
+        low = max(float(d[positive].min()), high * 0.5e-12) * 0.5
     if window.sum() >= 3:
         span = t[window]
         t0 = float(span[0])
         slope, intercept = np.polyfit(span, np.log(d[window]), 1)
         d0 = float(np.exp(intercept + slope * t0))  # both lines start from the fit at the window's start
+        # the fit window shaded: the lines run over the samples fitted, no further
+        ax_d.axvspan(t0, float(span[-1]), color="tab:blue", alpha=0.07, lw=0, label="fit window")
         if measured is not None:
-            fit_t = np.linspace(span[0], span[-1], 50)
-            ax_d.semilogy(fit_t, d0 * np.exp(measured * (fit_t - t0)), color="tab:blue", lw=2.4, alpha=0.6,
+            ax_d.semilogy(span, d0 * np.exp(measured * (span - t0)), color="tab:blue", lw=2.4, alpha=0.6,
                           label=f"measured slope {measured:.3g} 1/s")
         if rate is not None:
-            pred_t = np.linspace(max(t0 - 0.3 * (span[-1] - t0), float(t[0])), span[-1], 50)
-            pred = d0 * np.exp(rate * (pred_t - t0))
-            ax_d.semilogy(pred_t, pred, color="tab:red", ls="--", lw=1.6,
-                          label=_predicted_label(world, summary, rate))
+            pred = d0 * np.exp(rate * (span - t0))
+            # a prediction far off the measured slope leaves the panel: drawn only while it is inside it
+            inside = np.ones(span.shape, dtype=bool) if low is None else (pred >= low) & (pred <= high)
+            ax_d.semilogy(np.where(inside, span, np.nan), np.where(inside, pred, np.nan), color="tab:red", ls="--",
+                          lw=1.6, label=_predicted_label(world, summary, rate))
     ax_d.set(title=quantity, xlabel="time t (s)", ylabel=f"disagreement ({unit}, log scale)")
-    if positive.any():
-        low = max(float(d[positive].min()), float(d[positive].max()) * 1e-12)
-        ax_d.set_ylim(low * 0.5, float(d[positive].max()) * 2)
+    if low is not None:
+        ax_d.set_ylim(low, high)
     ax_d.legend(loc="best", fontsize=8)
     ax_d.grid(True, which="major", alpha=0.3)
 
     edges = np.asarray(a["edges"])
     ax_e.step(t, edges, where="post", color="tab:gray", lw=1.4)
     ax_e.set(title="graph and clearance", xlabel="time t (s)", ylabel="edges in the graph")
-    ax_e.set_ylim(0, (int(edges.max()) if edges.size else 1) * 1.6 + 1)
+    # both curves keep to the lower DATA_HEIGHT of the panel: the facts box sits in the band above them, never
+    # over a curve
+    ax_e.set_ylim(0, max(int(edges.max()) if edges.size else 1, 1) / DATA_HEIGHT)
     ax_e.yaxis.get_major_locator().set_params(integer=True)
     ax_c = ax_e.twinx()
     clearance = np.asarray(a["min_clearance"], dtype=float)
@@ -161,11 +170,11 @@ def figure(run: RunLog, *, title: str | None = None) -> Figure:
     ax_c.set_ylabel("min clearance so far (cm)", color="tab:purple")
     finite = clearance[np.isfinite(clearance)] * 100
     if finite.size:
-        ax_c.set_ylim(min(0.0, float(finite.min())) - 0.5, float(finite.max()) * 1.1 + 0.5)
-    ax_e.legend(handles=[Line2D([], [], color="tab:gray", label="edges"),
-                         Line2D([], [], color="tab:purple", label="min clearance")], loc="lower right", fontsize=8)
+        bottom, top = min(0.0, float(finite.min())) - 0.5, float(finite.max()) + 0.5
+        ax_c.set_ylim(bottom, bottom + (top - bottom) / DATA_HEIGHT)
+    ax_e.set_ylabel("edges in the graph", color="tab:gray")  # each axis labelled in its curve's colour
     text = _facts(world, summary)
-    ax_e.text(0.02, 0.97, text, transform=ax_e.transAxes, fontsize=8, va="top", family="monospace",
+    ax_c.text(0.02, 0.97, text, transform=ax_e.transAxes, fontsize=8, va="top", family="monospace",
               bbox=dict(boxstyle="round", fc="white", ec="0.8", alpha=0.9))
 
     for ax in (ax_x, ax_y, ax_h):

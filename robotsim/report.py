@@ -137,10 +137,19 @@ video, img { max-width: 100%; border: 1px solid #d0d4da; }
 table { border-collapse: collapse; margin: .5rem 0; font-variant-numeric: tabular-nums; }
 th, td { border-bottom: 1px solid #e1e4e8; padding: .3rem .7rem; text-align: left; vertical-align: top; }
 th { background: #f1f2f5; } td.num { font-family: "DejaVu Sans Mono", monospace; white-space: nowrap; }
+td.words { white-space: normal; overflow-wrap: anywhere; }
+.facts td.words { max-width: 40rem; }
+.note { color: #585d66; font-size: .85rem; white-space: normal; display: block; max-width: 40rem;
+        font-family: "DejaVu Sans", system-ui, sans-serif; }
 pre { background: #f6f7f9; border: 1px solid #e1e4e8; padding: .8rem; overflow-x: auto; font-size: .85rem; }
 code { font-family: "DejaVu Sans Mono", monospace; }
 .facts td:first-child { color: #585d66; }
 """
+
+
+# what the summary's wall_time measures (robotsim.simulation: the sum of the control steps' own durations)
+WALL_TIME_NOTE = ("the control steps alone (sensing, the law, the safety filter, physics, recording); not "
+                  "loading or building the world, drawing and encoding the video, or writing the outputs")
 
 
 def render_report(world: Any, result: Any, *, video: str | None = None, command: Sequence[str] | None = None,
@@ -152,18 +161,21 @@ def render_report(world: Any, result: Any, *, video: str | None = None, command:
              f" &middot; {summary.get('robots', '-')} robots &middot; seed {summary.get('seed', '-')}</p>\n"]
     met = summary.get("convergence_time")
     state = (f"converged at t = {met:g} s" if summary.get("converged") and met is not None else "not converged")
+    # (label, value, note): a sentence wraps (class words); a number stays on one line (class num)
+    facts: list[tuple[str, str, str]] = [
+        ("law", " driving ".join(str(v) for v in (summary.get("law"), summary.get("quantity")) if v) or "-", ""),
+        ("outcome", f"{state} (ran {summary.get('sim_time', 0):g} s)", ""),
+        ("how it met" if summary.get("converged") else "why not met", str(summary.get("convergence") or "-"), ""),
+        ("final disagreement", _number(summary.get("disagreement_final"), summary.get("quantity_unit") or ""), ""),
+        ("final spread", _number(summary.get("final_spread"), "m"), ""),
+        ("robot contacts", str(summary.get("robot_contacts", "-")), ""),
+        ("minimum clearance", _number(summary.get("min_clearance"), "m"), ""),
+        ("wall time", _number(summary.get("wall_time"), "s", 3), WALL_TIME_NOTE),
+    ]
     parts.append("<table class=\"facts\">\n" + "".join(
-        f"<tr><td>{e(k)}</td><td class=\"num\">{e(v)}</td></tr>\n" for k, v in (
-            ("law", " driving ".join(str(v) for v in (summary.get("law"), summary.get("quantity")) if v)
-             or "-"),
-            ("outcome", f"{state} (ran {summary.get('sim_time', 0):g} s)"),
-            ("how it met", str(summary.get("convergence") or "-")),
-            ("final disagreement", _number(summary.get("disagreement_final"), summary.get("quantity_unit") or "")),
-            ("final spread", _number(summary.get("final_spread"), "m")),
-            ("robot contacts", str(summary.get("robot_contacts", "-"))),
-            ("minimum clearance", _number(summary.get("min_clearance"), "m")),
-            ("wall time", _number(summary.get("wall_time"), "s", 3)),
-        )) + "</table>\n")
+        f"<tr><td>{e(k)}</td><td class=\"{'words' if k in ('how it met', 'why not met') else 'num'}\">{e(v)}"
+        + (f"<span class=\"note\">{e(note)}</span>" if note else "") + "</td></tr>\n"
+        for k, v, note in facts) + "</table>\n")
     parts.append("<h2>Video</h2>\n")
     if video is not None:
         parts.append(f"<video controls muted preload=\"auto\" src=\"{e(video)}\" width=\"{world.render.width}\">"

@@ -95,3 +95,46 @@ def test_figure_has_the_paper_panels_and_video_colours(worlds_dir):
     assert any(label.startswith("predicted slope") for label in labels)
     heading_axis = next(ax for ax in fig.axes if ax.get_title() == "headings against time")
     assert any("(leader)" in t.get_text() for t in heading_axis.get_legend().get_texts())
+
+
+def _figure_of(short_world, tmp_path):
+    npz = tmp_path / "run.npz"
+    assert main(["run", str(short_world), "--no-video", "-q", "--summary", str(tmp_path / "s.json"),
+                 "--log", str(npz)]) == 0
+    run = logs.load(npz)
+    fig = figure(run)
+    fig.canvas.draw()
+    return run, fig
+
+
+def test_the_facts_box_covers_no_curve_of_the_graph_and_clearance_panel(short_world, tmp_path):
+    """The box of numbers in the graph-and-clearance panel sits above both curves (it used to hide the clearance
+    curve's start, which is where it is highest)."""
+    _, fig = _figure_of(short_world, tmp_path)
+    edges_axes, clearance_axes = fig.axes[5], fig.axes[6]
+    (text,) = clearance_axes.texts
+    box = text.get_bbox_patch().get_window_extent()
+    for line in edges_axes.lines + clearance_axes.lines:
+        points = line.get_transform().transform(np.column_stack(line.get_data()).astype(float))
+        inside = ((points[:, 0] >= box.x0) & (points[:, 0] <= box.x1) & (points[:, 1] >= box.y0)
+                  & (points[:, 1] <= box.y1))
+        assert not inside.any(), line.get_color()
+
+
+def test_the_fitted_and_predicted_slopes_run_over_the_fitted_samples_only(short_world, tmp_path):
+    from robotsim.theory import rate_window
+
+    run, fig = _figure_of(short_world, tmp_path)
+    t = np.asarray(run.arrays["time"], dtype=float)
+    window = t[rate_window(t, np.asarray(run.arrays["disagreement"], dtype=float))]
+    disagreement_axes = fig.axes[4]
+    slopes = [line for line in disagreement_axes.lines if "slope" in str(line.get_label())]
+    assert len(slopes) == 2
+    for line in slopes:
+        x = np.asarray(line.get_xdata(), dtype=float)
+        x = x[np.isfinite(x)]
+        assert x.size and x.min() >= window[0] - 1e-9 and x.max() <= window[-1] + 1e-9, line.get_label()
+    low, high = disagreement_axes.get_ylim()
+    for line in slopes:
+        y = np.asarray(line.get_ydata(), dtype=float)
+        assert ((y[np.isfinite(y)] >= low) & (y[np.isfinite(y)] <= high)).all()

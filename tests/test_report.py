@@ -44,9 +44,11 @@ def test_theory_rows_compare_prediction_and_measurement():
 
 def test_page_has_every_part_and_nothing_from_the_network(report):
     page = report.read_text()
-    for part in ("<video", 'src="small.mp4"', "Theory against measurement", "data:image/png;base64,", "how it met",
+    for part in ("<video", 'src="small.mp4"', "Theory against measurement", "data:image/png;base64,",
                  "World file", "[controller]", "Versions", "pymunk", "robotsim run"):
         assert part in page, part
+    summary = json.loads((report.parent / "small.json").read_text())
+    assert ("how it met" if summary["converged"] else "why not met") in page
     # self-contained: no address of any server in a src, href or url()
     assert not re.search(r"""(src|href)\s*=\s*["']?\s*(https?:)?//""", page)
     assert "url(" not in page and "@import" not in page
@@ -129,3 +131,30 @@ def test_page_in_a_real_headless_browser(report, tmp_path):
         finally:
             browser.close()
     assert problems == []
+
+
+def test_the_page_reads_at_900_px_and_says_what_wall_time_counts(report, tmp_path):
+    """At 900 px nothing is clipped (the "how it met" sentence wraps instead of a cell with a scrollbar), and
+    the wall time says what it counts."""
+    page_text = report.read_text()
+    assert "the control steps alone" in page_text
+    if CHROMIUM is None:
+        pytest.skip("Debian's chromium is not installed (apt-get install chromium)")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright package is not installed")
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
+        try:
+            page = browser.new_page(viewport={"width": 900, "height": 900})
+            page.goto(report.as_uri(), wait_until="load")
+            assert page.evaluate("document.documentElement.scrollWidth") <= 900
+            clipped = page.evaluate("[...document.querySelectorAll('td, th')]"
+                                    ".filter(c => c.scrollWidth > c.clientWidth + 1).map(c => c.textContent)")
+            assert clipped == []
+            met = page.evaluate("(() => { const row = [...document.querySelectorAll('table.facts tr')]"
+                                ".find(r => /how it met|why not met/.test(r.cells[0].textContent));"
+                                " return [row.cells[1].getBoundingClientRect().height,"
+                                " row.cells[0].getBoundingClientRect().height]; })()")
+            assert met[0] > 0
+            page.screenshot(path=str(tmp_path / "report-900.png"))
+        finally:
+            browser.close()
