@@ -154,7 +154,10 @@ def _measured_line(summary: dict) -> str:
     text = f"{summary['quantity']} disagreement {summary['disagreement_final']:.3g} {summary['quantity_unit']}"
     predicted, final = summary.get("predicted_meeting_point"), summary.get("final_meeting_point")
     if predicted is not None and final is not None:
-        text += f", meeting point {_point(final)} m (predicted {_point(predicted)})"
+        if summary.get("converged"):
+            text += f", meeting point {_point(final)} m (predicted {_point(predicted)})"
+        else:  # the points did not meet: their mean is only a centroid
+            text += f", points' centroid {_point(final)} m (predicted meeting point {_point(predicted)})"
     if summary.get("predicted_heading") is not None and summary.get("final_heading") is not None:
         text += f", heading {summary['final_heading']:.4g} rad (predicted {summary['predicted_heading']:.4g})"
     floor = summary.get("predicted_noise_disagreement")
@@ -319,6 +322,13 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
     world = load(args.world)
     data = analyze_world(world)
+    if data.get("fiedler_vector") is not None and data.get("connected") is False:
+        # lambda_2 = 0 on a graph in pieces: any vector constant on each component is "the" eigenvector, so the
+        # one computed says nothing the components do not (swarm_1000: 1000 entries for one isolated robot)
+        data["fiedler_vector"] = None
+        data["notes"] = [*data.get("notes", []), f"no Fiedler vector: the graph is not connected "
+                         f"({len(data.get('components') or [])} components, lambda_2 = 0), so the eigenvector of "
+                         f"lambda_2 only restates the components"]
     if args.json:
         print(json.dumps(data, indent=2))
     else:
@@ -374,7 +384,7 @@ def cmd_laws(args: argparse.Namespace) -> int:
 @command
 def _laws_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("laws", help="list every available consensus law with its parameters, defaults and units")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true", help="only the laws, without the line on writing your own")
     p.set_defaults(func=cmd_laws)
 
 
@@ -383,7 +393,7 @@ def _plot_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="draw the paper's figure types from a run log (robotsim run --log)")
     p.add_argument("run", help="run log (.npz or .csv)")
     p.add_argument("-o", "--output", help="figure path (.png, .pdf or .svg; default beside the log)")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true", help="no line naming the figure written")
     p.set_defaults(func=cmd_plot)
 
 
@@ -418,15 +428,16 @@ def cmd_worlds(args: argparse.Namespace) -> int:
 def _worlds_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("worlds", help="list the shipped worlds (any command takes their names), or copy them")
     p.add_argument("--copy", metavar="DIR", help="copy every shipped world file into DIR for editing")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true", help="no closing line (how many worlds, where)")
     p.set_defaults(func=cmd_worlds)
 
 
 @command
 def _check_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("check", help="validate world files; exit 2 on the first bad one")
-    p.add_argument("worlds", nargs="+", help="world files")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p = sub.add_parser("check", help="validate world files or shipped worlds' names; exit 2 on the first bad one")
+    p.add_argument("worlds", nargs="+", metavar="world",
+                   help="world file (.toml) or a shipped world's name (robotsim worlds)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no 'ok' line per world (warnings still print)")
     p.set_defaults(func=cmd_check)
 
 
@@ -544,6 +555,11 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_sweep, dashboard=None)
 
 
+BARE_HINT = ("give a command: robotsim run paper_fig9_rendezvous (a shipped world; robotsim worlds lists them), "
+             "robotsim check FILE.toml, robotsim sandbox; robotsim --help lists every command, "
+             "robotsim COMMAND --help its options")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2, like every other user error
         raise UsageError(f"{self.prog}: {message}")
@@ -554,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"robotsim {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
     for register in COMMANDS:
         register(sub)
     return parser
@@ -569,7 +585,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     already = len(committed())
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:  # bare `robotsim`: what it can do and where to start, not an error line
+            parser.print_usage(sys.stderr)
+            print(BARE_HINT, file=sys.stderr)
+            return 2
         return args.func(args)
     except (ConfigError, UsageError) as exc:
         print(str(exc), file=sys.stderr)

@@ -137,6 +137,8 @@ class Summary(Mapping[str, Any]):
     final_headings: list[Any]
     initial_centroid: list[float] | None
     final_centroid: list[float] | None
+    # the mean of the law's driven points (look-ahead points) at the end: where they met when `converged`, only
+    # their centroid when not (None for a law that drives headings)
     final_meeting_point: list[float] | None
     predicted_consensus: list[float] | None
     final_spread: float
@@ -181,6 +183,11 @@ class Summary(Mapping[str, Any]):
 
     def __len__(self) -> int:
         return len(self.to_dict())
+
+    def __repr__(self) -> str:
+        """Short: the world, the law and the result line (`to_dict()` or `summary["key"]` for every number)."""
+        return f"<Summary {self.world!r}, {self.law or '?'} law, {self.robots} robots, t = {self.sim_time:g} s: " \
+               f"{self.result_line()}>"
 
     def result_line(self) -> str:
         """The one-line result: converged when, on what, and how; or not, and how far."""

@@ -18,12 +18,13 @@ __all__ = ["show", "Clip", "summary_html", "summary_dict", "KEY_NUMBERS"]
 
 # (summary key, label, unit) shown inline for a run
 KEY_NUMBERS = (
+    ("law", "law", ""),
     ("robots", "robots", ""),
     ("sim_time", "simulated", "s"),
     ("converged", "converged", ""),
     ("convergence_time", "converged at", "s"),
     ("predicted_convergence_time", "predicted to converge by", "s"),
-    ("final_meeting_point", "met at", "m"),
+    ("final_meeting_point", "met at", "m"),  # "centroid at the end (not met)" when the run did not converge
     ("predicted_meeting_point", "predicted meeting point", "m"),
     ("final_spread", "final spread", "m"),
     ("disagreement_final", "final disagreement", ""),
@@ -46,6 +47,13 @@ def _value(value: Any, unit: str) -> str:
     return f"{text} {unit}" if unit else text
 
 
+def _label(key: str, label: str, summary: dict[str, Any]) -> str:
+    """A row's label; the driven points' final mean is where they met only when the run converged."""
+    if key == "final_meeting_point" and not summary.get("converged"):
+        return "centroid at the end (not met)"
+    return label
+
+
 def summary_dict(summary: Any) -> dict[str, Any]:
     """A run's summary as a plain dict, whether it is one already or a typed summary with `to_dict()`."""
     to_dict = getattr(summary, "to_dict", None)
@@ -58,10 +66,10 @@ def summary_html(summary: Any, *, title: str | None = None) -> str:
     e = html.escape
     quantity_unit = str(summary.get("quantity_unit") or "")  # the law's: m or rad
     rows = "".join(
-        f"<tr><td style=\"color:#585d66;padding:1px 10px 1px 0\">{e(label)}</td>"
+        f"<tr><td style=\"color:#585d66;padding:1px 10px 1px 0\">{e(_label(key, label, summary))}</td>"
         f"<td style=\"font-family:monospace\">"
         f"{e(_value(summary[key], quantity_unit if key == 'disagreement_final' else unit))}</td></tr>"
-        for key, label, unit in KEY_NUMBERS if summary.get(key) is not None)
+        for key, label, unit in KEY_NUMBERS if summary.get(key) not in (None, ""))
     head = f"<b>{e(title)}</b>" if title else ""
     return f"<div>{head}<table style=\"border-collapse:collapse\">{rows}</table></div>"
 
@@ -109,7 +117,7 @@ def show(world: Any, *, duration: float | None = None, width: int = 640, height:
         path = Path(folder) / "clip.mp4"
         writer = VideoWriter(path, width, height, world.render.fps)
         try:
-            result = sim.run(duration, observers=[video_observer(writer, renderer, world)])
+            result = sim.run(until=duration, observers=[video_observer(writer, renderer, world)])
             writer.close()
         except BaseException:
             writer.abort()

@@ -357,11 +357,25 @@ class Simulation:
             return rotate(u, wrap_angle(headings - self._poses[:, 2]))
         return u.copy()
 
-    def run(self, duration: float | None = None, *, observers: Iterable[Callable[[Simulation], None]] = (),
+    def run(self, until: float | None = None, *, duration: float | None = None,
+            observers: Iterable[Callable[[Simulation], None]] = (),
             progress: Callable[[int, int], None] | None = None) -> Result:
-        """Run to `duration` (default world.sim.duration); observers are called after every control step."""
-        duration = self.world.sim.duration if duration is None else duration
-        total = int(round(duration / self.world.sim.control_dt))
+        """Run TO sim time `until` s (default world.sim.duration), or FOR `duration` more seconds from now.
+
+        `run()` after 100 steps of a 30 s world ends at t = 30 s; `run(duration=30)` at t = 31 s. An `until` at or
+        before the current time takes no step. Observers are called once before the first step and after every
+        control step; `progress(done, total)` after every step.
+        """
+        control_dt = self.world.sim.control_dt
+        if until is not None and duration is not None:
+            raise ValueError("run: give until (a sim time to run to) or duration (seconds to run for), not both")
+        if duration is not None:
+            if not duration >= 0:
+                raise ValueError(f"run: duration must be >= 0 s, got {duration}")
+            total = int(round(duration / control_dt))
+        else:
+            end = self.world.sim.duration if until is None else until
+            total = max(0, int(round((end - self.time) / control_dt)))
         observers = list(observers)
         for observer in observers:
             observer(self)

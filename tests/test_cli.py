@@ -200,3 +200,46 @@ def test_the_run_line_says_when_the_group_met(tmp_path, capsys):
     captured = capsys.readouterr()
     line = captured.err + captured.out
     assert f"converged at t = {data['convergence_time']:g} s (ran 12 s)" in line
+
+
+def test_bare_robotsim_prints_usage_and_a_hint():
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    bare = subprocess.run([sys.executable, "-m", "robotsim"], capture_output=True, text=True, env=env)
+    assert bare.returncode == 2 and bare.stdout == "" and "Traceback" not in bare.stderr
+    usage, hint = bare.stderr.splitlines()
+    assert usage.startswith("usage: robotsim") and "robotsim run paper_fig9_rendezvous" in hint
+    assert "robotsim --help" in hint
+
+
+def test_every_quiet_option_says_what_it_silences_and_check_takes_names(capsys):
+    import re
+
+    import pytest
+
+    for name in ("run", "check", "laws", "plot", "worlds", "sweep"):
+        with pytest.raises(SystemExit):
+            main([name, "--help"])
+        text = capsys.readouterr().out
+        assert re.search(r"-q, --quiet +\S", text), f"robotsim {name} -q has no help text:\n{text}"
+        if name == "check":
+            assert "shipped world" in text
+
+
+def test_check_takes_a_shipped_world_s_name(capsys):
+    assert main(["check", "paper_fig9_rendezvous"]) == 0
+    assert "paper_fig9_rendezvous: ok (6 robots" in capsys.readouterr().out
+
+
+def test_analyze_json_leaves_out_a_fiedler_vector_that_says_nothing(tmp_path, capsys):
+    """A graph in pieces has lambda_2 = 0 and no meaningful Fiedler vector (swarm_1000 printed 1000 entries of
+    it): none, and a note that says why; a connected graph keeps its own."""
+    world = tmp_path / "apart.toml"
+    world.write_text(world_text(graph='kind = "explicit"\nedges = [[0, 1]]'))
+    assert main(["analyze", str(world), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["connected"] is False and data["fiedler_vector"] is None
+    assert any("no Fiedler vector: the graph is not connected (2 components" in note for note in data["notes"])
+    connected = tmp_path / "together.toml"
+    connected.write_text(world_text())
+    assert main(["analyze", str(connected), "--json"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["fiedler_vector"]) == 3

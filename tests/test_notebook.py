@@ -52,3 +52,40 @@ def test_a_result_shows_its_key_numbers_in_a_notebook(tmp_path):
     page = result._repr_html_()
     assert "<table" in page and "robots" in page and "final spread" in page and " m<" in page
     assert "test" in page  # the world's name as the title
+
+
+def test_run_runs_to_its_end_time_or_for_a_duration_as_asked():
+    """`run()` runs TO the world's duration (as the README says), `run(until=T)` to T, `run(duration=D)` for D
+    more seconds: after 100 steps of a 1 s world, run() used to end at 2 s."""
+    import pytest
+
+    from robotsim.config import loads
+    from robotsim.simulation import Simulation
+
+    sim = Simulation(loads(SMALL, source="w.toml"))  # control_dt 0.02 s, duration 1 s
+    for _ in range(10):
+        sim.step()
+    assert sim.run().summary["sim_time"] == pytest.approx(1.0)
+    assert sim.run().summary["sim_time"] == pytest.approx(1.0)  # already there: no step
+    assert sim.run(duration=0.5).summary["sim_time"] == pytest.approx(1.5)
+    assert sim.run(until=2.0).summary["sim_time"] == pytest.approx(2.0)
+    assert sim.run(1.0).summary["sim_time"] == pytest.approx(2.0)  # `until` is the first argument
+    with pytest.raises(ValueError, match="not both"):
+        sim.run(until=3.0, duration=1.0)
+
+
+def test_the_table_names_the_law_and_says_met_at_only_when_it_met():
+    met = summary_html({"law": "rendezvous", "converged": True, "convergence_time": 9.3,
+                        "final_meeting_point": [3.55, 1.5]})
+    assert "rendezvous" in met and "met at" in met and "not met" not in met
+    missed = summary_html({"law": "rendezvous", "converged": False, "final_meeting_point": [3.5, 1.6]})
+    assert "met at" not in missed and "centroid at the end (not met)" in missed and "rendezvous" in missed
+
+
+def test_a_summary_has_a_short_repr(tmp_path):
+    world_file = tmp_path / "w.toml"
+    world_file.write_text(SMALL)
+    summary = robotsim.run(str(world_file)).summary
+    text = repr(summary)
+    assert len(text) < 300 and "\n" not in text, text
+    assert text.startswith("<Summary 'test', rendezvous law, 3 robots, t = 1 s: ") and "converged" in text
