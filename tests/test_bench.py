@@ -10,7 +10,7 @@ from conftest import ROOT, bench_module
 BENCH = ROOT / "tools" / "bench.py"
 
 
-def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
+def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path, monkeypatch):
     out = tmp_path / "bench.json"
     env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
     done = subprocess.run([sys.executable, str(BENCH), "--robots", "3,8", "--steps", "3", "--warmup", "1",
@@ -51,6 +51,18 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     assert bench.update_block(doc, bench.markdown(results))
     text = doc.read_text()
     assert "old" not in text and "| N | edges" in text and text.startswith("before") and text.endswith("after\n")
+    # --update-docs rewrites docs/performance.md's block alone: the README keeps its own words, markers or not
+    root = tmp_path / "root"
+    (root / "docs").mkdir(parents=True)
+    block = "before\n<!-- bench:begin -->\nold\n<!-- bench:end -->\nafter\n"
+    for name in ("README.md", "docs/performance.md"):
+        (root / name).write_text(block)
+    monkeypatch.setattr(bench, "ROOT", root)
+    assert bench.main(["--from-json", str(out), "--update-docs"]) == 0
+    assert (root / "docs/performance.md").read_text() == text and (root / "README.md").read_text() == block
+    (root / "docs/performance.md").write_text("no markers\n")  # nothing to rewrite: an error, not silence
+    assert bench.main(["--from-json", str(out), "--update-docs"]) == 1
+    monkeypatch.undo()
     # per-robot memory of a handful of robots is page-size noise (it can read below zero): shown as "-",
     # from MEMORY_FROM robots on as KB
     row = next(line for line in text.splitlines() if line.startswith("| 3 | "))

@@ -3,11 +3,11 @@
     python tools/bench.py                                  # N = 10, 100, 1000, 5000, 10000 and video
     python tools/bench.py --robots 10,100,1000 --steps 200 --json out.json
     python tools/bench.py --markdown                       # print the results as Markdown tables
-    python tools/bench.py --update-docs                    # rerun, rewrite the tables in README + docs
+    python tools/bench.py --update-docs                    # rerun, rewrite the tables in docs/performance.md
     python tools/bench.py --from-json out.json --update-docs   # rewrite the tables from saved results
     python tools/bench.py --from-json a.json,b.json --markdown  # several saved runs: the quickest per N
 
-Scenario (issue 5): rendezvous on a proximity graph (range 2 m), safety on, control every physics step
+Scenario: rendezvous on a proximity graph (range 2 m), safety on, control every physics step
 (control_dt = dt = 0.01 s), robots of radius 0.1 m placed at random (seeded) at one per 1.6 m^2 in a walled
 square arena, so density and neighbour count do not change with N. Each N runs in its own process, so its
 peak memory is its own.
@@ -58,7 +58,7 @@ VIDEO_ROBOTS = (50, 500)
 VIDEO_SIZE = (1280, 720)  # px
 PRESET = "veryfast"  # libx264 preset the video writer uses (robotsim.video.VideoWriter default)
 
-# targets on the reference 2-core machine (issue 13): median ms per control step, ratios, bytes, seconds
+# targets on the reference 2-core machine (docs/performance.md): median ms per control step, ratios, bytes, seconds
 TARGET_MS = {10: 0.1, 100: 0.2, 1000: 1.0, 10000: 12.0}
 TARGET_RATIO = {1000: 2.5}
 TARGET_PACKED = {1000: (2.0, 5.0)}  # after packed_after s: (ms per control step, total / physics floor)
@@ -70,6 +70,7 @@ WHOLE_WORLDS = ("swarm_1000", "swarm_10000")  # timed as whole `robotsim run --n
 MALLOC_GROWTH_LIMIT = 64.0  # bytes per control step: malloc's count still moves with the state (edges), ~10-20 B a step
 
 BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
+DOCS_TABLE = Path("docs") / "performance.md"  # relative to ROOT: the one file --update-docs rewrites
 
 
 def world_text(n: int, seed: int = 5, duration: float = 1.0, every: int = 10) -> str:
@@ -770,7 +771,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--from-json", help="load results instead of measuring; several files (comma-separated) are "
                                         "merged, the quickest run per N kept, as --repeat does within one run")
     p.add_argument("--markdown", action="store_true", help="print Markdown tables")
-    p.add_argument("--update-docs", action="store_true", help="rewrite the tables in README.md and docs/performance.md")
+    p.add_argument("--update-docs", action="store_true", help=f"rewrite the tables between the bench markers in {DOCS_TABLE}")
     p.add_argument("--one-robots", type=int, help=argparse.SUPPRESS)
     p.add_argument("--extra", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--one-video", type=int, help=argparse.SUPPRESS)
@@ -863,9 +864,10 @@ def main(argv: list[str] | None = None) -> int:
         for a, b, slope in ours_slopes(results.get("robots", [])):
             print(f"ours as a slope, N = {a} to {b}: {slope / 1024:.2f} KB per further robot")
     if args.update_docs:
-        for path in (ROOT / "README.md", ROOT / "docs" / "performance.md"):
-            if update_block(path, table):
-                print(f"updated {path.relative_to(ROOT)}", file=sys.stderr)
+        if not update_block(ROOT / DOCS_TABLE, table):
+            print(f"bench: {DOCS_TABLE}: no {BEGIN} ... {END} block to rewrite", file=sys.stderr)
+            return 1
+        print(f"updated {DOCS_TABLE}", file=sys.stderr)
     return 0
 
 
