@@ -771,7 +771,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--from-json", help="load results instead of measuring; several files (comma-separated) are "
                                         "merged, the quickest run per N kept, as --repeat does within one run")
     p.add_argument("--markdown", action="store_true", help="print Markdown tables")
-    p.add_argument("--update-docs", action="store_true", help=f"rewrite the tables between the bench markers in {DOCS_TABLE}")
+    p.add_argument("--update-docs", action="store_true",
+                   help=f"rewrite the tables between the bench markers in {DOCS_TABLE}")
     p.add_argument("--one-robots", type=int, help=argparse.SUPPRESS)
     p.add_argument("--extra", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--one-video", type=int, help=argparse.SUPPRESS)
