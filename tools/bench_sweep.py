@@ -1,7 +1,7 @@
 """Sweep throughput: a plain serial loop in one process against `robotsim sweep` on 1 and 2 Dask workers.
 
-The scenario is the issue's: 200 runs of a 20-robot, 5 s world (random starts, a random graph, the safety
-filter on), 10 gains x 20 seeds. Every engine runs the same task function as a sweep's worker
+The scenario (docs/sweep.md, Throughput): 200 runs of a 20-robot, 5 s world (random starts, a random graph,
+the safety filter on), 10 gains x 20 seeds. Every engine runs the same task function as a sweep's worker
 (`robotsim.sweep.run_task`: the world parsed from its text, run, summarised). Engines:
 
 - the serial loop: every run in this process, one after the other;

@@ -364,7 +364,7 @@ def judge(path: str) -> list[dict]:
                 why.append("non-finite")
             # the criterion's measure is CPU time after the first steps (step_cpu_*: the task thread's, after
             # two steps, as the plain loop's after WARM_UP); wall times (step_time_*) also measure the machine's
-            # other processes and are not judged. A runs.csv from before the CPU columns is not judged on it.
+            # other processes and are not judged. A runs.csv without the CPU columns is not judged on it.
             median, worst = number("step_cpu_median"), number("step_cpu_max")
             if median is not None and worst is not None and worst > STEP_SLOWDOWN * median:
                 why.append("slow step")
