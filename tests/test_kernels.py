@@ -249,7 +249,7 @@ def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
 def test_hypotenuse_comparisons_by_squares_are_exact():
     # the deadlock rule decides |u| > floor and |s| < share |u| by squares away from the boundary; at it
     # (and outside the squares' float range) by the hypotenuses themselves: always the answer of the
-    # compiled math.hypot it replaced (libm's, which can differ from CPython's in the last bit)
+    # compiled math.hypot (libm's, which can differ from CPython's in the last bit)
     import math
 
     from robotsim._jit import njit
@@ -290,7 +290,7 @@ def test_run_starts_are_the_counting_sorts_offsets_and_tell_the_order():
 
 
 def _barrier_numpy(i, z, k, w, distance, share, rho, gamma, reach):
-    """The centre barriers as the numpy code built them: rows grouped by robot by a stable sort of the
+    """The centre barriers built with numpy, as a reference: rows grouped by robot by a stable sort of the
     pairs' then the walls' rows, b = share gamma (|z|^2 - D^2) / 2 and gamma (|w|^2 - rho^2) / 2."""
     zz = z[:, 0] * z[:, 0] + z[:, 1] * z[:, 1]
     dist = np.sqrt(zz)

@@ -92,7 +92,7 @@ def test_random_placement_keeps_the_safety_margin():
         assert gaps.min() >= margin
         walls = np.minimum.reduce([p[:, 0] - r, 6.0 - p[:, 0] - r, p[:, 1] - r, 4.0 - p[:, 1] - r])
         assert walls.min() >= margin / 2
-    # an explicit gap overrides it; without safety the old 1 mm
+    # an explicit gap overrides it; without safety the default gap is 1 mm
     world = loads(world_text(safety="enabled = false", robots=robots), source="w.toml")
     assert world.robots.count == 60
     loose = loads(world_text(robots=robots.replace('"random"', '"random", gap = 0.0')), source="w.toml")

@@ -1,4 +1,4 @@
-"""What a run allocates and keeps (issue 13, memory per robot): the neighbour list's dtypes and size, the
+"""What a run allocates and keeps (memory per robot): the neighbour list's dtypes and size, the
 step's measurements released before the next search, the ownership rule of `Measurements` (docs/laws.md),
 and the benchmark's memory warm-up. No memory sizes that depend on the allocator are asserted here."""
 
@@ -34,7 +34,7 @@ def test_neighbour_list_keeps_int32_pairs_of_exactly_the_pairs_within_cutoff_plu
     i, j = np.triu_indices(len(positions), k=1)
     both_ways = 2 * int((np.hypot(*(positions[i] - positions[j]).T) <= 2.4).sum())
     assert receiver.size == both_ways  # no spare rows kept
-    # the queries over the int32 candidates answer as before: int64 directed pairs within the radius
+    # the queries over the int32 candidates still give int64 directed pairs within the radius
     near_receiver, near_sender, _ = search.neighbours(2.0)
     assert near_receiver.dtype == np.int64 and near_sender.dtype == np.int64
 
