@@ -154,3 +154,32 @@ def test_jit_child_times_import_and_first_steps():
     assert done.returncode == 0, done.stderr
     step = json.loads(done.stdout.strip().splitlines()[-1])
     assert set(step) == {"first_step_s", "next_step_s"} and all(v > 0 for v in step.values())
+
+
+def test_bench_compares_two_builds_pair_by_pair(tmp_path, capsys):
+    bench = bench_module()
+
+    def run(total: float, floor_ratio: float, sense: float, *, packed: bool = True, check: float = 0.1) -> dict:
+        def row(n: int, **extra) -> dict:
+            stages = {name: {"median_ms": 0.01} for name in bench.STAGES}
+            stages["sense"] = {"median_ms": sense}
+            return dict(robots=n, total={"median_ms": total}, ratio=floor_ratio, stages=stages, **extra)
+
+        return {"robots": [row(10)], "packed": [row(1000, after_s=20.0)] if packed else [],
+                "startup": {"check": {"best_s": check}}}
+
+    # three pairs measured in turn: the machine slowed between them, the new build is 0.8 of the base in each
+    bases = [run(1.0, 2.0, 0.5), run(2.0, 2.0, 1.0), run(4.0, 2.0, 2.0, packed=False)]
+    news = [run(0.8, 1.6, 0.25), run(1.6, 1.6, 0.5), run(3.2, 1.6, 1.0, packed=False, check=0.2)]
+    for k, (b, n) in enumerate(zip(bases, news, strict=True)):
+        (tmp_path / f"base-{k}.json").write_text(json.dumps(b))
+        (tmp_path / f"new-{k}.json").write_text(json.dumps(n))
+    paths = [",".join(str(tmp_path / f"{side}-{k}.json") for k in range(3)) for side in ("base", "new")]
+    assert bench.main(["--compare", *paths]) == 0
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in capsys.readouterr().out.splitlines()}
+    assert rows["N = 10: total ms"] == "| N = 10: total ms | 2 | 1.6 | 0.8 (0.8-0.8) |"  # medians over runs
+    assert rows["N = 10: total / floor"].endswith("| 0.8 (0.8-0.8) |")
+    assert rows["N = 10: sense ms"].endswith("| 0.5 (0.5-0.5) |")
+    assert rows["start-up, check: wall s"].endswith("| 1 (1-2) |")  # the median of the ratios, not of the runs
+    assert not any(name.startswith("N = 1000 packed") for name in rows)  # a figure one run lacks is left out
+    assert bench.main(["--compare", paths[0], str(tmp_path / "new-0.json")]) == 2  # pairs need both sides

@@ -6,6 +6,7 @@
     python tools/bench.py --update-docs                    # rerun, rewrite the tables in docs/performance.md
     python tools/bench.py --from-json out.json --update-docs   # rewrite the tables from saved results
     python tools/bench.py --from-json a.json,b.json --markdown  # several saved runs: the quickest per N
+    python tools/bench.py --compare base-1.json,base-2.json new-1.json,new-2.json   # two builds, pair by pair
 
 Scenario: rendezvous on a proximity graph (range 2 m), safety on, control every physics step
 (control_dt = dt = 0.01 s), robots of radius 0.1 m placed at random (seeded) at one per 1.6 m^2 in a walled
@@ -741,6 +742,45 @@ def merge(runs: list[dict]) -> dict:
     return merged
 
 
+def _compared(run: dict) -> dict[str, float]:
+    """The figures of one saved run that a comparison of two builds reads, by name: per row (N, packed N) the
+    total, total / floor and each stage's median; whole runs; start-up; a first run on an empty cache."""
+    out: dict[str, float] = {}
+    for r in run.get("robots", []) + run.get("packed", []):
+        label = f"N = {_label(r)}"
+        out[f"{label}: total ms"] = r["total"]["median_ms"]
+        if r.get("ratio") is not None:
+            out[f"{label}: total / floor"] = r["ratio"]
+        for name in STAGES:
+            out[f"{label}: {name} ms"] = r["stages"][name]["median_ms"]
+    for w in run.get("whole", []):
+        out[f"{w['world']}: wall s"] = w["wall_s"]
+    for kind, r in (run.get("startup") or {}).items():
+        out[f"start-up, {kind}: wall s"] = r["best_s"]
+    if run.get("jit"):
+        out["first run, empty compile cache: wall s"] = run["jit"]["cold_run_s"]
+    return out
+
+
+def compare(bases: list[dict], news: list[dict]) -> str:
+    """Two builds side by side as Markdown: for every figure both measured, the medians over the runs of each
+    and the median of the pairs' new / base ratios with their range. Pair k is bases[k] against news[k],
+    measured in turn on one machine, so the machine's drift cancels within a pair rather than across them."""
+    if not bases or len(bases) != len(news):
+        raise ValueError(f"--compare needs as many base runs as new ones (got {len(bases)} and {len(news)})")
+    base, new = [_compared(run) for run in bases], [_compared(run) for run in news]
+    names = [name for name in base[0] if all(name in run for run in base + new)]
+    lines = [f"{len(bases)} pairs of runs, base and new in turn; medians over the runs, and the median of the "
+             "pairs' new / base with its range:", "", "| figure | base | new | new / base |", "|---|---:|---:|---:|"]
+    for name in names:
+        ratios = sorted(n[name] / b[name] for b, n in zip(base, new, strict=True) if b[name] > 0)
+        spread = f" ({ratios[0]:.3g}-{ratios[-1]:.3g})" if len(ratios) > 1 else ""
+        ratio = f"{float(np.median(ratios)):.3g}{spread}" if ratios else "-"
+        lines.append(f"| {name} | {float(np.median([b[name] for b in base])):.3g} | "
+                     f"{float(np.median([n[name] for n in new])):.3g} | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
 def _stage_text(r: dict) -> str:
     return ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in r["stages"].items())
 
@@ -771,6 +811,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--from-json", help="load results instead of measuring; several files (comma-separated) are "
                                         "merged, the quickest run per N kept, as --repeat does within one run")
     p.add_argument("--markdown", action="store_true", help="print Markdown tables")
+    p.add_argument("--compare", nargs=2, metavar=("BASE", "NEW"),
+                   help="compare two builds from saved runs (each comma-separated, pair k = BASE's k-th against "
+                        "NEW's k-th, measured in turn): medians and the pairs' new / base ratios")
     p.add_argument("--update-docs", action="store_true",
                    help=f"rewrite the tables between the bench markers in {DOCS_TABLE}")
     p.add_argument("--one-robots", type=int, help=argparse.SUPPRESS)
@@ -795,6 +838,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.one_video is not None:
         print(json.dumps(bench_video(args.one_video, frames=args.frames, seed=args.seed)))
+        return 0
+    if args.compare:
+        runs = [[json.loads(Path(path).read_text()) for path in paths.split(",") if path] for paths in args.compare]
+        try:
+            print(compare(*runs), end="")
+        except ValueError as error:
+            print(f"bench: {error}", file=sys.stderr)
+            return 2
         return 0
     if args.from_json:
         results = merge([json.loads(Path(path).read_text()) for path in args.from_json.split(",") if path])
