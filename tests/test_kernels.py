@@ -221,7 +221,8 @@ def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
     # filter_commands asks solve_one's first question itself (no call for robots with nothing binding):
     # its slide must stay solve_one's, bit for bit, infeasible starts (b < 0, zero normals) and their
     # relaxed retry included. No proximity pairs: no deadlock rule, so out = the slide, then the unicycle step.
-    from robotsim.kernels import _forward_interval, solve_one
+    from robotsim.kernels import solve_one
+    from robotsim.kernels.safety import _forward_interval
 
     n = 400
     # zero normals (infeasible where b < 0) and b < 0 somewhere: infeasible starts
@@ -253,7 +254,7 @@ def test_hypotenuse_comparisons_by_squares_are_exact():
     import math
 
     from robotsim._jit import njit
-    from robotsim.kernels import _hypot_above, _share_below
+    from robotsim.kernels.safety import _hypot_above, _share_below
 
     above = njit(lambda a, b, c: math.hypot(a, b) > c)
     below = njit(lambda a, b, p, q, s: math.hypot(a, b) < s * math.hypot(p, q))
@@ -276,7 +277,7 @@ def test_hypotenuse_comparisons_by_squares_are_exact():
 
 
 def test_run_starts_are_the_counting_sorts_offsets_and_tell_the_order():
-    from robotsim.kernels import _run_starts
+    from robotsim.kernels.common import _run_starts
 
     rng = np.random.default_rng(4)
     for n, k in ((1, 0), (1, 5), (7, 0), (7, 3), (50, 400), (50, 20)):  # values absent at either end too

@@ -63,7 +63,7 @@ def _reference_order(normals, bounds, box, nominal, tie):
     decreasing violation at the box optimum, stably, ties broken by the sort key (kernels._later, in Python)."""
     import functools
 
-    from robotsim.kernels import _later
+    from robotsim.kernels.qp import _later
 
     x, y = np.clip(nominal, -box, box)
     kept = [c for c in range(len(bounds)) if abs(normals[c, 0]) * box[0] + abs(normals[c, 1]) * box[1] > bounds[c]

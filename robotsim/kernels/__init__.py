@@ -1,0 +1,59 @@
+"""robotsim's compiled kernels (numba), by domain; the stages call them, one call per step for all robots.
+
+| module | kernels |
+|---|---|
+| `qp` | the exact box-and-half-plane QP (Seidel's method), one robot at a time |
+| `safety` | the barrier half-planes and the safety filter (slide, deadlock rule, unicycle projection) |
+| `neighbours` | the Verlet list's cell-grid build, radius queries over its candidates, clearances |
+| `frames` | measurements: neighbours, walls and own motion in each robot's own frame |
+| `physics` | the exchange with pymunk's batched reads and writes, unicycle commands |
+| `laws` | the rendezvous estimator's step, the convergence test's numbers |
+| `common` | grouping by value, angle wrapping, complex turns |
+
+Every kernel compiles on its first call and is cached on disk (robotsim._jit). The names below are the
+package's interface; callers import them from here.
+"""
+
+from .common import group_by
+from .frames import (
+    graph_measurements,
+    into_receiver_frames,
+    odometry,
+    own_motion,
+    sensed_measurements,
+    sensed_with_own_motion,
+    wall_measurements,
+    wall_offsets,
+)
+from .laws import point_condition, rendezvous_rates, rendezvous_step, rms_disagreement, spread_and_speed
+from .neighbours import (
+    largest_move_squared,
+    nearest_centre_gap,
+    pairs_within_radius,
+    radius_queries,
+    radius_queries_bounded,
+    smallest_clearance,
+    smallest_clearance_within,
+)
+from .physics import aim_angles, unicycle_aim, unicycle_commands, unpack_robots, unpack_state, velocity_records
+from .qp import PARALLEL, TOLERANCE, solve_all, solve_one
+from .safety import (
+    AHEAD_SLOPE,
+    DEADLOCK_FLOOR,
+    DEADLOCK_KEPT,
+    GOAL_TAKEN,
+    POCKET_STEP,
+    barrier_constraints,
+    barrier_filter,
+    filter_commands,
+)
+
+__all__ = [
+    "AHEAD_SLOPE", "DEADLOCK_FLOOR", "DEADLOCK_KEPT", "GOAL_TAKEN", "PARALLEL", "POCKET_STEP", "TOLERANCE",
+    "aim_angles", "barrier_constraints", "barrier_filter", "filter_commands", "graph_measurements", "group_by",
+    "into_receiver_frames", "largest_move_squared", "nearest_centre_gap", "odometry", "own_motion",
+    "pairs_within_radius", "point_condition", "radius_queries", "radius_queries_bounded", "rendezvous_rates",
+    "rendezvous_step", "rms_disagreement", "sensed_measurements", "sensed_with_own_motion", "smallest_clearance",
+    "smallest_clearance_within", "solve_all", "solve_one", "spread_and_speed", "unicycle_aim", "unicycle_commands",
+    "unpack_robots", "unpack_state", "velocity_records", "wall_measurements", "wall_offsets",
+]

@@ -1,0 +1,406 @@
+"""The safety filter's compiled pass: barrier half-planes, the slide QP, the deadlock rule, the unicycle.
+
+robotsim.safety builds the inputs and says what the rule means; filter_commands runs it robot by robot, so a
+step is a handful of calls whatever N and however packed the robots are. For robot i, with its half-planes
+a . u <= b (normals z, the sensed offsets):
+
+1. slide: the exact QP  min |u - u_nom|^2  over the disc's box |u_x|, |u_y| <= max_speed and the half-planes
+   (robotsim.kernels.qp.solve_one); if it is infeasible (started inside a margin), again with b relaxed to
+   max(b, 0).
+2. deadlock: i is blocked when its nominal command exceeds DEADLOCK_FLOOR max_speed and the slide keeps less
+   than DEADLOCK_KEPT of it (or it is escaping already); not if a touching robot sits on its goal, nor if it
+   is in a pocket (touching robots ahead of it on both sides of the line to its goal). A blocked robot's
+   blocker is the touching robot most directly in the way of its command; it slides round it at full speed
+   on the side already chosen, else the goal's side, else the traffic convention; the escape is filtered by
+   the same QP and kept where it frees the robot more than its own command (or, once started, at all).
+3. unicycle: min |u - wanted|^2 s.t. z_x u_x <= b and the box, separable: u_x clipped to the interval the
+   half-planes allow (relaxed as in 1 if empty), u_y clipped to l max_turn_rate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from .common import _run_starts, group_by
+from .qp import TOLERANCE, _ordered_solve, solve_one
+
+DEADLOCK_KEPT = 0.1  # a robot is blocked when the filter keeps less than this share of its command
+DEADLOCK_FLOOR = 0.02  # blocked only if the nominal command exceeds this share of max_speed
+POCKET_STEP = 0.25  # a touching robot is ahead when it is this many contact distances nearer the goal
+GOAL_TAKEN = 1.0  # a goal within this many contact distances D+ of the blocking robot's centre is taken
+AHEAD_SLOPE = 1e-12  # |z_x| below this: a sensed robot abeam, which no forward speed brings nearer
+
+
+@njit
+def _qp(nx, ny, h, a, b, first, stop, tie, relaxed_tie, work_a, work_b, key, relaxed_b):  # pragma: no cover
+    """One robot's slide QP over the box |u| <= h (m/s), retried with b relaxed if empty: (x, y, infeasible).
+
+    slide QP of one robot (its half-planes are rows first..stop-1) over the box |u| <= h per axis,
+    retried with b relaxed to max(b, 0) if empty: (x, y, was infeasible)."""
+    x, y, bad = solve_one(nx, ny, h, h, a, b, first, stop, tie, work_a, work_b, key)
+    if bad:
+        for c in range(first, stop):
+            relaxed_b[c] = max(b[c], 0.0)
+        x, y, _ = solve_one(nx, ny, h, h, a, relaxed_b, first, stop, relaxed_tie, work_a, work_b, key)
+    return x, y, bad
+
+
+@njit
+def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals, bounds, near_receiver, near_z,
+                    pair_distance, pair_dist, touching, convention, side_memory, until, step,
+                    escape_steps, out):  # pragma: no cover - compiled
+    """Safety-filtered (N, 2) commands (m/s) into out from sorted half-planes: (changed, blocked, relaxed).
+
+    Filtered commands into out (N, 2); returns (robots changed, robots blocked, robots relaxed in the
+    unicycle step). rows (C,) must be sorted; near_* (P,) are the proximity pairs; side_memory and until
+    (N,) are the deadlock rule's memory, updated in place; step is this step's number."""
+    n = u.shape[0]
+    start, ascending = _run_starts(rows, n)
+    if not ascending:  # the robots' half-planes are taken as runs of rows
+        raise ValueError("filter_commands: rows must be sorted")
+    # each robot's touching pairs (only those enter the deadlock rule), in the pairs' order: listed once
+    # without branches, so the rule's loops do not branch on touching or not, which comes in no order.
+    # The pairs come sorted by receiver from the sensor (then each robot's are a run: no sort needed); the
+    # faulty-sensing path may hand them in another order, grouped by a stable counting sort then.
+    touch_start = np.empty(n + 1, dtype=np.int64)
+    touch_pairs = np.empty(near_receiver.shape[0] + 1, dtype=np.int64)
+    listed = 0
+    pair_start, ascending = _run_starts(near_receiver, n)
+    if ascending:
+        for i in range(n):
+            touch_start[i] = listed
+            for p in range(pair_start[i], pair_start[i + 1]):
+                touch_pairs[np.uint64(listed)] = p
+                listed += touching[np.uint64(p)]
+    else:
+        pair_start, pair_order = group_by(near_receiver, n)
+        for i in range(n):
+            touch_start[i] = listed
+            for q in range(pair_start[i], pair_start[i + 1]):
+                p = pair_order[q]
+                touch_pairs[listed] = p
+                listed += touching[p]
+    touch_start[n] = listed
+    work_a = np.empty((2 * rows.shape[0], 2))  # solve_one's scratch: two rows per half-plane
+    work_b = np.empty(2 * rows.shape[0])
+    key = np.empty(2 * rows.shape[0])
+    relaxed_b = np.empty(rows.shape[0])
+    # (a robot's half-planes are passed as the whole arrays and its row range, not as slices: a slice
+    # handed to a call costs its reference counting, about a third of the pass for a spread swarm)
+    changed = 0
+    blocked_count = 0
+    relaxed_count = 0
+    infeasible_slide = 0  # robots whose slide was infeasible so far (the relaxed solve's row number)
+    sub_count = 0  # blocked robots so far (the escape solve's row number)
+    infeasible_escape = 0
+    for i in range(n):
+        c0, c1 = start[i], start[i + 1]
+        vmax = max_speed[i]
+        ux, uy = u[i, 0], u[i, 1]
+        # 1. the slide
+        # solve_one's first pass here, not in a call: for most robots of a spread swarm no half-plane binds
+        # at the box optimum, and a call (with its arrays) costs more than the pass. The same arithmetic.
+        sx = min(max(ux, -vmax), vmax)
+        sy = min(max(uy, -vmax), vmax)
+        bad = needy = odd = False
+        rows_i = c1 - c0
+        count = 0
+        for c in range(c0, c1):
+            uc = np.uint64(c)  # unsigned: indexing without the negative-index fix-up (here and below)
+            ax, ay, bc = normals[uc, 0], normals[uc, 1], bounds[uc]
+            binds = abs(ax) * vmax + abs(ay) * vmax > bc
+            zero = ax * ax + ay * ay < 1e-24
+            bad |= binds & zero
+            keep = binds & (not zero)
+            violation = ax * sx + ay * sy - bc
+            needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))
+            odd |= keep & (violation != violation)
+            slot = np.uint64(rows_i + count)
+            key[slot] = violation
+            work_a[slot, 0] = ax
+            work_a[slot, 1] = ay
+            work_b[slot] = bc
+            count += keep
+        if needy:
+            sx, sy, bad = _ordered_solve(ux, uy, vmax, vmax, sx, sy, bad, odd, rows_i, count, float(i), work_a,
+                                         work_b, key)
+        if bad:  # infeasible (started inside a margin): again with b relaxed to max(b, 0), as _qp does
+            for c in range(c0, c1):
+                relaxed_b[c] = max(bounds[c], 0.0)
+            sx, sy, _ = solve_one(ux, uy, vmax, vmax, normals, relaxed_b, c0, c1, float(infeasible_slide),
+                                  work_a, work_b, key)
+        if bad:
+            infeasible_slide += 1
+        # 2. the deadlock rule
+        # blocked: |u| > DEADLOCK_FLOOR vmax and (|s| < DEADLOCK_KEPT |u| or escaping), decided by squares
+        # where they decide it (two hypotenuses, libm calls, were a third of the rule for a spread swarm)
+        escaping = until[i] >= step
+        blocked = _hypot_above(ux, uy, DEADLOCK_FLOOR * vmax) and (
+            escaping or _share_below(sx, sy, ux, uy, DEADLOCK_KEPT))
+        if has_targets:
+            gx, gy = targets[i, 0], targets[i, 1]
+        else:
+            gx, gy = ux, uy
+        p0, p1 = touch_start[i], touch_start[i + 1]
+        if blocked and has_targets:  # a touching robot sits on the goal: the cluster is packed there
+            for q in range(p0, p1):
+                touching_pair = np.uint64(touch_pairs[np.uint64(q)])
+                zx, zy = near_z[touching_pair, 0], near_z[touching_pair, 1]
+                if _hypot_below(gx - zx, gy - zy, GOAL_TAKEN * pair_distance[touching_pair]):
+                    blocked = False
+                    break
+        if blocked:  # a pocket: touching robots ahead on both sides of the line to the goal
+            left = right = False
+            goal_distance = math.hypot(gx, gy)
+            for q in range(p0, p1):
+                touching_pair = np.uint64(touch_pairs[np.uint64(q)])
+                zx, zy = near_z[touching_pair, 0], near_z[touching_pair, 1]
+                if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[touching_pair]):
+                    cross = gx * zy - gy * zx
+                    if cross > 0:
+                        left = True
+                    elif cross < 0:
+                        right = True
+            if left and right:
+                blocked = False
+        if blocked:
+            # the two hypotenuses only for robots still blocked here (about one in ten of those found blocked
+            # above, in a packed cluster: most are let go by the goal and pocket tests, which need neither)
+            nominal = math.hypot(ux, uy)
+            kept = math.hypot(sx, sy)
+            local = float(sub_count)
+            sub_count += 1
+            # the blocker: the touching robot most directly in the way of the command
+            scale = max(nominal, 1e-12)
+            dx, dy = ux / scale, uy / scale
+            best = -math.inf
+            blocker = -1
+            for q in range(p0, p1):
+                p = touch_pairs[q]
+                along = (near_z[p, 0] * dx + near_z[p, 1] * dy) / max(pair_dist[p], 1e-12)
+                if along > 0 and along > best:
+                    best = along
+                    blocker = p
+            side = 0.0
+            ex, ey = ux, uy
+            if blocker >= 0:
+                unit_x = near_z[blocker, 0] / pair_dist[blocker]
+                unit_y = near_z[blocker, 1] / pair_dist[blocker]
+                cross = unit_x * gy - unit_y * gx  # > 0: the goal is left of the blocker
+                if abs(cross) > 0.05 * math.hypot(gx, gy):
+                    side = 1.0 if cross > 0 else -1.0
+                else:
+                    side = -convention
+                if side_memory[i] != 0:
+                    side = side_memory[i]
+                ex, ey = -side * unit_y * nominal, side * unit_x * nominal
+            if side != 0:
+                fx, fy, escape_bad = _qp(ex, ey, vmax, normals, bounds, c0, c1, local, float(infeasible_escape),
+                                         work_a, work_b, key, relaxed_b)
+                size = math.hypot(fx, fy)
+                better = size > kept or (escaping and size > DEADLOCK_KEPT * nominal)
+            else:
+                escape_bad = bad  # the escape is the command itself: the same problem
+                better = False
+            if escape_bad:
+                infeasible_escape += 1
+            if better:
+                sx, sy = fx, fy
+                if not escaping:
+                    until[i] = step + escape_steps
+                side_memory[i] = side
+                blocked_count += 1
+            else:
+                blocked = False
+        if not blocked:
+            until[i] = 0
+        # 3. the unicycle: its centre moves at (u_x, 0), so the barriers bound u_x only
+        wx = min(max(sx, -vmax), vmax)
+        turn = turn_box[i]
+        wy = min(max(sy, -turn), turn)
+        lo, hi = _forward_interval(normals, bounds, c0, c1, False)
+        if lo > hi:
+            relaxed_count += 1
+            lo, hi = _forward_interval(normals, bounds, c0, c1, True)
+        ox = min(max(wx, lo), max(lo, hi))
+        out[i, 0] = ox
+        out[i, 1] = wy
+        if abs(ox - ux) > 1e-9 or abs(wy - uy) > 1e-9:
+            changed += 1
+    return changed, blocked_count, relaxed_count
+
+
+@njit
+def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho, gamma, reach, n):
+    # pragma: no cover - compiled
+    """A step's barrier half-planes grouped by robot: (C,) rows, (C, 2) normals, (C,) bounds, (P,) |z|, touching.
+
+    The centre barriers of one step (robotsim.safety.SafetyFilter.constraints) as half-planes
+    z . u <= b grouped by robot: (C,) rows, (C, 2) normals, (C,) bounds, each robot's proximity pairs in
+    their order, then its walls in theirs (a stable sort of the rows, as numpy's argsort(kind="stable") of
+    the two concatenated); and per proximity pair (P,) its centre distance |z| and whether it is touching,
+    |z| < D + reach. distance (P,) is the pair's barrier distance D; share (P,) or (1,) each robot's share
+    of a pair's barrier; rho (K,) or (1,) the wall distance. b = share gamma (|z|^2 - D^2) / 2 for robots,
+    gamma (|w|^2 - rho^2) / 2 for walls, in numpy's order of operations."""
+    pairs = near_receiver.shape[0]
+    walls = wall_receiver.shape[0]
+    # each robot's walls (few, in wall order, not by robot) counted, and how many walls come before its rows
+    wall_count = np.zeros(n, dtype=np.int64)
+    for q in range(walls):
+        wall_count[wall_receiver[q]] += 1
+    wall_before = np.empty(n, dtype=np.int64)
+    before = 0
+    for i in range(n):
+        wall_before[i] = before
+        before += wall_count[i]
+    total = pairs + walls
+    rows = np.empty(total, dtype=np.int64)
+    normals = np.empty((total, 2))
+    bounds = np.empty(total)
+    dist = np.empty(pairs)
+    touching = np.empty(pairs, dtype=np.bool_)
+    one_share = share.shape[0] == 1
+    # One pass over the pairs, as the sensor hands them, sorted by receiver: a pair's row is then its number
+    # plus the walls of the robots before its own (no count through memory, and no pass just to group them).
+    # Pairs in another order (faulty sensing may reorder them) are placed again below, by a counting sort.
+    pair_end = np.zeros(n + 1, dtype=np.int64)  # one past each robot's last pair (sorted pairs)
+    ascending = True
+    previous = near_receiver[0] if pairs else 0
+    for p in range(pairs):
+        zx, zy = z[p, 0], z[p, 1]
+        zz = zx * zx + zy * zy
+        d = distance[p]
+        dist[p] = math.sqrt(zz)
+        touching[p] = dist[p] < d + reach
+        s = share[0] if one_share else share[p]
+        i = near_receiver[p]
+        ascending &= previous <= i
+        previous = i
+        ui = np.uint64(i)  # unsigned: indexing without the negative-index fix-up
+        pair_end[np.uint64(i + 1)] = p + 1
+        place = np.uint64(p + wall_before[ui])
+        rows[place] = i
+        normals[place, 0] = zx
+        normals[place, 1] = zy
+        bounds[place] = s * gamma * (zz - d * d) / 2.0
+    fill = np.empty(n, dtype=np.int64)  # where each robot's next row goes
+    if ascending:  # its walls after its pairs: the runs' ends filled from the left for robots with none
+        last = 0
+        for i in range(n):
+            last = max(last, pair_end[i + 1])
+            fill[i] = last + wall_before[i]
+    else:  # a stable counting sort of the pairs by receiver, the same rows in numpy's order
+        count = np.zeros(n + 1, dtype=np.int64)
+        for p in range(pairs):
+            count[near_receiver[p] + 1] += 1
+        for i in range(n):
+            count[i + 1] += count[i]
+            fill[i] = count[i] + wall_before[i]
+        for p in range(pairs):
+            zx, zy = z[p, 0], z[p, 1]
+            d = distance[p]
+            s = share[0] if one_share else share[p]
+            i = near_receiver[p]
+            row = fill[i]
+            fill[i] = row + 1
+            rows[row] = i
+            normals[row, 0] = zx
+            normals[row, 1] = zy
+            bounds[row] = s * gamma * ((zx * zx + zy * zy) - d * d) / 2.0
+    one_rho = rho.shape[0] == 1
+    for q in range(walls):
+        wx, wy = w[q, 0], w[q, 1]
+        r = rho[0] if one_rho else rho[q]
+        i = wall_receiver[q]
+        row = fill[i]
+        fill[i] = row + 1
+        rows[row] = i
+        normals[row, 0] = wx
+        normals[row, 1] = wy
+        bounds[row] = gamma * (wx * wx + wy * wy - r * r) / 2.0
+    return rows, normals, bounds, dist, touching
+
+
+@njit
+def barrier_filter(u, targets, has_targets, max_speed, turn_box, near_receiver, near_z, wall_receiver, wall_z,
+                   distance, share, rho, gamma, reach, convention, side_memory, until, step, escape_steps, out):
+    # pragma: no cover - compiled
+    """The whole safety filter of one step (barrier_constraints, then filter_commands) into out (N, 2) m/s.
+
+    The safety filter of one step (robotsim.safety.SafetyFilter without robust tightening) in one call:
+    barrier_constraints' half-planes, then filter_commands over them, into out (N, 2); returns what
+    filter_commands returns. The half-planes, the pairs' distances and touching flags stay inside: the two
+    calls from Python boxed five arrays and unboxed them again (about 0.5 us each at small N)."""
+    rows, normals, bounds, dist, touching = barrier_constraints(near_receiver, near_z, wall_receiver, wall_z,
+                                                                distance, share, rho, gamma, reach, u.shape[0])
+    return filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals, bounds, near_receiver,
+                           near_z, distance, dist, touching, convention, side_memory, until, step, escape_steps,
+                           out)
+
+
+@njit
+def _hypot_below(x, y, limit):  # pragma: no cover - compiled
+    """math.hypot(x, y) < limit, exactly, taking the hypotenuse only where the squares cannot decide.
+
+    math.hypot(x, y) < limit, exactly, with the hypotenuse itself (a libm call, several times a product)
+    taken only when x^2 + y^2 is within a relative 1e-9 of limit^2 (their rounding is below 1e-15)."""
+    if not limit > 0:
+        return math.hypot(x, y) < limit
+    square = x * x + y * y
+    bound = limit * limit
+    if square < bound * (1.0 - 1e-9):
+        return True
+    if square > bound * (1.0 + 1e-9):
+        return False
+    return math.hypot(x, y) < limit
+
+
+@njit
+def _hypot_above(x, y, limit):  # pragma: no cover - compiled
+    """math.hypot(x, y) > limit, exactly, taking the hypotenuse only where the squares cannot decide.
+
+    math.hypot(x, y) > limit, exactly, as _hypot_below: x^2 + y^2 decides unless it is within a relative
+    1e-9 of limit^2 (or limit is outside 1e-140..1e140, where the squares could leave float range)."""
+    if 1e-140 < limit < 1e140:
+        square = x * x + y * y
+        bound = limit * limit
+        if square > bound * (1.0 + 1e-9):
+            return True
+        if square < bound * (1.0 - 1e-9):
+            return False
+    return math.hypot(x, y) > limit
+
+
+@njit
+def _share_below(x, y, ux, uy, share):  # pragma: no cover - compiled
+    """|(x, y)| < share |(ux, uy)|, exactly, taking the hypotenuses only where the squares cannot decide.
+
+    math.hypot(x, y) < share * math.hypot(ux, uy), exactly: the squares decide unless they are within a
+    relative 1e-9 of each other (their roundings are below 1e-15) or |u|^2 is outside 1e-280..1e280."""
+    nominal_square = ux * ux + uy * uy
+    if 1e-280 < nominal_square < 1e280:
+        square = x * x + y * y
+        bound = share * share * nominal_square
+        if square < bound * (1.0 - 1e-9):
+            return True
+        if square > bound * (1.0 + 1e-9):
+            return False
+    return math.hypot(x, y) < share * math.hypot(ux, uy)
+
+
+@njit
+def _forward_interval(a, b, first, stop, relaxed):  # pragma: no cover - compiled
+    """(lo, hi) (m/s): the forward speeds u_x with z_x u_x <= b (b relaxed to max(b, 0) if asked), rows
+    first..stop-1."""
+    lo, hi = -math.inf, math.inf
+    for c in range(first, stop):  # the quotient taken for every row and kept by a select, not a branch on
+        uc = np.uint64(c)  # the sign of z_x (robots ahead and behind come in no order); unsigned: no fix-up
+        zx = a[uc, 0]
+        bound = max(b[uc], 0.0) if relaxed else b[uc]
+        quotient = bound / zx
+        hi = min(hi, quotient) if zx > AHEAD_SLOPE else hi
+        lo = max(lo, quotient) if zx < -AHEAD_SLOPE else lo
+    return lo, hi
