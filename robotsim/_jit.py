@@ -1,31 +1,109 @@
-"""The one place robotsim compiles: numba's njit with the settings every kernel shares.
+"""The one place robotsim compiles: numba's njit with the settings every kernel shares, and its disk cache.
 
-cache=True writes the machine code next to the module (or to NUMBA_CACHE_DIR), so only the first process
-on a machine pays the compile; error_model="numpy" makes a float division by zero give inf or nan as numpy
-does, instead of raising (and keeps the check out of the inner loops). No fastmath: the kernels must give
-the same bits as the arithmetic they replace, so nothing is reassociated, and a multiply-add is fused only
-where a kernel asks for it (fma, below).
+Every kernel compiles lazily, on its first call with new argument types, and is cached on disk. numba's own
+cache (cache=True) checks a cached function against its own source file only, not against the kernels it
+calls: a caller in one file would keep a stale compiled callee from another. So the cache here is keyed on
+every source file of the kernel's package (robotsim/kernels/*.py) and this file: each cache file's name
+carries a hash of them all, so editing any kernel makes every kernel miss and compile again, and the files of
+other hashes are removed as their replacements are written. Where the files go is numba's choice, unchanged:
+NUMBA_CACHE_DIR if set, else __pycache__ beside the sources if writable, else numba's user-wide cache
+directory (~/.cache/numba).
+
+error_model="numpy" makes a float division by zero give inf or nan as numpy does, instead of raising (and
+keeps the check out of the inner loops). No fastmath: nothing is reassociated, so a kernel gives the same bits
+on every run of the same build, and a multiply-add is fused only where a kernel asks for it (fma, below).
 """
 
 from __future__ import annotations
 
+import functools
+import glob
+import hashlib
+import inspect
 import math
+import os
 from collections.abc import Callable
 from fractions import Fraction
+from pathlib import Path
 from typing import TypeVar, cast
 
 import numba
+import numba.core.caching
+import numba.core.registry
 import numba.extending
 
-__all__ = ["njit", "fma"]
+__all__ = ["njit", "fma", "sources_key"]
 
 F = TypeVar("F", bound=Callable)
 
 
+@functools.cache
+def sources_key(package: str) -> str:
+    """A hash (16 hex digits) of every *.py file in the directory `package` and of this file: what a cached
+    kernel of that package was compiled from."""
+    digest = hashlib.sha256()
+    for path in [*sorted(Path(package).glob("*.py")), Path(__file__)]:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+def _package_of(function: Callable) -> str:
+    """The directory of `function`'s source file: its kernel package."""
+    return os.path.dirname(os.path.abspath(inspect.getfile(function)))
+
+
+class _PackageKeyedImpl(numba.core.caching.CompileResultCacheImpl):
+    """numba's cache of compile results, with file names that carry the hash of the kernel's package."""
+
+    def get_filename_base(self, fullname: str, abiflags: str) -> str:
+        return f"{super().get_filename_base(fullname, abiflags)}.{sources_key(self._package)}"
+
+    def __init__(self, py_func: Callable) -> None:
+        self._package = _package_of(py_func)  # before the base class names the files
+        super().__init__(py_func)
+
+
+class PackageKeyedCache(numba.core.caching.FunctionCache):
+    """A kernel's disk cache, valid only for the present sources of its whole package (see the module's text)."""
+
+    _impl_class = _PackageKeyedImpl
+
+    def save_overload(self, sig, data) -> None:  # type: ignore[no-untyped-def]  # numba's signature
+        super().save_overload(sig, data)
+        self._remove_other_keys()
+
+    def _remove_other_keys(self) -> None:
+        """Delete this kernel's cache files of other source hashes (index .nbi and data .nbc)."""
+        base = self._impl.filename_base
+        name, _, rest = base.rpartition("-")  # "module.qualname", "line.pyXY.key"
+        key = rest.rsplit(".", 1)[-1]
+        for path in glob.glob(os.path.join(glob.escape(self.cache_path), glob.escape(name) + "-*.nb[ic]")):
+            if f".{key}." not in os.path.basename(path):
+                try:
+                    os.remove(path)
+                except OSError:  # another process removed it first, or the directory is read-only
+                    pass
+
+
+class _KernelDispatcher(numba.core.registry.CPUDispatcher):
+    """numba's CPU dispatcher whose enable_caching() installs the package-keyed cache."""
+
+    def enable_caching(self) -> None:
+        self._cache = PackageKeyedCache(self.py_func)
+
+
 def njit(function: F) -> F:
-    """`function` compiled lazily on first call, cached across processes."""
+    """`function` compiled lazily on first call (nopython), cached on disk keyed on its package's sources."""
+    # NUMBA_DISABLE_JIT=1 (to step through a kernel in a debugger): the plain Python function
+    if getattr(numba.config, "DISABLE_JIT", False):
+        return function
+    # what numba.njit(error_model="numpy", nogil=True) builds, with the dispatcher class above
+    dispatcher = _KernelDispatcher(py_func=function, locals={},
+                                   targetoptions={"nopython": True, "boundscheck": None, "error_model": "numpy",
+                                                  "nogil": True})
+    dispatcher.enable_caching()
     # a Dispatcher, called like `function`: that is what callers need to know of it
-    return cast(F, numba.njit(cache=True, error_model="numpy", nogil=True)(function))
+    return cast(F, dispatcher)
 
 
 def _exact_fma(a: float, b: float, c: float) -> float:
