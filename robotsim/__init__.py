@@ -17,17 +17,18 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:
-    from .config import ConfigError, World
+    from .config import ConfigError
     from .config import load as load_world
     from .config import loads as loads_world
     from .simulation import Result, Simulation
+    from .world import World
 
 __all__ = ["load_world", "loads_world", "Simulation", "Result", "World", "ConfigError", "run", "show", "__version__"]
 
 _LAZY = {  # public name -> (module, attribute)
     "load_world": ("config", "load"),
     "loads_world": ("config", "loads"),
-    "World": ("config", "World"),
+    "World": ("world", "World"),
     "ConfigError": ("config", "ConfigError"),
     "Simulation": ("simulation", "Simulation"),
     "Result": ("simulation", "Result"),

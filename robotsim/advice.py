@@ -10,7 +10,8 @@ bound), and notes on what load decided for the user (the recorder's automatic de
 
 from __future__ import annotations
 
-from .config import MAX_RECORD_BYTES, World
+from .config import MAX_RECORD_BYTES
+from .world import World
 
 __all__ = ["world_warnings"]
 

@@ -14,13 +14,31 @@ import os
 import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any, Literal, overload
 
 import numpy as np
 
 from .errors import ConfigError
 from .geometry import wrap_angle
+from .world import (
+    COMMON_CONTROLLER_KEYS,
+    FAULT_CHANNELS,
+    GRAPH_KINDS,
+    PLACEMENT_KINDS,
+    TRAJECTORY_KINDS,
+    ArenaSpec,
+    ControllerSpec,
+    GraphSpec,
+    RecordSpec,
+    RenderSpec,
+    RobotSpec,
+    SafetySpec,
+    SensingSpec,
+    SimSpec,
+    TrajectorySpec,
+    World,
+    frozen_array,
+)
 
 __all__ = [
     "ConfigError",
@@ -42,10 +60,6 @@ __all__ = [
     "COMMON_CONTROLLER_KEYS",
 ]
 
-GRAPH_KINDS = ("explicit", "complete", "ring", "path", "star", "tree", "random", "proximity")
-TRAJECTORY_KINDS = ("line", "circle", "figure_eight", "waypoints")
-PLACEMENT_KINDS = ("random", "line", "circle", "grid")
-FAULT_CHANNELS = ("graph", "all")
 RANDOM_GAP = 1e-3  # m, the least gap between randomly placed robots (never in exact contact)
 
 # Limits that protect the machine. `check` and `run` both go through `load`, so a world that passes check
@@ -57,186 +71,6 @@ MAX_RECORD_BYTES = 2**30  # what the recorder may preallocate (poses and command
 RECORD_BYTES_PER_ROBOT = 5 * 8  # x, y, heading, v, omega as float64, per robot per kept row
 RECORD_BYTES_PER_ROW = 4 * 8  # time, edges, disagreement, min_clearance per kept row
 MAX_FRAMES = 10**6  # video frames (about nine hours at 30 fps, several hours of encoding)
-
-
-# --------------------------------------------------------------------------- specs
-
-
-def _frozen_array(values: Any, dtype: Any) -> np.ndarray:
-    array = np.array(values, dtype=dtype)
-    array.setflags(write=False)
-    return array
-
-
-@dataclass(frozen=True, kw_only=True)
-class SimSpec:
-    """Clock: physics step `dt` (s), control period `control_dt` (s, a multiple of dt), `duration` (s)."""
-
-    dt: float = 0.01
-    duration: float = 20.0
-    control_dt: float = 0.01
-
-    @property
-    def substeps(self) -> int:
-        """Physics steps per control step."""
-        return int(round(self.control_dt / self.dt))
-
-    @property
-    def control_steps(self) -> int:
-        """Control steps in `duration`."""
-        return int(round(self.duration / self.control_dt))
-
-
-@dataclass(frozen=True, kw_only=True)
-class ArenaSpec:
-    """The arena [0, width] x [0, height] in metres, optional border walls and static disc obstacles."""
-
-    width: float = 10.0
-    height: float = 10.0
-    walls: bool = True
-    obstacles: tuple[tuple[float, float, float], ...] = ()  # (cx, cy, radius), m
-
-
-@dataclass(frozen=True, kw_only=True)
-class RobotSpec:
-    """All robots as arrays, numbered in file order: positions (N, 2) m, headings (N,) rad, limits per robot."""
-
-    positions: np.ndarray
-    headings: np.ndarray
-    radius: np.ndarray  # m
-    max_speed: np.ndarray  # m/s
-    max_turn_rate: np.ndarray  # rad/s
-    mass: np.ndarray  # kg
-    leader_mask: np.ndarray  # bool
-
-    @property
-    def count(self) -> int:
-        return int(self.positions.shape[0])
-
-
-@dataclass(frozen=True, kw_only=True)
-class GraphSpec:
-    """The communication graph rule; `edges` rows are [sender, receiver] when directed."""
-
-    kind: str = "complete"
-    edges: np.ndarray | None = None  # (E, 2) int
-    directed: bool = False
-    weights: np.ndarray | None = None  # (E,) positive
-    radius: float | None = None  # proximity, m
-    p: float | None = None  # random (Erdos-Renyi)
-    branching: int = 2  # tree
-
-
-@dataclass(frozen=True, kw_only=True)
-class TrajectorySpec:
-    """The leader's reference trajectory (world frame)."""
-
-    kind: str = "line"
-    heading: float | None = None  # line, rad (default: the leader's initial heading)
-    speed: float | None = None  # line, circle, waypoints, m/s (default: controller speed)
-    center: tuple[float, float] | None = None  # circle, figure_eight
-    radius: float | None = None  # circle, m
-    size: tuple[float, float] | None = None  # figure_eight half-extents (ax, ay), m
-    period: float | None = None  # figure_eight, s
-    points: tuple[tuple[float, float], ...] = ()  # waypoints
-    loop: bool = False  # waypoints
-
-
-@dataclass(frozen=True, kw_only=True)
-class ControllerSpec:
-    """The consensus law: the keys every law shares, and the law's own parameters (robotsim.laws)."""
-
-    kind: str = "rendezvous"  # a shipped or registered law's name, or MODULE:NAME
-    gain: float = 1.0  # 1/s
-    lookahead: float | None = None  # m; point-offset distance (default: half the smallest radius)
-    period: float | None = None  # s; sample-and-hold period of discrete-time consensus
-    params: dict[str, Any] = field(default_factory=dict)  # the law's declared parameters, validated
-    leader: int = -1  # the leader's robot number for laws with a leader, else -1
-    trajectory: TrajectorySpec | None = None  # the leader's reference ([leader] trajectory)
-
-    def __getitem__(self, name: str) -> Any:
-        """A law parameter's value: `world.controller["speed"]`."""
-        return self.params[name]
-
-
-COMMON_CONTROLLER_KEYS = ("kind", "gain", "lookahead", "period")
-_CONTROLLER_DEFAULTS: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(ControllerSpec)}
-
-
-@dataclass(frozen=True, kw_only=True)
-class SafetySpec:
-    """Decentralised collision avoidance."""
-
-    enabled: bool = True
-    margin: float = 0.05  # m
-    gamma: float = 5.0  # 1/s, barrier decay rate
-    range: float | None = None  # m, proximity sensing radius (default from max_speed and gamma)
-    robust: bool = True  # tighten the barriers by the sensing error bound when proximity sensing is faulty
-
-
-@dataclass(frozen=True, kw_only=True)
-class SensingSpec:
-    """What a robot measures of its neighbours."""
-
-    range: float = math.inf  # m
-    noise: float = 0.0  # m, std of relative-position noise
-    delay: float = 0.0  # s, age of every measurement
-    dropout: float = 0.0  # probability an edge's measurement is lost in a control step
-    faults: str = "graph"  # where noise, delay and dropout apply: "graph" (consensus only) or "all" (+ proximity)
-
-
-@dataclass(frozen=True, kw_only=True)
-class RenderSpec:
-    """Video output."""
-
-    width: int = 1280
-    height: int = 720
-    fps: float = 30.0
-    trails: bool = True
-    trail_seconds: float = 4.0
-    graph: bool = True
-    speedup: float = 1.0  # sim seconds per video second
-    labels: bool | None = None  # robot numbers on the video; None: on up to 30 robots
-
-
-@dataclass(frozen=True, kw_only=True)
-class RecordSpec:
-    """What the recorder keeps: every `every`-th control step (`chosen`: decimated by load to fit the
-    recorder's memory limit, because the file did not say)."""
-
-    every: int = 1
-    chosen: bool = False
-
-
-@dataclass(frozen=True, kw_only=True)
-class World:
-    """A validated, immutable world."""
-
-    name: str
-    seed: int
-    source: str  # the file it came from ("<string>" for loads)
-    sim: SimSpec
-    arena: ArenaSpec
-    robots: RobotSpec
-    graph: GraphSpec
-    controller: ControllerSpec
-    safety: SafetySpec
-    sensing: SensingSpec
-    render: RenderSpec
-    record: RecordSpec = field(default_factory=RecordSpec)
-
-    @property
-    def lookahead(self) -> float:
-        """The look-ahead distance (m): `[controller] lookahead`, by default half the smallest robot radius."""
-        if self.controller.lookahead:
-            return self.controller.lookahead
-        return 0.5 * (float(np.min(self.robots.radius)) if self.robots.count else 0.1)
-
-    @property
-    def stem(self) -> str:
-        """The file name without directory and extension (for default outputs)."""
-        base = os.path.basename(self.source)
-        return os.path.splitext(base)[0] or "world"
 
 
 # --------------------------------------------------------------------------- validation helpers
@@ -450,7 +284,8 @@ def _short_int(value: int) -> str:
 _TOP_KEYS = ("name", "seed", "sim", "arena", "robot", "robots", "obstacles", "graph", "controller", "leader",
              "safety", "sensing", "render", "record")
 _ROBOT_DEFAULT_KEYS = ("radius", "max_speed", "max_turn_rate", "mass")
-_GROUP_KEYS = ("position", "heading", "count", "placement", "role") + _ROBOT_DEFAULT_KEYS
+_GROUP_KEYS = ("position", "heading", "count", "placement", "role", "delay") + _ROBOT_DEFAULT_KEYS
+_CONTROLLER_DEFAULTS: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(ControllerSpec)}
 
 
 def load(path: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> World:
@@ -573,10 +408,12 @@ def from_dict(data: dict[str, Any], *, source: str = "<dict>") -> World:
     sim = _load_sim(top)
     arena = _load_arena(top)
     safety = _load_safety(top)  # before the robots: random placement keeps the safety margin
-    robots = _load_robots(top, arena, seed, safety)
+    sensing = _load_sensing(top)  # before the robots: a group without its own delay has [sensing] delay
+    robots = _load_robots(top, arena, seed, safety, sensing.delay)
     graph = _load_graph(top, robots.count)
-    sensing = _load_sensing(top)
-    controller = _load_controller(top, robots, sim)
+    controller, leader_mask = _load_controller(top, robots, sim)
+    if leader_mask is not robots.leader_mask:
+        robots = dataclasses.replace(robots, leader_mask=leader_mask)
     render = _load_render(top, sim)
     record = _load_record(top, sim, robots.count)
     return World(name=name, seed=seed, source=source, sim=sim, arena=arena, robots=robots, graph=graph,
@@ -673,7 +510,8 @@ def _check_total_count(top: _Table, groups: list) -> None:
                                                          f"the limit of {MAX_ROBOTS} robots per world")
 
 
-def _load_robots(top: _Table, arena: ArenaSpec, seed: int, safety: SafetySpec | None = None) -> RobotSpec:
+def _load_robots(top: _Table, arena: ArenaSpec, seed: int, safety: SafetySpec | None = None,
+                 delay: float = 0.0) -> RobotSpec:
     base = {"radius": 0.1, "max_speed": 0.5, "max_turn_rate": 4.0, "mass": 1.0}
     defaults = _robot_defaults(top.table("robot", _ROBOT_DEFAULT_KEYS), base)
     groups = top.data.get("robots")
@@ -687,10 +525,12 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int, safety: SafetySpec | 
     headings: list[float] = []
     attrs: dict[str, list[float]] = {key: [] for key in _ROBOT_DEFAULT_KEYS}
     leaders: list[bool] = []
+    delays: list[float] = []
     keypaths: list[str] = []
     for g, raw in enumerate(groups):
         group = _Table(top.source, f"robots[{g}]", raw, _GROUP_KEYS)
         params = _robot_defaults(group, defaults)
+        group_delay = group.number("delay", delay, minimum=0.0, maximum=1e3)
         role = group.string("role", "follower", choices=("leader", "follower"))
         if group.has("count") or group.has("placement"):
             if group.has("position"):
@@ -727,19 +567,21 @@ def _load_robots(top: _Table, arena: ArenaSpec, seed: int, safety: SafetySpec | 
             for key in _ROBOT_DEFAULT_KEYS:
                 attrs[key].append(params[key])
             leaders.append(role == "leader")
+            delays.append(group_delay)
             keypaths.append(group.key("position") if count == 1 and group.has("position") else group.key("placement"))
     pos = np.array(positions, dtype=float)
     radius = np.array(attrs["radius"], dtype=float)
     _check_inside(top.source, keypaths, pos, radius, arena)
     _check_no_overlap(top.source, keypaths, pos, radius, arena)
     return RobotSpec(
-        positions=_frozen_array(pos, float),
-        headings=_frozen_array(headings, float),
-        radius=_frozen_array(radius, float),
-        max_speed=_frozen_array(attrs["max_speed"], float),
-        max_turn_rate=_frozen_array(attrs["max_turn_rate"], float),
-        mass=_frozen_array(attrs["mass"], float),
-        leader_mask=_frozen_array(leaders, bool),
+        positions=frozen_array(pos, float),
+        headings=frozen_array(headings, float),
+        radius=frozen_array(radius, float),
+        max_speed=frozen_array(attrs["max_speed"], float),
+        max_turn_rate=frozen_array(attrs["max_turn_rate"], float),
+        mass=frozen_array(attrs["mass"], float),
+        leader_mask=frozen_array(leaders, bool),
+        delay=frozen_array(delays, float),
     )
 
 
@@ -998,7 +840,8 @@ def _load_trajectory(top: _Table, robots: RobotSpec, leader: int, speed: float) 
                           loop=table.boolean("loop", False))
 
 
-def _load_controller(top: _Table, robots: RobotSpec, sim: SimSpec) -> ControllerSpec:
+def _load_controller(top: _Table, robots: RobotSpec, sim: SimSpec) -> tuple[ControllerSpec, np.ndarray]:
+    """[controller] (and [leader]), and the robots' leader mask: the file's roles, or the law's leader."""
     from .laws.registry import find  # numpy only; a user's MODULE:NAME is imported here
 
     raw = top.data.get("controller", {})
@@ -1024,9 +867,9 @@ def _load_controller(top: _Table, robots: RobotSpec, sim: SimSpec) -> Controller
         leader = int(params["leader"])
         trajectory = _load_trajectory(top, robots, leader, float(params.get("speed", 0.2)))
         if not mask.any():
-            leader_mask = np.zeros(robots.count, dtype=bool)
-            leader_mask[leader] = True
-            object.__setattr__(robots, "leader_mask", _frozen_array(leader_mask, bool))
+            chosen = np.zeros(robots.count, dtype=bool)
+            chosen[leader] = True
+            mask = frozen_array(chosen, bool)
     elif top.has("leader"):
         raise top.error("leader", f"is only used with controller.kind = 'leader_follower' or another law with a "
                                   f"leader (this world is '{kind}')")
@@ -1034,7 +877,7 @@ def _load_controller(top: _Table, robots: RobotSpec, sim: SimSpec) -> Controller
         raise top.error_at(f"robots[{_group_of(top, int(np.argmax(mask)))}].role",
                            f"a robot has role = 'leader', but controller.kind is '{kind}'")
     return ControllerSpec(kind=kind, gain=gain, lookahead=lookahead, period=period, params=params, leader=leader,
-                          trajectory=trajectory)
+                          trajectory=trajectory), mask
 
 
 def _read_parameter(table: _Table, parameter: Any) -> Any:

@@ -35,8 +35,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .config import World
 from .geometry import rotate_unit
+from .world import World
 
 if TYPE_CHECKING:  # the bounds (worst_error) serve `robotsim check`, which must not load sensing's KD-tree
     from .sensing import Measurements, NeighbourSearch, Sensor

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Literal, overload
 
 import numpy as np
 
-from .config import GraphSpec
+from .world import GraphSpec
 
 if TYPE_CHECKING:  # scipy is imported where a graph is analysed, not by `robotsim check` (start-up)
     from scipy import sparse

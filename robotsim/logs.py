@@ -24,8 +24,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from .config import World
 from .fileio import write_atomic
+from .world import World
 
 __all__ = ["RunLog", "world_dict", "save", "load", "SUFFIXES"]
 

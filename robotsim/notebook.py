@@ -95,10 +95,11 @@ def show(world: Any, *, duration: float | None = None, width: int = 640, height:
 
     The clip is small (640 x 368 px by default) so it embeds well; no file is left behind.
     """
-    from .config import World, load
+    from .config import load
     from .scene import make_renderer, video_observer
     from .simulation import Simulation
     from .video import VideoWriter, even_size
+    from .world import World
 
     if not isinstance(world, World):
         world = load(world)

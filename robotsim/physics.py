@@ -16,8 +16,8 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
-from .config import ArenaSpec
 from .kernels import aim_angles, smallest_clearance, unicycle_aim, unpack_state, velocity_records
+from .world import ArenaSpec
 
 __all__ = ["Physics", "ROBOT", "WALL"]
 

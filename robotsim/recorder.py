@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .config import World
+from .world import World
 
 if TYPE_CHECKING:
     from .simulation import Simulation

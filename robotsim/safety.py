@@ -47,8 +47,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._lazy import kernels as _kernels
-from .config import World
 from .geometry import dot2
+from .world import World
 
 if TYPE_CHECKING:  # the filter's kernels (numba) and the sensor (scipy) load where they are used, so that
     from .sensing import Measurements  # `robotsim check` can ask for safety_range_warning without them

@@ -27,11 +27,11 @@ import numpy as np  # noqa: E402
 import pygame  # noqa: E402
 
 from . import render  # noqa: E402
-from .config import World  # noqa: E402
 from .fileio import replacing  # noqa: E402
 from .graph import analyze  # noqa: E402
 from .scene import make_renderer, scene_of, title_of  # noqa: E402
 from .simulation import Simulation  # noqa: E402
+from .world import World  # noqa: E402
 
 if TYPE_CHECKING:
     from .graph import Topology

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .config import World
+from .world import World
 
 if TYPE_CHECKING:
     from .render import Renderer

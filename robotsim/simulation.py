@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 
 from . import kernels
-from .config import World
 from .faults import ProximityFaults, faulty_proximity
 from .geometry import rotate, unit_complex, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology
@@ -29,6 +28,7 @@ from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import Measurements, NeighbourList, Sensor
 from .theory import delay_steps, period_steps, run_predictions
+from .world import World
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
 

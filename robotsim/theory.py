@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import ALL_PAIRS_UP_TO, World
+from .config import ALL_PAIRS_UP_TO
 from .geometry import wrap_angle
 from .graph import (
     DENSE_LIMIT,
@@ -34,6 +34,7 @@ from .graph import (
     laplacian,
 )
 from .laws import Group, Law, circular_mean, make_law
+from .world import World
 
 __all__ = ["parameter_warnings", "Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector",
            "analyze_world", "predicted_noise_disagreement", "rate_window", "run_predictions", "is_symmetric",

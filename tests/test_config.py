@@ -155,3 +155,36 @@ def test_heading_inward_and_outward_face_the_group_centre():
     np.testing.assert_allclose(w.robots.headings, [0.0, 0.0, math.pi], atol=1e-9)  # the middle one: atan2(0, 0)
     with pytest.raises(ConfigError, match=r"^t: robots\[0\]\.heading: must be a number \(rad\), 'random', 'inward'"):
         loads(world_text(robots=circle % "sideways"), source="t")
+
+
+def test_a_robots_group_sets_its_own_sensing_delay():
+    robots = ("\n[[robots]]\nposition = [1.0, 1.0]\ndelay = 0.1\n"
+              "[[robots]]\ncount = 2\nplacement = { kind = \"line\", start = [3.0, 2.0], end = [5.0, 2.0] }\n"
+              "[[robots]]\nposition = [5.0, 3.5]\ndelay = 0\n")
+    world = loads(world_text(robots=robots, sensing="delay = 0.05"), source="w.toml")
+    np.testing.assert_array_equal(world.robots.delay, [0.1, 0.05, 0.05, 0.0])
+    np.testing.assert_array_equal(world.robot_delay_steps, [10, 5, 5, 0])
+    assert world.delay_steps == 5  # [sensing] delay itself is unchanged
+    assert not world.robots.delay.flags.writeable
+    plain = loads(world_text(), source="w.toml")
+    np.testing.assert_array_equal(plain.robots.delay, [0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("value, expected", [
+    ("-0.1", "robots[0].delay: must be >= 0, got -0.1"),
+    ('"slow"', "robots[0].delay: must be a number, got a string 'slow'"),
+    ("nan", "robots[0].delay: must be finite, got nan"),
+    ("2e3", "robots[0].delay: must be <= 1000, got 2000"),
+])
+def test_a_robots_group_delay_is_checked_like_every_key(value, expected):
+    robots = f"\n[[robots]]\nposition = [1.0, 1.0]\ndelay = {value}\n"
+    assert error_of(world_text(robots=robots)) == f"w.toml: {expected}"
+
+
+def test_world_specs_import_nothing_else_of_robotsim():
+    import subprocess
+    import sys
+
+    code = "import sys, robotsim.world; print(sorted(m for m in sys.modules if m.startswith('robotsim')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "['robotsim', 'robotsim.world']"

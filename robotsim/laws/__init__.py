@@ -30,8 +30,8 @@ from .common import bounded_edge_terms, edge_sum, relative_points
 from .registry import ENTRY_POINT_GROUP, LawError, available, find, register
 
 if TYPE_CHECKING:
-    from ..config import World
     from ..sensing import Measurements
+    from ..world import World
 
 LAW_STREAM = 1  # the law's child of the world's SeedSequence (0 is sensing's)
 

@@ -32,8 +32,8 @@ from .._lazy import kernels as _kernels
 from ..geometry import wrap_angle
 
 if TYPE_CHECKING:
-    from ..config import World
     from ..sensing import Measurements
+    from ..world import World
 
 __all__ = ["Law", "Parameter", "Quantity", "Group", "LawContext", "Condition", "POINTS", "HEADINGS",
            "FORMATION", "lookahead_points", "circular_mean", "HOLD_TIME"]

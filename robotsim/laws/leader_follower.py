@@ -20,8 +20,8 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import numpy as np
 
 from ..actuation import saturate_norm, unicycle_to_point
-from ..config import TrajectorySpec
 from ..geometry import rotate, to_body_frame, wrap_angle
+from ..world import TrajectorySpec
 from .base import FORMATION, HEADINGS, Condition, Group, Law, LawContext, Parameter
 from .common import edge_sum, relative_points
 
