@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 
-from .config import ALL_PAIRS_UP_TO
 from .geometry import wrap_angle
 from .graph import (
     DENSE_LIMIT,
@@ -34,6 +33,7 @@ from .graph import (
     laplacian,
 )
 from .laws import Group, Law, circular_mean, make_law
+from .placement import ALL_PAIRS_UP_TO
 from .world import World
 
 __all__ = ["parameter_warnings", "Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector",

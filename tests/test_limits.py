@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 import robotsim.config as config
+import robotsim.config.limits as limits
+import robotsim.placement as placement
 from robotsim.config import ConfigError, loads
 from robotsim.simulation import Simulation
 
@@ -36,7 +38,7 @@ def test_total_robot_count_is_refused_before_any_placement(monkeypatch):
     def no_placement(*args, **kwargs):
         raise AssertionError("placed robots before refusing the total")
 
-    monkeypatch.setattr(config, "_random_non_overlapping", no_placement)
+    monkeypatch.setattr(placement, "random_non_overlapping", no_placement)
     groups = '\n[[robots]]\ncount = 200000\nplacement = { kind = "random" }\n' * 50
     message = error_of(world_text(arena="width = 1e5\nheight = 1e5", robots=groups))
     assert "robots[1].count" in message and "200000" in message
@@ -49,7 +51,7 @@ def test_video_frames_limit_names_speedup():
 
 
 def test_recorder_is_decimated_to_fit_when_every_is_not_given(monkeypatch):
-    monkeypatch.setattr(config, "MAX_RECORD_BYTES", 200_000)
+    monkeypatch.setattr(limits, "MAX_RECORD_BYTES", 200_000)
     world = loads(world_text(sim="dt = 0.01\nduration = 20.0"), source="w.toml")
     assert world.record.chosen and world.record.every > 1
     sim = Simulation(world)
@@ -61,7 +63,7 @@ def test_recorder_is_decimated_to_fit_when_every_is_not_given(monkeypatch):
 
 
 def test_recorder_every_too_small_is_refused_with_the_every_that_fits(monkeypatch):
-    monkeypatch.setattr(config, "MAX_RECORD_BYTES", 200_000)
+    monkeypatch.setattr(limits, "MAX_RECORD_BYTES", 200_000)
     message = error_of(world_text(sim="dt = 0.01\nduration = 20.0", record="every = 1"))
     assert "record.every" in message and "set every >=" in message
     fits = int(message.rsplit(">= ", 1)[1])

@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ..config import ConfigError, _Table, apply_overrides, from_dict, read_text_file
+from ..config import ConfigError, apply_overrides, from_dict, read_text_file
+from ..config import Table as _Table
 from .table import _cell
 
 __all__ = ["Axis", "MODES", "Run", "Sweep", "load_sweep", "loads_sweep"]
