@@ -81,22 +81,21 @@ def describe(path: Path) -> str:
     return ""
 
 
-def copy_worlds(destination: Path) -> list[Path]:
-    """Copy every shipped world into `destination` (created); existing files are never overwritten.
+def copy_worlds(destination: Path) -> tuple[list[Path], list[Path]]:
+    """Copy the shipped worlds missing from `destination` (created) into it; files already there are kept.
 
-    Raises FileExistsError naming the first file already there, before anything is copied. Each file is written
-    under a temporary name and renamed, so an interrupted copy leaves no half file.
+    Returns (written, kept): the files copied and the shipped names whose file was already there (never
+    overwritten, whatever it holds). Each file is written under a temporary name and renamed, so an
+    interrupted copy leaves no half file.
     """
-    worlds = shipped_worlds()
     destination.mkdir(parents=True, exist_ok=True)
-    for name in worlds:
+    written, kept = [], []
+    for name, source in shipped_worlds().items():
         target = destination / f"{name}{SUFFIX}"
-        if target.exists():
-            raise FileExistsError(str(target))
-    written = []
-    for name, source in worlds.items():
-        target = destination / f"{name}{SUFFIX}"
+        if os.path.lexists(target):
+            kept.append(target)
+            continue
         with replacing(target) as tmp:  # hidden temporary beside it, removed on an error or a signal
             shutil.copyfile(source, tmp)
         written.append(target)
-    return written
+    return written, kept

@@ -398,13 +398,14 @@ def cmd_worlds(args: argparse.Namespace) -> int:
         if destination.exists() and not destination.is_dir():
             raise UsageError(f"--copy {destination}: is not a directory")
         try:
-            written = copy_worlds(destination)
-        except FileExistsError as exc:
-            raise UsageError(f"--copy {destination}: {exc} already exists; nothing copied") from None
+            written, kept = copy_worlds(destination)
         except OSError as exc:
             raise UsageError(f"--copy {destination}: {exc.strerror or exc}") from None
         if not args.quiet:
-            info(f"{len(written)} worlds -> {destination}/ (edit them, then robotsim run {destination}/NAME.toml)")
+            count = f"{len(written)} world{'' if len(written) == 1 else 's'}"
+            names = ", ".join(p.name for p in kept[:4]) + (f" and {len(kept) - 4} more" if len(kept) > 4 else "")
+            note = f"; kept the {len(kept)} already there ({names})" if kept else ""
+            info(f"{count} -> {destination}/ (edit them, then robotsim run {destination}/NAME.toml){note}")
         return 0
     width = max(len(name) for name in worlds)
     for name, path in worlds.items():
@@ -417,7 +418,8 @@ def cmd_worlds(args: argparse.Namespace) -> int:
 @command
 def _worlds_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("worlds", help="list the shipped worlds (any command takes their names), or copy them")
-    p.add_argument("--copy", metavar="DIR", help="copy every shipped world file into DIR for editing")
+    p.add_argument("--copy", metavar="DIR",
+                   help="copy the shipped world files into DIR for editing (files already there are kept)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_worlds)
 

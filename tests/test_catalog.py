@@ -61,12 +61,15 @@ def test_copy_worlds_for_editing_never_overwrites(tmp_path, capsys):
     assert copied == sorted(f"{n}.toml" for n in shipped_worlds())
     assert load(target / "swarm_1000.toml").robots.count == 1000
     (target / "head_on_ring.toml").write_text("# edited\n")
-    assert main(["worlds", "--copy", str(target)]) == 2
+    (target / "swarm_1000.toml").unlink()
+    capsys.readouterr()
+    assert main(["worlds", "--copy", str(target)]) == 0
     err = capsys.readouterr().err
-    assert "already exists; nothing copied" in err and err.count("\n") == 1
-    assert (target / "head_on_ring.toml").read_text() == "# edited\n"
-    with pytest.raises(FileExistsError):
-        copy_worlds(target)
+    assert err.startswith(f"1 world -> {target}/") and err.count("\n") == 1
+    assert f"kept the {len(copied) - 1} already there (" in err and f"and {len(copied) - 5} more)" in err
+    assert (target / "head_on_ring.toml").read_text() == "# edited\n"  # never overwritten
+    assert load(target / "swarm_1000.toml").robots.count == 1000  # the missing one is copied
+    assert copy_worlds(target) == ([], sorted(target / name for name in copied))
     assert not [p for p in target.iterdir() if p.name.startswith(".")]  # no temporary left behind
 
 
