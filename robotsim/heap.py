@@ -6,7 +6,7 @@ above its mmap threshold (128 KB at first, raised on the fly as such blocks are 
 and trims the heap's free top above its trim threshold, so depending on the allocation history a step's
 arrays were mapped and unmapped, or the heap grown and trimmed, every step, and every page faulted in anew:
 a packed N = 1000 step read 1.6-1.9 ms from one process to the next and 1.5 ms with the thresholds fixed,
-N = 10000 13-15 ms against 10 ms (docs/performance.md, fifth round). Fixed thresholds (what glibc's own
+N = 10000 13-15 ms against 10 ms (docs/performance.md, "The heap"). Fixed thresholds (what glibc's own
 MALLOC_MMAP_THRESHOLD_ and MALLOC_TRIM_THRESHOLD_ variables set) make the freed blocks come back at the next
 step, already in memory. The cost: up to TRIM_THRESHOLD of freed heap stays with the process.
 
