@@ -14,6 +14,7 @@ from . import fileio
 from .config import ConfigError, load
 from .errors import OutputError, UsageError
 from .fileio import committed, kept_since, together, write_json_atomic
+from .heap import keep_freed_arrays
 from .interrupts import guarded
 from .progress import Progress
 
@@ -538,6 +539,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None) -> int:
     already = len(committed())
+    keep_freed_arrays()  # this process runs simulations: each step's fresh arrays reuse the last step's memory
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)

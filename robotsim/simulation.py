@@ -20,7 +20,6 @@ from .config import World
 from .faults import ProximityFaults, faulty_proximity
 from .geometry import rotate, unit_complex, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology
-from .heap import keep_freed_arrays
 from .laws import Group, checked_step, make_law
 from .live import Live
 from .metrics import Clearance, Metrics, Summary, contact_reach
@@ -54,7 +53,6 @@ class Simulation:
     """A running world. `step()` advances one control step; `run()` runs to world.sim.duration."""
 
     def __init__(self, world: World, *, record: bool = True) -> None:
-        keep_freed_arrays()  # once per process: each step's fresh arrays reuse the last step's memory (robotsim.heap)
         self.world = world
         self._record = record
         self.law = make_law(world)  # before any state: a bad plugin fails here, with nothing built

@@ -47,10 +47,42 @@ def test_a_users_own_malloc_settings_are_left_alone():
     assert not kept and returned > 12 << 20
 
 
-def test_a_simulation_sets_it_up():
-    code = ("import robotsim, robotsim.heap as h; robotsim.Simulation(robotsim.load_world("
-            "'worlds/paper_fig9_rendezvous.toml')); print(h._state)")
+# What a process hands back to the system of a freed 16 MB array after `setup` ran (robotsim.heap's thresholds
+# keep it; glibc's defaults return it).
+AFTER = """
+import sys, numpy as np
+import robotsim
+world = "worlds/paper_fig9_rendezvous.toml"
+{setup}
+def resident():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096
+a = np.ones(2_000_000)
+before_free = resident()
+del a
+print(before_free - resident())
+"""
+
+
+def returned_after(setup: str) -> int:
     clean = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT,
-                         env={**clean, "PYTHONPATH": str(ROOT)}).stdout
-    assert "'done': True" in out
+    out = subprocess.run([sys.executable, "-c", AFTER.format(setup=setup)], capture_output=True, text=True,
+                         check=True, cwd=ROOT, env={**clean, "PYTHONPATH": str(ROOT)}).stdout
+    return int(out.split()[-1])
+
+
+def test_building_and_running_a_simulation_leaves_malloc_as_it_was():
+    returned = returned_after("robotsim.Simulation(robotsim.load_world(world)).run(0.05)")
+    assert returned > 12 << 20  # glibc's default: the freed block went back to the system
+
+
+def test_the_command_line_keeps_freed_arrays():
+    returned = returned_after("from robotsim.cli import main\nmain(['check', world])")
+    assert returned < 1 << 20  # the command line set the thresholds: the 16 MB stayed with the process
+
+
+def test_a_sweep_task_keeps_freed_arrays():
+    returned = returned_after("from robotsim.sweep.task import run_task\n"
+                              "run_task({'index': 0, 'world_text': open(world).read(), 'source': world, "
+                              "'overrides': {'sim': {'duration': 0.05}}, 'logs': False})")
+    assert returned < 1 << 20

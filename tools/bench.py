@@ -47,6 +47,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from robotsim.config import loads  # noqa: E402
+from robotsim.heap import keep_freed_arrays  # noqa: E402
 from robotsim.simulation import STAGES, Simulation  # noqa: E402
 
 DEFAULT_ROBOTS = (10, 100, 1000, 5000, 10000)
@@ -749,6 +750,7 @@ def _sizes(text: str) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    keep_freed_arrays()  # as the command line does: the bench times what `robotsim run` runs
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--robots", type=_sizes, default=list(DEFAULT_ROBOTS), help="comma-separated N")
     p.add_argument("--steps", type=int, default=200, help="timed control steps per N")

@@ -74,8 +74,10 @@ def run_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """
     started = time.perf_counter()
     from ..config import loads
+    from ..heap import keep_freed_arrays
     from ..simulation import Simulation
 
+    keep_freed_arrays()  # a worker runs simulations: each step's fresh arrays reuse the last step's memory
     row: dict[str, Any] = {"index": task["index"], "summary": {}, "status": "ok", "error": "", "nonfinite": False}
     step_times: list[float] = []
     cpu_times: list[float] = []
