@@ -93,15 +93,21 @@ class ProximityFaults:
         self.dropout_rng = np.random.Generator(np.random.PCG64(dropout_seed))
         self._history: np.ndarray | None = None  # (delay_steps + 1, N, 2) positions of the last steps
         self._history_step = -1
+        self.robots_changed(world.robots.count)
+        self.lost = 0  # measurements lost this step (replaced by memory or not sensed)
+        self.sender = np.zeros(0, dtype=np.int64)
+
+    def robots_changed(self, count: int) -> None:
+        """`count` robots now, renumbered (the robot table's hook, state.PerRobot): the memory is void."""
         # the last measurement each receiver got of each sender: key receiver * N + sender (sorted),
-        # world-frame offset (noise included) and the control step it was taken at
+        # world-frame offset (noise included), the control step it was taken at, and the receiver's
+        # position at the instant it shows
         self._keys = np.zeros(0, dtype=np.int64)
         self._offsets = np.zeros((0, 2))
         self._taken = np.zeros(0, dtype=np.int64)
-        self._anchor = np.zeros((0, 2))  # the receiver's position at the instant each remembered one shows
-        self._count = -1
-        self.lost = 0  # measurements lost this step (replaced by memory or not sensed)
-        self.sender = np.zeros(0, dtype=np.int64)
+        self._anchor = np.zeros((0, 2))
+        self._history = None
+        self._count = count
 
     def _delayed_positions(self, step: int, positions: np.ndarray) -> np.ndarray:
         """Positions `delay_steps` control steps ago (the present until there is a past)."""
@@ -109,7 +115,7 @@ class ProximityFaults:
             return positions
         slots = self.delay_steps + 1
         history = self._history
-        if history is None or history.shape[1] != len(positions) or step < self._history_step:
+        if history is None or step < self._history_step:  # the first step (or a reset): the past is now
             history = self._history = np.repeat(positions[None], slots, axis=0)
         if step != self._history_step:
             history[step % slots] = positions
@@ -121,13 +127,8 @@ class ProximityFaults:
         """`m` with its proximity fields replaced by faulty ones and their error bounds (near_uncertainty,
         wall_uncertainty). `positions` (N, 2) and `compass` (N,) exp(1j heading) are the true state now."""
         n = len(positions)
-        if n != self._count:  # robots added or removed: rows are renumbered, the memory is void
-            self._keys = np.zeros(0, dtype=np.int64)
-            self._offsets = np.zeros((0, 2))
-            self._taken = np.zeros(0, dtype=np.int64)
-            self._anchor = np.zeros((0, 2))
-            self._history = None
-            self._count = n
+        if n != self._count:
+            raise ValueError(f"positions of {n} robots, faults set up for {self._count} (robots_changed tells it)")
         T = self.control_dt
         sensed = self._delayed_positions(step, positions)
         receiver, sender, offset = search.neighbours(sensor.safety_range)
@@ -163,7 +164,7 @@ class ProximityFaults:
         max_speed = m.max_speed
         moved = positions.take(receiver, axis=0) - anchor  # the receiver's own motion since (odometry)
         uncertainty = NOISE_SIGMAS * self.noise + np.hypot(moved[:, 0], moved[:, 1]) + max_speed.take(sender) * age
-        wall_receiver, wall_offset = sensor._walls(sensed)
+        wall_receiver, wall_offset = sensor.walls(sensed)
         if self.noise > 0 and len(wall_receiver):
             wall_offset = wall_offset + self.noise_rng.normal(0.0, self.noise, size=wall_offset.shape)
         own = positions - sensed  # each robot's own motion over the delay (zero without one)

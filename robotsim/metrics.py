@@ -15,18 +15,18 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .geometry import hex_packing_radius
 from .kernels import nearest_centre_gap
+from .keynumbers import summary_html
 from .laws import HOLD_TIME, Condition, Group
 from .physics import clearance
+from .state import CLUSTER_FACTOR, StateView, cluster_base_radius
 
 if TYPE_CHECKING:
-    from .simulation import Simulation
+    from .sensing import NeighbourSearch
 
 __all__ = ["Metrics", "Summary", "Clearance", "CLUSTER_FACTOR", "CONTACT_SLACK", "cluster_base_radius",
            "contact_reach"]
 
-CLUSTER_FACTOR = 1.5  # cluster radius allowed, in hexagonal-packing radii
 CONTACT_SLACK = 0.05  # m, added to the contact reach: pairs farther apart keep at least this gap for a step
 NEAREST_BY_ALL_PAIRS = 64  # robots: up to this many, the nearest gap beyond the neighbour list is all pairs
 
@@ -41,25 +41,16 @@ class Clearance:
     gap at the start (where the world put them) and the smallest gap reached after it (what the robots did):
     a start inside the safety margin is the world file's doing, not a breach of the filter."""
 
-    def __init__(self, sim: Simulation) -> None:
-        self.sim = sim
+    def __init__(self) -> None:
         self.smallest = math.inf
         self.at_start = math.inf  # m, the gap at the first update (t = 0)
         self.after_start = math.inf  # m, the smallest gap over every later update
         self._started = False
 
-    def candidate_pairs(self) -> np.ndarray:
-        """Pairs that could touch before the next control step (from this step's neighbour search)."""
-        sim = self.sim
-        return sim._search.pairs(sim.contact_reach)  # contact_reach() of the robots, kept with the list
-
-    def update(self, pairs: np.ndarray) -> None:
-        """Account for the current poses: the smallest gap over `pairs` (or, with none, the nearest gap)."""
-        now = self._now(pairs)
-        if not self._started and len(pairs):
-            # the nearest-gap pass's kernel loaded now, at t = 0, not mid-run at the first step without a pair
-            # within contact reach (a kernel's first call loads or compiles it: a slow step)
-            self.sim._search.smallest_gap_within_cutoff(self.sim._poses[:, :2], self.sim.radius)
+    def update(self, pairs: np.ndarray, positions: np.ndarray, radius: np.ndarray, search: NeighbourSearch) -> None:
+        """Account for `positions` (N, 2) of robots of `radius` (N,): the smallest gap over `pairs` (those
+        that could touch since `search`, this control step's neighbour search), or with none the nearest gap."""
+        now = self._now(pairs, positions, radius, search)
         self.smallest = min(self.smallest, now)
         if self._started:
             self.after_start = min(self.after_start, now)
@@ -67,38 +58,27 @@ class Clearance:
             self.at_start = now
             self._started = True
 
-    def _now(self, pairs: np.ndarray) -> float:
-        sim = self.sim
-        poses = sim._poses
-        if len(pairs) == 0 and sim.count > 1:
+    def _now(self, pairs: np.ndarray, positions: np.ndarray, radius: np.ndarray, search: NeighbourSearch) -> float:
+        count = len(positions)
+        if len(pairs) == 0 and count > 1:
             # No pair was within contact reach at the step's start, and no two robots close more than
             # 2 max_speed control_dt in a step: every gap stays above CONTACT_SLACK. If the smallest gap so
             # far (after the start, which is never skipped) is already below that, this step cannot lower it:
             # skip the exact search.
             if self._started and self.after_start <= CONTACT_SLACK:
                 return math.inf
-            search = sim._search
             # any pair within the list's cutoff includes the nearest one (one pass over the list's candidates)
-            near = search.smallest_gap_within_cutoff(poses[:, :2], sim.radius)
+            near = search.smallest_gap_within_cutoff(positions, radius)
             if near is not None:
                 return near
-            if sim.count <= NEAREST_BY_ALL_PAIRS:  # a few robots: no KD-tree, so no scipy import
-                return float(nearest_centre_gap(poses[:, :2], sim.radius))
+            if count <= NEAREST_BY_ALL_PAIRS:  # a few robots: no KD-tree, so no scipy import
+                return float(nearest_centre_gap(positions, radius))
             tree = search.tree
             if tree is None:  # no robots
                 return math.inf
-            distance, index = tree.query(poses[:, :2], k=2)
-            return float(np.min(distance[:, 1] - sim.radius - sim.radius[index[:, 1]]))
-        return clearance(poses[:, :2], sim.radius, pairs)
-
-
-def cluster_base_radius(count: int, radius: np.ndarray, margin: float, safety_enabled: bool) -> float:
-    """The hexagonal-packing radius (m) of `count` discs of the mean radius, each with half the safety margin
-    when the filter is on: the one base of both the convergence test and `cluster_ratio`."""
-    if count == 0:
-        return 0.0
-    r = float(np.mean(radius)) + (margin / 2 if safety_enabled else 0.0)
-    return hex_packing_radius(count, r)
+            distance, index = tree.query(positions, k=2)
+            return float(np.min(distance[:, 1] - radius - radius[index[:, 1]]))
+        return clearance(positions, radius, pairs)
 
 
 def _finite(value: float) -> float | None:
@@ -182,6 +162,10 @@ class Summary(Mapping[str, Any]):
     def __len__(self) -> int:
         return len(self.to_dict())
 
+    def html(self) -> str:
+        """The key numbers (with units) as a small HTML table: what Jupyter shows for a result."""
+        return summary_html(self, title=self.world)
+
     def result_line(self) -> str:
         """The one-line result: converged when, on what, and how; or not, and how far."""
         unit = self.quantity_unit
@@ -193,83 +177,54 @@ class Summary(Mapping[str, Any]):
 class Metrics:
     """Disagreement and convergence of the law's driven quantity, updated after every control step."""
 
-    def __init__(self, sim: Simulation) -> None:
-        self.sim = sim
+    def __init__(self, view: StateView) -> None:
+        self.view = view
         self.since: float | None = None  # when the condition last became true (s)
         self.last = Condition(False, "not yet measured")
-        self._measured: tuple[object, float] | None = None  # (poses array, its disagreement): once per step
-        self._cluster: tuple[tuple[Any, ...], float] | None = None  # (what it depends on, cluster radius)
 
     def restart(self) -> None:
         """Convergence is timed again from now (after a live change)."""
         self.since = None
 
     def cluster_radius(self) -> float:
-        """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (m); recomputed only when the robots'
-        radii (an array replaced, never edited, when robots come or go), the margin or the filter change."""
-        sim = self.sim
-        cached = self._cluster
-        if cached is not None:
-            radius, count, margin, enabled = cached[0]
-            if radius is sim.radius and enabled == sim.safety_enabled and count == sim.count \
-                    and margin == sim.world.safety.margin:
-                return cached[1]
-        value = CLUSTER_FACTOR * cluster_base_radius(sim.count, sim.radius, sim.world.safety.margin,
-                                                     sim.safety_enabled)
-        self._cluster = ((sim.radius, sim.count, sim.world.safety.margin, sim.safety_enabled), value)
-        return value
+        """CLUSTER_FACTOR x the hexagonal-packing radius of the robots (m)."""
+        return self.view.cluster_radius()
 
     def group(self) -> Group:
         """The robots as the law's observer side sees them now."""
-        sim = self.sim
-        # (the fields in their order: positional arguments are the quicker call, once every step) the compass
-        # of these poses serves the look-ahead points here and the next step's sensing
-        return Group(sim._read_only("_poses"), sim._read_only("_velocities"), sim.radius, sim.max_speed,
-                     sim.lookahead, self.cluster_radius(), sim.theory.get("predicted_noise_disagreement"),
-                     sim._compass(sim._poses))
+        return self.view.group()
 
     def disagreement(self) -> float:
         """The law's disagreement now (computed once per state: the condition and the recorder share it)."""
-        poses = self.sim._poses  # replaced, never edited, by every physics read and live change
-        if self._measured is not None and self._measured[0] is poses:
-            return self._measured[1]
-        value = self.sim.law.disagreement(self.group())
-        self._measured = (poses, value)
-        return value
+        return self.view.disagreement()
 
-    def __call__(self, sim: Simulation) -> None:
-        last = None
-        if sim.count > 1:  # the law's own test of look-ahead points without building the Group, where it is one
-            last = sim.law.observed_condition(
-                sim._read_only("_poses"), sim._read_only("_velocities"), sim._compass(sim._poses), sim.lookahead,
-                sim.max_speed, sim.theory.get("predicted_noise_disagreement"), self.cluster_radius())
-        self.last = sim.law.condition(self.group()) if last is None else last
+    def __call__(self, view: StateView) -> None:
+        self.last = view.law.condition(view.group())
         if "disagreement" in self.last.numbers:
-            self._measured = (sim._poses, self.last.numbers["disagreement"])
+            view.keep_disagreement(self.last.numbers["disagreement"])
         if self.last.holds:
             if self.since is None:
-                self.since = sim.time
+                self.since = view.time
         else:
             self.since = None
 
     @property
     def converged(self) -> bool:
-        return self.since is not None and self.sim.time - self.since >= HOLD_TIME - 1e-9
+        return self.since is not None and self.view.time - self.since >= HOLD_TIME - 1e-9
 
     def measured_rate(self) -> float | None:
         """Fitted slope of ln(disagreement) over the middle of the recorded run (1/s); None without a recorder."""
         from .theory import measured_rate
 
-        recorder = self.sim.recorder
-        if recorder is None or recorder.rows < 5:
+        recorded = self.view.recorded
+        if recorded is None or len(recorded[0]) < 5:
             return None
-        arrays = recorder.arrays()
-        rate = measured_rate(arrays["time"], arrays["disagreement"])
+        rate = measured_rate(*recorded)
         return None if rate is None else round(rate, 9)
 
     def summary(self) -> Summary:
         """The summary of the run so far."""
-        sim = self.sim
+        sim = self.view
         world = sim.world
         law = sim.law
         poses = sim.poses
@@ -301,10 +256,10 @@ class Metrics:
             predicted_consensus=None if predicted is None else _round(predicted),
             final_spread=round(spread, 9), cluster_radius=round(CLUSTER_FACTOR * base, 9),
             cluster_ratio=round(spread / base, 6) if base > 0 else None,
-            robot_contacts=int(sim.physics.contacts_begun), wall_contacts=int(sim.physics.wall_contacts_begun),
+            robot_contacts=int(sim.contacts), wall_contacts=int(sim.wall_contacts),
             min_clearance=None if not math.isfinite(clearance) else round(clearance, 9),
-            start_clearance=_finite(sim.clearance.at_start),
-            min_clearance_after_start=_finite(sim.clearance.after_start),
+            start_clearance=_finite(sim.start_clearance),
+            min_clearance_after_start=_finite(sim.clearance_after_start),
             safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
             disagreement_final=_significant(law.disagreement(group)),
             predictions=dict(sim.theory), measured_rate=self.measured_rate(),

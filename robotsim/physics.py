@@ -17,7 +17,7 @@ import pymunk
 import pymunk.batch as batch
 
 from .config import ArenaSpec
-from .kernels import aim_angles, smallest_clearance, unicycle_aim, unpack_state, velocity_records
+from .kernels import aim_angles, smallest_clearance, unpack_state, velocity_records
 
 __all__ = ["Physics", "ROBOT", "WALL"]
 
@@ -219,18 +219,6 @@ class Physics:
         # two compiled passes around numpy's cosine and sine: the aim, then every body's velocities as read
         # (robots' are written back unchanged) with the control bodies' set
         self._write_velocities(speed, turn_rate, aim_angles(self._state, self._robot_rows, _ANGLE, _SPIN, float(dt)))
-
-    def command_point(self, u: np.ndarray, lookahead: float, max_speed: np.ndarray, max_turn_rate: np.ndarray,
-                      dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """robotsim.actuation.point_to_unicycle of the (N, 2) look-ahead velocities `u`, then command() of the
-        forward speeds and turn rates it gives, which are returned: the same numbers in one compiled call
-        fewer (the mapping and the aim in one pass). `max_speed`, `max_turn_rate`: (N,) float64 arrays."""
-        n = len(self._robot_rows)
-        speed, turn_rate = np.empty(n), np.empty(n)
-        aim = unicycle_aim(np.ascontiguousarray(u, dtype=np.float64), float(lookahead), max_speed, max_turn_rate,
-                           self._state, self._robot_rows, _ANGLE, _SPIN, float(dt), speed, turn_rate)
-        self._write_velocities(speed, turn_rate, aim)
-        return speed, turn_rate
 
     def _write_velocities(self, speed: np.ndarray, turn_rate: np.ndarray, aim: np.ndarray) -> None:
         """Every body's velocities as last read, the control bodies' set to `speed` along `aim` and

@@ -7,14 +7,11 @@ and long runs do not grow per step.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .config import World
-
-if TYPE_CHECKING:
-    from .simulation import Simulation
+from .state import StateView
 
 __all__ = ["Recorder"]
 
@@ -34,7 +31,7 @@ class Recorder:
         self.min_clearance = np.full(rows, np.nan)  # m, smallest so far
         self.rows = 0
 
-    def record(self, sim: Simulation) -> None:
+    def record(self, sim: StateView) -> None:
         """Keep the current state if this step is due and there is room (robots added/removed: stop)."""
         if sim.steps % self.every or self.rows >= len(self.time) or sim.count != self.count:
             return

@@ -25,7 +25,7 @@ z_p . u_i <= s_i gamma h_p / 2 tilt with the geometry, so the exact projection s
 neighbour's edge, like a single integrator. A symmetric jam (the command points straight into the blocking
 robot, the line of six in the paper's Fig. 9, two robots head-on) is a saddle the projection cannot leave;
 the deadlock rule breaks it: when the filter keeps less than a quarter of a robot's command and the robot's
-goal is not taken by the robot blocking it, the robot turns its nominal command by DEADLOCK_ANGLE to one
+goal is not taken by the robot blocking it, the robot turns its nominal command to one
 side, the same side for every robot (a traffic convention drawn from the world seed: pass on the right or
 on the left), and filters again. Two robots that block each other head-on turn to opposite sides of the
 world, so their sideways moves cancel; a robot wedged in a pocket of the cluster stays put, because the
@@ -34,7 +34,8 @@ there), or that sits in a pocket (touching robots ahead of it on both sides of t
 round one only leads into the other), is left alone, so the group settles instead of circling.
 
 The QP: min |u - u_nom|^2 over the box |u_x| <= max_speed, |u_y| <= l max_turn_rate (what the unicycle can
-realise) and both families of half-planes, solved exactly and batched over robots (robotsim.qp). If h < 0
+realise) and both families of half-planes, solved exactly and batched over robots in one compiled pass
+(robotsim.kernels.filter_commands). If h < 0
 somewhere (robots started inside each other's margin) and the problem is infeasible, that robot's bounds
 are relaxed to max(b, 0): it may not close any gap further, and u = 0 is always allowed.
 """
@@ -148,7 +149,7 @@ def safety_range_warning(world: World, safety_range: float) -> str | None:
 class SafetyFilter:
     """Keeps every sensed robot, wall and obstacle outside the barrier by an exact per-robot QP."""
 
-    def __init__(self, world: World, lookahead: float | None = None) -> None:
+    def __init__(self, world: World, lookahead: float | None = None, *, count: int | None = None) -> None:
         self.margin = world.safety.margin  # m
         self.gamma = world.safety.gamma  # 1/s, barrier decay rate
         self.lookahead = world.lookahead if lookahead is None else lookahead  # m
@@ -162,10 +163,7 @@ class SafetyFilter:
         self.relaxed = 0  # robots whose problem was infeasible this step (started inside a margin)
         # each robot's memory of its escape: the side it slides on (+1 left, -1 right, 0 none) and until when
         self.escape_steps = max(1, int(math.ceil(ESCAPE_TIME / world.sim.control_dt)))
-        self._side = np.zeros(0)
-        self._until = np.zeros(0, dtype=np.int64)
         self._step = 0
-        self._uniform_key: tuple | None = None  # (radius, max_speed, _uniform's answer) of the last arrays seen
         # tighten the barriers by the sensing error bound when the measurements carry one (faulty sensing)
         self.robust = world.safety.robust
         # Lossy proximity sensing: a robot has no memory of a pair it has never received, so at the start (and
@@ -174,18 +172,30 @@ class SafetyFilter:
         # probability 1 - dropout^listen_steps >= 1 - DROPOUT_CONFIDENCE, the confidence the range already
         # allows for a robot moving in unseen (robotsim.faults, docs/safety.md).
         self.listen_steps = listen_steps(world) if self.robust else 0
-        self._listen_until = 0  # the filter's step count up to which every command is held at zero
+        self.robots_changed(world.robots.count if count is None else count)
+
+    def robots_changed(self, count: int) -> None:
+        """`count` robots now, renumbered (the robot table's hook, state.PerRobot): no robot is escaping, and a
+        robust filter listens again, its sensing memory being void."""
+        self._side = np.zeros(count)
+        self._until = np.zeros(count, dtype=np.int64)
+        self._listen_until = self._step + self.listen_steps  # the step count up to which commands are held at 0
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
         (C,) robot, (C, 2) z (the sensed robot's or surface point's offset), (C,) b."""
+        rows, normals, bounds = self._half_planes(m)[:3]
+        return rows, normals, bounds
+
+    def _half_planes(self, m: Measurements) -> tuple[np.ndarray, ...]:
+        """constraints(m), then each proximity pair's barrier distance D (P,), its distance (P,) and whether
+        the two are touching (the deadlock rule's inputs)."""
         if not self._tightened(m):
             # one compiled pass: the half-planes grouped by robot, and the pairs' distances
             i, z, k, w, D, shares, wall_distance = self._barrier_inputs(m)
             rows, normals, bounds, dist, touching = _kernels().barrier_constraints(
                 i, z, k, w, D, shares, wall_distance, float(self.gamma), 2 * self.lookahead, m.count)
-            self._pair = (D, dist, touching)  # reused by the deadlock rule this step
-            return rows, normals, bounds
+            return rows, normals, bounds, D, dist, touching
         return self._robust_constraints(m)
 
     def _tightened(self, m: Measurements) -> bool:
@@ -219,8 +229,8 @@ class SafetyFilter:
                 np.ascontiguousarray(m.wall_receiver, dtype=np.int64),
                 np.ascontiguousarray(m.wall_relative_position, dtype=float), D, shares, wall_distance)
 
-    def _robust_constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """constraints() under faulty proximity sensing with a robust filter: the barriers tightened by the
+    def _robust_constraints(self, m: Measurements) -> tuple[np.ndarray, ...]:
+        """_half_planes() under faulty proximity sensing with a robust filter: the barriers tightened by the
         sensing error bound (numpy: each half-plane doubled, below)."""
         gamma = self.gamma
         i = m.near_receiver
@@ -230,7 +240,7 @@ class SafetyFilter:
         D, share, rho = self._distances(m)
         zz = dot2(z, z)
         dist = np.sqrt(zz)
-        self._pair = (D, dist, dist < D + 2 * self.lookahead)  # reused by the deadlock rule this step
+        touching = dist < D + 2 * self.lookahead
         ww = dot2(w, w)
         # Faulty sensing (robotsim.faults): the true offset lies within E of the measured one, so the
         # barrier is kept against the nearest point of that disc, |z| - E (docs/safety.md).
@@ -255,7 +265,7 @@ class SafetyFilter:
         normals = np.concatenate((plus, minus))
         bounds = np.concatenate((robot_b, wall_b, robot_b, wall_b))
         order = rows.argsort(kind="stable")  # grouped by robot, once: the compiled filter relies on it
-        return rows.take(order), normals.take(order, axis=0), bounds.take(order)
+        return rows.take(order), normals.take(order, axis=0), bounds.take(order), D, dist, touching
 
     def _wall_distance(self, radius: np.ndarray | float) -> np.ndarray | float:
         """The centre-to-surface distance kept from walls and obstacles: radius + margin / 2, or more to absorb
@@ -265,36 +275,28 @@ class SafetyFilter:
 
     def _uniform(self, m: Measurements) -> tuple[float, np.ndarray, np.ndarray] | None:
         """(robot barrier distance, and as (1,) arrays the even share and the wall distance) when all robots
-        have one radius and one positive max_speed, else None; worked out once per radius and max_speed
-        arrays (the simulation replaces, never edits them). The arrays are only read (writable all the
-        same: a read-only array is another argument type to numba)."""
-        key = self._uniform_key
-        if key is None or key[0] is not m.radius or key[1] is not m.max_speed:
-            r, v = m.radius, m.max_speed
-            alike = len(r) > 0 and bool(np.all(r == r[0]) and np.all(v == v[0])) and v[0] > 0
-            value = None
-            if alike:
-                value = (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)),
-                         np.array([0.5]), np.array([float(self._wall_distance(r[0]))]))
-            self._uniform_key = key = (m.radius, m.max_speed, value)
-        return key[2]
+        have one radius and one positive max_speed, else None. (The arrays are only read, never made
+        read-only: a read-only array is another argument type to the compiled filter.)"""
+        r, v = m.radius, m.max_speed
+        if not (len(r) > 0 and r.min() == r.max() and v.min() == v.max() and v[0] > 0):
+            return None
+        return (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)),
+                np.array([0.5]), np.array([float(self._wall_distance(r[0]))]))
 
     def __call__(self, m: Measurements, u: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
         """Filtered commands (N, 2) for nominal commands u (N, 2); `targets` (N, 2), if given, is where each
         robot's controller wants its centre (own body frame), used to tell a packed cluster from a jam.
 
-        The per-robot work (the slide QP, the deadlock rule, the unicycle projection) runs in one compiled
-        pass, robotsim.kernels.filter_commands (with the half-planes built in the same call, barrier_filter,
-        unless the barriers are tightened for faulty sensing); this builds its inputs and keeps its memory."""
+        The half-planes come from `constraints`; the per-robot work (the slide QP, the deadlock rule, the
+        unicycle projection) runs in one compiled pass, robotsim.kernels.filter_commands; this builds its
+        inputs and keeps each robot's escape memory."""
         n = m.count
         u = np.ascontiguousarray(u, dtype=float)
+        if len(self._side) != n:
+            raise ValueError(f"measurements of {n} robots, a filter for {len(self._side)} (robots_changed tells it)")
         if n == 0:
             self.active_fraction = self.blocked_fraction = 0.0
             return u
-        if len(self._side) != n:
-            self._side = np.zeros(n)
-            self._until = np.zeros(n, dtype=np.int64)
-            self._listen_until = self._step + self.listen_steps  # the sensing memory starts empty again
         self._step += 1
         if self._step <= self._listen_until:  # listening: u = 0 satisfies every barrier, seen or not
             self.active_fraction = float(np.count_nonzero(np.any(u != 0.0, axis=1))) / n
@@ -306,21 +308,12 @@ class SafetyFilter:
         max_speed = np.ascontiguousarray(m.max_speed, dtype=float)
         turn_box = self.lookahead * m.max_turn_rate
         out = np.empty((n, 2))
-        if not self._tightened(m):
-            # the half-planes and the filter in one compiled call (kernels.barrier_filter)
-            near_receiver, near_z, wall_receiver, wall_z, D, shares, wall_distance = self._barrier_inputs(m)
-            changed, blocked, relaxed = _kernels().barrier_filter(
-                u, goals, has_targets, max_speed, turn_box, near_receiver, near_z, wall_receiver, wall_z, D,
-                shares, wall_distance, float(self.gamma), 2 * self.lookahead, self.side, self._side, self._until,
-                self._step, self.escape_steps, out)
-        else:  # robust tightening: the doubled half-planes are built in numpy
-            rows, normals, bounds = self.constraints(m)
-            D, dist, touching = self._pair
-            changed, blocked, relaxed = _kernels().filter_commands(
-                u, goals, has_targets, max_speed, turn_box, rows, np.ascontiguousarray(normals), bounds,
-                np.ascontiguousarray(m.near_receiver, dtype=np.int64),
-                np.ascontiguousarray(m.near_relative_position, dtype=float), D, dist, touching, self.side,
-                self._side, self._until, self._step, self.escape_steps, out)
+        rows, normals, bounds, D, dist, touching = self._half_planes(m)
+        changed, blocked, relaxed = _kernels().filter_commands(
+            u, goals, has_targets, max_speed, turn_box, rows, np.ascontiguousarray(normals), bounds,
+            np.ascontiguousarray(m.near_receiver, dtype=np.int64),
+            np.ascontiguousarray(m.near_relative_position, dtype=float), D, dist, touching, self.side,
+            self._side, self._until, self._step, self.escape_steps, out)
         self.active_fraction = changed / n
         self.blocked_fraction = blocked / n
         self.relaxed = relaxed

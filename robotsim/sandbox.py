@@ -547,7 +547,7 @@ class Sandbox:
     def draw(self) -> pygame.Surface:
         """The scene (the video renderer), the HUD strip and, with H, the help overlay."""
         sim = self.sim
-        scene = scene_of(sim)
+        scene = scene_of(sim.view)
         self.renderer.title = title_of(self.world.name, sim.safety_enabled)
         if self.renderer.draw_graph and scene["edges"] is None:
             scene["edges"] = sim.topology.undirected_pairs()

@@ -18,7 +18,7 @@ from .config import World
 
 if TYPE_CHECKING:
     from .render import Renderer
-    from .simulation import Simulation
+    from .state import StateView
     from .video import VideoWriter
 
 __all__ = ["scene_of", "frame_of", "make_renderer", "title_of", "VISIBLE_OFFSET", "REFERENCE_SECONDS"]
@@ -33,7 +33,7 @@ def title_of(name: str, safety_enabled: bool) -> str:
     return _SAFETY_WORDS.sub("safety on" if safety_enabled else "safety OFF", name)
 
 
-def _drawn_points(sim: Simulation) -> np.ndarray | None:
+def _drawn_points(sim: StateView) -> np.ndarray | None:
     """The law's driven points, when they are points and sit visibly apart from the centres; else None."""
     law = sim.law
     if not law.quantity.points or sim.count == 0:
@@ -52,7 +52,7 @@ def _length(metres: float) -> str:
     return format_quantity(metres * 100, "cm") if metres < 1.0 else format_quantity(metres, "m")
 
 
-def _metrics(sim: Simulation) -> list[Any]:
+def _metrics(sim: StateView) -> list[Any]:
     """The text band's fixed slots: counts, and every quantity with its unit (the law's: m or rad)."""
     from .render import Slot, format_quantity
 
@@ -61,18 +61,18 @@ def _metrics(sim: Simulation) -> list[Any]:
         Slot("disagreement", format_quantity(sim.disagreement(), sim.law.quantity.unit), 10),
         Slot("edges", str(sim.topology.edge_count), 7),
         Slot("contacts", str(sim.contacts), 5),
-        Slot("min clearance", _length(sim.clearance.after_start), 9),  # what the robots reached
+        Slot("min clearance", _length(sim.clearance_after_start), 9),  # what the robots reached
     ]
-    if sim.clearance.at_start < sim.world.safety.margin:  # a start inside the margin is where the world put them
-        slots.append(Slot("at start", _length(sim.clearance.at_start), 9))
+    if sim.start_clearance < sim.world.safety.margin:  # a start inside the margin is where the world put them
+        slots.append(Slot("at start", _length(sim.start_clearance), 9))
     return slots
 
 
-def _reference_path(sim: Simulation) -> tuple[np.ndarray | None, int | None]:
+def _reference_path(sim: StateView) -> tuple[np.ndarray | None, int | None]:
     """The leader's reference points from `span` s behind (not before t = 0) to `span` s ahead, and the index of
     the present one; (None, None) for a law without a reference or a world without its leader."""
     track = getattr(sim.law, "reference", None)
-    leader = getattr(sim, "leader", -1)
+    leader = sim.leader
     if track is None or not callable(track) or not 0 <= leader < sim.count:
         return None, None
     span = max(REFERENCE_SECONDS, sim.world.render.trail_seconds)  # at least as far back as the trails reach
@@ -81,7 +81,7 @@ def _reference_path(sim: Simulation) -> tuple[np.ndarray | None, int | None]:
     return np.array([track(float(t))[0] for t in times]), int(np.searchsorted(times, sim.time))
 
 
-def scene_of(sim: Simulation) -> dict[str, Any]:
+def scene_of(sim: StateView) -> dict[str, Any]:
     """The renderer keyword arguments for the current state (shared by video and sandbox)."""
     world = sim.world
     predicted = sim.theory.get("predicted_meeting_point")
@@ -100,7 +100,7 @@ def scene_of(sim: Simulation) -> dict[str, Any]:
     }
 
 
-def frame_of(sim: Simulation, renderer: Renderer) -> np.ndarray:
+def frame_of(sim: StateView, renderer: Renderer) -> np.ndarray:
     """One video frame (H, W, 3) uint8 of the simulation's current state."""
     renderer.title = title_of(sim.world.name, sim.safety_enabled)
     return renderer.frame(sim.poses, sim.radius, **scene_of(sim))
@@ -116,12 +116,12 @@ def make_renderer(world: World, width: int, height: int) -> Renderer:
                     title=world.name, labels=world.render.labels)
 
 
-def video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[Simulation], None]:
+def video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[StateView], None]:
     """An observer that draws a frame whenever video time passes a frame boundary (world.render.fps, speedup)."""
     interval = world.render.speedup / world.render.fps  # sim seconds per video frame
     state = {"next": 0.0}
 
-    def observe(s: Simulation) -> None:
+    def observe(s: StateView) -> None:
         while s.time + 1e-9 >= state["next"]:
             writer.write(frame_of(s, renderer))
             state["next"] += interval

@@ -36,15 +36,15 @@ from .kernels import (
     pairs_within_radius,
     radius_queries_bounded,
     sensed_measurements,
-    sensed_with_own_motion,
     smallest_clearance_within,
     wall_offsets,
 )
+from .kernels import own_motion as own_motion_kernel
 
 if TYPE_CHECKING:  # the KD-tree serves only queries beyond the list's cutoff: scipy loads where it is used
     from scipy.spatial import cKDTree
 
-__all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList"]
+__all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList", "own_motion"]
 
 
 @dataclass(frozen=True)
@@ -53,10 +53,7 @@ class Measurements:
 
     Each step's record is new and never written into afterwards, so a law or observer may keep it past the
     step; read it, do not write into it (some arrays are the simulation's own): docs/laws.md, the ownership
-    rule. What each neighbour reports of itself (`sender_speed`, `sender_turn_rate`, `sender_budget`,
-    `near_radius`, `near_max_speed`) is a gather of a per-robot array the step made, done on first read and
-    kept: most laws never read it, and it is 40 B an edge a step (packed at N = 1000, 1.2 MB) that would
-    be written for nothing. Reading it gives the same array whenever it is read."""
+    rule."""
 
     count: int
     # graph in-neighbours: edge e is "receiver[e] measures sender[e]"
@@ -100,31 +97,13 @@ class Measurements:
         return int(self.receiver.size)
 
     @classmethod
-    def of(cls, fields: dict[str, object],
-           gathered: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> Measurements:
-        """The record of `fields`, every field by name: what Measurements(**fields) makes, made the quick way.
-        `gathered`: {field: (source, index)}, fields made on first read as source.take(index) (the arrays
-        must not change afterwards: the sensor hands in only arrays the step made, or copies).
-
-        The frozen dataclass's own __init__ sets its 30 fields one object.__setattr__ call at a time (about
-        5 us a step at N = 10, a twentieth of the step); this fills the instance's dict at once. The sensor
-        builds every step's record so; tests check it equals the dataclass's own construction."""
+    def of(cls, fields: dict[str, object]) -> Measurements:
+        """The record of `fields`, every field by name: what Measurements(**fields) makes, made the quick way
+        (the frozen dataclass's own __init__ sets its 30 fields one object.__setattr__ call at a time, a
+        twentieth of a small world's step; this fills the instance's dict at once)."""
         record = object.__new__(cls)
         record.__dict__.update(fields)
-        if gathered:
-            record.__dict__["_gathered"] = gathered
         return record
-
-    if not TYPE_CHECKING:  # (to a type checker, a __getattr__ would make every misspelt field an Any)
-        def __getattr__(self, name: str) -> np.ndarray:
-            """A gathered field on its first read (called only for names not already set on the record)."""
-            gathered = self.__dict__.get("_gathered")
-            if gathered is None or name not in gathered:
-                raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-            source, index = gathered[name]
-            value = source.take(index)
-            self.__dict__[name] = value
-            return value
 
     @functools.cached_property
     def relative_heading(self) -> np.ndarray:
@@ -303,6 +282,11 @@ class NeighbourList:
         # the candidate pairs (K,) each, int32 (kernels.pairs_within_radius): kept between rebuilds
         self._receiver = self._sender = np.zeros(0, dtype=np.int32)
 
+    @property
+    def candidates(self) -> tuple[np.ndarray, np.ndarray]:
+        """The kept candidate pairs, directed, as int32 receiver (K,) and sender (K,) sorted by receiver."""
+        return self._receiver, self._sender
+
     def search(self, positions: np.ndarray) -> NeighbourSearch:
         """The neighbour search for `positions` (N, 2), from the list (rebuilt if some robot moved too far)."""
         n = len(positions)
@@ -352,6 +336,18 @@ def _empty(shape: int | tuple[int, ...], dtype: type | np.dtype = float) -> np.n
     return np.zeros(shape, dtype=dtype)
 
 
+def own_motion(before: np.ndarray, compass_before: np.ndarray, poses: np.ndarray, compass: np.ndarray,
+               velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What each robot senses of its own motion, in one compiled pass: (N,) forward speeds (m/s) from
+    `velocities` (N, 3) along `compass` (N,) exp(1j heading) of `poses`; and since `before` (N, 3) poses
+    (with their compass), (N, 3) dx, dy in the earlier frame and dtheta, and (N,) exp(1j dtheta) (a product
+    of the two compass readings: no trigonometry)."""
+    n = len(poses)
+    speeds, odometry, turn = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.complex128)
+    own_motion_kernel(before, poses, compass_before, compass, velocities, True, odometry, turn, speeds)
+    return speeds, odometry, turn
+
+
 class Sensor:
     """Turns true poses into per-robot measurements (seeded noise), for one world."""
 
@@ -373,8 +369,11 @@ class Sensor:
         self.dropout_rng = np.random.Generator(np.random.PCG64(seed_seq.spawn(1)[0])) \
             if dropout > 0 and isinstance(seed_seq, np.random.SeedSequence) else rng
         self._history: np.ndarray | None = None  # (delay_steps + 1, N, 5): x, y, heading, speed, turn rate
-        self._graph_search: tuple | None = None  # (topology, search) of the last proximity graph
         self._history_step = -1
+
+    def robots_changed(self, count: int) -> None:  # noqa: ARG002 - the robot table's hook (state.PerRobot)
+        """Robots were added or removed: the delay's past starts again from the next state (the present)."""
+        self._history = None
 
     def remember(self, step: int, poses: np.ndarray, speeds: np.ndarray,
                  turn_rates: np.ndarray | None = None) -> None:
@@ -383,8 +382,7 @@ class Sensor:
             return
         state = np.column_stack((poses, speeds, np.zeros(len(poses)) if turn_rates is None else turn_rates))
         slots = self.delay_steps + 1
-        if self._history is None or self._history.shape[1] != len(poses) or step < self._history_step:
-            # first step, or robots were added or removed: the past is the present
+        if self._history is None or step < self._history_step:  # the first step (or a reset): the past is now
             self._history = np.repeat(state[None], slots, axis=0)
         self._history[step % slots] = state
         self._history_step = step
@@ -392,7 +390,7 @@ class Sensor:
     def delayed(self, poses: np.ndarray, speeds: np.ndarray, turn_rates: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Poses, speeds and turn rates of `delay_steps` control steps ago (the current ones without delay)."""
-        if self.delay_steps <= 0 or self._history is None or self._history.shape[1] != len(poses):
+        if self.delay_steps <= 0 or self._history is None:
             return poses, speeds, turn_rates
         old = self._history[(self._history_step - self.delay_steps) % (self.delay_steps + 1)]
         return old[:, :3], old[:, 3], old[:, 4]
@@ -403,46 +401,40 @@ class Sensor:
             return static
         if self.graph_radius is None:
             raise ValueError("a proximity graph needs graph_radius")
-        self._graph_search = None  # the last graph's search (its query's arrays) goes before this one's allocates
         receiver, sender = search.neighbour_pairs(self.graph_radius)
         weight = np.empty(len(sender))
         weight.fill(1.0)  # (np.ones, without its Python wrapper)
-        topology = Topology(len(search.positions), sender, receiver, weight, False)
-        self._graph_search = (topology, search)  # measure() knows this graph's pairs are within its radius
-        return topology
+        return Topology(len(search.positions), sender, receiver, weight, False)
 
     def measure(self, poses: np.ndarray, speeds: np.ndarray, topology: Topology, search: NeighbourSearch, *,
                 turn_rates: np.ndarray | None = None,
                 radius: np.ndarray, max_speed: np.ndarray, max_turn_rate: np.ndarray,
                 leader: int | None = None,
                 odometry: np.ndarray | None = None, compass: np.ndarray | None = None,
-                odometry_turn: np.ndarray | None = None, own_motion: tuple | None = None) -> Measurements:
+                odometry_turn: np.ndarray | None = None, graph_of_search: bool = False) -> Measurements:
         """All measurements for one control step (`compass`: exp(1j heading) of `poses`, if known already).
 
-        `own_motion` (without delay): (poses before, their compass, velocities, moved) of kernels.own_motion,
-        whose outputs `speeds`, `odometry` and `odometry_turn` are then filled in this step's compiled call
-        (kernels.sensed_with_own_motion) before the speeds are read; `compass` must then be given."""
+        `graph_of_search`: `topology` is this sensor's proximity graph of `search` (Sensor.topology), whose
+        positions are those of `poses`: its edges are then within the graph radius, and without delay need
+        no range check when that radius is within the sensing range."""
         n = len(poses)
-        positions = poses[:, :2]
         frame_turn = None
         sensed_poses, sensed_speeds, sensed_turn_rates = poses, speeds, turn_rates
-        if self.delay_steps > 0:
+        delayed = self.delay_steps > 0
+        if delayed:
             sensed_poses, sensed_speeds, sensed_turn_rates = self.delayed(poses, speeds, turn_rates)
             frame_turn = np.asarray(wrap_angle(poses[:, 2] - sensed_poses[:, 2])).reshape(-1)
         receiver, sender, weight = topology.receiver, topology.sender, topology.weight
         # Each robot's own compass as a unit complex number, once per robot: every frame change below is then
         # a gather and one complex product per edge, no trigonometry per edge.
         compass_now = unit_complex(poses[:, 2]) if compass is None else compass
-        compass_sensed = compass_now if sensed_poses is poses else unit_complex(sensed_poses[:, 2])
+        compass_sensed = unit_complex(sensed_poses[:, 2]) if delayed else compass_now
         back_now = compass_now.conj()  # turns world vectors into each robot's current frame
-        back = back_now if sensed_poses is poses else compass_sensed.conj()  # and into its sensed frame
-        reused = self._graph_search if sensed_poses is poses else None
-        if reused is not None and reused[0] is topology and reused[1] is search:
-            graph_positions = search.positions  # this proximity graph's own positions: within its radius
-            within_range = self.graph_radius is not None and self.graph_radius <= self.sensing_range
-        else:
-            graph_positions = sensed_poses[:, :2]
-            within_range = not math.isfinite(self.sensing_range)
+        back = compass_sensed.conj() if delayed else back_now  # and into its sensed frame
+        graph_positions = sensed_poses[:, :2]
+        within_range = not math.isfinite(self.sensing_range) or (
+            graph_of_search and not delayed and self.graph_radius is not None
+            and self.graph_radius <= self.sensing_range)
         if not within_range:
             world_offset = graph_positions.take(sender, axis=0) - graph_positions.take(receiver, axis=0)
             seen = dot2(world_offset, world_offset) <= self.sensing_range ** 2
@@ -454,27 +446,16 @@ class Sensor:
             receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
         # world offsets (from the positions) into each receiver's frame, exp(1j (theta_j - theta_i)) and the
         # in-degrees, one compiled pass over the edges; the proximity pairs' and the walls' the same way, in
-        # the same call (kernels.sensed_measurements). What each sender reports is gathered on first read.
+        # the same call (kernels.sensed_measurements).
         near_receiver, near_sender = search.neighbour_pairs(self.safety_range)
         turn_rates = np.zeros(n) if turn_rates is None else turn_rates
         weight = np.ascontiguousarray(weight, dtype=float)
-        if own_motion is not None and sensed_poses is poses and compass is not None:
-            before, compass_before, velocities, moved = own_motion
-            (relative_position, heading_unit, budget, in_degree, near_relative, near_heading_unit, wall_receiver,
-             wall_relative) = sensed_with_own_motion(
-                before, poses, compass_before, velocities, moved, odometry, odometry_turn, speeds, graph_positions,
-                back_now, compass_now, receiver, sender, weight, max_speed, search.positions, near_receiver,
-                near_sender, positions, self._arena, self.arena_size is not None, float(self.safety_range),
-                self.obstacles)
-        else:
-            if own_motion is not None:
-                raise ValueError("own_motion needs measurements without delay and the poses' compass")
-            (relative_position, heading_unit, budget, in_degree, near_relative, near_heading_unit, wall_receiver,
-             wall_relative) = sensed_measurements(
-                graph_positions, back, compass_sensed, receiver, sender, weight, max_speed, search.positions,
-                back_now, compass_now, near_receiver, near_sender, positions, self._arena,
-                self.arena_size is not None, float(self.safety_range), self.obstacles)
-        if sensed_poses is not poses:  # the delay ring buffer's rows are written over later: the record's own
+        (relative_position, heading_unit, budget, in_degree, near_relative, near_heading_unit, wall_receiver,
+         wall_relative) = sensed_measurements(
+            graph_positions, back, compass_sensed, receiver, sender, weight, max_speed, search.positions,
+            back_now, compass_now, near_receiver, near_sender, poses[:, :2], self._arena,
+            self.arena_size is not None, float(self.safety_range), self.obstacles)
+        if delayed:  # the delay ring buffer's rows are written over later: the record's own
             sensed_speeds = np.array(sensed_speeds, dtype=float)
             sensed_turn_rates = np.zeros(n) if sensed_turn_rates is None else np.array(sensed_turn_rates, dtype=float)
         else:
@@ -489,21 +470,19 @@ class Sensor:
             "count": n,
             "receiver": receiver, "sender": sender, "weight": weight,
             "relative_position": relative_position, "relative_heading_unit": heading_unit,
-            "in_degree": in_degree,
+            "sender_speed": sensed_speeds.take(sender), "sender_turn_rate": sensed_turn_rates.take(sender),
+            "sender_budget": budget.take(sender), "in_degree": in_degree,
             "near_receiver": near_receiver, "near_relative_position": near_relative,
-            "near_relative_heading_unit": near_heading_unit,
+            "near_radius": radius.take(near_sender), "near_relative_heading_unit": near_heading_unit,
+            "near_max_speed": max_speed.take(near_sender),
             "wall_receiver": wall_receiver, "wall_relative_position": wall_relative,
             "radius": radius, "max_speed": max_speed, "max_turn_rate": max_turn_rate, "speed": speeds,
             "turn_rate": turn_rates,
             "leader": leader, "leader_pose": leader_pose, "frame_turn": frame_turn, "odometry": odometry,
             "odometry_turn": odometry_turn, "near_uncertainty": None, "wall_uncertainty": None,
-        }, gathered={
-            "sender_speed": (sensed_speeds, sender), "sender_turn_rate": (sensed_turn_rates, sender),
-            "sender_budget": (budget, sender), "near_radius": (radius, near_sender),
-            "near_max_speed": (max_speed, near_sender),
         })
 
-    def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closest wall and obstacle surface points within the safety range: (K,) robot, (K, 2) world offset
         (one compiled pass over robots: most robots of a large arena are far from every wall)."""
         if self.arena_size is None and not len(self.obstacles):

@@ -1,9 +1,10 @@
 """The simulation loop: sense -> control -> safety -> actuate -> physics, on one seeded clock, then observers.
 
-`Simulation` owns the clock, the random streams, the pymunk world and the step pipeline. The law
-(robotsim.laws) and the safety filter only ever receive `Measurements`; `poses` is for users, observers and
-renderers. Metrics and the summary are an observer (robotsim.metrics), the theory's predictions come from
-robotsim.theory, and live edits for the sandbox live in robotsim.live.
+`Simulation` owns the clock, the random streams, the pymunk world and the step pipeline; the per-robot arrays
+live in one table, `sim.robots` (robotsim.state.RobotState). The law (robotsim.laws) and the safety filter only
+ever receive `Measurements`; observers (metrics, the recorder, the renderer's scene, `run`'s observers) receive
+`sim.view`, a read-only robotsim.state.StateView. Live edits (the sandbox's) are public methods here:
+`add_robot`, `remove_robot`, `teleport`, `set_gain_scale`, `set_safety`.
 """
 
 from __future__ import annotations
@@ -15,18 +16,19 @@ from typing import Any
 
 import numpy as np
 
-from . import kernels
+from .actuation import point_to_unicycle
 from .config import World
 from .faults import ProximityFaults, faulty_proximity
-from .geometry import rotate, unit_complex, wrap_angle
-from .graph import GraphReport, Topology, analyze, static_topology
+from .geometry import rotate, wrap_angle
+from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .laws import Group, checked_step, make_law
-from .live import Live
+from .live import new_robot_row
 from .metrics import Clearance, Metrics, Summary, contact_reach
 from .physics import Physics
 from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range, safety_range_warning
-from .sensing import Measurements, NeighbourList, Sensor
+from .sensing import Measurements, NeighbourList, NeighbourSearch, Sensor, own_motion
+from .state import RobotState, StateView
 from .theory import delay_steps, period_steps, run_predictions
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
@@ -44,9 +46,7 @@ class Result:
 
     def _repr_html_(self) -> str:
         """The run's key numbers (with units) as a small table: what Jupyter shows for a result."""
-        from .notebook import summary_dict, summary_html
-
-        return summary_html(self.summary, title=str(summary_dict(self.summary).get("world", "")))
+        return self.summary.html()
 
 
 class Simulation:
@@ -57,28 +57,23 @@ class Simulation:
         self._record = record
         self.law = make_law(world)  # before any state: a bad plugin fails here, with nothing built
         self._user_law = not type(self.law).__module__.startswith("robotsim.laws.")
-        self.live = Live(self)
+        self.view = StateView(self)  # what observers get: read-only
         self._start()
 
     def _start(self) -> None:
         """Everything that `reset()` puts back: the world's initial state, its seed and graph."""
         world = self.world
-        robots = world.robots
+        spec = world.robots
         sensing_seed = np.random.SeedSequence(world.seed).spawn(1)[0]  # child 1 is the law's (LawContext.rng)
-        self.radius, self.max_speed = robots.radius.copy(), robots.max_speed.copy()
-        self.max_turn_rate, self.mass = robots.max_turn_rate.copy(), robots.mass.copy()
-        self.leader_mask = robots.leader_mask.copy()
-        self.ids = np.arange(robots.count)
-        self._next_id = robots.count
-        self.physics = Physics(world.arena, robots.positions, robots.headings, self.radius, self.mass)
-        self.static_topology = static_topology(world.graph, robots.count, world.seed)
+        self.physics = Physics(world.arena, spec.positions, spec.headings, spec.radius, spec.mass)
+        self.robots = RobotState(spec, *self.physics.read())
+        self.static_topology = static_topology(world.graph, spec.count, world.seed)
         self.lookahead = world.lookahead  # m
         self.safety_range = default_safety_range(world)
         # None, or a one-line warning that the proximity range is too short to brake in time (cli prints it)
         self.safety_range_warning = safety_range_warning(world, self.safety_range)
         arena = world.arena
         self.delay_steps, self.period_steps = delay_steps(world), period_steps(world)
-        self._substeps = world.sim.substeps  # physics steps per control step (fixed by the world)
         self.sensor = Sensor(
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
@@ -86,73 +81,89 @@ class Simulation:
             delay_steps=self.delay_steps, dropout=world.sensing.dropout)
         # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
         self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
-        self._held: tuple[np.ndarray, np.ndarray] | None = None  # sample and hold: (u, own headings at the sample)
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
+        self.robots.parts = [part for part in (self.sensor, self.proximity_faults, self.safety) if part is not None]
         self.safety_enabled = world.safety.enabled
+        self._held: tuple[np.ndarray, np.ndarray] | None = None  # sample and hold: (u, own headings at the sample)
         self._base_gain = self.law.gain
-        self._gain_scale = 1.0  # multiplies the law's gain live (sandbox + / -)
+        self._gain_scale = 1.0  # multiplies the law's gain live (set_gain_scale)
         self._recording = self._record  # stops for good once robots are added or removed
         self.time = 0.0  # s
         self.steps = 0  # control steps taken
         self.overrides: dict[int, tuple[float, float]] = {}  # robot -> (v, omega), e.g. keyboard driving
-        self._poses, self._velocities = self.physics.read()
-        self._views: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # name -> (state array, read-only view)
-        self._compasses: list[tuple[np.ndarray, np.ndarray]] = []  # (poses, their compass), newest first
-        # poses at the last control step, for odometry (the array itself, never edited: the same layout every
-        # step, so the compiled odometry sees one argument type from the first step on)
-        self._odometry_poses = self._poses
-        self.initial_poses = self._poses.copy()  # the prediction's start: t = 0, or the last live change
-        self.speed_command = np.zeros(robots.count)
-        self.turn_command = np.zeros(robots.count)
+        self._keep_odometry_anchor()
+        self.initial_poses = self.robots.poses.copy()  # the prediction's start: t = 0, or the last live change
         self.safety_active_steps = 0.0
         # one Verlet neighbour list feeds the proximity graph, safety sensing and clearance accounting
         self._neighbours = self.neighbour_list()
-        self._search = self._neighbours.search(self._poses[:, :2])
-        self.topology: Topology = self.sensor.topology(self._search, self.static_topology)
+        self.search: NeighbourSearch = self._neighbours.search(self.robots.poses[:, :2])
+        self.topology: Topology = self.sensor.topology(self.search, self.static_topology)
         self.initial_report: GraphReport = analyze(self.topology)
-        self.metrics = Metrics(self)
+        self.metrics = Metrics(self.view)
         self.theory = self.predictions()
-        self.clearance = Clearance(self)  # geometric clearance accounting, every physics step
-        self.clearance.update(self.clearance.candidate_pairs())
+        self.clearance = Clearance()  # geometric clearance accounting, every physics step
+        self._account_clearance(self._candidate_pairs())
         self.wall_time = 0.0
         self.stage_seconds = np.zeros(len(STAGES))  # the last step's time per stage (s)
-        self.recorder = Recorder(world, robots.count) if self._record else None
+        self.recorder = Recorder(world, spec.count) if self._record else None
         if self.recorder is not None:
-            self.recorder.record(self)
+            self.recorder.record(self.view)
 
     # ------------------------------------------------------------------ state for users
 
     @property
     def count(self) -> int:
-        return self.physics.count
+        return self.robots.count
 
     @property
     def poses(self) -> np.ndarray:
         """(N, 3) x, y, heading of every robot: read-only, for users and observers, never for laws."""
-        return self._read_only("_poses")
+        return self.view.poses
 
     @property
     def velocities(self) -> np.ndarray:
         """(N, 3) vx, vy, omega of every robot (read-only)."""
-        return self._read_only("_velocities")
+        return self.view.velocities
 
-    def _read_only(self, name: str) -> np.ndarray:
-        """A read-only view of the state array `name`, made once per array (the physics read replaces the
-        arrays, never edits them, and the metrics, the recorder and users ask for them several times a step)."""
-        array = getattr(self, name)
-        kept = self._views.get(name)
-        if kept is not None and kept[0] is array:
-            return kept[1]
-        view = array.view()
-        view.setflags(write=False)
-        self._views[name] = (array, view)
-        return view
+    @property
+    def radius(self) -> np.ndarray:
+        """(N,) m (read-only; robots change through add_robot and remove_robot)."""
+        return self.view.radius
+
+    @property
+    def max_speed(self) -> np.ndarray:
+        """(N,) m/s (read-only)."""
+        return self.view.max_speed
+
+    @property
+    def max_turn_rate(self) -> np.ndarray:
+        """(N,) rad/s (read-only)."""
+        return self.view.max_turn_rate
+
+    @property
+    def leader_mask(self) -> np.ndarray:
+        return self.view.leader_mask
+
+    @property
+    def ids(self) -> np.ndarray:
+        """(N,) each robot's id, kept when others are removed (read-only)."""
+        return self.view.ids
+
+    @property
+    def speed_command(self) -> np.ndarray:
+        """(N,) m/s, the forward speeds last commanded (read-only)."""
+        return self.view.speed_command
+
+    @property
+    def turn_command(self) -> np.ndarray:
+        """(N,) rad/s, the turn rates last commanded (read-only)."""
+        return self.view.turn_command
 
     @property
     def speeds(self) -> np.ndarray:
         """(N,) forward speed of every robot along its heading (m/s)."""
-        compass = self._compass(self._poses)
-        return self._velocities[:, 0] * compass.real + self._velocities[:, 1] * compass.imag
+        compass, velocities = self.robots.compass(), self.robots.velocities
+        return velocities[:, 0] * compass.real + velocities[:, 1] * compass.imag
 
     @property
     def leader(self) -> int:
@@ -164,16 +175,42 @@ class Simulation:
         return self.physics.contacts_begun
 
     @property
+    def wall_contacts(self) -> int:
+        return self.physics.wall_contacts_begun
+
+    @property
+    def min_clearance(self) -> float:
+        """The smallest gap between two robots so far (m; negative: they overlapped; inf: never close)."""
+        return self.clearance.smallest
+
+    @property
+    def start_clearance(self) -> float:
+        """m, the smallest gap at t = 0, where the world put the robots."""
+        return self.clearance.at_start
+
+    @property
+    def clearance_after_start(self) -> float:
+        """m, the smallest gap the robots reached after the start."""
+        return self.clearance.after_start
+
+    @property
+    def recorded(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(time, disagreement) of the recorded rows, or None without a recorder."""
+        if self.recorder is None:
+            return None
+        return self.recorder.time[:self.recorder.rows], self.recorder.disagreement[:self.recorder.rows]
+
+    @property
     def converged(self) -> bool:
         return self.metrics.converged
 
     def disagreement(self) -> float:
         """How far the group is from agreement on what the law drives (its unit: m or rad; RMS over robots)."""
-        return self.metrics.disagreement()
+        return self.view.disagreement()
 
     def driven(self) -> np.ndarray:
         """What the law drives now: (N, 2) points (m) or (N,) values, e.g. the look-ahead points."""
-        return self.law.driven(self.metrics.group())
+        return self.view.driven()
 
     def summary(self) -> Summary:
         """The summary of the run so far (robotsim.metrics.Summary; `to_dict()` for JSON)."""
@@ -181,93 +218,56 @@ class Simulation:
 
     def predictions(self) -> dict[str, Any]:
         """What linear consensus theory predicts from the graph at t = 0 (or the last live change)."""
-        group = Group(poses=self._poses, velocities=self._velocities, radius=self.radius, max_speed=self.max_speed,
-                      lookahead=self.lookahead, cluster_radius=0.0)
-        gain = self.law.consensus_gain()
-        return run_predictions(self.law, self.initial_report, self.topology, group, self.world, gain=gain,
-                               d_steps=self.delay_steps, p_steps=self.period_steps)
-
-    def _compass(self, poses: np.ndarray) -> np.ndarray:
-        """exp(1j heading) of `poses` (N,), once per poses array: the current poses' compass serves the
-        speeds, sensing and next step's odometry. (Poses arrays are replaced by each read, never edited.)"""
-        for known, compass in self._compasses:
-            if known is poses:
-                return compass
-        compass = unit_complex(poses[:, 2])
-        self._compasses = [(poses, compass)] + self._compasses[:1]
-        return compass
-
-    def _keep_odometry_poses(self) -> None:
-        """Odometry counts from here: the current poses (the array itself: poses arrays are replaced by each
-        physics read and live change, never edited, so a reference keeps them, and their compass with them)."""
-        self._odometry_poses = self._poses
+        robots = self.robots
+        group = Group(poses=robots.poses, velocities=robots.velocities, radius=robots.radius,
+                      max_speed=robots.max_speed, lookahead=self.lookahead, cluster_radius=0.0)
+        return run_predictions(self.law, self.initial_report, self.topology, group, self.world,
+                               gain=self.law.consensus_gain(), d_steps=self.delay_steps, p_steps=self.period_steps)
 
     # ------------------------------------------------------------------ the loop
-
-    def _neighbour_cutoff(self) -> float:
-        """The farthest any neighbour query reaches (m): graph radius, safety range, contact reach."""
-        graph = self.world.graph.radius if self.static_topology is None and self.world.graph.radius else 0.0
-        return max(graph, self.safety_range, contact_reach(self.radius, self.max_speed, self.world.sim.control_dt))
 
     def neighbour_list(self) -> NeighbourList:
         """A Verlet neighbour list for the current robots' reach, told the radii every step asks (the
         proximity graph's and the safety range as neighbours, the contact reach as pairs): one pass answers
         them all."""
         graph = self.world.graph.radius if self.static_topology is None and self.world.graph.radius else 0.0
-        # m, the clearance accounting's query (robots' radii and speeds change only with the population,
-        # which builds a new list)
-        self.contact_reach = contact_reach(self.radius, self.max_speed, self.world.sim.control_dt)
-        return NeighbourList(self._neighbour_cutoff(), NEIGHBOUR_SKIN, radii=(graph, self.safety_range),
+        robots = self.robots
+        # m, the clearance accounting's query (radii and speeds change only with the population, which
+        # builds a new list)
+        self.contact_reach = contact_reach(robots.radius, robots.max_speed, self.world.sim.control_dt)
+        cutoff = max(graph, self.safety_range, self.contact_reach)
+        return NeighbourList(cutoff, NEIGHBOUR_SKIN, radii=(graph, self.safety_range),
                              pair_radii=(self.contact_reach,))
 
-    @property
-    def min_clearance(self) -> float:
-        """The smallest gap between two robots so far (m; negative: they overlapped; inf: never close)."""
-        return self.clearance.smallest
+    def _keep_odometry_anchor(self) -> None:
+        """Odometry counts from here: a copy of the current poses and their compass."""
+        self._odometry_anchor = (self.robots.poses.copy(), self.robots.compass().copy())
 
     def measure(self) -> Measurements:
         """Measurements for the current state (what every robot senses now)."""
+        robots = self.robots
         leader: int | None = self.law.leader
-        if not (leader is not None and 0 <= leader < self.count and self.leader_mask[leader]):
+        if not (leader is not None and 0 <= leader < robots.count and robots.leader_mask[leader]):
             leader = None
-        poses = self._poses
-        compass = self._compass(poses)
-        turn_rates = self._velocities[:, 2]
-        motion = None
-        if self.sensor.delay_steps > 0:  # the delay ring buffer needs the speeds before the sensor measures
-            speeds, odometry, turn = self._own_motion(compass)
-            self.sensor.remember(self.steps, poses, speeds, turn_rates)
-        else:  # the sensor fills the own-motion arrays in its own compiled call
-            speeds, odometry, turn, motion = self._own_motion_arrays()
+        poses, compass, turn_rates = robots.poses, robots.compass(), robots.velocities[:, 2]
+        before, compass_before = self._odometry_anchor
+        speeds, odometry, turn = own_motion(before, compass_before, poses, compass, robots.velocities)
+        self.sensor.remember(self.steps, poses, speeds, turn_rates)  # the delay's ring buffer (none: no-op)
         measured = self.sensor.measure(
-            poses, speeds, self.topology, self._search, turn_rates=turn_rates,
-            radius=self.radius, max_speed=self.max_speed,
-            max_turn_rate=self.max_turn_rate, leader=leader, odometry=odometry, odometry_turn=turn,
-            compass=compass, own_motion=motion)
+            poses, speeds, self.topology, self.search, turn_rates=turn_rates, radius=robots.radius,
+            max_speed=robots.max_speed, max_turn_rate=robots.max_turn_rate, leader=leader, odometry=odometry,
+            odometry_turn=turn, compass=compass, graph_of_search=self.static_topology is None)
         if self.proximity_faults is not None:
-            measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self._search,
+            measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self.search,
                                                    self.sensor)
         return measured
 
-    def _own_motion_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple]:
-        """_own_motion's arrays, empty, and what kernels.own_motion needs to fill them (Sensor.measure's
-        `own_motion`: poses before, their compass, velocities, whether the robots are the same as then)."""
-        before, n = self._odometry_poses, self.count
-        speeds = np.empty(n)
-        if before.shape != self._poses.shape:  # robots came or went since: no motion to tell, speeds only
-            compass = self._compass(self._poses)
-            return speeds, np.zeros((n, 3)), np.ones(n, dtype=np.complex128), (self._poses, compass,
-                                                                                self._velocities, False)
-        return speeds, np.empty((n, 3)), np.empty(n, dtype=np.complex128), (before, self._compass(before),
-                                                                             self._velocities, True)
+    def _candidate_pairs(self) -> np.ndarray:
+        """Pairs that could touch before the next control step (from this step's neighbour search)."""
+        return self.search.pairs(self.contact_reach)
 
-    def _own_motion(self, compass: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """What each robot senses of its own motion, in one compiled pass (`compass`: of the current poses):
-        (N,) forward speeds (m/s); and since the last control step, (N, 3) dx, dy in its previous frame and
-        dtheta, and (N,) exp(1j dtheta) (a product of the two compass readings: no trigonometry)."""
-        speeds, odometry, turn, (before, compass_before, velocities, moved) = self._own_motion_arrays()
-        kernels.own_motion(before, self._poses, compass_before, compass, velocities, moved, odometry, turn, speeds)
-        return speeds, odometry, turn
+    def _account_clearance(self, pairs: np.ndarray) -> None:
+        self.clearance.update(pairs, self.robots.poses[:, :2], self.robots.radius, self.search)
 
     def step(self) -> None:
         """One control step: sense -> control -> safety -> actuate -> physics (control_dt / dt substeps)."""
@@ -275,33 +275,32 @@ class Simulation:
         started = clock()
         stage = self.stage_seconds  # seconds spent in each of STAGES this step (tools/bench.py reads it)
         sim = self.world.sim
+        robots = self.robots
         measurements = self.measure()
         t1 = clock()
         u = self._control(measurements)
         if self.overrides:
             for index, (v, omega) in self.overrides.items():
-                if 0 <= index < self.count:
+                if 0 <= index < robots.count:
                     u[index] = (v, omega * self.lookahead)
         t2 = clock()
         if self.safety is not None and self.safety_enabled:
             u = self.safety(measurements, u, self.law.targets)
             self.safety_active_steps += self.safety.active_fraction
         t3 = clock()
-        pairs = self.clearance.candidate_pairs()
+        pairs = self._candidate_pairs()
+        robots.speed_command, robots.turn_command = point_to_unicycle(u, self.lookahead, robots.max_speed,
+                                                                      robots.max_turn_rate)
         t4 = clock()
-        actuate, physics, record = 0.0, 0.0, t4 - t3
-        for substep in range(self._substeps):
+        actuate, physics, record = t4 - t3, 0.0, 0.0
+        for _ in range(sim.substeps):
             a = clock()
-            if substep == 0:  # the unicycle mapping and saturation, then the velocity write, in one go
-                self.speed_command, self.turn_command = self.physics.command_point(
-                    u, self.lookahead, self.max_speed, self.max_turn_rate, sim.dt)
-            else:  # the same commands, aimed from this physics step's state
-                self.physics.command(self.speed_command, self.turn_command, sim.dt)
+            self.physics.command(robots.speed_command, robots.turn_command, sim.dt)  # aimed from this state
             b = clock()
             self.physics.step(sim.dt)
-            self._poses, self._velocities = self.physics.read()
+            robots.set_motion(*self.physics.read())
             c = clock()
-            self.clearance.update(pairs)
+            self._account_clearance(pairs)
             actuate += b - a
             physics += c - b
             record += clock() - c
@@ -310,20 +309,20 @@ class Simulation:
         t5 = clock()
         # This step's measurements and command are done with (a law or observer that keeps them holds its own
         # reference): let them go before the next step's neighbour search allocates, so that the two are not
-        # alive together at the step's memory peak (about 0.4-0.5 KB per robot of resident peak).
+        # alive together at the step's memory peak.
         del measurements, u
-        self._search = self._neighbours.search(self._poses[:, :2])
-        self.topology = self.sensor.topology(self._search, self.static_topology)
+        self.search = self._neighbours.search(robots.poses[:, :2])
+        self.topology = self.sensor.topology(self.search, self.static_topology)
         t6 = clock()
-        self.metrics(self)
+        self.metrics(self.view)
         if self.recorder is not None and self._recording:
-            self.recorder.record(self)
+            self.recorder.record(self.view)
         t7 = clock()
         stage[0] = (t1 - started) + (t6 - t5)  # sense: measurements and the next step's neighbour search
         stage[1] = t2 - t1  # control
         stage[2] = t3 - t2  # safety
-        stage[3] = actuate  # actuate: unicycle mapping, saturation, batched command write
-        stage[4] = physics  # physics: pymunk steps and the batched state read
+        stage[3] = actuate  # actuate: unicycle mapping, saturation, batched command writes
+        stage[4] = physics  # physics: pymunk steps and the batched state reads
         stage[5] = record + (t7 - t6)  # record: clearance accounting, convergence, recorder
         self.wall_time += t7 - started
 
@@ -341,32 +340,33 @@ class Simulation:
         current body frame by the robot's own rotation since the sample, so x[k+1] = x[k] + T u[k] exactly as
         in discrete-time consensus; heading laws hold (v, omega).
         """
+        headings = self.robots.poses[:, 2]
         if self.period_steps <= 1:
-            self._keep_odometry_poses()  # odometry counts from each law call
+            self._keep_odometry_anchor()  # odometry counts from each law call
             return self._call_law(measurements)
         held = self._held
-        if held is None or self.steps % self.period_steps == 0 or len(held[0]) != self.count:
+        if held is None or self.steps % self.period_steps == 0:
             u = np.array(self._call_law(measurements), dtype=float)
-            self._keep_odometry_poses()
-            self._held = (u.copy(), self._poses[:, 2].copy())
+            self._keep_odometry_anchor()
+            self._held = (u.copy(), headings.copy())
             return u
-        u, headings = held
+        u, held_headings = held
         if self.law.hold_in_world_frame:
-            return rotate(u, wrap_angle(headings - self._poses[:, 2]))
+            return rotate(u, wrap_angle(held_headings - headings))
         return u.copy()
 
-    def run(self, duration: float | None = None, *, observers: Iterable[Callable[[Simulation], None]] = (),
+    def run(self, duration: float | None = None, *, observers: Iterable[Callable[[StateView], None]] = (),
             progress: Callable[[int, int], None] | None = None) -> Result:
-        """Run to `duration` (default world.sim.duration); observers are called after every control step."""
+        """Run to `duration` (default world.sim.duration); observers get `self.view` after every control step."""
         duration = self.world.sim.duration if duration is None else duration
         total = int(round(duration / self.world.sim.control_dt))
         observers = list(observers)
         for observer in observers:
-            observer(self)
+            observer(self.view)
         for k in range(total):
             self.step()
             for observer in observers:
-                observer(self)
+                observer(self.view)
             if progress is not None:
                 progress(k + 1, total)
         return Result(summary=self.summary(), recorder=self.recorder)
@@ -376,14 +376,91 @@ class Simulation:
         self.law = make_law(self.world)
         self._start()
 
-    # ------------------------------------------------------------------ live changes: robotsim.live (sim.live)
+    # ------------------------------------------------------------------ live edits (the sandbox's)
+
+    @property
+    def live(self) -> Simulation:
+        """The live edits, `sim.live.add_robot(...)`: the simulation's own methods of that name."""
+        return self
 
     @property
     def gain_scale(self) -> float:
-        """Factor on the world's consensus gain (set it live with `sim.live.set_gain_scale`)."""
+        """Factor on the world's consensus gain (set it live with `set_gain_scale`)."""
         return self._gain_scale
 
     @property
     def gain(self) -> float:
         """The consensus gain in use now: the world's gain times gain_scale (1/s)."""
         return self._base_gain * self._gain_scale
+
+    def set_gain_scale(self, value: float) -> None:
+        """Scale the world's consensus gain by `value` (> 0); predictions follow the live gain."""
+        if not value > 0:
+            raise ValueError(f"gain_scale must be > 0, got {value}")
+        self._gain_scale = float(value)
+        self.law.gain = self._base_gain * self._gain_scale
+        self.theory = self.predictions()
+
+    def set_safety(self, enabled: bool) -> None:
+        """Switch the safety filter on or off (built on first use if the world had it off); the law may
+        switch its own mode with it (the rendezvous estimator does)."""
+        if enabled and self.safety is None:
+            self.safety = SafetyFilter(self.world, self.lookahead, count=self.count)
+            self.robots.parts.append(self.safety)
+        changed = bool(enabled) != self.safety_enabled
+        self.safety_enabled = bool(enabled)
+        self.robots.cache.limits_changed()  # the cluster radius allows for the margin only with the filter on
+        if changed:
+            self.law.safety_changed(self.safety_enabled)
+
+    def teleport(self, index: int, position: Any, heading: float | None = None) -> None:
+        """Move robot `index` to `position` (m), e.g. dragged with the mouse; the others react from here."""
+        self.physics.teleport(index, position, heading)
+        self._restart_from_here(population_changed=False)
+
+    def add_robot(self, position: Any, heading: float = 0.0) -> int:
+        """Add a robot like its nearest follower at `position` (m); returns its number (the last one).
+
+        It joins proximity graphs by their rule; on a fixed graph it senses (and, if undirected, is sensed
+        by) its nearest robot. The law gives it its state rows (a formation slot where it was put).
+        """
+        position = np.asarray(position, dtype=float).reshape(2)
+        row, nearest = new_robot_row(self.robots, position)
+        poses_before = self.robots.poses.copy()
+        index = self.physics.add_robot(position, float(heading), float(row["radius"]), float(row["mass"]))
+        self.robots.add(**row)
+        if self.static_topology is not None:
+            self.static_topology = with_robot(self.static_topology, nearest)
+        self.law.robot_added(position, poses_before)
+        self._restart_from_here(population_changed=True)
+        return index
+
+    def remove_robot(self, index: int) -> None:
+        """Remove robot `index`; later robots are renumbered down by one (their ids stay)."""
+        if not 0 <= index < self.count:
+            raise IndexError(f"no robot {index} (there are {self.count})")
+        self.physics.remove_robot(index)
+        self.robots.remove(index)
+        if self.static_topology is not None:
+            self.static_topology = without_robot(self.static_topology, index)
+        self.law.robot_removed(index)
+        self.overrides = {k - (k > index): v for k, v in self.overrides.items() if k != index}
+        self._restart_from_here(population_changed=True)
+
+    def _restart_from_here(self, *, population_changed: bool) -> None:
+        """Re-read the state after a live edit; estimates, the prediction and convergence restart here."""
+        robots = self.robots
+        robots.set_motion(*self.physics.read())
+        if population_changed:  # new radii and speeds may reach farther; rows are renumbered
+            self._neighbours = self.neighbour_list()
+            self._recording = False  # the recorder's arrays have a fixed robot count
+            self._held = None
+        self.search = self._neighbours.search(robots.poses[:, :2])
+        self.topology = self.sensor.topology(self.search, self.static_topology)
+        self.initial_poses = robots.poses.copy()
+        self._keep_odometry_anchor()
+        self.metrics.restart()
+        self.law.restart(robots.count)  # consensus estimates start again from here, like the prediction
+        if population_changed:  # a move keeps a fixed graph (and its spectrum); adding or removing does not
+            self.initial_report = analyze(self.topology)
+        self.theory = self.predictions()

@@ -164,7 +164,7 @@ def test_wall_error_bound_holds_and_charges_only_the_robot_s_own_motion():
         sim.step()
         m = sim.measure()
         charged = max(charged, float(m.wall_uncertainty.max(initial=0.0)))
-        now_receiver, now_offset = sim.sensor._walls(sim.poses[:, :2])
+        now_receiver, now_offset = sim.sensor.walls(sim.poses[:, :2])
         compass = np.exp(1j * sim.poses[:, 2])
         measured = rotate_unit(m.wall_relative_position, compass[m.wall_receiver])  # back into the world frame
         for row, robot in enumerate(m.wall_receiver):

@@ -27,7 +27,7 @@ def test_neighbour_list_keeps_int32_pairs_of_exactly_the_pairs_within_cutoff_plu
     positions = rng.uniform(0.0, 12.0, size=(300, 2))
     neighbours = NeighbourList(2.0, 0.4)
     search = neighbours.search(positions)
-    receiver, sender = neighbours._receiver, neighbours._sender
+    receiver, sender = neighbours.candidates
     assert receiver.dtype == np.int32 and sender.dtype == np.int32  # 8 bytes a kept pair, not 16
     offset = positions[sender] - positions[receiver]
     assert (np.hypot(offset[:, 0], offset[:, 1]) <= 2.4).all()
@@ -39,23 +39,23 @@ def test_neighbour_list_keeps_int32_pairs_of_exactly_the_pairs_within_cutoff_plu
     assert near_receiver.dtype == np.int64 and near_sender.dtype == np.int64
 
 
-def test_a_steps_measurements_are_released_before_the_next_neighbour_search():
+def test_a_steps_measurements_are_released_before_the_next_neighbour_search(monkeypatch):
     sim = _swarm()
     kept: list[weakref.ref] = []
     alive_at_search: list[bool] = []
-    measure, search = sim.measure, sim._neighbours.search
+    measure, search = sim.measure, NeighbourList.search
 
     def measure_and_watch() -> Measurements:
         measured = measure()
         kept.append(weakref.ref(measured))
         return measured
 
-    def search_and_check(positions):
+    def search_and_check(self, positions):
         alive_at_search.append(kept[-1]() is not None)
-        return search(positions)
+        return search(self, positions)
 
     sim.measure = measure_and_watch
-    sim._neighbours.search = search_and_check
+    monkeypatch.setattr(NeighbourList, "search", search_and_check)
     for _ in range(3):
         sim.step()
     assert alive_at_search == [False, False, False]  # the record's per-edge arrays and the search's not both alive
@@ -95,17 +95,17 @@ def test_a_kept_measurements_record_is_never_overwritten_by_later_steps(extra):
                 assert now == value, name
 
 
-GATHERED = ("sender_speed", "sender_turn_rate", "sender_budget", "near_radius", "near_max_speed")
+REPORTED = ("sender_speed", "sender_turn_rate", "sender_budget", "near_radius", "near_max_speed")
 
 
 @pytest.mark.parametrize("extra", [
     "",
     "[sensing]\nnoise = 0.01\ndelay = 0.05\ndropout = 0.1\n",
 ])
-def test_what_neighbours_report_is_gathered_on_first_read_and_reads_the_same_steps_later(extra):
-    """A record's reported fields (what each sender or sensed robot says of itself) are not made per edge
-    until read, and a record read 25 steps later gives what a twin run's records read at once gave: the
-    arrays they are gathered from are never written into (under delay, the ring buffer's rows are)."""
+def test_what_neighbours_report_reads_the_same_steps_later(extra):
+    """A record's reported fields (what each sender or sensed robot says of itself) read 25 steps later give
+    what a twin run's records read at once gave: the arrays they come from are never written into (under
+    delay, the ring buffer's rows are)."""
     eager, late = _swarm(40, extra), _swarm(40, extra)
     read_now: list[dict] = []
     kept: list[Measurements] = []
@@ -113,12 +113,11 @@ def test_what_neighbours_report_is_gathered_on_first_read_and_reads_the_same_ste
 
     def measure_and_read() -> Measurements:
         measured = measure_eager()
-        read_now.append({name: getattr(measured, name).copy() for name in GATHERED})
+        read_now.append({name: getattr(measured, name).copy() for name in REPORTED})
         return measured
 
     def measure_and_keep() -> Measurements:
         measured = measure_late()
-        assert not set(GATHERED) & set(vars(measured))  # nothing gathered before it is read
         kept.append(measured)
         return measured
 
@@ -129,11 +128,8 @@ def test_what_neighbours_report_is_gathered_on_first_read_and_reads_the_same_ste
     assert np.array_equal(eager.poses, late.poses)
     assert any(len(m.sender) and len(m.near_receiver) for m in kept)
     for measured, want in zip(kept, read_now, strict=True):
-        for name in GATHERED:
+        for name in REPORTED:
             assert np.array_equal(getattr(measured, name), want[name]), name
-            assert getattr(measured, name) is getattr(measured, name)  # gathered once, then kept
-    with pytest.raises(AttributeError, match="no attribute 'sender_sped'"):
-        kept[0].sender_sped  # noqa: B018 - a misspelt field is still an AttributeError
 
 
 def test_bench_warm_up_takes_the_sparse_graph_analysis_that_large_runs_take(monkeypatch):
@@ -173,17 +169,17 @@ def test_bench_peak_reset_forgets_an_earlier_peak():
     if not bench.reset_peak():
         pytest.skip("no /proc/self/clear_refs here")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    assert peak < bench._rss_bytes() + 20_000_000  # the 40 MB peak is forgotten
+    assert peak < bench._rss_bytes() + 20_000_000  # noqa: SLF001 - the bench reads its resident set so
 
 
 def test_the_last_graphs_search_is_let_go_before_the_next_query(monkeypatch):
-    """Sensor.topology drops its hold on the last proximity graph's search (kept for measure() to reuse its
-    offsets) before the next query allocates, so the two queries' arrays are not alive together."""
+    """Nothing holds the last proximity graph's search when the next graph's query allocates, so the two
+    queries' arrays are not alive together."""
     import robotsim.sensing
 
     sim = _swarm()
     sim.step()
-    last = weakref.ref(sim._search)
+    last = weakref.ref(sim.search)
     alive_at_query: list[bool] = []
     query, topology = robotsim.sensing.radius_queries_bounded, sim.sensor.topology
     building = [False]

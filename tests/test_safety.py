@@ -1,5 +1,6 @@
 """Collision-free rendezvous: the barrier filter, its guarantee and a seeded randomized physics campaign."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,7 +11,7 @@ from robotsim.config import from_dict, loads
 from robotsim.geometry import hex_packing_radius, rotate
 from robotsim.graph import analyze, static_topology
 from robotsim.qp import solve_box_halfplanes
-from robotsim.safety import SafetyFilter, barrier_reach, safety_range_warning
+from robotsim.safety import barrier_distance, barrier_reach, safety_range_warning
 from robotsim.sensing import NeighbourSearch, Sensor
 
 from conftest import WORLDS, world_text
@@ -155,26 +156,39 @@ def test_same_seed_same_trajectory():
     np.testing.assert_array_equal(a.poses, b.poses)
 
 
-def test_alike_robots_take_the_shortcut_to_the_same_constraints(monkeypatch):
-    """With one radius and one max_speed the filter works out the barrier distance once, not per pair:
-    its half-planes must be those of the general per-pair arithmetic, number for number."""
+def test_alike_robots_get_the_half_planes_of_the_per_pair_arithmetic():
+    """With one radius and one max_speed the filter works out the barrier distance once, not per pair: its
+    half-planes are those of the same measurements with one robot that senses nobody made faster (which no
+    pair reads, but which makes the robots unlike, so the filter takes every pair's own numbers)."""
     sim = robotsim.Simulation(robotsim.load_world(WORLDS / "crowd_rendezvous.toml"))
     for _ in range(30):
         sim.step()
     m = sim.measure()
-    f = sim.safety
-    assert f._uniform(m) is not None
-    fast = f.constraints(m)
-    fast_pair = f._pair
-    monkeypatch.setattr(SafetyFilter, "_uniform", lambda self, m: None)
-    general = f.constraints(m)
-    assert len(fast[0]) > 20 and np.any(fast[2] < 0.5)  # crowded: many barriers, some close to binding
-    for a, b in zip(fast + fast_pair, general + f._pair):
+    alone = np.setdiff1d(np.arange(m.count), np.concatenate((m.near_receiver, m.wall_receiver)))
+    assert alone.size and len(np.unique(m.max_speed)) == 1 and len(np.unique(m.radius)) == 1
+    faster = m.max_speed.copy()
+    faster[alone[0]] *= 2
+    alike = sim.safety.constraints(m)
+    unlike = sim.safety.constraints(dataclasses.replace(m, max_speed=faster))
+    assert len(alike[0]) > 20 and np.any(alike[2] < 0.5)  # crowded: many barriers, some close to binding
+    for a, b in zip(alike, unlike, strict=True):
         np.testing.assert_array_equal(a, b)
 
 
-def test_robots_of_two_sizes_take_the_general_path():
-    text = world_text(robots="".join(f"\n[[robots]]\nposition = [{1 + 0.5 * k}, 1.0]\nradius = {0.1 + 0.02 * (k % 2)}\n"
+def test_robots_of_two_sizes_keep_each_pairs_own_barrier_distance():
+    """Robots of two radii: each robot-robot half-plane's bound is that pair's barrier,
+    s gamma (|z|^2 - D^2) / 2 with D = barrier_distance(r_i + r_j) (even shares: one max_speed)."""
+    text = world_text(robots="".join(f"\n[[robots]]\nposition = [{1 + 0.5 * k}, 1.0]\nradius = {0.1 + 0.04 * (k // 2)}\n"
                                      for k in range(4)), graph='kind = "complete"')
     sim = robotsim.Simulation(loads(text, source="w"))
-    assert sim.safety._uniform(sim.measure()) is None
+    m, f = sim.measure(), sim.safety
+    rows, normals, bounds = f.constraints(m)
+    checked = set()
+    for row, z, b in zip(rows, normals, bounds, strict=True):
+        match = np.flatnonzero((m.near_receiver == row) & np.all(m.near_relative_position == z, axis=1))
+        if match.size:
+            p = int(match[0])
+            D = float(barrier_distance(m.radius[row] + m.near_radius[p], f.margin, sim.world, f.limits))
+            assert b == pytest.approx(0.5 * f.gamma * (z @ z - D * D) / 2, rel=1e-12)
+            checked.add(round(D, 9))
+    assert len(checked) >= 2  # pairs of both kinds were met

@@ -39,7 +39,7 @@ def test_add_robot_extends_every_per_robot_array_and_keeps_ids_stable():
     index = sim.live.add_robot([2.0, 3.0], 0.5)
     assert index == 3 and sim.count == 4
     for name in ("radius", "max_speed", "max_turn_rate", "mass", "leader_mask", "ids", "speed_command"):
-        assert len(getattr(sim, name)) == 4, name
+        assert len(getattr(sim.robots, name)) == 4, name
     assert sim.ids.tolist() == [0, 1, 2, 3]
     np.testing.assert_allclose(sim.poses[3], [2.0, 3.0, 0.5])
     assert sim.topology.count == 4 and sim.topology.edge_count == 4
