@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from .config import World
 from .state import StateView
+from .world import World
 
 __all__ = ["Recorder"]
 

@@ -17,7 +17,6 @@ from typing import Any
 import numpy as np
 
 from .actuation import point_to_unicycle
-from .config import World
 from .faults import ProximityFaults, faulty_proximity
 from .geometry import rotate, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
@@ -30,6 +29,7 @@ from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import Measurements, NeighbourList, NeighbourSearch, Sensor, own_motion
 from .state import RobotState, StateView
 from .theory import delay_steps, period_steps, run_predictions
+from .world import World
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
 

@@ -28,10 +28,10 @@ from .geometry import hex_packing_radius, unit_complex
 from .laws import Group
 
 if TYPE_CHECKING:
-    from .config import RobotSpec, World
     from .graph import GraphReport, Topology
     from .laws import Law
     from .sensing import NeighbourSearch
+    from .world import RobotSpec, World
 
 __all__ = ["RobotState", "PerRobot", "StepCache", "StateView", "StepSource", "CLUSTER_FACTOR",
            "cluster_base_radius", "read_only"]
