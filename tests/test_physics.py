@@ -76,7 +76,7 @@ def test_removing_a_robot_keeps_every_robot_driven_by_its_own_command():
     gathered path takes over: each remaining robot must still follow its own (v, omega)."""
     physics = _square()
     physics.remove_robot(2)
-    assert len(set(np.diff(physics._robot_rows).tolist())) > 1  # the rows are no longer evenly spaced
+    assert len(set(np.diff(physics._robot_rows).tolist())) > 1  # noqa: SLF001 - the precondition: uneven rows
     start, _ = physics.read()
     speed = np.linspace(0.1, 0.5, 8)
     poses, sideways = drive(physics, speed, np.zeros(8), 100)  # 1 s straight ahead

@@ -284,7 +284,7 @@ def test_a_worker_s_warm_up_reaches_the_safety_filter_s_compiled_pass():
     """The warm-up steps a crowded built-in world as well as the sweep's own: with numba's cache empty (the first
     sweep after an install) the filter's pass would otherwise compile inside the first task that needs it."""
     code = ("from robotsim.sweep import _warm_up; _warm_up(); import robotsim.kernels as k; "
-            "print(len(k.barrier_filter.signatures))")  # the filter's pass as a step calls it (half-planes and all)
+            "print(len(k.filter_commands.signatures))")  # the filter's pass as a step calls it
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert int(done.stdout.strip()) >= 1

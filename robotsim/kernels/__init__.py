@@ -21,7 +21,6 @@ from .frames import (
     odometry,
     own_motion,
     sensed_measurements,
-    sensed_with_own_motion,
     wall_measurements,
     wall_offsets,
 )
@@ -35,7 +34,7 @@ from .neighbours import (
     smallest_clearance,
     smallest_clearance_within,
 )
-from .physics import aim_angles, unicycle_aim, unicycle_commands, unpack_robots, unpack_state, velocity_records
+from .physics import aim_angles, unicycle_commands, unpack_robots, unpack_state, velocity_records
 from .qp import PARALLEL, TOLERANCE, solve_all, solve_one
 from .safety import (
     AHEAD_SLOPE,
@@ -44,16 +43,15 @@ from .safety import (
     GOAL_TAKEN,
     POCKET_STEP,
     barrier_constraints,
-    barrier_filter,
     filter_commands,
 )
 
 __all__ = [
     "AHEAD_SLOPE", "DEADLOCK_FLOOR", "DEADLOCK_KEPT", "GOAL_TAKEN", "PARALLEL", "POCKET_STEP", "TOLERANCE",
-    "aim_angles", "barrier_constraints", "barrier_filter", "filter_commands", "graph_measurements", "group_by",
+    "aim_angles", "barrier_constraints", "filter_commands", "graph_measurements", "group_by",
     "into_receiver_frames", "largest_move_squared", "nearest_centre_gap", "odometry", "own_motion",
     "pairs_within_radius", "point_condition", "radius_queries", "radius_queries_bounded", "rendezvous_rates",
-    "rendezvous_step", "rms_disagreement", "sensed_measurements", "sensed_with_own_motion", "smallest_clearance",
-    "smallest_clearance_within", "solve_all", "solve_one", "spread_and_speed", "unicycle_aim", "unicycle_commands",
+    "rendezvous_step", "rms_disagreement", "sensed_measurements", "smallest_clearance",
+    "smallest_clearance_within", "solve_all", "solve_one", "spread_and_speed", "unicycle_commands",
     "unpack_robots", "unpack_state", "velocity_records", "wall_measurements", "wall_offsets",
 ]

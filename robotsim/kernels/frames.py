@@ -192,24 +192,3 @@ def sensed_measurements(graph_positions, back_sensed, compass_sensed, receiver, 
     near_relative, near_heading = into_receiver_frames(near_positions, back, compass, near_receiver, near_sender)
     wall_receiver, wall_relative = wall_measurements(positions, arena, walls, reach, obstacles, back)
     return relative, heading, budget, in_degree, near_relative, near_heading, wall_receiver, wall_relative
-
-
-@njit
-def sensed_with_own_motion(before, poses, compass_before, velocities, moved, odometry_out, turn_out, speed_out,
-                           graph_positions, back, compass, receiver, sender, weight, max_speed, near_positions,
-                           near_receiver, near_sender, positions, arena, walls, reach,
-                           obstacles):  # pragma: no cover - compiled
-    """own_motion then sensed_measurements in the current frames, in one call: the same eight arrays.
-
-    A step's measurements without delay in one call: own_motion (each robot's speed into speed_out, its
-    odometry into odometry_out and turn_out when `moved`), then sensed_measurements with every frame the
-    current one (`back`, `compass`: conj(compass) and the compass of `poses`). Returns sensed_measurements'
-    eight arrays."""
-    own_motion(before, poses, compass_before, compass, velocities, moved, odometry_out, turn_out, speed_out)
-    # (the three kernels called here, not through sensed_measurements: each level of calls is compiled again
-    # with its callees, which the first process on a machine pays)
-    relative, heading, budget, in_degree = graph_measurements(graph_positions, back, compass, receiver, sender,
-                                                              weight, max_speed, back.shape[0])
-    near_relative, near_heading = into_receiver_frames(near_positions, back, compass, near_receiver, near_sender)
-    wall_receiver, wall_relative = wall_measurements(positions, arena, walls, reach, obstacles, back)
-    return relative, heading, budget, in_degree, near_relative, near_heading, wall_receiver, wall_relative

@@ -120,14 +120,3 @@ def _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate):  #
     for i in range(u.shape[0]):
         speed[i] = _np_minimum(_np_maximum(u[i, 0], -max_speed[i]), max_speed[i])
         turn_rate[i] = _np_minimum(_np_maximum(u[i, 1] / lookahead, -max_turn_rate[i]), max_turn_rate[i])
-
-
-@njit
-def unicycle_aim(u, lookahead, max_speed, max_turn_rate, state, rows, angle_column, spin_column, dt, speed,
-                 turn_rate):  # pragma: no cover - compiled
-    """unicycle_commands into speed and turn_rate (N,), and aim_angles of the last read (N,) rad, returned.
-
-    A control step's actuation up to numpy's cosines (robotsim.physics.Physics.command_point) in one
-    call: unicycle_commands of u into speed and turn_rate (N,), and aim_angles of the last read, returned."""
-    _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate)
-    return aim_angles(state, rows, angle_column, spin_column, dt)

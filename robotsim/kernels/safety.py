@@ -325,23 +325,6 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
 
 
 @njit
-def barrier_filter(u, targets, has_targets, max_speed, turn_box, near_receiver, near_z, wall_receiver, wall_z,
-                   distance, share, rho, gamma, reach, convention, side_memory, until, step, escape_steps, out):
-    # pragma: no cover - compiled
-    """The whole safety filter of one step (barrier_constraints, then filter_commands) into out (N, 2) m/s.
-
-    The safety filter of one step (robotsim.safety.SafetyFilter without robust tightening) in one call:
-    barrier_constraints' half-planes, then filter_commands over them, into out (N, 2); returns what
-    filter_commands returns. The half-planes, the pairs' distances and touching flags stay inside: the two
-    calls from Python boxed five arrays and unboxed them again (about 0.5 us each at small N)."""
-    rows, normals, bounds, dist, touching = barrier_constraints(near_receiver, near_z, wall_receiver, wall_z,
-                                                                distance, share, rho, gamma, reach, u.shape[0])
-    return filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals, bounds, near_receiver,
-                           near_z, distance, dist, touching, convention, side_memory, until, step, escape_steps,
-                           out)
-
-
-@njit
 def _hypot_below(x, y, limit):  # pragma: no cover - compiled
     """math.hypot(x, y) < limit, exactly, taking the hypotenuse only where the squares cannot decide.
 
