@@ -27,7 +27,7 @@ from .physics import Physics
 from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import Measurements, NeighbourList, NeighbourSearch, Sensor, own_motion
-from .state import RobotState, StateView
+from .state import Observer, RobotState, StateView
 from .theory import delay_steps, period_steps, run_predictions
 from .world import World
 
@@ -355,7 +355,7 @@ class Simulation:
             return rotate(u, wrap_angle(held_headings - headings))
         return u.copy()
 
-    def run(self, duration: float | None = None, *, observers: Iterable[Callable[[StateView], None]] = (),
+    def run(self, duration: float | None = None, *, observers: Iterable[Observer] = (),
             progress: Callable[[int, int], None] | None = None) -> Result:
         """Run to `duration` (default world.sim.duration); observers get `self.view` after every control step."""
         duration = self.world.sim.duration if duration is None else duration

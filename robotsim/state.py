@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from .sensing import NeighbourSearch
     from .world import RobotSpec, World
 
-__all__ = ["RobotState", "PerRobot", "StepCache", "StateView", "StepSource", "CLUSTER_FACTOR",
+__all__ = ["RobotState", "PerRobot", "StepCache", "StateView", "StepSource", "Observer", "CLUSTER_FACTOR",
            "cluster_base_radius", "read_only"]
 
 CLUSTER_FACTOR = 1.5  # cluster radius allowed, in hexagonal-packing radii
@@ -399,4 +399,4 @@ class StateView:
         return self._source.law.driven(self.group())
 
 
-Observer = Callable[[StateView], None]
+Observer = Callable[[StateView], None]  # what Simulation.run calls after every control step

@@ -15,7 +15,7 @@ def sim_of(**tables):
 
 
 def edges(topology):
-    return sorted(zip(topology.sender.tolist(), topology.receiver.tolist()))
+    return sorted(zip(topology.sender.tolist(), topology.receiver.tolist(), strict=True))
 
 
 def test_with_and_without_robot_keep_fixed_graphs_consistent():
@@ -150,3 +150,58 @@ def test_safety_can_be_switched_on_in_a_world_without_it():
     sim.live.set_safety(True)
     sim.step()
     assert sim.safety is not None and sim.safety_enabled
+
+
+def test_every_stages_per_robot_memory_follows_robots_added_and_removed():
+    """A delayed, lossy world with faulty proximity sensing and a robust filter (a delay history, a filter's
+    escape memory and a proximity memory, all per robot) keeps stepping through additions and removals, and
+    every record has the robots of the step it was made in."""
+    sim = sim_of(sensing="noise = 0.005\ndelay = 0.03\ndropout = 0.1\nfaults = \"all\"",
+                 safety="enabled = true\nrobust = true")
+    counts = []
+    for step in range(40):
+        if step == 10:
+            sim.add_robot([1.0, 1.0])
+        if step == 20:
+            sim.remove_robot(0)
+        if step == 30:
+            sim.add_robot([4.0, 3.0], 1.0)
+        m = sim.measure()
+        assert m.count == sim.count == len(m.speed) == len(m.odometry) == len(m.frame_turn)
+        sim.step()
+        counts.append(sim.count)
+        assert np.isfinite(sim.poses).all()
+    assert counts[9] == 3 and counts[10] == 4 and counts[20] == 3 and counts[39] == 4
+
+
+def test_observers_read_a_view_that_cannot_write_the_state():
+    sim = sim_of()
+    seen = []
+
+    def observer(view):
+        seen.append((view.steps, view.time, view.count))
+        with pytest.raises(ValueError, match="read-only"):
+            view.poses[0, 0] = 99.0
+        with pytest.raises(ValueError, match="read-only"):
+            view.radius[0] = 1.0
+        with pytest.raises(AttributeError):
+            view.time = 3.0
+
+    sim.run(0.05, observers=[observer])
+    assert [s[0] for s in seen] == list(range(6)) and seen[-1][1] == pytest.approx(0.05)
+    assert isinstance(sim.view, robotsim.state.StateView) and not hasattr(sim.view, "step")
+
+
+def test_what_is_derived_from_the_poses_follows_a_live_move():
+    """The compass, the poses handed out and the disagreement are derived once per state and derived again
+    after a robot is moved (the cache is told, not keyed on which array holds the poses)."""
+    sim = sim_of()
+    sim.step()
+    before = (sim.disagreement(), sim.poses.copy(), sim.view.compass.copy())
+    sim.teleport(0, [5.0, 3.5], 1.0)
+    assert sim.poses[0, 2] == pytest.approx(1.0) and not np.array_equal(sim.poses, before[1])
+    assert sim.view.compass[0] == pytest.approx(np.exp(1j))
+    points = sim.driven()
+    centred = points - points.mean(axis=0)
+    assert sim.disagreement() == pytest.approx(np.sqrt((centred ** 2).sum(axis=1).mean()), rel=1e-12)
+    assert sim.disagreement() != before[0]
