@@ -39,8 +39,14 @@ def check_output_path(path: Path, option: str, suffixes: tuple[str, ...]) -> Pat
     probe = parent
     while not probe.exists():
         probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK):
+    if not probe.is_dir():
+        raise UsageError(f"{option} {path}: {probe} is a file, not a directory")
+    if not os.access(probe, os.W_OK):
         raise UsageError(f"{option} {path}: directory {probe} is not writable")
+    try:  # what the permission bits cannot tell (/proc, a read-only mount): make the hidden temporary, then drop it
+        fileio.PendingFile(path).discard()
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot be written: {exc.strerror or exc}") from None
     return path
 
 
@@ -71,7 +77,7 @@ def info(message: str) -> None:
 
 @together()  # the video, summary, log and figure of a run: all of them or, if it fails or is interrupted, none
 def cmd_run(args: argparse.Namespace) -> int:
-    world = load(args.world, overrides=parse_sets(args.set))
+    world = load(args.world, overrides=parse_sets(args.set), overrides_from="--set")
     out_dir = Path("out")
     video = None if args.no_video else check_output_path(
         Path(args.output) if args.output else out_dir / f"{world.stem}.mp4", "-o", (".mp4",))
@@ -552,7 +558,7 @@ def _main(argv: Sequence[str] | None) -> int:
         if fileio.stop_requested is not None:  # a signal stopped the encoder or the write: its line, not this one
             raise
         if isinstance(exc, OSError) and exc.filename is not None:
-            reason = f"cannot write {exc.filename}: {exc.strerror or exc}"
+            reason = f"cannot write {fileio.shown_path(exc.filename)}: {exc.strerror or exc}"
         else:
             reason = str(exc)
         print(f"robotsim: {reason}; {kept_since(already)}", file=sys.stderr)

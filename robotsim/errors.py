@@ -11,7 +11,23 @@ __all__ = ["ConfigError", "OutputError", "UsageError"]
 
 
 class ConfigError(ValueError):
-    """A problem in a world file, worded for the user: ``FILE: key.path: what is wrong``."""
+    """A problem in a world file, worded for the user: ``FILE: key.path: what is wrong``.
+
+    Errors about one key also carry its parts (`source`, `key`, `reason`; None otherwise), so that a caller
+    can say where the value came from (`--set key.path: what is wrong` for a command-line override).
+    """
+
+    def __init__(self, message: str, *, source: str | None = None, key: str | None = None,
+                 reason: str | None = None) -> None:
+        super().__init__(message)
+        self.source = source
+        self.key = key
+        self.reason = reason
+
+    @classmethod
+    def at(cls, source: str, key: str, reason: str) -> ConfigError:
+        """The error ``SOURCE: KEY: REASON`` with its parts kept."""
+        return cls(f"{source}: {key}: {reason}", source=source, key=key, reason=reason)
 
 
 class UsageError(Exception):

@@ -22,9 +22,10 @@ from types import TracebackType
 from typing import IO, Any
 
 __all__ = ["PendingFile", "write_atomic", "write_json_atomic", "replacing", "together", "discard_pending",
-           "committed"]
+           "committed", "shown_path"]
 
 _PENDING: set[Path] = set()  # temporaries not yet committed or discarded, in this process
+_TARGET_OF: dict[Path, Path] = {}  # every temporary this process made -> its target (for errors worded to users)
 _COMMITTED: list[Path] = []  # final paths renamed into place, in order (what an interrupted command did write)
 _HELD: list[list[PendingFile]] = []  # open together() blocks, innermost last: commits waiting for the block's end
 stop_requested: int | None = None  # a signal number once SIGINT/SIGTERM arrived (robotsim.interrupts sets it)
@@ -42,18 +43,23 @@ class PendingFile:
         self.target = Path(target)
         self.fsync = fsync
         missing = [d for d in (self.target.parent, *self.target.parent.parents) if not d.exists()]
-        self.target.parent.mkdir(parents=True, exist_ok=True)
         self._created = missing  # directories made for this file, innermost first: removed again on discard
         stem, suffix = self.target.stem, self.target.suffix
-        while True:  # O_EXCL: a fresh name, never someone else's file; mode 0666 lets the umask decide
-            temporary = self.target.with_name(f".{stem}.{secrets.token_hex(4)}.partial{suffix}")
-            try:
-                descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-            except FileExistsError:
-                continue
-            break
+        try:
+            self.target.parent.mkdir(parents=True, exist_ok=True)
+            while True:  # O_EXCL: a fresh name, never someone else's file; mode 0666 lets the umask decide
+                temporary = self.target.with_name(f".{stem}.{secrets.token_hex(4)}.partial{suffix}")
+                try:
+                    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+                except FileExistsError:
+                    continue
+                break
+        except OSError as exc:  # worded with the user's path: the hidden temporary is not theirs to know
+            self._remove_created()
+            raise OSError(exc.errno, exc.strerror, str(self.target)) from None
         os.close(descriptor)
         _PENDING.add(temporary)
+        _TARGET_OF[temporary] = self.target
         self.path = temporary  # where the data goes until commit()
         self.done = False
 
@@ -95,6 +101,10 @@ class PendingFile:
         self.done = True
         self.path.unlink(missing_ok=True)
         _PENDING.discard(self.path)
+        self._remove_created()
+
+    def _remove_created(self) -> None:
+        """Remove the directories made for this file, innermost first, while they are empty."""
         for directory in self._created:  # only if still empty: another output may live there by now
             try:
                 directory.rmdir()
@@ -177,6 +187,11 @@ def discard_pending() -> list[Path]:
         temporary.unlink(missing_ok=True)
     _PENDING.clear()
     return removed
+
+
+def shown_path(name: str | os.PathLike[str]) -> str:
+    """The path to show a user for a file name in an error: a pending temporary's target, else `name` itself."""
+    return str(_TARGET_OF.get(Path(name), name))
 
 
 def committed() -> list[Path]:

@@ -1,6 +1,7 @@
 """World-file validation: every key checked, one clear line per problem."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -188,3 +189,78 @@ def test_world_specs_import_nothing_else_of_robotsim():
     code = "import sys, robotsim.world; print(sorted(m for m in sys.modules if m.startswith('robotsim')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "['robotsim', 'robotsim.world']"
+
+
+# --------------------------------------------------------------------------- files that are not world files
+
+
+def _check(path, *, timeout: float = 20.0):
+    """`robotsim check PATH` in a subprocess limited to 2 GiB of memory: (exit status, stderr)."""
+    import resource
+    import subprocess
+    import sys
+
+    def limit_memory() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (2**31, 2**31))
+
+    proc = subprocess.run([sys.executable, "-m", "robotsim", "check", str(path)], capture_output=True, text=True,
+                          timeout=timeout, preexec_fn=limit_memory)
+    return proc.returncode, proc.stderr
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="needs /dev/zero")
+def test_a_device_is_refused_before_it_is_read():
+    code, err = _check("/dev/zero")
+    assert code == 2 and err == "/dev/zero: is a character device, not a world file (a regular file)\n"
+
+
+def test_a_fifo_is_refused_without_waiting_for_a_writer(tmp_path):
+    fifo = tmp_path / "w.toml"
+    os.mkfifo(fifo)
+    code, err = _check(fifo)  # without the check, opening it blocks until the timeout
+    assert code == 2 and err == f"{fifo}: is a FIFO, not a world file (a regular file)\n"
+
+
+def test_a_file_over_the_size_limit_is_refused(tmp_path):
+    from robotsim.config import MAX_FILE_BYTES, load
+
+    path = tmp_path / "big.toml"
+    text = world_text()
+    path.write_text(text + "#" * (MAX_FILE_BYTES - len(text) - 1) + "\n")  # exactly at the limit: read
+    assert load(path).robots.count == 3
+    with path.open("a") as handle:
+        handle.write("#")
+    with pytest.raises(ConfigError) as info:
+        load(path)
+    assert str(info.value) == f"{path}: is over 1 MiB, the limit for a world file"
+
+
+def test_symbolic_links_that_lead_nowhere_say_so(tmp_path):
+    from robotsim.config import load
+
+    (tmp_path / "a.toml").symlink_to(tmp_path / "b.toml")
+    (tmp_path / "b.toml").symlink_to(tmp_path / "a.toml")
+    with pytest.raises(ConfigError) as info:
+        load(tmp_path / "a.toml")
+    assert str(info.value) == f"{tmp_path / 'a.toml'}: a loop of symbolic links, not a world file"
+    (tmp_path / "gone.toml").symlink_to("missing.toml")
+    with pytest.raises(ConfigError) as info:
+        load(tmp_path / "gone.toml")
+    assert str(info.value) == f"{tmp_path / 'gone.toml'}: a symbolic link to missing.toml, which does not exist"
+
+
+@pytest.mark.parametrize("text, expected", [
+    ('seed = 1\nseed = 2\n', "seed: invalid TOML: the key is given twice (line 2)"),
+    ('[sim]\ndt = 0.01\n"dt" = 0.02\n', "sim.dt: invalid TOML: the key is given twice (line 3)"),
+    ('[[robots]]\nposition = [1, 1]\n[[robots]]\nposition = [2, 2]\nposition = [3,\n  3]\n',
+     "robots[1].position: invalid TOML: the key is given twice (line 6)"),
+    ('[sim]\ndt = 0.01\n\n[sim]\nduration = 2\n', "sim: invalid TOML: the table is declared twice (line 4)"),
+])
+def test_a_key_or_table_given_twice_is_named(text, expected):
+    assert error_of(text).startswith(f"w.toml: {expected}")
+
+
+def test_a_sweep_file_given_as_a_world_says_to_use_sweep():
+    sweep = 'world = "fig9.toml"\n[[axes]]\nkey = "controller.gain"\nvalues = [1, 2]\n'
+    assert error_of(sweep) == ("w.toml: world: unknown key; this looks like a sweep file (it names a world to "
+                               "vary): run it with robotsim sweep w.toml")

@@ -105,3 +105,37 @@ def test_discard_removes_directories_it_made_when_empty(tmp_path: Path) -> None:
     pending = PendingFile(tmp_path / "a" / "b" / "x.json")
     pending.discard()
     assert os.listdir(tmp_path / "a") == ["keep.txt"]
+
+
+def test_a_temporary_that_cannot_be_made_is_reported_with_the_users_path(tmp_path: Path) -> None:
+    (tmp_path / "plain").write_text("a file, not a folder")
+    target = tmp_path / "plain" / "x.mp4"
+    with pytest.raises(OSError) as info:
+        PendingFile(target)
+    assert info.value.filename == str(target)
+    pending = PendingFile(tmp_path / "movie.mp4")
+    assert fileio.shown_path(pending.path) == str(tmp_path / "movie.mp4")
+    pending.discard()
+    assert fileio.shown_path(pending.path) == str(tmp_path / "movie.mp4")  # still, for the error after discard
+    assert fileio.shown_path("/elsewhere/x") == "/elsewhere/x"
+
+
+@pytest.mark.parametrize("option", ["-o", "--summary"])
+def test_an_output_under_a_regular_file_says_so(tmp_path: Path, capsys, option: str) -> None:
+    from robotsim.cli import main
+
+    (tmp_path / "plain").write_text("a file, not a folder")
+    target = tmp_path / "plain" / ("x.mp4" if option == "-o" else "x.json")
+    assert main(["run", "head_on_ring", "--no-video" if option != "-o" else "-q", option, str(target)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"{option} {target}: {tmp_path / 'plain'} is a file, not a directory\n"
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs /proc")
+def test_an_output_in_proc_is_refused_at_once_naming_the_users_path(tmp_path: Path, capsys) -> None:
+    from robotsim.cli import main
+
+    assert main(["run", "head_on_ring", "-o", "/proc/x.mp4"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("-o /proc/x.mp4: cannot be written: ") and "partial" not in err
+    assert err.count("\n") == 1

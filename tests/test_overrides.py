@@ -88,3 +88,22 @@ def test_run_bad_set_exits_2_with_one_line(tmp_path, capsys, setting, message):
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and "Traceback" not in err
     assert not summary.exists()
+
+
+@pytest.mark.parametrize("setting, expected", [
+    ("controller.gian=2", "--set controller.gian: unknown key; did you mean 'gain'?"),
+    ("sensing.delay=-1", "--set sensing.delay: must be >= 0, got -1"),
+    ('graph={kind = "rign"}', "--set graph.kind: unknown value 'rign'"),
+    ("robots[9].count=5", "--set robots[9]: no such element (the file has 1)"),
+])
+def test_run_set_errors_are_blamed_on_set_not_on_the_file(tmp_path, capsys, setting, expected):
+    assert main(["run", str(CROWD), "--no-video", "--summary", str(tmp_path / "s.json"), "--set", setting]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(expected) and err.count("\n") == 1
+
+
+def test_a_file_error_that_an_override_caused_names_the_override(tmp_path, capsys):
+    assert main(["run", str(CROWD), "--no-video", "--set", "robots[0].count=5000"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"{CROWD}: robots[0].placement.region: too small for 5000 robots")
+    assert err.endswith("(with --set robots[0].count)")

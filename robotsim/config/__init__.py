@@ -33,7 +33,7 @@ from ..world import (
     TrajectorySpec,
     World,
 )
-from .files import load, loads, read_text_file
+from .files import load, loads, parse_toml, read_text_file
 from .limits import (
     MAX_FILE_BYTES,
     MAX_FRAMES,
@@ -66,6 +66,7 @@ __all__ = [
     "loads",
     "from_dict",
     "read_text_file",
+    "parse_toml",
     "apply_overrides",
     "GRAPH_KINDS",
     "TRAJECTORY_KINDS",

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..world import (
     FAULT_CHANNELS,
     GRAPH_KINDS,
@@ -38,6 +39,9 @@ TOP_KEYS = ("name", "seed", "sim", "arena", "robot", "robots", "obstacles", "gra
 
 def from_dict(data: dict[str, Any], *, source: str = "<dict>") -> World:
     """Validate a world given as the dict a TOML file parses to."""
+    if isinstance(data, dict) and "world" in data and "robots" not in data:
+        raise ConfigError.at(source, "world", f"unknown key; this looks like a sweep file (it names a world "
+                                              f"to vary): run it with robotsim sweep {source}")
     top = Table(source, "", data, TOP_KEYS)
     name = top.string("name", default=None) or os.path.splitext(os.path.basename(source))[0]
     seed = top.integer("seed", default=0, minimum=0, maximum=limits.MAX_SEED)

@@ -41,7 +41,7 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], *, sourc
         parts = keypath.split(".") if isinstance(keypath, str) else []
         matches = [_KEY_PART.match(part) for part in parts]
         if not parts or not all(matches):
-            raise ConfigError(f"{source}: {keypath}: not a key path (like controller.gain or robots[0].count)")
+            raise ConfigError.at(source, keypath, "not a key path (like controller.gain or robots[0].count)")
         node: Any = data
         walked = ""
         steps: list[tuple[str, str | int]] = []  # (key path so far, key or index)
@@ -57,16 +57,16 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], *, sourc
             last = k == len(steps) - 1
             if isinstance(key, int):
                 if not isinstance(node, list):
-                    raise ConfigError(f"{source}: {where}: {where.rsplit('[', 1)[0]} is not an array")
+                    raise ConfigError.at(source, where, f"{where.rsplit('[', 1)[0]} is not an array")
                 if key >= len(node):
-                    raise ConfigError(f"{source}: {where}: no such element (the file has {len(node)})")
+                    raise ConfigError.at(source, where, f"no such element (the file has {len(node)})")
                 if last:
                     node[key] = plain_value(value)
                 else:
                     node = node[key]
                 continue
             if not isinstance(node, dict):
-                raise ConfigError(f"{source}: {where}: {steps[k - 1][0]} is not a table")
+                raise ConfigError.at(source, where, f"{steps[k - 1][0]} is not a table")
             if last:
                 node[key] = plain_value(value)
             else:

@@ -35,7 +35,7 @@ class Table:
         return f"{self.path}.{name}" if self.path else name
 
     def error_at(self, keypath: str, message: str) -> ConfigError:
-        return ConfigError(f"{self.source}: {keypath}: {message}")
+        return ConfigError.at(self.source, keypath, message)
 
     def error(self, name: str, message: str) -> ConfigError:
         return self.error_at(self.key(name), message)

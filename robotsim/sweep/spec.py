@@ -7,7 +7,6 @@ import itertools
 import json
 import math
 import os
-import tomllib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import ConfigError, apply_overrides, from_dict, read_text_file
+from ..config import ConfigError, apply_overrides, from_dict, parse_toml, read_text_file
 from ..config import Table as _Table
 from .table import _cell
 
@@ -115,26 +114,20 @@ _SWEEP_KEYS = ("world", "seed", "seeds", "mode", "samples", "metrics", "set", "a
 
 def loads_sweep(text: str, *, source: str = "<string>", world_text: str | None = None) -> Sweep:
     """Validate a sweep given as TOML text; `world` is read relative to `source`'s folder unless `world_text`."""
-    text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark, as world files allow
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    data = parse_toml(text, source)  # a byte-order mark allowed, as in world files
     top = _Table(source, "", data, _SWEEP_KEYS)
     world_rel = top.string("world", required=True)
     assert world_rel is not None
     world_path = os.path.normpath(os.path.join(os.path.dirname(source), world_rel))
     if world_text is None:
         try:
-            world_text = Path(world_path).read_bytes().decode("utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            reason = "file not found" if isinstance(exc, FileNotFoundError) else \
-                getattr(exc, "strerror", None) or "not a UTF-8 text file"
-            raise top.error("world", f"{world_path}: {reason}") from None
+            world_text = read_text_file(world_path, "a world file")
+        except ConfigError as exc:
+            raise top.error("world", str(exc)) from None
     try:
-        world_data = tomllib.loads(world_text.removeprefix("\ufeff"))
-    except tomllib.TOMLDecodeError as exc:
-        raise top.error("world", f"{world_path}: invalid TOML: {exc}") from None
+        world_data = parse_toml(world_text, world_path)
+    except ConfigError as exc:
+        raise top.error("world", str(exc)) from None
     seed = top.integer("seed", 0, minimum=0)
     seeds = top.integer("seeds", 1, minimum=1)
     mode = top.string("mode", "grid", choices=MODES)
