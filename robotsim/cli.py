@@ -14,6 +14,7 @@ from . import fileio
 from .config import ConfigError, load
 from .errors import OutputError, UsageError
 from .fileio import committed, kept_since, together, write_json_atomic
+from .heap import keep_freed_arrays
 from .interrupts import guarded
 from .progress import Progress
 
@@ -39,8 +40,14 @@ def check_output_path(path: Path, option: str, suffixes: tuple[str, ...]) -> Pat
     probe = parent
     while not probe.exists():
         probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK):
+    if not probe.is_dir():
+        raise UsageError(f"{option} {path}: {probe} is a file, not a directory")
+    if not os.access(probe, os.W_OK):
         raise UsageError(f"{option} {path}: directory {probe} is not writable")
+    try:  # what the permission bits cannot tell (/proc, a read-only mount): make the hidden temporary, then drop it
+        fileio.PendingFile(path).discard()
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot be written: {exc.strerror or exc}") from None
     return path
 
 
@@ -71,7 +78,7 @@ def info(message: str) -> None:
 
 @together()  # the video, summary, log and figure of a run: all of them or, if it fails or is interrupted, none
 def cmd_run(args: argparse.Namespace) -> int:
-    world = load(args.world, overrides=parse_sets(args.set))
+    world = load(args.world, overrides=parse_sets(args.set), overrides_from="--set")
     out_dir = Path("out")
     video = None if args.no_video else check_output_path(
         Path(args.output) if args.output else out_dir / f"{world.stem}.mp4", "-o", (".mp4",))
@@ -408,13 +415,14 @@ def cmd_worlds(args: argparse.Namespace) -> int:
         if destination.exists() and not destination.is_dir():
             raise UsageError(f"--copy {destination}: is not a directory")
         try:
-            written = copy_worlds(destination)
-        except FileExistsError as exc:
-            raise UsageError(f"--copy {destination}: {exc} already exists; nothing copied") from None
+            written, kept = copy_worlds(destination)
         except OSError as exc:
             raise UsageError(f"--copy {destination}: {exc.strerror or exc}") from None
         if not args.quiet:
-            info(f"{len(written)} worlds -> {destination}/ (edit them, then robotsim run {destination}/NAME.toml)")
+            count = f"{len(written)} world{'' if len(written) == 1 else 's'}"
+            names = ", ".join(p.name for p in kept[:4]) + (f" and {len(kept) - 4} more" if len(kept) > 4 else "")
+            note = f"; kept the {len(kept)} already there ({names})" if kept else ""
+            info(f"{count} -> {destination}/ (edit them, then robotsim run {destination}/NAME.toml){note}")
         return 0
     width = max(len(name) for name in worlds)
     for name, path in worlds.items():
@@ -427,7 +435,8 @@ def cmd_worlds(args: argparse.Namespace) -> int:
 @command
 def _worlds_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("worlds", help="list the shipped worlds (any command takes their names), or copy them")
-    p.add_argument("--copy", metavar="DIR", help="copy every shipped world file into DIR for editing")
+    p.add_argument("--copy", metavar="DIR",
+                   help="copy the shipped world files into DIR for editing (files already there are kept)")
     p.add_argument("-q", "--quiet", action="store_true", help="no closing line (how many worlds, where)")
     p.set_defaults(func=cmd_worlds)
 
@@ -584,6 +593,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None) -> int:
     already = len(committed())
+    keep_freed_arrays()  # this process runs simulations: each step's fresh arrays reuse the last step's memory
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -601,7 +611,7 @@ def _main(argv: Sequence[str] | None) -> int:
         if fileio.stop_requested is not None:  # a signal stopped the encoder or the write: its line, not this one
             raise
         if isinstance(exc, OSError) and exc.filename is not None:
-            reason = f"cannot write {exc.filename}: {exc.strerror or exc}"
+            reason = f"cannot write {fileio.shown_path(exc.filename)}: {exc.strerror or exc}"
         else:
             reason = str(exc)
         print(f"robotsim: {reason}; {kept_since(already)}", file=sys.stderr)

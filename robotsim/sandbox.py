@@ -27,11 +27,11 @@ import numpy as np  # noqa: E402
 import pygame  # noqa: E402
 
 from . import render  # noqa: E402
-from .config import World  # noqa: E402
 from .fileio import replacing  # noqa: E402
 from .graph import analyze  # noqa: E402
 from .scene import make_renderer, scene_of, title_of  # noqa: E402
 from .simulation import Simulation  # noqa: E402
+from .world import World  # noqa: E402
 
 if TYPE_CHECKING:
     from .graph import Topology
@@ -547,7 +547,7 @@ class Sandbox:
     def draw(self) -> pygame.Surface:
         """The scene (the video renderer), the HUD strip and, with H, the help overlay."""
         sim = self.sim
-        scene = scene_of(sim)
+        scene = scene_of(sim.view)
         self.renderer.title = title_of(self.world.name, sim.safety_enabled)
         if self.renderer.draw_graph and scene["edges"] is None:
             scene["edges"] = sim.topology.undirected_pairs()

@@ -221,7 +221,8 @@ def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
     # filter_commands asks solve_one's first question itself (no call for robots with nothing binding):
     # its slide must stay solve_one's, bit for bit, infeasible starts (b < 0, zero normals) and their
     # relaxed retry included. No proximity pairs: no deadlock rule, so out = the slide, then the unicycle step.
-    from robotsim.kernels import _forward_interval, solve_one
+    from robotsim.kernels import solve_one
+    from robotsim.kernels.safety import _forward_interval
 
     n = 400
     # zero normals (infeasible where b < 0) and b < 0 somewhere: infeasible starts
@@ -249,11 +250,11 @@ def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
 def test_hypotenuse_comparisons_by_squares_are_exact():
     # the deadlock rule decides |u| > floor and |s| < share |u| by squares away from the boundary; at it
     # (and outside the squares' float range) by the hypotenuses themselves: always the answer of the
-    # compiled math.hypot it replaced (libm's, which can differ from CPython's in the last bit)
+    # compiled math.hypot (libm's, which can differ from CPython's in the last bit)
     import math
 
     from robotsim._jit import njit
-    from robotsim.kernels import _hypot_above, _share_below
+    from robotsim.kernels.safety import _hypot_above, _share_below
 
     above = njit(lambda a, b, c: math.hypot(a, b) > c)
     below = njit(lambda a, b, p, q, s: math.hypot(a, b) < s * math.hypot(p, q))
@@ -276,7 +277,7 @@ def test_hypotenuse_comparisons_by_squares_are_exact():
 
 
 def test_run_starts_are_the_counting_sorts_offsets_and_tell_the_order():
-    from robotsim.kernels import _run_starts
+    from robotsim.kernels.common import _run_starts
 
     rng = np.random.default_rng(4)
     for n, k in ((1, 0), (1, 5), (7, 0), (7, 3), (50, 400), (50, 20)):  # values absent at either end too
@@ -290,7 +291,7 @@ def test_run_starts_are_the_counting_sorts_offsets_and_tell_the_order():
 
 
 def _barrier_numpy(i, z, k, w, distance, share, rho, gamma, reach):
-    """The centre barriers as the numpy code built them: rows grouped by robot by a stable sort of the
+    """The centre barriers built with numpy, as a reference: rows grouped by robot by a stable sort of the
     pairs' then the walls' rows, b = share gamma (|z|^2 - D^2) / 2 and gamma (|w|^2 - rho^2) / 2."""
     zz = z[:, 0] * z[:, 0] + z[:, 1] * z[:, 1]
     dist = np.sqrt(zz)
