@@ -40,13 +40,16 @@ def format_duration(seconds: float) -> str:
 
 def terminal_columns(stream: TextIO) -> int:
     """The width of the terminal `stream` writes to: $COLUMNS if set, else the stream's own terminal, else
-    shutil's answer (stdout's terminal, or 80)."""
+    shutil's answer (stdout's terminal, or 80). A terminal that reports 0 columns (a pty whose size was never
+    set) counts as unknown."""
     if "COLUMNS" not in os.environ:
         try:
-            return os.get_terminal_size(stream.fileno()).columns
+            columns = os.get_terminal_size(stream.fileno()).columns
         except (AttributeError, OSError, ValueError):
-            pass
-    return shutil.get_terminal_size().columns
+            columns = 0
+        if columns > 0:
+            return columns
+    return shutil.get_terminal_size().columns or 80
 
 
 class Progress:

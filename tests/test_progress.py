@@ -89,6 +89,17 @@ def test_the_terminal_width_comes_from_columns_or_the_stream(monkeypatch):
     assert terminal_columns(Terminal()) == 57
     monkeypatch.delenv("COLUMNS")
     assert terminal_columns(Terminal()) >= 1  # a StringIO has no terminal: shutil's answer (stdout's, or 80)
+    import os
+    import pty
+
+    leader, follower = pty.openpty()  # a terminal whose size was never set reports 0 columns: unknown
+    try:
+        with os.fdopen(os.dup(follower), "w") as unsized:
+            assert os.get_terminal_size(unsized.fileno()).columns == 0
+            assert terminal_columns(unsized) >= 1
+    finally:
+        os.close(leader)
+        os.close(follower)
 
 
 def test_eta_follows_the_recent_rate_when_a_run_slows():

@@ -575,9 +575,10 @@ def test_a_run_that_kills_its_worker_inside_a_chunk_is_alone_to_blame(tmp_path):
 
 def test_a_raising_or_nonfinite_run_is_a_failed_row(tmp_path, monkeypatch):
     from robotsim.simulation import Simulation
+    from robotsim.state import StateView
 
     real_step = Simulation.step
-    real_poses = Simulation.poses
+    real_poses = StateView.poses  # what the task's observer reads
 
     def step(self):
         if self.world.controller.gain == 0.5 and self.world.sensing.delay > 0 and self.steps == 3:
@@ -592,7 +593,7 @@ def test_a_raising_or_nonfinite_run_is_a_failed_row(tmp_path, monkeypatch):
         return value
 
     monkeypatch.setattr(Simulation, "step", step)
-    monkeypatch.setattr(Simulation, "poses", property(poses))
+    monkeypatch.setattr(StateView, "poses", property(poses))
     outcome = run_sweep(load_sweep(write_sweep(tmp_path)), tmp_path / "out", serial=True, progress=False)
     assert (outcome.ok, outcome.failed) == (4, 4)
     rows = read_runs(tmp_path / "out" / "runs.csv")
@@ -891,7 +892,13 @@ def test_a_module_law_runs_on_a_cluster_started_by_hand(tmp_path, hand_started_c
     monkeypatch.chdir(tmp_path)  # the sweep's paths are relative, as a user types them
     sweep = load_sweep("lab/alpha.toml")
     assert [module.name for module in sweep.modules] == ["finite_time"]
-    outcome = run_sweep(sweep, tmp_path / "out", scheduler=hand_started_cluster, progress=False, dashboard=False)
+    said: list[str] = []
+    outcome = run_sweep(sweep, tmp_path / "out", scheduler=hand_started_cluster, progress=False, info=said.append)
+    import importlib.util
+
+    # its address is printed only where the scheduler can serve the dashboard (the same environment's bokeh)
+    assert any(m.startswith("dashboard: http") for m in said) == (importlib.util.find_spec("bokeh") is not None)
+    assert not [m for m in said if "not available" in m]
     rows = read_runs(tmp_path / "out" / "runs.csv")
     assert [(row["status"], row["error"]) for row in rows] == [("ok", "")] * 2
     assert outcome.ok == 2 and {row["law"] for row in rows} == {"finite_time"}

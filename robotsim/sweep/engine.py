@@ -114,6 +114,7 @@ class _Engine:
                 raise UsageError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: "
                                  f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
             self.describe = {"engine": "dask", "scheduler": scheduler}
+            has_bokeh = _scheduler_has_bokeh(self.client)
         else:
             count = workers or default_workers()
             has_bokeh = _has_bokeh()
@@ -153,10 +154,11 @@ class _Engine:
             self.client.register_plugin(IgnoreInterrupts(), name="robotsim-ignore-interrupts")
             self.describe = {"engine": "dask LocalCluster", "scheduler": self.cluster.scheduler_address,
                              "workers": count}
-            if dashboard and not has_bokeh:
-                info("dashboard: not available (the Dask dashboard needs bokeh: pip install \"bokeh>=3.1\")")
-            if not has_bokeh:
-                dashboard = False
+        if dashboard and not has_bokeh:
+            where = "the scheduler at " + scheduler if scheduler else "this machine"
+            info(f"dashboard: not available (the Dask dashboard needs bokeh on {where}: pip install \"bokeh>=3.1\")")
+        if not has_bokeh:
+            dashboard = False  # its address would serve no dashboard
         if dashboard is not False:
             try:
                 link = self.client.dashboard_link
@@ -205,6 +207,15 @@ def _has_bokeh() -> bool:
     import importlib.util
 
     return importlib.util.find_spec("bokeh") is not None
+
+
+def _scheduler_has_bokeh(client: Any) -> bool:
+    """Whether an existing cluster's scheduler can serve the dashboard (True when it cannot be asked: a
+    scheduler without robotsim installed; its address is then printed as before)."""
+    try:
+        return bool(client.run_on_scheduler(_has_bokeh))
+    except Exception:
+        return True
 
 
 # A Dask task costs this machine about 4-6 ms of CPU in the sweep's process (scheduler, client) and as much in its
