@@ -240,6 +240,19 @@ def test_metric_names_are_checked_before_any_run_naming_where_they_came_from(tmp
     assert not out.exists()
 
 
+def test_a_world_that_cannot_be_built_leaves_its_metric_names_to_the_runs(tmp_path, monkeypatch, capsys):
+    """Checking the names builds one run's world; if that raises, the dry run still lists the runs (the runs
+    themselves will fail and say why) rather than ending in a traceback."""
+    from robotsim.simulation import Simulation
+
+    def broken(self, *args, **kwargs):
+        raise RuntimeError("a law that cannot start")
+
+    monkeypatch.setattr(Simulation, "__init__", broken)
+    assert main(["sweep", str(write_sweep(tmp_path)), "--dry-run", "--metrics", "anything"]) == 0
+    assert "every world valid" in capsys.readouterr().out
+
+
 def test_a_sweep_whose_runs_failed_exits_1_and_q_still_says_so(tmp_path, capsys, monkeypatch):
     """30 of 30 failed used to exit 0, and -q said nothing: the counts are always the last line, and any failed run
     makes the status 1 (documented in --help)."""

@@ -28,8 +28,9 @@ def _law_kind(run: Run, default: Any) -> Any:
     return default
 
 
-def sweep_columns(sweep: Sweep) -> list[str]:
-    """Every column of the sweep's runs.csv, in no particular order (one run per law is built, none is run)."""
+def sweep_columns(sweep: Sweep) -> list[str] | None:
+    """Every column of the sweep's runs.csv, in no particular order (one run per law is built, none is run);
+    None when a run's world cannot be built (its runs will fail and say why), so the names cannot be known."""
     from ..config import loads
     from ..simulation import Simulation
 
@@ -41,8 +42,11 @@ def sweep_columns(sweep: Sweep) -> list[str]:
         if key in seen:
             continue
         seen.add(key)
-        world = loads(sweep.world_text, source=sweep.world_path, overrides=run.overrides)
-        summary = Simulation(world).summary().to_dict()
+        try:
+            world = loads(sweep.world_text, source=sweep.world_path, overrides=run.overrides)
+            summary = Simulation(world).summary().to_dict()
+        except Exception:  # a world that cannot be built: its runs say why (failed rows); its names are unknown
+            return None
         for name in _scalars(summary):
             column = f"summary.{name}" if name in run.values else name
             if column not in columns:
@@ -50,10 +54,13 @@ def sweep_columns(sweep: Sweep) -> list[str]:
     return columns
 
 
-def check_metrics(names: Sequence[str], columns: Sequence[str], origin: str) -> None:
-    """A UsageError naming `origin` (where the names came from) for the first name that is not a column."""
+def check_metrics(names: Sequence[str], columns: Sequence[str] | None, origin: str) -> None:
+    """A UsageError naming `origin` (where the names came from) for the first name that is not a column
+    (nothing to check against when `columns` is None)."""
     from ..errors import UsageError
 
+    if columns is None:
+        return
     for name in names:
         if name in columns:
             continue
