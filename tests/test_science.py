@@ -281,8 +281,10 @@ def test_delayed_measurements_are_the_poses_of_d_steps_ago_seen_from_then():
         assert m.relative_position[e] == pytest.approx([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
         assert m.relative_heading[e] == pytest.approx(wrap_angle(old[1, 2] - old[0, 2]))
         assert m.frame_turn[0] == pytest.approx(wrap_angle(poses[0, 2] - old[0, 2]))
-    # robots added (the sandbox): the past restarts at the present instead of mixing robots up
+    # robots added (the sandbox): the robot table tells the sensor, and the past restarts at the present instead of
+    # mixing robots up
     three = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    sensor.robots_changed(3)
     m = _measure(sensor, 8, three, _from_pairs(3, np.array([[0, 1], [1, 2]]), None, False))
     assert m.frame_turn == pytest.approx(np.zeros(3))
 
