@@ -164,6 +164,8 @@ class SafetyFilter:
         # each robot's memory of its escape: the side it slides on (+1 left, -1 right, 0 none) and until when
         self.escape_steps = max(1, int(math.ceil(ESCAPE_TIME / world.sim.control_dt)))
         self._step = 0
+        self._alike: tuple[float, np.ndarray, np.ndarray] | None = None  # _uniform's answer, once known
+        self._alike_known = False
         # tighten the barriers by the sensing error bound when the measurements carry one (faulty sensing)
         self.robust = world.safety.robust
         # Lossy proximity sensing: a robot has no memory of a pair it has never received, so at the start (and
@@ -180,6 +182,7 @@ class SafetyFilter:
         self._side = np.zeros(count)
         self._until = np.zeros(count, dtype=np.int64)
         self._listen_until = self._step + self.listen_steps  # the step count up to which commands are held at 0
+        self._alike_known = False  # the robots' radii and speed limits change only with the robots: ask again
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
@@ -275,13 +278,16 @@ class SafetyFilter:
 
     def _uniform(self, m: Measurements) -> tuple[float, np.ndarray, np.ndarray] | None:
         """(robot barrier distance, and as (1,) arrays the even share and the wall distance) when all robots
-        have one radius and one positive max_speed, else None. (The arrays are only read, never made
-        read-only: a read-only array is another argument type to the compiled filter.)"""
-        r, v = m.radius, m.max_speed
-        if not (len(r) > 0 and r.min() == r.max() and v.min() == v.max() and v[0] > 0):
-            return None
-        return (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)),
-                np.array([0.5]), np.array([float(self._wall_distance(r[0]))]))
+        have one radius and one positive max_speed, else None; worked out once per population (the robots'
+        limits change only with it: robots_changed). The arrays are only read (writable all the same: a
+        read-only array is another argument type to the compiled filter)."""
+        if not self._alike_known:
+            r, v = m.radius, m.max_speed
+            self._alike, self._alike_known = None, True
+            if len(r) > 0 and r.min() == r.max() and v.min() == v.max() and v[0] > 0:
+                self._alike = (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)),
+                               np.array([0.5]), np.array([float(self._wall_distance(r[0]))]))
+        return self._alike
 
     def __call__(self, m: Measurements, u: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
         """Filtered commands (N, 2) for nominal commands u (N, 2); `targets` (N, 2), if given, is where each

@@ -74,6 +74,7 @@ class Simulation:
         self.safety_range_warning = safety_range_warning(world, self.safety_range)
         arena = world.arena
         self.delay_steps, self.period_steps = delay_steps(world), period_steps(world)
+        self._substeps = world.sim.substeps  # physics steps per control step (fixed by the world)
         self.sensor = Sensor(
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
@@ -293,7 +294,7 @@ class Simulation:
                                                                       robots.max_turn_rate)
         t4 = clock()
         actuate, physics, record = t4 - t3, 0.0, 0.0
-        for _ in range(sim.substeps):
+        for _ in range(self._substeps):
             a = clock()
             self.physics.command(robots.speed_command, robots.turn_command, sim.dt)  # aimed from this state
             b = clock()

@@ -11,7 +11,7 @@ from robotsim.config import from_dict, loads
 from robotsim.geometry import hex_packing_radius, rotate
 from robotsim.graph import analyze, static_topology
 from robotsim.qp import solve_box_halfplanes
-from robotsim.safety import barrier_distance, barrier_reach, safety_range_warning
+from robotsim.safety import SafetyFilter, barrier_distance, barrier_reach, safety_range_warning
 from robotsim.sensing import NeighbourSearch, Sensor
 
 from conftest import WORLDS, world_text
@@ -169,7 +169,7 @@ def test_alike_robots_get_the_half_planes_of_the_per_pair_arithmetic():
     faster = m.max_speed.copy()
     faster[alone[0]] *= 2
     alike = sim.safety.constraints(m)
-    unlike = sim.safety.constraints(dataclasses.replace(m, max_speed=faster))
+    unlike = SafetyFilter(sim.world, sim.lookahead).constraints(dataclasses.replace(m, max_speed=faster))
     assert len(alike[0]) > 20 and np.any(alike[2] < 0.5)  # crowded: many barriers, some close to binding
     for a, b in zip(alike, unlike, strict=True):
         np.testing.assert_array_equal(a, b)
