@@ -3,11 +3,12 @@
     python tools/bench.py                                  # N = 10, 100, 1000, 5000, 10000 and video
     python tools/bench.py --robots 10,100,1000 --steps 200 --json out.json
     python tools/bench.py --markdown                       # print the results as Markdown tables
-    python tools/bench.py --update-docs                    # rerun, rewrite the tables in README + docs
+    python tools/bench.py --update-docs                    # rerun, rewrite the tables in docs/performance.md
     python tools/bench.py --from-json out.json --update-docs   # rewrite the tables from saved results
     python tools/bench.py --from-json a.json,b.json --markdown  # several saved runs: the quickest per N
+    python tools/bench.py --compare base-1.json,base-2.json new-1.json,new-2.json   # two builds, pair by pair
 
-Scenario (issue 5): rendezvous on a proximity graph (range 2 m), safety on, control every physics step
+Scenario: rendezvous on a proximity graph (range 2 m), safety on, control every physics step
 (control_dt = dt = 0.01 s), robots of radius 0.1 m placed at random (seeded) at one per 1.6 m^2 in a walled
 square arena, so density and neighbour count do not change with N. Each N runs in its own process, so its
 peak memory is its own.
@@ -47,6 +48,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from robotsim.config import loads  # noqa: E402
+from robotsim.heap import keep_freed_arrays  # noqa: E402
 from robotsim.simulation import STAGES, Simulation  # noqa: E402
 
 DEFAULT_ROBOTS = (10, 100, 1000, 5000, 10000)
@@ -58,7 +60,7 @@ VIDEO_ROBOTS = (50, 500)
 VIDEO_SIZE = (1280, 720)  # px
 PRESET = "veryfast"  # libx264 preset the video writer uses (robotsim.video.VideoWriter default)
 
-# targets on the reference 2-core machine (issue 13): median ms per control step, ratios, bytes, seconds
+# targets on the reference 2-core machine (docs/performance.md): median ms per control step, ratios, bytes, seconds
 TARGET_MS = {10: 0.1, 100: 0.2, 1000: 1.0, 10000: 12.0}
 TARGET_RATIO = {1000: 2.5}
 TARGET_PACKED = {1000: (2.0, 5.0)}  # after packed_after s: (ms per control step, total / physics floor)
@@ -70,6 +72,7 @@ WHOLE_WORLDS = ("swarm_1000", "swarm_10000")  # timed as whole `robotsim run --n
 MALLOC_GROWTH_LIMIT = 64.0  # bytes per control step: malloc's count still moves with the state (edges), ~10-20 B a step
 
 BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
+DOCS_TABLE = Path("docs") / "performance.md"  # relative to ROOT: the one file --update-docs rewrites
 
 
 def world_text(n: int, seed: int = 5, duration: float = 1.0, every: int = 10) -> str:
@@ -740,6 +743,45 @@ def merge(runs: list[dict]) -> dict:
     return merged
 
 
+def _compared(run: dict) -> dict[str, float]:
+    """The figures of one saved run that a comparison of two builds reads, by name: per row (N, packed N) the
+    total, total / floor and each stage's median; whole runs; start-up; a first run on an empty cache."""
+    out: dict[str, float] = {}
+    for r in run.get("robots", []) + run.get("packed", []):
+        label = f"N = {_label(r)}"
+        out[f"{label}: total ms"] = r["total"]["median_ms"]
+        if r.get("ratio") is not None:
+            out[f"{label}: total / floor"] = r["ratio"]
+        for name in STAGES:
+            out[f"{label}: {name} ms"] = r["stages"][name]["median_ms"]
+    for w in run.get("whole", []):
+        out[f"{w['world']}: wall s"] = w["wall_s"]
+    for kind, r in (run.get("startup") or {}).items():
+        out[f"start-up, {kind}: wall s"] = r["best_s"]
+    if run.get("jit"):
+        out["first run, empty compile cache: wall s"] = run["jit"]["cold_run_s"]
+    return out
+
+
+def compare(bases: list[dict], news: list[dict]) -> str:
+    """Two builds side by side as Markdown: for every figure both measured, the medians over the runs of each
+    and the median of the pairs' new / base ratios with their range. Pair k is bases[k] against news[k],
+    measured in turn on one machine, so the machine's drift cancels within a pair rather than across them."""
+    if not bases or len(bases) != len(news):
+        raise ValueError(f"--compare needs as many base runs as new ones (got {len(bases)} and {len(news)})")
+    base, new = [_compared(run) for run in bases], [_compared(run) for run in news]
+    names = [name for name in base[0] if all(name in run for run in base + new)]
+    lines = [f"{len(bases)} pairs of runs, base and new in turn; medians over the runs, and the median of the "
+             "pairs' new / base with its range:", "", "| figure | base | new | new / base |", "|---|---:|---:|---:|"]
+    for name in names:
+        ratios = sorted(n[name] / b[name] for b, n in zip(base, new, strict=True) if b[name] > 0)
+        spread = f" ({ratios[0]:.3g}-{ratios[-1]:.3g})" if len(ratios) > 1 else ""
+        ratio = f"{float(np.median(ratios)):.3g}{spread}" if ratios else "-"
+        lines.append(f"| {name} | {float(np.median([b[name] for b in base])):.3g} | "
+                     f"{float(np.median([n[name] for n in new])):.3g} | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
 def _stage_text(r: dict) -> str:
     return ", ".join(f"{k} {v['median_ms']:.3f}" for k, v in r["stages"].items())
 
@@ -749,6 +791,7 @@ def _sizes(text: str) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    keep_freed_arrays()  # as the command line does: the bench times what `robotsim run` runs
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--robots", type=_sizes, default=list(DEFAULT_ROBOTS), help="comma-separated N")
     p.add_argument("--steps", type=int, default=200, help="timed control steps per N")
@@ -770,7 +813,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--from-json", help="load results instead of measuring; several files (comma-separated) are "
                                         "merged, the quickest run per N kept, as --repeat does within one run")
     p.add_argument("--markdown", action="store_true", help="print Markdown tables")
-    p.add_argument("--update-docs", action="store_true", help="rewrite the tables in README.md and docs/performance.md")
+    p.add_argument("--compare", nargs=2, metavar=("BASE", "NEW"),
+                   help="compare two builds from saved runs (each comma-separated, pair k = BASE's k-th against "
+                        "NEW's k-th, measured in turn): medians and the pairs' new / base ratios")
+    p.add_argument("--update-docs", action="store_true",
+                   help=f"rewrite the tables between the bench markers in {DOCS_TABLE}")
     p.add_argument("--one-robots", type=int, help=argparse.SUPPRESS)
     p.add_argument("--extra", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--one-video", type=int, help=argparse.SUPPRESS)
@@ -793,6 +840,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.one_video is not None:
         print(json.dumps(bench_video(args.one_video, frames=args.frames, seed=args.seed)))
+        return 0
+    if args.compare:
+        runs = [[json.loads(Path(path).read_text()) for path in paths.split(",") if path] for paths in args.compare]
+        try:
+            print(compare(*runs), end="")
+        except ValueError as error:
+            print(f"bench: {error}", file=sys.stderr)
+            return 2
         return 0
     if args.from_json:
         results = merge([json.loads(Path(path).read_text()) for path in args.from_json.split(",") if path])
@@ -863,9 +918,10 @@ def main(argv: list[str] | None = None) -> int:
         for a, b, slope in ours_slopes(results.get("robots", [])):
             print(f"ours as a slope, N = {a} to {b}: {slope / 1024:.2f} KB per further robot")
     if args.update_docs:
-        for path in (ROOT / "README.md", ROOT / "docs" / "performance.md"):
-            if update_block(path, table):
-                print(f"updated {path.relative_to(ROOT)}", file=sys.stderr)
+        if not update_block(ROOT / DOCS_TABLE, table):
+            print(f"bench: {DOCS_TABLE}: no {BEGIN} ... {END} block to rewrite", file=sys.stderr)
+            return 1
+        print(f"updated {DOCS_TABLE}", file=sys.stderr)
     return 0
 
 
