@@ -99,6 +99,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         if (width, height) != (world.render.width, world.render.height):
             info(f"note: video size {world.render.width}x{world.render.height} rounded to {width}x{height} "
                  f"(H.264 needs multiples of 16)")
+        from .render import headless
+
+        headless()  # frames are drawn off-screen: no display, no audio, no pygame banner on stdout
         from .scene import make_renderer, video_observer
 
         renderer = make_renderer(world, width, height)
@@ -201,6 +204,9 @@ def cmd_sandbox(args: argparse.Namespace) -> int:
     if args.frames is not None and args.frames < 1:
         raise UsageError(f"--frames {args.frames}: must be >= 1")
     screenshot = check_output_path(Path(args.screenshot), "--screenshot", (".png",)) if args.screenshot else None
+    from .render import quiet
+
+    quiet()  # a real window, but no audio device and no pygame banner on stdout
     from .sandbox import NO_DISPLAY, NoDisplayError, Sandbox
 
     try:

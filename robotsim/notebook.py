@@ -96,6 +96,9 @@ def show(world: Any, *, duration: float | None = None, width: int = 640, height:
     The clip is small (640 x 368 px by default) so it embeds well; no file is left behind.
     """
     from .config import World, load
+    from .render import headless
+
+    headless()  # the clip is drawn off-screen
     from .scene import make_renderer, video_observer
     from .simulation import Simulation
     from .video import VideoWriter, even_size

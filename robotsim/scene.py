@@ -1,27 +1,30 @@
-"""The scene glue below both front ends: what the renderer draws of a simulation (video and sandbox alike).
+"""The scene glue below both front ends: what a frame of a simulation shows (video and sandbox alike).
 
-`scene_of(sim)` gives the renderer's keyword arguments for the current state: the text band's fixed slots (with
-units), the graph, the points the law drives (when they differ visibly from the centres), the leader's reference
-path ahead and behind, and the predicted meeting point on top.
-`make_renderer(world, ...)` builds the renderer; pygame is imported only when a renderer is made.
+`scene_of(sim)` gives the `robotsim.render.Scene` of the current state: the title (with the safety filter's
+live state), the text band's fixed slots (with units), the graph, the points the law drives (when they differ
+visibly from the centres), the leader's reference path ahead and behind, and the predicted meeting point.
+It reads only public simulation state. `make_renderer(world, ...)` builds the renderer; pygame is imported
+only when a renderer is made.
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .config import World
+from .render.scene import Scene, Slot, format_quantity, quantity_chars
 
 if TYPE_CHECKING:
     from .render import Renderer
     from .simulation import Simulation
     from .video import VideoWriter
 
-__all__ = ["scene_of", "frame_of", "make_renderer", "title_of", "VISIBLE_OFFSET", "REFERENCE_SECONDS"]
+__all__ = ["scene_of", "frame_of", "make_renderer", "title_of", "video_observer", "VISIBLE_OFFSET",
+           "REFERENCE_SECONDS"]
 
 REFERENCE_SECONDS = 5.0  # s, least of the leader's reference path drawn behind and ahead of the present
 VISIBLE_OFFSET = 1.0  # look-ahead points are drawn when they sit this many radii or more ahead (outside the body)
@@ -33,77 +36,59 @@ def title_of(name: str, safety_enabled: bool) -> str:
     return _SAFETY_WORDS.sub("safety on" if safety_enabled else "safety OFF", name)
 
 
-def _drawn_points(sim: Simulation) -> np.ndarray | None:
-    """The law's driven points, when they are points and sit visibly apart from the centres; else None."""
-    law = sim.law
-    if not law.quantity.points or sim.count == 0:
-        return None
-    if sim.lookahead < VISIBLE_OFFSET * float(np.median(sim.radius)):
-        return None
-    return sim.driven()
+def mentions_safety(name: str) -> bool:
+    """Whether a world's name says "safety on" or "safety off" (then `title_of` keeps it true)."""
+    return _SAFETY_WORDS.search(name) is not None
 
 
 def _length(metres: float) -> str:
     """A clearance for the text band: cm below a metre, m above, '-' before there is one."""
-    from .render import format_quantity
-
     if metres == float("inf"):
         return "-"
     return format_quantity(metres * 100, "cm") if metres < 1.0 else format_quantity(metres, "m")
 
 
-def _metrics(sim: Simulation) -> list[Any]:
-    """The text band's fixed slots: counts, and every quantity with its unit (the law's: m or rad)."""
-    from .render import Slot, format_quantity
-
-    slots = [
+def scene_of(sim: Simulation) -> Scene:
+    """The frame of the simulation's current state (shared by video and sandbox)."""
+    world = sim.world
+    law = sim.law
+    # the text band's fixed slots: counts, and every quantity with its unit (the law's: m or rad), each as
+    # wide as its widest value so that nothing moves when a number widens
+    unit = law.quantity.unit
+    metrics = [
         Slot("N", str(sim.count), 6),
-        Slot("disagreement", format_quantity(sim.disagreement(), sim.law.quantity.unit), 10),
+        Slot("disagreement", format_quantity(sim.disagreement(), unit), quantity_chars(unit)),
         Slot("edges", str(sim.topology.edge_count), 7),
         Slot("contacts", str(sim.contacts), 5),
-        Slot("min clearance", _length(sim.clearance.after_start), 9),  # what the robots reached
+        Slot("min clearance", _length(sim.clearance.after_start), quantity_chars("cm")),  # what robots reached
     ]
-    if sim.clearance.at_start < sim.world.safety.margin:  # a start inside the margin is where the world put them
-        slots.append(Slot("at start", _length(sim.clearance.at_start), 9))
-    return slots
-
-
-def _reference_path(sim: Simulation) -> tuple[np.ndarray | None, int | None]:
-    """The leader's reference points from `span` s behind (not before t = 0) to `span` s ahead, and the index of
-    the present one; (None, None) for a law without a reference or a world without its leader."""
-    track = getattr(sim.law, "reference", None)
-    leader = getattr(sim, "leader", -1)
-    if track is None or not callable(track) or not 0 <= leader < sim.count:
-        return None, None
-    span = max(REFERENCE_SECONDS, sim.world.render.trail_seconds)  # at least as far back as the trails reach
-    times = sim.time + np.linspace(-span, span, 81)
-    times = times[times >= 0.0]
-    return np.array([track(float(t))[0] for t in times]), int(np.searchsorted(times, sim.time))
-
-
-def scene_of(sim: Simulation) -> dict[str, Any]:
-    """The renderer keyword arguments for the current state (shared by video and sandbox)."""
-    world = sim.world
+    if sim.clearance.at_start < world.safety.margin:  # a start inside the margin is where the world put them
+        metrics.append(Slot("at start", _length(sim.clearance.at_start), quantity_chars("cm")))
+    # the law's driven points, when they are points and sit visibly apart from the centres
+    points = None
+    if law.quantity.points and sim.count and sim.lookahead >= VISIBLE_OFFSET * float(np.median(sim.radius)):
+        points = sim.driven()
+    # the leader's reference points from `span` s behind (not before t = 0) to `span` s ahead
+    reference, reference_now = None, None
+    track = getattr(law, "reference", None)  # only leader-following laws have one
+    if track is not None and callable(track) and 0 <= sim.leader < sim.count:
+        span = max(REFERENCE_SECONDS, world.render.trail_seconds)  # at least as far back as the trails reach
+        times = sim.time + np.linspace(-span, span, 81)
+        times = times[times >= 0.0]
+        reference = np.array([track(float(t))[0] for t in times])
+        reference_now = int(np.searchsorted(times, sim.time))
     predicted = sim.theory.get("predicted_meeting_point")
-    reference, reference_now = _reference_path(sim)
-    return {
-        "time": sim.time,
-        "ids": sim.ids,
-        "leader_mask": sim.leader_mask,
-        "edges": sim.topology.undirected_pairs() if world.render.graph else None,
-        "directed": sim.topology.directed,
-        "metrics": _metrics(sim),
-        "points": _drawn_points(sim),
-        "target": None if predicted is None else tuple(predicted),
-        "reference": reference,
-        "reference_now": reference_now,
-    }
+    target = None if predicted is None else (float(predicted[0]), float(predicted[1]))
+    return Scene(
+        poses=sim.poses, radii=sim.radius, time=sim.time, ids=sim.ids, leader_mask=sim.leader_mask,
+        edges=sim.topology.undirected_pairs() if world.render.graph else None, directed=sim.topology.directed,
+        metrics=metrics, points=points, target=target,
+        reference=reference, reference_now=reference_now, title=title_of(world.name, sim.safety_enabled))
 
 
 def frame_of(sim: Simulation, renderer: Renderer) -> np.ndarray:
     """One video frame (H, W, 3) uint8 of the simulation's current state."""
-    renderer.title = title_of(sim.world.name, sim.safety_enabled)
-    return renderer.frame(sim.poses, sim.radius, **scene_of(sim))
+    return renderer.frame(scene_of(sim))
 
 
 def make_renderer(world: World, width: int, height: int) -> Renderer:

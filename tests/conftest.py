@@ -1,14 +1,13 @@
 """Headless by default: no display, no audio device, for every test."""
 
 import importlib
-import os
 import sys
 from pathlib import Path
 
 import pytest
+from robotsim.render import headless
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+headless()  # before any test imports pygame
 
 ROOT = Path(__file__).resolve().parent.parent
 WORLDS = ROOT / "worlds"

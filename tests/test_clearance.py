@@ -24,7 +24,7 @@ def test_start_inside_the_margin_is_reported_apart_from_what_followed():
     # the barrier keeps h >= h(0) exp(-gamma t) > -(contact): the robots never touch, and the gap they reach
     # after the start is reported on its own
     assert summary["robot_contacts"] == 0 and summary["min_clearance_after_start"] > 0
-    slots = {slot.label: slot.value for slot in scene_of(sim)["metrics"]}
+    slots = {slot.label: slot.value for slot in scene_of(sim).metrics}
     assert slots["min clearance"] == f"{summary['min_clearance_after_start'] * 100:.3g} cm"
     assert slots["at start"] == "1 cm"  # the start's 1 cm gap, inside the 5 cm margin, shown on its own
 
@@ -39,4 +39,4 @@ def test_random_start_keeps_the_margin_so_the_band_shows_no_breach():
     summary = sim.summary()
     assert summary["start_clearance"] >= world.safety.margin
     assert summary["min_clearance_after_start"] >= world.safety.margin
-    assert "at start" not in {slot.label for slot in scene_of(sim)["metrics"]}  # no start inside the margin
+    assert "at start" not in {slot.label for slot in scene_of(sim).metrics}  # no start inside the margin

@@ -298,6 +298,8 @@ assert not any(name in sys.modules for name in ("networkx", "pymunk", "pygame", 
 
 
 def test_pictures_draw_what_the_law_drives_and_the_predicted_point_on_top(tmp_path):
+    import dataclasses
+
     from robotsim import logs
     from robotsim.plots import figure
     from robotsim.scene import make_renderer, scene_of
@@ -315,14 +317,14 @@ def test_pictures_draw_what_the_law_drives_and_the_predicted_point_on_top(tmp_pa
     assert star.get_zorder() > max(line.get_zorder() for line in paths.get_lines() if line is not star)
     np.testing.assert_allclose(star.get_xydata()[0], result.summary["predicted_meeting_point"])
     scene = scene_of(sim)  # the video: the same points, and the predicted point as the target
-    np.testing.assert_allclose(scene["points"], sim.driven())
-    assert scene["target"] == tuple(result.summary["predicted_meeting_point"])
+    np.testing.assert_allclose(scene.points, sim.driven())
+    assert scene.target == tuple(result.summary["predicted_meeting_point"])
     renderer = make_renderer(world, 320, 192)
-    with_points = renderer.frame(sim.poses, sim.radius, **scene)
-    without = renderer.frame(sim.poses, sim.radius, **{**scene, "points": None})
+    with_points = renderer.frame(scene)
+    without = renderer.frame(dataclasses.replace(scene, points=None))
     assert (with_points != without).any()
     small = Simulation(loads(world_text(), source="w.toml"))  # look-ahead inside the bodies: no dots
-    assert scene_of(small)["points"] is None
+    assert scene_of(small).points is None
 
 
 def test_installed_package_entry_point_found_without_patching(tmp_path):

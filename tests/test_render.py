@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import os
+import robotsim.render
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+robotsim.render.headless()
 
 import numpy as np  # noqa: E402
 import pygame  # noqa: E402
 import pytest  # noqa: E402
-
 from robotsim.render import (  # noqa: E402
     ARENA,
     OBSTACLE,
@@ -18,6 +16,7 @@ from robotsim.render import (  # noqa: E402
     PALETTE,
     WALL,
     Renderer,
+    Scene,
     robot_color,
     scale_bar_length,
     surface_to_array,
@@ -31,6 +30,17 @@ def make(**kw: object) -> Renderer:
     kw.setdefault("width", 640)
     kw.setdefault("height", 480)
     return Renderer(W, H, **kw)  # type: ignore[arg-type]
+
+
+def frame(r: Renderer, poses: object, radii: object, **kw: object) -> np.ndarray:
+    """One frame of a scene given as keywords."""
+    return r.frame(Scene(np.asarray(poses), radii, **kw))  # type: ignore[arg-type]
+
+
+def draw(r: Renderer, poses: object, radii: object, surface: pygame.Surface | None = None,
+         **kw: object) -> pygame.Surface:
+    """Draw a scene given as keywords onto `surface` (default: the renderer's own)."""
+    return r.draw(Scene(np.asarray(poses), radii, **kw), surface)  # type: ignore[arg-type]
 
 
 def pixel(img: np.ndarray, r: Renderer, xy: tuple[float, float]) -> np.ndarray:
@@ -48,14 +58,14 @@ def marked(img: np.ndarray, bg: np.ndarray, r: Renderer, xy: tuple[float, float]
 
 def empty(r: Renderer, time: float = 0.0) -> np.ndarray:
     """A frame with no robots: the background to compare against."""
-    return r.frame(np.zeros((0, 3)), np.zeros(0), time=time)
+    return frame(r, np.zeros((0, 3)), np.zeros(0), time=time)
 
 
 def test_frame_shape_dtype_and_bytes_match_pygame() -> None:
     r = Renderer(W, H)  # default 1280 x 720
-    img = r.frame(np.array([[5.0, 4.0, 0.3]]), np.array([0.2]), time=1.0, lines=["disagreement 0.1 m"])
+    img = frame(r, np.array([[5.0, 4.0, 0.3]]), np.array([0.2]), time=1.0, lines=["disagreement 0.1 m"])
     assert img.shape == (720, 1280, 3) and img.dtype == np.uint8 and img.flags.c_contiguous
-    surf = r.draw(np.array([[5.0, 4.0, 0.3]]), np.array([0.2]), time=1.0, lines=["disagreement 0.1 m"])
+    surf = draw(r, np.array([[5.0, 4.0, 0.3]]), np.array([0.2]), time=1.0, lines=["disagreement 0.1 m"])
     ref = np.frombuffer(pygame.image.tobytes(surf, "RGB"), np.uint8).reshape(720, 1280, 3)
     assert np.array_equal(surface_to_array(surf), ref)
 
@@ -64,7 +74,7 @@ def test_robot_colour_at_its_world_position() -> None:
     r = make()
     ids = np.array([3, 7])
     poses = np.array([[2.5, 3.3, 0.0], [7.1, 5.2, 0.0]])
-    img = r.frame(poses, np.array([0.3, 0.3]), time=0.0, ids=ids, edges=None)
+    img = frame(r, poses, np.array([0.3, 0.3]), time=0.0, ids=ids, edges=None)
     # Just below the centre (the heading mark runs along +x from the centre).
     assert tuple(pixel(img, r, (2.5, 3.3 - 0.12))) == robot_color(3)
     assert tuple(pixel(img, r, (7.1, 5.2 - 0.12))) == robot_color(7)
@@ -85,10 +95,10 @@ def test_world_pixel_round_trip_and_fit() -> None:
 def test_y_up_orientation() -> None:
     r = make()
     bg = empty(r)
-    img = r.frame(np.array([[5.0, H - 0.5, 0.0]]), np.array([0.3]), time=0.0)
+    img = frame(r, np.array([[5.0, H - 0.5, 0.0]]), np.array([0.3]), time=0.0)
     rows = np.flatnonzero((img != bg).any(axis=2).any(axis=1))
     assert rows.size and rows.mean() < 480 * 0.35  # near the top of the surface
-    img = r.frame(np.array([[5.0, 0.5, 0.0]]), np.array([0.3]), time=0.0)
+    img = frame(r, np.array([[5.0, 0.5, 0.0]]), np.array([0.3]), time=0.0)
     rows = np.flatnonzero((img != bg).any(axis=2).any(axis=1))
     assert rows.mean() > 480 * 0.65
 
@@ -97,7 +107,7 @@ def test_y_up_orientation() -> None:
 def test_heading_mark_points_along_heading(heading: float, toward: tuple[int, int]) -> None:
     r = make()
     c, rad = np.array([5.0, 4.0]), 1.0
-    img = r.frame(np.array([[*c, heading]]), np.array([rad]), time=0.0, ids=np.array([0]))
+    img = frame(r, np.array([[*c, heading]]), np.array([rad]), time=0.0, ids=np.array([0]))
     fill = np.array(robot_color(0))
     ahead = pixel(img, r, tuple(c + 0.6 * rad * np.array(toward)))
     behind = pixel(img, r, tuple(c - 0.6 * rad * np.array(toward)))
@@ -111,7 +121,7 @@ def test_trails_appear_fade_and_reset_when_time_goes_back() -> None:
     radius = np.array([0.15])
     for k in range(40):  # 0.1 s steps, moving +x at 0.2 m/s from x = 1
         t = 0.1 * k
-        img = r.frame(np.array([[1.0 + 0.2 * t, 2.0, 0.0]]), radius, time=t)
+        img = frame(r, np.array([[1.0 + 0.2 * t, 2.0, 0.0]]), radius, time=t)
     old, recent = (1.1, 2.0), (1.0 + 0.2 * 3.3, 2.0)
     assert marked(img, bg, r, old)  # trail behind the robot
 
@@ -120,11 +130,11 @@ def test_trails_appear_fade_and_reset_when_time_goes_back() -> None:
         return int(img[py - 2:py + 3, px - 2:px + 3].sum(axis=2).min())
 
     assert darkest(old) > darkest(recent)  # older part is lighter
-    img = r.frame(np.array([[8.0, 6.0, 0.0]]), radius, time=0.5)  # time went backwards
+    img = frame(r, np.array([[8.0, 6.0, 0.0]]), radius, time=0.5)  # time went backwards
     assert not marked(img, bg, r, old, tol=3)
-    r.frame(np.array([[1.0, 2.0, 0.0]]), radius, time=1.0)
+    frame(r, np.array([[1.0, 2.0, 0.0]]), radius, time=1.0)
     r.reset_trails()
-    img = r.frame(np.array([[3.0, 2.0, 0.0]]), radius, time=1.1)
+    img = frame(r, np.array([[3.0, 2.0, 0.0]]), radius, time=1.1)
     assert not marked(img, bg, r, (2.0, 2.0), tol=3)
 
 
@@ -133,11 +143,11 @@ def test_trails_follow_ids_across_reordering_and_removal() -> None:
     radius = np.array([0.15, 0.15])
     for k in range(20):
         t = 0.1 * k
-        img = r.frame(np.array([[1.0 + 0.3 * t, 2.0, 0], [1.0 + 0.3 * t, 6.0, 0]]), radius, time=t,
+        img = frame(r, np.array([[1.0 + 0.3 * t, 2.0, 0], [1.0 + 0.3 * t, 6.0, 0]]), radius, time=t,
                       ids=np.array([4, 9]))
     # Same robots, rows swapped: each id keeps its own trail (no long jump lines between the two paths).
     t = 2.0
-    img = r.frame(np.array([[1.6, 6.0, 0], [1.6, 2.0, 0]]), radius, time=t, ids=np.array([9, 4]))
+    img = frame(r, np.array([[1.6, 6.0, 0], [1.6, 2.0, 0]]), radius, time=t, ids=np.array([9, 4]))
     bg = empty(make(), time=t)
     assert not marked(img, bg, r, (1.3, 4.0), tol=3)
     assert marked(img, bg, r, (1.2, 2.0)) and marked(img, bg, r, (1.2, 6.0))
@@ -147,7 +157,7 @@ def test_trails_follow_ids_across_reordering_and_removal() -> None:
     trail4 = window[window.sum(axis=1).argmin()]
     assert np.argmin(trail4) == np.argmin(robot_color(4))
     # Robot 9 removed: its trail goes with it.
-    img = r.frame(np.array([[1.6, 2.0, 0]]), radius[:1], time=2.1, ids=np.array([4]))
+    img = frame(r, np.array([[1.6, 2.0, 0]]), radius[:1], time=2.1, ids=np.array([4]))
     assert not marked(img, bg, r, (1.2, 6.0), tol=3)
     assert marked(img, bg, r, (1.2, 2.0))
 
@@ -158,23 +168,23 @@ def test_edges_are_drawn_between_robots() -> None:
     radii = np.array([0.2, 0.2])
     bg = empty(r)
     mid = (5.0, 4.0)
-    img = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]))
+    img = frame(r, poses, radii, time=0.0, edges=np.array([[0, 1]]))
     assert marked(img, bg, r, mid)
-    img = r.frame(poses, radii, time=0.0, edges=None)
+    img = frame(r, poses, radii, time=0.0, edges=None)
     assert not marked(img, bg, r, mid, tol=3)
     off = make(trails=False, draw_graph=False)
-    img = off.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]))
+    img = frame(off, poses, radii, time=0.0, edges=np.array([[0, 1]]))
     assert not marked(img, bg, off, mid, tol=3)
     with pytest.raises(ValueError, match="edges"):
-        r.frame(poses, radii, time=0.0, edges=np.array([[0, 2]]))
+        frame(r, poses, radii, time=0.0, edges=np.array([[0, 2]]))
 
 
 def test_directed_edges_get_arrowheads_at_the_receiver() -> None:
     r = make(trails=False)
     poses = np.array([[2.0, 4.0, 0.0], [8.0, 4.0, 0.0]])
     radii = np.array([0.2, 0.2])
-    plain = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=False)
-    arrow = r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=True)
+    plain = frame(r, poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=False)
+    arrow = frame(r, poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=True)
     top, bottom = r.arena_rect.top, r.arena_rect.bottom  # the legend below the arena names the arrow too
     cols = np.flatnonzero((plain != arrow)[top:bottom].any(axis=2).any(axis=0))
     assert cols.size
@@ -188,17 +198,17 @@ def test_leader_selected_and_target_are_distinct() -> None:
     r = make(trails=False)
     poses = np.array([[3.0, 4.0, 0.0], [7.0, 4.0, 0.0]])
     radii = np.array([0.3, 0.3])
-    base = r.frame(poses, radii, time=0.0)
-    leader = r.frame(poses, radii, time=0.0, leader_mask=np.array([True, False]))
+    base = frame(r, poses, radii, time=0.0)
+    leader = frame(r, poses, radii, time=0.0, leader_mask=np.array([True, False]))
     inside = np.s_[r.arena_rect.top:r.arena_rect.bottom]  # the legend below the arena changes too
     changed = (base != leader)[inside].any(axis=2)
     cx = r.world_to_pixel(np.array([5.0, 4.0]))[0]
     xs = np.flatnonzero(changed.any(axis=0))
     assert xs.size and (xs < cx).all()  # only robot 0 changed
-    sel = r.frame(poses, radii, time=0.0, selected=1)
+    sel = frame(r, poses, radii, time=0.0, selected=1)
     xs = np.flatnonzero((base != sel)[inside].any(axis=2).any(axis=0))
     assert xs.size and (xs > cx).all()
-    tgt = r.frame(poses, radii, time=0.0, target=(5.0, 6.0))
+    tgt = frame(r, poses, radii, time=0.0, target=(5.0, 6.0))
     assert not np.array_equal(pixel(tgt, r, (5.0, 6.0)), pixel(base, r, (5.0, 6.0)))
 
 
@@ -213,15 +223,15 @@ def test_arena_walls_obstacles_and_text() -> None:
     img2 = empty(no_walls)
     assert tuple(img2[no_walls.arena_rect.centery, no_walls.arena_rect.left - 3]) == PAGE
     # Text band: lines change pixels above the arena only.
-    a = r.frame(np.zeros((0, 3)), np.zeros(0), time=0.0)
-    b = r.frame(np.zeros((0, 3)), np.zeros(0), time=0.0, lines=["collisions 3"])
+    a = frame(r, np.zeros((0, 3)), np.zeros(0), time=0.0)
+    b = frame(r, np.zeros((0, 3)), np.zeros(0), time=0.0, lines=["collisions 3"])
     rows = np.flatnonzero((a != b).any(axis=2).any(axis=1))
     assert rows.size and rows.max() < rect.top
 
 
 def test_zero_robots_and_many_robots() -> None:
     r = make()
-    img = r.frame(np.zeros((0, 3)), np.zeros(0), time=0.0, edges=np.zeros((0, 2), int), directed=True,
+    img = frame(r, np.zeros((0, 3)), np.zeros(0), time=0.0, edges=np.zeros((0, 2), int), directed=True,
                   leader_mask=np.zeros(0, bool))
     assert img.shape == (480, 640, 3)
     big = Renderer(60.0, 40.0)
@@ -230,7 +240,7 @@ def test_zero_robots_and_many_robots() -> None:
     poses = np.c_[rng.uniform(0, 60, n), rng.uniform(0, 40, n), rng.uniform(-np.pi, np.pi, n)]
     edges = np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1)
     for k in range(3):
-        img = big.frame(poses, np.full(n, 0.1), time=0.1 * k, edges=edges, directed=True,
+        img = frame(big, poses, np.full(n, 0.1), time=0.1 * k, edges=edges, directed=True,
                         leader_mask=np.arange(n) < 5)
         poses[:, :2] += 0.05
     assert img.shape == (720, 1280, 3)
@@ -239,18 +249,18 @@ def test_zero_robots_and_many_robots() -> None:
 def test_draw_onto_given_surface_and_input_checks() -> None:
     r = make()
     surf = pygame.Surface((640, 480))
-    out = r.draw(np.array([[5.0, 4.0, 0.0]]), np.array([0.3]), time=0.0, surface=surf)
+    out = draw(r, np.array([[5.0, 4.0, 0.0]]), np.array([0.3]), time=0.0, surface=surf)
     assert out is surf
     assert tuple(surf.get_at(tuple(np.floor(r.world_to_pixel(np.array([5.0, 3.9]))).astype(int))))[:3] \
         == robot_color(0)
-    scalar = r.frame(np.array([[5.0, 4.0, 0.0]]), 0.3, time=0.0)  # one radius for everybody
-    assert np.array_equal(scalar, r.frame(np.array([[5.0, 4.0, 0.0]]), np.array([0.3]), time=0.0))
+    scalar = frame(r, np.array([[5.0, 4.0, 0.0]]), 0.3, time=0.0)  # one radius for everybody
+    assert np.array_equal(scalar, frame(r, np.array([[5.0, 4.0, 0.0]]), np.array([0.3]), time=0.0))
     with pytest.raises(ValueError, match="surface"):
-        r.draw(np.zeros((0, 3)), np.zeros(0), time=0.0, surface=pygame.Surface((100, 100)))
+        draw(r, np.zeros((0, 3)), np.zeros(0), time=0.0, surface=pygame.Surface((100, 100)))
     with pytest.raises(ValueError, match="poses"):
-        r.frame(np.zeros((2, 2)), np.zeros(2), time=0.0)
+        frame(r, np.zeros((2, 2)), np.zeros(2), time=0.0)
     with pytest.raises(ValueError, match="ids"):
-        r.frame(np.zeros((2, 3)), np.zeros(2), time=0.0, ids=np.array([1, 1]))
+        frame(r, np.zeros((2, 3)), np.zeros(2), time=0.0, ids=np.array([1, 1]))
 
 
 def test_palette_and_scale_bar() -> None:
@@ -276,7 +286,7 @@ def test_diverged_states_are_skipped_not_fatal() -> None:
     radii = np.array([0.2, 0.2, 0.2, 0.2, 0.2, 1e3])
     edges = np.array([[0, 1], [2, 3], [3, 4], [4, 0], [4, 5]])
     for k in range(3):
-        img = r.frame(poses, radii, time=0.1 * k, edges=edges, directed=True, selected=4,
+        img = frame(r, poses, radii, time=0.1 * k, edges=edges, directed=True, selected=4,
                       target=(np.nan, 1.0), leader_mask=np.ones(6, bool), ids=np.arange(6) + 10)
     assert tuple(pixel(img, r, (3.0, 3.0 - 0.1))) == robot_color(14)
 
@@ -286,9 +296,9 @@ def test_trails_can_be_switched_on_later_and_subsurfaces_convert() -> None:
     bg = empty(make())
     r.trails = True  # the sandbox's T key
     for k in range(10):
-        img = r.frame(np.array([[1.0 + 0.2 * k, 2.0, 0.0]]), np.array([0.15]), time=0.1 * k)
+        img = frame(r, np.array([[1.0 + 0.2 * k, 2.0, 0.0]]), np.array([0.15]), time=0.1 * k)
     assert marked(img, bg, r, (1.3, 2.0))
-    surf = r.draw(np.zeros((0, 3)), np.zeros(0), time=2.0)
+    surf = draw(r, np.zeros((0, 3)), np.zeros(0), time=2.0)
     sub = surf.subsurface((13, 7, 100, 50))
     ref = np.frombuffer(pygame.image.tobytes(sub, "RGB"), np.uint8).reshape(50, 100, 3)
     assert np.array_equal(surface_to_array(sub), ref)
@@ -318,15 +328,15 @@ def test_robot_numbers_are_drawn_by_default_for_few_robots_and_switchable() -> N
     radii = np.array([0.3, 0.3])
     ids = np.array([4, 17])
     auto, off = make(trails=False), make(trails=False, labels=False)
-    a = auto.frame(poses, radii, time=0.0, ids=ids)
-    b = off.frame(poses, radii, time=0.0, ids=ids)
+    a = frame(auto, poses, radii, time=0.0, ids=ids)
+    b = frame(off, poses, radii, time=0.0, ids=ids)
     for xy, i in zip(poses[:, :2], ids):
         box = auto.label_rect(xy, 0.3, int(i))
         patch_a, patch_b = a[box.top:box.bottom, box.left:box.right], b[box.top:box.bottom, box.left:box.right]
         assert not np.array_equal(patch_a, patch_b)
         assert (patch_a.astype(int).sum(axis=2) < 450).sum() >= 6  # dark glyph pixels where the number goes
     # different numbers draw different glyphs at the same place
-    c = auto.frame(poses, radii, time=0.0, ids=np.array([4, 18]))
+    c = frame(auto, poses, radii, time=0.0, ids=np.array([4, 18]))
     box = auto.label_rect(poses[1, :2], 0.3, 17)
     assert not np.array_equal(a[box.top:box.bottom, box.left:box.right], c[box.top:box.bottom, box.left:box.right])
     # beyond LABELS_AUTO_MAX robots they are off unless asked for
@@ -334,14 +344,14 @@ def test_robot_numbers_are_drawn_by_default_for_few_robots_and_switchable() -> N
 
     n = LABELS_AUTO_MAX + 1
     many = np.c_[np.linspace(1, 9, n), np.full(n, 4.0), np.zeros(n)]
-    plain = make(trails=False, labels=False).frame(many, np.full(n, 0.05), time=0.0)
-    assert np.array_equal(make(trails=False).frame(many, np.full(n, 0.05), time=0.0), plain)
-    forced = make(trails=False, labels=True).frame(many, np.full(n, 0.05), time=0.0)
+    plain = frame(make(trails=False, labels=False), many, np.full(n, 0.05), time=0.0)
+    assert np.array_equal(frame(make(trails=False), many, np.full(n, 0.05), time=0.0), plain)
+    forced = frame(make(trails=False, labels=True), many, np.full(n, 0.05), time=0.0)
     assert not np.array_equal(forced, plain)
 
 
 def _footer(img: np.ndarray, r: Renderer) -> np.ndarray:
-    return img[r._footer_y:r._footer_y + r._small_h, : r._legend_right]  # left of the scale bar
+    return img[r.view.footer_y:r.view.footer_y + r.view.small_h, : r.view.legend_right]  # left of the scale bar
 
 
 def test_legend_names_each_mark_drawn() -> None:
@@ -349,14 +359,14 @@ def test_legend_names_each_mark_drawn() -> None:
     poses = np.array([[3.0, 4.0, 0.0], [7.0, 4.0, 0.0]])
     radii = np.array([0.3, 0.3])
     ink = lambda img: int((_footer(img, r).astype(int).sum(axis=2) < 500).sum())  # noqa: E731
-    none = r.frame(np.zeros((0, 3)), np.zeros(0), time=0.0)
+    none = frame(r, np.zeros((0, 3)), np.zeros(0), time=0.0)
     assert ink(none) == 0 and r.legend_shown == ()
-    robots = r.frame(poses, radii, time=0.0)
+    robots = frame(r, poses, radii, time=0.0)
     assert ink(robots) > 0 and r.legend_shown == ("robot",)
-    r.frame(poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=True)
+    frame(r, poses, radii, time=0.0, edges=np.array([[0, 1]]), directed=True)
     assert r.legend_shown == ("robot", "directed edge")
     path = np.c_[np.linspace(1, 9, 20), np.full(20, 2.0)]
-    every = r.frame(poses + [0.1, 0, 0], np.array([0.3, 0.002]), time=0.5, edges=np.array([[0, 1]]),
+    every = frame(r, poses + [0.1, 0, 0], np.array([0.3, 0.002]), time=0.5, edges=np.array([[0, 1]]),
                     leader_mask=np.array([True, False]), selected=1, target=(5.0, 2.0), reference=path,
                     reference_now=8)
     # every mark on the frame is named, even at 640 px wide (the legend's font shrinks to fit)
@@ -368,9 +378,9 @@ def test_legend_names_each_mark_drawn() -> None:
 def test_target_is_drawn_on_top_with_its_coordinates() -> None:
     r = make(trails=False)
     covering = np.array([[5.0, 4.0, 0.0]])
-    img = r.frame(covering, np.array([0.4]), time=0.0, target=(5.0, 4.0))
+    img = frame(r, covering, np.array([0.4]), time=0.0, target=(5.0, 4.0))
     assert tuple(pixel(img, r, (5.0, 4.0))) != robot_color(0)  # not hidden by the robot on it
-    bare = r.frame(covering, np.array([0.4]), time=0.0)
+    bare = frame(r, covering, np.array([0.4]), time=0.0)
     diff = (img != bare).any(axis=2)
     rows = np.flatnonzero(diff.any(axis=1))
     below = r.world_to_pixel(np.array([5.0, 4.0]))[1] + 0.4 * r.scale
@@ -386,15 +396,16 @@ def test_target_label_covers_no_robot_nor_robot_number_in_a_tight_cluster() -> N
     poses = np.c_[centre[0] + 0.62 * np.cos(ring), centre[1] + 0.62 * np.sin(ring), ring]
     radii = np.full(len(poses), 0.3)
     ids = np.arange(len(poses)) + 10
-    img = r.frame(poses, radii, time=0.0, target=centre, ids=ids)
-    bare = r.frame(poses, radii, time=0.0, ids=ids)
+    img = frame(r, poses, radii, time=0.0, target=centre, ids=ids)
+    boxes = list(r.numbers.shown.values())  # where this frame put the robots' numbers
+    assert len(boxes) + r.numbers.hidden == len(poses)
+    bare = frame(r, poses, radii, time=0.0, ids=ids)
     changed = (img != bare).any(axis=2)
     cx, cy = r.world_to_pixel(centre)
     cross = max(5.0, 0.011 * min(r.width, r.height)) + 4
     ys, xs = np.nonzero(changed)
     far = np.hypot(xs - cx, ys - cy) > cross
     assert far.sum() > 30  # the coordinates are drawn somewhere
-    boxes = [pygame.Rect(r.label_rect(p[:2], 0.3, int(i))) for p, i in zip(poses, ids)]
     for (px, py), rad in zip(r.world_to_pixel(poses[:, :2]), radii * r.scale):
         disc = np.hypot(xs - px, ys - py) < rad - 1
         # only the thin line from the cross to its label may cross a robot
@@ -408,17 +419,19 @@ def test_target_label_covers_no_robot_nor_robot_number_in_a_tight_cluster() -> N
 
 
 def test_ticks_in_metres_on_the_arena_edges() -> None:
+    from robotsim.render.viewport import tick_texts
+
     r = make()
     img = empty(r)
     rect = r.arena_rect
-    under = img[rect.bottom + r._wall_px + 1: rect.bottom + r._wall_px + r._tick_px + r._small_h, rect.left:rect.right]
-    left_of = img[rect.top:rect.bottom, : rect.left - r._wall_px - 1]
+    under = img[rect.bottom + r.view.wall_px + 1: rect.bottom + r.view.wall_px + r.view.tick_px + r.view.small_h, rect.left:rect.right]
+    left_of = img[rect.top:rect.bottom, : rect.left - r.view.wall_px - 1]
     assert (under.sum(axis=2) < 500).sum() > 20 and (left_of.sum(axis=2) < 500).sum() > 20
-    assert r._tick_texts([0.0, 2.0, 4.0]) == ["0", "2", "4 m"]
+    assert tick_texts([0.0, 2.0, 4.0]) == ["0", "2", "4 m"]
     # the scale bar is beside the arena (in the footer right under it), not in the title band
     bar_rows = np.flatnonzero((img[:, rect.right - 3].astype(int).sum(axis=1) < 500))
-    assert bar_rows.size and (bar_rows >= rect.top - r._wall_px).all()  # nothing above the arena
-    assert bar_rows.max() > rect.bottom + r._wall_px + r._tick_px
+    assert bar_rows.size and (bar_rows >= rect.top - r.view.wall_px).all()  # nothing above the arena
+    assert bar_rows.max() > rect.bottom + r.view.wall_px + r.view.tick_px
 
 
 def test_text_band_slots_never_move_whatever_the_numbers() -> None:
@@ -426,16 +439,16 @@ def test_text_band_slots_never_move_whatever_the_numbers() -> None:
 
     r = make(title="demo")
     def band(t: float, values: tuple[str, str, str]) -> np.ndarray:
-        img = r.frame(np.zeros((0, 3)), np.zeros(0), time=t,
+        img = frame(r, np.zeros((0, 3)), np.zeros(0), time=t,
                       metrics=[Slot("N", values[0], 6), Slot("disagreement", values[1], 10),
                                Slot("edges", values[2], 7)])
-        top = r._pad + r._title_h
-        return img[top:top + r._info_h]
+        top = r.view.band_top
+        return img[top:top + r.view.info_h]
 
     a = band(1.0, ("6", format_quantity(0.5, "m"), "8"))
     b = band(123.45, ("10000", format_quantity(1.2345e-7, "m"), "62680"))
     # every slot's label is at the same pixel columns, and each value ends at the same right edge
-    font, places = r._slot_layout([Slot("t", "", 9), Slot("N", "", 6), Slot("disagreement", "", 10),
+    font, places = r.band.layout([Slot("t", "", 9), Slot("N", "", 6), Slot("disagreement", "", 10),
                                    Slot("edges", "", 7)])
     for x, right, width in places:
         label = np.s_[:, x:right - width]
@@ -444,50 +457,50 @@ def test_text_band_slots_never_move_whatever_the_numbers() -> None:
         ink_b = np.flatnonzero((b[:, right - width:right].sum(axis=2) < 500).any(axis=0))
         assert ink_a.max() == ink_b.max() or abs(int(ink_a.max()) - int(ink_b.max())) <= 1
     assert len(format_quantity(-1.2345e-12, "rad")) <= 13 and format_quantity(None) == "-"
-    assert b.shape[0] == r._info_h  # still one row: nothing dropped onto the arena
+    assert b.shape[0] == r.view.info_h  # still one row: nothing dropped onto the arena
     # an overlong value widens its slot once and for good: the next short value does not move things back
     long = band(2.0, ("6", "123456789012 m", "8"))
     after = band(3.0, ("6", format_quantity(0.5, "m"), "8"))
-    assert r._slot_widest["disagreement"] == 14
+    assert r.band.widest["disagreement"] == 14
     edges_label = lambda img: np.flatnonzero((img.sum(axis=2) < 500).any(axis=0)).max()  # noqa: E731
     assert edges_label(long) == edges_label(after)
-    assert r.arena_rect.top > r._pad + r._title_h + r._info_h
+    assert r.arena_rect.top > r.view.band_top + r.view.info_h
 
 
 def test_tiny_robots_get_a_minimum_size_with_their_true_size_inside() -> None:
     r = make(trails=False)
-    assert 0.005 * r.scale < r.min_robot_px  # 5 mm robots are below a pixel or two here
-    img = r.frame(np.array([[5.0, 4.0, 0.0]]), np.array([0.005]), time=0.0)
+    assert 0.005 * r.scale < r.view.min_robot_px  # 5 mm robots are below a pixel or two here
+    img = frame(r, np.array([[5.0, 4.0, 0.0]]), np.array([0.005]), time=0.0)
     bg = empty(r)
     cx, cy = r.world_to_pixel(np.array([5.0, 4.0]))
     inside = np.s_[r.arena_rect.top:r.arena_rect.bottom, r.arena_rect.left:r.arena_rect.right]
     changed = (img != bg)[inside].any(axis=2)
     # the marker covers most of a disc of min_robot_px, far more than the 5 mm body would
-    assert changed.sum() >= 0.6 * np.pi * r.min_robot_px**2
+    assert changed.sum() >= 0.6 * np.pi * r.view.min_robot_px**2
     centre = img[int(cy), int(cx)].astype(int)
-    rim = img[int(cy), int(cx + r.min_robot_px - 1.5)].astype(int)
+    rim = img[int(cy), int(cx + r.view.min_robot_px - 1.5)].astype(int)
     assert centre.sum() < rim.sum()  # the true-size body is the darker dot in the middle
 
 
 def test_scene_gives_units_and_the_leaders_reference_path() -> None:
-    from robotsim.scene import scene_of
     from robotsim.config import load
+    from robotsim.scene import scene_of
     from robotsim.simulation import Simulation
 
     sim = Simulation(load("showcase_figure_eight"), record=False)
     for _ in range(100):
         sim.step()
     scene = scene_of(sim)
-    reference, now = scene["reference"], scene["reference_now"]
+    reference, now = scene.reference, scene.reference_now
     assert reference.ndim == 2 and reference.shape[1] == 2 and 0 < now < len(reference) - 1
     track = sim.law.reference
     assert np.allclose(reference[now], track(sim.time)[0], atol=0.1)
     span = max(5.0, sim.world.render.trail_seconds)
     assert np.allclose(reference[-1], track(sim.time + span)[0])  # drawn ahead ...
     assert np.allclose(reference[0], track(0.0)[0])  # ... and behind, from t = 0 at the start
-    values = {slot.label: slot.value for slot in scene["metrics"]}
+    values = {slot.label: slot.value for slot in scene.metrics}
     assert values["disagreement"].endswith(" m") and values["min clearance"].endswith("cm")
     heading = Simulation(load("paper_fig5_leader_follower"), record=False)
-    assert scene_of(heading)["metrics"][1].value.endswith(" rad")  # the law's quantity is an angle
+    assert scene_of(heading).metrics[1].value.endswith(" rad")  # the law's quantity is an angle
     rendezvous = scene_of(Simulation(load("paper_fig9_rendezvous"), record=False))
-    assert rendezvous["reference"] is None and rendezvous["target"] is not None
+    assert rendezvous.reference is None and rendezvous.target is not None

@@ -9,7 +9,6 @@ import sys
 import numpy as np
 import pygame
 import pytest
-
 from robotsim.config import loads
 from robotsim.sandbox import NO_DISPLAY, Sandbox, display_available
 
@@ -199,11 +198,11 @@ def test_add_and_remove_change_n_and_the_graph(box):
     assert sim.topology.sender.max() == 2
     assert sandbox.selected == 1
     sandbox.run(1)
-    assert sandbox._graph_words().startswith("graph \u03bb2")  # the HUD shows the new Laplacian's lambda_2
+    assert sandbox.hud.graph_words(sandbox).startswith("graph \u03bb2")  # the HUD shows the new Laplacian's lambda_2
     tap(pygame.K_0)
     tap(pygame.K_DELETE)  # robot 0 held the graph together
     sandbox.run(20)
-    assert sandbox._graph_words() == "graph disconnected"
+    assert sandbox.hud.graph_words(sandbox) == "graph disconnected"
 
 
 def test_add_joins_a_proximity_graph_by_its_rule(box):

@@ -5,13 +5,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from robotsim.video import VideoWriter, even_size, probe, read_frame  # noqa: E402
+import numpy as np
+import pytest
+from robotsim.video import VideoWriter, even_size, probe, read_frame
 
 COLOR = (200, 60, 30)
 
@@ -142,13 +138,13 @@ def test_frames_are_copied_so_callers_may_reuse_buffers(tmp_path: Path) -> None:
 
 
 def test_renderer_frames_encode(tmp_path: Path) -> None:
-    from robotsim.render import Renderer
+    from robotsim.render import Renderer, Scene
 
     path = tmp_path / "scene.mp4"
     renderer = Renderer(4.0, 3.0, width=320, height=240, title="scene")
     poses = np.array([[1.0, 1.0, 0.0], [3.0, 2.0, 1.0]])
     with VideoWriter(path, 320, 240, 10) as video:
         for k in range(5):
-            video.write(renderer.frame(poses + [0.1 * k, 0, 0], np.array([0.2, 0.2]), time=0.1 * k,
-                                       edges=np.array([[0, 1]])))
+            video.write(renderer.frame(Scene(poses + [0.1 * k, 0, 0], np.array([0.2, 0.2]), time=0.1 * k,
+                                             edges=np.array([[0, 1]]))))
     assert probe(path)[0] == 5

@@ -327,7 +327,9 @@ def least_pymunk_bytes(n: int, seed: int = 5) -> int:
 def bench_video(n: int, *, frames: int = 120, seed: int = 5, preset: str = PRESET) -> dict:
     """Frames/s of draw, convert, encode and end to end for n robots at 1280 x 720."""
     from robotsim.scene import make_renderer
-    from robotsim.render import surface_to_array
+    from robotsim.render import Scene, headless, surface_to_array
+
+    headless()
     from robotsim.video import VideoWriter
 
     world = loads(world_text(n, seed, duration=1.0), source=f"video-{n}.toml")
@@ -342,7 +344,7 @@ def bench_video(n: int, *, frames: int = 120, seed: int = 5, preset: str = PRESE
 
     def draw(k: int):
         poses, edges, t = states[k % len(states)]
-        return renderer.draw(poses, sim.radius, time=t + k * 0.02, edges=edges, lines=(f"N = {n}",))
+        return renderer.draw(Scene(poses, sim.radius, time=t + k * 0.02, edges=edges, lines=(f"N = {n}",)))
 
     clock = time.perf_counter
     draw(0)

@@ -17,8 +17,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
-
 from robotsim.config import load  # noqa: E402
+from robotsim.render import headless  # noqa: E402
+
+headless()
 from robotsim.scene import frame_of, make_renderer  # noqa: E402
 from robotsim.simulation import Simulation  # noqa: E402
 
@@ -59,20 +61,13 @@ def shoot(world_name: str, time: float) -> np.ndarray:
     for k in range(steps):
         sim.step()
         if k % every == 0 and k * world.sim.control_dt > time - world.render.trail_seconds - 1.0:
-            renderer.frame(sim.poses, sim.radius, **_scene(sim))
+            frame_of(sim, renderer)  # for the trails
     return frame_of(sim, renderer)
-
-
-def _scene(sim):
-    from robotsim.scene import scene_of
-
-    return scene_of(sim)
 
 
 def plot_png(world_name: str, path: Path) -> int:
     """The paper-style figure of a whole run of `world_name`, as a small PNG."""
     from PIL import Image
-
     from robotsim import logs
     from robotsim.notebook import summary_dict
     from robotsim.plots import figure
