@@ -504,3 +504,101 @@ def test_scene_gives_units_and_the_leaders_reference_path() -> None:
     assert scene_of(heading).metrics[1].value.endswith(" rad")  # the law's quantity is an angle
     rendezvous = scene_of(Simulation(load("paper_fig9_rendezvous"), record=False))
     assert rendezvous.reference is None and rendezvous.target is not None
+
+
+# ---------------------------------------------------------------------- frames a talk can use
+
+
+def test_numbers_in_a_packed_cluster_cover_no_robot_nor_each_other_and_the_legend_says_when_some_are_hidden() -> None:
+    r = make(trails=False)
+    centre = np.array([5.0, 4.0])
+    angles = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    ring = np.c_[centre + (12 * 0.25 / (2 * np.pi)) * np.c_[np.cos(angles), np.sin(angles)], angles]
+    grid = np.array([(4.0 + 0.25 * i + 0.125 * (j % 2), 3.4 + 0.22 * j, 0.0) for j in range(5) for i in range(6)])
+    for ring in (ring, grid):  # a ring of touching robots, then a packed crowd
+        count = len(ring)
+        frame(r, ring, 0.12, time=0.0, ids=np.arange(count) + 3)
+        shown = r.numbers.shown
+        assert len(shown) + r.numbers.hidden == count and len(shown) >= count // 3
+        boxes = list(shown.values())
+        assert all(a.collidelist([b for b in boxes if b is not a]) == -1 for a in boxes)  # no two overlap
+        centres = r.world_to_pixel(ring[:, :2])
+        rad = 0.12 * r.scale
+        for box in boxes:  # and none covers a robot: the box's nearest point is outside every disc
+            nx = np.clip(centres[:, 0], box.left, box.right)
+            ny = np.clip(centres[:, 1], box.top, box.bottom)
+            assert (np.hypot(nx - centres[:, 0], ny - centres[:, 1]) >= rad - 0.5).all()
+        assert ("crowded" in r.legend_shown) == (r.numbers.hidden > 0)
+    assert r.numbers.hidden > 0  # the tight crowd has more robots than room for numbers
+    # two robots nearly touching (future_delay's 0 and 1): both numbers drawn, apart
+    pair = np.array([[5.0, 4.0, 0.0], [5.18, 4.02, 0.0]])
+    frame(r, pair, 0.08, time=0.0)
+    assert set(r.numbers.shown) == {0, 1} and not r.numbers.shown[0].colliderect(r.numbers.shown[1])
+
+
+def test_driven_points_that_meet_at_the_predicted_point_stay_visible_on_its_cross() -> None:
+    r = make(trails=False)
+    poses = np.array([[4.0, 4.0, 0.0], [6.0, 4.0, np.pi], [5.0, 5.0, -np.pi / 2]])
+    meet = (5.0, 4.0)
+    points = np.array([meet] * 3)
+    img = frame(r, poses, 0.2, time=0.0, points=points, target=meet)
+    at = tuple(pixel(img, r, meet))
+    assert at in {robot_color(i) for i in range(3)} or at == (28, 31, 36)  # a driven point (or its rim), not the cross
+    cross_only = frame(r, poses, 0.2, time=0.0, target=meet)
+    assert tuple(pixel(cross_only, r, meet)) != at
+    # each body is joined to its driven point by a thin line in its colour
+    between = (4.5, 4.0)
+    assert not np.array_equal(pixel(img, r, between), pixel(cross_only, r, between))
+
+
+def test_edges_of_robots_in_a_row_bow_into_arcs_and_neighbours_stay_straight() -> None:
+    r = make(trails=False)
+    row = np.c_[np.arange(1.0, 7.0), np.full(6, 4.0), np.zeros(6)]
+    bare = frame(r, row, 0.1, time=0.0)
+    skip = frame(r, row, 0.1, time=0.0, edges=np.array([[0, 2]]))  # runs through robot 1
+    near = frame(r, row, 0.1, time=0.0, edges=np.array([[0, 1]]))
+    above = (2.0, 4.0 + 0.22 * 2.0)  # the arc's top, over robot 1 (the arena's centre is above the row)
+    assert marked(skip, bare, r, above, tol=3)
+    assert not marked(skip, bare, r, (1.5, 4.0), tol=0)  # not the straight line under robot 1's number
+    assert marked(near, bare, r, (1.5, 4.0)) and not marked(near, bare, r, (1.5, 4.0 + 0.22), tol=3)
+
+
+def test_the_text_band_does_not_move_when_a_number_widens() -> None:
+    """Fig. 5's disagreement falls to 1.46e-09 rad: the fields after it keep their pixels."""
+    import dataclasses
+
+    from robotsim.config import load
+    from robotsim.scene import make_renderer, scene_of
+    from robotsim.simulation import Simulation
+
+    sim = Simulation(load("paper_fig5_leader_follower"), record=False)
+    r = make_renderer(sim.world, 640, 368)
+    scene = scene_of(sim)
+    wide = [s._replace(value="1.46e-09 rad") if s.label == "disagreement" else s for s in scene.metrics]
+    a = r.frame(scene)
+    b = r.frame(dataclasses.replace(scene, metrics=wide))
+    font, places = r.band.layout(r.band.slots(scene.time, scene.metrics))
+    edges_label = places[3][0]  # the slot after the disagreement
+    band = np.s_[r.view.band_top:r.view.band_top + r.view.info_h, edges_label:]
+    assert np.array_equal(a[band], b[band])
+    from robotsim.render import format_quantity
+
+    for slot in scene.metrics:  # every slot reserves its widest value
+        unit = slot.value.split(" ")[-1] if " " in slot.value else ""
+        assert len(format_quantity(-1.23e-12, unit)) <= slot.chars or not unit
+
+
+def test_importing_the_drawing_code_sets_nothing_and_headless_is_explicit() -> None:
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import os, robotsim.render, robotsim.scene, robotsim.sandbox, robotsim.render.compositor; "
+             "print(sorted(k for k in os.environ if k.startswith(('SDL_', 'PYGAME_')))); "
+             "robotsim.render.headless(); "
+             "print(sorted(k for k in os.environ if k.startswith(('SDL_', 'PYGAME_'))))")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("SDL_", "PYGAME_"))}
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, env=env)
+    lines = out.stdout.strip().splitlines()
+    assert lines[-2] == "[]"
+    assert lines[-1] == "['PYGAME_HIDE_SUPPORT_PROMPT', 'SDL_AUDIODRIVER', 'SDL_VIDEODRIVER']"

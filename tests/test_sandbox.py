@@ -363,3 +363,105 @@ def test_s_key_switches_the_laws_estimator_with_the_filter_and_the_title_follows
     sandbox.run(2)
     assert sandbox.sim.safety_enabled and sandbox.sim.law.estimator
     assert sandbox.renderer.title == "Three robots, safety on"
+
+
+# ---------------------------------------------------------------------- one numbering, a truthful strip and title
+
+
+def seven():
+    rows = "".join(f"\n[[robots]]\nposition = [{0.7 + 0.7 * k:.1f}, {1.0 + 0.3 * (k % 2):.1f}]\n" for k in range(7))
+    return world(robots=rows, arena="width = 6.0\nheight = 3.0")
+
+
+def test_after_delete_labels_strip_and_digit_keys_use_the_same_numbers(box):
+    sandbox = box(seven())
+    tap(pygame.K_1)
+    tap(pygame.K_DELETE)  # robot 1 leaves: the others keep their numbers
+    sandbox.run(1)
+    assert sandbox.sim.ids.tolist() == [0, 2, 3, 4, 5, 6]
+    drawn = sandbox.renderer.numbers.shown  # number -> where it was drawn
+    assert set(drawn) == {0, 2, 3, 4, 5, 6}
+    tap(pygame.K_6)  # the robot labelled 6 (row 5 now) can be selected ...
+    sandbox.run(1)
+    row = sandbox.selected
+    assert row is not None and int(sandbox.sim.ids[row]) == 6
+    # ... and it is the robot under that label, and the strip names it by that number
+    centre = sandbox.renderer.world_to_pixel(sandbox.sim.poses[row, :2])
+    assert np.hypot(*(np.array(drawn[6].center) - centre)) < 4 * sandbox.sim.radius[row] * sandbox.renderer.scale
+    assert sandbox.hud.robot_words(sandbox)[0] == "robot 6"
+    tap(pygame.K_2)
+    sandbox.run(1)
+    assert sandbox.hud.robot_words(sandbox)[0] == "robot 2" and int(sandbox.sim.ids[sandbox.selected]) == 2
+    tap(pygame.K_1)  # gone: nothing else is selected in its place
+    sandbox.run(1)
+    assert int(sandbox.sim.ids[sandbox.selected]) == 2 and sandbox.message.startswith("no robot 1")
+
+
+def test_the_window_title_follows_the_safety_filter_in_every_world(box):
+    w = loads(world_text(safety="enabled = true"), source="sandbox-test.toml")
+    sandbox = box(dataclasses.replace(w, name="Three robots"))  # a name that says nothing about safety
+    sandbox.run(1)
+    assert "safety on" in pygame.display.get_caption()[0]
+    tap(pygame.K_s)
+    sandbox.run(1)
+    caption = pygame.display.get_caption()[0]
+    assert "safety OFF" in caption and "safety on" not in caption and "Three robots" in caption
+    tap(pygame.K_s)
+    sandbox.run(1)
+    assert "safety on" in pygame.display.get_caption()[0]
+
+
+def test_hiding_the_edges_says_so_and_not_that_sensing_is_off(box):
+    sandbox = box()
+    tap(pygame.K_g)
+    sandbox.run(1)
+    assert not sandbox.renderer.draw_graph
+    assert sandbox.hud.graph_words(sandbox) == "edges hidden"
+    assert "sensing goes on" in sandbox.message
+    assert sandbox.sim.topology.edge_count == 3  # the robots still sense each other
+
+
+def test_the_strip_never_shows_minus_zero(box):
+    from robotsim.sandbox.hud import signed
+
+    assert signed(-0.004) == "+0.00" and signed(-0.0) == "+0.00" and signed(-0.006) == "-0.01"
+    sandbox = box()
+    key(pygame.K_UP)
+    sandbox.run(1)
+    sandbox.drive_speed, sandbox.drive_turn = -1e-4, -2e-3
+    assert "v +0.00 m/s, turn +0.00 rad/s" in sandbox.hud.robot_words(sandbox)[1]
+
+
+def test_a_dragged_robots_trail_does_not_jump_across_the_arena(box):
+    sandbox = box()
+    tap(pygame.K_g)  # no edges, so only trails could cross the arena between the two places
+    sandbox.run(40)  # trails behind every robot
+    start = sandbox.sim.poses[0, :2].copy()
+    goal = np.array([5.0, 0.6])
+    mouse(pygame.MOUSEBUTTONDOWN, pixel(sandbox, 0))
+    mouse(pygame.MOUSEMOTION, tuple(sandbox.renderer.world_to_pixel(goal).round().astype(int).tolist()))
+    sandbox.run(3)
+    mouse(pygame.MOUSEBUTTONUP, tuple(sandbox.renderer.world_to_pixel(goal).round().astype(int).tolist()))
+    sandbox.run(12)  # let go: a new trail grows from where it was dropped
+    assert np.hypot(*(sandbox.sim.poses[0, :2] - goal)) < 0.3
+    img = pygame.surfarray.array3d(sandbox.window).transpose(1, 0, 2).astype(int)
+    from robotsim.render.style import ARENA, GRID
+
+    for share in (0.3, 0.5, 0.7):  # along the straight line from where it was to where it went
+        x, y = sandbox.renderer.world_to_pixel(start + share * (goal - start)).round().astype(int)
+        patch = {tuple(p) for p in img[y - 2:y + 3, x - 2:x + 3].reshape(-1, 3).tolist()}
+        assert patch <= {ARENA, GRID}, (share, patch)  # the floor and its grid only
+
+
+def test_the_key_table_is_the_one_source_of_dispatch_and_help():
+    from robotsim.sandbox import CONTROLS, KEY_TABLE
+    from robotsim.sandbox.hud import Hud
+
+    codes = [code for row in KEY_TABLE for group, _ in row.bindings for code in group]
+    assert len(codes) == len(set(codes))  # no key does two things
+    assert CONTROLS == tuple((row.keys, row.words) for row in KEY_TABLE)
+    assert all(row.bindings for row in KEY_TABLE if row.keys != "Mouse drag")
+    pygame.font.init()
+    panel = pygame.Surface((900, 700))
+    Hud(900, 700).draw_help(panel)  # drawn from the same table
+    assert pygame.transform.average_color(panel)[:3] != (0, 0, 0)

@@ -56,3 +56,21 @@ def test_the_readme_lists_every_world_and_its_links_resolve():
         assert f"`{path.name}`" in readme, f"README's worlds table does not mention {path.name}"
     for target in re.findall(r"\]\(((?:docs|worlds)/[^)#]+)\)", readme):
         assert (ROOT / target).exists(), target
+
+
+@pytest.mark.parametrize("stem", ["paper_fig6_robot2_moves", "paper_fig7_robot1_moves", "paper_fig8_both_move"])
+def test_paper_titles_use_the_numbers_the_frame_shows(stem):
+    """Robots are numbered from 0 and places are world x in metres, as on the video (not the paper's 1-based
+    robots on its shifted axis)."""
+    import re
+
+    world = robotsim.load_world(WORLDS / f"{stem}.toml")
+    robots = [int(n) for n in re.findall(r"\brobot (\d+)", world.name)]
+    assert all(0 <= n < world.robots.count for n in robots)
+    places = [float(x) for x in re.findall(r"(\d+(?:\.\d+)?) m\b", world.name)]
+    assert places, world.name
+    starts = set(world.robots.positions[:, 0].round(6).tolist())
+    sim = robotsim.Simulation(world, record=False)
+    meeting = sim.theory.get("predicted_meeting_point")
+    for x in places:  # each a start of a robot, or where they are predicted to meet
+        assert x in starts or (meeting is not None and abs(x - meeting[0]) < 0.05), (x, starts, meeting)
