@@ -465,3 +465,19 @@ def test_the_key_table_is_the_one_source_of_dispatch_and_help():
     panel = pygame.Surface((900, 700))
     Hud(900, 700).draw_help(panel)  # drawn from the same table
     assert pygame.transform.average_color(panel)[:3] != (0, 0, 0)
+
+
+def test_two_digits_typed_quickly_select_robots_above_nine(box):
+    rows = "".join(f"\n[[robots]]\nposition = [{0.5 + 0.4 * k:.1f}, {1.0 + 0.5 * (k % 3):.1f}]\n" for k in range(14))
+    sandbox = box(world(robots=rows, arena="width = 6.5\nheight = 3.0"))
+    tap(pygame.K_1)
+    tap(pygame.K_2)
+    sandbox.run(1)
+    assert int(sandbox.sim.ids[sandbox.selected]) == 12
+    tap(pygame.K_3)  # 123 is no robot: a new number starts
+    sandbox.run(1)
+    assert int(sandbox.sim.ids[sandbox.selected]) == 3
+    sandbox.run(60)  # a second later a digit starts afresh
+    tap(pygame.K_1)
+    sandbox.run(1)
+    assert int(sandbox.sim.ids[sandbox.selected]) == 1

@@ -40,6 +40,7 @@ SPEED_RAMP = 1.0  # share of max_speed per second added while up or down is held
 TURN_SHARE = 0.6  # share of max_turn_rate while left or right is held
 PICK_SLACK = 6  # px beyond a robot's rim that still picks it with the mouse
 MESSAGE_SECONDS = 2.5  # s a HUD message stays
+DIGIT_SECONDS = 0.8  # s within which a second digit key makes a two-digit robot number
 
 
 class NoDisplayError(RuntimeError):
@@ -129,6 +130,7 @@ class Sandbox:
         self.closed = False
         self._message = ""
         self._message_until = 0
+        self._typed, self._typed_at = "", -1_000_000  # digits typed so far, and the frame of the last one
         self._accumulator = 0.0  # s of sim time owed to the clock
         self._clock = pygame.time.Clock()
 
@@ -283,7 +285,15 @@ class Sandbox:
         return int(rows[0]) if len(rows) else None
 
     def select_number(self, number: int) -> None:
-        """Select the robot whose drawn number is `number` (the digit keys)."""
+        """Select the robot whose drawn number is `number`; a digit typed within DIGIT_SECONDS of the last one
+        extends it (1 then 2 selects robot 12, when there is one)."""
+        typed = f"{self._typed}{number}" if self.frames - self._typed_at <= DIGIT_SECONDS * self.fps else ""
+        self._typed_at = self.frames
+        if typed and self.row_of(int(typed)) is not None:
+            self._typed = typed
+            self.select(self.row_of(int(typed)))
+            return
+        self._typed = str(number)
         row = self.row_of(number)
         if row is None:
             numbers = ", ".join(str(int(i)) for i in self.sim.ids[:12])

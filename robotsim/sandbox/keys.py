@@ -64,7 +64,7 @@ KEY_TABLE: tuple[Row, ...] = (
     Row("Left / Right", "turn the selected robot", (((LEFT, RIGHT), lambda s, _k, _m: s.take_over()),)),
     Row("Enter", "hand the robot back to its controller",
         (((pygame.K_RETURN, pygame.K_KP_ENTER), lambda s, _k, _m: s.hand_back()),)),
-    Row("Tab / Shift+Tab, 0-9", "select a robot by its number (or click it)",
+    Row("Tab / Shift+Tab, 0-9", "select a robot by its number (two digits for 10-99) or click it",
         (((pygame.K_TAB,), _tab), (tuple(DIGITS), lambda s, k, _m: s.select_number(DIGITS[k])))),
     Row("Mouse drag", "move a robot; the others react", ()),
     Row("A / Delete", "add a robot at the mouse / remove the selected",
