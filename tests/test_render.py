@@ -602,3 +602,18 @@ def test_importing_the_drawing_code_sets_nothing_and_headless_is_explicit() -> N
     lines = out.stdout.strip().splitlines()
     assert lines[-2] == "[]"
     assert lines[-1] == "['PYGAME_HIDE_SUPPORT_PROMPT', 'SDL_AUDIODRIVER', 'SDL_VIDEODRIVER']"
+
+
+def test_the_legend_keeps_its_compact_words_once_a_frame_needed_them() -> None:
+    """Marks that come and go (numbers hidden in a crowd) must not make the legend's words flicker."""
+    r = make(trails=False)
+    poses = np.array([[3.0, 4.0, 0.0], [7.0, 4.0, 0.0]])
+    path = np.c_[np.linspace(1, 9, 20), np.full(20, 2.0)]
+    legend = np.s_[r.view.footer_y:r.view.footer_y + r.view.small_h, :]
+    plain = frame(r, poses, 0.3, time=0.0, edges=np.array([[0, 1]]))[legend]
+    frame(r, poses + [0.1, 0, 0], np.array([0.3, 0.002]), time=0.5, edges=np.array([[0, 1]]),
+          leader_mask=np.array([True, False]), selected=1, target=(5.0, 2.0), reference=path, reference_now=8)
+    again = frame(r, poses, 0.3, time=1.0, edges=np.array([[0, 1]]))[legend]
+    assert r.legend_shown == ("robot", "edge")
+    assert not np.array_equal(plain, again)  # the short words the busy frame needed, not the long ones again
+    assert np.array_equal(again, frame(r, poses, 0.3, time=1.5, edges=np.array([[0, 1]]))[legend])

@@ -72,7 +72,7 @@ class Renderer:
         self.width, self.height = width, height
         self.colors = RobotColors()
         self._text = TextCache()
-        self.trail = Trails(trail_seconds, self.colors)
+        self.trail_layer = Trails(trail_seconds, self.colors)
         self.band = TextBand(self.view, self._text)
         self.legend = Legend(self.view, self.colors)
         self.numbers = Labels(fonts.label, self._text)
@@ -109,7 +109,7 @@ class Renderer:
     @property
     def trail_seconds(self) -> float:
         """Seconds of history each trail shows."""
-        return self.trail.seconds
+        return self.trail_layer.seconds
 
     @property
     def legend_shown(self) -> tuple[str, ...]:
@@ -126,7 +126,7 @@ class Renderer:
 
     def reset_trails(self) -> None:
         """Forget all trail history (also happens by itself when the scene's time goes backwards)."""
-        self.trail.reset()
+        self.trail_layer.reset()
 
     def label_rect(self, xy: Sequence[float], radius: float, robot_id: int) -> pygame.Rect:
         """The usual place of robot `robot_id`'s number for a robot at world point `xy` (m) of `radius` (m):
@@ -155,7 +155,7 @@ class Renderer:
         placed = place(scene, self.view, graph=self.draw_graph)
         surf.blit(self._background, (0, 0))
         legend: list[str] = []
-        if self.trails and self.trail.seconds > 0 and self.trail.draw(surf, placed, self.view.scale) \
+        if self.trails and self.trail_layer.seconds > 0 and self.trail_layer.draw(surf, placed, self.view.scale) \
                 and placed.count:
             legend.append("trail")
         if draw_edges(surf, placed, self.target.size, self.view.arena_rect):

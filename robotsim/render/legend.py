@@ -2,7 +2,9 @@
 
 Full words on one row where they fit, else short words, on as many rows as the viewport reserved (the first
 row stops before the scale bar, a second may run under it), the font shrinking down to 8 px before anything
-is left out. `shown` says which marks the last frame's legend names.
+is left out. Once a frame has needed shorter words or a smaller font, later frames keep them, so the legend
+does not flicker as marks come and go (numbers hidden in a crowd, say). `shown` says which marks the last
+frame's legend names.
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ class Legend:
         self.view = view
         self._colors = colors
         self._cache: dict[tuple[str, ...], tuple[pygame.Surface, tuple[str, ...]]] = {}
+        self._least = 0  # the most compact wording any frame has needed so far (an index into the attempts)
         self.shown: tuple[str, ...] = ()
 
     def draw(self, surf: pygame.Surface, items: tuple[str, ...]) -> None:
@@ -71,7 +74,10 @@ class Legend:
             return
         cached = self._cache.get(items)
         if cached is None:
+            least = self._least
             cached = self._cache[items] = self._build(items)
+            if self._least != least:  # more compact from now on: what was built before is stale
+                self._cache = {items: cached}
         img, self.shown = cached
         view = self.view
         # under the arena's left edge when it fits there, else moved left as far as the page margin
@@ -91,7 +97,9 @@ class Legend:
         small = small_font.get_height()
         attempts = [(LEGEND_TEXT, small, limits[:1]), (LEGEND_SHORT, small, limits[:1])]
         attempts += [(LEGEND_SHORT, k, limits) for k in range(small, 7, -1)]
-        for table, size, rows in attempts:
+        for attempt, (table, size, rows) in enumerate(attempts):
+            if attempt < self._least:
+                continue
             words = dict(table)
             if "labelled" in items:
                 words["robot"] = "robot (number, heading)" if table is LEGEND_TEXT else "robot (no., heading)"
@@ -109,6 +117,7 @@ class Legend:
                 places.append((x, row))
                 x += width + gap
             if len(places) == len(texts):
+                self._least = attempt
                 break
         height = view.small_h * len(rows)
         out = pygame.Surface((max(limits), height), pygame.SRCALPHA)
