@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .config import World
 from .render.scene import Scene, Slot, format_quantity, quantity_chars
+from .world import World
 
 if TYPE_CHECKING:
     from .render import Renderer

@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 import pygame
 
-from ..config import World
 from ..render.sdl import display_present
 from ..scene import make_renderer, mentions_safety, scene_of, title_of
 from ..simulation import Simulation
+from ..world import World
 from .hud import Hud
 from .keys import DOWN, LEFT, RIGHT, UP, dispatch
 from .recording import Recorder
