@@ -1,10 +1,10 @@
 """The scene glue below both front ends: what a frame of a simulation shows (video and sandbox alike).
 
-`scene_of(sim)` gives the `robotsim.render.Scene` of the current state: the title (with the safety filter's
+`scene_of(view)` gives the `robotsim.render.Scene` of the current state: the title (with the safety filter's
 live state), the text band's fixed slots (with units), the graph, the points the law drives (when they differ
 visibly from the centres), the leader's reference path ahead and behind, and the predicted meeting point.
-It reads only public simulation state. `make_renderer(world, ...)` builds the renderer; pygame is imported
-only when a renderer is made.
+It reads only the simulation's read-only view (`sim.view`, a robotsim.state.StateView).
+`make_renderer(world, ...)` builds the renderer; pygame is imported only when a renderer is made.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from .world import World
 
 if TYPE_CHECKING:
     from .render import Renderer
-    from .simulation import Simulation
+    from .state import StateView
     from .video import VideoWriter
 
 __all__ = ["scene_of", "frame_of", "make_renderer", "title_of", "video_observer", "VISIBLE_OFFSET",
@@ -48,7 +48,7 @@ def _length(metres: float) -> str:
     return format_quantity(metres * 100, "cm") if metres < 1.0 else format_quantity(metres, "m")
 
 
-def scene_of(sim: Simulation) -> Scene:
+def scene_of(sim: StateView) -> Scene:
     """The frame of the simulation's current state (shared by video and sandbox)."""
     world = sim.world
     law = sim.law
@@ -60,10 +60,10 @@ def scene_of(sim: Simulation) -> Scene:
         Slot("disagreement", format_quantity(sim.disagreement(), unit), quantity_chars(unit)),
         Slot("edges", str(sim.topology.edge_count), 7),
         Slot("contacts", str(sim.contacts), 5),
-        Slot("min clearance", _length(sim.clearance.after_start), quantity_chars("cm")),  # what robots reached
+        Slot("min clearance", _length(sim.clearance_after_start), quantity_chars("cm")),  # what robots reached
     ]
-    if sim.clearance.at_start < world.safety.margin:  # a start inside the margin is where the world put them
-        metrics.append(Slot("at start", _length(sim.clearance.at_start), quantity_chars("cm")))
+    if sim.start_clearance < world.safety.margin:  # a start inside the margin is where the world put them
+        metrics.append(Slot("at start", _length(sim.start_clearance), quantity_chars("cm")))
     # the law's driven points, when they are points and sit visibly apart from the centres
     points = None
     if law.quantity.points and sim.count and sim.lookahead >= VISIBLE_OFFSET * float(np.median(sim.radius)):
@@ -86,7 +86,7 @@ def scene_of(sim: Simulation) -> Scene:
         reference=reference, reference_now=reference_now, title=title_of(world.name, sim.safety_enabled))
 
 
-def frame_of(sim: Simulation, renderer: Renderer) -> np.ndarray:
+def frame_of(sim: StateView, renderer: Renderer) -> np.ndarray:
     """One video frame (H, W, 3) uint8 of the simulation's current state."""
     return renderer.frame(scene_of(sim))
 
@@ -101,12 +101,12 @@ def make_renderer(world: World, width: int, height: int) -> Renderer:
                     title=world.name, labels=world.render.labels)
 
 
-def video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[Simulation], None]:
+def video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[StateView], None]:
     """An observer that draws a frame whenever video time passes a frame boundary (world.render.fps, speedup)."""
     interval = world.render.speedup / world.render.fps  # sim seconds per video frame
     state = {"next": 0.0}
 
-    def observe(s: Simulation) -> None:
+    def observe(s: StateView) -> None:
         while s.time + 1e-9 >= state["next"]:
             writer.write(frame_of(s, renderer))
             state["next"] += interval

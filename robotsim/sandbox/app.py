@@ -229,7 +229,7 @@ class Sandbox:
     def set_gain_scale(self, scale: float) -> None:
         """Scale the world's consensus gain (HUD shows the gain in use)."""
         self.gain_scale = float(np.clip(scale, *GAIN_SCALES))
-        self.sim.live.set_gain_scale(self.gain_scale)
+        self.sim.set_gain_scale(self.gain_scale)
 
     def toggle_edges(self) -> None:
         """Show or hide the graph's edges (the robots sense each other either way)."""
@@ -244,7 +244,7 @@ class Sandbox:
     def toggle_safety(self) -> None:
         """Switch the safety filter (and a law's estimator that goes with it) on or off."""
         self.safety_enabled = not self.safety_enabled
-        self.sim.live.set_safety(self.safety_enabled)
+        self.sim.set_safety(self.safety_enabled)
         self.say(f"safety filter {'on' if self.safety_enabled else 'OFF'}")
 
     def step_once(self) -> None:
@@ -257,8 +257,8 @@ class Sandbox:
         self.dragging = None
         self.driving = False
         self.sim.reset()
-        self.sim.live.set_gain_scale(self.gain_scale)
-        self.sim.live.set_safety(self.safety_enabled)
+        self.sim.set_gain_scale(self.gain_scale)
+        self.sim.set_safety(self.safety_enabled)
         self.selected = self._default_selection()
         self.renderer.reset_trails()
         self._accumulator = 0.0
@@ -390,7 +390,7 @@ class Sandbox:
             return
         target = self._inside(self.world_at(pixel) + self._drag_offset, float(self.sim.radius[k]))
         self.sim.overrides[k] = (0.0, 0.0)  # held in the hand, not driving away
-        self.sim.live.teleport(k, target)
+        self.sim.teleport(k, target)
 
     def _release_drag(self) -> None:
         k = self.dragging
@@ -411,7 +411,7 @@ class Sandbox:
             to_centre = sim.poses[:, :2].mean(axis=0) - point
             if np.hypot(*to_centre) > 1e-9:
                 heading = math.atan2(to_centre[1], to_centre[0])
-        index = sim.live.add_robot(point, heading)
+        index = sim.add_robot(point, heading)
         self.say(f"added robot {int(sim.ids[index])}: N = {sim.count}")
         return index
 
@@ -427,7 +427,7 @@ class Sandbox:
         number = int(sim.ids[i])
         self.hand_back(quiet=True)
         self.dragging = None
-        sim.live.remove_robot(i)
+        sim.remove_robot(i)
         self.selected = min(i, sim.count - 1)
         self.say(f"removed robot {number}: N = {sim.count}")
 
@@ -474,7 +474,7 @@ class Sandbox:
         if caption != self._caption:
             pygame.display.set_caption(caption)
             self._caption = caption
-        scene = scene_of(sim)
+        scene = scene_of(sim.view)
         selected = self.selected if self.selected is not None and self.selected < sim.count else None
         held = () if self.dragging is None or self.dragging >= sim.count else (int(sim.ids[self.dragging]),)
         edges = scene.edges
