@@ -123,6 +123,11 @@ class VideoWriter:
         self._thread.start()
         self._finished = False
 
+    @property
+    def process(self) -> subprocess.Popen[bytes] | None:
+        """The ffmpeg process (None if imageio-ffmpeg did not expose it): what abort() kills and close() checks."""
+        return self._proc
+
     # ------------------------------------------------------------------ streaming
 
     def write(self, frame: np.ndarray) -> None:

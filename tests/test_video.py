@@ -96,7 +96,7 @@ def test_abort_keeps_an_existing_file(tmp_path: Path) -> None:
 def test_abort_without_process_handle_still_cleans_up(tmp_path: Path) -> None:
     video = VideoWriter(tmp_path / "run.mp4", 320, 240, 30)
     video.write(solid())
-    video._proc = None  # the path taken if imageio-ffmpeg ever hides its process
+    video._proc = None  # noqa: SLF001 - the path taken if imageio-ffmpeg ever hides its process
     video.abort()
     assert os.listdir(tmp_path) == []
 
@@ -105,9 +105,9 @@ def test_encoder_failure_is_raised_and_cleaned_up(tmp_path: Path) -> None:
     path = tmp_path / "run.mp4"
     with pytest.raises(RuntimeError):
         with VideoWriter(path, 320, 240, 30) as video:
-            assert video._proc is not None
-            video._proc.kill()
-            video._proc.wait()
+            assert video.process is not None
+            video.process.kill()
+            video.process.wait()
             for _ in range(200):
                 video.write(solid())
     assert os.listdir(tmp_path) == []

@@ -22,6 +22,7 @@ from ..render.sdl import display_present
 from ..scene import make_renderer, mentions_safety, scene_of, title_of
 from ..simulation import Simulation
 from ..world import World
+from .hand import Hand
 from .hud import Hud
 from .keys import DOWN, LEFT, RIGHT, UP, dispatch
 from .recording import Recorder
@@ -38,7 +39,6 @@ GAIN_SCALES = (1 / 32, 32.0)
 SPEED_TAP = 0.1  # share of max_speed one press of up or down adds
 SPEED_RAMP = 1.0  # share of max_speed per second added while up or down is held
 TURN_SHARE = 0.6  # share of max_turn_rate while left or right is held
-PICK_SLACK = 6  # px beyond a robot's rim that still picks it with the mouse
 MESSAGE_SECONDS = 2.5  # s a HUD message stays
 DIGIT_SECONDS = 0.8  # s within which a second digit key makes a two-digit robot number
 
@@ -118,8 +118,7 @@ class Sandbox:
         self.show_help = False
         self.held: set[int] = set()  # keys down now (key.get_pressed ignores posted events)
         self.mouse: tuple[float, float] = (width / 2, scene_height / 2)  # last known mouse position, px
-        self.dragging: int | None = None  # row of the robot in the hand
-        self._drag_offset = np.zeros(2)
+        self.hand = Hand(self.sim, self.renderer, world.arena)  # the mouse's grip on a robot
         self.selected: int | None = self._default_selection()
         self.driving = False  # the selected robot takes its command from the keys
         self.drive_speed = 0.0  # m/s
@@ -163,8 +162,7 @@ class Sandbox:
             self._clock.tick(0)
             dt = 1.0 / self.fps
         self._drive(dt)
-        if self.dragging is not None:
-            self._drag_to(self.mouse)
+        self.hand.follow(self.mouse)
         if not self.paused:
             self._advance(dt * self.time_scale)
         self.draw()
@@ -254,7 +252,7 @@ class Sandbox:
 
     def reset(self) -> None:
         """The world's initial state again; the gain, time scale and toggles you set are kept."""
-        self.dragging = None
+        self.hand.row = None
         self.driving = False
         self.sim.reset()
         self.sim.set_gain_scale(self.gain_scale)
@@ -353,59 +351,34 @@ class Sandbox:
 
     # ------------------------------------------------------------------ the mouse
 
+    @property
+    def dragging(self) -> int | None:
+        """The row of the robot in the hand (the mouse holds it), or None."""
+        return self.hand.row
+
     def world_at(self, pixel: tuple[float, float]) -> np.ndarray:
         """World point (m) under a window pixel."""
-        return self.renderer.pixel_to_world(np.asarray(pixel, dtype=float))
-
-    def _inside(self, point: np.ndarray, radius: float) -> np.ndarray:
-        """`point` moved inside the arena by at least `radius` from its edges (when it has walls)."""
-        arena = self.world.arena
-        if not arena.walls:
-            return point
-        return np.clip(point, radius * 1.05, [arena.width - radius * 1.05, arena.height - radius * 1.05])
+        return self.hand.world_at(pixel)
 
     def robot_at(self, pixel: tuple[float, float]) -> int | None:
         """The row of the robot drawn under a window pixel (with a few px of slack), nearest first, or None."""
-        sim = self.sim
-        if sim.count == 0:
-            return None
-        centres = self.renderer.world_to_pixel(sim.poses[:, :2])
-        distance = np.hypot(*(centres - np.asarray(pixel, dtype=float)).T)
-        reach = sim.radius * self.renderer.scale + PICK_SLACK
-        k = int(np.argmin(distance - reach))
-        return k if distance[k] <= reach[k] else None
+        return self.hand.robot_at(pixel)
 
     def _press(self, pixel: tuple[float, float]) -> None:
-        k = self.robot_at(pixel)
-        if k is None:
-            return
-        self.select(k)
-        self.dragging = k
-        self._drag_offset = self.sim.poses[k, :2] - self.world_at(pixel)
-
-    def _drag_to(self, pixel: tuple[float, float]) -> None:
-        k = self.dragging
-        if k is None or k >= self.sim.count:
-            self.dragging = None
-            return
-        target = self._inside(self.world_at(pixel) + self._drag_offset, float(self.sim.radius[k]))
-        self.sim.overrides[k] = (0.0, 0.0)  # held in the hand, not driving away
-        self.sim.teleport(k, target)
+        k = self.hand.grab(pixel)
+        if k is not None:
+            self.select(k)
 
     def _release_drag(self) -> None:
-        k = self.dragging
-        if k is None:
-            return
-        self._drag_to(self.mouse)
-        self.dragging = None
-        if not (self.driving and k == self.selected):
+        k = self.hand.let_go(self.mouse)
+        if k is not None and not (self.driving and k == self.selected):
             self.sim.overrides.pop(k, None)
 
     def add_robot_at(self, pixel: tuple[float, float]) -> int:
         """Add a robot at a window pixel (inside the arena), facing the group's centre; returns its row."""
         sim = self.sim
         radius = float(np.median(sim.radius)) if sim.count else 0.1
-        point = self._inside(self.world_at(pixel), radius)
+        point = self.hand.inside(self.world_at(pixel), radius)
         heading = 0.0
         if sim.count:
             to_centre = sim.poses[:, :2].mean(axis=0) - point
@@ -426,7 +399,7 @@ class Sandbox:
             return
         number = int(sim.ids[i])
         self.hand_back(quiet=True)
-        self.dragging = None
+        self.hand.row = None
         sim.remove_robot(i)
         self.selected = min(i, sim.count - 1)
         self.say(f"removed robot {number}: N = {sim.count}")
