@@ -1,7 +1,8 @@
 """Drawing robotsim's frames with pygame-ce: a typed `Scene`, a viewport, one layer per mark, a compositor.
 
-    from robotsim.render import Renderer, Scene, headless
+    from robotsim.render import headless
     headless()                                   # no display: before pygame is first imported
+    from robotsim.render import Renderer, Scene  # (these import pygame)
     renderer = Renderer(8.0, 3.0, width=1280, height=720, title="demo")
     rgb = renderer.frame(Scene(poses, radii=0.1, time=0.0, edges=edges))
 
