@@ -555,12 +555,15 @@ def test_edges_of_robots_in_a_row_bow_into_arcs_and_neighbours_stay_straight() -
     r = make(trails=False)
     row = np.c_[np.arange(1.0, 7.0), np.full(6, 4.0), np.zeros(6)]
     bare = frame(r, row, 0.1, time=0.0)
-    skip = frame(r, row, 0.1, time=0.0, edges=np.array([[0, 2]]))  # runs through robot 1
-    near = frame(r, row, 0.1, time=0.0, edges=np.array([[0, 1]]))
+    chain = np.array([[0, 1], [1, 2]])
+    both = frame(r, row, 0.1, time=0.0, edges=np.r_[chain, [[0, 2]]])  # 0-2 would lie on top of 0-1 and 1-2
+    only = frame(r, row, 0.1, time=0.0, edges=chain)
     above = (2.0, 4.0 + 0.22 * 2.0)  # the arc's top, over robot 1 (the arena's centre is above the row)
-    assert marked(skip, bare, r, above, tol=3)
-    assert not marked(skip, bare, r, (1.5, 4.0), tol=0)  # not the straight line under robot 1's number
-    assert marked(near, bare, r, (1.5, 4.0)) and not marked(near, bare, r, (1.5, 4.0 + 0.22), tol=3)
+    assert marked(both, bare, r, above, tol=3) and not marked(only, bare, r, above, tol=3)
+    assert marked(only, bare, r, (1.5, 4.0)) and not marked(only, bare, r, (1.5, 4.0 + 0.22), tol=3)
+    # an edge that crosses a robot but lies along no other edge stays straight
+    alone = frame(r, row, 0.1, time=0.0, edges=np.array([[0, 2]]))
+    assert marked(alone, bare, r, (1.5, 4.0)) and not marked(alone, bare, r, above, tol=3)
 
 
 def test_the_text_band_does_not_move_when_a_number_widens() -> None:

@@ -1,8 +1,8 @@
 """The graph layer: sensing edges as thin grey lines, with an arrowhead at the receiver on a directed graph.
 
-An edge whose straight line would run through the middle of another robot (robots in a row, as in Fig. 9's
-start) is drawn as an arc bowing out of the row towards the arena's centre, higher the longer it is, so
-nested edges read like an arc diagram instead of lying on top of each other.
+An edge that would lie on top of another edge, running through the middle of a robot between (robots in a
+row, as at Fig. 9's start), is drawn as an arc bowing out of the row towards the arena's centre, higher the
+longer it is, so nested edges read like an arc diagram; an edge that merely crosses a crowd stays straight.
 """
 
 from __future__ import annotations
@@ -14,31 +14,45 @@ from .placed import Placed
 from .primitives import arc_points
 from .style import ARROW, EDGE
 
-__all__ = ["draw_edges", "crossing_edges", "AA_MAX_EDGE_PX", "ARC_MAX_ROBOTS", "ARROW_MAX_EDGES"]
+__all__ = ["draw_edges", "hidden_edges", "AA_MAX_EDGE_PX", "ARC_MAX_ROBOTS", "ARROW_MAX_EDGES"]
 
 AA_MAX_EDGE_PX = 15000  # anti-alias edges while their total length stays below this (aaline ~0.1 us/px)
 ARROW_MAX_EDGES = 5000  # beyond this, arrowheads are unreadable clutter anyway
 ARC_MAX_ROBOTS = 100    # edges are checked against robots (E x N distances) up to this many robots
 ARC_BULGE = 0.22        # an arc's height as a share of its chord ...
 ARC_MAX_HEIGHT = 0.25   # ... and at most this share of the arena's shorter side
-ARC_NEAR = 0.35         # an edge this many radii or nearer another robot's centre runs through it
+ARC_NEAR = 0.35         # a point this many radii or nearer a line lies on it
 
 
-def crossing_edges(start: np.ndarray, end: np.ndarray, edges: np.ndarray, centres: np.ndarray,
-                   radii: np.ndarray) -> np.ndarray:
-    """(E,) whether edge k's straight line from start[k] to end[k] passes through the middle of a robot other
-    than its ends (within ARC_NEAR of its radius of the centre: a robot in line, not one it grazes)."""
+def hidden_edges(start: np.ndarray, end: np.ndarray, edges: np.ndarray, centres: np.ndarray,
+                 radii: np.ndarray) -> np.ndarray:
+    """(E,) whether edge k's straight line from start[k] to end[k] would hide the graph's shape: it passes
+    through the middle of a robot other than its ends (within ARC_NEAR of that robot's radius of its centre)
+    and lies along another edge (both of that edge's ends within the same distance of its line, the two
+    overlapping by more than a radius)."""
     d = end - start
-    length2 = np.maximum((d * d).sum(axis=1), 1e-12)
+    length = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    u = d / length[:, None]
+    tol = ARC_NEAR * float(np.median(radii))
     rel = centres[None, :, :] - start[:, None, :]  # (E, N, 2)
-    t = np.clip((rel * d[:, None, :]).sum(axis=2) / length2[:, None], 0.0, 1.0)
-    gap = rel - t[:, :, None] * d[:, None, :]
-    near = np.hypot(gap[..., 0], gap[..., 1]) < ARC_NEAR * radii[None, :]
-    inside = (t > 0.0) & (t < 1.0)
+    along = (rel * u[:, None, :]).sum(axis=2)
+    across = np.abs(rel[..., 0] * u[:, None, 1] - rel[..., 1] * u[:, None, 0])
+    through = (across < ARC_NEAR * radii[None, :]) & (along > 0) & (along < length[:, None])
     rows = np.arange(len(edges))
-    near[rows, edges[:, 0]] = False
-    near[rows, edges[:, 1]] = False
-    return (near & inside).any(axis=1)
+    through[rows, edges[:, 0]] = False
+    through[rows, edges[:, 1]] = False
+    candidates = np.flatnonzero(through.any(axis=1))
+    out = np.zeros(len(edges), dtype=bool)
+    if len(candidates) == 0:
+        return out
+    # for each candidate c and every edge e: e's two ends in line with c, and their spans overlapping
+    a, b = along[candidates][:, edges[:, 0]], along[candidates][:, edges[:, 1]]  # (C, E)
+    in_line = (across[candidates][:, edges[:, 0]] < tol) & (across[candidates][:, edges[:, 1]] < tol)
+    overlap = np.minimum(np.maximum(a, b), length[candidates, None]) - np.maximum(np.minimum(a, b), 0.0)
+    along_other = in_line & (overlap > float(np.median(radii)))
+    along_other[np.arange(len(candidates)), candidates] = False  # not itself
+    out[candidates] = along_other.any(axis=1)
+    return out
 
 
 def _arrows(surf: pygame.Surface, tips: np.ndarray, toward: np.ndarray, size: float, smooth: bool) -> None:
@@ -81,7 +95,7 @@ def draw_edges(surf: pygame.Surface, placed: Placed, arrow_size: float, arena: p
     smooth = float(dist.sum()) <= AA_MAX_EDGE_PX
     arced = np.zeros(len(edges), dtype=bool)
     if placed.count <= ARC_MAX_ROBOTS:
-        arced = crossing_edges(src, dst, edges, pix, rpx)
+        arced = hidden_edges(src, dst, edges, pix, rpx)
     line = pygame.draw.aaline if smooth else pygame.draw.line
     for x0, y0, x1, y1 in np.concatenate([src[~arced], dst[~arced]], axis=1).tolist():
         line(surf, EDGE, (x0, y0), (x1, y1))

@@ -9,7 +9,7 @@ robots are crowded. A number keeps last frame's side while it still fits, so lab
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import pygame
@@ -19,7 +19,8 @@ from .style import ARENA, TEXT, TEXT_DIM
 
 __all__ = ["Labels", "default_label_rect"]
 
-_SIDES = np.array([(1, -1), (1, 0), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1)], dtype=float)  # y down
+_SIDES = ((1, -1), (1, 0), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1))  # compass directions, y down
+_UNITS = tuple((x / math.hypot(x, y), y / math.hypot(x, y)) for x, y in _SIDES)
 
 
 def default_label_rect(font: pygame.font.Font, cx: float, cy: float, r: float, text: str) -> pygame.Rect:
@@ -31,24 +32,24 @@ def default_label_rect(font: pygame.font.Font, cx: float, cy: float, r: float, t
     return rect
 
 
-def _side_rect(w: int, h: int, cx: float, cy: float, distance: float, side: np.ndarray) -> pygame.Rect:
-    """A w x h box beside (cx, cy) on `side` (one of eight compass directions), its near edge `distance` px off."""
-    unit = side / math.hypot(*side)
-    px, py = cx + distance * unit[0], cy + distance * unit[1]
-    rect = pygame.Rect(0, 0, w, h)
-    x = px if side[0] > 0 else (px - w if side[0] < 0 else px - w / 2)
-    y = py if side[1] > 0 else (py - h if side[1] < 0 else py - h / 2)
-    rect.topleft = (round(x), round(y))
-    return rect
+def _side_rect(w: int, h: int, cx: float, cy: float, distance: float, side: int) -> pygame.Rect:
+    """A w x h box beside (cx, cy) on compass `side`, its near edge or corner `distance` px off."""
+    (sx, sy), (ux, uy) = _SIDES[side], _UNITS[side]
+    px, py = cx + distance * ux, cy + distance * uy
+    x = px if sx > 0 else (px - w if sx < 0 else px - w / 2)
+    y = py if sy > 0 else (py - h if sy < 0 else py - h / 2)
+    return pygame.Rect(round(x), round(y), w, h)
 
 
-def _hits_discs(rects: Sequence[pygame.Rect], centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """(C,) whether each rect covers part of any disc."""
-    box = np.array([(r.left, r.top, r.right, r.bottom) for r in rects], dtype=float)  # (C, 4)
-    cx, cy = centres[None, :, 0], centres[None, :, 1]
-    dx = np.maximum(np.maximum(box[:, 0:1] - cx, 0.0), cx - box[:, 2:3])
-    dy = np.maximum(np.maximum(box[:, 1:2] - cy, 0.0), cy - box[:, 3:4])
-    return (dx * dx + dy * dy < radii[None, :] ** 2).any(axis=1)
+def _covers_a_disc(rect: pygame.Rect, discs: list[tuple[float, float, float]]) -> bool:
+    """Whether `rect` covers part of any (cx, cy, r) disc."""
+    left, top, right, bottom = rect.left, rect.top, rect.right, rect.bottom
+    for cx, cy, r in discs:
+        dx = left - cx if cx < left else (cx - right if cx > right else 0.0)
+        dy = top - cy if cy < top else (cy - bottom if cy > bottom else 0.0)
+        if dx * dx + dy * dy < r * r:
+            return True
+    return False
 
 
 class Labels:
@@ -61,41 +62,50 @@ class Labels:
         self.shown: dict[int, pygame.Rect] = {}  # robot id -> where its number went on the last frame
         self.hidden = 0  # numbers left out of the last frame for want of room
 
-    def _candidates(self, k: int, centres: np.ndarray, radii: np.ndarray, near: np.ndarray, w: int, h: int,
-                    text: str) -> list[tuple[tuple[int, int], pygame.Rect]]:
-        """Robot row k's places in order of preference, each with its (ring, side) key; the first is the usual
-        place. `near` marks the robots whose centroid the number turns away from."""
-        cx, cy = centres[k]
-        r = radii[k]
-        away = centres[k] - centres[near].mean(axis=0)
-        sides = list(range(1, len(_SIDES)))
-        if np.hypot(*away) > 1e-6:
-            sides.sort(key=lambda s: -float(_SIDES[s] @ away) / math.hypot(*_SIDES[s]))
-        out = [((0, 0), default_label_rect(self.font, cx, cy, r, text))]
-        out += [((0, s), _side_rect(w, h, cx, cy, r + 2, _SIDES[s])) for s in sides]
+    def _candidates(self, cx: float, cy: float, r: float, away: tuple[float, float], w: int, h: int,
+                    text: str, last: tuple[int, int] | None) -> Iterator[tuple[tuple[int, int], pygame.Rect]]:
+        """(ring, side) keys and boxes in order of preference: last frame's place, the usual place, the other
+        sides (turned `away` from the crowd first), then the same one line farther out."""
+        sides = sorted(range(1, len(_SIDES)), key=lambda s: -(_UNITS[s][0] * away[0] + _UNITS[s][1] * away[1]))
+        keys = [(0, 0), *((0, s) for s in sides), *((1, s) for s in (0, *sides))]
+        if last is not None and last in keys:
+            keys.remove(last)
+            keys.insert(0, last)
         far = r + 2 + 1.2 * h
-        out += [((1, s), _side_rect(w, h, cx, cy, far, _SIDES[s])) for s in (0, *sides)]
-        return out
+        for ring, side in keys:
+            if ring == 0 and side == 0:
+                yield (ring, side), default_label_rect(self.font, cx, cy, r, text)
+            else:
+                yield (ring, side), _side_rect(w, h, cx, cy, far if ring else r + 2, side)
 
     def place(self, centres: np.ndarray, radii: np.ndarray, ids: np.ndarray, area: pygame.Rect,
               avoid: Sequence[pygame.Rect] = ()) -> list[tuple[int, pygame.Rect, bool]]:
         """(row, box, leader line?) for each number that fits inside `area`, covering no disc, no other number
         and none of the `avoid` boxes."""
         taken: list[pygame.Rect] = list(avoid)
-        placed = []
+        placed: list[tuple[int, pygame.Rect, bool]] = []
         side_of: dict[int, tuple[int, int]] = {}
         self.hidden = 0
+        n = len(ids)
+        if n == 0:
+            self._side_of = side_of
+            return placed
+        gap = np.hypot(centres[:, None, 0] - centres[None, :, 0], centres[:, None, 1] - centres[None, :, 1])
+        h = self.font.get_linesize()
+        # discs this near may meet one of a number's places (a line out, up to four digits wide); they are also
+        # the crowd it turns away from
+        reach = radii + float(radii.max()) + 5 * h + 4
+        discs = [(float(x), float(y), float(r)) for (x, y), r in zip(centres.tolist(), radii.tolist(), strict=True)]
         for k, i in enumerate(ids.tolist()):
             text = str(i)
-            w, h = self.font.size(text)
-            near = np.hypot(*(centres - centres[k]).T) < 6.0 * max(float(radii[k]), h) + w
-            candidates = self._candidates(k, centres, radii, near, w + 2, h, text)
-            last = self._side_of.get(i)
-            if last is not None:
-                candidates.sort(key=lambda c: c[0] != last)  # last frame's side first, the rest in order
-            free = ~_hits_discs([rect for _, rect in candidates], centres[near], radii[near])
-            for (key, rect), ok in zip(candidates, free.tolist(), strict=True):
-                if ok and area.contains(rect) and rect.collidelist(taken) == -1:
+            w, th = self.font.size(text)
+            near = np.flatnonzero(gap[k] < reach[k]).tolist()
+            cx, cy, r = discs[k]
+            mx = sum(discs[j][0] for j in near) / len(near)
+            my = sum(discs[j][1] for j in near) / len(near)
+            local = [discs[j] for j in near]
+            for key, rect in self._candidates(cx, cy, r, (cx - mx, cy - my), w + 2, th, text, self._side_of.get(i)):
+                if area.contains(rect) and rect.collidelist(taken) == -1 and not _covers_a_disc(rect, local):
                     taken.append(rect)
                     placed.append((k, rect, key[0] == 1))
                     side_of[i] = key
