@@ -171,6 +171,9 @@ def cmd_check(args: argparse.Namespace) -> int:
     for path in args.worlds:
         world = load(path)
         from .advice import world_warnings
+        from .laws import make_law
+
+        make_law(world)  # a law that cannot be built (its __init__ raises or skips Law's) is a bad world too
 
         for warning in world_warnings(world):
             info(f"{path}: {warning}")
@@ -245,6 +248,8 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
                    help="override a world key before validation, e.g. --set controller.gain=2 --set "
                         "robots[0].count=50 (VALUE is a TOML value; repeatable)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or final line")
+    p.add_argument("-v", "--verbose", action="store_true", help="with an error in your own law, print its full "
+                                                               "traceback before the one line")
     p.set_defaults(func=cmd_run)
 
 
@@ -355,17 +360,21 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_laws(args: argparse.Namespace) -> int:
-    from .laws import available
+    from .laws import available, find, unavailable
 
-    laws = available()
+    if args.names:  # a MODULE:NAME is looked for in the current folder, then on sys.path
+        laws, broken = {name: find(name, os.getcwd(), where="robotsim laws") for name in args.names}, {}
+    else:
+        laws, broken = available(), unavailable()
     for name in sorted(laws):
         law = laws[name]
         print(f"{name}: {law.doc()}")
-        drives = law.drives or f"{law.quantity.name} ({law.quantity.unit})"
-        print(f"  drives: {drives}; common keys: gain (1/s), lookahead (m), period (s)")
+        print(f"  drives: {law.drives_text()}; common keys: gain (1/s), lookahead (m), period (s)")
         for parameter in law.parameters:
             print(f"  {parameter.describe()}")
-    if not args.quiet:
+    for name in sorted(broken):  # installed, but it cannot be loaded: listed with why
+        print(f"{name}: cannot be loaded ({broken[name]})")
+    if not args.quiet and not args.names:
         print("your own: [controller] kind = \"MODULE:NAME\" (MODULE.py beside the world file), "
               "robotsim.laws.register, or the entry-point group robotsim.laws (see docs/laws.md)")
     return 0
@@ -374,6 +383,8 @@ def cmd_laws(args: argparse.Namespace) -> int:
 @command
 def _laws_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("laws", help="list every available consensus law with its parameters, defaults and units")
+    p.add_argument("names", nargs="*", metavar="LAW", help="describe only these (a name or MODULE:NAME, MODULE.py "
+                                                          "in the current folder or on sys.path)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_laws)
 
@@ -538,10 +549,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None) -> int:
     already = len(committed())
+    args = None
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (ConfigError, UsageError) as exc:
+        if getattr(args, "verbose", False) and exc.__cause__ is not None:  # the user's code raised: its traceback
+            import traceback
+
+            traceback.print_exception(exc.__cause__, file=sys.stderr)
         print(str(exc), file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -1,7 +1,7 @@
 """Metrics of a run, as an observer: disagreement, convergence timing and the typed summary.
 
-`Metrics(sim)` is called after every control step. What counts as agreement comes from the law
-(robotsim.laws.Law.condition): the quantity it drives, look-ahead points, headings or formation errors. A
+`Metrics(sim)` is called after every control step. What counts as agreement comes from the law's judge
+(robotsim.laws.Quantity.condition): the quantity it drives, look-ahead points, headings or formation errors. A
 condition must hold for HOLD_TIME seconds; the summary then says when it began and how it was met, in numbers
 (agreement, packed bodies around the point, or the predicted noise floor).
 """
@@ -233,17 +233,12 @@ class Metrics:
         poses = self.sim._poses  # replaced, never edited, by every physics read and live change
         if self._measured is not None and self._measured[0] is poses:
             return self._measured[1]
-        value = self.sim.law.disagreement(self.group())
+        value = self.sim.law.quantity.disagreement(self.group())
         self._measured = (poses, value)
         return value
 
     def __call__(self, sim: Simulation) -> None:
-        last = None
-        if sim.count > 1:  # the law's own test of look-ahead points without building the Group, where it is one
-            last = sim.law.observed_condition(
-                sim._read_only("_poses"), sim._read_only("_velocities"), sim._compass(sim._poses), sim.lookahead,
-                sim.max_speed, sim.theory.get("predicted_noise_disagreement"), self.cluster_radius())
-        self.last = sim.law.condition(self.group()) if last is None else last
+        self.last = sim.law.quantity.condition(self.group())
         if "disagreement" in self.last.numbers:
             self._measured = (sim._poses, self.last.numbers["disagreement"])
         if self.last.holds:
@@ -281,7 +276,7 @@ class Metrics:
         centred = poses[:, :2] - poses[:, :2].mean(axis=0) if count else np.zeros((0, 2))
         spread = float(np.hypot(centred[:, 0], centred[:, 1]).max()) if count else 0.0
         base = cluster_base_radius(count, sim.radius, world.safety.margin, sim.safety_enabled)
-        measured = {"final_meeting_point": None, "heading_error_final": None, **law.measured(group)}
+        measured = {"final_meeting_point": None, "heading_error_final": None, **law.quantity.measured(group)}
         converged = self.converged
         condition = self.last
         how = condition.how
@@ -306,7 +301,7 @@ class Metrics:
             start_clearance=_finite(sim.clearance.at_start),
             min_clearance_after_start=_finite(sim.clearance.after_start),
             safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
-            disagreement_final=_significant(law.disagreement(group)),
+            disagreement_final=_significant(law.quantity.disagreement(group)),
             predictions=dict(sim.theory), measured_rate=self.measured_rate(),
             delay_effective=round(sim.delay_steps * world.sim.control_dt, 9),
             period_effective=round(sim.period_steps * world.sim.control_dt, 9),

@@ -175,7 +175,7 @@ class Simulation:
 
     def driven(self) -> np.ndarray:
         """What the law drives now: (N, 2) points (m) or (N,) values, e.g. the look-ahead points."""
-        return self.law.driven(self.metrics.group())
+        return self.law.quantity.driven(self.metrics.group())
 
     def summary(self) -> Summary:
         """The summary of the run so far (robotsim.metrics.Summary; `to_dict()` for JSON)."""

@@ -106,7 +106,7 @@ def run_predictions(law: Law, report: GraphReport, topology: Topology, group: Gr
         "predicted_noise_disagreement": None if floor is None else round(floor, 9),
     }
     if report.consensus_weights is not None and group.count:
-        out.update(law.predict(report.consensus_weights, group))
+        out.update(law.quantity.predict(report.consensus_weights, group))
     return out
 
 
@@ -283,7 +283,7 @@ def analyze_world(world: World) -> dict:
     poses = np.column_stack((robots.positions, robots.headings)) if robots.count else np.zeros((0, 3))
     group = Group(poses=poses, velocities=np.zeros_like(poses), radius=robots.radius, max_speed=robots.max_speed,
                   lookahead=world.lookahead, cluster_radius=0.0)
-    values = law.driven(group)
+    values = law.quantity.driven(group)
     if law.quantity.unit == "rad" and len(values):  # unwrapped around their circular mean
         reference = circular_mean(values)
         values = reference + np.asarray(wrap_angle(values - reference)).reshape(-1)

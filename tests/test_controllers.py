@@ -43,7 +43,7 @@ def test_leader_tracks_a_circle():
         sim.step()
     radius = np.hypot(*(sim.poses[0, :2] - [6.0, 4.0]))
     assert radius == pytest.approx(2.5, abs=0.08)
-    errors = sim.law.formation_errors(sim.metrics.group())
+    errors = sim.law.quantity.driven(sim.metrics.group())
     assert errors.max() < 0.06  # m: every follower in its slot while the formation turns
 
 
@@ -53,7 +53,7 @@ def test_figure_eight_formation_is_tracked(worlds_dir):
     for _ in range(2500):
         sim.step()
         if sim.time > 30:
-            worst.append(sim.law.formation_errors(sim.metrics.group()).max())
+            worst.append(sim.law.quantity.driven(sim.metrics.group()).max())
     assert np.percentile(worst, 90) < 0.15  # m (measured 0.10: the formation frame lags one hop per step)
     assert sim.contacts == 0
 

@@ -144,15 +144,29 @@ BAD = {
     "no name": ('kind = "plugin:Nope"', "controller.kind: law 'plugin:Nope': module plugin has no 'Nope'; did you "
                                        "mean 'plugin:Nop'?"),
     "import error": ('kind = "broken:Law"', "controller.kind: law 'broken:Law': importing broken failed: "
-                                           "ZeroDivisionError: division by zero"),
+                                           "ZeroDivisionError: division by zero (broken.py:1 in <module>)"),
     "wrong parameter": ('kind = "plugin:Nop"\nsize = -1.0', "controller.size: must be > 0, got -1"),
     "step raises": ('kind = "plugin:Raises"', "controller.kind: law 'plugin:Raises': step raised KeyError: 'oops' "
-                                             "(t = 0 s)"),
+                                             "(plugin.py:12 in step, t = 0 s)"),
     "wrong shape": ('kind = "plugin:Shape"', "controller.kind: law 'plugin:Shape': step must return an (N, 2) = "
                                             "(3, 2) array, got shape (3,)"),
     "non-finite": ('kind = "plugin:Nan"', "controller.kind: law 'plugin:Nan': step returned non-finite values "
                                          "(t = 0.5 s)"),
+    "no super().__init__": ('kind = "plugin:NoSuper"', "controller.kind: law 'plugin:NoSuper': NoSuper.__init__ does "
+                            "not call super().__init__(context) (Law's own set-up: context, gain, lookahead, leader, "
+                            "targets are not set)"),
+    "kind as a string": ('kind = "kinds:Law"', "controller.kind: law 'kinds:Law': importing kinds failed: TypeError: "
+                         "Parameter('umax'): kind 'float' is not one of float, int, bool, str or \"vectors\"; did you "
+                         "mean float (the type, without quotes)? (kinds.py:5 in Mine)"),
+    "default out of bounds": ('kind = "bounds:Law"', "controller.kind: law 'bounds:Law': importing bounds failed: "
+                              "ValueError: Parameter('umax'): the default -1.0 is not >= 0 (bounds.py:5 in Mine)"),
 }
+KINDS = """from robotsim.laws import Law, Parameter
+
+
+class Mine(Law):
+    parameters = (Parameter("umax", "float", 1.0, "m/s", "top speed"),)
+"""
 PLUGIN = '''import numpy as np
 from robotsim.laws import Law, Parameter
 
@@ -173,24 +187,96 @@ class Shape(Nop):
 class Nan(Nop):
     def step(self, m, time):
         return np.full((m.count, 2), np.nan if time >= 0.5 else 0.0)
+
+class NoSuper(Nop):
+    def __init__(self, context):
+        self.size = context.params["size"]
 '''
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_a_bad_plugin_is_one_line_exit_2_nothing_written(case, tmp_path, capsys, monkeypatch):
     controller, message = BAD[case]
-    (tmp_path / "plugin.py").write_text(PLUGIN)
-    (tmp_path / "broken.py").write_text("x = 1 / 0\n")
+    write_plugins(tmp_path)
     world = write_world(tmp_path, controller)
     out = tmp_path / "out"
     monkeypatch.chdir(tmp_path)
-    for module in ("plugin", "broken"):
+    for module in ("plugin", "broken", "kinds", "bounds"):
         monkeypatch.delitem(sys.modules, module, raising=False)
     code = main(["run", str(world), "-o", str(out / "w.mp4"), "--summary", str(out / "w.json"), "-q"])
     err = capsys.readouterr().err
     assert code == 2
     assert err == f"{world}: {message}\n"
     assert not out.exists() or not any(out.iterdir())
+    if case not in ("step raises", "wrong shape", "non-finite"):  # what a check finds without running
+        assert main(["check", str(world), "-q"]) == 2
+        assert capsys.readouterr().err == f"{world}: {message}\n"
+
+
+def write_plugins(folder):
+    (folder / "plugin.py").write_text(PLUGIN)
+    (folder / "broken.py").write_text("x = 1 / 0\n")
+    (folder / "kinds.py").write_text(KINDS)
+    (folder / "bounds.py").write_text(KINDS.replace('"float", 1.0, "m/s", "top speed"',
+                                                          'float, -1.0, "m/s", "top speed", minimum=0.0'))
+
+
+def test_a_users_step_error_keeps_its_traceback_for_python_and_with_verbose(tmp_path, capsys, monkeypatch):
+    """From Python the law's own exception is the LawError's cause, traceback and all; `run --verbose` prints
+    that traceback before the one line, which names the user's file, line and function."""
+    import traceback
+
+    from robotsim.laws import LawError
+
+    write_plugins(tmp_path)
+    world = write_world(tmp_path, 'kind = "plugin:Raises"')
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delitem(sys.modules, "plugin", raising=False)
+    sim = Simulation(loads(world.read_text(), source=str(world)))
+    with pytest.raises(LawError) as info:
+        sim.run(0.1)
+    cause = info.value.__cause__
+    assert isinstance(cause, KeyError)
+    last = traceback.extract_tb(cause.__traceback__)[-1]
+    assert (os.path.basename(last.filename), last.lineno, last.name) == ("plugin.py", 12, "step")
+    line = f"{world}: controller.kind: law 'plugin:Raises': step raised KeyError: 'oops' (plugin.py:12 in step, t = 0 s)"
+    assert main(["run", str(world), "--no-video", "--summary", str(tmp_path / "s.json"), "-q", "--verbose"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback (most recent call last):") and 'raise KeyError("oops")' in err
+    assert err.splitlines()[-1] == line
+    assert main(["run", str(world), "--no-video", "--summary", str(tmp_path / "s.json"), "-q"]) == 2
+    assert capsys.readouterr().err == line + "\n"  # without --verbose: the one line
+
+
+def test_a_parameter_is_checked_where_the_law_is_defined():
+    with pytest.raises(ValueError, match=r"^Parameter\('share'\): the default 2.0 is not <= 1$"):
+        Parameter("share", float, 2.0, maximum=1.0)
+    with pytest.raises(ValueError, match=r"the default 'fast' is not one of slow, steady"):
+        Parameter("pace", str, "fast", choices=("slow", "steady"))
+    with pytest.raises(TypeError, match=r"kind 'int' is not one of .* did you mean int \(the type"):
+        Parameter("hops", "int", 1)
+    with pytest.raises(ValueError, match=r"law Twice: parameter 'size' is declared twice"):
+        type("Twice", (Law,), {"parameters": (Parameter("size", float, 1.0), Parameter("size", float, 2.0))})
+    with pytest.raises(ValueError, match=r"law Common: parameter 'gain' is a common \[controller\] key"):
+        type("Common", (Law,), {"parameters": (Parameter("gain", float, 1.0),)})
+
+
+def test_laws_describes_a_module_law_and_lists_a_plugin_that_cannot_load(tmp_path, capsys, monkeypatch):
+    write_plugins(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delitem(sys.modules, "plugin", raising=False)
+    assert main(["laws", "plugin:Nop"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("plugin:Nop: Stands still.\n") and "  size (float [> 0]) = 1.0 m: unused" in out
+    assert main(["laws", "plugin:Nopp"]) == 2
+    assert capsys.readouterr().err == ("robotsim laws: law 'plugin:Nopp': module plugin has no 'Nopp'; did you mean "
+                                       "'plugin:Nop'?\n")
+    points = {"test_broken": EntryPoint(name="test_broken", value="robotsim_no_such_module:X",
+                                        group=registry.ENTRY_POINT_GROUP)}
+    monkeypatch.setattr(registry, "_entry_points", lambda: points)
+    assert main(["laws", "-q"]) == 0
+    assert ("test_broken: cannot be loaded (entry point robotsim_no_such_module:X: loading failed: "
+            "ModuleNotFoundError: No module named 'robotsim_no_such_module')") in capsys.readouterr().out
 
 
 def test_the_example_runs_end_to_end_from_another_directory(tmp_path):
@@ -352,6 +438,7 @@ def test_installed_package_entry_point_found_without_patching(tmp_path):
     assert ran.returncode == 0, ran.stderr
     summary = json.loads((tmp_path / "s.json").read_text())
     assert all(h != 0 for h in summary["final_headings"])
+    assert summary["law"] == "ep_spin"  # the name it was installed under (the class has none of its own)
 
 
 def test_condition_formats_its_sentence_once_and_only_when_read():
@@ -376,6 +463,6 @@ def test_convergence_test_formats_no_message_per_step(world):
     for _ in range(30):
         sim.step()
         lasts.append(sim.metrics.last)
-    assert all(c._how is None for c in lasts[:-1])  # never formatted
+    assert not any(c.formatted for c in lasts[:-1])  # never formatted
     summary = sim.summary()
     assert summary["convergence"].startswith(lasts[-1].how) and lasts[-1].how

@@ -58,7 +58,7 @@ def test_a_tiny_final_disagreement_is_kept_not_rounded_to_zero(worlds_dir):
     plotted on a log axis) keeps it to nine significant digits instead of rounding it to the nanometre."""
     sim = robotsim.Simulation(world(worlds_dir, "future_delay.toml", ("delay = 0.2", "delay = 0.15")), record=False)
     summary = sim.run().summary
-    exact = sim.law.disagreement(sim.metrics.group())
+    exact = sim.law.quantity.disagreement(sim.metrics.group())
     assert 0 < exact < 5e-10
     assert summary["disagreement_final"] == pytest.approx(exact, rel=1e-8)
 

@@ -9,7 +9,7 @@ import robotsim
 from robotsim.geometry import unit_complex
 from robotsim.kernels import rms_disagreement, spread_and_speed
 from robotsim.laws import lookahead_points
-from robotsim.laws.base import _sums_columns_pairwise
+from robotsim.laws.quantity import _sums_columns_pairwise
 
 from conftest import WORLDS, ring30_steps
 
@@ -47,7 +47,7 @@ def rms(values: np.ndarray) -> float:
 
 
 def spread(poses: np.ndarray, velocities: np.ndarray, max_speed: np.ndarray):
-    """The kernel as Group._spread_and_speed calls it."""
+    """The kernel as Group.spread_and_rest calls it."""
     return spread_and_speed(np.ascontiguousarray(poses), np.ascontiguousarray(velocities), max_speed,
                             _sums_columns_pairwise(poses))
 
@@ -110,7 +110,7 @@ def test_the_convergence_test_reads_what_numpy_read_every_step(world):
             if "spread" in numbers:
                 assert numbers["spread"] == numpy_spread_and_speed(group.poses, group.velocities,
                                                                    group.max_speed)[0]
-        assert sim.disagreement() == law.disagreement(group)
+        assert sim.disagreement() == law.quantity.disagreement(group)
 
 
 def numpy_rendezvous(offset, rate, elapsed, odometry, odometry_turn, m_receiver, m_sender, heading_unit, relative,
@@ -281,35 +281,29 @@ def test_the_physics_command_writes_what_the_numpy_write_wrote():
         assert physics._write.tobytes() == expected.reshape(-1).tobytes()
 
 
-def test_the_fused_point_test_matches_the_laws_own_methods_and_yields_to_overrides():
-    from robotsim.laws import Group
-    from robotsim.laws.base import Law
+def test_the_look_ahead_points_judge_gives_the_numbers_of_the_numpy_formulas():
+    """POINTS judges in one compiled pass; its numbers are those of the points numpy forms from the poses,
+    for the simulation's groups and for groups built by hand (C or Fortran poses, no compass)."""
+    from robotsim.laws import POINTS, Group
 
     sim = robotsim.Simulation(robotsim.load_world(WORLDS / "showcase_proximity100.toml"), record=False)
-    law = sim.law
     rng = np.random.default_rng(9)
-    for _ in range(40):
+    groups = []
+    for _ in range(20):
         sim.step()
-        group = sim.metrics.group()
-        fused = law._point_numbers(group)
-        assert fused is not None
-        assert fused[0] == law.disagreement(group) and fused[1:] == group._spread_and_speed()
-    for layout in (np.ascontiguousarray, np.asfortranarray):  # C poses too (a group built by hand)
+        groups.append(sim.metrics.group())
+    for layout in (np.ascontiguousarray, np.asfortranarray):
         poses = layout(rng.normal(size=(50, 3)))
-        group = Group(poses=poses, velocities=layout(rng.normal(size=(50, 3))) * 0.01, radius=np.full(50, 0.1),
-                      max_speed=np.full(50, 0.5), lookahead=0.1, cluster_radius=3.0,
-                      compass=unit_complex(poses[:, 2]))
-        assert law._point_numbers(group) == (law.disagreement(group), *group._spread_and_speed())
-
-    class Centres(type(law)):  # a plugin that drives the centres instead: its own methods decide
-        def driven(self, group):
-            return np.array(group.poses[:, :2])
-
-    centres = Centres.__new__(Centres)
-    centres.__dict__.update(law.__dict__)
-    assert centres._point_numbers(group) is None
-    assert centres.condition(group).numbers["disagreement"] == numpy_rms(np.array(group.poses[:, :2]))
-    assert Law.driven is not Centres.driven
+        groups.append(Group(poses=poses, velocities=layout(rng.normal(size=(50, 3))) * 0.01,
+                            radius=np.full(50, 0.1), max_speed=np.full(50, 0.5), lookahead=0.1, cluster_radius=3.0))
+    for group in groups:
+        points = lookahead_points(np.array(group.poses), group.lookahead)
+        assert POINTS.disagreement(group) == pytest.approx(numpy_rms(points), rel=1e-12)
+        numbers = POINTS.condition(group).numbers
+        assert numbers["disagreement"] == pytest.approx(numpy_rms(points), rel=1e-12)
+        if "spread" in numbers:
+            spread = numpy_spread_and_speed(group.poses, group.velocities, group.max_speed)[0]
+            assert numbers["spread"] == pytest.approx(spread, rel=1e-12)
 
 
 @pytest.mark.parametrize("world", ["crowd_rendezvous", "paper_fig5_leader_follower", "future_delay"])

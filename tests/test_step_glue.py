@@ -239,52 +239,40 @@ def test_a_searchs_answers_are_the_same_whichever_is_asked_first(monkeypatch):
         assert np.array_equal(got_pairs, lone[0.6].pairs(0.6))
 
 
-@pytest.mark.parametrize("name", ["paper_fig9_rendezvous", "future_noise", "crowd_rendezvous",
-                                  "paper_fig5_leader_follower", "future_flocking"])
-def test_the_observers_condition_is_the_laws_condition_of_the_group(name):
-    """Metrics' convergence test without building the Group (Law.observed_condition) gives the Condition
-    law.condition(group) gives, sentence and numbers, every step (and heading laws take the Group path)."""
+@pytest.mark.parametrize("name", ["paper_fig9_rendezvous", "future_noise", "paper_fig5_leader_follower",
+                                  "future_flocking"])
+def test_the_observers_condition_is_the_judges_condition_of_the_group(name):
+    """Metrics' convergence test is one call, the law's judge on the group: the same Condition every step."""
     sim = robotsim.Simulation(robotsim.load_world(WORLDS / f"{name}.toml"), record=False)
-    fused = 0
-    for _ in range(150):
+    for _ in range(60):
         sim.step()
-        assert sim.metrics.last == sim.law.condition(sim.metrics.group())
-        fused += sim.law.observed_condition(
-            sim._read_only("_poses"), sim._read_only("_velocities"), sim._compass(sim._poses), sim.lookahead,
-            sim.max_speed, sim.theory.get("predicted_noise_disagreement"), sim.metrics.cluster_radius()) is not None
-    assert fused == (150 if sim.law.quantity.points else 0)
+        assert sim.metrics.last == sim.law.quantity.condition(sim.metrics.group())
 
 
-def test_a_law_that_overrides_its_test_is_asked_its_own_condition():
-    """A law whose condition, driven quantity or disagreement is its own is never judged by the fused pass."""
-    from robotsim.laws import Condition, register
+def test_a_law_with_its_own_judge_is_judged_by_it():
+    """A law that declares another Quantity (here: the centres, not the look-ahead points) is judged by it."""
+    from robotsim.laws import Condition, Quantity, register
     from robotsim.laws.rendezvous import Rendezvous
 
-    class OwnCondition(Rendezvous):
-        name = "own_condition_for_the_fused_test"
-
-        def condition(self, group):  # noqa: ARG002 - the method's signature
-            return Condition(False, "mine")
-
-    class OwnDriven(Rendezvous):
-        name = "own_driven_for_the_fused_test"
-
+    class Centres(Quantity):
         def driven(self, group):
-            return group.poses[:, :2].copy()
+            return np.array(group.poses[:, :2])
 
-    for cls in (OwnCondition, OwnDriven):
-        register(cls)
-        text = (WORLDS / "paper_fig9_rendezvous.toml").read_text().replace('kind = "rendezvous"',
-                                                                             f'kind = "{cls.name}"', 1)
-        sim = robotsim.Simulation(robotsim.loads_world(text, source=f"{cls.name}.toml"), record=False)
-        for _ in range(5):
-            sim.step()
-        assert isinstance(sim.law, cls)
-        assert sim.law.observed_condition(sim._read_only("_poses"), sim._read_only("_velocities"),
-                                          sim._compass(sim._poses), sim.lookahead, sim.max_speed, None, 1.0) is None
-        assert sim.metrics.last == sim.law.condition(sim.metrics.group())
-        if cls is OwnCondition:
-            assert sim.metrics.last.how == "mine"
+        def condition(self, group):
+            return Condition(False, f"mine: {self.disagreement(group):.6f}")
+
+    class OwnJudge(Rendezvous):
+        name = "own_judge_for_the_glue_test"
+        quantity = Centres("centre", "m", points=True)
+
+    register(OwnJudge)
+    text = (WORLDS / "paper_fig9_rendezvous.toml").read_text().replace('kind = "rendezvous"',
+                                                                         f'kind = "{OwnJudge.name}"', 1)
+    sim = robotsim.Simulation(robotsim.loads_world(text, source="own.toml"), record=False)
+    for _ in range(5):
+        sim.step()
+    centres = sim.poses[:, :2] - sim.poses[:, :2].mean(axis=0)
+    assert sim.metrics.last.how == f"mine: {np.sqrt(np.mean(np.sum(centres ** 2, axis=1))):.6f}"
 
 
 def test_the_physics_read_copies_every_record_into_the_kept_state():

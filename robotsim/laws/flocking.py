@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..actuation import unicycle_to_point
-from .base import HEADINGS, Law, LawContext, Parameter
+from .base import Law, LawContext, Parameter
 from .common import edge_sum
+from .quantity import HEADINGS
 
 if TYPE_CHECKING:
     from ..sensing import Measurements

@@ -22,13 +22,15 @@ import numpy as np
 from ..actuation import saturate_norm, unicycle_to_point
 from ..config import TrajectorySpec
 from ..geometry import rotate, to_body_frame, wrap_angle
-from .base import FORMATION, HEADINGS, Condition, Group, Law, LawContext, Parameter
+from .base import ControllerTable, Law, LawContext, Parameter
 from .common import edge_sum, relative_points
+from .quantity import FORMATION_TOLERANCE, HEADING_TOLERANCE, Condition, Group, Headings, Quantity
 
 if TYPE_CHECKING:
+    from ..config import RobotSpec
     from ..sensing import Measurements
 
-__all__ = ["Reference", "LeaderFollower"]
+__all__ = ["Reference", "LeaderFollower", "LeaderHeadings", "FormationErrors"]
 
 TRACKING_GAIN = 1.0  # 1/s, the leader's position correction towards its reference point
 
@@ -102,6 +104,96 @@ class Reference:
         return self.points[k] + (distance - self.cumulative[k]) * direction, s.speed * direction
 
 
+class LeaderHeadings(Headings):
+    """Heading mode's judge: every follower's heading against the leader's (rad)."""
+
+    def __init__(self, law: LeaderFollower) -> None:
+        super().__init__()
+        self.law = law
+
+    def errors(self, group: Group) -> np.ndarray:
+        """(N,) |heading - the leader's heading| (rad)."""
+        return np.abs(wrap_angle(group.poses[:, 2] - group.poses[self.law.leader, 2]))
+
+    def disagreement(self, group: Group) -> float:
+        """RMS over robots of the heading error to the leader (rad); without a leader, the headings' spread."""
+        if group.count == 0 or not 0 <= self.law.leader < group.count:
+            return super().disagreement(group)
+        return float(np.sqrt(np.mean(self.errors(group) ** 2)))
+
+    def condition(self, group: Group) -> Condition:
+        """Every follower within HEADING_TOLERANCE of the leader's heading."""
+        followers = _followers(self.law, group)
+        if isinstance(followers, Condition):
+            return followers
+        worst = float(self.errors(group)[followers].max())
+        holds = worst < HEADING_TOLERANCE
+        return Condition(holds, numbers={"heading_error": worst},
+                         explain=lambda: f"followers' largest heading error {worst:.3g} rad "
+                                         f"{'<' if holds else 'not <'} {HEADING_TOLERANCE:g} rad")
+
+    def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:  # noqa: ARG002 - Quantity.predict's
+        """Followers agree with the leader, whatever the weights: nothing to predict from them."""
+        return {}
+
+    def measured(self, group: Group) -> dict[str, Any]:
+        """The followers' largest heading error to the leader (rad)."""
+        if group.count > 1 and 0 <= self.law.leader < group.count:
+            followers = np.arange(group.count) != self.law.leader
+            return {"heading_error_final": round(float(self.errors(group)[followers].max()), 9)}
+        return {"heading_error_final": None}
+
+
+class FormationErrors(LeaderHeadings):
+    """Formation mode's judge: each robot's distance from its slot around the leader (m); the summary's
+    measured value is the followers' largest heading error, as in heading mode."""
+
+    def __init__(self, law: LeaderFollower) -> None:
+        Quantity.__init__(self, "formation error", "m", points=False, tolerance=FORMATION_TOLERANCE)
+        self.law = law
+
+    def driven(self, group: Group) -> np.ndarray:
+        """(N,) formation errors (m); zeros without a leader."""
+        return self.slot_errors(group) if 0 <= self.law.leader < group.count else np.zeros(group.count)
+
+    def slot_errors(self, group: Group) -> np.ndarray:
+        """(N,) distance of each robot from its formation slot around the leader (m); 0 for the leader."""
+        law = self.law
+        offsets = law.offsets if len(law.offsets) == group.count else np.zeros((group.count, 2))
+        leader = group.poses[law.leader]
+        slots = leader[:2] + rotate(offsets, leader[2])
+        return np.asarray(np.hypot(*(group.poses[:, :2] - slots).T))
+
+    def disagreement(self, group: Group) -> float:
+        """RMS over robots of the formation error (m); 0 without a leader."""
+        if group.count == 0 or not 0 <= self.law.leader < group.count:
+            return 0.0
+        return float(np.sqrt(np.mean(self.slot_errors(group) ** 2)))
+
+    def condition(self, group: Group) -> Condition:
+        """Every follower within FORMATION_TOLERANCE of its slot."""
+        followers = _followers(self.law, group)
+        if isinstance(followers, Condition):
+            return followers
+        worst = float(self.slot_errors(group)[followers].max())
+        holds = worst < FORMATION_TOLERANCE
+        return Condition(holds, numbers={"formation_error": worst},
+                         explain=lambda: f"followers' largest formation error {worst:.3g} m "
+                                         f"{'<' if holds else 'not <'} {FORMATION_TOLERANCE:g} m")
+
+
+def _followers(law: LeaderFollower, group: Group) -> np.ndarray | Condition:
+    """The followers' mask, or the condition when there is nothing to judge (no robots, no leader, no one else)."""
+    if group.count == 0:
+        return Condition(True, "no robots")
+    if not 0 <= law.leader < group.count:
+        return Condition(False, "the leader was removed: nothing to converge to")
+    followers = np.arange(group.count) != law.leader
+    if not followers.any():
+        return Condition(True, "the leader alone")
+    return followers
+
+
 class LeaderFollower(Law):
     """Leader-follower tracking (paper Sec. 3): followers run heading consensus or keep formation offsets."""
 
@@ -116,7 +208,6 @@ class LeaderFollower(Law):
         Parameter("offsets", "vectors", None, "m", "formation mode: one [dx, dy] per follower, leader frame"),
     )
     state = ("offsets", "frame", "frame_rate")
-    quantity = HEADINGS
     drives = "heading (rad) in heading mode, formation error (m) in formation mode"
     has_leader = True
 
@@ -125,7 +216,7 @@ class LeaderFollower(Law):
         world, lookahead, params = context.world, context.lookahead, context.params
         n = world.robots.count
         self.mode = str(params["mode"])
-        self.quantity = HEADINGS if self.mode == "heading" else FORMATION
+        self.quantity: LeaderHeadings = LeaderHeadings(self) if self.mode == "heading" else FormationErrors(self)
         self.speed = float(params["speed"])  # m/s
         leader = int(params["leader"])
         self.leader = leader if 0 <= leader < n else -1
@@ -138,10 +229,10 @@ class LeaderFollower(Law):
         start = world.robots.positions[leader]
         heading = float(world.robots.headings[leader])
         point = start + lookahead * np.array([math.cos(heading), math.sin(heading)])
-        self.reference = Reference(world.controller.trajectory, point, heading, self.speed)
+        self.reference: Reference = Reference(world.controller.trajectory, point, heading, self.speed)
 
     @classmethod
-    def configure(cls, params: dict[str, Any], table: Any, robots: Any) -> dict[str, Any]:
+    def configure(cls, params: dict[str, Any], table: ControllerTable, robots: RobotSpec) -> dict[str, Any]:
         """The leader (by number or role), the cruise speed against max_speed, offsets for formation mode."""
         mask = robots.leader_mask
         if table.has("leader"):
@@ -175,6 +266,10 @@ class LeaderFollower(Law):
 
     # ------------------------------------------------------------------ live edits
 
+    def restart(self, count: int) -> None:
+        """The formation frame is estimated again from the leader outwards (slots stay where they are)."""
+        self.frame, self.frame_rate = np.zeros(count), np.zeros(count)
+
     def robot_added(self, position: np.ndarray, poses: np.ndarray) -> None:
         """The new robot's formation slot is where it was put, in the leader's frame; other rows start at 0."""
         n = len(poses)
@@ -183,69 +278,9 @@ class LeaderFollower(Law):
             leader = poses[self.leader]
             self.offsets[n] = to_body_frame((position - leader[:2])[None, :], leader[2]).reshape(2)
 
-    # ------------------------------------------------------------------ what it drives
-
     def consensus_gain(self) -> float | None:
         """Heading mode runs theta' = -g L theta; formation mode normalises by the in-degree (no such g)."""
         return self.gain if self.mode == "heading" else None
-
-    def formation_errors(self, group: Group) -> np.ndarray:
-        """(N,) distance of each robot from its formation slot around the leader (m); 0 for the leader."""
-        offsets = self.offsets if len(self.offsets) == group.count else np.zeros((group.count, 2))
-        leader = group.poses[self.leader]
-        slots = leader[:2] + rotate(offsets, leader[2])
-        return np.asarray(np.hypot(*(group.poses[:, :2] - slots).T))
-
-    def heading_errors(self, group: Group) -> np.ndarray:
-        """(N,) |heading - the leader's heading| (rad)."""
-        return np.abs(wrap_angle(group.poses[:, 2] - group.poses[self.leader, 2]))
-
-    def driven(self, group: Group) -> np.ndarray:
-        """Heading mode: (N,) headings; formation mode: (N,) formation errors (m)."""
-        if self.mode == "heading":
-            return group.poses[:, 2].copy()
-        return self.formation_errors(group) if 0 <= self.leader < group.count else np.zeros(group.count)
-
-    def disagreement(self, group: Group) -> float:
-        """RMS over robots of the heading error to the leader (rad) or of the formation error (m)."""
-        if group.count == 0 or not 0 <= self.leader < group.count:
-            return super().disagreement(group) if self.mode == "heading" else 0.0
-        errors = self.heading_errors(group) if self.mode == "heading" else self.formation_errors(group)
-        return float(np.sqrt(np.mean(errors ** 2)))
-
-    def condition(self, group: Group) -> Condition:
-        """Every follower within the tolerance of the leader's heading, or of its formation slot."""
-        from .base import FORMATION_TOLERANCE, HEADING_TOLERANCE
-
-        if group.count == 0:
-            return Condition(True, "no robots")
-        if not 0 <= self.leader < group.count:
-            return Condition(False, "the leader was removed: nothing to converge to")
-        followers = np.arange(group.count) != self.leader
-        if not followers.any():
-            return Condition(True, "the leader alone")
-        if self.mode == "heading":
-            worst = float(self.heading_errors(group)[followers].max())
-            holds = worst < HEADING_TOLERANCE
-            return Condition(holds, numbers={"heading_error": worst},
-                             explain=lambda: f"followers' largest heading error {worst:.3g} rad "
-                                             f"{'<' if holds else 'not <'} {HEADING_TOLERANCE:g} rad")
-        worst = float(self.formation_errors(group)[followers].max())
-        holds = worst < FORMATION_TOLERANCE
-        return Condition(holds, numbers={"formation_error": worst},
-                         explain=lambda: f"followers' largest formation error {worst:.3g} m "
-                                         f"{'<' if holds else 'not <'} {FORMATION_TOLERANCE:g} m")
-
-    def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:  # noqa: ARG002 - Law.predict's
-        """Followers agree with the leader, whatever the weights: nothing to predict from them."""
-        return {}
-
-    def measured(self, group: Group) -> dict[str, Any]:
-        """The followers' largest heading error to the leader (rad)."""
-        if group.count > 1 and 0 <= self.leader < group.count:
-            followers = np.arange(group.count) != self.leader
-            return {"heading_error_final": round(float(self.heading_errors(group)[followers].max()), 9)}
-        return {"heading_error_final": None}
 
     def leader_command(self, m: Measurements, time: float) -> np.ndarray:
         """Body-frame look-ahead velocity that moves the leader's point along its reference."""

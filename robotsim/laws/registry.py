@@ -5,7 +5,9 @@
 - `MODULE:NAME`: the class (or registered name) NAME in MODULE.py, looked for beside the world file first,
   then on sys.path (a dotted MODULE is imported as a package module);
 - a name an installed package offers through the entry-point group `robotsim.laws`.
-Every failure is a `LawError` (a ConfigError: one line, exit status 2) that names the world file and the law.
+Every failure is a `LawError` (a ConfigError: one line, exit status 2) that names the world file and the law,
+and, where the user's code raised, its file, line and function (`user_frame`); the exception it came from is
+its cause, so the Python API shows the whole traceback.
 Importing this module imports numpy only; the shipped laws are imported when first asked for.
 """
 
@@ -16,13 +18,16 @@ import importlib
 import importlib.util
 import os
 import sys
+import sysconfig
+import traceback
 from collections.abc import Callable
 from typing import TypeVar, overload
 
 from ..errors import ConfigError
 from .base import Law
 
-__all__ = ["register", "find", "available", "LawError", "ENTRY_POINT_GROUP", "SHIPPED"]
+__all__ = ["register", "find", "available", "unavailable", "user_frame", "LawError", "ENTRY_POINT_GROUP",
+           "SHIPPED"]
 
 ENTRY_POINT_GROUP = "robotsim.laws"
 SHIPPED = {  # name -> module:class, imported on first use
@@ -37,6 +42,35 @@ L = TypeVar("L", bound=type[Law])
 
 class LawError(ConfigError):
     """A law that cannot be found, imported, configured or run, worded for the user (one line)."""
+
+
+_PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # robotsim/
+_LIBRARIES = tuple({os.path.abspath(path) + os.sep for key in ("stdlib", "platstdlib", "purelib", "platlib")
+                    if (path := sysconfig.get_paths().get(key))})
+
+
+def user_frame(exc: BaseException, law: type | None = None) -> str:
+    """`FILE:LINE in FUNCTION` of the deepest frame of `exc`'s traceback in the user's code (not robotsim's,
+    the standard library's or an installed library's, except the file `law` is defined in); "" if none."""
+    own = None
+    if law is not None:
+        module = sys.modules.get(law.__module__)
+        own = os.path.abspath(getattr(module, "__file__", "") or "") or None
+    for frame in reversed(traceback.extract_tb(exc.__traceback__)):
+        if frame.filename.startswith("<"):  # the import system's and generated code (a dataclass's __setattr__)
+            continue
+        path = os.path.abspath(frame.filename)
+        if path != own and (path.startswith(_PACKAGE + os.sep) or path.startswith(_LIBRARIES)):
+            continue
+        shown = os.path.relpath(path) if not os.path.relpath(path).startswith("..") else path
+        return f"{shown}:{frame.lineno} in {frame.name}"
+    return ""
+
+
+def _failed(exc: BaseException) -> str:
+    """`Type: message (FILE:LINE in FUNCTION)` of an exception raised by a user's module."""
+    at = user_frame(exc)
+    return f"{type(exc).__name__}: {exc}{f' ({at})' if at else ''}"
 
 
 @overload
@@ -77,23 +111,47 @@ def _entry_points() -> dict[str, object]:
     return {point.name: point for point in entry_points(group=ENTRY_POINT_GROUP)}
 
 
+def _load_entry_point(name: str, point: object) -> type[Law] | str:
+    """The Law class entry point `name` offers, or why it cannot be loaded (one line)."""
+    try:
+        law = point.load()  # type: ignore[attr-defined]
+    except Exception as exc:
+        return f"loading failed: {_failed(exc)}"
+    if not (isinstance(law, type) and issubclass(law, Law)):
+        return f"{getattr(point, 'value', '?')} is not a subclass of robotsim.laws.Law"
+    if not law.name:
+        law.name = name  # the summary, report and sweep tables name it as world files do
+    return law
+
+
 def available() -> dict[str, type[Law]]:
-    """Every law this installation knows (shipped, registered, installed), by name; broken plugins skipped."""
+    """Every law this installation knows (shipped, registered, installed), by name; entry points that cannot
+    be loaded are left out (`unavailable` says why)."""
     out = {name: _shipped(name) for name in SHIPPED}
     for name, point in _entry_points().items():
-        try:
-            law = point.load()  # type: ignore[attr-defined]
-        except Exception:
-            continue
-        if isinstance(law, type) and issubclass(law, Law):
+        law = _load_entry_point(name, point)
+        if not isinstance(law, str):
             out.setdefault(name, law)
     out.update(_REGISTERED)
     return out
 
 
+def unavailable() -> dict[str, str]:
+    """Entry points of the group robotsim.laws that cannot be loaded, by name: why, in one line."""
+    out = {}
+    for name, point in _entry_points().items():
+        law = _load_entry_point(name, point)
+        if isinstance(law, str):
+            out[name] = f"entry point {getattr(point, 'value', '?')}: {law}"
+    return out
+
+
 def _import_beside(module: str, source: str) -> object:
-    """Import MODULE from beside the world file if MODULE.py is there, else from sys.path."""
-    folder = os.path.dirname(os.path.abspath(source)) if source and not source.startswith("<") else None
+    """Import MODULE from beside the world file (or in the folder `source`) if MODULE.py is there, else from
+    sys.path."""
+    folder = None
+    if source and not source.startswith("<"):
+        folder = source if os.path.isdir(source) else os.path.dirname(os.path.abspath(source))
     candidate = os.path.join(folder, *module.split(".")) + ".py" if folder else None
     if candidate and os.path.isfile(candidate):
         known = sys.modules.get(module)
@@ -112,9 +170,11 @@ def _import_beside(module: str, source: str) -> object:
     return importlib.import_module(module)
 
 
-def find(kind: str, source: str = "<string>") -> type[Law]:
-    """The Law class a world file's `[controller] kind` names (see the module docstring)."""
-    where = f"{source}: controller.kind"
+def find(kind: str, source: str = "<string>", *, where: str | None = None) -> type[Law]:
+    """The Law class a world file's `[controller] kind` names (see the module docstring). `source` is the world
+    file (or a folder) MODULE.py is looked for beside; errors start with `where` (default
+    `SOURCE: controller.kind`)."""
+    where = f"{source}: controller.kind" if where is None else where
     if ":" in kind:
         module, _, attribute = kind.partition(":")
         if not module or not attribute:
@@ -125,10 +185,9 @@ def find(kind: str, source: str = "<string>") -> type[Law]:
             if exc.name and module.startswith(exc.name.split(".")[0]) and exc.name in module:
                 raise LawError(f"{where}: law '{kind}': no module '{module}' (looked for {module}.py beside the "
                                f"world file, then on sys.path)") from None
-            raise LawError(f"{where}: law '{kind}': importing {module} failed: {exc}") from None
+            raise LawError(f"{where}: law '{kind}': importing {module} failed: {exc}") from exc
         except Exception as exc:
-            raise LawError(f"{where}: law '{kind}': importing {module} failed: {type(exc).__name__}: "
-                           f"{exc}") from None
+            raise LawError(f"{where}: law '{kind}': importing {module} failed: {_failed(exc)}") from exc
         law = getattr(loaded, attribute, None)
         if law is None and attribute in _REGISTERED:
             law = _REGISTERED[attribute]
@@ -149,15 +208,10 @@ def find(kind: str, source: str = "<string>") -> type[Law]:
         return _shipped(kind)
     points = _entry_points()
     if kind in points:
-        try:
-            law = points[kind].load()  # type: ignore[attr-defined]
-        except Exception as exc:
-            raise LawError(f"{where}: law '{kind}' (entry point {ENTRY_POINT_GROUP}): loading failed: "
-                           f"{type(exc).__name__}: {exc}") from None
-        if not (isinstance(law, type) and issubclass(law, Law)):
-            raise LawError(f"{where}: law '{kind}' (entry point {ENTRY_POINT_GROUP}) is not a subclass of "
-                           f"robotsim.laws.Law")
-        return law
+        found = _load_entry_point(kind, points[kind])
+        if isinstance(found, str):
+            raise LawError(f"{where}: law '{kind}' (entry point {ENTRY_POINT_GROUP}): {found}")
+        return found
     names = sorted({*SHIPPED, *_REGISTERED, *points})
     hint = difflib.get_close_matches(kind, names, n=1, cutoff=0.6)
     suggestion = f"; did you mean '{hint[0]}'?" if hint else ""

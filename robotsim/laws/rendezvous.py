@@ -27,8 +27,9 @@ import numpy as np
 
 from .._lazy import kernels as _kernels
 from ..geometry import rotate
-from .base import POINTS, Law, LawContext
+from .base import Law, LawContext
 from .common import bounded_edge_terms, edge_sum, relative_points
+from .quantity import POINTS
 
 if TYPE_CHECKING:
     from ..sensing import Measurements
