@@ -93,7 +93,7 @@ def test_added_follower_holds_the_slot_where_it_was_put():
     leader = sim.poses[sim.leader]
     spot = leader[:2] + [-0.8, -0.8]
     index = sim.live.add_robot(spot, leader[2])
-    assert sim.law.formation_errors(sim.metrics.group())[index] == pytest.approx(0.0, abs=1e-9)
+    assert sim.law.quantity.driven(sim.metrics.group())[index] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_removing_the_leader_leaves_a_leaderless_group_that_still_runs():

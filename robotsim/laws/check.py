@@ -122,7 +122,7 @@ def _parameters(law_class: type[Law], world: World, problems: _Problems) -> dict
     if named:
         params = dict(world.controller.params)
     else:
-        params = {p.name: world.controller.params.get(p.name, p.default) for p in law_class.parameters}
+        params = {p.name: p.default for p in law_class.parameters}
         try:
             params = law_class.configure(params, _Table(world.source, set()), world.robots)
         except Exception as exc:
