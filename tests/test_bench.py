@@ -10,7 +10,7 @@ from conftest import ROOT, bench_module
 BENCH = ROOT / "tools" / "bench.py"
 
 
-def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
+def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path, monkeypatch):
     out = tmp_path / "bench.json"
     env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
     done = subprocess.run([sys.executable, str(BENCH), "--robots", "3,8", "--steps", "3", "--warmup", "1",
@@ -51,6 +51,18 @@ def test_bench_runs_on_tiny_n_and_writes_json_and_markdown(tmp_path):
     assert bench.update_block(doc, bench.markdown(results))
     text = doc.read_text()
     assert "old" not in text and "| N | edges" in text and text.startswith("before") and text.endswith("after\n")
+    # --update-docs rewrites docs/performance.md's block alone: the README keeps its own words, markers or not
+    root = tmp_path / "root"
+    (root / "docs").mkdir(parents=True)
+    block = "before\n<!-- bench:begin -->\nold\n<!-- bench:end -->\nafter\n"
+    for name in ("README.md", "docs/performance.md"):
+        (root / name).write_text(block)
+    monkeypatch.setattr(bench, "ROOT", root)
+    assert bench.main(["--from-json", str(out), "--update-docs"]) == 0
+    assert (root / "docs/performance.md").read_text() == text and (root / "README.md").read_text() == block
+    (root / "docs/performance.md").write_text("no markers\n")  # nothing to rewrite: an error, not silence
+    assert bench.main(["--from-json", str(out), "--update-docs"]) == 1
+    monkeypatch.undo()
     # per-robot memory of a handful of robots is page-size noise (it can read below zero): shown as "-",
     # from MEMORY_FROM robots on as KB
     row = next(line for line in text.splitlines() if line.startswith("| 3 | "))
@@ -142,3 +154,32 @@ def test_jit_child_times_import_and_first_steps():
     assert done.returncode == 0, done.stderr
     step = json.loads(done.stdout.strip().splitlines()[-1])
     assert set(step) == {"first_step_s", "next_step_s"} and all(v > 0 for v in step.values())
+
+
+def test_bench_compares_two_builds_pair_by_pair(tmp_path, capsys):
+    bench = bench_module()
+
+    def run(total: float, floor_ratio: float, sense: float, *, packed: bool = True, check: float = 0.1) -> dict:
+        def row(n: int, **extra) -> dict:
+            stages = {name: {"median_ms": 0.01} for name in bench.STAGES}
+            stages["sense"] = {"median_ms": sense}
+            return dict(robots=n, total={"median_ms": total}, ratio=floor_ratio, stages=stages, **extra)
+
+        return {"robots": [row(10)], "packed": [row(1000, after_s=20.0)] if packed else [],
+                "startup": {"check": {"best_s": check}}}
+
+    # three pairs measured in turn: the machine slowed between them, the new build is 0.8 of the base in each
+    bases = [run(1.0, 2.0, 0.5), run(2.0, 2.0, 1.0), run(4.0, 2.0, 2.0, packed=False)]
+    news = [run(0.8, 1.6, 0.25), run(1.6, 1.6, 0.5), run(3.2, 1.6, 1.0, packed=False, check=0.2)]
+    for k, (b, n) in enumerate(zip(bases, news, strict=True)):
+        (tmp_path / f"base-{k}.json").write_text(json.dumps(b))
+        (tmp_path / f"new-{k}.json").write_text(json.dumps(n))
+    paths = [",".join(str(tmp_path / f"{side}-{k}.json") for k in range(3)) for side in ("base", "new")]
+    assert bench.main(["--compare", *paths]) == 0
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in capsys.readouterr().out.splitlines()}
+    assert rows["N = 10: total ms"] == "| N = 10: total ms | 2 | 1.6 | 0.8 (0.8-0.8) |"  # medians over runs
+    assert rows["N = 10: total / floor"].endswith("| 0.8 (0.8-0.8) |")
+    assert rows["N = 10: sense ms"].endswith("| 0.5 (0.5-0.5) |")
+    assert rows["start-up, check: wall s"].endswith("| 1 (1-2) |")  # the median of the ratios, not of the runs
+    assert not any(name.startswith("N = 1000 packed") for name in rows)  # a figure one run lacks is left out
+    assert bench.main(["--compare", paths[0], str(tmp_path / "new-0.json")]) == 2  # pairs need both sides

@@ -31,8 +31,8 @@ from .quantity import (
 from .registry import ENTRY_POINT_GROUP, LawError, available, find, register, unavailable, user_frame
 
 if TYPE_CHECKING:
-    from ..config import World
     from ..sensing import Measurements
+    from ..world import World
 
 LAW_STREAM = 1  # the law's child of the world's SeedSequence (0 is sensing's)
 _SET_BY_LAW_INIT = ("context", "gain", "lookahead", "leader", "targets")  # what Law.__init__ sets

@@ -32,9 +32,9 @@ import numpy as np
 from .quantity import POINTS, Quantity
 
 if TYPE_CHECKING:
-    from ..config import RobotSpec, World
     from ..errors import ConfigError
     from ..sensing import Measurements
+    from ..world import RobotSpec, World
 
 __all__ = ["Law", "Parameter", "LawContext", "ControllerTable", "Trajectory", "COMMON_KEYS", "PARAMETER_KINDS"]
 

@@ -31,9 +31,9 @@ from .base import Law, LawContext
 from .quantity import Quantity
 
 if TYPE_CHECKING:
-    from ..config import World
     from ..errors import ConfigError
     from ..sensing import Measurements
+    from ..world import World
 
 __all__ = ["check_law"]
 

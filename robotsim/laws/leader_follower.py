@@ -20,15 +20,15 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import numpy as np
 
 from ..actuation import saturate_norm, unicycle_to_point
-from ..config import TrajectorySpec
 from ..geometry import rotate, to_body_frame, wrap_angle
+from ..world import TrajectorySpec
 from .base import ControllerTable, Law, LawContext, Parameter
 from .common import edge_sum, relative_points
 from .quantity import FORMATION_TOLERANCE, HEADING_TOLERANCE, Condition, Group, Headings, Quantity
 
 if TYPE_CHECKING:
-    from ..config import RobotSpec
     from ..sensing import Measurements
+    from ..world import RobotSpec
 
 __all__ = ["Reference", "LeaderFollower", "LeaderHeadings", "FormationErrors"]
 
