@@ -190,7 +190,7 @@ class Law:
         for name in names:
             if name in COMMON_KEYS:
                 raise ValueError(f"{where}: parameter {name!r} is a common [controller] key (kind, gain, "
-                                 f"lookahead, period): read it from self.{name} or the world instead")
+                                 f"lookahead, period), read by robotsim for every law, not one of its own")
             if names.count(name) > 1:
                 raise ValueError(f"{where}: parameter {name!r} is declared twice")
         state: Any = cls.state
