@@ -1,7 +1,7 @@
 """Metrics of a run, as an observer: disagreement, convergence timing and the typed summary.
 
-`Metrics(sim)` is called after every control step. What counts as agreement comes from the law
-(robotsim.laws.Law.condition): the quantity it drives, look-ahead points, headings or formation errors. A
+`Metrics(sim)` is called after every control step. What counts as agreement comes from the law's judge
+(robotsim.laws.Quantity.condition): the quantity it drives, look-ahead points, headings or formation errors. A
 condition must hold for HOLD_TIME seconds; the summary then says when it began and how it was met, in numbers
 (agreement, packed bodies around the point, or the predicted noise floor).
 """
@@ -206,7 +206,7 @@ class Metrics:
         return self.view.disagreement()
 
     def __call__(self, view: StateView) -> None:
-        self.last = view.law.condition(view.group())
+        self.last = view.law.quantity.condition(view.group())
         if "disagreement" in self.last.numbers:
             view.keep_disagreement(self.last.numbers["disagreement"])
         if self.last.holds:
@@ -243,7 +243,7 @@ class Metrics:
         centred = poses[:, :2] - poses[:, :2].mean(axis=0) if count else np.zeros((0, 2))
         spread = float(np.hypot(centred[:, 0], centred[:, 1]).max()) if count else 0.0
         base = cluster_base_radius(count, sim.radius, world.safety.margin, sim.safety_enabled)
-        measured = {"final_meeting_point": None, "heading_error_final": None, **law.measured(group)}
+        measured = {"final_meeting_point": None, "heading_error_final": None, **law.quantity.measured(group)}
         converged = self.converged
         condition = self.last
         how = condition.how
@@ -268,7 +268,7 @@ class Metrics:
             start_clearance=_finite(sim.start_clearance),
             min_clearance_after_start=_finite(sim.clearance_after_start),
             safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
-            disagreement_final=_significant(law.disagreement(group)),
+            disagreement_final=_significant(law.quantity.disagreement(group)),
             predictions=dict(sim.theory), measured_rate=self.measured_rate(),
             delay_effective=round(sim.delay_steps * world.sim.control_dt, 9),
             period_effective=round(sim.period_steps * world.sim.control_dt, 9),
