@@ -258,6 +258,8 @@ def _number(value: object, digits: int = 4) -> str:
 
 def format_report(data: dict) -> str:
     """The plain-text `robotsim analyze` report."""
+    from .theory import margin_lines
+
     lines = [f"{data['world']} ({data['source']})",
              f"  {data['robots']} robots, {data['graph_kind']} graph "
              f"({'directed' if data['directed'] else 'undirected'}, "
@@ -284,7 +286,9 @@ def format_report(data: dict) -> str:
                   str(roots) if len(roots) <= 16 else f"{roots[:16]} ... ({len(roots)} robots)")
     lines.append(f"  connectivity: {connectivity}; roots: {roots_text}; "
                  f"{'balanced' if data['balanced'] else 'not balanced'}")
-    if data["consensus_weights"] is not None:
+    if data.get("gain") is None:
+        lines.append(f"  law '{data['law']}' declares no gain g of x' = -g L x: no linear predictions")
+    elif data["consensus_weights"] is not None and data["predicted_consensus"] is not None:
         p = data["consensus_weights"]
         lines.append("  consensus weights p: [" + ", ".join(f"{v:.3g}" for v in p[:16])
                      + (", ..." if len(p) > 16 else "") + "]")
@@ -298,12 +302,7 @@ def format_report(data: dict) -> str:
     if data.get("predicted_noise_disagreement"):
         lines.append(f"  noise {data['noise']:g} m: predicted steady-state disagreement "
                      f"{data['predicted_noise_disagreement']:.3g} m (RMS)")
-    lines.append(f"  delay bound tau* = pi / (2 gain lambda_max) = {_number(data['delay_bound'])} s "
-                 f"(world: {_number(data['delay_effective'])} s)")
-    formula = "min 2 Re(lambda) / (gain |lambda|^2)" if data["directed"] else "2 / (gain lambda_max)"
-    world_period = data["period"] if data["period"] is not None else data["control_dt"]
-    lines.append(f"  period bound T* = {formula} = {_number(data['period_bound'])} s "
-                 f"(world: {_number(world_period)} s)")
+    lines.extend(margin_lines(data))
     if data["leader"] is not None:
         root = "root of a spanning tree" if data["leader_is_root"] else "NOT a root"
         lines.append(f"  leader robot {data['leader']}: {root}")

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .applies import Validity, judge
 from .geometry import hex_packing_radius
 from .kernels import nearest_centre_gap
 from .laws import HOLD_TIME, Condition, Group
@@ -199,6 +200,7 @@ class Metrics:
         self.last = Condition(False, "not yet measured")
         self._measured: tuple[object, float] | None = None  # (poses array, its disagreement): once per step
         self._cluster: tuple[tuple[Any, ...], float] | None = None  # (what it depends on, cluster radius)
+        self.validity = Validity(sim)  # saturation and filter activity per step: whether the theory applies
 
     def restart(self) -> None:
         """Convergence is timed again from now (after a live change)."""
@@ -238,6 +240,7 @@ class Metrics:
         return value
 
     def __call__(self, sim: Simulation) -> None:
+        self.validity.update(sim)
         last = None
         if sim.count > 1:  # the law's own test of look-ahead points without building the Group, where it is one
             last = sim.law.observed_condition(
@@ -307,7 +310,7 @@ class Metrics:
             min_clearance_after_start=_finite(sim.clearance.after_start),
             safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
             disagreement_final=_significant(law.disagreement(group)),
-            predictions=dict(sim.theory), measured_rate=self.measured_rate(),
+            predictions={**sim.theory, **judge(sim, self.validity, sim.theory)}, measured_rate=self.measured_rate(),
             delay_effective=round(sim.delay_steps * world.sim.control_dt, 9),
             period_effective=round(sim.period_steps * world.sim.control_dt, 9),
             converged=converged,

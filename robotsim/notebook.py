@@ -29,6 +29,9 @@ KEY_NUMBERS = (
     ("disagreement_final", "final disagreement", ""),
     ("measured_rate", "measured rate", "1/s"),
     ("predicted_rate", "predicted rate", "1/s"),
+    ("measured_rate_window", "measured rate where the theory applies", "1/s"),
+    ("theory_applies", "linear theory applies", ""),
+    ("theory_caveats", "why not", ""),
     ("robot_contacts", "robot contacts", ""),
     ("min_clearance", "minimum clearance", "m"),
 )
@@ -37,7 +40,9 @@ KEY_NUMBERS = (
 def _value(value: Any, unit: str) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
-    if isinstance(value, (list, tuple)):
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        text = "; ".join(value)  # reasons, e.g. theory_caveats
+    elif isinstance(value, (list, tuple)):
         text = "(" + ", ".join(f"{float(v):.4g}" for v in value) + ")"
     elif isinstance(value, float):
         text = f"{value:.4g}"
@@ -61,7 +66,7 @@ def summary_html(summary: Any, *, title: str | None = None) -> str:
         f"<tr><td style=\"color:#585d66;padding:1px 10px 1px 0\">{e(label)}</td>"
         f"<td style=\"font-family:monospace\">"
         f"{e(_value(summary[key], quantity_unit if key == 'disagreement_final' else unit))}</td></tr>"
-        for key, label, unit in KEY_NUMBERS if summary.get(key) is not None)
+        for key, label, unit in KEY_NUMBERS if summary.get(key) is not None and summary.get(key) != [])
     head = f"<b>{e(title)}</b>" if title else ""
     return f"<div>{head}<table style=\"border-collapse:collapse\">{rows}</table></div>"
 

@@ -69,7 +69,7 @@ def theory_rows(summary: dict) -> list[tuple[str, str, str, str, str]]:
         d = _distance(s("predicted_meeting_point"), s("final_meeting_point"))
         rows.append(("meeting point of the look-ahead points", _number(s("predicted_meeting_point"), "m"),
                      _number(s("final_meeting_point"), "m"), _number(d, "m"), "distance; p^T x(0), eq. 16"))
-    if s("predicted_consensus") is not None:
+    if s("predicted_consensus") is not None and s("predicted_meeting_point") is not None:  # a meeting group
         d = _distance(s("predicted_consensus"), s("final_centroid"))
         rows.append(("consensus of the centres", _number(s("predicted_consensus"), "m"),
                      _number(s("final_centroid"), "m"), _number(d, "m"), "final centroid; distance"))
@@ -86,6 +86,11 @@ def theory_rows(summary: dict) -> list[tuple[str, str, str, str, str]]:
         diff = None if rate is None or measured_rate is None else measured_rate - rate
         rows.append(("convergence rate of the disagreement", _number(rate, "1/s"), _number(measured_rate, "1/s"),
                      _number(diff, "1/s"), "slope of ln(disagreement); measured minus predicted"))
+        window, windowed = s("theory_window"), s("measured_rate_window")
+        if window is not None and windowed is not None and rate is not None:
+            rows.append((f"rate where the theory applies (t = {window[0]:.3g}-{window[1]:.3g} s)",
+                         _number(rate, "1/s"), _number(windowed, "1/s"), _number(windowed - rate, "1/s"),
+                         "fitted over that window only"))
     t_pred, t_meas = s("predicted_convergence_time"), s("convergence_time")
     if t_pred is not None or t_meas is not None:
         diff = None if t_pred is None or t_meas is None else t_meas - t_pred
@@ -107,6 +112,10 @@ def theory_rows(summary: dict) -> list[tuple[str, str, str, str, str]]:
     if s("time_constant") is not None:
         rows.append(("time constant 1 / (gain lambda2)", _number(s("time_constant"), "s"), "-", "-",
                      "the slowest mode of the graph at t = 0"))
+    if s("theory_applies") is False:  # every prediction is marked, each reason on a row of its own
+        rows = [(q, p, m, d, f"theory does not apply; {n}") for q, p, m, d, n in rows]
+        rows += [("why the linear theory does not apply", "-", "-", "-", reason)
+                 for reason in s("theory_caveats") or []]
     return rows
 
 

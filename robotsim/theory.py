@@ -34,6 +34,14 @@ from .graph import (
     laplacian,
 )
 from .laws import Group, Law, circular_mean, make_law
+from .margins import (
+    Margin,
+    continuous_delay_margin,
+    continuous_period_margin,
+    sampled_delay_margin,
+    sampled_period_margin,
+    sampled_rate,
+)
 
 __all__ = ["parameter_warnings", "Bounds", "bounds", "predicted_rate", "measured_rate", "fiedler_vector",
            "analyze_world", "predicted_noise_disagreement", "rate_window", "run_predictions", "is_symmetric",
@@ -64,6 +72,21 @@ def consensus_gain(world: World) -> float | None:
     return make_law(world).consensus_gain()
 
 
+def declared_gain(law: Law) -> float | None:
+    """The law's g in x' = -g L x when it declares one, else None (and no linear prediction anywhere).
+
+    A law declares it by overriding `consensus_gain`, or by running a shipped law's `step` (the shipped
+    laws are linear in what they drive); a user's law that writes its own `step` and no `consensus_gain`
+    declares nothing, whatever its gain parameter.
+    """
+    cls = type(law)
+    own = cls.__mro__[: cls.__mro__.index(Law)] if Law in cls.__mro__ else cls.__mro__
+    stepper = next((k for k in cls.__mro__ if "step" in vars(k)), Law)
+    if any("consensus_gain" in vars(k) for k in own) or stepper.__module__.startswith("robotsim.laws."):
+        return law.consensus_gain()
+    return None
+
+
 def is_symmetric(topology: Topology) -> bool:
     """The graph's Laplacian equals its transpose (to 1e-8): undirected in fact, however the file wrote it.
 
@@ -77,7 +100,7 @@ def is_symmetric(topology: Topology) -> bool:
 
 def _noise_floor(law: Law, topology: Topology, world: World, d_steps: int, p_steps: int) -> float | None:
     """The predicted steady-state disagreement under sensing noise, for a linear point law run every step."""
-    gain = law.consensus_gain()
+    gain = declared_gain(law)
     if (not law.quantity.points or gain is None or world.sensing.noise <= 0 or p_steps > 1 or d_steps
             or topology.count > NOISE_LIMIT):
         return None
@@ -89,98 +112,116 @@ def run_predictions(law: Law, report: GraphReport, topology: Topology, group: Gr
     """What linear consensus theory predicts for a run from its graph at the start (the summary's keys).
 
     `gain` is the law's consensus gain now (the sandbox scales it live); the law turns the consensus weights
-    into a prediction of the quantity it drives (a meeting point, a heading).
+    into a prediction of the quantity it drives (a meeting point, a heading). A law that declares no gain
+    (`declared_gain`) gets no prediction.
     """
-    b = bounds(report, gain, is_symmetric(topology))
+    if declared_gain(law) is None:
+        gain = None
+    b = bounds(report, gain)
     # without a spanning tree there is no one consensus to converge to: no rate, no convergence time
     spectrum = report.spectrum if report.has_spanning_tree else None
-    rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps)
+    rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps,
+                          latency=loop_latency(world))
     floor = _noise_floor(law, topology, world, d_steps, p_steps)
+    margins = world_margins(report, gain, world, d_steps, p_steps)
+    margins.pop("margin_eigenvalues")
     out: dict[str, Any] = {
         "predicted_rate": None if rate is None else round(rate, 9),
         "predicted_convergence_time": (round(math.log(SHRINK) / -rate, 9) if rate is not None and rate < 0
                                        else None),
         "time_constant": None if b.time_constant is None else round(b.time_constant, 9),
-        "delay_bound": None if b.delay_bound is None else round(b.delay_bound, 9),
-        "period_bound": None if b.period_bound is None else round(b.period_bound, 9),
+        **margins,
         "predicted_noise_disagreement": None if floor is None else round(floor, 9),
     }
-    if report.consensus_weights is not None and group.count:
+    if report.consensus_weights is not None and group.count and gain is not None:
         out.update(law.predict(report.consensus_weights, group))
     return out
 
 
 @dataclass(frozen=True)
 class Bounds:
-    """Rates and stability bounds of x' = -g L x (s, 1/s); None where they do not apply."""
+    """Rates and continuous-time stability bounds of x' = -g L x (s, 1/s); None where they do not apply."""
 
     lambda_max: float | None  # largest |lambda|
     time_constant: float | None  # 1 / (g Re lambda_2), s
     shrink_time: float | None  # time to shrink the disagreement by SHRINK, s
-    delay_bound: float | None  # tau* = pi / (2 g lambda_max), s (undirected graphs only)
+    delay_bound: float | None  # tau* = min (pi/2 - |arg lambda|) / (g |lambda|), s
     period_bound: float | None  # T* = min 2 Re(lambda) / (g |lambda|^2), s
     notes: list[str] = field(default_factory=list)
 
 
-def _nonzero(eigenvalues: np.ndarray) -> np.ndarray:
-    return eigenvalues[np.abs(eigenvalues) > 1e-9]
-
-
-def bounds(report: GraphReport, gain: float | None, symmetric: bool) -> Bounds:
-    """Time constant and stability bounds from a graph report and the law's gain."""
+def bounds(report: GraphReport, gain: float | None) -> Bounds:
+    """Time constant and continuous-time stability bounds from a graph report and the law's gain."""
     eig = report.spectrum
     if gain is None:
-        return Bounds(None, None, None, None, None, ["this law is not of the form x' = -gain L x (formation mode "
-                                                     "normalises by the in-degree): no rates or bounds"])
+        return Bounds(None, None, None, None, None, ["this law declares no gain g of the form x' = -g L x: "
+                                                     "no rates or bounds"])
     if eig is None or len(eig) < 2:
         return Bounds(None, None, None, None, None, ["no spectrum (one robot, or too many for dense eigenvalues)"])
-    nz = _nonzero(eig)
     notes = []
     lambda_max = float(np.abs(eig).max())
     lam2 = report.algebraic_connectivity
-    time_constant = shrink = None
+    time_constant = shrink = delay = period = None
     if report.has_spanning_tree and lam2 is not None and lam2 > 1e-12:
         time_constant = 1.0 / (gain * lam2)
         shrink = math.log(SHRINK) * time_constant
+        tau, sampled = continuous_delay_margin(eig, gain), continuous_period_margin(eig, gain)
+        delay = None if tau is None else tau.value
+        period = None if sampled is None else sampled.value
     else:
-        notes.append("no directed spanning tree: the group does not reach one consensus")
-    delay = None
-    if symmetric and lambda_max > 0:
-        delay = math.pi / (2.0 * gain * lambda_max)
-    elif not symmetric:
-        notes.append("delay bound pi / (2 g lambda_max) is proven for undirected graphs only; not given")
-    period = None
-    if nz.size:
-        period = float(np.min(2.0 * nz.real / (gain * np.abs(nz) ** 2)))
+        notes.append("no directed spanning tree: the group does not reach one consensus, and has no margins")
     return Bounds(lambda_max, time_constant, shrink, delay, period, notes)
 
 
+def loop_latency(world: World) -> float:
+    """The loop's own latency (s): one physics step between a command and the body's motion (pymunk moves a
+    body with the velocity its joints solved in the step before)."""
+    return float(world.sim.dt)
+
+
+DELAY_MODEL = "both ends delayed: u_i = g sum_j a_ij (x_j(t - tau) - x_i(t - tau))"
+
+
+def _eigen(margin: Margin | None) -> list[float] | None:
+    return None if margin is None else [round(margin.eigenvalue.real, 9), round(margin.eigenvalue.imag, 9)]
+
+
+def world_margins(report: GraphReport, gain: float | None, world: World, d_steps: int, p_steps: int) \
+        -> dict[str, Any]:
+    """The delay and period margins, continuous and as the world runs (sampled, with its latency, its delay
+    for the period margin and its period for the delay margin), each with the eigenvalue that sets it."""
+    keys = ("delay_bound", "delay_bound_continuous", "period_bound", "period_bound_continuous")
+    out: dict[str, Any] = dict.fromkeys(keys)
+    out["margin_eigenvalues"] = dict.fromkeys(keys)
+    out["delay_model"] = DELAY_MODEL
+    eig = report.spectrum
+    if gain is None or eig is None or len(eig) < 2 or not report.has_spanning_tree:
+        return out
+    h, latency = world.sim.control_dt, loop_latency(world)
+    found = {
+        "delay_bound": sampled_delay_margin(eig, gain, h, latency, p_steps),
+        "delay_bound_continuous": continuous_delay_margin(eig, gain),
+        "period_bound": sampled_period_margin(eig, gain, h, latency, d_steps),
+        "period_bound_continuous": continuous_period_margin(eig, gain),
+    }
+    for key, margin in found.items():
+        out[key] = None if margin is None else round(float(margin.value), 9)
+        out["margin_eigenvalues"][key] = _eigen(margin)
+    return out
+
+
 def predicted_rate(eigenvalues: np.ndarray | None, gain: float | None, control_dt: float, *, delay_steps: int = 0,
-                   period_steps: int = 1) -> float | None:
+                   period_steps: int = 1, latency: float = 0.0) -> float | None:
     """Slope of ln(disagreement) (1/s) the linear discrete-time system settles to: its slowest nonzero mode.
 
-    No delay: x[k+1] = (I - T g L) x[k] with T = period_steps * control_dt, rate ln|1 - T g lambda| / T.
-    Delay d steps (and period 1): x[k+1] = x[k] - h g L x[k - d], each mode's rate ln max|z| / h over the roots
-    of z^(d+1) - z^d + h g lambda. Delay with a period: the same with the delay counted in whole periods
-    (an approximation when d is not a multiple of the period).
+    The model is robotsim.margins': control step h = control_dt, delay d steps, period P steps and the loop's
+    latency (s, one physics step as the world runs; 0 for the ideal law x[k+1] = x[k] - h g L x[k - d]). No
+    delay, no latency: ln|1 - T g lambda| / T with T = P h; otherwise the largest root of the model's
+    characteristic polynomial (P = 1) or the spectral radius of a period's transition matrix.
     """
     if eigenvalues is None or gain is None:
         return None
-    nz = _nonzero(np.asarray(eigenvalues, dtype=complex))
-    if nz.size == 0:
-        return None
-    period = max(1, int(period_steps))
-    T = period * control_dt
-    if delay_steps <= 0:
-        growth = np.abs(1.0 - T * gain * nz)
-        return float(np.max(np.log(np.maximum(growth, 1e-300))) / T)
-    d = max(1, int(round(delay_steps / period)))
-    rates = []
-    for lam in nz:
-        coefficients = np.zeros(d + 2, dtype=complex)
-        coefficients[0], coefficients[1], coefficients[-1] = 1.0, -1.0, T * gain * lam
-        rates.append(math.log(max(float(np.abs(np.roots(coefficients)).max()), 1e-300)) / T)
-    return float(max(rates))
+    return sampled_rate(eigenvalues, gain, control_dt, latency, max(0, int(delay_steps)), max(1, int(period_steps)))
 
 
 def rate_window(time: np.ndarray, disagreement: np.ndarray) -> np.ndarray:
@@ -276,10 +317,9 @@ def analyze_world(world: World) -> dict:
         topology = proximity_topology(robots.count, NeighbourSearch(robots.positions).pairs(world.graph.radius))
     report = analyze(topology)
     lap = laplacian(topology, dense=False)
-    symmetric = is_symmetric(topology)
     law = make_law(world)
-    gain = law.consensus_gain()
-    b = bounds(report, gain, symmetric)
+    gain = declared_gain(law)
+    b = bounds(report, gain)
     poses = np.column_stack((robots.positions, robots.headings)) if robots.count else np.zeros((0, 3))
     group = Group(poses=poses, velocities=np.zeros_like(poses), radius=robots.radius, max_speed=robots.max_speed,
                   lookahead=world.lookahead, cluster_radius=0.0)
@@ -288,14 +328,16 @@ def analyze_world(world: World) -> dict:
         reference = circular_mean(values)
         values = reference + np.asarray(wrap_angle(values - reference)).reshape(-1)
     name = f"{law.quantity.name} ({law.quantity.unit})"
-    predicted = report.predicted(values)
+    predicted = report.predicted(values) if gain is not None else None
     d_steps, p_steps = delay_steps(world), period_steps(world)
     # without a spanning tree there is no one consensus to converge to: no rate
     spectrum = report.spectrum if report.has_spanning_tree else None
-    rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps)
+    rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps,
+                          latency=loop_latency(world))
+    margins = world_margins(report, gain, world, d_steps, p_steps)
     fiedler = fiedler_vector(topology)
     groups = components(topology, "weak")
-    warnings = _warnings(world, law, report, b, rate, d_steps, p_steps)
+    warnings = _warnings(world, law, report, margins, rate, d_steps, p_steps)
     c = world.controller
     out = {
         "world": world.name,
@@ -331,22 +373,42 @@ def analyze_world(world: World) -> dict:
         "predicted_noise_disagreement": _noise_floor(law, topology, world, d_steps, p_steps),
         "delay": world.sensing.delay,
         "delay_effective": d_steps * world.sim.control_dt,
-        "delay_bound": b.delay_bound,
         "period": c.period,
-        "period_bound": b.period_bound,
+        **margins,
+        "latency": loop_latency(world),
         "control_dt": world.sim.control_dt,
         "leader": law.leader if law.has_leader else None,
         "leader_is_root": (law.leader in report.roots) if law.has_leader else None,
         "notes": b.notes,
         "warnings": warnings,
+        "theory_caveats": _analyze_caveats(world, law, gain, margins, d_steps, p_steps),
     }
+    out["theory_applies"] = not out["theory_caveats"]
     if world.graph.kind == "proximity":
         out["notes"] = out["notes"] + ["proximity graph: this is the graph at t = 0; it switches as robots move"]
     return out
 
 
-def _warnings(world: World, law: Law, report: GraphReport, b: Bounds, rate: float | None, d_steps: int,
-              p_steps: int) -> list[str]:
+def _analyze_caveats(world: World, law: Law, gain: float | None, margins: dict[str, Any], d_steps: int,
+                     p_steps: int) -> list[str]:
+    """What the world breaks of the linear theory before it runs (a run adds saturation and the filter)."""
+    if gain is None:
+        return [f"law '{law.name}' declares no gain g of x' = -g L x (consensus_gain): no linear prediction"]
+    out = []
+    h = world.sim.control_dt
+    if d_steps and margins["delay_bound"] is not None and d_steps * h >= margins["delay_bound"]:
+        out.append(f"delay {d_steps * h:g} s is at or beyond its margin {margins['delay_bound']:.4g} s")
+    if margins["period_bound"] is not None and p_steps * h >= margins["period_bound"]:
+        out.append(f"period {p_steps * h:g} s is at or beyond its margin {margins['period_bound']:.4g} s")
+    if world.safety.enabled:
+        out.append("the safety filter is on: where it changes commands the linear prediction does not apply")
+    if world.graph.kind == "proximity" or world.sensing.dropout > 0:
+        out.append("the graph switches (proximity or dropout): the predictions are for the graph at t = 0")
+    return out
+
+
+def _warnings(world: World, law: Law, report: GraphReport, margins: dict[str, Any], rate: float | None,
+              d_steps: int, p_steps: int) -> list[str]:
     out = []
     dt = world.sim.control_dt
     if not report.has_spanning_tree:
@@ -363,16 +425,21 @@ def _warnings(world: World, law: Law, report: GraphReport, b: Bounds, rate: floa
     if law.has_leader and len(report.roots) > 1:
         out.append(f"the leader shares the root with robots {[r for r in report.roots if r != leader]}: "
                    f"it listens to them, yet ignores what it hears (it follows its trajectory)")
-    tau = d_steps * dt
-    if d_steps and b.delay_bound is not None and tau >= b.delay_bound:
-        out.append(f"delay {tau:g} s is at or above the stability bound tau* = {b.delay_bound:.3g} s "
-                   f"(pi / (2 gain lambda_max)): the linear law oscillates with growing amplitude")
+    tau, delay_bound, period_bound = d_steps * dt, margins["delay_bound"], margins["period_bound"]
+    if d_steps and delay_bound is not None and tau >= delay_bound:
+        out.append(f"delay {tau:g} s is at or above the stability margin {delay_bound:.4g} s of the world as it "
+                   f"runs (continuous tau* {margins['delay_bound_continuous']:.4g} s): the linear law oscillates "
+                   f"with growing amplitude")
     period = p_steps * dt
-    if p_steps > 1 and b.period_bound is not None and period >= b.period_bound:
-        out.append(f"controller period {period:g} s is at or above the stability bound T* = {b.period_bound:.3g} s "
-                   f"(2 / (gain lambda_max)): the sampled law overshoots and diverges")
-    elif p_steps <= 1 and b.period_bound is not None and dt >= b.period_bound:
-        out.append(f"control step {dt:g} s is at or above T* = {b.period_bound:.3g} s: the discrete law diverges")
+    if out and tau >= (delay_bound or 0.0):
+        pass  # the delay alone is beyond its margin: every period is, too
+    elif p_steps > 1 and period_bound is not None and period >= period_bound:
+        out.append(f"controller period {period:g} s is at or above the stability margin {period_bound:.4g} s "
+                   f"(continuous T* {margins['period_bound_continuous']:.4g} s): the sampled law overshoots and "
+                   f"diverges")
+    elif p_steps <= 1 and period_bound is not None and dt >= period_bound:
+        out.append(f"control step {dt:g} s is at or above the period margin {period_bound:.4g} s: the discrete "
+                   f"law diverges")
     if rate is not None and rate > 0 and not out:
         out.append(f"the discrete-time model predicts growth (rate {rate:.3g} 1/s): expect no convergence")
     return out
@@ -391,7 +458,7 @@ def parameter_warnings(world: World) -> list[str]:
     n = world.robots.count
     if n < 2 or n > SPECTRUM_LIMIT:
         return []
-    gain = consensus_gain(world)
+    gain = declared_gain(make_law(world))
     if gain is None:
         return []
     topology = static_topology(world.graph, n, world.seed)
@@ -409,23 +476,65 @@ def parameter_warnings(world: World) -> list[str]:
 
             pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
         topology = proximity_topology(n, pairs)
+    spectrum: np.ndarray | None
     if n <= DENSE_LIMIT:  # the dense spectrum with numpy alone: `robotsim check` loads no scipy for it
-        lap = dense_laplacian(topology)
-        symmetric = float(np.abs(lap - lap.T).max(initial=0.0)) <= 1e-8  # as is_symmetric, densely
-        b = bounds(GraphReport(dense_spectrum(lap, topology.directed), None, True, True, False, False, None, []),
-                   gain, symmetric)
+        spectrum = dense_spectrum(dense_laplacian(topology), topology.directed)
     else:
-        b = bounds(analyze(topology), gain, is_symmetric(topology))
+        spectrum = analyze(topology).spectrum
     out = []
     c, sim = world.controller, world.sim
+    d_steps, p_steps = delay_steps(world), period_steps(world)
+    h, latency = sim.control_dt, loop_latency(world)
     step = c.period if c.period is not None else sim.control_dt
     name = "controller.period" if c.period is not None else "sim.control_dt"
-    if b.period_bound is not None and step >= b.period_bound:
-        out.append(f"warning: {name} = {step:g} s is at or above the discrete-time bound T* = 2 / (gain lambda_max) "
-                   f"= {b.period_bound:.3g} s (gain {gain:g}, lambda_max {b.lambda_max:.3g}): the sampled law "
+    period = sampled_period_margin(spectrum, gain, h, latency, d_steps)
+    if period is not None and step >= period.value:
+        out.append(f"warning: {name} = {step:g} s is at or above the period margin {period.value:.4g} s of the world "
+                   f"as it runs (gain {gain:g}, set by lambda = {_complex(period.eigenvalue)}): the sampled law "
                    f"overshoots; only saturation keeps it bounded")
-    delay = delay_steps(world) * sim.control_dt
-    if delay > 0 and b.delay_bound is not None and delay >= b.delay_bound:
-        out.append(f"warning: sensing.delay = {delay:g} s is at or above tau* = pi / (2 gain lambda_max) = "
-                   f"{b.delay_bound:.3g} s: the linear law oscillates with growing amplitude")
+    delay = d_steps * h
+    margin = sampled_delay_margin(spectrum, gain, h, latency, p_steps) if delay > 0 else None
+    if margin is not None and delay >= margin.value:
+        out.append(f"warning: sensing.delay = {delay:g} s is at or above the delay margin {margin.value:.4g} s of "
+                   f"the world as it runs (set by lambda = {_complex(margin.eigenvalue)}): the linear law "
+                   f"oscillates with growing amplitude")
     return out
+
+
+def _complex(value: complex) -> str:
+    """An eigenvalue in a sentence: 5.303, or 0.691+0.951i."""
+    if abs(value.imag) < 1e-9:
+        return f"{value.real:.4g}"
+    return f"{value.real:.4g}{value.imag:+.4g}i"
+
+
+def margin_lines(data: dict[str, Any]) -> list[str]:
+    """`robotsim analyze`'s margin table: each bound continuous and as the world runs, with the world's own
+    value and the Laplacian eigenvalue whose mode sets it."""
+    eigen = data.get("margin_eigenvalues") or {}
+    world_period = data["period"] if data.get("period") is not None else data["control_dt"]
+
+    def cell(value: float | None) -> str:
+        return "-" if value is None else f"{value:.4g} s"
+
+    def lam(key: str) -> str:
+        value = eigen.get(key)
+        return "-" if value is None else _complex(complex(value[0], value[1]))
+
+    lines = [f"  margins (delay model: {data.get('delay_model', DELAY_MODEL)}; loop latency "
+             f"{data.get('latency', data['control_dt']):g} s, one physics step):",
+             f"    {'bound':<12}{'continuous':>12}{'as it runs':>12}{'world':>10}   set by lambda (cont. / run)"]
+    rows = (("delay tau*", "delay_bound", data.get("delay_effective")),
+            ("period T*", "period_bound", world_period))
+    for name, key, used in rows:
+        lines.append(f"    {name:<12}{cell(data.get(key + '_continuous')):>12}{cell(data.get(key)):>12}"
+                     f"{cell(used):>10}   {lam(key + '_continuous')} / {lam(key)}")
+    if data.get("delay_scale_bound") is not None:
+        lines.append(f"    per-robot delays: stable while scaled by less than {data['delay_scale_bound']:.4g} "
+                     f"(det(s I + g diag(e^(-s tau_i)) L) = 0, crossing at omega = "
+                     f"{data.get('delay_scale_omega', float('nan')):.4g} rad/s)")
+    if data.get("delay_bound") is None and data.get("gain") is not None:
+        lines.append("    (no margins: the graph has no directed spanning tree)")
+    lines.append("    continuous: tau* = min (pi/2 - |arg lambda|) / (g |lambda|), T* = min 2 Re lambda / "
+                 "(g |lambda|^2); as it runs: the sampled model with its delay, period and latency")
+    return lines

@@ -15,7 +15,8 @@ from conftest import world_text
 
 JSON_KEYS = ("laplacian", "eigenvalues", "algebraic_connectivity", "fiedler_vector", "connected",
              "has_spanning_tree", "balanced", "consensus_weights", "predicted_consensus", "time_constant",
-             "delay_bound", "period_bound")
+             "delay_bound", "period_bound", "delay_bound_continuous", "period_bound_continuous",
+             "margin_eigenvalues", "delay_model")
 
 
 def test_fig4_numbers(worlds_dir):
@@ -26,8 +27,11 @@ def test_fig4_numbers(worlds_dir):
     assert data["algebraic_connectivity"] == pytest.approx((5 - math.sqrt(5)) / 2)  # 1.382
     assert data["time_constant"] == pytest.approx(1 / 1.381966, rel=1e-5)
     assert data["shrink_100x_time"] == pytest.approx(math.log(100) / 1.381966, rel=1e-5)
-    assert data["delay_bound"] == pytest.approx(0.29622, abs=1e-5)
-    assert data["period_bound"] == pytest.approx(0.37716, abs=1e-5)
+    assert data["delay_bound_continuous"] == pytest.approx(0.29622, abs=1e-5)
+    assert data["period_bound_continuous"] == pytest.approx(0.37716, abs=1e-5)
+    # as it runs: h = dt = 10 ms, so the latency is a whole control step (T* + 2 latency, tau* - latency - ...)
+    assert data["period_bound"] == pytest.approx(0.37716 + 2 * 0.01, abs=1e-5)
+    assert data["margin_eigenvalues"]["delay_bound"] == pytest.approx([5.302776, 0.0], abs=1e-5)
     assert data["balanced"] and data["strongly_connected"]
     assert data["consensus_weights"] == pytest.approx([1 / 6] * 6)
     # the paper's x(0) = 1..6 meet at 3.5 (the look-ahead points sit one look-ahead further on)
@@ -52,18 +56,25 @@ def test_json_output_has_the_promised_keys(worlds_dir, capsys):
     for key in JSON_KEYS:
         assert key in data, key
     assert data["balanced"] is False
-    assert data["delay_bound"] is None  # only proven for undirected graphs
+    # a directed graph with a spanning tree has a delay margin: (pi/2 - |arg lambda|) / (g |lambda|), least
+    eig = np.array([complex(*e) if isinstance(e, list) else e for e in data["eigenvalues"]])
+    eig = eig[np.abs(eig) > 1e-9]
+    expected = np.min((math.pi / 2 - np.abs(np.angle(eig))) / np.abs(eig))
+    assert data["delay_bound_continuous"] == pytest.approx(expected, rel=1e-6)
     assert data["consensus_weights"] == pytest.approx([5 / 9, 1 / 9, 1 / 9, 1 / 9, 1 / 9])
 
 
 def test_text_output_and_warnings(worlds_dir, capsys):
     assert main(["analyze", str(worlds_dir / "future_delay.toml")]) == 0
     out = capsys.readouterr().out
-    assert "lambda_2 = 1.382" in out and "tau* = pi / (2 gain lambda_max) = 0.2962 s" in out
+    assert "lambda_2 = 1.382" in out
+    row = next(line for line in out.splitlines() if line.strip().startswith("delay tau*"))
+    assert row.split()[2:8] == ["0.2962", "s", "0.2812", "s", "0.2", "s"] and row.endswith("5.303 / 5.303")
     assert "WARNING" not in out
     text = (worlds_dir / "future_delay.toml").read_text().replace("delay = 0.2 ", "delay = 0.4 ")
     data = analyze_world(loads(text, source="w"))
-    assert len(data["warnings"]) == 1 and "0.4 s is at or above the stability bound" in data["warnings"][0]
+    assert len(data["warnings"]) == 1 and "0.4 s is at or above the stability margin" in data["warnings"][0]
+    assert data["theory_applies"] is False and "beyond its margin" in data["theory_caveats"][0]
 
 
 def test_split_graph_and_leader_not_root_are_warned():
@@ -82,8 +93,10 @@ def test_period_bound_for_complex_eigenvalues():
     # directed 3-cycle: eigenvalues 0, 1.5 +- 0.866j; |1 - T lambda| < 1 iff T < 2 Re / |lambda|^2 = 1
     w = loads(world_text(graph='kind = "ring"\ndirected = true'), source="w")
     topology = static_topology(w.graph, 3, w.seed)
-    b = bounds(analyze(topology), 1.0, symmetric=False)
+    b = bounds(analyze(topology), 1.0)
     assert b.period_bound == pytest.approx(1.0)
+    # the delay margin of the complex pair: (pi/2 - arg lambda) / |lambda| with lambda = 1.5 + 0.866j
+    assert b.delay_bound == pytest.approx((math.pi / 2 - math.atan2(math.sqrt(3) / 2, 1.5)) / math.sqrt(3))
     eig = analyze(topology).eigenvalues
     assert predicted_rate(eig, 1.0, 0.99) < 0 < predicted_rate(eig, 1.0, 1.01)
 

@@ -46,7 +46,7 @@ def test_delay_stays_within_half_the_stability_bound():
 
     for k in range(12):
         world, topology = campaign.finish(campaign.generate(k))
-        b = bounds(analyze(topology), consensus_gain(world), True)
+        b = bounds(analyze(topology), consensus_gain(world))
         if b.lambda_max:
             tau_star = math.pi / (2 * world.controller.gain * b.lambda_max)
             assert world.sensing.delay <= tau_star / 2 + 1e-12

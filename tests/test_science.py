@@ -39,8 +39,10 @@ def run(w):
 def test_fig4_delay_bound_is_0296_s(worlds_dir):
     report = analyze_world(world(worlds_dir, "future_delay.toml"))
     assert report["lambda_max"] == pytest.approx(5.302776, abs=1e-5)
-    assert report["delay_bound"] == pytest.approx(math.pi / (2 * 5.302776), abs=1e-5)  # 0.296 s
-    assert report["delay_bound"] == pytest.approx(0.296, abs=5e-4)
+    assert report["delay_bound_continuous"] == pytest.approx(math.pi / (2 * 5.302776), abs=1e-5)  # 0.296 s
+    assert report["delay_bound_continuous"] == pytest.approx(0.296, abs=5e-4)
+    # as the world runs (h = 10 ms, one physics step of latency): a delay of d steps grows from d = 28.12 on
+    assert report["delay_bound"] == pytest.approx(0.2812, abs=1e-4)
     assert report["warnings"] == []
 
 
@@ -133,13 +135,18 @@ def test_unbalanced_directed_graph_meets_at_the_p_weighted_value(worlds_dir):
 
 def test_period_bound_is_0377_s(worlds_dir):
     report = analyze_world(world(worlds_dir, "future_period.toml"))
-    assert report["period_bound"] == pytest.approx(2 / 5.302776, abs=1e-5)
+    assert report["period_bound_continuous"] == pytest.approx(2 / 5.302776, abs=1e-5)
+    # as it runs, one physics step (10 ms) of latency: x[n+1] = x[n] - a (T - dt) x[n] - a dt x[n-1], whose root
+    # reaches -1 at a (T - 2 dt) = 2
+    assert report["period_bound"] == pytest.approx(2 / 5.302776 + 2 * 0.01, abs=1e-5)
 
 
 def test_period_below_the_bound_converges_at_the_discrete_rate(worlds_dir):
     summary, rec = run(world(worlds_dir, "future_period.toml"))  # T = 0.3 s
     assert rec["disagreement"][-1] < 1e-6 * rec["disagreement"][0]
-    assert summary["predicted_rate"] == pytest.approx(math.log(abs(1 - 0.3 * 5.302776)) / 0.3, rel=1e-4)
+    dt = 0.01  # the loop's latency, one physics step: x[n+1] = x[n] - a (T - dt) x[n] - a dt x[n-1] per mode
+    radius = max(np.abs(np.roots([1.0, -(1.0 - a * (0.3 - dt)), a * dt])).max() for a in FIG4_EIGENVALUES[1:])
+    assert summary["predicted_rate"] == pytest.approx(math.log(radius) / 0.3, rel=1e-4)
     assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.10)
 
 
@@ -301,11 +308,12 @@ def test_dropout_loses_about_p_of_the_measurements_each_step():
 
 def test_predictions_follow_live_changes(worlds_dir):
     sim = robotsim.Simulation(world(worlds_dir, "future_delay.toml", ("delay = 0.2 ", "delay = 0.0 ")))
-    assert sim.summary()["delay_bound"] == pytest.approx(0.2962, abs=1e-4)
+    assert sim.summary()["delay_bound_continuous"] == pytest.approx(0.2962, abs=1e-4)
     sim.live.set_gain_scale(2.0)  # the sandbox's + key
     summary = sim.summary()
-    assert summary["delay_bound"] == pytest.approx(0.2962 / 2, abs=1e-4)
-    assert summary["predicted_rate"] == pytest.approx(predicted_rate(np.array(FIG4_EIGENVALUES), 2.0, 0.01))
+    assert summary["delay_bound_continuous"] == pytest.approx(0.2962 / 2, abs=1e-4)
+    assert summary["predicted_rate"] == pytest.approx(predicted_rate(np.array(FIG4_EIGENVALUES), 2.0, 0.01,
+                                                                     latency=0.01))
     sim.live.add_robot((3.0, 1.5))  # joins its nearest robot: a new graph and a new meeting point
     summary = sim.summary()
     assert summary["robots"] == 7

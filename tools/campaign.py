@@ -119,7 +119,7 @@ def finish(data: dict):
 
         topology = proximity_topology(n, cKDTree(world.robots.positions).query_pairs(
             world.graph.radius, output_type="ndarray"))
-    b = bounds(analyze(topology), consensus_gain(world), True)
+    b = bounds(analyze(topology), consensus_gain(world))
     lam = b.lambda_max or 0.0
     tau_star = math.pi / (2 * world.controller.gain * lam) if lam > 0 else math.inf
     delay = min(0.2, fraction * tau_star)

@@ -101,9 +101,16 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
             for c, combo in enumerate(combos_here):
                 group = [row for row in ok if combo is None or tuple(row.get(k, "") for k in others) == combo]
                 xs, means, lows, highs, theory_x, theory_y = [], [], [], [], [], []
+                outside: list[tuple[float, float]] = []  # measured where the linear theory does not apply
                 for cell in x_cells:
                     at = [row for row in group if row.get(key, "") == cell]
-                    values = [v for v in (_number(row.get(metric)) for row in at) if v is not None]
+                    if theory_name:  # a measured rate is compared with theory only where the theory applies
+                        outside += [(position[cell], v) for row in at if row.get("theory_applies") == "false"
+                                    and (v := _number(row.get(metric))) is not None]
+                        at_values = [row for row in at if row.get("theory_applies") != "false"]
+                    else:
+                        at_values = at
+                    values = [v for v in (_number(row.get(metric)) for row in at_values) if v is not None]
                     if values:
                         mean, low, high = _band(values)
                         xs.append(position[cell])
@@ -128,6 +135,10 @@ def sweep_figure(rows: Sequence[dict[str, str]], axis_keys: Sequence[str], metri
                 if theory_x:
                     ax.plot(theory_x, theory_y, "--", color=color, linewidth=1.2,
                             label=f"theory ({theory_name})" if c == 0 else None)
+                if outside:
+                    ax.plot(*zip(*outside, strict=False), "x", color="0.55", markersize=4,
+                            label="theory does not apply (theory_caveats)" if c == 0 else None)
+                    drawn.extend(y for _, y in outside)
             bound = BOUND_LINES.get(key)
             if bound and numeric:
                 # the bound can depend on the other axes (tau* = pi / (2 gain lambda_max)): one line per value,

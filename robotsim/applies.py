@@ -1,0 +1,159 @@
+"""Whether the linear theory's predictions apply to a run, and why not where they do not.
+
+The predictions (robotsim.theory) are for the linear law x' = -g L x on points: they hold when the law declares
+such a gain, no robot's speed or turn rate is saturated, the safety filter leaves every command alone, the delay
+and period are inside their margins and the graph does not change. `Validity` watches a run step by step for
+the first three (the rest are known from the world and the predictions); `judge` turns that into the summary's
+`theory_applies`, `theory_caveats` (one line each) and, where the assumptions held for a stretch of the run,
+`theory_window` (s) and `measured_rate_window`, the rate fitted over that stretch alone.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .simulation import Simulation
+
+__all__ = ["Validity", "judge", "MIN_WINDOW_STEPS", "SATURATION"]
+
+SATURATION = 1.0 - 1e-6  # a command at this fraction of its limit or above is saturated
+MIN_WINDOW_STEPS = 20  # control steps: a shorter clean stretch has no rate of its own
+
+
+class Validity:
+    """Per control step: was any robot's speed or turn rate at its limit, did the safety filter act."""
+
+    def __init__(self, sim: Simulation) -> None:
+        self.speed_steps = self.turn_steps = self.filter_steps = self.steps = 0
+        self.first: dict[str, float] = {}  # "speed", "turn", "filter" -> time (s) of the first such step
+        self.clean = bytearray()  # one byte per step: 1 while every assumption watched here held
+        self.edges = sim.topology.edge_count  # the graph's edge count at the start
+        self.graph_changed = False
+
+    def update(self, sim: Simulation) -> None:
+        """Account for the step just taken (called after it, with its commands and filter activity)."""
+        self.steps += 1
+        count = sim.count
+        speed = turn = active = False
+        if count and len(sim.speed_command) == count:
+            # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or an edge term at its cap
+            point_speed = np.hypot(sim.speed_command, sim.lookahead * sim.turn_command)
+            speed = bool(np.any(point_speed >= SATURATION * sim.max_speed)) or _edge_capped(sim)
+            turn = bool(np.any(np.abs(sim.turn_command) >= SATURATION * sim.max_turn_rate))
+        safety = sim.safety
+        if safety is not None and sim.safety_enabled:
+            active = safety.active_fraction > 0
+        for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
+            if flag and name not in self.first:
+                self.first[name] = sim.time - sim.world.sim.control_dt  # the step's start
+        self.speed_steps += speed
+        self.turn_steps += turn
+        self.filter_steps += active
+        if sim.topology.edge_count != self.edges:
+            self.graph_changed = True
+        self.clean.append(0 if (speed or turn or active) else 1)
+
+    def window(self, control_dt: float) -> tuple[float, float] | None:
+        """The longest stretch of clean steps (start, end in s), if at least MIN_WINDOW_STEPS long."""
+        if not self.clean:
+            return None
+        flags = np.frombuffer(bytes(self.clean), dtype=np.uint8).astype(np.int8)
+        edges = np.diff(np.concatenate(([0], flags, [0])))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        if starts.size == 0:
+            return None
+        k = int(np.argmax(ends - starts))
+        if ends[k] - starts[k] < MIN_WINDOW_STEPS:
+            return None
+        return float(starts[k] * control_dt), float(ends[k] * control_dt)
+
+
+EDGE_CHECK_LIMIT = 2000  # robots: beyond this the per-edge speed caps are not checked (a cost every step)
+
+
+def _edge_capped(sim: Simulation) -> bool:
+    """Some edge term gain |z_ij| of the look-ahead points reaches its speed cap min(max_speed / degree) of
+    the two robots (robotsim.laws.common.bounded_edge_terms), where the shipped point laws clip it."""
+    topology = sim.topology
+    if sim.count > EDGE_CHECK_LIMIT or topology.edge_count == 0 or not sim.world.controller.kind == "rendezvous":
+        return False
+    from .laws import lookahead_points
+
+    points = lookahead_points(sim.poses, sim.lookahead)
+    z = points[topology.sender] - points[topology.receiver]
+    degree = np.bincount(topology.receiver, weights=topology.weight, minlength=sim.count)
+    budget = np.divide(sim.max_speed, degree, out=np.full(sim.count, np.inf), where=degree > 0)
+    cap = np.minimum(budget[topology.receiver], budget[topology.sender])
+    return bool(np.any(sim.gain * np.hypot(z[:, 0], z[:, 1]) >= SATURATION * cap))
+
+
+def _share(steps: int, total: int) -> str:
+    return f"{100.0 * steps / max(total, 1):.3g} % of steps"
+
+
+def _step_caveats(validity: Validity) -> list[str]:
+    """One line for each assumption a step broke: saturation, the safety filter."""
+    out: list[str] = []
+    total = validity.steps
+    first = validity.first
+    if validity.speed_steps:
+        out.append(f"speed saturated ({_share(validity.speed_steps, total)}, first at t = {first['speed']:.4g} s): "
+                   f"the law asked for more than max_speed")
+    if validity.turn_steps:
+        out.append(f"turn rate saturated ({_share(validity.turn_steps, total)}, first at t = {first['turn']:.4g} s)"
+                   f": the law asked for more than max_turn_rate")
+    if validity.filter_steps:
+        out.append(f"safety filter active ({_share(validity.filter_steps, total)}, first at "
+                   f"t = {first['filter']:.4g} s): it changed commands the law gave")
+    return out
+
+
+def _world_caveats(sim: Simulation, validity: Validity, predictions: dict[str, Any]) -> list[str]:
+    """One line for each assumption the world or the law broke for the whole run."""
+    from .theory import declared_gain
+
+    world = sim.world
+    if declared_gain(sim.law) is None:
+        return [f"law '{sim.law.name}' declares no gain g of x' = -g L x (consensus_gain): no linear prediction"]
+    out: list[str] = []
+    delay, bound = sim.delay_steps * world.sim.control_dt, predictions.get("delay_bound")
+    if sim.delay_steps and bound is not None and delay >= bound:
+        out.append(f"delay {delay:g} s is at or beyond its margin {bound:.4g} s: the linear law grows; "
+                   f"what the bodies do then is bounded by their limits")
+    period, period_bound = sim.period_steps * world.sim.control_dt, predictions.get("period_bound")
+    if period_bound is not None and period >= period_bound:
+        out.append(f"period {period:g} s is at or beyond its margin {period_bound:.4g} s: the sampled law grows")
+    if world.sensing.dropout > 0:
+        out.append(f"links drop out (p = {world.sensing.dropout:g}): the graph switches every step")
+    elif validity.graph_changed:
+        out.append("the graph changed during the run (a proximity graph switches as robots move): the "
+                   "predictions are for the graph at the start")
+    return out
+
+
+def judge(sim: Simulation, validity: Validity, predictions: dict[str, Any]) -> dict[str, Any]:
+    """The summary's theory_applies, theory_caveats, theory_window and measured_rate_window for a run."""
+    from .theory import measured_rate
+
+    whole, steps = _world_caveats(sim, validity, predictions), _step_caveats(validity)
+    caveats = whole + steps
+    out: dict[str, Any] = {"theory_applies": not caveats, "theory_caveats": caveats, "theory_window": None,
+                           "measured_rate_window": None}
+    if whole or not steps or predictions.get("predicted_rate") is None:
+        return out
+    window = validity.window(sim.world.sim.control_dt)
+    recorder = sim.recorder
+    if window is None or recorder is None or recorder.rows < 5:
+        return out
+    arrays = recorder.arrays()
+    time = arrays["time"]
+    inside = (time >= window[0] - 1e-9) & (time <= window[1] + 1e-9)
+    if inside.sum() < 5:
+        return out
+    rate = measured_rate(time[inside], arrays["disagreement"][inside])
+    out["theory_window"] = [round(window[0], 9), round(window[1], 9)]
+    out["measured_rate_window"] = None if rate is None else round(rate, 9)
+    return out
