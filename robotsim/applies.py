@@ -5,7 +5,8 @@ such a gain, no robot's speed or turn rate is saturated, the safety filter leave
 and period are inside their margins and the graph does not change. `Validity` watches a run step by step for
 the first three (the rest are known from the world and the predictions); `judge` turns that into the summary's
 `theory_applies`, `theory_caveats` (one line each) and, where the assumptions held for a stretch of the run,
-`theory_window` (s) and `measured_rate_window`, the rate fitted over that stretch alone.
+`theory_window` (s) and `measured_rate_window`, the rate fitted over that stretch alone; and
+`measured_rate_late`, the slope over the run's second half, by which the sweeps measure stability boundaries.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ if TYPE_CHECKING:
 __all__ = ["Validity", "judge", "MIN_WINDOW_STEPS", "SATURATION"]
 
 SATURATION = 1.0 - 1e-6  # a command at this fraction of its limit or above is saturated
+TURN_PER_STEP = 0.2  # rad: beyond this turn under one held (v, omega) the look-ahead point's step is not h u
 MIN_WINDOW_STEPS = 20  # control steps: a shorter clean stretch has no rate of its own
 
 
@@ -32,6 +34,7 @@ class Validity:
         self.clean = bytearray()  # one byte per step: 1 while every assumption watched here held
         self.edges = sim.topology.edge_count  # the graph's edge count at the start
         self.graph_changed = False
+        self.turn_per_step = 0.0  # rad, the most any robot turned under one held command (|omega| control_dt)
 
     def update(self, sim: Simulation) -> None:
         """Account for the step just taken (called after it, with its commands and filter activity)."""
@@ -43,6 +46,8 @@ class Validity:
             point_speed = np.hypot(sim.speed_command, sim.lookahead * sim.turn_command)
             speed = bool(np.any(point_speed >= SATURATION * sim.max_speed)) or _edge_capped(sim)
             turn = bool(np.any(np.abs(sim.turn_command) >= SATURATION * sim.max_turn_rate))
+            self.turn_per_step = max(self.turn_per_step,
+                                     float(np.abs(sim.turn_command).max()) * sim.world.sim.control_dt)
         safety = sim.safety
         if safety is not None and sim.safety_enabled:
             active = safety.active_fraction > 0
@@ -120,18 +125,41 @@ def _world_caveats(sim: Simulation, validity: Validity, predictions: dict[str, A
         return [f"law '{sim.law.name}' declares no gain g of x' = -g L x (consensus_gain): no linear prediction"]
     out: list[str] = []
     delay, bound = sim.delay_steps * world.sim.control_dt, predictions.get("delay_bound")
-    if sim.delay_steps and bound is not None and delay >= bound:
+    scale = predictions.get("delay_scale_bound")
+    if scale is not None:  # per-robot delays: their common scale factor's margin
+        if scale <= 1.0:
+            out.append(f"the robots' delays are at or beyond their margin (scale factor {scale:.4g} <= 1): "
+                       f"the linear law grows")
+    elif sim.delay_steps and bound is not None and delay >= bound:
         out.append(f"delay {delay:g} s is at or beyond its margin {bound:.4g} s: the linear law grows; "
                    f"what the bodies do then is bounded by their limits")
     period, period_bound = sim.period_steps * world.sim.control_dt, predictions.get("period_bound")
     if period_bound is not None and period >= period_bound:
         out.append(f"period {period:g} s is at or beyond its margin {period_bound:.4g} s: the sampled law grows")
+    if validity.turn_per_step > TURN_PER_STEP:
+        out.append(f"a robot turned {validity.turn_per_step:.3g} rad under one held command (control_dt "
+                   f"{world.sim.control_dt:g} s): its look-ahead point does not move by control_dt times the command "
+                   f"the sampled model assumes (keep |u| control_dt well below the look-ahead {sim.lookahead:g} m)")
     if world.sensing.dropout > 0:
         out.append(f"links drop out (p = {world.sensing.dropout:g}): the graph switches every step")
     elif validity.graph_changed:
         out.append("the graph changed during the run (a proximity graph switches as robots move): the "
                    "predictions are for the graph at the start")
     return out
+
+
+def late_rate(sim: Simulation) -> float | None:
+    """Least-squares slope of ln(disagreement) over the second half of the recorded run (1/s): the slowest
+    mode's growth or decay, once the faster ones have gone (what a stability boundary is measured by)."""
+    recorder = sim.recorder
+    if recorder is None or recorder.rows < 10:
+        return None
+    arrays = recorder.arrays()
+    time, values = arrays["time"], arrays["disagreement"]
+    late = (time >= 0.5 * time[-1]) & np.isfinite(values) & (values > 0)
+    if late.sum() < 5:
+        return None
+    return round(float(np.polyfit(time[late], np.log(values[late]), 1)[0]), 9)
 
 
 def judge(sim: Simulation, validity: Validity, predictions: dict[str, Any]) -> dict[str, Any]:
@@ -141,7 +169,7 @@ def judge(sim: Simulation, validity: Validity, predictions: dict[str, Any]) -> d
     whole, steps = _world_caveats(sim, validity, predictions), _step_caveats(validity)
     caveats = whole + steps
     out: dict[str, Any] = {"theory_applies": not caveats, "theory_caveats": caveats, "theory_window": None,
-                           "measured_rate_window": None}
+                           "measured_rate_window": None, "measured_rate_late": late_rate(sim)}
     if whole or not steps or predictions.get("predicted_rate") is None:
         return out
     window = validity.window(sim.world.sim.control_dt)

@@ -32,6 +32,7 @@ import numpy as np
 from .geometry import dot2, unit_complex, wrap_angle
 from .graph import Topology
 from .kernels import (
+    graph_measurements,
     largest_move_squared,
     pairs_within_radius,
     radius_queries_bounded,
@@ -357,7 +358,8 @@ class Sensor:
 
     def __init__(self, *, sensing_range: float, noise: float, safety_range: float, graph_radius: float | None,
                  arena_size: tuple[float, float] | None, obstacles: tuple[tuple[float, float, float], ...],
-                 rng: np.random.Generator, delay_steps: int = 0, dropout: float = 0.0) -> None:
+                 rng: np.random.Generator, delay_steps: int = 0, dropout: float = 0.0,
+                 robot_delay_steps: np.ndarray | None = None) -> None:
         self.sensing_range = sensing_range
         self.noise = noise
         self.safety_range = safety_range
@@ -366,7 +368,12 @@ class Sensor:
         self.obstacles = np.array(obstacles, dtype=float).reshape(-1, 3)
         self._arena = np.array(arena_size if arena_size is not None else (0.0, 0.0), dtype=float)  # m, the walls'
         self.rng = rng
-        self.delay_steps = int(delay_steps)  # control steps of measurement age
+        self.delay_steps = int(delay_steps)  # control steps of measurement age (the largest, per robot)
+        # (N,) each receiver's own delay in control steps (`[[robots]] delay`), None when they are all equal
+        delays = None if robot_delay_steps is None else np.asarray(robot_delay_steps, dtype=np.int64)
+        self.robot_delay_steps = None if delays is None or len(set(delays.tolist())) <= 1 else delays
+        if self.robot_delay_steps is not None:
+            self.delay_steps = max(self.delay_steps, int(self.robot_delay_steps.max()))
         self.dropout = float(dropout)  # probability a graph measurement is lost per control step
         # its own stream, so switching dropout on does not change the noise sequence
         seed_seq = getattr(rng.bit_generator, "seed_seq", None)
@@ -474,6 +481,10 @@ class Sensor:
                 graph_positions, back, compass_sensed, receiver, sender, weight, max_speed, search.positions,
                 back_now, compass_now, near_receiver, near_sender, positions, self._arena,
                 self.arena_size is not None, float(self.safety_range), self.obstacles)
+        if self.robot_delay_steps is not None and len(self.robot_delay_steps) == n and self._history is not None \
+                and self._history.shape[1] == n:
+            relative_position, heading_unit, budget, in_degree, frame_turn = self._per_robot_delay(
+                poses, receiver, sender, weight, max_speed)
         if sensed_poses is not poses:  # the delay ring buffer's rows are written over later: the record's own
             sensed_speeds = np.array(sensed_speeds, dtype=float)
             sensed_turn_rates = np.zeros(n) if sensed_turn_rates is None else np.array(sensed_turn_rates, dtype=float)
@@ -502,6 +513,27 @@ class Sensor:
             "sender_budget": (budget, sender), "near_radius": (radius, near_sender),
             "near_max_speed": (max_speed, near_sender),
         })
+
+    def _per_robot_delay(self, poses: np.ndarray, receiver: np.ndarray, sender: np.ndarray, weight: np.ndarray,
+                         max_speed: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The graph measurements with each receiver's own delay d_i: both ends of its edges d_i steps old, in
+        its frame of then, x_j(t - tau_i) - x_i(t - tau_i). One pass of the graph kernel over the robots' states
+        stacked once per distinct delay, each edge reading the copy of its receiver's delay."""
+        n, delays, slots = len(poses), self.robot_delay_steps, self.delay_steps + 1
+        assert delays is not None and self._history is not None
+        distinct, group = np.unique(delays, return_inverse=True)
+        past = self._history[(self._history_step - distinct) % slots]  # (G, N, 5)
+        stacked = past[:, :, :3].reshape(-1, 3)
+        compass = unit_complex(stacked[:, 2])
+        offset = (group * n)[receiver]  # the receiver's copy, for both ends of its edges
+        relative, heading, _, in_degree = graph_measurements(
+            np.ascontiguousarray(stacked[:, :2]), compass.conj(), compass, receiver + offset, sender + offset,
+            weight, np.tile(max_speed, len(distinct)), n * len(distinct))
+        in_degree = in_degree.reshape(len(distinct), n).sum(axis=0)
+        budget = np.divide(max_speed, in_degree, out=np.full(n, np.inf), where=in_degree > 0)
+        own_then = past[group, np.arange(n), 2]
+        frame_turn = np.asarray(wrap_angle(poses[:, 2] - own_then)).reshape(-1)
+        return relative, heading, budget, in_degree, frame_turn
 
     def _walls(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closest wall and obstacle surface points within the safety range: (K,) robot, (K, 2) world offset

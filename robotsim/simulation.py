@@ -85,7 +85,7 @@ class Simulation:
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
             obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
-            delay_steps=self.delay_steps, dropout=world.sensing.dropout)
+            delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps)
         # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
         self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
         self._held: tuple[np.ndarray, np.ndarray] | None = None  # sample and hold: (u, own headings at the sample)

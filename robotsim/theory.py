@@ -37,6 +37,7 @@ from .margins import (
     Margin,
     continuous_delay_margin,
     continuous_period_margin,
+    delay_scale_margin,
     sampled_delay_margin,
     sampled_period_margin,
     sampled_rate,
@@ -53,11 +54,18 @@ NOISE_LIMIT = 400  # robots; the noise floor's Lyapunov equation is dense
 
 
 def delay_steps(world: World) -> int:
-    """`[sensing] delay` in whole control steps (nearest; at least 1 when a delay is set)."""
-    delay = world.sensing.delay
-    if not delay > 0:
-        return 0
-    return max(1, int(round(delay / world.sim.control_dt)))
+    """The sensing delay in whole control steps (nearest; at least 1 when a delay is set): `[sensing] delay`,
+    or with `[[robots]] delay` the largest robot's (the sensor keeps that much history)."""
+    steps = world.robot_delay_steps
+    return int(steps.max()) if len(steps) else world.delay_steps
+
+
+def robot_delays(world: World) -> np.ndarray | None:
+    """(N,) each robot's delay as it runs (s, whole control steps), or None when all robots share one."""
+    steps = world.robot_delay_steps
+    if len(steps) == 0 or len(set(steps.tolist())) <= 1:
+        return None
+    return steps * world.sim.control_dt
 
 
 def period_steps(world: World) -> int:
@@ -124,7 +132,9 @@ def run_predictions(law: Law, report: GraphReport, topology: Topology, group: Gr
     rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps,
                           latency=loop_latency(world))
     floor = _noise_floor(law, topology, world, d_steps, p_steps)
-    margins = world_margins(report, gain, world, d_steps, p_steps)
+    margins = world_margins(report, gain, world, d_steps, p_steps, topology)
+    if robot_delays(world) is not None:
+        rate = None  # the discrete model has one delay; per-robot delays get their margin only
     margins.pop("margin_eigenvalues")
     out: dict[str, Any] = {
         "predicted_rate": None if rate is None else round(rate, 9),
@@ -187,16 +197,28 @@ def _eigen(margin: Margin | None) -> list[float] | None:
     return None if margin is None else [round(margin.eigenvalue.real, 9), round(margin.eigenvalue.imag, 9)]
 
 
-def world_margins(report: GraphReport, gain: float | None, world: World, d_steps: int, p_steps: int) \
-        -> dict[str, Any]:
+def world_margins(report: GraphReport, gain: float | None, world: World, d_steps: int, p_steps: int,
+                  topology: Topology | None = None) -> dict[str, Any]:
     """The delay and period margins, continuous and as the world runs (sampled, with its latency, its delay
     for the period margin and its period for the delay margin), each with the eigenvalue that sets it."""
     keys = ("delay_bound", "delay_bound_continuous", "period_bound", "period_bound_continuous")
     out: dict[str, Any] = dict.fromkeys(keys)
     out["margin_eigenvalues"] = dict.fromkeys(keys)
     out["delay_model"] = DELAY_MODEL
+    out["delay_scale_bound"] = None
     eig = report.spectrum
     if gain is None or eig is None or len(eig) < 2 or not report.has_spanning_tree:
+        return out
+    delays = robot_delays(world)
+    if delays is not None and topology is not None and topology.count == len(delays) \
+            and topology.count <= DENSE_LIMIT:
+        out["delay_model"] = ("each receiver's own delay, both ends: u_i = g sum_j a_ij (x_j(t - tau_i) - "
+                              "x_i(t - tau_i))")
+        # the uniform-delay margins do not describe these delays: only the scale factor is given
+        scale = delay_scale_margin(dense_laplacian(topology), gain, delays)
+        out["delay_scale_bound"] = None if scale is None else round(scale.value, 9)
+        out["margin_eigenvalues"]["delay_scale_bound"] = None if scale is None else [0.0, round(scale.eigenvalue.imag,
+                                                                                                 9)]
         return out
     h, latency = world.sim.control_dt, loop_latency(world)
     found = {
@@ -335,7 +357,9 @@ def analyze_world(world: World) -> dict:
     spectrum = report.spectrum if report.has_spanning_tree else None
     rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps,
                           latency=loop_latency(world))
-    margins = world_margins(report, gain, world, d_steps, p_steps)
+    margins = world_margins(report, gain, world, d_steps, p_steps, topology)
+    if robot_delays(world) is not None:
+        rate = None  # the discrete model has one delay; per-robot delays get their margin only
     fiedler = fiedler_vector(topology)
     groups = components(topology, "weak")
     warnings = _warnings(world, law, report, margins, rate, d_steps, p_steps)
@@ -397,7 +421,10 @@ def _analyze_caveats(world: World, law: Law, gain: float | None, margins: dict[s
         return [f"law '{law.name}' declares no gain g of x' = -g L x (consensus_gain): no linear prediction"]
     out = []
     h = world.sim.control_dt
-    if d_steps and margins["delay_bound"] is not None and d_steps * h >= margins["delay_bound"]:
+    if margins.get("delay_scale_bound") is not None:
+        if margins["delay_scale_bound"] <= 1.0:
+            out.append(f"the robots' delays are at or beyond their margin (scale {margins['delay_scale_bound']:.4g})")
+    elif d_steps and margins["delay_bound"] is not None and d_steps * h >= margins["delay_bound"]:
         out.append(f"delay {d_steps * h:g} s is at or beyond its margin {margins['delay_bound']:.4g} s")
     if margins["period_bound"] is not None and p_steps * h >= margins["period_bound"]:
         out.append(f"period {p_steps * h:g} s is at or beyond its margin {margins['period_bound']:.4g} s")
@@ -532,8 +559,8 @@ def margin_lines(data: dict[str, Any]) -> list[str]:
                      f"{cell(used):>10}   {lam(key + '_continuous')} / {lam(key)}")
     if data.get("delay_scale_bound") is not None:
         lines.append(f"    per-robot delays: stable while scaled by less than {data['delay_scale_bound']:.4g} "
-                     f"(det(s I + g diag(e^(-s tau_i)) L) = 0, crossing at omega = "
-                     f"{data.get('delay_scale_omega', float('nan')):.4g} rad/s)")
+                     f"(det(s I + g diag(e^(-s tau_i)) L) = 0 reaches s = i omega, omega = "
+                     f"{(eigen.get('delay_scale_bound') or [0, float('nan')])[1]:.4g} rad/s)")
     if data.get("delay_bound") is None and data.get("gain") is not None:
         lines.append("    (no margins: the graph has no directed spanning tree)")
     lines.append("    continuous: tau* = min (pi/2 - |arg lambda|) / (g |lambda|), T* = min 2 Re lambda / "

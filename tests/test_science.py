@@ -12,7 +12,8 @@ import pytest
 
 import robotsim
 from robotsim.theory import analyze_world, measured_rate, predicted_rate
-from robotsim.config import loads
+from robotsim.config import load, loads
+from conftest import ROOT
 from robotsim.geometry import wrap_angle
 
 FIG4_EIGENVALUES = [0.0, 1.381966, 1.697224, 3.618034, 4.0, 5.302776]  # eq. (16)
@@ -51,8 +52,8 @@ def test_delay_below_the_bound_converges(worlds_dir):
     d = rec["disagreement"]
     assert d[-1] < 1e-4 * d[0]
     assert summary["measured_rate"] < -0.5
-    # the pymunk bodies add lag to the ideal law: within 25 % of the discrete-time prediction (-1.27 1/s)
-    assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.25)
+    # the model counts the bodies' one physics step of latency: -1.053 1/s predicted, -1.039 measured
+    assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.05)  # latency counted
 
 
 def test_a_tiny_final_disagreement_is_kept_not_rounded_to_zero(worlds_dir):
@@ -292,6 +293,44 @@ def test_delayed_measurements_are_the_poses_of_d_steps_ago_seen_from_then():
     three = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
     m = _measure(sensor, 8, three, _from_pairs(3, np.array([[0, 1], [1, 2]]), None, False))
     assert m.frame_turn == pytest.approx(np.zeros(3))
+
+
+def test_each_receiver_measures_with_its_own_delay():
+    """`[[robots]] delay`: receiver i's edges are both ends d_i steps old, in i's frame of then."""
+    from robotsim.graph import _from_pairs
+
+    topology = _from_pairs(3, np.array([[0, 1], [1, 2], [0, 2]]), None, False)
+    delays = np.array([1, 4, 2])
+    sensor = _sensor(delay_steps=0, robot_delay_steps=delays)
+    assert sensor.delay_steps == 4  # the history it keeps: the largest
+    trajectory = [np.array([[0.0, 0.1 * k, 0.1 * k], [1.0 + 0.1 * k, 0.5, -0.2 * k], [0.3, 2.0 - 0.05 * k, 0.05 * k]])
+                  for k in range(9)]
+    for k, poses in enumerate(trajectory):
+        m = _measure(sensor, k, poses, topology)
+        for e in range(len(m.receiver)):
+            i, j = int(m.receiver[e]), int(m.sender[e])
+            old = trajectory[max(0, k - delays[i])]
+            offset = old[j, :2] - old[i, :2]
+            c, s = math.cos(old[i, 2]), math.sin(old[i, 2])
+            assert m.relative_position[e] == pytest.approx([c * offset[0] + s * offset[1],
+                                                            -s * offset[0] + c * offset[1]]), (k, i, j)
+            assert m.relative_heading[e] == pytest.approx(wrap_angle(old[j, 2] - old[i, 2]))
+        assert m.in_degree == pytest.approx([2, 2, 2])
+        expected_turn = [wrap_angle(poses[i, 2] - trajectory[max(0, k - delays[i])][i, 2]) for i in range(3)]
+        assert m.frame_turn == pytest.approx(expected_turn)
+
+
+def test_per_robot_delays_have_a_scale_margin_and_the_world_runs_them(worlds_dir):
+    from robotsim.margins import delay_scale_margin
+
+    w = load(ROOT / "sweeps" / "worlds" / "margin_per_robot.toml")
+    data = analyze_world(w)
+    lap = np.array(data["laplacian"])
+    expected = delay_scale_margin(lap, 1.0, w.robot_delay_steps * w.sim.control_dt).value
+    assert data["delay_scale_bound"] == pytest.approx(expected, rel=1e-6)
+    assert data["delay_scale_bound"] == pytest.approx(1.912, abs=0.01)
+    assert data["delay_bound"] is None and data["predicted_rate"] is None  # the uniform-delay numbers do not apply
+    assert "own delay" in data["delay_model"]
 
 
 def test_dropout_loses_about_p_of_the_measurements_each_step():
