@@ -5,11 +5,10 @@ import math
 
 import numpy as np
 import pytest
-
-from robotsim.theory import analyze_world, bounds, fiedler_vector, predicted_rate
 from robotsim.cli import main
 from robotsim.config import load, loads
 from robotsim.graph import analyze, static_topology
+from robotsim.theory import analyze_world, bounds, fiedler_vector, predicted_rate
 
 from conftest import world_text
 

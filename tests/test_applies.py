@@ -3,7 +3,6 @@
 import shutil
 
 import pytest
-
 import robotsim
 from robotsim.cli import main
 from robotsim.config import load, loads

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from robotsim import margins as M
 
 FIG4 = np.array([[2, -1, -1, 0, 0, 0], [-1, 4, -1, -1, 0, -1], [-1, -1, 3, 0, -1, 0],

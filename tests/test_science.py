@@ -9,12 +9,12 @@ import math
 
 import numpy as np
 import pytest
-
 import robotsim
-from robotsim.theory import analyze_world, measured_rate, predicted_rate
 from robotsim.config import load, loads
-from conftest import ROOT
 from robotsim.geometry import wrap_angle
+from robotsim.theory import analyze_world, measured_rate, predicted_rate
+
+from conftest import ROOT
 
 FIG4_EIGENVALUES = [0.0, 1.381966, 1.697224, 3.618034, 4.0, 5.302776]  # eq. (16)
 
@@ -320,7 +320,7 @@ def test_each_receiver_measures_with_its_own_delay():
         assert m.frame_turn == pytest.approx(expected_turn)
 
 
-def test_per_robot_delays_have_a_scale_margin_and_the_world_runs_them(worlds_dir):
+def test_per_robot_delays_have_a_scale_margin_and_the_world_runs_them():
     from robotsim.margins import delay_scale_margin
 
     w = load(ROOT / "sweeps" / "worlds" / "margin_per_robot.toml")
