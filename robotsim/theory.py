@@ -406,7 +406,8 @@ def analyze_world(world: World) -> dict:
         "leader_is_root": (law.leader in report.roots) if law.has_leader else None,
         "notes": b.notes,
         "warnings": warnings,
-        "theory_caveats": _analyze_caveats(world, law, gain, margins, d_steps, p_steps),
+        "theory_caveats": _analyze_caveats(world, law, gain, margins, d_steps, p_steps)
+        + _start_saturation(world, law, gain, topology, values),
     }
     out["theory_applies"] = not out["theory_caveats"]
     if world.graph.kind == "proximity":
@@ -433,6 +434,24 @@ def _analyze_caveats(world: World, law: Law, gain: float | None, margins: dict[s
     if world.graph.kind == "proximity" or world.sensing.dropout > 0:
         out.append("the graph switches (proximity or dropout): the predictions are for the graph at t = 0")
     return out
+
+
+def _start_saturation(world: World, law: Law, gain: float | None, topology: Topology, values: np.ndarray) \
+        -> list[str]:
+    """A caveat when the point law asks for more than max_speed at t = 0 (its sum or, for rendezvous, an edge
+    term beyond its cap max_speed / degree)."""
+    if gain is None or not law.quantity.points or topology.edge_count == 0 or len(values) != topology.count:
+        return []
+    z = values[topology.sender] - values[topology.receiver]
+    terms = gain * topology.weight * np.hypot(z[:, 0], z[:, 1])
+    speed = np.bincount(topology.receiver, weights=terms, minlength=topology.count)
+    degree = np.bincount(topology.receiver, weights=topology.weight, minlength=topology.count)
+    budget = np.divide(world.robots.max_speed, degree, out=np.full(topology.count, np.inf), where=degree > 0)
+    cap = np.minimum(budget[topology.receiver], budget[topology.sender])
+    if np.any(speed >= world.robots.max_speed) or (world.controller.kind == "rendezvous" and np.any(terms >= cap)):
+        return [f"at t = 0 the law asks for up to {float(speed.max()):.3g} m/s (max_speed "
+                f"{float(world.robots.max_speed.min()):.3g} m/s, or an edge's share of it): the speeds saturate"]
+    return []
 
 
 def _warnings(world: World, law: Law, report: GraphReport, margins: dict[str, Any], rate: float | None,
@@ -565,4 +584,6 @@ def margin_lines(data: dict[str, Any]) -> list[str]:
         lines.append("    (no margins: the graph has no directed spanning tree)")
     lines.append("    continuous: tau* = min (pi/2 - |arg lambda|) / (g |lambda|), T* = min 2 Re lambda / "
                  "(g |lambda|^2); as it runs: the sampled model with its delay, period and latency")
+    for caveat in data.get("theory_caveats") or []:
+        lines.append(f"  theory may not apply: {caveat}")
     return lines

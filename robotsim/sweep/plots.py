@@ -26,7 +26,8 @@ if TYPE_CHECKING:
 
 __all__ = ["BOUND_LINES", "THEORY_CURVES", "plot_sweep", "sweep_figure"]
 
-THEORY_CURVES = {"measured_rate": "predicted_rate", "convergence_time": "predicted_convergence_time"}
+THEORY_CURVES = {"measured_rate": "predicted_rate", "measured_rate_late": "predicted_rate",
+                 "convergence_time": "predicted_convergence_time"}
 BOUND_LINES = {"sensing.delay": ("delay_bound", "tau*"), "controller.period": ("period_bound", "T*")}
 MAX_LINES = 6  # combinations of the other axes drawn as separate lines
 
