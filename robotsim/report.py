@@ -98,12 +98,16 @@ def theory_rows(summary: dict) -> list[tuple[str, str, str, str, str]]:
                      "predicted: disagreement / 100; measured: the run's own test, held 1 s"))
     if s("delay_bound") is not None:
         bound, used = s("delay_bound"), s("delay_effective")
+        continuous = _number(s("delay_bound_continuous"), "s")
         rows.append(("delay bound tau*", _number(bound, "s"), _number(used, "s") + " used",
-                     _number(None if used is None else bound - used, "s"), "stable while the delay is below it"))
+                     _number(None if used is None else bound - used, "s"),
+                     f"as the world runs; stable while the delay is below it (continuous {continuous})"))
     if s("period_bound") is not None:
         bound, used = s("period_bound"), s("period_effective")
+        continuous = _number(s("period_bound_continuous"), "s")
         rows.append(("sample period bound T*", _number(bound, "s"), _number(used, "s") + " used",
-                     _number(None if used is None else bound - used, "s"), "stable while the period is below it"))
+                     _number(None if used is None else bound - used, "s"),
+                     f"as the world runs; stable while the period is below it (continuous {continuous})"))
     if s("predicted_noise_disagreement") is not None:
         unit = s("quantity_unit") or "m"
         pred, meas = s("predicted_noise_disagreement"), s("disagreement_final")

@@ -536,9 +536,10 @@ def parameter_warnings(world: World) -> list[str]:
     name = "controller.period" if c.period is not None else "sim.control_dt"
     period = sampled_period_margin(spectrum, gain, h, latency, d_steps)
     if period is not None and step >= period.value:
-        out.append(f"warning: {name} = {step:g} s is at or above the period margin {period.value:.4g} s of the world "
-                   f"as it runs (gain {gain:g}, set by lambda = {_complex(period.eigenvalue)}): the sampled law "
-                   f"overshoots; only saturation keeps it bounded")
+        out.append(f"warning: {name} = {step:g} s is at or above the discrete-time bound T* = 2 / (gain lambda_max) "
+                   f"(min 2 Re lambda / (gain |lambda|^2) on directed graphs): {period.value:.4g} s as the world runs "
+                   f"(gain {gain:g}, set by lambda = {_complex(period.eigenvalue)}, latency counted): the sampled "
+                   f"law overshoots; only saturation keeps it bounded")
     delay = d_steps * h
     margin = sampled_delay_margin(spectrum, gain, h, latency, p_steps) if delay > 0 else None
     if margin is not None and delay >= margin.value:

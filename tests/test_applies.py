@@ -91,3 +91,19 @@ def test_a_clean_stretch_gets_its_own_rate():
     start, end = summary["theory_window"]
     assert start > 0 and end == pytest.approx(8.0)
     assert summary["measured_rate_window"] == pytest.approx(summary["predicted_rate"], rel=0.05)
+
+
+def test_the_report_marks_predictions_that_do_not_apply_and_shows_the_windowed_rate():
+    from robotsim.report import theory_rows
+
+    summary = {"predicted_rate": -1.4, "measured_rate": -0.05, "theory_applies": False,
+               "theory_caveats": ["safety filter active (90 % of steps, first at t = 1.2 s): it changed commands"],
+               "theory_window": [0.0, 1.2], "measured_rate_window": -1.35,
+               "predicted_consensus": [6.0, 4.0], "final_centroid": [9.4, 6.2]}
+    rows = {r[0]: r for r in theory_rows(summary)}
+    assert "consensus of the centres" not in rows  # a group that is not predicted to meet at a point
+    window = rows["rate where the theory applies (t = 0-1.2 s)"]
+    assert window[1:4] == ("-1.4 1/s", "-1.35 1/s", "0.05 1/s")
+    assert all(r[4].startswith("theory does not apply") for r in rows.values() if r[0] != "why the linear theory "
+               "does not apply")
+    assert rows["why the linear theory does not apply"][4].startswith("safety filter active")
