@@ -297,3 +297,27 @@ def delay_scale_margin(lap: np.ndarray, gain: float, delays: np.ndarray) -> Marg
         if phi > 1e4 / tau_max:
             break
     return best
+
+
+def delay_scale_margin_sampled(lap: np.ndarray, gain: float, delays: np.ndarray, extra: float) -> Margin | None:
+    """The largest kappa with the delays kappa tau_i + extra stable (extra s on every robot: the sampled loop's
+    latency and half a control step of hold), by secant steps on `delay_scale_margin`: kappa solves
+    delay_scale_margin(kappa tau + extra) = 1."""
+    delays = np.asarray(delays, dtype=float)
+    first = delay_scale_margin(lap, gain, delays)
+    if first is None or not extra > 0:
+        return first
+
+    def excess(kappa: float) -> tuple[float, Margin | None]:
+        found = delay_scale_margin(lap, gain, kappa * delays + extra)
+        return (math.inf if found is None else found.value - 1.0), found
+
+    a, (fa, _) = first.value, excess(first.value)
+    b = a * (1.0 + fa) if math.isfinite(fa) else a
+    fb, found = excess(b)
+    for _ in range(8):
+        if not math.isfinite(fb) or abs(fb) < 1e-9 or fb == fa:
+            break
+        a, fa, b = b, fb, b - fb * (b - a) / (fb - fa)
+        fb, found = excess(b)
+    return None if found is None else Margin(b, found.eigenvalue)

@@ -38,6 +38,7 @@ from .margins import (
     continuous_delay_margin,
     continuous_period_margin,
     delay_scale_margin,
+    delay_scale_margin_sampled,
     sampled_delay_margin,
     sampled_period_margin,
     sampled_rate,
@@ -205,7 +206,7 @@ def world_margins(report: GraphReport, gain: float | None, world: World, d_steps
     out: dict[str, Any] = dict.fromkeys(keys)
     out["margin_eigenvalues"] = dict.fromkeys(keys)
     out["delay_model"] = DELAY_MODEL
-    out["delay_scale_bound"] = None
+    out["delay_scale_bound"] = out["delay_scale_bound_continuous"] = None
     eig = report.spectrum
     if gain is None or eig is None or len(eig) < 2 or not report.has_spanning_tree:
         return out
@@ -215,8 +216,12 @@ def world_margins(report: GraphReport, gain: float | None, world: World, d_steps
         out["delay_model"] = ("each receiver's own delay, both ends: u_i = g sum_j a_ij (x_j(t - tau_i) - "
                               "x_i(t - tau_i))")
         # the uniform-delay margins do not describe these delays: only the scale factor is given
-        scale = delay_scale_margin(dense_laplacian(topology), gain, delays)
+        lap = dense_laplacian(topology)
+        continuous = delay_scale_margin(lap, gain, delays)
+        # as it runs: the latency and half a control step of hold on every robot's delay
+        scale = delay_scale_margin_sampled(lap, gain, delays, loop_latency(world) + 0.5 * world.sim.control_dt)
         out["delay_scale_bound"] = None if scale is None else round(scale.value, 9)
+        out["delay_scale_bound_continuous"] = None if continuous is None else round(continuous.value, 9)
         out["margin_eigenvalues"]["delay_scale_bound"] = None if scale is None else [0.0, round(scale.eigenvalue.imag,
                                                                                                  9)]
         return out
@@ -578,10 +583,11 @@ def margin_lines(data: dict[str, Any]) -> list[str]:
         lines.append(f"    {name:<12}{cell(data.get(key + '_continuous')):>12}{cell(data.get(key)):>12}"
                      f"{cell(used):>10}   {lam(key + '_continuous')} / {lam(key)}")
     if data.get("delay_scale_bound") is not None:
-        lines.append(f"    per-robot delays: stable while scaled by less than {data['delay_scale_bound']:.4g} "
+        lines.append(f"    per-robot delays: stable while scaled by less than {data['delay_scale_bound']:.4g} as it "
+                     f"runs ({data.get('delay_scale_bound_continuous') or float('nan'):.4g} continuous) "
                      f"(det(s I + g diag(e^(-s tau_i)) L) = 0 reaches s = i omega, omega = "
                      f"{(eigen.get('delay_scale_bound') or [0, float('nan')])[1]:.4g} rad/s)")
-    if data.get("delay_bound") is None and data.get("gain") is not None:
+    if data.get("has_spanning_tree") is False and data.get("gain") is not None:
         lines.append("    (no margins: the graph has no directed spanning tree)")
     lines.append("    continuous: tau* = min (pi/2 - |arg lambda|) / (g |lambda|), T* = min 2 Re lambda / "
                  "(g |lambda|^2); as it runs: the sampled model with its delay, period and latency")

@@ -326,9 +326,13 @@ def test_per_robot_delays_have_a_scale_margin_and_the_world_runs_them():
     w = load(ROOT / "sweeps" / "worlds" / "margin_per_robot.toml")
     data = analyze_world(w)
     lap = np.array(data["laplacian"])
-    expected = delay_scale_margin(lap, 1.0, w.robot_delay_steps * w.sim.control_dt).value
-    assert data["delay_scale_bound"] == pytest.approx(expected, rel=1e-6)
-    assert data["delay_scale_bound"] == pytest.approx(1.912, abs=0.01)
+    delays = w.robot_delay_steps * w.sim.control_dt
+    assert data["delay_scale_bound_continuous"] == pytest.approx(delay_scale_margin(lap, 1.0, delays).value, rel=1e-6)
+    assert data["delay_scale_bound_continuous"] == pytest.approx(1.912, abs=0.01)
+    # as it runs: every delay longer by the latency and half a control step, kappa tau_i + 2 ms stays stable
+    kappa = data["delay_scale_bound"]
+    assert kappa == pytest.approx(1.899, abs=0.002)
+    assert delay_scale_margin(lap, 1.0, kappa * delays + 0.002).value == pytest.approx(1.0, abs=1e-6)
     assert data["delay_bound"] is None and data["predicted_rate"] is None  # the uniform-delay numbers do not apply
     assert "own delay" in data["delay_model"]
 
