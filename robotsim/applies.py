@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from .simulation import Simulation
+    from .state import StateView
 
 __all__ = ["Validity", "judge", "MIN_WINDOW_STEPS", "SATURATION"]
 
@@ -28,15 +28,16 @@ MIN_WINDOW_STEPS = 20  # control steps: a shorter clean stretch has no rate of i
 class Validity:
     """Per control step: was any robot's speed or turn rate at its limit, did the safety filter act."""
 
-    def __init__(self, sim: Simulation) -> None:
+    def __init__(self, view: StateView) -> None:
         self.speed_steps = self.turn_steps = self.filter_steps = self.steps = 0
         self.first: dict[str, float] = {}  # "speed", "turn", "filter" -> time (s) of the first such step
         self.clean = bytearray()  # one byte per step: 1 while every assumption watched here held
-        self.edges = sim.topology.edge_count  # the graph's edge count at the start
+        self.edges = view.topology.edge_count  # the graph's edge count at the start
+        self._active_steps = view.safety_active_steps  # the filter's running count, to tell this step's
         self.graph_changed = False
         self.turn_per_step = 0.0  # rad, the most any robot turned under one held command (|omega| control_dt)
 
-    def update(self, sim: Simulation) -> None:
+    def update(self, sim: StateView) -> None:
         """Account for the step just taken (called after it, with its commands and filter activity)."""
         self.steps += 1
         count = sim.count
@@ -48,9 +49,9 @@ class Validity:
             turn = bool(np.any(np.abs(sim.turn_command) >= SATURATION * sim.max_turn_rate))
             self.turn_per_step = max(self.turn_per_step,
                                      float(np.abs(sim.turn_command).max()) * sim.world.sim.control_dt)
-        safety = sim.safety
-        if safety is not None and sim.safety_enabled:
-            active = safety.active_fraction > 0
+        if sim.safety_enabled and sim.safety_active_steps > self._active_steps:
+            active = True
+        self._active_steps = sim.safety_active_steps
         for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
             if flag and name not in self.first:
                 self.first[name] = sim.time - sim.world.sim.control_dt  # the step's start
@@ -79,7 +80,7 @@ class Validity:
 EDGE_CHECK_LIMIT = 2000  # robots: beyond this the per-edge speed caps are not checked (a cost every step)
 
 
-def _edge_capped(sim: Simulation) -> bool:
+def _edge_capped(sim: StateView) -> bool:
     """Some edge term gain |z_ij| of the look-ahead points reaches its speed cap min(max_speed / degree) of
     the two robots (robotsim.laws.common.bounded_edge_terms), where the shipped point laws clip it."""
     topology = sim.topology
@@ -92,7 +93,7 @@ def _edge_capped(sim: Simulation) -> bool:
     degree = np.bincount(topology.receiver, weights=topology.weight, minlength=sim.count)
     budget = np.divide(sim.max_speed, degree, out=np.full(sim.count, np.inf), where=degree > 0)
     cap = np.minimum(budget[topology.receiver], budget[topology.sender])
-    return bool(np.any(sim.gain * np.hypot(z[:, 0], z[:, 1]) >= SATURATION * cap))
+    return bool(np.any(sim.law.gain * np.hypot(z[:, 0], z[:, 1]) >= SATURATION * cap))
 
 
 def _share(steps: int, total: int) -> str:
@@ -116,7 +117,7 @@ def _step_caveats(validity: Validity) -> list[str]:
     return out
 
 
-def _world_caveats(sim: Simulation, validity: Validity, predictions: dict[str, Any]) -> list[str]:
+def _world_caveats(sim: StateView, validity: Validity, predictions: dict[str, Any]) -> list[str]:
     """One line for each assumption the world or the law broke for the whole run."""
     from .theory import declared_gain
 
@@ -148,21 +149,20 @@ def _world_caveats(sim: Simulation, validity: Validity, predictions: dict[str, A
     return out
 
 
-def late_rate(sim: Simulation) -> float | None:
+def late_rate(sim: StateView) -> float | None:
     """Least-squares slope of ln(disagreement) over the second half of the recorded run (1/s): the slowest
     mode's growth or decay, once the faster ones have gone (what a stability boundary is measured by)."""
-    recorder = sim.recorder
-    if recorder is None or recorder.rows < 10:
+    recorded = sim.recorded
+    if recorded is None or len(recorded[0]) < 10:
         return None
-    arrays = recorder.arrays()
-    time, values = arrays["time"], arrays["disagreement"]
+    time, values = recorded
     late = (time >= 0.5 * time[-1]) & np.isfinite(values) & (values > 0)
     if late.sum() < 5:
         return None
     return round(float(np.polyfit(time[late], np.log(values[late]), 1)[0]), 9)
 
 
-def judge(sim: Simulation, validity: Validity, predictions: dict[str, Any]) -> dict[str, Any]:
+def judge(sim: StateView, validity: Validity, predictions: dict[str, Any]) -> dict[str, Any]:
     """The summary's theory_applies, theory_caveats, theory_window and measured_rate_window for a run."""
     from .theory import measured_rate
 
@@ -173,15 +173,14 @@ def judge(sim: Simulation, validity: Validity, predictions: dict[str, Any]) -> d
     if whole or not steps or predictions.get("predicted_rate") is None:
         return out
     window = validity.window(sim.world.sim.control_dt)
-    recorder = sim.recorder
-    if window is None or recorder is None or recorder.rows < 5:
+    recorded = sim.recorded
+    if window is None or recorded is None or len(recorded[0]) < 5:
         return out
-    arrays = recorder.arrays()
-    time = arrays["time"]
+    time, values = recorded
     inside = (time >= window[0] - 1e-9) & (time <= window[1] + 1e-9)
     if inside.sum() < 5:
         return out
-    rate = measured_rate(time[inside], arrays["disagreement"][inside])
+    rate = measured_rate(time[inside], values[inside])
     out["theory_window"] = [round(window[0], 9), round(window[1], 9)]
     out["measured_rate_window"] = None if rate is None else round(rate, 9)
     return out
