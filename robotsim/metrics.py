@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .applies import Validity, judge
 from .kernels import nearest_centre_gap
 from .keynumbers import summary_html
 from .laws import HOLD_TIME, Condition, Group
@@ -188,6 +189,7 @@ class Metrics:
         self.view = view
         self.since: float | None = None  # when the condition last became true (s)
         self.last = Condition(False, "not yet measured")
+        self.validity = Validity(view)  # saturation and filter activity per step: whether the theory applies
 
     def restart(self) -> None:
         """Convergence is timed again from now (after a live change)."""
@@ -206,6 +208,7 @@ class Metrics:
         return self.view.disagreement()
 
     def __call__(self, view: StateView) -> None:
+        self.validity.update(view)
         self.last = view.law.quantity.condition(view.group())
         if "disagreement" in self.last.numbers:
             view.keep_disagreement(self.last.numbers["disagreement"])
@@ -269,7 +272,7 @@ class Metrics:
             min_clearance_after_start=_finite(sim.clearance_after_start),
             safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
             disagreement_final=_significant(law.quantity.disagreement(group)),
-            predictions=dict(sim.theory), measured_rate=self.measured_rate(),
+            predictions={**sim.theory, **judge(sim, self.validity, sim.theory)}, measured_rate=self.measured_rate(),
             delay_effective=round(sim.delay_steps * world.sim.control_dt, 9),
             period_effective=round(sim.period_steps * world.sim.control_dt, 9),
             converged=converged,

@@ -9,11 +9,12 @@ import math
 
 import numpy as np
 import pytest
-
 import robotsim
-from robotsim.theory import analyze_world, measured_rate, predicted_rate
-from robotsim.config import loads
+from robotsim.config import load, loads
 from robotsim.geometry import wrap_angle
+from robotsim.theory import analyze_world, measured_rate, predicted_rate
+
+from conftest import ROOT
 
 FIG4_EIGENVALUES = [0.0, 1.381966, 1.697224, 3.618034, 4.0, 5.302776]  # eq. (16)
 
@@ -39,8 +40,10 @@ def run(w):
 def test_fig4_delay_bound_is_0296_s(worlds_dir):
     report = analyze_world(world(worlds_dir, "future_delay.toml"))
     assert report["lambda_max"] == pytest.approx(5.302776, abs=1e-5)
-    assert report["delay_bound"] == pytest.approx(math.pi / (2 * 5.302776), abs=1e-5)  # 0.296 s
-    assert report["delay_bound"] == pytest.approx(0.296, abs=5e-4)
+    assert report["delay_bound_continuous"] == pytest.approx(math.pi / (2 * 5.302776), abs=1e-5)  # 0.296 s
+    assert report["delay_bound_continuous"] == pytest.approx(0.296, abs=5e-4)
+    # as the world runs (h = 10 ms, one physics step of latency): a delay of d steps grows from d = 28.12 on
+    assert report["delay_bound"] == pytest.approx(0.2812, abs=1e-4)
     assert report["warnings"] == []
 
 
@@ -49,8 +52,8 @@ def test_delay_below_the_bound_converges(worlds_dir):
     d = rec["disagreement"]
     assert d[-1] < 1e-4 * d[0]
     assert summary["measured_rate"] < -0.5
-    # the pymunk bodies add lag to the ideal law: within 25 % of the discrete-time prediction (-1.27 1/s)
-    assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.25)
+    # the model counts the bodies' one physics step of latency: -1.053 1/s predicted, -1.039 measured
+    assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.05)  # latency counted
 
 
 def test_a_tiny_final_disagreement_is_kept_not_rounded_to_zero(worlds_dir):
@@ -133,13 +136,18 @@ def test_unbalanced_directed_graph_meets_at_the_p_weighted_value(worlds_dir):
 
 def test_period_bound_is_0377_s(worlds_dir):
     report = analyze_world(world(worlds_dir, "future_period.toml"))
-    assert report["period_bound"] == pytest.approx(2 / 5.302776, abs=1e-5)
+    assert report["period_bound_continuous"] == pytest.approx(2 / 5.302776, abs=1e-5)
+    # as it runs, one physics step (10 ms) of latency: x[n+1] = x[n] - a (T - dt) x[n] - a dt x[n-1], whose root
+    # reaches -1 at a (T - 2 dt) = 2
+    assert report["period_bound"] == pytest.approx(2 / 5.302776 + 2 * 0.01, abs=1e-5)
 
 
 def test_period_below_the_bound_converges_at_the_discrete_rate(worlds_dir):
     summary, rec = run(world(worlds_dir, "future_period.toml"))  # T = 0.3 s
     assert rec["disagreement"][-1] < 1e-6 * rec["disagreement"][0]
-    assert summary["predicted_rate"] == pytest.approx(math.log(abs(1 - 0.3 * 5.302776)) / 0.3, rel=1e-4)
+    dt = 0.01  # the loop's latency, one physics step: x[n+1] = x[n] - a (T - dt) x[n] - a dt x[n-1] per mode
+    radius = max(np.abs(np.roots([1.0, -(1.0 - a * (0.3 - dt)), a * dt])).max() for a in FIG4_EIGENVALUES[1:])
+    assert summary["predicted_rate"] == pytest.approx(math.log(radius) / 0.3, rel=1e-4)
     assert summary["measured_rate"] == pytest.approx(summary["predicted_rate"], rel=0.10)
 
 
@@ -289,6 +297,48 @@ def test_delayed_measurements_are_the_poses_of_d_steps_ago_seen_from_then():
     assert m.frame_turn == pytest.approx(np.zeros(3))
 
 
+def test_each_receiver_measures_with_its_own_delay():
+    """`[[robots]] delay`: receiver i's edges are both ends d_i steps old, in i's frame of then."""
+    from robotsim.graph import _from_pairs
+
+    topology = _from_pairs(3, np.array([[0, 1], [1, 2], [0, 2]]), None, False)
+    delays = np.array([1, 4, 2])
+    sensor = _sensor(delay_steps=0, robot_delay_steps=delays)
+    assert sensor.delay_steps == 4  # the history it keeps: the largest
+    trajectory = [np.array([[0.0, 0.1 * k, 0.1 * k], [1.0 + 0.1 * k, 0.5, -0.2 * k], [0.3, 2.0 - 0.05 * k, 0.05 * k]])
+                  for k in range(9)]
+    for k, poses in enumerate(trajectory):
+        m = _measure(sensor, k, poses, topology)
+        for e in range(len(m.receiver)):
+            i, j = int(m.receiver[e]), int(m.sender[e])
+            old = trajectory[max(0, k - delays[i])]
+            offset = old[j, :2] - old[i, :2]
+            c, s = math.cos(old[i, 2]), math.sin(old[i, 2])
+            assert m.relative_position[e] == pytest.approx([c * offset[0] + s * offset[1],
+                                                            -s * offset[0] + c * offset[1]]), (k, i, j)
+            assert m.relative_heading[e] == pytest.approx(wrap_angle(old[j, 2] - old[i, 2]))
+        assert m.in_degree == pytest.approx([2, 2, 2])
+        expected_turn = [wrap_angle(poses[i, 2] - trajectory[max(0, k - delays[i])][i, 2]) for i in range(3)]
+        assert m.frame_turn == pytest.approx(expected_turn)
+
+
+def test_per_robot_delays_have_a_scale_margin_and_the_world_runs_them():
+    from robotsim.margins import delay_scale_margin
+
+    w = load(ROOT / "sweeps" / "worlds" / "margin_per_robot.toml")
+    data = analyze_world(w)
+    lap = np.array(data["laplacian"])
+    delays = w.robot_delay_steps * w.sim.control_dt
+    assert data["delay_scale_bound_continuous"] == pytest.approx(delay_scale_margin(lap, 1.0, delays).value, rel=1e-6)
+    assert data["delay_scale_bound_continuous"] == pytest.approx(1.912, abs=0.01)
+    # as it runs: every delay longer by the latency and half a control step, kappa tau_i + 2 ms stays stable
+    kappa = data["delay_scale_bound"]
+    assert kappa == pytest.approx(1.899, abs=0.002)
+    assert delay_scale_margin(lap, 1.0, kappa * delays + 0.002).value == pytest.approx(1.0, abs=1e-6)
+    assert data["delay_bound"] is None and data["predicted_rate"] is None  # the uniform-delay numbers do not apply
+    assert "own delay" in data["delay_model"]
+
+
 def test_dropout_loses_about_p_of_the_measurements_each_step():
     from robotsim.graph import _from_pairs
 
@@ -303,11 +353,12 @@ def test_dropout_loses_about_p_of_the_measurements_each_step():
 
 def test_predictions_follow_live_changes(worlds_dir):
     sim = robotsim.Simulation(world(worlds_dir, "future_delay.toml", ("delay = 0.2 ", "delay = 0.0 ")))
-    assert sim.summary()["delay_bound"] == pytest.approx(0.2962, abs=1e-4)
+    assert sim.summary()["delay_bound_continuous"] == pytest.approx(0.2962, abs=1e-4)
     sim.live.set_gain_scale(2.0)  # the sandbox's + key
     summary = sim.summary()
-    assert summary["delay_bound"] == pytest.approx(0.2962 / 2, abs=1e-4)
-    assert summary["predicted_rate"] == pytest.approx(predicted_rate(np.array(FIG4_EIGENVALUES), 2.0, 0.01))
+    assert summary["delay_bound_continuous"] == pytest.approx(0.2962 / 2, abs=1e-4)
+    assert summary["predicted_rate"] == pytest.approx(predicted_rate(np.array(FIG4_EIGENVALUES), 2.0, 0.01,
+                                                                     latency=0.01))
     sim.live.add_robot((3.0, 1.5))  # joins its nearest robot: a new graph and a new meeting point
     summary = sim.summary()
     assert summary["robots"] == 7
