@@ -83,18 +83,9 @@ def consensus_gain(world: World) -> float | None:
 
 
 def declared_gain(law: Law) -> float | None:
-    """The law's g in x' = -g L x when it declares one, else None (and no linear prediction anywhere).
-
-    A law declares it by overriding `consensus_gain`, or by running a shipped law's `step` (the shipped
-    laws are linear in what they drive); a user's law that writes its own `step` and no `consensus_gain`
-    declares nothing, whatever its gain parameter.
-    """
-    cls = type(law)
-    own = cls.__mro__[: cls.__mro__.index(Law)] if Law in cls.__mro__ else cls.__mro__
-    stepper = next((k for k in cls.__mro__ if "step" in vars(k)), Law)
-    if any("consensus_gain" in vars(k) for k in own) or stepper.__module__.startswith("robotsim.laws."):
-        return law.consensus_gain()
-    return None
+    """The law's g in x' = -g L x when it declares one (Law.consensus_gain), else None (and no linear
+    prediction anywhere)."""
+    return law.consensus_gain()
 
 
 def is_symmetric(topology: Topology) -> bool:

@@ -313,8 +313,12 @@ def test_a_symmetric_graph_written_directed_gets_its_delay_bound_in_the_run_summ
 
     world = loads(world_text(graph='kind = "complete"\ndirected = true', safety="enabled = false"), source="d.toml")
     summary = Simulation(world).summary()
-    assert summary["delay_bound"] == pytest.approx(0.5236, abs=1e-4)  # pi / (2 * 3) for 3 robots, gain 1
-    assert analyze_world(world)["delay_bound"] == pytest.approx(summary["delay_bound"])
+    # pi / (2 * 3) for 3 robots, gain 1, in continuous time; the discrete-time bound a little below it
+    assert summary["delay_bound_continuous"] == pytest.approx(0.5236, abs=1e-4)
+    assert 0.45 < summary["delay_bound"] < summary["delay_bound_continuous"]
+    analyzed = analyze_world(world)
+    assert analyzed["delay_bound"] == pytest.approx(summary["delay_bound"])
+    assert analyzed["delay_bound_continuous"] == pytest.approx(summary["delay_bound_continuous"])
 
 
 @pytest.mark.parametrize("safety", ["enabled = false", "enabled = true\nmargin = 0.1"])

@@ -246,9 +246,10 @@ class Law:
         """The safety filter was switched on or off live (a law may switch its own estimator mode with it)."""
 
     def consensus_gain(self) -> float | None:
-        """The g in x' = -g L x this law runs, for the theory's rates and bounds, or None when it is not of that
-        form."""
-        return self.gain
+        """The g in x' = -g L x this law runs on what it drives, declared by returning it (usually self.gain):
+        the theory's rates, bounds and predicted meeting point follow from it. None (the default): the law
+        declares no such g, and nothing linear is predicted for it."""
+        return None
 
     @classmethod
     def configure(cls, params: dict[str, Any], table: ControllerTable, robots: RobotSpec) -> dict[str, Any]:  # noqa: ARG003 - hook

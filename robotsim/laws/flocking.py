@@ -37,6 +37,10 @@ class Flocking(Law):
         super().__init__(context)
         self.speed = float(context.params["speed"])  # m/s
 
+    def consensus_gain(self) -> float | None:
+        """It runs x' = -gain L x on what it drives (speed bounds aside)."""
+        return self.gain
+
     def step(self, m: Measurements, time: float) -> np.ndarray:  # noqa: ARG002 - Law.step's signature
         turn = self.gain * edge_sum(m, m.weight * m.relative_heading)
         return unicycle_to_point(np.full(m.count, self.speed), turn, self.lookahead)

@@ -58,6 +58,10 @@ class Rendezvous(Law):
         self.time: float | None = None  # s, when the estimates were last moved
         self.targets: np.ndarray | None = None  # (N, 2) m, where each robot wants its centre (body frame)
 
+    def consensus_gain(self) -> float | None:
+        """It runs x' = -gain L x on what it drives (speed bounds aside)."""
+        return self.gain
+
     def restart(self, count: int) -> None:
         """Start every estimate again at its robot's centre (after robots were added, removed or moved)."""
         self.offset = np.zeros((count, 2))
