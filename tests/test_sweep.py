@@ -519,9 +519,10 @@ def test_a_run_that_kills_its_worker_inside_a_chunk_is_alone_to_blame(tmp_path):
 
 def test_a_raising_or_nonfinite_run_is_a_failed_row(tmp_path, monkeypatch):
     from robotsim.simulation import Simulation
+    from robotsim.state import StateView
 
     real_step = Simulation.step
-    real_poses = Simulation.poses
+    real_poses = StateView.poses  # what the task's observer reads
 
     def step(self):
         if self.world.controller.gain == 0.5 and self.world.sensing.delay > 0 and self.steps == 3:
@@ -536,7 +537,7 @@ def test_a_raising_or_nonfinite_run_is_a_failed_row(tmp_path, monkeypatch):
         return value
 
     monkeypatch.setattr(Simulation, "step", step)
-    monkeypatch.setattr(Simulation, "poses", property(poses))
+    monkeypatch.setattr(StateView, "poses", property(poses))
     outcome = run_sweep(load_sweep(write_sweep(tmp_path)), tmp_path / "out", serial=True, progress=False)
     assert (outcome.ok, outcome.failed) == (4, 4)
     rows = read_runs(tmp_path / "out" / "runs.csv")
