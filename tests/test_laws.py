@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from robotsim.cli import main
-from robotsim.config import ConfigError, loads
+from robotsim.config import ConfigError, load, loads
 from robotsim.laws import HEADINGS, Law, Parameter, available, edge_sum, register, relative_points
 from robotsim.laws import registry
 from robotsim.simulation import Simulation
@@ -289,11 +289,14 @@ def test_the_example_runs_end_to_end_from_another_directory(tmp_path):
     assert "converged at t = " in run.stderr and (tmp_path / "ft.mp4").stat().st_size > 10000
     summary = json.loads((tmp_path / "ft.json").read_text())
     assert summary["law"] == "finite_time" and summary["converged"]
-    predicted, final = np.array(summary["predicted_meeting_point"]), np.array(summary["final_meeting_point"])
-    assert np.hypot(*(final - predicted)) < 0.03  # m: they meet at the linear law's predicted point
+    # a law that declares no linear gain gets no linear prediction (robotsim.theory.declared_gain)
+    assert summary["theory_applies"] is False and "predicted_meeting_point" not in summary
+    assert summary["predicted_rate"] is None
     analyze = subprocess.run([sys.executable, "-m", "robotsim", "analyze", str(world)], cwd=tmp_path, env=env,
                              capture_output=True, text=True)
-    assert analyze.returncode == 0 and "look-ahead point (m)" in analyze.stdout
+    assert analyze.returncode == 0 and "declares no gain" in analyze.stdout
+    analyze_json = json.loads(subprocess.run([sys.executable, "-m", "robotsim", "analyze", str(world), "--json"],
+                                             cwd=tmp_path, env=env, capture_output=True, text=True).stdout)
     plot = subprocess.run([sys.executable, "-m", "robotsim", "plot", "ft.npz", "-q"], cwd=tmp_path, env=env,
                           capture_output=True, text=True)
     assert plot.returncode == 0 and (tmp_path / "ft.png").stat().st_size > 10000
@@ -301,8 +304,18 @@ def test_the_example_runs_end_to_end_from_another_directory(tmp_path):
     # decay at the predicted rate would take, and each decade goes faster than the one before
     log = np.load(tmp_path / "ft.npz")
     t, d = log["time"], log["disagreement"]
+    # odd edge terms on an undirected graph: they meet at the average of the initial look-ahead points
+    start = log["poses"][0]
+    lookahead = load(world).lookahead
+    average = (start[:, :2] + lookahead * np.column_stack((np.cos(start[:, 2]), np.sin(start[:, 2])))).mean(axis=0)
+    assert np.hypot(*(np.array(summary["final_meeting_point"]) - average)) < 0.03  # m
     reached = [float(t[np.argmax(d < d[0] * 10.0 ** -k)]) for k in (1, 2, 3, 4)]
-    linear = np.log(1e4) / -summary["predicted_rate"]
+    from robotsim.theory import predicted_rate
+
+    w = load(world)  # the linear law's rate on the same graph and gain, as the world runs
+    rate = predicted_rate(np.linalg.eigvals(np.array(analyze_json["laplacian"])), w.controller.gain, w.sim.control_dt,
+                          latency=w.sim.dt)
+    linear = np.log(1e4) / -rate
     assert reached[-1] < 0.5 * linear
     steps = np.diff([0.0] + reached)
     assert steps[2] < steps[0] and steps[3] < steps[0]
@@ -313,8 +326,8 @@ def test_a_symmetric_graph_written_directed_gets_its_delay_bound_in_the_run_summ
 
     world = loads(world_text(graph='kind = "complete"\ndirected = true', safety="enabled = false"), source="d.toml")
     summary = Simulation(world).summary()
-    assert summary["delay_bound"] == pytest.approx(0.5236, abs=1e-4)  # pi / (2 * 3) for 3 robots, gain 1
-    assert analyze_world(world)["delay_bound"] == pytest.approx(summary["delay_bound"])
+    assert summary["delay_bound_continuous"] == pytest.approx(0.5236, abs=1e-4)  # pi / (2 * 3), 3 robots, gain 1
+    assert analyze_world(world)["delay_bound"] == pytest.approx(summary["delay_bound"])  # as it runs, both
 
 
 @pytest.mark.parametrize("safety", ["enabled = false", "enabled = true\nmargin = 0.1"])
