@@ -33,11 +33,6 @@ class FiniteTime(Law):
     )
     quantity = POINTS  # it drives look-ahead points: disagreement, convergence and prediction follow from that
 
-    def consensus_gain(self):
-        """The linear law's g, declared for the theory: the meeting point it predicts is this law's too (odd
-        edge terms), and its rate is the reference this law beats."""
-        return self.gain
-
     def step(self, m, time):
         alpha = self.context.params["alpha"]
         z = relative_points(m, self.lookahead)  # (E, 2) neighbour's look-ahead point minus own, own frame (m)
