@@ -92,10 +92,7 @@ class _Engine:
         if serial:
             _warm_up(*warm_up)
             return
-        import logging
-
         import dask
-        from distributed import Client, LocalCluster
 
         # A cluster we start reports a task whose worker died at once (allowed-failures 0) and the sweep retries
         # it itself (`retries` times, a chunk split into single runs first: _execute); an existing cluster's
@@ -105,71 +102,101 @@ class _Engine:
         self.retries = 0 if scheduler else retries
         dask.config.set({"distributed.scheduler.worker-saturation": 1.0,
                          **({} if scheduler else {"distributed.scheduler.allowed-failures": 0})})
+        if scheduler:
+            has_bokeh = self._connect(scheduler)
+        else:
+            has_bokeh = _has_bokeh()
+            self._start_local(workers or default_workers(), dashboard is not False and has_bokeh)
+        self._show_dashboard(dashboard, has_bokeh, scheduler, info)
+        self._check_workers(warm_up, scheduler, info)
+
+    def _connect(self, scheduler: str) -> bool:
+        """Connect to an existing scheduler (a UsageError naming it when it does not answer); whether it has bokeh."""
+        from distributed import Client
+
         from ..errors import UsageError
 
-        if scheduler:
-            try:
-                self.client = Client(scheduler, timeout="10s")
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise UsageError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: "
-                                 f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
-            self.describe = {"engine": "dask", "scheduler": scheduler}
-            has_bokeh = _scheduler_has_bokeh(self.client)
-        else:
-            count = workers or default_workers()
-            has_bokeh = _has_bokeh()
-            show = dashboard is not False and has_bokeh
-            # the scheduler's HTTP server (health, metrics; the dashboard when shown) always listens: on
-            # 127.0.0.1, at 8787 for a shown dashboard when that is free, else on any free port
-            address = "127.0.0.1:8787" if show and _free_port(8787) else "127.0.0.1:0"
-            # Ctrl-C on a terminal reaches the whole process group: the workers must leave it to us (we cancel
-            # and close them in order). A child started while SIGINT is ignored keeps ignoring it; the
-            # plugin does the same for workers the nanny restarts later.
-            main_thread = __import__("threading").current_thread() is __import__("threading").main_thread()
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
-            scratch: dict[str, str] = {}
-            if not dask.config.get("temporary-directory", None):
-                # the scheduler's, nannies' and workers' scratch folders go in a folder of the sweep's own,
-                # removed when the cluster closes (Dask would leave dask-scratch-space in the temporary directory)
-                import tempfile
+        try:
+            self.client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise UsageError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: "
+                             f"{str(exc).splitlines()[0] if str(exc) else 'no answer'})") from None
+        self.describe = {"engine": "dask", "scheduler": scheduler}
+        return _scheduler_has_bokeh(self.client)
 
-                self.scratch = tempfile.mkdtemp(prefix="robotsim-sweep-")
-                scratch = {"local_directory": self.scratch}
-            try:
-                # the nannies keep the config they start with (a restarted worker gets it too)
-                with dask.config.set(quiet_cluster_config()):
-                    self.cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
-                                                host="127.0.0.1", dashboard_address=address,
-                                                scheduler_kwargs={"dashboard": show, **scratch},
-                                                silence_logs=logging.ERROR, **scratch)
-            except BaseException:
-                self.close()  # the scratch folder too
-                raise
-            finally:
-                if main_thread:
-                    signal.signal(signal.SIGINT, previous)
-            self.client = Client(self.cluster)
-            from .worker import IgnoreInterrupts
+    def _start_local(self, count: int, show: bool) -> None:
+        """Start a LocalCluster of `count` one-thread worker processes on 127.0.0.1 and connect to it.
 
-            self.client.register_plugin(IgnoreInterrupts(), name="robotsim-ignore-interrupts")
-            self.describe = {"engine": "dask LocalCluster", "scheduler": self.cluster.scheduler_address,
-                             "workers": count}
+        The workers ignore SIGINT (this process cancels and closes them in order on Ctrl-C), and their scratch
+        folders go in a folder of the sweep's own unless the user chose Dask's temporary-directory.
+        """
+        import logging
+
+        import dask
+        from distributed import Client, LocalCluster
+
+        # the scheduler's HTTP server (health, metrics; the dashboard when shown) always listens: on
+        # 127.0.0.1, at 8787 for a shown dashboard when that is free, else on any free port
+        address = "127.0.0.1:8787" if show and _free_port(8787) else "127.0.0.1:0"
+        # Ctrl-C on a terminal reaches the whole process group: the workers must leave it to us (we cancel
+        # and close them in order). A child started while SIGINT is ignored keeps ignoring it; the
+        # plugin does the same for workers the nanny restarts later.
+        main_thread = __import__("threading").current_thread() is __import__("threading").main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+        scratch: dict[str, str] = {}
+        if not dask.config.get("temporary-directory", None):
+            # the scheduler's, nannies' and workers' scratch folders go in a folder of the sweep's own,
+            # removed when the cluster closes (Dask would leave dask-scratch-space in the temporary directory)
+            import tempfile
+
+            self.scratch = tempfile.mkdtemp(prefix="robotsim-sweep-")
+            scratch = {"local_directory": self.scratch}
+        try:
+            # the nannies keep the config they start with (a restarted worker gets it too)
+            with dask.config.set(quiet_cluster_config()):
+                self.cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
+                                            host="127.0.0.1", dashboard_address=address,
+                                            scheduler_kwargs={"dashboard": show, **scratch},
+                                            silence_logs=logging.ERROR, **scratch)
+        except BaseException:
+            self.close()  # the scratch folder too
+            raise
+        finally:
+            if main_thread:
+                signal.signal(signal.SIGINT, previous)
+        self.client = Client(self.cluster)
+        from .worker import IgnoreInterrupts
+
+        self.client.register_plugin(IgnoreInterrupts(), name="robotsim-ignore-interrupts")
+        self.describe = {"engine": "dask LocalCluster", "scheduler": self.cluster.scheduler_address,
+                         "workers": count}
+
+    def _show_dashboard(self, dashboard: bool | None, has_bokeh: bool, scheduler: str | None,
+                        info: Callable[[str], None]) -> None:
+        """Say where the dashboard is (and record it in `describe`), or, when asked for without bokeh, why not."""
         if dashboard and not has_bokeh:
             where = "the scheduler at " + scheduler if scheduler else "this machine"
             info(f"dashboard: not available (the Dask dashboard needs bokeh on {where}: pip install \"bokeh>=3.1\")")
-        if not has_bokeh:
-            dashboard = False  # its address would serve no dashboard
-        if dashboard is not False:
-            try:
-                link = self.client.dashboard_link
-            except Exception:
-                link = None
-            if link:
-                self.describe["dashboard"] = link
-                info(f"dashboard: {link}")
-        versions = self.client.run(_warm_up, *warm_up)
-        from .. import __version__
+        if not has_bokeh or dashboard is False:
+            return  # without bokeh its address would serve no dashboard
+        try:
+            link = self.client.dashboard_link
+        except Exception:
+            link = None
+        if link:
+            self.describe["dashboard"] = link
+            info(f"dashboard: {link}")
 
+    def _check_workers(self, warm_up: tuple[Any, ...], scheduler: str | None, info: Callable[[str], None]) -> None:
+        """Warm every worker up and refuse workers of another robotsim version (their rows would not compare).
+
+        On an existing cluster, also say when the workers trim the heap at each free (Dask's setting), which
+        slows large worlds.
+        """
+        from .. import __version__
+        from ..errors import UsageError
+
+        versions = self.client.run(_warm_up, *warm_up)
         wrong = {worker: v for worker, v in versions.items() if v != __version__}
         if wrong:
             worker, version = next(iter(wrong.items()))
@@ -237,90 +264,123 @@ def _execute(engine: _Engine, sweep: Sweep, pending: Sequence[Run], runner: Call
     """Yield (run, result row) as runs finish, in completion order (on a cluster, as each run's chunk ends).
 
     `tasks_sent`, if given, gets the number of Dask tasks submitted appended (the runs went in that many)."""
+    modules = [module.as_task() for module in sweep.modules]
+
     def task(run: Run) -> dict[str, Any]:
         return {"index": run.index, "world_text": sweep.world_text, "source": sweep.world_path,
                 "overrides": run.overrides, "logs": logs, "modules": modules}
-
-    modules = [module.as_task() for module in sweep.modules]
 
     if engine.serial:
         for run in pending:
             yield run, run_chunk(runner, [task(run)])[0]
         return
-    from distributed import as_completed
+    chunks = _Chunks(engine.client, engine.retries, pending, runner, task)
+    try:
+        chunks.top_up()
+        for future in chunks.completed:
+            yield from chunks.finished(future)
+            chunks.top_up()
+    finally:
+        if tasks_sent is not None:
+            tasks_sent.append(chunks.tasks)
+        chunks.cancel()  # interrupted: stop what is queued or in flight
 
-    client = engine.client
-    queue = deque(pending)  # not yet submitted, in run order
-    again: deque[tuple[list[Run], int]] = deque()  # (runs, attempt) to submit first: a dead worker's
-    in_flight: dict[str, tuple[Any, list[Run], int]] = {}
-    walls: list[float] = []  # finished runs' wall times: the chunk size
-    counted = {"workers": 1, "at": -math.inf, "tasks": 0}
-    completed = as_completed()
 
-    def workers() -> int:  # asked of the scheduler at most every 2 s (a cluster may grow or shrink)
-        if time.monotonic() - counted["at"] > 2.0:
+class _Chunks:
+    """The runs on a cluster: submitted in chunks (see CHUNK_SECONDS), a few per worker ahead, retried on a death.
+
+    `again` holds (runs, attempt) to submit before the queue: a chunk whose worker died, split into single runs,
+    or a single run on its next attempt.
+    """
+
+    def __init__(self, client: Any, retries: int, pending: Sequence[Run],
+                 runner: Callable[[Mapping[str, Any]], dict], task: Callable[[Run], dict[str, Any]]) -> None:
+        from distributed import as_completed
+
+        self.client = client
+        self.retries = retries
+        self.runner = runner
+        self.task = task
+        self.queue = deque(pending)  # not yet submitted, in run order
+        self.again: deque[tuple[list[Run], int]] = deque()
+        self.in_flight: dict[str, tuple[Any, list[Run], int]] = {}
+        self.walls: list[float] = []  # finished runs' wall times: the chunk size
+        self.counted_workers = 1
+        self.counted_at = -math.inf
+        self.tasks = 0  # Dask tasks submitted
+        self.completed = as_completed()
+
+    def workers(self) -> int:
+        """The cluster's worker threads, asked of the scheduler at most every 2 s (a cluster may grow or shrink)."""
+        if time.monotonic() - self.counted_at > 2.0:
             try:
-                counted["workers"] = max(1, len(client.nthreads()))
+                self.counted_workers = max(1, len(self.client.nthreads()))
             except Exception:
                 pass
-            counted["at"] = time.monotonic()
-        return int(counted["workers"])
+            self.counted_at = time.monotonic()
+        return self.counted_workers
 
-    def chunk_size() -> int:
-        if not walls:
+    def chunk_size(self) -> int:
+        """Runs in the next chunk: about CHUNK_SECONDS of work by the recent runs' median wall time, fewer as the
+        queue empties (guided scheduling), at most MAX_CHUNK; one until a run has ended."""
+        if not self.walls:
             return 1  # no run has ended yet: no estimate
-        estimate = statistics.median(walls[-64:])
+        estimate = statistics.median(self.walls[-64:])
         by_time = int(CHUNK_SECONDS / estimate) if estimate > 0 else MAX_CHUNK
-        guided = math.ceil(len(queue) / (IN_FLIGHT_PER_WORKER * workers()))
+        guided = math.ceil(len(self.queue) / (IN_FLIGHT_PER_WORKER * self.workers()))
         return max(1, min(by_time, guided, MAX_CHUNK))
 
-    def submit(runs: list[Run], attempt: int) -> None:
+    def submit(self, runs: list[Run], attempt: int) -> None:
+        """One Dask task for `runs`, keyed by its runs and world (and attempt) so the dashboard names it."""
         first, last = runs[0], runs[-1]
         key = (f"robotsim-run-{first.index}-{first.world_hash}" if len(runs) == 1
                else f"robotsim-runs-{first.index}-{last.index}-{first.world_hash}")
         if attempt:
             key += f"-retry{attempt}"
-        future = client.submit(run_chunk, runner, [task(run) for run in runs], key=key, pure=False)
-        in_flight[future.key] = (future, runs, attempt)
-        completed.add(future)
-        counted["tasks"] += 1
+        future = self.client.submit(run_chunk, self.runner, [self.task(run) for run in runs], key=key, pure=False)
+        self.in_flight[future.key] = (future, runs, attempt)
+        self.completed.add(future)
+        self.tasks += 1
 
-    def top_up() -> None:
-        while (again or queue) and len(in_flight) < IN_FLIGHT_PER_WORKER * workers():
-            if again:
-                submit(*again.popleft())
+    def top_up(self) -> None:
+        """Submit retries first, then new chunks, until IN_FLIGHT_PER_WORKER tasks per worker are out."""
+        while (self.again or self.queue) and len(self.in_flight) < IN_FLIGHT_PER_WORKER * self.workers():
+            if self.again:
+                self.submit(*self.again.popleft())
             else:
-                size = chunk_size()
-                submit([queue.popleft() for _ in range(min(size, len(queue)))], 0)
+                size = self.chunk_size()
+                self.submit([self.queue.popleft() for _ in range(min(size, len(self.queue)))], 0)
 
-    try:
-        top_up()
-        for future in completed:
-            _, runs, attempt = in_flight.pop(future.key)
-            rows: list[dict[str, Any]] = []
-            try:  # waits again if the result was lost with its worker and is being recomputed
-                rows = future.result()
-            except Exception as exc:
-                if type(exc).__name__ != "KilledWorker":
-                    rows = [_lost(exc)] * len(runs)
-                elif len(runs) > 1:  # one of them killed the worker: each alone, with its own retries
-                    again.extend(([run], 0) for run in runs)
-                elif attempt < engine.retries:
-                    again.append((runs, attempt + 1))
-                else:
-                    rows = [_lost(exc)]
-            future.release()
-            for run, row in zip(runs, rows, strict=False):
-                if row.get("wall_time"):
-                    walls.append(float(row["wall_time"]))
-                yield run, row
-            top_up()
-    finally:
-        if tasks_sent is not None:
-            tasks_sent.append(int(counted["tasks"]))
-        if in_flight:  # interrupted: stop what is queued or in flight
+    def finished(self, future: Any) -> list[tuple[Run, dict[str, Any]]]:
+        """The (run, row) pairs of a finished task; none when its runs go to `again` after their worker died.
+
+        A chunk that killed its worker is split into single runs (only the run that kills workers is blamed); a
+        single run is retried up to `retries` times, then gets a failed row, as does a task that raised.
+        """
+        _, runs, attempt = self.in_flight.pop(future.key)
+        rows: list[dict[str, Any]] = []
+        try:  # waits again if the result was lost with its worker and is being recomputed
+            rows = future.result()
+        except Exception as exc:
+            if type(exc).__name__ != "KilledWorker":
+                rows = [_lost(exc)] * len(runs)
+            elif len(runs) > 1:  # one of them killed the worker: each alone, with its own retries
+                self.again.extend(([run], 0) for run in runs)
+            elif attempt < self.retries:
+                self.again.append((runs, attempt + 1))
+            else:
+                rows = [_lost(exc)]
+        future.release()
+        for row in rows:
+            if row.get("wall_time"):
+                self.walls.append(float(row["wall_time"]))
+        return list(zip(runs, rows, strict=False))
+
+    def cancel(self) -> None:
+        """Cancel the tasks still queued or running (nothing when all have finished)."""
+        if self.in_flight:
             try:
-                client.cancel([f for f, _, _ in in_flight.values()], force=True)
+                self.client.cancel([f for f, _, _ in self.in_flight.values()], force=True)
             except Exception:
                 pass
 
