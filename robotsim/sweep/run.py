@@ -10,7 +10,7 @@ import platform
 import signal
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -223,20 +223,10 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
     missing), False never starts it.
     SIGINT / SIGTERM / SIGHUP cancel what is in flight, leave both files consistent and raise SweepInterrupted.
     """
-    from ..errors import UsageError
-
     say = info or (lambda message: print(message, file=sys.stderr))
     out = Path(out_dir)
     runs_path, json_path = out / "runs.csv", out / "sweep.json"
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"-o {out}: is a file, not a directory")
-    if runs_path.exists() and not (resume or force):
-        raise UsageError(f"-o {out}: {runs_path.name} exists; --resume continues that sweep, --force starts over")
-    probe = out
-    while not probe.exists():
-        probe = probe.parent
-    if not os.access(probe, os.W_OK):
-        raise UsageError(f"-o {out}: directory {probe} is not writable")
+    _check_output(out, runs_path, resume=resume, force=force)
     kept = _resumable_rows(runs_path, sweep) if resume and runs_path.exists() else {}
     scheduler = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
     outcome = SweepOutcome(total=len(sweep.runs), resumed=len(kept), ok=len(kept), runs_csv=runs_path,
@@ -269,22 +259,8 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
             ready = time.perf_counter()
             outcome.startup_seconds = ready - clock
             sent: list[int] = []
-            for run, result in _execute(engine, sweep, pending, runner, logs, tasks_sent=sent):
-                if _SIGNALS["seen"] is not None:  # its exception was lost on the way: this row may be its casualty
-                    raise SweepInterrupted(_SIGNALS["seen"])
-                with _Deferred():  # a row is written whole, with its log
-                    if logs and "arrays" in result:
-                        _save_log(out / "logs" / f"run-{run.index:05d}.npz", result)
-                    table.append(run.index, _row_cells(run, result))
-                outcome.run_seconds = time.perf_counter() - ready
-                outcome.task_seconds += result.get("wall_time") or 0.0
-                if result.get("worker"):
-                    ran[result["worker"]] = ran.get(result["worker"], 0) + 1
-                if result.get("status") == "ok":
-                    outcome.ok += 1
-                else:
-                    outcome.failed += 1
-                bar.update(outcome.ok + outcome.failed, outcome.failed)
+            finished = _execute(engine, sweep, pending, runner, logs, tasks_sent=sent)
+            _record_runs(finished, out / "logs" if logs else None, table, outcome, bar, ran, ready)
             outcome.tasks = sum(sent)
         outcome.status = "complete"
         bar.update(outcome.ok + outcome.failed, outcome.failed, final=True)
@@ -302,21 +278,67 @@ def run_sweep(sweep: Sweep, out_dir: str | os.PathLike, *, workers: int | None =
     finally:
         _restore_signals(previous, ignore=True)  # a second Ctrl-C must not leave the files half-closed
         try:
-            if engine is not None:
-                engine.close()
-            if table is not None:
-                table.close()
-                meta.update(end=_now(), status=outcome.status, ok=outcome.ok, failed=outcome.failed,
-                            total=outcome.total, tasks=outcome.tasks)
-                if engine is not None and not engine.serial:
-                    # the workers that ran this sweep's runs (a cluster may grow, shrink or lose workers
-                    # mid-sweep): address -> runs; `engine.workers` is how many there were at the start
-                    outcome.workers_ran = dict(sorted(ran.items()))
-                    meta["workers_ran"] = outcome.workers_ran
-                _write_json(json_path, meta)
+            _close(engine, table, json_path, meta, outcome, ran)
         finally:
             _restore_signals(previous)
     return outcome
+
+
+def _check_output(out: Path, runs_path: Path, *, resume: bool, force: bool) -> None:
+    """Refuse, before anything runs or is written, an output that is a file, a finished sweep's folder without
+    --resume or --force, or a folder that cannot be written (one UsageError line naming it)."""
+    from ..errors import UsageError
+
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"-o {out}: is a file, not a directory")
+    if runs_path.exists() and not (resume or force):
+        raise UsageError(f"-o {out}: {runs_path.name} exists; --resume continues that sweep, --force starts over")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not os.access(probe, os.W_OK):
+        raise UsageError(f"-o {out}: directory {probe} is not writable")
+
+
+def _record_runs(finished: Iterable[tuple[Run, dict[str, Any]]], log_dir: Path | None, table: RunTable,
+                 outcome: SweepOutcome, bar: SweepProgress, ran: dict[str, int], ready: float) -> None:
+    """Write each finished run's row (and, with `log_dir`, its log) as it ends, counting it in `outcome`, the
+    progress bar and `ran` (worker address -> runs). A signal seen on the way stops it with SweepInterrupted."""
+    for run, result in finished:
+        if _SIGNALS["seen"] is not None:  # its exception was lost on the way: this row may be its casualty
+            raise SweepInterrupted(_SIGNALS["seen"])
+        with _Deferred():  # a row is written whole, with its log
+            if log_dir is not None and "arrays" in result:
+                _save_log(log_dir / f"run-{run.index:05d}.npz", result)
+            table.append(run.index, _row_cells(run, result))
+        outcome.run_seconds = time.perf_counter() - ready
+        outcome.task_seconds += result.get("wall_time") or 0.0
+        if result.get("worker"):
+            ran[result["worker"]] = ran.get(result["worker"], 0) + 1
+        if result.get("status") == "ok":
+            outcome.ok += 1
+        else:
+            outcome.failed += 1
+        bar.update(outcome.ok + outcome.failed, outcome.failed)
+
+
+def _close(engine: _Engine | None, table: RunTable | None, json_path: Path, meta: dict[str, Any],
+           outcome: SweepOutcome, ran: dict[str, int]) -> None:
+    """Close the engine and runs.csv, then write sweep.json's end, status and counts (only once runs.csv was
+    opened: a sweep stopped before that leaves no files)."""
+    if engine is not None:
+        engine.close()
+    if table is None:
+        return
+    table.close()
+    meta.update(end=_now(), status=outcome.status, ok=outcome.ok, failed=outcome.failed,
+                total=outcome.total, tasks=outcome.tasks)
+    if engine is not None and not engine.serial:
+        # the workers that ran this sweep's runs (a cluster may grow, shrink or lose workers
+        # mid-sweep): address -> runs; `engine.workers` is how many there were at the start
+        outcome.workers_ran = dict(sorted(ran.items()))
+        meta["workers_ran"] = outcome.workers_ran
+    _write_json(json_path, meta)
 
 
 def _save_log(path: Path, result: Mapping[str, Any]) -> None:
