@@ -181,6 +181,7 @@ def _tidy(value: float) -> float:
 
 
 def _load_axes(top: _Table, mode: str) -> tuple[Axis, ...]:
+    """The [[axes]] tables as Axis objects, each key once (never `seed`: the sweep sets it), checked for `mode`."""
     raw = top.data.get("axes")
     if raw is None:
         raise top.error("axes", "is required: add at least one [[axes]] table with key and values | range | logspace")
@@ -197,71 +198,83 @@ def _load_axes(top: _Table, mode: str) -> tuple[Axis, ...]:
         if key in seen:
             raise table.error("key", f"'{key}' is already an axis")
         seen.add(key)
-        given = [name for name in ("values", "range", "logspace") if table.has(name)]
-        if len(given) != 1:
-            raise table.error_at(table.path, "needs exactly one of values, range, logspace"
-                                 + (f" (got {', '.join(given)})" if given else ""))
-        kind = given[0]
-        spec = {"key": key, kind: table.data[kind]}
-        if kind == "values":
-            values = table.data["values"]
-            if not isinstance(values, list) or not values:
-                raise table.error("values", "must be a non-empty list")
-            axes.append(Axis(key=key, values=tuple(values), spec=spec))
-            continue
-        allowed = ("start", "stop", "num", "step") if kind == "range" else ("start", "stop", "num")
-        sub = table.table(kind, allowed)
-        start = sub.number("start", required=True)
-        stop = sub.number("stop", required=True)
-        assert start is not None and stop is not None
-        integer = kind == "range" and all(isinstance(sub.data.get(n), int) and not isinstance(sub.data.get(n), bool)
-                                          for n in ("start", "stop") + (("step",) if sub.has("step") else ()))
-        if kind == "logspace" and not (start > 0 and stop > 0):
-            raise sub.error("start" if not start > 0 else "stop", "must be > 0 (logspace start and stop are the "
-                                                                  "values themselves, not exponents)")
-        if mode == "random":
-            for name in ("num", "step"):
-                if sub.has(name):
-                    raise sub.error(name, "is for grid and zip modes; random mode draws uniformly in [start, stop]")
-            if not stop >= start:
-                raise sub.error("stop", f"must be >= start ({start:g}), got {stop:g}")
-            axes.append(Axis(key=key, values=None, spec=spec, kind=kind, start=start, stop=stop, integer=integer))
-            continue
-        if sub.has("num") == sub.has("step"):
-            raise sub.error_at(sub.path, "needs num (evenly spaced, both ends included)" +
-                               (" or step" if kind == "range" else ""))
-        if sub.has("num"):
-            num = sub.integer("num", minimum=1)
-            assert num is not None
-            if num > MAX_RUNS:
-                raise sub.error("num", f"must be <= {MAX_RUNS}, got {num}")
-            if kind == "range":
-                points = np.linspace(start, stop, num)
-            else:
-                points = np.geomspace(start, stop, num)
-            if integer and np.allclose(points, np.round(points), rtol=0, atol=1e-9):
-                values = tuple(round(v) for v in points)
-            else:
-                values = tuple(_tidy(float(v)) for v in points)
-        else:
-            step = sub.number("step", minimum=0.0, strict_min=True)
-            assert step is not None
-            count = math.floor((stop - start) / step + 1e-9) + 1
-            if count < 1:
-                raise sub.error("stop", f"must be >= start ({start:g}) with a positive step, got {stop:g}")
-            if count > MAX_RUNS:
-                raise sub.error("step", f"gives {count} values; at most {MAX_RUNS}")
-            values = tuple(round(start + i * step) if integer else _tidy(start + i * step)
-                           for i in range(count))
-        axes.append(Axis(key=key, values=values, spec=spec, kind=kind, start=start, stop=stop, integer=integer))
+        axes.append(_load_axis(table, key, mode))
     if mode == "zip":
-        lengths = {len(axis.values or ()) for axis in axes}
-        if len(lengths) > 1:
-            first = len(axes[0].values or ())
-            bad = next(k for k, axis in enumerate(axes) if len(axis.values or ()) != first)
-            raise top.error_at(f"axes[{bad}]", f"has {len(axes[bad].values or ())} values, but axes[0] has {first}: "
-                                               f"mode = 'zip' pairs the axes' values one to one")
+        _check_zip(top, axes)
     return tuple(axes)
+
+
+def _load_axis(table: _Table, key: str, mode: str) -> Axis:
+    """One [[axes]] table: its listed values, or a range / logspace (drawn from in random mode, else spaced)."""
+    given = [name for name in ("values", "range", "logspace") if table.has(name)]
+    if len(given) != 1:
+        raise table.error_at(table.path, "needs exactly one of values, range, logspace"
+                             + (f" (got {', '.join(given)})" if given else ""))
+    kind = given[0]
+    spec = {"key": key, kind: table.data[kind]}
+    if kind == "values":
+        values = table.data["values"]
+        if not isinstance(values, list) or not values:
+            raise table.error("values", "must be a non-empty list")
+        return Axis(key=key, values=tuple(values), spec=spec)
+    allowed = ("start", "stop", "num", "step") if kind == "range" else ("start", "stop", "num")
+    sub = table.table(kind, allowed)
+    start = sub.number("start", required=True)
+    stop = sub.number("stop", required=True)
+    assert start is not None and stop is not None
+    # a range whose start, stop and step are all integers gives integers
+    integer = kind == "range" and all(isinstance(sub.data.get(n), int) and not isinstance(sub.data.get(n), bool)
+                                      for n in ("start", "stop") + (("step",) if sub.has("step") else ()))
+    if kind == "logspace" and not (start > 0 and stop > 0):
+        raise sub.error("start" if not start > 0 else "stop", "must be > 0 (logspace start and stop are the "
+                                                              "values themselves, not exponents)")
+    if mode == "random":
+        for name in ("num", "step"):
+            if sub.has(name):
+                raise sub.error(name, "is for grid and zip modes; random mode draws uniformly in [start, stop]")
+        if not stop >= start:
+            raise sub.error("stop", f"must be >= start ({start:g}), got {stop:g}")
+        return Axis(key=key, values=None, spec=spec, kind=kind, start=start, stop=stop, integer=integer)
+    values = _spaced_values(sub, kind, start, stop, integer)
+    return Axis(key=key, values=values, spec=spec, kind=kind, start=start, stop=stop, integer=integer)
+
+
+def _spaced_values(sub: _Table, kind: str, start: float, stop: float, integer: bool) -> tuple[Any, ...]:
+    """A grid axis's values from start to stop: `num` of them (linear for range, geometric for logspace, both
+    ends included) or every `step` (range only); at most MAX_RUNS, tidied of float noise."""
+    if sub.has("num") == sub.has("step"):
+        raise sub.error_at(sub.path, "needs num (evenly spaced, both ends included)" +
+                           (" or step" if kind == "range" else ""))
+    if sub.has("num"):
+        num = sub.integer("num", minimum=1)
+        assert num is not None
+        if num > MAX_RUNS:
+            raise sub.error("num", f"must be <= {MAX_RUNS}, got {num}")
+        if kind == "range":
+            points = np.linspace(start, stop, num)
+        else:
+            points = np.geomspace(start, stop, num)
+        if integer and np.allclose(points, np.round(points), rtol=0, atol=1e-9):
+            return tuple(round(v) for v in points)
+        return tuple(_tidy(float(v)) for v in points)
+    step = sub.number("step", minimum=0.0, strict_min=True)
+    assert step is not None
+    count = math.floor((stop - start) / step + 1e-9) + 1
+    if count < 1:
+        raise sub.error("stop", f"must be >= start ({start:g}) with a positive step, got {stop:g}")
+    if count > MAX_RUNS:
+        raise sub.error("step", f"gives {count} values; at most {MAX_RUNS}")
+    return tuple(round(start + i * step) if integer else _tidy(start + i * step) for i in range(count))
+
+
+def _check_zip(top: _Table, axes: Sequence[Axis]) -> None:
+    """Zip mode pairs the axes' values one to one: every axis needs as many values as the first."""
+    lengths = {len(axis.values or ()) for axis in axes}
+    if len(lengths) > 1:
+        first = len(axes[0].values or ())
+        bad = next(k for k, axis in enumerate(axes) if len(axis.values or ()) != first)
+        raise top.error_at(f"axes[{bad}]", f"has {len(axes[bad].values or ())} values, but axes[0] has {first}: "
+                                           f"mode = 'zip' pairs the axes' values one to one")
 
 
 def _seed_of(sequence: np.random.SeedSequence) -> int:
