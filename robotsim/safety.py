@@ -34,7 +34,7 @@ there), or that sits in a pocket (touching robots ahead of it on both sides of t
 round one only leads into the other), is left alone, so the group settles instead of circling.
 
 The QP: min |u - u_nom|^2 over the box |u_x| <= max_speed, |u_y| <= l max_turn_rate (what the unicycle can
-realise) and both families of half-planes, solved exactly and batched over robots (robotsim.qp). If h < 0
+realise) and both families of half-planes, solved exactly, robot by robot (robotsim.kernels.qp). If h < 0
 somewhere (robots started inside each other's margin) and the problem is infeasible, that robot's bounds
 are relaxed to max(b, 0): it may not close any gap further, and u = 0 is always allowed.
 """

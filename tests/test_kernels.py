@@ -1,4 +1,7 @@
-"""The compiled kernels against plain references: numpy's own formulas (bit for bit) and brute force."""
+"""The compiled kernels against plain references: numpy's own formulas and brute force.
+
+A kernel's rotations (complex products) agree with numpy's to rounding (numpy may fuse a multiply-add); the
+rest, sums in the same order, selections and orders, exactly."""
 
 from decimal import Decimal, getcontext
 
@@ -10,25 +13,12 @@ from robotsim.kernels import filter_commands, graph_measurements, group_by, into
 from test_qp import brute_force
 
 
-def test_fma_rounds_once():
-    from robotsim._jit import fma, njit
-
-    fused = njit(lambda a, b, c: fma(a, b, c))
-    getcontext().prec = 80
-    rng = np.random.default_rng(2)
-    for a, b, c in rng.normal(size=(200, 3)):
-        exact = float(Decimal(float(a)) * Decimal(float(b)) + Decimal(float(c)))
-        assert fused(a, b, c) == exact
-    a = 1.0 + 2.0 ** -30  # a * a - 1 loses its last bits unless fused
-    assert fused(a, a, -1.0) == 2.0 ** -29 + 2.0 ** -60 and a * a - 1.0 != fused(a, a, -1.0)
-    # the Python stand-in (NUMBA_DISABLE_JIT=1) rounds the same
-    from robotsim._jit import _exact_fma
-
-    assert _exact_fma(a, a, -1.0) == fused(a, a, -1.0)
-    assert all(_exact_fma(x, y, z) == fused(x, y, z) for x, y, z in rng.normal(size=(50, 3)))
+def close(got, want):
+    """Equal to rounding: a few ulps of numbers of order one (the rotations' products)."""
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
 
 
-def test_sensing_kernels_give_numpys_bits():
+def test_sensing_kernels_agree_with_numpys_formulas():
     rng = np.random.default_rng(5)
     n, k = 300, 5000
     positions = rng.uniform(0, 10, size=(n, 3))[:, :2]  # a strided view, as poses[:, :2] is
@@ -57,8 +47,8 @@ def test_sensing_kernels_give_numpys_bits():
     back = compass.conj()
     # the frames: each pair's offset taken from the positions (numpy's take-and-subtract), then turned
     relative, heading = into_receiver_frames(positions, back, compass, receiver, sender)
-    np.testing.assert_array_equal(relative, rotate_unit(offset, back.take(receiver)))
-    np.testing.assert_array_equal(heading, compass.take(sender) * back.take(receiver))
+    close(relative, rotate_unit(offset, back.take(receiver)))
+    close(heading, compass.take(sender) * back.take(receiver))
     # the graph's measurements: the same frames, the in-degrees (np.bincount's sums) and the budgets
     weight, max_speed = rng.uniform(0.1, 2, k), rng.uniform(0.1, 1, n)
     graph_receiver = receiver % (n - 30)  # the last 30 robots measure nobody: their budget is inf
@@ -68,9 +58,10 @@ def test_sensing_kernels_give_numpys_bits():
     budget = np.full(n, np.inf)
     np.divide(max_speed, in_degree, out=budget, where=in_degree > 0)
     assert np.isinf(budget).any()
-    for value, want in zip(got, (rotate_unit(graph_offset, back.take(graph_receiver)),
-                                 compass.take(sender) * back.take(graph_receiver), budget, in_degree), strict=True):
-        np.testing.assert_array_equal(value, want)
+    close(got[0], rotate_unit(graph_offset, back.take(graph_receiver)))
+    close(got[1], compass.take(sender) * back.take(graph_receiver))
+    np.testing.assert_array_equal(got[2], budget)
+    np.testing.assert_array_equal(got[3], in_degree)
 
 
 def test_group_by_is_a_stable_counting_sort():
@@ -152,7 +143,7 @@ def test_wall_offsets_against_a_loop_over_robots_walls_and_obstacles():
 
 
 def _rendezvous_rates_numpy(offset, receiver, sender, heading_unit, relative, turn, weight, cap):
-    """The rendezvous estimator's edge sums as the law computed them in numpy before the kernel."""
+    """The rendezvous estimator's edge sums in numpy: complex products and np.bincount."""
     offset_c = offset.copy().view(np.complex128)[:, 0]
     reported = offset_c.take(sender) * heading_unit
     relative_c = relative.copy().view(np.complex128)[:, 0]
@@ -169,7 +160,7 @@ def _rendezvous_rates_numpy(offset, receiver, sender, heading_unit, relative, tu
     return rate
 
 
-def test_rendezvous_kernel_gives_numpys_bits_with_and_without_delayed_frames():
+def test_rendezvous_kernel_agrees_with_numpy_with_and_without_delayed_frames():
     from robotsim.kernels import rendezvous_rates
 
     rng = np.random.default_rng(11)
@@ -188,13 +179,13 @@ def test_rendezvous_kernel_gives_numpys_bits_with_and_without_delayed_frames():
             h, p, w = heading_unit[edges], relative[edges], weight[edges]
             got = rendezvous_rates(offset, r, s, h, p, np.zeros(0, complex) if frames is None else frames, w, cap)
             want = _rendezvous_rates_numpy(offset, r, s, h, p, frames, w, cap)
-            np.testing.assert_array_equal(got, want)
+            close(got, want)
     # a robot with no in-edges gets a zero rate
     assert np.all(rendezvous_rates(offset, receiver[:0], sender[:0], heading_unit[:0], relative[:0],
                                    np.zeros(0, complex), weight[:0], cap) == 0)
 
 
-def test_odometry_and_largest_move_give_numpys_bits():
+def test_odometry_and_largest_move_agree_with_numpy():
     from robotsim.geometry import wrap_angle
     from robotsim.kernels import largest_move_squared, odometry
 
@@ -208,12 +199,12 @@ def test_odometry_and_largest_move_give_numpys_bits():
     out, turn = np.empty((n, 3)), np.empty(n, dtype=np.complex128)
     odometry(before, poses, compass_before, compass_now, out, turn)
     back = compass_before.conj()
-    np.testing.assert_array_equal(out[:, :2], rotate_unit(poses[:, :2] - before[:, :2], back))
+    close(out[:, :2], rotate_unit(poses[:, :2] - before[:, :2], back))
     np.testing.assert_array_equal(out[:, 2], wrap_angle(poses[:, 2] - before[:, 2]))
-    np.testing.assert_array_equal(turn, compass_now * back)
+    close(turn, compass_now * back)
     d = poses[:, :2] - before[:, :2]
     assert largest_move_squared(poses[:, :2], before[:, :2]) == (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()
-    poses[7, 0] = np.nan  # a robot gone to nan forces a rebuild, as numpy's max gave
+    poses[7, 0] = np.nan  # a robot gone to nan forces a rebuild
     assert np.isnan(largest_move_squared(poses[:, :2], before[:, :2]))
 
 
@@ -233,10 +224,10 @@ def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
     infeasible = kinds = 0
     for i in range(n):
         a, b, h = normals[start[i]:start[i + 1]], bounds[start[i]:start[i + 1]], max_speed[i]
-        sx, sy, bad = solve_one(u[i, 0], u[i, 1], h, h, a, b, 0, len(b), float(i), scratch_a, scratch_b, key)
+        sx, sy, bad = solve_one(u[i, 0], u[i, 1], h, h, a, b, 0, len(b), scratch_a, scratch_b, key)
         if bad:
-            sx, sy, _ = solve_one(u[i, 0], u[i, 1], h, h, a, np.maximum(b, 0.0), 0, len(b), float(infeasible),
-                                  scratch_a, scratch_b, key)
+            sx, sy, _ = solve_one(u[i, 0], u[i, 1], h, h, a, np.maximum(b, 0.0), 0, len(b), scratch_a, scratch_b,
+                                  key)
             infeasible += 1
         lo, hi = _forward_interval(a, b, 0, len(b), False)
         if lo > hi:
@@ -245,35 +236,6 @@ def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
         assert (out[i, 0], out[i, 1]) == expected, i
         kinds |= 1 if bad else (2 if (sx, sy) != (min(max(u[i, 0], -h), h), min(max(u[i, 1], -h), h)) else 4)
     assert infeasible > 20 and kinds == 7  # infeasible, binding and free robots are all there
-
-
-def test_hypotenuse_comparisons_by_squares_are_exact():
-    # the deadlock rule decides |u| > floor and |s| < share |u| by squares away from the boundary; at it
-    # (and outside the squares' float range) by the hypotenuses themselves: always the answer of the
-    # compiled math.hypot it replaced (libm's, which can differ from CPython's in the last bit)
-    import math
-
-    from robotsim._jit import njit
-    from robotsim.kernels.safety import _hypot_above, _share_below
-
-    above = njit(lambda a, b, c: math.hypot(a, b) > c)
-    below = njit(lambda a, b, p, q, s: math.hypot(a, b) < s * math.hypot(p, q))
-
-    rng = np.random.default_rng(3)
-    for scale in (1e-200, 1e-150, 1e-3, 1.0, 1e3, 1e150, 1e200):
-        x, y = rng.normal(0, scale, (2, 300))
-        limit = np.hypot(x, y) * (1 + rng.integers(-3, 4, 300) * 2.0 ** -52)  # at the boundary, ulps apart
-        limit[::3] = rng.uniform(0, 2 * scale, 100)
-        for a, b, c in zip(x, y, limit):
-            assert _hypot_above(a, b, c) == above(a, b, c)
-        ux, uy = rng.normal(0, scale, (2, 300))
-        sx, sy = x * 0.1, y * 0.1
-        sx[::2] = (0.1 * np.hypot(ux, uy))[::2]  # |s| = share |u| up to rounding
-        sy[::2] = 0.0
-        for a, b, p, q in zip(sx, sy, ux, uy):
-            assert _share_below(a, b, p, q, 0.1) == below(a, b, p, q, 0.1)
-    assert _hypot_above(math.nan, 1.0, 0.5) is False and _share_below(math.nan, 0.0, 1.0, 0.0, 0.1) is False
-    assert _hypot_above(math.inf, 0.0, 1.0) and not _share_below(math.inf, 0.0, 1e300, 0.0, 0.1)
 
 
 def test_run_starts_are_the_counting_sorts_offsets_and_tell_the_order():

@@ -1,10 +1,11 @@
-"""The batched QP solver against brute force: min |u - n|^2 over a box and a few half-planes, per robot."""
+"""The safety filter's QP (robotsim.kernels.solve_one) against brute force: min |u - n|^2 over a box and a few
+half-planes, one robot at a time."""
 
 import itertools
 
 import numpy as np
 
-from robotsim.qp import solve_box_halfplanes
+from robotsim.kernels import solve_one
 
 
 def brute_force(nominal, box, normals, bounds):
@@ -26,6 +27,21 @@ def brute_force(nominal, box, normals, bounds):
     return min(feasible, key=lambda c: float(np.sum((c - nominal) ** 2)))
 
 
+def solve_rows(nominal, box, rows, normals, bounds):
+    """solve_one for every robot i of `nominal` (N, 2) over its box (N, 2) and the half-planes c with
+    rows[c] == i: (solution (N, 2), infeasible (N,))."""
+    order = np.argsort(rows, kind="stable")
+    normals, bounds = np.ascontiguousarray(normals[order]), np.ascontiguousarray(bounds[order])
+    start = np.searchsorted(rows[order], np.arange(len(nominal) + 1))
+    scratch_a, scratch_b, key = np.empty((2 * len(rows), 2)), np.empty(2 * len(rows)), np.empty(2 * len(rows))
+    solution, infeasible = np.empty_like(nominal), np.zeros(len(nominal), dtype=bool)
+    for i in range(len(nominal)):
+        x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], normals, bounds, start[i],
+                              start[i + 1], scratch_a, scratch_b, key)
+        solution[i], infeasible[i] = (x, y), bad
+    return solution, infeasible
+
+
 def test_matches_brute_force_on_random_problems():
     rng = np.random.default_rng(11)
     n = 400
@@ -35,7 +51,7 @@ def test_matches_brute_force_on_random_problems():
     rows = np.repeat(np.arange(n), per_row)
     normals = rng.normal(0, 1.0, size=(len(rows), 2))
     bounds = rng.uniform(-0.3, 1.0, size=len(rows))
-    solution, infeasible = solve_box_halfplanes(nominal, box, rows, normals, bounds)
+    solution, infeasible = solve_rows(nominal, box, rows, normals, bounds)
     checked = 0
     for i in range(n):
         mine = rows == i
@@ -53,39 +69,19 @@ def test_matches_brute_force_on_random_problems():
 def test_rows_without_constraints_are_clipped_to_the_box():
     nominal = np.array([[3.0, -3.0], [0.1, 0.2]])
     box = np.array([[1.0, 0.5], [1.0, 1.0]])
-    solution, infeasible = solve_box_halfplanes(nominal, box, np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
+    solution, infeasible = solve_rows(nominal, box, np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
     np.testing.assert_array_equal(solution, [[1.0, -0.5], [0.1, 0.2]])
     assert not infeasible.any()
 
 
-def _reference_order(normals, bounds, box, nominal, tie):
-    """The half-planes a QP row takes, in the order the solver must take them: those that can bind, by
-    decreasing violation at the box optimum, stably, ties broken by the sort key (kernels._later, in Python)."""
-    import functools
-
-    from robotsim.kernels.qp import _later
-
-    x, y = np.clip(nominal, -box, box)
-    kept = [c for c in range(len(bounds)) if abs(normals[c, 0]) * box[0] + abs(normals[c, 1]) * box[1] > bounds[c]
-            and normals[c] @ normals[c] >= 1e-24]
-    violation = {c: normals[c, 0] * x + normals[c, 1] * y - bounds[c] for c in kept}
-
-    def compare(c, d):  # c after d when _later(c's violation, d's)
-        return 1 if _later.py_func(tie, violation[c], violation[d]) else (
-            -1 if _later.py_func(tie, violation[d], violation[c]) else 0)
-
-    return sorted(kept, key=functools.cmp_to_key(compare))
-
-
-def test_half_planes_are_taken_in_the_sort_keys_order_even_at_near_ties():
-    # Seidel's pass gives the same optimum in any order only in exact arithmetic: the bits depend on the
-    # order, so the solver must take the half-planes in the numpy solver's order, near-ties included. The
-    # solver leaves them in its scratch rows in the order it took them (when the box optimum violates any).
-    from robotsim.kernels import solve_one
-
+def test_half_planes_are_taken_by_decreasing_violation_stably():
+    # Seidel's pass gives the same optimum in any order only in exact arithmetic: the bits depend on the order,
+    # so the solver takes the half-planes that can bind by decreasing violation at the box optimum, equal
+    # violations in input order. It leaves them in its scratch rows in the order it took them (when
+    # the box optimum violates any).
     rng = np.random.default_rng(4)
     scratch_a, scratch_b, key = np.empty((64, 2)), np.empty(64), np.empty(64)
-    ties = solved = 0
+    solved = equal = 0
     for trial in range(600):
         k = int(rng.integers(2, 14))
         nominal = rng.normal(0, 1.0, 2)
@@ -93,19 +89,31 @@ def test_half_planes_are_taken_in_the_sort_keys_order_even_at_near_ties():
         normals = rng.normal(0, 1.0, (k, 2))
         bounds = rng.uniform(-0.3, 0.6, k)
         x, y = np.clip(nominal, -box, box)
-        tie = float(rng.integers(0, 1000))
-        if trial % 2:  # near-ties: other half-planes whose violation is within the keys' rounding, or equal
+        if trial % 2:  # exact ties: half-planes with the very violation of another
             for c in rng.choice(k, size=k // 2, replace=False):
                 d = int(rng.integers(0, k))
-                wanted = normals[d] @ (x, y) - bounds[d] + rng.integers(-3, 4) * 1e-17 * (tie + 1.0)
-                bounds[c] = normals[c] @ (x, y) - wanted
-        order = _reference_order(normals, bounds, box, nominal, tie)
-        violations = [normals[c] @ (x, y) - bounds[c] for c in order]
-        if not any(v > 1e-12 * (1 + abs(bounds[c])) for v, c in zip(violations, order)):
+                normals[c], bounds[c] = normals[d], bounds[d]
+        if trial % 5 == 0:
+            normals[int(rng.integers(0, k))] = np.nan
+        can_bind = np.abs(normals) @ box > bounds  # false for a nan normal: it is never taken
+        kept = [c for c in range(k) if can_bind[c] and not normals[c] @ normals[c] < 1e-24]
+        violation = {c: normals[c] @ (x, y) - bounds[c] for c in kept}
+        order = sorted(kept, key=lambda c: -violation[c])
+        if not any(violation[c] > 1e-12 * (1 + abs(bounds[c])) for c in kept):
             continue  # the box optimum is the answer: no order is taken
         solved += 1
-        ties += any(0 < w - v < 1e-15 * (tie + 1) for v, w in zip(violations, violations[1:]))
-        solve_one(nominal[0], nominal[1], box[0], box[1], normals, bounds, 0, k, tie, scratch_a, scratch_b, key)
+        equal += len({violation[c] for c in kept}) < len(kept)
+        solve_one(nominal[0], nominal[1], box[0], box[1], normals, bounds, 0, k, scratch_a, scratch_b, key)
         np.testing.assert_array_equal(scratch_b[:len(order)], bounds[order], err_msg=f"trial {trial}")
         np.testing.assert_array_equal(scratch_a[:len(order)], normals[order])
-    assert solved > 300 and ties > 50  # the near-ties the keys decide against the violations are there
+    assert solved > 300 and equal > 50  # the ties the stable order decides are there
+
+
+def test_a_nan_half_plane_leaves_the_others_solved():
+    """A half-plane with a nan normal (a nan measurement) is never taken as binding: the rest are solved."""
+    normals = np.array([[1.0, 0.0], [np.nan, 0.0]])
+    bounds = np.array([0.2, 0.0])
+    solution, infeasible = solve_rows(np.array([[1.0, 0.5]]), np.array([[1.0, 1.0]]), np.zeros(2, np.int64),
+                                      normals, bounds)
+    np.testing.assert_allclose(solution, [[0.2, 0.5]])
+    assert not infeasible.any()

@@ -9,7 +9,6 @@ import robotsim
 from robotsim.config import from_dict, loads
 from robotsim.geometry import hex_packing_radius, rotate
 from robotsim.graph import analyze, static_topology
-from robotsim.qp import solve_box_halfplanes
 from robotsim.safety import SafetyFilter, barrier_reach, safety_range_warning
 from robotsim.sensing import NeighbourSearch, Sensor
 

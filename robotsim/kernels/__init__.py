@@ -36,7 +36,7 @@ from .neighbours import (
     smallest_clearance_within,
 )
 from .physics import aim_angles, unicycle_aim, unicycle_commands, unpack_robots, unpack_state, velocity_records
-from .qp import PARALLEL, TOLERANCE, solve_all, solve_one
+from .qp import PARALLEL, TOLERANCE, solve_one
 from .safety import (
     AHEAD_SLOPE,
     DEADLOCK_FLOOR,
@@ -54,6 +54,6 @@ __all__ = [
     "into_receiver_frames", "largest_move_squared", "nearest_centre_gap", "odometry", "own_motion",
     "pairs_within_radius", "point_condition", "radius_queries", "radius_queries_bounded", "rendezvous_rates",
     "rendezvous_step", "rms_disagreement", "sensed_measurements", "sensed_with_own_motion", "smallest_clearance",
-    "smallest_clearance_within", "solve_all", "solve_one", "spread_and_speed", "unicycle_aim", "unicycle_commands",
+    "smallest_clearance_within", "solve_one", "spread_and_speed", "unicycle_aim", "unicycle_commands",
     "unpack_robots", "unpack_state", "velocity_records", "wall_measurements", "wall_offsets",
 ]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import fma, njit
+from .._jit import njit
 
 _TWO_PI = 2 * np.pi
 _INVERSE_TWO_PI = 1.0 / _TWO_PI
@@ -67,7 +67,5 @@ def _wrap(angle):  # pragma: no cover - compiled
 
 @njit
 def _turn_into(x, y, tr, ti):  # pragma: no cover - compiled
-    """The complex product (x + iy)(tr + i ti) as a pair of floats (a rotation when |t| = 1).
-
-    (x + iy)(tr + i ti) as numpy's complex product forms it: fma(x, tr, -(y ti)) + i fma(x, ti, y tr)."""
-    return fma(x, tr, -(y * ti)), fma(x, ti, y * tr)
+    """The complex product (x + iy)(tr + i ti) as a pair of floats (a rotation when |t| = 1)."""
+    return x * tr - y * ti, x * ti + y * tr

@@ -14,11 +14,10 @@ from .common import _turn_into, _wrap
 def into_receiver_frames(positions, back, compass, receiver, sender):  # pragma: no cover - compiled
     """(K, 2) offsets (m) of each pair's sender in its receiver's frame and (K,) complex relative headings.
 
-    Each pair's world offset p_sender - p_receiver (taken from `positions`, the difference numpy's
-    take-and-subtract gives) turned into its receiver's frame, (K, 2), and exp(1j (theta_sender -
-    theta_receiver)), (K,): one complex product each, (x + iy) back[receiver] and compass[sender]
-    back[receiver], as numpy forms it: fma(a, c, -(b d)) + i fma(a, d, b c). These are the proximity
-    measurements; what each sensed robot reports (radius, max_speed) the record gathers on first read."""
+    Each pair's world offset p_sender - p_receiver (taken from `positions`) turned into its receiver's
+    frame, (K, 2), and exp(1j (theta_sender - theta_receiver)), (K,): one complex product each, (x + iy)
+    back[receiver] and compass[sender] back[receiver]. These are the proximity measurements; what each
+    sensed robot reports (radius, max_speed) the record gathers on first read."""
     count = receiver.shape[0]
     relative = np.empty((count, 2))
     heading = np.empty(count, dtype=np.complex128)
@@ -39,15 +38,15 @@ def graph_measurements(positions, back, compass, receiver, sender, weight, max_s
     """A step's graph edges in receivers' frames: (E, 2) offsets (m), (E,) headings, (n,) budgets (m/s), in-degrees.
 
     The graph measurements of one step: into_receiver_frames' relative positions and headings (the world
-    offsets taken from `positions`), the (n,) in-degrees, sum of the weights into each receiver edge by
-    edge from 0 (np.bincount's order and bits), and each robot's budget max_speed_i / in-degree_i (n,), inf
+    offsets taken from `positions`), the (n,) in-degrees, sum of the weights into each receiver, and each
+    robot's budget max_speed_i / in-degree_i (n,), inf
     for none. What each sender reports (speed, turn rate, budget) is not written per edge here: the record
     gathers it on first read (robotsim.sensing.Measurements), as the rendezvous law never reads it (24 B an
     edge of stores saved, a second pass over the edges with them).
 
     The in-degree of a run of edges into one receiver is summed in a register and stored at the run's end
     (a sum through memory waits for its own store every edge); a receiver met again later goes on from its
-    stored sum, so the additions are the same."""
+    stored sum, so the edges may come in any order."""
     count = receiver.shape[0]
     in_degree = np.zeros(n)
     relative = np.empty((count, 2))
@@ -84,7 +83,7 @@ def odometry(before, poses, compass_before, compass_now, out, turn):  # pragma: 
 
     Each robot's own motion since `before` (N, 3) into out (N, 3): the displacement turned into the
     earlier frame, (dx + i dy) conj(compass_before), and the heading change wrapped; and into turn (N,) the
-    turn as a unit complex number, compass_now conj(compass_before): numpy's complex products (fma)."""
+    turn as a unit complex number, compass_now conj(compass_before)."""
     for i in range(poses.shape[0]):
         br, bi = compass_before[i].real, -compass_before[i].imag
         out[i, 0], out[i, 1] = _turn_into(poses[i, 0] - before[i, 0], poses[i, 1] - before[i, 1], br, bi)
@@ -101,7 +100,7 @@ def own_motion(before, poses, compass_before, compass_now, velocities, moved, od
     What each robot senses of its own motion, in one pass (robotsim.simulation.Simulation.measure): with
     `moved`, the odometry kernel's displacement and turn since `before` into odometry_out (N, 3) and
     turn_out (N,) (not when robots came or went: then only speeds), and its forward speed along its heading
-    into speed_out (N,), vx cos + vy sin as numpy forms it (two products, then their sum; no fma)."""
+    into speed_out (N,), vx cos + vy sin."""
     if moved:
         odometry(before, poses, compass_before, compass_now, odometry_out, turn_out)
     for i in range(poses.shape[0]):
@@ -114,7 +113,7 @@ def wall_offsets(positions, arena, walls, reach, obstacles):  # pragma: no cover
 
     The closest wall and obstacle surface points within `reach` (m) of each robot: (K,) robot and (K, 2)
     world offset, walls first (x = 0, x = width, y = 0, y = height, each over all robots), then each
-    obstacle (cx, cy, radius) over all robots: the order the numpy version built them in."""
+    obstacle (cx, cy, radius) over all robots: the order the safety filter's half-planes take."""
     n = positions.shape[0]
     count = 0
     for w in range(4 if walls else 0):
@@ -166,8 +165,7 @@ def wall_measurements(positions, arena, walls, reach, obstacles, back):  # pragm
     """wall_offsets' (K,) robots and (K, 2) surface offsets (m) turned into each robot's own frame.
 
     wall_offsets' surface points turned into each robot's frame: (K,) robot and (K, 2) offsets, each
-    (x + iy) back[robot] as numpy's complex product forms it (fma), the same bits as turning
-    wall_offsets' answer with robotsim.geometry.rotate_unit."""
+    (x + iy) back[robot] (what robotsim.geometry.rotate_unit does to wall_offsets' answer)."""
     robot, offset = wall_offsets(positions, arena, walls, reach, obstacles)
     for k in range(robot.shape[0]):
         turn = back[robot[k]]

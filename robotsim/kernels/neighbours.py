@@ -121,8 +121,8 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
     once (R,) bool. For query k the candidates with |p_sender - p_receiver|^2 <= limits[k] are kept, in
     the candidates' order: directed pairs (receiver, sender) in rows start[k]:start[k + 1] of the two
     row outputs, and where once[k], the same pairs with receiver < sender as (K, 2) unordered pairs in rows
-    pair_start[k]:pair_start[k + 1] of the last. The squared distances are the numpy formulas' (a
-    difference, then dx dx + dy dy). No offsets are written: whoever needs a row's world offset takes it
+    pair_start[k]:pair_start[k + 1] of the last. The squared distances are a difference, then dx dx +
+    dy dy. No offsets are written: whoever needs a row's world offset takes it
     from the positions, the same difference (the measurement kernels as they turn it into the receiver's
     frame, NeighbourSearch.neighbours for everyone else), which saves 16 B a row of stores here and of
     loads there.
@@ -227,8 +227,7 @@ def radius_queries_bounded(positions, receiver, sender, limits, once, bounds):  
 def largest_move_squared(positions, anchor):  # pragma: no cover - compiled
     """max over robots of |positions - anchor|^2 (m^2) for (N, 2) arrays; -inf for none, nan if any nan.
 
-    max over robots of |positions - anchor|^2 (m^2), dx dx + dy dy as numpy forms it; -inf for none, nan
-    if any is nan (as numpy's max: a robot thrown out of the world forces a rebuild)."""
+    A nan anywhere gives nan: a robot thrown out of the world forces the Verlet list's rebuild."""
     largest = -math.inf
     for i in range(positions.shape[0]):
         dx = positions[i, 0] - anchor[i, 0]
@@ -290,7 +289,7 @@ def nearest_centre_gap(positions, radii):  # pragma: no cover - compiled
     """min over robots of the gap (m) to the robot with the nearest centre, all pairs; inf for < 2 robots.
 
     min over robots i of |c_i - c_j| - r_i - r_j (m) with j the robot whose centre is nearest i's, over
-    all pairs (for a few robots: what a KD-tree's two-nearest query gave); inf for fewer than two."""
+    all pairs (for a few robots, where a KD-tree costs more than the pairs); inf for fewer than two."""
     n = positions.shape[0]
     best = math.inf
     for i in range(n):

@@ -82,31 +82,11 @@ def velocity_records(state, source, control_rows, vx_column, spin_column, speed,
 
 
 @njit
-def _np_maximum(a, b):  # pragma: no cover - compiled
-    """np.maximum of two floats: nan if either is, the second on a tie."""
-    if a != a:
-        return a
-    if b != b:
-        return b
-    return a if a > b else b
-
-
-@njit
-def _np_minimum(a, b):  # pragma: no cover - compiled
-    """np.minimum of two floats: nan if either is, the second on a tie."""
-    if a != a:
-        return a
-    if b != b:
-        return b
-    return a if a < b else b
-
-
-@njit
 def unicycle_commands(u, lookahead, max_speed, max_turn_rate):  # pragma: no cover - compiled
     """(N,) forward speeds v (m/s) and (N,) turn rates (rad/s) of the (N, 2) point commands, clipped.
 
     robotsim.actuation.point_to_unicycle in one pass: (N,) v = u_x and (N,) omega = u_y / lookahead,
-    each clipped to +-its limit as np.minimum(np.maximum(x, -limit), limit) clips it (the same bits)."""
+    each clipped to +-its limit."""
     n = u.shape[0]
     speed = np.empty(n)
     turn_rate = np.empty(n)
@@ -118,8 +98,8 @@ def unicycle_commands(u, lookahead, max_speed, max_turn_rate):  # pragma: no cov
 def _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate):  # pragma: no cover - compiled
     """unicycle_commands' (N,) v (m/s) and omega (rad/s) written into speed and turn_rate."""
     for i in range(u.shape[0]):
-        speed[i] = _np_minimum(_np_maximum(u[i, 0], -max_speed[i]), max_speed[i])
-        turn_rate[i] = _np_minimum(_np_maximum(u[i, 1] / lookahead, -max_turn_rate[i]), max_turn_rate[i])
+        speed[i] = min(max(u[i, 0], -max_speed[i]), max_speed[i])
+        turn_rate[i] = min(max(u[i, 1] / lookahead, -max_turn_rate[i]), max_turn_rate[i])
 
 
 @njit
@@ -127,7 +107,7 @@ def unicycle_aim(u, lookahead, max_speed, max_turn_rate, state, rows, angle_colu
                  turn_rate):  # pragma: no cover - compiled
     """unicycle_commands into speed and turn_rate (N,), and aim_angles of the last read (N,) rad, returned.
 
-    A control step's actuation up to numpy's cosines (robotsim.physics.Physics.command_point) in one
+    A control step's actuation up to the aim's cosines (robotsim.physics.Physics.command_point) in one
     call: unicycle_commands of u into speed and turn_rate (N,), and aim_angles of the last read, returned."""
     _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate)
     return aim_angles(state, rows, angle_column, spin_column, dt)

@@ -22,91 +22,24 @@ import math
 import numpy as np
 
 from .._jit import njit
-from .common import group_by
 
 TOLERANCE = 1e-12  # m/s: a constraint counts as violated beyond this
 PARALLEL = 1e-15  # a direction component (or slope) below this counts as zero
 
 
 @njit
-def solve_all(nominal, box, rows, normals, bounds, solution, infeasible):  # pragma: no cover - compiled
-    """Every robot's box-and-half-plane QP: (N, 2) solution and (N,) infeasible flags written in place.
-
-    Group the constraints by row (a stable counting sort) and solve every row."""
-    n = nominal.shape[0]
-    count, order = group_by(rows, n)
-    a = np.empty((rows.shape[0], 2))
-    b = np.empty(rows.shape[0])
-    for slot in range(rows.shape[0]):
-        c = order[slot]
-        a[slot, 0] = normals[c, 0]
-        a[slot, 1] = normals[c, 1]
-        b[slot] = bounds[c]
-    work_a = np.empty((2 * rows.shape[0], 2))  # solve_one's scratch: two rows per half-plane
-    work_b = np.empty(2 * rows.shape[0])
-    key = np.empty(2 * rows.shape[0])
-    for i in range(n):
-        start, stop = count[i], count[i + 1]
-        x, y, bad = solve_one(nominal[i, 0], nominal[i, 1], box[i, 0], box[i, 1], a, b, start, stop,
-                              float(i), work_a, work_b, key)
-        solution[i, 0] = x
-        solution[i, 1] = y
-        infeasible[i] = bad
-
-
-@njit
-def _sort_key(tie, violation):  # pragma: no cover - compiled
-    """The ordering key of a half-plane of `violation` (m/s) for robot number `tie`: falls as violation grows.
-
-    The batched numpy solver's sort key: the robot's number plus a number in (0, 1) that falls as the
-    violation grows. Its rounding merges violations less than about 1e-16 (tie + 1) apart; symmetric worlds
-    (a ring of robots) have such near-ties, and ordering them as it did keeps their trajectories' bits."""
-    return tie + (0.5 - math.atan(violation) / math.pi)
-
-
-@njit
-def _later(tie, earlier, violation):  # pragma: no cover - compiled
-    """Whether a half-plane of violation `earlier` sorts after one of `violation` (m/s) by _sort_key.
-
-    Whether a half-plane of violation `earlier` sorts after one of `violation` by _sort_key. Far apart, the
-    violations decide (the key falls as they grow); the arctangent is taken only when the keys' rounding
-    (under 1e-15 (tie + 1) for the two) could merge or swap them: |atan v - atan w| / pi >= |v - w| /
-    (pi (1 + max(v^2, w^2)))."""
-    gap = violation - earlier
-    if abs(gap) > 1.8e-15 * (tie + 1.0) * math.pi * (1.0 + max(earlier * earlier, violation * violation)):
-        return gap > 0
-    return _sort_key(tie, earlier) > _sort_key(tie, violation)
-
-
-@njit
-def _near_tie(tie, first, second):  # pragma: no cover - compiled
-    """Whether two violations (m/s) are close enough (or nan) that _later must compare their keys.
-
-    Whether _later must compare the keys of two violations (they are not far apart, or one is nan)."""
-    gap = second - first
-    return not abs(gap) > 1.8e-15 * (tie + 1.0) * math.pi * (1.0 + max(first * first, second * second))
-
-
-@njit
-def solve_one(nx, ny, hx, hy, a, b, first, stop, tie, work_a, work_b, key):  # pragma: no cover - compiled
+def solve_one(nx, ny, hx, hy, a, b, first, stop, work_a, work_b, key):  # pragma: no cover - compiled
     """The exact optimum (x, y) (m/s) and infeasible flag of one robot's QP over rows first..stop-1.
 
-    The exact optimum (x, y, infeasible) of one robot's problem: nominal (nx, ny), box half-widths
-    (hx, hy), half-planes a[c] . u <= b[c] for the K rows c = first..stop-1 of a (C, 2) and b (C,).
-    work_a, work_b, key are scratch of at least 2K rows;
-    `tie` is the robot's number, which the ordering key adds (as the batched numpy solver's sort did).
-
-    The half-planes are ordered by decreasing violation at the box optimum, stably, as _later orders them.
-    Each row's place is counted without branches (how many rows have a larger violation, or an equal one
-    earlier): an insertion sort mispredicts a branch per row, which cost more than the solve itself. Where
-    two neighbours in that order are not far apart (or a violation is nan) _later's keys decide, so the
-    rows are sorted by _later itself; otherwise every pair is far apart (the gaps and thresholds are
-    monotone along the order), _later orders by the violations alone, and the two orders are the same."""
+    nominal (nx, ny), box half-widths (hx, hy), half-planes a[c] . u <= b[c] for the K rows c =
+    first..stop-1 of a (C, 2) and b (C,); work_a, work_b, key are scratch of at least 2K rows. The
+    half-planes are taken in order of decreasing violation at the box optimum (stably; a nan violation
+    last), each row's place counted without branches (how many rows have a larger violation, or an equal
+    one earlier): an insertion sort mispredicts a branch per row, which costs more than the solve itself."""
     x = min(max(nx, -hx), hx)
     y = min(max(ny, -hy), hy)
     bad = False
     needy = False
-    odd = False
     rows = stop - first
     count = 0
     for c in range(first, stop):  # the half-planes that can bind, kept in input order in scratch rows K..2K-1
@@ -118,25 +51,24 @@ def solve_one(nx, ny, hx, hy, a, b, first, stop, tie, work_a, work_b, key):  # p
         keep = binds & (not zero)
         violation = ax * x + ay * y - bc
         needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))  # is the box optimum violated at all?
-        odd |= keep & (violation != violation)
         kept = np.uint64(rows + count)  # every row is written, the kept ones advance: no branch to mispredict
-        key[kept] = violation
+        key[kept] = violation if violation == violation else -math.inf  # nan: never binds, sorts last
         work_a[kept, 0] = ax
         work_a[kept, 1] = ay
         work_b[kept] = bc
         count += keep
     if not needy:
         return x, y, bad
-    return _ordered_solve(nx, ny, hx, hy, x, y, bad, odd, rows, count, tie, work_a, work_b, key)
+    return _ordered_solve(nx, ny, hx, hy, x, y, bad, rows, count, work_a, work_b, key)
 
 
 @njit
-def _ordered_solve(nx, ny, hx, hy, x, y, bad, odd, rows, count, tie, work_a, work_b, key):  # pragma: no cover
+def _ordered_solve(nx, ny, hx, hy, x, y, bad, rows, count, work_a, work_b, key):  # pragma: no cover - compiled
     """solve_one after its first pass: order the binding half-planes, then Seidel's pass; (x, y, infeasible).
 
-    solve_one from its first pass: the `count` half-planes that can bind in scratch rows rows..rows +
-    count - 1 (input order, key their violations at the box optimum (x, y), odd: one is nan), ordered
-    into rows 0..count-1 and solved by Seidel's pass from (x, y); `bad` so far."""
+    The `count` half-planes that can bind are in scratch rows rows..rows + count - 1 (input order; key
+    their violations at the box optimum (x, y)); they are ordered into rows 0..count-1 and solved by
+    Seidel's pass from (x, y); `bad`: infeasible so far."""
     for c in range(count):  # each row's place by decreasing violation, stable
         source = np.uint64(rows + c)  # unsigned: indexing without the negative-index fix-up
         violation = key[source]
@@ -149,24 +81,6 @@ def _ordered_solve(nx, ny, hx, hy, x, y, bad, odd, rows, count, tie, work_a, wor
         work_a[target, 0] = work_a[source, 0]
         work_a[target, 1] = work_a[source, 1]
         work_b[target] = work_b[source]
-    near = odd
-    for k in range(1, count):
-        near |= _near_tie(tie, key[k - 1], key[k])
-    if near:  # insertion by _later's order, stable (key holds the violations)
-        for c in range(count):
-            violation = key[rows + c]
-            ax, ay, bc = work_a[rows + c, 0], work_a[rows + c, 1], work_b[rows + c]
-            j = c
-            while j > 0 and _later(tie, key[j - 1], violation):
-                key[j] = key[j - 1]
-                work_a[j, 0] = work_a[j - 1, 0]
-                work_a[j, 1] = work_a[j - 1, 1]
-                work_b[j] = work_b[j - 1]
-                j -= 1
-            key[j] = violation
-            work_a[j, 0] = ax
-            work_a[j, 1] = ay
-            work_b[j] = bc
     for k in range(count):
         ax, ay, bk = work_a[k, 0], work_a[k, 1], work_b[k]
         if not ax * x + ay * y > bk + TOLERANCE * (1.0 + abs(bk)):

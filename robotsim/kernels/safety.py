@@ -35,16 +35,15 @@ AHEAD_SLOPE = 1e-12  # |z_x| below this: a sensed robot abeam, which no forward 
 
 
 @njit
-def _qp(nx, ny, h, a, b, first, stop, tie, relaxed_tie, work_a, work_b, key, relaxed_b):  # pragma: no cover
+def _qp(nx, ny, h, a, b, first, stop, work_a, work_b, key, relaxed_b):  # pragma: no cover - compiled
     """One robot's slide QP over the box |u| <= h (m/s), retried with b relaxed if empty: (x, y, infeasible).
 
-    slide QP of one robot (its half-planes are rows first..stop-1) over the box |u| <= h per axis,
-    retried with b relaxed to max(b, 0) if empty: (x, y, was infeasible)."""
-    x, y, bad = solve_one(nx, ny, h, h, a, b, first, stop, tie, work_a, work_b, key)
+    Its half-planes are rows first..stop-1; the retry relaxes b to max(b, 0) (into relaxed_b)."""
+    x, y, bad = solve_one(nx, ny, h, h, a, b, first, stop, work_a, work_b, key)
     if bad:
         for c in range(first, stop):
             relaxed_b[c] = max(b[c], 0.0)
-        x, y, _ = solve_one(nx, ny, h, h, a, relaxed_b, first, stop, relaxed_tie, work_a, work_b, key)
+        x, y, _ = solve_one(nx, ny, h, h, a, relaxed_b, first, stop, work_a, work_b, key)
     return x, y, bad
 
 
@@ -93,19 +92,16 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
     changed = 0
     blocked_count = 0
     relaxed_count = 0
-    infeasible_slide = 0  # robots whose slide was infeasible so far (the relaxed solve's row number)
-    sub_count = 0  # blocked robots so far (the escape solve's row number)
-    infeasible_escape = 0
     for i in range(n):
         c0, c1 = start[i], start[i + 1]
         vmax = max_speed[i]
         ux, uy = u[i, 0], u[i, 1]
         # 1. the slide
         # solve_one's first pass here, not in a call: for most robots of a spread swarm no half-plane binds
-        # at the box optimum, and a call (with its arrays) costs more than the pass. The same arithmetic.
+        # at the box optimum, and a call (with its arrays) costs more than the pass.
         sx = min(max(ux, -vmax), vmax)
         sy = min(max(uy, -vmax), vmax)
-        bad = needy = odd = False
+        bad = needy = False
         rows_i = c1 - c0
         count = 0
         for c in range(c0, c1):
@@ -117,29 +113,25 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             keep = binds & (not zero)
             violation = ax * sx + ay * sy - bc
             needy |= keep & (violation > TOLERANCE * (1.0 + abs(bc)))
-            odd |= keep & (violation != violation)
             slot = np.uint64(rows_i + count)
-            key[slot] = violation
+            key[slot] = violation if violation == violation else -math.inf  # as solve_one orders them
             work_a[slot, 0] = ax
             work_a[slot, 1] = ay
             work_b[slot] = bc
             count += keep
         if needy:
-            sx, sy, bad = _ordered_solve(ux, uy, vmax, vmax, sx, sy, bad, odd, rows_i, count, float(i), work_a,
-                                         work_b, key)
+            sx, sy, bad = _ordered_solve(ux, uy, vmax, vmax, sx, sy, bad, rows_i, count, work_a, work_b, key)
         if bad:  # infeasible (started inside a margin): again with b relaxed to max(b, 0), as _qp does
             for c in range(c0, c1):
                 relaxed_b[c] = max(bounds[c], 0.0)
-            sx, sy, _ = solve_one(ux, uy, vmax, vmax, normals, relaxed_b, c0, c1, float(infeasible_slide),
-                                  work_a, work_b, key)
-        if bad:
-            infeasible_slide += 1
+            sx, sy, _ = solve_one(ux, uy, vmax, vmax, normals, relaxed_b, c0, c1, work_a, work_b, key)
         # 2. the deadlock rule
-        # blocked: |u| > DEADLOCK_FLOOR vmax and (|s| < DEADLOCK_KEPT |u| or escaping), decided by squares
-        # where they decide it (two hypotenuses, libm calls, were a third of the rule for a spread swarm)
+        # blocked: |u| > DEADLOCK_FLOOR vmax and (|s| < DEADLOCK_KEPT |u| or escaping), compared as squares
+        # (two hypotenuses, libm calls, would be a third of the rule for a spread swarm)
         escaping = until[i] >= step
-        blocked = _hypot_above(ux, uy, DEADLOCK_FLOOR * vmax) and (
-            escaping or _share_below(sx, sy, ux, uy, DEADLOCK_KEPT))
+        nominal_square = ux * ux + uy * uy
+        blocked = nominal_square > (DEADLOCK_FLOOR * vmax) ** 2 and (
+            escaping or sx * sx + sy * sy < DEADLOCK_KEPT * DEADLOCK_KEPT * nominal_square)
         if has_targets:
             gx, gy = targets[i, 0], targets[i, 1]
         else:
@@ -149,7 +141,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             for q in range(p0, p1):
                 touching_pair = np.uint64(touch_pairs[np.uint64(q)])
                 zx, zy = near_z[touching_pair, 0], near_z[touching_pair, 1]
-                if _hypot_below(gx - zx, gy - zy, GOAL_TAKEN * pair_distance[touching_pair]):
+                if _within(gx - zx, gy - zy, GOAL_TAKEN * pair_distance[touching_pair]):
                     blocked = False
                     break
         if blocked:  # a pocket: touching robots ahead on both sides of the line to the goal
@@ -158,7 +150,7 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             for q in range(p0, p1):
                 touching_pair = np.uint64(touch_pairs[np.uint64(q)])
                 zx, zy = near_z[touching_pair, 0], near_z[touching_pair, 1]
-                if _hypot_below(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[touching_pair]):
+                if _within(gx - zx, gy - zy, goal_distance - POCKET_STEP * pair_distance[touching_pair]):
                     cross = gx * zy - gy * zx
                     if cross > 0:
                         left = True
@@ -171,8 +163,6 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
             # above, in a packed cluster: most are let go by the goal and pocket tests, which need neither)
             nominal = math.hypot(ux, uy)
             kept = math.hypot(sx, sy)
-            local = float(sub_count)
-            sub_count += 1
             # the blocker: the touching robot most directly in the way of the command
             scale = max(nominal, 1e-12)
             dx, dy = ux / scale, uy / scale
@@ -198,15 +188,11 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
                     side = side_memory[i]
                 ex, ey = -side * unit_y * nominal, side * unit_x * nominal
             if side != 0:
-                fx, fy, escape_bad = _qp(ex, ey, vmax, normals, bounds, c0, c1, local, float(infeasible_escape),
-                                         work_a, work_b, key, relaxed_b)
+                fx, fy, _ = _qp(ex, ey, vmax, normals, bounds, c0, c1, work_a, work_b, key, relaxed_b)
                 size = math.hypot(fx, fy)
                 better = size > kept or (escaping and size > DEADLOCK_KEPT * nominal)
             else:
-                escape_bad = bad  # the escape is the command itself: the same problem
                 better = False
-            if escape_bad:
-                infeasible_escape += 1
             if better:
                 sx, sy = fx, fy
                 if not escaping:
@@ -240,11 +226,10 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
 
     The centre barriers of one step (robotsim.safety.SafetyFilter.constraints) as half-planes
     z . u <= b grouped by robot: (C,) rows, (C, 2) normals, (C,) bounds, each robot's proximity pairs in
-    their order, then its walls in theirs (a stable sort of the rows, as numpy's argsort(kind="stable") of
-    the two concatenated); and per proximity pair (P,) its centre distance |z| and whether it is touching,
-    |z| < D + reach. distance (P,) is the pair's barrier distance D; share (P,) or (1,) each robot's share
-    of a pair's barrier; rho (K,) or (1,) the wall distance. b = share gamma (|z|^2 - D^2) / 2 for robots,
-    gamma (|w|^2 - rho^2) / 2 for walls, in numpy's order of operations."""
+    their order, then its walls in theirs (a stable sort of the rows); and per proximity pair (P,) its
+    centre distance |z| and whether it is touching, |z| < D + reach. distance (P,) is the pair's barrier
+    distance D; share (P,) or (1,) each robot's share of a pair's barrier; rho (K,) or (1,) the wall
+    distance. b = share gamma (|z|^2 - D^2) / 2 for robots, gamma (|w|^2 - rho^2) / 2 for walls."""
     pairs = near_receiver.shape[0]
     walls = wall_receiver.shape[0]
     # each robot's walls (few, in wall order, not by robot) counted, and how many walls come before its rows
@@ -292,7 +277,7 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
         for i in range(n):
             last = max(last, pair_end[i + 1])
             fill[i] = last + wall_before[i]
-    else:  # a stable counting sort of the pairs by receiver, the same rows in numpy's order
+    else:  # a stable counting sort of the pairs by receiver
         count = np.zeros(n + 1, dtype=np.int64)
         for p in range(pairs):
             count[near_receiver[p] + 1] += 1
@@ -342,53 +327,9 @@ def barrier_filter(u, targets, has_targets, max_speed, turn_box, near_receiver, 
 
 
 @njit
-def _hypot_below(x, y, limit):  # pragma: no cover - compiled
-    """math.hypot(x, y) < limit, exactly, taking the hypotenuse only where the squares cannot decide.
-
-    math.hypot(x, y) < limit, exactly, with the hypotenuse itself (a libm call, several times a product)
-    taken only when x^2 + y^2 is within a relative 1e-9 of limit^2 (their rounding is below 1e-15)."""
-    if not limit > 0:
-        return math.hypot(x, y) < limit
-    square = x * x + y * y
-    bound = limit * limit
-    if square < bound * (1.0 - 1e-9):
-        return True
-    if square > bound * (1.0 + 1e-9):
-        return False
-    return math.hypot(x, y) < limit
-
-
-@njit
-def _hypot_above(x, y, limit):  # pragma: no cover - compiled
-    """math.hypot(x, y) > limit, exactly, taking the hypotenuse only where the squares cannot decide.
-
-    math.hypot(x, y) > limit, exactly, as _hypot_below: x^2 + y^2 decides unless it is within a relative
-    1e-9 of limit^2 (or limit is outside 1e-140..1e140, where the squares could leave float range)."""
-    if 1e-140 < limit < 1e140:
-        square = x * x + y * y
-        bound = limit * limit
-        if square > bound * (1.0 + 1e-9):
-            return True
-        if square < bound * (1.0 - 1e-9):
-            return False
-    return math.hypot(x, y) > limit
-
-
-@njit
-def _share_below(x, y, ux, uy, share):  # pragma: no cover - compiled
-    """|(x, y)| < share |(ux, uy)|, exactly, taking the hypotenuses only where the squares cannot decide.
-
-    math.hypot(x, y) < share * math.hypot(ux, uy), exactly: the squares decide unless they are within a
-    relative 1e-9 of each other (their roundings are below 1e-15) or |u|^2 is outside 1e-280..1e280."""
-    nominal_square = ux * ux + uy * uy
-    if 1e-280 < nominal_square < 1e280:
-        square = x * x + y * y
-        bound = share * share * nominal_square
-        if square < bound * (1.0 - 1e-9):
-            return True
-        if square > bound * (1.0 + 1e-9):
-            return False
-    return math.hypot(x, y) < share * math.hypot(ux, uy)
+def _within(x, y, limit):  # pragma: no cover - compiled
+    """|(x, y)| < limit, by squares (no square root): false for limit <= 0."""
+    return limit > 0 and x * x + y * y < limit * limit
 
 
 @njit

@@ -161,11 +161,11 @@ class Group:
 
     def _spread_and_speed(self) -> tuple[float, bool]:
         """(largest centre distance from the centroid (m), at rest) of a non-empty group: one compiled pass
-        (robotsim.kernels.spread_and_speed, numpy's bits)."""
+        (robotsim.kernels.spread_and_speed)."""
         # the arrays as they are laid out (the physics' read leaves them by columns): no copies
         spread, mean_speed, fastest = _kernels().spread_and_speed(
             np.asarray(self.poses, dtype=np.float64), np.asarray(self.velocities, dtype=np.float64),
-            _floats(self.max_speed), _sums_columns_pairwise(self.poses))
+            _floats(self.max_speed))
         return spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
 
@@ -188,14 +188,6 @@ def _fuses_point_condition(cls: type[Law]) -> bool:
 def _floats(values: np.ndarray) -> np.ndarray:
     """`values` as a C-contiguous float64 array (itself when it is one), as the compiled helpers take them."""
     return np.ascontiguousarray(values, dtype=np.float64)
-
-
-def _sums_columns_pairwise(values: np.ndarray) -> bool:
-    """Whether numpy's add-reduction over axis 0 of `values` (N,) or (N, k) sums each column pairwise (the
-    rows are its inner loop: one column, or columns laid out contiguously, as the physics' batched read
-    leaves poses) rather than down the rows with a running sum per column (rows laid out contiguously).
-    The compiled helpers take the answer, so that their sums are numpy's bits for either layout."""
-    return values.ndim == 1 or values.shape[1] == 1 or abs(values.strides[0]) < abs(values.strides[1])
 
 
 class Condition:
@@ -304,12 +296,12 @@ class Law:
         values = self.driven(group)
         if self.quantity is HEADINGS:
             return float(np.sqrt(np.mean(wrap_angle(values - circular_mean(values)) ** 2)))
-        # sqrt(mean(|v - mean(v)|^2)) in one compiled pass, in numpy's order of operations (the same bits)
+        # sqrt(mean(|v - mean(v)|^2)) in one compiled pass
         rows = _floats(values).reshape(group.count, -1)
         if rows.shape[1] >= 8:
             raise ValueError(f"law {self.name!r}: driven() gave {values.shape} values; it gives (N, 2) points "
                              f"or (N,) values")
-        return float(_kernels().rms_disagreement(rows, _sums_columns_pairwise(values)))
+        return float(_kernels().rms_disagreement(rows))
 
     def condition(self, group: Group) -> Condition:
         """Whether the group has met now. Points: they agree (RMS below POINT_TOLERANCE, or within twice the
@@ -370,7 +362,7 @@ class Law:
         if not (self.quantity.points and _fuses_point_condition(cls)):
             return None
         d, spread, mean_speed, fastest = _kernels().point_condition(
-            poses, compass, float(lookahead), velocities, max_speed, _sums_columns_pairwise(poses))
+            poses, compass, float(lookahead), velocities, max_speed)
         return self._points_verdict(d, noise_floor, cluster_radius,
                                     (spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))))
 
@@ -386,7 +378,7 @@ class Law:
         d, spread, mean_speed, fastest = _kernels().point_condition(
             np.asarray(group.poses, dtype=np.float64), np.ascontiguousarray(group.compass, dtype=np.complex128),
             float(group.lookahead), np.asarray(group.velocities, dtype=np.float64),
-            _floats(group.max_speed), _sums_columns_pairwise(group.poses))
+            _floats(group.max_speed))
         return d, spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
     def predict(self, weights: np.ndarray, group: Group) -> dict[str, Any]:
