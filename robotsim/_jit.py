@@ -29,7 +29,7 @@ import numba
 import numba.core.caching
 import numba.core.registry
 
-__all__ = ["njit", "sources_key"]
+__all__ = ["njit", "sources_key", "is_compiled", "cache_dirs"]
 
 F = TypeVar("F", bound=Callable)
 
@@ -60,10 +60,38 @@ class _PackageKeyedImpl(numba.core.caching.CompileResultCacheImpl):
         super().__init__(py_func)
 
 
+# package directory -> the directories its kernels' caches live in (numba's locator chose them; one, normally)
+_CACHE_DIRS: dict[str, set[str]] = {}
+
+
+def cache_dirs(package: str) -> set[str]:
+    """The directories the caches of `package`'s kernels (those defined so far) read and write."""
+    return set(_CACHE_DIRS.get(package, ()))
+
+
+def is_compiled(package: str) -> bool:
+    """Whether kernels of `package` (a directory) compiled from its present sources are on disk: a cache index
+    file carrying sources_key(package) exists where its kernels' caches look. False also before any kernel of
+    the package was defined (imported). One directory listing: cheap enough to ask before every run."""
+    key = f".{sources_key(package)}.nbi"
+    for directory in cache_dirs(package):
+        try:
+            names = os.listdir(directory)
+        except OSError:  # not made yet: nothing was compiled there
+            continue
+        if any(name.endswith(key) for name in names):
+            return True
+    return False
+
+
 class PackageKeyedCache(numba.core.caching.FunctionCache):
     """A kernel's disk cache, valid only for the present sources of its whole package (see the module's text)."""
 
     _impl_class = _PackageKeyedImpl
+
+    def __init__(self, py_func: Callable) -> None:
+        super().__init__(py_func)
+        _CACHE_DIRS.setdefault(_package_of(py_func), set()).add(self.cache_path)
 
     def save_overload(self, sig, data) -> None:  # type: ignore[no-untyped-def]  # numba's signature
         super().save_overload(sig, data)

@@ -88,8 +88,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     for warning in world_warnings(world):  # real hazards: printed even with --quiet
         info(f"{world.source}: {warning}")
-    sim = Simulation(world)
     progress = None if args.quiet else Progress(world.stem, step_seconds=world.sim.control_dt)
+    if progress is not None:
+        from .kernels import compile_notice
+
+        notice = compile_notice()  # the first run after an install compiles for a while: say so at once
+        if notice is not None:
+            info(notice)
+            progress.waiting("compiling the kernels (once per install)")
+    sim = Simulation(world)
     observers = []
     writer = None
     if video is not None:

@@ -96,6 +96,17 @@ class Progress:
             self.stream.write(f"{self.label}: {self.status(done, total, now)}\n")
             self.stream.flush()
 
+    def waiting(self, words: str) -> None:
+        """Show the bar at 0 % with `words` (what the run waits for before its first step, e.g. compiling) on a
+        terminal; the first step's redraw replaces it. Nothing in a pipe: the caller prints its own line."""
+        if not self.terminal:
+            return
+        line = f"{self.label} [{'.' * 24}] {words}"
+        self.stream.write(f"\r{line}")
+        self.stream.flush()
+        self._width = len(line)
+        self._open = True
+
     def close(self) -> None:
         """End the bar's line (after the last step, or when interrupted) so the next message starts clean."""
         if self._open:

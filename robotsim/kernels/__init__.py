@@ -14,6 +14,9 @@ Every kernel compiles on its first call and is cached on disk (robotsim._jit). T
 package's interface; callers import them from here.
 """
 
+import os
+
+from .._jit import is_compiled
 from .common import group_by
 from .frames import (
     graph_measurements,
@@ -56,4 +59,17 @@ __all__ = [
     "rendezvous_step", "rms_disagreement", "sensed_measurements", "sensed_with_own_motion", "smallest_clearance",
     "smallest_clearance_within", "solve_one", "spread_and_speed", "unicycle_aim", "unicycle_commands",
     "unpack_robots", "unpack_state", "velocity_records", "wall_measurements", "wall_offsets",
+    "COMPILE_SECONDS", "compile_notice",
 ]
+
+
+COMPILE_SECONDS = 30  # s, about what the first run of a world takes to compile its kernels on a 2-core machine
+
+
+def compile_notice() -> str | None:
+    """The line to print before a run when this build's kernels are not compiled yet (the first run after an
+    install, or after a kernel file changed), else None: compiling takes a while and prints nothing itself."""
+    if is_compiled(os.path.dirname(__file__)):
+        return None
+    return (f"robotsim: compiling the simulator's kernels, once per install (about {COMPILE_SECONDS} s); "
+            f"later runs start at once")
