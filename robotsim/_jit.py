@@ -28,6 +28,7 @@ from typing import TypeVar, cast
 import numba
 import numba.core.caching
 import numba.core.registry
+import numba.core.types
 
 __all__ = ["njit", "sources_key", "is_compiled", "cache_dirs"]
 
@@ -111,10 +112,20 @@ class PackageKeyedCache(numba.core.caching.FunctionCache):
 
 
 class _KernelDispatcher(numba.core.registry.CPUDispatcher):
-    """numba's CPU dispatcher whose enable_caching() installs the package-keyed cache."""
+    """numba's CPU dispatcher whose enable_caching() installs the package-keyed cache, and which compiles for
+    a call from another kernel with literal argument types widened."""
 
     def enable_caching(self) -> None:
         self._cache = PackageKeyedCache(self.py_func)
+
+    def get_call_template(self, args, kws):
+        """numba's call template for a call from compiled code, for the arguments' non-literal types: a kernel
+        called with a constant, or with a loop variable that starts as one (numba types it as the constant
+        on its first pass), would otherwise compile once more for each such value (no kernel dispatches on
+        a literal)."""
+        unliteral = numba.core.types.unliteral
+        return super().get_call_template(tuple(unliteral(arg) for arg in args),
+                                          {name: unliteral(arg) for name, arg in kws.items()})
 
 
 def njit(function: F) -> F:

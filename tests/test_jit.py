@@ -107,3 +107,40 @@ def test_robotsims_kernels_are_cached_under_their_packages_key_and_import_sets_n
     names = [p.name for p in tmp_path.rglob("common.group_by-*")]
     assert sorted(name.endswith(".nbi") for name in names) == [False, True]
     assert all(f".{report['key']}." in name for name in names)
+
+
+LITERALS = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from robotsim._jit import njit
+
+
+@njit
+def scaled(x, flag, k):
+    return x * k if flag else x
+
+
+@njit
+def caller(values):
+    flag = False
+    count = 0
+    for v in values:  # both start as constants: numba's first typing pass sees Literal[bool], Literal[int]
+        flag |= v > 1.0
+        count += 1
+    return scaled(1.0, flag, count) + scaled(2.0, True, 3) + scaled(3.0, False, 4)
+
+
+print(json.dumps({"answer": caller(np.arange(4.0)), "signatures": len(scaled.signatures)}))
+"""
+
+
+def test_a_kernel_called_with_constants_compiles_once_for_their_types(tmp_path):
+    """Called from another kernel with constants, or with loop variables that start as constants, a kernel
+    compiles one specialisation for (float64, bool, int64), not one per literal value."""
+    script = tmp_path / "literals.py"
+    script.write_text(LITERALS)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    done = subprocess.run([sys.executable, str(script), str(tmp_path)], env=env, capture_output=True, text=True,
+                          timeout=300, check=True)
+    assert json.loads(done.stdout) == {"answer": 4.0 + 6.0 + 3.0, "signatures": 1}

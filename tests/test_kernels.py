@@ -229,9 +229,9 @@ def test_filter_slide_is_solve_one_bit_for_bit_with_the_relaxed_retry():
             sx, sy, _ = solve_one(u[i, 0], u[i, 1], h, h, a, np.maximum(b, 0.0), 0, len(b), scratch_a, scratch_b,
                                   key)
             infeasible += 1
-        lo, hi = _forward_interval(a, b, 0, len(b), False)
+        lo, hi = _forward_interval(a, b, 0, len(b), -np.inf)
         if lo > hi:
-            lo, hi = _forward_interval(a, b, 0, len(b), True)
+            lo, hi = _forward_interval(a, b, 0, len(b), 0.0)
         expected = (min(max(min(max(sx, -h), h), lo), max(lo, hi)), min(max(sy, -turn[i]), turn[i]))
         assert (out[i, 0], out[i, 1]) == expected, i
         kinds |= 1 if bad else (2 if (sx, sy) != (min(max(u[i, 0], -h), h), min(max(u[i, 1], -h), h)) else 4)

@@ -51,6 +51,35 @@ def _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_k
 
 
 @njit
+def _order_by_key(key, largest):  # pragma: no cover - compiled
+    """(n,) int64 order that sorts the (n,) non-negative int64 `key` (all <= largest) ascending, stably.
+
+    A least-significant-digit radix sort, 8 bits a pass and only as many passes as `largest` needs (two for
+    up to 65,536 cells): each pass a counting sort. Written out rather than np.argsort, whose compiled sort
+    costs the first run seconds of compiling."""
+    n = key.shape[0]
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        order[i] = i
+    scratch = np.empty(n, dtype=np.int64)
+    count = np.empty(257, dtype=np.int64)
+    shift = 0
+    while shift == 0 or largest >> shift > 0:
+        count[:] = 0
+        for i in range(n):
+            count[((key[order[i]] >> shift) & 255) + 1] += 1
+        for digit in range(256):
+            count[digit + 1] += count[digit]
+        for i in range(n):
+            digit = (key[order[i]] >> shift) & 255
+            scratch[count[digit]] = order[i]
+            count[digit] += 1
+        order, scratch = scratch, order
+        shift += 8
+    return order
+
+
+@njit
 def pairs_within_radius(positions, radius):  # pragma: no cover - compiled
     """Directed (K,) int32 receiver and sender of every pair within `radius` (m), sorted by receiver, sender.
 
@@ -60,8 +89,8 @@ def pairs_within_radius(positions, radius):  # pragma: no cover - compiled
 
     Cells of side `radius` (or wider, so that the cell numbers of a far-flung group still fit in an int64:
     a wider cell is as exact, only slower) over the robots' bounding box; robots sorted by cell, so each
-    robot's 3 x 3 block of cells is three runs of the sorted order, found by binary search. A pair is kept
-    when dx dx + dy dy <= radius^2. Positions must be finite."""
+    robot's 3 x 3 block of cells is three runs of the sorted order (_order_by_key), found by binary search.
+    A pair is kept when dx dx + dy dy <= radius^2. Positions must be finite."""
     n = positions.shape[0]
     limit = radius * radius
     xmin = ymin = math.inf
@@ -82,10 +111,11 @@ def pairs_within_radius(positions, radius):  # pragma: no cover - compiled
         cell_x[i] = min(int((positions[i, 0] - xmin) / side_x), columns - 1)
         cell_y[i] = min(int((positions[i, 1] - ymin) / side_y), rows - 1)
         key[i] = cell_x[i] * rows + cell_y[i]
-    order = np.argsort(key)
+    order = _order_by_key(key, columns * rows - 1)
     sorted_key = key[order]
     count = np.zeros(n + 1, dtype=np.int64)
-    _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[1:], count[1:], True)
+    unused = np.empty(0, dtype=np.int32)  # the counting pass writes no sender (the same types as the next)
+    _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, count[1:], unused, True)
     for i in range(n):  # count each robot's neighbours, then fill them in
         count[i + 1] += count[i]
     sender = np.empty(count[n] + 1, dtype=np.int32)  # one spare row: every candidate is written
@@ -141,61 +171,67 @@ def radius_queries(positions, receiver, sender, limits, once):  # pragma: no cov
     if count >= 2 ** 31:  # the kept candidates' numbers are int32 (half the traffic of int64)
         raise ValueError("radius_queries: 2^31 candidate pairs or more")
     queries = limits.shape[0]
-    widest_first = np.argsort(-limits, kind="mergesort")
-    kept_of = [np.empty(0, dtype=np.int32) for _ in range(queries)]  # candidate numbers kept by each query
-    source = np.empty(0, dtype=np.int32)
-    source_d2 = np.empty(0)
+    widest_first = np.empty(queries, dtype=np.int64)  # widest first, equal radii in their order (stable)
+    for k in range(queries):
+        place = 0
+        for other in range(queries):
+            place += (limits[other] > limits[k]) | ((limits[other] == limits[k]) & (other < k))
+        widest_first[place] = k
+    # the candidate numbers each query keeps, query k's in rows kept_start[k]:kept_start[k] + kept_count[k]
+    # of one buffer (each query's rows a spare one longer: every candidate is written)
+    kept = np.empty(queries * (count + 1), dtype=np.int32)
+    kept_start = np.empty(queries, dtype=np.int64)
+    kept_count = np.zeros(queries, dtype=np.int64)
+    source_d2 = np.empty(count + 1)
+    chosen_d2 = np.empty(count + 1)
+    source_start = source_count = 0
     for q in range(queries):
         k = widest_first[q]
         limit = limits[k]
+        first = q * (count + 1)
+        kept_start[k] = first
         # every candidate is written, the kept ones advance the row: no branch to mispredict on a coin-flip
         # comparison; each query keeps its squared distances beside its candidates for the next one
+        row = 0
         if q == 0:  # the widest: the geometry of every candidate, from the positions
-            chosen = np.empty(count + 1, dtype=np.int32)
-            chosen_d2 = np.empty(count + 1)
-            row = 0
             for c in range(count):
                 # unsigned indices (here and below): no negative-index fix-up at each gather and store
                 i, j = np.uint64(receiver[c]), np.uint64(sender[c])
                 dx = positions[j, 0] - positions[i, 0]
                 dy = positions[j, 1] - positions[i, 1]
                 d2 = dx * dx + dy * dy
-                chosen[np.uint64(row)] = c
+                kept[np.uint64(first + row)] = c
                 chosen_d2[np.uint64(row)] = d2
                 row += d2 <= limit
         else:
-            chosen = np.empty(source.shape[0] + 1, dtype=np.int32)
-            chosen_d2 = np.empty(source.shape[0] + 1)
-            row = 0
-            for c in range(source.shape[0]):
+            for c in range(source_count):
                 d2 = source_d2[c]
-                chosen[np.uint64(row)] = source[c]
+                kept[np.uint64(first + row)] = kept[np.uint64(source_start + c)]
                 chosen_d2[np.uint64(row)] = d2
                 row += d2 <= limit
-        chosen = chosen[:row]
-        kept_of[k] = chosen
-        source = chosen
-        source_d2 = chosen_d2[:row]
+        kept_count[k] = row
+        source_start, source_count = first, row
+        source_d2, chosen_d2 = chosen_d2, source_d2
     start = np.zeros(queries + 1, dtype=np.int64)
     pair_start = np.zeros(queries + 1, dtype=np.int64)
     for k in range(queries):
-        start[k + 1] = start[k] + kept_of[k].shape[0]
+        start[k + 1] = start[k] + kept_count[k]
         one_way = 0
         if once[k]:
-            chosen = kept_of[k]
-            for c in range(chosen.shape[0]):
-                one_way += receiver[chosen[c]] < sender[chosen[c]]
+            for c in range(kept_start[k], kept_start[k] + kept_count[k]):
+                index = np.uint64(kept[c])
+                one_way += receiver[index] < sender[index]
         pair_start[k + 1] = pair_start[k] + one_way
     out_receiver = np.empty(start[queries], dtype=np.int64)
     out_sender = np.empty(start[queries], dtype=np.int64)
     out_pairs = np.empty((pair_start[queries] + 1, 2), dtype=np.int64)  # one spare row, as above
     for k in range(queries):
-        chosen = kept_of[k]
+        first = kept_start[k]
         row = start[k]
         pair_row = pair_start[k]
         pairs_too = once[k]
-        for c in range(chosen.shape[0]):
-            index = np.uint64(chosen[c])
+        for c in range(kept_count[k]):
+            index = np.uint64(kept[np.uint64(first + c)])
             i, j = receiver[index], sender[index]
             out = np.uint64(row + c)
             out_receiver[out] = i

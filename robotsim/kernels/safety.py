@@ -207,10 +207,10 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
         wx = min(max(sx, -vmax), vmax)
         turn = turn_box[i]
         wy = min(max(sy, -turn), turn)
-        lo, hi = _forward_interval(normals, bounds, c0, c1, False)
+        lo, hi = _forward_interval(normals, bounds, c0, c1, -math.inf)
         if lo > hi:
             relaxed_count += 1
-            lo, hi = _forward_interval(normals, bounds, c0, c1, True)
+            lo, hi = _forward_interval(normals, bounds, c0, c1, 0.0)
         ox = min(max(wx, lo), max(lo, hi))
         out[i, 0] = ox
         out[i, 1] = wy
@@ -333,14 +333,16 @@ def _within(x, y, limit):  # pragma: no cover - compiled
 
 
 @njit
-def _forward_interval(a, b, first, stop, relaxed):  # pragma: no cover - compiled
-    """(lo, hi) (m/s): the forward speeds u_x with z_x u_x <= b (b relaxed to max(b, 0) if asked), rows
-    first..stop-1."""
+def _forward_interval(a, b, first, stop, floor):  # pragma: no cover - compiled
+    """(lo, hi) (m/s): the forward speeds u_x with z_x u_x <= max(b, floor) for rows first..stop-1.
+
+    floor -inf: the half-planes as they are; 0: relaxed, so that u_x = 0 is allowed. (A float, not a flag:
+    a constant flag passed from another kernel would compile a specialisation for each of its values.)"""
     lo, hi = -math.inf, math.inf
     for c in range(first, stop):  # the quotient taken for every row and kept by a select, not a branch on
         uc = np.uint64(c)  # the sign of z_x (robots ahead and behind come in no order); unsigned: no fix-up
         zx = a[uc, 0]
-        bound = max(b[uc], 0.0) if relaxed else b[uc]
+        bound = max(b[uc], floor)
         quotient = bound / zx
         hi = min(hi, quotient) if zx > AHEAD_SLOPE else hi
         lo = max(lo, quotient) if zx < -AHEAD_SLOPE else lo
