@@ -3,7 +3,6 @@
 A kernel's rotations (complex products) agree with numpy's to rounding (numpy may fuse a multiply-add); the
 rest, sums in the same order, selections and orders, exactly."""
 
-from decimal import Decimal, getcontext
 
 import numpy as np
 
@@ -253,7 +252,7 @@ def test_run_starts_are_the_counting_sorts_offsets_and_tell_the_order():
 
 
 def _barrier_numpy(i, z, k, w, distance, share, rho, gamma, reach):
-    """The centre barriers as the numpy code built them: rows grouped by robot by a stable sort of the
+    """The centre barriers built with numpy, as a reference: rows grouped by robot by a stable sort of the
     pairs' then the walls' rows, b = share gamma (|z|^2 - D^2) / 2 and gamma (|w|^2 - rho^2) / 2."""
     zz = z[:, 0] * z[:, 0] + z[:, 1] * z[:, 1]
     dist = np.sqrt(zz)
