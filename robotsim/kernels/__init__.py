@@ -61,7 +61,7 @@ __all__ = [
 ]
 
 
-COMPILE_SECONDS = 30  # s, about what the first run of a world takes to compile its kernels on a 2-core machine
+COMPILE_SECONDS = 20  # s, about what the first run of a world takes to compile its kernels on a quiet 2-core machine
 
 
 def compile_notice() -> str | None:
