@@ -113,6 +113,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         if (width, height) != (world.render.width, world.render.height):
             info(f"note: video size {world.render.width}x{world.render.height} rounded to {width}x{height} "
                  f"(H.264 needs multiples of 16)")
+        from .render import headless
+
+        headless()  # frames are drawn off-screen: no display, no audio, no pygame banner on stdout
         from .scene import make_renderer, video_observer
 
         renderer = make_renderer(world, width, height)
@@ -168,7 +171,10 @@ def _measured_line(summary: dict) -> str:
     text = f"{summary['quantity']} disagreement {summary['disagreement_final']:.3g} {summary['quantity_unit']}"
     predicted, final = summary.get("predicted_meeting_point"), summary.get("final_meeting_point")
     if predicted is not None and final is not None:
-        text += f", meeting point {_point(final)} m (predicted {_point(predicted)})"
+        if summary.get("converged"):
+            text += f", meeting point {_point(final)} m (predicted {_point(predicted)})"
+        else:  # the points did not meet: their mean is only a centroid
+            text += f", points' centroid {_point(final)} m (predicted meeting point {_point(predicted)})"
     if summary.get("predicted_heading") is not None and summary.get("final_heading") is not None:
         text += f", heading {summary['final_heading']:.4g} rad (predicted {summary['predicted_heading']:.4g})"
     floor = summary.get("predicted_noise_disagreement")
@@ -185,6 +191,9 @@ def cmd_check(args: argparse.Namespace) -> int:
     for path in args.worlds:
         world = load(path)
         from .advice import world_warnings
+        from .laws import make_law
+
+        make_law(world)  # a law that cannot be built (its __init__ raises or skips Law's) is a bad world too
 
         for warning in world_warnings(world):
             info(f"{path}: {warning}")
@@ -215,6 +224,9 @@ def cmd_sandbox(args: argparse.Namespace) -> int:
     if args.frames is not None and args.frames < 1:
         raise UsageError(f"--frames {args.frames}: must be >= 1")
     screenshot = check_output_path(Path(args.screenshot), "--screenshot", (".png",)) if args.screenshot else None
+    from .render import quiet
+
+    quiet()  # a real window, but no audio device and no pygame banner on stdout
     from .sandbox import NO_DISPLAY, NoDisplayError, Sandbox
 
     try:
@@ -259,6 +271,8 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
                    help="override a world key before validation, e.g. --set controller.gain=2 --set "
                         "robots[0].count=50 (VALUE is a TOML value; repeatable)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or final line")
+    p.add_argument("-v", "--verbose", action="store_true", help="with an error in your own law, print its full "
+                                                               "traceback before the one line")
     p.set_defaults(func=cmd_run)
 
 
@@ -272,6 +286,8 @@ def _number(value: object, digits: int = 4) -> str:
 
 def format_report(data: dict) -> str:
     """The plain-text `robotsim analyze` report."""
+    from .theory import margin_lines
+
     lines = [f"{data['world']} ({data['source']})",
              f"  {data['robots']} robots, {data['graph_kind']} graph "
              f"({'directed' if data['directed'] else 'undirected'}, "
@@ -298,7 +314,9 @@ def format_report(data: dict) -> str:
                   str(roots) if len(roots) <= 16 else f"{roots[:16]} ... ({len(roots)} robots)")
     lines.append(f"  connectivity: {connectivity}; roots: {roots_text}; "
                  f"{'balanced' if data['balanced'] else 'not balanced'}")
-    if data["consensus_weights"] is not None:
+    if data.get("gain") is None:
+        lines.append(f"  law '{data['law']}' declares no gain g of x' = -g L x: no linear predictions")
+    elif data["consensus_weights"] is not None and data["predicted_consensus"] is not None:
         p = data["consensus_weights"]
         lines.append("  consensus weights p: [" + ", ".join(f"{v:.3g}" for v in p[:16])
                      + (", ..." if len(p) > 16 else "") + "]")
@@ -312,12 +330,7 @@ def format_report(data: dict) -> str:
     if data.get("predicted_noise_disagreement"):
         lines.append(f"  noise {data['noise']:g} m: predicted steady-state disagreement "
                      f"{data['predicted_noise_disagreement']:.3g} m (RMS)")
-    lines.append(f"  delay bound tau* = pi / (2 gain lambda_max) = {_number(data['delay_bound'])} s "
-                 f"(world: {_number(data['delay_effective'])} s)")
-    formula = "min 2 Re(lambda) / (gain |lambda|^2)" if data["directed"] else "2 / (gain lambda_max)"
-    world_period = data["period"] if data["period"] is not None else data["control_dt"]
-    lines.append(f"  period bound T* = {formula} = {_number(data['period_bound'])} s "
-                 f"(world: {_number(world_period)} s)")
+    lines.extend(margin_lines(data))
     if data["leader"] is not None:
         root = "root of a spanning tree" if data["leader_is_root"] else "NOT a root"
         lines.append(f"  leader robot {data['leader']}: {root}")
@@ -333,6 +346,13 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
     world = load(args.world)
     data = analyze_world(world)
+    if data.get("fiedler_vector") is not None and data.get("connected") is False:
+        # lambda_2 = 0 on a graph in pieces: any vector constant on each component is "the" eigenvector, so the
+        # one computed says nothing the components do not (swarm_1000: 1000 entries for one isolated robot)
+        data["fiedler_vector"] = None
+        data["notes"] = [*data.get("notes", []), f"no Fiedler vector: the graph is not connected "
+                         f"({len(data.get('components') or [])} components, lambda_2 = 0), so the eigenvector of "
+                         f"lambda_2 only restates the components"]
     if args.json:
         print(json.dumps(data, indent=2))
     else:
@@ -369,17 +389,21 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_laws(args: argparse.Namespace) -> int:
-    from .laws import available
+    from .laws import available, find, unavailable
 
-    laws = available()
+    if args.names:  # a MODULE:NAME is looked for in the current folder, then on sys.path
+        laws, broken = {name: find(name, os.getcwd(), where="robotsim laws") for name in args.names}, {}
+    else:
+        laws, broken = available(), unavailable()
     for name in sorted(laws):
         law = laws[name]
         print(f"{name}: {law.doc()}")
-        drives = law.drives or f"{law.quantity.name} ({law.quantity.unit})"
-        print(f"  drives: {drives}; common keys: gain (1/s), lookahead (m), period (s)")
+        print(f"  drives: {law.drives_text()}; common keys: gain (1/s), lookahead (m), period (s)")
         for parameter in law.parameters:
             print(f"  {parameter.describe()}")
-    if not args.quiet:
+    for name in sorted(broken):  # installed, but it cannot be loaded: listed with why
+        print(f"{name}: cannot be loaded ({broken[name]})")
+    if not args.quiet and not args.names:
         print("your own: [controller] kind = \"MODULE:NAME\" (MODULE.py beside the world file), "
               "robotsim.laws.register, or the entry-point group robotsim.laws (see docs/laws.md)")
     return 0
@@ -388,7 +412,9 @@ def cmd_laws(args: argparse.Namespace) -> int:
 @command
 def _laws_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("laws", help="list every available consensus law with its parameters, defaults and units")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("names", nargs="*", metavar="LAW", help="describe only these (a name or MODULE:NAME, MODULE.py "
+                                                          "in the current folder or on sys.path)")
+    p.add_argument("-q", "--quiet", action="store_true", help="only the laws, without the line on writing your own")
     p.set_defaults(func=cmd_laws)
 
 
@@ -397,7 +423,7 @@ def _plot_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="draw the paper's figure types from a run log (robotsim run --log)")
     p.add_argument("run", help="run log (.npz or .csv)")
     p.add_argument("-o", "--output", help="figure path (.png, .pdf or .svg; default beside the log)")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true", help="no line naming the figure written")
     p.set_defaults(func=cmd_plot)
 
 
@@ -434,15 +460,16 @@ def _worlds_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("worlds", help="list the shipped worlds (any command takes their names), or copy them")
     p.add_argument("--copy", metavar="DIR",
                    help="copy the shipped world files into DIR for editing (files already there are kept)")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true", help="no closing line (how many worlds, where)")
     p.set_defaults(func=cmd_worlds)
 
 
 @command
 def _check_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("check", help="validate world files; exit 2 on the first bad one")
-    p.add_argument("worlds", nargs="+", help="world files")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p = sub.add_parser("check", help="validate world files or shipped worlds' names; exit 2 on the first bad one")
+    p.add_argument("worlds", nargs="+", metavar="world",
+                   help="world file (.toml) or a shipped world's name (robotsim worlds)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no 'ok' line per world (warnings still print)")
     p.set_defaults(func=cmd_check)
 
 
@@ -456,13 +483,32 @@ def _sandbox_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_sandbox)
 
 
+def _sweep_metrics(args: argparse.Namespace, sweep: object) -> tuple[str, ...]:
+    """The metrics `--plot` draws, each checked against the columns runs.csv will have (before any run), the error
+    naming where a bad name came from: `--metrics` or the sweep file's `metrics`."""
+    from .sweep import Sweep
+    from .sweep.columns import check_metrics, sweep_columns
+
+    assert isinstance(sweep, Sweep)
+    columns = sweep_columns(sweep)
+    check_metrics(sweep.metrics, columns, f"{args.sweep}: metrics")
+    if not args.metrics:
+        return sweep.metrics
+    chosen = tuple(m.strip() for m in args.metrics.split(",") if m.strip())
+    if not chosen:
+        raise UsageError(f"--metrics {args.metrics!r}: give summary names, e.g. --metrics converged,final_spread")
+    check_metrics(chosen, columns, "--metrics")
+    return chosen
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import load_sweep, run_sweep
 
     sweep = load_sweep(args.sweep)  # every run resolved and validated: nothing starts on a bad sweep
+    metrics = _sweep_metrics(args, sweep)
     if args.dry_run:
         print(f"{args.sweep}: {len(sweep.runs)} runs of {sweep.world_path} ({sweep.mode}, {sweep.seeds} seed"
-              f"{'s' if sweep.seeds != 1 else ''} per point), every world valid")
+              f"{'s' if sweep.seeds != 1 else ''} per point), every world valid, metrics {', '.join(metrics)}")
         for run in sweep.runs:
             print(f"  run {run.index}: {run.describe()}")
         return 0
@@ -478,16 +524,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if scheduler and args.serial:
         raise UsageError(f"--serial: runs in this process, not on the cluster at {scheduler}")
     plot_path = None
-    metrics = sweep.metrics
     if args.plot is not None:
         from .plots import SUFFIXES as PLOT_SUFFIXES
 
         plot_path = check_output_path(Path(args.plot) if args.plot else out / "sweep.png", "--plot", PLOT_SUFFIXES)
-        if args.metrics:
-            metrics = tuple(m.strip() for m in args.metrics.split(",") if m.strip())
     outcome = run_sweep(sweep, out, workers=args.workers, scheduler=scheduler, serial=args.serial,
                         resume=args.resume, force=args.force, logs=args.logs, retries=args.retries,
-                        dashboard=not args.no_dashboard, progress=not args.quiet, info=info)
+                        dashboard=args.dashboard, progress=not args.quiet, info=info)
     if outcome.status != "complete":
         info(f"{sweep.stem}: interrupted; {outcome.ok + outcome.failed} of {outcome.total} runs recorded in "
              f"{outcome.runs_csv} (robotsim sweep {args.sweep} -o {out} --resume continues)")
@@ -498,16 +541,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
         plot_sweep(out / "runs.csv", sweep, plot_path, metrics=metrics)
         extra = f", {plot_path}"
-    if not args.quiet:
-        resumed = f" ({outcome.resumed} from before)" if outcome.resumed else ""
-        info(f"{sweep.stem}: {outcome.ok} ok, {outcome.failed} failed of {outcome.total} runs{resumed} -> "
-             f"{outcome.runs_csv}, {outcome.sweep_json}{extra}")
-    return 0
+    resumed = f" ({outcome.resumed} from before)" if outcome.resumed else ""
+    # always the last line, -q or not: a sweep whose runs all failed must not pass for a quiet success
+    info(f"{sweep.stem}: {outcome.ok} ok, {outcome.failed} failed of {outcome.total} runs{resumed} -> "
+         f"{outcome.runs_csv}, {outcome.sweep_json}{extra}")
+    return SWEEP_FAILED if outcome.failed else 0
+
+
+SWEEP_FAILED = 1  # exit status of a sweep that ran to its end with at least one failed run
+SWEEP_EPILOG = """exit status: 0 every run ok; 1 the sweep ran to its end but at least one run failed (runs.csv's
+status and error columns say which and why); 2 a bad sweep file, world, metric or option (nothing run);
+130, 143, 129 stopped by SIGINT, SIGTERM, SIGHUP (--resume continues); 141 its output pipe was closed."""
 
 
 @command
 def _sweep_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sweep", help="run a sweep file (parameters x seeds) on Dask; one CSV row per run")
+    p = sub.add_parser("sweep", help="run a sweep file (parameters x seeds) on Dask; one CSV row per run",
+                       epilog=SWEEP_EPILOG)
     p.add_argument("sweep", help="sweep file (.toml)")
     p.add_argument("-o", "--output", metavar="DIR", help="output folder (default out/<sweep>/): runs.csv, sweep.json")
     p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
@@ -515,7 +565,8 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
                    help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (default $DASK_SCHEDULER_ADDRESS; "
                         "else a local cluster)")
     p.add_argument("--serial", action="store_true", help="run in this process, no Dask (debugging)")
-    p.add_argument("--dry-run", action="store_true", help="validate every run's world and list the runs; run nothing")
+    p.add_argument("--dry-run", action="store_true",
+                   help="validate every run's world and the metric names and list the runs; run nothing")
     p.add_argument("--resume", action="store_true", help="keep the runs already in DIR/runs.csv, run the rest")
     p.add_argument("--force", action="store_true", help="start over even if DIR/runs.csv exists")
     p.add_argument("--logs", action="store_true", help="also bring back each run's recording: DIR/logs/run-NNNNN.npz")
@@ -524,10 +575,21 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
                         "--scheduler, that scheduler's allowed-failures decides")
     p.add_argument("--plot", nargs="?", const="", metavar="FIG.png",
                    help="draw metrics against each axis, mean and 5-95%% band over seeds (default DIR/sweep.png)")
-    p.add_argument("--metrics", metavar="A,B", help="summary names to plot (default the sweep's metrics)")
-    p.add_argument("--no-dashboard", action="store_true", help="do not start the Dask dashboard")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress or final line")
-    p.set_defaults(func=cmd_sweep)
+    p.add_argument("--metrics", metavar="A,B", help="runs.csv columns to plot (default the sweep's metrics); "
+                                                    "checked before any run")
+    shown = p.add_mutually_exclusive_group()
+    shown.add_argument("--dashboard", action="store_true", default=None,
+                       help="start the Dask dashboard, and say so if bokeh is missing (default: started when "
+                            "bokeh is installed, silently skipped when not)")
+    shown.add_argument("--no-dashboard", dest="dashboard", action="store_false", help="do not start it")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress; the last line (the counts, or what stopped it) is always printed")
+    p.set_defaults(func=cmd_sweep, dashboard=None)
+
+
+BARE_HINT = ("give a command: robotsim run paper_fig9_rendezvous (a shipped world; robotsim worlds lists them), "
+             "robotsim check FILE.toml, robotsim sandbox; robotsim --help lists every command, "
+             "robotsim COMMAND --help its options")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -540,7 +602,7 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"robotsim {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
     for register in COMMANDS:
         register(sub)
     return parser
@@ -555,10 +617,20 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     already = len(committed())
     keep_freed_arrays()  # this process runs simulations: each step's fresh arrays reuse the last step's memory
+    args = None
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:  # bare `robotsim`: what it can do and where to start, not an error line
+            parser.print_usage(sys.stderr)
+            print(BARE_HINT, file=sys.stderr)
+            return 2
         return args.func(args)
     except (ConfigError, UsageError) as exc:
+        if getattr(args, "verbose", False) and exc.__cause__ is not None:  # the user's code raised: its traceback
+            import traceback
+
+            traceback.print_exception(exc.__cause__, file=sys.stderr)
         print(str(exc), file=sys.stderr)
         return 2
     except BrokenPipeError:

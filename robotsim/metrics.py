@@ -1,7 +1,7 @@
 """Metrics of a run, as an observer: disagreement, convergence timing and the typed summary.
 
-`Metrics(sim)` is called after every control step. What counts as agreement comes from the law
-(robotsim.laws.Law.condition): the quantity it drives, look-ahead points, headings or formation errors. A
+`Metrics(sim)` is called after every control step. What counts as agreement comes from the law's judge
+(robotsim.laws.Quantity.condition): the quantity it drives, look-ahead points, headings or formation errors. A
 condition must hold for HOLD_TIME seconds; the summary then says when it began and how it was met, in numbers
 (agreement, packed bodies around the point, or the predicted noise floor).
 """
@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .applies import Validity, judge
 from .kernels import nearest_centre_gap
 from .keynumbers import summary_html
 from .laws import HOLD_TIME, Condition, Group
@@ -117,6 +118,8 @@ class Summary(Mapping[str, Any]):
     final_headings: list[Any]
     initial_centroid: list[float] | None
     final_centroid: list[float] | None
+    # the mean of the law's driven points (look-ahead points) at the end: where they met when `converged`, only
+    # their centroid when not (None for a law that drives headings)
     final_meeting_point: list[float] | None
     predicted_consensus: list[float] | None
     final_spread: float
@@ -162,6 +165,11 @@ class Summary(Mapping[str, Any]):
     def __len__(self) -> int:
         return len(self.to_dict())
 
+    def __repr__(self) -> str:
+        """Short: the world, the law and the result line (`to_dict()` or `summary["key"]` for every number)."""
+        return f"<Summary {self.world!r}, {self.law or '?'} law, {self.robots} robots, t = {self.sim_time:g} s: " \
+               f"{self.result_line()}>"
+
     def html(self) -> str:
         """The key numbers (with units) as a small HTML table: what Jupyter shows for a result."""
         return summary_html(self, title=self.world)
@@ -181,6 +189,7 @@ class Metrics:
         self.view = view
         self.since: float | None = None  # when the condition last became true (s)
         self.last = Condition(False, "not yet measured")
+        self.validity = Validity(view)  # saturation and filter activity per step: whether the theory applies
 
     def restart(self) -> None:
         """Convergence is timed again from now (after a live change)."""
@@ -199,7 +208,8 @@ class Metrics:
         return self.view.disagreement()
 
     def __call__(self, view: StateView) -> None:
-        self.last = view.law.condition(view.group())
+        self.validity.update(view)
+        self.last = view.law.quantity.condition(view.group())
         if "disagreement" in self.last.numbers:
             view.keep_disagreement(self.last.numbers["disagreement"])
         if self.last.holds:
@@ -236,7 +246,7 @@ class Metrics:
         centred = poses[:, :2] - poses[:, :2].mean(axis=0) if count else np.zeros((0, 2))
         spread = float(np.hypot(centred[:, 0], centred[:, 1]).max()) if count else 0.0
         base = cluster_base_radius(count, sim.radius, world.safety.margin, sim.safety_enabled)
-        measured = {"final_meeting_point": None, "heading_error_final": None, **law.measured(group)}
+        measured = {"final_meeting_point": None, "heading_error_final": None, **law.quantity.measured(group)}
         converged = self.converged
         condition = self.last
         how = condition.how
@@ -261,8 +271,8 @@ class Metrics:
             start_clearance=_finite(sim.start_clearance),
             min_clearance_after_start=_finite(sim.clearance_after_start),
             safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
-            disagreement_final=_significant(law.disagreement(group)),
-            predictions=dict(sim.theory), measured_rate=self.measured_rate(),
+            disagreement_final=_significant(law.quantity.disagreement(group)),
+            predictions={**sim.theory, **judge(sim, self.validity, sim.theory)}, measured_rate=self.measured_rate(),
             delay_effective=round(sim.delay_steps * world.sim.control_dt, 9),
             period_effective=round(sim.period_steps * world.sim.control_dt, 9),
             converged=converged,

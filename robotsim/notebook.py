@@ -47,6 +47,9 @@ def show(world: Any, *, duration: float | None = None, width: int = 640, height:
     The clip is small (640 x 368 px by default) so it embeds well; no file is left behind.
     """
     from .config import load
+    from .render import headless
+
+    headless()  # the clip is drawn off-screen
     from .scene import make_renderer, video_observer
     from .simulation import Simulation
     from .video import VideoWriter, even_size
@@ -61,7 +64,7 @@ def show(world: Any, *, duration: float | None = None, width: int = 640, height:
         path = Path(folder) / "clip.mp4"
         writer = VideoWriter(path, width, height, world.render.fps)
         try:
-            result = sim.run(duration, observers=[video_observer(writer, renderer, world)])
+            result = sim.run(until=duration, observers=[video_observer(writer, renderer, world)])
             writer.close()
         except BaseException:
             writer.abort()

@@ -74,11 +74,12 @@ class Simulation:
         self.safety_range_warning = safety_range_warning(world, self.safety_range)
         arena = world.arena
         self.delay_steps, self.period_steps = delay_steps(world), period_steps(world)
+        self._substeps = world.sim.substeps  # physics steps per control step (fixed by the world)
         self.sensor = Sensor(
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
             obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
-            delay_steps=self.delay_steps, dropout=world.sensing.dropout)
+            delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps)
         # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
         self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
@@ -293,7 +294,7 @@ class Simulation:
                                                                       robots.max_turn_rate)
         t4 = clock()
         actuate, physics, record = t4 - t3, 0.0, 0.0
-        for _ in range(sim.substeps):
+        for _ in range(self._substeps):
             a = clock()
             self.physics.command(robots.speed_command, robots.turn_command, sim.dt)  # aimed from this state
             b = clock()
@@ -355,11 +356,25 @@ class Simulation:
             return rotate(u, wrap_angle(held_headings - headings))
         return u.copy()
 
-    def run(self, duration: float | None = None, *, observers: Iterable[Observer] = (),
+    def run(self, until: float | None = None, *, duration: float | None = None,
+            observers: Iterable[Observer] = (),
             progress: Callable[[int, int], None] | None = None) -> Result:
-        """Run to `duration` (default world.sim.duration); observers get `self.view` after every control step."""
-        duration = self.world.sim.duration if duration is None else duration
-        total = int(round(duration / self.world.sim.control_dt))
+        """Run TO sim time `until` s (default world.sim.duration), or FOR `duration` more seconds from now.
+
+        `run()` after 100 steps of a 30 s world ends at t = 30 s; `run(duration=30)` at t = 31 s. An `until` at or
+        before the current time takes no step. Observers get `self.view` once before the first step and after every
+        control step; `progress(done, total)` after every step.
+        """
+        control_dt = self.world.sim.control_dt
+        if until is not None and duration is not None:
+            raise ValueError("run: give until (a sim time to run to) or duration (seconds to run for), not both")
+        if duration is not None:
+            if not duration >= 0:
+                raise ValueError(f"run: duration must be >= 0 s, got {duration}")
+            total = int(round(duration / control_dt))
+        else:
+            end = self.world.sim.duration if until is None else until
+            total = max(0, int(round((end - self.time) / control_dt)))
         observers = list(observers)
         for observer in observers:
             observer(self.view)

@@ -387,7 +387,7 @@ class StateView:
         """The law's disagreement now (its unit: m or rad), once per state."""
         cache = self._source.robots.cache
         if cache.disagreement is None:
-            cache.disagreement = self._source.law.disagreement(self.group())
+            cache.disagreement = self._source.law.quantity.disagreement(self.group())
         return cache.disagreement
 
     def keep_disagreement(self, value: float) -> None:
@@ -396,7 +396,7 @@ class StateView:
 
     def driven(self) -> np.ndarray:
         """What the law drives now: (N, 2) points (m) or (N,) values."""
-        return self._source.law.driven(self.group())
+        return self._source.law.quantity.driven(self.group())
 
 
 Observer = Callable[[StateView], None]  # what Simulation.run calls after every control step

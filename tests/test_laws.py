@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from robotsim.cli import main
-from robotsim.config import ConfigError, loads
+from robotsim.config import ConfigError, load, loads
 from robotsim.laws import HEADINGS, Law, Parameter, available, edge_sum, register, relative_points
 from robotsim.laws import registry
 from robotsim.simulation import Simulation
@@ -144,15 +144,29 @@ BAD = {
     "no name": ('kind = "plugin:Nope"', "controller.kind: law 'plugin:Nope': module plugin has no 'Nope'; did you "
                                        "mean 'plugin:Nop'?"),
     "import error": ('kind = "broken:Law"', "controller.kind: law 'broken:Law': importing broken failed: "
-                                           "ZeroDivisionError: division by zero"),
+                                           "ZeroDivisionError: division by zero (broken.py:1 in <module>)"),
     "wrong parameter": ('kind = "plugin:Nop"\nsize = -1.0', "controller.size: must be > 0, got -1"),
     "step raises": ('kind = "plugin:Raises"', "controller.kind: law 'plugin:Raises': step raised KeyError: 'oops' "
-                                             "(t = 0 s)"),
+                                             "(plugin.py:12 in step, t = 0 s)"),
     "wrong shape": ('kind = "plugin:Shape"', "controller.kind: law 'plugin:Shape': step must return an (N, 2) = "
                                             "(3, 2) array, got shape (3,)"),
     "non-finite": ('kind = "plugin:Nan"', "controller.kind: law 'plugin:Nan': step returned non-finite values "
                                          "(t = 0.5 s)"),
+    "no super().__init__": ('kind = "plugin:NoSuper"', "controller.kind: law 'plugin:NoSuper': NoSuper.__init__ does "
+                            "not call super().__init__(context) (Law's own set-up: context, gain, lookahead, leader, "
+                            "targets are not set)"),
+    "kind as a string": ('kind = "kinds:Law"', "controller.kind: law 'kinds:Law': importing kinds failed: TypeError: "
+                         "Parameter('umax'): kind 'float' is not one of float, int, bool, str or \"vectors\"; did you "
+                         "mean float (the type, without quotes)? (kinds.py:5 in Mine)"),
+    "default out of bounds": ('kind = "bounds:Law"', "controller.kind: law 'bounds:Law': importing bounds failed: "
+                              "ValueError: Parameter('umax'): the default -1.0 is not >= 0 (bounds.py:5 in Mine)"),
 }
+KINDS = """from robotsim.laws import Law, Parameter
+
+
+class Mine(Law):
+    parameters = (Parameter("umax", "float", 1.0, "m/s", "top speed"),)
+"""
 PLUGIN = '''import numpy as np
 from robotsim.laws import Law, Parameter
 
@@ -173,24 +187,96 @@ class Shape(Nop):
 class Nan(Nop):
     def step(self, m, time):
         return np.full((m.count, 2), np.nan if time >= 0.5 else 0.0)
+
+class NoSuper(Nop):
+    def __init__(self, context):
+        self.size = context.params["size"]
 '''
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_a_bad_plugin_is_one_line_exit_2_nothing_written(case, tmp_path, capsys, monkeypatch):
     controller, message = BAD[case]
-    (tmp_path / "plugin.py").write_text(PLUGIN)
-    (tmp_path / "broken.py").write_text("x = 1 / 0\n")
+    write_plugins(tmp_path)
     world = write_world(tmp_path, controller)
     out = tmp_path / "out"
     monkeypatch.chdir(tmp_path)
-    for module in ("plugin", "broken"):
+    for module in ("plugin", "broken", "kinds", "bounds"):
         monkeypatch.delitem(sys.modules, module, raising=False)
     code = main(["run", str(world), "-o", str(out / "w.mp4"), "--summary", str(out / "w.json"), "-q"])
     err = capsys.readouterr().err
     assert code == 2
     assert err == f"{world}: {message}\n"
     assert not out.exists() or not any(out.iterdir())
+    if case not in ("step raises", "wrong shape", "non-finite"):  # what a check finds without running
+        assert main(["check", str(world), "-q"]) == 2
+        assert capsys.readouterr().err == f"{world}: {message}\n"
+
+
+def write_plugins(folder):
+    (folder / "plugin.py").write_text(PLUGIN)
+    (folder / "broken.py").write_text("x = 1 / 0\n")
+    (folder / "kinds.py").write_text(KINDS)
+    (folder / "bounds.py").write_text(KINDS.replace('"float", 1.0, "m/s", "top speed"',
+                                                          'float, -1.0, "m/s", "top speed", minimum=0.0'))
+
+
+def test_a_users_step_error_keeps_its_traceback_for_python_and_with_verbose(tmp_path, capsys, monkeypatch):
+    """From Python the law's own exception is the LawError's cause, traceback and all; `run --verbose` prints
+    that traceback before the one line, which names the user's file, line and function."""
+    import traceback
+
+    from robotsim.laws import LawError
+
+    write_plugins(tmp_path)
+    world = write_world(tmp_path, 'kind = "plugin:Raises"')
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delitem(sys.modules, "plugin", raising=False)
+    sim = Simulation(loads(world.read_text(), source=str(world)))
+    with pytest.raises(LawError) as info:
+        sim.run(0.1)
+    cause = info.value.__cause__
+    assert isinstance(cause, KeyError)
+    last = traceback.extract_tb(cause.__traceback__)[-1]
+    assert (os.path.basename(last.filename), last.lineno, last.name) == ("plugin.py", 12, "step")
+    line = f"{world}: controller.kind: law 'plugin:Raises': step raised KeyError: 'oops' (plugin.py:12 in step, t = 0 s)"
+    assert main(["run", str(world), "--no-video", "--summary", str(tmp_path / "s.json"), "-q", "--verbose"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback (most recent call last):") and 'raise KeyError("oops")' in err
+    assert err.splitlines()[-1] == line
+    assert main(["run", str(world), "--no-video", "--summary", str(tmp_path / "s.json"), "-q"]) == 2
+    assert capsys.readouterr().err == line + "\n"  # without --verbose: the one line
+
+
+def test_a_parameter_is_checked_where_the_law_is_defined():
+    with pytest.raises(ValueError, match=r"^Parameter\('share'\): the default 2.0 is not <= 1$"):
+        Parameter("share", float, 2.0, maximum=1.0)
+    with pytest.raises(ValueError, match=r"the default 'fast' is not one of slow, steady"):
+        Parameter("pace", str, "fast", choices=("slow", "steady"))
+    with pytest.raises(TypeError, match=r"kind 'int' is not one of .* did you mean int \(the type"):
+        Parameter("hops", "int", 1)
+    with pytest.raises(ValueError, match=r"law Twice: parameter 'size' is declared twice"):
+        type("Twice", (Law,), {"parameters": (Parameter("size", float, 1.0), Parameter("size", float, 2.0))})
+    with pytest.raises(ValueError, match=r"law Common: parameter 'gain' is a common \[controller\] key"):
+        type("Common", (Law,), {"parameters": (Parameter("gain", float, 1.0),)})
+
+
+def test_laws_describes_a_module_law_and_lists_a_plugin_that_cannot_load(tmp_path, capsys, monkeypatch):
+    write_plugins(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delitem(sys.modules, "plugin", raising=False)
+    assert main(["laws", "plugin:Nop"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("plugin:Nop: Stands still.\n") and "  size (float [> 0]) = 1.0 m: unused" in out
+    assert main(["laws", "plugin:Nopp"]) == 2
+    assert capsys.readouterr().err == ("robotsim laws: law 'plugin:Nopp': module plugin has no 'Nopp'; did you mean "
+                                       "'plugin:Nop'?\n")
+    points = {"test_broken": EntryPoint(name="test_broken", value="robotsim_no_such_module:X",
+                                        group=registry.ENTRY_POINT_GROUP)}
+    monkeypatch.setattr(registry, "_entry_points", lambda: points)
+    assert main(["laws", "-q"]) == 0
+    assert ("test_broken: cannot be loaded (entry point robotsim_no_such_module:X: loading failed: "
+            "ModuleNotFoundError: No module named 'robotsim_no_such_module')") in capsys.readouterr().out
 
 
 def test_the_example_runs_end_to_end_from_another_directory(tmp_path):
@@ -203,11 +289,14 @@ def test_the_example_runs_end_to_end_from_another_directory(tmp_path):
     assert "converged at t = " in run.stderr and (tmp_path / "ft.mp4").stat().st_size > 10000
     summary = json.loads((tmp_path / "ft.json").read_text())
     assert summary["law"] == "finite_time" and summary["converged"]
-    predicted, final = np.array(summary["predicted_meeting_point"]), np.array(summary["final_meeting_point"])
-    assert np.hypot(*(final - predicted)) < 0.03  # m: they meet at the linear law's predicted point
+    # a law that declares no linear gain gets no linear prediction (robotsim.theory.declared_gain)
+    assert summary["theory_applies"] is False and "predicted_meeting_point" not in summary
+    assert summary["predicted_rate"] is None
     analyze = subprocess.run([sys.executable, "-m", "robotsim", "analyze", str(world)], cwd=tmp_path, env=env,
                              capture_output=True, text=True)
-    assert analyze.returncode == 0 and "look-ahead point (m)" in analyze.stdout
+    assert analyze.returncode == 0 and "declares no gain" in analyze.stdout
+    analyze_json = json.loads(subprocess.run([sys.executable, "-m", "robotsim", "analyze", str(world), "--json"],
+                                             cwd=tmp_path, env=env, capture_output=True, text=True).stdout)
     plot = subprocess.run([sys.executable, "-m", "robotsim", "plot", "ft.npz", "-q"], cwd=tmp_path, env=env,
                           capture_output=True, text=True)
     assert plot.returncode == 0 and (tmp_path / "ft.png").stat().st_size > 10000
@@ -215,8 +304,18 @@ def test_the_example_runs_end_to_end_from_another_directory(tmp_path):
     # decay at the predicted rate would take, and each decade goes faster than the one before
     log = np.load(tmp_path / "ft.npz")
     t, d = log["time"], log["disagreement"]
+    # odd edge terms on an undirected graph: they meet at the average of the initial look-ahead points
+    start = log["poses"][0]
+    lookahead = load(world).lookahead
+    average = (start[:, :2] + lookahead * np.column_stack((np.cos(start[:, 2]), np.sin(start[:, 2])))).mean(axis=0)
+    assert np.hypot(*(np.array(summary["final_meeting_point"]) - average)) < 0.03  # m
     reached = [float(t[np.argmax(d < d[0] * 10.0 ** -k)]) for k in (1, 2, 3, 4)]
-    linear = np.log(1e4) / -summary["predicted_rate"]
+    from robotsim.theory import predicted_rate
+
+    w = load(world)  # the linear law's rate on the same graph and gain, as the world runs
+    rate = predicted_rate(np.linalg.eigvals(np.array(analyze_json["laplacian"])), w.controller.gain, w.sim.control_dt,
+                          latency=w.sim.dt)
+    linear = np.log(1e4) / -rate
     assert reached[-1] < 0.5 * linear
     steps = np.diff([0.0] + reached)
     assert steps[2] < steps[0] and steps[3] < steps[0]
@@ -227,8 +326,12 @@ def test_a_symmetric_graph_written_directed_gets_its_delay_bound_in_the_run_summ
 
     world = loads(world_text(graph='kind = "complete"\ndirected = true', safety="enabled = false"), source="d.toml")
     summary = Simulation(world).summary()
-    assert summary["delay_bound"] == pytest.approx(0.5236, abs=1e-4)  # pi / (2 * 3) for 3 robots, gain 1
-    assert analyze_world(world)["delay_bound"] == pytest.approx(summary["delay_bound"])
+    # pi / (2 * 3) for 3 robots, gain 1, in continuous time; the discrete-time bound a little below it
+    assert summary["delay_bound_continuous"] == pytest.approx(0.5236, abs=1e-4)
+    assert 0.45 < summary["delay_bound"] < summary["delay_bound_continuous"]
+    analyzed = analyze_world(world)
+    assert analyzed["delay_bound"] == pytest.approx(summary["delay_bound"])
+    assert analyzed["delay_bound_continuous"] == pytest.approx(summary["delay_bound_continuous"])
 
 
 @pytest.mark.parametrize("safety", ["enabled = false", "enabled = true\nmargin = 0.1"])
@@ -298,6 +401,8 @@ assert not any(name in sys.modules for name in ("networkx", "pymunk", "pygame", 
 
 
 def test_pictures_draw_what_the_law_drives_and_the_predicted_point_on_top(tmp_path):
+    import dataclasses
+
     from robotsim import logs
     from robotsim.plots import figure
     from robotsim.scene import make_renderer, scene_of
@@ -315,14 +420,14 @@ def test_pictures_draw_what_the_law_drives_and_the_predicted_point_on_top(tmp_pa
     assert star.get_zorder() > max(line.get_zorder() for line in paths.get_lines() if line is not star)
     np.testing.assert_allclose(star.get_xydata()[0], result.summary["predicted_meeting_point"])
     scene = scene_of(sim)  # the video: the same points, and the predicted point as the target
-    np.testing.assert_allclose(scene["points"], sim.driven())
-    assert scene["target"] == tuple(result.summary["predicted_meeting_point"])
+    np.testing.assert_allclose(scene.points, sim.driven())
+    assert scene.target == tuple(result.summary["predicted_meeting_point"])
     renderer = make_renderer(world, 320, 192)
-    with_points = renderer.frame(sim.poses, sim.radius, **scene)
-    without = renderer.frame(sim.poses, sim.radius, **{**scene, "points": None})
+    with_points = renderer.frame(scene)
+    without = renderer.frame(dataclasses.replace(scene, points=None))
     assert (with_points != without).any()
     small = Simulation(loads(world_text(), source="w.toml"))  # look-ahead inside the bodies: no dots
-    assert scene_of(small)["points"] is None
+    assert scene_of(small).points is None
 
 
 def test_installed_package_entry_point_found_without_patching(tmp_path):
@@ -352,6 +457,7 @@ def test_installed_package_entry_point_found_without_patching(tmp_path):
     assert ran.returncode == 0, ran.stderr
     summary = json.loads((tmp_path / "s.json").read_text())
     assert all(h != 0 for h in summary["final_headings"])
+    assert summary["law"] == "ep_spin"  # the name it was installed under (the class has none of its own)
 
 
 def test_condition_formats_its_sentence_once_and_only_when_read():
@@ -376,6 +482,6 @@ def test_convergence_test_formats_no_message_per_step(world):
     for _ in range(30):
         sim.step()
         lasts.append(sim.metrics.last)
-    assert all(c._how is None for c in lasts[:-1])  # never formatted
+    assert not any(c.formatted for c in lasts[:-1])  # never formatted
     summary = sim.summary()
     assert summary["convergence"].startswith(lasts[-1].how) and lasts[-1].how

@@ -254,7 +254,7 @@ def test_the_convergence_test_reads_the_laws_quantity_every_step(world):
         if law.quantity.points:
             assert numbers["disagreement"] == pytest.approx(
                 rms(lookahead_points(np.array(sim.poses), sim.lookahead)), rel=1e-12, abs=1e-15)
-        assert sim.disagreement() == law.disagreement(sim.view.group())
+        assert sim.disagreement() == law.quantity.disagreement(sim.view.group())
 
 
 def test_lookahead_points_from_the_compass_are_the_points_from_the_headings():
@@ -268,22 +268,26 @@ def test_lookahead_points_from_the_compass_are_the_points_from_the_headings():
 
 
 def test_a_law_with_its_own_condition_or_driven_quantity_is_judged_by_them():
-    from robotsim.laws import Condition, register
+    from robotsim.laws import Condition, Quantity, register
     from robotsim.laws.rendezvous import Rendezvous
 
-    class OwnCondition(Rendezvous):
-        name = "own_condition_for_the_step_test"
+    class Centres(Quantity):  # a judge of the centres instead of the look-ahead points
+        def driven(self, group):
+            return group.poses[:, :2].copy()
 
+    class OwnCondition(Centres):
         def condition(self, group):  # noqa: ARG002 - the method's signature
             return Condition(False, "mine")
 
     class OwnDriven(Rendezvous):
         name = "own_driven_for_the_step_test"
+        quantity = Centres("centre", "m", points=True)
 
-        def driven(self, group):
-            return group.poses[:, :2].copy()
+    class OwnJudge(Rendezvous):
+        name = "own_condition_for_the_step_test"
+        quantity = OwnCondition("centre", "m", points=True)
 
-    for cls in (OwnCondition, OwnDriven):
+    for cls in (OwnJudge, OwnDriven):
         register(cls)
         text = (WORLDS / "paper_fig9_rendezvous.toml").read_text().replace('kind = "rendezvous"',
                                                                              f'kind = "{cls.name}"', 1)
@@ -291,7 +295,7 @@ def test_a_law_with_its_own_condition_or_driven_quantity_is_judged_by_them():
         for _ in range(5):
             sim.step()
         assert isinstance(sim.law, cls)
-        if cls is OwnCondition:
+        if cls is OwnJudge:
             assert sim.metrics.last.how == "mine"
         else:
             assert sim.metrics.last.numbers["disagreement"] == pytest.approx(rms(np.array(sim.poses[:, :2])),

@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..actuation import unicycle_to_point
-from .base import HEADINGS, Law, LawContext, Parameter
+from .base import Law, LawContext, Parameter
 from .common import edge_sum
+from .quantity import HEADINGS
 
 if TYPE_CHECKING:
     from ..sensing import Measurements
@@ -35,6 +36,10 @@ class Flocking(Law):
     def __init__(self, context: LawContext) -> None:
         super().__init__(context)
         self.speed = float(context.params["speed"])  # m/s
+
+    def consensus_gain(self) -> float | None:
+        """It runs x' = -gain L x on what it drives (speed bounds aside)."""
+        return self.gain
 
     def step(self, m: Measurements, time: float) -> np.ndarray:  # noqa: ARG002 - Law.step's signature
         turn = self.gain * edge_sum(m, m.weight * m.relative_heading)

@@ -27,8 +27,9 @@ import numpy as np
 
 from .._lazy import kernels as _kernels
 from ..geometry import rotate
-from .base import POINTS, Law, LawContext
+from .base import Law, LawContext
 from .common import bounded_edge_terms, edge_sum, relative_points
+from .quantity import POINTS
 
 if TYPE_CHECKING:
     from ..sensing import Measurements
@@ -56,6 +57,10 @@ class Rendezvous(Law):
         self.rate: np.ndarray | None = None  # (N, 2) m/s, the estimate's velocity last step, own body frame
         self.time: float | None = None  # s, when the estimates were last moved
         self.targets: np.ndarray | None = None  # (N, 2) m, where each robot wants its centre (body frame)
+
+    def consensus_gain(self) -> float | None:
+        """It runs x' = -gain L x on what it drives (speed bounds aside)."""
+        return self.gain
 
     def restart(self, count: int) -> None:
         """Start every estimate again at its robot's centre (after robots were added, removed or moved)."""
