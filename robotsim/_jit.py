@@ -10,8 +10,8 @@ NUMBA_CACHE_DIR if set, else __pycache__ beside the sources if writable, else nu
 directory (~/.cache/numba).
 
 error_model="numpy" makes a float division by zero give inf or nan as numpy does, instead of raising (and
-keeps the check out of the inner loops). No fastmath: nothing is reassociated, so a kernel gives the same bits
-on every run of the same build, and a multiply-add is fused only where a kernel asks for it (fma, below).
+keeps the check out of the inner loops). No fastmath: nothing is reassociated and nan and inf keep their
+meaning, and the same build gives the same bits on the same kind of machine.
 """
 
 from __future__ import annotations
@@ -20,19 +20,17 @@ import functools
 import glob
 import hashlib
 import inspect
-import math
 import os
 from collections.abc import Callable
-from fractions import Fraction
 from pathlib import Path
 from typing import TypeVar, cast
 
 import numba
 import numba.core.caching
 import numba.core.registry
-import numba.extending
+import numba.core.types
 
-__all__ = ["njit", "fma", "sources_key"]
+__all__ = ["njit", "sources_key", "is_compiled", "cache_dirs"]
 
 F = TypeVar("F", bound=Callable)
 
@@ -63,10 +61,38 @@ class _PackageKeyedImpl(numba.core.caching.CompileResultCacheImpl):
         super().__init__(py_func)
 
 
+# package directory -> the directories its kernels' caches live in (numba's locator chose them; one, normally)
+_CACHE_DIRS: dict[str, set[str]] = {}
+
+
+def cache_dirs(package: str) -> set[str]:
+    """The directories the caches of `package`'s kernels (those defined so far) read and write."""
+    return set(_CACHE_DIRS.get(package, ()))
+
+
+def is_compiled(package: str) -> bool:
+    """Whether kernels of `package` (a directory) compiled from its present sources are on disk: a cache index
+    file carrying sources_key(package) exists where its kernels' caches look. False also before any kernel of
+    the package was defined (imported). One directory listing: cheap enough to ask before every run."""
+    key = f".{sources_key(package)}.nbi"
+    for directory in cache_dirs(package):
+        try:
+            names = os.listdir(directory)
+        except OSError:  # not made yet: nothing was compiled there
+            continue
+        if any(name.endswith(key) for name in names):
+            return True
+    return False
+
+
 class PackageKeyedCache(numba.core.caching.FunctionCache):
     """A kernel's disk cache, valid only for the present sources of its whole package (see the module's text)."""
 
     _impl_class = _PackageKeyedImpl
+
+    def __init__(self, py_func: Callable) -> None:
+        super().__init__(py_func)
+        _CACHE_DIRS.setdefault(_package_of(py_func), set()).add(self.cache_path)
 
     def save_overload(self, sig, data) -> None:  # type: ignore[no-untyped-def]  # numba's signature
         super().save_overload(sig, data)
@@ -86,10 +112,20 @@ class PackageKeyedCache(numba.core.caching.FunctionCache):
 
 
 class _KernelDispatcher(numba.core.registry.CPUDispatcher):
-    """numba's CPU dispatcher whose enable_caching() installs the package-keyed cache."""
+    """numba's CPU dispatcher whose enable_caching() installs the package-keyed cache, and which compiles for
+    a call from another kernel with literal argument types widened."""
 
     def enable_caching(self) -> None:
         self._cache = PackageKeyedCache(self.py_func)
+
+    def get_call_template(self, args, kws):
+        """numba's call template for a call from compiled code, for the arguments' non-literal types: a kernel
+        called with a constant, or with a loop variable that starts as one (numba types it as the constant
+        on its first pass), would otherwise compile once more for each such value (no kernel dispatches on
+        a literal)."""
+        unliteral = numba.core.types.unliteral
+        return super().get_call_template(tuple(unliteral(arg) for arg in args),
+                                          {name: unliteral(arg) for name, arg in kws.items()})
 
 
 def njit(function: F) -> F:
@@ -104,32 +140,3 @@ def njit(function: F) -> F:
     dispatcher.enable_caching()
     # a Dispatcher, called like `function`: that is what callers need to know of it
     return cast(F, dispatcher)
-
-
-def _exact_fma(a: float, b: float, c: float) -> float:
-    """a * b + c rounded once, in Python (Fraction arithmetic is exact; its float() rounds correctly)."""
-    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
-        return a * b + c
-    return float(Fraction(a) * Fraction(b) + Fraction(c))
-
-
-@numba.extending.intrinsic
-def _fma(_typingctx, _a, _b, _c):  # pragma: no cover - compiled (the arguments are numba types, unused)
-    """a * b + c rounded once (LLVM's llvm.fma: the CPU's fused multiply-add, or an exact software one).
-
-    numpy's complex product uses fused multiply-adds where the CPU has them ((a + ib)(c + id) has real part
-    fma(a, c, -(b d)) and imaginary part fma(a, d, b c)); kernels that replace such products use this, so
-    they give the same bits, and the same bits on every CPU."""
-    signature = numba.types.float64(numba.types.float64, numba.types.float64, numba.types.float64)
-
-    def codegen(_context, builder, _sig, args):
-        return builder.fma(*args)
-
-    return signature, codegen
-
-
-# With NUMBA_DISABLE_JIT=1 (to step through a kernel in a debugger) the kernels run as Python, which cannot
-# call an LLVM intrinsic: the exact Python version stands in.
-# (_fma is typed by numba as its typing function, typingctx included; to callers it takes three floats.)
-fma: Callable[[float, float, float], float] = (
-    _exact_fma if getattr(numba.config, "DISABLE_JIT", False) else cast(Callable[[float, float, float], float], _fma))
