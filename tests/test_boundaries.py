@@ -37,7 +37,7 @@ def test_delay_boundary_is_within_one_percent_of_the_margin(name, key, below, ab
 @pytest.mark.slow
 def test_per_robot_delay_boundary_is_within_one_percent_of_the_scale_margin():
     rates = []
-    for kappa in (1.885, 1.91):
+    for kappa in (1.89, 1.91):  # 0.994 and 1.007 of the margin, the delays rounded to 2 ms steps
         overrides = {f"robots[{i}].delay": round(kappa * d, 4) for i, d in enumerate(PER_ROBOT)}
         rate, summary = _late_rate("margin_per_robot.toml", overrides)
         # delay_scale_bound is the factor left on the delays as given: its inverse is where they sit in the margin
