@@ -169,10 +169,13 @@ class ProximityFaults:
             wall_offset = wall_offset + self.noise_rng.normal(0.0, self.noise, size=wall_offset.shape)
         own = positions - sensed  # each robot's own motion over the delay (zero without one)
         wall_uncertainty = NOISE_SIGMAS * self.noise + np.hypot(own[:, 0], own[:, 1]).take(wall_receiver)
+        # what the sensed robots report, for the rows kept, where a reader declared it (else still not gathered)
+        near_radius = m.radius.take(sender) if m.gathered("near_radius") else m.near_radius
+        near_max_speed = max_speed.take(sender) if m.gathered("near_max_speed") else m.near_max_speed
         return dataclasses.replace(
             m,
             near_receiver=receiver, near_relative_position=rotate_unit(offset, into),
-            near_radius=m.radius.take(sender), near_relative_heading_unit=compass.take(sender) * into,
-            near_max_speed=max_speed.take(sender),
+            near_relative_heading_unit=compass.take(sender) * into,
             wall_receiver=wall_receiver, wall_relative_position=rotate_unit(wall_offset, back.take(wall_receiver)),
-            near_uncertainty=uncertainty, wall_uncertainty=wall_uncertainty)
+            near_uncertainty=uncertainty, wall_uncertainty=wall_uncertainty, near_radius=near_radius,
+            near_max_speed=near_max_speed)

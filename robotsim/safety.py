@@ -43,7 +43,7 @@ are relaxed to max(b, 0): it may not close any gap further, and u = 0 is always 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -148,6 +148,9 @@ def safety_range_warning(world: World, safety_range: float) -> str | None:
 
 class SafetyFilter:
     """Keeps every sensed robot, wall and obstacle outside the barrier by an exact per-robot QP."""
+
+    # the Measurements report fields it reads (the sensor gathers them while the filter is on)
+    reports: ClassVar[frozenset[str]] = frozenset({"near_radius", "near_max_speed"})
 
     def __init__(self, world: World, lookahead: float | None = None, *, count: int | None = None) -> None:
         self.margin = world.safety.margin  # m

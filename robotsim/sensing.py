@@ -2,7 +2,8 @@
 
 Each robot receives, for each graph in-neighbour within sensing range, the neighbour's position relative to
 its own, in its own body frame, and the relative heading (plus what the neighbour reports of itself: its
-forward speed and its speed budget per unit edge weight). For collision avoidance it also receives the
+forward speed, turn rate and speed budget per unit edge weight, gathered only when a reader declares them:
+Law.reports, SafetyFilter.reports; REPORTS lists these fields). For collision avoidance it also receives the
 relative positions of every robot and wall surface within its safety range, graph neighbour or not.
 Nothing absolute is handed out, with one stated exception: a leader that tracks a world-fixed reference
 trajectory is given its own pose (it localises itself; followers never are).
@@ -25,7 +26,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
@@ -41,11 +42,67 @@ from .kernels import (
     wall_offsets,
 )
 from .kernels import own_motion as own_motion_kernel
+from .laws.base import REPORTS
 
 if TYPE_CHECKING:  # the KD-tree serves only queries beyond the list's cutoff: scipy loads where it is used
     from scipy.spatial import cKDTree
 
-__all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList", "own_motion"]
+__all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList", "own_motion", "NotGathered",
+           "UndeclaredReport", "REPORTS"]
+
+
+class UndeclaredReport(RuntimeError):
+    """A reader used a neighbour-report field of `Measurements` (REPORTS) that it did not declare, so the
+    sensor did not gather it."""
+
+    def __init__(self, field: str, reader: str) -> None:
+        super().__init__(f"{reader} reads Measurements.{field}, which it does not declare, so it was not "
+                         f"gathered: add {field!r} to its reports (reports = frozenset({{{field!r}}}), docs/laws.md)")
+        self.field = field
+        self.reader = reader
+
+
+class NotGathered:
+    """What a `Measurements` report field (REPORTS) holds when no reader declared it: every use of it as an
+    array (indexing, arithmetic, numpy functions, its attributes, len, iteration, truth) raises
+    UndeclaredReport naming the field; its repr, copies and pickles do not."""
+
+    __slots__ = ("field", "reader")
+
+    def __init__(self, field: str, reader: str = "the law") -> None:
+        self.field = field
+        self.reader = reader
+
+    def fail(self, *args: Any, **kwargs: Any) -> NoReturn:  # noqa: ARG002 - stands in for every array method
+        raise UndeclaredReport(self.field, self.reader)
+
+    def __getattr__(self, name: str) -> NoReturn:
+        if name.startswith("__") or name in NotGathered.__slots__:  # protocol probes (copy, pickle) are not uses
+            raise AttributeError(name)
+        self.fail()
+
+    def __repr__(self) -> str:
+        return f"<{self.field}: not gathered (undeclared)>"
+
+    def __copy__(self) -> NotGathered:
+        return self
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> NotGathered:
+        return self
+
+    def __reduce__(self) -> tuple[type[NotGathered], tuple[str, str]]:
+        return NotGathered, (self.field, self.reader)
+
+    __hash__ = object.__hash__
+
+
+for _use in ("__array__", "__array_ufunc__", "__array_function__", "__getitem__", "__len__", "__iter__",
+             "__contains__", "__bool__", "__float__", "__int__", "__index__", "__neg__", "__pos__", "__abs__",
+             "__eq__", "__ne__", "__lt__", "__le__", "__gt__", "__ge__", "__matmul__", "__rmatmul__",
+             *(f"__{side}{op}__" for op in ("add", "sub", "mul", "truediv", "floordiv", "mod", "pow", "and",
+                                            "or", "xor") for side in ("", "r"))):
+    setattr(NotGathered, _use, NotGathered.fail)
+del _use
 
 
 @dataclass(frozen=True)
@@ -63,6 +120,9 @@ class Measurements:
     weight: np.ndarray  # (E,) a_ij
     relative_position: np.ndarray  # (E, 2) m, sender minus receiver, receiver's body frame
     relative_heading_unit: np.ndarray  # (E,) complex, exp(1j (theta_sender - theta_receiver))
+    # The neighbour-report fields (REPORTS: sender_speed, sender_turn_rate, sender_budget, near_radius,
+    # near_max_speed) are gathered only when a reader declares them (Law.reports, SafetyFilter.reports);
+    # undeclared, each holds a NotGathered that raises UndeclaredReport on use.
     sender_speed: np.ndarray  # (E,) m/s, the sender's forward speed (it reports it)
     sender_turn_rate: np.ndarray  # (E,) rad/s, the sender's turn rate (it reports it)
     sender_budget: np.ndarray  # (E,) m/s, the sender's max_speed / in-degree (it reports it)
@@ -92,6 +152,11 @@ class Measurements:
     # truth (m); None: exact
     near_uncertainty: np.ndarray | None = None  # (P,)
     wall_uncertainty: np.ndarray | None = None  # (K,)
+
+    def gathered(self, name: str) -> bool:
+        """Whether the report field `name` (REPORTS) was gathered: a reader declared it (else it holds a
+        NotGathered, which raises on use)."""
+        return not isinstance(getattr(self, name), NotGathered)
 
     @property
     def edge_count(self) -> int:
@@ -377,6 +442,17 @@ class Sensor:
             if dropout > 0 and isinstance(seed_seq, np.random.SeedSequence) else rng
         self._history: np.ndarray | None = None  # (delay_steps + 1, N, 5): x, y, heading, speed, turn rate
         self._history_step = -1
+        self.reports: frozenset[str] = frozenset(REPORTS)  # the report fields gathered (declare() sets them)
+        self._absent: dict[str, NotGathered] = {}
+
+    def declare(self, reports: frozenset[str], reader: str) -> None:
+        """Gather only the report fields `reports` (of REPORTS) from now on; the others hold a NotGathered that
+        names `reader` (e.g. "law Rendezvous") when used."""
+        unknown = sorted(set(reports) - set(REPORTS))
+        if unknown:
+            raise ValueError(f"{reader}: {', '.join(unknown)} not a report field ({', '.join(REPORTS)})")
+        self.reports = frozenset(reports)
+        self._absent = {name: NotGathered(name, reader) for name in REPORTS if name not in self.reports}
 
     def robots_changed(self, count: int) -> None:  # noqa: ARG002 - the robot table's hook (state.PerRobot)
         """Robots were added or removed: the delay's past starts again from the next state (the present)."""
@@ -466,10 +542,12 @@ class Sensor:
                 and self._history.shape[1] == n:
             relative_position, heading_unit, budget, in_degree, frame_turn = self._per_robot_delay(
                 poses, receiver, sender, weight, max_speed)
-        if delayed:  # the delay ring buffer's rows are written over later: the record's own
+        reports, absent = self.reports, self._absent
+        if delayed and ("sender_speed" in reports or "sender_turn_rate" in reports):
+            # the delay ring buffer's rows are written over later: the record's own
             sensed_speeds = np.array(sensed_speeds, dtype=float)
             sensed_turn_rates = np.zeros(n) if sensed_turn_rates is None else np.array(sensed_turn_rates, dtype=float)
-        else:
+        elif not delayed:
             sensed_turn_rates = turn_rates
         if self.noise > 0 and len(receiver):
             relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
@@ -477,21 +555,31 @@ class Sensor:
         leader_pose = None
         if leader is not None and 0 <= leader < n:
             leader_pose = poses[leader].copy()
-        return Measurements.of({
+        fields: dict[str, object] = {
             "count": n,
             "receiver": receiver, "sender": sender, "weight": weight,
-            "relative_position": relative_position, "relative_heading_unit": heading_unit,
-            "sender_speed": sensed_speeds.take(sender), "sender_turn_rate": sensed_turn_rates.take(sender),
-            "sender_budget": budget.take(sender), "in_degree": in_degree,
+            "relative_position": relative_position, "relative_heading_unit": heading_unit, "in_degree": in_degree,
             "near_receiver": near_receiver, "near_relative_position": near_relative,
-            "near_radius": radius.take(near_sender), "near_relative_heading_unit": near_heading_unit,
-            "near_max_speed": max_speed.take(near_sender),
+            "near_relative_heading_unit": near_heading_unit,
             "wall_receiver": wall_receiver, "wall_relative_position": wall_relative,
             "radius": radius, "max_speed": max_speed, "max_turn_rate": max_turn_rate, "speed": speeds,
             "turn_rate": turn_rates,
             "leader": leader, "leader_pose": leader_pose, "frame_turn": frame_turn, "odometry": odometry,
             "odometry_turn": odometry_turn, "near_uncertainty": None, "wall_uncertainty": None,
-        })
+        }
+        fields.update(absent)
+        # what each neighbour reports of itself, gathered per edge or pair only when declared
+        if "sender_speed" in reports:
+            fields["sender_speed"] = sensed_speeds.take(sender)
+        if "sender_turn_rate" in reports:
+            fields["sender_turn_rate"] = (np.zeros(n) if sensed_turn_rates is None else sensed_turn_rates).take(sender)
+        if "sender_budget" in reports:
+            fields["sender_budget"] = budget.take(sender)
+        if "near_radius" in reports:
+            fields["near_radius"] = radius.take(near_sender)
+        if "near_max_speed" in reports:
+            fields["near_max_speed"] = max_speed.take(near_sender)
+        return Measurements.of(fields)
 
     def _per_robot_delay(self, poses: np.ndarray, receiver: np.ndarray, sender: np.ndarray, weight: np.ndarray,
                          max_speed: np.ndarray) -> tuple[np.ndarray, ...]:

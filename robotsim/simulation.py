@@ -85,6 +85,7 @@ class Simulation:
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
         self.robots.parts = [part for part in (self.sensor, self.proximity_faults, self.safety) if part is not None]
         self.safety_enabled = world.safety.enabled
+        self._declare_reports()
         self._held: tuple[np.ndarray, np.ndarray] | None = None  # sample and hold: (u, own headings at the sample)
         self._base_gain = self.law.gain
         self._gain_scale = 1.0  # multiplies the law's gain live (set_gain_scale)
@@ -424,9 +425,18 @@ class Simulation:
             self.robots.parts.append(self.safety)
         changed = bool(enabled) != self.safety_enabled
         self.safety_enabled = bool(enabled)
+        self._declare_reports()
         self.robots.cache.limits_changed()  # the cluster radius allows for the margin only with the filter on
         if changed:
             self.law.safety_changed(self.safety_enabled)
+
+    def _declare_reports(self) -> None:
+        """Tell the sensor which neighbour-report fields to gather: the law's `reports`, and the safety
+        filter's while it is on (the others are not gathered, and raise on use naming the law)."""
+        reports = frozenset(self.law.reports)
+        if self.safety is not None and self.safety_enabled:
+            reports |= self.safety.reports
+        self.sensor.declare(reports, f"law {type(self.law).__qualname__}")
 
     def teleport(self, index: int, position: Any, heading: float | None = None) -> None:
         """Move robot `index` to `position` (m), e.g. dragged with the mouse; the others react from here."""

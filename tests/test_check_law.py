@@ -34,6 +34,19 @@ class Linear(Law):
         return self.gain * edge_sum(m, m.weight[:, None] * relative_points(m, self.lookahead)).reshape(m.count, 2)
 
 
+class Undeclared(Linear):
+    """Adds its neighbours' reported speeds without declaring it reads them."""
+
+    def step(self, m, time):
+        return super().step(m, time) + 0.0 * edge_sum(m, m.sender_speed)[:, None]
+
+
+class Declared(Undeclared):
+    """The same, declared: it keeps every rule."""
+
+    reports = frozenset({"sender_speed"})
+
+
 class Absolute(Linear):
     """Pulls every robot towards where the group started (absolute state, read from the world)."""
 
@@ -146,6 +159,7 @@ BROKEN = {
     NoSuper: "NoSuper: NoSuper.__init__ does not call super().__init__(context) (Law's own set-up: gain, lookahead, "
              "leader, targets are not set)",
     Aliases: "Aliases: step returned an array of its measurements: return a new array",
+    Undeclared: "Undeclared: step reads m.sender_speed but does not declare it: add 'sender_speed' to its reports (",
     Rows: "Rows: after robot_added its state 'seen' has 6 rows for 7 robots",
 }
 
@@ -159,6 +173,7 @@ def test_a_broken_law_gets_the_line_of_the_rule_it_breaks(law):
 
 def test_a_law_that_keeps_the_rules_passes_and_a_value_outside_its_bounds_is_reported(monkeypatch):
     assert check_law(Linear, FIG9) == []
+    assert check_law(Declared, FIG9) == []
     assert check_law(OutOfBounds, FIG9) == []
     monkeypatch.setattr(OutOfBounds, "configure", classmethod(lambda _cls, _params, _table, _robots: {"share": 2.0}))
     assert check_law(OutOfBounds, FIG9) == ["OutOfBounds: parameter share = 2.0 is not <= 1"]

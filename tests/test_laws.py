@@ -485,3 +485,74 @@ def test_convergence_test_formats_no_message_per_step(world):
     assert not any(c.formatted for c in lasts[:-1])  # never formatted
     summary = sim.summary()
     assert summary["convergence"].startswith(lasts[-1].how) and lasts[-1].how
+
+
+class ForwardSpeeds(Law):
+    """Each robot moves at the mean reported forward speed of its neighbours (reads m.sender_speed)."""
+
+    seen: list = []
+
+    def step(self, m, time):
+        ForwardSpeeds.seen.append((m.sender.copy(), m.sender_speed.copy()))
+        mean = edge_sum(m, m.sender_speed) / np.maximum(m.in_degree, 1e-12)
+        return np.column_stack((0.1 + 0.0 * mean, np.zeros(m.count)))
+
+
+class DeclaredForwardSpeeds(ForwardSpeeds):
+    """ForwardSpeeds, declaring what it reads."""
+
+    reports = frozenset({"sender_speed"})
+
+
+def test_a_law_that_reads_an_undeclared_report_gets_one_error_naming_the_field(tmp_path, capsys):
+    register(ForwardSpeeds, name="test_forward_speeds")
+    world = write_world(tmp_path, 'kind = "test_forward_speeds"')
+    sim = Simulation(load(world))
+    with pytest.raises(Exception, match=r"law ForwardSpeeds reads Measurements.sender_speed, which it does not "
+                                        r"declare.*add 'sender_speed' to its reports") as caught:
+        sim.step()
+    assert "\n" not in str(caught.value)
+    assert main(["run", str(world), "--no-video", "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "sender_speed" in err and "reports" in err, err
+
+
+def test_a_law_that_declares_a_report_gets_each_senders_speed():
+    register(DeclaredForwardSpeeds, name="test_declared_forward_speeds")
+    sim = Simulation(loads(world_text(controller='kind = "test_declared_forward_speeds"', safety="enabled = false"),
+                           source="d.toml"), record=False)
+    checked = 0
+    for _ in range(20):
+        speeds = sim.speeds.copy()
+        ForwardSpeeds.seen.clear()
+        sim.step()
+        (sender, reported), = ForwardSpeeds.seen
+        np.testing.assert_allclose(reported, speeds[sender], rtol=0, atol=1e-12)
+        checked += int(np.count_nonzero(reported))
+    assert checked > 0
+    m = sim.measure()
+    assert m.gathered("sender_speed") and not m.gathered("sender_budget") and not m.gathered("near_radius")
+
+
+@pytest.mark.parametrize("safety", [False, True])
+def test_a_rendezvous_run_gathers_only_what_the_law_and_the_safety_filter_declare(safety):
+    from robotsim.sensing import UndeclaredReport
+
+    sim = Simulation(loads(world_text(safety=f"enabled = {str(safety).lower()}"), source="r.toml"), record=False)
+    sim.step()
+    m = sim.measure()
+    assert type(sim.law).reports == {"sender_budget"}
+    assert m.gathered("sender_budget") and len(m.sender_budget) == len(m.sender)
+    assert not m.gathered("sender_speed") and not m.gathered("sender_turn_rate")
+    assert m.gathered("near_radius") == m.gathered("near_max_speed") == safety
+    with pytest.raises(UndeclaredReport, match="Measurements.sender_turn_rate"):
+        m.sender_turn_rate * 2.0
+    with pytest.raises(UndeclaredReport, match="Measurements.sender_speed"):
+        np.minimum(m.speed[m.sender], m.sender_speed)
+    sim.set_safety(not safety)  # the filter's fields follow the switch
+    assert sim.measure().gathered("near_radius") != safety
+
+
+def test_reports_must_name_report_fields():
+    with pytest.raises(TypeError, match="reports must be a frozenset of sender_speed"):
+        type("Typo", (Law,), {"reports": frozenset({"sender_sped"}), "__doc__": "x"})

@@ -91,8 +91,8 @@ def test_a_kept_measurements_record_is_never_overwritten_by_later_steps(extra):
             now = getattr(measured, name)
             if isinstance(value, np.ndarray):
                 assert np.array_equal(now, value, equal_nan=True), name
-            else:
-                assert now == value, name
+            else:  # (a report field no reader declared is one NotGathered placeholder throughout)
+                assert now is value or now == value, name
 
 
 REPORTED = ("sender_speed", "sender_turn_rate", "sender_budget", "near_radius", "near_max_speed")
@@ -107,6 +107,8 @@ def test_what_neighbours_report_reads_the_same_steps_later(extra):
     what a twin run's records read at once gave: the arrays they come from are never written into (under
     delay, the ring buffer's rows are)."""
     eager, late = _swarm(40, extra), _swarm(40, extra)
+    for sim in (eager, late):  # every report field gathered, as if a law declared them all
+        sim.sensor.declare(frozenset(REPORTED), "test")
     read_now: list[dict] = []
     kept: list[Measurements] = []
     measure_eager, measure_late = eager.measure, late.measure

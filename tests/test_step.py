@@ -13,7 +13,7 @@ from robotsim.config import loads
 from robotsim.geometry import rotate, unit_complex, wrap_angle
 from robotsim.laws import lookahead_points
 from robotsim.physics import clearance
-from robotsim.sensing import Measurements, NeighbourList
+from robotsim.sensing import REPORTS, Measurements, NeighbourList
 
 from conftest import WORLDS, ring30_steps
 
@@ -40,6 +40,7 @@ def test_measurements_are_the_world_offsets_in_each_receivers_frame(name):
     receiver's frame, its relative heading the difference of headings, and what the sender reports its own
     speed and budget; every proximity row is a robot within the safety range, likewise turned."""
     sim = robotsim.Simulation(robotsim.load_world(WORLDS / f"{name}.toml"), record=False)
+    sim.sensor.declare(frozenset(REPORTS), "test")  # every report field gathered, as if a law declared them all
     checked = 0
     for _ in range(40):
         sim.step()

@@ -9,7 +9,9 @@ A law is a subclass of `Law`. Its class declares
   simulation knowing what they mean;
 - `quantity`: its judge (robotsim.laws.quantity): what it drives to agreement and how a run is judged on it
   (disagreement, convergence condition, prediction). The law itself never judges;
-- `hold_in_world_frame` and `has_leader`, what the loop and the world file need to know of it.
+- `hold_in_world_frame` and `has_leader`, what the loop and the world file need to know of it;
+- `reports`: which of the neighbour-report fields of `Measurements` (REPORTS) its `step` reads; the sensor
+  gathers only declared ones, and an undeclared one raises on use, naming the field.
 An instance is built once per simulation, `Law(context)`, and its `step(measurements, time)` returns the
 (N, 2) body-frame velocity of each robot's look-ahead point (robotsim.actuation maps it to v, omega). `step`
 sees `Measurements` (relative, body-frame) and its own state only, never absolute poses. What the loop reads
@@ -36,9 +38,13 @@ if TYPE_CHECKING:
     from ..sensing import Measurements
     from ..world import RobotSpec, World
 
-__all__ = ["Law", "Parameter", "LawContext", "ControllerTable", "Trajectory", "COMMON_KEYS", "PARAMETER_KINDS"]
+__all__ = ["Law", "Parameter", "LawContext", "ControllerTable", "Trajectory", "COMMON_KEYS", "PARAMETER_KINDS",
+           "REPORTS"]
 
 COMMON_KEYS = ("kind", "gain", "lookahead", "period")  # [controller] keys every law has
+# The Measurements fields of what each neighbour reports of itself, gathered per edge (sender_) or proximity
+# pair (near_) only for the readers that declare them (Law.reports): most laws read none.
+REPORTS = ("sender_speed", "sender_turn_rate", "sender_budget", "near_radius", "near_max_speed")
 PARAMETER_KINDS = (float, int, bool, str, "vectors")
 _KIND_NAMES = {"float": float, "int": int, "bool": bool, "str": str}
 
@@ -167,6 +173,7 @@ class Law:
     # with [controller] period: hold the look-ahead point's world velocity (position laws) or (v, omega)
     hold_in_world_frame: ClassVar[bool] = True
     has_leader: ClassVar[bool] = False  # the law reads [controller] leader and [leader] trajectory
+    reports: ClassVar[frozenset[str]] = frozenset()  # the REPORTS fields its step reads (only those are gathered)
     # ------------------------------------------------------------------ read by the loop, per instance
     quantity: Quantity = POINTS  # the judge; a class attribute, or set per instance (e.g. by mode)
     reference: Trajectory | None = None  # the leader's reference, drawn in pictures; None: no reference
@@ -202,6 +209,11 @@ class Law:
         if not isinstance(quantity, Quantity):
             raise TypeError(f"{where}: quantity must be a robotsim.laws.Quantity (POINTS, HEADINGS or your own), "
                             f"got {quantity!r}")
+        reports: Any = cls.reports
+        if isinstance(reports, (set, tuple, list)):
+            cls.reports = reports = frozenset(reports)
+        if not isinstance(reports, frozenset) or not reports <= set(REPORTS):
+            raise TypeError(f"{where}: reports must be a frozenset of {', '.join(REPORTS)}, got {reports!r}")
         for flag in ("hold_in_world_frame", "has_leader"):
             if not isinstance(getattr(cls, flag), bool):
                 raise TypeError(f"{where}: {flag} must be True or False, got {getattr(cls, flag)!r}")

@@ -223,7 +223,7 @@ class _Stepper:
         """One step's measurements of the current poses (odometry since the last call), `edges` random (with
         a robot that senses no one) or none."""
         from ..geometry import to_body_frame
-        from ..sensing import Measurements
+        from ..sensing import Measurements, NotGathered
 
         n, rng, poses = self.count, self.rng, self.poses
         degree = rng.integers(0, min(NEIGHBOURS, n - 1) + 1, n) if edges == "random" and n > 1 else np.zeros(n, int)
@@ -246,18 +246,23 @@ class _Stepper:
             moved = to_body_frame(poses[:, :2] - self.previous[:, :2], self.previous[:, 2])
             odometry = np.column_stack((moved, np.angle(np.exp(1j * (poses[:, 2] - self.previous[:, 2])))))
         leader = self.law.leader if 0 <= self.law.leader < n else None
+        # what the neighbours report, for the fields the law declares (the others are not gathered, as in a run)
+        reports: dict[str, Any] = {"sender_speed": speed[sender], "sender_turn_rate": turn_rate[sender],
+                                   "sender_budget": budget[sender], "near_radius": self.radius[near_sender],
+                                   "near_max_speed": self.max_speed[near_sender]}
+        for name in reports:
+            if name not in type(self.law).reports:
+                reports[name] = NotGathered(name, f"law {type(self.law).__qualname__}")
         return Measurements(
             count=n, receiver=receiver, sender=sender, weight=weight, relative_position=relative,
-            relative_heading_unit=heading_unit, sender_speed=speed[sender], sender_turn_rate=turn_rate[sender],
-            sender_budget=budget[sender], in_degree=in_degree, near_receiver=near_receiver.copy(),
-            near_relative_position=relative.copy(),
-            near_radius=self.radius[near_sender], near_relative_heading_unit=np.exp(
+            relative_heading_unit=heading_unit, in_degree=in_degree, near_receiver=near_receiver.copy(),
+            near_relative_position=relative.copy(), near_relative_heading_unit=np.exp(
                 1j * (poses[near_sender, 2] - poses[near_receiver, 2])),
-            near_max_speed=self.max_speed[near_sender], wall_receiver=np.zeros(0, np.intp),
+            wall_receiver=np.zeros(0, np.intp),
             wall_relative_position=np.zeros((0, 2)), radius=self.radius.copy(), max_speed=self.max_speed.copy(),
             max_turn_rate=self.max_turn_rate.copy(), speed=speed, turn_rate=turn_rate, leader=leader,
             leader_pose=None if leader is None else poses[leader].copy(), odometry=odometry,
-            odometry_turn=None if odometry is None else np.exp(1j * odometry[:, 2]))
+            odometry_turn=None if odometry is None else np.exp(1j * odometry[:, 2]), **reports)
 
     def advance(self) -> None:
         """The robots move a little (what the odometry of the next measurements reports)."""
@@ -274,9 +279,14 @@ class _Stepper:
         try:
             u = law.step(mine, self.time)
         except Exception as exc:
+            from ..sensing import UndeclaredReport
             from .registry import user_frame
 
             at = user_frame(exc, type(law))
+            if isinstance(exc, UndeclaredReport):
+                self.problems.add("reports", f"step reads m.{exc.field} but does not declare it: add "
+                                             f"{exc.field!r} to its reports ({at or 'its step'})")
+                return None
             self.problems.add("raises", f"step raised {type(exc).__name__}: {exc} ({at + ', ' if at else ''}"
                                         f"{self.phase}{m.count} robots, {m.edge_count} edges, t = {self.time:g} s)")
             return None
@@ -387,6 +397,8 @@ def _fields(m: Measurements) -> Iterator[tuple[str, Any]]:
 
 
 def _same(a: Any, b: Any) -> bool:
+    if a is b:  # (a field not gathered is the same placeholder in every copy)
+        return True
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape and \
             bool(np.array_equal(a, b, equal_nan=True))

@@ -46,6 +46,7 @@ def bounded_edge_terms(m: Measurements, differences: np.ndarray, gain: float) ->
     clipping the sum, and because the cap is symmetric the edge term is odd (sat(-z) = -sat(z)), so on an
     undirected graph sum_i u_i = 0 still holds and the group meets at the average, as in the linear law.
     In the linear regime (every |gain z_ij| <= c_ij) this is exactly u_i = gain sum_j a_ij z_ij.
+    It reads `m.sender_budget`: a law that calls it declares `reports = frozenset({"sender_budget"})`.
     """
     own_budget = np.divide(m.max_speed, m.in_degree, out=np.full(m.count, np.inf), where=m.in_degree > 0)
     cap = np.minimum(own_budget[m.receiver], m.sender_budget)

@@ -198,6 +198,7 @@ class LeaderFollower(Law):
     """Leader-follower tracking (paper Sec. 3): followers run heading consensus or keep formation offsets."""
 
     name = "leader_follower"
+    reports = frozenset({"sender_speed", "sender_turn_rate"})  # formation mode feeds the neighbours' motion forward
     parameters = (
         Parameter("leader", int, 0, "", "the leader's robot number (default: the robot with role = 'leader', else 0)",
                   minimum=0),

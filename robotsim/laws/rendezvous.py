@@ -47,6 +47,7 @@ class Rendezvous(Law):
     quantity = POINTS
     state = ("offset", "rate")
     hold_in_world_frame = True  # sample and hold keeps the point's world velocity (x[k+1] = x[k] + T u[k])
+    reports = frozenset({"sender_budget"})  # bounded_edge_terms caps each edge term by both ends' budgets
 
     def __init__(self, context: LawContext) -> None:
         super().__init__(context)
