@@ -66,13 +66,6 @@ def _floats(values: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(values, dtype=np.float64)
 
 
-def _sums_columns_pairwise(values: np.ndarray) -> bool:
-    """Whether numpy's add-reduction over axis 0 of `values` (N,) or (N, k) sums each column pairwise (the
-    rows are its inner loop: one column, or columns laid out contiguously) rather than down the rows with a
-    running sum per column. The compiled helpers take the answer and sum in the same order."""
-    return values.ndim == 1 or values.shape[1] == 1 or abs(values.strides[0]) < abs(values.strides[1])
-
-
 @dataclass
 class Group:
     """The robots as an observer sees them (absolute, for metrics and pictures; never for control)."""
@@ -100,7 +93,7 @@ class Group:
             return 0.0, True
         spread, mean_speed, fastest = _kernels().spread_and_speed(
             np.asarray(self.poses, dtype=np.float64), np.asarray(self.velocities, dtype=np.float64),
-            _floats(self.max_speed), _sums_columns_pairwise(self.poses))
+            _floats(self.max_speed))
         return spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
 
@@ -214,7 +207,7 @@ class Quantity:
         if rows.shape[1] >= 8:
             raise ValueError(f"quantity {self.name!r}: driven() gave {values.shape} values; it gives (N, 2) "
                              f"points or (N,) values")
-        return float(_kernels().rms_disagreement(rows, _sums_columns_pairwise(values)))
+        return float(_kernels().rms_disagreement(rows))
 
     def condition(self, group: Group) -> Condition:
         """Whether the group has met now (see `points_verdict` and `values_verdict`)."""
@@ -258,7 +251,7 @@ class LookaheadPoints(Quantity):
         compass = np.exp(1j * poses[:, 2]) if group.compass is None else group.compass
         d, spread, mean_speed, fastest = _kernels().point_condition(
             poses, np.ascontiguousarray(compass, dtype=np.complex128), float(group.lookahead),
-            np.asarray(group.velocities, dtype=np.float64), _floats(group.max_speed), _sums_columns_pairwise(poses))
+            np.asarray(group.velocities, dtype=np.float64), _floats(group.max_speed))
         return d, spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
     def disagreement(self, group: Group) -> float:
