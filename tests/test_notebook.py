@@ -56,7 +56,7 @@ def test_a_result_shows_its_key_numbers_in_a_notebook(tmp_path):
 
 def test_run_runs_to_its_end_time_or_for_a_duration_as_asked():
     """`run()` runs TO the world's duration (as the README says), `run(until=T)` to T, `run(duration=D)` for D
-    more seconds: after 100 steps of a 1 s world, run() used to end at 2 s."""
+    more seconds: after 100 steps of a 1 s world, run() ends at 1 s, not 2 s."""
     import pytest
 
     from robotsim.config import loads

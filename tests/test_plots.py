@@ -108,7 +108,7 @@ def _figure_of(short_world, tmp_path):
 
 
 def test_the_facts_box_covers_no_curve_of_the_graph_and_clearance_panel(short_world, tmp_path):
-    """The box of numbers in the graph-and-clearance panel sits above both curves (it used to hide the clearance
+    """The box of numbers in the graph-and-clearance panel sits above both curves (not over the clearance
     curve's start, which is where it is highest)."""
     _, fig = _figure_of(short_world, tmp_path)
     edges_axes, clearance_axes = fig.axes[5], fig.axes[6]

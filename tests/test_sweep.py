@@ -224,7 +224,7 @@ def test_dry_run_lists_the_runs_and_writes_nothing(tmp_path, capsys):
 
 def test_metric_names_are_checked_before_any_run_naming_where_they_came_from(tmp_path, capsys):
     """A misspelt metric in the sweep file or in --metrics: one line naming its origin, exit 2, by --dry-run too,
-    before any run and before any file (it used to surface only at --plot, after the whole sweep)."""
+    before any run and before any file, not at --plot after the whole sweep."""
     out = tmp_path / "out"
     bad_file = write_sweep(tmp_path, TINY.replace("seeds = 2", 'seeds = 2\nmetrics = ["final_sprad"]'), "bad.toml")
     for extra in (["--dry-run"], ["--serial"]):
@@ -254,8 +254,8 @@ def test_a_world_that_cannot_be_built_leaves_its_metric_names_to_the_runs(tmp_pa
 
 
 def test_a_sweep_whose_runs_failed_exits_1_and_q_still_says_so(tmp_path, capsys, monkeypatch):
-    """30 of 30 failed used to exit 0, and -q said nothing: the counts are always the last line, and any failed run
-    makes the status 1 (documented in --help)."""
+    """Every run failing is not a success: the counts are always the last line (-q too), and any failed run makes
+    the status 1 (documented in --help)."""
     from robotsim.simulation import Simulation
 
     def step(self):
@@ -810,7 +810,7 @@ def test_sigterm_mid_sweep_exits_143_and_leaves_no_worker(tmp_path):
 @pytest.mark.slow
 def test_without_bokeh_the_sweep_says_how_to_get_the_dashboard_only_when_asked(tmp_path, monkeypatch):
     """Without bokeh: silence by default, one line with --dashboard; the workers that ran are in sweep.json; and
-    no scratch folder is left in the temporary directory (Dask's dask-scratch-space used to stay)."""
+    no scratch folder is left in the temporary directory (Dask would leave its dask-scratch-space there)."""
     import tempfile
 
     import robotsim.sweep.engine as sweep_module
