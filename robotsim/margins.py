@@ -21,6 +21,7 @@ keeps every root but s = 0 in the left half plane.
 
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import dataclass
 
@@ -228,8 +229,10 @@ def _crossing_delay(a: complex, h: float, delta: float) -> float:
 def _crossing_period(a: complex, h: float, delta: float) -> float:
     """The real T at which a root of z^2 - (1 - a (T - delta)) z + a delta first reaches |z| = 1."""
 
-    def radius(T: float) -> float:
-        return float(np.abs(np.roots([1.0, -(1.0 - a * (T - delta)), a * delta])).max())
+    def radius(T: float) -> float:  # z^2 - b z + a delta = 0: roots (b +- sqrt(b^2 - 4 a delta)) / 2
+        b = 1.0 - a * (T - delta)
+        root = cmath.sqrt(b * b - 4.0 * a * delta)
+        return max(abs(b + root), abs(b - root)) / 2.0
 
     low = max(h, delta)
     if radius(low) >= 1.0:
