@@ -43,9 +43,10 @@ class Validity:
         count = sim.count
         speed = turn = active = False
         if count and len(sim.speed_command) == count:
-            # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or an edge term at its cap
+            # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or a term the law clipped
+            # (Law.saturated: the rendezvous law's edge terms at their caps)
             point_speed = np.hypot(sim.speed_command, sim.lookahead * sim.turn_command)
-            speed = bool(np.any(point_speed >= SATURATION * sim.max_speed)) or _edge_capped(sim)
+            speed = bool(np.any(point_speed >= SATURATION * sim.max_speed)) or sim.law.saturated
             turn = bool(np.any(np.abs(sim.turn_command) >= SATURATION * sim.max_turn_rate))
             self.turn_per_step = max(self.turn_per_step,
                                      float(np.abs(sim.turn_command).max()) * sim.world.sim.control_dt)
@@ -75,25 +76,6 @@ class Validity:
         if ends[k] - starts[k] < MIN_WINDOW_STEPS:
             return None
         return float(starts[k] * control_dt), float(ends[k] * control_dt)
-
-
-EDGE_CHECK_LIMIT = 2000  # robots: beyond this the per-edge speed caps are not checked (a cost every step)
-
-
-def _edge_capped(sim: StateView) -> bool:
-    """Some edge term gain |z_ij| of the look-ahead points reaches its speed cap min(max_speed / degree) of
-    the two robots (robotsim.laws.common.bounded_edge_terms), where the shipped point laws clip it."""
-    topology = sim.topology
-    if sim.count > EDGE_CHECK_LIMIT or topology.edge_count == 0 or not sim.world.controller.kind == "rendezvous":
-        return False
-    from .laws import lookahead_points
-
-    points = lookahead_points(sim.poses, sim.lookahead)
-    z = points[topology.sender] - points[topology.receiver]
-    degree = np.bincount(topology.receiver, weights=topology.weight, minlength=sim.count)
-    budget = np.divide(sim.max_speed, degree, out=np.full(sim.count, np.inf), where=degree > 0)
-    cap = np.minimum(budget[topology.receiver], budget[topology.sender])
-    return bool(np.any(sim.law.gain * np.hypot(z[:, 0], z[:, 1]) >= SATURATION * cap))
 
 
 def _share(steps: int, total: int) -> str:

@@ -2,6 +2,7 @@
 
 import shutil
 
+import numpy as np
 import pytest
 import robotsim
 from robotsim.cli import main
@@ -107,3 +108,19 @@ def test_the_report_marks_predictions_that_do_not_apply_and_shows_the_windowed_r
     assert all(r[4].startswith("theory does not apply") for r in rows.values() if r[0] != "why the linear theory "
                "does not apply")
     assert rows["why the linear theory does not apply"][4].startswith("safety filter active")
+
+
+def test_an_edge_term_at_its_cap_is_saturation_even_when_no_robot_is_at_its_speed_limit():
+    # a star: the hub's four pulls cancel, and each leaf's single term is capped at max_speed / 4 (the hub's
+    # budget), so no look-ahead point moves at max_speed, yet the law is not linear: the rendezvous law says so
+    robots = "".join(f"\n[[robots]]\nposition = [{x}, {y}]\n" for x, y in
+                     ((2.0, 2.0), (3.0, 2.0), (1.0, 2.0), (2.0, 3.0), (2.0, 1.0)))
+    text = world_text(robots=robots, robot="radius = 0.005\nmax_speed = 0.5\nmax_turn_rate = 60.0",
+                      controller='kind = "rendezvous"\ngain = 1.0\nlookahead = 0.2', graph='kind = "star"',
+                      safety="enabled = false", sim="dt = 0.01\nduration = 0.5")
+    sim = robotsim.Simulation(loads(text, source="w.toml"))
+    sim.step()
+    assert sim.law.saturated
+    assert max(np.hypot(sim.speed_command, 0.2 * sim.turn_command)) < 0.5 * 0.9
+    summary = sim.run().summary
+    assert summary["theory_applies"] is False and "speed saturated" in " ".join(summary["theory_caveats"])

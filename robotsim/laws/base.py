@@ -181,6 +181,9 @@ class Law:
     lookahead: float  # m
     leader: int  # the leader's robot number (it shifts when robots are removed), -1 for none
     targets: np.ndarray | None  # (N, 2) body-frame centre targets for the safety filter, or None
+    # True when the last step clipped a term of its linear law (a speed cap): the theory's linear model did not
+    # hold that step (robotsim.applies counts it); a law that never clips leaves it False
+    saturated: bool = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         """The class's declarations are checked where it is defined (one clear error, not a later one)."""

@@ -48,6 +48,13 @@ def bounded_edge_terms(m: Measurements, differences: np.ndarray, gain: float) ->
     In the linear regime (every |gain z_ij| <= c_ij) this is exactly u_i = gain sum_j a_ij z_ij.
     It reads `m.sender_budget`: a law that calls it declares `reports = frozenset({"sender_budget"})`.
     """
+    return capped_edge_terms(m, differences, gain)[0]
+
+
+def capped_edge_terms(m: Measurements, differences: np.ndarray, gain: float) -> tuple[np.ndarray, bool]:
+    """bounded_edge_terms, and whether any term was clipped at its cap (the law was not linear this step)."""
     own_budget = np.divide(m.max_speed, m.in_degree, out=np.full(m.count, np.inf), where=m.in_degree > 0)
     cap = np.minimum(own_budget[m.receiver], m.sender_budget)
-    return m.weight[:, None] * saturate_norm(gain * differences, cap)
+    wanted = gain * differences
+    clipped = bool(np.any(np.hypot(wanted[:, 0], wanted[:, 1]) > cap))
+    return m.weight[:, None] * saturate_norm(wanted, cap), clipped

@@ -28,7 +28,7 @@ import numpy as np
 from .._lazy import kernels as _kernels
 from ..geometry import rotate
 from .base import Law, LawContext
-from .common import bounded_edge_terms, edge_sum, relative_points
+from .common import capped_edge_terms, edge_sum, relative_points
 from .quantity import POINTS
 
 if TYPE_CHECKING:
@@ -47,7 +47,7 @@ class Rendezvous(Law):
     quantity = POINTS
     state = ("offset", "rate")
     hold_in_world_frame = True  # sample and hold keeps the point's world velocity (x[k+1] = x[k] + T u[k])
-    reports = frozenset({"sender_budget"})  # bounded_edge_terms caps each edge term by both ends' budgets
+    reports = frozenset({"sender_budget"})  # capped_edge_terms caps each edge term by both ends' budgets
 
     def __init__(self, context: LawContext) -> None:
         super().__init__(context)
@@ -79,7 +79,8 @@ class Rendezvous(Law):
     def step(self, m: Measurements, time: float) -> np.ndarray:
         if not self.estimator:
             z = relative_points(m, self.lookahead)
-            return edge_sum(m, bounded_edge_terms(m, z, self.gain)).reshape(m.count, 2)
+            terms, self.saturated = capped_edge_terms(m, z, self.gain)
+            return edge_sum(m, terms).reshape(m.count, 2)
         n = m.count
         move = False
         elapsed = 0.0  # s since the estimates were last moved
