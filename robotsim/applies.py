@@ -40,16 +40,16 @@ class Validity:
     def update(self, sim: StateView) -> None:
         """Account for the step just taken (called after it, with its commands and filter activity)."""
         self.steps += 1
-        count = sim.count
         speed = turn = active = False
-        if count and len(sim.speed_command) == count:
+        speed_command, turn_command = sim.speed_command, sim.turn_command  # each a read-only view: read once
+        if sim.count and len(speed_command) == sim.count:
             # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or a term the law clipped
             # (Law.saturated: the rendezvous law's edge terms at their caps)
-            point_speed = np.hypot(sim.speed_command, sim.lookahead * sim.turn_command)
-            speed = bool(np.any(point_speed >= SATURATION * sim.max_speed)) or sim.law.saturated
-            turn = bool(np.any(np.abs(sim.turn_command) >= SATURATION * sim.max_turn_rate))
-            self.turn_per_step = max(self.turn_per_step,
-                                     float(np.abs(sim.turn_command).max()) * sim.world.sim.control_dt)
+            speed = sim.law.saturated or bool(
+                (np.hypot(speed_command, sim.lookahead * turn_command) >= SATURATION * sim.max_speed).any())
+            turning = np.abs(turn_command)
+            turn = bool((turning >= SATURATION * sim.max_turn_rate).any())
+            self.turn_per_step = max(self.turn_per_step, float(turning.max()) * sim.world.sim.control_dt)
         if sim.safety_enabled and sim.safety_active_steps > self._active_steps:
             active = True
         self._active_steps = sim.safety_active_steps

@@ -81,6 +81,7 @@ class Rendezvous(Law):
             z = relative_points(m, self.lookahead)
             terms, self.saturated = capped_edge_terms(m, z, self.gain)
             return edge_sum(m, terms).reshape(m.count, 2)
+        self.saturated = False  # the estimates are virtual: no cap on them (the filter's changes are its own)
         n = m.count
         move = False
         elapsed = 0.0  # s since the estimates were last moved
