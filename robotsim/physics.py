@@ -202,10 +202,9 @@ class Physics:
         self._buffer.clear()
         batch.get_space_bodies(self.space, _FIELDS, self._buffer)
         # one copy of every record (command() edits the control rows of it and writes it all back), and the
-        # robots' rows picked and the headings wrapped to (-pi, pi], in one compiled pass, into arrays laid
-        # out by columns as numpy's column pick laid them out (numpy's sums over them follow the layout)
+        # robots' rows picked and the headings wrapped to (-pi, pi], in one compiled pass
         count = len(self._robot_rows)
-        poses, velocities = np.empty((3, count)).T, np.empty((3, count)).T
+        poses, velocities = np.empty((count, 3)), np.empty((count, 3))
         unpack_state(np.frombuffer(self._buffer.float_buf(), dtype=np.float64), self._state, self._robot_rows,
                      _COLUMNS, poses, velocities)
         return poses, velocities
