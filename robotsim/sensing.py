@@ -42,7 +42,7 @@ from .kernels import (
     wall_offsets,
 )
 from .kernels import own_motion as own_motion_kernel
-from .laws.base import REPORTS
+from .reports import REPORTS
 
 if TYPE_CHECKING:  # the KD-tree serves only queries beyond the list's cutoff: scipy loads where it is used
     from scipy.spatial import cKDTree

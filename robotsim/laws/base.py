@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
+from ..reports import REPORTS
 from .quantity import POINTS, Quantity
 
 if TYPE_CHECKING:
@@ -42,9 +43,6 @@ __all__ = ["Law", "Parameter", "LawContext", "ControllerTable", "Trajectory", "C
            "REPORTS"]
 
 COMMON_KEYS = ("kind", "gain", "lookahead", "period")  # [controller] keys every law has
-# The Measurements fields of what each neighbour reports of itself, gathered per edge (sender_) or proximity
-# pair (near_) only for the readers that declare them (Law.reports): most laws read none.
-REPORTS = ("sender_speed", "sender_turn_rate", "sender_budget", "near_radius", "near_max_speed")
 PARAMETER_KINDS = (float, int, bool, str, "vectors")
 _KIND_NAMES = {"float": float, "int": int, "bool": bool, "str": str}
 
