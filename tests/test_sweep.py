@@ -827,7 +827,7 @@ def test_without_bokeh_the_sweep_says_how_to_get_the_dashboard_only_when_asked(t
         outcome = run_sweep(sweep, tmp_path / out, workers=2, progress=False, info=messages.append,
                             dashboard=asked)
         assert outcome.ok == 2 and "dashboard" not in outcome.engine
-        assert any("needs bokeh: pip install" in m for m in messages) == bool(asked), messages
+        assert any("needs bokeh on this machine: pip install" in m for m in messages) == bool(asked), messages
         ran = json.loads((tmp_path / out / "sweep.json").read_text())["workers_ran"]
         assert sum(ran.values()) == 2 and all(address.startswith("tcp://127.0.0.1:") for address in ran)
         assert ran == outcome.workers_ran
