@@ -17,7 +17,7 @@ def into_receiver_frames(positions, back, compass, receiver, sender):  # pragma:
     Each pair's world offset p_sender - p_receiver (taken from `positions`) turned into its receiver's
     frame, (K, 2), and exp(1j (theta_sender - theta_receiver)), (K,): one complex product each, (x + iy)
     back[receiver] and compass[sender] back[receiver]. These are the proximity measurements; what each
-    sensed robot reports (radius, max_speed) the record gathers on first read."""
+    sensed robot reports (radius, max_speed) the sensor gathers for the readers that declare it."""
     count = receiver.shape[0]
     relative = np.empty((count, 2))
     heading = np.empty(count, dtype=np.complex128)
@@ -40,9 +40,8 @@ def graph_measurements(positions, back, compass, receiver, sender, weight, max_s
     The graph measurements of one step: into_receiver_frames' relative positions and headings (the world
     offsets taken from `positions`), the (n,) in-degrees, sum of the weights into each receiver, and each
     robot's budget max_speed_i / in-degree_i (n,), inf
-    for none. What each sender reports (speed, turn rate, budget) is not written per edge here: the record
-    gathers it on first read (robotsim.sensing.Measurements), as the rendezvous law never reads it (24 B an
-    edge of stores saved, a second pass over the edges with them).
+    for none. What each sender reports (speed, turn rate, budget) is not written per edge here: the sensor
+    gathers it per edge only for the readers that declare it (Law.reports, robotsim.reports).
 
     The in-degree of a run of edges into one receiver is summed in a register and stored at the run's end
     (a sum through memory waits for its own store every edge); a receiver met again later goes on from its
