@@ -164,7 +164,7 @@ def sampled_delay_margin(eigenvalues: np.ndarray | None, gain: float, h: float, 
         found = [(_crossing_delay(gain * lam, h, delta), lam) for lam in modes]
         value, lam = min(found, key=lambda item: item[0])
         return None if not math.isfinite(value) else Margin(value * h, complex(lam))
-    start = int((guess.value if guess else 1.0) / h) if guess else 1
+    start = int(guess.value / h) if guess else 1
     first = _first_unstable(modes, gain, h, delta, max(1, start), "delay", p)
     return None if first is None else Margin(first[0] * h, first[1])
 
