@@ -17,6 +17,11 @@ average on an undirected graph, sum p_i x_i(0) in general); every robot is then 
 group packs around it. While nothing blocks anyone, x_i = c_i and the robots follow the paper's law.
 The estimate is held in the robot's own frame, as the offset e_i = x_i - c_i, and moved with the robot's
 own odometry (Measurements.odometry): no absolute state.
+
+A camera with a narrow field of view can leave a robot with no measurement at all (its neighbours are behind
+it). With `search_turn_rate` > 0 such a robot turns in place, counter-clockwise at that rate (capped by its
+turn-rate and speed limits), to bring someone into view; as soon as it measures a neighbour it runs the law
+above again. Robots that measure someone get exactly the commands they would without it.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ import numpy as np
 
 from .._lazy import kernels as _kernels
 from ..geometry import rotate
-from .base import Law, LawContext
+from .base import Law, LawContext, Parameter
 from .common import capped_edge_terms, edge_sum, relative_points
 from .quantity import POINTS
 
@@ -48,6 +53,11 @@ class Rendezvous(Law):
     state = ("offset", "rate")
     hold_in_world_frame = True  # sample and hold keeps the point's world velocity (x[k+1] = x[k] + T u[k])
     reports = frozenset({"sender_budget"})  # capped_edge_terms caps each edge term by both ends' budgets
+    parameters = (
+        Parameter("search_turn_rate", float, 0.0, "rad/s",
+                  "a robot that measures no neighbour turns in place at this rate to look for one (0: it waits)",
+                  minimum=0.0),
+    )
 
     def __init__(self, context: LawContext) -> None:
         super().__init__(context)
@@ -77,6 +87,16 @@ class Rendezvous(Law):
             self.targets = None
 
     def step(self, m: Measurements, time: float) -> np.ndarray:
+        command = self._consensus(m, time)
+        rate = float(self.context.params.get("search_turn_rate") or 0.0)
+        if rate > 0.0:
+            alone = np.bincount(m.receiver, minlength=m.count) == 0
+            if alone.any():
+                command = search(command, alone, rate, self.lookahead, m.max_turn_rate, m.max_speed)
+        return command
+
+    def _consensus(self, m: Measurements, time: float) -> np.ndarray:
+        """The rendezvous command of every robot (the module docstring), before the search turn."""
         if not self.estimator:
             z = relative_points(m, self.lookahead)
             terms, self.saturated = capped_edge_terms(m, z, self.gain)
@@ -109,3 +129,15 @@ class Rendezvous(Law):
             m.relative_position, turn, m.weight, m.in_degree, float(self.gain), float(self.period),
             m.max_speed)
         return command
+
+
+def search(command: np.ndarray, alone: np.ndarray, rate: float, lookahead: float, max_turn_rate: np.ndarray,
+           max_speed: np.ndarray) -> np.ndarray:
+    """`command` (N, 2) with each robot where `alone` (N,) bool turning in place counter-clockwise at `rate`
+    rad/s, capped by its own max_turn_rate (rad/s) and by max_speed / lookahead (its look-ahead point's speed
+    limit): the look-ahead point's velocity (0, omega l), which the unicycle realises as v = 0, omega."""
+    omega = np.minimum(np.minimum(rate, max_turn_rate[alone]), max_speed[alone] / lookahead)
+    out = np.array(command, dtype=float, copy=True)
+    out[alone, 0] = 0.0
+    out[alone, 1] = omega * lookahead
+    return out
