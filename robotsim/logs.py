@@ -47,8 +47,9 @@ class RunLog:
 
 
 def _plain(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
+    if isinstance(value, np.ndarray):  # inf entries (an unlimited camera range) as "inf", like scalars
+        finite = value.dtype.kind != "f" or bool(np.isfinite(value).all())
+        return value.tolist() if finite else _plain(value.tolist())
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
     if isinstance(value, float) and not np.isfinite(value):

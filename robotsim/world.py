@@ -20,6 +20,7 @@ __all__ = [
     "SimSpec",
     "ArenaSpec",
     "RobotSpec",
+    "ChannelSpec",
     "GraphSpec",
     "ControllerSpec",
     "TrajectorySpec",
@@ -87,10 +88,32 @@ class ArenaSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class ChannelSpec:
+    """Each robot's consensus camera channel, as (N,) arrays over receivers (`[robots.camera]`, robotsim.channel).
+
+    `noise` (m) is the Cartesian std per axis of a relative position; a reading's range error has std
+    range_noise + range_noise_per_m * d at true distance d (m), its bearing error std `bearing_noise` (rad);
+    `outliers` is the probability a reading is wild (uniform over the camera's range and cone); `loss` the mean
+    fraction of readings lost, in bursts of `burst` control steps on average (0: independent loss).
+    """
+
+    noise: np.ndarray  # m
+    range_noise: np.ndarray  # m
+    range_noise_per_m: np.ndarray  # m per m
+    bearing_noise: np.ndarray  # rad
+    outliers: np.ndarray  # probability
+    loss: np.ndarray  # mean fraction
+    burst: np.ndarray  # control steps; 0 = independent loss
+
+
+@dataclass(frozen=True, kw_only=True)
 class RobotSpec:
     """All robots as arrays, numbered in file order: positions (N, 2) m, headings (N,) rad, limits per robot.
 
-    `delay` (N,) s is each robot's sensing delay: its group's `delay`, else `[sensing] delay`.
+    `delay` (N,) s is each robot's sensing delay: its group's `delay`, else `[sensing] delay`. The camera
+    (`[robot.camera]`, `[robots.camera]`): `fov` (N,) rad, the total opening centred on the heading (2 pi: all
+    round); `line_of_sight` (N,) whether bodies and obstacles block the view; `camera_range` (N,) m; `channel`
+    the errors and loss of each robot's readings.
     """
 
     positions: np.ndarray
@@ -101,6 +124,10 @@ class RobotSpec:
     mass: np.ndarray  # kg
     leader_mask: np.ndarray  # bool
     delay: np.ndarray  # s, age of the measurements each robot receives
+    fov: np.ndarray  # rad, the camera's total opening (2 pi: all round)
+    line_of_sight: np.ndarray  # bool, other bodies and obstacles block the camera
+    camera_range: np.ndarray  # m
+    channel: ChannelSpec
 
     @property
     def count(self) -> int:
@@ -220,6 +247,14 @@ class World:
         if self.controller.lookahead:
             return self.controller.lookahead
         return 0.5 * (float(np.min(self.robots.radius)) if self.robots.count else 0.1)
+
+    @property
+    def has_camera(self) -> bool:
+        """Whether some robot's camera sees less than today's all-round sensor: a field of view under 2 pi, line
+        of sight, or a camera range below `[sensing] range`."""
+        robots = self.robots
+        return bool(np.any(robots.fov < 2 * math.pi) or np.any(robots.line_of_sight)
+                    or np.any(robots.camera_range < self.sensing.range))
 
     @property
     def delay_steps(self) -> int:

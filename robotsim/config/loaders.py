@@ -50,7 +50,7 @@ def from_dict(data: dict[str, Any], *, source: str = "<dict>") -> World:
     arena = _load_arena(top)
     safety = _load_safety(top)  # before the robots: random placement keeps the safety margin
     sensing = _load_sensing(top)  # before the robots: a group without its own delay has [sensing] delay
-    robots = load_robots(top, arena, seed, safety, sensing.delay)
+    robots = load_robots(top, arena, seed, safety, sensing.delay, sensing)
     graph = _load_graph(top, robots.count)
     controller, leader_mask = load_controller(top, robots, sim)
     if leader_mask is not robots.leader_mask:

@@ -1,5 +1,6 @@
 """`[robot]` defaults and `[[robots]]` groups to a `RobotSpec`: each group's placement table is read here and
-expanded by robotsim.placement; headings, roles, limits and sensing delays are per robot, in file order."""
+expanded by robotsim.placement; headings, roles, limits, sensing delays and cameras (config.camera) are per
+robot, in file order."""
 
 from __future__ import annotations
 
@@ -10,14 +11,15 @@ import numpy as np
 
 from .. import placement
 from ..geometry import wrap_angle
-from ..world import PLACEMENT_KINDS, ArenaSpec, RobotSpec, SafetySpec, frozen_array
+from ..world import PLACEMENT_KINDS, ArenaSpec, RobotSpec, SafetySpec, SensingSpec, frozen_array
 from . import limits
+from .camera import camera_arrays, camera_defaults, read_camera
 from .reader import Table, pair, short_int
 
 __all__ = ["load_robots", "group_of", "ROBOT_DEFAULT_KEYS", "GROUP_KEYS"]
 
 ROBOT_DEFAULT_KEYS = ("radius", "max_speed", "max_turn_rate", "mass")
-GROUP_KEYS = ("position", "heading", "count", "placement", "role", "delay") + ROBOT_DEFAULT_KEYS
+GROUP_KEYS = ("position", "heading", "count", "placement", "role", "delay", "camera") + ROBOT_DEFAULT_KEYS
 _BASE = {"radius": 0.1, "max_speed": 0.5, "max_turn_rate": 4.0, "mass": 1.0}  # m, m/s, rad/s, kg
 _PLACEMENT_KEYS = {"random": ("kind", "region", "gap"), "line": ("kind", "start", "end"),
                    "circle": ("kind", "center", "radius"), "grid": ("kind", "origin", "spacing", "columns")}
@@ -46,9 +48,12 @@ def _check_total_count(top: Table, groups: list) -> None:
 
 
 def load_robots(top: Table, arena: ArenaSpec, seed: int, safety: SafetySpec | None = None,
-                delay: float = 0.0) -> RobotSpec:
-    """Every robot of every group; `delay` (s) is the sensing delay of robots whose group sets none."""
-    defaults = _robot_defaults(top.table("robot", ROBOT_DEFAULT_KEYS), _BASE)
+                delay: float = 0.0, sensing: SensingSpec | None = None) -> RobotSpec:
+    """Every robot of every group; `delay` (s) is the sensing delay of robots whose group sets none, and
+    `sensing` gives the camera keys no camera table sets (config.camera)."""
+    robot_table = top.table("robot", (*ROBOT_DEFAULT_KEYS, "camera"))
+    defaults = _robot_defaults(robot_table, _BASE)
+    default_camera = read_camera(robot_table, camera_defaults(sensing))
     groups = top.data.get("robots")
     if groups is None:
         raise top.error("robots", "is required: add at least one [[robots]] group")
@@ -61,9 +66,11 @@ def load_robots(top: Table, arena: ArenaSpec, seed: int, safety: SafetySpec | No
     attrs: dict[str, list[float]] = {key: [] for key in (*ROBOT_DEFAULT_KEYS, "delay")}
     leaders: list[bool] = []
     keypaths: list[str] = []
+    cameras: list[dict[str, Any]] = []
     for g, raw in enumerate(groups):
         group = Table(top.source, f"robots[{g}]", raw, GROUP_KEYS)
         params = _robot_defaults(group, defaults)
+        camera = read_camera(group, default_camera, defaults=robot_table)
         params["delay"] = group.number("delay", delay, minimum=0.0, maximum=1e3)
         role = group.string("role", "follower", choices=("leader", "follower"))
         if group.has("count") or group.has("placement"):
@@ -86,6 +93,7 @@ def load_robots(top: Table, arena: ArenaSpec, seed: int, safety: SafetySpec | No
                 values.append(params[key])
             leaders.append(role == "leader")
             keypaths.append(where)
+            cameras.append(camera)
     pos = np.array(positions, dtype=float)
     radius = np.array(attrs["radius"], dtype=float)
     try:
@@ -102,6 +110,7 @@ def load_robots(top: Table, arena: ArenaSpec, seed: int, safety: SafetySpec | No
         mass=frozen_array(attrs["mass"], float),
         leader_mask=frozen_array(leaders, bool),
         delay=frozen_array(attrs["delay"], float),
+        **camera_arrays(cameras),
     )
 
 
