@@ -1,0 +1,259 @@
+"""Error and loss models of the consensus camera: range-and-bearing noise, wild readings, bursty loss, latency.
+
+Pure numpy over edge arrays; every random draw comes from the caller's `numpy.random.Generator`, so the sensor
+decides the streams and a world's bits follow from its seed.
+
+- `range_bearing_noise`: a reading's range error grows with distance, sigma_r(d) = sigma0 + per_m * d (m),
+  along the line of sight, and its bearing error has a fixed std (rad), as a camera's or a range-and-bearing
+  board's does (the Cartesian noise of `[sensing] noise` is the same in every direction and at every distance).
+- `outliers`: with a given probability a reading is replaced by a wild one, a point uniform over the area of
+  the camera's field of view (range 0..R, bearing within the cone): a false detection of something else.
+- `GilbertElliott`: loss that comes in bursts. Each (receiver, sender) pair has its own two-state Markov
+  channel (Gilbert 1960, Elliott 1963): in the bad state every reading is lost, in the good one none is. The
+  mean loss rate `loss` and mean burst length `burst` (control steps) fix the transition probabilities:
+  bad -> good r = 1 / burst and good -> bad p = r loss / (1 - loss), so the stationary loss is p / (p + r) =
+  loss and bursts are geometric with mean 1 / r = burst. Independent loss is the case p + r = 1
+  (burst = 1 / (1 - loss)).
+- `latencies`: each robot's latency (s) drawn uniformly from its group's [min, max] from a stream of its own,
+  so drawing them moves no other draw of the world (placement, sensing, the law).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["range_bearing_noise", "outliers", "GilbertElliott", "transitions", "latencies", "LATENCY_STREAM"]
+
+LATENCY_STREAM = 0x1A7E  # the latency stream's tag beside the world seed: SeedSequence([seed, LATENCY_STREAM])
+
+
+def range_bearing_noise(relative: np.ndarray, rng: np.random.Generator, sigma0: np.ndarray, per_m: np.ndarray,
+                        bearing: np.ndarray) -> np.ndarray:
+    """(E, 2) readings of the true relative positions `relative` (E, 2) m (receiver's frame) with a range error
+    of std sigma0 + per_m * d (m; d the true distance) and a bearing error of std `bearing` (rad), each (E,).
+
+    Draws E standard normals for the range (unless sigma0 and per_m are all zero), then E for the bearing
+    (unless `bearing` is all zero), in edge order. A range reading below zero is reported as zero (a range is
+    never negative); a reading at zero distance keeps the receiver's forward direction as its line of sight."""
+    relative = np.ascontiguousarray(relative, dtype=float).reshape(-1, 2)
+    count = len(relative)
+    sigma0, per_m, bearing = (np.asarray(v, dtype=float) for v in (sigma0, per_m, bearing))
+    ranged, turned = bool((sigma0 > 0).any() or (per_m > 0).any()), bool((bearing > 0).any())
+    if count == 0 or not (ranged or turned):
+        return relative.copy()
+    # complex arithmetic: the reading is the true vector scaled to the measured range and turned by the
+    # bearing error (no trigonometry of the bearing itself)
+    true = relative.view(np.complex128)[:, 0]
+    reading = true
+    if ranged:
+        z = rng.standard_normal(count)
+        x, y = relative[:, 0], relative[:, 1]
+        distance = np.sqrt(x * x + y * y)
+        measured = np.maximum(distance + z * (sigma0 + per_m * distance), 0.0)
+        far = distance > 0
+        reading = true * np.divide(measured, distance, out=np.zeros(count), where=far)
+        if not far.all():  # no line of sight at zero distance: forward
+            reading = np.where(far, reading, measured)
+    if turned:
+        reading = reading * np.exp(1j * (rng.standard_normal(count) * bearing))
+    return np.ascontiguousarray(reading).view(float).reshape(count, 2)
+
+
+def outliers(relative: np.ndarray, rng: np.random.Generator, rate: np.ndarray, range: np.ndarray,
+             half_fov: np.ndarray) -> np.ndarray:
+    """`relative` (E, 2) with each reading replaced, with probability `rate` (E,), by a wild one: a point
+    uniform over the area of the camera's cone, distance up to `range` (E,) m (finite) and bearing within
+    +-`half_fov` (E,) rad of the heading (pi: all round). Returns a new array (the input is not written).
+
+    Draws E uniforms (which readings are wild, in edge order), then two per wild reading."""
+    relative = np.array(relative, dtype=float).reshape(-1, 2)
+    count = len(relative)
+    if count == 0:
+        return relative
+    wild = (rng.random(count) < np.asarray(rate, dtype=float)).nonzero()[0]
+    if len(wild):
+        reach = np.broadcast_to(np.asarray(range, dtype=float), (count,))[wild]
+        if not np.isfinite(reach).all():
+            raise ValueError("wild readings need a finite camera range")
+        half = np.broadcast_to(np.asarray(half_fov, dtype=float), (count,))[wild]
+        u = rng.random((len(wild), 2))
+        distance = reach * np.sqrt(u[:, 0])  # uniform over the area: P(d < s) = (s / R)^2
+        angle = half * (2.0 * u[:, 1] - 1.0)
+        relative[wild, 0] = distance * np.cos(angle)
+        relative[wild, 1] = distance * np.sin(angle)
+    return relative
+
+
+def transitions(loss: np.ndarray, burst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The Gilbert-Elliott transition probabilities per step (p good -> bad, r bad -> good) of mean loss rate
+    `loss` in [0, 1) and mean burst length `burst` (control steps, >= 1 and >= loss / (1 - loss)); burst 0
+    means independent loss (p = loss, r = 1 - loss)."""
+    loss = np.asarray(loss, dtype=float)
+    burst = np.asarray(burst, dtype=float)
+    independent = burst <= 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(independent, 1.0 - loss, 1.0 / np.where(independent, 1.0, burst))
+        p = np.where(independent, loss, r * loss / (1.0 - loss))
+    if (p > 1.0 + 1e-12).any() or (r > 1.0 + 1e-12).any() or not (np.isfinite(p).all() and np.isfinite(r).all()):
+        raise ValueError("a bursty loss needs loss < 1, burst >= 1 and burst >= loss / (1 - loss)")
+    return np.minimum(p, 1.0), np.minimum(r, 1.0)
+
+
+class GilbertElliott:
+    """Bursty loss of the graph readings: one two-state Markov channel per (receiver, sender) pair.
+
+    `loss` (N,) and `burst` (N,) are each receiver's mean loss rate and mean burst length in control steps
+    (0: independent loss), as its camera declares them. The state of a pair is kept under the key
+    receiver * N + sender in sorted arrays (searched with searchsorted: no per-pair Python). A pair seen for
+    the first time starts from the stationary distribution (lost with probability `loss`); a pair last seen
+    k steps ago moves by the k-step transition in closed form, P(bad | s) = pi + (s - pi) lambda^k with
+    lambda = 1 - p - r, so a pair that left the view for a while and came back is as likely to be in a burst
+    as the chain says. Pairs whose memory has faded below rounding are forgotten (the same probability, in
+    floating point, as a first sighting), so the table holds only the pairs seen lately.
+
+    Each `lost` call draws one uniform per edge, in edge order: with every burst 0 this is the independent
+    dropout draw exactly (lost when u < loss).
+    """
+
+    PRUNE_EVERY = 64  # calls between sweeps for faded pairs
+
+    def __init__(self, loss: np.ndarray, burst: np.ndarray) -> None:
+        self._calls = 0
+        self._step = -1
+        self.set_parameters(loss, burst)
+
+    def set_parameters(self, loss: np.ndarray, burst: np.ndarray) -> None:
+        """Each receiver's mean loss rate and mean burst length (N,) from now on; the pairs' memory starts
+        again (a changed chain has another past)."""
+        loss = np.array(loss, dtype=float).reshape(-1)
+        burst = np.broadcast_to(np.asarray(burst, dtype=float), loss.shape).copy()
+        p, r = transitions(loss, burst)
+        self.loss, self.burst = loss, burst
+        self._p, self._r = p, r
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self._stationary = np.where(p + r > 0, p / (p + r), 0.0)  # pi, the long-run loss rate
+        self._lambda = 1.0 - p - r  # the chain's second eigenvalue: memory fades as lambda^k
+        # one camera for all (the usual world): scalars, no gather per edge
+        self._uniform = bool(len(loss)) and bool((self._stationary == self._stationary[0]).all()
+                                                 and (self._lambda == self._lambda[0]).all())
+        self._forget()
+
+    @property
+    def count(self) -> int:
+        """The number of robots N the parameters are for."""
+        return len(self.loss)
+
+    @property
+    def pairs(self) -> int:
+        """The number of (receiver, sender) pairs whose state is kept."""
+        return len(self._keys)
+
+    def _forget(self) -> None:
+        self._keys = np.zeros(0, dtype=np.int64)  # receiver * N + sender, sorted
+        self._bad = np.zeros(0, dtype=bool)  # each pair's state at its last sighting
+        self._seen = np.zeros(0, dtype=np.int64)  # the control step of that sighting
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # the last call's keys and their slots
+
+    def robots_changed(self, count: int, loss: np.ndarray | None = None, burst: np.ndarray | None = None) -> None:
+        """Robots were added or removed (`count` now, renumbered): the pairs' memory is void. `loss` and
+        `burst` (count,) are the new table's parameters; without them the rows kept are the first ones and a
+        new row copies the last robot's (RobotState.add appends)."""
+        if loss is None or burst is None:
+            keep = min(count, self.count)
+            pad = count - keep
+            loss = np.concatenate((self.loss[:keep], np.repeat(self.loss[-1:], pad) if keep else np.zeros(pad)))
+            burst = np.concatenate((self.burst[:keep], np.repeat(self.burst[-1:], pad) if keep else np.zeros(pad)))
+        self.set_parameters(loss, burst)
+
+    def lost(self, receiver: np.ndarray, sender: np.ndarray, rng: np.random.Generator, *,
+             step: int | None = None) -> np.ndarray:
+        """(E,) bool: which readings receiver[e] <- sender[e] are lost at control step `step` (None: the step
+        after the last call's). Pairs are distinct within a call; a second call at the same step reads the
+        same states."""
+        receiver = np.asarray(receiver, dtype=np.int64)
+        sender = np.asarray(sender, dtype=np.int64)
+        step = self._step + 1 if step is None else int(step)
+        if step < self._step:  # time went back (a restart): the memory is of another run
+            self._forget()
+        self._step = step
+        count = len(receiver)
+        if count == 0:
+            return np.zeros(0, dtype=bool)
+        u = rng.random(count)
+        keys = receiver * self.count + sender
+        if self._last is not None and len(self._last[0]) == count and np.array_equal(self._last[0], keys):
+            slot = self._last[1]  # the same pairs as the last call (a fixed graph, a still group): no search
+            known = np.ones(count, dtype=bool)
+        else:
+            slot = np.searchsorted(self._keys, keys)
+            known = slot < len(self._keys)
+            known[known] = self._keys[slot[known]] == keys[known]
+        uniform = self._uniform
+        pi = self._stationary[0] if uniform else self._stationary[receiver]
+        lam = self._lambda[0] if uniform else self._lambda[receiver]
+        everyone = bool(known.all())
+        old = slot if everyone else slot[known]
+        chance = None if everyone else (np.full(count, pi) if uniform else pi.copy())  # a first sighting's: pi
+        if len(old):
+            k = step - self._seen[old]
+            pi_old = pi if uniform else (pi if everyone else pi[known])
+            lam_old = np.full(len(old), lam) if uniform else (lam if everyone else lam[known]).copy()
+            later = (k != 1).nonzero()[0]  # most pairs were seen the step before: lambda^1 needs no power
+            if len(later):
+                lam_old[later] = lam_old[later] ** k[later]
+            again = self._bad[old]
+            chance_old = pi_old + (again - pi_old) * lam_old
+            if len(later):
+                same = later[k[later] == 0]  # read again within the step: the state it has
+                chance_old[same] = again[same]
+            if chance is None:
+                chance = chance_old
+            else:
+                chance[known] = chance_old
+        assert chance is not None
+        bad = u < chance
+        if len(old):
+            self._bad[old] = bad if everyone else bad[known]
+            self._seen[old] = step
+        if not everyone:
+            new = (~known).nonzero()[0]
+            order = new[np.argsort(keys[new], kind="stable")]
+            at = np.searchsorted(self._keys, keys[order])
+            self._keys = np.insert(self._keys, at, keys[order])
+            self._bad = np.insert(self._bad, at, bad[order])
+            self._seen = np.insert(self._seen, at, step)
+            slot = np.searchsorted(self._keys, keys)
+        self._last = (keys, slot)
+        self._calls += 1
+        if self._calls % self.PRUNE_EVERY == 0:
+            self._prune(step)
+        return bad
+
+    def _prune(self, step: int) -> None:
+        """Forget the pairs whose k-step transition no longer differs from the stationary one in floating
+        point (lambda^k below rounding of pi): their next sighting is then a first one, with the same odds."""
+        if not len(self._keys):
+            return
+        receiver = self._keys // max(self.count, 1)
+        pi = self._stationary[receiver]
+        fade = self._lambda[receiver] ** (step - self._seen)
+        faded = (pi + (1.0 - pi) * fade == pi) & (pi - pi * fade == pi)
+        if faded.any():
+            keep = ~faded
+            self._keys, self._bad, self._seen = self._keys[keep], self._bad[keep], self._seen[keep]
+            self._last = None
+
+
+def latencies(low: np.ndarray, high: np.ndarray, seed: int) -> np.ndarray:
+    """(N,) each robot's latency (s), uniform in [low, high] (N,) from the latency stream of the world seed
+    (SeedSequence([seed, LATENCY_STREAM])): one draw per robot in file order whatever its range, so robot i's
+    latency depends only on the seed, i and its own range (a robot with low == high gets exactly low)."""
+    low = np.asarray(low, dtype=float).reshape(-1)
+    high = np.asarray(high, dtype=float).reshape(-1)
+    if low.shape != high.shape:
+        raise ValueError("latency bounds must have one low and one high per robot")
+    if (high < low).any() or not (np.isfinite(low).all() and np.isfinite(high).all()):
+        raise ValueError("latency ranges must be finite with min <= max")
+    u = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), LATENCY_STREAM]))).random(len(low))
+    return np.where(high > low, np.minimum(low + (high - low) * u, high), low)
+

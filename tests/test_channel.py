@@ -1,0 +1,279 @@
+"""The camera's error and loss models (robotsim.channel) against their declared statistics.
+
+Every statistical check states its bound and has a false-failure probability of about 1e-6 or less (chi-square
+and binomial quantiles at 1e-7 each side, or 5 standard errors), over enough samples that a model off by the
+amounts named in each test fails it."""
+
+import math
+
+import numpy as np
+import pytest
+from robotsim.channel import GilbertElliott, latencies, outliers, range_bearing_noise, transitions
+from scipy import stats
+
+TAIL = 1e-7  # each side's false-failure probability of a quantile bound
+
+
+def chi_square_ok(residual: np.ndarray, sigma: float) -> bool:
+    """Whether sum(residual^2) / sigma^2 lies within the chi-square(n) quantiles at TAIL and 1 - TAIL: the
+    sample std agrees with sigma (zero-mean residuals)."""
+    n = len(residual)
+    statistic = float(np.sum(residual * residual)) / sigma ** 2
+    return bool(stats.chi2.ppf(TAIL, n) <= statistic <= stats.chi2.ppf(1 - TAIL, n))
+
+
+def binomial_ok(hits: int, trials: int, p: float) -> bool:
+    low, high = stats.binom.ppf(TAIL, trials, p), stats.binom.ppf(1 - TAIL, trials, p)
+    return bool(low <= hits <= high)
+
+
+def ring(count: int, distance: float, rng: np.random.Generator) -> np.ndarray:
+    """`count` true relative positions at `distance` m in random directions."""
+    angle = rng.uniform(-math.pi, math.pi, count)
+    return distance * np.column_stack((np.cos(angle), np.sin(angle)))
+
+
+# --- range and bearing noise ------------------------------------------------------------------------------
+
+SIGMA0, PER_M, BEARING = 0.01, 0.02, math.radians(2.0)
+SAMPLES = 40_000  # per distance: the std is then known to +-1.8 % (5 standard errors of sqrt(1 / (2n)))
+
+
+@pytest.mark.parametrize("distance", [0.5, 2.0, 6.0])
+def test_range_and_bearing_errors_have_the_declared_standard_deviations(distance):
+    rng = np.random.default_rng(11)
+    true = ring(SAMPLES, distance, np.random.default_rng(3))
+    measured = range_bearing_noise(true, rng, np.full(SAMPLES, SIGMA0), np.full(SAMPLES, PER_M),
+                                   np.full(SAMPLES, BEARING))
+    range_error = np.hypot(measured[:, 0], measured[:, 1]) - distance
+    bearing_error = np.angle(np.exp(1j * (np.arctan2(measured[:, 1], measured[:, 0])
+                                          - np.arctan2(true[:, 1], true[:, 0]))))
+    sigma_r = SIGMA0 + PER_M * distance
+    assert chi_square_ok(range_error, sigma_r), (distance, range_error.std(), sigma_r)
+    assert chi_square_ok(bearing_error, BEARING), (distance, bearing_error.std(), BEARING)
+    # unbiased: means within 5 standard errors of zero
+    assert abs(range_error.mean()) < 5 * sigma_r / math.sqrt(SAMPLES)
+    assert abs(bearing_error.mean()) < 5 * BEARING / math.sqrt(SAMPLES)
+    # a model without the growth with distance (sigma0 alone) is refused at every distance tested here
+    assert not chi_square_ok(range_error, SIGMA0)
+
+
+def test_range_error_lies_along_the_line_of_sight_and_bearing_error_across_it():
+    rng = np.random.default_rng(5)
+    true = ring(2000, 3.0, np.random.default_rng(6))
+    ones = np.ones(len(true))
+    radial = range_bearing_noise(true, rng, 0.05 * ones, 0.0 * ones, 0.0 * ones)
+    direction = true / 3.0
+    across = radial[:, 0] * direction[:, 1] - radial[:, 1] * direction[:, 0]
+    np.testing.assert_allclose(across, 0.0, atol=1e-12)  # no error across the line of sight
+    assert np.abs(np.hypot(radial[:, 0], radial[:, 1]) - 3.0).max() > 0.05
+    turned = range_bearing_noise(true, rng, 0.0 * ones, 0.0 * ones, 0.1 * ones)
+    np.testing.assert_allclose(np.hypot(turned[:, 0], turned[:, 1]), 3.0)  # the range untouched
+
+
+def test_noise_free_parameters_return_the_truth_and_the_same_seed_the_same_bits():
+    true = ring(500, 2.0, np.random.default_rng(1))
+    zeros = np.zeros(len(true))
+    np.testing.assert_allclose(range_bearing_noise(true, np.random.default_rng(0), zeros, zeros, zeros), true,
+                               atol=1e-12)
+    ones = np.ones(len(true))
+    a = range_bearing_noise(true, np.random.default_rng(9), 0.01 * ones, 0.02 * ones, 0.03 * ones)
+    b = range_bearing_noise(true, np.random.default_rng(9), 0.01 * ones, 0.02 * ones, 0.03 * ones)
+    c = range_bearing_noise(true, np.random.default_rng(10), 0.01 * ones, 0.02 * ones, 0.03 * ones)
+    assert a.tobytes() == b.tobytes()
+    assert a.tobytes() != c.tobytes()
+
+
+def test_range_reading_is_never_negative():
+    true = np.tile([[0.01, 0.0]], (5000, 1))
+    ones = np.ones(len(true))
+    measured = range_bearing_noise(true, np.random.default_rng(2), 0.5 * ones, 0.0 * ones, 0.0 * ones)
+    assert (measured[:, 0] >= 0).all() and (measured[:, 0] == 0).sum() > 1000  # clipped at zero, not folded
+
+
+# --- outliers ---------------------------------------------------------------------------------------------
+
+def test_outlier_rate_matches_within_a_binomial_bound_and_wild_readings_fill_the_cone():
+    count, rate, reach, half = 200_000, 0.01, 4.0, math.radians(60)
+    true = np.tile([[-1.0, 0.25]], (count, 1))  # behind the robot: a wild reading cannot land there
+    out = outliers(true, np.random.default_rng(4), np.full(count, rate), np.full(count, reach), np.full(count, half))
+    wild = (out != true).any(axis=1)
+    assert binomial_ok(int(wild.sum()), count, rate), wild.sum()
+    assert not binomial_ok(int(wild.sum()), count, 1.5 * rate)  # a rate off by half would be noticed
+    np.testing.assert_array_equal(true, np.tile([[-1.0, 0.25]], (count, 1)))  # the input is not written
+    w = out[wild]
+    distance = np.hypot(w[:, 0], w[:, 1])
+    bearing = np.arctan2(w[:, 1], w[:, 0])
+    assert distance.max() <= reach and np.abs(bearing).max() <= half + 1e-12
+    # uniform over the cone's area: (d / R)^2 and the bearing are uniform (Kolmogorov-Smirnov, p > 1e-6)
+    assert stats.kstest((distance / reach) ** 2, "uniform").pvalue > 1e-6
+    assert stats.kstest((bearing + half) / (2 * half), "uniform").pvalue > 1e-6
+    assert stats.kstest(distance / reach, "uniform").pvalue < 1e-6  # not uniform in range: the area is
+
+
+def test_outliers_per_edge_rates_and_an_infinite_range_is_refused():
+    count = 100_000
+    rate = np.where(np.arange(count) % 2 == 0, 0.0, 0.05)
+    true = np.tile([[1.0, 0.0]], (count, 1))
+    out = outliers(true, np.random.default_rng(8), rate, np.full(count, 2.0), np.full(count, math.pi))
+    wild = (out != true).any(axis=1)
+    assert not wild[::2].any()
+    assert binomial_ok(int(wild[1::2].sum()), count // 2, 0.05)
+    with pytest.raises(ValueError, match="finite camera range"):
+        outliers(true, np.random.default_rng(8), rate, np.full(count, math.inf), np.full(count, math.pi))
+
+
+# --- Gilbert-Elliott loss ---------------------------------------------------------------------------------
+
+def run_channel(loss: float, burst: float, pairs: int = 1000, steps: int = 2000, seed: int = 7) -> np.ndarray:
+    """(steps, pairs) bool: which of `pairs` receiver-sender readings were lost at each step."""
+    n = int(math.isqrt(pairs)) + 2
+    receiver, sender = np.divmod(np.arange(pairs), n)
+    channel = GilbertElliott(np.full(n, loss), np.full(n, burst))
+    rng = np.random.default_rng(seed)
+    return np.array([channel.lost(receiver, sender, rng, step=t) for t in range(steps)])
+
+
+def runs(lost: np.ndarray, value: bool) -> np.ndarray:
+    """Lengths of the complete runs of `value` along axis 0 of `lost` (steps, pairs): runs cut by the start or
+    the end are left out."""
+    lengths = []
+    for column in lost.T:
+        change = np.flatnonzero(np.diff(column.astype(np.int8))) + 1
+        bounds = np.concatenate(([0], change, [len(column)]))
+        starts, stops = bounds[:-1], bounds[1:]
+        inner = (starts > 0) & (stops < len(column)) & (column[starts] == value)
+        lengths.append(stops[inner] - starts[inner])
+    return np.concatenate(lengths)
+
+
+def test_transition_probabilities_from_loss_and_burst():
+    p, r = transitions(np.array([0.1, 0.1, 0.5]), np.array([5.0, 0.0, 2.0]))
+    np.testing.assert_allclose(r, [0.2, 0.9, 0.5])
+    np.testing.assert_allclose(p, [0.2 * 0.1 / 0.9, 0.1, 0.5])
+    np.testing.assert_allclose(p / (p + r), [0.1, 0.1, 0.5])  # the stationary loss is the declared one
+    with pytest.raises(ValueError, match="burst"):
+        transitions(np.array([0.9]), np.array([2.0]))  # bursts of 2 cannot make 90 % loss (needs >= 9)
+
+
+def test_bursts_follow_the_gilbert_elliott_parameters():
+    loss, burst = 0.1, 5.0
+    lost = run_channel(loss, burst)
+    p, r = transitions(np.array([loss]), np.array([burst]))
+    lam = 1 - p[0] - r[0]
+    # mean loss rate: the Markov chain's standard error sqrt(pi (1 - pi) (1 + lam) / ((1 - lam) T)) per pair,
+    # over independent pairs
+    samples = lost.size
+    se_rate = math.sqrt(loss * (1 - loss) * (1 + lam) / (1 - lam) / samples)
+    assert abs(lost.mean() - loss) < 5 * se_rate, (lost.mean(), se_rate)
+    # burst lengths are geometric with mean 1 / r = burst: mean within 5 standard errors sqrt(1 - r) / r / sqrt(n)
+    bursts = runs(lost, True)
+    se_burst = math.sqrt(1 - r[0]) / r[0] / math.sqrt(len(bursts))
+    assert abs(bursts.mean() - burst) < 5 * se_burst, (bursts.mean(), se_burst, len(bursts))
+    assert binomial_ok(int((bursts == 1).sum()), len(bursts), r[0])  # P(L = 1) = r
+    # good runs are geometric with mean 1 / p
+    gaps = runs(lost, False)
+    se_gap = math.sqrt(1 - p[0]) / p[0] / math.sqrt(len(gaps))
+    assert abs(gaps.mean() - 1 / p[0]) < 5 * se_gap, (gaps.mean(), 1 / p[0])
+
+
+def test_bursty_and_independent_loss_share_the_rate_but_not_the_bursts():
+    loss = 0.1
+    bursty, independent = run_channel(loss, 5.0), run_channel(loss, 0.0, seed=8)
+    for lost, burst in ((bursty, 5.0), (independent, 1 / (1 - loss))):
+        p, r = transitions(np.array([loss]), np.array([burst]))
+        lam = 1 - p[0] - r[0]
+        se = math.sqrt(loss * (1 - loss) * (1 + lam) / (1 - (lam if lam < 1 else 0.0)) / lost.size)
+        assert abs(lost.mean() - loss) < 5 * se
+    mean_independent = runs(independent, True).mean()
+    assert abs(mean_independent - 1 / (1 - loss)) < 0.01  # 1.111 steps: lone losses
+    assert runs(bursty, True).mean() > 4 * mean_independent
+    # lag-1 autocorrelation of the loss indicator: lambda = 1 - p - r (0.778 bursty, 0 independent)
+    def lag1(lost):
+        x = lost.astype(float) - lost.mean()
+        return float((x[1:] * x[:-1]).mean() / (x * x).mean())
+    assert abs(lag1(independent)) < 0.005
+    assert abs(lag1(bursty) - (1 - 0.2 - 0.2 / 9)) < 0.01
+
+
+def test_independent_loss_is_the_dropout_draw_exactly():
+    receiver = np.repeat(np.arange(30), 29)
+    sender = np.array([s for r in range(30) for s in range(30) if s != r])
+    channel = GilbertElliott(np.full(30, 0.2), np.zeros(30))
+    mine, plain = np.random.default_rng(12), np.random.default_rng(12)
+    for t in range(50):
+        np.testing.assert_array_equal(channel.lost(receiver, sender, mine, step=t),
+                                      plain.random(len(receiver)) < 0.2)
+
+
+def test_first_sighting_is_stationary_and_a_return_after_k_steps_uses_the_k_step_transition():
+    loss, burst, pairs, k = 0.1, 5.0, 200_000, 3
+    n = 500
+    receiver, sender = np.divmod(np.arange(pairs), n)
+    channel = GilbertElliott(np.full(n, loss), np.full(n, burst))
+    rng = np.random.default_rng(13)
+    first = channel.lost(receiver, sender, rng, step=0)
+    assert binomial_ok(int(first.sum()), pairs, loss)
+    again = channel.lost(receiver, sender, rng, step=k)  # unseen for k steps
+    p, r = transitions(np.array([loss]), np.array([burst]))
+    fade = (1 - p[0] - r[0]) ** k
+    bad_bad, good_bad = loss + (1 - loss) * fade, loss * (1 - fade)
+    assert binomial_ok(int(again[first].sum()), int(first.sum()), bad_bad)
+    assert binomial_ok(int(again[~first].sum()), int((~first).sum()), good_bad)
+    one_step_bad_bad = 1 - r[0]  # what a chain that ignored the gap would give
+    assert not binomial_ok(int(again[first].sum()), int(first.sum()), one_step_bad_bad)
+    # a second reading within the same step reads the same states
+    np.testing.assert_array_equal(channel.lost(receiver, sender, rng, step=k), again)
+
+
+def test_pair_memory_is_pruned_without_changing_the_draws():
+    class Unpruned(GilbertElliott):
+        PRUNE_EVERY = 10 ** 9
+
+    n = 100
+    loss, burst = np.full(n, 0.1), np.full(n, 3.0)
+    pruned, unpruned = GilbertElliott(loss, burst), Unpruned(loss, burst)
+    a, b = np.random.default_rng(14), np.random.default_rng(14)
+    for t in range(400):
+        receiver = np.arange(n)
+        sender = (receiver + 1 + (t // 50)) % n  # the neighbour changes every 50 steps
+        np.testing.assert_array_equal(pruned.lost(receiver, sender, a, step=t), unpruned.lost(receiver, sender, b,
+                                                                                               step=t))
+    assert unpruned.pairs == 8 * n
+    assert pruned.pairs <= 3 * n  # only the pairs seen within ~90 steps (lambda^k above rounding) are kept
+
+
+def test_robots_changed_resets_the_pairs_and_resizes_the_parameters():
+    channel = GilbertElliott(np.array([0.1, 0.2, 0.3]), np.array([2.0, 3.0, 4.0]))
+    channel.lost(np.array([0, 1]), np.array([1, 2]), np.random.default_rng(0), step=0)
+    assert channel.pairs == 2
+    channel.robots_changed(4)
+    assert channel.pairs == 0 and channel.count == 4
+    np.testing.assert_allclose(channel.loss, [0.1, 0.2, 0.3, 0.3])
+    channel.robots_changed(2, loss=np.array([0.0, 0.5]), burst=np.array([0.0, 2.0]))
+    np.testing.assert_allclose(channel.burst, [0.0, 2.0])
+    lost = channel.lost(np.zeros(1000, dtype=int), np.ones(1000, dtype=int), np.random.default_rng(1), step=1)
+    assert not lost.any()  # receiver 0 now declares no loss
+
+
+def test_same_seed_same_loss_bits():
+    a, b = run_channel(0.2, 4.0, pairs=100, steps=200, seed=3), run_channel(0.2, 4.0, pairs=100, steps=200, seed=3)
+    assert a.tobytes() == b.tobytes()
+    assert a.tobytes() != run_channel(0.2, 4.0, pairs=100, steps=200, seed=4).tobytes()
+
+
+# --- per-robot latency ------------------------------------------------------------------------------------
+
+def test_latencies_are_uniform_within_their_range_and_follow_the_seed():
+    count = 20_000
+    low, high = np.full(count, 0.02), np.full(count, 0.08)
+    drawn = latencies(low, high, seed=5)
+    assert drawn.min() >= 0.02 and drawn.max() <= 0.08
+    assert stats.kstest((drawn - 0.02) / 0.06, "uniform").pvalue > 1e-6
+    assert latencies(low, high, seed=5).tobytes() == drawn.tobytes()
+    assert latencies(low, high, seed=6).tobytes() != drawn.tobytes()
+    fixed = latencies(np.array([0.05, 0.02, 0.0]), np.array([0.05, 0.08, 0.0]), seed=5)
+    assert fixed[0] == 0.05 and fixed[2] == 0.0
+    assert fixed[1] == drawn[1]  # robot 1's draw depends on the seed and its own range only
+    with pytest.raises(ValueError, match="min <= max"):
+        latencies(np.array([0.1]), np.array([0.05]), seed=0)
