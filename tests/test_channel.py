@@ -9,7 +9,11 @@ import math
 import numpy as np
 import pytest
 from robotsim.channel import GilbertElliott, latencies, outliers, range_bearing_noise, transitions
+from robotsim.config import loads
+from robotsim.errors import ConfigError
 from scipy import stats
+
+from conftest import world_text
 
 TAIL = 1e-7  # each side's false-failure probability of a quantile bound
 
@@ -277,3 +281,42 @@ def test_latencies_are_uniform_within_their_range_and_follow_the_seed():
     assert fixed[1] == drawn[1]  # robot 1's draw depends on the seed and its own range only
     with pytest.raises(ValueError, match="min <= max"):
         latencies(np.array([0.1]), np.array([0.05]), seed=0)
+
+
+LATENCY_ROBOTS = ("\n[[robots]]\ncount = 40\n"
+                  "placement = { kind = \"random\", region = [2.0, 2.0, 12.0, 12.0] }\n"
+                  "heading = \"random\"\ndelay = {delay}\n"
+                  "[[robots]]\nposition = [0.5, 0.5]\n")
+
+
+def latency_world(delay: str, seed: int = 3):
+    text = world_text(robots=LATENCY_ROBOTS.replace("{delay}", delay), arena="width = 12.0\nheight = 12.0",
+                      sensing="delay = 0.01").replace("seed = 3", f"seed = {seed}")
+    return loads(text, source="w.toml")
+
+
+def test_a_group_latency_range_draws_each_robots_own_and_leaves_placement_alone():
+    drawn, fixed = latency_world("[0.02, 0.08]"), latency_world("0.05")
+    delays = drawn.robots.delay
+    assert delays[:40].min() >= 0.02 and delays[:40].max() <= 0.08 and len(set(delays[:40].tolist())) == 40
+    assert delays[40] == 0.01  # the other group keeps [sensing] delay
+    np.testing.assert_array_equal(drawn.robots.positions, fixed.robots.positions)  # the placement stream
+    np.testing.assert_array_equal(drawn.robots.headings, fixed.robots.headings)
+    # the control loop rounds each robot's latency to whole control steps (0.01 s): 2 to 8 steps
+    steps = set(drawn.robot_delay_steps[:40].tolist())
+    assert steps <= set(range(2, 9)) and len(steps) >= 5
+    assert latency_world("[0.02, 0.08]").robots.delay.tobytes() == delays.tobytes()  # same seed, same bits
+    assert latency_world("[0.02, 0.08]", seed=4).robots.delay.tobytes() != delays.tobytes()
+    assert latency_world("[0.05, 0.05]").robots.delay.tolist() == fixed.robots.delay.tolist()
+
+
+@pytest.mark.parametrize("value, expected", [
+    ("[0.08, 0.02]", "robots[0].delay: [min, max] must have 0 <= min <= max <= 1000 (s), got [0.08, 0.02]"),
+    ("[-0.1, 0.02]", "robots[0].delay: [min, max] must have 0 <= min <= max <= 1000 (s), got [-0.1, 0.02]"),
+    ("[0.1]", "robots[0].delay: must be a list of 2 numbers, got"),
+])
+def test_a_latency_range_is_checked_like_every_key(value, expected):
+    with pytest.raises(ConfigError) as info:
+        latency_world(value)
+    assert str(info.value).startswith(f"w.toml: {expected}")
+    assert "\n" not in str(info.value)

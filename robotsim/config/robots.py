@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from .. import placement
+from ..channel import latencies
 from ..geometry import wrap_angle
 from ..world import PLACEMENT_KINDS, ArenaSpec, RobotSpec, SafetySpec, SensingSpec, frozen_array
 from . import limits
@@ -63,7 +64,7 @@ def load_robots(top: Table, arena: ArenaSpec, seed: int, safety: SafetySpec | No
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5EED]))  # placement stream
     positions: list[tuple[float, float]] = []
     headings: list[float] = []
-    attrs: dict[str, list[float]] = {key: [] for key in (*ROBOT_DEFAULT_KEYS, "delay")}
+    attrs: dict[str, list[float]] = {key: [] for key in (*ROBOT_DEFAULT_KEYS, "delay", "delay_max")}
     leaders: list[bool] = []
     keypaths: list[str] = []
     cameras: list[dict[str, Any]] = []
@@ -71,7 +72,7 @@ def load_robots(top: Table, arena: ArenaSpec, seed: int, safety: SafetySpec | No
         group = Table(top.source, f"robots[{g}]", raw, GROUP_KEYS)
         params = _robot_defaults(group, defaults)
         camera = read_camera(group, default_camera, defaults=robot_table)
-        params["delay"] = group.number("delay", delay, minimum=0.0, maximum=1e3)
+        params["delay"], params["delay_max"] = _latency(group, delay)
         role = group.string("role", "follower", choices=("leader", "follower"))
         if group.has("count") or group.has("placement"):
             if group.has("position"):
@@ -109,9 +110,21 @@ def load_robots(top: Table, arena: ArenaSpec, seed: int, safety: SafetySpec | No
         max_turn_rate=frozen_array(attrs["max_turn_rate"], float),
         mass=frozen_array(attrs["mass"], float),
         leader_mask=frozen_array(leaders, bool),
-        delay=frozen_array(attrs["delay"], float),
+        delay=frozen_array(latencies(np.array(attrs["delay"]), np.array(attrs["delay_max"]), seed), float),
         **camera_arrays(cameras),
     )
+
+
+def _latency(group: Table, default: float) -> tuple[float, float]:
+    """A group's latency range (s): `delay = tau` is [tau, tau]; `delay = [min, max]` draws each robot's own
+    uniformly from its latency stream (robotsim.channel.latencies), leaving the placement stream as it was."""
+    if not isinstance(group.data.get("delay"), list):
+        value = group.number("delay", default, minimum=0.0, maximum=1e3)
+        return value, value
+    low, high = group.vector("delay", 2, required=True)
+    if not 0.0 <= low <= high <= 1e3:
+        raise group.error("delay", f"[min, max] must have 0 <= min <= max <= 1000 (s), got [{low:g}, {high:g}]")
+    return low, high
 
 
 def _headings(group: Table, points: list[tuple[float, float]], rng: np.random.Generator) -> list[float]:
