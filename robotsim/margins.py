@@ -290,12 +290,15 @@ def delay_scale_margin(lap: np.ndarray, gain: float, delays: np.ndarray) -> Marg
                     high = mid
             mu = crossings(high)
             mu = mu[mu.imag > 1e-9]
-            # every eigenvalue on the axis here (equal delays cross together): the fastest gives the least kappa
-            near = np.abs(mu.real) <= 1e-6 * float(np.abs(mu).max()) + 1e-12
-            omega = float(mu.imag[near].max()) if near.any() else float(mu[np.argmin(np.abs(mu.real))].imag)
-            kappa = high / omega
-            if best is None or kappa < best.value:
-                best = Margin(kappa, complex(0.0, omega))
+            # every eigenvalue on the axis here (equal delays cross together): the fastest gives the least kappa;
+            # none on it: the count changed because a right-half-plane eigenvalue crossed the real axis, which
+            # is no crossing of the imaginary axis
+            near = np.abs(mu.real) <= 1e-6 * float(np.abs(mu).max()) + 1e-12 if len(mu) else np.zeros(0, bool)
+            if near.any():
+                omega = float(mu.imag[near].max())
+                kappa = high / omega
+                if best is None or kappa < best.value:
+                    best = Margin(kappa, complex(0.0, omega))
         phi, previous = nxt, current
         if phi > 1e4 / tau_max:
             break

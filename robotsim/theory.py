@@ -528,6 +528,14 @@ def parameter_warnings(world: World) -> list[str]:
     c, sim = world.controller, world.sim
     d_steps, p_steps = delay_steps(world), period_steps(world)
     h, latency = sim.control_dt, loop_latency(world)
+    delays = robot_delays(world)
+    if delays is not None and n <= DENSE_LIMIT:  # each robot its own delay: the uniform bounds do not describe it
+        scale = delay_scale_margin_sampled(dense_laplacian(topology), gain, delays, latency + 0.5 * h)
+        if scale is not None and scale.value <= 1.0:
+            out.append(f"warning: the robots' delays (up to {float(delays.max()):g} s) are at or beyond their "
+                       f"margin as the world runs (stable while scaled by less than {scale.value:.4g}): the linear "
+                       f"law oscillates with growing amplitude")
+        return out
     step = c.period if c.period is not None else sim.control_dt
     name = "controller.period" if c.period is not None else "sim.control_dt"
     period = sampled_period_margin(spectrum, gain, h, latency, d_steps)

@@ -3,7 +3,7 @@ law's search turn (`search_turn_rate`) copes with a robot that measures no one."
 
 import numpy as np
 import pytest
-from robotsim.config import loads
+from robotsim.config import load, loads
 from robotsim.laws import check_law, find
 from robotsim.simulation import Simulation
 
@@ -61,3 +61,33 @@ def test_the_search_law_keeps_the_law_contract(name):
     world = loads(text.replace('kind = "rendezvous"', 'kind = "rendezvous"\nsearch_turn_rate = 2.0', 1))
     assert world.controller.params["search_turn_rate"] == 2.0
     assert check_law(find(world.controller.kind, world.source), world) == []
+
+
+def summary_of(name: str, **overrides) -> dict:
+    """The run summary (a dict) of the shipped world NAME with key-path `overrides` (as `--set` gives them)."""
+    return Simulation(load(WORLDS / f"{name}.toml", overrides=overrides)).run().summary.to_dict()
+
+
+def test_per_robot_latency_under_its_margin_meets_and_past_it_oscillates():
+    world = load(WORLDS / "sensing_latency_margin.toml")
+    delays = np.asarray(world.robots.delay)
+    assert len(set(np.round(delays, 6))) == world.robots.count  # each robot its own latency
+    assert delays.min() >= 0.05 and delays.max() <= 0.35
+    under = summary_of("sensing_latency_margin")
+    kappa = under["delay_scale_bound"]
+    assert 1.2 < kappa < 2.0  # under the margin, not far under it
+    assert under["converged"] and under["measured_rate_late"] < -0.5  # 1/s: ln(disagreement) falls
+    scale = 1.1 * kappa  # every latency 10 % past the margin (both bounds scaled: each draw scales with them)
+    over = summary_of("sensing_latency_margin", **{"robots[0].delay": [0.05 * scale, 0.35 * scale]})
+    assert over["delay_scale_bound"] == pytest.approx(1 / 1.1, abs=0.03)
+    assert not over["converged"]
+    assert over["measured_rate_late"] > 0.0  # the disagreement grows
+
+
+def test_check_warns_of_per_robot_latencies_past_their_margin_and_not_under_it():
+    from robotsim.theory import parameter_warnings
+
+    assert parameter_warnings(load(WORLDS / "sensing_latency_margin.toml")) == []  # no uniform-delay bound misread
+    (warning,) = parameter_warnings(load(WORLDS / "sensing_latency_margin.toml",
+                                         overrides={"robots[0].delay": [0.1, 0.7]}))
+    assert "the robots' delays (up to" in warning and "stable while scaled by less than 0.7" in warning

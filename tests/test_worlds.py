@@ -56,6 +56,9 @@ def test_the_readme_lists_every_world_and_its_links_resolve():
         assert f"`{path.name}`" in readme, f"README's worlds table does not mention {path.name}"
     for target in re.findall(r"\]\(((?:docs|worlds)/[^)#]+)\)", readme):
         assert (ROOT / target).exists(), target
+    table = readme[readme.index("## Worlds shipped"):readme.index("## World files")]
+    for named in re.findall(r"`([a-z0-9_]+\.toml)`", table):  # and every world the table names is shipped
+        assert (WORLDS / named).exists(), named
 
 
 @pytest.mark.parametrize("stem", ["paper_fig6_robot2_moves", "paper_fig7_robot1_moves", "paper_fig8_both_move"])
