@@ -1,4 +1,4 @@
-"""What a robot added live is like: the sandbox's new robots copy their nearest follower.
+"""What a robot added live is like: the sandbox's new robots copy their nearest follower (its limits and camera).
 
 The edits themselves are public methods of `robotsim.simulation.Simulation` (`add_robot`, `remove_robot`,
 `teleport`, `set_gain_scale`, `set_safety`). Every edit keeps the simulation consistent: the robot table and
@@ -32,4 +32,6 @@ def new_robot_row(robots: RobotState, position: np.ndarray) -> tuple[dict[str, A
     followers = np.flatnonzero(~robots.leader_mask)
     template = int(followers[np.argmin(distance[followers])]) if followers.size else nearest
     return {"radius": robots.radius[template], "max_speed": robots.max_speed[template],
-            "max_turn_rate": robots.max_turn_rate[template], "mass": robots.mass[template]}, nearest
+            "max_turn_rate": robots.max_turn_rate[template], "mass": robots.mass[template],
+            "fov": robots.fov[template], "line_of_sight": robots.line_of_sight[template],
+            "camera_range": robots.camera_range[template]}, nearest

@@ -19,6 +19,10 @@ controller can express the old vector in its current frame. Collision sensing (t
 fields) is not delayed: delay models the consensus information channel.
 Dropout (`[sensing] dropout = p`): each graph measurement (receiver i of sender j) is lost independently with
 probability p in every control step, drawn from the sensing random stream.
+Cameras (`[robots.camera]`): each receiver measures only the graph in-neighbours within its camera's range,
+with some of their body in its field of view and, with line of sight, no other body or obstacle on the centre
+line (robotsim.vision); the sensing graph is then directed and changes with the poses. `Sensor.sight` keeps
+the edges measured and those a body hid, for observers.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -42,67 +46,16 @@ from .kernels import (
     wall_offsets,
 )
 from .kernels import own_motion as own_motion_kernel
-from .reports import REPORTS
+from .reports import REPORTS, NotGathered, UndeclaredReport
+from .vision import Sight, visible
 
 if TYPE_CHECKING:  # the KD-tree serves only queries beyond the list's cutoff: scipy loads where it is used
     from scipy.spatial import cKDTree
 
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList", "own_motion", "NotGathered",
-           "UndeclaredReport", "REPORTS"]
+           "UndeclaredReport", "REPORTS", "Sight"]
 
-
-class UndeclaredReport(RuntimeError):
-    """A reader used a neighbour-report field of `Measurements` (REPORTS) that it did not declare, so the
-    sensor did not gather it."""
-
-    def __init__(self, field: str, reader: str) -> None:
-        super().__init__(f"{reader} reads Measurements.{field}, which it does not declare, so it was not "
-                         f"gathered: add {field!r} to its reports (reports = frozenset({{{field!r}}}), docs/laws.md)")
-        self.field = field
-        self.reader = reader
-
-
-class NotGathered:
-    """What a `Measurements` report field (REPORTS) holds when no reader declared it: every use of it as an
-    array (indexing, arithmetic, numpy functions, its attributes, len, iteration, truth) raises
-    UndeclaredReport naming the field; its repr, copies and pickles do not."""
-
-    __slots__ = ("field", "reader")
-
-    def __init__(self, field: str, reader: str = "the law") -> None:
-        self.field = field
-        self.reader = reader
-
-    def fail(self, *args: Any, **kwargs: Any) -> NoReturn:  # noqa: ARG002 - stands in for every array method
-        raise UndeclaredReport(self.field, self.reader)
-
-    def __getattr__(self, name: str) -> NoReturn:
-        if name.startswith("__") or name in NotGathered.__slots__:  # protocol probes (copy, pickle) are not uses
-            raise AttributeError(name)
-        self.fail()
-
-    def __repr__(self) -> str:
-        return f"<{self.field}: not gathered (undeclared)>"
-
-    def __copy__(self) -> NotGathered:
-        return self
-
-    def __deepcopy__(self, memo: dict[int, Any]) -> NotGathered:
-        return self
-
-    def __reduce__(self) -> tuple[type[NotGathered], tuple[str, str]]:
-        return NotGathered, (self.field, self.reader)
-
-    __hash__ = object.__hash__
-
-
-for _use in ("__array__", "__array_ufunc__", "__array_function__", "__getitem__", "__len__", "__iter__",
-             "__contains__", "__bool__", "__float__", "__int__", "__index__", "__neg__", "__pos__", "__abs__",
-             "__eq__", "__ne__", "__lt__", "__le__", "__gt__", "__ge__", "__matmul__", "__rmatmul__",
-             *(f"__{side}{op}__" for op in ("add", "sub", "mul", "truediv", "floordiv", "mod", "pow", "and",
-                                            "or", "xor") for side in ("", "r"))):
-    setattr(NotGathered, _use, NotGathered.fail)
-del _use
+_NO_EDGES = np.zeros(0, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -304,6 +257,13 @@ class NeighbourSearch:
             return hit
         return self._tree_pairs(radius)
 
+    def candidates_within(self, reach: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The Verlet list's candidate pairs (receiver, sender) sorted by receiver, a superset of every pair
+        within `reach` (m) of the search's positions, when the cutoff covers `reach`; else None."""
+        if self._candidates is None or not reach <= self.cutoff:
+            return None
+        return self._candidates
+
     def smallest_gap_within_cutoff(self, positions: np.ndarray, radii: np.ndarray) -> float | None:
         """The smallest gap (m) at `positions` (N, 2) between the robots of the pairs within the cutoff (at the
         search's own positions), as physics.clearance over pairs(cutoff) gives it; None when no pair is
@@ -414,13 +374,32 @@ def own_motion(before: np.ndarray, compass_before: np.ndarray, poses: np.ndarray
     return speeds, odometry, turn
 
 
+class _Sensed(NamedTuple):
+    """The state a step's graph measurements are taken of: the delayed one with a delay, else the present."""
+
+    poses: np.ndarray  # (N, 3)
+    speeds: np.ndarray  # (N,)
+    turn_rates: np.ndarray | None  # (N,)
+    frame_turn: np.ndarray | None  # (N,) rad, each robot's own rotation since then; None without delay
+    compass_now: np.ndarray  # (N,) exp(1j heading) now
+    compass: np.ndarray  # (N,) exp(1j heading) of the sensed poses
+    back_now: np.ndarray  # conj(compass_now): world vectors into each robot's current frame
+    back: np.ndarray  # conj(compass): and into its sensed frame
+    delayed: bool
+
+
 class Sensor:
-    """Turns true poses into per-robot measurements (seeded noise), for one world."""
+    """Turns true poses into per-robot measurements (seeded noise), for one world.
+
+    A step's graph measurements go through named stages (`measure`): the state sensed (`_sensed`: delayed or
+    now), the edges in range (`_in_range`), in each camera's view (`_in_view`: field of view and line of sight,
+    robotsim.vision), the channel's loss (`_lose`), the measurement in each receiver's frame, the channel's
+    errors (`_perturb`), and the record (`_record`). `sight` is the last step's Sight."""
 
     def __init__(self, *, sensing_range: float, noise: float, safety_range: float, graph_radius: float | None,
                  arena_size: tuple[float, float] | None, obstacles: tuple[tuple[float, float, float], ...],
                  rng: np.random.Generator, delay_steps: int = 0, dropout: float = 0.0,
-                 robot_delay_steps: np.ndarray | None = None) -> None:
+                 robot_delay_steps: np.ndarray | None = None, cameras: bool = False) -> None:
         self.sensing_range = sensing_range
         self.noise = noise
         self.safety_range = safety_range
@@ -440,10 +419,18 @@ class Sensor:
         seed_seq = getattr(rng.bit_generator, "seed_seq", None)
         self.dropout_rng = np.random.Generator(np.random.PCG64(seed_seq.spawn(1)[0])) \
             if dropout > 0 and isinstance(seed_seq, np.random.SeedSequence) else rng
+        # whether `measure` reads each receiver's camera (fov, line_of_sight, camera_range): some camera differs
+        # from the all-round sensor of `[sensing] range` (World.per_robot_camera)
+        self.cameras = bool(cameras)
         self._history: np.ndarray | None = None  # (delay_steps + 1, N, 5): x, y, heading, speed, turn rate
         self._history_step = -1
         self.reports: frozenset[str] = frozenset(REPORTS)  # the report fields gathered (declare() sets them)
         self._absent: dict[str, NotGathered] = {}
+        self._occluded: tuple[np.ndarray, np.ndarray] = (_NO_EDGES, _NO_EDGES)  # this step's, for `sight`
+        # what the cameras of this population are: (N,) half openings (rad), whether some has line of sight,
+        # whether all see all round, the blocker reach (m); worked out on first use, void when robots change
+        self._camera: tuple[np.ndarray, bool, bool, float] | None = None
+        self.sight = Sight.of(_NO_EDGES, _NO_EDGES)  # the edges measured and occluded in the last measure
 
     def declare(self, reports: frozenset[str], reader: str) -> None:
         """Gather only the report fields `reports` (of REPORTS) from now on; the others hold a NotGathered that
@@ -457,6 +444,20 @@ class Sensor:
     def robots_changed(self, count: int) -> None:  # noqa: ARG002 - the robot table's hook (state.PerRobot)
         """Robots were added or removed: the delay's past starts again from the next state (the present)."""
         self._history = None
+        self._camera = None
+        self.sight = Sight.of(_NO_EDGES, _NO_EDGES)
+
+    def blocker_reach(self, radius: np.ndarray, line_of_sight: np.ndarray, camera_range: np.ndarray) -> float:
+        """m, how far from a robot with line of sight another body may block one of its edges: sqrt(R^2 +
+        r_max^2) for its longest edge R (its camera range, or the proximity graph's radius) and the largest
+        radius r_max; 0 when no camera has line of sight, inf when a range is unlimited. A neighbour search
+        whose cutoff covers it serves as the blocking bodies' candidates (Simulation.neighbour_list)."""
+        if not self.cameras or not len(radius) or not np.any(line_of_sight):
+            return 0.0
+        longest = float(np.max(np.asarray(camera_range)[np.asarray(line_of_sight, dtype=bool)]))
+        if self.graph_radius is not None:
+            longest = min(longest, self.graph_radius)
+        return math.hypot(longest, float(np.max(radius)))
 
     def remember(self, step: int, poses: np.ndarray, speeds: np.ndarray,
                  turn_rates: np.ndarray | None = None) -> None:
@@ -494,67 +495,43 @@ class Sensor:
                 radius: np.ndarray, max_speed: np.ndarray, max_turn_rate: np.ndarray,
                 leader: int | None = None,
                 odometry: np.ndarray | None = None, compass: np.ndarray | None = None,
-                odometry_turn: np.ndarray | None = None, graph_of_search: bool = False) -> Measurements:
+                odometry_turn: np.ndarray | None = None, graph_of_search: bool = False,
+                fov: np.ndarray | None = None, line_of_sight: np.ndarray | None = None,
+                camera_range: np.ndarray | None = None) -> Measurements:
         """All measurements for one control step (`compass`: exp(1j heading) of `poses`, if known already).
 
         `graph_of_search`: `topology` is this sensor's proximity graph of `search` (Sensor.topology), whose
         positions are those of `poses`: its edges are then within the graph radius, and without delay need
-        no range check when that radius is within the sensing range."""
+        no range check when that radius is within the sensing range. `fov` (N,) rad, `line_of_sight` (N,) and
+        `camera_range` (N,) m are each receiver's camera, read when the sensor has `cameras`: a graph edge out
+        of its receiver's range, cone or line of sight is not measured (a robot that sees no one has no rows)."""
         n = len(poses)
-        frame_turn = None
-        sensed_poses, sensed_speeds, sensed_turn_rates = poses, speeds, turn_rates
-        delayed = self.delay_steps > 0
-        if delayed:
-            sensed_poses, sensed_speeds, sensed_turn_rates = self.delayed(poses, speeds, turn_rates)
-            frame_turn = np.asarray(wrap_angle(poses[:, 2] - sensed_poses[:, 2])).reshape(-1)
-        receiver, sender, weight = topology.receiver, topology.sender, topology.weight
-        # Each robot's own compass as a unit complex number, once per robot: every frame change below is then
-        # a gather and one complex product per edge, no trigonometry per edge.
-        compass_now = unit_complex(poses[:, 2]) if compass is None else compass
-        compass_sensed = unit_complex(sensed_poses[:, 2]) if delayed else compass_now
-        back_now = compass_now.conj()  # turns world vectors into each robot's current frame
-        back = compass_sensed.conj() if delayed else back_now  # and into its sensed frame
-        graph_positions = sensed_poses[:, :2]
-        within_range = not math.isfinite(self.sensing_range) or (
-            graph_of_search and not delayed and self.graph_radius is not None
-            and self.graph_radius <= self.sensing_range)
-        if not within_range:
-            world_offset = graph_positions.take(sender, axis=0) - graph_positions.take(receiver, axis=0)
-            seen = dot2(world_offset, world_offset) <= self.sensing_range ** 2
-            if not seen.all():
-                visible = seen.nonzero()[0]
-                receiver, sender, weight = receiver[visible], sender[visible], weight[visible]
-        if self.dropout > 0 and len(receiver):
-            kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
-            receiver, sender, weight = receiver[kept], sender[kept], weight[kept]
+        sensed = self._sensed(poses, speeds, turn_rates, compass)
+        cameras = self.cameras and fov is not None and line_of_sight is not None and camera_range is not None
+        receiver, sender, weight = self._in_range(sensed, topology, graph_of_search,
+                                                  camera_range if cameras else None)
+        self._occluded = (_NO_EDGES, _NO_EDGES)
+        if cameras and fov is not None and line_of_sight is not None and camera_range is not None:
+            receiver, sender, weight = self._in_view(sensed, receiver, sender, weight, radius, fov, line_of_sight,
+                                                     camera_range, search)
+        receiver, sender, weight = self._lose(receiver, sender, weight)
         # world offsets (from the positions) into each receiver's frame, exp(1j (theta_j - theta_i)) and the
         # in-degrees, one compiled pass over the edges; the proximity pairs' and the walls' the same way, in
         # the same call (kernels.sensed_measurements).
         near_receiver, near_sender = search.neighbour_pairs(self.safety_range)
-        turn_rates = np.zeros(n) if turn_rates is None else turn_rates
         weight = np.ascontiguousarray(weight, dtype=float)
         (relative_position, heading_unit, budget, in_degree, near_relative, near_heading_unit, wall_receiver,
          wall_relative) = sensed_measurements(
-            graph_positions, back, compass_sensed, receiver, sender, weight, max_speed, search.positions,
-            back_now, compass_now, near_receiver, near_sender, poses[:, :2], self._arena,
-            self.arena_size is not None, float(self.safety_range), self.obstacles)
+            sensed.poses[:, :2], sensed.back, sensed.compass, receiver, sender, weight, max_speed,
+            search.positions, sensed.back_now, sensed.compass_now, near_receiver, near_sender, poses[:, :2],
+            self._arena, self.arena_size is not None, float(self.safety_range), self.obstacles)
+        frame_turn = sensed.frame_turn
         if self.robot_delay_steps is not None and len(self.robot_delay_steps) == n and self._history is not None \
                 and self._history.shape[1] == n:
             relative_position, heading_unit, budget, in_degree, frame_turn = self._per_robot_delay(
                 poses, receiver, sender, weight, max_speed)
-        reports, absent = self.reports, self._absent
-        if delayed and ("sender_speed" in reports or "sender_turn_rate" in reports):
-            # the delay ring buffer's rows are written over later: the record's own
-            sensed_speeds = np.array(sensed_speeds, dtype=float)
-            sensed_turn_rates = np.zeros(n) if sensed_turn_rates is None else np.array(sensed_turn_rates, dtype=float)
-        elif not delayed:
-            sensed_turn_rates = turn_rates
-        if self.noise > 0 and len(receiver):
-            relative_position = relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
-
-        leader_pose = None
-        if leader is not None and 0 <= leader < n:
-            leader_pose = poses[leader].copy()
+        relative_position = self._perturb(relative_position, receiver, sender)
+        self.sight = Sight(receiver, sender, *self._occluded)
         fields: dict[str, object] = {
             "count": n,
             "receiver": receiver, "sender": sender, "weight": weight,
@@ -563,23 +540,115 @@ class Sensor:
             "near_relative_heading_unit": near_heading_unit,
             "wall_receiver": wall_receiver, "wall_relative_position": wall_relative,
             "radius": radius, "max_speed": max_speed, "max_turn_rate": max_turn_rate, "speed": speeds,
-            "turn_rate": turn_rates,
-            "leader": leader, "leader_pose": leader_pose, "frame_turn": frame_turn, "odometry": odometry,
+            "turn_rate": np.zeros(n) if turn_rates is None else turn_rates,
+            "leader": leader, "leader_pose": poses[leader].copy() if leader is not None and 0 <= leader < n else None,
+            "frame_turn": frame_turn, "odometry": odometry,
             "odometry_turn": odometry_turn, "near_uncertainty": None, "wall_uncertainty": None,
         }
-        fields.update(absent)
-        # what each neighbour reports of itself, gathered per edge or pair only when declared
-        if "sender_speed" in reports:
-            fields["sender_speed"] = sensed_speeds.take(sender)
-        if "sender_turn_rate" in reports:
-            fields["sender_turn_rate"] = (np.zeros(n) if sensed_turn_rates is None else sensed_turn_rates).take(sender)
+        self._gather_reports(fields, sensed, budget, sender, near_sender, radius, max_speed)
+        return Measurements.of(fields)
+
+    def _sensed(self, poses: np.ndarray, speeds: np.ndarray, turn_rates: np.ndarray | None,
+                compass: np.ndarray | None) -> _Sensed:
+        """The state measured this step (`delay_steps` old, else now) and both instants' compass readings:
+        each robot's own compass as a unit complex number, once per robot, so that every frame change is a
+        gather and one complex product per edge, no trigonometry per edge."""
+        compass_now = unit_complex(poses[:, 2]) if compass is None else compass
+        back_now = compass_now.conj()
+        if self.delay_steps <= 0:
+            return _Sensed(poses, speeds, turn_rates, None, compass_now, compass_now, back_now, back_now, False)
+        sensed_poses, sensed_speeds, sensed_turn_rates = self.delayed(poses, speeds, turn_rates)
+        frame_turn = np.asarray(wrap_angle(poses[:, 2] - sensed_poses[:, 2])).reshape(-1)
+        compass_sensed = unit_complex(sensed_poses[:, 2])
+        return _Sensed(sensed_poses, sensed_speeds, sensed_turn_rates, frame_turn, compass_now, compass_sensed,
+                       back_now, compass_sensed.conj(), True)
+
+    def _in_range(self, sensed: _Sensed, topology: Topology, graph_of_search: bool,
+                  camera_range: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The graph edges whose sender (at the sensed instant) is within its receiver's range: `[sensing] range`,
+        or each receiver's `camera_range` (N,) m when given. A proximity graph of this step's search without
+        delay is within its radius already: no check when that radius is within every range."""
+        receiver, sender, weight = topology.receiver, topology.sender, topology.weight
+        shortest = self.sensing_range if camera_range is None else float(np.min(camera_range, initial=math.inf))
+        if not math.isfinite(shortest) or (graph_of_search and not sensed.delayed and self.graph_radius is not None
+                                           and self.graph_radius <= shortest):
+            return receiver, sender, weight
+        positions = sensed.poses[:, :2]
+        world_offset = positions.take(sender, axis=0) - positions.take(receiver, axis=0)
+        limit = self.sensing_range ** 2 if camera_range is None else np.square(camera_range).take(receiver)
+        seen = dot2(world_offset, world_offset) <= limit
+        if seen.all():
+            return receiver, sender, weight
+        kept = seen.nonzero()[0]
+        return receiver[kept], sender[kept], weight[kept]
+
+    def _in_view(self, sensed: _Sensed, receiver: np.ndarray, sender: np.ndarray, weight: np.ndarray,
+                 radius: np.ndarray, fov: np.ndarray, line_of_sight: np.ndarray, camera_range: np.ndarray,
+                 search: NeighbourSearch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The edges in range that each receiver's camera sees at the sensed instant (robotsim.vision.visible:
+        some of the sender's body in the cone, and the centre line clear of other bodies and obstacles for a
+        camera with line of sight); the edges in the cone but blocked are kept for `sight`. The blocking bodies
+        come from this step's neighbour search (without delay: its positions are the sensed ones)."""
+        camera = self._camera
+        if camera is None or len(camera[0]) != len(fov):
+            camera = self._camera = (0.5 * fov, bool(np.any(line_of_sight)), bool(np.all(fov >= 2 * math.pi)),
+                                     self.blocker_reach(radius, line_of_sight, camera_range))
+        half_fov, some_line_of_sight, all_round, reach = camera
+        if not len(receiver) or (all_round and not some_line_of_sight):
+            return receiver, sender, weight
+        in_view, blocked = visible(sensed.poses[:, :2], sensed.compass, radius, receiver, sender, half_fov,
+                                   line_of_sight, obstacles=self.obstacles,
+                                   search=None if sensed.delayed else search,
+                                   reach=reach if math.isfinite(reach) else None)
+        hidden = (in_view & blocked).nonzero()[0]
+        if len(hidden):
+            self._occluded = (receiver[hidden], sender[hidden])
+        kept = (in_view & ~blocked).nonzero()[0]
+        if len(kept) == len(receiver):
+            return receiver, sender, weight
+        return receiver[kept], sender[kept], weight[kept]
+
+    # The channel: what of the seen edges is lost (`_lose`, before the measurement: the in-degrees count only
+    # what arrives) and how each reading errs (`_perturb`). Each draws from its own stream, in a fixed order
+    # per step, so a world's bits depend only on its seed; robotsim.channel's models (range-and-bearing noise,
+    # outliers, bursty loss) belong here.
+    def _lose(self, receiver: np.ndarray, sender: np.ndarray, weight: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The edges whose reading arrives: each lost independently with probability `dropout`."""
+        if self.dropout > 0 and len(receiver):
+            kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
+            return receiver[kept], sender[kept], weight[kept]
+        return receiver, sender, weight
+
+    def _perturb(self, relative_position: np.ndarray, receiver: np.ndarray, sender: np.ndarray  # noqa: ARG002
+                 ) -> np.ndarray:
+        """The readings with their errors: Cartesian Gaussian noise of std `noise` (m) per axis."""
+        if self.noise > 0 and len(receiver):
+            return relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
+        return relative_position
+
+    def _gather_reports(self, fields: dict[str, object], sensed: _Sensed, budget: np.ndarray, sender: np.ndarray,
+                        near_sender: np.ndarray, radius: np.ndarray, max_speed: np.ndarray) -> None:
+        """What each neighbour reports of itself (REPORTS), per edge or pair, for the declared fields only; the
+        undeclared ones hold their NotGathered."""
+        reports = self.reports
+        fields.update(self._absent)
+        if "sender_speed" in reports or "sender_turn_rate" in reports:
+            speeds, turn_rates = sensed.speeds, sensed.turn_rates
+            if turn_rates is None:
+                turn_rates = np.zeros(len(speeds))
+            if sensed.delayed:  # the delay ring buffer's rows are written over later: the record's own
+                speeds, turn_rates = np.array(speeds, dtype=float), np.array(turn_rates, dtype=float)
+            if "sender_speed" in reports:
+                fields["sender_speed"] = speeds.take(sender)
+            if "sender_turn_rate" in reports:
+                fields["sender_turn_rate"] = turn_rates.take(sender)
         if "sender_budget" in reports:
             fields["sender_budget"] = budget.take(sender)
         if "near_radius" in reports:
             fields["near_radius"] = radius.take(near_sender)
         if "near_max_speed" in reports:
             fields["near_max_speed"] = max_speed.take(near_sender)
-        return Measurements.of(fields)
 
     def _per_robot_delay(self, poses: np.ndarray, receiver: np.ndarray, sender: np.ndarray, weight: np.ndarray,
                          max_speed: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -9,6 +9,7 @@ ever receive `Measurements`; observers (metrics, the recorder, the renderer's sc
 
 from __future__ import annotations
 
+import math
 import time as _time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -79,7 +80,8 @@ class Simulation:
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
             obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
-            delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps)
+            delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps,
+            cameras=world.per_robot_camera)
         # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
         self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
@@ -237,7 +239,9 @@ class Simulation:
         # m, the clearance accounting's query (radii and speeds change only with the population, which
         # builds a new list)
         self.contact_reach = contact_reach(robots.radius, robots.max_speed, self.world.sim.control_dt)
-        cutoff = max(graph, self.safety_range, self.contact_reach)
+        # the bodies that may block a camera's line of sight come from the list too, when their reach is finite
+        blocking = self.sensor.blocker_reach(robots.radius, robots.line_of_sight, robots.camera_range)
+        cutoff = max(graph, self.safety_range, self.contact_reach, blocking if math.isfinite(blocking) else 0.0)
         return NeighbourList(cutoff, NEIGHBOUR_SKIN, radii=(graph, self.safety_range),
                              pair_radii=(self.contact_reach,))
 
@@ -258,7 +262,8 @@ class Simulation:
         measured = self.sensor.measure(
             poses, speeds, self.topology, self.search, turn_rates=turn_rates, radius=robots.radius,
             max_speed=robots.max_speed, max_turn_rate=robots.max_turn_rate, leader=leader, odometry=odometry,
-            odometry_turn=turn, compass=compass, graph_of_search=self.static_topology is None)
+            odometry_turn=turn, compass=compass, graph_of_search=self.static_topology is None, fov=robots.fov,
+            line_of_sight=robots.line_of_sight, camera_range=robots.camera_range)
         if self.proximity_faults is not None:
             measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self.search,
                                                    self.sensor)

@@ -30,7 +30,8 @@ from .laws import Group
 if TYPE_CHECKING:
     from .graph import GraphReport, Topology
     from .laws import Law
-    from .sensing import NeighbourSearch
+    from .sensing import NeighbourSearch, Sensor
+    from .vision import Sight
     from .world import RobotSpec, World
 
 __all__ = ["RobotState", "PerRobot", "StepCache", "StateView", "StepSource", "Observer", "CLUSTER_FACTOR",
@@ -62,13 +63,15 @@ class PerRobot(Protocol):
         """Rows were added or removed: `count` robots now, renumbered; memory of the old rows is void."""
 
 
-_ROW_DEFAULTS = {"speed_command": 0.0, "turn_command": 0.0, "leader_mask": False}
+_ROW_DEFAULTS = {"speed_command": 0.0, "turn_command": 0.0, "leader_mask": False,
+                 "fov": 2 * np.pi, "line_of_sight": False, "camera_range": np.inf}  # an all-round camera
 
 
 class RobotState:
     """The per-robot arrays of one world, first axis = robots; resized only by `add` and `remove`."""
 
-    ROWS = ("radius", "max_speed", "max_turn_rate", "mass", "leader_mask", "ids", "speed_command", "turn_command")
+    ROWS = ("radius", "max_speed", "max_turn_rate", "mass", "leader_mask", "ids", "speed_command", "turn_command",
+            "fov", "line_of_sight", "camera_range")
 
     def __init__(self, robots: RobotSpec, poses: np.ndarray, velocities: np.ndarray) -> None:
         self.radius = robots.radius.copy()  # (N,) m
@@ -80,6 +83,9 @@ class RobotState:
         self.next_id = robots.count
         self.speed_command = np.zeros(robots.count)  # (N,) m/s, the last forward speed commanded
         self.turn_command = np.zeros(robots.count)  # (N,) rad/s, the last turn rate commanded
+        self.fov = robots.fov.copy()  # (N,) rad, each camera's opening (robotsim.vision)
+        self.line_of_sight = robots.line_of_sight.copy()  # (N,) bool
+        self.camera_range = robots.camera_range.copy()  # (N,) m
         self.poses = poses  # (N, 3) x, y, heading (m, m, rad), as the physics last read them
         self.velocities = velocities  # (N, 3) vx, vy, omega
         self.parts: list[PerRobot] = []  # stages with per-robot memory of their own, told of every resize
@@ -161,6 +167,7 @@ class StepSource(Protocol):
     steps: int
     topology: Topology
     search: NeighbourSearch
+    sensor: Sensor
     theory: dict[str, Any]
     lookahead: float
     safety_range: float
@@ -291,6 +298,11 @@ class StateView:
     @property
     def topology(self) -> Topology:
         return self._source.topology
+
+    @property
+    def sight(self) -> Sight:
+        """The edges the cameras measured in the last step, and those a body hid (robotsim.vision.Sight)."""
+        return self._source.sensor.sight
 
     @property
     def search(self) -> NeighbourSearch:

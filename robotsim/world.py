@@ -257,6 +257,12 @@ class World:
                     or np.any(robots.camera_range < self.sensing.range))
 
     @property
+    def per_robot_camera(self) -> bool:
+        """Whether the sensor must read each robot's camera: has_camera, or some camera range differs from
+        `[sensing] range` (a group that sees farther)."""
+        return self.has_camera or bool(np.any(self.robots.camera_range != self.sensing.range))
+
+    @property
     def delay_steps(self) -> int:
         """`[sensing] delay` in whole control steps (nearest; at least 1 when a delay is set)."""
         return steps_of(self.sensing.delay, self.sim.control_dt)

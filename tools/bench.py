@@ -66,6 +66,8 @@ TARGET_RATIO = {1000: 2.5}
 TARGET_PACKED = {1000: (2.0, 5.0)}  # after packed_after s: (ms per control step, total / physics floor)
 TARGET_OURS_BYTES_PER_ROBOT = {1000: 4096}  # beyond pymunk's objects and the recorder
 TARGET_VIDEO_FPS = {50: 60.0}
+TARGET_CAMERA_RATIO = {1000: 1.5}  # step with field of view and line of sight / the same world without
+CAMERA = "fov = 120.0\nline_of_sight = true"  # the cameras of the side-by-side row (bench_cameras)
 TARGET_STARTUP_S = {"check": 0.3, "run": 1.5}  # wall seconds of a fresh process (STARTUP_WORLD)
 STARTUP_WORLD = "worlds/paper_fig9_rendezvous.toml"
 WHOLE_WORLDS = ("swarm_1000", "swarm_10000")  # timed as whole `robotsim run --no-video` processes
@@ -75,8 +77,9 @@ BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
 DOCS_TABLE = Path("docs") / "performance.md"  # relative to ROOT: the one file --update-docs rewrites
 
 
-def world_text(n: int, seed: int = 5, duration: float = 1.0, every: int = 10) -> str:
-    """TOML for the benchmark scenario with n robots (constant density, proximity graph, safety on)."""
+def world_text(n: int, seed: int = 5, duration: float = 1.0, every: int = 10, camera: str = "") -> str:
+    """TOML for the benchmark scenario with n robots (constant density, proximity graph, safety on); `camera`:
+    the body of a [robot.camera] table for every robot (none: the all-round sensor)."""
     side = math.sqrt(AREA_PER_ROBOT * max(n, 1))
     return f"""
 name = "bench {n}"
@@ -92,6 +95,8 @@ height = {side:.6f}
 radius = {RADIUS}
 max_speed = 0.5
 max_turn_rate = 4.0
+{"[robot.camera]" if camera else ""}
+{camera}
 [[robots]]
 count = {n}
 placement = {{ kind = "random" }}
@@ -276,6 +281,48 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
         "floor_contacts": int(sim.contacts) - contacts,
         "min_clearance": clearance,
         "safety_active_fraction": active,
+    }
+
+
+def bench_cameras(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, rounds: int = 8) -> dict:
+    """The step with cameras (CAMERA: a 120-degree field of view and line of sight past bodies) against the
+    same world without, side by side in this one process: after `warmup` steps each, `rounds` rounds of
+    steps / rounds steps of one then the other (which goes first alternates), so that the machine's load
+    falls on both alike. The ratio is of the medians of all steps; each round's ratio of medians shows the
+    spread."""
+    duration = (warmup + steps + rounds) * DT
+    plain = Simulation(loads(world_text(n, seed, duration=duration), source=f"bench-{n}.toml"), record=True)
+    cameras = Simulation(loads(world_text(n, seed, duration=duration, camera=CAMERA),
+                               source=f"bench-{n}-cameras.toml"), record=True)
+    warm_up()
+    for _ in range(warmup):
+        plain.step()
+        cameras.step()
+    clock = time.perf_counter
+    per_round = max(1, steps // rounds)
+    times: dict[str, list[list[float]]] = {"plain": [], "cameras": []}
+    sense: dict[str, list[float]] = {"plain": [], "cameras": []}
+    for k in range(rounds):
+        order = (("plain", plain), ("cameras", cameras)) if k % 2 == 0 else (("cameras", cameras), ("plain", plain))
+        for name, sim in order:
+            row = []
+            for _ in range(per_round):
+                t0 = clock()
+                sim.step()
+                row.append(clock() - t0)
+                sense[name].append(sim.stage_seconds[0])
+            times[name].append(row)
+    every = {name: np.concatenate(rows) for name, rows in times.items()}
+    ratios = [float(np.median(c) / np.median(p)) for p, c in zip(times["plain"], times["cameras"], strict=True)]
+    sight = cameras.view.sight
+    return {
+        "robots": n, "steps": per_round * rounds, "rounds": rounds, "camera": CAMERA,
+        "plain": _stats(every["plain"]), "cameras": _stats(every["cameras"]),
+        "plain_sense": _stats(np.array(sense["plain"])), "cameras_sense": _stats(np.array(sense["cameras"])),
+        "ratio": float(np.median(every["cameras"]) / np.median(every["plain"])),
+        "round_ratios": ratios,
+        "graph_edges": int(cameras.topology.receiver.size), "seen_edges": sight.edge_count,
+        "occluded_edges": sight.occluded_count,
     }
 
 
@@ -516,6 +563,11 @@ def check_targets(results: dict) -> list[tuple[str, bool, str]]:
             if ratio is not None:
                 rows.append((f"N = {r['robots']} packed: total / physics floor <= {limits[1]:g}", ratio <= limits[1],
                              f"{ratio:.3g}"))
+    for r in results.get("cameras", []):
+        limit = TARGET_CAMERA_RATIO.get(r["robots"])
+        if limit is not None:
+            rows.append((f"N = {r['robots']}: step with field of view and line of sight / without <= {limit:g} "
+                         f"(side by side)", r["ratio"] <= limit, f"{r['ratio']:.3g}"))
     startup = results.get("startup") or {}
     for kind, limit in TARGET_STARTUP_S.items():
         if kind in startup:
@@ -612,6 +664,16 @@ def markdown(results: dict) -> str:
                   "|---|---:|---:|---:|"]
         for w in results["whole"]:
             lines.append(f"| {w['world']} | {w['simulated_s']:g} | {w['wall_s']:.1f} | {w['wall_per_simulated_s']:.2f} |")
+    if results.get("cameras"):
+        lines += ["", "Cameras (a 120-degree field of view and line of sight past bodies, robotsim.vision) against the "
+                  "same world without, side by side in one process (ms per control step, medians):", "",
+                  "| N | without | with cameras | ratio | ratio per repeat | edges seen / graph (hidden) |",
+                  "|---:|---:|---:|---:|---|---|"]
+        for r in results["cameras"]:
+            repeats = ", ".join(f"{x:.2f}" for x in r.get("repeat_ratios", [r["ratio"]]))
+            lines.append(f"| {r['robots']} | {r['plain']['median_ms']:.3f} | {r['cameras']['median_ms']:.3f} | "
+                         f"{r['ratio']:.2f} | {repeats} | {r['seen_edges']} / {r['graph_edges']} "
+                         f"({r['occluded_edges']}) |")
     if results.get("startup") or results.get("jit"):
         lines += ["", "Start-up and compiled kernels (fresh processes, wall seconds):", ""]
         for kind, r in (results.get("startup") or {}).items():
@@ -729,6 +791,11 @@ def merge(runs: list[dict]) -> dict:
     for n in sorted({r["robots"] for run in runs for r in run.get("packed", [])}):
         same = [r for run in runs for r in run.get("packed", []) if r["robots"] == n]
         merged["packed"].append(min(same, key=lambda r: r["total"]["median_ms"]))
+    for n in sorted({r["robots"] for run in runs for r in run.get("cameras", [])}):
+        same = [r for run in runs for r in run.get("cameras", []) if r["robots"] == n]
+        best = dict(min(same, key=lambda r: r["cameras"]["median_ms"]))
+        best["repeat_ratios"] = [x for r in same for x in r.get("repeat_ratios", [r["ratio"]])]
+        merged.setdefault("cameras", []).append(best)
     for name in sorted({w["world"] for run in runs for w in run.get("whole", [])}):
         merged.setdefault("whole", []).append(min((w for run in runs for w in run.get("whole", []) if w["world"] == name),
                                                   key=lambda w: w["wall_s"]))
@@ -806,6 +873,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--packed-after", type=float, default=20.0, help="s of simulated time before the packed timing")
     p.add_argument("--growth-steps", type=int, default=2000,
                    help="untimed steps after the packed timing, over which resident growth per step is judged")
+    p.add_argument("--cameras", type=_sizes, default=None,
+                   help="N timed with cameras (field of view, line of sight) against without, side by side "
+                        "(default: those of --robots with a target; '' for none)")
     p.add_argument("--video", type=_sizes, default=list(VIDEO_ROBOTS), help="robots for the video bench ('' for none)")
     p.add_argument("--frames", type=int, default=180, help="frames per video measurement")
     p.add_argument("--whole", type=lambda t: [w for w in t.split(",") if w], default=list(WHOLE_WORLDS),
@@ -822,6 +892,7 @@ def main(argv: list[str] | None = None) -> int:
                    help=f"rewrite the tables between the bench markers in {DOCS_TABLE}")
     p.add_argument("--one-robots", type=int, help=argparse.SUPPRESS)
     p.add_argument("--extra", type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument("--one-cameras", type=int, help=argparse.SUPPRESS)
     p.add_argument("--one-video", type=int, help=argparse.SUPPRESS)
     p.add_argument("--one-physics", type=int, help=argparse.SUPPRESS)
     p.add_argument("--one-least", type=int, help=argparse.SUPPRESS)
@@ -830,6 +901,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.one_robots is not None:
         print(json.dumps(bench_robots(args.one_robots, steps=args.steps, warmup=args.warmup, seed=args.seed,
                                       extra=args.extra)))
+        return 0
+    if args.one_cameras is not None:
+        print(json.dumps(bench_cameras(args.one_cameras, steps=args.steps, warmup=args.warmup, seed=args.seed)))
         return 0
     if args.one_physics is not None:
         print(json.dumps({"physics_bytes": physics_bytes(args.one_physics, seed=args.seed)}))
@@ -890,6 +964,17 @@ def main(argv: list[str] | None = None) -> int:
             results["packed"].append(r)
             print(f"N = {n:>6} after {args.packed_after:g} s: {r['total']['median_ms']:8.3f} ms/step, "
                   + _stage_text(r) + f", safety active {r['safety_active_fraction']:.2f}, contacts {r['robot_contacts']}",
+                  file=sys.stderr, flush=True)
+        results["cameras"] = []
+        cameras = args.cameras if args.cameras is not None else [n for n in args.robots if n in TARGET_CAMERA_RATIO]
+        for n in cameras:
+            runs = [_child("cameras", n, args) for _ in range(max(1, args.repeat))]
+            r = dict(min(runs, key=lambda run: run["cameras"]["median_ms"]))
+            r["repeat_ratios"] = [run["ratio"] for run in runs]
+            results["cameras"].append(r)
+            print(f"N = {n:>6} cameras: {r['cameras']['median_ms']:.3f} ms/step against {r['plain']['median_ms']:.3f} "
+                  f"without, ratio {r['ratio']:.2f} (repeats {', '.join(f'{x:.2f}' for x in r['repeat_ratios'])}); "
+                  f"{r['seen_edges']} of {r['graph_edges']} edges seen, {r['occluded_edges']} hidden",
                   file=sys.stderr, flush=True)
         results["whole"] = []
         for name in args.whole:

@@ -8,6 +8,7 @@
 | `frames` | measurements: neighbours, walls and own motion in each robot's own frame |
 | `physics` | the exchange with pymunk's batched reads and writes, unicycle commands |
 | `laws` | the rendezvous estimator's step, the convergence test's numbers |
+| `vision` | cameras: the field-of-view cone and line of sight over edges |
 | `common` | grouping by value, angle wrapping, complex turns |
 
 Every kernel compiles on its first call and is cached on disk (robotsim._jit). The names below are the
@@ -48,10 +49,11 @@ from .safety import (
     barrier_constraints,
     filter_commands,
 )
+from .vision import camera_view
 
 __all__ = [
     "AHEAD_SLOPE", "DEADLOCK_FLOOR", "DEADLOCK_KEPT", "GOAL_TAKEN", "PARALLEL", "POCKET_STEP", "TOLERANCE",
-    "aim_angles", "barrier_constraints", "filter_commands", "graph_measurements", "group_by",
+    "aim_angles", "barrier_constraints", "camera_view", "filter_commands", "graph_measurements", "group_by",
     "into_receiver_frames", "largest_move_squared", "nearest_centre_gap", "odometry", "own_motion",
     "pairs_within_radius", "point_condition", "radius_queries", "radius_queries_bounded", "rendezvous_rates",
     "rendezvous_step", "rms_disagreement", "sensed_measurements", "smallest_clearance",
