@@ -91,3 +91,86 @@ def test_check_warns_of_per_robot_latencies_past_their_margin_and_not_under_it()
     (warning,) = parameter_warnings(load(WORLDS / "sensing_latency_margin.toml",
                                          overrides={"robots[0].delay": [0.1, 0.7]}))
     assert "the robots' delays (up to" in warning and "stable while scaled by less than 0.7" in warning
+
+
+class Watch:
+    """An observer: which robots measured someone over the run, and the measured and occluded edge counts
+    per control step (StateView.sight: the edges measured after cone, occlusion and loss, and the in-range,
+    in-cone edges a body blocked)."""
+
+    def __init__(self, count: int) -> None:
+        self.measured_someone = np.zeros(count, dtype=bool)
+        self.edges: list[int] = []
+        self.occluded: list[int] = []
+
+    def __call__(self, view) -> None:
+        sight = view.sight
+        if sight is None or not view.steps:  # before the first step nothing was measured yet
+            return
+        self.measured_someone[sight.receiver] = True
+        self.poses = np.array(view.poses)
+        self.edges.append(len(sight.receiver))
+        self.occluded.append(len(sight.occluded_receiver))
+
+
+def watched_run(name: str, **overrides):
+    """(summary dict, Watch) of the shipped world NAME run to its duration with `overrides`."""
+    world = load(WORLDS / f"{name}.toml", overrides=overrides)
+    watch = Watch(world.robots.count)
+    summary = Simulation(world).run(observers=[watch]).summary.to_dict()
+    return summary, watch
+
+
+def test_a_120_degree_camera_leaves_the_robots_facing_away_blind_and_the_group_apart():
+    world = load(WORLDS / "sensing_fov_fails.toml")
+    start = np.array(world.robots.positions)
+    summary, watch = watched_run("sensing_fov_fails")
+    assert not summary["converged"]
+    never = set(np.flatnonzero(~watch.measured_someone).tolist())
+    assert never <= {5, 6, 7} and len(never) >= 2  # outer robots that never measured anyone in 30 s
+    assert watch.measured_someone[:5].all()  # the inner five see each other
+    final = np.array(watch.poses)
+    assert np.hypot(*(final[5:, :2] - start[5:]).T).max() < 0.05  # the outer three never moved: stubborn roots
+    assert summary["robot_contacts"] == 0  # the ring keeps them apart whatever the camera sees
+
+
+def test_the_search_turn_copes_with_the_120_degree_camera():
+    summary, watch = watched_run("sensing_fov_search")
+    assert summary["converged"], summary["convergence"]
+    assert summary["convergence_time"] < 15.0  # s, of 30
+    assert watch.measured_someone.all()
+    assert np.hypot(*np.subtract(summary["final_meeting_point"], [4.0, 4.0])) < 0.2  # m, around the centre
+    assert summary["robot_contacts"] == 0
+
+
+def strongly_connected(count: int, receiver: np.ndarray, sender: np.ndarray) -> bool:
+    from scipy.sparse import coo_array
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_array((np.ones(len(receiver)), (sender, receiver)), shape=(count, count))
+    return connected_components(graph, directed=True, connection="strong")[0] == 1
+
+
+def test_occlusion_in_a_crowd_hides_most_edges_and_the_crowd_still_meets():
+    runs = {}
+    for line_of_sight in (True, False):
+        world = load(WORLDS / "sensing_occlusion_crowd.toml", overrides={"robot.camera.line_of_sight": line_of_sight})
+        watch, connected = Watch(world.robots.count), []
+
+        def observe(view, watch=watch, connected=connected):
+            watch(view)
+            if view.steps and view.steps % 25 == 0 and view.sight is not None:  # after a measured step
+                connected.append(strongly_connected(view.count, view.sight.receiver, view.sight.sender))
+
+        summary = Simulation(world).run(observers=[observe]).summary.to_dict()
+        runs[line_of_sight] = (summary, np.mean(watch.edges), np.mean(watch.occluded), all(connected))
+    (hidden, seen_edges, occluded, connected), (open_, all_edges, none_occluded, _) = runs[True], runs[False]
+    assert all_edges == pytest.approx(36 * 35, rel=0.1)  # without line of sight: (nearly) the complete graph
+    assert seen_edges < 0.35 * all_edges  # with it, bodies hide about three quarters of the edges
+    assert occluded > 2 * seen_edges and none_occluded == 0
+    assert connected  # the nearest robots are never hidden: the measured graph stays strongly connected
+    for summary in (hidden, open_):
+        assert summary["converged"] and summary["robot_contacts"] == 0
+    # so the crowd meets as fast and at the same point: the drive in, not the graph, sets the time
+    assert hidden["convergence_time"] == pytest.approx(open_["convergence_time"], rel=0.15)
+    assert np.hypot(*np.subtract(hidden["final_meeting_point"], open_["final_meeting_point"])) < 0.05
