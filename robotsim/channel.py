@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["range_bearing_noise", "outliers", "GilbertElliott", "transitions", "latencies", "LATENCY_STREAM"]
+__all__ = ["range_bearing_noise", "outliers", "GilbertElliott", "CameraChannel", "transitions", "latencies",
+           "LATENCY_STREAM"]
 
 LATENCY_STREAM = 0x1A7E  # the latency stream's tag beside the world seed: SeedSequence([seed, LATENCY_STREAM])
 
@@ -257,3 +258,94 @@ def latencies(low: np.ndarray, high: np.ndarray, seed: int) -> np.ndarray:
     u = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), LATENCY_STREAM]))).random(len(low))
     return np.where(high > low, np.minimum(low + (high - low) * u, high), low)
 
+
+
+class CameraChannel:
+    """The errors and loss of one world's consensus readings, per receiver, as the sensor applies them.
+
+    `loss` and `burst` (N,) choose which readings are lost (`lost`); `range_noise`, `range_noise_per_m` (m),
+    `bearing_noise` (rad) and `outliers` (N,) what the kept ones read (`errors`), within each receiver's
+    `camera_range` (m) and `fov` (rad, total). Streams: children of the sensing stream's SeedSequence (`rng`),
+    by fixed keys, so switching one model on moves no other draw: child 0 is the loss's (the stream the
+    independent dropout has always drawn from), 1 the range-and-bearing noise's, 2 the wild readings'.
+    Without bursts the loss is the independent draw (one uniform per edge, lost when u < loss), bit for bit.
+    """
+
+    LOSS, ERRORS, WILD = 0, 1, 2  # the streams' child keys
+
+    def __init__(self, rng: np.random.Generator, *, loss: np.ndarray, burst: np.ndarray, range_noise: np.ndarray,
+                 range_noise_per_m: np.ndarray, bearing_noise: np.ndarray, outliers: np.ndarray,
+                 camera_range: np.ndarray, fov: np.ndarray) -> None:
+        self._streams = {key: _child(rng, key) for key in (self.LOSS, self.ERRORS, self.WILD)}
+        self.set_parameters(loss=loss, burst=burst, range_noise=range_noise, range_noise_per_m=range_noise_per_m,
+                            bearing_noise=bearing_noise, outliers=outliers, camera_range=camera_range, fov=fov)
+
+    def set_parameters(self, **arrays: np.ndarray) -> None:
+        """Each receiver's parameters (N,) from now on (the keys of the constructor; all of them)."""
+        values = {name: np.array(value, dtype=float).reshape(-1) for name, value in arrays.items()}
+        self.loss, self.burst = values["loss"], values["burst"]
+        self.range_noise, self.range_noise_per_m = values["range_noise"], values["range_noise_per_m"]
+        self.bearing_noise, self.outliers = values["bearing_noise"], values["outliers"]
+        self.camera_range, self.half_fov = values["camera_range"], np.minimum(0.5 * values["fov"], np.pi)
+        self.bursty = bool((self.burst > 0).any())
+        self._bursts = GilbertElliott(self.loss, self.burst) if self.bursty else None
+        self._uniform_loss = float(self.loss[0]) if len(self.loss) and (self.loss == self.loss[0]).all() else None
+        self.has_loss = bool((self.loss > 0).any())
+        self.has_errors = bool((self.range_noise > 0).any() or (self.range_noise_per_m > 0).any()
+                               or (self.bearing_noise > 0).any())
+        self.has_outliers = bool((self.outliers > 0).any())
+
+    @property
+    def count(self) -> int:
+        return len(self.loss)
+
+    def robots_changed(self, count: int) -> None:
+        """Robots were added or removed: the bursts' memory starts again, and the parameters follow the table
+        (the rows kept are the first ones; a new row copies the last robot's, as RobotState.add appends)."""
+        keep = min(count, self.count)
+
+        def resized(values: np.ndarray) -> np.ndarray:
+            return np.concatenate((values[:keep], np.repeat(values[-1:] if keep else np.zeros(1), count - keep)))
+        self.set_parameters(loss=resized(self.loss), burst=resized(self.burst),
+                            range_noise=resized(self.range_noise), range_noise_per_m=resized(self.range_noise_per_m),
+                            bearing_noise=resized(self.bearing_noise), outliers=resized(self.outliers),
+                            camera_range=resized(self.camera_range), fov=resized(2.0 * self.half_fov))
+
+    def lost(self, receiver: np.ndarray, sender: np.ndarray, step: int | None = None) -> np.ndarray | None:
+        """(E,) bool, the readings lost at control step `step` (None: nothing can be lost, and nothing is
+        drawn)."""
+        if not self.has_loss or not len(receiver):
+            return None
+        rng = self._streams[self.LOSS]
+        if self._bursts is not None:
+            return self._bursts.lost(receiver, sender, rng, step=step)
+        u = rng.random(len(receiver))
+        return u < (self._uniform_loss if self._uniform_loss is not None else self.loss[receiver])
+
+    def errors(self, receiver: np.ndarray, relative: np.ndarray) -> np.ndarray:
+        """The readings of the true relative positions `relative` (E, 2) m of receivers `receiver` (E,): the
+        range-and-bearing noise, then the wild readings (the input itself when neither is declared)."""
+        if not len(receiver):
+            return relative
+        if self.has_errors:
+            relative = range_bearing_noise(relative, self._streams[self.ERRORS], self.range_noise[receiver],
+                                           self.range_noise_per_m[receiver], self.bearing_noise[receiver])
+        return self.wild(receiver, relative)
+
+    def wild(self, receiver: np.ndarray, relative: np.ndarray) -> np.ndarray:
+        """`relative` with the wild readings put in (the input itself when no camera declares outliers)."""
+        if not self.has_outliers or not len(receiver):
+            return relative
+        return outliers(relative, self._streams[self.WILD], self.outliers[receiver], self.camera_range[receiver],
+                        self.half_fov[receiver])
+
+
+def _child(rng: np.random.Generator, key: int) -> np.random.Generator:
+    """The generator of child `key` of `rng`'s SeedSequence (what seed_seq.spawn(key + 1)[key] gives, whatever
+    was spawned before); `rng` itself when it has no SeedSequence (as the sensor's dropout has it)."""
+    seed_seq = getattr(rng.bit_generator, "seed_seq", None)
+    if not isinstance(seed_seq, np.random.SeedSequence):
+        return rng
+    child = np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, key),
+                                   pool_size=seed_seq.pool_size)
+    return np.random.Generator(np.random.PCG64(child))

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from robotsim.channel import GilbertElliott, latencies, outliers, range_bearing_noise, transitions
+from robotsim.channel import CameraChannel, GilbertElliott, latencies, outliers, range_bearing_noise, transitions
 from robotsim.config import loads
 from robotsim.errors import ConfigError
 from scipy import stats
@@ -320,3 +320,67 @@ def test_a_latency_range_is_checked_like_every_key(value, expected):
         latency_world(value)
     assert str(info.value).startswith(f"w.toml: {expected}")
     assert "\n" not in str(info.value)
+
+
+# --- the sensor's channel ---------------------------------------------------------------------------------
+
+def camera_channel(n: int, rng: np.random.Generator, **given) -> CameraChannel:
+    arrays = {"loss": 0.0, "burst": 0.0, "range_noise": 0.0, "range_noise_per_m": 0.0, "bearing_noise": 0.0,
+              "outliers": 0.0, "camera_range": 4.0, "fov": 2 * math.pi, **given}
+    return CameraChannel(rng, **{key: np.broadcast_to(np.asarray(value, dtype=float), (n,))
+                                 for key, value in arrays.items()})
+
+
+def sensing_rng(seed: int) -> np.random.Generator:
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed).spawn(1)[0]))
+
+
+def test_independent_camera_loss_is_the_old_dropout_stream_and_bursts_draw_from_it_too():
+    receiver, sender = np.divmod(np.arange(90), 10)
+    keep = receiver != sender
+    receiver, sender = receiver[keep], sender[keep]
+    dropout = np.random.Generator(np.random.PCG64(np.random.SeedSequence(4).spawn(1)[0].spawn(1)[0]))
+    plain = camera_channel(10, sensing_rng(4), loss=0.3)
+    for t in range(20):
+        np.testing.assert_array_equal(plain.lost(receiver, sender, t), dropout.random(len(receiver)) < 0.3)
+    assert camera_channel(10, sensing_rng(4)).lost(receiver, sender, 0) is None  # nothing lost, nothing drawn
+    # per-receiver loss: receivers 0-4 lose nothing, 5-9 half
+    mixed = camera_channel(10, sensing_rng(4), loss=np.where(np.arange(10) < 5, 0.0, 0.5))
+    lost = np.array([mixed.lost(receiver, sender, t) for t in range(400)])
+    assert not lost[:, receiver < 5].any()
+    assert binomial_ok(int(lost[:, receiver >= 5].sum()), int((receiver >= 5).sum()) * 400, 0.5)
+    bursty = camera_channel(10, sensing_rng(4), loss=0.3, burst=4.0)
+    lost = np.array([bursty.lost(receiver, sender, t) for t in range(2000)])
+    assert abs(runs(lost, True).mean() - 4.0) < 0.25 and abs(lost.mean() - 0.3) < 0.03
+
+
+def test_camera_errors_use_their_own_streams_and_follow_the_receivers_parameters():
+    n = 4
+    receiver = np.repeat(np.arange(n), 5000)
+    true = ring(len(receiver), 2.0, np.random.default_rng(0))
+    channel = camera_channel(n, sensing_rng(6), range_noise=np.array([0.0, 0.05, 0.0, 0.0]),
+                             bearing_noise=np.array([0.0, 0.0, 0.02, 0.0]), outliers=np.array([0.0, 0.0, 0.0, 0.1]),
+                             fov=math.radians(90))
+    read = channel.errors(receiver, true)
+    error = np.hypot(read[:, 0], read[:, 1]) - 2.0
+    assert np.abs(read[receiver == 0] - true[receiver == 0]).max() < 1e-12
+    assert chi_square_ok(error[receiver == 1], 0.05)
+    assert np.abs(error[receiver == 2]).max() < 1e-12  # bearing only: the range is kept
+    wild = (np.abs(read - true) > 1e-12).any(axis=1) & (receiver == 3)
+    assert binomial_ok(int(wild.sum()), 5000, 0.1)
+    again = camera_channel(n, sensing_rng(6), range_noise=np.array([0.0, 0.05, 0.0, 0.0]),
+                           bearing_noise=np.array([0.0, 0.0, 0.02, 0.0]), outliers=np.array([0.0, 0.0, 0.0, 0.1]),
+                           fov=math.radians(90))
+    assert again.errors(receiver, true).tobytes() == read.tobytes()  # same seed, same bits
+    plain = camera_channel(n, sensing_rng(6))
+    assert plain.errors(receiver, true) is true  # nothing declared: untouched, nothing drawn
+
+
+def test_camera_channel_follows_the_robot_table():
+    channel = camera_channel(3, sensing_rng(1), loss=np.array([0.1, 0.2, 0.3]), burst=3.0)
+    channel.lost(np.array([0, 1]), np.array([1, 2]), 0)
+    channel.robots_changed(5)
+    np.testing.assert_allclose(channel.loss, [0.1, 0.2, 0.3, 0.3, 0.3])
+    assert channel.count == 5 and channel.bursty
+    channel.robots_changed(2)
+    np.testing.assert_allclose(channel.loss, [0.1, 0.2])
