@@ -175,10 +175,14 @@ def test_bursts_follow_the_gilbert_elliott_parameters():
     se_burst = math.sqrt(1 - r[0]) / r[0] / math.sqrt(len(bursts))
     assert abs(bursts.mean() - burst) < 5 * se_burst, (bursts.mean(), se_burst, len(bursts))
     assert binomial_ok(int((bursts == 1).sum()), len(bursts), r[0])  # P(L = 1) = r
-    # good runs are geometric with mean 1 / p
-    gaps = runs(lost, False)
-    se_gap = math.sqrt(1 - p[0]) / p[0] / math.sqrt(len(gaps))
-    assert abs(gaps.mean() - 1 / p[0]) < 5 * se_gap, (gaps.mean(), 1 / p[0])
+    # the transitions themselves: of the steps in the good state, a fraction p is followed by a loss, and of
+    # those in the bad state a fraction r by a reading (binomial given the visits, by the Markov property).
+    # (Complete good runs are not averaged: with a mean of 1 / p = 45 steps in 2000-step windows, leaving out
+    # the runs cut by the window's ends biases their mean down by about var / T = 1 step.)
+    before, after = lost[:-1], lost[1:]
+    assert binomial_ok(int((~before & after).sum()), int((~before).sum()), p[0])
+    assert binomial_ok(int((before & ~after).sum()), int(before.sum()), r[0])
+    assert not binomial_ok(int((~before & after).sum()), int((~before).sum()), 1.2 * p[0])
 
 
 def test_bursty_and_independent_loss_share_the_rate_but_not_the_bursts():
