@@ -20,7 +20,12 @@ decides the streams and a world's bits follow from its seed.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from .world import ChannelSpec
 
 __all__ = ["range_bearing_noise", "outliers", "GilbertElliott", "CameraChannel", "transitions", "latencies",
            "LATENCY_STREAM"]
@@ -263,34 +268,52 @@ def latencies(low: np.ndarray, high: np.ndarray, seed: int) -> np.ndarray:
 class CameraChannel:
     """The errors and loss of one world's consensus readings, per receiver, as the sensor applies them.
 
-    `loss` and `burst` (N,) choose which readings are lost (`lost`); `range_noise`, `range_noise_per_m` (m),
-    `bearing_noise` (rad) and `outliers` (N,) what the kept ones read (`errors`), within each receiver's
-    `camera_range` (m) and `fov` (rad, total). Streams: children of the sensing stream's SeedSequence (`rng`),
-    by fixed keys, so switching one model on moves no other draw: child 0 is the loss's (the stream the
-    independent dropout has always drawn from), 1 the range-and-bearing noise's, 2 the wild readings'.
-    Without bursts the loss is the independent draw (one uniform per edge, lost when u < loss), bit for bit.
+    Per receiver (N,): `loss` and `burst` choose which readings are lost (`lost`); `noise` (m, Cartesian std
+    per axis), `range_noise`, `range_noise_per_m` (m), `bearing_noise` (rad) and `outliers` what the kept
+    ones read (`readings`), within each receiver's `camera_range` (m) and `fov` (rad, total). Streams: the
+    Cartesian noise draws from `rng` itself (the sensing stream, as `[sensing] noise` always has), the others
+    from children of its SeedSequence by fixed keys, so switching one model on moves no other draw: child 0 is
+    the loss's (the stream the independent dropout has always drawn from), 1 the range-and-bearing noise's, 2
+    the wild readings'. Without bursts the loss is the independent draw (one uniform per edge, lost when
+    u < loss), and one noise for all is the `[sensing] noise` draw, bit for bit.
     """
 
     LOSS, ERRORS, WILD = 0, 1, 2  # the streams' child keys
+    PARAMETERS = ("noise", "range_noise", "range_noise_per_m", "bearing_noise", "outliers", "loss", "burst",
+                  "camera_range", "fov")
 
-    def __init__(self, rng: np.random.Generator, *, loss: np.ndarray, burst: np.ndarray, range_noise: np.ndarray,
-                 range_noise_per_m: np.ndarray, bearing_noise: np.ndarray, outliers: np.ndarray,
-                 camera_range: np.ndarray, fov: np.ndarray) -> None:
+    def __init__(self, rng: np.random.Generator, **parameters: np.ndarray) -> None:
+        self.rng = rng
         self._streams = {key: _child(rng, key) for key in (self.LOSS, self.ERRORS, self.WILD)}
-        self.set_parameters(loss=loss, burst=burst, range_noise=range_noise, range_noise_per_m=range_noise_per_m,
-                            bearing_noise=bearing_noise, outliers=outliers, camera_range=camera_range, fov=fov)
+        self.set_parameters(**parameters)
 
-    def set_parameters(self, **arrays: np.ndarray) -> None:
-        """Each receiver's parameters (N,) from now on (the keys of the constructor; all of them)."""
-        values = {name: np.array(value, dtype=float).reshape(-1) for name, value in arrays.items()}
-        self.loss, self.burst = values["loss"], values["burst"]
+    @classmethod
+    def of(cls, rng: np.random.Generator, channel: ChannelSpec, camera_range: np.ndarray,
+           fov: np.ndarray) -> CameraChannel:
+        """The channel of a world's robots (RobotSpec.channel, camera_range, fov)."""
+        return cls(rng, noise=channel.noise, range_noise=channel.range_noise,
+                   range_noise_per_m=channel.range_noise_per_m, bearing_noise=channel.bearing_noise,
+                   outliers=channel.outliers, loss=channel.loss, burst=channel.burst, camera_range=camera_range,
+                   fov=fov)
+
+    def set_parameters(self, **parameters: np.ndarray) -> None:
+        """Each receiver's parameters (N,) from now on (every one of PARAMETERS); the bursts' memory starts
+        again."""
+        missing = sorted(set(self.PARAMETERS) - set(parameters)) + sorted(set(parameters) - set(self.PARAMETERS))
+        if missing:
+            raise TypeError(f"CameraChannel parameters: missing or unknown {', '.join(missing)}")
+        values = {name: np.array(value, dtype=float).reshape(-1) for name, value in parameters.items()}
+        self.noise, self.loss, self.burst = values["noise"], values["loss"], values["burst"]
         self.range_noise, self.range_noise_per_m = values["range_noise"], values["range_noise_per_m"]
         self.bearing_noise, self.outliers = values["bearing_noise"], values["outliers"]
-        self.camera_range, self.half_fov = values["camera_range"], np.minimum(0.5 * values["fov"], np.pi)
+        self.camera_range, self.fov = values["camera_range"], values["fov"]
+        self.half_fov = np.minimum(0.5 * self.fov, np.pi)
         self.bursty = bool((self.burst > 0).any())
         self._bursts = GilbertElliott(self.loss, self.burst) if self.bursty else None
-        self._uniform_loss = float(self.loss[0]) if len(self.loss) and (self.loss == self.loss[0]).all() else None
+        self._one_loss = _one(self.loss)
+        self._one_noise = _one(self.noise)
         self.has_loss = bool((self.loss > 0).any())
+        self.has_noise = bool((self.noise > 0).any())
         self.has_errors = bool((self.range_noise > 0).any() or (self.range_noise_per_m > 0).any()
                                or (self.bearing_noise > 0).any())
         self.has_outliers = bool((self.outliers > 0).any())
@@ -306,10 +329,8 @@ class CameraChannel:
 
         def resized(values: np.ndarray) -> np.ndarray:
             return np.concatenate((values[:keep], np.repeat(values[-1:] if keep else np.zeros(1), count - keep)))
-        self.set_parameters(loss=resized(self.loss), burst=resized(self.burst),
-                            range_noise=resized(self.range_noise), range_noise_per_m=resized(self.range_noise_per_m),
-                            bearing_noise=resized(self.bearing_noise), outliers=resized(self.outliers),
-                            camera_range=resized(self.camera_range), fov=resized(2.0 * self.half_fov))
+
+        self.set_parameters(**{name: resized(getattr(self, name)) for name in self.PARAMETERS})
 
     def lost(self, receiver: np.ndarray, sender: np.ndarray, step: int | None = None) -> np.ndarray | None:
         """(E,) bool, the readings lost at control step `step` (None: nothing can be lost, and nothing is
@@ -320,24 +341,31 @@ class CameraChannel:
         if self._bursts is not None:
             return self._bursts.lost(receiver, sender, rng, step=step)
         u = rng.random(len(receiver))
-        return u < (self._uniform_loss if self._uniform_loss is not None else self.loss[receiver])
+        return u < (self._one_loss if self._one_loss is not None else self.loss[receiver])
 
-    def errors(self, receiver: np.ndarray, relative: np.ndarray) -> np.ndarray:
-        """The readings of the true relative positions `relative` (E, 2) m of receivers `receiver` (E,): the
-        range-and-bearing noise, then the wild readings (the input itself when neither is declared)."""
+    def readings(self, receiver: np.ndarray, relative: np.ndarray) -> np.ndarray:
+        """What receivers `receiver` (E,) read of the true relative positions `relative` (E, 2) m: the
+        range-and-bearing error, then the Cartesian noise, then the wild readings (a wild reading replaces
+        the reading whatever its errors). The input itself when no error is declared."""
         if not len(receiver):
             return relative
         if self.has_errors:
             relative = range_bearing_noise(relative, self._streams[self.ERRORS], self.range_noise[receiver],
                                            self.range_noise_per_m[receiver], self.bearing_noise[receiver])
-        return self.wild(receiver, relative)
+        if self.has_noise:
+            if self._one_noise is not None:
+                relative = relative + self.rng.normal(0.0, self._one_noise, size=relative.shape)
+            else:
+                relative = relative + self.rng.normal(0.0, self.noise[receiver][:, None], size=relative.shape)
+        if self.has_outliers:
+            relative = outliers(relative, self._streams[self.WILD], self.outliers[receiver],
+                                self.camera_range[receiver], self.half_fov[receiver])
+        return relative
 
-    def wild(self, receiver: np.ndarray, relative: np.ndarray) -> np.ndarray:
-        """`relative` with the wild readings put in (the input itself when no camera declares outliers)."""
-        if not self.has_outliers or not len(receiver):
-            return relative
-        return outliers(relative, self._streams[self.WILD], self.outliers[receiver], self.camera_range[receiver],
-                        self.half_fov[receiver])
+
+def _one(values: np.ndarray) -> float | None:
+    """The value every entry of `values` has, else None."""
+    return float(values[0]) if len(values) and bool((values == values[0]).all()) else None
 
 
 def _child(rng: np.random.Generator, key: int) -> np.random.Generator:

@@ -329,8 +329,8 @@ def test_a_latency_range_is_checked_like_every_key(value, expected):
 # --- the sensor's channel ---------------------------------------------------------------------------------
 
 def camera_channel(n: int, rng: np.random.Generator, **given) -> CameraChannel:
-    arrays = {"loss": 0.0, "burst": 0.0, "range_noise": 0.0, "range_noise_per_m": 0.0, "bearing_noise": 0.0,
-              "outliers": 0.0, "camera_range": 4.0, "fov": 2 * math.pi, **given}
+    arrays = {"noise": 0.0, "loss": 0.0, "burst": 0.0, "range_noise": 0.0, "range_noise_per_m": 0.0,
+              "bearing_noise": 0.0, "outliers": 0.0, "camera_range": 4.0, "fov": 2 * math.pi, **given}
     return CameraChannel(rng, **{key: np.broadcast_to(np.asarray(value, dtype=float), (n,))
                                  for key, value in arrays.items()})
 
@@ -365,7 +365,7 @@ def test_camera_errors_use_their_own_streams_and_follow_the_receivers_parameters
     channel = camera_channel(n, sensing_rng(6), range_noise=np.array([0.0, 0.05, 0.0, 0.0]),
                              bearing_noise=np.array([0.0, 0.0, 0.02, 0.0]), outliers=np.array([0.0, 0.0, 0.0, 0.1]),
                              fov=math.radians(90))
-    read = channel.errors(receiver, true)
+    read = channel.readings(receiver, true)
     error = np.hypot(read[:, 0], read[:, 1]) - 2.0
     assert np.abs(read[receiver == 0] - true[receiver == 0]).max() < 1e-12
     assert chi_square_ok(error[receiver == 1], 0.05)
@@ -375,9 +375,21 @@ def test_camera_errors_use_their_own_streams_and_follow_the_receivers_parameters
     again = camera_channel(n, sensing_rng(6), range_noise=np.array([0.0, 0.05, 0.0, 0.0]),
                            bearing_noise=np.array([0.0, 0.0, 0.02, 0.0]), outliers=np.array([0.0, 0.0, 0.0, 0.1]),
                            fov=math.radians(90))
-    assert again.errors(receiver, true).tobytes() == read.tobytes()  # same seed, same bits
+    assert again.readings(receiver, true).tobytes() == read.tobytes()  # same seed, same bits
     plain = camera_channel(n, sensing_rng(6))
-    assert plain.errors(receiver, true) is true  # nothing declared: untouched, nothing drawn
+    assert plain.readings(receiver, true) is true  # nothing declared: untouched, nothing drawn
+
+
+def test_cartesian_noise_is_the_sensing_streams_draw_and_per_receiver_when_cameras_differ():
+    receiver = np.repeat(np.arange(3), 20_000)
+    true = ring(len(receiver), 1.0, np.random.default_rng(0))
+    one = camera_channel(3, sensing_rng(2), noise=0.03).readings(receiver, true)
+    np.testing.assert_array_equal(one, true + sensing_rng(2).normal(0.0, 0.03, size=true.shape))  # [sensing] noise
+    each = camera_channel(3, sensing_rng(2), noise=np.array([0.0, 0.01, 0.05])).readings(receiver, true)
+    error = (each - true).ravel()
+    by = np.repeat(receiver, 2)
+    assert not error[by == 0].any()
+    assert chi_square_ok(error[by == 1], 0.01) and chi_square_ok(error[by == 2], 0.05)
 
 
 def test_camera_channel_follows_the_robot_table():
