@@ -52,6 +52,8 @@ from .vision import Sight, visible
 if TYPE_CHECKING:  # the KD-tree serves only queries beyond the list's cutoff: scipy loads where it is used
     from scipy.spatial import cKDTree
 
+    from .channel import CameraChannel
+
 __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList", "own_motion", "NotGathered",
            "UndeclaredReport", "REPORTS", "Sight"]
 
@@ -399,7 +401,8 @@ class Sensor:
     def __init__(self, *, sensing_range: float, noise: float, safety_range: float, graph_radius: float | None,
                  arena_size: tuple[float, float] | None, obstacles: tuple[tuple[float, float, float], ...],
                  rng: np.random.Generator, delay_steps: int = 0, dropout: float = 0.0,
-                 robot_delay_steps: np.ndarray | None = None, cameras: bool = False) -> None:
+                 robot_delay_steps: np.ndarray | None = None, cameras: bool = False,
+                 channel: CameraChannel | None = None) -> None:
         self.sensing_range = sensing_range
         self.noise = noise
         self.safety_range = safety_range
@@ -422,6 +425,9 @@ class Sensor:
         # whether `measure` reads each receiver's camera (fov, line_of_sight, camera_range): some camera differs
         # from the all-round sensor of `[sensing] range` (World.per_robot_camera)
         self.cameras = bool(cameras)
+        # each receiver's camera errors and loss (robotsim.channel); None: [sensing] noise and dropout alone
+        self.channel = channel
+        self._step: int | None = None  # the control step being sensed (remember), which bursts are counted in
         self._history: np.ndarray | None = None  # (delay_steps + 1, N, 5): x, y, heading, speed, turn rate
         self._history_step = -1
         self.reports: frozenset[str] = frozenset(REPORTS)  # the report fields gathered (declare() sets them)
@@ -441,11 +447,13 @@ class Sensor:
         self.reports = frozenset(reports)
         self._absent = {name: NotGathered(name, reader) for name in REPORTS if name not in self.reports}
 
-    def robots_changed(self, count: int) -> None:  # noqa: ARG002 - the robot table's hook (state.PerRobot)
+    def robots_changed(self, count: int) -> None:
         """Robots were added or removed: the delay's past starts again from the next state (the present)."""
         self._history = None
         self._camera = None
         self.sight = Sight.of(_NO_EDGES, _NO_EDGES)
+        if self.channel is not None:
+            self.channel.robots_changed(count)
 
     def blocker_reach(self, radius: np.ndarray, line_of_sight: np.ndarray, camera_range: np.ndarray) -> float:
         """m, how far from a robot with line of sight another body may block one of its edges: sqrt(R^2 +
@@ -462,6 +470,7 @@ class Sensor:
     def remember(self, step: int, poses: np.ndarray, speeds: np.ndarray,
                  turn_rates: np.ndarray | None = None) -> None:
         """Keep the state of control step `step` in the delay ring buffer (once per step; no-op without delay)."""
+        self._step = step
         if self.delay_steps <= 0 or step == self._history_step:
             return
         state = np.column_stack((poses, speeds, np.zeros(len(poses)) if turn_rates is None else turn_rates))
@@ -610,11 +619,19 @@ class Sensor:
 
     # The channel: what of the seen edges is lost (`_lose`, before the measurement: the in-degrees count only
     # what arrives) and how each reading errs (`_perturb`). Each draws from its own stream, in a fixed order
-    # per step, so a world's bits depend only on its seed; robotsim.channel's models (range-and-bearing noise,
-    # outliers, bursty loss) belong here.
+    # per step, so a world's bits depend only on its seed. With a CameraChannel (robotsim.channel) each
+    # receiver's camera decides: independent or bursty loss, range-and-bearing errors, Cartesian noise, wild
+    # readings; the loss and the Cartesian noise draw from the streams `[sensing] dropout` and `noise` use.
     def _lose(self, receiver: np.ndarray, sender: np.ndarray, weight: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The edges whose reading arrives: each lost independently with probability `dropout`."""
+        """The edges whose reading arrives: each lost independently with probability `dropout`, or as the
+        receiver's camera channel loses it (independently or in bursts, per pair)."""
+        if self.channel is not None:
+            lost = self.channel.lost(receiver, sender, self._step)
+            if lost is None:
+                return receiver, sender, weight
+            kept = (~lost).nonzero()[0]
+            return receiver[kept], sender[kept], weight[kept]
         if self.dropout > 0 and len(receiver):
             kept = (self.dropout_rng.random(len(receiver)) >= self.dropout).nonzero()[0]
             return receiver[kept], sender[kept], weight[kept]
@@ -622,7 +639,10 @@ class Sensor:
 
     def _perturb(self, relative_position: np.ndarray, receiver: np.ndarray, sender: np.ndarray  # noqa: ARG002
                  ) -> np.ndarray:
-        """The readings with their errors: Cartesian Gaussian noise of std `noise` (m) per axis."""
+        """The readings with their errors: Cartesian Gaussian noise of std `noise` (m) per axis, or the
+        receiver's camera channel's errors (CameraChannel.readings)."""
+        if self.channel is not None:
+            return self.channel.readings(receiver, relative_position)
         if self.noise > 0 and len(receiver):
             return relative_position + self.rng.normal(0.0, self.noise, size=relative_position.shape)
         return relative_position

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from .actuation import point_to_unicycle
+from .channel import CameraChannel
 from .faults import ProximityFaults, faulty_proximity
 from .geometry import rotate, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
@@ -76,12 +77,14 @@ class Simulation:
         arena = world.arena
         self.delay_steps, self.period_steps = delay_steps(world), period_steps(world)
         self._substeps = world.sim.substeps  # physics steps per control step (fixed by the world)
+        sensing_rng = np.random.Generator(np.random.PCG64(sensing_seed))
         self.sensor = Sensor(
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
-            obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
+            obstacles=arena.obstacles, rng=sensing_rng,
             delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps,
-            cameras=world.per_robot_camera)
+            cameras=world.per_robot_camera,
+            channel=CameraChannel.of(sensing_rng, world.robots.channel, world.robots.camera_range, world.robots.fov))
         # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
         self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
