@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 from robotsim.channel import CameraChannel, GilbertElliott, latencies, outliers, range_bearing_noise, transitions
-from robotsim.config import loads
+from robotsim.config import load, loads
 from robotsim.errors import ConfigError
+from robotsim.simulation import Simulation
 from scipy import stats
 
 from conftest import world_text
@@ -400,3 +401,92 @@ def test_camera_channel_follows_the_robot_table():
     assert channel.count == 5 and channel.bursty
     channel.robots_changed(2)
     np.testing.assert_allclose(channel.loss, [0.1, 0.2])
+
+
+# --- end to end: a world file's camera ----------------------------------------------------------------------
+
+CAMERA_WORLD = """
+name = "bursty camera"
+seed = 21
+
+[sim]
+dt = 0.01
+control_dt = 0.01
+duration = 30.0
+
+[arena]
+width = 8.0
+height = 8.0
+
+[graph]
+kind = "complete"
+
+[controller]
+kind = "rendezvous"
+gain = 0.3
+
+[[robots]]
+count = 6
+placement = { kind = "circle", center = [4.0, 4.0], radius = 2.0 }
+heading = "inward"
+
+[robots.camera]
+range = 6.0
+"""
+
+
+def camera_world(tmp_path, camera: str):
+    path = tmp_path / "camera.toml"
+    path.write_text(CAMERA_WORLD + camera)
+    return load(path)
+
+
+def measured_runs(world, steps: int) -> np.ndarray:
+    """(steps, N (N - 1)) bool: which directed pairs the cameras did NOT measure at each step (StateView.sight)."""
+    sim = Simulation(world)
+    n = world.robots.count
+    lost = np.ones((steps, n * n), dtype=bool)
+    for t in range(steps):
+        sim.step()
+        sight = sim.view.sight
+        lost[t, sight.receiver * n + sight.sender] = False
+    return lost[:, (np.arange(n * n) // n) != (np.arange(n * n) % n)]
+
+
+def test_a_world_files_bursty_camera_loses_readings_in_the_declared_bursts(tmp_path):
+    loss, burst, steps = 0.2, 6.0, 1500
+    bursty = measured_runs(camera_world(tmp_path, f"loss = {loss}\nburst = {burst}\n"), steps)
+    independent = measured_runs(camera_world(tmp_path, f"loss = {loss}\n"), steps)
+    for lost, mean_burst in ((bursty, burst), (independent, 1 / (1 - loss))):
+        p, r = transitions(np.array([loss]), np.array([0.0 if lost is independent else burst]))
+        lam = 1 - p[0] - r[0]
+        se_rate = math.sqrt(loss * (1 - loss) * (1 + lam) / (1 - lam) / lost.size)
+        assert abs(lost.mean() - loss) < 5 * se_rate, (lost.mean(), se_rate)
+        bursts = runs(lost, True)
+        se_burst = math.sqrt(1 - r[0]) / r[0] / math.sqrt(len(bursts))
+        assert abs(bursts.mean() - mean_burst) < 5 * se_burst, (bursts.mean(), mean_burst, se_burst)
+        before, after = lost[:-1], lost[1:]
+        assert binomial_ok(int((~before & after).sum()), int((~before).sum()), p[0])
+        assert binomial_ok(int((before & ~after).sum()), int(before.sum()), r[0])
+    assert runs(bursty, True).mean() > 3 * runs(independent, True).mean()
+
+
+def test_a_world_files_camera_errors_match_its_declared_standard_deviations(tmp_path):
+    world = camera_world(tmp_path, "range_noise = 0.02\nrange_noise_per_m = 0.03\nbearing_noise = 3.0\n")
+    sim = Simulation(world)
+    poses = sim.poses
+    range_errors, bearing_errors, sigmas = [], [], []
+    for _ in range(600):
+        m = sim.measure()  # the same state, read again: fresh errors each time
+        offset = poses[m.sender, :2] - poses[m.receiver, :2]
+        heading = poses[m.receiver, 2]
+        true_bearing = np.arctan2(offset[:, 1], offset[:, 0]) - heading
+        distance = np.hypot(offset[:, 0], offset[:, 1])
+        read = m.relative_position
+        range_errors.append(np.hypot(read[:, 0], read[:, 1]) - distance)
+        bearing_errors.append(np.angle(np.exp(1j * (np.arctan2(read[:, 1], read[:, 0]) - true_bearing))))
+        sigmas.append(0.02 + 0.03 * distance)
+    range_error, sigma = np.concatenate(range_errors), np.concatenate(sigmas)
+    assert chi_square_ok(range_error / sigma, 1.0)  # standardised by each reading's own sigma_r(d)
+    assert chi_square_ok(np.concatenate(bearing_errors), math.radians(3.0))
+    assert not chi_square_ok(range_error / 0.02, 1.0)  # without the growth with distance it would not pass
