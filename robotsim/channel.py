@@ -20,9 +20,15 @@ decides the streams and a world's bits follow from its seed.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-__all__ = ["range_bearing_noise", "outliers", "GilbertElliott", "transitions", "latencies", "LATENCY_STREAM"]
+if TYPE_CHECKING:
+    from .world import ChannelSpec
+
+__all__ = ["range_bearing_noise", "outliers", "GilbertElliott", "CameraChannel", "transitions", "latencies",
+           "LATENCY_STREAM"]
 
 LATENCY_STREAM = 0x1A7E  # the latency stream's tag beside the world seed: SeedSequence([seed, LATENCY_STREAM])
 
@@ -257,3 +263,117 @@ def latencies(low: np.ndarray, high: np.ndarray, seed: int) -> np.ndarray:
     u = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), LATENCY_STREAM]))).random(len(low))
     return np.where(high > low, np.minimum(low + (high - low) * u, high), low)
 
+
+
+class CameraChannel:
+    """The errors and loss of one world's consensus readings, per receiver, as the sensor applies them.
+
+    Per receiver (N,): `loss` and `burst` choose which readings are lost (`lost`); `noise` (m, Cartesian std
+    per axis), `range_noise`, `range_noise_per_m` (m), `bearing_noise` (rad) and `outliers` what the kept
+    ones read (`readings`), within each receiver's `camera_range` (m) and `fov` (rad, total). Streams: the
+    Cartesian noise draws from `rng` itself (the sensing stream, as `[sensing] noise` always has), the others
+    from children of its SeedSequence by fixed keys, so switching one model on moves no other draw: child 0 is
+    the loss's (the stream the independent dropout has always drawn from), 1 the range-and-bearing noise's, 2
+    the wild readings'. Without bursts the loss is the independent draw (one uniform per edge, lost when
+    u < loss), and one noise for all is the `[sensing] noise` draw, bit for bit.
+    """
+
+    LOSS, ERRORS, WILD = 0, 1, 2  # the streams' child keys
+    PARAMETERS = ("noise", "range_noise", "range_noise_per_m", "bearing_noise", "outliers", "loss", "burst",
+                  "camera_range", "fov")
+
+    def __init__(self, rng: np.random.Generator, **parameters: np.ndarray) -> None:
+        self.rng = rng
+        self._streams = {key: _child(rng, key) for key in (self.LOSS, self.ERRORS, self.WILD)}
+        self.set_parameters(**parameters)
+
+    @classmethod
+    def of(cls, rng: np.random.Generator, channel: ChannelSpec, camera_range: np.ndarray,
+           fov: np.ndarray) -> CameraChannel:
+        """The channel of a world's robots (RobotSpec.channel, camera_range, fov)."""
+        return cls(rng, noise=channel.noise, range_noise=channel.range_noise,
+                   range_noise_per_m=channel.range_noise_per_m, bearing_noise=channel.bearing_noise,
+                   outliers=channel.outliers, loss=channel.loss, burst=channel.burst, camera_range=camera_range,
+                   fov=fov)
+
+    def set_parameters(self, **parameters: np.ndarray) -> None:
+        """Each receiver's parameters (N,) from now on (every one of PARAMETERS); the bursts' memory starts
+        again."""
+        missing = sorted(set(self.PARAMETERS) - set(parameters)) + sorted(set(parameters) - set(self.PARAMETERS))
+        if missing:
+            raise TypeError(f"CameraChannel parameters: missing or unknown {', '.join(missing)}")
+        values = {name: np.array(value, dtype=float).reshape(-1) for name, value in parameters.items()}
+        self.noise, self.loss, self.burst = values["noise"], values["loss"], values["burst"]
+        self.range_noise, self.range_noise_per_m = values["range_noise"], values["range_noise_per_m"]
+        self.bearing_noise, self.outliers = values["bearing_noise"], values["outliers"]
+        self.camera_range, self.fov = values["camera_range"], values["fov"]
+        self.half_fov = np.minimum(0.5 * self.fov, np.pi)
+        self.bursty = bool((self.burst > 0).any())
+        self._bursts = GilbertElliott(self.loss, self.burst) if self.bursty else None
+        self._one_loss = _one(self.loss)
+        self._one_noise = _one(self.noise)
+        self.has_loss = bool((self.loss > 0).any())
+        self.has_noise = bool((self.noise > 0).any())
+        self.has_errors = bool((self.range_noise > 0).any() or (self.range_noise_per_m > 0).any()
+                               or (self.bearing_noise > 0).any())
+        self.has_outliers = bool((self.outliers > 0).any())
+
+    @property
+    def count(self) -> int:
+        return len(self.loss)
+
+    def robots_changed(self, count: int) -> None:
+        """Robots were added or removed: the bursts' memory starts again, and the parameters follow the table
+        (the rows kept are the first ones; a new row copies the last robot's, as RobotState.add appends)."""
+        keep = min(count, self.count)
+
+        def resized(values: np.ndarray) -> np.ndarray:
+            return np.concatenate((values[:keep], np.repeat(values[-1:] if keep else np.zeros(1), count - keep)))
+
+        self.set_parameters(**{name: resized(getattr(self, name)) for name in self.PARAMETERS})
+
+    def lost(self, receiver: np.ndarray, sender: np.ndarray, step: int | None = None) -> np.ndarray | None:
+        """(E,) bool, the readings lost at control step `step` (None: nothing can be lost, and nothing is
+        drawn)."""
+        if not self.has_loss or not len(receiver):
+            return None
+        rng = self._streams[self.LOSS]
+        if self._bursts is not None:
+            return self._bursts.lost(receiver, sender, rng, step=step)
+        u = rng.random(len(receiver))
+        return u < (self._one_loss if self._one_loss is not None else self.loss[receiver])
+
+    def readings(self, receiver: np.ndarray, relative: np.ndarray) -> np.ndarray:
+        """What receivers `receiver` (E,) read of the true relative positions `relative` (E, 2) m: the
+        range-and-bearing error, then the Cartesian noise, then the wild readings (a wild reading replaces
+        the reading whatever its errors). The input itself when no error is declared."""
+        if not len(receiver):
+            return relative
+        if self.has_errors:
+            relative = range_bearing_noise(relative, self._streams[self.ERRORS], self.range_noise[receiver],
+                                           self.range_noise_per_m[receiver], self.bearing_noise[receiver])
+        if self.has_noise:
+            if self._one_noise is not None:
+                relative = relative + self.rng.normal(0.0, self._one_noise, size=relative.shape)
+            else:
+                relative = relative + self.rng.normal(0.0, self.noise[receiver][:, None], size=relative.shape)
+        if self.has_outliers:
+            relative = outliers(relative, self._streams[self.WILD], self.outliers[receiver],
+                                self.camera_range[receiver], self.half_fov[receiver])
+        return relative
+
+
+def _one(values: np.ndarray) -> float | None:
+    """The value every entry of `values` has, else None."""
+    return float(values[0]) if len(values) and bool((values == values[0]).all()) else None
+
+
+def _child(rng: np.random.Generator, key: int) -> np.random.Generator:
+    """The generator of child `key` of `rng`'s SeedSequence (what seed_seq.spawn(key + 1)[key] gives, whatever
+    was spawned before); `rng` itself when it has no SeedSequence (as the sensor's dropout has it)."""
+    seed_seq = getattr(rng.bit_generator, "seed_seq", None)
+    if not isinstance(seed_seq, np.random.SeedSequence):
+        return rng
+    child = np.random.SeedSequence(seed_seq.entropy, spawn_key=(*seed_seq.spawn_key, key),
+                                   pool_size=seed_seq.pool_size)
+    return np.random.Generator(np.random.PCG64(child))

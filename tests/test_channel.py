@@ -8,9 +8,10 @@ import math
 
 import numpy as np
 import pytest
-from robotsim.channel import GilbertElliott, latencies, outliers, range_bearing_noise, transitions
-from robotsim.config import loads
+from robotsim.channel import CameraChannel, GilbertElliott, latencies, outliers, range_bearing_noise, transitions
+from robotsim.config import load, loads
 from robotsim.errors import ConfigError
+from robotsim.simulation import Simulation
 from scipy import stats
 
 from conftest import world_text
@@ -175,10 +176,14 @@ def test_bursts_follow_the_gilbert_elliott_parameters():
     se_burst = math.sqrt(1 - r[0]) / r[0] / math.sqrt(len(bursts))
     assert abs(bursts.mean() - burst) < 5 * se_burst, (bursts.mean(), se_burst, len(bursts))
     assert binomial_ok(int((bursts == 1).sum()), len(bursts), r[0])  # P(L = 1) = r
-    # good runs are geometric with mean 1 / p
-    gaps = runs(lost, False)
-    se_gap = math.sqrt(1 - p[0]) / p[0] / math.sqrt(len(gaps))
-    assert abs(gaps.mean() - 1 / p[0]) < 5 * se_gap, (gaps.mean(), 1 / p[0])
+    # the transitions themselves: of the steps in the good state, a fraction p is followed by a loss, and of
+    # those in the bad state a fraction r by a reading (binomial given the visits, by the Markov property).
+    # (Complete good runs are not averaged: with a mean of 1 / p = 45 steps in 2000-step windows, leaving out
+    # the runs cut by the window's ends biases their mean down by about var / T = 1 step.)
+    before, after = lost[:-1], lost[1:]
+    assert binomial_ok(int((~before & after).sum()), int((~before).sum()), p[0])
+    assert binomial_ok(int((before & ~after).sum()), int(before.sum()), r[0])
+    assert not binomial_ok(int((~before & after).sum()), int((~before).sum()), 1.2 * p[0])
 
 
 def test_bursty_and_independent_loss_share_the_rate_but_not_the_bursts():
@@ -320,3 +325,168 @@ def test_a_latency_range_is_checked_like_every_key(value, expected):
         latency_world(value)
     assert str(info.value).startswith(f"w.toml: {expected}")
     assert "\n" not in str(info.value)
+
+
+# --- the sensor's channel ---------------------------------------------------------------------------------
+
+def camera_channel(n: int, rng: np.random.Generator, **given) -> CameraChannel:
+    arrays = {"noise": 0.0, "loss": 0.0, "burst": 0.0, "range_noise": 0.0, "range_noise_per_m": 0.0,
+              "bearing_noise": 0.0, "outliers": 0.0, "camera_range": 4.0, "fov": 2 * math.pi, **given}
+    return CameraChannel(rng, **{key: np.broadcast_to(np.asarray(value, dtype=float), (n,))
+                                 for key, value in arrays.items()})
+
+
+def sensing_rng(seed: int) -> np.random.Generator:
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed).spawn(1)[0]))
+
+
+def test_independent_camera_loss_is_the_old_dropout_stream_and_bursts_draw_from_it_too():
+    receiver, sender = np.divmod(np.arange(90), 10)
+    keep = receiver != sender
+    receiver, sender = receiver[keep], sender[keep]
+    dropout = np.random.Generator(np.random.PCG64(np.random.SeedSequence(4).spawn(1)[0].spawn(1)[0]))
+    plain = camera_channel(10, sensing_rng(4), loss=0.3)
+    for t in range(20):
+        np.testing.assert_array_equal(plain.lost(receiver, sender, t), dropout.random(len(receiver)) < 0.3)
+    assert camera_channel(10, sensing_rng(4)).lost(receiver, sender, 0) is None  # nothing lost, nothing drawn
+    # per-receiver loss: receivers 0-4 lose nothing, 5-9 half
+    mixed = camera_channel(10, sensing_rng(4), loss=np.where(np.arange(10) < 5, 0.0, 0.5))
+    lost = np.array([mixed.lost(receiver, sender, t) for t in range(400)])
+    assert not lost[:, receiver < 5].any()
+    assert binomial_ok(int(lost[:, receiver >= 5].sum()), int((receiver >= 5).sum()) * 400, 0.5)
+    bursty = camera_channel(10, sensing_rng(4), loss=0.3, burst=4.0)
+    lost = np.array([bursty.lost(receiver, sender, t) for t in range(2000)])
+    assert abs(runs(lost, True).mean() - 4.0) < 0.25 and abs(lost.mean() - 0.3) < 0.03
+
+
+def test_camera_errors_use_their_own_streams_and_follow_the_receivers_parameters():
+    n = 4
+    receiver = np.repeat(np.arange(n), 5000)
+    true = ring(len(receiver), 2.0, np.random.default_rng(0))
+    channel = camera_channel(n, sensing_rng(6), range_noise=np.array([0.0, 0.05, 0.0, 0.0]),
+                             bearing_noise=np.array([0.0, 0.0, 0.02, 0.0]), outliers=np.array([0.0, 0.0, 0.0, 0.1]),
+                             fov=math.radians(90))
+    read = channel.readings(receiver, true)
+    error = np.hypot(read[:, 0], read[:, 1]) - 2.0
+    assert np.abs(read[receiver == 0] - true[receiver == 0]).max() < 1e-12
+    assert chi_square_ok(error[receiver == 1], 0.05)
+    assert np.abs(error[receiver == 2]).max() < 1e-12  # bearing only: the range is kept
+    wild = (np.abs(read - true) > 1e-12).any(axis=1) & (receiver == 3)
+    assert binomial_ok(int(wild.sum()), 5000, 0.1)
+    again = camera_channel(n, sensing_rng(6), range_noise=np.array([0.0, 0.05, 0.0, 0.0]),
+                           bearing_noise=np.array([0.0, 0.0, 0.02, 0.0]), outliers=np.array([0.0, 0.0, 0.0, 0.1]),
+                           fov=math.radians(90))
+    assert again.readings(receiver, true).tobytes() == read.tobytes()  # same seed, same bits
+    plain = camera_channel(n, sensing_rng(6))
+    assert plain.readings(receiver, true) is true  # nothing declared: untouched, nothing drawn
+
+
+def test_cartesian_noise_is_the_sensing_streams_draw_and_per_receiver_when_cameras_differ():
+    receiver = np.repeat(np.arange(3), 20_000)
+    true = ring(len(receiver), 1.0, np.random.default_rng(0))
+    one = camera_channel(3, sensing_rng(2), noise=0.03).readings(receiver, true)
+    np.testing.assert_array_equal(one, true + sensing_rng(2).normal(0.0, 0.03, size=true.shape))  # [sensing] noise
+    each = camera_channel(3, sensing_rng(2), noise=np.array([0.0, 0.01, 0.05])).readings(receiver, true)
+    error = (each - true).ravel()
+    by = np.repeat(receiver, 2)
+    assert not error[by == 0].any()
+    assert chi_square_ok(error[by == 1], 0.01) and chi_square_ok(error[by == 2], 0.05)
+
+
+def test_camera_channel_follows_the_robot_table():
+    channel = camera_channel(3, sensing_rng(1), loss=np.array([0.1, 0.2, 0.3]), burst=3.0)
+    channel.lost(np.array([0, 1]), np.array([1, 2]), 0)
+    channel.robots_changed(5)
+    np.testing.assert_allclose(channel.loss, [0.1, 0.2, 0.3, 0.3, 0.3])
+    assert channel.count == 5 and channel.bursty
+    channel.robots_changed(2)
+    np.testing.assert_allclose(channel.loss, [0.1, 0.2])
+
+
+# --- end to end: a world file's camera ----------------------------------------------------------------------
+
+CAMERA_WORLD = """
+name = "bursty camera"
+seed = 21
+
+[sim]
+dt = 0.01
+control_dt = 0.01
+duration = 30.0
+
+[arena]
+width = 8.0
+height = 8.0
+
+[graph]
+kind = "complete"
+
+[controller]
+kind = "rendezvous"
+gain = 0.3
+
+[[robots]]
+count = 6
+placement = { kind = "circle", center = [4.0, 4.0], radius = 2.0 }
+heading = "inward"
+
+[robots.camera]
+range = 6.0
+"""
+
+
+def camera_world(tmp_path, camera: str):
+    path = tmp_path / "camera.toml"
+    path.write_text(CAMERA_WORLD + camera)
+    return load(path)
+
+
+def measured_runs(world, steps: int) -> np.ndarray:
+    """(steps, N (N - 1)) bool: which directed pairs the cameras did NOT measure at each step (StateView.sight)."""
+    sim = Simulation(world)
+    n = world.robots.count
+    lost = np.ones((steps, n * n), dtype=bool)
+    for t in range(steps):
+        sim.step()
+        sight = sim.view.sight
+        lost[t, sight.receiver * n + sight.sender] = False
+    return lost[:, (np.arange(n * n) // n) != (np.arange(n * n) % n)]
+
+
+def test_a_world_files_bursty_camera_loses_readings_in_the_declared_bursts(tmp_path):
+    loss, burst, steps = 0.2, 6.0, 1500
+    bursty = measured_runs(camera_world(tmp_path, f"loss = {loss}\nburst = {burst}\n"), steps)
+    independent = measured_runs(camera_world(tmp_path, f"loss = {loss}\n"), steps)
+    for lost, mean_burst in ((bursty, burst), (independent, 1 / (1 - loss))):
+        p, r = transitions(np.array([loss]), np.array([0.0 if lost is independent else burst]))
+        lam = 1 - p[0] - r[0]
+        se_rate = math.sqrt(loss * (1 - loss) * (1 + lam) / (1 - lam) / lost.size)
+        assert abs(lost.mean() - loss) < 5 * se_rate, (lost.mean(), se_rate)
+        bursts = runs(lost, True)
+        se_burst = math.sqrt(1 - r[0]) / r[0] / math.sqrt(len(bursts))
+        assert abs(bursts.mean() - mean_burst) < 5 * se_burst, (bursts.mean(), mean_burst, se_burst)
+        before, after = lost[:-1], lost[1:]
+        assert binomial_ok(int((~before & after).sum()), int((~before).sum()), p[0])
+        assert binomial_ok(int((before & ~after).sum()), int(before.sum()), r[0])
+    assert runs(bursty, True).mean() > 3 * runs(independent, True).mean()
+
+
+def test_a_world_files_camera_errors_match_its_declared_standard_deviations(tmp_path):
+    world = camera_world(tmp_path, "range_noise = 0.02\nrange_noise_per_m = 0.03\nbearing_noise = 3.0\n")
+    sim = Simulation(world)
+    poses = sim.poses
+    range_errors, bearing_errors, sigmas = [], [], []
+    for _ in range(600):
+        m = sim.measure()  # the same state, read again: fresh errors each time
+        offset = poses[m.sender, :2] - poses[m.receiver, :2]
+        heading = poses[m.receiver, 2]
+        true_bearing = np.arctan2(offset[:, 1], offset[:, 0]) - heading
+        distance = np.hypot(offset[:, 0], offset[:, 1])
+        read = m.relative_position
+        range_errors.append(np.hypot(read[:, 0], read[:, 1]) - distance)
+        bearing_errors.append(np.angle(np.exp(1j * (np.arctan2(read[:, 1], read[:, 0]) - true_bearing))))
+        sigmas.append(0.02 + 0.03 * distance)
+    range_error, sigma = np.concatenate(range_errors), np.concatenate(sigmas)
+    assert chi_square_ok(range_error / sigma, 1.0)  # standardised by each reading's own sigma_r(d)
+    assert chi_square_ok(np.concatenate(bearing_errors), math.radians(3.0))
+    assert not chi_square_ok(range_error / 0.02, 1.0)  # without the growth with distance it would not pass
