@@ -481,3 +481,20 @@ def test_two_digits_typed_quickly_select_robots_above_nine(box):
     tap(pygame.K_1)
     sandbox.run(1)
     assert int(sandbox.sim.ids[sandbox.selected]) == 1
+
+
+def test_sandbox_imports_run_one_way_even_for_type_annotations():
+    """keys and hud name what they use of the sandbox through the Controls protocol, never app itself: no
+    import circle in the package, counting the imports under TYPE_CHECKING too."""
+    import ast
+
+    import networkx as nx
+
+    package = ROOT / "robotsim" / "sandbox"
+    imports = nx.DiGraph()
+    for path in package.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
+                imports.add_edge(path.stem, node.module.split(".")[0])
+    assert list(nx.simple_cycles(imports)) == []
+    assert imports.has_edge("app", "keys") and imports.has_edge("keys", "controls")

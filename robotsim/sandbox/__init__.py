@@ -4,6 +4,7 @@
 |---|---|
 | app | `Sandbox`: the loop, events, selecting, driving, dragging, adding and removing robots |
 | keys | the key table: what every key does and the help text, from one source |
+| controls | `Controls`: what the keys and the HUD read and call on the sandbox (a Protocol app satisfies) |
 | hand | the mouse: which robot is under a pixel, and holding one while it is dragged |
 | hud | the strip under the scene and the help overlay |
 | recording | PNG screenshots and MP4 recordings of the window |

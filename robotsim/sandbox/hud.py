@@ -14,7 +14,7 @@ from .keys import CONTROLS
 
 if TYPE_CHECKING:
     from ..graph import Topology
-    from .app import Sandbox
+    from .controls import Controls
 
 __all__ = ["Hud", "signed", "GRAPH_REPORT_LIMIT"]
 
@@ -50,7 +50,7 @@ class Hud:
 
     # ------------------------------------------------------------------ words
 
-    def graph_words(self, sandbox: Sandbox) -> str:
+    def graph_words(self, sandbox: Controls) -> str:
         """'graph λ2 0.38' (algebraic connectivity of the graph now), refreshed at most 4 times a second;
         'edges hidden' while G hides the edges (the robots still sense each other)."""
         if not sandbox.renderer.draw_graph:
@@ -70,7 +70,7 @@ class Hud:
                     self._graph_text = f"graph \u03bb2 {report.algebraic_connectivity:.3g}"
         return self._graph_text
 
-    def robot_words(self, sandbox: Sandbox) -> tuple[str, str] | None:
+    def robot_words(self, sandbox: Controls) -> tuple[str, str] | None:
         """(who, how) for the selected robot: its number and what drives it; None when none is selected."""
         sim, i = sandbox.sim, sandbox.selected
         if i is None or i >= sim.count:
@@ -106,7 +106,7 @@ class Hud:
             x += img.get_width() + gap
         return x
 
-    def draw(self, surf: pygame.Surface, sandbox: Sandbox) -> None:
+    def draw(self, surf: pygame.Surface, sandbox: Controls) -> None:
         """The strip: row 1 run state, clock and knobs; row 2 the selected robot, messages and REC."""
         sim, pad = sandbox.sim, self.pad
         width, height = surf.get_size()

@@ -2,7 +2,7 @@
 
 Each row of `KEY_TABLE` is a line of help (keys, words) and the bindings behind it (key codes -> action);
 `dispatch` looks keys up in it and `CONTROLS` is its help text, so a key cannot do something the help does
-not say. Actions call the sandbox's public methods.
+not say. Actions call the sandbox's public methods, as `robotsim.sandbox.controls.Controls` declares them.
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ from typing import TYPE_CHECKING
 import pygame
 
 if TYPE_CHECKING:
-    from .app import Sandbox
+    from .controls import Controls
 
 __all__ = ["KEY_TABLE", "CONTROLS", "DRIVE_KEYS", "Row", "dispatch"]
 
-Action = Callable[["Sandbox", int, int], object]  # (sandbox, key, modifiers); what it returns is dropped
+Action = Callable[["Controls", int, int], object]  # (sandbox, key, modifiers); what it returns is dropped
 
 UP, DOWN, LEFT, RIGHT = pygame.K_UP, pygame.K_DOWN, pygame.K_LEFT, pygame.K_RIGHT
 DRIVE_KEYS = (UP, DOWN, LEFT, RIGHT)  # held: the sandbox keeps its own set of held keys
@@ -34,26 +34,26 @@ class Row:
     bindings: tuple[tuple[tuple[int, ...], Action], ...]
 
 
-def _speed(sandbox: Sandbox, key: int, _mod: int) -> None:
+def _speed(sandbox: Controls, key: int, _mod: int) -> None:
     sandbox.take_over()
     if key in (UP, DOWN):
         sandbox.tap_speed(1.0 if key == UP else -1.0)
 
 
-def _tab(sandbox: Sandbox, _key: int, mod: int) -> None:
+def _tab(sandbox: Controls, _key: int, mod: int) -> None:
     sandbox.select_next(-1 if mod & pygame.KMOD_SHIFT else 1)
 
 
-def _help(sandbox: Sandbox, key: int, mod: int) -> None:
+def _help(sandbox: Controls, key: int, mod: int) -> None:
     if key != pygame.K_SLASH or mod & pygame.KMOD_SHIFT:  # "?" is Shift + / on most keyboards
         sandbox.show_help = not sandbox.show_help
 
 
-def _pause(sandbox: Sandbox, _key: int, _mod: int) -> None:
+def _pause(sandbox: Controls, _key: int, _mod: int) -> None:
     sandbox.paused = not sandbox.paused
 
 
-def _quit(sandbox: Sandbox, _key: int, _mod: int) -> None:
+def _quit(sandbox: Controls, _key: int, _mod: int) -> None:
     sandbox.quitting = True
 
 
@@ -97,7 +97,7 @@ _ACTIONS: dict[int, Action] = {code: action for row in KEY_TABLE for codes, acti
                                for code in codes}
 
 
-def dispatch(sandbox: Sandbox, key: int, mod: int = 0) -> bool:
+def dispatch(sandbox: Controls, key: int, mod: int = 0) -> bool:
     """Run the action bound to `key`; False when the key is not in the table."""
     action = _ACTIONS.get(key)
     if action is None:
