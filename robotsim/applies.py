@@ -3,10 +3,12 @@
 The predictions (robotsim.theory) are for the linear law x' = -g L x on points: they hold when the law declares
 such a gain, no robot's speed or turn rate is saturated, the safety filter leaves every command alone, the delay
 and period are inside their margins and the graph does not change. `Validity` watches a run step by step for
-the first three (the rest are known from the world and the predictions); `judge` turns that into the summary's
-`theory_applies`, `theory_caveats` (one line each) and, where the assumptions held for a stretch of the run,
-`theory_window` (s) and `measured_rate_window`, the rate fitted over that stretch alone; and
-`measured_rate_late`, the slope over the run's second half, by which the sweeps measure stability boundaries.
+the first three; the graph the sensor measured comes from robotsim.sensed_graph.MeasuredGraph, and the rest is
+known from the world and the predictions. `judge` turns that into the summary's `theory_applies`,
+`theory_caveats` (one line each; a switching graph's line names the share of control steps whose measured
+graph had a directed spanning tree) and, where the assumptions held for a stretch of the run, `theory_window`
+(s) and `measured_rate_window`, the rate fitted over that stretch alone; and `measured_rate_late`, the slope
+over the run's second half, by which the sweeps measure stability boundaries.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
+    from .sensed_graph import MeasuredGraph
     from .state import StateView
 
 __all__ = ["Validity", "judge", "MIN_WINDOW_STEPS", "SATURATION"]
@@ -99,7 +102,8 @@ def _step_caveats(validity: Validity) -> list[str]:
     return out
 
 
-def _world_caveats(sim: StateView, validity: Validity, predictions: dict[str, Any]) -> list[str]:
+def _world_caveats(sim: StateView, validity: Validity, predictions: dict[str, Any],
+                   measured: MeasuredGraph | None = None) -> list[str]:
     """One line for each assumption the world or the law broke for the whole run."""
     from .theory import declared_gain
 
@@ -123,12 +127,32 @@ def _world_caveats(sim: StateView, validity: Validity, predictions: dict[str, An
         out.append(f"a robot turned {validity.turn_per_step:.3g} rad under one held command (control_dt "
                    f"{world.sim.control_dt:g} s): its look-ahead point does not move by control_dt times the command "
                    f"the sampled model assumes (keep |u| control_dt well below the look-ahead {sim.lookahead:g} m)")
-    if world.sensing.dropout > 0:
-        out.append(f"links drop out (p = {world.sensing.dropout:g}): the graph switches every step")
-    elif validity.graph_changed:
-        out.append("the graph changed during the run (a proximity graph switches as robots move): the "
-                   "predictions are for the graph at the start")
+    switching = _switching_caveat(sim, validity, measured)
+    if switching:
+        out.append(switching)
     return out
+
+
+def _switching_caveat(sim: StateView, validity: Validity, measured: MeasuredGraph | None) -> str | None:
+    """The line for a graph that is not fixed: why it switches, and in what share of control steps the
+    measured graph had a directed spanning tree (what consensus on a switching directed graph needs often
+    enough); None while the graph is fixed."""
+    world = sim.world
+    if world.sensing.dropout > 0:
+        why = f"links drop out (p = {world.sensing.dropout:g}), so the measured graph switches every step"
+    elif measured is not None and measured.changed:
+        why = "the measured graph changed during the run (a proximity graph switches as robots move)"
+    elif validity.graph_changed:
+        why = "the graph changed during the run (a proximity graph switches as robots move)"
+    else:
+        return None
+    text = f"{why}: the rate and margin predictions assume a fixed graph (the one at the start)"
+    fraction = None if measured is None else measured.spanning_tree_fraction
+    if measured is not None and fraction is not None:
+        every = "" if measured.every == 1 else f", every {measured.every}th sampled"
+        text += f"; the measured graph had a directed spanning tree in {100.0 * fraction:.3g} % of control " \
+                f"steps{every}"
+    return text
 
 
 def late_rate(sim: StateView) -> float | None:
@@ -144,11 +168,13 @@ def late_rate(sim: StateView) -> float | None:
     return round(float(np.polyfit(time[late], np.log(values[late]), 1)[0]), 9)
 
 
-def judge(sim: StateView, validity: Validity, predictions: dict[str, Any]) -> dict[str, Any]:
-    """The summary's theory_applies, theory_caveats, theory_window and measured_rate_window for a run."""
+def judge(sim: StateView, validity: Validity, predictions: dict[str, Any],
+          measured: MeasuredGraph | None = None) -> dict[str, Any]:
+    """The summary's theory_applies, theory_caveats, theory_window and measured_rate_window for a run
+    (`measured`: the graph the sensor measured over the run, for the switching-graph caveat)."""
     from .theory import measured_rate
 
-    whole, steps = _world_caveats(sim, validity, predictions), _step_caveats(validity)
+    whole, steps = _world_caveats(sim, validity, predictions, measured), _step_caveats(validity)
     caveats = whole + steps
     out: dict[str, Any] = {"theory_applies": not caveats, "theory_caveats": caveats, "theory_window": None,
                            "measured_rate_window": None, "measured_rate_late": late_rate(sim)}

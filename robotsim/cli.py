@@ -163,6 +163,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         info(f"{world.name}: {state} (ran {summary['sim_time']:g} s), {_measured_line(summary)}, "
              f"contacts {summary['robot_contacts']} -> {where}{summary_path}{extra}")
         info(f"  {summary['convergence']}")
+        from .sensed_graph import graph_line
+
+        graph = graph_line(summary.get("measured_graph") or {})
+        if graph:
+            info(f"  {graph}")
     return 0
 
 

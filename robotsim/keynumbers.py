@@ -10,7 +10,7 @@ from typing import Any
 
 __all__ = ["KEY_NUMBERS", "summary_dict", "summary_html"]
 
-# (summary key, label, unit) shown inline for a run
+# (summary key, label, unit) shown inline for a run; "a.b" is entry b of the summary's dict a
 KEY_NUMBERS = (
     ("law", "law", ""),
     ("robots", "robots", ""),
@@ -27,6 +27,9 @@ KEY_NUMBERS = (
     ("measured_rate_window", "measured rate where the theory applies", "1/s"),
     ("theory_applies", "linear theory applies", ""),
     ("theory_caveats", "why not", ""),
+    ("measured_graph.spanning_tree_fraction", "share of steps whose measured graph has a directed spanning tree",
+     ""),
+    ("measured_graph.mean_in_degree", "mean in- (= out-) degree of the measured graph", ""),
     ("robot_contacts", "robot contacts", ""),
     ("min_clearance", "minimum clearance", "m"),
 )
@@ -59,6 +62,14 @@ def summary_dict(summary: Any) -> dict[str, Any]:
     return dict(to_dict()) if callable(to_dict) else dict(summary)
 
 
+def _entry(summary: dict[str, Any], key: str) -> Any:
+    """summary[key], or for "a.b" summary["a"]["b"]; None where absent."""
+    value: Any = summary
+    for part in key.split("."):
+        value = value.get(part) if isinstance(value, dict) else None
+    return value
+
+
 def summary_html(summary: Any, *, title: str | None = None) -> str:
     """A small table of the run's key numbers (those the summary has), with units."""
     summary = summary_dict(summary)
@@ -67,7 +78,7 @@ def summary_html(summary: Any, *, title: str | None = None) -> str:
     rows = "".join(
         f"<tr><td style=\"color:#585d66;padding:1px 10px 1px 0\">{e(_label(key, label, summary))}</td>"
         f"<td style=\"font-family:monospace\">"
-        f"{e(_value(summary[key], quantity_unit if key == 'disagreement_final' else unit))}</td></tr>"
-        for key, label, unit in KEY_NUMBERS if summary.get(key) not in (None, "", []))
+        f"{e(_value(_entry(summary, key), quantity_unit if key == 'disagreement_final' else unit))}</td></tr>"
+        for key, label, unit in KEY_NUMBERS if _entry(summary, key) not in (None, "", []))
     head = f"<b>{e(title)}</b>" if title else ""
     return f"<div>{head}<table style=\"border-collapse:collapse\">{rows}</table></div>"

@@ -20,6 +20,7 @@ from .kernels import nearest_centre_gap
 from .keynumbers import summary_html
 from .laws import HOLD_TIME, Condition, Group
 from .physics import clearance
+from .sensed_graph import MeasuredGraph, sample_every
 from .state import CLUSTER_FACTOR, StateView, cluster_base_radius
 
 if TYPE_CHECKING:
@@ -143,6 +144,8 @@ class Summary(Mapping[str, Any]):
     lookahead: float
     safety_range: float
     graph: dict[str, Any]
+    # the graph the consensus sensor actually measured, over the run (robotsim.sensed_graph.MeasuredGraph)
+    measured_graph: dict[str, Any] = field(default_factory=dict)
     measured: dict[str, Any] = field(default_factory=dict)  # the law's measured counterparts of predictions
 
     def to_dict(self) -> dict[str, Any]:
@@ -190,6 +193,8 @@ class Metrics:
         self.since: float | None = None  # when the condition last became true (s)
         self.last = Condition(False, "not yet measured")
         self.validity = Validity(view)  # saturation and filter activity per step: whether the theory applies
+        # the graph the sensor measured, sampled on recorded rows (robotsim.sensed_graph.sample_every)
+        self.measured_graph = MeasuredGraph(sample_every(view.world.record.every))
 
     def restart(self) -> None:
         """Convergence is timed again from now (after a live change)."""
@@ -208,6 +213,11 @@ class Metrics:
         return self.view.disagreement()
 
     def __call__(self, view: StateView) -> None:
+        step = view.steps - 1  # the step just taken measured at its start
+        if self.measured_graph.due(step):
+            edges = view.measured_edges
+            if edges is not None:
+                self.measured_graph.update(step, view.count, *edges)
         self.validity.update(view)
         self.last = view.law.quantity.condition(view.group())
         if "disagreement" in self.last.numbers:
@@ -253,6 +263,9 @@ class Metrics:
         if condition.holds and not converged:
             how += f", held {sim.time - (self.since or 0.0):.3g} s of {HOLD_TIME:g} s"
         clearance = sim.min_clearance
+        edges = sim.measured_edges
+        if edges is not None:
+            self.measured_graph.latest(sim.steps - 1, count, *edges)
         return Summary(
             world=world.name, source=world.source, seed=world.seed, law=law.name, quantity=law.quantity.name,
             quantity_unit=law.quantity.unit, quantity_points=law.quantity.points,
@@ -272,11 +285,13 @@ class Metrics:
             min_clearance_after_start=_finite(sim.clearance_after_start),
             safety_active_fraction=round(sim.safety_active_steps / max(sim.steps, 1), 6),
             disagreement_final=_significant(law.quantity.disagreement(group)),
-            predictions={**sim.theory, **judge(sim, self.validity, sim.theory)}, measured_rate=self.measured_rate(),
+            predictions={**sim.theory, **judge(sim, self.validity, sim.theory, self.measured_graph)},
+            measured_rate=self.measured_rate(),
             delay_effective=round(sim.delay_steps * world.sim.control_dt, 9),
             period_effective=round(sim.period_steps * world.sim.control_dt, 9),
             converged=converged,
             convergence_time=round(self.since, 9) if converged and self.since is not None else None,
             convergence=how, heading_error_final=measured.pop("heading_error_final"),
             lookahead=sim.lookahead, safety_range=sim.safety_range,
-            graph={**report.as_dict(), "edges": sim.topology.edge_count}, measured=measured)
+            graph={**report.as_dict(), "edges": sim.topology.edge_count},
+            measured_graph=self.measured_graph.as_dict(world.sim.control_dt), measured=measured)

@@ -101,6 +101,7 @@ class Simulation:
         self.search: NeighbourSearch = self._neighbours.search(self.robots.poses[:, :2])
         self.topology: Topology = self.sensor.topology(self.search, self.static_topology)
         self.initial_report: GraphReport = analyze(self.topology)
+        self.measured_edges: tuple[np.ndarray, np.ndarray] | None = None  # the last step's (receiver, sender)
         self.metrics = Metrics(self.view)
         self.theory = self.predictions()
         self.clearance = Clearance()  # geometric clearance accounting, every physics step
@@ -279,6 +280,7 @@ class Simulation:
         sim = self.world.sim
         robots = self.robots
         measurements = self.measure()
+        self.measured_edges = (measurements.receiver, measurements.sender)
         t1 = clock()
         u = self._control(measurements)
         if self.overrides:

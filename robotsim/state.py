@@ -160,6 +160,7 @@ class StepSource(Protocol):
     time: float
     steps: int
     topology: Topology
+    measured_edges: tuple[np.ndarray, np.ndarray] | None
     search: NeighbourSearch
     theory: dict[str, Any]
     lookahead: float
@@ -291,6 +292,13 @@ class StateView:
     @property
     def topology(self) -> Topology:
         return self._source.topology
+
+    @property
+    def measured_edges(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(receiver (E,), sender (E,)) of the last control step's consensus measurements, "receiver[e]
+        measured sender[e]" after range, loss and the sensor's cone (read-only); None before the first step."""
+        edges = self._source.measured_edges
+        return None if edges is None else (read_only(edges[0]), read_only(edges[1]))
 
     @property
     def search(self) -> NeighbourSearch:
