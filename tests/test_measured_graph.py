@@ -26,7 +26,7 @@ from conftest import world_text
 def brute_roots(count, receiver, sender):
     """Robots from which a walk along sender -> receiver edges reaches every robot (plain search)."""
     out = {i: set() for i in range(count)}
-    for r, s in zip(receiver, sender):
+    for r, s in zip(receiver, sender, strict=True):
         out[int(s)].add(int(r))
     roots = []
     for root in range(count):
@@ -142,8 +142,8 @@ def test_the_summary_reports_the_graph_each_sampled_step_actually_measured():
     assert measured["spanning_tree_fraction"] == pytest.approx(sum(trees) / len(trees), abs=1e-6)
     assert measured["mean_in_degree"] == pytest.approx(np.mean([r.size / 3 for r, _ in sampled]), abs=1e-6)
     assert measured["changed"] is True
-    assert measured["start"]["edge_list"] == sorted([int(s), int(r)] for r, s in zip(*seen[0]))
-    assert measured["end"]["edge_list"] == sorted([int(s), int(r)] for r, s in zip(*seen[-1]))
+    assert measured["start"]["edge_list"] == sorted([int(s), int(r)] for r, s in zip(*seen[0], strict=True))
+    assert measured["end"]["edge_list"] == sorted([int(s), int(r)] for r, s in zip(*seen[-1], strict=True))
     json.dumps(result.summary.to_dict())  # JSON-able
     # the theory's caveat for the switching graph names the same share
     caveat = next(line for line in result.summary["theory_caveats"] if "drop out" in line)
