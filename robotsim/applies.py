@@ -138,7 +138,10 @@ def _switching_caveat(sim: StateView, validity: Validity, measured: MeasuredGrap
     measured graph had a directed spanning tree (what consensus on a switching directed graph needs often
     enough); None while the graph is fixed."""
     world = sim.world
-    if world.sensing.dropout > 0:
+    if world.has_camera:
+        why = ("the robots' cameras (a field of view, line of sight or a shorter range) make the measured graph "
+               "directed and dependent on where the robots are and face")
+    elif world.sensing.dropout > 0:
         why = f"links drop out (p = {world.sensing.dropout:g}), so the measured graph switches every step"
     elif measured is not None and measured.changed:
         why = "the measured graph changed during the run (a proximity graph switches as robots move)"
@@ -146,7 +149,7 @@ def _switching_caveat(sim: StateView, validity: Validity, measured: MeasuredGrap
         why = "the graph changed during the run (a proximity graph switches as robots move)"
     else:
         return None
-    text = f"{why}: the rate and margin predictions assume a fixed graph (the one at the start)"
+    text = f"{why}: the rate and margin predictions assume a fixed graph (the sensing graph at the start)"
     fraction = None if measured is None else measured.spanning_tree_fraction
     if measured is not None and fraction is not None:
         every = "" if measured.every == 1 else f", every {measured.every}th sampled"

@@ -213,6 +213,8 @@ class RenderSpec:
     graph: bool = True
     speedup: float = 1.0  # sim seconds per video second
     labels: bool | None = None  # robot numbers on the video; None: on up to 30 robots
+    cones: bool | None = None  # each robot's camera cone; None: on when some camera's field of view is under 360
+    occluded: bool = False  # also draw the lines of sight a body blocked (dashed)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -620,3 +620,75 @@ def test_the_legend_keeps_its_compact_words_once_a_frame_needed_them() -> None:
     assert r.legend_shown == ("robot", "edge")
     assert not np.array_equal(plain, again)  # the short words the busy frame needed, not the long ones again
     assert np.array_equal(again, frame(r, poses, 0.3, time=1.5, edges=np.array([[0, 1]]))[legend])
+
+
+def test_a_camera_cone_tints_what_lies_ahead_inside_its_opening_and_range() -> None:
+    r = make(trails=False, labels=False)
+    poses = np.array([[5.0, 4.0, 0.0]])  # facing +x
+    radii = np.array([0.2])
+    bg = frame(r, poses, radii)
+    img = frame(r, poses, radii, fov=np.array([np.radians(90.0)]), camera_range=np.array([3.0]))
+    assert set(r.legend_shown) == {"cone", "robot"}
+    ahead, edge_in, beyond = (7.0, 4.0), (7.0, 5.6), (8.5, 4.0)  # 2 m ahead; 38.7 deg off axis; 3.5 m ahead
+    behind, outside = (3.0, 4.0), (6.0, 5.5)  # 2 m behind; 56 deg off the heading, within range
+    for point in (ahead, edge_in):
+        assert marked(img, bg, r, point, tol=0), point
+        tint = pixel(img, r, point)
+        assert (tint < 255).any() and (tint > 200).all(), tint  # a pale tint, not paint
+    for point in (behind, outside, beyond):
+        assert not marked(img, bg, r, point, tol=1), point
+    # the cone turns with the heading
+    turned = frame(r, poses + [0.0, 0.0, np.pi], radii, fov=np.array([np.radians(90.0)]),
+                   camera_range=np.array([3.0]))
+    assert marked(turned, bg, r, behind, tol=0) and not marked(turned, bg, r, ahead, tol=1)
+    # switched off, or an all-round camera with no range: nothing drawn
+    r.cones = False
+    assert np.array_equal(frame(r, poses, radii, fov=np.array([1.0]), camera_range=np.array([3.0])), bg)
+    r.cones = True
+    assert np.array_equal(frame(r, poses, radii, fov=np.array([2 * np.pi]), camera_range=np.array([np.inf])), bg)
+    # an all-round camera with a range is a disc of that range
+    disc = frame(r, poses, radii, fov=np.array([2 * np.pi]), camera_range=np.array([3.0]))
+    assert marked(disc, bg, r, behind, tol=0) and not marked(disc, bg, r, beyond, tol=1)
+
+
+def test_a_camera_without_a_range_reaches_the_arena_edge_and_no_further() -> None:
+    r = make(trails=False, labels=False)
+    poses, radii = np.array([[1.0, 4.0, 0.0]]), np.array([0.2])
+    bg = frame(r, poses, radii)
+    img = frame(r, poses, radii, fov=np.array([0.6]), camera_range=None)
+    assert marked(img, bg, r, (9.8, 4.0), tol=0)
+    right = int(r.arena_rect.right)
+    assert np.array_equal(img[:, right + 2:], bg[:, right + 2:])  # clipped at the arena
+
+
+def test_blocked_lines_of_sight_are_dashed_on_request_and_seen_edges_get_arrows() -> None:
+    r = make(trails=False, labels=False, occluded=True)
+    poses = np.array([[2.0, 4.0, 0.0], [5.0, 4.0, 0.0], [8.0, 4.0, np.pi]])
+    radii = np.full(3, 0.3)
+    bg = frame(r, poses, radii)
+    # 0 sees 1 (an arrow into 0); 0's line of sight to 2 is blocked by 1: dashed 0 .. 2 on the far side of 1
+    img = frame(r, poses, radii, edges=np.array([[1, 0]]), directed=True, occluded=np.array([[2, 0]]))
+    assert set(r.legend_shown) == {"robot", "occluded", "directed edge"}
+    y = int(round(r.world_to_pixel(np.array([6.5, 4.0]))[1]))
+    x0, x1 = (int(round(v)) for v in (r.world_to_pixel(np.array([5.4, 4.0]))[0],
+                                       r.world_to_pixel(np.array([7.6, 4.0]))[0]))
+    row = (img[y - 1:y + 2, x0:x1] != bg[y - 1:y + 2, x0:x1]).any(axis=(0, 2))
+    assert 0.3 < row.mean() < 0.8  # dashes and gaps, not a solid line
+    from robotsim.render.style import OCCLUDED
+
+    assert any(tuple(img[yy, xx]) == OCCLUDED for yy in range(y - 1, y + 2) for xx in range(x0, x1))
+    # off by default
+    plain = make(trails=False, labels=False)
+    off = frame(plain, poses, radii, occluded=np.array([[2, 0]]))
+    assert np.array_equal(off, frame(plain, poses, radii)) and plain.legend_shown == ("robot",)
+    with pytest.raises(ValueError, match="occluded"):
+        frame(r, poses, radii, occluded=np.array([[0, 3]]))
+
+
+def test_many_cones_draw_quickly_enough_to_be_drawn_at_all() -> None:
+    r = make(trails=False, labels=False)
+    rng = np.random.default_rng(0)
+    n = 2000
+    poses = np.c_[rng.uniform(0.5, 9.5, n), rng.uniform(0.5, 7.5, n), rng.uniform(-np.pi, np.pi, n)]
+    img = frame(r, poses, np.full(n, 0.03), fov=np.full(n, 2.0), camera_range=np.full(n, 0.5))
+    assert "cone" in r.legend_shown and img.shape == (480, 640, 3)

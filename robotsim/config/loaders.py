@@ -218,7 +218,8 @@ def _load_safety(top: Table) -> SafetySpec:
 
 
 def _load_render(top: Table, sim: SimSpec) -> RenderSpec:
-    table = top.table("render", ("width", "height", "fps", "trails", "trail_seconds", "graph", "speedup", "labels"))
+    table = top.table("render", ("width", "height", "fps", "trails", "trail_seconds", "graph", "speedup", "labels",
+                                 "cones", "occluded"))
     width = table.integer("width", 1280, minimum=64)
     height = table.integer("height", 720, minimum=64)
     if width > 7680:
@@ -239,4 +240,6 @@ def _load_render(top: Table, sim: SimSpec) -> RenderSpec:
         graph=table.boolean("graph", True),
         speedup=speedup,
         labels=table.boolean("labels", False) if table.has("labels") else None,
+        cones=table.boolean("cones", False) if table.has("cones") else None,
+        occluded=table.boolean("occluded", False),
     )

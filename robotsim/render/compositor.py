@@ -1,9 +1,9 @@
 """The renderer: draws a Scene layer by layer onto a pygame Surface; `frame()` gives (H, W, 3) uint8 RGB.
 
 One renderer serves both the MP4 writer and the interactive sandbox (which passes its window surface).
-Layers, bottom to top: background (robotsim.render.background), trails, graph edges, reference path,
-robots, robot numbers, selection ring, predicted point's cross, driven points, the cross's coordinates, the
-text band and the legend. Nothing here needs a display.
+Layers, bottom to top: background (robotsim.render.background), trails, camera cones, graph edges, blocked
+lines of sight, reference path, robots, robot numbers, selection ring, predicted point's cross, driven points,
+the cross's coordinates, the text band and the legend. Nothing here needs a display.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import pygame
 
 from .background import draw_background
 from .band import TextBand
+from .cones import Cones, draw_occluded
 from .graph import draw_edges
 from .labels import Labels, default_label_rect
 from .legend import Legend, one_row_width
@@ -50,17 +51,22 @@ class Renderer:
         walls: bool = True,
         title: str = "",
         labels: bool | None = None,
+        cones: bool = True,
+        occluded: bool = False,
     ) -> None:
         """Fit the arena [0, arena_width] x [0, arena_height] metres into a width x height pixel surface.
 
         `labels`: draw robot numbers (None: only while there are at most LABELS_AUTO_MAX robots). `trails`
-        and `draw_graph` may be switched later (the sandbox does); trail history is kept per renderer.
+        and `draw_graph` may be switched later (the sandbox does); trail history is kept per renderer. `cones`
+        draws the scene's camera cones and `occluded` its blocked lines of sight (both switchable too).
         """
         width, height = int(width), int(height)
         if width < 16 or height < 16:
             raise ValueError(f"surface size must be at least 16 x 16 px, got {width} x {height}")
         self.trails = bool(trails)
         self.draw_graph = bool(draw_graph)
+        self.cones = bool(cones)
+        self.occluded = bool(occluded)
         self.labels = labels
         self.obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)
         self.walls = bool(walls)
@@ -73,6 +79,7 @@ class Renderer:
         self.colors = RobotColors()
         self._text = TextCache()
         self.trail_layer = Trails(trail_seconds, self.colors)
+        self.cone_layer = Cones(self.colors)
         self.band = TextBand(self.view, self._text)
         self.legend = Legend(self.view, self.colors)
         self.numbers = Labels(fonts.label, self._text)
@@ -152,14 +159,18 @@ class Renderer:
             raise ValueError(f"surface is {surf.get_size()} px, renderer was built for {(self.width, self.height)}")
         if scene.title is not None:
             self.title = scene.title
-        placed = place(scene, self.view, graph=self.draw_graph)
+        placed = place(scene, self.view, graph=self.draw_graph, cones=self.cones, occluded=self.occluded)
         surf.blit(self._background, (0, 0))
         legend: list[str] = []
         if self.trails and self.trail_layer.seconds > 0 and self.trail_layer.draw(surf, placed, self.view.scale) \
                 and placed.count:
             legend.append("trail")
+        if self.cone_layer.draw(surf, placed, self.view.arena_rect):
+            legend.append("cone")
         if draw_edges(surf, placed, self.target.size, self.view.arena_rect):
             legend.append("directed edge" if scene.directed else "edge")
+        if draw_occluded(surf, placed, self.view.arena_rect):  # over the edges: a blocked line may run along one
+            legend.append("occluded")
         if draw_reference(surf, self.view, scene.reference, scene.reference_now):
             legend.append("reference")
         legend += draw_robots(surf, placed, self.colors, self.view.min_robot_px)

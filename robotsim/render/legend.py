@@ -13,7 +13,21 @@ import numpy as np
 import pygame
 
 from .primitives import dashed
-from .style import ARROW, EDGE, LEADER_RING, REFERENCE, SELECTED_RING, TARGET, TEXT, TEXT_DIM, RobotColors, font
+from .style import (
+    ARENA,
+    ARROW,
+    EDGE,
+    LEADER_RING,
+    OCCLUDED,
+    REFERENCE,
+    SELECTED_RING,
+    TARGET,
+    TEXT,
+    TEXT_DIM,
+    RobotColors,
+    font,
+    mix,
+)
 from .viewport import Viewport
 
 __all__ = ["Legend", "LEGEND_TEXT", "LEGEND_SHORT", "one_row_width"]
@@ -26,6 +40,8 @@ LEGEND_TEXT = {
     "trail": "trail",
     "edge": "sensing edge",
     "directed edge": "edge (arrow: who senses)",
+    "cone": "camera cone (field of view, range)",
+    "occluded": "line of sight blocked (dashed)",
     "reference": "leader reference (ahead dashed)",
     "points": "driven point (look-ahead)",
     "target": "predicted meeting point",
@@ -40,6 +56,8 @@ LEGEND_SHORT = {
     "trail": "trail",
     "edge": "edge",
     "directed edge": "edge (arrow: senses)",
+    "cone": "camera cone",
+    "occluded": "blocked",
     "reference": "reference (ahead dashed)",
     "points": "driven point",
     "target": "predicted point",
@@ -47,8 +65,9 @@ LEGEND_SHORT = {
 }
 
 # the marks whose short names decide, once per frame size, whether the legend gets a second row; the rare
-# "numbers hidden" is not counted: when it does not fit, the legend's font shrinks as for any other mark
-_ROW_MARKS = tuple(k for k in LEGEND_SHORT if k != "crowded")
+# "numbers hidden" and the cameras' marks (only in worlds with cameras) are not counted: when they do not fit,
+# the legend's font shrinks as for any other mark
+_ROW_MARKS = tuple(k for k in LEGEND_SHORT if k not in ("crowded", "cone", "occluded"))
 
 
 def one_row_width(small: pygame.font.Font, pad: int) -> int:
@@ -158,6 +177,14 @@ class Legend:
             if key == "directed edge":
                 pygame.draw.polygon(surf, ARROW, [(box.right - 1, c[1]), (box.right - 6, c[1] - 3),
                                                   (box.right - 6, c[1] + 3)])
+        elif key == "cone":
+            apex = (box.left + 1, c[1])
+            wedge = [apex, (box.right - 1, box.top + 1), (box.right - 1, box.bottom - 2)]
+            pygame.draw.polygon(surf, mix(color, ARENA, 0.2), wedge)
+            pygame.draw.lines(surf, mix(color, ARENA, 0.55), True, wedge, 1)
+        elif key == "occluded":
+            dashed(surf, OCCLUDED, np.array([[box.left, c[1]], [box.right, c[1]]], dtype=float), dash=4, gap=3,
+                   width=1)
         elif key == "reference":
             dashed(surf, REFERENCE, np.array([[box.left, c[1]], [box.right, c[1]]], dtype=float), dash=5, gap=3,
                    width=2)

@@ -18,7 +18,8 @@ class Placed:
     """The robots of one frame in pixels (rows of robots with finite state only) and the scene's marks.
 
     `centres` (N, 2) px, clamped to +-PIXEL_LIMIT; `radii` drawn radius px (at least the viewport's
-    min_robot_px); `true_radii` px; `visible` rows within reach of the surface; `edges` (E, 2) rows or None.
+    min_robot_px); `true_radii` px; `visible` rows within reach of the surface; `edges` (E, 2) rows or None;
+    `fov` (N,) rad and `cone_radii` (N,) px the cameras to draw, or None; `occluded` (K, 2) rows or None.
     """
 
     scene: Scene
@@ -33,6 +34,9 @@ class Placed:
     selected: int | None
     points: np.ndarray | None
     visible: np.ndarray
+    fov: np.ndarray | None = None
+    cone_radii: np.ndarray | None = None
+    occluded: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -46,7 +50,7 @@ def _rows(name: str, value: np.ndarray, n: int) -> np.ndarray:
     return value
 
 
-def _edges(edges: np.ndarray | None, n: int) -> np.ndarray | None:
+def _edges(edges: np.ndarray | None, n: int, name: str = "edges") -> np.ndarray | None:
     """(E, 2) integer rows of poses, or None when there are none; bad shapes and indices raise."""
     if edges is None:
         return None
@@ -54,16 +58,17 @@ def _edges(edges: np.ndarray | None, n: int) -> np.ndarray | None:
     if edges.size == 0:
         return None
     if edges.ndim != 2 or edges.shape[1] != 2:
-        raise ValueError(f"edges must be (E, 2) [sender, receiver], got shape {edges.shape}")
+        raise ValueError(f"{name} must be (E, 2) [sender, receiver], got shape {edges.shape}")
     edges = edges.astype(np.intp, copy=False)
     if edges.min() < 0 or edges.max() >= n:
-        raise ValueError(f"edges must index rows of poses (0..{n - 1}), got range {edges.min()}..{edges.max()}")
+        raise ValueError(f"{name} must index rows of poses (0..{n - 1}), got range {edges.min()}..{edges.max()}")
     return edges
 
 
-def place(scene: Scene, view: Viewport, *, graph: bool) -> Placed:
+def place(scene: Scene, view: Viewport, *, graph: bool, cones: bool = True, occluded: bool = True) -> Placed:
     """Check `scene` and convert it to pixels; robots with non-finite state are left out (a diverging
-    simulation must not hang or crash the drawing). `graph` False drops the edges."""
+    simulation must not hang or crash the drawing). `graph` False drops the edges, `cones` False the cameras,
+    `occluded` False the blocked lines of sight."""
     poses = np.asarray(scene.poses, dtype=float)
     if poses.size == 0:
         poses = poses.reshape(0, 3)
@@ -78,12 +83,22 @@ def place(scene: Scene, view: Viewport, *, graph: bool) -> Placed:
     selected = scene.selected
     selected = None if selected is None or not 0 <= int(selected) < n else int(selected)
     points = None if scene.points is None else np.asarray(scene.points, dtype=float).reshape(-1, 2)
+    fov = reach_m = None
+    if cones and scene.fov is not None:
+        fov = _rows("fov", np.broadcast_to(np.asarray(scene.fov, dtype=float), (n,)), n)
+        reach_m = np.broadcast_to(np.asarray(np.inf if scene.camera_range is None else scene.camera_range,
+                                             dtype=float), (n,))
+    blocked = _edges(scene.occluded, n, "occluded") if occluded else None
 
     finite = np.isfinite(poses).all(axis=1) & np.isfinite(radii)
     if not finite.all():
         keep = np.cumsum(finite) - 1  # old row -> new row
         if edges is not None:
             edges = keep[edges[finite[edges].all(axis=1)]]
+        if blocked is not None:
+            blocked = keep[blocked[finite[blocked].all(axis=1)]]
+        if fov is not None and reach_m is not None:
+            fov, reach_m = fov[finite], reach_m[finite]
         selected = int(keep[selected]) if selected is not None and finite[selected] else None
         poses, radii, ids = poses[finite], radii[finite], ids[finite]
         leader_mask = None if leader_mask is None else leader_mask[finite]
@@ -96,6 +111,12 @@ def place(scene: Scene, view: Viewport, *, graph: bool) -> Placed:
     reach = rpx + 8.0  # rings around the disc
     visible = ((raw[:, 0] + reach > 0) & (raw[:, 0] - reach < view.width)
                & (raw[:, 1] + reach > 0) & (raw[:, 1] - reach < view.height))
+    cone_radii = None
+    if fov is not None and reach_m is not None:
+        # a camera without a range reaches across the arena; none is drawn past the surface's diagonal
+        diagonal = float(np.hypot(view.width, view.height))
+        cone_radii = np.minimum(np.where(np.isfinite(reach_m), reach_m * view.scale, diagonal), diagonal)
     return Placed(scene=scene, time=float(scene.time), centres=np.clip(raw, -PIXEL_LIMIT, PIXEL_LIMIT),
                   radii=np.minimum(rpx, PIXEL_LIMIT), true_radii=true_px, headings=poses[:, 2], ids=ids,
-                  leader_mask=leader_mask, edges=edges, selected=selected, points=points, visible=visible)
+                  leader_mask=leader_mask, edges=edges, selected=selected, points=points, visible=visible,
+                  fov=fov, cone_radii=cone_radii, occluded=blocked)

@@ -54,13 +54,15 @@ class Scene:
 
     poses (N, 3) x, y, heading; radii (N,) or one radius for all, m; ids (N,) each robot's number (colour,
     label and trail follow it; default 0..N-1); edges (E, 2) row indices [sender, receiver] of poses;
-    `directed` draws an arrowhead at each receiver. `metrics` are the text band's fixed slots (after the
-    clock), `lines` free text after them. `points` (N, 2) m are what the law drives (look-ahead points).
-    `target` is the predicted meeting point (m), drawn on top of all with its coordinates. `reference` (K, 2)
-    m is the leader's reference path sampled in time order, `reference_now` the index of the present sample.
-    `selected` is a row (the sandbox's ring); `trail_breaks` are ids whose trail restarts here (moved by
-    hand, so no line joins where they were to where they are). `title` replaces the frame's title (None:
-    keep it).
+    `directed` draws an arrowhead at each receiver. `fov` (N,) rad and `camera_range` (N,) m are each robot's
+    camera, drawn as a cone centred on its heading (None: no cones; a range of inf reaches the arena's edge);
+    `occluded` (K, 2) [sender, receiver] rows are lines of sight a body blocked, drawn dashed. `metrics` are
+    the text band's fixed slots (after the clock), `lines` free text after them. `points` (N, 2) m are what the
+    law drives (look-ahead points). `target` is the predicted meeting point (m), drawn on top of all with its
+    coordinates. `reference` (K, 2) m is the leader's reference path sampled in time order, `reference_now` the
+    index of the present sample. `selected` is a row (the sandbox's ring); `trail_breaks` are ids whose trail
+    restarts here (moved by hand, so no line joins where they were to where they are). `title` replaces the
+    frame's title (None: keep it).
     """
 
     poses: np.ndarray
@@ -70,6 +72,9 @@ class Scene:
     leader_mask: np.ndarray | None = None
     edges: np.ndarray | None = None
     directed: bool = False
+    fov: np.ndarray | None = None
+    camera_range: np.ndarray | None = None
+    occluded: np.ndarray | None = None
     metrics: Sequence[Slot] = ()
     lines: Sequence[str] = ()
     selected: int | None = None

@@ -12,8 +12,8 @@ import pygame
 from ..palette import IDENTITY_COLORS, Color
 
 __all__ = ["PAGE", "ARENA", "GRID", "ARENA_EDGE", "WALL", "OBSTACLE", "OBSTACLE_EDGE", "EDGE", "ARROW", "TEXT",
-           "TEXT_DIM", "LEADER_RING", "SELECTED_RING", "TARGET", "REFERENCE", "PIXEL_LIMIT", "Fonts", "font",
-           "font_path", "mix", "RobotColors"]
+           "TEXT_DIM", "LEADER_RING", "SELECTED_RING", "TARGET", "REFERENCE", "OCCLUDED", "PIXEL_LIMIT", "Fonts",
+           "font", "font_path", "mix", "RobotColors"]
 
 PAGE = (241, 242, 245)        # outside the arena
 ARENA = (255, 255, 255)       # arena floor
@@ -30,6 +30,7 @@ LEADER_RING = (20, 22, 26)
 SELECTED_RING = (255, 166, 0)
 TARGET = (200, 20, 70)
 REFERENCE = (88, 44, 150)     # the leader's reference path (violet: apart from grey edges and trails)
+OCCLUDED = (214, 96, 77)      # a line of sight a body blocked (dashed)
 
 PIXEL_LIMIT = 1.0e5  # px; coordinates are clamped to +-this before reaching pygame (its rasteriser stalls beyond)
 

@@ -234,6 +234,17 @@ class Sandbox:
         self.renderer.draw_graph = not self.renderer.draw_graph
         self.say("edges shown" if self.renderer.draw_graph else "edges hidden (sensing goes on)")
 
+    def toggle_cones(self) -> None:
+        """Show or hide each robot's camera cone (its field of view out to its range)."""
+        self.renderer.cones = not self.renderer.cones
+        self.say("camera cones shown" if self.renderer.cones else "camera cones hidden")
+
+    def toggle_occluded(self) -> None:
+        """Show or hide the lines of sight a body blocked (dashed), beside the edges the cameras measured."""
+        self.renderer.occluded = not self.renderer.occluded
+        self.say("blocked lines of sight shown (dashed)" if self.renderer.occluded
+                 else "blocked lines of sight hidden")
+
     def toggle_trails(self) -> None:
         """Show or hide the trails (starting afresh either way)."""
         self.renderer.trails = not self.renderer.trails

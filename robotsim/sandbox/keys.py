@@ -84,6 +84,8 @@ KEY_TABLE: tuple[Row, ...] = (
     Row("G / T / S", "show or hide graph edges / trails; safety filter on or off",
         (((pygame.K_g,), lambda s, _k, _m: s.toggle_edges()), ((pygame.K_t,), lambda s, _k, _m: s.toggle_trails()),
          ((pygame.K_s,), lambda s, _k, _m: s.toggle_safety()))),
+    Row("C / O", "show or hide camera cones / blocked lines of sight (dashed)",
+        (((pygame.K_c,), lambda s, _k, _m: s.toggle_cones()), ((pygame.K_o,), lambda s, _k, _m: s.toggle_occluded()))),
     Row("P / V", "PNG screenshot / start-stop MP4 recording",
         (((pygame.K_p,), lambda s, _k, _m: s.say(f"saved {s.save_screenshot()}")),
          ((pygame.K_v,), lambda s, _k, _m: s.toggle_recording()))),
