@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from .state import StateView
     from .video import VideoWriter
 
-__all__ = ["scene_of", "frame_of", "make_renderer", "title_of", "video_observer", "VISIBLE_OFFSET",
+__all__ = ["scene_of", "frame_of", "make_renderer", "cones_on", "title_of", "video_observer", "VISIBLE_OFFSET",
            "REFERENCE_SECONDS"]
 
 REFERENCE_SECONDS = 5.0  # s, least of the leader's reference path drawn behind and ahead of the present
@@ -91,6 +91,14 @@ def frame_of(sim: StateView, renderer: Renderer) -> np.ndarray:
     return renderer.frame(scene_of(sim))
 
 
+def cones_on(world: World) -> bool:
+    """Whether the world's frames draw camera cones: `[render] cones`, by default when some camera's field of
+    view is under 360 degrees."""
+    if world.render.cones is not None:
+        return world.render.cones
+    return bool(np.any(world.robots.fov < 2 * np.pi))
+
+
 def make_renderer(world: World, width: int, height: int) -> Renderer:
     """The video's renderer for a world, `width` x `height` px."""
     from .render import Renderer
@@ -98,7 +106,8 @@ def make_renderer(world: World, width: int, height: int) -> Renderer:
     return Renderer(world.arena.width, world.arena.height, width=width, height=height,
                     trails=world.render.trails, trail_seconds=world.render.trail_seconds,
                     draw_graph=world.render.graph, obstacles=world.arena.obstacles, walls=world.arena.walls,
-                    title=world.name, labels=world.render.labels)
+                    title=world.name, labels=world.render.labels, cones=cones_on(world),
+                    occluded=world.render.occluded)
 
 
 def video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[StateView], None]:

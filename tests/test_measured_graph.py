@@ -173,3 +173,11 @@ def test_robotsim_run_prints_the_measured_graph(tmp_path, capsys):
     summary = json.loads((tmp_path / "s.json").read_text())
     fraction = summary["measured_graph"]["spanning_tree_fraction"]
     assert f"measured graph: directed spanning tree in {100 * fraction:.3g} % of control steps" in err
+
+
+def test_a_world_with_cameras_is_told_its_predictions_assume_a_fixed_graph():
+    text = world_text(sim="dt = 0.01\nduration = 0.5") + "\n[robot.camera]\nfov = 120.0\n"
+    result = robotsim.Simulation(loads(text, source="camera.toml")).run()
+    caveat = next(line for line in result.summary["theory_caveats"] if "camera" in line)
+    assert "assume a fixed graph" in caveat and "directed spanning tree in" in caveat
+    assert result.summary["theory_applies"] is False

@@ -148,3 +148,25 @@ def test_renderer_frames_encode(tmp_path: Path) -> None:
             video.write(renderer.frame(Scene(poses + [0.1 * k, 0, 0], np.array([0.2, 0.2]), time=0.1 * k,
                                              edges=np.array([[0, 1]]))))
     assert probe(path)[0] == 5
+
+
+def test_render_keys_for_cameras_default_from_the_fields_of_view_and_are_validated() -> None:
+    from robotsim.config import ConfigError, loads
+    from robotsim.scene import cones_on
+
+    from conftest import world_text
+
+    plain = loads(world_text(), source="w.toml")
+    assert not cones_on(plain) and plain.render.occluded is False
+    narrow = loads(world_text() + "\n[robot.camera]\nfov = 90.0\n", source="w.toml")
+    assert cones_on(narrow)
+    off = loads(world_text(render="cones = false\noccluded = true") + "\n[robot.camera]\nfov = 90.0\n",
+                source="w.toml")
+    assert not cones_on(off) and off.render.occluded is True
+    assert cones_on(loads(world_text(render="cones = true"), source="w.toml"))
+    for body, key in (("cones = 1", "render.cones"), ("occluded = \"yes\"", "render.occluded"),
+                      ("cone = true", "render")):
+        with pytest.raises(ConfigError) as info:
+            loads(world_text(render=body), source="w.toml")
+        message = str(info.value)
+        assert message.startswith("w.toml: ") and key in message and "\n" not in message
