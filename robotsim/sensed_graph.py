@@ -13,8 +13,9 @@ accounts for the graph of that step: whether it has a directed spanning tree, it
 (equal by construction: every edge has one receiver and one sender, so both are edges / robots), the share of
 robots that measured no one and of robots no one measured. Other steps cost nothing. A sampled step whose edge
 set is the last sample's (a fixed graph, or a proximity graph between switches) reuses its numbers after one
-O(E) comparison; only a changed edge set is analysed again, in O(N + E) with scipy.sparse.csgraph (about 0.5 ms
-at N = 1000 and 5 ms at N = 10000, so a tenth of that per step on a graph that changes every step). The graph
+O(E) comparison; only a changed edge set is analysed again, in O(N + E) with scipy.sparse.csgraph (0.3 to 0.8 ms
+at N = 1000 and about 5 ms at N = 10000, so a tenth of that per step on a graph that changes at every sample:
+3 % of swarm_1000's step on a loaded machine; swarm_10000 records every 50th step, so 0.1 %). The graph
 at the start and at the run's last step is kept in full: counts, roots, and the edge list while the world has
 at most LIST_LIMIT robots.
 """
