@@ -498,3 +498,25 @@ def test_sandbox_imports_run_one_way_even_for_type_annotations():
                 imports.add_edge(path.stem, node.module.split(".")[0])
     assert list(nx.simple_cycles(imports)) == []
     assert imports.has_edge("app", "keys") and imports.has_edge("keys", "controls")
+
+
+def test_c_and_o_switch_the_camera_marks_and_the_strip_says_what_the_cameras_saw(box):
+    camera = loads(world_text() + "\n[robot.camera]\nfov = 120.0\n", source="camera.toml")
+    sandbox = box(camera)
+    assert sandbox.renderer.cones and not sandbox.renderer.occluded  # a 120-degree camera: cones by default
+    tap(pygame.K_c)
+    tap(pygame.K_o)
+    sandbox.run(1)
+    assert not sandbox.renderer.cones and sandbox.renderer.occluded
+    assert "blocked lines of sight shown" in sandbox.message
+    tap(pygame.K_c)
+    sandbox.run(1)
+    assert sandbox.renderer.cones and "camera cones shown" in sandbox.message
+    sandbox.run(20)
+    words = sandbox.hud.graph_words(sandbox)
+    edges = sandbox.sim.view.measured_edges[0].size
+    assert words.startswith(f"seen: {edges} edges, ") and "spanning tree" in words
+    plain = box()
+    assert not plain.renderer.cones
+    plain.run(2)
+    assert plain.hud.graph_words(plain).startswith("graph")

@@ -10,6 +10,7 @@ import pygame
 from ..graph import analyze
 from ..palette import Color, robot_color
 from ..render.style import SELECTED_RING, TEXT, TEXT_DIM
+from ..sensed_graph import has_spanning_tree
 from .keys import CONTROLS
 
 if TYPE_CHECKING:
@@ -52,9 +53,12 @@ class Hud:
 
     def graph_words(self, sandbox: Controls) -> str:
         """'graph λ2 0.38' (algebraic connectivity of the graph now), refreshed at most 4 times a second;
-        'edges hidden' while G hides the edges (the robots still sense each other)."""
+        'edges hidden' while G hides the edges (the robots still sense each other); with cameras, what the
+        last step measured ('seen: 12 edges, a spanning tree')."""
         if not sandbox.renderer.draw_graph:
             return "edges hidden"
+        if sandbox.sim.world.has_camera:
+            return self._seen_words(sandbox)
         topology = sandbox.sim.topology
         if topology is not self._graph_seen and sandbox.frames >= self._graph_next:
             self._graph_seen = topology
@@ -68,6 +72,20 @@ class Hud:
                     self._graph_text = "graph: no spanning tree"
                 elif report.algebraic_connectivity is not None:
                     self._graph_text = f"graph \u03bb2 {report.algebraic_connectivity:.3g}"
+        return self._graph_text
+
+    def _seen_words(self, sandbox: Controls) -> str:
+        """With cameras: whether the graph measured in the last step has a directed spanning tree (some robot's
+        information reaches every robot), refreshed at most 4 times a second."""
+        if sandbox.frames >= self._graph_next:
+            self._graph_next = sandbox.frames + sandbox.fps // 4
+            view = sandbox.sim.view
+            edges = view.measured_edges
+            if edges is None:
+                self._graph_text = "seen: not yet"
+            else:
+                tree = has_spanning_tree(view.count, *edges)
+                self._graph_text = f"seen: {edges[0].size} edges, {'a' if tree else 'no'} spanning tree"
         return self._graph_text
 
     def robot_words(self, sandbox: Controls) -> tuple[str, str] | None:
