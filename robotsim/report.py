@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from .notebook import summary_dict
+from .sensed_graph import graph_line
 
 __all__ = ["theory_rows", "versions", "render_report", "write_report", "html_page", "SUFFIXES"]
 
@@ -161,6 +162,7 @@ code { font-family: "DejaVu Sans Mono", monospace; }
 
 
 # what the summary's wall_time measures (robotsim.simulation: the sum of the control steps' own durations)
+WORDS = ("how it met", "why not met", "measured graph")  # facts that are sentences: they wrap
 WALL_TIME_NOTE = ("the control steps alone (sensing, the law, the safety filter, physics, recording); not "
                   "loading or building the world, drawing and encoding the video, or writing the outputs")
 
@@ -185,8 +187,11 @@ def render_report(world: Any, result: Any, *, video: str | None = None, command:
         ("minimum clearance", _number(summary.get("min_clearance"), "m"), ""),
         ("wall time", _number(summary.get("wall_time"), "s", 3), WALL_TIME_NOTE),
     ]
+    graph = graph_line(summary.get("measured_graph") or {})
+    if graph:  # what the sensor measured, over the run
+        facts.insert(-1, ("measured graph", graph.removeprefix("measured graph: "), ""))
     parts.append("<table class=\"facts\">\n" + "".join(
-        f"<tr><td>{e(k)}</td><td class=\"{'words' if k in ('how it met', 'why not met') else 'num'}\">{e(v)}"
+        f"<tr><td>{e(k)}</td><td class=\"{'words' if k in WORDS else 'num'}\">{e(v)}"
         + (f"<span class=\"note\">{e(note)}</span>" if note else "") + "</td></tr>\n"
         for k, v, note in facts) + "</table>\n")
     parts.append("<h2>Video</h2>\n")

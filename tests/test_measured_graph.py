@@ -150,6 +150,11 @@ def test_the_summary_reports_the_graph_each_sampled_step_actually_measured():
     assert "assume a fixed graph" in caveat
     assert f"{100 * measured['spanning_tree_fraction']:.3g} % of control steps" in caveat
     assert "directed spanning tree" in summary_html(result.summary)
+    from robotsim.report import render_report
+
+    page = render_report(world, result, plot_png=b"")
+    assert f"<td>measured graph</td><td class=\"words\">directed spanning tree in " \
+           f"{100 * measured['spanning_tree_fraction']:.3g} %" in page
 
 
 def test_a_fixed_graph_is_analysed_once_and_gets_no_switching_caveat():
