@@ -215,9 +215,8 @@ class Metrics:
     def __call__(self, view: StateView) -> None:
         step = view.steps - 1  # the step just taken measured at its start
         if self.measured_graph.due(step):
-            edges = view.measured_edges
-            if edges is not None:
-                self.measured_graph.update(step, view.count, *edges)
+            sight = view.sight
+            self.measured_graph.update(step, view.count, sight.receiver, sight.sender)
         self.validity.update(view)
         self.last = view.law.quantity.condition(view.group())
         if "disagreement" in self.last.numbers:
@@ -263,9 +262,9 @@ class Metrics:
         if condition.holds and not converged:
             how += f", held {sim.time - (self.since or 0.0):.3g} s of {HOLD_TIME:g} s"
         clearance = sim.min_clearance
-        edges = sim.measured_edges
-        if edges is not None:
-            self.measured_graph.latest(sim.steps - 1, count, *edges)
+        if sim.steps:
+            sight = sim.sight
+            self.measured_graph.latest(sim.steps - 1, count, sight.receiver, sight.sender)
         return Summary(
             world=world.name, source=world.source, seed=world.seed, law=law.name, quantity=law.quantity.name,
             quantity_unit=law.quantity.unit, quantity_points=law.quantity.points,

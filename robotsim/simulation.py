@@ -9,6 +9,7 @@ ever receive `Measurements`; observers (metrics, the recorder, the renderer's sc
 
 from __future__ import annotations
 
+import math
 import time as _time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import Measurements, NeighbourList, NeighbourSearch, Sensor, own_motion
 from .state import Observer, RobotState, StateView
 from .theory import delay_steps, period_steps, run_predictions
+from .vision import Sight
 from .world import World
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
@@ -79,7 +81,8 @@ class Simulation:
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
             obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
-            delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps)
+            delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps,
+            cameras=world.per_robot_camera)
         # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
         self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
@@ -101,7 +104,6 @@ class Simulation:
         self.search: NeighbourSearch = self._neighbours.search(self.robots.poses[:, :2])
         self.topology: Topology = self.sensor.topology(self.search, self.static_topology)
         self.initial_report: GraphReport = analyze(self.topology)
-        self.measured_edges: tuple[np.ndarray, np.ndarray] | None = None  # the last step's (receiver, sender)
         self.metrics = Metrics(self.view)
         self.theory = self.predictions()
         self.clearance = Clearance()  # geometric clearance accounting, every physics step
@@ -151,6 +153,21 @@ class Simulation:
     def ids(self) -> np.ndarray:
         """(N,) each robot's id, kept when others are removed (read-only)."""
         return self.view.ids
+
+    @property
+    def fov(self) -> np.ndarray:
+        """(N,) rad, each robot's camera opening (read-only)."""
+        return self.view.fov
+
+    @property
+    def camera_range(self) -> np.ndarray:
+        """(N,) m, each robot's camera range (read-only)."""
+        return self.view.camera_range
+
+    @property
+    def sight(self) -> Sight:
+        """The edges the cameras measured in the last step, and those a body hid (robotsim.vision.Sight)."""
+        return self.sensor.sight
 
     @property
     def speed_command(self) -> np.ndarray:
@@ -238,7 +255,9 @@ class Simulation:
         # m, the clearance accounting's query (radii and speeds change only with the population, which
         # builds a new list)
         self.contact_reach = contact_reach(robots.radius, robots.max_speed, self.world.sim.control_dt)
-        cutoff = max(graph, self.safety_range, self.contact_reach)
+        # the bodies that may block a camera's line of sight come from the list too, when their reach is finite
+        blocking = self.sensor.blocker_reach(robots.radius, robots.line_of_sight, robots.camera_range)
+        cutoff = max(graph, self.safety_range, self.contact_reach, blocking if math.isfinite(blocking) else 0.0)
         return NeighbourList(cutoff, NEIGHBOUR_SKIN, radii=(graph, self.safety_range),
                              pair_radii=(self.contact_reach,))
 
@@ -259,7 +278,8 @@ class Simulation:
         measured = self.sensor.measure(
             poses, speeds, self.topology, self.search, turn_rates=turn_rates, radius=robots.radius,
             max_speed=robots.max_speed, max_turn_rate=robots.max_turn_rate, leader=leader, odometry=odometry,
-            odometry_turn=turn, compass=compass, graph_of_search=self.static_topology is None)
+            odometry_turn=turn, compass=compass, graph_of_search=self.static_topology is None, fov=robots.fov,
+            line_of_sight=robots.line_of_sight, camera_range=robots.camera_range)
         if self.proximity_faults is not None:
             measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self.search,
                                                    self.sensor)
@@ -280,7 +300,6 @@ class Simulation:
         sim = self.world.sim
         robots = self.robots
         measurements = self.measure()
-        self.measured_edges = (measurements.receiver, measurements.sender)
         t1 = clock()
         u = self._control(measurements)
         if self.overrides:

@@ -131,8 +131,8 @@ def test_the_summary_reports_the_graph_each_sampled_step_actually_measured():
     world = dropout_world(0.6)
     sim = robotsim.Simulation(world)
     seen = []  # every step's measured edges, as an observer sees them
-    result = sim.run(observers=[lambda view: seen.append(tuple(a.copy() for a in view.measured_edges))
-                                if view.measured_edges is not None else None])
+    result = sim.run(observers=[lambda view: seen.append((view.sight.receiver.copy(), view.sight.sender.copy()))
+                                if view.steps else None])
     measured = result.summary["measured_graph"]
     every = sample_every(world.record.every)
     sampled = [edges for step, edges in enumerate(seen) if step % every == 0]

@@ -692,3 +692,33 @@ def test_many_cones_draw_quickly_enough_to_be_drawn_at_all() -> None:
     poses = np.c_[rng.uniform(0.5, 9.5, n), rng.uniform(0.5, 7.5, n), rng.uniform(-np.pi, np.pi, n)]
     img = frame(r, poses, np.full(n, 0.03), fov=np.full(n, 2.0), camera_range=np.full(n, 0.5))
     assert "cone" in r.legend_shown and img.shape == (480, 640, 3)
+
+
+def test_a_camera_worlds_frame_shows_the_cones_and_only_the_edges_the_cameras_saw() -> None:
+    from robotsim.config import loads
+    from robotsim.scene import make_renderer, scene_of
+    from robotsim.simulation import Simulation
+
+    from conftest import world_text
+
+    # three robots in a row facing +x, 120-degree cameras with line of sight, on a complete graph: 0 sees 1,
+    # 1 sees 2, 2 sees no one (both behind it), and 0's view of 2 is blocked by 1
+    robots = "".join(f"\n[[robots]]\nposition = [{x}, 2.0]\nheading = 0.0\n" for x in (1.0, 3.0, 5.0))
+    text = world_text(robots=robots, safety="enabled = false", render="width = 640\nheight = 480\noccluded = true")
+    world = loads(text + "\n[robot.camera]\nfov = 120.0\nline_of_sight = true\n", source="cameras.toml")
+    sim = Simulation(world, record=False)
+    assert scene_of(sim.view).edges is None  # nothing measured before the first step
+    sim.step()
+    scene = scene_of(sim.view)
+    assert scene.directed and sorted(map(tuple, scene.edges.tolist())) == [(1, 0), (2, 1)]
+    assert scene.occluded.tolist() == [[2, 0]]
+    np.testing.assert_allclose(scene.fov, np.radians(120.0))
+    assert {slot.label: slot.value for slot in scene.metrics}["edges"] == "2"
+    renderer = make_renderer(world, 640, 480)
+    img = renderer.frame(scene)
+    assert {"cone", "occluded", "directed edge"} <= set(renderer.legend_shown)
+    # behind robot 0 (outside every cone) the floor is bare; ahead of robot 2 it is tinted
+    from robotsim.render.style import GRID
+
+    assert tuple(pixel(img, renderer, (0.4, 2.0))) in (ARENA, GRID)
+    assert tuple(pixel(img, renderer, (5.8, 2.3))) not in (ARENA, GRID)

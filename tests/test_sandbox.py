@@ -514,7 +514,7 @@ def test_c_and_o_switch_the_camera_marks_and_the_strip_says_what_the_cameras_saw
     assert sandbox.renderer.cones and "camera cones shown" in sandbox.message
     sandbox.run(20)
     words = sandbox.hud.graph_words(sandbox)
-    edges = sandbox.sim.view.measured_edges[0].size
+    edges = sandbox.sim.view.sight.edge_count
     assert words.startswith(f"seen: {edges} edges, ") and "spanning tree" in words
     plain = box()
     assert not plain.renderer.cones

@@ -80,12 +80,12 @@ class Hud:
         if sandbox.frames >= self._graph_next:
             self._graph_next = sandbox.frames + sandbox.fps // 4
             view = sandbox.sim.view
-            edges = view.measured_edges
-            if edges is None:
+            if not view.steps:
                 self._graph_text = "seen: not yet"
             else:
-                tree = has_spanning_tree(view.count, *edges)
-                self._graph_text = f"seen: {edges[0].size} edges, {'a' if tree else 'no'} spanning tree"
+                sight = view.sight
+                tree = has_spanning_tree(view.count, sight.receiver, sight.sender)
+                self._graph_text = f"seen: {sight.edge_count} edges, {'a' if tree else 'no'} spanning tree"
         return self._graph_text
 
     def robot_words(self, sandbox: Controls) -> tuple[str, str] | None:
