@@ -1,7 +1,7 @@
 """The measured sensing graph over a run: who actually measured whom, control step by control step.
 
 The consensus sensor's graph is directed: edge e is "receiver[e] measured sender[e]" this step, after range,
-field of view, occlusion and loss (robotsim.sensing.Measurements). Information flows from sender to receiver,
+field of view, occlusion and loss (robotsim.vision.Sight). Information flows from sender to receiver,
 so consensus on such a graph can reach one value only if some robot (a root) reaches every other along
 sender -> receiver edges: the graph has a directed spanning tree. That holds exactly when the condensation of
 the graph (its strongly connected components, each shrunk to a node) has one source component; its robots

@@ -22,7 +22,8 @@ __all__ = ["Cones", "draw_occluded", "CONE_ALPHA", "CONE_RIM_MAX", "OCCLUDED_MAX
 
 CONE_ALPHA = 34  # of 255: the cones' tint over the floor
 CONE_RIM_MAX = 400  # cones get a rim up to this many robots (beyond, the tint alone reads better)
-ARC_STEP = math.pi / 24  # rad between the points of a cone's arc
+ARC_STEP, ARC_STEP_MAX = math.pi / 24, math.pi / 6  # rad between the points of a cone's arc, at least / most
+SAG = 0.75  # px, how far a cone's arc may stray from its circle between two of its points
 OCCLUDED_MAX_LINES = 3000  # blocked lines of sight drawn per frame at most (beyond, the first this many)
 DASH, GAP = 4.0, 4.0  # px of a blocked line's dashes
 
@@ -47,9 +48,7 @@ class Cones:
             overlay = self._overlay = pygame.Surface(surf.get_size(), pygame.SRCALPHA)
         overlay.fill((0, 0, 0, 0), arena)
         rows = np.flatnonzero(drawn)
-        shapes = [_outline(c, h, f, r) for c, h, f, r in zip(placed.centres[rows].tolist(),
-                                                             placed.headings[rows].tolist(), fov[rows].tolist(),
-                                                             reach[rows].tolist(), strict=True)]
+        shapes = _outlines(placed.centres[rows], placed.headings[rows], fov[rows], reach[rows])
         palette = (placed.ids[rows] % len(self._colors)).tolist()
         fills = self._colors.fill
         for shape, k in zip(shapes, palette, strict=True):
@@ -69,17 +68,23 @@ def _diagonal(surf: pygame.Surface) -> float:
     return float(np.hypot(width, height))
 
 
-def _outline(centre: list[float], heading: float, fov: float, radius: float) -> list[tuple[float, float]]:
-    """The cone's outline in px (y down): the apex, then the arc from heading - fov/2 to heading + fov/2; an
-    all-round cone is its circle alone."""
+def _outlines(centres: np.ndarray, headings: np.ndarray, fov: np.ndarray, radii: np.ndarray
+              ) -> list[list[list[float]]]:
+    """Each cone's outline in px (y down), all at once: the apex, then the arc from heading - fov/2 to
+    heading + fov/2 in as many points as the widest cone needs; an all-round cone is its circle alone."""
     whole = fov >= 2 * math.pi - 1e-9
-    span = 2 * math.pi if whole else fov
-    count = max(3, math.ceil(span / ARC_STEP)) + (0 if whole else 1)
-    angles = heading - 0.5 * span + span * np.arange(count) / (count if whole else count - 1)
-    x = centre[0] + radius * np.cos(angles)
-    y = centre[1] - radius * np.sin(angles)
-    arc = list(zip(x.tolist(), y.tolist(), strict=True))
-    return arc if whole else [(centre[0], centre[1]), *arc]
+    span = np.where(whole, 2 * math.pi, fov)
+    # the arc's chords stray at most SAG px from the circle: a step of sqrt(8 SAG / r) rad for the largest r
+    step = min(max(math.sqrt(8.0 * SAG / max(float(radii.max()), 1.0)), ARC_STEP), ARC_STEP_MAX)
+    count = max(4, math.ceil(float(span.max()) / step) + 1)
+    # an all-round cone's points go round once without repeating the first; a partial cone's end on its edge
+    share = np.where(whole[:, None], np.arange(count) / count, np.linspace(0.0, 1.0, count))
+    angles = (headings - 0.5 * span)[:, None] + span[:, None] * share
+    arc = np.stack([centres[:, 0, None] + radii[:, None] * np.cos(angles),
+                    centres[:, 1, None] - radii[:, None] * np.sin(angles)], axis=2)  # (N, count, 2)
+    points = arc.tolist()
+    apexes = centres.tolist()
+    return [ring if full else [apex, *ring] for ring, apex, full in zip(points, apexes, whole.tolist(), strict=True)]
 
 
 def draw_occluded(surf: pygame.Surface, placed: Placed, arena: pygame.Rect) -> bool:
