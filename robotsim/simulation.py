@@ -31,6 +31,7 @@ from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import Measurements, NeighbourList, NeighbourSearch, Sensor, own_motion
 from .state import Observer, RobotState, StateView
 from .theory import delay_steps, period_steps, run_predictions
+from .vision import Sight
 from .world import World
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
@@ -155,6 +156,21 @@ class Simulation:
     def ids(self) -> np.ndarray:
         """(N,) each robot's id, kept when others are removed (read-only)."""
         return self.view.ids
+
+    @property
+    def fov(self) -> np.ndarray:
+        """(N,) rad, each robot's camera opening (read-only)."""
+        return self.view.fov
+
+    @property
+    def camera_range(self) -> np.ndarray:
+        """(N,) m, each robot's camera range (read-only)."""
+        return self.view.camera_range
+
+    @property
+    def sight(self) -> Sight:
+        """The edges the cameras measured in the last step, and those a body hid (robotsim.vision.Sight)."""
+        return self.sensor.sight
 
     @property
     def speed_command(self) -> np.ndarray:

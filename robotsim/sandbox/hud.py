@@ -10,11 +10,12 @@ import pygame
 from ..graph import analyze
 from ..palette import Color, robot_color
 from ..render.style import SELECTED_RING, TEXT, TEXT_DIM
+from ..sensed_graph import has_spanning_tree
 from .keys import CONTROLS
 
 if TYPE_CHECKING:
     from ..graph import Topology
-    from .app import Sandbox
+    from .controls import Controls
 
 __all__ = ["Hud", "signed", "GRAPH_REPORT_LIMIT"]
 
@@ -50,11 +51,14 @@ class Hud:
 
     # ------------------------------------------------------------------ words
 
-    def graph_words(self, sandbox: Sandbox) -> str:
+    def graph_words(self, sandbox: Controls) -> str:
         """'graph λ2 0.38' (algebraic connectivity of the graph now), refreshed at most 4 times a second;
-        'edges hidden' while G hides the edges (the robots still sense each other)."""
+        'edges hidden' while G hides the edges (the robots still sense each other); with cameras, what the
+        last step measured ('seen: 12 edges, a spanning tree')."""
         if not sandbox.renderer.draw_graph:
             return "edges hidden"
+        if sandbox.sim.world.has_camera:
+            return self._seen_words(sandbox)
         topology = sandbox.sim.topology
         if topology is not self._graph_seen and sandbox.frames >= self._graph_next:
             self._graph_seen = topology
@@ -70,7 +74,21 @@ class Hud:
                     self._graph_text = f"graph \u03bb2 {report.algebraic_connectivity:.3g}"
         return self._graph_text
 
-    def robot_words(self, sandbox: Sandbox) -> tuple[str, str] | None:
+    def _seen_words(self, sandbox: Controls) -> str:
+        """With cameras: whether the graph measured in the last step has a directed spanning tree (some robot's
+        information reaches every robot), refreshed at most 4 times a second."""
+        if sandbox.frames >= self._graph_next:
+            self._graph_next = sandbox.frames + sandbox.fps // 4
+            view = sandbox.sim.view
+            if not view.steps:
+                self._graph_text = "seen: not yet"
+            else:
+                sight = view.sight
+                tree = has_spanning_tree(view.count, sight.receiver, sight.sender)
+                self._graph_text = f"seen: {sight.edge_count} edges, {'a' if tree else 'no'} spanning tree"
+        return self._graph_text
+
+    def robot_words(self, sandbox: Controls) -> tuple[str, str] | None:
         """(who, how) for the selected robot: its number and what drives it; None when none is selected."""
         sim, i = sandbox.sim, sandbox.selected
         if i is None or i >= sim.count:
@@ -106,7 +124,7 @@ class Hud:
             x += img.get_width() + gap
         return x
 
-    def draw(self, surf: pygame.Surface, sandbox: Sandbox) -> None:
+    def draw(self, surf: pygame.Surface, sandbox: Controls) -> None:
         """The strip: row 1 run state, clock and knobs; row 2 the selected robot, messages and REC."""
         sim, pad = sandbox.sim, self.pad
         width, height = surf.get_size()
