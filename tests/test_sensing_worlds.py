@@ -129,6 +129,8 @@ def test_a_120_degree_camera_leaves_the_robots_facing_away_blind_and_the_group_a
     never = set(np.flatnonzero(~watch.measured_someone).tolist())
     assert never <= {5, 6, 7} and len(never) >= 2  # outer robots that never measured anyone in 30 s
     assert watch.measured_someone[:5].all()  # the inner five see each other
+    assert summary["measured_graph"]["spanning_tree_fraction"] == 0.0  # no robot's information reaches all
+    assert summary["measured_graph"]["blind_fraction"] > 0.3  # of robots measured no one, on average
     final = np.array(watch.poses)
     assert np.hypot(*(final[5:, :2] - start[5:]).T).max() < 0.05  # the outer three never moved: stubborn roots
     assert summary["robot_contacts"] == 0  # the ring keeps them apart whatever the camera sees
@@ -139,6 +141,8 @@ def test_the_search_turn_copes_with_the_120_degree_camera():
     assert summary["converged"], summary["convergence"]
     assert summary["convergence_time"] < 15.0  # s, of 30
     assert watch.measured_someone.all()
+    assert summary["measured_graph"]["spanning_tree_fraction"] > 0.8  # 0.947
+    assert summary["measured_graph"]["blind_fraction"] < 0.05
     assert np.hypot(*np.subtract(summary["final_meeting_point"], [4.0, 4.0])) < 0.2  # m, around the centre
     assert summary["robot_contacts"] == 0
 
@@ -174,3 +178,40 @@ def test_occlusion_in_a_crowd_hides_most_edges_and_the_crowd_still_meets():
     # so the crowd meets as fast and at the same point: the drive in, not the graph, sets the time
     assert hidden["convergence_time"] == pytest.approx(open_["convergence_time"], rel=0.15)
     assert np.hypot(*np.subtract(hidden["final_meeting_point"], open_["final_meeting_point"])) < 0.05
+
+
+def loss_run(name: str, **overrides) -> tuple[dict, float]:
+    """(summary dict, share of the ring's 16 directed readings that arrived per control step) of a loss world."""
+    summary, watch = watched_run(name, **overrides)
+    return summary, float(np.mean(watch.edges)) / 16
+
+
+def test_bursty_loss_slows_consensus_more_than_independent_loss_at_the_same_mean_rate():
+    independent, kept_independent = loss_run("sensing_independent_loss")
+    bursty, kept_bursty = loss_run("sensing_bursty_loss")
+    assert kept_independent == pytest.approx(0.5, abs=0.02)  # the same mean loss
+    assert kept_bursty == pytest.approx(0.5, abs=0.05)  # (bursts make the run's share vary more)
+    assert independent["converged"] and bursty["converged"]
+    assert bursty["convergence_time"] > 1.25 * independent["convergence_time"]  # 11.5 s against 7.9 s
+    assert bursty["measured_rate"] > independent["measured_rate"] + 0.03  # 1/s: a slower decay
+
+
+def test_bursts_of_two_steps_at_half_loss_are_independent_loss():
+    """The Gilbert-Elliott chain with p + r = 1 forgets its state every step: the same draws, the same run."""
+    independent, _ = loss_run("sensing_independent_loss")
+    two, _ = loss_run("sensing_bursty_loss", **{"robot.camera.burst": 2.0})
+    assert two["convergence_time"] == independent["convergence_time"]
+    assert two["disagreement_final"] == independent["disagreement_final"]
+
+
+@pytest.mark.slow
+def test_bursty_loss_is_slower_over_seeds():
+    """Five seeds each (sweeps/sensing_burst.toml sweeps the burst length the same way)."""
+    times = {name: [loss_run(name, seed=seed)[0]["convergence_time"] for seed in range(1, 6)]
+             for name in ("sensing_independent_loss", "sensing_bursty_loss")}
+    independent, bursty = (np.array(times[name], dtype=float)
+                           for name in ("sensing_independent_loss", "sensing_bursty_loss"))
+    assert np.isfinite(independent).all() and np.isfinite(bursty).all()  # every run meets
+    assert independent.max() - independent.min() < 0.5  # s: independent loss averages out within a run
+    assert bursty.min() > independent.max()  # every bursty run is slower than every independent one
+    assert np.median(bursty) > 1.3 * np.median(independent)  # 11.7 s against 7.9 s
