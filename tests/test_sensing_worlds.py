@@ -63,6 +63,12 @@ def test_the_search_law_keeps_the_law_contract(name):
     assert check_law(find(world.controller.kind, world.source), world) == []
 
 
+def test_the_search_world_law_keeps_the_law_contract():
+    world = load(WORLDS / "sensing_fov_search.toml")
+    assert world.controller.params["search_turn_rate"] == 1.0
+    assert check_law(find(world.controller.kind, world.source), world) == []
+
+
 def summary_of(name: str, **overrides) -> dict:
     """The run summary (a dict) of the shipped world NAME with key-path `overrides` (as `--set` gives them)."""
     return Simulation(load(WORLDS / f"{name}.toml", overrides=overrides)).run().summary.to_dict()
