@@ -189,7 +189,7 @@ def reference(positions, headings, radius, receiver, sender, half, los, obstacle
                 hidden |= math.hypot(*(w - s * v)) < r
         in_view.append(inside)
         blocked.append(hidden)
-    return np.array(in_view), np.array(blocked)
+    return np.array(in_view, dtype=bool), np.array(blocked, dtype=bool)
 
 
 @settings(max_examples=40, deadline=None)
