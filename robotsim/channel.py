@@ -47,22 +47,30 @@ def range_bearing_noise(relative: np.ndarray, rng: np.random.Generator, sigma0: 
     ranged, turned = bool((sigma0 > 0).any() or (per_m > 0).any()), bool((bearing > 0).any())
     if count == 0 or not (ranged or turned):
         return relative.copy()
-    # complex arithmetic: the reading is the true vector scaled to the measured range and turned by the
-    # bearing error (no trigonometry of the bearing itself)
-    true = relative.view(np.complex128)[:, 0]
-    reading = true
+    # the reading is the true vector scaled to the measured range and turned by the bearing error (no
+    # trigonometry of the bearing itself)
+    out = relative.copy()
+    x, y = out[:, 0], out[:, 1]  # views: scaled and turned in place
     if ranged:
         z = rng.standard_normal(count)
-        x, y = relative[:, 0], relative[:, 1]
-        distance = np.sqrt(x * x + y * y)
+        distance = np.abs(relative.view(np.complex128)[:, 0])  # hypot, in one pass
         measured = np.maximum(distance + z * (sigma0 + per_m * distance), 0.0)
-        far = distance > 0
-        reading = true * np.divide(measured, distance, out=np.zeros(count), where=far)
-        if not far.all():  # no line of sight at zero distance: forward
-            reading = np.where(far, reading, measured)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scale = measured / distance
+        x *= scale
+        y *= scale
+        here = (distance == 0).nonzero()[0]
+        if len(here):  # no line of sight at zero distance: forward
+            x[here], y[here] = measured[here], 0.0
     if turned:
-        reading = reading * np.exp(1j * (rng.standard_normal(count) * bearing))
-    return np.ascontiguousarray(reading).view(float).reshape(count, 2)
+        turn = rng.standard_normal(count) * bearing
+        cos, sin = np.cos(turn), np.sin(turn)
+        x0 = x.copy()
+        x *= cos
+        x -= y * sin
+        y *= cos
+        y += x0 * sin
+    return out
 
 
 def outliers(relative: np.ndarray, rng: np.random.Generator, rate: np.ndarray, range: np.ndarray,
@@ -110,7 +118,8 @@ class GilbertElliott:
 
     `loss` (N,) and `burst` (N,) are each receiver's mean loss rate and mean burst length in control steps
     (0: independent loss), as its camera declares them. The state of a pair is kept under the key
-    receiver * N + sender in sorted arrays (searched with searchsorted: no per-pair Python). A pair seen for
+    receiver * N + sender: a dense table while N^2 <= DENSE_LIMIT, else sorted arrays searched with
+    searchsorted (no per-pair Python either way; both give the same draws). A pair seen for
     the first time starts from the stationary distribution (lost with probability `loss`); a pair last seen
     k steps ago moves by the k-step transition in closed form, P(bad | s) = pi + (s - pi) lambda^k with
     lambda = 1 - p - r, so a pair that left the view for a while and came back is as likely to be in a burst
@@ -122,6 +131,7 @@ class GilbertElliott:
     """
 
     PRUNE_EVERY = 64  # calls between sweeps for faded pairs
+    DENSE_LIMIT = 1 << 22  # up to this many possible pairs N^2 (N <= 2048) the states are a dense table (5 B each)
 
     def __init__(self, loss: np.ndarray, burst: np.ndarray) -> None:
         self._calls = 0
@@ -151,7 +161,10 @@ class GilbertElliott:
 
     @property
     def pairs(self) -> int:
-        """The number of (receiver, sender) pairs whose state is kept."""
+        """The number of (receiver, sender) pairs whose state is kept (seen lately, or ever with the dense
+        table)."""
+        if self._dense_seen is not None:
+            return int(np.count_nonzero(self._dense_seen >= 0))
         return len(self._keys)
 
     def _forget(self) -> None:
@@ -159,6 +172,10 @@ class GilbertElliott:
         self._bad = np.zeros(0, dtype=bool)  # each pair's state at its last sighting
         self._seen = np.zeros(0, dtype=np.int64)  # the control step of that sighting
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # the last call's keys and their slots
+        # up to DENSE_LIMIT pairs: every pair's state and last sighting by key (-1: never), no search at all
+        dense = 0 < self.count * self.count <= self.DENSE_LIMIT
+        self._dense_bad = np.zeros(self.count * self.count, dtype=bool) if dense else None
+        self._dense_seen = np.full(self.count * self.count, -1, dtype=np.int32) if dense else None
 
     def robots_changed(self, count: int, loss: np.ndarray | None = None, burst: np.ndarray | None = None) -> None:
         """Robots were added or removed (`count` now, renumbered): the pairs' memory is void. `loss` and
@@ -187,53 +204,81 @@ class GilbertElliott:
             return np.zeros(0, dtype=bool)
         u = rng.random(count)
         keys = receiver * self.count + sender
-        if self._last is not None and len(self._last[0]) == count and np.array_equal(self._last[0], keys):
-            slot = self._last[1]  # the same pairs as the last call (a fixed graph, a still group): no search
-            known = np.ones(count, dtype=bool)
-        else:
-            slot = np.searchsorted(self._keys, keys)
-            known = slot < len(self._keys)
-            known[known] = self._keys[slot[known]] == keys[known]
-        uniform = self._uniform
-        pi = self._stationary[0] if uniform else self._stationary[receiver]
-        lam = self._lambda[0] if uniform else self._lambda[receiver]
+        dense_bad, dense_seen = self._dense_bad, self._dense_seen
+        if dense_bad is not None and dense_seen is not None:
+            seen = dense_seen[keys]
+            known = seen >= 0
+            everyone = bool(known.all())
+            k = step - (seen if everyone else seen[known])
+            again = dense_bad[keys] if everyone else dense_bad[keys[known]]
+            bad = u < self._chance(receiver, known, everyone, k, again)
+            dense_bad[keys] = bad
+            dense_seen[keys] = step
+            return bad
+        slot, known = self._slots(keys)
         everyone = bool(known.all())
         old = slot if everyone else slot[known]
-        chance = None if everyone else (np.full(count, pi) if uniform else pi.copy())  # a first sighting's: pi
-        if len(old):
-            k = step - self._seen[old]
-            pi_old = pi if uniform else (pi if everyone else pi[known])
-            lam_old = np.full(len(old), lam) if uniform else (lam if everyone else lam[known]).copy()
-            later = (k != 1).nonzero()[0]  # most pairs were seen the step before: lambda^1 needs no power
-            if len(later):
-                lam_old[later] = lam_old[later] ** k[later]
-            again = self._bad[old]
-            chance_old = pi_old + (again - pi_old) * lam_old
-            if len(later):
-                same = later[k[later] == 0]  # read again within the step: the state it has
-                chance_old[same] = again[same]
-            if chance is None:
-                chance = chance_old
-            else:
-                chance[known] = chance_old
-        assert chance is not None
-        bad = u < chance
-        if len(old):
-            self._bad[old] = bad if everyone else bad[known]
-            self._seen[old] = step
+        k = step - self._seen[old]
+        again = self._bad[old]
+        bad = u < self._chance(receiver, known, everyone, k, again)
+        self._store(keys, slot, known, everyone, bad, step)
+        return bad
+
+    def _chance(self, receiver: np.ndarray, known: np.ndarray, everyone: bool, k: np.ndarray,
+                again: np.ndarray) -> np.ndarray:
+        """(E,) P(bad now): pi for a first sighting, pi + (s - pi) lambda^k for a pair last seen k steps ago in
+        state s (`again`, with `k`, for the known pairs in edge order), s itself when k = 0."""
+        uniform = self._uniform
+        pi = self._stationary[0] if uniform else self._stationary[receiver]
+        if not len(k):
+            return np.full(len(receiver), pi) if uniform else pi
+        lam = self._lambda[0] if uniform else self._lambda[receiver]
+        pi_old = pi if uniform or everyone else pi[known]
+        fade = np.full(len(k), lam) if uniform else (lam if everyone else lam[known]).copy()
+        later = (k != 1).nonzero()[0]  # most pairs were seen the step before: lambda^1 needs no power
+        if len(later):
+            fade[later] = fade[later] ** k[later]
+        chance_old = pi_old + (again - pi_old) * fade
+        if len(later):
+            same = later[k[later] == 0]  # read again within the step: the state it has
+            chance_old[same] = again[same]
+        if everyone:
+            return chance_old
+        chance = np.full(len(receiver), pi) if uniform else pi.copy()
+        chance[known] = chance_old
+        return chance
+
+    def _slots(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each key's place in the sorted table (its insertion point when new) and whether it is there."""
+        last = self._last
+        if last is not None and len(last[0]) == len(keys) and np.array_equal(last[0], keys):
+            return last[1], np.ones(len(keys), dtype=bool)  # the last call's pairs (a fixed graph): no search
+        slot = np.searchsorted(self._keys, keys)
+        known = slot < len(self._keys)
+        known[known] = self._keys[slot[known]] == keys[known]
+        return slot, known
+
+    def _store(self, keys: np.ndarray, slot: np.ndarray, known: np.ndarray, everyone: bool, bad: np.ndarray,
+               step: int) -> None:
+        """Write this step's states into the sorted table, inserting the pairs seen for the first time."""
+        old = slot if everyone else slot[known]
+        self._bad[old] = bad if everyone else bad[known]
+        self._seen[old] = step
         if not everyone:
             new = (~known).nonzero()[0]
             order = new[np.argsort(keys[new], kind="stable")]
-            at = np.searchsorted(self._keys, keys[order])
+            at = slot[order]  # their places in the table (non-decreasing: sorted keys)
             self._keys = np.insert(self._keys, at, keys[order])
             self._bad = np.insert(self._bad, at, bad[order])
             self._seen = np.insert(self._seen, at, step)
-            slot = np.searchsorted(self._keys, keys)
+            # the slots in the grown table: a kept pair moves up by the insertions at or before it, the j-th
+            # inserted pair lands j places after its insertion point
+            slot = slot + np.searchsorted(at, slot, side="right")
+            slot[order] = at + np.arange(len(order))
         self._last = (keys, slot)
         self._calls += 1
         if self._calls % self.PRUNE_EVERY == 0:
             self._prune(step)
-        return bad
 
     def _prune(self, step: int) -> None:
         """Forget the pairs whose k-step transition no longer differs from the stationary one in floating
@@ -308,6 +353,7 @@ class CameraChannel:
         self.bearing_noise, self.outliers = values["bearing_noise"], values["outliers"]
         self.camera_range, self.fov = values["camera_range"], values["fov"]
         self.half_fov = np.minimum(0.5 * self.fov, np.pi)
+        self._ones = {name: _one(getattr(self, name)) for name in (*self.PARAMETERS, "half_fov")}
         self.bursty = bool((self.burst > 0).any())
         self._bursts = GilbertElliott(self.loss, self.burst) if self.bursty else None
         self._one_loss = _one(self.loss)
@@ -350,17 +396,23 @@ class CameraChannel:
         if not len(receiver):
             return relative
         if self.has_errors:
-            relative = range_bearing_noise(relative, self._streams[self.ERRORS], self.range_noise[receiver],
-                                           self.range_noise_per_m[receiver], self.bearing_noise[receiver])
+            per_edge = self._per_edge
+            relative = range_bearing_noise(relative, self._streams[self.ERRORS], per_edge("range_noise", receiver),
+                                           per_edge("range_noise_per_m", receiver), per_edge("bearing_noise", receiver))
         if self.has_noise:
             if self._one_noise is not None:
                 relative = relative + self.rng.normal(0.0, self._one_noise, size=relative.shape)
             else:
                 relative = relative + self.rng.normal(0.0, self.noise[receiver][:, None], size=relative.shape)
         if self.has_outliers:
-            relative = outliers(relative, self._streams[self.WILD], self.outliers[receiver],
-                                self.camera_range[receiver], self.half_fov[receiver])
+            relative = outliers(relative, self._streams[self.WILD], self._per_edge("outliers", receiver),
+                                self._per_edge("camera_range", receiver), self._per_edge("half_fov", receiver))
         return relative
+
+    def _per_edge(self, name: str, receiver: np.ndarray) -> np.ndarray:
+        """Parameter `name` of each edge's receiver: one value (0-d) when every robot has the same."""
+        one = self._ones[name]
+        return np.asarray(one) if one is not None else getattr(self, name)[receiver]
 
 
 def _one(values: np.ndarray) -> float | None:

@@ -235,21 +235,31 @@ def test_first_sighting_is_stationary_and_a_return_after_k_steps_uses_the_k_step
     np.testing.assert_array_equal(channel.lost(receiver, sender, rng, step=k), again)
 
 
-def test_pair_memory_is_pruned_without_changing_the_draws():
-    class Unpruned(GilbertElliott):
+def test_pair_memory_dense_sparse_and_pruned_give_the_same_draws():
+    class Sparse(GilbertElliott):
+        DENSE_LIMIT = 0  # the sorted table, as for N^2 over the limit
+
+    class Unpruned(Sparse):
         PRUNE_EVERY = 10 ** 9
 
     n = 100
     loss, burst = np.full(n, 0.1), np.full(n, 3.0)
-    pruned, unpruned = GilbertElliott(loss, burst), Unpruned(loss, burst)
-    a, b = np.random.default_rng(14), np.random.default_rng(14)
+    dense, sparse, unpruned = GilbertElliott(loss, burst), Sparse(loss, burst), Unpruned(loss, burst)
+    streams = [np.random.default_rng(14) for _ in range(3)]
+    pick = np.random.default_rng(15)
     for t in range(400):
         receiver = np.arange(n)
         sender = (receiver + 1 + (t // 50)) % n  # the neighbour changes every 50 steps
-        np.testing.assert_array_equal(pruned.lost(receiver, sender, a, step=t), unpruned.lost(receiver, sender, b,
-                                                                                               step=t))
-    assert unpruned.pairs == 8 * n
-    assert pruned.pairs <= 3 * n  # only the pairs seen within ~90 steps (lambda^k above rounding) are kept
+        extra = np.unique(pick.integers(0, n * n, size=30))  # and a few pairs come and go
+        keys = np.union1d(receiver * n + sender, extra[extra // n != extra % n])
+        r, s = np.divmod(keys, n)
+        step = t + (t // 100) * 7  # with gaps of k steps
+        channels = (dense, sparse, unpruned)
+        draws = [channel.lost(r, s, rng, step=step) for channel, rng in zip(channels, streams, strict=True)]
+        np.testing.assert_array_equal(draws[0], draws[1])
+        np.testing.assert_array_equal(draws[0], draws[2])
+    assert sparse.pairs < unpruned.pairs  # the pairs not seen for long are forgotten, with the same draws
+    assert dense.pairs == unpruned.pairs
 
 
 def test_robots_changed_resets_the_pairs_and_resizes_the_parameters():
