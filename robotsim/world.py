@@ -110,7 +110,8 @@ class ChannelSpec:
 class RobotSpec:
     """All robots as arrays, numbered in file order: positions (N, 2) m, headings (N,) rad, limits per robot.
 
-    `delay` (N,) s is each robot's sensing delay: its group's `delay`, else `[sensing] delay`. The camera
+    `delay` (N,) s is each robot's sensing delay: its group's `delay` (a `[min, max]` range: each robot's own
+    draw, robotsim.channel.latencies), else `[sensing] delay`. The camera
     (`[robot.camera]`, `[robots.camera]`): `fov` (N,) rad, the total opening centred on the heading (2 pi: all
     round); `line_of_sight` (N,) whether bodies and obstacles block the view; `camera_range` (N,) m; `channel`
     the errors and loss of each robot's readings.
