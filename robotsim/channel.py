@@ -369,14 +369,32 @@ class CameraChannel:
         return len(self.loss)
 
     def robots_changed(self, count: int) -> None:
-        """Robots were added or removed: the bursts' memory starts again, and the parameters follow the table
-        (the rows kept are the first ones; a new row copies the last robot's, as RobotState.add appends)."""
-        keep = min(count, self.count)
+        """Robots were added or removed (the robot table's hook): the bursts' memory starts again. The rows
+        follow `robot_added` / `robot_removed`, called before the table changes; a table resized without them
+        keeps the first rows and copies the last robot's into new ones."""
+        if count != self.count:
+            keep = min(count, self.count)
 
-        def resized(values: np.ndarray) -> np.ndarray:
-            return np.concatenate((values[:keep], np.repeat(values[-1:] if keep else np.zeros(1), count - keep)))
+            def resized(values: np.ndarray) -> np.ndarray:
+                return np.concatenate((values[:keep], np.repeat(values[-1:] if keep else np.zeros(1), count - keep)))
 
-        self.set_parameters(**{name: resized(getattr(self, name)) for name in self.PARAMETERS})
+            self.set_parameters(**{name: resized(getattr(self, name)) for name in self.PARAMETERS})
+        else:
+            self.set_parameters(**{name: getattr(self, name) for name in self.PARAMETERS})
+
+    # the camera of a robot added with no other robot to copy: all round, unlimited, exact, lossless
+    NEW_ROW = {"noise": 0.0, "range_noise": 0.0, "range_noise_per_m": 0.0, "bearing_noise": 0.0, "outliers": 0.0,
+               "loss": 0.0, "burst": 0.0, "camera_range": np.inf, "fov": 2 * np.pi}
+
+    def robot_added(self, template: int | None) -> None:
+        """A robot is appended to the table with the camera of robot `template` (None: NEW_ROW)."""
+        self.set_parameters(**{name: np.append(getattr(self, name), getattr(self, name)[template]
+                                               if template is not None else self.NEW_ROW[name])
+                               for name in self.PARAMETERS})
+
+    def robot_removed(self, index: int) -> None:
+        """Robot `index` leaves the table (later rows move down by one)."""
+        self.set_parameters(**{name: np.delete(getattr(self, name), index) for name in self.PARAMETERS})
 
     def lost(self, receiver: np.ndarray, sender: np.ndarray, step: int | None = None) -> np.ndarray | None:
         """(E,) bool, the readings lost at control step `step` (None: nothing can be lost, and nothing is

@@ -16,9 +16,23 @@ import numpy as np
 
 from .state import RobotState
 
-__all__ = ["NEW_ROBOT", "new_robot_row"]
+__all__ = ["NEW_ROBOT", "new_robot_row", "template_robot"]
 
 NEW_ROBOT = (0.1, 0.5, 4.0, 1.0)  # radius m, max_speed m/s, max_turn_rate rad/s, mass kg: the first robot added
+
+
+def template_robot(robots: RobotState, position: np.ndarray) -> int | None:
+    """The robot whose limits and camera a robot added at `position` (m) copies: the nearest follower (the
+    nearest robot if all lead; None without robots)."""
+    return _nearest(robots, position)[1] if robots.count else None
+
+
+def _nearest(robots: RobotState, position: np.ndarray) -> tuple[int, int]:
+    """The nearest robot to `position` and the nearest follower (the nearest robot if all lead)."""
+    distance = np.hypot(*(robots.poses[:, :2] - position).T)
+    nearest = int(np.argmin(distance))
+    followers = np.flatnonzero(~robots.leader_mask)
+    return nearest, int(followers[np.argmin(distance[followers])]) if followers.size else nearest
 
 
 def new_robot_row(robots: RobotState, position: np.ndarray) -> tuple[dict[str, Any], int | None]:
@@ -27,10 +41,7 @@ def new_robot_row(robots: RobotState, position: np.ndarray) -> tuple[dict[str, A
     if not robots.count:
         radius, max_speed, max_turn_rate, mass = NEW_ROBOT
         return {"radius": radius, "max_speed": max_speed, "max_turn_rate": max_turn_rate, "mass": mass}, None
-    distance = np.hypot(*(robots.poses[:, :2] - position).T)
-    nearest = int(np.argmin(distance))
-    followers = np.flatnonzero(~robots.leader_mask)
-    template = int(followers[np.argmin(distance[followers])]) if followers.size else nearest
+    nearest, template = _nearest(robots, position)
     return {"radius": robots.radius[template], "max_speed": robots.max_speed[template],
             "max_turn_rate": robots.max_turn_rate[template], "mass": robots.mass[template],
             "fov": robots.fov[template], "line_of_sight": robots.line_of_sight[template],

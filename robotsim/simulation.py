@@ -23,7 +23,7 @@ from .faults import ProximityFaults, faulty_proximity
 from .geometry import rotate, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .laws import Group, checked_step, make_law
-from .live import new_robot_row
+from .live import new_robot_row, template_robot
 from .metrics import Clearance, Metrics, Summary, contact_reach
 from .physics import Physics
 from .recorder import Recorder
@@ -461,6 +461,8 @@ class Simulation:
         row, nearest = new_robot_row(self.robots, position)
         poses_before = self.robots.poses.copy()
         index = self.physics.add_robot(position, float(heading), float(row["radius"]), float(row["mass"]))
+        if self.sensor.channel is not None:  # its camera's errors and loss are its template's too
+            self.sensor.channel.robot_added(template_robot(self.robots, position))
         self.robots.add(**row)
         if self.static_topology is not None:
             self.static_topology = with_robot(self.static_topology, nearest)
@@ -473,6 +475,8 @@ class Simulation:
         if not 0 <= index < self.count:
             raise IndexError(f"no robot {index} (there are {self.count})")
         self.physics.remove_robot(index)
+        if self.sensor.channel is not None:
+            self.sensor.channel.robot_removed(index)
         self.robots.remove(index)
         if self.static_topology is not None:
             self.static_topology = without_robot(self.static_topology, index)

@@ -500,3 +500,22 @@ def test_a_world_files_camera_errors_match_its_declared_standard_deviations(tmp_
     assert chi_square_ok(range_error / sigma, 1.0)  # standardised by each reading's own sigma_r(d)
     assert chi_square_ok(np.concatenate(bearing_errors), math.radians(3.0))
     assert not chi_square_ok(range_error / 0.02, 1.0)  # without the growth with distance it would not pass
+
+
+def test_live_edits_keep_each_robots_camera_channel(tmp_path):
+    path = tmp_path / "two.toml"
+    path.write_text(CAMERA_WORLD.replace("count = 6", "count = 3").replace("radius = 2.0 }", "radius = 1.0 }")
+                    + "loss = 0.5\nburst = 3.0\n"
+                    + "\n[[robots]]\ncount = 3\nplacement = { kind = \"circle\", center = [4.0, 4.0], radius = 2.5 }\n")
+    sim = Simulation(load(path))
+    sim.remove_robot(0)  # of the lossy group: the lossless group's robots move down to 2, 3, 4
+    sim.add_robot([4.0, 6.4])  # beside a lossless robot (robot 4 of the outer circle): lossless
+    sim.add_robot([4.0, 4.9])  # beside a lossy one: lossy
+    lossless, lossy = [2, 3, 4, 5], [0, 1, 6]
+    seen = np.zeros(sim.count, dtype=int)
+    for _ in range(200):
+        sim.step()
+        np.add.at(seen, sim.view.sight.receiver, 1)
+    edges = 200 * np.bincount(sim.topology.receiver, minlength=sim.count)  # the graph's in-edges (all in view)
+    assert (seen[lossless] == edges[lossless]).all(), (seen, edges)
+    assert (seen[lossy] < 0.8 * edges[lossy]).all(), (seen, edges)
