@@ -519,3 +519,19 @@ def test_live_edits_keep_each_robots_camera_channel(tmp_path):
     edges = 200 * np.bincount(sim.topology.receiver, minlength=sim.count)  # the graph's in-edges (all in view)
     assert (seen[lossless] == edges[lossless]).all(), (seen, edges)
     assert (seen[lossy] < 0.8 * edges[lossy]).all(), (seen, edges)
+
+
+def test_a_camera_worlds_channel_gives_the_same_bits_for_the_same_seed(tmp_path):
+    camera = "loss = 0.2\nburst = 4.0\nrange_noise = 0.01\nbearing_noise = 1.0\noutliers = 0.02\n"
+    first, second = (measured_runs(camera_world(tmp_path, camera), 150) for _ in range(2))
+    assert first.tobytes() == second.tobytes()
+    other = tmp_path / "other.toml"
+    other.write_text((CAMERA_WORLD + camera).replace("seed = 21", "seed = 22"))
+    assert measured_runs(load(other), 150).tobytes() != first.tobytes()
+    poses = []
+    for _ in range(2):
+        sim = Simulation(camera_world(tmp_path, camera))
+        for _ in range(150):
+            sim.step()
+        poses.append(sim.poses.tobytes())
+    assert poses[0] == poses[1]
