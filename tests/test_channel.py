@@ -235,21 +235,31 @@ def test_first_sighting_is_stationary_and_a_return_after_k_steps_uses_the_k_step
     np.testing.assert_array_equal(channel.lost(receiver, sender, rng, step=k), again)
 
 
-def test_pair_memory_is_pruned_without_changing_the_draws():
-    class Unpruned(GilbertElliott):
+def test_pair_memory_dense_sparse_and_pruned_give_the_same_draws():
+    class Sparse(GilbertElliott):
+        DENSE_LIMIT = 0  # the sorted table, as for N^2 over the limit
+
+    class Unpruned(Sparse):
         PRUNE_EVERY = 10 ** 9
 
     n = 100
     loss, burst = np.full(n, 0.1), np.full(n, 3.0)
-    pruned, unpruned = GilbertElliott(loss, burst), Unpruned(loss, burst)
-    a, b = np.random.default_rng(14), np.random.default_rng(14)
+    dense, sparse, unpruned = GilbertElliott(loss, burst), Sparse(loss, burst), Unpruned(loss, burst)
+    streams = [np.random.default_rng(14) for _ in range(3)]
+    pick = np.random.default_rng(15)
     for t in range(400):
         receiver = np.arange(n)
         sender = (receiver + 1 + (t // 50)) % n  # the neighbour changes every 50 steps
-        np.testing.assert_array_equal(pruned.lost(receiver, sender, a, step=t), unpruned.lost(receiver, sender, b,
-                                                                                               step=t))
-    assert unpruned.pairs == 8 * n
-    assert pruned.pairs <= 3 * n  # only the pairs seen within ~90 steps (lambda^k above rounding) are kept
+        extra = np.unique(pick.integers(0, n * n, size=30))  # and a few pairs come and go
+        keys = np.union1d(receiver * n + sender, extra[extra // n != extra % n])
+        r, s = np.divmod(keys, n)
+        step = t + (t // 100) * 7  # with gaps of k steps
+        channels = (dense, sparse, unpruned)
+        draws = [channel.lost(r, s, rng, step=step) for channel, rng in zip(channels, streams, strict=True)]
+        np.testing.assert_array_equal(draws[0], draws[1])
+        np.testing.assert_array_equal(draws[0], draws[2])
+    assert sparse.pairs < unpruned.pairs  # the pairs not seen for long are forgotten, with the same draws
+    assert dense.pairs == unpruned.pairs
 
 
 def test_robots_changed_resets_the_pairs_and_resizes_the_parameters():
@@ -490,3 +500,38 @@ def test_a_world_files_camera_errors_match_its_declared_standard_deviations(tmp_
     assert chi_square_ok(range_error / sigma, 1.0)  # standardised by each reading's own sigma_r(d)
     assert chi_square_ok(np.concatenate(bearing_errors), math.radians(3.0))
     assert not chi_square_ok(range_error / 0.02, 1.0)  # without the growth with distance it would not pass
+
+
+def test_live_edits_keep_each_robots_camera_channel(tmp_path):
+    path = tmp_path / "two.toml"
+    path.write_text(CAMERA_WORLD.replace("count = 6", "count = 3").replace("radius = 2.0 }", "radius = 1.0 }")
+                    + "loss = 0.5\nburst = 3.0\n"
+                    + "\n[[robots]]\ncount = 3\nplacement = { kind = \"circle\", center = [4.0, 4.0], radius = 2.5 }\n")
+    sim = Simulation(load(path))
+    sim.remove_robot(0)  # of the lossy group: the lossless group's robots move down to 2, 3, 4
+    sim.add_robot([4.0, 6.4])  # beside a lossless robot (robot 4 of the outer circle): lossless
+    sim.add_robot([4.0, 4.9])  # beside a lossy one: lossy
+    lossless, lossy = [2, 3, 4, 5], [0, 1, 6]
+    seen = np.zeros(sim.count, dtype=int)
+    for _ in range(200):
+        sim.step()
+        np.add.at(seen, sim.view.sight.receiver, 1)
+    edges = 200 * np.bincount(sim.topology.receiver, minlength=sim.count)  # the graph's in-edges (all in view)
+    assert (seen[lossless] == edges[lossless]).all(), (seen, edges)
+    assert (seen[lossy] < 0.8 * edges[lossy]).all(), (seen, edges)
+
+
+def test_a_camera_worlds_channel_gives_the_same_bits_for_the_same_seed(tmp_path):
+    camera = "loss = 0.2\nburst = 4.0\nrange_noise = 0.01\nbearing_noise = 1.0\noutliers = 0.02\n"
+    first, second = (measured_runs(camera_world(tmp_path, camera), 150) for _ in range(2))
+    assert first.tobytes() == second.tobytes()
+    other = tmp_path / "other.toml"
+    other.write_text((CAMERA_WORLD + camera).replace("seed = 21", "seed = 22"))
+    assert measured_runs(load(other), 150).tobytes() != first.tobytes()
+    poses = []
+    for _ in range(2):
+        sim = Simulation(camera_world(tmp_path, camera))
+        for _ in range(150):
+            sim.step()
+        poses.append(sim.poses.tobytes())
+    assert poses[0] == poses[1]
