@@ -1,7 +1,8 @@
 """Imperfect proximity sensing, and how wrong each measurement can be.
 
-With `[sensing] faults = "all"` the collision channel (the `near_` and `wall_` measurements the safety filter
-uses) suffers the same faults as the consensus channel:
+The collision channel (the `near_` and `wall_` measurements the safety filter uses: the ring of
+`[safety] sensor = "ring"`) has its own faults, stated in `[safety.ring]`; with `[sensing] faults = "all"` it
+has the consensus channel's instead (`collision_faults` resolves which):
 
 - noise: every relative position carries isotropic Gaussian noise of standard deviation sigma (m) per axis;
 - delay: every relative position is `delay` seconds old (the offset between the two robots' positions then,
@@ -24,7 +25,8 @@ The noise term fails with probability exp(-NOISE_SIGMAS^2 / 2) per measurement (
 Gaussian's radius, a Rayleigh distribution: 3.4e-4 at 4 sigma). robotsim.safety tightens every barrier by E
 (docs/safety.md).
 
-Nothing here is used with `faults = "graph"` (the default), so such worlds run exactly as before.
+Nothing here is used when the collision channel has no faults (the default), so such worlds run exactly as
+before.
 """
 
 from __future__ import annotations
@@ -36,21 +38,31 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .geometry import rotate_unit
-from .world import World
+from .world import RingSpec, World, steps_of
 
 if TYPE_CHECKING:  # the bounds (worst_error) serve `robotsim check`, which must not load sensing's KD-tree
     from .sensing import Measurements, NeighbourSearch, Sensor
 
-__all__ = ["ProximityFaults", "NOISE_SIGMAS", "DROPOUT_CONFIDENCE", "worst_error", "faulty_proximity"]
+__all__ = ["ProximityFaults", "NOISE_SIGMAS", "DROPOUT_CONFIDENCE", "worst_error", "faulty_proximity",
+           "collision_faults", "lost_steps_allowed", "delay_steps_of"]
 
 NOISE_SIGMAS = 4.0  # the noise bound in standard deviations: exceeded with probability exp(-8) = 3.4e-4
 DROPOUT_CONFIDENCE = 1e-6  # the range allows for this many lost steps in a row: p^k <= 1e-6
 
 
-def faulty_proximity(world: World) -> bool:
-    """True when the world's noise, delay or dropout apply to the collision channel too."""
+def collision_faults(world: World) -> RingSpec:
+    """The collision channel's noise (m), delay (s) and dropout: [sensing]'s with `faults = "all"`, else the
+    ring's own ([safety.ring]; config refuses a [safety.ring] that contradicts `faults = "all"`)."""
     s = world.sensing
-    return s.faults == "all" and (s.noise > 0 or s.delay > 0 or s.dropout > 0)
+    if s.faults == "all":
+        return RingSpec(noise=s.noise, delay=s.delay, dropout=s.dropout)
+    return world.safety.ring
+
+
+def faulty_proximity(world: World) -> bool:
+    """True when the collision channel has noise, delay or dropout."""
+    f = collision_faults(world)
+    return f.noise > 0 or f.delay > 0 or f.dropout > 0
 
 
 def lost_steps_allowed(dropout: float) -> int:
@@ -62,10 +74,13 @@ def lost_steps_allowed(dropout: float) -> int:
 
 
 def delay_steps_of(world: World) -> int:
-    """`[sensing] delay` in whole control steps (nearest; at least 1 when a delay is set), as the sensor
-    rounds it (robotsim.simulation.delay_steps)."""
-    delay = world.sensing.delay
-    return max(1, int(round(delay / world.sim.control_dt))) if delay > 0 else 0
+    """The collision channel's delay in whole control steps (nearest; at least 1 when a delay is set): the
+    ring's own, or with `faults = "all"` the consensus channel's, the largest robot's when groups have their own
+    (`[[robots]] delay`: the history the sensor keeps, robotsim.theory.delay_steps)."""
+    if world.sensing.faults == "all":
+        steps = world.robot_delay_steps
+        return int(steps.max()) if len(steps) else world.delay_steps
+    return steps_of(world.safety.ring.delay, world.sim.control_dt)
 
 
 def worst_error(world: World, delay_steps: int | None = None) -> float:
@@ -74,19 +89,22 @@ def worst_error(world: World, delay_steps: int | None = None) -> float:
     range adds, so that a robot is sensed before its tightened barrier can bind."""
     if not faulty_proximity(world):
         return 0.0
+    faults = collision_faults(world)
     speed = float(np.max(world.robots.max_speed)) if world.robots.count else 0.0
     delay_steps = delay_steps_of(world) if delay_steps is None else delay_steps
-    age = (delay_steps + lost_steps_allowed(world.sensing.dropout)) * world.sim.control_dt
-    return NOISE_SIGMAS * world.sensing.noise + 2 * speed * age
+    age = (delay_steps + lost_steps_allowed(faults.dropout)) * world.sim.control_dt
+    return NOISE_SIGMAS * faults.noise + 2 * speed * age
 
 
 class ProximityFaults:
-    """Applies noise, delay and dropout (with memory) to the proximity measurements of one simulation."""
+    """Applies the collision channel's noise, delay and dropout (with memory) to the proximity measurements of
+    one simulation (`collision_faults`: the ring's own, or [sensing]'s with `faults = "all"`)."""
 
-    def __init__(self, world: World, delay_steps: int) -> None:
-        self.noise = world.sensing.noise  # m, per axis
-        self.dropout = world.sensing.dropout
-        self.delay_steps = int(delay_steps)
+    def __init__(self, world: World, delay_steps: int | None = None) -> None:
+        faults = collision_faults(world)
+        self.noise = faults.noise  # m, per axis
+        self.dropout = faults.dropout
+        self.delay_steps = delay_steps_of(world) if delay_steps is None else int(delay_steps)
         self.control_dt = world.sim.control_dt  # s
         noise_seed, dropout_seed = np.random.SeedSequence([world.seed, 0xFA17]).spawn(2)
         self.noise_rng = np.random.Generator(np.random.PCG64(noise_seed))

@@ -110,11 +110,10 @@ def listen_steps(world: World) -> int:
     """Control steps a robot holds still at the start under lossy proximity sensing (0 without dropout on
     the collision channel): the least k with dropout^k <= DROPOUT_CONFIDENCE, so that every robot already in
     range at the start has been received at least once before anyone moves (robotsim.faults)."""
-    from .faults import faulty_proximity, lost_steps_allowed
+    from .faults import collision_faults, lost_steps_allowed
 
-    if not faulty_proximity(world) or world.sensing.dropout <= 0:
-        return 0
-    return lost_steps_allowed(world.sensing.dropout)
+    dropout = collision_faults(world).dropout
+    return lost_steps_allowed(dropout) if dropout > 0 else 0
 
 
 def needed_range(world: World) -> float:

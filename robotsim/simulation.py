@@ -80,8 +80,8 @@ class Simulation:
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
             obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
             delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps)
-        # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
-        self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
+        # the collision channel's faults ([safety.ring], or [sensing]'s with faults = "all": robotsim.faults)
+        self.proximity_faults = ProximityFaults(world) if faulty_proximity(world) else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
         self.robots.parts = [part for part in (self.sensor, self.proximity_faults, self.safety) if part is not None]
         self.safety_enabled = world.safety.enabled

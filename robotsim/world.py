@@ -24,6 +24,7 @@ __all__ = [
     "ControllerSpec",
     "TrajectorySpec",
     "SafetySpec",
+    "RingSpec",
     "SensingSpec",
     "RenderSpec",
     "RecordSpec",
@@ -33,6 +34,7 @@ __all__ = [
     "TRAJECTORY_KINDS",
     "PLACEMENT_KINDS",
     "FAULT_CHANNELS",
+    "SAFETY_SENSORS",
     "COMMON_CONTROLLER_KEYS",
 ]
 
@@ -40,6 +42,7 @@ GRAPH_KINDS = ("explicit", "complete", "ring", "path", "star", "tree", "random",
 TRAJECTORY_KINDS = ("line", "circle", "figure_eight", "waypoints")
 PLACEMENT_KINDS = ("random", "line", "circle", "grid")
 FAULT_CHANNELS = ("graph", "all")
+SAFETY_SENSORS = ("ring", "camera")  # what the safety filter senses other robots with ([safety] sensor)
 COMMON_CONTROLLER_KEYS = ("kind", "gain", "lookahead", "period")  # the [controller] keys every law shares
 
 
@@ -153,6 +156,15 @@ class ControllerSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class RingSpec:
+    """`[safety.ring]`: the collision ring's own faults (robotsim.faults applies them and their error bound)."""
+
+    noise: float = 0.0  # m, std of each relative position per axis
+    delay: float = 0.0  # s, age of every reading
+    dropout: float = 0.0  # probability a reading of a robot is lost in a control step
+
+
+@dataclass(frozen=True, kw_only=True)
 class SafetySpec:
     """Decentralised collision avoidance."""
 
@@ -161,6 +173,10 @@ class SafetySpec:
     gamma: float = 5.0  # 1/s, barrier decay rate
     range: float | None = None  # m, proximity sensing radius (default from max_speed and gamma)
     robust: bool = True  # tighten the barriers by the sensing error bound when proximity sensing is faulty
+    # what the filter senses robots with: "ring" (all round, within `range`) or "camera" (what each robot's
+    # consensus camera sees of them: its range, field of view and line of sight)
+    sensor: str = "ring"
+    ring: RingSpec = field(default_factory=RingSpec)  # the ring's own faults, as [safety.ring] states them
 
 
 @dataclass(frozen=True, kw_only=True)

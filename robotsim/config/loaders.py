@@ -17,10 +17,12 @@ from ..errors import ConfigError
 from ..world import (
     FAULT_CHANNELS,
     GRAPH_KINDS,
+    SAFETY_SENSORS,
     ArenaSpec,
     GraphSpec,
     RecordSpec,
     RenderSpec,
+    RingSpec,
     SafetySpec,
     SensingSpec,
     SimSpec,
@@ -50,6 +52,7 @@ def from_dict(data: dict[str, Any], *, source: str = "<dict>") -> World:
     arena = _load_arena(top)
     safety = _load_safety(top)  # before the robots: random placement keeps the safety margin
     sensing = _load_sensing(top)  # before the robots: a group without its own delay has [sensing] delay
+    _check_ring_faults(top, safety, sensing)
     robots = load_robots(top, arena, seed, safety, sensing.delay)
     graph = _load_graph(top, robots.count)
     controller, leader_mask = load_controller(top, robots, sim)
@@ -206,15 +209,46 @@ def _load_sensing(top: Table) -> SensingSpec:
     )
 
 
+RING_FAULTS = ("noise", "delay", "dropout")  # the [safety.ring] keys, named as in [sensing]
+
+
 def _load_safety(top: Table) -> SafetySpec:
-    table = top.table("safety", ("enabled", "margin", "gamma", "range", "robust"))
+    table = top.table("safety", ("enabled", "margin", "gamma", "range", "robust", "sensor", "ring"))
+    ring = table.table("ring", RING_FAULTS)
     return SafetySpec(
         enabled=table.boolean("enabled", True),
         margin=table.number("margin", 0.05, minimum=0.0, maximum=1e3),
         gamma=table.number("gamma", 5.0, minimum=0.0, strict_min=True, maximum=1e4),
         range=table.number("range", None, minimum=0.0, strict_min=True),
         robust=table.boolean("robust", True),
+        sensor=table.string("sensor", "ring", choices=SAFETY_SENSORS),
+        ring=RingSpec(
+            noise=ring.number("noise", 0.0, minimum=0.0, maximum=1e3),
+            delay=ring.number("delay", 0.0, minimum=0.0, maximum=1e3),
+            dropout=ring.number("dropout", 0.0, minimum=0.0, maximum=1.0, strict_max=True),
+        ),
     )
+
+
+def _check_ring_faults(top: Table, safety: SafetySpec, sensing: SensingSpec) -> None:
+    """[safety.ring] states the ring's own faults. With `sensor = "camera"` there is no ring to state them
+    for; with `[sensing] faults = "all"` the ring has [sensing]'s faults already, so a [safety.ring] key may
+    only repeat its [sensing] value (two different values for one channel would leave one of them ignored)."""
+    ring = top.data.get("safety", {}).get("ring", {})  # both tables, as _load_safety checked
+    given = [key for key in RING_FAULTS if key in ring]
+    if not given:
+        return
+    where = Table(top.source, "safety.ring", ring, RING_FAULTS)
+    if safety.sensor == "camera":
+        raise where.error(given[0], "states the ring's faults, but safety.sensor = 'camera' gives the filter no "
+                                    "ring (set sensor = 'ring', or remove [safety.ring])")
+    if sensing.faults == "all":
+        for key in given:
+            stated, copied = getattr(safety.ring, key), getattr(sensing, key)
+            if stated != copied:
+                raise where.error(key, f"is {fmt(stated)}, but [sensing] faults = 'all' gives the ring the "
+                                       f"[sensing] {key} = {fmt(copied)}: state the ring's faults once (faults = "
+                                       f"'graph' and [safety.ring], or faults = 'all' alone)")
 
 
 def _load_render(top: Table, sim: SimSpec) -> RenderSpec:
