@@ -1,7 +1,8 @@
 """One-line warnings for worlds whose parameters break an assumption the guarantees rest on.
 
 `robotsim check` and `robotsim run` print each on stderr and go on (the run is still valid; the promise is
-not): a safety range too short to brake, a control step or controller period beyond the discrete-time
+not): a safety range too short to brake, a safety filter that senses robots with a camera blind somewhere in its
+range (`[safety] sensor = "camera"`), a control step or controller period beyond the discrete-time
 stability bound T* = 2 / (gain lambda_max) or a delay at or beyond tau* = pi / (2 gain lambda_max)
 (robotsim.theory.parameter_warnings), a barrier
 rate gamma beyond 1 / control_dt (the sampled barrier then overshoots: the sampling margin grows without
@@ -18,12 +19,13 @@ __all__ = ["world_warnings"]
 
 def world_warnings(world: World) -> list[str]:
     """Every warning for `world`, one line each, worded for the user (without the file name)."""
-    from .safety import default_safety_range, safety_range_warning
+    from .safety import default_safety_range, safety_range_warning, sensor_warning
 
     out = []
-    range_warning = safety_range_warning(world, default_safety_range(world))
-    if range_warning:
-        out.append(range_warning)
+    safety_range = default_safety_range(world)
+    for warning in (safety_range_warning(world, safety_range), sensor_warning(world, safety_range)):
+        if warning:
+            out.append(warning)
     from .theory import parameter_warnings
 
     out += parameter_warnings(world)

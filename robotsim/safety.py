@@ -55,7 +55,7 @@ if TYPE_CHECKING:  # the filter's kernels (numba) and the sensor (scipy) load wh
     from .sensing import Measurements  # `robotsim check` can ask for safety_range_warning without them
 
 __all__ = ["SafetyFilter", "default_safety_range", "safety_range_warning", "sampling_margin", "barrier_distance",
-           "barrier_reach", "listen_steps"]
+           "barrier_reach", "listen_steps", "camera_blind_spots", "sensor_warning"]
 
 ESCAPE_TIME = 1.5  # s, how long a robot keeps sliding round its blocker once it has started (hysteresis)
 
@@ -143,6 +143,41 @@ def safety_range_warning(world: World, safety_range: float) -> str | None:
                 f"at max_speed {v:g} m/s with gamma {world.safety.gamma:g} /s must start to brake; "
                 f"collisions are possible")
     return None
+
+
+def camera_blind_spots(world: World, safety_range: float | None = None) -> list[str]:
+    """What the robots' cameras do not see of the filter's range, in words (empty: the camera sees all round,
+    through every body, as far as the safety range): the narrowest field of view, occlusion, a camera range
+    shorter than `safety_range` (default_safety_range)."""
+    robots = world.robots
+    if not robots.count:
+        return []
+    out = []
+    fov = np.degrees(np.asarray(robots.fov, dtype=float))
+    if np.any(fov < 360.0 - 1e-9):
+        narrow, wide = float(fov.min()), float(fov.max())
+        cone = f"{narrow:g}-degree" if math.isclose(narrow, wide) else f"{narrow:g}- to {wide:g}-degree"
+        out.append(f"outside a robot's {cone} cone")
+    if np.any(robots.line_of_sight):
+        out.append("hidden behind others")
+    reach = default_safety_range(world) if safety_range is None else safety_range
+    shortest = float(np.min(robots.camera_range))
+    if shortest < reach and not math.isclose(shortest, reach):
+        out.append(f"beyond its camera's {shortest:g} m range (the filter needs {reach:.3g} m)")
+    return out
+
+
+def sensor_warning(world: World, safety_range: float | None = None) -> str | None:
+    """A one-line warning when the filter senses robots with the consensus camera (`[safety] sensor =
+    "camera"`) and the camera is blind somewhere in the filter's range: the collision guarantee is gone."""
+    if not world.safety.enabled or world.robots.count < 2 or world.safety.sensor != "camera":
+        return None
+    blind = camera_blind_spots(world, safety_range)
+    if not blind:
+        return None
+    where = blind[0] if len(blind) == 1 else ", ".join(blind[:-1]) + " or " + blind[-1]
+    return (f"warning: safety.sensor = camera: robots {where} are invisible to its safety filter; "
+            f"no collision guarantee (docs/safety.md)")
 
 
 class SafetyFilter:

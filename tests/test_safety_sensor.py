@@ -201,3 +201,45 @@ def test_robust_filter_keeps_its_margin_under_the_ring_s_own_faults(case):
     assert robust["robot_contacts"] == 0 and robust["wall_contacts"] == 0
     assert robust["min_clearance"] >= 0.02, robust["min_clearance"]
     assert plain["robot_contacts"] > 0 or plain["min_clearance"] < 0.02, plain["min_clearance"]
+
+
+def camera_text(fov=120.0, los=True, sensor="camera", extra=""):
+    """TWO with every robot's camera `fov` degrees wide (line of sight `los`) and the filter on `sensor`."""
+    return (TWO + f"[robot.camera]\nfov = {fov}\nline_of_sight = {str(los).lower()}\n"
+            f"[safety]\nsensor = \"{sensor}\"\n" + extra)
+
+
+def camera_world(fov=120.0, los=True, sensor="camera", extra=""):
+    return loads(camera_text(fov, los, sensor, extra), source="w.toml")
+
+
+def test_camera_sensor_warning_names_what_is_no_longer_guaranteed():
+    from robotsim.advice import world_warnings
+
+    expected = ("warning: safety.sensor = camera: robots outside a robot's 120-degree cone or hidden behind others "
+                "are invisible to its safety filter; no collision guarantee (docs/safety.md)")
+    assert world_warnings(camera_world()).count(expected) == 1
+    assert ("warning: safety.sensor = camera: robots outside a robot's 90-degree cone are invisible to its safety "
+            "filter; no collision guarantee (docs/safety.md)") in world_warnings(camera_world(90.0, los=False))
+    short = world_warnings(camera_world(360.0, los=False, extra="[sensing]\nrange = 0.3\n"))
+    assert any("robots beyond its camera's 0.3 m range (the filter needs" in w for w in short)
+    # the ring, whatever the camera: no such warning
+    assert not [w for w in world_warnings(camera_world(sensor="ring")) if "safety.sensor" in w]
+    # a camera that sees all round, through bodies, as far as the filter needs, hides nothing from it
+    assert not [w for w in world_warnings(camera_world(360.0, los=False)) if "safety.sensor" in w]
+    # nothing to guard with the filter off
+    disabled = loads(camera_text().replace("[safety]\n", "[safety]\nenabled = false\n"), source="w.toml")
+    assert not [w for w in world_warnings(disabled) if "safety.sensor" in w]
+
+
+def test_check_prints_the_camera_warning_once_on_stderr(tmp_path, capsys):
+    from robotsim.cli import main
+
+    path = tmp_path / "camera.toml"
+    path.write_text(camera_text(), encoding="utf-8")
+    assert main(["check", str(path)]) == 0
+    captured = capsys.readouterr()
+    assert captured.err.count("safety.sensor = camera") == 1 and "safety.sensor" not in captured.out
+    path.write_text(camera_text(sensor="ring"), encoding="utf-8")
+    assert main(["check", str(path)]) == 0
+    assert "safety.sensor" not in capsys.readouterr().err

@@ -13,6 +13,11 @@ not depend on how many are run. Each world:
 - noise up to 2 cm, a delay up to half the stability bound tau* = pi / (2 gain lambda_max) (capped at 0.2 s),
   dropout up to 50 %, on the collision channel too (`[sensing] faults = "all"`).
 
+The camera trust campaign (`--fov 90`, ...): the same worlds with every robot's consensus sensor a camera of
+that field of view with line of sight (`[robot.camera]`), the safety filter on its own all-round ring
+(`[safety] sensor = "ring"`, its faults [sensing]'s): the ring keeps the robots apart whatever the cameras see.
+The graph then follows the view (directed, changing), so clusters are not judged.
+
 Pass: 0 robot and 0 wall contacts, no non-finite pose or command, no exception, no control step slower than
 50 times the run's median step (CPU time of the process, after WARM_UP steps: on a shared machine wall time
 measures the neighbours), and, for rendezvous worlds that could meet within the run, a final cluster within
@@ -48,7 +53,16 @@ GRAPHS = ("random", "proximity", "directed", "tree")
 LAWS = ("rendezvous", "leader_follower", "flocking")
 COLUMNS = ("world", "robots", "graph", "law", "noise", "delay", "dropout", "walls", "obstacles", "robot_contacts",
            "wall_contacts", "min_clearance", "nonfinite", "step_time_median", "step_time_max", "cluster_ratio", "cluster",
-           "passed", "why", "wall_seconds")
+           "passed", "why", "wall_seconds", "fov", "steps", "min_clearance_after_start")
+
+
+def with_camera(data: dict, fov: float, line_of_sight: bool = True) -> dict:
+    """World data with every robot's consensus sensor a camera of `fov` degrees (line of sight by default),
+    the safety filter on its ring: the camera trust campaign."""
+    data = dict(data)
+    data["robot"] = {"camera": {"fov": float(fov), "line_of_sight": bool(line_of_sight)}}
+    data["safety"] = dict(data["safety"], sensor="ring")
+    return data
 
 
 def generate(k: int) -> dict:
@@ -196,18 +210,21 @@ def cluster_verdict(world, topology, summary: dict, spread: float) -> tuple[floa
     return ratio, "pass" if ratio <= CLUSTER_FACTOR else "fail"
 
 
-def run_world(k: int, duration: float | None = None) -> dict:
-    """Run world k (for `duration` s, default DURATION) and judge it: one row of COLUMNS."""
+def run_world(k: int, duration: float | None = None, fov: float | None = None, line_of_sight: bool = True) -> dict:
+    """Run world k (for `duration` s, default DURATION) and judge it: one row of COLUMNS. `fov` (degrees): the
+    camera trust campaign's world k (`with_camera`), not judged on its cluster."""
     from robotsim.simulation import Simulation
 
     data = generate(k)
+    if fov is not None:
+        data = with_camera(data, fov, line_of_sight)
     if duration is not None:
         data["sim"] = dict(data["sim"], duration=duration)
     row: dict = {"world": k, "robots": sum(g["count"] for g in data["robots"]),
                  "graph": data["graph"]["kind"] + ("(directed)" if data["graph"].get("directed") else ""),
                  "law": data["controller"]["kind"], "noise": data["sensing"]["noise"],
                  "dropout": data["sensing"]["dropout"], "walls": data["arena"]["walls"],
-                 "obstacles": len(data.get("obstacles", ())), "delay": None}
+                 "obstacles": len(data.get("obstacles", ())), "delay": None, "fov": fov}
     started = time.perf_counter()
     why = []
     try:
@@ -228,7 +245,8 @@ def run_world(k: int, duration: float | None = None) -> dict:
         median = float(np.median(times))
         row.update(robot_contacts=summary["robot_contacts"], wall_contacts=summary["wall_contacts"],
                    min_clearance=summary["min_clearance"], nonfinite=nonfinite,
-                   step_time_median=round(median, 6), step_time_max=round(float(times.max()), 6))
+                   step_time_median=round(median, 6), step_time_max=round(float(times.max()), 6),
+                   steps=sim.steps, min_clearance_after_start=summary["min_clearance_after_start"])
         if summary["robot_contacts"]:
             why.append("robot contacts")
         if summary["wall_contacts"]:
@@ -237,7 +255,10 @@ def run_world(k: int, duration: float | None = None) -> dict:
             why.append("non-finite")
         if times.max() > STEP_SLOWDOWN * median:
             why.append("slow step")
-        row["cluster_ratio"], verdict = cluster_verdict(world, topology, summary, summary["final_spread"])
+        if fov is None:
+            row["cluster_ratio"], verdict = cluster_verdict(world, topology, summary, summary["final_spread"])
+        else:
+            row["cluster_ratio"], verdict = None, "n/a: the cameras' graph follows their view"
         row["cluster"] = verdict
         if verdict == "fail":
             why.append("cluster")
@@ -399,6 +420,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--judge", metavar="RUNS_CSV", help="judge a finished sweep's runs.csv and exit")
     parser.add_argument("--table", metavar="CSV", nargs="+", help="print the table of --csv files (a later row "
                                                                    "of the same world replaces an earlier one)")
+    parser.add_argument("--fov", type=float, metavar="DEGREES",
+                        help="the camera trust campaign: every robot's camera this wide, the filter on its ring")
+    parser.add_argument("--no-line-of-sight", action="store_true", help="with --fov: cameras see through bodies")
     args = parser.parse_args(argv)
     if args.table:
         by_world: dict = {}
@@ -428,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
             writer.writeheader()
     try:
         for k in range(args.start, args.start + args.count):
-            row = run_world(k)
+            row = run_world(k, fov=args.fov, line_of_sight=not args.no_line_of_sight)
             rows.append(row)
             print(f"world {k}: N {row['robots']} {row['law']} {row['graph']} -> "
                   f"{'pass' if row['passed'] else 'FAIL ' + row['why']} ({row['wall_seconds']} s)", flush=True)
