@@ -25,8 +25,14 @@ The noise term fails with probability exp(-NOISE_SIGMAS^2 / 2) per measurement (
 Gaussian's radius, a Rayleigh distribution: 3.4e-4 at 4 sigma). robotsim.safety tightens every barrier by E
 (docs/safety.md).
 
-Nothing here is used when the collision channel has no faults (the default), so such worlds run exactly as
-before.
+With `[safety] sensor = "camera"` there is no ring: `CameraProximity` cuts the proximity rows to the robots each
+robot's consensus camera sees at that instant (its range, field of view and line of sight, robotsim.vision),
+before any fault applies. The error bound above still holds for every row kept, but a robot the camera does
+not see is not sensed at all, which no bound covers: the filter's guarantee is gone (docs/safety.md says what
+still holds).
+
+Nothing here is used when the collision channel has no faults and is the ring (the default), so such worlds run
+exactly as before.
 """
 
 from __future__ import annotations
@@ -42,9 +48,10 @@ from .world import RingSpec, World, steps_of
 
 if TYPE_CHECKING:  # the bounds (worst_error) serve `robotsim check`, which must not load sensing's KD-tree
     from .sensing import Measurements, NeighbourSearch, Sensor
+    from .state import RobotState
 
-__all__ = ["ProximityFaults", "NOISE_SIGMAS", "DROPOUT_CONFIDENCE", "worst_error", "faulty_proximity",
-           "collision_faults", "lost_steps_allowed", "delay_steps_of"]
+__all__ = ["ProximityFaults", "CameraProximity", "NOISE_SIGMAS", "DROPOUT_CONFIDENCE", "worst_error",
+           "faulty_proximity", "collision_faults", "lost_steps_allowed", "delay_steps_of"]
 
 NOISE_SIGMAS = 4.0  # the noise bound in standard deviations: exceeded with probability exp(-8) = 3.4e-4
 DROPOUT_CONFIDENCE = 1e-6  # the range allows for this many lost steps in a row: p^k <= 1e-6
@@ -141,15 +148,20 @@ class ProximityFaults:
         return history[(step - self.delay_steps) % slots]
 
     def apply(self, m: Measurements, step: int, positions: np.ndarray, compass: np.ndarray,
-              search: NeighbourSearch, sensor: Sensor) -> Measurements:
+              search: NeighbourSearch, sensor: Sensor, camera: CameraProximity | None = None) -> Measurements:
         """`m` with its proximity fields replaced by faulty ones and their error bounds (near_uncertainty,
-        wall_uncertainty). `positions` (N, 2) and `compass` (N,) exp(1j heading) are the true state now."""
+        wall_uncertainty). `positions` (N, 2) and `compass` (N,) exp(1j heading) are the true state now.
+        `camera`: the filter senses through the cameras, so only the pairs they see now are read (a pair
+        out of sight is not sensed, and forgotten like one out of range)."""
         n = len(positions)
         if n != self._count:
             raise ValueError(f"positions of {n} robots, faults set up for {self._count} (robots_changed tells it)")
         T = self.control_dt
         sensed = self._delayed_positions(step, positions)
         receiver, sender, offset = search.neighbours(sensor.safety_range)
+        if camera is not None:
+            seen = camera.sees(receiver, sender, positions, compass, m.radius, search).nonzero()[0]
+            receiver, sender, offset = receiver[seen], sender[seen], offset[seen]
         if sensed is not positions:
             offset = sensed.take(sender, axis=0) - sensed.take(receiver, axis=0)
         if self.noise > 0 and len(receiver):
@@ -197,3 +209,51 @@ class ProximityFaults:
             wall_receiver=wall_receiver, wall_relative_position=rotate_unit(wall_offset, back.take(wall_receiver)),
             near_uncertainty=uncertainty, wall_uncertainty=wall_uncertainty, near_radius=near_radius,
             near_max_speed=near_max_speed)
+
+
+class CameraProximity:
+    """`[safety] sensor = "camera"`: the filter senses only the robots each robot's camera sees now: within its
+    camera range, some of the body in its field of view and, with line of sight, not hidden behind another
+    body or an obstacle (robotsim.vision.visible). Walls and obstacles stay sensed all round (the filter's
+    map of the static world). Each robot's camera is read from the robot table `robots` (its fov,
+    line_of_sight and camera_range rows, so robots added live bring theirs)."""
+
+    def __init__(self, world: World, robots: RobotState) -> None:
+        self.robots = robots
+        self.obstacles = np.array(world.arena.obstacles, dtype=float).reshape(-1, 3)
+        self.sender = np.zeros(0, dtype=np.int64)  # the sensed robot of each row kept this step (diagnostics)
+
+    def sees(self, receiver: np.ndarray, sender: np.ndarray, positions: np.ndarray, compass: np.ndarray,
+             radius: np.ndarray, search: NeighbourSearch | None = None) -> np.ndarray:
+        """(P,) bool: whether receiver[p]'s camera sees sender[p] now (`positions` (N, 2) m, `compass` (N,)
+        exp(1j heading) and `radius` (N,) m of the true state)."""
+        from .vision import visible
+
+        if not len(receiver):
+            return np.zeros(0, dtype=np.bool_)
+        robots = self.robots
+        offset = positions.take(sender, axis=0) - positions.take(receiver, axis=0)
+        reach = robots.camera_range.take(receiver)
+        in_range = offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] <= reach * reach
+        in_view, blocked = visible(positions, compass, radius, np.ascontiguousarray(receiver, dtype=np.int64),
+                                   np.ascontiguousarray(sender, dtype=np.int64), robots.fov / 2,
+                                   robots.line_of_sight, obstacles=self.obstacles, search=search)
+        return in_range & in_view & ~blocked
+
+    def apply(self, m: Measurements, positions: np.ndarray, compass: np.ndarray, search: NeighbourSearch,
+              safety_range: float) -> Measurements:
+        """`m` with its proximity rows (exact: no faults on the collision channel) cut to the pairs the
+        cameras see now; its rows are the search's pairs within `safety_range`, in order (Sensor.measure)."""
+        receiver, sender = search.neighbour_pairs(safety_range)
+        if len(receiver) != len(m.near_receiver):
+            raise ValueError("the proximity rows are not the search's pairs within the safety range")
+        seen = self.sees(receiver, sender, positions, compass, m.radius, search).nonzero()[0]
+        self.sender = sender.take(seen)
+        changes: dict[str, object] = {
+            "near_receiver": m.near_receiver.take(seen),
+            "near_relative_position": m.near_relative_position.take(seen, axis=0),
+            "near_relative_heading_unit": m.near_relative_heading_unit.take(seen)}
+        for name in ("near_radius", "near_max_speed"):
+            if m.gathered(name):
+                changes[name] = getattr(m, name).take(seen)
+        return dataclasses.replace(m, **changes)  # type: ignore[arg-type]

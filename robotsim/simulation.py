@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .actuation import point_to_unicycle
-from .faults import ProximityFaults, faulty_proximity
+from .faults import CameraProximity, ProximityFaults, faulty_proximity
 from .geometry import rotate, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .laws import Group, checked_step, make_law
@@ -84,6 +84,8 @@ class Simulation:
             cameras=world.per_robot_camera)
         # the collision channel's faults ([safety.ring], or [sensing]'s with faults = "all": robotsim.faults)
         self.proximity_faults = ProximityFaults(world) if faulty_proximity(world) else None
+        # `[safety] sensor = "camera"`: the filter senses only the robots the cameras see (robotsim.faults)
+        self.safety_camera = CameraProximity(world, self.robots) if world.safety.sensor == "camera" else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
         self.robots.parts = [part for part in (self.sensor, self.proximity_faults, self.safety) if part is not None]
         self.safety_enabled = world.safety.enabled
@@ -266,7 +268,9 @@ class Simulation:
             line_of_sight=robots.line_of_sight, camera_range=robots.camera_range)
         if self.proximity_faults is not None:
             measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self.search,
-                                                   self.sensor)
+                                                   self.sensor, self.safety_camera)
+        elif self.safety_camera is not None:
+            measured = self.safety_camera.apply(measured, poses[:, :2], compass, self.search, self.safety_range)
         return measured
 
     def _candidate_pairs(self) -> np.ndarray:

@@ -7,6 +7,8 @@ The ring worlds are the head-on ring of tests/test_faults.py (20 robots through 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from robotsim.config import ConfigError, loads
@@ -243,3 +245,142 @@ def test_check_prints_the_camera_warning_once_on_stderr(tmp_path, capsys):
     path.write_text(camera_text(sensor="ring"), encoding="utf-8")
     assert main(["check", str(path)]) == 0
     assert "safety.sensor" not in capsys.readouterr().err
+
+
+PAIR = """
+seed = 3
+[sim]
+dt = 0.01
+control_dt = 0.02
+duration = 2.0
+[arena]
+width = 6.0
+height = 4.0
+[robot]
+radius = 0.1
+max_speed = 0.5
+[robot.camera]
+fov = 120.0
+line_of_sight = {los}
+[[robots]]
+position = [3.0, 2.0]
+heading = 0.0
+[[robots]]
+position = [{bx}, 2.0]
+heading = {bh}
+[safety]
+sensor = "{sensor}"
+"""
+
+
+def driven_pair(sensor: str, a: float, b: float, bx: float, bh: float, los: bool = True) -> dict:
+    """Robot 0 at (3, 2) facing +x and robot 1 at (bx, 2) facing bh, driven (the sandbox's keyboard driving,
+    filtered like any command) at forward speeds a and b (m/s) for 2 s: the summary."""
+    world = loads(PAIR.format(sensor=sensor, bx=bx, bh=bh, los=str(los).lower()), source="pair.toml")
+    sim = Simulation(world, record=False)
+    sim.overrides[0] = (a, 0.0)
+    sim.overrides[1] = (b, 0.0)
+    for _ in range(world.sim.control_steps):
+        sim.step()
+    return sim.summary()
+
+
+@pytest.mark.parametrize("los", [False, True])
+def test_camera_only_filter_lets_a_robot_back_into_one_behind_it_the_ring_does_not(los):
+    """Robot 0 reverses at full speed towards robot 1, 0.3 m behind it, outside its 120-degree cone: with
+    the camera its filter never sees robot 1 and backs into it; with the ring it stops short, the margin
+    kept."""
+    camera = driven_pair("camera", -0.5, 0.0, bx=2.5, bh=0.0, los=los)
+    ring = driven_pair("ring", -0.5, 0.0, bx=2.5, bh=0.0, los=los)
+    assert camera["robot_contacts"] > 0 and camera["min_clearance_after_start"] < 0.0
+    assert ring["robot_contacts"] == 0 and ring["min_clearance_after_start"] >= 0.05
+
+
+@pytest.mark.parametrize(("b", "bx", "bh"), [(0.0, 3.5, 0.0), (0.5, 3.5, math.pi)],
+                         ids=["into a robot ahead", "head-on, both in each other's cone"])
+def test_camera_only_filter_still_filters_what_the_camera_sees(b, bx, bh):
+    """What still holds with the camera (docs/safety.md): a robot driving at a robot in its cone that does not
+    close the gap itself, and a head-on pair inside each other's cones, keep the margin as with the ring."""
+    summary = driven_pair("camera", 0.5, b, bx=bx, bh=bh)
+    assert summary["robot_contacts"] == 0 and summary["min_clearance_after_start"] >= 0.05
+
+
+def _campaign():
+    import importlib.util
+    import os
+
+    path = os.path.join(os.path.dirname(__file__), "..", "tools", "campaign.py")
+    spec = importlib.util.spec_from_file_location("campaign", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_camera_trust_campaign_world_has_the_cameras_and_the_ring():
+    campaign = _campaign()
+    data = campaign.with_camera(campaign.generate(6), 90.0)
+    world, _ = campaign.finish(data)
+    assert np.allclose(world.robots.fov, math.radians(90.0)) and world.robots.line_of_sight.all()
+    assert world.safety.sensor == "ring" and world.has_camera
+    row = campaign.run_world(6, duration=1.0, fov=90.0)
+    assert row["passed"] and row["robot_contacts"] == 0 and row["fov"] == 90.0 and row["steps"] == 50, row
+    assert row["cluster"].startswith("n/a")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fov", [90.0, 120.0, 180.0])
+def test_camera_trust_campaign_keeps_every_robot_apart(fov):
+    """The first 60 campaign worlds, 15 s each, every robot's consensus sensor a camera of `fov` degrees with
+    line of sight, the filter on its ring (with [sensing]'s faults, faults = "all"): no contact, no
+    non-finite value, no exception, no slow step (docs/safety.md has the numbers)."""
+    campaign = _campaign()
+    rows = [campaign.run_world(k, duration=15.0, fov=fov) for k in range(60)]
+    failed = [(r["world"], r["why"]) for r in rows if not r["passed"]]
+    assert not failed, failed
+    assert sum(r["robot_contacts"] for r in rows) == 0 and sum(r["wall_contacts"] for r in rows) == 0
+    assert min(r["min_clearance_after_start"] for r in rows) >= 0.05 - 1e-9  # the default margin
+
+
+@pytest.mark.parametrize("sensor", ["camera", "ring"])
+def test_run_prints_the_camera_warning_once_exactly_with_the_camera(tmp_path, capsys, sensor):
+    import json
+
+    from robotsim.cli import main
+
+    path = tmp_path / "pair.toml"
+    path.write_text(PAIR.format(sensor=sensor, bx=2.5, bh=0.0, los="true").replace("duration = 2.0", "duration = 0.2"),
+                    encoding="utf-8")
+    summary = tmp_path / "pair.json"
+    assert main(["run", str(path), "--no-video", "-q", "--summary", str(summary)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("safety.sensor = camera") == (1 if sensor == "camera" else 0), err
+    if sensor == "camera":
+        line = next(line for line in err.splitlines() if "safety.sensor" in line)
+        assert line == (f"{path}: warning: safety.sensor = camera: robots outside a robot's 120-degree cone or "
+                        "hidden behind others are invisible to its safety filter; no collision guarantee "
+                        "(docs/safety.md)")
+    assert json.loads(summary.read_text(encoding="utf-8"))["robot_contacts"] == 0
+
+
+@pytest.mark.parametrize("faults", ["", "[sensing]\nfaults = 'all'\nnoise = 0.01\n"], ids=["exact", "faults all"])
+def test_camera_only_filter_senses_exactly_the_robots_in_view(faults):
+    """Robot 0 faces away from robot 1 behind it, robot 1 faces robot 0: only robot 1 senses robot 0 (with
+    faults = "all" too, whose rows then carry their bound); with the ring both sense each other."""
+    text = PAIR.format(sensor="camera", bx=2.5, bh=0.0, los="true") + faults
+    sim = Simulation(loads(text, source="pair.toml"), record=False)
+    m = sim.measure()
+    assert m.near_receiver.tolist() == [1]
+    assert m.near_relative_position[0, 0] == pytest.approx(0.5, abs=0.05)  # robot 0, 0.5 m ahead of robot 1
+    assert (m.near_uncertainty is not None) == bool(faults)
+    ring = Simulation(loads(text.replace('sensor = "camera"', 'sensor = "ring"'), source="pair.toml"), record=False)
+    assert sorted(ring.measure().near_receiver.tolist()) == [0, 1]
+
+
+def test_camera_only_filter_reads_the_cameras_of_robots_added_live():
+    sim = Simulation(loads(PAIR.format(sensor="camera", bx=2.5, bh=0.0, los="true"), source="pair.toml"),
+                     record=False)
+    sim.add_robot((3.4, 2.0))  # ahead of robot 0, inside its cone; it copies robot 0's camera
+    for _ in range(5):
+        sim.step()
+    m = sim.measure()
+    assert sim.count == 3 and 0 in m.near_receiver.tolist()
