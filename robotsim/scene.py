@@ -1,7 +1,8 @@
 """The scene glue below both front ends: what a frame of a simulation shows (video and sandbox alike).
 
 `scene_of(view)` gives the `robotsim.render.Scene` of the current state: the title (with the safety filter's
-live state), the text band's fixed slots (with units), the graph, the points the law drives (when they differ
+live state), the text band's fixed slots (with units), the graph (with cameras: the edges the last step
+measured, the lines of sight a body blocked and each robot's cone), the points the law drives (when they differ
 visibly from the centres), the leader's reference path ahead and behind, and the predicted meeting point.
 It reads only the simulation's read-only view (`sim.view`, a robotsim.state.StateView).
 `make_renderer(world, ...)` builds the renderer; pygame is imported only when a renderer is made.
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
     from .state import StateView
     from .video import VideoWriter
 
-__all__ = ["scene_of", "frame_of", "make_renderer", "title_of", "video_observer", "VISIBLE_OFFSET",
+__all__ = ["scene_of", "frame_of", "make_renderer", "cones_on", "title_of", "video_observer", "VISIBLE_OFFSET",
            "REFERENCE_SECONDS"]
 
 REFERENCE_SECONDS = 5.0  # s, least of the leader's reference path drawn behind and ahead of the present
@@ -58,7 +59,7 @@ def scene_of(sim: StateView) -> Scene:
     metrics = [
         Slot("N", str(sim.count), 6),
         Slot("disagreement", format_quantity(sim.disagreement(), unit), quantity_chars(unit)),
-        Slot("edges", str(sim.topology.edge_count), 7),
+        Slot("edges", str(sim.sight.edge_count if sim.world.has_camera else sim.topology.edge_count), 7),
         Slot("contacts", str(sim.contacts), 5),
         Slot("min clearance", _length(sim.clearance_after_start), quantity_chars("cm")),  # what robots reached
     ]
@@ -79,16 +80,39 @@ def scene_of(sim: StateView) -> Scene:
         reference_now = int(np.searchsorted(times, sim.time))
     predicted = sim.theory.get("predicted_meeting_point")
     target = None if predicted is None else (float(predicted[0]), float(predicted[1]))
+    edges, directed, occluded = _graph_of(sim)
     return Scene(
         poses=sim.poses, radii=sim.radius, time=sim.time, ids=sim.ids, leader_mask=sim.leader_mask,
-        edges=sim.topology.undirected_pairs() if world.render.graph else None, directed=sim.topology.directed,
-        metrics=metrics, points=points, target=target,
+        edges=edges if world.render.graph else None, directed=directed, fov=sim.fov, camera_range=sim.camera_range,
+        occluded=occluded, metrics=metrics, points=points, target=target,
         reference=reference, reference_now=reference_now, title=title_of(world.name, sim.safety_enabled))
+
+
+def _graph_of(sim: StateView) -> tuple[np.ndarray | None, bool, np.ndarray | None]:
+    """(edges (E, 2) [sender, receiver], directed, occluded (K, 2) [sender, receiver] or None) to draw. With
+    cameras, the edges the last step actually measured (none before the first step) and the lines of sight a
+    body blocked; without, the sensing graph (its undirected pairs once each)."""
+    if not sim.world.has_camera:
+        return sim.topology.undirected_pairs(), sim.topology.directed, None
+    if not sim.steps:
+        return None, True, None
+    sight = sim.sight
+    edges = np.stack((sight.sender, sight.receiver), axis=1)
+    occluded = np.stack((sight.occluded_sender, sight.occluded_receiver), axis=1) if sight.occluded_count else None
+    return edges, True, occluded
 
 
 def frame_of(sim: StateView, renderer: Renderer) -> np.ndarray:
     """One video frame (H, W, 3) uint8 of the simulation's current state."""
     return renderer.frame(scene_of(sim))
+
+
+def cones_on(world: World) -> bool:
+    """Whether the world's frames draw camera cones: `[render] cones`, by default when some camera's field of
+    view is under 360 degrees."""
+    if world.render.cones is not None:
+        return world.render.cones
+    return bool(np.any(world.robots.fov < 2 * np.pi))
 
 
 def make_renderer(world: World, width: int, height: int) -> Renderer:
@@ -98,7 +122,8 @@ def make_renderer(world: World, width: int, height: int) -> Renderer:
     return Renderer(world.arena.width, world.arena.height, width=width, height=height,
                     trails=world.render.trails, trail_seconds=world.render.trail_seconds,
                     draw_graph=world.render.graph, obstacles=world.arena.obstacles, walls=world.arena.walls,
-                    title=world.name, labels=world.render.labels)
+                    title=world.name, labels=world.render.labels, cones=cones_on(world),
+                    occluded=world.render.occluded)
 
 
 def video_observer(writer: VideoWriter, renderer: Renderer, world: World) -> Callable[[StateView], None]:

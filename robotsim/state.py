@@ -260,6 +260,16 @@ class StateView:
         return read_only(self._source.robots.radius)
 
     @property
+    def fov(self) -> np.ndarray:
+        """(N,) rad, each robot's camera opening (2 pi: all round)."""
+        return read_only(self._source.robots.fov)
+
+    @property
+    def camera_range(self) -> np.ndarray:
+        """(N,) m, each robot's camera range."""
+        return read_only(self._source.robots.camera_range)
+
+    @property
     def max_speed(self) -> np.ndarray:
         return read_only(self._source.robots.max_speed)
 
