@@ -1,7 +1,8 @@
 """Imperfect proximity sensing, and how wrong each measurement can be.
 
-With `[sensing] faults = "all"` the collision channel (the `near_` and `wall_` measurements the safety filter
-uses) suffers the same faults as the consensus channel:
+The collision channel (the `near_` and `wall_` measurements the safety filter uses: the ring of
+`[safety] sensor = "ring"`) has its own faults, stated in `[safety.ring]`; with `[sensing] faults = "all"` it
+has the consensus channel's instead (`collision_faults` resolves which):
 
 - noise: every relative position carries isotropic Gaussian noise of standard deviation sigma (m) per axis;
 - delay: every relative position is `delay` seconds old (the offset between the two robots' positions then,
@@ -24,7 +25,14 @@ The noise term fails with probability exp(-NOISE_SIGMAS^2 / 2) per measurement (
 Gaussian's radius, a Rayleigh distribution: 3.4e-4 at 4 sigma). robotsim.safety tightens every barrier by E
 (docs/safety.md).
 
-Nothing here is used with `faults = "graph"` (the default), so such worlds run exactly as before.
+With `[safety] sensor = "camera"` there is no ring: `CameraProximity` cuts the proximity rows to the robots each
+robot's consensus camera sees at that instant (its range, field of view and line of sight, robotsim.vision),
+before any fault applies. The error bound above still holds for every row kept, but a robot the camera does
+not see is not sensed at all, which no bound covers: the filter's guarantee is gone (docs/safety.md says what
+still holds).
+
+Nothing here is used when the collision channel has no faults and is the ring (the default), so such worlds run
+exactly as before.
 """
 
 from __future__ import annotations
@@ -36,21 +44,32 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .geometry import rotate_unit
-from .world import World
+from .world import RingSpec, World, steps_of
 
 if TYPE_CHECKING:  # the bounds (worst_error) serve `robotsim check`, which must not load sensing's KD-tree
     from .sensing import Measurements, NeighbourSearch, Sensor
+    from .state import RobotState
 
-__all__ = ["ProximityFaults", "NOISE_SIGMAS", "DROPOUT_CONFIDENCE", "worst_error", "faulty_proximity"]
+__all__ = ["ProximityFaults", "CameraProximity", "NOISE_SIGMAS", "DROPOUT_CONFIDENCE", "worst_error",
+           "faulty_proximity", "collision_faults", "lost_steps_allowed", "delay_steps_of"]
 
 NOISE_SIGMAS = 4.0  # the noise bound in standard deviations: exceeded with probability exp(-8) = 3.4e-4
 DROPOUT_CONFIDENCE = 1e-6  # the range allows for this many lost steps in a row: p^k <= 1e-6
 
 
-def faulty_proximity(world: World) -> bool:
-    """True when the world's noise, delay or dropout apply to the collision channel too."""
+def collision_faults(world: World) -> RingSpec:
+    """The collision channel's noise (m), delay (s) and dropout: [sensing]'s with `faults = "all"`, else the
+    ring's own ([safety.ring]; config refuses a [safety.ring] that contradicts `faults = "all"`)."""
     s = world.sensing
-    return s.faults == "all" and (s.noise > 0 or s.delay > 0 or s.dropout > 0)
+    if s.faults == "all":
+        return RingSpec(noise=s.noise, delay=s.delay, dropout=s.dropout)
+    return world.safety.ring
+
+
+def faulty_proximity(world: World) -> bool:
+    """True when the collision channel has noise, delay or dropout."""
+    f = collision_faults(world)
+    return f.noise > 0 or f.delay > 0 or f.dropout > 0
 
 
 def lost_steps_allowed(dropout: float) -> int:
@@ -62,10 +81,13 @@ def lost_steps_allowed(dropout: float) -> int:
 
 
 def delay_steps_of(world: World) -> int:
-    """`[sensing] delay` in whole control steps (nearest; at least 1 when a delay is set), as the sensor
-    rounds it (robotsim.simulation.delay_steps)."""
-    delay = world.sensing.delay
-    return max(1, int(round(delay / world.sim.control_dt))) if delay > 0 else 0
+    """The collision channel's delay in whole control steps (nearest; at least 1 when a delay is set): the
+    ring's own, or with `faults = "all"` the consensus channel's, the largest robot's when groups have their own
+    (`[[robots]] delay`: the history the sensor keeps, robotsim.theory.delay_steps)."""
+    if world.sensing.faults == "all":
+        steps = world.robot_delay_steps
+        return int(steps.max()) if len(steps) else world.delay_steps
+    return steps_of(world.safety.ring.delay, world.sim.control_dt)
 
 
 def worst_error(world: World, delay_steps: int | None = None) -> float:
@@ -74,19 +96,22 @@ def worst_error(world: World, delay_steps: int | None = None) -> float:
     range adds, so that a robot is sensed before its tightened barrier can bind."""
     if not faulty_proximity(world):
         return 0.0
+    faults = collision_faults(world)
     speed = float(np.max(world.robots.max_speed)) if world.robots.count else 0.0
     delay_steps = delay_steps_of(world) if delay_steps is None else delay_steps
-    age = (delay_steps + lost_steps_allowed(world.sensing.dropout)) * world.sim.control_dt
-    return NOISE_SIGMAS * world.sensing.noise + 2 * speed * age
+    age = (delay_steps + lost_steps_allowed(faults.dropout)) * world.sim.control_dt
+    return NOISE_SIGMAS * faults.noise + 2 * speed * age
 
 
 class ProximityFaults:
-    """Applies noise, delay and dropout (with memory) to the proximity measurements of one simulation."""
+    """Applies the collision channel's noise, delay and dropout (with memory) to the proximity measurements of
+    one simulation (`collision_faults`: the ring's own, or [sensing]'s with `faults = "all"`)."""
 
-    def __init__(self, world: World, delay_steps: int) -> None:
-        self.noise = world.sensing.noise  # m, per axis
-        self.dropout = world.sensing.dropout
-        self.delay_steps = int(delay_steps)
+    def __init__(self, world: World, delay_steps: int | None = None) -> None:
+        faults = collision_faults(world)
+        self.noise = faults.noise  # m, per axis
+        self.dropout = faults.dropout
+        self.delay_steps = delay_steps_of(world) if delay_steps is None else int(delay_steps)
         self.control_dt = world.sim.control_dt  # s
         noise_seed, dropout_seed = np.random.SeedSequence([world.seed, 0xFA17]).spawn(2)
         self.noise_rng = np.random.Generator(np.random.PCG64(noise_seed))
@@ -123,15 +148,20 @@ class ProximityFaults:
         return history[(step - self.delay_steps) % slots]
 
     def apply(self, m: Measurements, step: int, positions: np.ndarray, compass: np.ndarray,
-              search: NeighbourSearch, sensor: Sensor) -> Measurements:
+              search: NeighbourSearch, sensor: Sensor, camera: CameraProximity | None = None) -> Measurements:
         """`m` with its proximity fields replaced by faulty ones and their error bounds (near_uncertainty,
-        wall_uncertainty). `positions` (N, 2) and `compass` (N,) exp(1j heading) are the true state now."""
+        wall_uncertainty). `positions` (N, 2) and `compass` (N,) exp(1j heading) are the true state now.
+        `camera`: the filter senses through the cameras, so only the pairs they see now are read (a pair
+        out of sight is not sensed, and forgotten like one out of range)."""
         n = len(positions)
         if n != self._count:
             raise ValueError(f"positions of {n} robots, faults set up for {self._count} (robots_changed tells it)")
         T = self.control_dt
         sensed = self._delayed_positions(step, positions)
         receiver, sender, offset = search.neighbours(sensor.safety_range)
+        if camera is not None:
+            seen = camera.sees(receiver, sender, positions, compass, m.radius, search).nonzero()[0]
+            receiver, sender, offset = receiver[seen], sender[seen], offset[seen]
         if sensed is not positions:
             offset = sensed.take(sender, axis=0) - sensed.take(receiver, axis=0)
         if self.noise > 0 and len(receiver):
@@ -179,3 +209,51 @@ class ProximityFaults:
             wall_receiver=wall_receiver, wall_relative_position=rotate_unit(wall_offset, back.take(wall_receiver)),
             near_uncertainty=uncertainty, wall_uncertainty=wall_uncertainty, near_radius=near_radius,
             near_max_speed=near_max_speed)
+
+
+class CameraProximity:
+    """`[safety] sensor = "camera"`: the filter senses only the robots each robot's camera sees now: within its
+    camera range, some of the body in its field of view and, with line of sight, not hidden behind another
+    body or an obstacle (robotsim.vision.visible). Walls and obstacles stay sensed all round (the filter's
+    map of the static world). Each robot's camera is read from the robot table `robots` (its fov,
+    line_of_sight and camera_range rows, so robots added live bring theirs)."""
+
+    def __init__(self, world: World, robots: RobotState) -> None:
+        self.robots = robots
+        self.obstacles = np.array(world.arena.obstacles, dtype=float).reshape(-1, 3)
+        self.sender = np.zeros(0, dtype=np.int64)  # the sensed robot of each row kept this step (diagnostics)
+
+    def sees(self, receiver: np.ndarray, sender: np.ndarray, positions: np.ndarray, compass: np.ndarray,
+             radius: np.ndarray, search: NeighbourSearch | None = None) -> np.ndarray:
+        """(P,) bool: whether receiver[p]'s camera sees sender[p] now (`positions` (N, 2) m, `compass` (N,)
+        exp(1j heading) and `radius` (N,) m of the true state)."""
+        from .vision import visible
+
+        if not len(receiver):
+            return np.zeros(0, dtype=np.bool_)
+        robots = self.robots
+        offset = positions.take(sender, axis=0) - positions.take(receiver, axis=0)
+        reach = robots.camera_range.take(receiver)
+        in_range = offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] <= reach * reach
+        in_view, blocked = visible(positions, compass, radius, np.ascontiguousarray(receiver, dtype=np.int64),
+                                   np.ascontiguousarray(sender, dtype=np.int64), robots.fov / 2,
+                                   robots.line_of_sight, obstacles=self.obstacles, search=search)
+        return in_range & in_view & ~blocked
+
+    def apply(self, m: Measurements, positions: np.ndarray, compass: np.ndarray, search: NeighbourSearch,
+              safety_range: float) -> Measurements:
+        """`m` with its proximity rows (exact: no faults on the collision channel) cut to the pairs the
+        cameras see now; its rows are the search's pairs within `safety_range`, in order (Sensor.measure)."""
+        receiver, sender = search.neighbour_pairs(safety_range)
+        if len(receiver) != len(m.near_receiver):
+            raise ValueError("the proximity rows are not the search's pairs within the safety range")
+        seen = self.sees(receiver, sender, positions, compass, m.radius, search).nonzero()[0]
+        self.sender = sender.take(seen)
+        changes: dict[str, object] = {
+            "near_receiver": m.near_receiver.take(seen),
+            "near_relative_position": m.near_relative_position.take(seen, axis=0),
+            "near_relative_heading_unit": m.near_relative_heading_unit.take(seen)}
+        for name in ("near_radius", "near_max_speed"):
+            if m.gathered(name):
+                changes[name] = getattr(m, name).take(seen)
+        return dataclasses.replace(m, **changes)  # type: ignore[arg-type]

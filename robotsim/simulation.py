@@ -19,7 +19,7 @@ import numpy as np
 
 from .actuation import point_to_unicycle
 from .channel import CameraChannel
-from .faults import ProximityFaults, faulty_proximity
+from .faults import CameraProximity, ProximityFaults, faulty_proximity
 from .geometry import rotate, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .laws import Group, checked_step, make_law
@@ -86,8 +86,10 @@ class Simulation:
             delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps,
             cameras=world.per_robot_camera,
             channel=CameraChannel.of(sensing_rng, world.robots.channel, world.robots.camera_range, world.robots.fov))
-        # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
-        self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
+        # the collision channel's faults ([safety.ring], or [sensing]'s with faults = "all": robotsim.faults)
+        self.proximity_faults = ProximityFaults(world) if faulty_proximity(world) else None
+        # `[safety] sensor = "camera"`: the filter senses only the robots the cameras see (robotsim.faults)
+        self.safety_camera = CameraProximity(world, self.robots) if world.safety.sensor == "camera" else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
         self.robots.parts = [part for part in (self.sensor, self.proximity_faults, self.safety) if part is not None]
         self.safety_enabled = world.safety.enabled
@@ -285,7 +287,9 @@ class Simulation:
             line_of_sight=robots.line_of_sight, camera_range=robots.camera_range)
         if self.proximity_faults is not None:
             measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self.search,
-                                                   self.sensor)
+                                                   self.sensor, self.safety_camera)
+        elif self.safety_camera is not None:
+            measured = self.safety_camera.apply(measured, poses[:, :2], compass, self.search, self.safety_range)
         return measured
 
     def _candidate_pairs(self) -> np.ndarray:
