@@ -29,6 +29,7 @@ here and printed as met / not met.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import math
@@ -284,16 +285,33 @@ def bench_robots(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, e
     }
 
 
-def bench_cameras(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, rounds: int = 8) -> dict:
+def _camera_pair(n: int, seed: int, duration: float, after: float) -> tuple[Simulation, Simulation]:
+    """The bench world without and with cameras (CAMERA), both starting from one state: the random start, or,
+    when `after` > 0 s, where the world without cameras has brought the crowd by then (robots at rest there,
+    packed close together: the most bodies between a robot and its neighbours)."""
+    plain_world = loads(world_text(n, seed, duration=duration), source=f"bench-{n}.toml")
+    camera_world = loads(world_text(n, seed, duration=duration, camera=CAMERA), source=f"bench-{n}-cameras.toml")
+    if after > 0:
+        crowd = Simulation(loads(world_text(n, seed, duration=after + 1.0), source=f"bench-{n}.toml"), record=False)
+        for _ in range(int(round(after / DT))):
+            crowd.step()
+        poses = crowd.poses
+        plain_world, camera_world = (
+            dataclasses.replace(w, robots=dataclasses.replace(w.robots, positions=poses[:, :2].copy(),
+                                                              headings=poses[:, 2].copy()))
+            for w in (plain_world, camera_world))
+    return Simulation(plain_world, record=True), Simulation(camera_world, record=True)
+
+
+def bench_cameras(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, rounds: int = 8,
+                  after: float = 0.0) -> dict:
     """The step with cameras (CAMERA: a 120-degree field of view and line of sight past bodies) against the
-    same world without, side by side in this one process: after `warmup` steps each, `rounds` rounds of
-    steps / rounds steps of one then the other (which goes first alternates), so that the machine's load
-    falls on both alike. The ratio is of the medians of all steps; each round's ratio of medians shows the
-    spread."""
+    same world without, side by side in this one process, from one state (the spread start, or the packed
+    crowd `after` s in: _camera_pair): after `warmup` steps each, `rounds` rounds of steps / rounds steps of
+    one then the other (which goes first alternates), so that the machine's load falls on both alike. The
+    ratio is of the medians of all steps; each round's ratio of medians shows the spread."""
     duration = (warmup + steps + rounds) * DT
-    plain = Simulation(loads(world_text(n, seed, duration=duration), source=f"bench-{n}.toml"), record=True)
-    cameras = Simulation(loads(world_text(n, seed, duration=duration, camera=CAMERA),
-                               source=f"bench-{n}-cameras.toml"), record=True)
+    plain, cameras = _camera_pair(n, seed, duration, after)
     warm_up()
     for _ in range(warmup):
         plain.step()
@@ -316,7 +334,7 @@ def bench_cameras(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, 
     ratios = [float(np.median(c) / np.median(p)) for p, c in zip(times["plain"], times["cameras"], strict=True)]
     sight = cameras.view.sight
     return {
-        "robots": n, "steps": per_round * rounds, "rounds": rounds, "camera": CAMERA,
+        "robots": n, "after_s": after, "steps": per_round * rounds, "rounds": rounds, "camera": CAMERA,
         "plain": _stats(every["plain"]), "cameras": _stats(every["cameras"]),
         "plain_sense": _stats(np.array(sense["plain"])), "cameras_sense": _stats(np.array(sense["cameras"])),
         "ratio": float(np.median(every["cameras"]) / np.median(every["plain"])),
@@ -324,6 +342,12 @@ def bench_cameras(n: int, *, steps: int = 100, warmup: int = 20, seed: int = 5, 
         "graph_edges": int(cameras.topology.receiver.size), "seen_edges": sight.edge_count,
         "occluded_edges": sight.occluded_count,
     }
+
+
+def _camera_state(r: dict) -> str:
+    """Which state a cameras row started from: the spread start or the packed crowd."""
+    after = r.get("after_s", 0.0)
+    return f"packed after {after:g} s" if after > 0 else "spread start"
 
 
 def physics_bytes(n: int, seed: int = 5) -> int:
@@ -566,8 +590,8 @@ def check_targets(results: dict) -> list[tuple[str, bool, str]]:
     for r in results.get("cameras", []):
         limit = TARGET_CAMERA_RATIO.get(r["robots"])
         if limit is not None:
-            rows.append((f"N = {r['robots']}: step with field of view and line of sight / without <= {limit:g} "
-                         f"(side by side)", r["ratio"] <= limit, f"{r['ratio']:.3g}"))
+            rows.append((f"N = {r['robots']}, {_camera_state(r)}: step with field of view and line of sight / "
+                         f"without <= {limit:g} (side by side)", r["ratio"] <= limit, f"{r['ratio']:.3g}"))
     startup = results.get("startup") or {}
     for kind, limit in TARGET_STARTUP_S.items():
         if kind in startup:
@@ -667,11 +691,12 @@ def markdown(results: dict) -> str:
     if results.get("cameras"):
         lines += ["", "Cameras (a 120-degree field of view and line of sight past bodies, robotsim.vision) against the "
                   "same world without, side by side in one process (ms per control step, medians):", "",
-                  "| N | without | with cameras | ratio | ratio per repeat | edges seen / graph (hidden) |",
-                  "|---:|---:|---:|---:|---|---|"]
+                  "| N | state | without | with cameras | ratio | ratio per repeat | edges seen / graph (hidden) |",
+                  "|---:|---|---:|---:|---:|---|---|"]
         for r in results["cameras"]:
             repeats = ", ".join(f"{x:.2f}" for x in r.get("repeat_ratios", [r["ratio"]]))
-            lines.append(f"| {r['robots']} | {r['plain']['median_ms']:.3f} | {r['cameras']['median_ms']:.3f} | "
+            lines.append(f"| {r['robots']} | {_camera_state(r)} | {r['plain']['median_ms']:.3f} | "
+                         f"{r['cameras']['median_ms']:.3f} | "
                          f"{r['ratio']:.2f} | {repeats} | {r['seen_edges']} / {r['graph_edges']} "
                          f"({r['occluded_edges']}) |")
     if results.get("startup") or results.get("jit"):
@@ -752,11 +777,11 @@ def update_block(path: Path, table: str) -> bool:
     return True
 
 
-def _child(kind: str, n: int, args: argparse.Namespace) -> dict:
-    """Run one measurement in a fresh process (clean peak memory), return its JSON."""
+def _child(kind: str, n: int, args: argparse.Namespace, *more: str) -> dict:
+    """Run one measurement in a fresh process (clean peak memory), return its JSON; `more`: further arguments."""
     command = [sys.executable, str(Path(__file__).resolve()), f"--one-{kind}", str(n), "--steps", str(args.steps),
                "--warmup", str(args.warmup), "--seed", str(args.seed), "--frames", str(args.frames),
-               "--extra", str(getattr(args, "extra", 0))]
+               "--extra", str(getattr(args, "extra", 0)), *more]
     env = dict(os.environ, SDL_VIDEODRIVER=os.environ.get("SDL_VIDEODRIVER", "dummy"))
     done = subprocess.run(command, capture_output=True, text=True, env=env, check=False)
     if done.returncode != 0:
@@ -791,8 +816,8 @@ def merge(runs: list[dict]) -> dict:
     for n in sorted({r["robots"] for run in runs for r in run.get("packed", [])}):
         same = [r for run in runs for r in run.get("packed", []) if r["robots"] == n]
         merged["packed"].append(min(same, key=lambda r: r["total"]["median_ms"]))
-    for n in sorted({r["robots"] for run in runs for r in run.get("cameras", [])}):
-        same = [r for run in runs for r in run.get("cameras", []) if r["robots"] == n]
+    for key in sorted({(r["robots"], r.get("after_s", 0.0)) for run in runs for r in run.get("cameras", [])}):
+        same = [r for run in runs for r in run.get("cameras", []) if (r["robots"], r.get("after_s", 0.0)) == key]
         best = dict(min(same, key=lambda r: r["cameras"]["median_ms"]))
         best["repeat_ratios"] = [x for r in same for x in r.get("repeat_ratios", [r["ratio"]])]
         merged.setdefault("cameras", []).append(best)
@@ -893,6 +918,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--one-robots", type=int, help=argparse.SUPPRESS)
     p.add_argument("--extra", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--one-cameras", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--after", type=float, default=0.0, help=argparse.SUPPRESS)  # --one-cameras' starting state
     p.add_argument("--one-video", type=int, help=argparse.SUPPRESS)
     p.add_argument("--one-physics", type=int, help=argparse.SUPPRESS)
     p.add_argument("--one-least", type=int, help=argparse.SUPPRESS)
@@ -903,7 +929,8 @@ def main(argv: list[str] | None = None) -> int:
                                       extra=args.extra)))
         return 0
     if args.one_cameras is not None:
-        print(json.dumps(bench_cameras(args.one_cameras, steps=args.steps, warmup=args.warmup, seed=args.seed)))
+        print(json.dumps(bench_cameras(args.one_cameras, steps=args.steps, warmup=args.warmup, seed=args.seed,
+                                       after=args.after)))
         return 0
     if args.one_physics is not None:
         print(json.dumps({"physics_bytes": physics_bytes(args.one_physics, seed=args.seed)}))
@@ -968,14 +995,15 @@ def main(argv: list[str] | None = None) -> int:
         results["cameras"] = []
         cameras = args.cameras if args.cameras is not None else [n for n in args.robots if n in TARGET_CAMERA_RATIO]
         for n in cameras:
-            runs = [_child("cameras", n, args) for _ in range(max(1, args.repeat))]
-            r = dict(min(runs, key=lambda run: run["cameras"]["median_ms"]))
-            r["repeat_ratios"] = [run["ratio"] for run in runs]
-            results["cameras"].append(r)
-            print(f"N = {n:>6} cameras: {r['cameras']['median_ms']:.3f} ms/step against {r['plain']['median_ms']:.3f} "
-                  f"without, ratio {r['ratio']:.2f} (repeats {', '.join(f'{x:.2f}' for x in r['repeat_ratios'])}); "
-                  f"{r['seen_edges']} of {r['graph_edges']} edges seen, {r['occluded_edges']} hidden",
-                  file=sys.stderr, flush=True)
+            for after in (0.0, args.packed_after):  # the spread start, and the packed crowd where most bodies block
+                runs = [_child("cameras", n, args, "--after", str(after)) for _ in range(max(1, args.repeat))]
+                r = dict(min(runs, key=lambda run: run["cameras"]["median_ms"]))
+                r["repeat_ratios"] = [run["ratio"] for run in runs]
+                results["cameras"].append(r)
+                print(f"N = {n:>6} cameras, {_camera_state(r)}: {r['cameras']['median_ms']:.3f} ms/step against "
+                      f"{r['plain']['median_ms']:.3f} without, ratio {r['ratio']:.2f} (repeats "
+                      f"{', '.join(f'{x:.2f}' for x in r['repeat_ratios'])}); {r['seen_edges']} of "
+                      f"{r['graph_edges']} edges seen, {r['occluded_edges']} hidden", file=sys.stderr, flush=True)
         results["whole"] = []
         for name in args.whole:
             w = bench_whole(name)
