@@ -23,6 +23,33 @@ def _crosses(px, py, vx, vy, inverse, cx, cy, r):  # pragma: no cover - compiled
 
 
 @njit
+def _relative_discs(positions, radius, i, blocker_sender, first, last, wx, wy, disc, ids):  # pragma: no cover
+    """Write the candidates blocker_sender[first:last] of receiver i into the scratch rows 0 .. last - first:
+    their centres relative to i's (wx, wy), radii (disc) and robot numbers (ids); returns how many."""
+    px, py = positions[i, 0], positions[i, 1]
+    for c in range(last - first):
+        k = blocker_sender[first + c]
+        wx[c], wy[c] = positions[k, 0] - px, positions[k, 1] - py
+        disc[c], ids[c] = radius[k], k
+    return last - first
+
+
+@njit
+def _robot_in_the_way(wx, wy, disc, ids, count, vx, vy, inverse, j):  # pragma: no cover - compiled
+    """Whether the segment from the receiver's centre to v (inverse = 1 / |v|^2) passes through one of the
+    first `count` scratch discs (_relative_discs) other than sender j's, by _crosses.
+
+    The loop counts hits without leaving early: over contiguous rows it compiles to vector instructions that
+    test all of a receiver's candidates several times quicker than a loop that branches at every one."""
+    hits = 0
+    for c in range(count):
+        s = min(max((wx[c] * vx + wy[c] * vy) * inverse, 0.0), 1.0)
+        ex, ey = wx[c] - s * vx, wy[c] - s * vy
+        hits += (ex * ex + ey * ey < disc[c] * disc[c]) & (ids[c] != j)
+    return hits > 0
+
+
+@njit
 def camera_view(positions, compass, radius, receiver, sender, half_fov, line_of_sight, blocker_receiver,
                 blocker_sender, obstacles, seen, blocked):  # pragma: no cover - compiled
     """Per edge e (receiver[e] looks at sender[e]): seen[e] = some of the sender's disc is in the receiver's cone,
@@ -38,7 +65,9 @@ def camera_view(positions, compass, radius, receiver, sender, half_fov, line_of_
     the disc of a robot k other than i and j, strictly (kernels' _crosses), or of an obstacle (M, 3) of
     `obstacles` (cx, cy, radius). The robots that may block i's edges are i's rows of blocker_receiver and
     blocker_sender (K,), a neighbour search's candidate pairs sorted by receiver: they must hold every robot
-    within the longest of i's edges plus the largest radius. `seen` and `blocked` (E,) bool are written."""
+    within the longest of i's edges plus the largest radius. They are copied relative to i into scratch rows
+    when i's edges begin (every edge of i is then tested against them: _robot_in_the_way), so edges grouped
+    by receiver, as a graph's are, copy each receiver's once. `seen` and `blocked` (E,) bool are written."""
     n = positions.shape[0]
     cos_half = np.empty(n)
     sin_half = np.empty(n)
@@ -46,6 +75,11 @@ def camera_view(positions, compass, radius, receiver, sender, half_fov, line_of_
         cos_half[robot] = math.cos(min(half_fov[robot], math.pi))
         sin_half[robot] = math.sin(min(half_fov[robot], math.pi))
     start, _ = _run_starts(blocker_receiver, n)
+    most = 0
+    for robot in range(n):
+        most = max(most, start[robot + 1] - start[robot])
+    wx, wy, disc, ids = np.empty(most), np.empty(most), np.empty(most), np.empty(most, dtype=np.int64)
+    copied, count = np.uint64(n), 0  # the receiver whose candidates the scratch rows hold (n: none), how many
     for e in range(receiver.shape[0]):
         i, j = np.uint64(receiver[e]), np.uint64(sender[e])  # unsigned: indexing without the negative fix-up
         px, py = positions[i, 0], positions[i, 1]
@@ -65,11 +99,11 @@ def camera_view(positions, compass, radius, receiver, sender, half_fov, line_of_
         hidden = False
         if inside and line_of_sight[i] and length2 > 0.0:
             inverse = 1.0 / length2
-            for t in range(start[i], start[i + np.uint64(1)]):
-                k = np.uint64(blocker_sender[t])
-                if k != j and _crosses(px, py, vx, vy, inverse, positions[k, 0], positions[k, 1], radius[k]):
-                    hidden = True
-                    break
+            if copied != i:
+                copied = i
+                count = _relative_discs(positions, radius, i, blocker_sender, start[i], start[i + np.uint64(1)],
+                                        wx, wy, disc, ids)
+            hidden = _robot_in_the_way(wx, wy, disc, ids, count, vx, vy, inverse, np.int64(sender[e]))
             if not hidden:
                 for m in range(obstacles.shape[0]):
                     if _crosses(px, py, vx, vy, inverse, obstacles[m, 0], obstacles[m, 1], obstacles[m, 2]):
