@@ -220,6 +220,57 @@ def test_visible_matches_the_model_on_random_scenes(seed, n, fov):
     assert not blocked[~in_view].any()
 
 
+def _tangency(positions, radius, receiver, sender, obstacles):
+    """(E,) the least |distance from the edge's centre line to a disc - that disc's radius| over every other
+    robot and obstacle: how far each edge is from a tangent, where float rounding may decide either way."""
+    centres = np.vstack((positions, obstacles[:, :2]))
+    radii = np.concatenate((radius, obstacles[:, 2]))
+    p = positions[receiver][:, None, :]
+    v = (positions[sender] - positions[receiver])[:, None, :]
+    w = centres[None, :, :] - p
+    s = np.clip(np.sum(w * v, axis=2) / np.sum(v * v, axis=2), 0.0, 1.0)
+    gap = np.abs(np.hypot(*np.moveaxis(w - s[..., None] * v, 2, 0)) - radii[None, :])
+    own = np.arange(len(centres))[None, :]
+    gap[(own == receiver[:, None]) | (own == sender[:, None])] = np.inf
+    return gap.min(axis=1, initial=np.inf)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31), st.integers(20, 70), st.floats(0.15, 0.5), st.booleans())
+def test_visible_matches_the_model_in_dense_crowds_whatever_the_edge_order(seed, n, spacing, shuffled):
+    # a packed crowd (centres `spacing` m apart on average, radii up to 0.15 m: bodies overlap and most lines
+    # of sight cross several of them), its proximity edges by receiver as a graph gives them or shuffled
+    rng = np.random.default_rng(seed)
+    side = spacing * math.sqrt(n)
+    positions = rng.uniform(0.0, side, (n, 2))
+    headings = rng.uniform(-math.pi, math.pi, n)
+    radius = rng.uniform(0.03, 0.15, n)
+    receiver, sender = (a.ravel() for a in np.meshgrid(np.arange(n), np.arange(n), indexing="ij"))
+    distance = np.hypot(*(positions[sender] - positions[receiver]).T)
+    keep = (receiver != sender) & (distance > radius[sender]) & (distance < 0.6 * side)
+    receiver, sender = receiver[keep], sender[keep]
+    if shuffled:
+        order = rng.permutation(len(receiver))
+        receiver, sender = receiver[order], sender[order]
+    half = np.full(n, 0.5 * rng.uniform(60.0, 360.0) * DEG)
+    los = rng.random(n) < 0.9
+    obstacles = np.array([[0.5 * side, 0.5 * side, 0.2]])
+    in_view, blocked = visible(positions, np.exp(1j * headings), radius, receiver, sender, half, los,
+                               obstacles=obstacles)
+    want_view, want_blocked = reference(positions, headings, radius, receiver, sender, half, los, obstacles)
+    v = positions[sender] - positions[receiver]
+    d = np.hypot(*v.T)
+    margin = np.abs(np.abs(np.angle(np.exp(1j * (np.arctan2(v[:, 1], v[:, 0]) - headings[receiver]))))
+                    - half[receiver] - np.arcsin(np.minimum(1.0, radius[sender] / d)))
+    clear = (margin > 1e-9) & (_tangency(positions, radius, receiver, sender, obstacles) > 1e-9)
+    np.testing.assert_array_equal(in_view[clear], want_view[clear])
+    both = clear & want_view
+    np.testing.assert_array_equal(blocked[both], want_blocked[both])
+    assert not blocked[~in_view].any()
+    if spacing < 0.3 and len(receiver) > 200 and los.any():
+        assert blocked[los[receiver]].mean() > 0.2  # the scene is dense: many edges are hidden
+
+
 def test_visible_takes_its_blockers_from_a_neighbour_search_that_reaches_far_enough():
     sim = Simulation(loads(crowd(7), source="w.toml"), record=False)
     positions, compass = sim.poses[:, :2], sim.view.compass
