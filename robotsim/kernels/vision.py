@@ -37,10 +37,12 @@ def _relative_discs(positions, radius, i, blocker_sender, first, last, wx, wy, d
 @njit
 def _robot_in_the_way(wx, wy, disc, ids, count, vx, vy, inverse, j):  # pragma: no cover - compiled
     """Whether the segment from the receiver's centre to v (inverse = 1 / |v|^2) passes through one of the
-    first `count` scratch discs (_relative_discs) other than sender j's, by _crosses.
+    first `count` scratch discs (_relative_discs) other than sender j's: _crosses's test, written out.
 
-    The loop counts hits without leaving early: over contiguous rows it compiles to vector instructions that
-    test all of a receiver's candidates several times quicker than a loop that branches at every one."""
+    The loop counts hits without leaving early, over contiguous rows and with no call in it, so that it
+    compiles to vector instructions: testing all of a receiver's candidates that way is quicker, even in a
+    packed crowd where most edges are hidden, than a loop that stops at the first hit (and than one that
+    stops after each block of rows)."""
     hits = 0
     for c in range(count):
         s = min(max((wx[c] * vx + wy[c] * vy) * inverse, 0.0), 1.0)
@@ -103,6 +105,7 @@ def camera_view(positions, compass, radius, receiver, sender, half_fov, line_of_
                 copied = i
                 count = _relative_discs(positions, radius, i, blocker_sender, start[i], start[i + np.uint64(1)],
                                         wx, wy, disc, ids)
+            # j as int64, the type of ids: comparing uint64 with int64 would go through floats
             hidden = _robot_in_the_way(wx, wy, disc, ids, count, vx, vy, inverse, np.int64(sender[e]))
             if not hidden:
                 for m in range(obstacles.shape[0]):
