@@ -18,11 +18,12 @@ from typing import Any
 import numpy as np
 
 from .actuation import point_to_unicycle
+from .channel import CameraChannel
 from .faults import ProximityFaults, faulty_proximity
 from .geometry import rotate, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .laws import Group, checked_step, make_law
-from .live import new_robot_row
+from .live import new_robot_row, template_robot
 from .metrics import Clearance, Metrics, Summary, contact_reach
 from .physics import Physics
 from .recorder import Recorder
@@ -30,6 +31,7 @@ from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import Measurements, NeighbourList, NeighbourSearch, Sensor, own_motion
 from .state import Observer, RobotState, StateView
 from .theory import delay_steps, period_steps, run_predictions
+from .vision import Sight
 from .world import World
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
@@ -76,12 +78,14 @@ class Simulation:
         arena = world.arena
         self.delay_steps, self.period_steps = delay_steps(world), period_steps(world)
         self._substeps = world.sim.substeps  # physics steps per control step (fixed by the world)
+        sensing_rng = np.random.Generator(np.random.PCG64(sensing_seed))
         self.sensor = Sensor(
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
-            obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
+            obstacles=arena.obstacles, rng=sensing_rng,
             delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps,
-            cameras=world.per_robot_camera)
+            cameras=world.per_robot_camera,
+            channel=CameraChannel.of(sensing_rng, world.robots.channel, world.robots.camera_range, world.robots.fov))
         # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
         self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
@@ -152,6 +156,21 @@ class Simulation:
     def ids(self) -> np.ndarray:
         """(N,) each robot's id, kept when others are removed (read-only)."""
         return self.view.ids
+
+    @property
+    def fov(self) -> np.ndarray:
+        """(N,) rad, each robot's camera opening (read-only)."""
+        return self.view.fov
+
+    @property
+    def camera_range(self) -> np.ndarray:
+        """(N,) m, each robot's camera range (read-only)."""
+        return self.view.camera_range
+
+    @property
+    def sight(self) -> Sight:
+        """The edges the cameras measured in the last step, and those a body hid (robotsim.vision.Sight)."""
+        return self.sensor.sight
 
     @property
     def speed_command(self) -> np.ndarray:
@@ -458,6 +477,8 @@ class Simulation:
         row, nearest = new_robot_row(self.robots, position)
         poses_before = self.robots.poses.copy()
         index = self.physics.add_robot(position, float(heading), float(row["radius"]), float(row["mass"]))
+        if self.sensor.channel is not None:  # its camera's errors and loss are its template's too
+            self.sensor.channel.robot_added(template_robot(self.robots, position))
         self.robots.add(**row)
         if self.static_topology is not None:
             self.static_topology = with_robot(self.static_topology, nearest)
@@ -470,6 +491,8 @@ class Simulation:
         if not 0 <= index < self.count:
             raise IndexError(f"no robot {index} (there are {self.count})")
         self.physics.remove_robot(index)
+        if self.sensor.channel is not None:
+            self.sensor.channel.robot_removed(index)
         self.robots.remove(index)
         if self.static_topology is not None:
             self.static_topology = without_robot(self.static_topology, index)
