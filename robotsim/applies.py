@@ -141,8 +141,10 @@ def _switching_caveat(sim: StateView, validity: Validity, measured: MeasuredGrap
     if world.has_camera:
         why = ("the robots' cameras (a field of view, line of sight or a shorter range) make the measured graph "
                "directed and dependent on where the robots are and face")
-    elif world.sensing.dropout > 0:
-        why = f"links drop out (p = {world.sensing.dropout:g}), so the measured graph switches every step"
+    elif world.link_loss[0] > 0:
+        loss, bursty = world.link_loss
+        why = f"links drop out (mean loss {loss:g}{', in bursts' if bursty else ''}), so the measured graph " \
+              f"switches every step"
     elif measured is not None and measured.changed:
         why = "the measured graph changed during the run (a proximity graph switches as robots move)"
     elif validity.graph_changed:

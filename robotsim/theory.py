@@ -427,7 +427,7 @@ def _analyze_caveats(world: World, law: Law, gain: float | None, margins: dict[s
         out.append(f"period {p_steps * h:g} s is at or beyond its margin {margins['period_bound']:.4g} s")
     if world.safety.enabled:
         out.append("the safety filter is on: where it changes commands the linear prediction does not apply")
-    if world.graph.kind == "proximity" or world.sensing.dropout > 0:
+    if world.graph.kind == "proximity" or world.link_loss[0] > 0:
         out.append("the graph switches (proximity or dropout): the predictions are for the graph at t = 0")
     return out
 

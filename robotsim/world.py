@@ -276,6 +276,14 @@ class World:
                     or np.any(robots.camera_range < self.sensing.range))
 
     @property
+    def link_loss(self) -> tuple[float, bool]:
+        """The largest mean fraction of consensus readings lost (`[sensing] dropout` or a camera's `loss`), and
+        whether some robot loses them in bursts."""
+        channel = self.robots.channel
+        loss = max([self.sensing.dropout, *channel.loss.tolist()])
+        return float(loss), bool(np.any((channel.burst > 0) & (channel.loss > 0)))
+
+    @property
     def per_robot_camera(self) -> bool:
         """Whether the sensor must read each robot's camera: has_camera, or some camera range differs from
         `[sensing] range` (a group that sees farther)."""

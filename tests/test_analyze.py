@@ -104,3 +104,13 @@ def test_analyze_user_errors_are_one_line(tmp_path, capsys):
     assert main(["analyze", str(tmp_path / "missing.toml")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "file not found" in err
+
+
+def test_a_cameras_loss_alone_makes_the_graph_switch_in_the_caveats():
+    # no [sensing] dropout: the loss is a camera's own, in bursts; the theory still says the graph switches
+    plain = analyze_world(loads(world_text(graph='kind = "ring"'), source="w"))
+    assert not any("graph switches" in w for w in plain["theory_caveats"])
+    text = world_text(graph='kind = "ring"') + "\n[robot.camera]\nloss = 0.2\nburst = 5.0\n"
+    lossy = loads(text, source="w")
+    assert lossy.link_loss == (pytest.approx(0.2), True)
+    assert any("graph switches" in w for w in analyze_world(lossy)["theory_caveats"])
