@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._lazy import kernels as _kernels
+
 if TYPE_CHECKING:
     from .state import StateView
 
@@ -41,24 +43,24 @@ class Validity:
         """Account for the step just taken (called after it, with its commands and filter activity)."""
         self.steps += 1
         speed = turn = active = False
-        speed_command, turn_command = sim.speed_command, sim.turn_command  # each a read-only view: read once
+        speed_command = sim.speed_command
         if sim.count and len(speed_command) == sim.count:
             # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or a term the law clipped
-            # (Law.saturated: the rendezvous law's edge terms at their caps)
-            speed = sim.law.saturated or bool(
-                (np.hypot(speed_command, sim.lookahead * turn_command) >= SATURATION * sim.max_speed).any())
-            turning = np.abs(turn_command)
-            turn = bool((turning >= SATURATION * sim.max_turn_rate).any())
-            self.turn_per_step = max(self.turn_per_step, float(turning.max()) * sim.world.sim.control_dt)
+            # (Law.saturated: the rendezvous law's edge terms at their caps); one compiled pass over the robots
+            at_limit, turn, turning = _kernels().command_saturation(
+                speed_command, sim.turn_command, float(sim.lookahead), sim.max_speed, sim.max_turn_rate, SATURATION)
+            speed = sim.law.saturated or at_limit
+            self.turn_per_step = max(self.turn_per_step, turning * sim.world.sim.control_dt)
         if sim.safety_enabled and sim.safety_active_steps > self._active_steps:
             active = True
         self._active_steps = sim.safety_active_steps
-        for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
-            if flag and name not in self.first:
-                self.first[name] = sim.time - sim.world.sim.control_dt  # the step's start
-        self.speed_steps += speed
-        self.turn_steps += turn
-        self.filter_steps += active
+        if speed or turn or active:
+            for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
+                if flag and name not in self.first:
+                    self.first[name] = sim.time - sim.world.sim.control_dt  # the step's start
+            self.speed_steps += speed
+            self.turn_steps += turn
+            self.filter_steps += active
         if sim.topology.edge_count != self.edges:
             self.graph_changed = True
         self.clean.append(0 if (speed or turn or active) else 1)

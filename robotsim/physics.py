@@ -16,7 +16,7 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
-from .kernels import aim_angles, smallest_clearance, unpack_state, velocity_records
+from .kernels import smallest_clearance, unpack_state, velocity_records
 from .world import ArenaSpec
 
 __all__ = ["Physics", "ROBOT", "WALL"]
@@ -215,16 +215,11 @@ class Physics:
         The last `read()` state is the base; the velocity is aimed along the heading predicted one step on,
         which removes a step of lag in turning. Rows of the robot bodies are written back unchanged.
         """
-        # two compiled passes around numpy's cosine and sine: the aim, then every body's velocities as read
-        # (robots' are written back unchanged) with the control bodies' set
-        self._write_velocities(speed, turn_rate, aim_angles(self._state, self._robot_rows, _ANGLE, _SPIN, float(dt)))
-
-    def _write_velocities(self, speed: np.ndarray, turn_rate: np.ndarray, aim: np.ndarray) -> None:
-        """Every body's velocities as last read, the control bodies' set to `speed` along `aim` and
-        `turn_rate`, into the write array, and pymunk's batched write of it."""
-        velocity_records(self._state, _SET_SOURCE, self._control_rows, _SET_VX, _SET_SPIN,
-                         np.ascontiguousarray(speed, dtype=np.float64), np.cos(aim), np.sin(aim),
-                         np.ascontiguousarray(turn_rate, dtype=np.float64), self._write_records)
+        # one compiled pass: every body's velocities as read (robots' are written back unchanged) with the
+        # control bodies' set, into the write array; then pymunk's batched write of it
+        velocity_records(self._state, _SET_SOURCE, self._robot_rows, self._control_rows, _ANGLE, _SPIN, _SET_VX,
+                         _SET_SPIN, np.ascontiguousarray(speed, dtype=np.float64),
+                         np.ascontiguousarray(turn_rate, dtype=np.float64), float(dt), self._write_records)
         batch.set_space_bodies(self.space, _SET_FIELDS, self._write_buffer)
 
     def step(self, dt: float) -> None:

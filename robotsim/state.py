@@ -10,7 +10,8 @@ comparing array shapes.
 
 `StepCache` keeps what several readers derive from one state (the compass of the poses, read-only views,
 the disagreement, the cluster radius) with explicit invalidation: `moved()` whenever poses or velocities
-change, `robots_changed()` whenever rows or limits change. It never relies on an array keeping its identity.
+change, `commanded()` whenever the commands change, `robots_changed()` whenever rows or limits change. It
+never relies on an array keeping its identity.
 
 `StateView` is what observers (metrics, the recorder, the renderer's scene, the notebook, sweep tasks, the
 observers of `Simulation.run`) receive: read-only properties over the running simulation, typed by
@@ -94,6 +95,11 @@ class RobotState:
         self.poses, self.velocities = poses, velocities
         self.cache.moved()
 
+    def set_commands(self, speed: np.ndarray, turn_rate: np.ndarray) -> None:
+        """The (N,) forward speeds (m/s) and turn rates (rad/s) just commanded; their old views go."""
+        self.speed_command, self.turn_command = speed, turn_rate
+        self.cache.commanded()
+
     def add(self, **row: Any) -> None:
         """Append one robot: `row` gives radius, max_speed, max_turn_rate and mass (leader_mask, commands:
         false and zero unless given); its id is the next unused one. Poses come with the next set_motion."""
@@ -126,27 +132,42 @@ class StepCache:
     """What several readers derive from one state, kept until that state changes (explicit invalidation).
 
     - `compass`: exp(1j heading) of the current poses (sensing, speeds, look-ahead points);
-    - `poses_view`, `velocities_view`: read-only views of the current arrays, handed to observers;
+    - `views`: read-only views of RobotState's arrays by name (`view`), handed to observers;
     - `disagreement`: the law's disagreement of the current state (the condition, recorder and scene share it);
     - `cluster_radius`: CLUSTER_FACTOR hexagonal-packing radii of the robots (m);
-    `moved()` voids the first three, `robots_changed()` and `limits_changed()` all of them."""
+    `moved()` voids the compass, the pose and velocity views and the disagreement, `commanded()` the command
+    views, `robots_changed()` and `limits_changed()` all of them."""
 
     def __init__(self) -> None:
         self.compass: np.ndarray | None = None
-        self.poses_view: np.ndarray | None = None
-        self.velocities_view: np.ndarray | None = None
+        self.views: dict[str, np.ndarray] = {}
         self.disagreement: float | None = None
         self.cluster_radius: float | None = None
 
+    def view(self, robots: RobotState, name: str) -> np.ndarray:
+        """A read-only view of `robots.<name>`, made once until the array's invalidation."""
+        view = self.views.get(name)
+        if view is None:
+            view = self.views[name] = read_only(getattr(robots, name))
+        return view
+
     def moved(self) -> None:
         """Poses or velocities changed."""
-        self.compass = self.poses_view = self.velocities_view = None
-        self.disagreement = None
+        self.compass = self.disagreement = None
+        views = self.views
+        views.pop("poses", None)
+        views.pop("velocities", None)
+
+    def commanded(self) -> None:
+        """The commands changed."""
+        views = self.views
+        views.pop("speed_command", None)
+        views.pop("turn_command", None)
 
     def robots_changed(self) -> None:
         """Robots were added or removed (or their radii, or the safety filter's switch, changed)."""
-        self.moved()
-        self.cluster_radius = None
+        self.compass = self.disagreement = self.cluster_radius = None
+        self.views.clear()
 
     limits_changed = robots_changed
 
@@ -229,19 +250,13 @@ class StateView:
     def poses(self) -> np.ndarray:
         """(N, 3) x, y, heading (read-only)."""
         robots = self._source.robots
-        cache = robots.cache
-        if cache.poses_view is None:
-            cache.poses_view = read_only(robots.poses)
-        return cache.poses_view
+        return robots.cache.view(robots, "poses")
 
     @property
     def velocities(self) -> np.ndarray:
         """(N, 3) vx, vy, omega (read-only)."""
         robots = self._source.robots
-        cache = robots.cache
-        if cache.velocities_view is None:
-            cache.velocities_view = read_only(robots.velocities)
-        return cache.velocities_view
+        return robots.cache.view(robots, "velocities")
 
     @property
     def compass(self) -> np.ndarray:
@@ -250,33 +265,40 @@ class StateView:
 
     @property
     def radius(self) -> np.ndarray:
-        return read_only(self._source.robots.radius)
+        robots = self._source.robots
+        return robots.cache.view(robots, "radius")
 
     @property
     def max_speed(self) -> np.ndarray:
-        return read_only(self._source.robots.max_speed)
+        robots = self._source.robots
+        return robots.cache.view(robots, "max_speed")
 
     @property
     def max_turn_rate(self) -> np.ndarray:
-        return read_only(self._source.robots.max_turn_rate)
+        robots = self._source.robots
+        return robots.cache.view(robots, "max_turn_rate")
 
     @property
     def leader_mask(self) -> np.ndarray:
-        return read_only(self._source.robots.leader_mask)
+        robots = self._source.robots
+        return robots.cache.view(robots, "leader_mask")
 
     @property
     def ids(self) -> np.ndarray:
-        return read_only(self._source.robots.ids)
+        robots = self._source.robots
+        return robots.cache.view(robots, "ids")
 
     @property
     def speed_command(self) -> np.ndarray:
         """(N,) m/s, the forward speeds last commanded."""
-        return read_only(self._source.robots.speed_command)
+        robots = self._source.robots
+        return robots.cache.view(robots, "speed_command")
 
     @property
     def turn_command(self) -> np.ndarray:
         """(N,) rad/s, the turn rates last commanded."""
-        return read_only(self._source.robots.turn_command)
+        robots = self._source.robots
+        return robots.cache.view(robots, "turn_command")
 
     @property
     def leader(self) -> int:

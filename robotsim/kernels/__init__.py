@@ -37,7 +37,7 @@ from .neighbours import (
     smallest_clearance,
     smallest_clearance_within,
 )
-from .physics import aim_angles, unicycle_commands, unpack_robots, unpack_state, velocity_records
+from .physics import command_saturation, unicycle_commands, unpack_robots, unpack_state, velocity_records
 from .qp import PARALLEL, TOLERANCE, solve_one
 from .safety import (
     AHEAD_SLOPE,
@@ -51,7 +51,7 @@ from .safety import (
 
 __all__ = [
     "AHEAD_SLOPE", "DEADLOCK_FLOOR", "DEADLOCK_KEPT", "GOAL_TAKEN", "PARALLEL", "POCKET_STEP", "TOLERANCE",
-    "aim_angles", "barrier_constraints", "filter_commands", "graph_measurements", "group_by",
+    "barrier_constraints", "command_saturation", "filter_commands", "graph_measurements", "group_by",
     "into_receiver_frames", "largest_move_squared", "nearest_centre_gap", "odometry", "own_motion",
     "pairs_within_radius", "point_condition", "radius_queries", "radius_queries_bounded", "rendezvous_rates",
     "rendezvous_step", "rms_disagreement", "sensed_measurements", "smallest_clearance",

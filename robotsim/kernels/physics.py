@@ -1,6 +1,9 @@
-"""Physics exchange: unpacking pymunk's batched reads, unicycle commands, the batched velocity write."""
+"""Physics exchange: unpacking pymunk's batched reads, unicycle commands and their saturation, the batched
+velocity write."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -45,40 +48,30 @@ def unpack_state(records, state, rows, columns, poses, velocities):  # pragma: n
 
 
 @njit
-def aim_angles(state, rows, angle_column, spin_column, dt):  # pragma: no cover - compiled
-    """(N,) each robot's heading (rad) one step of `dt` s on, angle + omega dt, from its row of `state`.
-
-    (N,) each robot's heading predicted one step on, angle + omega dt, from its record (row rows[k] of
-    the batched read `state`): where robotsim.physics.Physics.command aims the control body."""
-    aim = np.empty(rows.shape[0])
-    angle, spin = np.uint64(angle_column), np.uint64(spin_column)  # unsigned: no negative-index fix-up
-    for k in range(rows.shape[0]):
-        r = np.uint64(rows[k])
-        aim[k] = state[r, angle] + state[r, spin] * dt
-    return aim
-
-
-@njit
-def velocity_records(state, source, control_rows, vx_column, spin_column, speed, cos_aim, sin_aim, turn_rate,
-                     write):  # pragma: no cover - compiled
+def velocity_records(state, source, robot_rows, control_rows, angle_column, spin_column, vx_column,
+                     set_spin_column, speed, turn_rate, dt, write):  # pragma: no cover - compiled
     """The batched velocity write (bodies, 3) (m/s, m/s, rad/s): last read, control bodies set to commands.
 
     The batched velocity write (robotsim.physics.Physics.command) into `write` (bodies, 3): every body's
-    vx, vy, omega as last read (`state`'s columns `source`), the control bodies' rows (`control_rows`) set to
-    speed along (cos_aim, sin_aim) and turn_rate. The physics keeps one write array for the whole run, handed
-    to pymunk once, instead of a new array (and its hand-over) every physics step."""
+    vx, vy, omega as last read (`state`'s columns `source`), and each robot k's control body (row
+    control_rows[k]) set to speed[k] along the heading predicted one step of `dt` s on, angle + omega dt of
+    its robot's row robot_rows[k] of `state` (which removes a step of lag in turning), and to turn_rate[k].
+    The physics keeps one write array for the whole run, handed to pymunk once, instead of a new array (and
+    its hand-over) every physics step."""
     # unsigned indices: no negative-index fix-up at each gather and store
     s0, s1, s2 = np.uint64(source[0]), np.uint64(source[1]), np.uint64(source[2])
     for r in range(state.shape[0]):
         write[r, 0] = state[r, s0]
         write[r, 1] = state[r, s1]
         write[r, 2] = state[r, s2]
-    vx, vy, spin = np.uint64(vx_column), np.uint64(vx_column + 1), np.uint64(spin_column)
+    angle, spin = np.uint64(angle_column), np.uint64(spin_column)
+    vx, vy, set_spin = np.uint64(vx_column), np.uint64(vx_column + 1), np.uint64(set_spin_column)
     for k in range(control_rows.shape[0]):
-        control = np.uint64(control_rows[k])
-        write[control, vx] = speed[k] * cos_aim[k]
-        write[control, vy] = speed[k] * sin_aim[k]
-        write[control, spin] = turn_rate[k]
+        robot, control = np.uint64(robot_rows[k]), np.uint64(control_rows[k])
+        aim = state[robot, angle] + state[robot, spin] * dt
+        write[control, vx] = speed[k] * math.cos(aim)
+        write[control, vy] = speed[k] * math.sin(aim)
+        write[control, set_spin] = turn_rate[k]
 
 
 @njit
@@ -100,3 +93,23 @@ def _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate):  #
     for i in range(u.shape[0]):
         speed[i] = min(max(u[i, 0], -max_speed[i]), max_speed[i])
         turn_rate[i] = min(max(u[i, 1] / lookahead, -max_turn_rate[i]), max_turn_rate[i])
+
+
+@njit
+def command_saturation(speed, turn_rate, lookahead, max_speed, max_turn_rate, fraction):  # pragma: no cover
+    """(some look-ahead speed at its limit, some turn rate at its limit, the largest |turn rate| in rad/s).
+
+    Over (N,) unicycle commands: whether some robot's look-ahead point speed sqrt(v^2 + (l omega)^2) is at
+    `fraction` of its max_speed or above, whether some |omega| is at `fraction` of its max_turn_rate or
+    above, and the largest |omega| (0 for no robots): robotsim.applies.Validity's per-step check."""
+    speed_hit = turn_hit = False
+    largest = 0.0
+    for i in range(speed.shape[0]):
+        omega = abs(turn_rate[i])
+        if math.hypot(speed[i], lookahead * turn_rate[i]) >= fraction * max_speed[i]:
+            speed_hit = True
+        if omega >= fraction * max_turn_rate[i]:
+            turn_hit = True
+        if omega > largest:
+            largest = omega
+    return speed_hit, turn_hit, largest
