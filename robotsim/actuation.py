@@ -20,11 +20,15 @@ def point_to_unicycle(u: np.ndarray, lookahead: float, max_speed: np.ndarray,
     """(N, 2) body-frame look-ahead velocities -> forward speed v (m/s) and turn rate omega (rad/s), saturated
     to each robot's (N,) limits: v = clip(u_x, +-max_speed), omega = clip(u_y / lookahead, +-max_turn_rate).
 
-    One compiled pass (robotsim.kernels.unicycle_commands, the bits of np.minimum(np.maximum(...)) in numpy):
-    on the few robots of a small world the numpy version's half a dozen calls cost more than the arithmetic."""
-    return _kernels().unicycle_commands(np.ascontiguousarray(u, dtype=np.float64), float(lookahead),
-                                        np.ascontiguousarray(max_speed, dtype=np.float64),
-                                        np.ascontiguousarray(max_turn_rate, dtype=np.float64))
+    One compiled pass (robotsim.kernels.unicycle_commands, the bits of np.minimum(np.maximum(...)) in numpy)
+    into arrays made here (an array a kernel makes costs more to hand back than np.empty): on the few robots
+    of a small world the numpy version's half a dozen calls cost more than the arithmetic."""
+    n = len(u)
+    speed, turn_rate = np.empty(n), np.empty(n)
+    _kernels().unicycle_commands(np.ascontiguousarray(u, dtype=np.float64), float(lookahead),
+                                 np.ascontiguousarray(max_speed, dtype=np.float64),
+                                 np.ascontiguousarray(max_turn_rate, dtype=np.float64), speed, turn_rate)
+    return speed, turn_rate
 
 
 def unicycle_to_point(speed: np.ndarray, turn_rate: np.ndarray, lookahead: float) -> np.ndarray:

@@ -15,8 +15,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._lazy import kernels as _kernels
-
 if TYPE_CHECKING:
     from .state import StateView
 
@@ -42,18 +40,14 @@ class Validity:
     def update(self, sim: StateView) -> None:
         """Account for the step just taken (called after it, with its commands and filter activity)."""
         self.steps += 1
-        speed = turn = active = False
-        speed_command = sim.speed_command
-        if sim.count and len(speed_command) == sim.count:
-            # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or a term the law clipped
-            # (Law.saturated: the rendezvous law's edge terms at their caps); one compiled pass over the robots
-            at_limit, turn, turning = _kernels().command_saturation(
-                speed_command, sim.turn_command, float(sim.lookahead), sim.max_speed, sim.max_turn_rate, SATURATION)
-            speed = sim.law.saturated or at_limit
-            self.turn_per_step = max(self.turn_per_step, turning * sim.world.sim.control_dt)
-        if sim.safety_enabled and sim.safety_active_steps > self._active_steps:
-            active = True
-        self._active_steps = sim.safety_active_steps
+        # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or a term the law clipped
+        # (Law.saturated: the rendezvous law's edge terms at their caps)
+        at_limit, turn, turning = sim.command_saturation(SATURATION)
+        speed = sim.law.saturated or at_limit
+        self.turn_per_step = max(self.turn_per_step, turning * sim.world.sim.control_dt)
+        active_steps = sim.safety_active_steps
+        active = sim.safety_enabled and active_steps > self._active_steps
+        self._active_steps = active_steps
         if speed or turn or active:
             for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
                 if flag and name not in self.first:

@@ -199,8 +199,11 @@ class SafetyFilter:
         if not self._tightened(m):
             # one compiled pass: the half-planes grouped by robot, and the pairs' distances
             i, z, k, w, D, shares, wall_distance = self._barrier_inputs(m)
-            rows, normals, bounds, dist, touching = _kernels().barrier_constraints(
-                i, z, k, w, D, shares, wall_distance, float(self.gamma), 2 * self.lookahead, m.count)
+            pairs, total = len(i), len(i) + len(k)
+            rows, normals, bounds = np.empty(total, dtype=np.int64), np.empty((total, 2)), np.empty(total)
+            dist, touching = np.empty(pairs), np.empty(pairs, dtype=bool)
+            _kernels().barrier_constraints(i, z, k, w, D, shares, wall_distance, float(self.gamma), 2 * self.lookahead,
+                                           m.count, rows, normals, bounds, dist, touching)
             return rows, normals, bounds, D, dist, touching
         return self._robust_constraints(m)
 

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from ._lazy import kernels as _kernels
 from .geometry import hex_packing_radius, unit_complex
 from .laws import Group
 
@@ -411,6 +412,16 @@ class StateView:
         if cache.disagreement is None:
             cache.disagreement = self._source.law.quantity.disagreement(self.group())
         return cache.disagreement
+
+    def command_saturation(self, fraction: float) -> tuple[bool, bool, float]:
+        """Of the last commands: (some robot's look-ahead point speed sqrt(v^2 + (l omega)^2) at `fraction` of
+        its max_speed or above, some |turn rate| at `fraction` of its max_turn_rate or above, the largest
+        |turn rate| in rad/s); (False, False, 0) before any command or with no robots."""
+        robots = self._source.robots
+        if robots.count == 0 or len(robots.speed_command) != robots.count:
+            return False, False, 0.0
+        return _kernels().command_saturation(robots.speed_command, robots.turn_command, float(self._source.lookahead),
+                                             robots.max_speed, robots.max_turn_rate, fraction)
 
     def keep_disagreement(self, value: float) -> None:
         """The law's disagreement of this state as its condition found it (later readers take it from here)."""

@@ -264,8 +264,18 @@ def _barrier_numpy(i, z, k, w, distance, share, rho, gamma, reach):
     return rows[order], normals[order], bounds[order], dist, dist < distance + reach
 
 
-def test_barrier_constraints_are_numpys_rows_for_sorted_and_unsorted_pairs():
+def _barrier_constraints(i, z, k, w, distance, share, rho, gamma, reach, n):
+    """kernels.barrier_constraints into fresh outputs: (rows, normals, bounds, dist, touching)."""
     from robotsim.kernels import barrier_constraints
+
+    total = len(i) + len(k)
+    out = (np.empty(total, dtype=np.int64), np.empty((total, 2)), np.empty(total), np.empty(len(i)),
+           np.empty(len(i), dtype=bool))
+    barrier_constraints(i, z, k, w, distance, share, rho, gamma, reach, n, *out)
+    return out
+
+
+def test_barrier_constraints_are_numpys_rows_for_sorted_and_unsorted_pairs():
 
     rng = np.random.default_rng(12)
     n, pairs, walls = 80, 900, 60
@@ -277,7 +287,7 @@ def test_barrier_constraints_are_numpys_rows_for_sorted_and_unsorted_pairs():
     for share, rho in ((np.array([0.5]), np.array([0.12])), (rng.uniform(0, 1, pairs), rng.uniform(0.1, 0.2, walls))):
         for order in (np.arange(pairs), rng.permutation(pairs)):  # as sensed (by receiver), and any order
             one_share = share if len(share) == 1 else share[order]
-            got = barrier_constraints(i[order], z[order], k, w, distance[order], one_share, rho, 2.0, 0.3, n)
+            got = _barrier_constraints(i[order], z[order], k, w, distance[order], one_share, rho, 2.0, 0.3, n)
             want = _barrier_numpy(i[order], z[order], k, w, distance[order], one_share if len(share) > 1 else 0.5,
                                   rho if len(rho) > 1 else rho[0], 2.0, 0.3)
             for value, expected in zip(got, want):
@@ -288,8 +298,6 @@ def test_filter_gives_the_same_bits_whatever_the_order_of_the_robots_pair_runs()
     # the sensor hands the proximity pairs sorted by receiver (each robot's a run, found without a sort);
     # the same pairs with the robots' runs in another order (faulty sensing may) go through the counting
     # sort, and every command, count and escape memory must come out the same, the deadlock rule busy
-    from robotsim.kernels import barrier_constraints
-
     rng = np.random.default_rng(9)
     n = 200
     positions = rng.normal(0, 1.0, (n, 2))  # a dense cluster: robots 0.2 m wide, many touching
@@ -298,7 +306,7 @@ def test_filter_gives_the_same_bits_whatever_the_order_of_the_robots_pair_runs()
     receiver, sender = near.nonzero()
     z = d[receiver, sender]
     distance = np.full(len(receiver), 0.22)
-    rows, normals, bounds, dist, touching = barrier_constraints(
+    rows, normals, bounds, dist, touching = _barrier_constraints(
         receiver, z, np.zeros(0, dtype=np.int64), np.zeros((0, 2)), distance, np.array([0.5]), np.array([0.1]),
         2.0, 0.3, n)
     targets = -positions + rng.normal(0, 0.1, (n, 2))  # everyone wants the middle

@@ -75,21 +75,11 @@ def velocity_records(state, source, robot_rows, control_rows, angle_column, spin
 
 
 @njit
-def unicycle_commands(u, lookahead, max_speed, max_turn_rate):  # pragma: no cover - compiled
-    """(N,) forward speeds v (m/s) and (N,) turn rates (rad/s) of the (N, 2) point commands, clipped.
+def unicycle_commands(u, lookahead, max_speed, max_turn_rate, speed, turn_rate):  # pragma: no cover - compiled
+    """(N,) forward speeds v (m/s) and (N,) turn rates (rad/s) of the (N, 2) point commands, clipped, into outs.
 
-    robotsim.actuation.point_to_unicycle in one pass: (N,) v = u_x and (N,) omega = u_y / lookahead,
+    robotsim.actuation.point_to_unicycle in one pass: speed[i] = u_x and turn_rate[i] = u_y / lookahead,
     each clipped to +-its limit."""
-    n = u.shape[0]
-    speed = np.empty(n)
-    turn_rate = np.empty(n)
-    _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate)
-    return speed, turn_rate
-
-
-@njit
-def _unicycle_into(u, lookahead, max_speed, max_turn_rate, speed, turn_rate):  # pragma: no cover - compiled
-    """unicycle_commands' (N,) v (m/s) and omega (rad/s) written into speed and turn_rate."""
     for i in range(u.shape[0]):
         speed[i] = min(max(u[i, 0], -max_speed[i]), max_speed[i])
         turn_rate[i] = min(max(u[i, 1] / lookahead, -max_turn_rate[i]), max_turn_rate[i])

@@ -220,18 +220,21 @@ def filter_commands(u, targets, has_targets, max_speed, turn_box, rows, normals,
 
 
 @njit
-def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho, gamma, reach, n):
-    # pragma: no cover - compiled
-    """A step's barrier half-planes grouped by robot: (C,) rows, (C, 2) normals, (C,) bounds, (P,) |z|, touching.
+def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho, gamma, reach, n, rows, normals,
+                        bounds, dist, touching):  # pragma: no cover - compiled
+    """A step's barrier half-planes grouped by robot into (C,) rows, (C, 2) normals, (C,) bounds, (P,) |z|, touching.
 
-    The centre barriers of one step (robotsim.safety.SafetyFilter.constraints) as half-planes
-    z . u <= b grouped by robot: (C,) rows, (C, 2) normals, (C,) bounds, each robot's proximity pairs in
-    their order, then its walls in theirs (a stable sort of the rows); and per proximity pair (P,) its
-    centre distance |z| and whether it is touching, |z| < D + reach. distance (P,) is the pair's barrier
-    distance D; share (P,) or (1,) each robot's share of a pair's barrier; rho (K,) or (1,) the wall
-    distance. b = share gamma (|z|^2 - D^2) / 2 for robots, gamma (|w|^2 - rho^2) / 2 for walls."""
+    The centre barriers of one step (robotsim.safety.SafetyFilter.constraints) of n robots as half-planes
+    z . u <= b grouped by robot, into rows, normals and bounds (C = P + K: the pairs' and the walls'):
+    each robot's proximity pairs in their order, then its walls in theirs (a stable sort of the rows); and
+    per proximity pair (P,) its centre distance |z| into dist and whether it is touching, |z| < D + reach,
+    into touching. distance (P,) is the pair's barrier distance D; share (P,) or (1,) each robot's share of
+    a pair's barrier; rho (K,) or (1,) the wall distance. b = share gamma (|z|^2 - D^2) / 2 for robots,
+    gamma (|w|^2 - rho^2) / 2 for walls. The caller makes the outputs (cheaper than arrays made here)."""
     pairs = near_receiver.shape[0]
     walls = wall_receiver.shape[0]
+    if rows.shape[0] != pairs + walls or dist.shape[0] != pairs or touching.shape[0] != pairs:
+        raise ValueError("barrier_constraints: the outputs do not fit the pairs and walls")
     # each robot's walls (few, in wall order, not by robot) counted, and how many walls come before its rows
     wall_count = np.zeros(n, dtype=np.int64)
     for q in range(walls):
@@ -241,12 +244,6 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
     for i in range(n):
         wall_before[i] = before
         before += wall_count[i]
-    total = pairs + walls
-    rows = np.empty(total, dtype=np.int64)
-    normals = np.empty((total, 2))
-    bounds = np.empty(total)
-    dist = np.empty(pairs)
-    touching = np.empty(pairs, dtype=np.bool_)
     one_share = share.shape[0] == 1
     # One pass over the pairs, as the sensor hands them, sorted by receiver: a pair's row is then its number
     # plus the walls of the robots before its own (no count through memory, and no pass just to group them).
@@ -306,7 +303,6 @@ def barrier_constraints(near_receiver, z, wall_receiver, w, distance, share, rho
         normals[row, 0] = wx
         normals[row, 1] = wy
         bounds[row] = gamma * (wx * wx + wy * wy - r * r) / 2.0
-    return rows, normals, bounds, dist, touching
 
 
 @njit
