@@ -179,6 +179,47 @@ def test_unicycle_commands_clip_as_numpy_clips_nans_included():
             np.testing.assert_array_equal(got, expected)  # nans where numpy has them (a zero's sign may differ)
 
 
+def test_the_theorys_saturation_check_is_numpys_on_the_last_commands():
+    """StateView.command_saturation: some look-ahead speed sqrt(v^2 + (l omega)^2) at the fraction of its
+    limit, some |omega| at the fraction of its limit, and the largest |omega|, as numpy finds them."""
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "crowd_rendezvous.toml"), record=False)
+    assert sim.view.command_saturation(0.5) == (False, False, 0.0)  # no command yet: zeros
+    seen = set()
+    for _ in range(60):
+        sim.step()
+        v, omega = np.array(sim.speed_command), np.array(sim.turn_command)
+        for fraction in (0.3, 0.9, 1.0 - 1e-6):
+            got = sim.view.command_saturation(fraction)
+            want = (bool(np.any(np.hypot(v, sim.lookahead * omega) >= fraction * sim.max_speed)),
+                    bool(np.any(np.abs(omega) >= fraction * sim.max_turn_rate)), float(np.abs(omega).max()))
+            assert got == want
+            seen.add(got[:2])
+    assert len(seen) > 1  # the check said yes and no
+
+
+def test_the_views_observers_read_follow_every_step_and_edit():
+    """The read-only views are made once per state (StepCache) and never outlive it: after a step they
+    show its poses and commands, after an edit the new robot's rows; none can be written through."""
+    sim = robotsim.Simulation(robotsim.load_world(WORLDS / "crowd_rendezvous.toml"), record=False)
+    view = sim.view
+    for _ in range(3):
+        sim.step()
+        assert view.speed_command is view.speed_command  # one view per state
+        np.testing.assert_array_equal(view.speed_command, sim.robots.speed_command)
+        np.testing.assert_array_equal(view.turn_command, sim.robots.turn_command)
+        np.testing.assert_array_equal(view.poses, sim.robots.poses)
+        np.testing.assert_array_equal(view.velocities, sim.robots.velocities)
+    count = sim.count
+    sim.add_robot((0.0, 0.0))
+    for name in ("radius", "max_speed", "max_turn_rate", "leader_mask", "ids", "poses"):
+        assert len(getattr(view, name)) == count + 1, name
+    sim.remove_robot(0)
+    assert len(view.ids) == count and view.ids[0] == 1
+    for name in ("poses", "radius", "speed_command", "ids"):
+        with pytest.raises(ValueError):
+            getattr(view, name)[0] = 0
+
+
 def test_the_physics_read_is_each_robots_body_across_population_changes():
     """After robots leave and join (pymunk's rows move), poses[k] is robot k's body: a robot teleported
     reads back where it was put, with its heading wrapped to (-pi, pi]."""
