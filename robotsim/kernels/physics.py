@@ -96,7 +96,8 @@ def command_saturation(speed, turn_rate, lookahead, max_speed, max_turn_rate, fr
     largest = 0.0
     for i in range(speed.shape[0]):
         omega = abs(turn_rate[i])
-        if math.hypot(speed[i], lookahead * turn_rate[i]) >= fraction * max_speed[i]:
+        v, w, limit = speed[i], lookahead * omega, fraction * max_speed[i]
+        if v * v + w * w >= limit * limit:  # limits are >= 0: the squares compare as the norms do
             speed_hit = True
         if omega >= fraction * max_turn_rate[i]:
             turn_hit = True
