@@ -140,8 +140,9 @@ class Simulation(Readout):
                              pair_radii=(self.contact_reach,))
 
     def _keep_odometry_anchor(self) -> None:
-        """Odometry counts from here: a copy of the current poses and their compass."""
-        self._odometry_anchor = (self.robots.poses.copy(), self.robots.compass().copy())
+        """Odometry counts from here: the current poses and their compass (the arrays themselves: the table
+        replaces them on every change and never writes into them, RobotState.set_motion)."""
+        self._odometry_anchor = (self.robots.poses, self.robots.compass())
 
     def measure(self) -> Measurements:
         """Measurements for the current state (what every robot senses now)."""

@@ -92,7 +92,10 @@ class RobotState:
         return len(self.radius)
 
     def set_motion(self, poses: np.ndarray, velocities: np.ndarray) -> None:
-        """The robots' poses and velocities now (a physics read); what was derived from the last ones goes."""
+        """The robots' poses and velocities now (a physics read); what was derived from the last ones goes.
+
+        The arrays are replaced here and never written into (nor is the compass, remade on demand), so a
+        reference to them is a snapshot of this state (the odometry's anchor keeps one)."""
         self.poses, self.velocities = poses, velocities
         self.cache.moved()
 
