@@ -50,7 +50,10 @@ def nonzero_modes(eigenvalues: np.ndarray | None) -> np.ndarray:
     eig = np.asarray(eigenvalues, dtype=complex)
     eig = eig[np.abs(eig) > ZERO]
     eig = np.where(eig.imag < 0, eig.conj(), eig)
-    return np.unique(np.round(eig, 12))
+    # sorted and deduplicated as np.unique does, which for complex input imports numpy.ma (a tenth of
+    # numpy's own import time, in `robotsim check`)
+    modes = np.sort(np.round(eig, 12))
+    return modes[np.concatenate(([True], modes[1:] != modes[:-1]))] if modes.size else modes
 
 
 def continuous_delay_margin(eigenvalues: np.ndarray | None, gain: float) -> Margin | None:

@@ -75,3 +75,15 @@ def test_the_command_line_runs_blas_on_one_thread_unless_told_otherwise():
                               env=run_env)
         assert done.returncode == 0, done.stderr
         assert done.stdout.split()[-1] == expected
+
+
+def test_check_imports_neither_numpy_ma_nor_the_error_wording_modules():
+    # numpy.ma is a tenth of numpy's import time (np.unique of complex values imports it); traceback and
+    # sysconfig serve only the wording of a law's error
+    code = ("import sys\nfrom robotsim.cli import main\nstatus = main(sys.argv[1:])\n"
+            "print(status, sorted({'numpy.ma', 'traceback', 'sysconfig'} & set(sys.modules)))")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), SDL_VIDEODRIVER="dummy")
+    done = subprocess.run([sys.executable, "-c", code, "check", "worlds/paper_fig9_rendezvous.toml",
+                           "worlds/future_delay.toml"], capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "0 []"

@@ -18,9 +18,8 @@ import importlib
 import importlib.util
 import os
 import sys
-import sysconfig
-import traceback
 from collections.abc import Callable
+from functools import cache
 from typing import TypeVar, overload
 
 from ..errors import ConfigError
@@ -45,22 +44,33 @@ class LawError(ConfigError):
 
 
 _PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # robotsim/
-_LIBRARIES = tuple({os.path.abspath(path) + os.sep for key in ("stdlib", "platstdlib", "purelib", "platlib")
-                    if (path := sysconfig.get_paths().get(key))})
+
+
+@cache
+def _libraries() -> tuple[str, ...]:
+    """The standard library's and installed libraries' folders (asked when an error is worded, so that
+    validating a world does not import sysconfig)."""
+    import sysconfig
+
+    return tuple({os.path.abspath(path) + os.sep for key in ("stdlib", "platstdlib", "purelib", "platlib")
+                  if (path := sysconfig.get_paths().get(key))})
 
 
 def user_frame(exc: BaseException, law: type | None = None) -> str:
     """`FILE:LINE in FUNCTION` of the deepest frame of `exc`'s traceback in the user's code (not robotsim's,
     the standard library's or an installed library's, except the file `law` is defined in); "" if none."""
+    import traceback  # only when an error is worded (validating a world does not need it)
+
     own = None
     if law is not None:
         module = sys.modules.get(law.__module__)
         own = os.path.abspath(getattr(module, "__file__", "") or "") or None
+    skipped = (_PACKAGE + os.sep, *_libraries())  # robotsim's own frames and libraries' are not the user's
     for frame in reversed(traceback.extract_tb(exc.__traceback__)):
         if frame.filename.startswith("<"):  # the import system's and generated code (a dataclass's __setattr__)
             continue
         path = os.path.abspath(frame.filename)
-        if path != own and (path.startswith(_PACKAGE + os.sep) or path.startswith(_LIBRARIES)):
+        if path != own and path.startswith(skipped):
             continue
         shown = os.path.relpath(path) if not os.path.relpath(path).startswith("..") else path
         return f"{shown}:{frame.lineno} in {frame.name}"
