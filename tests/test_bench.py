@@ -183,3 +183,21 @@ def test_bench_compares_two_builds_pair_by_pair(tmp_path, capsys):
     assert rows["start-up, check: wall s"].endswith("| 1 (1-2) |")  # the median of the ratios, not of the runs
     assert not any(name.startswith("N = 1000 packed") for name in rows)  # a figure one run lacks is left out
     assert bench.main(["--compare", paths[0], str(tmp_path / "new-0.json")]) == 2  # pairs need both sides
+
+
+def test_two_builds_stepped_in_turn_give_every_stages_ratio():
+    """tools/alternate.py with this checkout as both builds: a row per figure (total and each stage), spread
+    and packed, each with both builds' medians and the blocks' new / base ratio and spread."""
+    env = dict(os.environ, SDL_VIDEODRIVER="dummy", PYTHONPATH=str(ROOT))
+    done = subprocess.run([sys.executable, str(ROOT / "tools" / "alternate.py"), str(ROOT), "--robots", "4",
+                           "--packed", "5", "--packed-after", "0.05", "--blocks", "2", "--block-steps", "2"],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    rows = [line.split("|")[1:-1] for line in done.stdout.splitlines() if line.startswith(("| 4 |", "| 5 packed"))]
+    figures = ["total", "sense", "control", "safety", "actuate", "physics", "record"]
+    assert [row[1].strip() for row in rows] == figures * 2
+    for row in rows:
+        base, new, ratio = (float(row[k]) for k in (2, 3, 4))
+        assert base > 0 and new > 0 and ratio > 0
+        low, high = (float(x) for x in row[6].split("-"))
+        assert low <= ratio <= high
