@@ -36,6 +36,7 @@ class Validity:
         self._active_steps = view.safety_active_steps  # the filter's running count, to tell this step's
         self.graph_changed = False
         self.turn_per_step = 0.0  # rad, the most any robot turned under one held command (|omega| control_dt)
+        self.control_dt = view.world.sim.control_dt  # s (fixed by the world)
 
     def update(self, sim: StateView) -> None:
         """Account for the step just taken (called after it, with its commands and filter activity)."""
@@ -44,14 +45,14 @@ class Validity:
         # (Law.saturated: the rendezvous law's edge terms at their caps)
         at_limit, turn, turning = sim.command_saturation(SATURATION)
         speed = sim.law.saturated or at_limit
-        self.turn_per_step = max(self.turn_per_step, turning * sim.world.sim.control_dt)
+        self.turn_per_step = max(self.turn_per_step, turning * self.control_dt)
         active_steps = sim.safety_active_steps
         active = sim.safety_enabled and active_steps > self._active_steps
         self._active_steps = active_steps
         if speed or turn or active:
             for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
                 if flag and name not in self.first:
-                    self.first[name] = sim.time - sim.world.sim.control_dt  # the step's start
+                    self.first[name] = sim.time - self.control_dt  # the step's start
             self.speed_steps += speed
             self.turn_steps += turn
             self.filter_steps += active

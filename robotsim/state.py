@@ -406,8 +406,12 @@ class StateView:
 
     def group(self) -> Group:
         """The robots as the law's observer side sees them now."""
-        return Group(self.poses, self.velocities, self.radius, self.max_speed, self.lookahead,
-                     self.cluster_radius(), self.theory.get("predicted_noise_disagreement"), self.compass)
+        source = self._source
+        robots = source.robots
+        view = robots.cache.view
+        return Group(view(robots, "poses"), view(robots, "velocities"), view(robots, "radius"),
+                     view(robots, "max_speed"), source.lookahead, self.cluster_radius(),
+                     source.theory.get("predicted_noise_disagreement"), robots.compass())
 
     def disagreement(self) -> float:
         """The law's disagreement now (its unit: m or rad), once per state."""
