@@ -16,7 +16,9 @@ if TYPE_CHECKING:
     from .metrics import Clearance, Metrics
     from .physics import Physics
     from .recorder import Recorder
+    from .sensing import Sensor
     from .state import RobotState, StateView
+    from .vision import Sight
 
 __all__ = ["Readout"]
 
@@ -31,6 +33,7 @@ class Readout:
     clearance: Clearance
     recorder: Recorder | None
     metrics: Metrics
+    sensor: Sensor
 
     @property
     def count(self) -> int:
@@ -69,6 +72,21 @@ class Readout:
     def ids(self) -> np.ndarray:
         """(N,) each robot's id, kept when others are removed (read-only)."""
         return self.view.ids
+
+    @property
+    def fov(self) -> np.ndarray:
+        """(N,) rad, each robot's camera opening (read-only)."""
+        return self.view.fov
+
+    @property
+    def camera_range(self) -> np.ndarray:
+        """(N,) m, each robot's camera range (read-only)."""
+        return self.view.camera_range
+
+    @property
+    def sight(self) -> Sight:
+        """The edges the cameras measured in the last step, and those a body hid (robotsim.vision.Sight)."""
+        return self.sensor.sight
 
     @property
     def speed_command(self) -> np.ndarray:

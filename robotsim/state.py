@@ -280,6 +280,18 @@ class StateView:
         return robots.cache.view(robots, "radius")
 
     @property
+    def fov(self) -> np.ndarray:
+        """(N,) rad, each robot's camera opening (2 pi: all round)."""
+        robots = self._source.robots
+        return robots.cache.view(robots, "fov")
+
+    @property
+    def camera_range(self) -> np.ndarray:
+        """(N,) m, each robot's camera range."""
+        robots = self._source.robots
+        return robots.cache.view(robots, "camera_range")
+
+    @property
     def max_speed(self) -> np.ndarray:
         robots = self._source.robots
         return robots.cache.view(robots, "max_speed")
