@@ -18,11 +18,12 @@ from typing import Any
 import numpy as np
 
 from .actuation import point_to_unicycle
-from .faults import ProximityFaults, faulty_proximity
+from .channel import CameraChannel
+from .faults import CameraProximity, ProximityFaults, faulty_proximity
 from .geometry import rotate, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .laws import Group, checked_step, make_law
-from .live import new_robot_row
+from .live import new_robot_row, template_robot
 from .metrics import Clearance, Metrics, Summary, contact_reach
 from .physics import Physics
 from .readout import Readout
@@ -77,14 +78,18 @@ class Simulation(Readout):
         arena = world.arena
         self.delay_steps, self.period_steps = delay_steps(world), period_steps(world)
         self._substeps = world.sim.substeps  # physics steps per control step (fixed by the world)
+        sensing_rng = np.random.Generator(np.random.PCG64(sensing_seed))
         self.sensor = Sensor(
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
-            obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
+            obstacles=arena.obstacles, rng=sensing_rng,
             delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps,
-            cameras=world.per_robot_camera)
-        # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
-        self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
+            cameras=world.per_robot_camera,
+            channel=CameraChannel.of(sensing_rng, world.robots.channel, world.robots.camera_range, world.robots.fov))
+        # the collision channel's faults ([safety.ring], or [sensing]'s with faults = "all": robotsim.faults)
+        self.proximity_faults = ProximityFaults(world) if faulty_proximity(world) else None
+        # `[safety] sensor = "camera"`: the filter senses only the robots the cameras see (robotsim.faults)
+        self.safety_camera = CameraProximity(world, self.robots) if world.safety.sensor == "camera" else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
         self.robots.parts = [part for part in (self.sensor, self.proximity_faults, self.safety) if part is not None]
         self.safety_enabled = world.safety.enabled
@@ -165,7 +170,9 @@ class Simulation(Readout):
             line_of_sight=robots.line_of_sight, camera_range=robots.camera_range)
         if self.proximity_faults is not None:
             measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self.search,
-                                                   self.sensor)
+                                                   self.sensor, self.safety_camera)
+        elif self.safety_camera is not None:
+            measured = self.safety_camera.apply(measured, poses[:, :2], compass, self.search, self.safety_range)
         return measured
 
     def _candidate_pairs(self) -> np.ndarray:
@@ -356,6 +363,8 @@ class Simulation(Readout):
         row, nearest = new_robot_row(self.robots, position)
         poses_before = self.robots.poses.copy()
         index = self.physics.add_robot(position, float(heading), float(row["radius"]), float(row["mass"]))
+        if self.sensor.channel is not None:  # its camera's errors and loss are its template's too
+            self.sensor.channel.robot_added(template_robot(self.robots, position))
         self.robots.add(**row)
         if self.static_topology is not None:
             self.static_topology = with_robot(self.static_topology, nearest)
@@ -368,6 +377,8 @@ class Simulation(Readout):
         if not 0 <= index < self.count:
             raise IndexError(f"no robot {index} (there are {self.count})")
         self.physics.remove_robot(index)
+        if self.sensor.channel is not None:
+            self.sensor.channel.robot_removed(index)
         self.robots.remove(index)
         if self.static_topology is not None:
             self.static_topology = without_robot(self.static_topology, index)
