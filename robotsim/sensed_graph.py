@@ -13,15 +13,18 @@ accounts for the graph of that step: whether it has a directed spanning tree, it
 (equal by construction: every edge has one receiver and one sender, so both are edges / robots), the share of
 robots that measured no one and of robots no one measured. Other steps cost nothing. A sampled step whose edge
 set is the last sample's (a fixed graph, or a proximity graph between switches) reuses its numbers after one
-O(E) comparison; only a changed edge set is analysed again, in O(N + E) with scipy.sparse.csgraph (0.3 to 0.8 ms
-at N = 1000 and about 5 ms at N = 10000, so a tenth of that per step on a graph that changes at every sample:
-3 % of swarm_1000's step on a loaded machine; swarm_10000 records every 50th step, so 0.1 %). The graph
+O(E) comparison (none for the very arrays of a fixed graph); a changed edge set in which some robot was
+measured by every other has a spanning tree at once (that robot is a root); only other changed edge sets are
+analysed, in O(N + E) with scipy.sparse.csgraph (0.3 to 0.8 ms at N = 1000 and about 5 ms at N = 10000, so a
+tenth of that per step on a graph that changes at every sample: 3 % of swarm_1000's step on a loaded machine;
+swarm_10000 records every 50th step, so 0.1 %). The graph
 at the start and at the run's last step is kept in full: counts, roots, and the edge list while the world has
 at most LIST_LIMIT robots.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,41 +79,49 @@ def has_spanning_tree(count: int, receiver: np.ndarray, sender: np.ndarray) -> b
 
 @dataclass(frozen=True)
 class GraphAt:
-    """The measured graph of one control step, analysed."""
+    """The measured graph of one control step, analysed. `spanning_tree` is known at once when some robot was
+    measured by every other (it reaches each along one edge: a root); `roots` is worked out on first use."""
 
     step: int
     robots: int
     receiver: np.ndarray  # (E,) int
     sender: np.ndarray  # (E,) int
-    roots: np.ndarray  # robots that reach every robot; empty: no directed spanning tree
     blind: int  # robots that measured no one (in-degree 0)
     unseen: int  # robots no one measured (out-degree 0)
+    spanning_tree: bool  # some robot reaches every robot along sender -> receiver edges
 
     @classmethod
     def of(cls, step: int, count: int, receiver: np.ndarray, sender: np.ndarray) -> GraphAt:
         receiver = np.asarray(receiver, dtype=np.int64)
         sender = np.asarray(sender, dtype=np.int64)
         in_degree = np.bincount(receiver, minlength=count)
+        out_degree = np.bincount(sender, minlength=count)
         blind = count - int(np.count_nonzero(in_degree))
-        unseen = count - int(np.count_nonzero(np.bincount(sender, minlength=count)))
+        unseen = count - int(np.count_nonzero(out_degree))
+        if count and _measured_by_all(count, receiver, sender, out_degree):
+            return cls(step, count, receiver, sender, blind, unseen, True)
         roots = spanning_tree_roots(count, receiver, sender, in_degree)
-        return cls(step, count, receiver, sender, roots, blind, unseen)
+        return cls(step, count, receiver, sender, blind, unseen, roots.size > 0)
+
+    @functools.cached_property
+    def roots(self) -> np.ndarray:
+        """The robots that reach every robot (sorted); empty: no directed spanning tree."""
+        return spanning_tree_roots(self.robots, self.receiver, self.sender)
 
     @property
     def edges(self) -> int:
         return int(self.receiver.size)
 
-    @property
-    def spanning_tree(self) -> bool:
-        return self.roots.size > 0
-
     def same_edges(self, count: int, receiver: np.ndarray, sender: np.ndarray) -> bool:
         """Whether (count, receiver, sender) is this graph's edge set. The sensor keeps one order for one edge
-        set (sorted by receiver, then sender), so equal arrays are the quick answer; arrays of the same size
-        that differ are compared as sets."""
+        set (sorted by receiver, then sender), so the same arrays (a fixed graph: the sensor passes its
+        topology's own) or equal ones are the quick answer; arrays of the same size that differ are compared
+        as sets."""
         if count != self.robots or receiver.size != self.receiver.size:
             return False
-        if np.array_equal(receiver, self.receiver) and np.array_equal(sender, self.sender):
+        if receiver is self.receiver and sender is self.sender:
+            return True
+        if bool((receiver == self.receiver).all()) and bool((sender == self.sender).all()):
             return True
         mine = np.sort(self.receiver * count + self.sender)
         return bool(np.array_equal(mine, np.sort(np.asarray(receiver, dtype=np.int64) * count + sender)))
@@ -239,5 +250,16 @@ def graph_line(measured: dict[str, Any]) -> str | None:
     return text + f", {start.get('edges', 0)} edges at the start, {end.get('edges', 0)} at the end ({how})"
 
 
+def _measured_by_all(count: int, receiver: np.ndarray, sender: np.ndarray, out_degree: np.ndarray) -> bool:
+    """Whether the robot of most out-edges was measured by every other robot: it is then a root (one edge to
+    each), which settles the spanning tree without the components."""
+    hub = int(out_degree.argmax())
+    if out_degree[hub] < count - 1:
+        return False
+    reached = np.bincount(receiver[sender == hub], minlength=count) > 0
+    reached[hub] = True
+    return bool(reached.all())
+
+
 def _fields(graph: GraphAt) -> tuple[Any, ...]:
-    return graph.robots, graph.receiver, graph.sender, graph.roots, graph.blind, graph.unseen
+    return graph.robots, graph.receiver, graph.sender, graph.blind, graph.unseen, graph.spanning_tree

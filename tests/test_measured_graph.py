@@ -62,6 +62,25 @@ def test_spanning_tree_roots_agree_with_brute_force_on_small_graphs(graph):
     assert spanning_tree_roots(count, receiver[order], sender[order]).tolist() == roots.tolist()
 
 
+def test_graph_at_agrees_with_brute_force_with_and_without_a_robot_everyone_measured():
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        count = int(rng.integers(0, 8))
+        pairs = [(r, s) for r in range(count) for s in range(count) if r != s]
+        chosen = [pairs[k] for k in np.flatnonzero(rng.random(len(pairs)) < rng.random())]
+        receiver = np.array([r for r, _ in chosen], dtype=np.int64)
+        sender = np.array([s for _, s in chosen], dtype=np.int64)
+        hub = int(rng.integers(0, max(count, 1)))
+        # the same graph plus every other robot measuring the hub (the sensor's edges are distinct)
+        others = np.array([i for i in range(count) if i != hub and (i, hub) not in chosen], dtype=np.int64)
+        starred = (np.concatenate((receiver, others)), np.concatenate((sender, np.full(others.size, hub))))
+        for r, s in ((receiver, sender), starred):
+            analysed = GraphAt.of(0, count, r, s)
+            roots = brute_roots(count, r, s)
+            assert analysed.spanning_tree == bool(roots)
+            assert analysed.roots.tolist() == roots
+
+
 def test_information_flows_from_sender_to_receiver():
     # 1 measures 0 and 2 measures 1: 0's position reaches everyone, so 0 is the only root
     receiver, sender = np.array([1, 2]), np.array([0, 1])
