@@ -7,6 +7,7 @@ import json
 import os
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
@@ -19,7 +20,10 @@ from .interrupts import guarded
 from .progress import Progress
 
 if TYPE_CHECKING:
-    pass
+    from .simulation import Result
+    from .state import Observer
+    from .video import VideoWriter
+    from .world import World
 
 __all__ = ["main", "UsageError"]
 
@@ -79,48 +83,15 @@ def info(message: str) -> None:
 @together()  # the video, summary, log and figure of a run: all of them or, if it fails or is interrupted, none
 def cmd_run(args: argparse.Namespace) -> int:
     world = load(args.world, overrides=parse_sets(args.set), overrides_from="--set")
-    out_dir = Path("out")
-    video = None if args.no_video else check_output_path(
-        Path(args.output) if args.output else out_dir / f"{world.stem}.mp4", "-o", (".mp4",))
-    summary_path = check_output_path(
-        Path(args.summary) if args.summary else out_dir / f"{world.stem}.json", "--summary", (".json",))
-    from .logs import SUFFIXES as LOG_SUFFIXES
-    from .plots import SUFFIXES as PLOT_SUFFIXES
-
-    plot_path = check_output_path(Path(args.plot), "--plot", PLOT_SUFFIXES) if args.plot else None
-    log_path = check_output_path(Path(args.log), "--log", LOG_SUFFIXES) if args.log else None
-    report_path = check_output_path(Path(args.report), "--report", (".html", ".htm")) if args.report else None
+    outputs = _RunOutputs.checked(args, world)
     from .advice import world_warnings
     from .simulation import Simulation
 
     for warning in world_warnings(world):  # real hazards: printed even with --quiet
         info(f"{world.source}: {warning}")
-    progress = None if args.quiet else Progress(world.stem, step_seconds=world.sim.control_dt)
-    if progress is not None:
-        from .kernels import compile_notice
-
-        notice = compile_notice()  # the first run after an install compiles for a while: say so at once
-        if notice is not None:
-            info(notice)
-            progress.waiting("compiling the kernels (once per install)")
+    progress = None if args.quiet else _run_progress(world)
     sim = Simulation(world)
-    observers = []
-    writer = None
-    if video is not None:
-        from .video import VideoWriter, even_size
-
-        width, height = even_size(world.render.width, world.render.height)
-        if (width, height) != (world.render.width, world.render.height):
-            info(f"note: video size {world.render.width}x{world.render.height} rounded to {width}x{height} "
-                 f"(H.264 needs multiples of 16)")
-        from .render import headless
-
-        headless()  # frames are drawn off-screen: no display, no audio, no pygame banner on stdout
-        from .scene import make_renderer, video_observer
-
-        renderer = make_renderer(world, width, height)
-        writer = VideoWriter(video, width, height, world.render.fps)
-        observers.append(video_observer(writer, renderer, world))
+    writer, observers = (None, []) if outputs.video is None else _video(world, outputs.video)
     try:
         result = sim.run(observers=observers, progress=progress)
         if writer is not None:
@@ -132,38 +103,102 @@ def cmd_run(args: argparse.Namespace) -> int:
             writer.abort()
         raise
     summary = result.summary.to_dict()
-    write_json_atomic(summary_path, summary)
+    write_json_atomic(outputs.summary, summary)
+    extra = _write_run_extras(args, world, result, summary, outputs)
+    if not args.quiet:
+        met = summary.get("convergence_time")
+        state = f"converged at t = {met:g} s" if summary["converged"] and met is not None else "not converged"
+        where = "" if outputs.video is None else f"{outputs.video}, "
+        info(f"{world.name}: {state} (ran {summary['sim_time']:g} s), {_measured_line(summary)}, "
+             f"contacts {summary['robot_contacts']} -> {where}{outputs.summary}{extra}")
+        info(f"  {summary['convergence']}")
+    return 0
+
+
+@dataclass(frozen=True)
+class _RunOutputs:
+    """The files `robotsim run` writes, each checked writable before any work starts (None: not asked for)."""
+
+    video: Path | None
+    summary: Path
+    plot: Path | None
+    log: Path | None
+    report: Path | None
+
+    @classmethod
+    def checked(cls, args: argparse.Namespace, world: World) -> _RunOutputs:
+        from .logs import SUFFIXES as LOG_SUFFIXES
+        from .plots import SUFFIXES as PLOT_SUFFIXES
+
+        out_dir = Path("out")
+        video = None if args.no_video else check_output_path(
+            Path(args.output) if args.output else out_dir / f"{world.stem}.mp4", "-o", (".mp4",))
+        summary = check_output_path(
+            Path(args.summary) if args.summary else out_dir / f"{world.stem}.json", "--summary", (".json",))
+        plot = check_output_path(Path(args.plot), "--plot", PLOT_SUFFIXES) if args.plot else None
+        log = check_output_path(Path(args.log), "--log", LOG_SUFFIXES) if args.log else None
+        report = check_output_path(Path(args.report), "--report", (".html", ".htm")) if args.report else None
+        return cls(video, summary, plot, log, report)
+
+
+def _run_progress(world: World) -> Progress:
+    """The run's progress display; on the first run after an install it first says that the kernels compile."""
+    progress = Progress(world.stem, step_seconds=world.sim.control_dt)
+    from .kernels import compile_notice
+
+    notice = compile_notice()  # the first run after an install compiles for a while: say so at once
+    if notice is not None:
+        info(notice)
+        progress.waiting("compiling the kernels (once per install)")
+    return progress
+
+
+def _video(world: World, video: Path) -> tuple[VideoWriter, list[Observer]]:
+    """The video writer of a run and the observer that draws each frame into it (off-screen)."""
+    from .video import VideoWriter, even_size
+
+    width, height = even_size(world.render.width, world.render.height)
+    if (width, height) != (world.render.width, world.render.height):
+        info(f"note: video size {world.render.width}x{world.render.height} rounded to {width}x{height} "
+             f"(H.264 needs multiples of 16)")
+    from .render import headless
+
+    headless()  # frames are drawn off-screen: no display, no audio, no pygame banner on stdout
+    from .scene import make_renderer, video_observer
+
+    renderer = make_renderer(world, width, height)
+    writer = VideoWriter(video, width, height, world.render.fps)
+    return writer, [video_observer(writer, renderer, world)]
+
+
+def _write_run_extras(args: argparse.Namespace, world: World, result: Result, summary: dict,
+                      outputs: _RunOutputs) -> str:
+    """The log, figure and report a run was asked for; returns their paths as text for the closing line."""
     extra = ""
-    if plot_path is not None or log_path is not None:
+    if outputs.plot is not None or outputs.log is not None:
         from . import logs
 
         if result.recorder is None:  # Simulation(world) records unless told not to
             raise RuntimeError("the run kept no record to log or plot")
         arrays = result.recorder.arrays()
-        if log_path is not None:
-            logs.save(log_path, arrays, world, summary)
-            extra += f", {log_path}"
-        if plot_path is not None:
+        if outputs.log is not None:
+            logs.save(outputs.log, arrays, world, summary)
+            extra += f", {outputs.log}"
+        if outputs.plot is not None:
             from .plots import save_figure
 
-            save_figure(logs.RunLog(arrays, logs.world_dict(world), summary), plot_path)
-            extra += f", {plot_path}"
-    if report_path is not None:
+            save_figure(logs.RunLog(arrays, logs.world_dict(world), summary), outputs.plot)
+            extra += f", {outputs.plot}"
+    if outputs.report is not None:
         from .report import write_report
 
+        video = outputs.video
         command = ["robotsim", "run", str(args.world)] + [f"--set={s}" for s in args.set or ()] \
             + ([] if video is None else ["-o", str(video)]) + (["--no-video"] if video is None else []) \
-            + ["--report", str(report_path)]
-        write_report(report_path, world, result, video=video, command=command)
-        extra += f", {report_path}"
-    if not args.quiet:
-        met = summary.get("convergence_time")
-        state = f"converged at t = {met:g} s" if summary["converged"] and met is not None else "not converged"
-        where = "" if video is None else f"{video}, "
-        info(f"{world.name}: {state} (ran {summary['sim_time']:g} s), {_measured_line(summary)}, "
-             f"contacts {summary['robot_contacts']} -> {where}{summary_path}{extra}")
-        info(f"  {summary['convergence']}")
-    return 0
+            + ["--report", str(outputs.report)]
+        write_report(outputs.report, world, result, video=video, command=command)
+        extra += f", {outputs.report}"
+    return extra
 
 
 def _measured_line(summary: dict) -> str:

@@ -325,39 +325,17 @@ def fiedler_vector(topology: Topology) -> np.ndarray | None:
 
 def analyze_world(world: World) -> dict:
     """Everything `robotsim analyze` reports, JSON-able: the graph at t = 0, predictions, bounds, warnings."""
-    from .graph import components, proximity_topology, static_topology
-    from .sensing import NeighbourSearch
-
     robots = world.robots
-    topology = static_topology(world.graph, robots.count, world.seed)
-    if topology is None:  # proximity graph: the one at t = 0
-        if world.graph.radius is None:  # config.load sets it for proximity graphs
-            raise ValueError(f"{world.source}: graph.radius: a proximity graph needs one")
-        topology = proximity_topology(robots.count, NeighbourSearch(robots.positions).pairs(world.graph.radius))
+    topology = _topology_at_start(world)
     report = analyze(topology)
-    lap = laplacian(topology, dense=False)
     law = make_law(world)
     gain = declared_gain(law)
     b = bounds(report, gain)
-    poses = np.column_stack((robots.positions, robots.headings)) if robots.count else np.zeros((0, 3))
-    group = Group(poses=poses, velocities=np.zeros_like(poses), radius=robots.radius, max_speed=robots.max_speed,
-                  lookahead=world.lookahead, cluster_radius=0.0)
-    values = law.quantity.driven(group)
-    if law.quantity.unit == "rad" and len(values):  # unwrapped around their circular mean
-        reference = circular_mean(values)
-        values = reference + np.asarray(wrap_angle(values - reference)).reshape(-1)
-    name = f"{law.quantity.name} ({law.quantity.unit})"
+    values = _driven_at_start(world, law)
     predicted = report.predicted(values) if gain is not None else None
     d_steps, p_steps = delay_steps(world), period_steps(world)
-    # without a spanning tree there is no one consensus to converge to: no rate
-    spectrum = report.spectrum if report.has_spanning_tree else None
-    rate = predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps,
-                          latency=loop_latency(world))
     margins = world_margins(report, gain, world, d_steps, p_steps, topology)
-    if robot_delays(world) is not None:
-        rate = None  # the discrete model has one delay; per-robot delays get their margin only
-    fiedler = fiedler_vector(topology)
-    groups = components(topology, "weak")
+    rate = _analyze_rate(world, report, gain, d_steps, p_steps)
     warnings = _warnings(world, law, report, margins, rate, d_steps, p_steps)
     c = world.controller
     out = {
@@ -371,20 +349,8 @@ def analyze_world(world: World) -> dict:
         "law": law.name,
         "law_doc": law.doc(),
         "gain": gain,
-        "laplacian": np.round(lap.toarray(), 9).tolist() if robots.count <= DENSE_LIMIT else None,
-        "eigenvalues": report.as_dict()["laplacian_eigenvalues"],
-        "algebraic_connectivity": report.algebraic_connectivity,
-        "lambda_max": b.lambda_max,
-        "fiedler_vector": None if fiedler is None else (np.round(fiedler, 9) + 0.0).tolist(),
-        "connected": report.connected,
-        "strongly_connected": report.strongly_connected,
-        "has_spanning_tree": report.has_spanning_tree,
-        "components": groups,
-        "roots": report.roots,
-        "balanced": report.balanced,
-        "consensus_weights": None if report.consensus_weights is None
-        else np.round(report.consensus_weights, 9).tolist(),
-        "consensus_quantity": name,
+        **_graph_entries(topology, report, b),
+        "consensus_quantity": f"{law.quantity.name} ({law.quantity.unit})",
         "predicted_consensus": None if predicted is None else np.round(np.atleast_1d(predicted), 9).tolist(),
         "average": np.round(np.atleast_1d(values.mean(axis=0)), 9).tolist() if robots.count else None,
         "time_constant": b.time_constant,
@@ -409,6 +375,67 @@ def analyze_world(world: World) -> dict:
     if world.graph.kind == "proximity":
         out["notes"] = out["notes"] + ["proximity graph: this is the graph at t = 0; it switches as robots move"]
     return out
+
+
+def _topology_at_start(world: World) -> Topology:
+    """The world's graph at t = 0: the static one, or the proximity graph of the starting positions."""
+    from .graph import proximity_topology, static_topology
+    from .sensing import NeighbourSearch
+
+    robots = world.robots
+    topology = static_topology(world.graph, robots.count, world.seed)
+    if topology is None:  # proximity graph: the one at t = 0
+        if world.graph.radius is None:  # config.load sets it for proximity graphs
+            raise ValueError(f"{world.source}: graph.radius: a proximity graph needs one")
+        topology = proximity_topology(robots.count, NeighbourSearch(robots.positions).pairs(world.graph.radius))
+    return topology
+
+
+def _driven_at_start(world: World, law: Law) -> np.ndarray:
+    """The law's driven quantity of each robot at t = 0 (angles unwrapped around their circular mean)."""
+    robots = world.robots
+    poses = np.column_stack((robots.positions, robots.headings)) if robots.count else np.zeros((0, 3))
+    group = Group(poses=poses, velocities=np.zeros_like(poses), radius=robots.radius, max_speed=robots.max_speed,
+                  lookahead=world.lookahead, cluster_radius=0.0)
+    values = law.quantity.driven(group)
+    if law.quantity.unit == "rad" and len(values):
+        reference = circular_mean(values)
+        values = reference + np.asarray(wrap_angle(values - reference)).reshape(-1)
+    return values
+
+
+def _analyze_rate(world: World, report: GraphReport, gain: float | None, d_steps: int,
+                  p_steps: int) -> float | None:
+    """The predicted convergence rate of the discrete loop, or None where the model does not hold."""
+    if robot_delays(world) is not None:
+        return None  # the discrete model has one delay; per-robot delays get their margin only
+    # without a spanning tree there is no one consensus to converge to: no rate
+    spectrum = report.spectrum if report.has_spanning_tree else None
+    return predicted_rate(spectrum, gain, world.sim.control_dt, delay_steps=d_steps, period_steps=p_steps,
+                          latency=loop_latency(world))
+
+
+def _graph_entries(topology: Topology, report: GraphReport, b: Bounds) -> dict[str, Any]:
+    """analyze's entries on the graph at t = 0: its Laplacian, spectrum, connectivity and consensus weights."""
+    from .graph import components
+
+    fiedler = fiedler_vector(topology)
+    return {
+        "laplacian": np.round(laplacian(topology, dense=False).toarray(), 9).tolist()
+        if topology.count <= DENSE_LIMIT else None,
+        "eigenvalues": report.as_dict()["laplacian_eigenvalues"],
+        "algebraic_connectivity": report.algebraic_connectivity,
+        "lambda_max": b.lambda_max,
+        "fiedler_vector": None if fiedler is None else (np.round(fiedler, 9) + 0.0).tolist(),
+        "connected": report.connected,
+        "strongly_connected": report.strongly_connected,
+        "has_spanning_tree": report.has_spanning_tree,
+        "components": components(topology, "weak"),
+        "roots": report.roots,
+        "balanced": report.balanced,
+        "consensus_weights": None if report.consensus_weights is None
+        else np.round(report.consensus_weights, 9).tolist(),
+    }
 
 
 def _analyze_caveats(world: World, law: Law, gain: float | None, margins: dict[str, Any], d_steps: int,
