@@ -133,10 +133,12 @@ def njit(function: F) -> F:
     # NUMBA_DISABLE_JIT=1 (to step through a kernel in a debugger): the plain Python function
     if getattr(numba.config, "DISABLE_JIT", False):
         return function
-    # what numba.njit(error_model="numpy", nogil=True) builds, with the dispatcher class above
+    # what numba.njit(error_model="numpy", nogil=True, no_cfunc_wrapper=True) builds, with the dispatcher class
+    # above. no_cfunc_wrapper: numba otherwise builds and compiles a C-callable wrapper of every kernel (for
+    # numba.cfunc-style first-class function use, which no caller makes), a part of each kernel's compile.
     dispatcher = _KernelDispatcher(py_func=function, locals={},
                                    targetoptions={"nopython": True, "boundscheck": None, "error_model": "numpy",
-                                                  "nogil": True})
+                                                  "nogil": True, "no_cfunc_wrapper": True})
     dispatcher.enable_caching()
     # a Dispatcher, called like `function`: that is what callers need to know of it
     return cast(F, dispatcher)

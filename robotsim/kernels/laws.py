@@ -133,8 +133,14 @@ def spread_and_speed(poses, velocities, max_speed):  # pragma: no cover - compil
     a robot thrown out of the world never counts as converged. The spread is the square root of the largest
     squared distance: one square root, not one per robot."""
     count = poses.shape[0]
-    centroid = _column_means(poses[:, :2])
-    cx, cy = centroid[0], centroid[1]
+    # the centroid, summed in row order as _column_means sums; not _column_means(poses[:, :2]): that strided,
+    # read-only slice would compile _column_means a second time
+    cx = cy = 0.0
+    for i in range(count):
+        cx += poses[i, 0]
+        cy += poses[i, 1]
+    cx /= count
+    cy /= count
     top = -math.inf
     odd = False
     speed_sum = 0.0
