@@ -28,9 +28,10 @@ from typing import TypeVar, cast
 import numba
 import numba.core.caching
 import numba.core.registry
+import numba.core.sigutils
 import numba.core.types
 
-__all__ = ["njit", "sources_key", "is_compiled", "cache_dirs"]
+__all__ = ["njit", "sources_key", "is_compiled", "cache_dirs", "signatures"]
 
 F = TypeVar("F", bound=Callable)
 
@@ -53,8 +54,10 @@ def _package_of(function: Callable) -> str:
 class _PackageKeyedImpl(numba.core.caching.CompileResultCacheImpl):
     """numba's cache of compile results, with file names that carry the hash of the kernel's package."""
 
+    variant = ""  # what tells apart the files of a kernel's code for calls from other kernels (_CalleeImpl)
+
     def get_filename_base(self, fullname: str, abiflags: str) -> str:
-        return f"{super().get_filename_base(fullname, abiflags)}.{sources_key(self._package)}"
+        return f"{super().get_filename_base(fullname, abiflags)}{self.variant}.{sources_key(self._package)}"
 
     def __init__(self, py_func: Callable) -> None:
         self._package = _package_of(py_func)  # before the base class names the files
@@ -111,21 +114,76 @@ class PackageKeyedCache(numba.core.caching.FunctionCache):
                     pass
 
 
+class _CalleeImpl(_PackageKeyedImpl):
+    variant = ".callee"
+
+
+class _CalleeCache(PackageKeyedCache):
+    """The disk cache of a kernel's code for calls from other kernels, in files of its own."""
+
+    _impl_class = _CalleeImpl
+
+
+_OPTIONS = {"nopython": True, "boundscheck": None, "error_model": "numpy", "nogil": True, "no_cfunc_wrapper": True}
+
+
+class _CalleeDispatcher(numba.core.registry.CPUDispatcher):
+    """A kernel's code for calls from other kernels only: compiled without the CPython wrapper (the unboxing of
+    every argument and boxing of the results, about a third of a small kernel's compile), which such a call
+    never runs. Never handed to Python code: a call from Python would find no wrapper."""
+
+    def enable_caching(self) -> None:
+        self._cache = _CalleeCache(self.py_func)
+
+
 class _KernelDispatcher(numba.core.registry.CPUDispatcher):
     """numba's CPU dispatcher whose enable_caching() installs the package-keyed cache, and which compiles for
-    a call from another kernel with literal argument types widened."""
+    a call from another kernel with literal argument types widened, and (unless Python called it with those
+    types already) without the CPython wrapper (_CalleeDispatcher)."""
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]  # numba's arguments
+        super().__init__(*args, **kwargs)
+        self._callee: _CalleeDispatcher | None = None
 
     def enable_caching(self) -> None:
         self._cache = PackageKeyedCache(self.py_func)
+
+    def for_kernels(self) -> _CalleeDispatcher:
+        """The dispatcher of this kernel's code for calls from other kernels (made on first need)."""
+        if self._callee is None:
+            self._callee = _CalleeDispatcher(py_func=self.py_func, locals=dict(self.locals),
+                                             targetoptions={**self.targetoptions, "no_cpython_wrapper": True})
+            self._callee.enable_caching()
+        return self._callee
 
     def get_call_template(self, args, kws):
         """numba's call template for a call from compiled code, for the arguments' non-literal types: a kernel
         called with a constant, or with a loop variable that starts as one (numba types it as the constant
         on its first pass), would otherwise compile once more for each such value (no kernel dispatches on
-        a literal)."""
+        a literal). Compiled for Python with those types already, that code serves; else for_kernels'."""
         unliteral = numba.core.types.unliteral
-        return super().get_call_template(tuple(unliteral(arg) for arg in args),
-                                          {name: unliteral(arg) for name, arg in kws.items()})
+        args = tuple(unliteral(arg) for arg in args)
+        kws = {name: unliteral(arg) for name, arg in kws.items()}
+        _, folded = self.fold_argument_types(args, kws)
+        if tuple(folded) in self.overloads:
+            return super().get_call_template(args, kws)
+        return self.for_kernels().get_call_template(args, kws)
+
+    def get_overload(self, sig):
+        """The compiled function for `sig` that a call from compiled code links: Python's, else for_kernels'."""
+        args, _ = numba.core.sigutils.normalize_signature(sig)
+        if tuple(args) in self.overloads:
+            return super().get_overload(sig)
+        return self.for_kernels().get_overload(sig)
+
+
+def signatures(kernel: Callable) -> list[tuple]:
+    """Every argument-type signature `kernel` (an njit kernel) is compiled or loaded for in this process: for
+    calls from Python, then for calls from other kernels (a signature in both was compiled twice)."""
+    if not isinstance(kernel, _KernelDispatcher):
+        return []
+    callee = kernel.for_kernels()
+    return [*kernel.signatures, *callee.signatures]
 
 
 def njit(function: F) -> F:
@@ -136,9 +194,7 @@ def njit(function: F) -> F:
     # what numba.njit(error_model="numpy", nogil=True, no_cfunc_wrapper=True) builds, with the dispatcher class
     # above. no_cfunc_wrapper: numba otherwise builds and compiles a C-callable wrapper of every kernel (for
     # numba.cfunc-style first-class function use, which no caller makes), a part of each kernel's compile.
-    dispatcher = _KernelDispatcher(py_func=function, locals={},
-                                   targetoptions={"nopython": True, "boundscheck": None, "error_model": "numpy",
-                                                  "nogil": True, "no_cfunc_wrapper": True})
+    dispatcher = _KernelDispatcher(py_func=function, locals={}, targetoptions=dict(_OPTIONS))
     dispatcher.enable_caching()
     # a Dispatcher, called like `function`: that is what callers need to know of it
     return cast(F, dispatcher)

@@ -167,17 +167,17 @@ def test_the_notice_is_not_given_once_a_world_ran():
 
 SIGNATURES = """
 import json, sys, types
-import numba.core.registry
 import robotsim
 import robotsim.kernels
+from robotsim._jit import signatures
 
 robotsim.Simulation(robotsim.load_world(sys.argv[1])).run(0.2)
 counts = {}
 for module in list(sys.modules.values()):
     if isinstance(module, types.ModuleType) and module.__name__.startswith("robotsim.kernels."):
         for name, value in vars(module).items():
-            if isinstance(value, numba.core.registry.CPUDispatcher) and value.signatures:
-                counts[f"{module.__name__}.{name}"] = len(value.signatures)
+            if signatures(value):
+                counts[f"{module.__name__}.{name}"] = len(signatures(value))
 print(json.dumps(counts))
 """
 
@@ -185,7 +185,8 @@ print(json.dumps(counts))
 def test_a_run_compiles_each_kernel_for_one_signature(tmp_path):
     """On an empty cache (so that the kernels called only from other kernels are compiled too, not only loaded
     as part of their callers), every kernel a run of Fig. 9 calls is compiled for one set of argument types: no
-    kernel compiles twice, e.g. once more for a read-only or strided view of the same arrays."""
+    kernel compiles twice, e.g. once more for a read-only or strided view of the same arrays, or once for calls
+    from Python and once for calls from other kernels."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")}
     done = subprocess.run([sys.executable, "-c", SIGNATURES, str(WORLDS / "paper_fig9_rendezvous.toml")],
                           capture_output=True, text=True, timeout=900, check=True, env=env)

@@ -113,7 +113,7 @@ LITERALS = """
 import json, sys
 sys.path.insert(0, sys.argv[1])
 import numpy as np
-from robotsim._jit import njit
+from robotsim._jit import njit, signatures
 
 
 @njit
@@ -131,7 +131,7 @@ def caller(values):
     return scaled(1.0, flag, count) + scaled(2.0, True, 3) + scaled(3.0, False, 4)
 
 
-print(json.dumps({"answer": caller(np.arange(4.0)), "signatures": len(scaled.signatures)}))
+print(json.dumps({"answer": caller(np.arange(4.0)), "signatures": len(signatures(scaled))}))
 """
 
 
