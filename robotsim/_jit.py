@@ -9,6 +9,11 @@ other hashes are removed as their replacements are written. Where the files go i
 NUMBA_CACHE_DIR if set, else __pycache__ beside the sources if writable, else numba's user-wide cache
 directory (~/.cache/numba).
 
+A kernel called from another kernel is compiled for that call without the CPython wrapper (which unboxes
+every argument and boxes the results for a call from Python, and which a call from compiled code never runs),
+by a second dispatcher of its own with cache files of their own; a kernel that Python already called with
+the same argument types serves calls from kernels with that code instead.
+
 error_model="numpy" makes a float division by zero give inf or nan as numpy does, instead of raising (and
 keeps the check out of the inner loops). No fastmath: nothing is reassociated and nan and inf keep their
 meaning, and the same build gives the same bits on the same kind of machine.
@@ -169,6 +174,10 @@ class _KernelDispatcher(numba.core.registry.CPUDispatcher):
             return super().get_call_template(args, kws)
         return self.for_kernels().get_call_template(args, kws)
 
+    def all_signatures(self) -> list[tuple]:
+        """The signatures compiled or loaded for Python's calls, then those for calls from other kernels."""
+        return [*self.signatures, *(self._callee.signatures if self._callee is not None else ())]
+
     def get_overload(self, sig):
         """The compiled function for `sig` that a call from compiled code links: Python's, else for_kernels'."""
         args, _ = numba.core.sigutils.normalize_signature(sig)
@@ -182,8 +191,7 @@ def signatures(kernel: Callable) -> list[tuple]:
     calls from Python, then for calls from other kernels (a signature in both was compiled twice)."""
     if not isinstance(kernel, _KernelDispatcher):
         return []
-    callee = kernel.for_kernels()
-    return [*kernel.signatures, *callee.signatures]
+    return kernel.all_signatures()
 
 
 def njit(function: F) -> F:
