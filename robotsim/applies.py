@@ -39,29 +39,26 @@ class Validity:
         self._active_steps = view.safety_active_steps  # the filter's running count, to tell this step's
         self.graph_changed = False
         self.turn_per_step = 0.0  # rad, the most any robot turned under one held command (|omega| control_dt)
+        self.control_dt = view.world.sim.control_dt  # s (fixed by the world)
 
     def update(self, sim: StateView) -> None:
         """Account for the step just taken (called after it, with its commands and filter activity)."""
         self.steps += 1
-        speed = turn = active = False
-        speed_command, turn_command = sim.speed_command, sim.turn_command  # each a read-only view: read once
-        if sim.count and len(speed_command) == sim.count:
-            # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or a term the law clipped
-            # (Law.saturated: the rendezvous law's edge terms at their caps)
-            speed = sim.law.saturated or bool(
-                (np.hypot(speed_command, sim.lookahead * turn_command) >= SATURATION * sim.max_speed).any())
-            turning = np.abs(turn_command)
-            turn = bool((turning >= SATURATION * sim.max_turn_rate).any())
-            self.turn_per_step = max(self.turn_per_step, float(turning.max()) * sim.world.sim.control_dt)
-        if sim.safety_enabled and sim.safety_active_steps > self._active_steps:
-            active = True
-        self._active_steps = sim.safety_active_steps
-        for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
-            if flag and name not in self.first:
-                self.first[name] = sim.time - sim.world.sim.control_dt  # the step's start
-        self.speed_steps += speed
-        self.turn_steps += turn
-        self.filter_steps += active
+        # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or a term the law clipped
+        # (Law.saturated: the rendezvous law's edge terms at their caps)
+        at_limit, turn, turning = sim.command_saturation(SATURATION)
+        speed = sim.law.saturated or at_limit
+        self.turn_per_step = max(self.turn_per_step, turning * self.control_dt)
+        active_steps = sim.safety_active_steps
+        active = sim.safety_enabled and active_steps > self._active_steps
+        self._active_steps = active_steps
+        if speed or turn or active:
+            for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
+                if flag and name not in self.first:
+                    self.first[name] = sim.time - self.control_dt  # the step's start
+            self.speed_steps += speed
+            self.turn_steps += turn
+            self.filter_steps += active
         if sim.topology.edge_count != self.edges:
             self.graph_changed = True
         self.clean.append(0 if (speed or turn or active) else 1)
@@ -141,8 +138,10 @@ def _switching_caveat(sim: StateView, validity: Validity, measured: MeasuredGrap
     if world.has_camera:
         why = ("the robots' cameras (a field of view, line of sight or a shorter range) make the measured graph "
                "directed and dependent on where the robots are and face")
-    elif world.sensing.dropout > 0:
-        why = f"links drop out (p = {world.sensing.dropout:g}), so the measured graph switches every step"
+    elif world.link_loss[0] > 0:
+        loss, bursty = world.link_loss
+        why = f"links drop out (mean loss {loss:g}{', in bursts' if bursty else ''}), so the measured graph " \
+              f"switches every step"
     elif measured is not None and measured.changed:
         why = "the measured graph changed during the run (a proximity graph switches as robots move)"
     elif validity.graph_changed:

@@ -18,19 +18,20 @@ from typing import Any
 import numpy as np
 
 from .actuation import point_to_unicycle
-from .faults import ProximityFaults, faulty_proximity
+from .channel import CameraChannel
+from .faults import CameraProximity, ProximityFaults, faulty_proximity
 from .geometry import rotate, wrap_angle
 from .graph import GraphReport, Topology, analyze, static_topology, with_robot, without_robot
 from .laws import Group, checked_step, make_law
-from .live import new_robot_row
+from .live import new_robot_row, template_robot
 from .metrics import Clearance, Metrics, Summary, contact_reach
 from .physics import Physics
+from .readout import Readout
 from .recorder import Recorder
 from .safety import SafetyFilter, default_safety_range, safety_range_warning
 from .sensing import Measurements, NeighbourList, NeighbourSearch, Sensor, own_motion
 from .state import Observer, RobotState, StateView
 from .theory import delay_steps, period_steps, run_predictions
-from .vision import Sight
 from .world import World
 
 __all__ = ["Simulation", "Result", "delay_steps", "period_steps", "STAGES"]
@@ -51,7 +52,7 @@ class Result:
         return self.summary.html()
 
 
-class Simulation:
+class Simulation(Readout):
     """A running world. `step()` advances one control step; `run()` runs to world.sim.duration."""
 
     def __init__(self, world: World, *, record: bool = True) -> None:
@@ -77,14 +78,18 @@ class Simulation:
         arena = world.arena
         self.delay_steps, self.period_steps = delay_steps(world), period_steps(world)
         self._substeps = world.sim.substeps  # physics steps per control step (fixed by the world)
+        sensing_rng = np.random.Generator(np.random.PCG64(sensing_seed))
         self.sensor = Sensor(
             sensing_range=world.sensing.range, noise=world.sensing.noise, safety_range=self.safety_range,
             graph_radius=world.graph.radius, arena_size=(arena.width, arena.height) if arena.walls else None,
-            obstacles=arena.obstacles, rng=np.random.Generator(np.random.PCG64(sensing_seed)),
+            obstacles=arena.obstacles, rng=sensing_rng,
             delay_steps=self.delay_steps, dropout=world.sensing.dropout, robot_delay_steps=world.robot_delay_steps,
-            cameras=world.per_robot_camera)
-        # `[sensing] faults = "all"`: the collision channel is noisy, delayed and lossy too (robotsim.faults)
-        self.proximity_faults = ProximityFaults(world, self.delay_steps) if faulty_proximity(world) else None
+            cameras=world.per_robot_camera,
+            channel=CameraChannel.of(sensing_rng, world.robots.channel, world.robots.camera_range, world.robots.fov))
+        # the collision channel's faults ([safety.ring], or [sensing]'s with faults = "all": robotsim.faults)
+        self.proximity_faults = ProximityFaults(world) if faulty_proximity(world) else None
+        # `[safety] sensor = "camera"`: the filter senses only the robots the cameras see (robotsim.faults)
+        self.safety_camera = CameraProximity(world, self.robots) if world.safety.sensor == "camera" else None
         self.safety = SafetyFilter(world, self.lookahead) if world.safety.enabled else None
         self.robots.parts = [part for part in (self.sensor, self.proximity_faults, self.safety) if part is not None]
         self.safety_enabled = world.safety.enabled
@@ -113,124 +118,6 @@ class Simulation:
         self.recorder = Recorder(world, spec.count) if self._record else None
         if self.recorder is not None:
             self.recorder.record(self.view)
-
-    # ------------------------------------------------------------------ state for users
-
-    @property
-    def count(self) -> int:
-        return self.robots.count
-
-    @property
-    def poses(self) -> np.ndarray:
-        """(N, 3) x, y, heading of every robot: read-only, for users and observers, never for laws."""
-        return self.view.poses
-
-    @property
-    def velocities(self) -> np.ndarray:
-        """(N, 3) vx, vy, omega of every robot (read-only)."""
-        return self.view.velocities
-
-    @property
-    def radius(self) -> np.ndarray:
-        """(N,) m (read-only; robots change through add_robot and remove_robot)."""
-        return self.view.radius
-
-    @property
-    def max_speed(self) -> np.ndarray:
-        """(N,) m/s (read-only)."""
-        return self.view.max_speed
-
-    @property
-    def max_turn_rate(self) -> np.ndarray:
-        """(N,) rad/s (read-only)."""
-        return self.view.max_turn_rate
-
-    @property
-    def leader_mask(self) -> np.ndarray:
-        return self.view.leader_mask
-
-    @property
-    def ids(self) -> np.ndarray:
-        """(N,) each robot's id, kept when others are removed (read-only)."""
-        return self.view.ids
-
-    @property
-    def fov(self) -> np.ndarray:
-        """(N,) rad, each robot's camera opening (read-only)."""
-        return self.view.fov
-
-    @property
-    def camera_range(self) -> np.ndarray:
-        """(N,) m, each robot's camera range (read-only)."""
-        return self.view.camera_range
-
-    @property
-    def sight(self) -> Sight:
-        """The edges the cameras measured in the last step, and those a body hid (robotsim.vision.Sight)."""
-        return self.sensor.sight
-
-    @property
-    def speed_command(self) -> np.ndarray:
-        """(N,) m/s, the forward speeds last commanded (read-only)."""
-        return self.view.speed_command
-
-    @property
-    def turn_command(self) -> np.ndarray:
-        """(N,) rad/s, the turn rates last commanded (read-only)."""
-        return self.view.turn_command
-
-    @property
-    def speeds(self) -> np.ndarray:
-        """(N,) forward speed of every robot along its heading (m/s)."""
-        compass, velocities = self.robots.compass(), self.robots.velocities
-        return velocities[:, 0] * compass.real + velocities[:, 1] * compass.imag
-
-    @property
-    def leader(self) -> int:
-        """The leader's robot number for laws with a leader (it shifts when robots are removed), else -1."""
-        return self.law.leader
-
-    @property
-    def contacts(self) -> int:
-        return self.physics.contacts_begun
-
-    @property
-    def wall_contacts(self) -> int:
-        return self.physics.wall_contacts_begun
-
-    @property
-    def min_clearance(self) -> float:
-        """The smallest gap between two robots so far (m; negative: they overlapped; inf: never close)."""
-        return self.clearance.smallest
-
-    @property
-    def start_clearance(self) -> float:
-        """m, the smallest gap at t = 0, where the world put the robots."""
-        return self.clearance.at_start
-
-    @property
-    def clearance_after_start(self) -> float:
-        """m, the smallest gap the robots reached after the start."""
-        return self.clearance.after_start
-
-    @property
-    def recorded(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """(time, disagreement) of the recorded rows, or None without a recorder."""
-        if self.recorder is None:
-            return None
-        return self.recorder.time[:self.recorder.rows], self.recorder.disagreement[:self.recorder.rows]
-
-    @property
-    def converged(self) -> bool:
-        return self.metrics.converged
-
-    def disagreement(self) -> float:
-        """How far the group is from agreement on what the law drives (its unit: m or rad; RMS over robots)."""
-        return self.view.disagreement()
-
-    def driven(self) -> np.ndarray:
-        """What the law drives now: (N, 2) points (m) or (N,) values, e.g. the look-ahead points."""
-        return self.view.driven()
 
     def summary(self) -> Summary:
         """The summary of the run so far (robotsim.metrics.Summary; `to_dict()` for JSON)."""
@@ -262,8 +149,9 @@ class Simulation:
                              pair_radii=(self.contact_reach,))
 
     def _keep_odometry_anchor(self) -> None:
-        """Odometry counts from here: a copy of the current poses and their compass."""
-        self._odometry_anchor = (self.robots.poses.copy(), self.robots.compass().copy())
+        """Odometry counts from here: the current poses and their compass (the arrays themselves: the table
+        replaces them on every change and never writes into them, RobotState.set_motion)."""
+        self._odometry_anchor = (self.robots.poses, self.robots.compass())
 
     def measure(self) -> Measurements:
         """Measurements for the current state (what every robot senses now)."""
@@ -282,7 +170,9 @@ class Simulation:
             line_of_sight=robots.line_of_sight, camera_range=robots.camera_range)
         if self.proximity_faults is not None:
             measured = self.proximity_faults.apply(measured, self.steps, poses[:, :2], compass, self.search,
-                                                   self.sensor)
+                                                   self.sensor, self.safety_camera)
+        elif self.safety_camera is not None:
+            measured = self.safety_camera.apply(measured, poses[:, :2], compass, self.search, self.safety_range)
         return measured
 
     def _candidate_pairs(self) -> np.ndarray:
@@ -312,8 +202,7 @@ class Simulation:
             self.safety_active_steps += self.safety.active_fraction
         t3 = clock()
         pairs = self._candidate_pairs()
-        robots.speed_command, robots.turn_command = point_to_unicycle(u, self.lookahead, robots.max_speed,
-                                                                      robots.max_turn_rate)
+        robots.set_commands(*point_to_unicycle(u, self.lookahead, robots.max_speed, robots.max_turn_rate))
         t4 = clock()
         actuate, physics, record = t4 - t3, 0.0, 0.0
         for _ in range(self._substeps):
@@ -474,6 +363,8 @@ class Simulation:
         row, nearest = new_robot_row(self.robots, position)
         poses_before = self.robots.poses.copy()
         index = self.physics.add_robot(position, float(heading), float(row["radius"]), float(row["mass"]))
+        if self.sensor.channel is not None:  # its camera's errors and loss are its template's too
+            self.sensor.channel.robot_added(template_robot(self.robots, position))
         self.robots.add(**row)
         if self.static_topology is not None:
             self.static_topology = with_robot(self.static_topology, nearest)
@@ -486,6 +377,8 @@ class Simulation:
         if not 0 <= index < self.count:
             raise IndexError(f"no robot {index} (there are {self.count})")
         self.physics.remove_robot(index)
+        if self.sensor.channel is not None:
+            self.sensor.channel.robot_removed(index)
         self.robots.remove(index)
         if self.static_topology is not None:
             self.static_topology = without_robot(self.static_topology, index)

@@ -10,7 +10,8 @@ comparing array shapes.
 
 `StepCache` keeps what several readers derive from one state (the compass of the poses, read-only views,
 the disagreement, the cluster radius) with explicit invalidation: `moved()` whenever poses or velocities
-change, `robots_changed()` whenever rows or limits change. It never relies on an array keeping its identity.
+change, `commanded()` whenever the commands change, `robots_changed()` whenever rows or limits change. It
+never relies on an array keeping its identity.
 
 `StateView` is what observers (metrics, the recorder, the renderer's scene, the notebook, sweep tasks, the
 observers of `Simulation.run`) receive: read-only properties over the running simulation, typed by
@@ -24,6 +25,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from ._lazy import kernels as _kernels
 from .geometry import hex_packing_radius, unit_complex
 from .laws import Group
 
@@ -96,9 +98,17 @@ class RobotState:
         return len(self.radius)
 
     def set_motion(self, poses: np.ndarray, velocities: np.ndarray) -> None:
-        """The robots' poses and velocities now (a physics read); what was derived from the last ones goes."""
+        """The robots' poses and velocities now (a physics read); what was derived from the last ones goes.
+
+        The arrays are replaced here and never written into (nor is the compass, remade on demand), so a
+        reference to them is a snapshot of this state (the odometry's anchor keeps one)."""
         self.poses, self.velocities = poses, velocities
         self.cache.moved()
+
+    def set_commands(self, speed: np.ndarray, turn_rate: np.ndarray) -> None:
+        """The (N,) forward speeds (m/s) and turn rates (rad/s) just commanded; their old views go."""
+        self.speed_command, self.turn_command = speed, turn_rate
+        self.cache.commanded()
 
     def add(self, **row: Any) -> None:
         """Append one robot: `row` gives radius, max_speed, max_turn_rate and mass (leader_mask, commands:
@@ -132,27 +142,42 @@ class StepCache:
     """What several readers derive from one state, kept until that state changes (explicit invalidation).
 
     - `compass`: exp(1j heading) of the current poses (sensing, speeds, look-ahead points);
-    - `poses_view`, `velocities_view`: read-only views of the current arrays, handed to observers;
+    - `views`: read-only views of RobotState's arrays by name (`view`), handed to observers;
     - `disagreement`: the law's disagreement of the current state (the condition, recorder and scene share it);
     - `cluster_radius`: CLUSTER_FACTOR hexagonal-packing radii of the robots (m);
-    `moved()` voids the first three, `robots_changed()` and `limits_changed()` all of them."""
+    `moved()` voids the compass, the pose and velocity views and the disagreement, `commanded()` the command
+    views, `robots_changed()` and `limits_changed()` all of them."""
 
     def __init__(self) -> None:
         self.compass: np.ndarray | None = None
-        self.poses_view: np.ndarray | None = None
-        self.velocities_view: np.ndarray | None = None
+        self.views: dict[str, np.ndarray] = {}
         self.disagreement: float | None = None
         self.cluster_radius: float | None = None
 
+    def view(self, robots: RobotState, name: str) -> np.ndarray:
+        """A read-only view of `robots.<name>`, made once until the array's invalidation."""
+        view = self.views.get(name)
+        if view is None:
+            view = self.views[name] = read_only(getattr(robots, name))
+        return view
+
     def moved(self) -> None:
         """Poses or velocities changed."""
-        self.compass = self.poses_view = self.velocities_view = None
-        self.disagreement = None
+        self.compass = self.disagreement = None
+        views = self.views
+        views.pop("poses", None)
+        views.pop("velocities", None)
+
+    def commanded(self) -> None:
+        """The commands changed."""
+        views = self.views
+        views.pop("speed_command", None)
+        views.pop("turn_command", None)
 
     def robots_changed(self) -> None:
         """Robots were added or removed (or their radii, or the safety filter's switch, changed)."""
-        self.moved()
-        self.cluster_radius = None
+        self.compass = self.disagreement = self.cluster_radius = None
+        self.views.clear()
 
     limits_changed = robots_changed
 
@@ -236,19 +261,13 @@ class StateView:
     def poses(self) -> np.ndarray:
         """(N, 3) x, y, heading (read-only)."""
         robots = self._source.robots
-        cache = robots.cache
-        if cache.poses_view is None:
-            cache.poses_view = read_only(robots.poses)
-        return cache.poses_view
+        return robots.cache.view(robots, "poses")
 
     @property
     def velocities(self) -> np.ndarray:
         """(N, 3) vx, vy, omega (read-only)."""
         robots = self._source.robots
-        cache = robots.cache
-        if cache.velocities_view is None:
-            cache.velocities_view = read_only(robots.velocities)
-        return cache.velocities_view
+        return robots.cache.view(robots, "velocities")
 
     @property
     def compass(self) -> np.ndarray:
@@ -257,43 +276,52 @@ class StateView:
 
     @property
     def radius(self) -> np.ndarray:
-        return read_only(self._source.robots.radius)
+        robots = self._source.robots
+        return robots.cache.view(robots, "radius")
 
     @property
     def fov(self) -> np.ndarray:
         """(N,) rad, each robot's camera opening (2 pi: all round)."""
-        return read_only(self._source.robots.fov)
+        robots = self._source.robots
+        return robots.cache.view(robots, "fov")
 
     @property
     def camera_range(self) -> np.ndarray:
         """(N,) m, each robot's camera range."""
-        return read_only(self._source.robots.camera_range)
+        robots = self._source.robots
+        return robots.cache.view(robots, "camera_range")
 
     @property
     def max_speed(self) -> np.ndarray:
-        return read_only(self._source.robots.max_speed)
+        robots = self._source.robots
+        return robots.cache.view(robots, "max_speed")
 
     @property
     def max_turn_rate(self) -> np.ndarray:
-        return read_only(self._source.robots.max_turn_rate)
+        robots = self._source.robots
+        return robots.cache.view(robots, "max_turn_rate")
 
     @property
     def leader_mask(self) -> np.ndarray:
-        return read_only(self._source.robots.leader_mask)
+        robots = self._source.robots
+        return robots.cache.view(robots, "leader_mask")
 
     @property
     def ids(self) -> np.ndarray:
-        return read_only(self._source.robots.ids)
+        robots = self._source.robots
+        return robots.cache.view(robots, "ids")
 
     @property
     def speed_command(self) -> np.ndarray:
         """(N,) m/s, the forward speeds last commanded."""
-        return read_only(self._source.robots.speed_command)
+        robots = self._source.robots
+        return robots.cache.view(robots, "speed_command")
 
     @property
     def turn_command(self) -> np.ndarray:
         """(N,) rad/s, the turn rates last commanded."""
-        return read_only(self._source.robots.turn_command)
+        robots = self._source.robots
+        return robots.cache.view(robots, "turn_command")
 
     @property
     def leader(self) -> int:
@@ -402,8 +430,12 @@ class StateView:
 
     def group(self) -> Group:
         """The robots as the law's observer side sees them now."""
-        return Group(self.poses, self.velocities, self.radius, self.max_speed, self.lookahead,
-                     self.cluster_radius(), self.theory.get("predicted_noise_disagreement"), self.compass)
+        source = self._source
+        robots = source.robots
+        view = robots.cache.view
+        return Group(view(robots, "poses"), view(robots, "velocities"), view(robots, "radius"),
+                     view(robots, "max_speed"), source.lookahead, self.cluster_radius(),
+                     source.theory.get("predicted_noise_disagreement"), robots.compass())
 
     def disagreement(self) -> float:
         """The law's disagreement now (its unit: m or rad), once per state."""
@@ -411,6 +443,16 @@ class StateView:
         if cache.disagreement is None:
             cache.disagreement = self._source.law.quantity.disagreement(self.group())
         return cache.disagreement
+
+    def command_saturation(self, fraction: float) -> tuple[bool, bool, float]:
+        """Of the last commands: (some robot's look-ahead point speed sqrt(v^2 + (l omega)^2) at `fraction` of
+        its max_speed or above, some |turn rate| at `fraction` of its max_turn_rate or above, the largest
+        |turn rate| in rad/s); (False, False, 0) before any command or with no robots."""
+        robots = self._source.robots
+        if robots.count == 0 or len(robots.speed_command) != robots.count:
+            return False, False, 0.0
+        return _kernels().command_saturation(robots.speed_command, robots.turn_command, float(self._source.lookahead),
+                                             robots.max_speed, robots.max_turn_rate, fraction)
 
     def keep_disagreement(self, value: float) -> None:
         """The law's disagreement of this state as its condition found it (later readers take it from here)."""

@@ -454,7 +454,7 @@ def _analyze_caveats(world: World, law: Law, gain: float | None, margins: dict[s
         out.append(f"period {p_steps * h:g} s is at or beyond its margin {margins['period_bound']:.4g} s")
     if world.safety.enabled:
         out.append("the safety filter is on: where it changes commands the linear prediction does not apply")
-    if world.graph.kind == "proximity" or world.sensing.dropout > 0:
+    if world.graph.kind == "proximity" or world.link_loss[0] > 0:
         out.append("the graph switches (proximity or dropout): the predictions are for the graph at t = 0")
     return out
 
@@ -555,6 +555,14 @@ def parameter_warnings(world: World) -> list[str]:
     c, sim = world.controller, world.sim
     d_steps, p_steps = delay_steps(world), period_steps(world)
     h, latency = sim.control_dt, loop_latency(world)
+    delays = robot_delays(world)
+    if delays is not None and n <= DENSE_LIMIT:  # each robot its own delay: the uniform bounds do not describe it
+        scale = delay_scale_margin_sampled(dense_laplacian(topology), gain, delays, latency + 0.5 * h)
+        if scale is not None and scale.value <= 1.0:
+            out.append(f"warning: the robots' delays (up to {float(delays.max()):g} s) are at or beyond their "
+                       f"margin as the world runs (stable while scaled by less than {scale.value:.4g}): the linear "
+                       f"law oscillates with growing amplitude")
+        return out
     step = c.period if c.period is not None else sim.control_dt
     name = "controller.period" if c.period is not None else "sim.control_dt"
     period = sampled_period_margin(spectrum, gain, h, latency, d_steps)
