@@ -20,19 +20,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from .kernels import camera_view, pairs_within_radius
 
-if TYPE_CHECKING:
-    from .sensing import NeighbourSearch
-
 __all__ = ["Sight", "visible", "blockers", "NO_OBSTACLES"]
 
 NO_OBSTACLES = np.zeros((0, 3))
 _NONE = np.zeros(0, dtype=np.int32)  # the candidate pairs' type (kernels.pairs_within_radius)
+
+
+class NeighbourSearch(Protocol):
+    """What the blocker search needs of a neighbour search (robotsim.sensing.NeighbourSearch is one)."""
+
+    def candidates_within(self, reach: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Candidate pairs (receiver, sender) sorted by receiver, a superset of every pair within `reach` (m),
+        or None when the search cannot cover `reach`."""
+        ...
 
 
 @dataclass(frozen=True)
