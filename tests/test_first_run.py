@@ -182,6 +182,7 @@ print(json.dumps(counts))
 """
 
 
+@pytest.mark.slow  # a whole compile on an empty cache: half a minute on a quiet 2-core machine
 def test_a_run_compiles_each_kernel_for_one_signature(tmp_path):
     """On an empty cache (so that the kernels called only from other kernels are compiled too, not only loaded
     as part of their callers), every kernel a run of Fig. 9 calls is compiled for one set of argument types: no
