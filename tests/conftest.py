@@ -63,3 +63,34 @@ def world_text(**overrides: str) -> str:
         "\n[[robots]]\nposition = [1.0, 1.0]\n[[robots]]\nposition = [3.0, 2.0]\nheading = 1.0\n"
         "[[robots]]\nposition = [5.0, 3.0]\nheading = -2.0\n")
     return body
+
+
+# The head-on ring of the robust-safety tests (test_faults, test_safety_sensor): 20 robots on a circle
+# driving through its centre, the filter on; `{duration}` and `{robust}` are filled in by each test.
+HEAD_ON_RING = """
+seed = 7
+[sim]
+dt = 0.01
+duration = {duration}
+control_dt = 0.02
+[arena]
+width = 7.0
+height = 7.0
+[robot]
+radius = 0.12
+max_speed = 1.0
+max_turn_rate = 4.0
+[[robots]]
+count = 20
+placement = {{ kind = "circle", center = [3.5, 3.5], radius = 2.5 }}
+heading = "inward"
+[graph]
+kind = "ring"
+[controller]
+kind = "rendezvous"
+gain = 4.0
+[safety]
+enabled = true
+margin = 0.02
+robust = {robust}
+"""

@@ -9,38 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from robotsim.config import loads
 from robotsim.faults import NOISE_SIGMAS
 from robotsim.geometry import rotate_unit
 from robotsim.simulation import Simulation
 
-RING = """
-seed = 7
-[sim]
-dt = 0.01
-duration = {duration}
-control_dt = 0.02
-[arena]
-width = 7.0
-height = 7.0
-[robot]
-radius = 0.12
-max_speed = 1.0
-max_turn_rate = 4.0
-[[robots]]
-count = 20
-placement = {{ kind = "circle", center = [3.5, 3.5], radius = 2.5 }}
-heading = "inward"
-[graph]
-kind = "ring"
-[controller]
-kind = "rendezvous"
-gain = 4.0
-[safety]
-enabled = true
-margin = 0.02
-robust = {robust}
+from conftest import HEAD_ON_RING
+
+RING = HEAD_ON_RING + """\
 [sensing]
 noise = {noise}
 delay = {delay}
