@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from robotsim.config import ConfigError, loads
 from robotsim.render import headless
 
 headless()  # before any test imports pygame
@@ -94,3 +95,14 @@ enabled = true
 margin = 0.02
 robust = {robust}
 """
+
+
+def error_of(text: str) -> str:
+    """The one-line error a world file's text `text` (named w.toml) gets: it must fail, on one line, naming
+    the file."""
+    with pytest.raises(ConfigError) as info:
+        loads(text, source="w.toml")
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith("w.toml: ")
+    return message

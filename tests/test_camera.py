@@ -5,10 +5,10 @@ import math
 
 import numpy as np
 import pytest
-from robotsim.config import ConfigError, loads
+from robotsim.config import loads
 from robotsim.logs import world_dict
 
-from conftest import world_text
+from conftest import error_of, world_text
 
 TWO = "\n[[robots]]\nposition = [1.0, 1.0]\n%s\n[[robots]]\nposition = [3.0, 2.0]\n%s\n"
 
@@ -17,14 +17,6 @@ def two(first: str = "", second: str = "") -> str:
     """Two one-robot groups with the given `[robots.camera]` bodies (empty: none)."""
     return TWO % (f"[robots.camera]\n{first}" if first else "", f"[robots.camera]\n{second}" if second else "")
 
-
-def error_of(text: str) -> str:
-    with pytest.raises(ConfigError) as info:
-        loads(text, source="w.toml")
-    message = str(info.value)
-    assert "\n" not in message
-    assert message.startswith("w.toml: ")
-    return message
 
 
 def test_without_a_camera_table_every_robot_has_the_all_round_sensor_of_sensing():

@@ -5,20 +5,10 @@ import os
 
 import numpy as np
 import pytest
-
 import robotsim
 from robotsim.config import ConfigError, loads
 
-from conftest import world_text
-
-
-def error_of(text: str) -> str:
-    with pytest.raises(ConfigError) as info:
-        loads(text, source="w.toml")
-    message = str(info.value)
-    assert "\n" not in message
-    assert message.startswith("w.toml: ")
-    return message
+from conftest import error_of, world_text
 
 
 def test_minimal_world_loads_with_defaults():

@@ -9,24 +9,16 @@ import sys
 
 import numpy as np
 import pytest
-
 import robotsim.config as config
 import robotsim.config.limits as limits
 import robotsim.placement as placement
-from robotsim.config import ConfigError, loads
+from robotsim.config import loads
 from robotsim.simulation import Simulation
 
-from conftest import world_text
+from conftest import error_of, world_text
 
 TWO = "\n[[robots]]\nposition = [1.0, 1.0]\n[[robots]]\nposition = [3.0, 2.0]\n"
 
-
-def error_of(text: str) -> str:
-    with pytest.raises(ConfigError) as info:
-        loads(text, source="w.toml")
-    message = str(info.value)
-    assert "\n" not in message and message.startswith("w.toml: ")
-    return message
 
 
 def test_huge_duration_is_refused_with_the_limit():
