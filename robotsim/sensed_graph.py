@@ -51,10 +51,14 @@ def spanning_tree_roots(count: int, receiver: np.ndarray, sender: np.ndarray,
     from scipy.sparse.csgraph import connected_components
 
     # The reversed graph (receiver -> sender) has the same strongly connected components, and its rows are
-    # the receivers, in which order the sensor keeps its edges: its compressed rows need no sort.
-    if not np.all(receiver[1:] >= receiver[:-1]):
-        order = np.argsort(receiver, kind="stable")
-        receiver, sender = receiver[order], sender[order]
+    # the receivers, in which order (then by sender) the sensor keeps its edges: its compressed rows need no sort.
+    # Its compressed rows must hold each column once (scipy's strong components do not finish on repeated
+    # entries): a graph with an edge listed twice is made simple first.
+    key = receiver * count + sender
+    if not np.all(key[1:] > key[:-1]):
+        key = np.unique(key)
+        receiver, sender = key // count, key % count
+        in_degree = None
     if in_degree is None:
         in_degree = np.bincount(receiver, minlength=count)
     rows = np.zeros(count + 1, dtype=np.int32)

@@ -205,3 +205,13 @@ def test_a_world_with_cameras_is_told_its_predictions_assume_a_fixed_graph():
     caveat = next(line for line in result.summary["theory_caveats"] if "camera" in line)
     assert "assume a fixed graph" in caveat and "directed spanning tree in" in caveat
     assert result.summary["theory_applies"] is False
+
+
+def test_an_edge_listed_twice_or_out_of_order_gives_the_roots_of_the_simple_graph():
+    # (scipy's strong components do not finish on a compressed row that holds a column twice)
+    from robotsim.sensed_graph import spanning_tree_roots
+
+    assert spanning_tree_roots(3, np.array([0, 0, 1, 2]), np.array([1, 1, 2, 0])).tolist() == [0, 1, 2]
+    assert spanning_tree_roots(4, np.array([1, 1, 2, 3, 3]), np.array([0, 0, 1, 2, 2])).tolist() == [0]
+    assert spanning_tree_roots(3, np.array([1, 1]), np.array([0, 0])).tolist() == []
+    assert spanning_tree_roots(3, np.array([2, 1]), np.array([1, 0])).tolist() == [0]
