@@ -209,15 +209,20 @@ def test_visible_matches_the_model_on_random_scenes(seed, n, fov):
                                obstacles=obstacles)
     want_view, want_blocked = reference(positions, headings, radius, receiver, sender, half, los, obstacles)
     # away from the boundaries (a float's width), the compiled test without trigonometry is the model
-    v = positions[sender] - positions[receiver]
-    d = np.hypot(*v.T)
-    margin = np.abs(np.abs(np.angle(np.exp(1j * (np.arctan2(v[:, 1], v[:, 0]) - headings[receiver]))))
-                    - half[receiver] - np.arcsin(np.minimum(1.0, radius[sender] / d)))
-    clear = margin > 1e-9
+    clear = _cone_margin(positions, headings, radius, receiver, sender, half) > 1e-9
     np.testing.assert_array_equal(in_view[clear], want_view[clear])
     both = clear & want_view
     np.testing.assert_array_equal(blocked[both], want_blocked[both])
     assert not blocked[~in_view].any()
+
+
+def _cone_margin(positions, headings, radius, receiver, sender, half):
+    """(E,) how far each edge's bearing is from its cone's edge widened by the sender's body, in rad: near 0
+    float rounding may decide either way."""
+    v = positions[sender] - positions[receiver]
+    d = np.hypot(*v.T)
+    return np.abs(np.abs(np.angle(np.exp(1j * (np.arctan2(v[:, 1], v[:, 0]) - headings[receiver]))))
+                  - half[receiver] - np.arcsin(np.minimum(1.0, radius[sender] / d)))
 
 
 def _tangency(positions, radius, receiver, sender, obstacles):
@@ -258,11 +263,8 @@ def test_visible_matches_the_model_in_dense_crowds_whatever_the_edge_order(seed,
     in_view, blocked = visible(positions, np.exp(1j * headings), radius, receiver, sender, half, los,
                                obstacles=obstacles)
     want_view, want_blocked = reference(positions, headings, radius, receiver, sender, half, los, obstacles)
-    v = positions[sender] - positions[receiver]
-    d = np.hypot(*v.T)
-    margin = np.abs(np.abs(np.angle(np.exp(1j * (np.arctan2(v[:, 1], v[:, 0]) - headings[receiver]))))
-                    - half[receiver] - np.arcsin(np.minimum(1.0, radius[sender] / d)))
-    clear = (margin > 1e-9) & (_tangency(positions, radius, receiver, sender, obstacles) > 1e-9)
+    clear = (_cone_margin(positions, headings, radius, receiver, sender, half) > 1e-9) \
+        & (_tangency(positions, radius, receiver, sender, obstacles) > 1e-9)
     np.testing.assert_array_equal(in_view[clear], want_view[clear])
     both = clear & want_view
     np.testing.assert_array_equal(blocked[both], want_blocked[both])
