@@ -516,13 +516,13 @@ class Sensor:
         of its receiver's range, cone or line of sight is not measured (a robot that sees no one has no rows)."""
         n = len(poses)
         sensed = self._sensed(poses, speeds, turn_rates, compass)
-        cameras = self.cameras and fov is not None and line_of_sight is not None and camera_range is not None
+        camera = (fov, line_of_sight, camera_range) if self.cameras and fov is not None \
+            and line_of_sight is not None and camera_range is not None else None
         receiver, sender, weight = self._in_range(sensed, topology, graph_of_search,
-                                                  camera_range if cameras else None)
+                                                  None if camera is None else camera[2])
         self._occluded = (_NO_EDGES, _NO_EDGES)
-        if cameras and fov is not None and line_of_sight is not None and camera_range is not None:
-            receiver, sender, weight = self._in_view(sensed, receiver, sender, weight, radius, fov, line_of_sight,
-                                                     camera_range, search)
+        if camera is not None:
+            receiver, sender, weight = self._in_view(sensed, receiver, sender, weight, radius, *camera, search)
         receiver, sender, weight = self._lose(receiver, sender, weight)
         # world offsets (from the positions) into each receiver's frame, exp(1j (theta_j - theta_i)) and the
         # in-degrees, one compiled pass over the edges; the proximity pairs' and the walls' the same way, in
