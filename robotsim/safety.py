@@ -58,6 +58,8 @@ __all__ = ["SafetyFilter", "default_safety_range", "safety_range_warning", "samp
            "barrier_reach", "listen_steps", "camera_blind_spots", "sensor_warning"]
 
 ESCAPE_TIME = 1.5  # s, how long a robot keeps sliding round its blocker once it has started (hysteresis)
+# the compiled filter's array types, as dtype objects (numpy converts a Python type to one on every call)
+_FLOAT, _INDEX = np.dtype(np.float64), np.dtype(np.int64)
 
 
 def _limits(world: World) -> tuple[float, float, float]:
@@ -203,6 +205,7 @@ class SafetyFilter:
         self._step = 0
         self._alike: tuple[float, np.ndarray, np.ndarray] | None = None  # _uniform's answer, once known
         self._alike_known = False
+        self._turn_box: np.ndarray | None = None  # (N,) m/s, lookahead max_turn_rate: once per population
         # tighten the barriers by the sensing error bound when the measurements carry one (faulty sensing)
         self.robust = world.safety.robust
         # Lossy proximity sensing: a robot has no memory of a pair it has never received, so at the start (and
@@ -220,19 +223,22 @@ class SafetyFilter:
         self._until = np.zeros(count, dtype=np.int64)
         self._listen_until = self._step + self.listen_steps  # the step count up to which commands are held at 0
         self._alike_known = False  # the robots' radii and speed limits change only with the robots: ask again
+        self._turn_box = None
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
         (C,) robot, (C, 2) z (the sensed robot's or surface point's offset), (C,) b."""
-        rows, normals, bounds = self._half_planes(m)[:3]
+        rows, normals, bounds = self._half_planes(m, *_proximity(m))[:3]
         return rows, normals, bounds
 
-    def _half_planes(self, m: Measurements) -> tuple[np.ndarray, ...]:
+    def _half_planes(self, m: Measurements, i: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, ...]:
         """constraints(m), then each proximity pair's barrier distance D (P,), its distance (P,) and whether
-        the two are touching (the deadlock rule's inputs)."""
+        the two are touching (the deadlock rule's inputs); `i`, `z`: _proximity(m)."""
         if not self._tightened(m):
             # one compiled pass: the half-planes grouped by robot, and the pairs' distances
-            i, z, k, w, D, shares, wall_distance = self._barrier_inputs(m)
+            k = np.ascontiguousarray(m.wall_receiver, _INDEX)
+            w = np.ascontiguousarray(m.wall_relative_position, _FLOAT)
+            D, shares, wall_distance = self._distances(m)
             pairs, total = len(i), len(i) + len(k)
             rows, normals, bounds = np.empty(total, dtype=np.int64), np.empty((total, 2)), np.empty(total)
             dist, touching = np.empty(pairs), np.empty(pairs, dtype=bool)
@@ -261,16 +267,6 @@ class SafetyFilter:
         total = own_speed + m.near_max_speed
         share = np.divide(own_speed, total, out=np.full(len(i), 0.5), where=total > 0)
         return D, share, np.asarray(self._wall_distance(m.radius[m.wall_receiver]), dtype=float)
-
-    def _barrier_inputs(self, m: Measurements) -> tuple[np.ndarray, ...]:
-        """kernels.barrier_constraints' array arguments for `m` (the filter without robust tightening):
-        proximity receivers and offsets, wall receivers and offsets, D (P,), shares (P,) or (1,) for all
-        alike, wall distances (K,) or (1,)."""
-        D, shares, wall_distance = self._distances(m)
-        return (np.ascontiguousarray(m.near_receiver, dtype=np.int64),
-                np.ascontiguousarray(m.near_relative_position, dtype=float),
-                np.ascontiguousarray(m.wall_receiver, dtype=np.int64),
-                np.ascontiguousarray(m.wall_relative_position, dtype=float), D, shares, wall_distance)
 
     def _robust_constraints(self, m: Measurements) -> tuple[np.ndarray, ...]:
         """_half_planes() under faulty proximity sensing with a robust filter: the barriers tightened by the
@@ -337,7 +333,7 @@ class SafetyFilter:
         unicycle projection) runs in one compiled pass, robotsim.kernels.filter_commands; this builds its
         inputs and keeps each robot's escape memory."""
         n = m.count
-        u = np.ascontiguousarray(u, dtype=float)
+        u = np.ascontiguousarray(u, _FLOAT)
         if len(self._side) != n:
             raise ValueError(f"measurements of {n} robots, a filter for {len(self._side)} (robots_changed tells it)")
         if n == 0:
@@ -350,17 +346,24 @@ class SafetyFilter:
             self.relaxed = 0
             return np.zeros((n, 2))
         has_targets = targets is not None
-        goals = np.ascontiguousarray(targets, dtype=float) if has_targets else u
-        max_speed = np.ascontiguousarray(m.max_speed, dtype=float)
-        turn_box = self.lookahead * m.max_turn_rate
+        goals = np.ascontiguousarray(targets, _FLOAT) if has_targets else u
+        max_speed = np.ascontiguousarray(m.max_speed, _FLOAT)
+        turn_box = self._turn_box
+        if turn_box is None or len(turn_box) != n:  # the robots' turn limits change only with the robots
+            turn_box = self._turn_box = np.ascontiguousarray(self.lookahead * m.max_turn_rate, _FLOAT)
         out = np.empty((n, 2))
-        rows, normals, bounds, D, dist, touching = self._half_planes(m)
+        i, z = _proximity(m)
+        rows, normals, bounds, D, dist, touching = self._half_planes(m, i, z)
         changed, blocked, relaxed = _kernels().filter_commands(
-            u, goals, has_targets, max_speed, turn_box, rows, np.ascontiguousarray(normals), bounds,
-            np.ascontiguousarray(m.near_receiver, dtype=np.int64),
-            np.ascontiguousarray(m.near_relative_position, dtype=float), D, dist, touching, self.side,
-            self._side, self._until, self._step, self.escape_steps, out)
+            u, goals, has_targets, max_speed, turn_box, rows, np.ascontiguousarray(normals), bounds, i, z, D, dist,
+            touching, self.side, self._side, self._until, self._step, self.escape_steps, out)
         self.active_fraction = changed / n
         self.blocked_fraction = blocked / n
         self.relaxed = relaxed
         return out
+
+
+def _proximity(m: Measurements) -> tuple[np.ndarray, np.ndarray]:
+    """The proximity pairs' receivers (P,) and offsets (P, 2) as the compiled filter takes them."""
+    return (np.ascontiguousarray(m.near_receiver, _INDEX),
+            np.ascontiguousarray(m.near_relative_position, _FLOAT))
