@@ -58,6 +58,8 @@ __all__ = ["Measurements", "Sensor", "NeighbourSearch", "NeighbourList", "own_mo
            "UndeclaredReport", "REPORTS", "Sight"]
 
 _NO_EDGES = np.zeros(0, dtype=np.int64)
+# the record's array types, as dtype objects (numpy converts a Python type to one on every call)
+_FLOAT, _COMPLEX = np.dtype(np.float64), np.dtype(np.complex128)
 
 
 @dataclass(frozen=True)
@@ -385,8 +387,6 @@ class _Sensed(NamedTuple):
     frame_turn: np.ndarray | None  # (N,) rad, each robot's own rotation since then; None without delay
     compass_now: np.ndarray  # (N,) exp(1j heading) now
     compass: np.ndarray  # (N,) exp(1j heading) of the sensed poses
-    back_now: np.ndarray  # conj(compass_now): world vectors into each robot's current frame
-    back: np.ndarray  # conj(compass): and into its sensed frame
     delayed: bool
 
 
@@ -436,7 +436,14 @@ class Sensor:
         # what the cameras of this population are: (N,) half openings (rad), whether some has line of sight,
         # whether all see all round, the blocker reach (m); worked out on first use, void when robots change
         self._camera: tuple[np.ndarray, bool, bool, float] | None = None
-        self.sight = Sight.of(_NO_EDGES, _NO_EDGES)  # the edges measured and occluded in the last measure
+        self._seen: tuple[np.ndarray, np.ndarray] = (_NO_EDGES, _NO_EDGES)  # the last measure's edges, for `sight`
+        self._walls = arena_size is not None  # whether the arena has walls (the kernel's flag)
+        self._reach = float(safety_range)  # m, the walls' and obstacles' reach (the kernel's float)
+
+    @property
+    def sight(self) -> Sight:
+        """The edges measured and occluded in the last measure (none before the first)."""
+        return Sight(*self._seen, *self._occluded)
 
     def declare(self, reports: frozenset[str], reader: str) -> None:
         """Gather only the report fields `reports` (of REPORTS) from now on; the others hold a NotGathered that
@@ -451,7 +458,7 @@ class Sensor:
         """Robots were added or removed: the delay's past starts again from the next state (the present)."""
         self._history = None
         self._camera = None
-        self.sight = Sight.of(_NO_EDGES, _NO_EDGES)
+        self._seen = self._occluded = (_NO_EDGES, _NO_EDGES)
         if self.channel is not None:
             self.channel.robots_changed(count)
 
@@ -526,21 +533,25 @@ class Sensor:
         receiver, sender, weight = self._lose(receiver, sender, weight)
         # world offsets (from the positions) into each receiver's frame, exp(1j (theta_j - theta_i)) and the
         # in-degrees, one compiled pass over the edges; the proximity pairs' and the walls' the same way, in
-        # the same call (kernels.sensed_measurements).
+        # the same call (kernels.sensed_measurements), into the arrays of the record made here.
         near_receiver, near_sender = search.neighbour_pairs(self.safety_range)
-        weight = np.ascontiguousarray(weight, dtype=float)
-        (relative_position, heading_unit, budget, in_degree, near_relative, near_heading_unit, wall_receiver,
-         wall_relative) = sensed_measurements(
-            sensed.poses[:, :2], sensed.back, sensed.compass, receiver, sender, weight, max_speed,
-            search.positions, sensed.back_now, sensed.compass_now, near_receiver, near_sender, poses[:, :2],
-            self._arena, self.arena_size is not None, float(self.safety_range), self.obstacles)
+        weight = np.ascontiguousarray(weight, _FLOAT)
+        edges, pairs = len(receiver), len(near_receiver)
+        relative_position, heading_unit = np.empty((edges, 2)), np.empty(edges, _COMPLEX)
+        budget, in_degree = np.empty(n), np.empty(n)
+        near_relative, near_heading_unit = np.empty((pairs, 2)), np.empty(pairs, _COMPLEX)
+        wall_receiver, wall_relative = sensed_measurements(
+            sensed.poses[:, :2], sensed.compass, receiver, sender, weight, max_speed, search.positions,
+            sensed.compass_now, near_receiver, near_sender, poses[:, :2], self._arena, self._walls,
+            self._reach, self.obstacles, relative_position, heading_unit, budget, in_degree, near_relative,
+            near_heading_unit)
         frame_turn = sensed.frame_turn
         if self.robot_delay_steps is not None and len(self.robot_delay_steps) == n and self._history is not None \
                 and self._history.shape[1] == n:
             relative_position, heading_unit, budget, in_degree, frame_turn = self._per_robot_delay(
                 poses, receiver, sender, weight, max_speed)
         relative_position = self._perturb(relative_position, receiver, sender)
-        self.sight = Sight(receiver, sender, *self._occluded)
+        self._seen = (receiver, sender)
         fields: dict[str, object] = {
             "count": n,
             "receiver": receiver, "sender": sender, "weight": weight,
@@ -563,14 +574,12 @@ class Sensor:
         each robot's own compass as a unit complex number, once per robot, so that every frame change is a
         gather and one complex product per edge, no trigonometry per edge."""
         compass_now = unit_complex(poses[:, 2]) if compass is None else compass
-        back_now = compass_now.conj()
         if self.delay_steps <= 0:
-            return _Sensed(poses, speeds, turn_rates, None, compass_now, compass_now, back_now, back_now, False)
+            return _Sensed(poses, speeds, turn_rates, None, compass_now, compass_now, False)
         sensed_poses, sensed_speeds, sensed_turn_rates = self.delayed(poses, speeds, turn_rates)
         frame_turn = np.asarray(wrap_angle(poses[:, 2] - sensed_poses[:, 2])).reshape(-1)
         compass_sensed = unit_complex(sensed_poses[:, 2])
-        return _Sensed(sensed_poses, sensed_speeds, sensed_turn_rates, frame_turn, compass_now, compass_sensed,
-                       back_now, compass_sensed.conj(), True)
+        return _Sensed(sensed_poses, sensed_speeds, sensed_turn_rates, frame_turn, compass_now, compass_sensed, True)
 
     def _in_range(self, sensed: _Sensed, topology: Topology, graph_of_search: bool,
                   camera_range: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -683,7 +692,7 @@ class Sensor:
         compass = unit_complex(stacked[:, 2])
         offset = (group * n)[receiver]  # the receiver's copy, for both ends of its edges
         relative, heading, _, in_degree = graph_measurements(
-            np.ascontiguousarray(stacked[:, :2]), compass.conj(), compass, receiver + offset, sender + offset,
+            np.ascontiguousarray(stacked[:, :2]), compass, receiver + offset, sender + offset,
             weight, np.tile(max_speed, len(distinct)), n * len(distinct))
         in_degree = in_degree.reshape(len(distinct), n).sum(axis=0)
         budget = np.divide(max_speed, in_degree, out=np.full(n, np.inf), where=in_degree > 0)

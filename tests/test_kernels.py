@@ -45,14 +45,14 @@ def test_sensing_kernels_agree_with_numpys_formulas():
     compass = unit_complex(rng.uniform(-4, 4, n))
     back = compass.conj()
     # the frames: each pair's offset taken from the positions (numpy's take-and-subtract), then turned
-    relative, heading = into_receiver_frames(positions, back, compass, receiver, sender)
+    relative, heading = into_receiver_frames(positions, compass, receiver, sender)
     close(relative, rotate_unit(offset, back.take(receiver)))
     close(heading, compass.take(sender) * back.take(receiver))
     # the graph's measurements: the same frames, the in-degrees (np.bincount's sums) and the budgets
     weight, max_speed = rng.uniform(0.1, 2, k), rng.uniform(0.1, 1, n)
     graph_receiver = receiver % (n - 30)  # the last 30 robots measure nobody: their budget is inf
     graph_offset = positions.take(sender, axis=0) - positions.take(graph_receiver, axis=0)
-    got = graph_measurements(positions, back, compass, graph_receiver, sender, weight, max_speed, n)
+    got = graph_measurements(positions, compass, graph_receiver, sender, weight, max_speed, n)
     in_degree = np.bincount(graph_receiver, weights=weight, minlength=n)
     budget = np.full(n, np.inf)
     np.divide(max_speed, in_degree, out=budget, where=in_degree > 0)

@@ -11,48 +11,70 @@ from .common import _turn_into, _wrap
 
 
 @njit
-def into_receiver_frames(positions, back, compass, receiver, sender):  # pragma: no cover - compiled
+def into_receiver_frames(positions, compass, receiver, sender):  # pragma: no cover - compiled
     """(K, 2) offsets (m) of each pair's sender in its receiver's frame and (K,) complex relative headings.
 
-    Each pair's world offset p_sender - p_receiver (taken from `positions`) turned into its receiver's
-    frame, (K, 2), and exp(1j (theta_sender - theta_receiver)), (K,): one complex product each, (x + iy)
-    back[receiver] and compass[sender] back[receiver]. These are the proximity measurements; what each
-    sensed robot reports (radius, max_speed) the sensor gathers for the readers that declare it."""
+    frames_into with the arrays made here."""
     count = receiver.shape[0]
     relative = np.empty((count, 2))
     heading = np.empty(count, dtype=np.complex128)
-    for c in range(count):
+    frames_into(positions, compass, receiver, sender, relative, heading)
+    return relative, heading
+
+
+@njit
+def frames_into(positions, compass, receiver, sender, relative, heading):  # pragma: no cover - compiled
+    """Each pair's (K, 2) sender offset in its receiver's frame into relative, its (K,) relative heading into heading.
+
+    Each pair's world offset p_sender - p_receiver (taken from `positions`) turned into its receiver's
+    frame, into relative (K, 2), and exp(1j (theta_sender - theta_receiver)) into heading (K,): one complex
+    product each with conj(compass[receiver]), (x + iy) and compass[sender]. These are the proximity
+    measurements; what each sensed robot reports (radius, max_speed) the sensor gathers for the readers that
+    declare it."""
+    for c in range(receiver.shape[0]):
         ui, uj = np.uint64(receiver[c]), np.uint64(sender[c])  # unsigned: no negative-index fix-up
-        turn = back[ui]
-        tr, ti = turn.real, turn.imag
+        turn = compass[ui]
+        tr, ti = turn.real, -turn.imag
         relative[c, 0], relative[c, 1] = _turn_into(positions[uj, 0] - positions[ui, 0],
                                                     positions[uj, 1] - positions[ui, 1], tr, ti)
         own = compass[uj]
         hr, hi = _turn_into(own.real, own.imag, tr, ti)
         heading[c] = complex(hr, hi)
-    return relative, heading
 
 
 @njit
-def graph_measurements(positions, back, compass, receiver, sender, weight, max_speed, n):  # pragma: no cover
+def graph_measurements(positions, compass, receiver, sender, weight, max_speed, n):  # pragma: no cover
     """A step's graph edges in receivers' frames: (E, 2) offsets (m), (E,) headings, (n,) budgets (m/s), in-degrees.
 
-    The graph measurements of one step: into_receiver_frames' relative positions and headings (the world
-    offsets taken from `positions`), the (n,) in-degrees, sum of the weights into each receiver, and each
-    robot's budget max_speed_i / in-degree_i (n,), inf
-    for none. What each sender reports (speed, turn rate, budget) is not written per edge here: the sensor
-    gathers it per edge only for the readers that declare it (Law.reports, robotsim.reports).
+    graph_into with the arrays made here."""
+    count = receiver.shape[0]
+    relative = np.empty((count, 2))
+    heading = np.empty(count, dtype=np.complex128)
+    budget = np.empty(n)
+    in_degree = np.empty(n)
+    graph_into(positions, compass, receiver, sender, weight, max_speed, relative, heading, budget, in_degree)
+    return relative, heading, budget, in_degree
+
+
+@njit
+def graph_into(positions, compass, receiver, sender, weight, max_speed, relative, heading, budget,
+               in_degree):  # pragma: no cover - compiled
+    """A step's graph edges in receivers' frames into relative (E, 2), heading (E,), budget and in_degree (n,).
+
+    The graph measurements of one step: frames_into's relative positions and headings (the world offsets
+    taken from `positions`), the (n,) in-degrees, sum of the weights into each receiver, and each robot's
+    budget max_speed_i / in-degree_i (n,), inf for none. What each sender reports (speed, turn rate,
+    budget) is not written per edge here: the sensor gathers it per edge only for the readers that declare
+    it (Law.reports, robotsim.reports).
 
     The in-degree of a run of edges into one receiver is summed in a register and stored at the run's end
     (a sum through memory waits for its own store every edge); a receiver met again later goes on from its
     stored sum, so the edges may come in any order."""
-    count = receiver.shape[0]
-    in_degree = np.zeros(n)
-    relative = np.empty((count, 2))
-    heading = np.empty(count, dtype=np.complex128)
+    n = budget.shape[0]
+    in_degree[:] = 0.0
     current = -1
     total = 0.0
-    for c in range(count):
+    for c in range(receiver.shape[0]):
         i, j = receiver[c], sender[c]
         ui, uj = np.uint64(i), np.uint64(j)  # unsigned: indexing without the negative-index fix-up
         if i != current:
@@ -61,8 +83,8 @@ def graph_measurements(positions, back, compass, receiver, sender, weight, max_s
             current = i
             total = in_degree[ui]
         total += weight[c]
-        turn = back[ui]
-        tr, ti = turn.real, turn.imag
+        turn = compass[ui]
+        tr, ti = turn.real, -turn.imag
         relative[c, 0], relative[c, 1] = _turn_into(positions[uj, 0] - positions[ui, 0],
                                                     positions[uj, 1] - positions[ui, 1], tr, ti)
         own = compass[uj]
@@ -70,10 +92,8 @@ def graph_measurements(positions, back, compass, receiver, sender, weight, max_s
         heading[c] = complex(hr, hi)
     if current >= 0:
         in_degree[current] = total
-    budget = np.empty(n)
     for i in range(n):
         budget[i] = max_speed[i] / in_degree[i] if in_degree[i] > 0 else math.inf
-    return relative, heading, budget, in_degree
 
 
 @njit
@@ -160,32 +180,32 @@ def _wall_gap(positions, arena, wall, i):  # pragma: no cover - compiled
 
 
 @njit
-def wall_measurements(positions, arena, walls, reach, obstacles, back):  # pragma: no cover - compiled
+def wall_measurements(positions, arena, walls, reach, obstacles, compass):  # pragma: no cover - compiled
     """wall_offsets' (K,) robots and (K, 2) surface offsets (m) turned into each robot's own frame.
 
     wall_offsets' surface points turned into each robot's frame: (K,) robot and (K, 2) offsets, each
-    (x + iy) back[robot] (what robotsim.geometry.rotate_unit does to wall_offsets' answer)."""
+    (x + iy) conj(compass[robot]) (what robotsim.geometry.rotate_unit does to wall_offsets' answer)."""
     robot, offset = wall_offsets(positions, arena, walls, reach, obstacles)
     for k in range(robot.shape[0]):
-        turn = back[robot[k]]
-        offset[k, 0], offset[k, 1] = _turn_into(offset[k, 0], offset[k, 1], turn.real, turn.imag)
+        turn = compass[robot[k]]
+        offset[k, 0], offset[k, 1] = _turn_into(offset[k, 0], offset[k, 1], turn.real, -turn.imag)
     return robot, offset
 
 
 @njit
-def sensed_measurements(graph_positions, back_sensed, compass_sensed, receiver, sender, weight, max_speed,
-                        near_positions, back, compass, near_receiver, near_sender, positions, arena, walls, reach,
-                        obstacles):  # pragma: no cover - compiled
-    """A step's graph, proximity and wall measurements in one call: the eight arrays of the three kernels.
+def sensed_measurements(graph_positions, compass_sensed, receiver, sender, weight, max_speed, near_positions,
+                        compass, near_receiver, near_sender, positions, arena, walls, reach, obstacles, relative,
+                        heading, budget, in_degree, near_relative, near_heading):  # pragma: no cover - compiled
+    """A step's graph, proximity and wall measurements in one call, the first six into the outputs given.
 
-    The sensor's compiled work of one step (robotsim.sensing.Sensor.measure) in one call:
-    graph_measurements of the graph's edges in the sensed frames (`back_sensed`, `compass_sensed`: delayed
-    ones under delay; the world offsets from `graph_positions`), into_receiver_frames of the safety range's
-    pairs (offsets from `near_positions`, the search's) and wall_measurements of the walls and obstacles,
-    both in the current frames (`back`, `compass`). Returns their eight arrays in that order. One dispatch
-    instead of three, with the arguments they share passed once."""
-    relative, heading, budget, in_degree = graph_measurements(graph_positions, back_sensed, compass_sensed,
-                                                              receiver, sender, weight, max_speed, back.shape[0])
-    near_relative, near_heading = into_receiver_frames(near_positions, back, compass, near_receiver, near_sender)
-    wall_receiver, wall_relative = wall_measurements(positions, arena, walls, reach, obstacles, back)
-    return relative, heading, budget, in_degree, near_relative, near_heading, wall_receiver, wall_relative
+    The sensor's compiled work of one step (robotsim.sensing.Sensor.measure) in one call: graph_into of the
+    graph's edges in the sensed frames (`compass_sensed`: the delayed compass under delay; the world offsets
+    from `graph_positions`) into relative (E, 2), heading (E,), budget and in_degree (N,); frames_into of the
+    safety range's pairs (offsets from `near_positions`, the search's) into near_relative (P, 2) and
+    near_heading (P,); and wall_measurements of the walls and obstacles, both in the current frames
+    (`compass`), whose count is known only here: returns their (K,) robots and (K, 2) offsets. The caller
+    makes the outputs whose sizes it knows (cheaper than arrays returned from here)."""
+    graph_into(graph_positions, compass_sensed, receiver, sender, weight, max_speed, relative, heading, budget,
+               in_degree)
+    frames_into(near_positions, compass, near_receiver, near_sender, near_relative, near_heading)
+    return wall_measurements(positions, arena, walls, reach, obstacles, compass)
