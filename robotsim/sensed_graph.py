@@ -13,13 +13,10 @@ accounts for the graph of that step: whether it has a directed spanning tree, it
 (equal by construction: every edge has one receiver and one sender, so both are edges / robots), the share of
 robots that measured no one and of robots no one measured. Other steps cost nothing. A sampled step whose edge
 set is the last sample's (a fixed graph, or a proximity graph between switches) reuses its numbers after one
-O(E) comparison (none for the very arrays of a fixed graph); a changed edge set in which some robot was
-measured by every other has a spanning tree at once (that robot is a root); only other changed edge sets are
-analysed, in O(N + E) with scipy.sparse.csgraph (0.3 to 0.8 ms at N = 1000 and about 5 ms at N = 10000, so a
-tenth of that per step on a graph that changes at every sample: 3 % of swarm_1000's step on a loaded machine;
-swarm_10000 records every 50th step, so 0.1 %). The graph
-at the start and at the run's last step is kept in full: counts, roots, and the edge list while the world has
-at most LIST_LIMIT robots.
+O(E) comparison (none for the very arrays of a fixed graph); a changed edge set is analysed in one compiled
+O(N + E) pass (kernels.graph_counts: the counts, and whether some robot reaches every other). The graph at the
+start and at the run's last step is kept in full: counts, roots (found with scipy.sparse.csgraph's strong
+components, once each), and the edge list while the world has at most LIST_LIMIT robots.
 """
 
 from __future__ import annotations
@@ -29,6 +26,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from ._lazy import kernels as _kernels
 
 __all__ = ["MeasuredGraph", "GraphAt", "spanning_tree_roots", "has_spanning_tree", "sample_every", "graph_line",
            "LIST_LIMIT", "SAMPLE_EVERY"]
@@ -83,8 +82,8 @@ def has_spanning_tree(count: int, receiver: np.ndarray, sender: np.ndarray) -> b
 
 @dataclass(frozen=True)
 class GraphAt:
-    """The measured graph of one control step, analysed. `spanning_tree` is known at once when some robot was
-    measured by every other (it reaches each along one edge: a root); `roots` is worked out on first use."""
+    """The measured graph of one control step, analysed (its counts and `spanning_tree` in one compiled pass,
+    kernels.graph_counts); `roots` is worked out on first use."""
 
     step: int
     robots: int
@@ -96,16 +95,10 @@ class GraphAt:
 
     @classmethod
     def of(cls, step: int, count: int, receiver: np.ndarray, sender: np.ndarray) -> GraphAt:
-        receiver = np.asarray(receiver, dtype=np.int64)
-        sender = np.asarray(sender, dtype=np.int64)
-        in_degree = np.bincount(receiver, minlength=count)
-        out_degree = np.bincount(sender, minlength=count)
-        blind = count - int(np.count_nonzero(in_degree))
-        unseen = count - int(np.count_nonzero(out_degree))
-        if count and _measured_by_all(count, receiver, sender, out_degree):
-            return cls(step, count, receiver, sender, blind, unseen, True)
-        roots = spanning_tree_roots(count, receiver, sender, in_degree)
-        return cls(step, count, receiver, sender, blind, unseen, roots.size > 0)
+        receiver = np.ascontiguousarray(receiver, dtype=np.int64)
+        sender = np.ascontiguousarray(sender, dtype=np.int64)
+        blind, unseen, spanning_tree = _kernels().graph_counts(count, receiver, sender)
+        return cls(step, count, receiver, sender, int(blind), int(unseen), bool(spanning_tree))
 
     @functools.cached_property
     def roots(self) -> np.ndarray:
@@ -252,17 +245,6 @@ def graph_line(measured: dict[str, Any]) -> str | None:
         text += f", {100.0 * blind:.3g} % of robots measured no one"
     how = "changed" if measured.get("changed") else "fixed"
     return text + f", {start.get('edges', 0)} edges at the start, {end.get('edges', 0)} at the end ({how})"
-
-
-def _measured_by_all(count: int, receiver: np.ndarray, sender: np.ndarray, out_degree: np.ndarray) -> bool:
-    """Whether the robot of most out-edges was measured by every other robot: it is then a root (one edge to
-    each), which settles the spanning tree without the components."""
-    hub = int(out_degree.argmax())
-    if out_degree[hub] < count - 1:
-        return False
-    reached = np.bincount(receiver[sender == hub], minlength=count) > 0
-    reached[hub] = True
-    return bool(reached.all())
 
 
 def _fields(graph: GraphAt) -> tuple[Any, ...]:

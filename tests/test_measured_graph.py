@@ -60,6 +60,13 @@ def test_spanning_tree_roots_agree_with_brute_force_on_small_graphs(graph):
     # the sensor's order (by receiver, then sender) or any other gives the same answer
     order = np.lexsort((sender, receiver))
     assert spanning_tree_roots(count, receiver[order], sender[order]).tolist() == roots.tolist()
+    # a sampled step's compiled pass: its counts and spanning tree, in any order and with edges listed twice
+    analysed = GraphAt.of(0, count, receiver, sender)
+    assert analysed.spanning_tree == bool(roots.size)
+    assert analysed.blind == count - len(set(receiver.tolist()))
+    assert analysed.unseen == count - len(set(sender.tolist()))
+    twice = np.concatenate((np.arange(receiver.size)[::-1], np.arange(receiver.size)))
+    assert GraphAt.of(0, count, receiver[twice], sender[twice]).spanning_tree == bool(roots.size)
 
 
 def test_graph_at_agrees_with_brute_force_with_and_without_a_robot_everyone_measured():

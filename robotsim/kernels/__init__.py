@@ -7,6 +7,7 @@
 | `neighbours` | the Verlet list's cell-grid build, radius queries over its candidates, clearances |
 | `frames` | measurements: neighbours, walls and own motion in each robot's own frame |
 | `physics` | the exchange with pymunk's batched reads and writes, unicycle commands |
+| `graphs` | the measured graph's counts and its directed spanning tree |
 | `laws` | the rendezvous estimator's step, the convergence test's numbers |
 | `vision` | cameras: the field-of-view cone and line of sight over edges |
 | `common` | grouping by value, angle wrapping, complex turns |
@@ -28,6 +29,7 @@ from .frames import (
     wall_measurements,
     wall_offsets,
 )
+from .graphs import graph_counts
 from .laws import point_condition, rendezvous_rates, rendezvous_step, rms_disagreement, spread_and_speed
 from .neighbours import (
     largest_move_squared,
@@ -53,8 +55,9 @@ from .vision import camera_view
 
 __all__ = [
     "AHEAD_SLOPE", "DEADLOCK_FLOOR", "DEADLOCK_KEPT", "GOAL_TAKEN", "PARALLEL", "POCKET_STEP", "TOLERANCE",
-    "barrier_constraints", "camera_view", "command_saturation", "filter_commands", "graph_measurements",
-    "group_by", "into_receiver_frames", "largest_move_squared", "nearest_centre_gap", "odometry", "own_motion",
+    "barrier_constraints", "camera_view", "command_saturation", "filter_commands", "graph_counts",
+    "graph_measurements", "group_by", "into_receiver_frames", "largest_move_squared", "nearest_centre_gap",
+    "odometry", "own_motion",
     "pairs_within_radius", "point_condition", "radius_queries", "radius_queries_bounded", "rendezvous_rates",
     "rendezvous_step", "rms_disagreement", "sensed_measurements", "smallest_clearance",
     "smallest_clearance_within", "solve_one", "spread_and_speed", "unicycle_commands",

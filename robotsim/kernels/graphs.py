@@ -1,0 +1,68 @@
+"""Measured graphs: the counts and the directed spanning tree of one step's edges."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import njit
+
+
+@njit
+def graph_counts(count, receiver, sender):  # pragma: no cover - compiled
+    """(blind, unseen, spanning tree) of `count` robots and edges "receiver[e] measured sender[e]", in O(N + E).
+
+    blind: robots that measured no one (in-degree 0); unseen: robots no one measured (out-degree 0);
+    spanning tree: some robot reaches every robot along sender -> receiver edges. The edges are grouped by
+    sender (a counting sort) and searched from each robot not reached yet: the last robot a search starts
+    from reaches every robot if any robot does (it is then a root: every earlier search's robots are among
+    what a root reaches, so a root's search would have been the last), which one more search from it
+    checks. Edges may come in any order and more than once."""
+    edges = receiver.shape[0]
+    if count <= 0:
+        return 0, 0, False
+    start = np.zeros(count + 1, dtype=np.int64)
+    measured = np.zeros(count, dtype=np.bool_)
+    for e in range(edges):
+        start[sender[e] + 1] += 1
+        measured[receiver[e]] = True
+    blind = unseen = 0
+    for i in range(count):
+        if not measured[i]:
+            blind += 1
+        if start[i + 1] == 0:
+            unseen += 1
+        start[i + 1] += start[i]
+    fill = start[:count].copy()
+    reached_by = np.empty(edges, dtype=np.int64)  # each sender's receivers, grouped by sender
+    for e in range(edges):
+        s = sender[e]
+        reached_by[fill[s]] = receiver[e]
+        fill[s] += 1
+    seen = np.zeros(count, dtype=np.bool_)
+    stack = np.empty(count, dtype=np.int64)
+    last = 0
+    for robot in range(count):
+        if not seen[robot]:
+            last = robot
+            _search(robot, start, reached_by, seen, stack)
+    seen[:] = False
+    return blind, unseen, _search(last, start, reached_by, seen, stack) == count
+
+
+@njit
+def _search(first, start, reached_by, seen, stack):  # pragma: no cover - compiled
+    """Mark in `seen` every robot `first` reaches (itself included) not marked yet; returns how many."""
+    seen[first] = True
+    stack[0] = first
+    top, marked = 1, 1
+    while top:
+        top -= 1
+        robot = stack[top]
+        for k in range(start[robot], start[robot + 1]):
+            other = reached_by[k]
+            if not seen[other]:
+                seen[other] = True
+                stack[top] = other
+                top += 1
+                marked += 1
+    return marked
