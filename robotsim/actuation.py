@@ -14,6 +14,8 @@ from ._lazy import kernels as _kernels
 
 __all__ = ["point_to_unicycle", "unicycle_to_point", "saturate_norm"]
 
+_FLOAT = np.dtype(np.float64)  # the kernel's array type, as a dtype object (numpy looks a Python type up per call)
+
 
 def point_to_unicycle(u: np.ndarray, lookahead: float, max_speed: np.ndarray,
                       max_turn_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -25,9 +27,9 @@ def point_to_unicycle(u: np.ndarray, lookahead: float, max_speed: np.ndarray,
     of a small world the numpy version's half a dozen calls cost more than the arithmetic."""
     n = len(u)
     speed, turn_rate = np.empty(n), np.empty(n)
-    _kernels().unicycle_commands(np.ascontiguousarray(u, dtype=np.float64), float(lookahead),
-                                 np.ascontiguousarray(max_speed, dtype=np.float64),
-                                 np.ascontiguousarray(max_turn_rate, dtype=np.float64), speed, turn_rate)
+    _kernels().unicycle_commands(np.ascontiguousarray(u, _FLOAT), float(lookahead),
+                                 np.ascontiguousarray(max_speed, _FLOAT), np.ascontiguousarray(max_turn_rate, _FLOAT),
+                                 speed, turn_rate)
     return speed, turn_rate
 
 

@@ -61,9 +61,13 @@ def circular_mean(angles: np.ndarray) -> float:
     return math.atan2(float(np.mean(np.sin(angles))), float(np.mean(np.cos(angles))))
 
 
+# the compiled helpers' array types, as dtype objects (numpy looks a Python type up on every call)
+_FLOAT, _COMPLEX = np.dtype(np.float64), np.dtype(np.complex128)
+
+
 def _floats(values: np.ndarray) -> np.ndarray:
     """`values` as a C-contiguous float64 array (itself when it is one), as the compiled helpers take them."""
-    return np.ascontiguousarray(values, dtype=np.float64)
+    return np.ascontiguousarray(values, _FLOAT)
 
 
 @dataclass
@@ -247,11 +251,11 @@ class LookaheadPoints(Quantity):
 
     def _numbers(self, group: Group) -> tuple[float, float, bool]:
         """(disagreement (m), centres' spread (m), at rest) of a group of one robot or more."""
-        poses = np.asarray(group.poses, dtype=np.float64)
+        poses = np.asarray(group.poses, _FLOAT)
         compass = np.exp(1j * poses[:, 2]) if group.compass is None else group.compass
         d, spread, mean_speed, fastest = _kernels().point_condition(
-            poses, np.ascontiguousarray(compass, dtype=np.complex128), float(group.lookahead),
-            np.asarray(group.velocities, dtype=np.float64), _floats(group.max_speed))
+            poses, np.ascontiguousarray(compass, _COMPLEX), float(group.lookahead),
+            np.asarray(group.velocities, _FLOAT), _floats(group.max_speed))
         return d, spread, bool(mean_speed < SETTLED_SPEED_FRACTION * max(fastest, 1e-9))
 
     def disagreement(self, group: Group) -> float:
