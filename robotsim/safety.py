@@ -185,7 +185,8 @@ def sensor_warning(world: World, safety_range: float | None = None) -> str | Non
 class SafetyFilter:
     """Keeps every sensed robot, wall and obstacle outside the barrier by an exact per-robot QP."""
 
-    # the Measurements report fields it reads (the sensor gathers them while the filter is on)
+    # the Measurements report fields it reads where robots differ (the sensor gathers them while the filter is
+    # on: `reads`); robots all alike report nothing the filter does not know from its own radius and max_speed
     reports: ClassVar[frozenset[str]] = frozenset({"near_radius", "near_max_speed"})
 
     def __init__(self, world: World, lookahead: float | None = None, *, count: int | None = None) -> None:
@@ -224,6 +225,11 @@ class SafetyFilter:
         self._listen_until = self._step + self.listen_steps  # the step count up to which commands are held at 0
         self._alike_known = False  # the robots' radii and speed limits change only with the robots: ask again
         self._turn_box = None
+
+    def reads(self, radius: np.ndarray, max_speed: np.ndarray) -> frozenset[str]:
+        """The report fields the filter reads of robots of these (N,) radii and max_speeds: `reports`, or none
+        when every robot is alike (one radius, one positive max_speed: each pair's barrier is then the same)."""
+        return frozenset() if _alike(radius, max_speed) else self.reports
 
     def constraints(self, m: Measurements) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The centre barriers of this step as half-planes z . w <= b on the centre velocity w (body frame):
@@ -318,9 +324,9 @@ class SafetyFilter:
         limits change only with it: robots_changed). The arrays are only read (writable all the same: a
         read-only array is another argument type to the compiled filter)."""
         if not self._alike_known:
-            r, v = m.radius, m.max_speed
+            r = m.radius
             self._alike, self._alike_known = None, True
-            if len(r) > 0 and r.min() == r.max() and v.min() == v.max() and v[0] > 0:
+            if _alike(r, m.max_speed):
                 self._alike = (float(barrier_distance(r[0] + r[0], self.margin, self.world, self.limits)),
                                np.array([0.5]), np.array([float(self._wall_distance(r[0]))]))
         return self._alike
@@ -367,3 +373,9 @@ def _proximity(m: Measurements) -> tuple[np.ndarray, np.ndarray]:
     """The proximity pairs' receivers (P,) and offsets (P, 2) as the compiled filter takes them."""
     return (np.ascontiguousarray(m.near_receiver, _INDEX),
             np.ascontiguousarray(m.near_relative_position, _FLOAT))
+
+
+def _alike(radius: np.ndarray, max_speed: np.ndarray) -> bool:
+    """Whether there are robots and all have one radius and one positive max_speed."""
+    return len(radius) > 0 and radius.min() == radius.max() and max_speed.min() == max_speed.max() \
+        and max_speed[0] > 0

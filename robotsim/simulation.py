@@ -341,11 +341,12 @@ class Simulation(Readout):
             self.law.safety_changed(self.safety_enabled)
 
     def _declare_reports(self) -> None:
-        """Tell the sensor which neighbour-report fields to gather: the law's `reports`, and the safety
-        filter's while it is on (the others are not gathered, and raise on use naming the law)."""
+        """Tell the sensor which neighbour-report fields to gather: the law's `reports`, and those the safety
+        filter reads of these robots while it is on (SafetyFilter.reads: the others are not gathered, and
+        raise on use naming the law); again whenever robots are added or removed."""
         reports = frozenset(self.law.reports)
         if self.safety is not None and self.safety_enabled:
-            reports |= self.safety.reports
+            reports |= self.safety.reads(self.robots.radius, self.robots.max_speed)
         self.sensor.declare(reports, f"law {type(self.law).__qualname__}")
 
     def teleport(self, index: int, position: Any, heading: float | None = None) -> None:
@@ -391,6 +392,7 @@ class Simulation(Readout):
         robots = self.robots
         robots.set_motion(*self.physics.read())
         if population_changed:  # new radii and speeds may reach farther; rows are renumbered
+            self._declare_reports()  # the filter reads the neighbours' radii and speeds if the robots now differ
             self._neighbours = self.neighbour_list()
             self._recording = False  # the recorder's arrays have a fixed robot count
             self._held = None

@@ -544,13 +544,21 @@ def test_a_rendezvous_run_gathers_only_what_the_law_and_the_safety_filter_declar
     assert type(sim.law).reports == {"sender_budget"}
     assert m.gathered("sender_budget") and len(m.sender_budget) == len(m.sender)
     assert not m.gathered("sender_speed") and not m.gathered("sender_turn_rate")
-    assert m.gathered("near_radius") == m.gathered("near_max_speed") == safety
+    # robots all alike: the filter knows each pair's radii and speeds from its own, so it reads no report
+    assert not m.gathered("near_radius") and not m.gathered("near_max_speed")
     with pytest.raises(UndeclaredReport, match="Measurements.sender_turn_rate"):
         m.sender_turn_rate * 2.0
     with pytest.raises(UndeclaredReport, match="Measurements.sender_speed"):
         np.minimum(m.speed[m.sender], m.sender_speed)
-    sim.set_safety(not safety)  # the filter's fields follow the switch
-    assert sim.measure().gathered("near_radius") != safety
+    # robots of two sizes: the filter reads the neighbours' radii and speeds while it is on
+    mixed = Simulation(loads(world_text(robots="".join(f"\n[[robots]]\nposition = [{1 + 0.5 * k}, 1.0]\n"
+                                                       f"radius = {0.15 if k == 3 else 0.1}\n" for k in range(4)),
+                                        safety=f"enabled = {str(safety).lower()}"), source="m.toml"), record=False)
+    assert mixed.measure().gathered("near_radius") == mixed.measure().gathered("near_max_speed") == safety
+    mixed.set_safety(not safety)  # the filter's fields follow the switch
+    assert mixed.measure().gathered("near_radius") != safety
+    mixed.remove_robot(3)  # the robots left are alike again: nothing to read
+    assert not mixed.measure().gathered("near_radius")
 
 
 def test_reports_must_name_report_fields():

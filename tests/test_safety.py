@@ -162,6 +162,7 @@ def test_alike_robots_get_the_half_planes_of_the_per_pair_arithmetic():
     sim = robotsim.Simulation(robotsim.load_world(WORLDS / "crowd_rendezvous.toml"))
     for _ in range(30):
         sim.step()
+    sim.sensor.declare(SafetyFilter.reports, "test")  # the fields the filter reads of unlike robots
     m = sim.measure()
     alone = np.setdiff1d(np.arange(m.count), np.concatenate((m.near_receiver, m.wall_receiver)))
     assert alone.size and len(np.unique(m.max_speed)) == 1 and len(np.unique(m.radius)) == 1
