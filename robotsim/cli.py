@@ -89,19 +89,22 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     for warning in world_warnings(world):  # real hazards: printed even with --quiet
         info(f"{world.source}: {warning}")
-    progress = None if args.quiet else _run_progress(world)
-    sim = Simulation(world)
-    writer, observers = (None, []) if outputs.video is None else _video(world, outputs.video)
-    try:
-        result = sim.run(observers=observers, progress=progress)
-        if writer is not None:
-            writer.close()
-    except BaseException:
-        if progress is not None:
-            progress.close()  # the interruption message must not land on the bar's line
-        if writer is not None:
-            writer.abort()
-        raise
+    from .precompile import in_background
+
+    with in_background() as notice:  # on the first run after an install, a second core compiles kernels too
+        progress = None if args.quiet else _run_progress(world, notice)
+        sim = Simulation(world)
+        writer, observers = (None, []) if outputs.video is None else _video(world, outputs.video)
+        try:
+            result = sim.run(observers=observers, progress=progress)
+            if writer is not None:
+                writer.close()
+        except BaseException:
+            if progress is not None:
+                progress.close()  # the interruption message must not land on the bar's line
+            if writer is not None:
+                writer.abort()
+            raise
     summary = result.summary.to_dict()
     write_json_atomic(outputs.summary, summary)
     extra = _write_run_extras(args, world, result, summary, outputs)
@@ -146,12 +149,10 @@ class _RunOutputs:
         return cls(video, summary, plot, log, report)
 
 
-def _run_progress(world: World) -> Progress:
-    """The run's progress display; on the first run after an install it first says that the kernels compile."""
+def _run_progress(world: World, notice: str | None) -> Progress:
+    """The run's progress display; on the first run after an install (`notice`: what to say of it) it first
+    says that the kernels compile, at once: compiling prints nothing itself."""
     progress = Progress(world.stem, step_seconds=world.sim.control_dt)
-    from .kernels import compile_notice
-
-    notice = compile_notice()  # the first run after an install compiles for a while: say so at once
     if notice is not None:
         info(notice)
         progress.waiting("compiling the kernels (once per install)")
@@ -267,21 +268,25 @@ def cmd_sandbox(args: argparse.Namespace) -> int:
     from .render import quiet
 
     quiet()  # a real window, but no audio device and no pygame banner on stdout
+    from .precompile import in_background
     from .sandbox import NO_DISPLAY, NoDisplayError, Sandbox
 
-    try:
-        sandbox = Sandbox(world)
-    except NoDisplayError:
-        raise UsageError(NO_DISPLAY) from None
-    try:
-        if not sandbox.realtime and args.frames is None:
-            raise UsageError("sandbox: without a display (SDL_VIDEODRIVER=dummy) give --frames N")
-        sandbox.run(args.frames)
-        if screenshot is not None:
-            sandbox.save_screenshot(screenshot)
-            info(f"{world.name}: {sandbox.frames} frames, t = {sandbox.sim.time:g} s -> {screenshot}")
-    finally:
-        sandbox.close()
+    with in_background() as notice:  # on the first run after an install, a second core compiles kernels too
+        if notice is not None:
+            info(notice)
+        try:
+            sandbox = Sandbox(world)
+        except NoDisplayError:
+            raise UsageError(NO_DISPLAY) from None
+        try:
+            if not sandbox.realtime and args.frames is None:
+                raise UsageError("sandbox: without a display (SDL_VIDEODRIVER=dummy) give --frames N")
+            sandbox.run(args.frames)
+            if screenshot is not None:
+                sandbox.save_screenshot(screenshot)
+                info(f"{world.name}: {sandbox.frames} frames, t = {sandbox.sim.time:g} s -> {screenshot}")
+        finally:
+            sandbox.close()
     return 0
 
 

@@ -3,6 +3,7 @@ process (sweep workers included), and it lives in numba's user-wide directory wh
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -64,7 +65,7 @@ def test_a_run_on_an_empty_cache_says_before_compiling_that_it_compiles(tmp_path
         if not quiet:
             first = proc.stderr.readline()
             assert not list(cache.rglob("*.nbi"))  # said before anything was compiled
-            assert first.startswith(NOTICE) and " s)" in first, first
+            assert first.startswith(NOTICE) and re.search(r"\(about \d+ s( on two cores)?\)", first), first
         _until_compiling(proc, cache)
         assert proc.poll() is None  # still compiling: the notice was not a summary's afterthought
     finally:

@@ -59,17 +59,28 @@ __all__ = [
     "rendezvous_step", "rms_disagreement", "sensed_measurements", "smallest_clearance",
     "smallest_clearance_within", "solve_one", "spread_and_speed", "unicycle_commands",
     "unpack_robots", "unpack_state", "velocity_records", "wall_measurements", "wall_offsets",
-    "COMPILE_SECONDS", "compile_notice",
+    "COMPILE_SECONDS", "COMPILE_SECONDS_TWO_CORES", "compile_message", "compile_notice", "compiled",
 ]
 
 
-COMPILE_SECONDS = 20  # s, about what the first run of a world takes to compile its kernels on a quiet 2-core machine
+COMPILE_SECONDS = 15  # s, about what a first run takes to compile its kernels on one core of a quiet machine
+COMPILE_SECONDS_TWO_CORES = 9  # s, the same with robotsim.precompile's second process compiling beside it
 
 
-def compile_notice() -> str | None:
-    """The line to print before a run when this build's kernels are not compiled yet (the first run after an
-    install, or after a kernel file changed), else None: compiling takes a while and prints nothing itself."""
-    if is_compiled(os.path.dirname(__file__)):
-        return None
-    return (f"robotsim: compiling the simulator's kernels, once per install (about {COMPILE_SECONDS} s); "
-            f"later runs start at once")
+def compiled() -> bool:
+    """Whether this build's kernels are on disk already (a run loads them instead of compiling them)."""
+    return is_compiled(os.path.dirname(__file__))
+
+
+def compile_message(two_cores: bool = False) -> str:
+    """The line a run prints before it compiles the kernels (once per install: compiling prints nothing itself
+    and takes a while). `two_cores`: a second process compiles beside the run (robotsim.precompile)."""
+    seconds = COMPILE_SECONDS_TWO_CORES if two_cores else COMPILE_SECONDS
+    return (f"robotsim: compiling the simulator's kernels, once per install (about {seconds} s"
+            f"{' on two cores' if two_cores else ''}); later runs start at once")
+
+
+def compile_notice(two_cores: bool = False) -> str | None:
+    """compile_message(two_cores) when this build's kernels are not compiled yet (the first run after an install,
+    or after a kernel file changed), else None."""
+    return None if compiled() else compile_message(two_cores)

@@ -1,0 +1,147 @@
+"""Compiling the kernels on a second core while a first run compiles them on its own.
+
+On an empty compile cache a run compiles each kernel when it first calls it, one after another on one core:
+most of a first run's time. `in_background()` starts one more process (`python -m robotsim.precompile`) that
+compiles the kernels listed in robotsim.kernels.signatures, with the argument types listed there, from the end
+of the list (the kernels a step calls last) towards its start, writing each into the disk cache, while the run
+compiles from the start. When the run first calls a kernel the other process has finished, numba loads it from
+the cache instead of compiling it; the two meet near the middle. Either process compiles the same code from
+the same sources with the same settings, so what a run computes does not depend on which process compiled what.
+
+The process starts only when this build's kernels are not on disk yet (robotsim.kernels.compiled) and a
+second core is free for it (os.sched_getaffinity). It writes where the run's own compiles would (numba's choice
+of cache directory: NUMBA_CACHE_DIR, the package's __pycache__ or numba's user-wide directory). It prints
+nothing, ignores the terminal's SIGINT and SIGHUP (its parent decides), exits on its own between two kernels
+once its parent is gone, and is killed when the `with` block ends, however it ends: a kernel it was compiling
+is then left to the run. A list that is out of date costs time, never correctness: a kernel called with other
+types compiles in the run as without this process.
+
+The command line's `run` uses it; a library user opts in:
+
+    with robotsim.precompile.in_background():
+        robotsim.Simulation(world).run()
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+import numba.core.types
+
+__all__ = ["in_background", "start", "stop", "compile_listed", "spell", "parse", "main"]
+
+
+def spell(numba_type: numba.core.types.Type) -> str:
+    """A numba argument type as the text `parse` reads back: an array in numba's slice notation
+    (float64[:, ::1] is a C-contiguous 2-D array), a read-only or unaligned one written out in full."""
+    if isinstance(numba_type, numba.core.types.Array):
+        if not numba_type.mutable or not numba_type.aligned:
+            return (f"Array({numba_type.dtype}, {numba_type.ndim}, '{numba_type.layout}', "
+                    f"readonly={not numba_type.mutable}, aligned={numba_type.aligned})")
+        axes = [":"] * numba_type.ndim
+        if numba_type.layout == "C":
+            axes[-1] = "::1"
+        elif numba_type.layout == "F":
+            axes[0] = "::1"
+        return f"{numba_type.dtype}[{', '.join(axes)}]"
+    if isinstance(numba_type, numba.core.types.Boolean):
+        return "boolean"
+    return str(numba_type)
+
+
+def parse(text: str) -> numba.core.types.Type:
+    """The numba type `spell` wrote as `text`."""
+    return eval(text, {"__builtins__": {}}, vars(numba.core.types))
+
+
+def compile_listed(entries: Iterable[tuple[str, tuple[str, ...]]], parent: int | None = None) -> int:
+    """Compile (or load from the cache) each (kernel name, spelled argument types) of robotsim.kernels, in the
+    order given, stopping early once `parent` (a process id) is no longer this process's parent; the number of
+    entries done. An entry that does not compile (a list older than the kernels) is skipped: the run compiles
+    what it calls."""
+    from . import kernels
+
+    done = 0
+    for name, spelled in entries:
+        if parent is not None and os.getppid() != parent:  # the run ended without stopping this process
+            break
+        kernel = getattr(kernels, name, None)
+        if kernel is None:
+            continue
+        try:
+            kernel.compile(tuple(parse(text) for text in spelled))
+        except Exception:
+            continue
+        done += 1
+    return done
+
+
+def _usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def start() -> subprocess.Popen | None:
+    """The background compiling process, started now, or None when this process has a single core to use (a
+    second compiler would then only slow the run down) or cannot start one. It compiles whatever the cache
+    lacks; to start it only before a first run, ask robotsim.kernels.compiled() first (in_background does)."""
+    if _usable_cores() < 2:
+        return None
+    package_parent = str(Path(__file__).resolve().parent.parent)  # so the child imports this very robotsim
+    path = os.environ.get("PYTHONPATH")
+    env = {**os.environ, "PYTHONPATH": package_parent if not path else os.pathsep.join([package_parent, path])}
+    try:
+        return subprocess.Popen([sys.executable, "-m", "robotsim.precompile", str(os.getpid())], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, close_fds=True)
+    except OSError:  # no process to spare: the run compiles everything itself
+        return None
+
+
+def stop(process: subprocess.Popen | None) -> None:
+    """Kill the background process (if any, and still running) and reap it."""
+    if process is None:
+        return
+    if process.poll() is None:
+        process.kill()
+    process.wait()
+
+
+@contextlib.contextmanager
+def in_background() -> Iterator[str | None]:
+    """Compile the listed kernels in a second process for the duration of the block when this build's kernels
+    are not compiled yet (see the module's text). Yields the line to print before the run in that case
+    (robotsim.kernels.compile_message: how long it takes, with or without the second process), else None."""
+    from .kernels import compile_message, compiled
+
+    if compiled():  # asked before the process starts: its first cache file would answer it
+        yield None
+        return
+    process = start()
+    try:
+        yield compile_message(two_cores=process is not None)
+    finally:
+        stop(process)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The background process (`python -m robotsim.precompile [PARENT_PID]`): compile the list from its end,
+    until done or until the parent is gone; the terminal's signals are the parent's to act on."""
+    for signum in (signal.SIGINT, signal.SIGHUP):
+        signal.signal(signum, signal.SIG_IGN)
+    args = sys.argv[1:] if argv is None else argv
+    from .kernels.signatures import SIGNATURES
+
+    compile_listed(reversed(SIGNATURES), parent=int(args[0]) if args else None)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
