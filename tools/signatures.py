@@ -8,7 +8,8 @@ Each shipped world runs for a few simulated seconds in a process of its own (on 
 already has, or compiling into it), and that process lists every robotsim kernel Python called, with its
 argument types, in the order of the first calls. The order kept is Fig. 9's (the paper's rendezvous, the world
 a first run is timed on), with the kernels other worlds call placed after the kernel they follow in those
-worlds. robotsim.precompile compiles the table from its end while a run compiles from its start.
+worlds, and the kernels few worlds call put first. robotsim.precompile compiles the table from its end while a
+run compiles from its start, so its time goes to the kernels most runs need.
 """
 
 from __future__ import annotations
@@ -68,7 +69,9 @@ def calls(world: Path) -> list[tuple[str, tuple[str, ...]]]:
 
 
 def merged(runs: dict[str, list[tuple[str, tuple[str, ...]]]]) -> list[tuple[str, tuple[str, ...]]]:
-    """One order: FIRST's, then each other world's new entries after the entry they follow in that world."""
+    """One order: FIRST's, then each other world's new entries after the entry they follow in that world; then
+    the entries that fewer than a quarter of the worlds call moved to the front, where a run that calls them
+    compiles them itself and the second process, which starts from the end, reaches them last."""
     order = list(runs[FIRST])
     for entries in runs.values():
         for position, entry in enumerate(entries):
@@ -76,15 +79,18 @@ def merged(runs: dict[str, list[tuple[str, tuple[str, ...]]]]) -> list[tuple[str
                 continue
             before = entries[position - 1] if position else None
             order.insert(order.index(before) + 1 if before in order else len(order), entry)
-    return order
+    callers = {entry: sum(entry in entries for entries in runs.values()) for entry in order}
+    rare = [entry for entry in order if callers[entry] < len(runs) / 4]
+    return rare + [entry for entry in order if entry not in rare]
 
 
 def table_text(order: list[tuple[str, tuple[str, ...]]]) -> str:
     lines = [
         '"""The argument types each kernel is compiled for when Python calls it, in the order a run first calls',
-        "them: what robotsim.precompile compiles on a second core while a first run compiles the kernels it",
-        "reaches. Written by tools/signatures.py from runs of the shipped worlds (do not edit by hand; a test",
-        "checks it against what runs call). Each type is spelled as robotsim.precompile.spell writes it.",
+        "them (the kernels few worlds call first): what robotsim.precompile compiles on a second core, from the",
+        "end, while a first run compiles the kernels it reaches. Written by tools/signatures.py from runs of the",
+        "shipped worlds (do not edit by hand; a test checks it against what they call). Each type is spelled as",
+        "robotsim.precompile.spell writes it.",
         '"""',
         "",
         '__all__ = ["SIGNATURES"]',

@@ -1,13 +1,38 @@
 """The argument types each kernel is compiled for when Python calls it, in the order a run first calls
-them: what robotsim.precompile compiles on a second core while a first run compiles the kernels it
-reaches. Written by tools/signatures.py from runs of the shipped worlds (do not edit by hand; a test
-checks it against what runs call). Each type is spelled as robotsim.precompile.spell writes it.
+them (the kernels few worlds call first): what robotsim.precompile compiles on a second core, from the
+end, while a first run compiles the kernels it reaches. Written by tools/signatures.py from runs of the
+shipped worlds (do not edit by hand; a test checks it against what they call). Each type is spelled as
+robotsim.precompile.spell writes it.
 """
 
 __all__ = ["SIGNATURES"]
 
 # (kernel name, the spelled type of each argument), in first-call order
 SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("camera_view", (
+        "float64[:, ::1]",
+        "complex128[::1]",
+        "float64[::1]",
+        "int64[::1]",
+        "int64[::1]",
+        "float64[::1]",
+        "bool[::1]",
+        "int32[::1]",
+        "int32[::1]",
+        "float64[:, ::1]",
+        "bool[::1]",
+        "bool[::1]",
+    )),
+    ("graph_measurements", (
+        "float64[:, ::1]",
+        "complex128[::1]",
+        "complex128[::1]",
+        "int64[::1]",
+        "int64[::1]",
+        "float64[::1]",
+        "float64[::1]",
+        "int64",
+    )),
     ("unpack_state", (
         "float64[::1]",
         "float64[:, ::1]",
@@ -51,20 +76,6 @@ SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
         "complex128[::1]",
         "float64[::1]",
     )),
-    ("camera_view", (
-        "float64[:, ::1]",
-        "complex128[::1]",
-        "float64[::1]",
-        "int64[::1]",
-        "int64[::1]",
-        "float64[::1]",
-        "bool[::1]",
-        "int32[::1]",
-        "int32[::1]",
-        "float64[:, ::1]",
-        "bool[::1]",
-        "bool[::1]",
-    )),
     ("sensed_measurements", (
         "float64[:, :]",
         "complex128[::1]",
@@ -83,16 +94,6 @@ SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
         "boolean",
         "float64",
         "float64[:, ::1]",
-    )),
-    ("graph_measurements", (
-        "float64[:, ::1]",
-        "complex128[::1]",
-        "complex128[::1]",
-        "int64[::1]",
-        "int64[::1]",
-        "float64[::1]",
-        "float64[::1]",
-        "int64",
     )),
     ("rendezvous_step", (
         "float64[:, ::1]",
