@@ -9,12 +9,14 @@ the cache instead of compiling it; the two meet near the middle. Either process 
 the same sources with the same settings, so what a run computes does not depend on which process compiled what.
 
 The process starts only when this build's kernels are not on disk yet (robotsim.kernels.compiled) and a
-second core is free for it (os.sched_getaffinity). It writes where the run's own compiles would (numba's choice
-of cache directory: NUMBA_CACHE_DIR, the package's __pycache__ or numba's user-wide directory). It prints
-nothing, ignores the terminal's SIGINT and SIGHUP (its parent decides), exits on its own between two kernels
-once its parent is gone, and is killed when the `with` block ends, however it ends: a kernel it was compiling
-is then left to the run. A list that is out of date costs time, never correctness: a kernel called with other
-types compiles in the run as without this process.
+second core is free for it: this process may use two (os.sched_getaffinity) and at least one and a half of the
+machine's cores were idle over a tenth of a second (/proc/stat; on a machine busy with other work the second
+compiler would share the run's core and only add its overhead). It writes where the run's own compiles would
+(numba's choice of cache directory: NUMBA_CACHE_DIR, the package's __pycache__ or numba's user-wide
+directory). It prints nothing, ignores the terminal's SIGINT and SIGHUP (its parent decides), exits on its
+own between two kernels once its parent is gone, and is killed when the `with` block ends, however it ends: a
+kernel it was compiling is then left to the run. A list that is out of date costs time, never correctness: a
+kernel called with other types compiles in the run as without this process.
 
 The command line's `run` uses it; a library user opts in:
 
@@ -29,12 +31,13 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numba.core.types
 
-__all__ = ["in_background", "start", "stop", "compile_listed", "spell", "parse", "main"]
+__all__ = ["in_background", "start", "stop", "idle_cores", "compile_listed", "spell", "parse", "main"]
 
 
 def spell(numba_type: numba.core.types.Type) -> str:
@@ -89,18 +92,42 @@ def _usable_cores() -> int:
         return os.cpu_count() or 1
 
 
+def idle_cores(seconds: float = 0.1) -> float | None:
+    """How many of the machine's cores were idle over the next `seconds` (Linux's /proc/stat, counted in
+    ticks of 10 ms), or None where that cannot be read."""
+    def sample() -> tuple[int, int]:
+        with open("/proc/stat") as stat:
+            ticks = [int(value) for value in stat.readline().split()[1:9]]  # user .. steal, all cores
+        return ticks[3] + ticks[4], sum(ticks)  # idle + iowait, all
+
+    try:
+        idle, total = sample()
+        time.sleep(seconds)
+        idle_after, total_after = sample()
+    except (OSError, ValueError, IndexError):
+        return None
+    if total_after <= total:
+        return None
+    return (idle_after - idle) / (total_after - total) * (os.cpu_count() or 1)
+
+
 def start() -> subprocess.Popen | None:
-    """The background compiling process, started now, or None when this process has a single core to use (a
-    second compiler would then only slow the run down) or cannot start one. It compiles whatever the cache
-    lacks; to start it only before a first run, ask robotsim.kernels.compiled() first (in_background does)."""
+    """The background compiling process, started now, or None when this process has a single core to use or
+    the machine has no core idle beside this process's own (a second compiler would then take its time from
+    the run, compiling on the same core), or when it cannot start one. It compiles whatever the cache lacks;
+    to start it only before a first run, ask robotsim.kernels.compiled() first (in_background does)."""
     if _usable_cores() < 2:
+        return None
+    idle = idle_cores()  # 0.1 s, on the first run only
+    if idle is not None and idle < 1.5:
         return None
     package_parent = str(Path(__file__).resolve().parent.parent)  # so the child imports this very robotsim
     path = os.environ.get("PYTHONPATH")
     env = {**os.environ, "PYTHONPATH": package_parent if not path else os.pathsep.join([package_parent, path])}
     try:
-        return subprocess.Popen([sys.executable, "-m", "robotsim.precompile", str(os.getpid())], env=env, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, close_fds=True)
+        return subprocess.Popen([sys.executable, "-m", "robotsim.precompile", str(os.getpid())], env=env,
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                close_fds=True)
     except OSError:  # no process to spare: the run compiles everything itself
         return None
 

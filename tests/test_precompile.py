@@ -72,18 +72,20 @@ def test_a_kernel_compiled_from_the_table_is_what_a_later_call_loads(tmp_path):
     assert _one_kernel("call", cache)["hits"] == 1
 
 
-# In a fresh process on an empty cache: what in_background yields and whether it started a process, on the
-# cores given (os.sched_setaffinity), then the process's fate when the block ends.
+# In a fresh process on an empty cache: what in_background yields, whether it started a process and how many
+# idle cores it saw, on the cores given (os.sched_setaffinity), then the process's fate when the block ends.
 BLOCK = """
 import json, os, sys
 import robotsim.precompile as precompile
 os.sched_setaffinity(0, {int(core) for core in sys.argv[1].split(",")})
-started = []
-start = precompile.start
+started, idle = [], []
+start, idle_cores = precompile.start, precompile.idle_cores
 precompile.start = lambda: started.append(start()) or started[-1]
+precompile.idle_cores = lambda: idle.append(idle_cores()) or idle[-1]
 with precompile.in_background() as notice:
     pid = started[0].pid if started and started[0] is not None else None
-print(json.dumps({"notice": notice, "pid": pid, "after": None if pid is None else started[0].poll()}))
+print(json.dumps({"notice": notice, "pid": pid, "after": None if pid is None else started[0].poll(),
+                  "idle": idle[0] if idle else None}))
 """
 
 
@@ -93,9 +95,14 @@ def _block(cores: str, cache: Path) -> dict:
     return json.loads(done.stdout)
 
 
-@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
-def test_two_cores_start_the_second_compiler_and_the_block_stops_it(tmp_path):
+TWO_CORES = pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
+
+
+@TWO_CORES
+def test_two_idle_cores_start_the_second_compiler_and_the_block_stops_it(tmp_path):
     result = _block("0,1", tmp_path / "empty")
+    if result["idle"] is not None and result["idle"] < 1.5:
+        pytest.skip(f"the machine was busy ({result['idle']:.1f} cores idle): no second compiler, rightly")
     assert result["pid"] is not None
     assert "on two cores" in result["notice"]
     assert result["after"] is not None  # killed and reaped when the block ended
@@ -106,6 +113,22 @@ def test_one_core_compiles_in_the_run_alone_and_says_how_long_that_takes(tmp_pat
     result = _block("0", tmp_path / "empty")
     assert result["pid"] is None
     assert result["notice"].startswith("robotsim: compiling") and "two cores" not in result["notice"]
+
+
+@TWO_CORES
+def test_a_machine_busy_with_other_work_gets_no_second_compiler(tmp_path):
+    """Every core busy with another process: the second compiler would only share the run's core."""
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 1)]
+    try:
+        time.sleep(0.3)  # running, not starting
+        result = _block("0,1", tmp_path / "empty")
+    finally:
+        for process in busy:
+            process.kill()
+            process.wait()
+    assert result["idle"] is not None and result["idle"] < 1.5
+    assert result["pid"] is None
+    assert "two cores" not in result["notice"]
 
 
 def _background_compilers(cache: Path) -> list[int]:
@@ -122,10 +145,14 @@ def _background_compilers(cache: Path) -> list[int]:
     return found
 
 
-@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
+@TWO_CORES
 def test_a_run_stopped_while_compiling_leaves_no_compiler_behind(tmp_path):
     """SIGTERM to a first run while both processes compile: the run ends with its one line and status 143, and
     the second compiler is gone with it."""
+    from robotsim.precompile import idle_cores
+
+    if (idle_cores() or 2.0) < 1.5:
+        pytest.skip("the machine is busy: a first run would start no second compiler")
     cache = tmp_path / "empty"
     proc = subprocess.Popen([sys.executable, "-m", "robotsim", "run", "paper_fig9_rendezvous", "--no-video"],
                             cwd=tmp_path, env={**os.environ, "NUMBA_CACHE_DIR": str(cache)},
@@ -185,7 +212,7 @@ print(json.dumps({"status": status, "loaded": loaded}))
 
 
 @pytest.mark.slow  # a whole first run's compile on an empty cache
-@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
+@TWO_CORES
 def test_a_first_run_loads_what_the_second_compiler_made_and_computes_the_same(tmp_path):
     """On an empty cache Fig. 9's run loads some kernels the second process compiled (nothing else could have
     put them in an empty cache), and its summary is the one a run on the warm cache gives."""
