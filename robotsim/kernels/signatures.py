@@ -26,7 +26,6 @@ SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("graph_measurements", (
         "float64[:, ::1]",
         "complex128[::1]",
-        "complex128[::1]",
         "int64[::1]",
         "int64[::1]",
         "float64[::1]",
@@ -79,13 +78,11 @@ SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("sensed_measurements", (
         "float64[:, :]",
         "complex128[::1]",
-        "complex128[::1]",
         "int64[::1]",
         "int64[::1]",
         "float64[::1]",
         "float64[::1]",
         "float64[:, :]",
-        "complex128[::1]",
         "complex128[::1]",
         "int64[::1]",
         "int64[::1]",
@@ -94,6 +91,12 @@ SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
         "boolean",
         "float64",
         "float64[:, ::1]",
+        "float64[:, ::1]",
+        "complex128[::1]",
+        "float64[::1]",
+        "float64[::1]",
+        "float64[:, ::1]",
+        "complex128[::1]",
     )),
     ("rendezvous_step", (
         "float64[:, ::1]",
@@ -176,6 +179,11 @@ SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("largest_move_squared", (
         "float64[:, :]",
         "float64[:, ::1]",
+    )),
+    ("graph_counts", (
+        "int64",
+        "int64[::1]",
+        "int64[::1]",
     )),
     ("command_saturation", (
         "float64[::1]",
