@@ -47,21 +47,27 @@ class Validity:
         # the look-ahead point's speed sqrt(v^2 + (l omega)^2) at the limit, or a term the law clipped
         # (Law.saturated: the rendezvous law's edge terms at their caps)
         at_limit, turn, turning = sim.command_saturation(SATURATION)
-        speed = sim.law.saturated or at_limit
-        self.turn_per_step = max(self.turn_per_step, turning * self.control_dt)
+        speed = at_limit or sim.law.saturated
+        turned = turning * self.control_dt
+        if turned > self.turn_per_step:
+            self.turn_per_step = turned
         active_steps = sim.safety_active_steps
-        active = sim.safety_enabled and active_steps > self._active_steps
+        active = active_steps > self._active_steps and sim.safety_enabled
         self._active_steps = active_steps
         if speed or turn or active:
-            for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
-                if flag and name not in self.first:
-                    self.first[name] = sim.time - self.control_dt  # the step's start
+            first = self.first
+            if (speed and "speed" not in first) or (turn and "turn" not in first) or (active and "filter" not in first):
+                for name, flag in (("speed", speed), ("turn", turn), ("filter", active)):
+                    if flag and name not in first:
+                        first[name] = sim.time - self.control_dt  # the step's start
             self.speed_steps += speed
             self.turn_steps += turn
             self.filter_steps += active
-        if sim.topology.edge_count != self.edges:
+            self.clean.append(0)
+        else:
+            self.clean.append(1)
+        if not self.graph_changed and sim.topology.edge_count != self.edges:
             self.graph_changed = True
-        self.clean.append(0 if (speed or turn or active) else 1)
 
     def window(self, control_dt: float) -> tuple[float, float] | None:
         """The longest stretch of clean steps (start, end in s), if at least MIN_WINDOW_STEPS long."""

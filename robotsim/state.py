@@ -449,7 +449,8 @@ class StateView:
         its max_speed or above, some |turn rate| at `fraction` of its max_turn_rate or above, the largest
         |turn rate| in rad/s); (False, False, 0) before any command or with no robots."""
         robots = self._source.robots
-        if robots.count == 0 or len(robots.speed_command) != robots.count:
+        count = len(robots.radius)
+        if count == 0 or len(robots.speed_command) != count:
             return False, False, 0.0
         return _kernels().command_saturation(robots.speed_command, robots.turn_command, float(self._source.lookahead),
                                              robots.max_speed, robots.max_turn_rate, fraction)
