@@ -18,7 +18,10 @@ own between two kernels once its parent is gone, and is killed when the `with` b
 kernel it was compiling is then left to the run. A list that is out of date costs time, never correctness: a
 kernel called with other types compiles in the run as without this process.
 
-The command line's `run` uses it; a library user opts in:
+ROBOTSIM_SECOND_COMPILER=off in the environment turns it off; =on starts it whenever two cores are usable,
+however busy the machine is.
+
+The command line's `run` and `sandbox` use it; a library user opts in:
 
     with robotsim.precompile.in_background():
         robotsim.Simulation(world).run()
@@ -85,6 +88,9 @@ def compile_listed(entries: Iterable[tuple[str, tuple[str, ...]]], parent: int |
     return done
 
 
+SWITCH = "ROBOTSIM_SECOND_COMPILER"  # "off": never; "on": whenever two cores are usable, busy or not; else auto
+
+
 def _usable_cores() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -116,11 +122,13 @@ def start() -> subprocess.Popen | None:
     the machine has no core idle beside this process's own (a second compiler would then take its time from
     the run, compiling on the same core), or when it cannot start one. It compiles whatever the cache lacks;
     to start it only before a first run, ask robotsim.kernels.compiled() first (in_background does)."""
-    if _usable_cores() < 2:
+    choice = os.environ.get(SWITCH, "auto")
+    if choice == "off" or _usable_cores() < 2:
         return None
-    idle = idle_cores()  # 0.1 s, on the first run only
-    if idle is not None and idle < 1.5:
-        return None
+    if choice != "on":
+        idle = idle_cores()  # 0.1 s, on the first run only
+        if idle is not None and idle < 1.5:
+            return None
     package_parent = str(Path(__file__).resolve().parent.parent)  # so the child imports this very robotsim
     path = os.environ.get("PYTHONPATH")
     env = {**os.environ, "PYTHONPATH": package_parent if not path else os.pathsep.join([package_parent, path])}

@@ -89,9 +89,13 @@ print(json.dumps({"notice": notice, "pid": pid, "after": None if pid is None els
 """
 
 
-def _block(cores: str, cache: Path) -> dict:
+def _block(cores: str, cache: Path, switch: str | None = None) -> dict:
+    env = {key: value for key, value in os.environ.items() if key != "ROBOTSIM_SECOND_COMPILER"}
+    env["NUMBA_CACHE_DIR"] = str(cache)
+    if switch is not None:
+        env["ROBOTSIM_SECOND_COMPILER"] = switch
     done = subprocess.run([sys.executable, "-c", BLOCK, cores], capture_output=True, text=True, timeout=300,
-                          env={**os.environ, "NUMBA_CACHE_DIR": str(cache)}, check=True)
+                          env=env, check=True)
     return json.loads(done.stdout)
 
 
@@ -107,6 +111,17 @@ def test_two_idle_cores_start_the_second_compiler_and_the_block_stops_it(tmp_pat
     assert "on two cores" in result["notice"]
     assert result["after"] is not None  # killed and reaped when the block ended
     assert not Path(f"/proc/{result['pid']}").exists()
+
+
+@TWO_CORES
+def test_the_second_compiler_can_be_switched_off_or_on_whatever_the_machine_does(tmp_path):
+    off = _block("0,1", tmp_path / "empty", "off")
+    assert off["pid"] is None and off["idle"] is None  # not even the 0.1 s look at the machine
+    assert "two cores" not in off["notice"]
+    on = _block("0,1", tmp_path / "empty", "on")
+    assert on["pid"] is not None and on["idle"] is None
+    assert "on two cores" in on["notice"]
+    assert _block("0", tmp_path / "empty", "on")["pid"] is None  # one usable core: nothing to run it on
 
 
 def test_one_core_compiles_in_the_run_alone_and_says_how_long_that_takes(tmp_path):
@@ -149,13 +164,10 @@ def _background_compilers(cache: Path) -> list[int]:
 def test_a_run_stopped_while_compiling_leaves_no_compiler_behind(tmp_path):
     """SIGTERM to a first run while both processes compile: the run ends with its one line and status 143, and
     the second compiler is gone with it."""
-    from robotsim.precompile import idle_cores
-
-    if (idle_cores() or 2.0) < 1.5:
-        pytest.skip("the machine is busy: a first run would start no second compiler")
     cache = tmp_path / "empty"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "ROBOTSIM_SECOND_COMPILER": "on"}  # busy machine or not
     proc = subprocess.Popen([sys.executable, "-m", "robotsim", "run", "paper_fig9_rendezvous", "--no-video"],
-                            cwd=tmp_path, env={**os.environ, "NUMBA_CACHE_DIR": str(cache)},
+                            cwd=tmp_path, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stderr.readline().startswith("robotsim: compiling")
@@ -186,11 +198,12 @@ os.kill(os.getpid(), signal.SIGKILL)  # the run dies with its compiler at work: 
 
 
 @pytest.mark.slow  # waits for the compiler to finish a kernel: a few seconds of compiling
+@TWO_CORES
 def test_the_second_compiler_stops_between_kernels_once_its_run_is_gone(tmp_path):
     """A run killed outright (SIGKILL: no clean-up) leaves its compiler, which stops after the kernel it is at."""
     cache = tmp_path / "empty"
     done = subprocess.run([sys.executable, "-c", ORPHAN], capture_output=True, text=True, timeout=300,
-                          env={**os.environ, "NUMBA_CACHE_DIR": str(cache)})
+                          env={**os.environ, "NUMBA_CACHE_DIR": str(cache), "ROBOTSIM_SECOND_COMPILER": "on"})
     assert done.returncode == -signal.SIGKILL
     pid = int(done.stdout)
     deadline = time.monotonic() + 120
@@ -216,7 +229,7 @@ print(json.dumps({"status": status, "loaded": loaded}))
 def test_a_first_run_loads_what_the_second_compiler_made_and_computes_the_same(tmp_path):
     """On an empty cache Fig. 9's run loads some kernels the second process compiled (nothing else could have
     put them in an empty cache), and its summary is the one a run on the warm cache gives."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")}
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty"), "ROBOTSIM_SECOND_COMPILER": "on"}
     world = str(WORLDS / "paper_fig9_rendezvous.toml")
 
     def run(out: str) -> dict:
