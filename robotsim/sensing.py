@@ -294,7 +294,7 @@ class NeighbourSearch:
 class NeighbourList:
     """A Verlet neighbour list, as molecular-dynamics codes keep one: every pair within cutoff + skin.
 
-    It is rebuilt (one compiled pass over a uniform cell grid, kernels.pairs_within_radius) only once some
+    It is rebuilt (one compiled pass: kernels.pairs_within_radius, every pair or a cell grid) only once some
     robot has moved more than skin / 2 since the last build: until then no pair can have come from beyond
     cutoff + skin to within cutoff, so queries within the cutoff are exact. At 0.5 m/s and a 0.4 m skin that
     is a rebuild every 40 control steps of 0.01 s.

@@ -74,7 +74,7 @@ def blockers(positions: np.ndarray, reach: float, search: NeighbourSearch | None
              ) -> tuple[np.ndarray, np.ndarray]:
     """The bodies that may block each robot's view within `reach` (m), as directed candidate pairs (receiver,
     sender) sorted by receiver: `search`'s own candidates when it is a search of these `positions` whose
-    cutoff covers `reach`, else every pair within `reach` from a cell grid (kernels.pairs_within_radius)."""
+    cutoff covers `reach`, else every pair within `reach` (kernels.pairs_within_radius)."""
     if search is not None:
         candidates = search.candidates_within(reach)
         if candidates is not None:

@@ -43,11 +43,16 @@ def test_a_moved_robot_forces_a_rebuild():
     assert verlet.rebuilds == 2
 
 
-def test_the_cell_grid_build_gives_a_kd_trees_pairs_in_the_lists_order():
+@pytest.mark.parametrize("build", ["pairs_within_radius", "pairs_by_grid", "pairs_by_scan"])
+def test_both_builds_give_a_kd_trees_pairs_in_the_lists_order(build):
+    """The cell grid and the scan of every pair (and the choice between them by size) give the same arrays:
+    a kd-tree's pairs, both ways, sorted by receiver then sender."""
     from scipy.spatial import cKDTree
 
-    from robotsim.kernels import pairs_within_radius
+    import robotsim.kernels
     from robotsim.sensing import both_ways
+
+    pairs_within_radius = getattr(robotsim.kernels, build)
 
     rng = np.random.default_rng(11)
     for trial in range(24):
@@ -97,3 +102,26 @@ def test_stepping_a_world_with_given_positions_loads_no_kd_tree():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=root)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"  # the Verlet list and the clearance accounting built without scipy
+
+
+SMALL_RUN = """
+import json, sys
+import robotsim, robotsim.kernels
+from robotsim._jit import signatures
+robotsim.Simulation(robotsim.load_world(sys.argv[1]), record=False).run(0.5)
+print(json.dumps({name: len(signatures(getattr(robotsim.kernels, name))) for name in ("pairs_by_grid",
+                                                                                     "pairs_by_scan")}))
+"""
+
+
+def test_a_small_world_never_compiles_the_cell_grid():
+    """Fig. 9's six robots are searched by the scan alone: the grid's kernels are not compiled for its run."""
+    import json
+    import subprocess
+    import sys
+
+    from conftest import WORLDS
+
+    done = subprocess.run([sys.executable, "-c", SMALL_RUN, str(WORLDS / "paper_fig9_rendezvous.toml")],
+                          capture_output=True, text=True, timeout=600, check=True)
+    assert json.loads(done.stdout) == {"pairs_by_grid": 0, "pairs_by_scan": 1}

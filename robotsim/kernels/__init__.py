@@ -4,7 +4,7 @@
 |---|---|
 | `qp` | the exact box-and-half-plane QP (Seidel's method), one robot at a time |
 | `safety` | the barrier half-planes and the safety filter (slide, deadlock rule, unicycle projection) |
-| `neighbours` | the Verlet list's cell-grid build, radius queries over its candidates, clearances |
+| `neighbours` | the Verlet list's build (every pair or a cell grid), radius queries over it, clearances |
 | `frames` | measurements: neighbours, walls and own motion in each robot's own frame |
 | `physics` | the exchange with pymunk's batched reads and writes, unicycle commands |
 | `graphs` | the measured graph's counts and its directed spanning tree |
@@ -32,8 +32,11 @@ from .frames import (
 from .graphs import graph_counts
 from .laws import point_condition, rendezvous_rates, rendezvous_step, rms_disagreement, spread_and_speed
 from .neighbours import (
+    SCAN_LIMIT,
     largest_move_squared,
     nearest_centre_gap,
+    pairs_by_grid,
+    pairs_by_scan,
     pairs_within_radius,
     radius_queries,
     radius_queries_bounded,
@@ -57,12 +60,12 @@ __all__ = [
     "AHEAD_SLOPE", "DEADLOCK_FLOOR", "DEADLOCK_KEPT", "GOAL_TAKEN", "PARALLEL", "POCKET_STEP", "TOLERANCE",
     "barrier_constraints", "camera_view", "command_saturation", "filter_commands", "graph_counts",
     "graph_measurements", "group_by", "into_receiver_frames", "largest_move_squared", "nearest_centre_gap",
-    "odometry", "own_motion",
-    "pairs_within_radius", "point_condition", "radius_queries", "radius_queries_bounded", "rendezvous_rates",
-    "rendezvous_step", "rms_disagreement", "sensed_measurements", "smallest_clearance",
-    "smallest_clearance_within", "solve_one", "spread_and_speed", "unicycle_commands",
-    "unpack_robots", "unpack_state", "velocity_records", "wall_measurements", "wall_offsets",
-    "COMPILE_SECONDS", "COMPILE_SECONDS_TWO_CORES", "compile_message", "compile_notice", "compiled",
+    "odometry", "own_motion", "SCAN_LIMIT", "pairs_by_grid", "pairs_by_scan", "pairs_within_radius",
+    "point_condition", "radius_queries", "radius_queries_bounded", "rendezvous_rates", "rendezvous_step",
+    "rms_disagreement", "sensed_measurements", "smallest_clearance", "smallest_clearance_within", "solve_one",
+    "spread_and_speed", "unicycle_commands", "unpack_robots", "unpack_state", "velocity_records",
+    "wall_measurements", "wall_offsets", "COMPILE_SECONDS", "COMPILE_SECONDS_TWO_CORES", "compile_message",
+    "compile_notice", "compiled",
 ]
 
 

@@ -25,9 +25,9 @@ def _first_at_least(ordered, value):  # pragma: no cover - compiled
 @njit
 def _cell_sweep(positions, limit, cell_x, cell_y, rows, columns, order, sorted_key, fill, sender, counting):
     # pragma: no cover - compiled
-    """One pass of pairs_within_radius over each robot's 3 x 3 cells: counts or fills neighbours.
+    """One pass of pairs_by_grid over each robot's 3 x 3 cells: counts or fills neighbours.
 
-    pairs_within_radius' pass over each robot's 3 x 3 cells: counting, fill[i] += 1 per neighbour of i;
+    pairs_by_grid's pass over each robot's 3 x 3 cells: counting, fill[i] += 1 per neighbour of i;
     else sender[fill[i]] = j, fill[i] += 1. Each robot's count is kept in a register (an increment through
     memory waits for its own store every neighbour), and every candidate is written, the neighbours
     advancing the count, without a branch on a comparison that comes out either way (sender must have a
@@ -79,9 +79,50 @@ def _order_by_key(key, largest):  # pragma: no cover - compiled
     return order
 
 
-@njit
-def pairs_within_radius(positions, radius):  # pragma: no cover - compiled
+SCAN_LIMIT = 64  # robots up to which pairs_within_radius tests every pair instead of building a cell grid
+
+
+def pairs_within_radius(positions, radius):
     """Directed (K,) int32 receiver and sender of every pair within `radius` (m), sorted by receiver, sender.
+
+    The same arrays by either algorithm: pairs_by_scan for up to SCAN_LIMIT robots (N^2 / 2 tests, no grid
+    to build, and a kernel that compiles in a tenth of the grid's time, so a small world's first run does not
+    compile the grid at all), pairs_by_grid above."""
+    if positions.shape[0] <= SCAN_LIMIT:
+        return pairs_by_scan(positions, radius)
+    return pairs_by_grid(positions, radius)
+
+
+@njit
+def pairs_by_scan(positions, radius):  # pragma: no cover - compiled
+    """pairs_within_radius by testing every pair (i, j), i and j in ascending order: for few robots."""
+    n = positions.shape[0]
+    limit = radius * radius
+    count = 0
+    for i in range(n):
+        xi, yi = positions[i, 0], positions[i, 1]
+        for j in range(n):
+            dx = positions[j, 0] - xi
+            dy = positions[j, 1] - yi
+            count += (j != i) & (dx * dx + dy * dy <= limit)
+    receiver = np.empty(count, dtype=np.int32)
+    sender = np.empty(count, dtype=np.int32)
+    k = 0
+    for i in range(n):
+        xi, yi = positions[i, 0], positions[i, 1]
+        for j in range(n):
+            dx = positions[j, 0] - xi
+            dy = positions[j, 1] - yi
+            if j != i and dx * dx + dy * dy <= limit:
+                receiver[k] = i
+                sender[k] = j
+                k += 1
+    return receiver, sender
+
+
+@njit
+def pairs_by_grid(positions, radius):  # pragma: no cover - compiled
+    """pairs_within_radius from a uniform cell grid: for many robots.
 
     Every pair of robots at most `radius` (m) apart, both ways, as directed index arrays receiver (K,)
     and sender (K,) sorted by receiver, then sender: the Verlet list's build, from a uniform cell grid.
