@@ -36,7 +36,7 @@ import numba.core.registry
 import numba.core.sigutils
 import numba.core.types
 
-__all__ = ["njit", "sources_key", "is_compiled", "cache_dirs", "signatures"]
+__all__ = ["njit", "sources_key", "is_compiled", "cache_dirs", "signatures", "before_compile"]
 
 F = TypeVar("F", bound=Callable)
 
@@ -141,6 +141,11 @@ class _CalleeDispatcher(numba.core.registry.CPUDispatcher):
         self._cache = _CalleeCache(self.py_func)
 
 
+# Called with a kernel's name before the kernel compiles (or loads) for a call from Python, when set: what
+# robotsim.precompile sets for the length of its block, to share the first run's compiling with a second process.
+before_compile: Callable[[str], None] | None = None
+
+
 class _KernelDispatcher(numba.core.registry.CPUDispatcher):
     """numba's CPU dispatcher whose enable_caching() installs the package-keyed cache, and which compiles for
     a call from another kernel with literal argument types widened, and (unless Python called it with those
@@ -152,6 +157,14 @@ class _KernelDispatcher(numba.core.registry.CPUDispatcher):
 
     def enable_caching(self) -> None:
         self._cache = PackageKeyedCache(self.py_func)
+
+    def compile(self, sig):  # numba's signature
+        """numba's compile (a load from the disk cache when it holds the code), after before_compile's hook,
+        if one is set, had its say: it may wait for another process compiling this kernel into the cache."""
+        hook = before_compile
+        if hook is not None:
+            hook(self.py_func.__name__)
+        return super().compile(sig)
 
     def for_kernels(self) -> _CalleeDispatcher:
         """The dispatcher of this kernel's code for calls from other kernels (made on first need)."""

@@ -38,6 +38,44 @@ def test_every_listed_entry_names_a_kernel_and_types_numba_reads():
         assert all(isinstance(parse(text), nt.Type) for text in spelled), name
 
 
+def test_a_kernel_is_taken_by_one_process_and_the_other_waits_for_it_in_the_cache(tmp_path):
+    """The run reaching a kernel the other process took waits until that one says it is in the cache; a kernel
+    nobody took, the run takes (and the other process then skips); a later signature does not wait again."""
+    import threading
+
+    from robotsim.precompile import Claims, waiting_for
+
+    class Running:  # the other process, still at work
+        def poll(self):
+            return None
+
+    claims = Claims(str(tmp_path))
+    hook = waiting_for(claims, Running())
+    assert claims.take("filter_commands")  # the other process is compiling it
+    waiter = threading.Thread(target=hook, args=("filter_commands",))
+    waiter.start()
+    waiter.join(0.3)
+    assert waiter.is_alive()  # waits rather than compile it a second time
+    claims.finish("filter_commands")
+    waiter.join(5)
+    assert not waiter.is_alive()
+    hook("rendezvous_step")  # nobody's yet: the run takes it at once
+    assert not claims.take("rendezvous_step")  # and the other process finds it taken
+    hook("rendezvous_step")  # a second signature of it: no wait
+
+
+def test_the_run_stops_waiting_when_the_other_process_ends(tmp_path):
+    from robotsim.precompile import Claims, waiting_for
+
+    class Ended:
+        def poll(self):
+            return -9
+
+    claims = Claims(str(tmp_path))
+    assert claims.take("filter_commands")  # taken, never finished: the process was killed
+    waiting_for(claims, Ended())("filter_commands")  # returns: the run compiles it itself
+
+
 # In a fresh process on the cache given by NUMBA_CACHE_DIR: compile one listed kernel as the background process
 # does, or call it as a run does, and say whether the call loaded it from the cache.
 ONE_KERNEL = """
@@ -80,7 +118,7 @@ import robotsim.precompile as precompile
 os.sched_setaffinity(0, {int(core) for core in sys.argv[1].split(",")})
 started, idle = [], []
 start, idle_cores = precompile.start, precompile.idle_cores
-precompile.start = lambda: started.append(start()) or started[-1]
+precompile.start = lambda *args: started.append(start(*args)) or started[-1]
 precompile.idle_cores = lambda: idle.append(idle_cores()) or idle[-1]
 with precompile.in_background() as notice:
     pid = started[0].pid if started and started[0] is not None else None
