@@ -48,7 +48,7 @@ def logged(self, *args, **kws):
 
 numba.core.dispatcher.Dispatcher._compile_for_args = logged
 world, seconds = robotsim.load_world(sys.argv[1]), float(sys.argv[2])
-sim = robotsim.Simulation(world, record=False)
+sim = robotsim.Simulation(world)  # recording, as `robotsim run` does: the recorder calls kernels too
 steps = max(3, min(int(round(seconds / world.sim.control_dt)), 20_000 // max(1, world.robots.count)))
 for _ in range(steps):
     sim.step()

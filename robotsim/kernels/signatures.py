@@ -9,6 +9,10 @@ __all__ = ["SIGNATURES"]
 
 # (kernel name, the spelled type of each argument), in first-call order
 SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("pairs_by_grid", (
+        "float64[:, :]",
+        "float64",
+    )),
     ("camera_view", (
         "float64[:, ::1]",
         "complex128[::1]",
@@ -40,7 +44,7 @@ SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
         "float64[:, ::1]",
         "float64[:, ::1]",
     )),
-    ("pairs_within_radius", (
+    ("pairs_by_scan", (
         "float64[:, :]",
         "float64",
     )),
@@ -63,6 +67,13 @@ SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("nearest_centre_gap", (
         "float64[:, :]",
         "float64[::1]",
+    )),
+    ("point_condition", (
+        "Array(float64, 2, 'C', readonly=True, aligned=True)",
+        "complex128[::1]",
+        "float64",
+        "Array(float64, 2, 'C', readonly=True, aligned=True)",
+        "Array(float64, 1, 'C', readonly=True, aligned=True)",
     )),
     ("own_motion", (
         "float64[:, ::1]",
@@ -192,13 +203,6 @@ SIGNATURES: tuple[tuple[str, tuple[str, ...]], ...] = (
         "float64[::1]",
         "float64[::1]",
         "float64",
-    )),
-    ("point_condition", (
-        "Array(float64, 2, 'C', readonly=True, aligned=True)",
-        "complex128[::1]",
-        "float64",
-        "Array(float64, 2, 'C', readonly=True, aligned=True)",
-        "Array(float64, 1, 'C', readonly=True, aligned=True)",
     )),
     ("smallest_clearance", (
         "float64[:, :]",
