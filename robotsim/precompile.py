@@ -229,10 +229,13 @@ def in_background() -> Iterator[str | None]:
 
 def main(argv: list[str] | None = None) -> int:
     """The background process (`python -m robotsim.precompile [PARENT_PID [CLAIMS_DIR]]`): compile the list
-    from its end, until done or until the parent is gone; the terminal's signals are the parent's to act on."""
-    for signum in (signal.SIGINT, signal.SIGHUP):
-        signal.signal(signum, signal.SIG_IGN)
+    from its end, until done or until the parent is gone; the terminal's signals are the parent's to act on.
+    Run alone, without arguments, it compiles the whole list (ahead of any run: an image's build, a shared
+    cache) and stops on Ctrl-C like any command."""
     args = sys.argv[1:] if argv is None else argv
+    if args:  # started by a run: its terminal's Ctrl-C and hang-up are for the run to act on
+        for signum in (signal.SIGINT, signal.SIGHUP):
+            signal.signal(signum, signal.SIG_IGN)
     from .kernels.signatures import SIGNATURES
 
     compile_listed(reversed(SIGNATURES), parent=int(args[0]) if args else None,
@@ -241,4 +244,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from .interrupts import guarded
+
+    # run by hand, a signal ends it in one line and a status, as every robotsim command does
+    sys.exit(main() if len(sys.argv) > 1 else guarded(main))

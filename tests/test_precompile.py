@@ -291,3 +291,21 @@ def test_the_table_lists_what_the_shipped_worlds_call():
     done = subprocess.run([sys.executable, str(ROOT / "tools" / "signatures.py"), "--check"], capture_output=True,
                           text=True, timeout=1800)
     assert done.returncode == 0, done.stderr
+
+
+def test_run_by_hand_it_stops_on_ctrl_c_in_one_line(tmp_path):
+    """`python -m robotsim.precompile` alone (compiling the whole list ahead of any run) stops on SIGINT like
+    every robotsim command: one line, status 130, no traceback."""
+    cache = tmp_path / "empty"
+    proc = subprocess.Popen([sys.executable, "-m", "robotsim.precompile"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "NUMBA_CACHE_DIR": str(cache)})
+    try:
+        deadline = time.monotonic() + 120
+        while not list(cache.rglob("*.nbi")) and time.monotonic() < deadline:  # compiling, past its imports
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["robotsim: interrupted (SIGINT); no output written"], err
