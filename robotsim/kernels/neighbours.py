@@ -95,28 +95,29 @@ def pairs_within_radius(positions, radius):
 
 @njit
 def pairs_by_scan(positions, radius):  # pragma: no cover - compiled
-    """pairs_within_radius by testing every pair (i, j), i and j in ascending order: for few robots."""
+    """pairs_within_radius by testing every pair (i, j), i and j in ascending order: for few robots.
+
+    Two passes over the same test: the first counts the pairs, the second (arrays of that size made) fills
+    them in."""
     n = positions.shape[0]
     limit = radius * radius
-    count = 0
-    for i in range(n):
-        xi, yi = positions[i, 0], positions[i, 1]
-        for j in range(n):
-            dx = positions[j, 0] - xi
-            dy = positions[j, 1] - yi
-            count += (j != i) & (dx * dx + dy * dy <= limit)
-    receiver = np.empty(count, dtype=np.int32)
-    sender = np.empty(count, dtype=np.int32)
-    k = 0
-    for i in range(n):
-        xi, yi = positions[i, 0], positions[i, 1]
-        for j in range(n):
-            dx = positions[j, 0] - xi
-            dy = positions[j, 1] - yi
-            if j != i and dx * dx + dy * dy <= limit:
-                receiver[k] = i
-                sender[k] = j
-                k += 1
+    receiver = np.empty(0, dtype=np.int32)
+    sender = np.empty(0, dtype=np.int32)
+    for filling in range(2):  # 0: count, 1: fill
+        k = 0
+        for i in range(n):
+            xi, yi = positions[i, 0], positions[i, 1]
+            for j in range(n):
+                dx = positions[j, 0] - xi
+                dy = positions[j, 1] - yi
+                if j != i and dx * dx + dy * dy <= limit:
+                    if filling:
+                        receiver[k] = i
+                        sender[k] = j
+                    k += 1
+        if not filling:
+            receiver = np.empty(k, dtype=np.int32)
+            sender = np.empty(k, dtype=np.int32)
     return receiver, sender
 
 
