@@ -40,16 +40,20 @@ import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numba.core.types
+if TYPE_CHECKING:
+    import numba.core.types
 
-__all__ = ["in_background", "start", "stop", "idle_cores", "Claims", "waiting_for", "compile_listed", "spell", "parse",
-           "main"]
+__all__ = ["in_background", "start", "stop", "usable_cores", "idle_cores", "Claims", "waiting_for",
+           "compile_listed", "spell", "parse", "main"]
 
 
 def spell(numba_type: numba.core.types.Type) -> str:
     """A numba argument type as the text `parse` reads back: an array in numba's slice notation
     (float64[:, ::1] is a C-contiguous 2-D array), a read-only or unaligned one written out in full."""
+    import numba.core.types
+
     if isinstance(numba_type, numba.core.types.Array):
         if not numba_type.mutable or not numba_type.aligned:
             return (f"Array({numba_type.dtype}, {numba_type.ndim}, '{numba_type.layout}', "
@@ -67,6 +71,8 @@ def spell(numba_type: numba.core.types.Type) -> str:
 
 def parse(text: str) -> numba.core.types.Type:
     """The numba type `spell` wrote as `text`."""
+    import numba.core.types
+
     return eval(text, {"__builtins__": {}}, vars(numba.core.types))
 
 
@@ -124,7 +130,8 @@ def compile_listed(entries: Iterable[tuple[str, tuple[str, ...]]], parent: int |
 SWITCH = "ROBOTSIM_SECOND_COMPILER"  # "off": never; "on": whenever two cores are usable, busy or not; else auto
 
 
-def _usable_cores() -> int:
+def usable_cores() -> int:
+    """The cores this process may be scheduled on (its affinity on Linux, else all of the machine's)."""
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
@@ -157,7 +164,7 @@ def start(claims: Claims | None = None) -> subprocess.Popen | None:
     `claims` (if given) does not show taken; to start it only before a first run, ask
     robotsim.kernels.compiled() first (in_background does)."""
     choice = os.environ.get(SWITCH, "auto")
-    if choice == "off" or _usable_cores() < 2:
+    if choice == "off" or usable_cores() < 2:
         return None
     if choice != "on":
         idle = idle_cores()  # 0.1 s, on the first run only

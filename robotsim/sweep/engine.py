@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 import signal
 import statistics
 import time
@@ -19,10 +18,9 @@ __all__ = ["QUIET_CLUSTER", "default_workers", "quiet_cluster_config"]
 
 def default_workers() -> int:
     """Worker processes for a local cluster: the cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
+    from ..precompile import usable_cores
+
+    return usable_cores()
 
 
 def _free_port(port: int) -> bool:
