@@ -159,11 +159,15 @@ def test_a_read_only_package_caches_in_numbas_user_wide_directory(tmp_path):
 
 
 def test_the_notice_is_not_given_once_a_world_ran():
-    """compile_notice answers from the cache on disk: None once a run compiled the kernels."""
-    from robotsim.kernels import compile_notice
+    """compiled() answers from the cache on disk, which decides the notice: True once a run compiled the
+    kernels, so robotsim.precompile.in_background yields no notice."""
+    from robotsim.kernels import compiled
+    from robotsim.precompile import in_background
 
     _warm(WORLDS / "paper_fig9_rendezvous.toml")
-    assert compile_notice() is None
+    assert compiled()
+    with in_background() as notice:
+        assert notice is None
 
 
 SIGNATURES = """

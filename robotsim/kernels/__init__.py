@@ -65,7 +65,7 @@ __all__ = [
     "rms_disagreement", "sensed_measurements", "smallest_clearance", "smallest_clearance_within", "solve_one",
     "spread_and_speed", "unicycle_commands", "unpack_robots", "unpack_state", "velocity_records",
     "wall_measurements", "wall_offsets", "COMPILE_SECONDS", "COMPILE_SECONDS_TWO_CORES", "compile_message",
-    "compile_notice", "compiled",
+    "compiled",
 ]
 
 
@@ -84,9 +84,3 @@ def compile_message(two_cores: bool = False) -> str:
     seconds = COMPILE_SECONDS_TWO_CORES if two_cores else COMPILE_SECONDS
     return (f"robotsim: compiling the simulator's kernels, once per install (about {seconds} s"
             f"{' on two cores' if two_cores else ''}); later runs start at once")
-
-
-def compile_notice(two_cores: bool = False) -> str | None:
-    """compile_message(two_cores) when this build's kernels are not compiled yet (the first run after an install,
-    or after a kernel file changed), else None."""
-    return None if compiled() else compile_message(two_cores)
